@@ -1,0 +1,55 @@
+# compliance_planner: set-up, demo and tests on a fresh machine.
+#   make demo   the main job on the bundled default
+#   make test   every test, linters included
+# Both create or reuse .venv/ with the pinned dependencies (requirements.txt) and this package
+# installed (a plain, non-editable install, so that data_files such as config/ and the ament index
+# marker land in .venv/share/; see ../shared/ros/NOTES.md). Sources changed? make reinstalls.
+
+PYTHON ?= python3
+VENV := $(CURDIR)/.venv
+BIN := $(VENV)/bin
+PKG_SOURCES := $(shell find compliance_planner config msg_schemas resource -type f -not -name '*.pyc' 2>/dev/null) setup.py setup.cfg package.xml
+
+# DDS never leaves this machine: loopback + shared memory only, localhost discovery, own domain.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_loopback.xml
+export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_loopback.xml
+export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
+export ROS_PYTHON_CHECK_FIELDS := 1
+export AMENT_PREFIX_PATH := $(VENV)
+ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 80 + 20 )))
+export ROS_DOMAIN_ID
+
+.PHONY: all venv demo test test-fast fuzz bench clean
+
+all: test
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.deps-stamp: requirements.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --upgrade 'pip>=24'
+	$(BIN)/python -m pip install --quiet -r requirements.txt
+	touch $@
+
+$(VENV)/.pkg-stamp: $(VENV)/.deps-stamp $(PKG_SOURCES)
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
+	rm -rf build *.egg-info
+	touch $@
+
+venv: $(VENV)/.pkg-stamp
+
+demo: venv
+	$(BIN)/python -m compliance_planner.demo
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+test-fast: venv
+	$(BIN)/python -m pytest -q -m 'not linter and not slow'
+
+bench: venv
+	$(BIN)/python bench/bench_plan.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,259 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``compliance-planner`` command: thin argparse adapters over the library API.
+
+Exit status: 0 ok, 1 infeasible (the nearest plan is still printed), 2 bad input.
+"""
+
+import argparse
+import json
+import math
+import sys
+from typing import Sequence
+
+import numpy as np
+
+from compliance_planner.errors import CompliancePlannerError
+
+EXIT_OK = 0
+EXIT_INFEASIBLE = 1
+EXIT_BAD_INPUT = 2
+
+_SIGN = {'zero': '0', 'positive': '+', 'negative': '-', 'free': '+-'}
+
+
+def _json_default(o):
+    """Convert numpy values for json.dumps."""
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f'not JSON serializable: {type(o).__name__}')
+
+
+def _clean(o):
+    """Replace non-finite floats by None so that the output is strict JSON."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    return o
+
+
+def print_json(data: dict, out=None) -> None:
+    """Print one JSON object."""
+    out = out or sys.stdout
+    out.write(json.dumps(_clean(json.loads(json.dumps(data, default=_json_default))),
+                         indent=2, allow_nan=False) + '\n')
+
+
+def format_sign_table(analysis) -> str:
+    """
+    Return B's sign pattern as the paper prints it (eq. 13, 16): one row per element.
+
+    :param analysis: an :class:`~compliance_planner.planning.Analysis`.
+    """
+    from compliance_planner.planning import classify_rows
+    width = max([len(c) for c in analysis.columns] + [3])
+    name_w = max(len(e) for e in analysis.elements)
+    lines = [' ' * (name_w + 2) + ' '.join(c.rjust(width) for c in analysis.columns)
+             + '  class']
+    Bs = analysis.B * analysis.row_scale[:, None]
+    tol = 1e-9 * float(np.max(np.abs(Bs))) if Bs.size else 0.0
+    classify_rows(Bs)
+    for i, e in enumerate(analysis.elements):
+        cells = []
+        for v in Bs[i]:
+            cells.append(('+' if v > tol else '-' if v < -tol else '0').rjust(width))
+        cls = analysis.classification[e]
+        lines.append(f'{e.ljust(name_w)}  ' + ' '.join(cells) + f'  {cls}')
+    lines.append(f'rank {analysis.rank} of {len(analysis.elements)} elements, '
+                 f'{len(analysis.columns)} planned springs'
+                 + (f', passive: {", ".join(analysis.passive_columns)}'
+                    if analysis.passive_columns else ''))
+    return '\n'.join(lines)
+
+
+def format_matrix_pattern(analysis) -> str:
+    """Return the n x n pattern of what each element can be: 0, +, - or +-."""
+    axes = analysis.axes
+    n = len(axes)
+    grid = [[''] * n for _ in range(n)]
+    k = 0
+    for i in range(n):
+        for j in range(i, n):
+            s = _SIGN[analysis.classification[analysis.elements[k]]]
+            grid[i][j] = grid[j][i] = s
+            k += 1
+    lines = ['      ' + ''.join(a.rjust(5) for a in axes)]
+    for i, a in enumerate(axes):
+        lines.append(a.ljust(6) + ''.join(c.rjust(5) for c in grid[i]))
+    return '\n'.join(lines)
+
+
+def _format_matrix(M: np.ndarray, axes) -> str:
+    lines = ['       ' + ''.join(a.rjust(12) for a in axes)]
+    for a, row in zip(axes, M):
+        lines.append(a.ljust(7) + ''.join(f'{v:12.5g}' for v in row))
+    return '\n'.join(lines)
+
+
+def format_plan(result) -> str:
+    """Return a readable summary of a plan."""
+    lines = ['feasible: ' + ('yes' if result.feasible else 'no (nearest plan below)'), '',
+             'springs (N/m; tz N*m/rad):']
+    for name, v in result.springs.items():
+        lines.append(f'  {name:<24} {v:12.6g}')
+    lines += ['', 'desired stiffness:', _format_matrix(result.desired_stiffness, result.axes),
+              '', 'achieved stiffness:',
+              _format_matrix(result.achieved_stiffness, result.axes)]
+    if result.culprits:
+        lines += ['', 'culprits:'] + [f'  - {c.reason}' for c in result.culprits]
+    if result.missing_springs:
+        lines.append(f'\nthe requested elements need {result.missing_springs} more independent '
+                     'springs to be set freely')
+    if result.ranges is not None:
+        lines += ['', 'achievable ranges:']
+        for e, (lo, hi) in result.ranges.items():
+            lines.append(f'  {e:<8} [{lo:.6g}, {hi:.6g}]')
+    return '\n'.join(lines)
+
+
+def _cmd_analyze(args) -> int:
+    from compliance_planner.api import analyze, load_grasp
+    a = analyze(load_grasp(args.file))
+    if args.json:
+        print_json(a.to_dict())
+    else:
+        print(format_sign_table(a))
+        print()
+        print(format_matrix_pattern(a))
+    return EXIT_OK
+
+
+def _cmd_forward(args) -> int:
+    from compliance_planner.api import forward, load_grasp
+    g = load_grasp(args.file)
+    r = forward(g)
+    if args.json:
+        print_json({'elements': list(r.elements), 'stiffness': r.stiffness.tolist(),
+                    'spring_stiffness': r.spring_stiffness.tolist(),
+                    'preload_stiffness': r.preload_stiffness.tolist()})
+    else:
+        print('K_o (compliance frame):')
+        print(_format_matrix(r.stiffness, g.axes))
+        if np.any(r.preload_stiffness):
+            print('\nof which the preload term of eq. 4:')
+            print(_format_matrix(r.preload_stiffness, g.axes))
+    return EXIT_OK
+
+
+def _cmd_plan(args) -> int:
+    from compliance_planner.api import load_grasp, plan
+    g = load_grasp(args.file)
+    r = plan(g, ranges=args.ranges)
+    if args.json:
+        print_json(r.to_dict())
+    else:
+        print(format_sign_table(r.analysis))
+        print()
+        print(format_plan(r))
+    return EXIT_OK if r.feasible else EXIT_INFEASIBLE
+
+
+def _cmd_scan(args) -> int:
+    from compliance_planner.api import load_grasp, scan_centers
+    g = load_grasp(args.file)
+    dim = 2 if g.space == 'planar' else 3
+    if args.line:
+        start = np.array(args.line[:dim], dtype=float)
+        stop = np.array(args.line[dim:2 * dim], dtype=float)
+        positions = np.linspace(start, stop, args.steps)
+    else:
+        positions = np.array(args.point, dtype=float).reshape(-1, dim)
+    entries = scan_centers(g, positions)
+    if args.json:
+        print_json({'candidates': [e.to_dict() for e in entries]})
+    else:
+        for e in entries:
+            where = ', '.join(f'{v:.4g}' for v in e.position)
+            state = 'plannable' if e.feasible else 'not plannable: ' + '; '.join(
+                c.element for c in e.culprits)
+            print(f'[{where}]  {state}')
+    return EXIT_OK if any(e.feasible for e in entries) else EXIT_INFEASIBLE
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``compliance-planner``."""
+    parser = argparse.ArgumentParser(
+        prog='compliance-planner',
+        description='Plan fingertip springs for a desired operational stiffness (offline).')
+    sub = parser.add_subparsers(dest='command', required=True)
+    p = sub.add_parser('analyze', help="B, its sign pattern and each element's class")
+    p.add_argument('file', help='grasp file (YAML)')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.set_defaults(func=_cmd_analyze)
+    p = sub.add_parser('forward', help="K_o from the contacts' springs and forces")
+    p.add_argument('file')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=_cmd_forward)
+    p = sub.add_parser('plan', help='springs for the desired stiffness')
+    p.add_argument('file')
+    p.add_argument('--json', action='store_true')
+    p.add_argument('--ranges', action='store_true', help="each element's achievable range")
+    p.set_defaults(func=_cmd_plan)
+    p = sub.add_parser('scan', help='which compliance centres make the desired K_o plannable')
+    p.add_argument('file')
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument('--line', nargs='+', type=float, metavar='V',
+                       help='start and end position (2 x 3 values; planar 2 x 2)')
+    group.add_argument('--point', nargs='+', type=float, metavar='V', action='extend',
+                       help='candidate positions, 3 values each (planar 2)')
+    p.add_argument('--steps', type=int, default=11, help='points along --line')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=_cmd_scan)
+    _add_extensions(sub)
+    return parser
+
+
+def _add_extensions(sub) -> None:
+    """Register the subcommands that live in other modules (gains, report, replay)."""
+    for module_name in ('compliance_planner.gains_command', 'compliance_planner.report',
+                        'compliance_planner.replay'):
+        try:
+            module = __import__(module_name, fromlist=['add_parser'])
+        except ImportError as exc:
+            if exc.name != module_name:
+                raise
+            continue
+        module.add_parser(sub)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except CompliancePlannerError as exc:
+        print(f'compliance-planner: error: {exc}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == '__main__':
+    sys.exit(main())

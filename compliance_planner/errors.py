@@ -1,0 +1,58 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Errors raised by compliance_planner; every one derives from CompliancePlannerError."""
+
+
+class CompliancePlannerError(Exception):
+    """Raised for any problem that compliance_planner detects and can explain."""
+
+
+class ShapeError(CompliancePlannerError, ValueError):
+    """Raised when an array has the wrong shape or size."""
+
+    def __init__(self, what: str, expected: object, got: object) -> None:
+        super().__init__(f'{what}: expected {expected}, got {got}')
+        self.what = what
+        self.expected = expected
+        self.got = got
+
+
+class InputError(CompliancePlannerError, ValueError):
+    """Raised when an input value is invalid (NaN, asymmetric, unknown name, ...)."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(f'{field}: {problem}')
+        self.field = field
+        self.problem = problem
+
+
+class GraspFileError(InputError):
+    """Raised when a grasp file cannot be read or one of its fields is invalid."""
+
+
+class InfeasibleStiffnessError(CompliancePlannerError):
+    """Raised when a stiffness is required exactly but the grasp cannot realize it."""
+
+
+class SolverDidNotConvergeError(CompliancePlannerError):
+    """Raised when a numerical solver fails to return a usable solution."""
+
+    def __init__(self, solver: str, detail: str) -> None:
+        super().__init__(f'{solver} did not converge: {detail}')
+        self.solver = solver
+
+
+class KinematicsModelError(CompliancePlannerError):
+    """Raised when a hand model or hand configuration is invalid."""

@@ -1,0 +1,274 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Grasp files (YAML) to and from :class:`~compliance_planner.grasp.Grasp`, with precise errors.
+
+Format (all matrices in the compliance frame, positions in the grasp's reference frame)::
+
+    space: spatial                      # or planar
+    compliance_center:
+      position: [0.0, 0.0, 0.0]         # m (planar: [x, y])
+      orientation: [0.0, 0.0, 0.0, 1.0] # x, y, z, w (planar: angle in rad)
+    contacts:
+      - name: thumb                     # unique
+        hand: right                     # optional
+        position: [0.02, 0.01, 0.03]    # contact point, m
+        orientation: [0.0, 0.0, 0.0, 1.0]  # contact frame, z = inward normal
+        model: point_with_friction      # or frictionless, soft_finger
+        stiffness: [300.0, 300.0, 800.0]   # optional fixed springs: a passive contact
+        bounds: {min: [0.0, 0.0, 0.0], max: [2000.0, 2000.0, 2000.0]}  # optional
+        force: [0.0, 0.0, 5.0]          # optional preload, contact frame, N (eq. 4)
+    desired_stiffness: [[...], ...]     # 6x6 (planar 3x3)
+    weights: [[...], ...]               # optional, same shape; 0 = don't care
+
+Every error names the field (``contacts[1].orientation``) and the problem.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from compliance_planner.errors import GraspFileError, InputError
+from compliance_planner.grasp import Contact, CONTACT_MODELS, Grasp, planar_pose, spring_axes
+from compliance_planner.spatial import (
+    axes_for, check_symmetric, Pose, quaternion_to_rotation, rotation_to_quaternion,
+)
+
+_TOP_KEYS = {'space', 'compliance_center', 'contacts', 'desired_stiffness', 'weights'}
+_CONTACT_KEYS = {'name', 'hand', 'position', 'orientation', 'model', 'stiffness', 'bounds',
+                 'force', 'finger', 'link_offset', 'normal'}
+_CENTER_KEYS = {'position', 'orientation'}
+
+
+def _vector(field: str, value, size: int) -> np.ndarray:
+    """Return a finite float vector of the given size, or raise naming the field."""
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}')
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}') from None
+    if arr.ndim != 1 or arr.size != size:
+        raise GraspFileError(field, f'expected {size} values, got {arr.size if arr.ndim == 1 else arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise GraspFileError(field, 'holds a NaN or inf')
+    return arr
+
+
+def _scalar(field: str, value) -> float:
+    """Return a finite float, or raise naming the field."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise GraspFileError(field, f'expected a number, got {value!r}')
+    if not math.isfinite(value):
+        raise GraspFileError(field, 'is NaN or inf')
+    return float(value)
+
+
+def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
+    """Return an (n, n) finite (symmetric) matrix given as a list of rows."""
+    if not isinstance(value, list) or len(value) != n or not all(
+            isinstance(r, list) and len(r) == n for r in value):
+        raise GraspFileError(field, f'expected {n} rows of {n} numbers')
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GraspFileError(field, 'holds a value that is not a number') from None
+    if not np.all(np.isfinite(arr)):
+        raise GraspFileError(field, 'holds a NaN or inf')
+    if symmetric:
+        try:
+            arr = check_symmetric(field, arr)
+        except InputError as exc:
+            raise GraspFileError(field, exc.problem) from None
+    return arr
+
+
+def _unknown(field: str, data: dict, known: set) -> None:
+    """Raise for the first key of data that is not known."""
+    for key in data:
+        if key not in known:
+            raise GraspFileError(f'{field}{key}' if not field else f'{field}.{key}',
+                                 f'unknown key; known keys: {", ".join(sorted(known))}')
+
+
+def _pose(field: str, data: dict, space: str, *, default_identity: bool = False) -> Pose:
+    """Return the pose given by ``position`` and ``orientation`` of a mapping."""
+    if space == 'planar':
+        if 'position' not in data:
+            raise GraspFileError(f'{field}.position', 'is required')
+        p = _vector(f'{field}.position', data['position'], 2)
+        angle = _scalar(f'{field}.orientation', data.get('orientation', 0.0))
+        return planar_pose(p, angle)
+    if 'position' not in data:
+        raise GraspFileError(f'{field}.position', 'is required')
+    p = _vector(f'{field}.position', data['position'], 3)
+    q = _vector(f'{field}.orientation', data.get('orientation', [0.0, 0.0, 0.0, 1.0]), 4)
+    try:
+        R = quaternion_to_rotation(q, field=f'{field}.orientation')
+    except InputError as exc:
+        raise GraspFileError(exc.field, exc.problem) from None
+    return Pose(p, R)
+
+
+def grasp_from_dict(data, *, source: str = '<memory>') -> Grasp:
+    """
+    Build a grasp from the parsed YAML of a grasp file.
+
+    :param data: the mapping of a grasp file.
+    :param source: a name for error messages.
+    :return: the grasp.
+    :raises GraspFileError: naming the field and the problem.
+    """
+    if not isinstance(data, dict):
+        raise GraspFileError('<top level>', 'a grasp file must be a mapping')
+    _unknown('', data, _TOP_KEYS)
+    space = data.get('space', 'spatial')
+    try:
+        axes_for(space)
+    except InputError:
+        raise GraspFileError('space', f"expected 'spatial' or 'planar', got {space!r}") from None
+    n = len(axes_for(space))
+    center_data = data.get('compliance_center', {'position': [0.0] * (2 if space == 'planar'
+                                                                         else 3)})
+    if not isinstance(center_data, dict):
+        raise GraspFileError('compliance_center', 'expected a mapping')
+    _unknown('compliance_center', center_data, _CENTER_KEYS)
+    center = _pose('compliance_center', center_data, space)
+    contacts_data = data.get('contacts')
+    if not isinstance(contacts_data, list) or not contacts_data:
+        raise GraspFileError('contacts', 'expected a non-empty list of contacts')
+    contacts = []
+    names = set()
+    for i, c in enumerate(contacts_data):
+        field = f'contacts[{i}]'
+        if not isinstance(c, dict):
+            raise GraspFileError(field, 'expected a mapping')
+        _unknown(field, c, _CONTACT_KEYS)
+        name = c.get('name')
+        if not isinstance(name, str) or not name:
+            raise GraspFileError(f'{field}.name', 'is required and must be a non-empty string')
+        if name in names:
+            raise GraspFileError(f'{field}.name', f'duplicate contact name {name!r}')
+        names.add(name)
+        model = c.get('model', 'point_with_friction')
+        if model not in CONTACT_MODELS:
+            raise GraspFileError(f'{field}.model',
+                                 f'unknown model {model!r}; known: {", ".join(CONTACT_MODELS)}')
+        try:
+            axes = spring_axes(space, model)
+        except InputError as exc:
+            raise GraspFileError(f'{field}.model', exc.problem) from None
+        if 'finger' in c or 'link_offset' in c or 'normal' in c:
+            raise GraspFileError(f'{field}.finger',
+                                 'contacts given on a finger link need a hand model '
+                                 '(--hand and --joint-positions)')
+        pose = _pose(field, c, space)
+        hand = c.get('hand')
+        if hand is not None and not isinstance(hand, str):
+            raise GraspFileError(f'{field}.hand', f'expected a string, got {hand!r}')
+        stiffness = None
+        if c.get('stiffness') is not None:
+            stiffness = _vector(f'{field}.stiffness', c['stiffness'], len(axes))
+            if np.any(stiffness < 0):
+                raise GraspFileError(f'{field}.stiffness', 'a fixed stiffness must be >= 0')
+        lower = upper = None
+        if c.get('bounds') is not None:
+            b = c['bounds']
+            if not isinstance(b, dict):
+                raise GraspFileError(f'{field}.bounds', 'expected {min: [...], max: [...]}')
+            _unknown(f'{field}.bounds', b, {'min', 'max'})
+            if 'min' in b:
+                lower = _vector(f'{field}.bounds.min', b['min'], len(axes))
+                if np.any(lower < 0):
+                    raise GraspFileError(f'{field}.bounds.min', 'spring bounds must be >= 0')
+            if 'max' in b:
+                upper = _vector(f'{field}.bounds.max', b['max'], len(axes))
+                lo = np.zeros(len(axes)) if lower is None else lower
+                if np.any(upper < lo):
+                    raise GraspFileError(f'{field}.bounds.max', 'max must be >= min')
+        force = None
+        if c.get('force') is not None:
+            force = _vector(f'{field}.force', c['force'], 2 if space == 'planar' else 3)
+        contacts.append(Contact(name=name, pose=pose, model=model, hand=hand,
+                                stiffness=stiffness, lower=lower, upper=upper, force=force))
+    desired = None
+    if data.get('desired_stiffness') is not None:
+        desired = _matrix('desired_stiffness', data['desired_stiffness'], n)
+    weights = None
+    if data.get('weights') is not None:
+        weights = _matrix('weights', data['weights'], n)
+        if np.any(weights < 0):
+            raise GraspFileError('weights', 'weights must be >= 0')
+    return Grasp(space=space, center=center, contacts=tuple(contacts),
+                 desired_stiffness=desired, weights=weights, source=source)
+
+
+def load_grasp(path: str | Path) -> Grasp:
+    """
+    Read a grasp file.
+
+    :param path: path of a YAML grasp file.
+    :return: the grasp.
+    :raises GraspFileError: when the file cannot be read or a field is invalid.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise GraspFileError(str(path), f'cannot read: {exc.strerror}') from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise GraspFileError(str(path), f'not valid YAML: {exc}') from None
+    return grasp_from_dict(data, source=str(path))
+
+
+def grasp_to_dict(grasp: Grasp) -> dict:
+    """
+    Return the grasp-file mapping of a grasp (inverse of :func:`grasp_from_dict`).
+
+    :param grasp: the grasp.
+    :return: a mapping that :func:`grasp_from_dict` reads back to an equal grasp.
+    """
+    def pose(p: Pose) -> dict:
+        if grasp.space == 'planar':
+            angle = math.atan2(p.rotation[1, 0], p.rotation[0, 0])
+            return {'position': p.position[:2].tolist(), 'orientation': angle}
+        return {'position': p.position.tolist(),
+                'orientation': rotation_to_quaternion(p.rotation).tolist()}
+
+    out = {'space': grasp.space, 'compliance_center': pose(grasp.center), 'contacts': []}
+    for c in grasp.contacts:
+        entry = {'name': c.name, **pose(c.pose), 'model': c.model}
+        if c.hand is not None:
+            entry['hand'] = c.hand
+        if c.stiffness is not None:
+            entry['stiffness'] = np.asarray(c.stiffness).tolist()
+        if c.lower is not None or c.upper is not None:
+            entry['bounds'] = {}
+            if c.lower is not None:
+                entry['bounds']['min'] = np.asarray(c.lower).tolist()
+            if c.upper is not None:
+                entry['bounds']['max'] = np.asarray(c.upper).tolist()
+        if c.force is not None:
+            entry['force'] = np.asarray(c.force).tolist()
+        out['contacts'].append(entry)
+    if grasp.desired_stiffness is not None:
+        out['desired_stiffness'] = grasp.desired_stiffness.tolist()
+    if grasp.weights is not None:
+        out['weights'] = grasp.weights.tolist()
+    return out

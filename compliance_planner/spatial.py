@@ -1,0 +1,328 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Conventions, stated once for the whole package, and the small frame helpers that use them.
+
+Conventions
+-----------
+- Units are SI: m, rad, N, N*m; translational stiffness N/m, rotational N*m/rad, couplings
+  between a translation and a rotation N/rad (= N*m/m).
+- Operational displacements and wrenches are ordered linear first: ``x, y, z, rx, ry, rz`` in
+  space (rx, ry, rz the small rotations about x, y, z; the paper's gamma, beta, alpha) and
+  ``x, y, phi`` in the plane. This is the order of geometry_msgs, Pinocchio's Motion/Force and
+  REP 103 covariances.
+- A 6x6 (3x3) matrix is flattened row-major. The unique elements of a symmetric stiffness
+  (the paper's K_oo) are its upper triangle in row-major order, named ``a_b``:
+  ``x_x, x_y, x_z, x_rx, x_ry, x_rz, y_y, ..., rz_rz`` (21) and
+  ``x_x, x_y, x_phi, y_y, y_phi, phi_phi`` (6).
+- Quaternions are ``(x, y, z, w)``, as in geometry_msgs.
+- Frames go in names: ``T_a_b`` is the pose of frame b in frame a (Pinocchio's ``aMb``),
+  ``R_a_b`` its rotation (columns are b's axes expressed in a) and ``p_a_b`` its origin in a;
+  a ``_<frame>`` suffix says in which frame a vector is expressed (``r_obj``, ``f_contact``).
+- Matrices in files and JSON are lists of rows.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from compliance_planner.errors import InputError, ShapeError
+
+FloatArray = npt.NDArray[np.float64]
+
+SPATIAL_AXES = ('x', 'y', 'z', 'rx', 'ry', 'rz')
+PLANAR_AXES = ('x', 'y', 'phi')
+
+#: Relative tolerance on a quaternion's norm before it is rejected as not unit.
+QUATERNION_NORM_TOLERANCE = 1e-6
+
+
+def axes_for(space: str) -> tuple[str, ...]:
+    """
+    Return the operational axis names of a space.
+
+    :param space: ``'spatial'`` or ``'planar'``.
+    :return: the axis names, linear first.
+    :raises InputError: for any other space.
+    """
+    if space == 'spatial':
+        return SPATIAL_AXES
+    if space == 'planar':
+        return PLANAR_AXES
+    raise InputError('space', f"expected 'spatial' or 'planar', got {space!r}")
+
+
+def upper_triangle_indices(n: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """
+    Return row and column indices of the upper triangle of an n x n matrix, row-major.
+
+    :param n: matrix size.
+    :return: (rows, cols), each of length n (n + 1) / 2.
+    """
+    rows, cols = np.triu_indices(n)
+    return rows, cols
+
+
+def element_names(space: str) -> tuple[str, ...]:
+    """
+    Return the names of the unique stiffness elements (K_oo) of a space, in order.
+
+    :param space: ``'spatial'`` (21 names) or ``'planar'`` (6 names).
+    :return: names ``a_b`` over the upper triangle in row-major order.
+    """
+    axes = axes_for(space)
+    rows, cols = upper_triangle_indices(len(axes))
+    return tuple(f'{axes[i]}_{axes[j]}' for i, j in zip(rows, cols))
+
+
+def symmetric_to_elements(K: FloatArray) -> FloatArray:
+    """
+    Flatten a symmetric matrix into its unique elements (upper triangle, row-major).
+
+    :param K: square matrix, shape (n, n).
+    :return: vector, shape (n (n + 1) / 2,).
+    """
+    K = np.asarray(K, dtype=float)
+    rows, cols = upper_triangle_indices(K.shape[0])
+    return K[rows, cols].copy()
+
+
+def elements_to_symmetric(k: FloatArray, n: int) -> FloatArray:
+    """
+    Build the symmetric n x n matrix whose upper triangle (row-major) is ``k``.
+
+    :param k: unique elements, shape (n (n + 1) / 2,).
+    :param n: matrix size (6 spatial, 3 planar).
+    :return: symmetric matrix, shape (n, n).
+    :raises ShapeError: if k has the wrong length.
+    """
+    k = np.asarray(k, dtype=float).reshape(-1)
+    expected = n * (n + 1) // 2
+    if k.size != expected:
+        raise ShapeError('stiffness elements', f'({expected},)', f'({k.size},)')
+    rows, cols = upper_triangle_indices(n)
+    K = np.zeros((n, n))
+    K[rows, cols] = k
+    K[cols, rows] = k
+    return K
+
+
+def skew(v: FloatArray) -> FloatArray:
+    """
+    Return the cross-product matrix [v]x, so that skew(v) @ w == cross(v, w).
+
+    :param v: vector, shape (3,).
+    :return: matrix, shape (3, 3).
+    """
+    x, y, z = np.asarray(v, dtype=float).reshape(3)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def cross2(a: FloatArray, b: FloatArray) -> float:
+    """
+    Return the planar cross product a_x b_y - a_y b_x.
+
+    :param a: vector, shape (2,).
+    :param b: vector, shape (2,).
+    :return: the z component of the 3D cross product.
+    """
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def quaternion_to_rotation(q_xyzw: FloatArray, *, field: str = 'orientation') -> FloatArray:
+    """
+    Convert a unit quaternion (x, y, z, w) to a rotation matrix.
+
+    :param q_xyzw: quaternion, shape (4,), order (x, y, z, w).
+    :param field: name used in error messages.
+    :return: rotation matrix, shape (3, 3).
+    :raises ShapeError: if q has not 4 values.
+    :raises InputError: if q is not finite or not of unit norm.
+    """
+    q = np.asarray(q_xyzw, dtype=float).reshape(-1)
+    if q.size != 4:
+        raise ShapeError(field, '4 values (x, y, z, w)', f'{q.size} values')
+    if not np.all(np.isfinite(q)):
+        raise InputError(field, 'quaternion has a non-finite value')
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise InputError(field, f'quaternion is not of unit norm (norm {norm:.6g})')
+    x, y, z, w = q / norm
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def rotation_to_quaternion(R: FloatArray) -> FloatArray:
+    """
+    Convert a rotation matrix to a unit quaternion (x, y, z, w) with w >= 0.
+
+    :param R: rotation matrix, shape (3, 3).
+    :return: quaternion, shape (4,).
+    """
+    R = np.asarray(R, dtype=float)
+    trace = np.trace(R)
+    if trace > 0.0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s,
+                      (R[1, 0] - R[0, 1]) / s, 0.25 * s])
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q = np.zeros(4)
+        q[i] = 0.25 * s
+        q[j] = (R[j, i] + R[i, j]) / s
+        q[k] = (R[k, i] + R[i, k]) / s
+        q[3] = (R[k, j] - R[j, k]) / s
+    q /= np.linalg.norm(q)
+    return q if q[3] >= 0.0 else -q
+
+
+def rotation_about_z(angle: float) -> FloatArray:
+    """
+    Return the rotation matrix of a rotation by ``angle`` rad about z.
+
+    :param angle: rad.
+    :return: rotation matrix, shape (3, 3).
+    """
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotation_exp(theta: FloatArray) -> FloatArray:
+    """
+    Return exp([theta]x), the rotation by |theta| about theta / |theta| (Rodrigues).
+
+    :param theta: rotation vector, shape (3,), rad.
+    :return: rotation matrix, shape (3, 3).
+    """
+    theta = np.asarray(theta, dtype=float).reshape(3)
+    angle = float(np.linalg.norm(theta))
+    W = skew(theta)
+    if angle < 1e-12:
+        return np.eye(3) + W
+    return (np.eye(3) + np.sin(angle) / angle * W
+            + (1.0 - np.cos(angle)) / angle ** 2 * W @ W)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """
+    A rigid pose T_a_b: frame b's origin and axes expressed in frame a.
+
+    :ivar position: p_a_b, shape (3,), m.
+    :ivar rotation: R_a_b, shape (3, 3); columns are b's axes in a.
+    """
+
+    position: FloatArray
+    rotation: FloatArray
+
+    @staticmethod
+    def identity() -> 'Pose':
+        """Return the identity pose."""
+        return Pose(np.zeros(3), np.eye(3))
+
+    def inverse(self) -> 'Pose':
+        """Return T_b_a for this T_a_b."""
+        R_t = self.rotation.T
+        return Pose(-R_t @ self.position, R_t)
+
+    def compose(self, other: 'Pose') -> 'Pose':
+        """Return T_a_c = T_a_b * T_b_c for this T_a_b and other = T_b_c."""
+        return Pose(self.position + self.rotation @ other.position,
+                    self.rotation @ other.rotation)
+
+    def quaternion(self) -> FloatArray:
+        """Return the rotation as a quaternion (x, y, z, w)."""
+        return rotation_to_quaternion(self.rotation)
+
+
+def displacement_transform(T_old_new: Pose) -> FloatArray:
+    """
+    Return the 6x6 map from a small object displacement at one frame to the same at another.
+
+    A rigid body displaced by u_old = (d, theta) at frame ``old`` (both in old's axes) is
+    displaced at frame ``new`` (origin p, axes R in old) by
+    ``u_new = [[R^T, -R^T [p]x], [0, R^T]] u_old``.
+    Stiffness then transforms as ``K_new = A K_old A^T`` with ``A = inv(X)^T`` (see
+    :func:`stiffness_frame_change`), since wrenches satisfy ``w_old = X^T w_new``.
+
+    :param T_old_new: pose of the new frame in the old one.
+    :return: X, shape (6, 6).
+    """
+    R_t = T_old_new.rotation.T
+    X = np.zeros((6, 6))
+    X[:3, :3] = R_t
+    X[:3, 3:] = -R_t @ skew(T_old_new.position)
+    X[3:, 3:] = R_t
+    return X
+
+
+def stiffness_frame_change(K_old: FloatArray, T_old_new: Pose) -> FloatArray:
+    """
+    Express a 6x6 stiffness about another compliance frame: K_new = A K_old A^T.
+
+    Exact for the spring part G^T K_f G (eq. 5); the force-dependent term of eq. 4 also
+    depends on the preload and is recomputed rather than transformed.
+
+    :param K_old: stiffness about the old frame, shape (6, 6).
+    :param T_old_new: pose of the new frame in the old one.
+    :return: stiffness about the new frame, shape (6, 6).
+    """
+    A = np.linalg.inv(displacement_transform(T_old_new)).T
+    return A @ np.asarray(K_old, dtype=float) @ A.T
+
+
+def check_finite(field: str, value: FloatArray) -> FloatArray:
+    """
+    Return value as a float array, or raise if it holds a NaN or an inf.
+
+    :param field: name used in the error message.
+    :param value: any array-like.
+    :return: the array, dtype float64.
+    :raises InputError: if a value is not finite.
+    """
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))
+        raise InputError(field, f'non-finite value at index {bad[0].tolist()}')
+    return arr
+
+
+def check_symmetric(field: str, K: FloatArray, *, rtol: float = 1e-9) -> FloatArray:
+    """
+    Return K, or raise if it is not square and symmetric to a relative tolerance.
+
+    :param field: name used in the error message.
+    :param K: matrix, shape (n, n).
+    :param rtol: tolerance relative to the largest magnitude in K.
+    :return: the symmetrized matrix (K + K^T) / 2.
+    :raises ShapeError: if K is not square.
+    :raises InputError: if K is not finite or not symmetric.
+    """
+    K = check_finite(field, K)
+    if K.ndim != 2 or K.shape[0] != K.shape[1]:
+        raise ShapeError(field, 'a square matrix', str(K.shape))
+    scale = max(float(np.max(np.abs(K))) if K.size else 0.0, 1e-300)
+    asym = float(np.max(np.abs(K - K.T))) if K.size else 0.0
+    if asym > rtol * scale:
+        i, j = np.unravel_index(int(np.argmax(np.abs(K - K.T))), K.shape)
+        raise InputError(field, f'matrix is not symmetric: [{i}][{j}]={K[i, j]:.6g} but '
+                                f'[{j}][{i}]={K[j, i]:.6g}')
+    return 0.5 * (K + K.T)
