@@ -25,8 +25,6 @@ Example::
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from compliance_planner.grasp import Grasp
 from compliance_planner.grasp_file import grasp_from_dict, load_grasp
 from compliance_planner.planning import (
@@ -35,6 +33,7 @@ from compliance_planner.planning import (
 )
 from compliance_planner.spatial import element_names, FloatArray
 from compliance_planner.stiffness_mapping import forward_stiffness, preload_stiffness
+import numpy as np
 
 __all__ = ['analyze', 'Analysis', 'CenterCandidate', 'Culprit', 'element_ranges', 'forward',
            'ForwardResult', 'Grasp', 'grasp_from_dict', 'load_grasp', 'plan', 'PlanResult',

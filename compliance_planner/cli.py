@@ -24,9 +24,8 @@ import math
 import sys
 from typing import Sequence
 
-import numpy as np
-
 from compliance_planner.errors import CompliancePlannerError
+import numpy as np
 
 EXIT_OK = 0
 EXIT_INFEASIBLE = 1

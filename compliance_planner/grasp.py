@@ -34,12 +34,11 @@ Contact models and their springs (the contact frame's z axis is the inward norma
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.spatial import (
     axes_for, cross2, FloatArray, Pose, rotation_about_z,
 )
+import numpy as np
 
 CONTACT_MODELS = ('point_with_friction', 'frictionless', 'soft_finger')
 

@@ -39,14 +39,13 @@ Every error names the field (``contacts[1].orientation``) and the problem.
 import math
 from pathlib import Path
 
-import numpy as np
-import yaml
-
 from compliance_planner.errors import GraspFileError, InputError
 from compliance_planner.grasp import Contact, CONTACT_MODELS, Grasp, planar_pose, spring_axes
 from compliance_planner.spatial import (
     axes_for, check_symmetric, Pose, quaternion_to_rotation, rotation_to_quaternion,
 )
+import numpy as np
+import yaml
 
 _TOP_KEYS = {'space', 'compliance_center', 'contacts', 'desired_stiffness', 'weights'}
 _CONTACT_KEYS = {'name', 'hand', 'position', 'orientation', 'model', 'stiffness', 'bounds',
@@ -63,7 +62,8 @@ def _vector(field: str, value, size: int) -> np.ndarray:
     except (TypeError, ValueError):
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}') from None
     if arr.ndim != 1 or arr.size != size:
-        raise GraspFileError(field, f'expected {size} values, got {arr.size if arr.ndim == 1 else arr.shape}')
+        got = arr.size if arr.ndim == 1 else arr.shape
+        raise GraspFileError(field, f'expected {size} values, got {got}')
     if not np.all(np.isfinite(arr)):
         raise GraspFileError(field, 'holds a NaN or inf')
     return arr
@@ -142,8 +142,8 @@ def grasp_from_dict(data, *, source: str = '<memory>') -> Grasp:
     except InputError:
         raise GraspFileError('space', f"expected 'spatial' or 'planar', got {space!r}") from None
     n = len(axes_for(space))
-    center_data = data.get('compliance_center', {'position': [0.0] * (2 if space == 'planar'
-                                                                         else 3)})
+    origin = [0.0] * (2 if space == 'planar' else 3)
+    center_data = data.get('compliance_center', {'position': origin})
     if not isinstance(center_data, dict):
         raise GraspFileError('compliance_center', 'expected a mapping')
     _unknown('compliance_center', center_data, _CENTER_KEYS)

@@ -37,9 +37,6 @@ import math
 from types import MappingProxyType
 from typing import Mapping, Sequence
 
-import numpy as np
-from scipy.optimize import linprog, nnls
-
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.grasp import Grasp, grasp_length, grasp_map, spring_axes
 from compliance_planner.spatial import (
@@ -48,6 +45,8 @@ from compliance_planner.spatial import (
 from compliance_planner.stiffness_mapping import (
     fingertip_stiffness, passive_stiffness, preload_stiffness, stiffness_mapping_matrix,
 )
+import numpy as np
+from scipy.optimize import linprog, nnls
 
 CLASSES = ('zero', 'positive', 'negative', 'free')
 

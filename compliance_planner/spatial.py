@@ -36,10 +36,9 @@ Conventions
 
 from dataclasses import dataclass
 
+from compliance_planner.errors import InputError, ShapeError
 import numpy as np
 import numpy.typing as npt
-
-from compliance_planner.errors import InputError, ShapeError
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -122,7 +121,7 @@ def elements_to_symmetric(k: FloatArray, n: int) -> FloatArray:
 
 def skew(v: FloatArray) -> FloatArray:
     """
-    Return the cross-product matrix [v]x, so that skew(v) @ w == cross(v, w).
+    Return the cross-product matrix [v]x of a 3-vector v (so [v]x w = v x w).
 
     :param v: vector, shape (3,).
     :return: matrix, shape (3, 3).
@@ -249,7 +248,7 @@ class Pose:
                     self.rotation @ other.rotation)
 
     def quaternion(self) -> FloatArray:
-        """Return the rotation as a quaternion (x, y, z, w)."""
+        """Return the rotation as a unit quaternion, order (x, y, z, w)."""
         return rotation_to_quaternion(self.rotation)
 
 

@@ -23,13 +23,12 @@ Symbols (n_s springs, n = 6 spatial or 3 planar, n_e = n (n + 1) / 2 unique elem
   (row-major) of ``g_k g_k^T``, so that ``K_oo = B K_ff`` for independent springs (eq. 10).
 """
 
-import numpy as np
-
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.grasp import contact_lever_arms, Grasp, grasp_map, spring_axes
 from compliance_planner.spatial import (
     FloatArray, Pose, rotation_exp, skew, upper_triangle_indices,
 )
+import numpy as np
 
 
 def stiffness_mapping_matrix(G: FloatArray) -> FloatArray:
