@@ -36,7 +36,6 @@ setup(
     maintainer_email='maintainers@users.noreply.complianceplanner.example',
     description='Compliance planning for multi-fingered hands: fingertip springs and joint gains.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'compliance-planner = compliance_planner.cli:main',

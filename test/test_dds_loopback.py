@@ -1,0 +1,141 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Proof that DDS stays on loopback: capture every non-loopback interface while nodes talk.
+
+tcpdump (Debian's package; `.ci/run` installs it where it can) records each interface that is up
+except ``lo`` while a publisher process and a subscriber process exchange messages with this
+repo's DDS settings. The test asserts that no RTPS packet (DDS's wire protocol, magic bytes
+``RTPS``) appears on any of them. So that it can fail, the same capture on ``lo`` must see RTPS
+packets, which proves the capture ran while DDS was talking.
+"""
+
+import os
+from pathlib import Path
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ros_env
+
+TALKER = r'''
+import sys, time
+import rclpy
+from std_msgs.msg import Float64MultiArray
+rclpy.init()
+node = rclpy.create_node('loopback_talker')
+pub = node.create_publisher(Float64MultiArray, 'loopback_probe', 10)
+deadline = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < deadline:
+    pub.publish(Float64MultiArray(data=[1.0] * 36))
+    rclpy.spin_once(node, timeout_sec=0.02)
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+LISTENER = r'''
+import sys, time
+import rclpy
+from std_msgs.msg import Float64MultiArray
+rclpy.init()
+node = rclpy.create_node('loopback_listener')
+count = [0]
+node.create_subscription(Float64MultiArray, 'loopback_probe',
+                         lambda m: count.__setitem__(0, count[0] + 1), 10)
+deadline = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(count[0])
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+
+def _interfaces() -> list[str]:
+    """Return the capturable interfaces that are up, loopback excluded."""
+    out = []
+    for path in sorted(Path('/sys/class/net').iterdir()):
+        if path.name == 'lo':
+            continue
+        state = (path / 'operstate').read_text().strip() if (path / 'operstate').exists() else ''
+        if state in ('up', 'unknown'):
+            out.append(path.name)
+    return out
+
+
+def _rtps_packets(pcap: Path) -> int:
+    """Count the packets of a pcap file whose bytes contain the RTPS magic."""
+    data = pcap.read_bytes() if pcap.exists() else b''
+    if len(data) < 24:
+        return 0
+    endian = '<' if data[:4] in (b'\xd4\xc3\xb2\xa1', b'\x4d\x3c\xb2\xa1') else '>'
+    offset, count = 24, 0
+    while offset + 16 <= len(data):
+        incl_len = struct.unpack(endian + 'IIII', data[offset:offset + 16])[2]
+        packet = data[offset + 16:offset + 16 + incl_len]
+        count += b'RTPS' in packet
+        offset += 16 + incl_len
+    return count
+
+
+def _start_capture(interface: str, pcap: Path) -> subprocess.Popen:
+    """Start tcpdump on one interface and wait until it listens."""
+    proc = subprocess.Popen(['tcpdump', '-i', interface, '-U', '-n', '-s', '256', '-w',
+                             str(pcap), 'udp or tcp'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 5.0
+    line = ''
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if 'listening on' in line or proc.poll() is not None:
+            break
+    if proc.poll() is not None:
+        pytest.skip(f'tcpdump cannot capture on {interface}: {line.strip()}')
+    return proc
+
+
+@pytest.mark.ros
+def test_no_dds_packet_leaves_loopback(tmp_path):
+    """Capture on every non-loopback interface (and lo, as the control) while nodes talk."""
+    if shutil.which('tcpdump') is None:
+        pytest.skip('tcpdump is not installed (Debian package tcpdump)')
+    if os.geteuid() != 0:
+        pytest.skip('capturing needs root')
+    interfaces = _interfaces()
+    captures = {name: _start_capture(name, tmp_path / f'{name}.pcap')
+                for name in interfaces + ['lo']}
+    env = ros_env()
+    try:
+        listener = subprocess.Popen([sys.executable, '-c', LISTENER, '4.0'], env=env,
+                                    stdout=subprocess.PIPE, text=True)
+        time.sleep(0.5)
+        talker = subprocess.run([sys.executable, '-c', TALKER, '2.5'], env=env, timeout=60)
+        received = int(listener.communicate(timeout=60)[0].strip() or 0)
+    finally:
+        time.sleep(0.3)
+        for proc in captures.values():
+            proc.send_signal(signal.SIGINT)
+        for proc in captures.values():
+            proc.wait(timeout=10)
+    assert talker.returncode == 0
+    assert received > 0, 'the nodes did not talk: the capture proves nothing'
+    assert _rtps_packets(tmp_path / 'lo.pcap') > 0, 'no RTPS seen on lo: capture not working'
+    leaked = {name: _rtps_packets(tmp_path / f'{name}.pcap') for name in interfaces}
+    assert not any(leaked.values()), f'RTPS packets left loopback: {leaked}'
