@@ -1,0 +1,298 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Joint gains of a whole hand for a grasp, and the ``compliance-planner gains`` subcommand.
+
+``compliance-planner gains GRASP_FILE --hand config/allegro_right.yaml --joint-positions Q_FILE
+[--json]``: the grasp file's positions are in the hand's base frame, and each contact belongs
+to the finger of the same name. The springs come from a plan when the grasp file has
+``desired_stiffness`` (planned within the per-spring bounds that the hand's limits give), else
+from the contacts' ``stiffness``. Pinocchio is imported only when the command runs.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping, TYPE_CHECKING
+
+from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json
+from compliance_planner.errors import InputError
+from compliance_planner.grasp import Grasp, spring_axes
+from compliance_planner.joint_gains import (
+    finger_gains, FingerGains, fingertip_stiffness_base, force_stiffness, null_space_basis,
+    spring_directions, spring_upper_bounds,
+)
+from compliance_planner.planning import plan_grasp, PlanResult
+from compliance_planner.spatial import FloatArray
+import numpy as np
+import yaml
+
+if TYPE_CHECKING:  # pragma: no cover
+    from compliance_planner.finger_kinematics import HandModel
+
+__all__ = ['add_parser', 'compute_hand_gains', 'HandGains', 'load_joint_positions',
+           'spring_bounds']
+
+#: Relative slack when checking that a gain is within its limit.
+LIMIT_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class HandGains:
+    """
+    The gains of a hand for one grasp.
+
+    :ivar fingers: finger in contact -> its :class:`~compliance_planner.joint_gains.FingerGains`.
+    :ivar free_fingers: finger without contact -> its diagonal gains (free_space_joint_stiffness).
+    :ivar spring_upper_bounds: planned-or-fixed spring name -> upper bound from the limits, N/m.
+    :ivar within_limits: finger -> True when diag(K_theta) <= joint_stiffness_max.
+    :ivar plan: the plan when the grasp had a desired stiffness, else None.
+    """
+
+    fingers: Mapping[str, FingerGains]
+    free_fingers: Mapping[str, Mapping[str, object]]
+    spring_upper_bounds: Mapping[str, float]
+    within_limits: Mapping[str, bool]
+    plan: PlanResult | None = None
+
+    def to_dict(self) -> dict:
+        """Return the JSON fields of ``compliance-planner gains`` (plan fields at top level)."""
+        out = self.plan.to_dict() if self.plan is not None else {}
+        fingers = {}
+        for name, g in self.fingers.items():
+            entry = g.to_dict()
+            entry['within_limits'] = self.within_limits[name]
+            entry['spring_upper_bounds'] = {
+                k.split('.', 1)[1]: v for k, v in self.spring_upper_bounds.items()
+                if k.split('.', 1)[0] == name}
+            fingers[name] = entry
+        out['fingers'] = fingers
+        out['free_fingers'] = {k: dict(v) for k, v in self.free_fingers.items()}
+        out['springs_source'] = 'plan' if self.plan is not None else 'contacts'
+        return out
+
+
+@dataclass(frozen=True)
+class _ContactKinematics:
+    name: str
+    axes: tuple[str, ...]
+    J: FloatArray
+    D: FloatArray
+    R: FloatArray
+    force_base: FloatArray | None
+    H: FloatArray | None
+
+
+def _contact_kinematics(grasp: Grasp, hand: 'HandModel') -> list[_ContactKinematics]:
+    if grasp.space != 'spatial':
+        raise InputError('space', 'joint gains need a spatial grasp (a hand is 3D)')
+    out = []
+    for i, c in enumerate(grasp.contacts):
+        if c.name not in hand.finger_names:
+            raise InputError(f'contacts[{i}].name',
+                             f'contact {c.name!r} has no finger of that name; fingers: '
+                             f'{", ".join(hand.finger_names)}')
+        axes = spring_axes(grasp.space, c.model)
+        R = c.pose.rotation
+        J = hand.contact_jacobian(c.name, c.pose.position)
+        force = None
+        H = None
+        if c.force is not None and np.any(np.asarray(c.force) != 0.0):
+            force = R @ np.asarray(c.force, dtype=float)
+            H = hand.contact_jacobian_derivative(c.name, c.pose.position)
+        out.append(_ContactKinematics(c.name, axes, J, spring_directions(R, axes), R, force, H))
+    return out
+
+
+def spring_bounds(grasp: Grasp, hand: 'HandModel', *, kinematics=None) -> dict[str, float]:
+    """
+    Return the upper bound of every spring of the grasp from the hand's limits (eq. 5).
+
+    The hand must already be updated to the grasp's joint positions. A torsion spring ``tz``
+    is not limited here (inf): K_theta is built from the translational springs only.
+
+    :param grasp: a spatial grasp whose contacts are named after the fingers.
+    :param hand: the hand model, updated.
+    :return: spring name ``<contact>.<axis>`` -> bound, N/m, in column order.
+    """
+    cfg = hand.config
+    out = {}
+    for ck in kinematics if kinematics is not None else _contact_kinematics(grasp, hand):
+        finger = hand.finger(ck.name)
+        V0 = null_space_basis(ck.J, ck.D)
+        reserved = cfg.null_space_stiffness * np.sum(V0 ** 2, axis=1)
+        tau_res = None
+        if ck.force_base is not None:
+            reserved = reserved + np.maximum(np.diag(force_stiffness(ck.H, ck.force_base)), 0.0)
+            tau_res = ck.J.T @ ck.force_base
+        u = spring_upper_bounds(
+            ck.J, ck.D, joint_stiffness_max=finger.joint_stiffness_max,
+            joint_torque_max=hand.joint_torque_max(ck.name),
+            max_deflection=cfg.max_deflection,
+            fingertip_stiffness_max=cfg.fingertip_stiffness_max,
+            reserved_stiffness=reserved, reserved_torque=tau_res)
+        translational = iter(u)
+        for axis in ck.axes:
+            out[f'{ck.name}.{axis}'] = float('inf') if axis == 'tz' else float(
+                next(translational))
+    return out
+
+
+def compute_hand_gains(grasp: Grasp, hand: 'HandModel', q: FloatArray) -> HandGains:
+    """
+    Compute every finger's joint gains for a grasp at joint positions q.
+
+    :param grasp: spatial grasp; positions and orientations in the hand's base frame; each
+        contact's name is its finger's name.
+    :param hand: the hand model.
+    :param q: configuration, shape (nq,) (see :meth:`HandModel.configuration`).
+    :return: the gains, and the plan when the grasp has a desired stiffness.
+    :raises InputError: for a contact without finger, a planar grasp, or missing springs.
+    """
+    hand.update(q)
+    kin = _contact_kinematics(grasp, hand)
+    bounds = spring_bounds(grasp, hand, kinematics=kin)
+    plan = None
+    if grasp.desired_stiffness is not None:
+        planned = grasp.spring_names(passive=False)
+        upper = np.array([bounds[s] for s in planned])
+        plan = plan_grasp(grasp, upper=upper)
+    cfg = hand.config
+    fingers: dict[str, FingerGains] = {}
+    within: dict[str, bool] = {}
+    for i, (c, ck) in enumerate(zip(grasp.contacts, kin)):
+        if c.stiffness is not None:
+            k = np.asarray(c.stiffness, dtype=float)
+        elif plan is not None:
+            k = np.array([plan.springs[f'{c.name}.{a}'] for a in ck.axes])
+        else:
+            raise InputError(f'contacts[{i}].stiffness',
+                             'needed when the grasp file has no desired_stiffness')
+        finger = hand.finger(c.name)
+        g = finger_gains(
+            finger=c.name, joints=finger.joints, J=ck.J,
+            K_f=fingertip_stiffness_base(k, ck.R, ck.axes), directions=ck.D,
+            null_space_stiffness=cfg.null_space_stiffness, H=ck.H, force_base=ck.force_base,
+            joint_stiffness_max=finger.joint_stiffness_max,
+            singular_value_min=cfg.singular_value_min)
+        fingers[c.name] = g
+        within[c.name] = bool(np.all(np.diag(g.joint_stiffness)
+                                     <= finger.joint_stiffness_max * (1.0 + LIMIT_RTOL)))
+    free = {}
+    for name in hand.finger_names:
+        if name not in fingers:
+            f = hand.finger(name)
+            free[name] = MappingProxyType({
+                'joints': list(f.joints),
+                'joint_stiffness_diagonal': [cfg.free_space_joint_stiffness] * len(f.joints)})
+    return HandGains(fingers=MappingProxyType(fingers), free_fingers=MappingProxyType(free),
+                     spring_upper_bounds=MappingProxyType(bounds),
+                     within_limits=MappingProxyType(within), plan=plan)
+
+
+def load_joint_positions(path: str | Path) -> dict[str, float]:
+    """
+    Read joint positions from a YAML or JSON file mapping joint name to radians.
+
+    :param path: the file.
+    :return: joint name -> position, rad.
+    :raises InputError: when the file cannot be read or is not such a mapping.
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise InputError(str(path), f'cannot read: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise InputError(str(path), f'not valid YAML or JSON: {exc}') from None
+    if not isinstance(data, dict) or not data:
+        raise InputError(str(path), 'expected a mapping of joint name to radians')
+    out = {}
+    for name, value in data.items():
+        if (not isinstance(name, str) or isinstance(value, bool)
+                or not isinstance(value, (int, float))):
+            raise InputError(f'{path}: {name}', f'expected joint name: radians, got {value!r}')
+        out[name] = float(value)
+    return out
+
+
+def _format_gains(result: HandGains) -> str:
+    lines = []
+    for name, g in result.fingers.items():
+        flags = []
+        if g.redundant:
+            flags.append(f'redundant (null space {g.null_space_dimension}, '
+                         f'{g.null_space_stiffness:g} N*m/rad)')
+        if g.near_singular:
+            flags.append('near singular')
+        if not result.within_limits[name]:
+            flags.append('exceeds joint stiffness limits')
+        lines.append(f'{name}: ' + (', '.join(flags) if flags else 'ok'))
+        lines.append('  joints:        ' + ' '.join(f'{j:>11}' for j in g.joints))
+        lines.append('  diagonal gain: ' + ' '.join(f'{v:11.4g}' for v in
+                                                    g.joint_stiffness_diagonal)
+                     + '  N*m/rad')
+        lines.append(f'  fingertip stiffness error of the diagonal gains: '
+                     f'{100.0 * g.fingertip_stiffness_error:.1f} %')
+        values = ' '.join(f'{s:.4g}' for s in g.singular_values)
+        lines.append(f'  singular values of J: {values} m/rad')
+    for name, f in result.free_fingers.items():
+        lines.append(f'{name}: no contact, diagonal gain '
+                     f'{f["joint_stiffness_diagonal"][0]:g} N*m/rad')
+    return '\n'.join(lines)
+
+
+def _cmd_gains(args) -> int:
+    from compliance_planner.finger_kinematics import load_hand
+    from compliance_planner.grasp_file import load_grasp
+    grasp = load_grasp(args.file)
+    hand = load_hand(args.hand)
+    q = hand.configuration(load_joint_positions(args.joint_positions))
+    result = compute_hand_gains(grasp, hand, q)
+    if args.json:
+        print_json(result.to_dict())
+    else:
+        if result.plan is not None:
+            from compliance_planner.cli import format_plan
+            print(format_plan(result.plan))
+            print()
+        print(_format_gains(result))
+    if result.plan is not None and not result.plan.feasible:
+        return EXIT_INFEASIBLE
+    return EXIT_OK
+
+
+def add_parser(subparsers) -> None:
+    """
+    Register ``gains`` on the ``compliance-planner`` subparsers.
+
+    Exit status: 0 ok, 1 plan infeasible (gains of the nearest plan are printed), 2 bad input
+    (``EXIT_BAD_INPUT``, from the command's error handler).
+
+    :param subparsers: the object returned by ``ArgumentParser.add_subparsers``.
+    """
+    p = subparsers.add_parser(
+        'gains', help='joint stiffness K_theta = J^T K_f J per finger, and diagonal gains',
+        description='Joint gains per finger from the planned (or fixed) fingertip springs. '
+                    f'Exit status: {EXIT_OK} ok, {EXIT_INFEASIBLE} infeasible plan, '
+                    f'{EXIT_BAD_INPUT} bad input.')
+    p.add_argument('file', help="grasp file (YAML), positions in the hand's base frame")
+    p.add_argument('--hand', required=True,
+                   help='hand configuration (ros__parameters YAML, e.g. '
+                        'config/allegro_right.yaml)')
+    p.add_argument('--joint-positions', required=True, metavar='Q_FILE',
+                   help='YAML or JSON mapping joint name to radians')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.set_defaults(func=_cmd_gains)

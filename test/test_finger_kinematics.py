@@ -1,0 +1,351 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+finger_kinematics: the Allegro model and configuration, Jacobians against forward kinematics.
+
+Every derivative is checked against central differences of the forward kinematics
+(:meth:`HandModel.point_in_base` of a point fixed on the tip link).
+"""
+
+import copy
+from pathlib import Path
+
+from compliance_planner.errors import InputError, KinematicsModelError, ShapeError
+from compliance_planner.joint_gains import (
+    fingertip_stiffness_base, fingertip_stiffness_from_joint, force_stiffness, joint_stiffness,
+)
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+import yaml
+
+pin = pytest.importorskip('pinocchio')
+fk_mod = pytest.importorskip('compliance_planner.finger_kinematics')
+
+ROOT = Path(__file__).resolve().parent.parent
+ALLEGRO_YAML = ROOT / 'config' / 'allegro_right.yaml'
+
+# A 3-DoF spatial finger (yaw z, pitch y, pitch y) on a palm, as a robot_description string.
+FINGER3_URDF = """<?xml version="1.0"?>
+<robot name="finger3">
+  <link name="palm"/>
+  <link name="l0"/><link name="l1"/><link name="l2"/><link name="tip"/><link name="mount"/>
+  <joint name="mount_fixed" type="fixed"><parent link="palm"/><child link="mount"/>
+    <origin xyz="0.02 -0.01 0.03" rpy="0.3 -0.5 1.2"/></joint>
+  <joint name="yaw" type="revolute"><parent link="palm"/><child link="l0"/>
+    <origin xyz="0.01 0 0.02" rpy="0.1 0 0"/><axis xyz="0 0 1"/>
+    <limit effort="1.0" lower="-1" upper="1" velocity="1"/></joint>
+  <joint name="pitch1" type="revolute"><parent link="l0"/><child link="l1"/>
+    <origin xyz="0 0 0.01"/><axis xyz="0 1 0"/>
+    <limit effort="1.0" lower="-1" upper="2" velocity="1"/></joint>
+  <joint name="pitch2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.05"/><axis xyz="0 1 0"/>
+    <limit effort="0.5" lower="-1" upper="2" velocity="1"/></joint>
+  <joint name="tip_fixed" type="fixed"><parent link="l2"/><child link="tip"/>
+    <origin xyz="0 0 0.04"/></joint>
+</robot>
+"""
+
+
+def finger3_parameters():
+    """Return flat parameters for the 3-DoF finger."""
+    return {'hand.urdf_path': '', 'hand.robot_description': FINGER3_URDF,
+            'hand.base_frame': 'palm', 'hand.fingers': ['f'],
+            'hand.f.joints': ['yaw', 'pitch1', 'pitch2'], 'hand.f.tip_link': 'tip',
+            'hand.f.contact_offset': [0.0, 0.005, 0.01],
+            'limits.f.joint_stiffness_max': [2.0, 2.0, 2.0]}
+
+
+def allegro_parameters():
+    """Return the shipped Allegro configuration as nested ros__parameters."""
+    return yaml.safe_load(ALLEGRO_YAML.read_text())['compliance_planner']['ros__parameters']
+
+
+@pytest.fixture(scope='module')
+def allegro():
+    return fk_mod.load_hand(ALLEGRO_YAML)
+
+
+def mid_posture(hand, rng, spread=0.6):
+    """Return q within the middle `spread` of every joint's range."""
+    m = hand._model
+    lo, hi = m.lowerPositionLimit, m.upperPositionLimit
+    return lo + (hi - lo) * ((1 - spread) / 2 + spread * rng.random(hand.nq))
+
+
+def test_allegro_has_four_fingers_of_four_joints(allegro):
+    assert allegro.finger_names == ('index', 'middle', 'ring', 'thumb')
+    assert allegro.nq == 16
+    expected = {'index': (0, 'link_3.0_tip'), 'middle': (4, 'link_7.0_tip'),
+                'ring': (8, 'link_11.0_tip'), 'thumb': (12, 'link_15.0_tip')}
+    for name, (first, tip) in expected.items():
+        f = allegro.finger(name)
+        assert f.joints == tuple(f'joint_{first + i}.0' for i in range(4))
+        assert f.tip_link == tip
+    assert allegro.base_frame == 'palm_link'
+    # configured torque limits (0.7 N*m) replace the URDF's placeholder effort (15)
+    assert_allclose(allegro.effort_limits('index'), 15.0)
+    assert_allclose(allegro.joint_torque_max('index'), 0.7)
+
+
+def test_urdf_locations_resolve():
+    a = fk_mod.resolve_urdf_path(
+        'example-robot-data:robots/allegro_hand_description/urdf/allegro_right_hand.urdf')
+    b = fk_mod.resolve_urdf_path(
+        'package://example-robot-data/robots/allegro_hand_description/urdf/'
+        'allegro_right_hand.urdf')
+    assert a == b and a.is_file()
+    with pytest.raises(KinematicsModelError, match='not found'):
+        fk_mod.resolve_urdf_path('example-robot-data:robots/nope.urdf')
+    # relative to the configuration file's directory
+    assert fk_mod.resolve_urdf_path(a.name, base_dir=str(a.parent)) == a
+
+
+def test_flat_and_nested_parameters_give_the_same_hand():
+    nested = allegro_parameters()
+    flat = fk_mod.flatten_parameters(nested)
+    assert 'hand.index.joints' in flat and 'limits.thumb.joint_stiffness_max' in flat
+    assert fk_mod.hand_config_from_parameters(flat) == fk_mod.hand_config_from_parameters(nested)
+    assert fk_mod.load_hand(flat).finger_names == ('index', 'middle', 'ring', 'thumb')
+
+
+def test_robot_description_string_is_used_when_no_path():
+    hand = fk_mod.load_hand(finger3_parameters())
+    assert hand.finger('f').joints == ('yaw', 'pitch1', 'pitch2')
+    assert_allclose(hand.joint_torque_max('f'), [1.0, 1.0, 0.5])  # URDF effort by default
+
+
+def _fd_point_jacobian(hand, finger, offset, q, h=1e-6):
+    f = hand.finger(finger)
+    cols = []
+    joint_idx = [hand._model.joints[hand._model.getJointId(j)].idx_q for j in f.joints]
+    for i in joint_idx:
+        e = np.zeros(hand.nq)
+        e[i] = h
+        hand.update(q + e)
+        p_plus = hand.point_in_base(f.tip_link, offset)
+        hand.update(q - e)
+        p_minus = hand.point_in_base(f.tip_link, offset)
+        cols.append((p_plus - p_minus) / (2 * h))
+    hand.update(q)
+    return np.array(cols).T
+
+
+def test_contact_jacobian_matches_finite_differences(allegro, rng):
+    for _ in range(5):
+        q = mid_posture(allegro, rng)
+        allegro.update(q)
+        for finger in allegro.finger_names:
+            tip = allegro.finger(finger).tip_link
+            offset = rng.normal(size=3) * 0.01          # a point fixed on the distal link
+            p = allegro.point_in_base(tip, offset)
+            J = allegro.contact_jacobian(finger, p)
+            assert J.shape == (3, 4)
+            assert_allclose(J, _fd_point_jacobian(allegro, finger, offset, q), atol=1e-8)
+            # not the Jacobian of the tip frame's origin
+            J_origin = allegro.contact_jacobian(finger, allegro.tip_placement(finger).position)
+            assert np.max(np.abs(J - J_origin)) > 1e-4
+
+
+def test_pinocchio_hessian_layout_is_column_major(allegro, rng):
+    # pins the binding quirk: direct indexing is wrong, the Fortran re-read is right
+    model, data = allegro._model, allegro._model.createData()
+    q = mid_posture(allegro, rng)
+    fid = model.getFrameId('link_3.0_tip')
+    pin.computeJointKinematicHessians(model, data, q)
+    H = pin.getFrameKinematicHessian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+    fixed = H.ravel().reshape(H.shape, order='F')
+    h = 1e-6
+    fd = np.zeros(H.shape)
+    d2 = model.createData()
+    for i in range(model.nv):
+        e = np.zeros(model.nq)
+        e[i] = h
+        Js = []
+        for qq in (q + e, q - e):
+            pin.computeJointJacobians(model, d2, qq)
+            pin.updateFramePlacements(model, d2)
+            Js.append(pin.getFrameJacobian(model, d2, fid, pin.LOCAL_WORLD_ALIGNED))
+        fd[:, :, i] = (Js[0] - Js[1]) / (2 * h)
+    assert_allclose(fixed, fd, atol=1e-7)
+    assert np.max(np.abs(H - fd)) > 1e-3
+
+
+def test_contact_jacobian_derivative_matches_finite_differences(allegro, rng):
+    q = mid_posture(allegro, rng)
+    for finger in allegro.finger_names:
+        allegro.update(q)
+        tip = allegro.finger(finger).tip_link
+        offset = np.array([0.004, -0.003, 0.006])
+        p = allegro.point_in_base(tip, offset)
+        H = allegro.contact_jacobian_derivative(finger, p)
+        idx = [allegro._model.joints[allegro._model.getJointId(j)].idx_q
+               for j in allegro.finger(finger).joints]
+        h = 1e-6
+        for k, i in enumerate(idx):
+            e = np.zeros(allegro.nq)
+            e[i] = h
+            Js = []
+            for qq in (q + e, q - e):
+                allegro.update(qq)
+                Js.append(allegro.contact_jacobian(finger, allegro.point_in_base(tip, offset)))
+            assert_allclose(H[:, :, k], (Js[0] - Js[1]) / (2 * h), atol=1e-7)
+
+
+def test_force_term_matches_finite_differences_of_torque(allegro, rng):
+    # K_force = d(J(theta)^T f)/dtheta for a constant force at a point fixed on the tip link
+    f = np.array([0.5, -1.0, 2.0])
+    q = mid_posture(allegro, rng)
+    allegro.update(q)
+    tip = allegro.finger('thumb').tip_link
+    offset = np.array([0.0, 0.005, 0.0])
+    K = force_stiffness(allegro.contact_jacobian_derivative(
+        'thumb', allegro.point_in_base(tip, offset)), f)
+    idx = [allegro._model.joints[allegro._model.getJointId(j)].idx_q
+           for j in allegro.finger('thumb').joints]
+    h = 1e-6
+    fd = np.zeros((4, 4))
+    for k, i in enumerate(idx):
+        e = np.zeros(allegro.nq)
+        e[i] = h
+        taus = []
+        for qq in (q + e, q - e):
+            allegro.update(qq)
+            taus.append(allegro.contact_jacobian('thumb',
+                                                 allegro.point_in_base(tip, offset)).T @ f)
+        fd[:, k] = (taus[0] - taus[1]) / (2 * h)
+    assert_allclose(K, fd, atol=1e-7)
+    assert np.max(np.abs(K)) > 1e-3
+
+
+def test_non_redundant_pinocchio_finger_recovers_fingertip_stiffness(rng):
+    hand = fk_mod.load_hand(finger3_parameters())
+    hand.update(hand.configuration({'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6}))
+    J = hand.contact_jacobian('f')
+    assert J.shape == (3, 3)
+    R = pin.utils.rotate('x', 0.4) @ pin.utils.rotate('z', 1.1)
+    K_f = fingertip_stiffness_base([150.0, 200.0, 500.0], R)
+    K = joint_stiffness(J, K_f)
+    J_inv = np.linalg.inv(J)
+    assert_allclose(J_inv.T @ K @ J_inv, K_f, rtol=1e-8, atol=1e-6)
+    assert_allclose(fingertip_stiffness_from_joint(J, K), K_f, rtol=1e-6, atol=1e-5)
+
+
+def test_frame_placements(allegro, rng):
+    allegro.update(mid_posture(allegro, rng))
+    T = allegro.frame_placements()
+    assert set(T) == set(allegro.frame_names)
+    assert_allclose(T['palm_link'].position, 0.0, atol=1e-12)
+    assert_allclose(T['palm_link'].rotation, np.eye(3), atol=1e-12)
+    tip = T['link_3.0_tip']
+    assert_allclose(allegro.frame_placement('link_3.0_tip').position, tip.position)
+    r = np.array([0.01, 0.0, 0.0])
+    assert_allclose(allegro.point_in_base('link_3.0_tip', r), tip.position + tip.rotation @ r)
+    # the distal link sits 26.7 mm along z of link_3.0 (URDF joint_3.0_tip)
+    link3 = T['link_3.0']
+    assert_allclose(tip.position, link3.position + link3.rotation @ [0.0, 0.0, 0.0267],
+                    atol=1e-12)
+    with pytest.raises(InputError):
+        allegro.frame_placement('no_such_link')
+
+
+def test_configuration_from_joint_names(allegro):
+    names = [j for f in allegro.config.fingers for j in f.joints]
+    q = allegro.configuration({n: 0.1 * i for i, n in enumerate(names)})
+    assert_allclose(allegro.finger_positions('thumb', q), [1.2, 1.3, 1.4, 1.5])
+    with pytest.raises(InputError, match='joint_15.0'):
+        allegro.configuration(dict.fromkeys(names[:-1], 0.0))
+    with pytest.raises(InputError, match='unknown joint'):
+        allegro.configuration({'elbow': 0.0, **dict.fromkeys(names, 0.0)})
+    allegro.configuration({'elbow': 0.0, **dict.fromkeys(names, 0.0)}, ignore_unknown=True)
+    with pytest.raises(ShapeError):
+        allegro.update(np.zeros(3))
+
+
+def _bad(mutate):
+    params = copy.deepcopy(allegro_parameters())
+    mutate(params)
+    return params
+
+
+BAD_CONFIGS = [
+    # unknown joint: the message names it
+    (lambda p: p['hand']['index'].update(joints=['joint_0.0', 'joint_1.0', 'joint_2.0',
+                                                 'joint_99.0']),
+     'joint_99.0'),
+    # unknown tip link
+    (lambda p: p['hand']['ring'].update(tip_link='link_11.0_nail'), 'link_11.0_nail'),
+    # unknown base frame
+    (lambda p: p['hand'].update(base_frame='wrist'), 'wrist'),
+    # a joint in two fingers
+    (lambda p: p['hand']['middle'].update(joints=['joint_0.0', 'joint_5.0', 'joint_6.0',
+                                                  'joint_7.0']), 'two fingers'),
+    # the chain does not end at the tip link (index joints, middle tip)
+    (lambda p: p['hand']['index'].update(tip_link='link_7.0_tip'), 'does not end at tip'),
+    # a chain stopping short of the tip (joint_3.0 missing)
+    (lambda p: (p['hand']['index'].update(joints=['joint_0.0', 'joint_1.0', 'joint_2.0']),
+                p['limits']['index'].update(joint_stiffness_max=[1.0] * 3,
+                                            joint_torque_max=[1.0] * 3)),
+     'does not end at tip'),
+    # joints of one chain, out of order
+    (lambda p: p['hand']['index'].update(joints=['joint_1.0', 'joint_0.0', 'joint_2.0',
+                                                 'joint_3.0']), 'not the child'),
+    # a finger listed without joints
+    (lambda p: p['hand'].update(fingers=['index', 'little']), 'little'),
+    # limits of the wrong length
+    (lambda p: p['limits']['thumb'].update(joint_stiffness_max=[1.0, 2.0]), 'thumb'),
+    # no URDF at all
+    (lambda p: p['hand'].update(urdf_path=''), 'robot_description'),
+    # a URDF that is not there
+    (lambda p: p['hand'].update(urdf_path='example-robot-data:robots/none.urdf'),
+     'not found'),
+]
+
+
+@pytest.mark.parametrize('mutate, message', BAD_CONFIGS)
+def test_bad_hand_configurations_give_clear_errors(mutate, message):
+    with pytest.raises(KinematicsModelError, match=message):
+        fk_mod.load_hand(_bad(mutate))
+
+
+def test_bad_robot_description_is_a_model_error():
+    params = finger3_parameters()
+    params['hand.robot_description'] = '<robot name="x"><link name="a"/>'
+    with pytest.raises(KinematicsModelError):
+        fk_mod.load_hand(params)
+
+
+def test_base_frame_other_than_the_root(rng):
+    # the same finger seen from a rotated, offset base frame: J_mount = R_mount_palm J_palm
+    params = finger3_parameters()
+    palm = fk_mod.load_hand(params)
+    params['hand.base_frame'] = 'mount'
+    mount = fk_mod.load_hand(params)
+    q = palm.configuration({'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6})
+    palm.update(q)
+    mount.update(q)
+    T_palm_mount = palm.frame_placement('mount')
+    R_mount_palm = T_palm_mount.rotation.T
+    p_palm = palm.tip_position('f')
+    p_mount = mount.tip_position('f')
+    assert_allclose(p_mount, R_mount_palm @ (p_palm - T_palm_mount.position), atol=1e-12)
+    assert_allclose(mount.contact_jacobian('f', p_mount),
+                    R_mount_palm @ palm.contact_jacobian('f', p_palm), atol=1e-12)
+    assert_allclose(mount.contact_jacobian_derivative('f', p_mount),
+                    np.einsum('ab,bjk->ajk', R_mount_palm,
+                              palm.contact_jacobian_derivative('f', p_palm)), atol=1e-12)
+    offset = mount.finger('f').contact_offset
+    assert_allclose(mount.contact_jacobian('f', p_mount),
+                    _fd_point_jacobian(mount, 'f', offset, q), atol=1e-8)

@@ -1,0 +1,209 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``compliance-planner gains`` on the Allegro hand: JSON contract, limits, errors."""
+
+import json
+from pathlib import Path
+
+from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from compliance_planner.joint_gains import spring_directions, spring_upper_bounds
+from compliance_planner.spatial import quaternion_to_rotation, rotation_exp, rotation_to_quaternion
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+import yaml
+
+load_hand = pytest.importorskip('compliance_planner.finger_kinematics').load_hand
+
+ROOT = Path(__file__).resolve().parent.parent
+HAND = str(ROOT / 'config' / 'allegro_right.yaml')
+FINGER_KEYS = {'joints', 'fingertip_stiffness', 'joint_stiffness', 'joint_stiffness_diagonal',
+               'fingertip_stiffness_from_diagonal', 'singular_values'}
+
+
+@pytest.fixture(scope='module')
+def hand():
+    return load_hand(HAND)
+
+
+def grasp_posture(hand):
+    """Return joint name -> rad of a tip grasp (fingers half closed, thumb opposed)."""
+    q = {}
+    for f in hand.config.fingers:
+        vals = [0.9, 0.6, 0.4, 0.4] if f.name == 'thumb' else [0.0, 0.6, 0.5, 0.4]
+        q.update(dict(zip(f.joints, vals)))
+    return q
+
+
+def write_case(tmp_path, hand, *, desired=None, stiffness=None, fingers=('index', 'thumb'),
+               force=None):
+    """Write a grasp at the fingertips (normals toward their centroid) and its posture."""
+    q = grasp_posture(hand)
+    hand.update(hand.configuration(q))
+    pts = {f: hand.tip_position(f) for f in fingers}
+    c = np.mean(list(pts.values()), axis=0)
+    contacts = []
+    for f, p in pts.items():
+        z = (c - p) / np.linalg.norm(c - p)
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        x /= np.linalg.norm(x)
+        R = np.column_stack([x, np.cross(z, x), z])
+        entry = {'name': f, 'position': p.tolist(),
+                 'orientation': rotation_to_quaternion(R).tolist()}
+        if stiffness is not None:
+            entry['stiffness'] = list(stiffness)
+        if force is not None:
+            entry['force'] = list(force)
+        contacts.append(entry)
+    g = {'compliance_center': {'position': c.tolist()}, 'contacts': contacts}
+    if desired is not None:
+        g['desired_stiffness'] = desired
+        W = np.zeros((6, 6))
+        W[:3, :3] = 1.0
+        g['weights'] = W.tolist()
+    grasp_file = tmp_path / 'grasp.yaml'
+    grasp_file.write_text(yaml.safe_dump(g))
+    q_file = tmp_path / 'q.json'
+    q_file.write_text(json.dumps(q))
+    return str(grasp_file), str(q_file), g
+
+
+def run(capsys, *argv):
+    rc = main(['gains', *argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_fixed_springs_json_contract(tmp_path, capsys, hand):
+    grasp_file, q_file, g = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0])
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    assert rc == EXIT_OK
+    data = json.loads(out)
+    assert set(data['fingers']) == {'index', 'thumb'}
+    assert set(data['free_fingers']) == {'middle', 'ring'}
+    hand.update(hand.configuration(grasp_posture(hand)))
+    for c in g['contacts']:
+        entry = data['fingers'][c['name']]
+        assert FINGER_KEYS <= set(entry)
+        R = quaternion_to_rotation(c['orientation'])
+        # K_f = R diag(k) R^T, checked through its eigenvectors (the contact axes)
+        K_f = np.array(entry['fingertip_stiffness'])
+        for a, k in enumerate([150.0, 150.0, 300.0]):
+            assert_allclose(K_f @ R[:, a], k * R[:, a], atol=1e-8)
+        K = np.array(entry['joint_stiffness'])
+        assert K.shape == (4, 4)
+        assert_allclose(K, K.T, atol=1e-12)
+        assert np.min(np.linalg.eigvalsh(K)) > -1e-12
+        J = hand.contact_jacobian(c['name'], np.array(c['position']))
+        # K_theta - J^T K_f J is the null-space term only: it leaves the tip still
+        V0 = np.linalg.svd(J)[2][3:].T
+        assert_allclose((K - J.T @ K_f @ J) @ V0, 0.05 * V0, atol=1e-9)
+        d = np.array(entry['joint_stiffness_diagonal'])
+        assert_allclose(d, np.diag(K))
+        K_d = np.linalg.inv(J @ np.diag(1.0 / d) @ J.T)
+        assert_allclose(np.array(entry['fingertip_stiffness_from_diagonal']), K_d, rtol=1e-6)
+        assert_allclose(entry['singular_values'], np.linalg.svd(J, compute_uv=False))
+        assert entry['redundant'] and entry['null_space_dimension'] == 1
+    assert data['springs_source'] == 'contacts'
+
+
+def test_planned_springs_respect_the_hand_limits(tmp_path, capsys, hand):
+    # ask for far more than the joints allow: the plan is infeasible but stays within limits
+    desired = np.zeros((6, 6))
+    desired[:3, :3] = np.diag([5000.0, 5000.0, 5000.0])
+    grasp_file, q_file, _ = write_case(tmp_path, hand, desired=desired.tolist(),
+                                       fingers=('index', 'middle', 'thumb'))
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    data = json.loads(out)
+    assert rc in (EXIT_OK, 1)
+    assert {'feasible', 'springs', 'achieved_stiffness', 'B'} <= set(data)  # plan fields
+    assert data['springs_source'] == 'plan'
+    for name, entry in data['fingers'].items():
+        k_max = hand.finger(name).joint_stiffness_max
+        assert np.all(np.diag(entry['joint_stiffness']) <= k_max * (1 + 1e-9))
+        assert entry['within_limits']
+        for axis, u in entry['spring_upper_bounds'].items():
+            assert data['springs'][f'{name}.{axis}'] <= u * (1 + 1e-9)
+        assert any(data['springs'][f'{name}.{axis}'] >= 0.99 * u
+                   for axis, u in entry['spring_upper_bounds'].items())  # bounds bind
+
+
+def test_plan_within_reach_is_feasible(tmp_path, capsys, hand):
+    desired = np.zeros((6, 6))
+    desired[:3, :3] = np.diag([150.0, 100.0, 100.0])
+    grasp_file, q_file, _ = write_case(tmp_path, hand, desired=desired.tolist(),
+                                       fingers=('index', 'middle', 'ring', 'thumb'))
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    data = json.loads(out)
+    assert rc == EXIT_OK and data['feasible']
+    assert_allclose(np.array(data['achieved_stiffness'])[:3, :3], desired[:3, :3], atol=1e-4)
+
+
+def test_text_output(tmp_path, capsys, hand):
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0],
+                                       force=[0.0, 0.0, 1.0])
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file)
+    assert rc == EXIT_OK
+    assert 'index: redundant' in out and 'middle: no contact' in out
+
+
+@pytest.mark.parametrize('case, message', [
+    ('unknown_finger', 'no finger of that name'),
+    ('missing_joint', 'joint_15.0'),
+    ('bad_hand', 'joint_99.0'),
+    ('no_springs', 'stiffness'),
+])
+def test_bad_input_exits_2(tmp_path, capsys, hand, case, message):
+    grasp_file, q_file, g = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0])
+    hand_file = HAND
+    if case == 'unknown_finger':
+        g['contacts'][0]['name'] = 'pinky'
+        Path(grasp_file).write_text(yaml.safe_dump(g))
+    elif case == 'missing_joint':
+        q = json.loads(Path(q_file).read_text())
+        del q['joint_15.0']
+        Path(q_file).write_text(json.dumps(q))
+    elif case == 'bad_hand':
+        cfg = yaml.safe_load(Path(HAND).read_text())
+        cfg['compliance_planner']['ros__parameters']['hand']['index']['joints'][3] = 'joint_99.0'
+        cfg['compliance_planner']['ros__parameters']['hand']['urdf_path'] = str(
+            load_hand(HAND).config.urdf_path)
+        hand_file = str(tmp_path / 'hand.yaml')
+        Path(hand_file).write_text(yaml.safe_dump(cfg))
+    elif case == 'no_springs':
+        for c in g['contacts']:
+            del c['stiffness']
+        Path(grasp_file).write_text(yaml.safe_dump(g))
+    rc, _, err = run(capsys, grasp_file, '--hand', hand_file, '--joint-positions', q_file)
+    assert rc == EXIT_BAD_INPUT
+    assert message in err
+
+
+def test_allegro_limits_leave_room_for_150_n_per_m(hand, rng):
+    # ordinary postures: the middle 60 % of every joint's range; any contact orientation
+    m = hand._model
+    lo, hi = m.lowerPositionLimit, m.upperPositionLimit
+    cfg = hand.config
+    for _ in range(100):
+        hand.update(lo + (hi - lo) * (0.2 + 0.6 * rng.random(hand.nq)))
+        R = rotation_exp(rng.normal(size=3) * 2.0)
+        for name in hand.finger_names:
+            J = hand.contact_jacobian(name)
+            u = spring_upper_bounds(
+                J, spring_directions(R), joint_stiffness_max=hand.finger(name).joint_stiffness_max,
+                joint_torque_max=hand.joint_torque_max(name), max_deflection=cfg.max_deflection,
+                fingertip_stiffness_max=cfg.fingertip_stiffness_max,
+                reserved_stiffness=np.full(4, cfg.null_space_stiffness))
+            assert np.all(u >= 150.0), (name, u)

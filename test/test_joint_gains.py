@@ -1,0 +1,290 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+joint_gains (numpy only): K_theta = J^T K_f J, force term, limits, diagonal gains.
+
+Jacobians come from a small analytic spatial finger (yaw, then pitch joints) whose forward
+kinematics is written out here; J and H are checked against finite differences of it.
+"""
+
+from compliance_planner.errors import InputError, ShapeError
+from compliance_planner.joint_gains import (
+    controlled_directions, diagonal_approximation, finger_gains, fingertip_stiffness_base,
+    fingertip_stiffness_from_joint, force_stiffness, joint_stiffness, null_space_basis,
+    spring_directions, spring_upper_bounds,
+)
+from compliance_planner.spatial import rotation_exp
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+LINKS = (0.05, 0.04, 0.03)  # m
+
+
+def _rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rot_z(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def fk(theta, links=LINKS):
+    """Return the tip position of a finger: yaw about z, then pitch joints about y."""
+    R = _rot_z(theta[0])
+    p = np.zeros(3)
+    for a, length in zip(theta[1:], links):
+        R = R @ _rot_y(a)
+        p = p + R @ np.array([0.0, 0.0, length])
+    return p
+
+
+def fd_jacobian(theta, h=1e-6, links=LINKS):
+    """Return the Jacobian of fk by central differences."""
+    cols = []
+    for i in range(len(theta)):
+        e = np.zeros(len(theta))
+        e[i] = h
+        cols.append((fk(theta + e, links) - fk(theta - e, links)) / (2 * h))
+    return np.array(cols).T
+
+
+def analytic_jacobian(theta, links=LINKS):
+    """Return J and H of the finger by the revolute-chain formulas (z_i x (p - o_i))."""
+    n = len(theta)
+    axes, origins = [], []
+    R = _rot_z(theta[0])
+    axes.append(np.array([0.0, 0.0, 1.0]))
+    origins.append(np.zeros(3))
+    p = np.zeros(3)
+    for k, (a, length) in enumerate(zip(theta[1:], links)):
+        R = R @ _rot_y(a)
+        axes.append(R[:, 1].copy())
+        origins.append(p.copy())
+        p = p + R @ np.array([0.0, 0.0, length])
+    J = np.array([np.cross(axes[j], p - origins[j]) for j in range(n)]).T
+    H = np.zeros((3, n, n))
+    for j in range(n):
+        for i in range(n):
+            if i <= j:  # joint i moves axis j, origin j and p rigidly
+                H[:, j, i] = np.cross(axes[i], J[:, j])
+            else:  # joint i moves only p
+                H[:, j, i] = np.cross(axes[j], np.cross(axes[i], p - origins[i]))
+    return J, H
+
+
+def random_rotation(rng):
+    """Return a random rotation matrix."""
+    return rotation_exp(rng.normal(size=3) * 2.0)
+
+
+THETA3 = np.array([0.2, 0.5, 0.7])          # yaw + 2 pitch: non-redundant, spatial
+THETA4 = np.array([0.1, 0.6, 0.5, 0.4])     # yaw + 3 pitch: redundant (Allegro-like)
+
+
+def test_analytic_jacobian_matches_finite_differences():
+    for theta in (THETA3, THETA4):
+        J, _ = analytic_jacobian(theta)
+        assert_allclose(J, fd_jacobian(theta), atol=1e-9)
+
+
+def test_fingertip_stiffness_rotation(rng):
+    # R diag(k) R^T: each contact axis (column of R) is an eigenvector with its spring
+    k = np.array([100.0, 200.0, 400.0])
+    R = random_rotation(rng)
+    K = fingertip_stiffness_base(k, R)
+    for a in range(3):
+        assert_allclose(K @ R[:, a], k[a] * R[:, a], atol=1e-9)
+    # a contact frame turned 90 deg about z swaps the x and y springs in the base frame
+    K90 = fingertip_stiffness_base(k, _rot_z(np.pi / 2))
+    assert_allclose(np.diag(K90), [200.0, 100.0, 400.0], atol=1e-9)
+    # frictionless: only the normal (z) spring
+    Kn = fingertip_stiffness_base([300.0], R, ('z',))
+    assert_allclose(Kn, 300.0 * np.outer(R[:, 2], R[:, 2]), atol=1e-9)
+    # soft finger: the torsion spring does not enter the translational 3x3
+    Ks = fingertip_stiffness_base([100.0, 200.0, 400.0, 7.0], R, ('x', 'y', 'z', 'tz'))
+    assert_allclose(Ks, K, atol=1e-9)
+
+
+def test_joint_stiffness_symmetric_psd(rng):
+    for _ in range(50):
+        J = rng.normal(size=(3, int(rng.integers(1, 6)))) * 0.05
+        K_f = fingertip_stiffness_base(rng.uniform(0.0, 1000.0, 3), random_rotation(rng))
+        K = joint_stiffness(J, K_f)
+        assert_allclose(K, K.T, atol=1e-12)
+        assert np.min(np.linalg.eigvalsh(K)) >= -1e-9 * max(1.0, np.max(np.abs(K)))
+
+
+def test_non_redundant_finger_recovers_fingertip_stiffness(rng):
+    J, _ = analytic_jacobian(THETA3)
+    K_f = fingertip_stiffness_base([150.0, 300.0, 600.0], random_rotation(rng))
+    K = joint_stiffness(J, K_f)
+    J_inv = np.linalg.inv(J)
+    assert_allclose(J_inv.T @ K @ J_inv, K_f, rtol=1e-9, atol=1e-7)
+    assert_allclose(fingertip_stiffness_from_joint(J, K), K_f, rtol=1e-7, atol=1e-6)
+
+
+def test_force_term_matches_finite_differences_of_joint_torque():
+    # K_force = d(J(theta)^T f)/dtheta, independently by differences of the FD Jacobian
+    f = np.array([0.3, -1.2, 2.0])
+    for theta in (THETA3, THETA4):
+        _, H = analytic_jacobian(theta)
+        K = force_stiffness(H, f)
+        h = 1e-5
+        fd = np.zeros_like(K)
+        for i in range(len(theta)):
+            e = np.zeros(len(theta))
+            e[i] = h
+            tau_p = analytic_jacobian(theta + e)[0].T @ f
+            tau_m = analytic_jacobian(theta - e)[0].T @ f
+            fd[:, i] = (tau_p - tau_m) / (2 * h)
+        assert_allclose(K, fd, atol=1e-8)
+        assert np.max(np.abs(K)) > 1e-3  # not trivially zero
+
+
+def test_redundant_finger_null_space_stiffness(rng):
+    J, _ = analytic_jacobian(THETA4)
+    R = random_rotation(rng)
+    D = spring_directions(R)
+    K_f = fingertip_stiffness_base([150.0, 250.0, 400.0], R)
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=K_f, directions=D,
+                     null_space_stiffness=0.3)
+    assert g.redundant and g.null_space_dimension == 1
+    V0 = null_space_basis(J, D)
+    assert_allclose(J @ V0, 0.0, atol=1e-12)          # motions that leave the tip still
+    assert_allclose(g.joint_stiffness @ V0, 0.3 * V0, atol=1e-9)
+    # the null-space term changes no fingertip stiffness
+    assert_allclose(fingertip_stiffness_from_joint(J, g.joint_stiffness), K_f, rtol=1e-6,
+                    atol=1e-5)
+    # a frictionless contact constrains one direction: 3 - 1 = 2 null directions
+    g1 = finger_gains(finger='f', joints=('a', 'b', 'c'), J=analytic_jacobian(THETA3)[0],
+                      K_f=fingertip_stiffness_base([300.0], R, ('z',)),
+                      directions=spring_directions(R, ('z',)), null_space_stiffness=0.3)
+    assert g1.redundant and g1.null_space_dimension == 2
+    g3 = finger_gains(finger='f', joints=('a', 'b', 'c'), J=analytic_jacobian(THETA3)[0],
+                      K_f=K_f, directions=D, null_space_stiffness=0.3)
+    assert not g3.redundant and g3.null_space_dimension == 0
+    assert g3.null_space_stiffness == 0.0
+
+
+@pytest.mark.parametrize('theta', [THETA3, THETA4])
+def test_spring_upper_bounds_keep_joint_limits(rng, theta):
+    J, _ = analytic_jacobian(theta)
+    n = J.shape[1]
+    k_max = rng.uniform(0.5, 3.0, n)
+    tau_max = rng.uniform(0.2, 1.0, n)
+    delta = 0.01
+    for _ in range(200):
+        R = random_rotation(rng)
+        D = spring_directions(R)
+        reserved = rng.uniform(0.0, 0.2, n)
+        u = spring_upper_bounds(J, D, joint_stiffness_max=k_max, joint_torque_max=tau_max,
+                                max_deflection=delta, reserved_stiffness=reserved)
+        assert np.all(u >= 0) and np.all(np.isfinite(u))
+        # the corner k = u is the worst case for the diagonal; also random points in the box
+        for k in (u, u * rng.uniform(0.0, 1.0, 3)):
+            K = joint_stiffness(J, fingertip_stiffness_base(k, R))
+            assert np.all(np.diag(K) + reserved <= k_max * (1 + 1e-9))
+            # every entry, by PSD
+            assert np.all(np.abs(K) <= np.sqrt(np.outer(k_max, k_max)) * (1 + 1e-9))
+            dx = rng.normal(size=3)
+            dx *= delta / np.linalg.norm(dx)
+            tau = J.T @ fingertip_stiffness_base(k, R) @ dx
+            assert np.all(np.abs(tau) <= tau_max * (1 + 1e-9))
+
+
+def test_spring_upper_bounds_rule_is_tight_and_capped():
+    # one joint, a spring along its lever: u = min(K_max / (m j^2), tau_max / (m delta j))
+    J = np.array([[0.1], [0.0], [0.0]])
+    D = np.eye(3)
+    u = spring_upper_bounds(J, D, joint_stiffness_max=[3.0], joint_torque_max=[10.0],
+                            max_deflection=0.01)
+    assert u[0] == pytest.approx(3.0 / (3 * 0.01))
+    assert np.isinf(u[1]) and np.isinf(u[2])  # springs the joint does not feel
+    u = spring_upper_bounds(J, D, joint_stiffness_max=[30.0], joint_torque_max=[0.6],
+                            max_deflection=0.01, fingertip_stiffness_max=500.0)
+    assert u[0] == pytest.approx(0.6 / (3 * 0.01 * 0.1))
+    assert u[1] == 500.0
+    # a spent torque budget leaves nothing
+    u = spring_upper_bounds(J, D, joint_stiffness_max=[3.0], joint_torque_max=[0.6],
+                            max_deflection=0.01, reserved_torque=[0.7])
+    assert u[0] == 0.0
+
+
+def test_diagonal_approximation_is_frobenius_optimal(rng):
+    for _ in range(20):
+        A = rng.normal(size=(4, 4))
+        K = A @ A.T
+        d = diagonal_approximation(K)
+        best = np.linalg.norm(K - np.diag(d))
+        for _ in range(20):
+            other = d + rng.normal(size=4) * 0.1
+            assert np.linalg.norm(K - np.diag(other)) >= best
+    K = np.diag([1.0, 5.0, -0.5])
+    assert_allclose(diagonal_approximation(K, joint_stiffness_max=[2.0, 2.0, 2.0]),
+                    [1.0, 2.0, 0.0])
+
+
+def test_fingertip_stiffness_from_diagonal_gains(rng):
+    J, _ = analytic_jacobian(THETA4)
+    d = np.array([0.8, 1.5, 0.6, 0.2])
+    expected = np.linalg.inv(J @ np.diag(1.0 / d) @ J.T)   # eq. 7 directly
+    assert_allclose(fingertip_stiffness_from_joint(J, np.diag(d)), expected, rtol=1e-9)
+    R = random_rotation(rng)
+    K_f = fingertip_stiffness_base([150.0, 150.0, 300.0], R)
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=K_f,
+                     directions=spring_directions(R), null_space_stiffness=0.05)
+    Kd = np.linalg.inv(J @ np.diag(1.0 / g.joint_stiffness_diagonal) @ J.T)
+    assert_allclose(g.fingertip_stiffness_from_diagonal, Kd, rtol=1e-7)
+    assert g.fingertip_stiffness_error == pytest.approx(
+        np.linalg.norm(Kd - K_f) / np.linalg.norm(K_f), rel=1e-6)
+
+
+def test_near_singular_finger_reports_without_blow_up():
+    # stretched finger, tilted by the first pitch: the tip cannot move along the finger
+    theta = np.array([0.0, 0.8, 1e-7, 0.0])
+    J, _ = analytic_jacobian(theta)
+    s, U_r, U_lost = controlled_directions(J, 0.005)
+    assert U_lost.shape == (3, 1)
+    along = np.array([np.sin(0.8), 0.0, np.cos(0.8)])
+    assert abs(U_lost[:, 0] @ along) == pytest.approx(1.0, abs=1e-6)
+    K_f = np.diag([150.0, 150.0, 150.0])
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=K_f,
+                     directions=np.eye(3), null_space_stiffness=0.05, singular_value_min=0.005)
+    assert g.near_singular
+    assert np.all(np.isfinite(g.joint_stiffness))
+    assert np.all(np.isfinite(g.fingertip_stiffness_from_diagonal))
+    # nothing beyond what diagonal gains of this size can give over the controlled directions
+    assert np.max(np.abs(g.fingertip_stiffness_from_diagonal)) < 1e5
+    assert_allclose(g.fingertip_stiffness_from_diagonal @ U_lost, 0.0, atol=1e-6)
+    assert np.isfinite(g.fingertip_stiffness_error)
+
+
+def test_bad_shapes_raise():
+    with pytest.raises(ShapeError):
+        joint_stiffness(np.zeros((2, 3)), np.eye(3))
+    with pytest.raises(ShapeError):
+        joint_stiffness(np.zeros((3, 3)), np.eye(2))
+    with pytest.raises(ShapeError):
+        fingertip_stiffness_base([1.0, 2.0], np.eye(3))
+    with pytest.raises(ShapeError):
+        force_stiffness(np.zeros((3, 2, 3)), np.zeros(3))
+    with pytest.raises(InputError):
+        joint_stiffness(np.full((3, 2), np.nan), np.eye(3))
+    with pytest.raises(InputError):
+        finger_gains(finger='f', joints=('a', 'b', 'c'), J=np.eye(3), K_f=np.eye(3),
+                     directions=np.eye(3), force_base=np.ones(3))
