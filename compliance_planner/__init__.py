@@ -19,7 +19,10 @@ __version__ = '0.1.0'
 
 def __getattr__(name: str):
     """Load the public API lazily so that importing the package stays cheap."""
-    from compliance_planner import api
+    import importlib
+    if name.startswith('__'):
+        raise AttributeError(name)
+    api = importlib.import_module('compliance_planner.api')
     if name in api.__all__:
         return getattr(api, name)
     raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
