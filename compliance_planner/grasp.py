@@ -33,12 +33,14 @@ Contact models and their springs (the contact frame's z axis is the inward norma
 """
 
 from dataclasses import dataclass, field
+import math
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.spatial import (
-    axes_for, cross2, FloatArray, Pose, rotation_about_z,
+    axes_for, FloatArray, Pose, rotation_about_z,
 )
 import numpy as np
+import numpy.typing as npt
 
 CONTACT_MODELS = ('point_with_friction', 'frictionless', 'soft_finger')
 
@@ -138,9 +140,10 @@ class Grasp:
 
         :param passive: None for all springs, True for passive ones only, False for planned.
         """
-        return tuple(f'{c.name}.{a}' for c in self.contacts
-                     if passive is None or c.passive == passive
-                     for a in spring_axes(self.space, c.model))
+        st = grasp_structure(self)
+        if passive is None:
+            return st.names
+        return st.passive_names if passive else st.planned_names
 
     def with_center(self, center: Pose) -> 'Grasp':
         """Return the same grasp about another compliance centre."""
@@ -177,6 +180,136 @@ def contact_lever_arms(grasp: Grasp, contacts: tuple[Contact, ...] | None = None
     return p @ R_ref_c
 
 
+@dataclass(frozen=True)
+class GraspStructure:
+    """
+    The parts of a grasp that depend only on its contacts' names, models and passivity.
+
+    Cached per structure, so that planning at a high rate does not rebuild names and index
+    arrays. Spring arrays run over all springs in column order; ``planned``/``passive`` select.
+
+    :ivar names: all spring names ``<contact>.<axis>``.
+    :ivar planned_names: names of the planned springs.
+    :ivar passive_names: names of the passive springs.
+    :ivar spring_contact: contact index of each spring, shape (n_s,).
+    :ivar spring_axis: contact-frame axis index of each spring (0, 1, 2; tz uses 2), (n_s,).
+    :ivar torsion: True for a soft finger's torsion spring, shape (n_s,).
+    :ivar planned: True for springs of planned contacts, shape (n_s,).
+    :ivar sizes: spring count of each contact.
+    :ivar planned_index: (contact, axis, torsion) arrays of the planned springs only.
+    """
+
+    names: tuple[str, ...]
+    planned_names: tuple[str, ...]
+    passive_names: tuple[str, ...]
+    spring_contact: npt.NDArray[np.intp]
+    spring_axis: npt.NDArray[np.intp]
+    torsion: npt.NDArray[np.bool_]
+    planned: npt.NDArray[np.bool_]
+    sizes: tuple[int, ...]
+    planned_index: tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], npt.NDArray[np.bool_]]
+
+
+_STRUCTURES: dict = {}
+
+
+def grasp_structure(grasp: Grasp) -> GraspStructure:
+    """
+    Return the (cached) spring names and index arrays of a grasp.
+
+    :param grasp: the grasp.
+    :return: its structure.
+    :raises InputError: for a contact model that does not exist in the grasp's space.
+    """
+    key = (grasp.space,) + tuple((c.name, c.model, c.stiffness is None) for c in grasp.contacts)
+    st = _STRUCTURES.get(key)
+    if st is not None:
+        return st
+    names, contact, axis, torsion, planned, sizes = [], [], [], [], [], []
+    for i, c in enumerate(grasp.contacts):
+        axes = spring_axes(grasp.space, c.model)
+        sizes.append(len(axes))
+        for a in axes:
+            names.append(f'{c.name}.{a}')
+            contact.append(i)
+            axis.append(2 if a == 'tz' else 'xyz'.index(a))
+            torsion.append(a == 'tz')
+            planned.append(not c.passive)
+    arrays = [np.array(v, dtype=t).reshape(-1) for v, t in
+              ((contact, np.intp), (axis, np.intp), (torsion, bool), (planned, bool))]
+    planned_arr = arrays[3]
+    arrays += [arrays[0][planned_arr], arrays[1][planned_arr], arrays[2][planned_arr]]
+    for arr in arrays:
+        arr.flags.writeable = False
+    st = GraspStructure(
+        names=tuple(names),
+        planned_names=tuple(n for n, p in zip(names, planned) if p),
+        passive_names=tuple(n for n, p in zip(names, planned) if not p),
+        spring_contact=arrays[0], spring_axis=arrays[1], torsion=arrays[2], planned=arrays[3],
+        sizes=tuple(sizes), planned_index=(arrays[4], arrays[5], arrays[6]))
+    if len(_STRUCTURES) > 1024:  # bound the cache; grasps of a running node repeat
+        _STRUCTURES.clear()
+    _STRUCTURES[key] = st
+    return st
+
+
+def contact_geometry(grasp: Grasp) -> tuple[FloatArray, FloatArray]:
+    """
+    Return every contact's frame and lever arm in the compliance frame.
+
+    :param grasp: the grasp.
+    :return: (R_c_contact, shape (n_contacts, 3, 3), columns the contact axes in the compliance
+        frame; r_c, shape (n_contacts, 3), contact points from the compliance centre, m).
+    """
+    contacts = grasp.contacts
+    if not contacts:
+        return np.zeros((0, 3, 3)), np.zeros((0, 3))
+    R_ref_c = grasp.center.rotation
+    R_all = R_ref_c.T @ np.array([c.pose.rotation for c in contacts], dtype=float)
+    r_all = (np.array([c.pose.position for c in contacts], dtype=float)
+             - grasp.center.position) @ R_ref_c
+    return R_all, r_all
+
+
+def grasp_map_from_geometry(space: str, st: GraspStructure, R_all: FloatArray,
+                            r_all: FloatArray, select: npt.NDArray[np.bool_] | None = None
+                            ) -> FloatArray:
+    """
+    Return the rows of G for the selected springs from :func:`contact_geometry` (vectorized).
+
+    :param space: ``'spatial'`` or ``'planar'``.
+    :param st: the grasp's structure.
+    :param R_all: contact frames in the compliance frame, shape (n_contacts, 3, 3).
+    :param r_all: lever arms, shape (n_contacts, 3), m.
+    :param select: springs to keep, shape (n_s,), default all.
+    :return: G, shape (n_selected, n).
+    """
+    if select is st.planned:
+        ci, ai, tz = st.planned_index
+    else:
+        ci, ai, tz = st.spring_contact, st.spring_axis, st.torsion
+        if select is not None:
+            ci, ai, tz = ci[select], ai[select], tz[select]
+    d = R_all[ci, :, ai]  # spring directions (the normal for torsion), (m, 3)
+    r = r_all[ci]
+    if space == 'planar':
+        G = np.empty((d.shape[0], 3))
+        G[:, :2] = d[:, :2]
+        G[:, 2] = r[:, 0] * d[:, 1] - r[:, 1] * d[:, 0]
+        return G
+    # [d, r x d], the cross product written with index arrays (np.cross is slow on small
+    # arrays)
+    G = np.concatenate((d, r[:, _NEXT] * d[:, _PREV] - r[:, _PREV] * d[:, _NEXT]), axis=1)
+    if tz.any():  # torsion about the normal n: g = [0, n]
+        G[tz, 3:] = d[tz]
+        G[tz, :3] = 0.0
+    return G
+
+
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
+
+
 def grasp_map(grasp: Grasp, *, passive: bool | None = None) -> FloatArray:
     """
     Return G = G_o^f, one row per spring (eq. 3 and 11, rows g = [d, r x d]).
@@ -185,25 +318,13 @@ def grasp_map(grasp: Grasp, *, passive: bool | None = None) -> FloatArray:
     :param passive: None for all springs, True for passive ones only, False for planned.
     :return: G, shape (n_springs, n) with n = 6 (spatial) or 3 (planar).
     """
-    contacts = tuple(c for c in grasp.contacts if passive is None or c.passive == passive)
-    R_ref_c = grasp.center.rotation
-    r_all = contact_lever_arms(grasp, contacts)
-    rows = []
-    for c, r in zip(contacts, r_all):
-        R_c_contact = R_ref_c.T @ c.pose.rotation  # contact axes in the compliance frame
-        for axis in spring_axes(grasp.space, c.model):
-            if grasp.space == 'planar':
-                d = R_c_contact[:2, 'xy'.index(axis)]
-                rows.append([d[0], d[1], cross2(r[:2], d)])
-            elif axis == 'tz':
-                rows.append(np.concatenate([np.zeros(3), R_c_contact[:, 2]]))
-            else:
-                d = R_c_contact[:, 'xyz'.index(axis)]
-                rows.append(np.concatenate([d, np.cross(r, d)]))
-    return np.array(rows, dtype=float).reshape(len(rows), grasp.dim)
+    st = grasp_structure(grasp)
+    R_all, r_all = contact_geometry(grasp)
+    select = None if passive is None else (~st.planned if passive else st.planned)
+    return grasp_map_from_geometry(grasp.space, st, R_all, r_all, select)
 
 
-def grasp_length(grasp: Grasp) -> float:
+def grasp_length(grasp: Grasp, r_all: FloatArray | None = None) -> float:
     """
     Return a characteristic length L of the grasp: the largest contact distance from the centre.
 
@@ -211,8 +332,9 @@ def grasp_length(grasp: Grasp) -> float:
     contacts sit at the centre.
 
     :param grasp: the grasp.
+    :param r_all: its lever arms (:func:`contact_lever_arms`), if already computed.
     :return: L, m.
     """
-    r = contact_lever_arms(grasp)
-    L = float(np.max(np.linalg.norm(r, axis=1))) if len(r) else 0.0
+    r = contact_lever_arms(grasp) if r_all is None else r_all
+    L = math.sqrt(float((r * r).sum(axis=1).max())) if len(r) else 0.0
     return L if L > 1e-12 else 1.0

@@ -30,22 +30,43 @@ equal residual it prefers the one of least norm, measured per column in units of
 contribution (the most even springs), by a small proximal term followed by an exact polish on
 the free springs. Feasibility is decided on the residual with a tolerance, never with exact
 equalities (an exact equality LP calls about 1 in 64 truly feasible random grasps infeasible).
+
+Fast path (the node plans at up to 1 kHz). When the requested rows of the scaled B have full
+column rank the bounded least-squares minimizer is unique, so "most even" has nothing to
+choose and the proximal term and polish are skipped: the same minimizer is computed directly.
+Full rank is proven without an SVD by a Cholesky certificate, cond(B) <= ||R||_F ||R^-1||_F <=
+1e6 with H = B^T B = R^T R (four orders of magnitude inside the rank threshold of 1e-10, so
+the rank is the one the SVD would count); otherwise the rank comes from singular values as
+before. With that factor, if cond <= 1e4, the unconstrained minimizer is solved on the normal
+equations with one refinement step and kept when it lies within the bounds (then it is also
+the bounded minimizer); else NNLS (no upper bounds) or daqp solves the box problem exactly.
+Rank-deficient problems (e.g. 10 fingers, 30 springs for rank 20) keep proximal + polish. The
+feasibility scale uses ||A||_F (free from H) where it used ||A||_2; they differ by at most
+sqrt(rank), and only the 1e-8 tolerance depends on it.
 """
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+import functools
+from functools import lru_cache
 import math
 from types import MappingProxyType
-from typing import Mapping, Sequence
 
 from compliance_planner.errors import InputError, ShapeError
-from compliance_planner.grasp import Grasp, grasp_length, grasp_map, spring_axes
+from compliance_planner.grasp import (
+    contact_geometry, Grasp, grasp_length, grasp_map_from_geometry, grasp_structure,
+    GraspStructure, spring_axes,
+)
 from compliance_planner.spatial import (
-    element_names, elements_to_symmetric, FloatArray, Pose, symmetric_to_elements,
+    check_finite, check_symmetric, element_names, elements_to_symmetric, FloatArray, Pose,
+    symmetric_to_elements,
 )
 from compliance_planner.stiffness_mapping import (
     fingertip_stiffness, passive_stiffness, preload_stiffness, stiffness_mapping_matrix,
 )
 import numpy as np
+import numpy.typing as npt
+from scipy.linalg.lapack import dgesdd, dpotrf, dpotrs, dtrtri
 from scipy.optimize import linprog, nnls
 
 CLASSES = ('zero', 'positive', 'negative', 'free')
@@ -58,11 +79,19 @@ FEASIBILITY_RTOL = 1e-8
 PROXIMAL_RTOL = 1e-4
 
 
+@lru_cache(maxsize=None)
+def _row_exponents(space: str) -> FloatArray:
+    """Return minus the number of rotational axes in each element (cached per space)."""
+    rotational = {'rx', 'ry', 'rz', 'phi'}
+    out = np.array([-float(sum(a in rotational for a in name.split('_')))
+                    for name in element_names(space)])
+    out.flags.writeable = False
+    return out
+
+
 def _row_scale(space: str, L: float) -> FloatArray:
     """Return s_e = L^-(number of rotational axes in element e), one per element."""
-    rotational = {'rx', 'ry', 'rz', 'phi'}
-    return np.array([L ** -sum(a in rotational for a in name.split('_'))
-                     for name in element_names(space)])
+    return np.float64(L) ** _row_exponents(space)
 
 
 def classify_rows(B_scaled: FloatArray, *, rtol: float = CLASSIFICATION_RTOL) -> list[str]:
@@ -76,21 +105,84 @@ def classify_rows(B_scaled: FloatArray, *, rtol: float = CLASSIFICATION_RTOL) ->
     :param rtol: entries below rtol times the largest magnitude count as zero.
     :return: one class per row.
     """
+    return [CLASSES[c] for c in _class_codes(B_scaled, rtol).tolist()]
+
+
+def _class_codes(B_scaled: FloatArray, rtol: float = CLASSIFICATION_RTOL
+                 ) -> npt.NDArray[np.intp]:
+    """Return 0 zero, 1 positive, 2 negative, 3 free per row (indices into CLASSES)."""
     if B_scaled.size == 0:
-        return ['zero'] * B_scaled.shape[0]
-    tol = rtol * float(np.max(np.abs(B_scaled)))
-    pos = np.any(B_scaled > tol, axis=1)
-    neg = np.any(B_scaled < -tol, axis=1)
-    return ['free' if p and n else 'positive' if p else 'negative' if n else 'zero'
-            for p, n in zip(pos, neg)]
+        return np.zeros(B_scaled.shape[0], dtype=np.intp)
+    row_max = B_scaled.max(axis=1)
+    row_min = B_scaled.min(axis=1)
+    tol = rtol * max(float(row_max.max()), -float(row_min.min()))
+    return (row_max > tol) + 2 * (row_min < -tol)
+
+
+def _singular_values(M: FloatArray) -> FloatArray:
+    """Return the singular values of M, largest first (LAPACK gesdd, no vectors)."""
+    if M.size == 0:
+        return np.zeros(0)
+    s, info = dgesdd(M, compute_uv=0)[1::2]
+    if info != 0:  # pragma: no cover - gesdd fails only on NaN input
+        return np.linalg.svd(M, compute_uv=False)
+    return s
+
+
+def _rank_of(s: FloatArray) -> int:
+    """Return the numerical rank from singular values: those above 1e-10 of the largest."""
+    if s.size == 0 or not s[0] > 0:
+        return 0
+    return int(np.count_nonzero(s > 1e-10 * s[0]))
 
 
 def _rank(M: FloatArray) -> int:
     """Return the numerical rank of M with a tolerance relative to its largest singular value."""
-    if M.size == 0:
-        return 0
-    s = np.linalg.svd(M, compute_uv=False)
-    return int(np.sum(s > 1e-10 * s[0])) if s[0] > 0 else 0
+    return _rank_of(_singular_values(M))
+
+
+#: A Cholesky certificate of cond(M) <= this proves full column rank (the rank threshold is
+#: 1e-10 of the largest singular value, four orders of magnitude away).
+_CERTIFIED_COND = 1e6
+#: Below this certified condition number the normal equations (plus one refinement step) are
+#: accurate to about cond^2 eps^2 + cond eps, far inside the feasibility tolerance.
+_NORMAL_EQUATIONS_COND = 1e4
+
+
+@dataclass(frozen=True)
+class _Certificate:
+    """
+    A proof that M (n_e, n_k) has full column rank, and the factor that solves with it.
+
+    ``R`` is the upper Cholesky factor of H = M^T M. Since cond(M) = cond(R) <=
+    ||R||_F ||R^-1||_F = ``cond_bound``, a bound below :data:`_CERTIFIED_COND` proves that every
+    singular value of M exceeds 1e-6 of the largest, so the SVD rank test (1e-10) counts all
+    n_k: the same rank, without the SVD.
+    """
+
+    R: FloatArray
+    cond_bound: float
+    frobenius: float
+
+
+def _certify(M: FloatArray) -> _Certificate | None:
+    """Return a full-column-rank certificate of M, or None when it cannot be given cheaply."""
+    n_e, n_k = M.shape
+    if n_k == 0 or n_k > n_e:
+        return None
+    H = M.T @ M
+    R, info = dpotrf(H, lower=0, clean=1)
+    if info != 0:
+        return None
+    R_inv, info = dtrtri(R, lower=0)
+    if info != 0:
+        return None
+    frobenius_sq = float(H.trace())  # = ||M||_F^2 = ||R||_F^2
+    frobenius = math.sqrt(frobenius_sq)
+    cond_bound = math.sqrt(frobenius_sq * float((R_inv * R_inv).sum()))
+    if not cond_bound <= _CERTIFIED_COND:
+        return None
+    return _Certificate(R, cond_bound, frobenius)
 
 
 @dataclass(frozen=True)
@@ -107,6 +199,7 @@ class Analysis:
     :ivar rank: numerical rank of the scaled B.
     :ivar length_scale: L used to scale rows, m.
     :ivar passive_columns: springs of passive contacts (not planned).
+    :ivar row_scale: s_e per element (1, 1/L, 1/L^2), shape (n_e,).
     """
 
     space: str
@@ -136,23 +229,62 @@ def analyze_grasp(grasp: Grasp) -> Analysis:
     :param grasp: the grasp.
     :return: the analysis.
     """
-    G = grasp_map(grasp, passive=False)
+    return _analyze(grasp).analysis
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """What a plan reuses from the analysis it builds (private)."""
+
+    analysis: Analysis
+    structure: GraspStructure
+    R_all: FloatArray | None
+    B_scaled: FloatArray
+    zero_rows: npt.NDArray[np.bool_]
+    certificate: _Certificate | None
+    zero_rows_negligible: bool
+
+
+def _analyze(grasp: Grasp) -> _Prepared:
+    """Return the analysis with the structure, geometry and scaled B it was built from."""
+    st = grasp_structure(grasp)
+    R_all, r_all = contact_geometry(grasp)
+    G = grasp_map_from_geometry(grasp.space, st, R_all, r_all, st.planned)
     B = stiffness_mapping_matrix(G)
-    L = grasp_length(grasp)
+    L = grasp_length(grasp, r_all)
     s = _row_scale(grasp.space, L)
     Bs = B * s[:, None]
     names = element_names(grasp.space)
-    classes = classify_rows(Bs)
-    return Analysis(space=grasp.space, axes=grasp.axes, elements=names,
-                    columns=grasp.spring_names(passive=False), B=B,
-                    classification=MappingProxyType(dict(zip(names, classes))),
-                    rank=_rank(Bs), length_scale=L,
-                    passive_columns=grasp.spring_names(passive=True), row_scale=s)
+    codes = _class_codes(Bs)
+    zero = codes == 0
+    cert = _certify(Bs)
+    rank = len(st.planned_names) if cert is not None else _rank(Bs)
+    an = Analysis(space=grasp.space, axes=grasp.axes, elements=names,
+                  columns=st.planned_names, B=B,
+                  classification=MappingProxyType(dict(zip(names, [CLASSES[c] for c in
+                                                                   codes.tolist()]))),
+                  rank=rank, length_scale=L,
+                  passive_columns=st.passive_names, row_scale=s)
+    return _Prepared(an, st, R_all, Bs, zero, cert, _negligible_rows(Bs, zero))
 
 
-def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | None = None
-            ) -> tuple[FloatArray, FloatArray]:
+def _prepared_from(grasp: Grasp, an: Analysis) -> _Prepared:
+    """Return the plan inputs for an analysis the caller computed."""
+    zero = np.fromiter((v == 'zero' for v in an.classification.values()), dtype=bool,
+                       count=len(an.elements))
+    Bs = an.B * an.row_scale[:, None]
+    negligible = _negligible_rows(Bs, zero)
+    return _Prepared(an, grasp_structure(grasp), None, Bs, zero,
+                     _certify(Bs) if negligible else None, negligible)
+
+
+def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | None = None,
+            n_planned: int | None = None) -> tuple[FloatArray, FloatArray]:
     """Return per-spring bounds of the planned springs (default [0, inf))."""
+    if lower is None and upper is None and all(
+            c.lower is None and c.upper is None for c in grasp.contacts):
+        n = len(grasp.spring_names(passive=False)) if n_planned is None else n_planned
+        return np.zeros(n), np.full(n, np.inf)
     lo, hi = [], []
     for c in grasp.contacts:
         if c.passive:
@@ -206,7 +338,25 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
     return np.clip(res.x, lo, hi)
 
 
-def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+def _interior_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
+                  R: FloatArray) -> FloatArray | None:
+    """
+    Return the unconstrained least-squares k of A k = y if it lies within the bounds, else None.
+
+    For A of full column rank the minimizer is unique, so when it is inside the box it is also
+    the bounded minimizer. Solved on the normal equations with the Cholesky factor R of A^T A
+    (from the rank certificate) and one step of iterative refinement; the caller uses it only
+    when cond(A) <= 1e4. None sends the caller to the active-set solvers.
+    """
+    k = dpotrs(R, A.T @ y, lower=0)[0]
+    k = k + dpotrs(R, A.T @ (y - A @ k), lower=0)[0]
+    if (k >= lo).all() and (k <= hi).all():
+        return k
+    return None
+
+
+def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, *,
+                  full_column_rank: bool = False) -> FloatArray:
     """
     Return the bounded least-squares springs of A k = y, the most even among equal residuals.
 
@@ -214,11 +364,16 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray) 
     :param y: weighted, row-scaled target, shape (n_e,).
     :param lo: lower bounds, shape (n_k,).
     :param hi: upper bounds, shape (n_k,), inf for none.
+    :param full_column_rank: the caller knows that A has rank n_k (from its singular values):
+        the bounded least-squares minimizer is then unique and is solved for directly, with no
+        proximal term or polish.
     :return: springs, shape (n_k,), within the bounds.
     """
     n = A.shape[1]
     if n == 0:
         return np.zeros(0)
+    if full_column_rank:
+        return _box_lsq(A, y, lo, hi, None)
     col = np.linalg.norm(A, axis=0)
     col = np.where(col > 0, col, 1.0)
     sigma = float(np.max(col))
@@ -346,15 +501,20 @@ def _json_float(v: float) -> float | None:
 
 def _check_matrix(field_name: str, K, n: int, *, symmetric: bool = True) -> FloatArray:
     """Return K as an (n, n) float array, checking shape, finiteness and symmetry."""
-    from compliance_planner.spatial import check_finite, check_symmetric
     K = check_finite(field_name, K)
     if K.shape != (n, n):
         raise ShapeError(field_name, f'({n}, {n})', str(K.shape))
-    return check_symmetric(field_name, K) if symmetric else K
+    if not symmetric:
+        return K
+    if (K == K.T).all():  # exactly symmetric: (K + K^T) / 2 would return K itself
+        return K.copy()
+    return check_symmetric(field_name, K)
 
 
 def _fixed_stiffness(grasp: Grasp) -> FloatArray:
     """Return the passive plus (symmetric part of the) preload contribution to K_o."""
+    if all(c.stiffness is None and c.force is None for c in grasp.contacts):
+        return np.zeros((grasp.dim, grasp.dim))
     K_geo = preload_stiffness(grasp)
     return passive_stiffness(grasp) + 0.5 * (K_geo + K_geo.T)
 
@@ -385,50 +545,126 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     K_des = _check_matrix('desired_stiffness', desired, n)
     if weights is None:
         weights = grasp.weights
-    W = np.ones((n, n)) if weights is None else _check_matrix('weights', weights, n)
-    if np.any(W < 0):
-        raise InputError('weights', 'weights must be >= 0')
-    an = analysis if analysis is not None else analyze_grasp(grasp)
-    lo, hi = _bounds(grasp, lower, upper)
+    if weights is None:
+        W = None
+    else:
+        W = _check_matrix('weights', weights, n)
+        if (W < 0).any():
+            raise InputError('weights', 'weights must be >= 0')
+        if (W == 1.0).all():
+            W = None  # the same as no weights; keeps the faster path
+    prep = _analyze(grasp) if analysis is None else _prepared_from(grasp, analysis)
+    an = prep.analysis
+    n_k = len(an.columns)
+    lo, hi = _bounds(grasp, lower, upper, n_k)
     K_fixed = _fixed_stiffness(grasp)
     b_des = symmetric_to_elements(K_des)
     b_fixed = symmetric_to_elements(K_fixed)
-    w = symmetric_to_elements(W)
-    sw = np.sqrt(w) * an.row_scale
-    A = an.B * sw[:, None]
+    if W is None:
+        sw = an.row_scale
+        A = prep.B_scaled
+        nonzero_rows = ~prep.zero_rows
+    else:
+        w = symmetric_to_elements(W)
+        sw = np.sqrt(w) * an.row_scale
+        A = an.B * sw[:, None]
+        nonzero_rows = (w > 0) & ~prep.zero_rows
     y = sw * (b_des - b_fixed)
-    k = solve_springs(A, y, lo, hi)
+    # rank of the requested rows that are not forced zero: certified full by a Cholesky
+    # factor when possible (the factor then also solves), else counted from singular values
+    n_nonzero = int(np.count_nonzero(nonzero_rows))
+    if W is None:
+        negligible, cert = prep.zero_rows_negligible, prep.certificate
+    else:
+        negligible = _negligible_rows(A, prep.zero_rows)
+        cert = _certify(A) if negligible else None
+    if cert is None and not negligible and n_nonzero:
+        cert = _certify(A[nonzero_rows])
+    if cert is not None:
+        requested_rank, scale_A = n_k, cert.frobenius
+    else:
+        sv = _singular_values(A[nonzero_rows]) if n_nonzero else np.zeros(0)
+        requested_rank, scale_A = _rank_of(sv), math.sqrt(float(sv @ sv))
+    missing = max(0, n_nonzero - requested_rank)
+    unique = requested_rank == n_k
+    k = None
+    if negligible and cert is not None and cert.cond_bound <= _NORMAL_EQUATIONS_COND:
+        k = _interior_lsq(A, y, lo, hi, cert.R)
+    if k is None:
+        k = solve_springs(A, y, lo, hi, full_column_rank=unique)
     achieved = an.B @ k + b_fixed
     residual = achieved - b_des
-    size = float(np.linalg.norm(sw * b_des)) + float(np.linalg.norm(sw * b_fixed))
-    size = max(size, float(np.linalg.norm(A, ord=2) * np.max(np.abs(k), initial=0.0)))
+    size = _norm(sw * b_des) + _norm(sw * b_fixed)
+    k_max = float(np.abs(k).max()) if n_k else 0.0
+    size = max(size, scale_A * k_max)
     tol = FEASIBILITY_RTOL * size + 1e-300
-    feasible = bool(np.linalg.norm(sw * residual) <= tol)
-    requested = w > 0
-    nonzero_rows = requested & np.array([an.classification[e] != 'zero' for e in an.elements])
-    requested_rank = _rank(A[nonzero_rows]) if np.any(nonzero_rows) else 0
-    missing = max(0, int(np.sum(nonzero_rows)) - requested_rank)
-    culprits: list[Culprit] = []
+    feasible = _norm(sw * residual) <= tol
+    culprits: tuple[Culprit, ...] = ()
     if not feasible:
-        culprits = _culprits(an, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
-                             int(np.sum(nonzero_rows)), requested_rank, missing)
-    springs = dict(zip(an.columns, (float(v) for v in k)))
+        culprits = tuple(_culprits(an, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
+                                   n_nonzero, requested_rank, missing))
     all_springs = _all_springs(grasp, k)
     ranges = None
     if with_ranges:
-        ranges = element_ranges(grasp, analysis=an, lower=lower, upper=upper)
+        ranges = MappingProxyType(element_ranges(grasp, analysis=an, lower=lower, upper=upper))
     return PlanResult(
-        analysis=an, feasible=feasible, springs=MappingProxyType(springs), spring_vector=k,
-        fingertip_stiffness=MappingProxyType(fingertip_stiffness(grasp, all_springs)),
-        desired_stiffness=K_des, weights=W,
+        analysis=an, feasible=feasible, springs=MappingProxyType(dict(zip(an.columns,
+                                                                          k.tolist()))),
+        spring_vector=k,
+        fingertip_stiffness=_LazyMapping(functools.partial(
+            fingertip_stiffness, grasp, all_springs, R_all=prep.R_all,
+            structure=prep.structure)),
+        desired_stiffness=K_des, weights=np.ones((n, n)) if W is None else W,
         achieved_stiffness=elements_to_symmetric(achieved, n), fixed_stiffness=K_fixed,
-        residual=MappingProxyType(dict(zip(an.elements, (float(v) for v in residual)))),
-        culprits=tuple(culprits), requested_rank=requested_rank, missing_springs=missing,
-        ranges=None if ranges is None else MappingProxyType(ranges))
+        residual=MappingProxyType(dict(zip(an.elements, residual.tolist()))),
+        culprits=culprits, requested_rank=requested_rank, missing_springs=missing,
+        ranges=ranges)
+
+
+class _LazyMapping(Mapping):
+    """A read-only mapping built on first access (keeps per-contact 3x3s off the hot path)."""
+
+    __slots__ = ('_build', '_data')
+
+    def __init__(self, build) -> None:
+        self._build = build
+        self._data = None
+
+    def _get(self) -> dict:
+        if self._data is None:
+            self._data = self._build()
+            self._build = None
+        return self._data
+
+    def __getitem__(self, key):
+        return self._get()[key]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+    def __repr__(self) -> str:
+        return repr(self._get())
+
+
+def _norm(v: FloatArray) -> float:
+    """Return the 2-norm of a vector (cheaper than numpy.linalg.norm on small vectors)."""
+    return math.sqrt(float(v @ v))
+
+
+def _negligible_rows(A: FloatArray, rows: npt.NDArray[np.bool_]) -> bool:
+    """Return True when dropping these rows cannot move A's singular values beyond rounding."""
+    if not rows.any():
+        return True
+    return float(np.abs(A[rows]).max()) <= 1e-13 * max(float(np.abs(A).max()), 1e-300)
 
 
 def _all_springs(grasp: Grasp, k: FloatArray) -> FloatArray:
     """Return every spring (planned and passive) in the grasp's column order."""
+    if all(c.stiffness is None for c in grasp.contacts):
+        return k
     out = []
     i = 0
     for c in grasp.contacts:
@@ -476,8 +712,9 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
                 reason = (f'{e} can only be at most {_fmt(fixed)} with these contacts; '
                           f'{_fmt(v)} was asked')
         else:
-            low = float(_element_extreme(an.B[i], lo, hi, +1)) + fixed
-            high = float(-_element_extreme(an.B[i], lo, hi, -1)) + fixed
+            row = _classified_rows(an)[i]
+            low = float(_element_extreme(row, lo, hi, +1)) + fixed
+            high = float(-_element_extreme(row, lo, hi, -1)) + fixed
             if v < low - 1e-9 * max(abs(low), 1.0) or v > high + 1e-9 * max(abs(high), 1.0):
                 reason = (f'{e} can only reach [{_fmt(low)}, {_fmt(high)}] within the spring '
                           f'bounds; {_fmt(v)} was asked')
@@ -492,6 +729,20 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
                           f'{_fmt(float(achieved[i]))} is the nearest')
         out.append(Culprit(e, v, float(achieved[i]), cls, reason))
     return out
+
+
+def _classified_rows(an: Analysis) -> FloatArray:
+    """
+    Return B with the entries that classification counts as zero set to exactly zero.
+
+    Rounding leaves +-1e-16 in rows that are structurally zero (cos(pi), quaternions); over an
+    unbounded box such an entry would turn an element forced to zero into (-inf, inf).
+    """
+    Bs = an.B * an.row_scale[:, None]
+    if not Bs.size:
+        return an.B
+    tol = CLASSIFICATION_RTOL * float(np.abs(Bs).max())
+    return np.where(np.abs(Bs) > tol, an.B, 0.0)
 
 
 def _element_extreme(row: FloatArray, lo: FloatArray, hi: FloatArray, sign: int) -> float:
@@ -528,10 +779,11 @@ def element_ranges(grasp: Grasp, *, analysis: Analysis | None = None,
             raise InputError('element', f'unknown element {e!r}; known: {", ".join(an.elements)}')
     out: dict[str, tuple[float, float]] = {}
     if not hold:
+        B_clean = _classified_rows(an)
         for e in names:
             i = index[e]
-            out[e] = (_element_extreme(an.B[i], lo, hi, +1) + b_fixed[i],
-                      -_element_extreme(an.B[i], lo, hi, -1) + b_fixed[i])
+            out[e] = (_element_extreme(B_clean[i], lo, hi, +1) + b_fixed[i],
+                      -_element_extreme(B_clean[i], lo, hi, -1) + b_fixed[i])
         return out
     s = an.row_scale
     held = [index[e] for e in hold]

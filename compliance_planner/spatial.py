@@ -35,6 +35,7 @@ Conventions
 """
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 from compliance_planner.errors import InputError, ShapeError
 import numpy as np
@@ -64,17 +65,23 @@ def axes_for(space: str) -> tuple[str, ...]:
     raise InputError('space', f"expected 'spatial' or 'planar', got {space!r}")
 
 
+@lru_cache(maxsize=None)
 def upper_triangle_indices(n: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
     """
     Return row and column indices of the upper triangle of an n x n matrix, row-major.
+
+    The arrays are cached per n and read-only.
 
     :param n: matrix size.
     :return: (rows, cols), each of length n (n + 1) / 2.
     """
     rows, cols = np.triu_indices(n)
+    rows.flags.writeable = False
+    cols.flags.writeable = False
     return rows, cols
 
 
+@lru_cache(maxsize=None)
 def element_names(space: str) -> tuple[str, ...]:
     """
     Return the names of the unique stiffness elements (K_oo) of a space, in order.
@@ -96,7 +103,7 @@ def symmetric_to_elements(K: FloatArray) -> FloatArray:
     """
     K = np.asarray(K, dtype=float)
     rows, cols = upper_triangle_indices(K.shape[0])
-    return K[rows, cols].copy()
+    return K[rows, cols]
 
 
 def elements_to_symmetric(k: FloatArray, n: int) -> FloatArray:
@@ -298,7 +305,7 @@ def check_finite(field: str, value: FloatArray) -> FloatArray:
     :raises InputError: if a value is not finite.
     """
     arr = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))
         raise InputError(field, f'non-finite value at index {bad[0].tolist()}')
     return arr
@@ -318,8 +325,11 @@ def check_symmetric(field: str, K: FloatArray, *, rtol: float = 1e-9) -> FloatAr
     K = check_finite(field, K)
     if K.ndim != 2 or K.shape[0] != K.shape[1]:
         raise ShapeError(field, 'a square matrix', str(K.shape))
-    scale = max(float(np.max(np.abs(K))) if K.size else 0.0, 1e-300)
-    asym = float(np.max(np.abs(K - K.T))) if K.size else 0.0
+    if not K.size:
+        return K.copy()
+    diff = K - K.T
+    scale = max(float(np.abs(K).max()), 1e-300)
+    asym = float(np.abs(diff).max())
     if asym > rtol * scale:
         i, j = np.unravel_index(int(np.argmax(np.abs(K - K.T))), K.shape)
         raise InputError(field, f'matrix is not symmetric: [{i}][{j}]={K[i, j]:.6g} but '

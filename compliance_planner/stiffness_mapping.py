@@ -24,7 +24,10 @@ Symbols (n_s springs, n = 6 spatial or 3 planar, n_e = n (n + 1) / 2 unique elem
 """
 
 from compliance_planner.errors import InputError, ShapeError
-from compliance_planner.grasp import contact_lever_arms, Grasp, grasp_map, spring_axes
+from compliance_planner.grasp import (
+    contact_geometry, contact_lever_arms, Grasp, grasp_map, grasp_structure, GraspStructure,
+    spring_axes,
+)
 from compliance_planner.spatial import (
     FloatArray, Pose, rotation_exp, skew, upper_triangle_indices,
 )
@@ -40,7 +43,7 @@ def stiffness_mapping_matrix(G: FloatArray) -> FloatArray:
     """
     G = np.asarray(G, dtype=float)
     rows, cols = upper_triangle_indices(G.shape[1])
-    return (G[:, rows] * G[:, cols]).T
+    return G.T[rows] * G.T[cols]
 
 
 def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None = None
@@ -227,12 +230,15 @@ def passive_stiffness(grasp: Grasp) -> FloatArray:
     passive = [c for c in grasp.contacts if c.passive]
     if not passive:
         return np.zeros((grasp.dim, grasp.dim))
-    k = np.concatenate([c.stiffness for c in passive])
+    k = np.concatenate([np.asarray(c.stiffness, dtype=float).reshape(-1) for c in passive])
     G_p = grasp_map(grasp, passive=True)
     return (G_p.T * k) @ G_p
 
 
-def fingertip_stiffness(grasp: Grasp, springs: FloatArray) -> dict[str, dict[str, FloatArray]]:
+def fingertip_stiffness(grasp: Grasp, springs: FloatArray, *,
+                        R_all: FloatArray | None = None,
+                        structure: GraspStructure | None = None
+                        ) -> dict[str, dict[str, FloatArray]]:
     """
     Return each contact's 3x3 translational fingertip stiffness from its springs.
 
@@ -241,23 +247,29 @@ def fingertip_stiffness(grasp: Grasp, springs: FloatArray) -> dict[str, dict[str
 
     :param grasp: the grasp (spatial or planar; planar blocks are 3x3 with z zero).
     :param springs: stiffness of every spring, in column order of :meth:`Grasp.spring_names`.
+    :param R_all: the contact frames of :func:`~compliance_planner.grasp.contact_geometry`, if
+        already computed.
+    :param structure: :func:`~compliance_planner.grasp.grasp_structure` of the grasp, if known.
     :return: ``{contact: {'compliance_frame': 3x3, 'contact_frame': 3x3}}``.
     """
-    out = {}
-    start = 0
-    R_ref_c = grasp.center.rotation
-    for c in grasp.contacts:
-        axes = spring_axes(grasp.space, c.model)
-        k = np.asarray(springs[start:start + len(axes)], dtype=float)
-        start += len(axes)
-        diag = np.zeros(3)
-        for axis, value in zip(axes, k):
-            if axis != 'tz':
-                diag['xyz'.index(axis)] = value
-        R = R_ref_c.T @ c.pose.rotation
-        out[c.name] = {'contact_frame': np.diag(diag),
-                       'compliance_frame': (R * diag) @ R.T}
-    return out
+    st = grasp_structure(grasp) if structure is None else structure
+    n_c = len(grasp.contacts)
+    if R_all is None:
+        R_all = contact_geometry(grasp)[0]
+    k = np.asarray(springs, dtype=float).reshape(-1)
+    if k.size != len(st.names):
+        raise ShapeError('springs', f'({len(st.names)},)', f'({k.size},)')
+    diag = np.zeros((n_c, 3))
+    keep = ~st.torsion
+    diag[st.spring_contact[keep], st.spring_axis[keep]] = k[keep]
+    contact = np.zeros((n_c, 3, 3))
+    contact[:, _DIAG, _DIAG] = diag
+    compliance = (R_all * diag[:, None, :]) @ R_all.transpose(0, 2, 1)
+    return {c.name: {'contact_frame': contact[i], 'compliance_frame': compliance[i]}
+            for i, c in enumerate(grasp.contacts)}
+
+
+_DIAG = np.arange(3)
 
 
 __all__ = ['contact_forces', 'contact_wrench', 'fingertip_stiffness', 'forward_stiffness',

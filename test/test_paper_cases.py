@@ -555,10 +555,8 @@ def test_pen_files_passive_saddle():
         assert len(a.columns) == 9
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'core bug, planning.element_ranges: without `hold` it takes each element range from the '
-    'raw row of B, with no tolerance; a row that classify_rows calls `zero` but that holds '
-    '+-1e-16 from rounding (cos(pi), quaternions) gets (-inf, inf) instead of (0, 0)'))
+# Rows that classify_rows calls `zero` can hold +-1e-16 from rounding (cos(pi), quaternions);
+# element_ranges must ignore those entries as the classification does, else (-inf, inf).
 @pytest.mark.parametrize('name', ['straight_peg_o1.yaml', 'l_peg_3d.yaml'])
 def test_forced_zero_elements_have_zero_range(name):
     g = load_grasp(EXAMPLES / name)

@@ -1,0 +1,161 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""The compliance-planner command: exit status and JSON fields, on grasp files in tmp_path."""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+# not "from compliance_planner import cli": the package's lazy __getattr__ recurses on it
+import compliance_planner.cli as cli
+from compliance_planner.spatial import element_names
+import numpy as np
+import pytest
+import yaml
+
+ABOVE = [[0.05, 0.0, 0.02], [-0.03, 0.04, 0.03], [-0.02, -0.05, 0.01]]
+
+
+def write_grasp(tmp_path, desired, *, name='grasp.yaml', stiffness=None, **extra):
+    """Write a grasp of three aligned point contacts above the centre; return its path."""
+    contacts = []
+    for i, p in enumerate(ABOVE):
+        c = {'name': f'f{i}', 'position': p, 'orientation': [0.0, 0.0, 0.0, 1.0]}
+        if stiffness is not None:
+            c['stiffness'] = stiffness
+        contacts.append(c)
+    data = {'space': 'spatial', 'contacts': contacts, **extra}
+    if desired is not None:
+        data['desired_stiffness'] = np.asarray(desired, dtype=float).tolist()
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def feasible_target():
+    """Return the K_o of 300 N/m on every spring (plannable by construction)."""
+    K = np.zeros((6, 6))
+    for p in ABOVE:
+        for d in np.eye(3):
+            g = np.concatenate([d, np.cross(p, d)])
+            K += 300.0 * np.outer(g, g)
+    return K
+
+
+def run(capsys, argv):
+    """Run the command in-process; return (exit status, stdout, stderr)."""
+    rc = cli.main(argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+ANALYZE_FIELDS = {'space', 'axes', 'elements', 'columns', 'B', 'classification', 'rank'}
+
+
+def test_analyze_json(tmp_path, capsys):
+    rc, out, _ = run(capsys, ['analyze', write_grasp(tmp_path, None), '--json'])
+    assert rc == 0
+    data = json.loads(out)
+    assert ANALYZE_FIELDS <= set(data)
+    assert data['elements'] == list(element_names('spatial'))
+    assert data['columns'] == [f'f{i}.{a}' for i in range(3) for a in 'xyz']
+    assert np.shape(data['B']) == (21, 9)
+    assert data['classification']['x_ry'] == 'positive'
+    assert data['classification']['x_y'] == 'zero'
+    assert data['rank'] == int(np.linalg.matrix_rank(np.array(data['B'])))
+
+
+def test_analyze_text(tmp_path, capsys):
+    rc, out, _ = run(capsys, ['analyze', write_grasp(tmp_path, None)])
+    assert rc == 0
+    assert 'x_ry' in out and 'positive' in out and 'rank' in out
+
+
+def test_forward_json(tmp_path, capsys):
+    path = write_grasp(tmp_path, None, stiffness=[300.0, 300.0, 300.0])
+    rc, out, _ = run(capsys, ['forward', path, '--json'])
+    assert rc == 0
+    data = json.loads(out)
+    assert {'elements', 'stiffness'} <= set(data)
+    np.testing.assert_allclose(data['stiffness'], feasible_target(), rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize('ranges', [False, True])
+def test_plan_json_feasible(tmp_path, capsys, ranges):
+    argv = ['plan', write_grasp(tmp_path, feasible_target()), '--json']
+    rc, out, _ = run(capsys, argv + (['--ranges'] if ranges else []))
+    assert rc == 0
+    data = json.loads(out)
+    assert ANALYZE_FIELDS | {'feasible', 'springs', 'fingertip_stiffness',
+                             'achieved_stiffness', 'residual', 'culprits'} <= set(data)
+    assert data['feasible'] is True and data['culprits'] == []
+    assert set(data['springs']) == set(data['columns'])
+    assert all(v == pytest.approx(300.0, rel=1e-9) for v in data['springs'].values())
+    frames = data['fingertip_stiffness']['f0']
+    assert set(frames) == {'compliance_frame', 'contact_frame'}
+    np.testing.assert_allclose(frames['contact_frame'], np.eye(3) * 300.0, rtol=1e-9)
+    np.testing.assert_allclose(data['achieved_stiffness'], feasible_target(), rtol=1e-9,
+                               atol=1e-9)
+    assert set(data['residual']) == set(element_names('spatial'))
+    if ranges:
+        assert data['ranges']['x_x'] == [0.0, None]  # unbounded above: JSON null
+        assert data['ranges']['x_y'] == [0.0, 0.0]
+    else:
+        assert 'ranges' not in data
+
+
+def test_plan_infeasible_exits_1_and_still_prints_the_nearest_plan(tmp_path, capsys):
+    K = feasible_target()
+    K[0, 4] = K[4, 0] = -3.0  # x_ry is sign-fixed positive here
+    rc, out, _ = run(capsys, ['plan', write_grasp(tmp_path, K), '--json'])
+    assert rc == 1
+    data = json.loads(out)
+    assert data['feasible'] is False
+    reasons = {c['element']: c['reason'] for c in data['culprits']}
+    assert reasons['x_ry'] == 'x_ry can only be positive with these contacts; -3 was asked'
+    assert len(data['springs']) == 9
+    rc, out, _ = run(capsys, ['plan', write_grasp(tmp_path, K)])
+    assert rc == 1
+    assert 'feasible: no' in out and 'x_ry can only be positive' in out
+
+
+@pytest.mark.parametrize('command', ['analyze', 'forward', 'plan'])
+def test_bad_file_exits_2(tmp_path, capsys, command):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump({'contacts': [{'name': 'a', 'position': [0.0, 1.0]}]}))
+    rc, out, err = run(capsys, [command, str(path)])
+    assert rc == 2
+    assert out == ''
+    assert 'contacts[0].position' in err and 'expected 3 values' in err
+
+
+def test_plan_without_desired_stiffness_exits_2(tmp_path, capsys):
+    rc, _, err = run(capsys, ['plan', write_grasp(tmp_path, None)])
+    assert rc == 2
+    assert 'desired_stiffness' in err
+
+
+def test_command_runs_as_a_module(tmp_path):
+    # the real entry point in a subprocess: exit status 1 and strict JSON on stdout
+    K = feasible_target()
+    K[0, 4] = K[4, 0] = -3.0
+    proc = subprocess.run([sys.executable, '-m', 'compliance_planner.cli', 'plan',
+                           write_grasp(tmp_path, K), '--json'],
+                          capture_output=True, text=True, timeout=60,
+                          cwd=Path(__file__).resolve().parent.parent)
+    assert proc.returncode == 1, proc.stderr
+    assert json.loads(proc.stdout)['feasible'] is False

@@ -1,0 +1,128 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Grasp files: every bad field is rejected with a message naming it; good files round trip."""
+
+import copy
+import math
+
+from compliance_planner.errors import GraspFileError
+from compliance_planner.grasp_file import grasp_from_dict, grasp_to_dict, load_grasp
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+import yaml
+
+GOOD = {
+    'space': 'spatial',
+    'compliance_center': {'position': [0.0, 0.0, 0.0], 'orientation': [0.0, 0.0, 0.0, 1.0]},
+    'contacts': [
+        {'name': 'thumb', 'position': [0.03, 0.0, 0.02], 'orientation': [0.0, 0.0, 0.0, 1.0],
+         'model': 'point_with_friction', 'bounds': {'min': [0.0] * 3, 'max': [900.0] * 3},
+         'force': [0.0, 0.0, 2.0]},
+        {'name': 'index', 'position': [-0.03, 0.01, 0.02],
+         'orientation': [0.0, 0.0, 0.7071067811865476, 0.7071067811865476],
+         'model': 'soft_finger'},
+        {'name': 'saddle', 'position': [0.0, -0.02, 0.0], 'model': 'frictionless',
+         'stiffness': [150.0]},
+    ],
+    'desired_stiffness': np.diag([500.0, 500.0, 500.0, 2.0, 2.0, 2.0]).tolist(),
+}
+
+
+def with_change(path, value):
+    """Return GOOD with the item at path (a list of keys/indices) set or, for ..., removed."""
+    data = copy.deepcopy(GOOD)
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    if value is Ellipsis:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return data
+
+
+def asymmetric():
+    K = np.eye(6)
+    K[0, 4] = 1.0
+    return K.tolist()
+
+
+# (change, field named in the error, problem named in the error)
+BAD = [
+    (['colour'], 'red', 'colour', 'unknown key'),
+    (['contacts', 0, 'nmae'], 'x', 'contacts[0].nmae', 'unknown key'),
+    (['contacts', 0, 'position'], [0.0, 1.0], 'contacts[0].position', 'expected 3 values'),
+    (['contacts', 1, 'orientation'], [0.0, 0.0, 0.0, 2.0], 'contacts[1].orientation',
+     'unit norm'),
+    (['contacts', 1, 'name'], 'thumb', 'contacts[1].name', 'duplicate'),
+    (['contacts', 0, 'force'], [0.0, math.nan, 1.0], 'contacts[0].force', 'NaN or inf'),
+    (['contacts', 0, 'position'], [0.0, math.inf, 1.0], 'contacts[0].position', 'NaN or inf'),
+    (['desired_stiffness'], asymmetric(), 'desired_stiffness', 'not symmetric'),
+    (['desired_stiffness'], np.eye(3).tolist(), 'desired_stiffness', '6 rows of 6'),
+    (['contacts', 2, 'stiffness'], [-1.0], 'contacts[2].stiffness', '>= 0'),
+    (['contacts', 2, 'stiffness'], [1.0, 2.0], 'contacts[2].stiffness', 'expected 1 values'),
+    (['contacts', 0, 'model'], 'magnetic', 'contacts[0].model', 'unknown model'),
+    (['contacts', 0, 'bounds', 'max'], [1.0, 1.0, -1.0], 'contacts[0].bounds.max',
+     'max must be >= min'),
+    (['contacts', 0, 'bounds', 'min'], [-1.0, 0.0, 0.0], 'contacts[0].bounds.min', '>= 0'),
+    (['contacts', 0, 'name'], Ellipsis, 'contacts[0].name', 'is required'),
+    (['contacts', 0, 'position'], 'up', 'contacts[0].position', 'expected a list'),
+    (['space'], 'conformal', 'space', "expected 'spatial' or 'planar'"),
+    (['contacts'], [], 'contacts', 'non-empty list'),
+    (['weights'], (-np.ones((6, 6))).tolist(), 'weights', '>= 0'),
+    # a planar grasp reads the spatial centre position as a wrong length
+    (['space'], 'planar', 'compliance_center.position', 'expected 2 values'),
+]
+
+
+@pytest.mark.parametrize('path, value, field, problem', BAD,
+                         ids=[f'{b[2]}:{b[3]}' for b in BAD])
+def test_bad_fields_are_rejected(path, value, field, problem):
+    with pytest.raises(GraspFileError) as info:
+        grasp_from_dict(with_change(path, value))
+    assert info.value.field == field
+    assert problem in info.value.problem
+    assert str(info.value).startswith(f'{field}: ')
+
+
+def test_good_file_loads_and_round_trips(tmp_path):
+    path = tmp_path / 'grasp.yaml'
+    path.write_text(yaml.safe_dump(GOOD))
+    grasp = load_grasp(path)
+    assert grasp.source == str(path)
+    assert [c.name for c in grasp.contacts] == ['thumb', 'index', 'saddle']
+    assert grasp.contacts[2].passive and not grasp.contacts[0].passive
+    assert_allclose(grasp.contacts[1].pose.rotation @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0],
+                    atol=1e-15)
+    assert grasp.spring_names() == ('thumb.x', 'thumb.y', 'thumb.z', 'index.x', 'index.y',
+                                    'index.z', 'index.tz', 'saddle.z')
+    again = grasp_from_dict(grasp_to_dict(grasp))
+    for a, b in zip(grasp.contacts, again.contacts):
+        assert a.name == b.name and a.model == b.model
+        assert_allclose(a.pose.position, b.pose.position)
+        assert_allclose(a.pose.rotation, b.pose.rotation, atol=1e-15)
+    assert_allclose(again.desired_stiffness, grasp.desired_stiffness)
+
+
+def test_unreadable_files_name_the_path(tmp_path):
+    with pytest.raises(GraspFileError, match='cannot read'):
+        load_grasp(tmp_path / 'missing.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('contacts: [\n')
+    with pytest.raises(GraspFileError, match='not valid YAML') as info:
+        load_grasp(bad)
+    assert info.value.field == str(bad)

@@ -1,0 +1,393 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Planning: round trips, infeasible targets and their culprits, ranges, centre scans."""
+
+import math
+
+from compliance_planner.grasp import Contact, Grasp, grasp_map, planar_pose, spring_axes
+from compliance_planner.planning import (
+    analyze_grasp, element_ranges, plan_grasp, scan_centers, solve_springs,
+)
+from compliance_planner.spatial import (
+    element_names, elements_to_symmetric, Pose, rotation_exp, symmetric_to_elements,
+)
+from compliance_planner.stiffness_mapping import preload_stiffness
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from scipy.optimize import linprog
+
+MODELS = ('point_with_friction', 'frictionless', 'soft_finger')
+
+
+def random_grasp(rng, n_contacts, *, models=('point_with_friction',), passive=(), bounds=None,
+                 forces=0.0):
+    """Return a random spatial grasp; passive contacts get random fixed springs."""
+    contacts = []
+    for i in range(n_contacts):
+        model = models[i % len(models)]
+        n = len(spring_axes('spatial', model))
+        contacts.append(Contact(
+            f'f{i}', Pose(rng.normal(size=3) * 0.05, rotation_exp(rng.normal(size=3))), model,
+            stiffness=rng.uniform(50, 500, n) if i in passive else None,
+            upper=None if bounds is None else np.full(n, bounds),
+            force=rng.normal(size=3) * forces if forces else None))
+    center = Pose(rng.normal(size=3) * 0.01, rotation_exp(rng.normal(size=3)))
+    return Grasp('spatial', center, tuple(contacts))
+
+
+def mapping(grasp):
+    """Return B of the planned springs from the grasp map, independently of analyze_grasp."""
+    G = grasp_map(grasp, passive=False)
+    return np.array([[g[i] * g[j] for g in G] for i in range(6) for j in range(i, 6)])
+
+
+def fixed_part(grasp):
+    """Return the passive springs' G^T K G plus the symmetric part of the preload term."""
+    K = np.zeros((6, 6))
+    for c in grasp.contacts:
+        if c.passive:
+            one = Grasp('spatial', grasp.center, (c,))
+            G = grasp_map(one)
+            K += G.T @ np.diag(c.stiffness) @ G
+    K_geo = preload_stiffness(grasp)
+    return K + 0.5 * (K_geo + K_geo.T)
+
+
+def assert_reproduces(result, K_des, rtol=1e-9):
+    """Assert feasibility and that the achieved stiffness matches to rtol of its size."""
+    assert result.feasible, [c.reason for c in result.culprits]
+    assert result.culprits == ()
+    scale = np.abs(K_des).max()
+    assert_allclose(result.achieved_stiffness, K_des, rtol=0, atol=rtol * scale,
+                    err_msg=f'achieved=\n{result.achieved_stiffness}\ndesired=\n{K_des}')
+
+
+@pytest.mark.parametrize('n_contacts', [3, 4, 5])
+@pytest.mark.parametrize('seed', range(8))
+def test_round_trip(n_contacts, seed):
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, n_contacts, models=MODELS if seed % 2 else ('point_with_friction',))
+    B = mapping(grasp)
+    x = rng.uniform(0, 1000, B.shape[1])
+    x[rng.random(x.size) < 0.2] = 0.0  # some springs exactly at the bound
+    K_des = elements_to_symmetric(B @ x, 6)
+    result = plan_grasp(grasp, K_des)
+    assert_reproduces(result, K_des)
+    k = result.spring_vector
+    assert (k >= 0).all()
+    # the springs themselves reproduce the target through an independent B
+    assert_allclose(B @ k, B @ x, rtol=0, atol=1e-9 * np.abs(B @ x).max())
+    assert list(result.springs) == list(grasp.spring_names(passive=False))
+    assert set(result.residual) == set(element_names('spatial'))
+    assert max(abs(v) for v in result.residual.values()) <= 1e-9 * np.abs(K_des).max()
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_round_trip_rank_deficient(seed):
+    # 10 fingers: 30 springs for 21 elements, a null space; the most even springs are chosen
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, 10)
+    B = mapping(grasp)
+    x = rng.uniform(100, 1000, B.shape[1])
+    K_des = elements_to_symmetric(B @ x, 6)
+    result = plan_grasp(grasp, K_des)
+    assert_reproduces(result, K_des)
+    # 20, not 21: every spring has d . (r x d) = 0, so x_rx + y_ry + z_rz = 0 for all columns
+    assert result.rank == 20
+    assert (result.spring_vector >= 0).all()
+
+
+def test_coupling_trace_is_zero_for_every_spring():
+    rng = np.random.default_rng(7)
+    B = mapping(random_grasp(rng, 6, models=MODELS))
+    names = element_names('spatial')
+    trace = B[names.index('x_rx')] + B[names.index('y_ry')] + B[names.index('z_rz')]
+    assert_allclose(trace, 0.0, atol=1e-15)
+    assert np.abs(B[names.index('x_rx')]).max() > 1e-3  # the elements themselves are not 0
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_round_trip_with_bounds(seed):
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, 5, bounds=800.0)
+    B = mapping(grasp)
+    x = rng.uniform(0, 800, B.shape[1])
+    x[:3] = 800.0  # springs at the upper bound
+    K_des = elements_to_symmetric(B @ x, 6)
+    result = plan_grasp(grasp, K_des)
+    assert_reproduces(result, K_des)
+    assert (result.spring_vector <= 800.0 + 1e-9).all()
+    # the extra per-call bounds also apply: a target needing 800 cannot be met below 700
+    lower_cap = plan_grasp(grasp, K_des, upper=np.full(B.shape[1], 700.0))
+    assert not lower_cap.feasible
+    assert (lower_cap.spring_vector <= 700.0).all()
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_round_trip_with_passive_contacts(seed):
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, 5, models=MODELS, passive=(1,))
+    B = mapping(grasp)
+    x = rng.uniform(0, 1000, B.shape[1])
+    K_des = elements_to_symmetric(B @ x, 6) + fixed_part(grasp)
+    result = plan_grasp(grasp, K_des)
+    assert_reproduces(result, K_des)
+    assert result.passive_columns == tuple(n for n in grasp.spring_names() if
+                                           n.startswith('f1.'))
+    assert_allclose(result.fixed_stiffness, fixed_part(grasp), rtol=1e-12)
+    # every contact, passive ones included, has its fingertip stiffness
+    assert set(result.fingertip_stiffness) == {c.name for c in grasp.contacts}
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_round_trip_with_preloads(seed):
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, 4, forces=10.0)
+    B = mapping(grasp)
+    x = rng.uniform(0, 1000, B.shape[1])
+    K_des = elements_to_symmetric(B @ x, 6) + fixed_part(grasp)
+    assert np.abs(fixed_part(grasp)).max() > 1e-3
+    assert_reproduces(plan_grasp(grasp, K_des), K_des)
+    # ignoring the preload would miss: the same target without it is off by K_geo
+    no_preload = Grasp('spatial', grasp.center, tuple(
+        Contact(c.name, c.pose, c.model) for c in grasp.contacts))
+    assert not np.allclose(plan_grasp(no_preload, K_des).spring_vector,
+                           plan_grasp(grasp, K_des).spring_vector, rtol=1e-6)
+
+
+def aligned_grasp(positions, *, upper=None, model='point_with_friction'):
+    """Return contacts with frames aligned to the compliance frame at the given points."""
+    contacts = []
+    for i, p in enumerate(positions):
+        n = len(spring_axes('spatial', model))
+        contacts.append(Contact(f'f{i}', Pose(np.asarray(p, dtype=float), np.eye(3)), model,
+                                upper=None if upper is None else np.full(n, upper)))
+    return Grasp('spatial', Pose.identity(), tuple(contacts))
+
+
+# all contacts above the centre (z > 0) with aligned frames: the x springs give x_ry = r_z > 0
+# and no other spring touches x_ry, so x_ry is sign-fixed positive
+ABOVE = [(0.05, 0.0, 0.02), (-0.03, 0.04, 0.03), (-0.02, -0.05, 0.01)]
+
+
+def test_sign_fixed_element_asked_with_the_wrong_sign():
+    grasp = aligned_grasp(ABOVE)
+    assert analyze_grasp(grasp).classification['x_ry'] == 'positive'
+    K = np.diag([1000.0, 1000.0, 1000.0, 2.0, 2.0, 2.0])
+    K[0, 4] = K[4, 0] = -3.0
+    result = plan_grasp(grasp, K)
+    assert not result.feasible
+    culprits = {c.element: c for c in result.culprits}
+    assert 'x_ry' in culprits
+    assert culprits['x_ry'].reason == \
+        'x_ry can only be positive with these contacts; -3 was asked'
+    assert culprits['x_ry'].achieved >= 0.0
+    # the same grasp plans the positive value (so the failure is the sign, not the grasp)
+    x = np.full(9, 300.0)
+    ok = elements_to_symmetric(mapping(grasp) @ x, 6)
+    assert plan_grasp(grasp, ok).feasible
+
+
+def test_zero_class_element_asked_nonzero():
+    # frictionless contacts whose normals pass through the centre: no moment at all
+    contacts = []
+    for i, n in enumerate(np.eye(3).tolist() + (-np.eye(3)).tolist()):
+        n = np.array(n)
+        z = -n  # inward normal points at the centre
+        x = np.cross(z, [1.0, 2.0, 3.0])
+        x /= np.linalg.norm(x)
+        contacts.append(Contact(f'f{i}', Pose(0.05 * n, np.column_stack([x, np.cross(z, x), z])),
+                                'frictionless'))
+    grasp = Grasp('spatial', Pose.identity(), tuple(contacts))
+    an = analyze_grasp(grasp)
+    assert all(an.classification[e] == 'zero' for e in element_names('spatial') if 'r' in e)
+    K = np.diag([500.0, 500.0, 500.0, 4.0, 0.0, 0.0])
+    result = plan_grasp(grasp, K)
+    assert not result.feasible
+    assert [c.element for c in result.culprits] == ['rx_rx']
+    assert result.culprits[0].reason == 'rx_rx is forced to zero with these contacts; 4 was asked'
+    # weight 0 on the impossible element: ignored, and the rest is met
+    W = np.ones((6, 6))
+    W[3, 3] = 0.0
+    weighted = plan_grasp(grasp, K, W)
+    assert weighted.feasible
+    assert weighted.residual['rx_rx'] == pytest.approx(-4.0)
+    assert_allclose(weighted.achieved_stiffness[:3, :3], K[:3, :3], rtol=1e-9)
+
+
+def test_upper_bound_too_low():
+    grasp = aligned_grasp(ABOVE, upper=500.0)
+    K = np.diag([3000.0, 600.0, 600.0, 0.0, 0.0, 0.0])
+    result = plan_grasp(grasp, K, weights=_only([(0, 0)]))
+    assert not result.feasible
+    culprit = {c.element: c for c in result.culprits}['x_x']
+    # x_x is the sum of the three x springs: at most 3 * 500
+    assert culprit.reason == ('x_x can only reach [0, 1500] within the spring bounds; '
+                              '3000 was asked')
+    assert culprit.achieved == pytest.approx(1500.0)
+
+
+def _only(entries):
+    """Return weights that keep only the given (i, j) entries."""
+    W = np.zeros((6, 6))
+    for i, j in entries:
+        W[i, j] = W[j, i] = 1.0
+    return W
+
+
+def test_missing_springs_are_reported():
+    # two point contacts give 6 springs for 21 requested elements
+    grasp = aligned_grasp([(0.05, 0.01, 0.02), (-0.04, 0.03, -0.02)])
+    rng = np.random.default_rng(3)
+    K = rng.normal(size=(6, 6))
+    K = K @ K.T * 100
+    result = plan_grasp(grasp, K)
+    assert not result.feasible
+    assert result.requested_rank == 6
+    n_nonzero = sum(v != 'zero' for v in result.classification.values())
+    assert result.missing_springs == n_nonzero - 6
+
+
+def brute_force_range(B_row, lo, hi, fixed=0.0):
+    """Return min and max of B_row . k over the box by linear programming."""
+    bounds = [(a, None if math.isinf(b) else b) for a, b in zip(lo, hi)]
+    out = []
+    for sign in (1, -1):
+        res = linprog(sign * B_row, bounds=bounds, method='highs')
+        out.append(-sign * math.inf if res.status == 3 else sign * res.fun + fixed)
+    return tuple(out)
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_element_ranges_match_linear_programs(seed):
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, 4, models=MODELS, bounds=500.0, passive=(2,))
+    B = mapping(grasp)
+    n_k = B.shape[1]
+    fixed = symmetric_to_elements(fixed_part(grasp))
+    ranges = element_ranges(grasp)
+    for i, e in enumerate(element_names('spatial')):
+        expected = brute_force_range(B[i], np.zeros(n_k), np.full(n_k, 500.0), fixed[i])
+        assert ranges[e] == pytest.approx(expected, rel=1e-9, abs=1e-9), e
+    # no box corner goes beyond the ranges
+    corners = rng.integers(0, 2, size=(200, n_k)) * 500.0
+    values = corners @ B.T + fixed
+    lows = np.array([ranges[e][0] for e in element_names('spatial')])
+    highs = np.array([ranges[e][1] for e in element_names('spatial')])
+    assert (values >= lows - 1e-9).all() and (values <= highs + 1e-9).all()
+    # with x_x held, the range of y_y is that of the LP with the equality
+    hold_value = 0.5 * (ranges['x_x'][0] + ranges['x_x'][1])
+    held = element_ranges(grasp, hold={'x_x': hold_value}, elements=['y_y'])
+    i_x, i_y = 0, element_names('spatial').index('y_y')
+    bounds = [(0.0, 500.0)] * n_k
+    lp = [linprog(s * B[i_y], A_eq=B[[i_x]], b_eq=[hold_value - fixed[i_x]], bounds=bounds,
+                  method='highs') for s in (1, -1)]
+    assert held['y_y'] == pytest.approx((lp[0].fun + fixed[i_y], -lp[1].fun + fixed[i_y]),
+                                        rel=1e-7)
+
+
+def test_unbounded_ranges_are_infinite():
+    grasp = aligned_grasp(ABOVE)
+    ranges = element_ranges(grasp)
+    assert ranges['x_x'] == (0.0, math.inf)
+    assert ranges['x_ry'][0] == 0.0 and ranges['x_ry'][1] == math.inf
+    assert ranges['x_y'] == (0.0, 0.0)  # aligned frames never couple x and y
+
+
+def planar_lp_feasible(grasp, K):
+    """Decide K_oo = B k, k >= 0 for a planar grasp by an equality LP (independent)."""
+    G = grasp_map(grasp)
+    B = np.array([[g[i] * g[j] for g in G] for i in range(3) for j in range(i, 3)])
+    res = linprog(np.zeros(B.shape[1]), A_eq=B, b_eq=symmetric_to_elements(K),
+                  bounds=[(0, None)] * B.shape[1], method='highs')
+    return res.status == 0
+
+
+def test_scan_centers_finds_the_plannable_centres():
+    # three planar point contacts; about O_0 = (0, 0) the contacts lie on both sides in x and
+    # y, so x_phi and y_phi are free and a diagonal K_o is plannable; about O_1 = (0, 0.2)
+    # every contact lies below, x_phi (= -sum k_x r_y) can only be positive and the diagonal
+    # target is not plannable (the paper's O_0 versus O_1)
+    contacts = tuple(Contact(f'f{i}', planar_pose(p, 0.0))
+                     for i, p in enumerate([(0.1, 0.05), (-0.1, 0.05), (0.0, -0.05)]))
+    grasp = Grasp('planar', planar_pose([0.0, 0.0], 0.0), contacts)
+    K = np.diag([1000.0, 1000.0, 5.0])
+    line = np.column_stack([np.zeros(9), np.linspace(-0.2, 0.2, 9)])
+    scan = scan_centers(grasp, line, K)
+    assert len(scan) == 9
+    for cand, p in zip(scan, line):
+        assert_allclose(cand.position, p)
+        lp = planar_lp_feasible(grasp.with_center(planar_pose(p, 0.0)), K)
+        assert cand.feasible == lp, p
+    by_y = {round(float(c.position[1]), 3): c for c in scan}
+    assert by_y[0.0].feasible
+    assert not by_y[0.2].feasible
+    assert by_y[0.2].classification['x_phi'] == 'positive'
+    assert 'x_phi' in [c.element for c in by_y[0.2].culprits]
+
+
+def test_solve_springs_prefers_the_most_even_springs():
+    # two identical columns: any split of the sum is optimal; the even split is chosen
+    A = np.array([[1.0, 1.0], [0.0, 0.0]])
+    k = solve_springs(A, np.array([2.0, 0.0]), np.zeros(2), np.full(2, np.inf))
+    assert_allclose(k, [1.0, 1.0], rtol=1e-6)
+
+
+def test_plan_rejects_bad_inputs():
+    grasp = aligned_grasp(ABOVE)
+    with pytest.raises(ValueError, match='desired_stiffness'):
+        plan_grasp(grasp)
+    asym = np.eye(6)
+    asym[0, 1] = 1.0
+    with pytest.raises(ValueError, match='not symmetric'):
+        plan_grasp(grasp, asym)
+    with pytest.raises(ValueError, match='weights must be >= 0'):
+        plan_grasp(grasp, np.eye(6), -np.ones((6, 6)))
+    with pytest.raises(ValueError, match=r'expected \(6, 6\)'):
+        plan_grasp(grasp, np.eye(3))
+
+
+def test_plan_with_a_given_analysis_and_unit_weights_agree():
+    rng = np.random.default_rng(11)
+    grasp = random_grasp(rng, 5, models=MODELS)
+    B = mapping(grasp)
+    K = elements_to_symmetric(B @ rng.uniform(0, 1000, B.shape[1]), 6)
+    a = plan_grasp(grasp, K)
+    b = plan_grasp(grasp, K, np.ones((6, 6)), analysis=analyze_grasp(grasp))
+    c = plan_grasp(grasp, K, np.full((6, 6), 2.0))
+    for other in (b, c):
+        assert other.feasible
+        assert_allclose(other.achieved_stiffness, a.achieved_stiffness, rtol=1e-9,
+                        atol=1e-9 * np.abs(K).max())
+    assert a.rank == b.rank == c.rank
+
+
+def test_ranges_of_elements_forced_zero_by_rounding():
+    # a contact frame turned by pi about x leaves +-1e-17 (cos(pi) rounding) in rows that are
+    # structurally zero; their range must still be (0, 0), not (-inf, inf)
+    R = rotation_exp([np.pi, 0.0, 0.0])
+    grasp = Grasp('spatial', Pose.identity(), tuple(
+        Contact(f'f{i}', Pose(np.asarray(p, dtype=float), R), 'frictionless')
+        for i, p in enumerate([(0.0, 0.0, 0.05), (0.0, 0.0, -0.05)])))
+    an = analyze_grasp(grasp)
+    rounding = [e for e, c in an.classification.items()
+                if c == 'zero' and np.abs(an.B[element_names('spatial').index(e)]).max() > 0]
+    assert rounding, 'the case should hold rounding-level entries'
+    ranges = element_ranges(grasp)
+    for e, c in an.classification.items():
+        if c == 'zero':
+            assert ranges[e] == (0.0, 0.0), e

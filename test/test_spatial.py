@@ -1,0 +1,168 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Conventions of spatial.py: element order, quaternions, frame helpers, input checks."""
+
+import math
+
+from compliance_planner.errors import InputError, ShapeError
+from compliance_planner.spatial import (
+    check_symmetric, displacement_transform, element_names, elements_to_symmetric, Pose,
+    quaternion_to_rotation, rotation_about_z, rotation_exp, rotation_to_quaternion, skew,
+    symmetric_to_elements, upper_triangle_indices,
+)
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+# Written out by hand from the conventions (upper triangle, row-major, linear axes first).
+SPATIAL_ELEMENTS = (
+    'x_x', 'x_y', 'x_z', 'x_rx', 'x_ry', 'x_rz',
+    'y_y', 'y_z', 'y_rx', 'y_ry', 'y_rz',
+    'z_z', 'z_rx', 'z_ry', 'z_rz',
+    'rx_rx', 'rx_ry', 'rx_rz',
+    'ry_ry', 'ry_rz',
+    'rz_rz',
+)
+PLANAR_ELEMENTS = ('x_x', 'x_y', 'x_phi', 'y_y', 'y_phi', 'phi_phi')
+
+
+def random_rotation(rng) -> np.ndarray:
+    """Return a random rotation matrix."""
+    return rotation_exp(rng.normal(size=3))
+
+
+def test_element_names_and_order():
+    assert element_names('spatial') == SPATIAL_ELEMENTS
+    assert element_names('planar') == PLANAR_ELEMENTS
+
+
+@pytest.mark.parametrize('space, n', [('spatial', 6), ('planar', 3)])
+def test_elements_follow_the_matrix_entries(space, n):
+    # element a_b is the entry K[a, b]: build K with K[i, j] = 10 i + j (i <= j) and read names
+    axes = ('x', 'y', 'z', 'rx', 'ry', 'rz') if n == 6 else ('x', 'y', 'phi')
+    K = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            K[i, j] = K[j, i] = 10 * i + j
+    k = symmetric_to_elements(K)
+    for name, value in zip(element_names(space), k):
+        a, b = name.split('_')
+        assert value == 10 * axes.index(a) + axes.index(b), name
+    assert_allclose(elements_to_symmetric(k, n), K, rtol=0, atol=0)
+
+
+def test_upper_triangle_indices_are_read_only():
+    # the indices are cached; a caller must not be able to corrupt them for everyone else
+    rows, cols = upper_triangle_indices(6)
+    with pytest.raises(ValueError):
+        rows[0] = 5
+    assert list(zip(rows[:3].tolist(), cols[:3].tolist())) == [(0, 0), (0, 1), (0, 2)]
+
+
+def test_symmetric_to_elements_returns_a_copy():
+    K = np.eye(3)
+    k = symmetric_to_elements(K)
+    k[0] = 7.0
+    assert K[0, 0] == 1.0
+
+
+def test_elements_to_symmetric_rejects_wrong_length():
+    with pytest.raises(ShapeError, match=r'expected \(21,\)'):
+        elements_to_symmetric(np.zeros(20), 6)
+
+
+def test_quaternion_known_rotation():
+    # (x, y, z, w) = (0, 0, sin 45deg, cos 45deg) is +90 deg about z: x -> y, y -> -x
+    R = quaternion_to_rotation([0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)])
+    assert_allclose(R @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)
+    assert_allclose(R @ [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], atol=1e-15)
+    # w last: (0, 0, 0, 1) is the identity, (1, 0, 0, 0) is 180 deg about x
+    assert_allclose(quaternion_to_rotation([0, 0, 0, 1]), np.eye(3), atol=0)
+    assert_allclose(quaternion_to_rotation([1, 0, 0, 0]), np.diag([1.0, -1.0, -1.0]),
+                    atol=1e-15)
+    assert_allclose(rotation_to_quaternion(rotation_about_z(0.3)),
+                    [0.0, 0.0, math.sin(0.15), math.cos(0.15)], atol=1e-15)
+
+
+def test_quaternion_round_trips(rng):
+    for _ in range(200):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        q = q if q[3] >= 0 else -q  # the inverse returns w >= 0
+        R = quaternion_to_rotation(q)
+        assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
+        assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-14)
+        assert_allclose(rotation_to_quaternion(R), q, atol=1e-12)
+    # rotations with a trace near -1 take the other branch of the inverse
+    for axis in np.eye(3):
+        R = rotation_exp(axis * (math.pi - 1e-3))
+        assert_allclose(quaternion_to_rotation(rotation_to_quaternion(R)), R, atol=1e-12)
+
+
+@pytest.mark.parametrize('q, error, match', [
+    ([0.0, 0.0, 0.0, 2.0], InputError, 'unit norm'),
+    ([0.0, 0.0, 1.0], ShapeError, '4 values'),
+    ([0.0, 0.0, math.nan, 1.0], InputError, 'non-finite'),
+])
+def test_quaternion_rejects_bad_input(q, error, match):
+    with pytest.raises(error, match=match):
+        quaternion_to_rotation(q, field='contacts[0].orientation')
+
+
+def test_rotation_exp_is_a_rotation_about_its_axis(rng):
+    theta = rng.normal(size=3)
+    R = rotation_exp(theta)
+    assert_allclose(R @ theta, theta, atol=1e-14)  # the axis is fixed
+    angle = np.linalg.norm(theta)
+    assert math.acos((np.trace(R) - 1) / 2) == pytest.approx(angle % (2 * math.pi))
+    assert_allclose(skew([1.0, 2.0, 3.0]) @ [4.0, 5.0, 6.0], np.cross([1, 2, 3], [4, 5, 6]))
+
+
+def test_pose_compose_and_inverse(rng):
+    T = Pose(rng.normal(size=3), random_rotation(rng))
+    S = Pose(rng.normal(size=3), random_rotation(rng))
+    p = rng.normal(size=3)
+    TS = T.compose(S)
+    assert_allclose(TS.position + TS.rotation @ p,
+                    T.position + T.rotation @ (S.position + S.rotation @ p), atol=1e-14)
+    ident = T.compose(T.inverse())
+    assert_allclose(ident.position, 0.0, atol=1e-14)
+    assert_allclose(ident.rotation, np.eye(3), atol=1e-14)
+
+
+def test_displacement_transform_moves_a_small_motion_to_another_frame(rng):
+    # a small rigid motion (d, theta) at the old frame moves a point x (old coordinates) by
+    # d + theta x x; the same motion seen at the new frame, in new axes, is X u_old
+    T_old_new = Pose(rng.normal(size=3), random_rotation(rng))
+    u_old = rng.normal(size=6)
+    X = displacement_transform(T_old_new)
+    u_new = X @ u_old
+    for x_new in rng.normal(size=(4, 3)):
+        x_old = T_old_new.position + T_old_new.rotation @ x_new
+        move_old = u_old[:3] + np.cross(u_old[3:], x_old)
+        move_new = u_new[:3] + np.cross(u_new[3:], x_new)
+        assert_allclose(T_old_new.rotation @ move_new, move_old, atol=1e-12)
+
+
+def test_check_symmetric():
+    K = np.array([[1.0, 2.0], [2.0, 3.0]])
+    assert_allclose(check_symmetric('K', K), K)
+    with pytest.raises(InputError, match=r'not symmetric: \[0\]\[1\]=2 but \[1\]\[0\]=2.1'):
+        check_symmetric('K', [[1.0, 2.0], [2.1, 3.0]])
+    with pytest.raises(ShapeError):
+        check_symmetric('K', np.zeros((2, 3)))
+    with pytest.raises(InputError, match='non-finite'):
+        check_symmetric('K', [[1.0, math.inf], [math.inf, 1.0]])
