@@ -585,7 +585,10 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     else:
         sv = _singular_values(A[nonzero_rows]) if n_nonzero else np.zeros(0)
         requested_rank, scale_A = _rank_of(sv), math.sqrt(float(sv @ sv))
-    missing = max(0, n_nonzero - requested_rank)
+    # springs can never break x_rx + y_ry + z_rz = 0 (eq. 11: d . (r x d) = 0 for every spring),
+    # so asking all three costs one equation that no extra spring could supply
+    structural = int(grasp.space == 'spatial' and bool(np.all(nonzero_rows[_TRACE_ROWS])))
+    missing = max(0, n_nonzero - structural - requested_rank)
     unique = requested_rank == n_k
     k = None
     if negligible and cert is not None and cert.cond_bound <= _NORMAL_EQUATIONS_COND:
@@ -682,12 +685,20 @@ def _fmt(v: float) -> str:
     return f'{v:.6g}'
 
 
+#: Rows of x_rx, y_ry, z_rz among the 21 spatial elements (the trace of the coupling block).
+_TRACE_ROWS = np.array([element_names('spatial').index(e) for e in ('x_rx', 'y_ry', 'z_rz')])
+
+
 def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
               n_requested: int, requested_rank: int, missing: int) -> list[Culprit]:
     """Name the elements that the nearest plan misses, each with a reason."""
     out = []
     weighted = np.abs(sw * residual)
     threshold = max(tol, 1e-6 * float(np.max(weighted, initial=0.0)))
+    trace_asked = trace_gap = 0.0
+    if an.space == 'spatial':
+        trace_asked = float(np.sum(b_des[_TRACE_ROWS]))
+        trace_gap = float(np.sum(sw[_TRACE_ROWS] * (b_des - b_fixed)[_TRACE_ROWS]))
     for i in np.argsort(-weighted):
         if weighted[i] <= threshold:
             break
@@ -695,7 +706,12 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
         cls = an.classification[e]
         v = float(b_des[i])
         fixed = float(b_fixed[i])
-        if cls == 'zero' and abs(v - fixed) > 0:
+        if i in _TRACE_ROWS and abs(trace_gap) > threshold:
+            reason = (f'{e}: x_rx + y_ry + z_rz is zero for any springs (each spring acts along '
+                      f'its own line, d . (r x d) = 0), but the asked values sum to '
+                      f'{_fmt(trace_asked)}; {_fmt(v)} was asked, '
+                      f'{_fmt(float(achieved[i]))} is the nearest')
+        elif cls == 'zero' and abs(v - fixed) > 0:
             if fixed == 0.0:
                 reason = f'{e} is forced to zero with these contacts; {_fmt(v)} was asked'
             else:

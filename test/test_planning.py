@@ -259,7 +259,39 @@ def test_missing_springs_are_reported():
     assert not result.feasible
     assert result.requested_rank == 6
     n_nonzero = sum(v != 'zero' for v in result.classification.values())
-    assert result.missing_springs == n_nonzero - 6
+    # x_rx + y_ry + z_rz = 0 holds for any springs: asking all three costs one equation that no
+    # extra spring could give, so it is not counted as a missing spring
+    trace_asked = all(result.classification[e] != 'zero' for e in ('x_rx', 'y_ry', 'z_rz'))
+    assert result.missing_springs == n_nonzero - int(trace_asked) - 6
+
+
+def test_seven_fingers_miss_no_spring_but_cannot_break_the_trace_identity():
+    # 7 point contacts give 21 springs; B has rank 20 because of the trace identity alone
+    rng = np.random.default_rng(11)
+    grasp = random_grasp(rng, 7)
+    K = rng.normal(size=(6, 6))
+    K = K @ K.T * 100
+    result = plan_grasp(grasp, K)
+    assert result.rank == 20
+    assert result.missing_springs == 0
+    assert not result.feasible  # a random K has x_rx + y_ry + z_rz != 0
+    trace = K[0, 3] + K[1, 4] + K[2, 5]
+    assert abs(trace) > 1.0
+    reasons = {c.element: c.reason for c in result.culprits}
+    assert any('x_rx + y_ry + z_rz is zero for any springs' in r for r in reasons.values()), (
+        reasons)
+    # the same K with its coupling trace removed lies in the span of the seven fingers' B
+    # (springs of either sign): the trace identity is the only structural gap
+    K_ok = K.copy()
+    for i in range(3):
+        K_ok[i, i + 3] = K_ok[i + 3, i] = K[i, i + 3] - trace / 3
+    B = mapping(grasp)
+    b = np.array([K_ok[i, j] for i in range(6) for j in range(i, 6)])
+    x = np.linalg.lstsq(B, b, rcond=None)[0]
+    assert_allclose(B @ x, b, atol=1e-8 * np.abs(b).max())
+    b_bad = np.array([K[i, j] for i in range(6) for j in range(i, 6)])
+    x = np.linalg.lstsq(B, b_bad, rcond=None)[0]
+    assert np.abs(B @ x - b_bad).max() > 1e-3 * abs(trace)
 
 
 def brute_force_range(B_row, lo, hi, fixed=0.0):
