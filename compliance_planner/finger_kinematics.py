@@ -784,6 +784,26 @@ class HandModel:
             H[:, :, i] = H6[:3, :, i] - _skew(dr) @ J_ang - S_r @ H6[3:, :, i]
         return H if self._base_identity else np.einsum('ab,ajk->bjk', self._R_w_b, H)
 
+    def joint_inertia(self, finger: str) -> FloatArray:
+        """
+        Return a finger's joint-space inertia at the last :meth:`update`'s configuration.
+
+        Runs Pinocchio's CRBA (``pin.crba``) for the whole hand and returns the finger's block
+        ``M[idx, idx]`` (rows and columns in the finger's joint order): the inertia the
+        finger's joints feel with the other joints held, which is what a per-finger controller
+        sees. M is symmetrised from its upper triangle (the part CRBA is specified to fill). The
+        URDF's link inertias only: motor and gearbox (armature) inertia is not included
+        unless the URDF declares it.
+
+        :param finger: finger name.
+        :return: M, shape (n, n), kg*m^2 (kg for a prismatic joint), symmetric positive
+            definite when every link of the finger has mass.
+        """
+        f = self._finger(finger)
+        upper = np.triu(np.asarray(pin.crba(self._model, self._data, self._q)))
+        M = upper + np.triu(upper, 1).T
+        return M[np.ix_(f.idx_v, f.idx_v)].copy()
+
 
 def _vector3(what: str, value) -> FloatArray:
     v = np.asarray(value, dtype=float)

@@ -1,0 +1,238 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Adapter ``ros2_control``: joint gains as std_msgs/Float64MultiArray in a controller's order.
+
+For a forward command controller on a gain command interface (``stiffness``, ``damping``) or
+a joint impedance controller's gain topic. One job: order, scale and publish the (ramped)
+joint gains.
+
+Parameters (``output.ros2_control.*``):
+
+- ``mode``: ``whole_hand`` (one message) or ``per_finger`` (one per finger).
+- ``topic``: topic name; with ``per_finger`` it holds ``{finger}``. Defaults
+  ``joint_gain_controller/commands`` and ``{finger}_gain_controller/commands``.
+- ``joints``: the controller's joint order, driver names (``output.joint_map.driver``; the
+  planner's names when there is no map); empty = the map's order.
+- ``layout``: ``stiffness``, ``damping``, ``stiffness_damping`` (all P then all D, the default)
+  or ``interleaved`` (P0, D0, P1, D1, ...).
+- ``gains``: ``diagonal`` (one value per joint, default) or ``matrix`` (the m x m row-major
+  K_theta, then D_theta, over the message's joints; zero between fingers).
+- ``stiffness_scale``, ``damping_scale``: controller units per SI unit (see ``UNITS``).
+- ``initial_stiffness``, ``initial_damping``: the controller's gains before our first command
+  (its configured defaults), SI; the ramp starts there (a topic cannot be read back).
+"""
+
+from typing import Mapping, Sequence
+
+from compliance_planner.adapters import (
+    AdapterStatus, FingerCommand, FingerRamps, joint_bounds_from_parameters, JointMap,
+    now_seconds,
+)
+from compliance_planner.errors import InputError
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+#: The unit conversion of this adapter: sent = scale * SI.
+UNITS = {
+    'stiffness': 'output.ros2_control.stiffness_scale * N*m/rad (default 1.0: N*m/rad)',
+    'damping': 'output.ros2_control.damping_scale * N*m*s/rad (default 1.0: N*m*s/rad)',
+}
+
+LAYOUTS = ('stiffness', 'damping', 'stiffness_damping', 'interleaved')
+MODES = ('whole_hand', 'per_finger')
+GAIN_FORMS = ('diagonal', 'matrix')
+
+
+def _choice(values: Mapping[str, object], name: str, default: str, options) -> str:
+    value = values.get(name) or default
+    if value not in options:
+        raise InputError(name, f"expected one of {', '.join(options)}, got {value!r}")
+    return str(value)
+
+
+def _scale(values: Mapping[str, object], name: str) -> float:
+    value = values.get(name)
+    value = 1.0 if value is None else float(value)
+    if not np.isfinite(value) or value <= 0.0:
+        raise InputError(name, f'must be finite and > 0, got {value}')
+    return value
+
+
+def pack(k: np.ndarray, d: np.ndarray, layout: str) -> np.ndarray:
+    """
+    Lay out stiffness and damping in one array.
+
+    :param k: stiffness values (flattened row-major if a matrix).
+    :param d: damping values, same size.
+    :param layout: one of :data:`LAYOUTS`.
+    :return: the data of the message.
+    """
+    k = np.asarray(k, dtype=float).reshape(-1)
+    d = np.asarray(d, dtype=float).reshape(-1)
+    if layout == 'stiffness':
+        return k
+    if layout == 'damping':
+        return d
+    if layout == 'stiffness_damping':
+        return np.concatenate([k, d])
+    return np.stack([k, d], axis=1).reshape(-1)
+
+
+class Ros2ControlAdapter:
+    """Publish ramped joint gains in a ros2_control controller's joint order."""
+
+    name = 'ros2_control'
+
+    def __init__(self, node, values: Mapping[str, object],
+                 fingers: Mapping[str, Sequence[str]]) -> None:
+        """
+        Create the publishers and the ramps.
+
+        :param node: the planner's rclpy Node.
+        :param values: flat parameters (``output.*``, ``limits.*``).
+        :param fingers: finger -> its planner joint names.
+        :raises InputError: naming the bad parameter.
+        """
+        pre = 'output.ros2_control.'
+        self._node = node
+        hand_joints = [j for js in fingers.values() for j in js]
+        self._map = JointMap.from_parameters(values, hand_joints)
+        self._mode = _choice(values, pre + 'mode', 'whole_hand', MODES)
+        self._layout = _choice(values, pre + 'layout', 'stiffness_damping', LAYOUTS)
+        self._form = _choice(values, pre + 'gains', 'diagonal', GAIN_FORMS)
+        self._k_scale = _scale(values, pre + 'stiffness_scale')
+        self._d_scale = _scale(values, pre + 'damping_scale')
+        order = tuple(values.get(pre + 'joints') or self._map.driver)
+        unknown = [j for j in order if j not in self._map.driver]
+        if unknown:
+            raise InputError(pre + 'joints', f'not in output.joint_map.driver: {unknown}')
+        # planner joint of each controller joint, and where each lives in its finger
+        self._order = order
+        owner = {j: f for f, js in fingers.items() for j in js}
+        self._slots = []  # (controller joint, finger, index in the finger)
+        for dj in order:
+            pj = self._map.planner[self._map.driver.index(dj)]
+            self._slots.append((dj, owner[pj], list(fingers[owner[pj]]).index(pj)))
+        used = {f for _, f, _ in self._slots}
+        self._fingers = {f: tuple(js) for f, js in fingers.items() if f in used}
+        bounds = {f: joint_bounds_from_parameters(values, f, len(js))
+                  for f, js in self._fingers.items()}
+        self._ramps = FingerRamps(bounds)
+        k0 = float(values.get(pre + 'initial_stiffness') or 0.0)
+        d0 = float(values.get(pre + 'initial_damping') or 0.0)
+        self._initial = (k0, d0)
+        default_topic = ('joint_gain_controller/commands' if self._mode == 'whole_hand'
+                         else '{finger}_gain_controller/commands')
+        topic = str(values.get(pre + 'topic') or default_topic)
+        if self._mode == 'per_finger' and '{finger}' not in topic:
+            raise InputError(pre + 'topic', f"per_finger needs '{{finger}}' in it, got {topic!r}")
+        groups = ({'': list(self._slots)} if self._mode == 'whole_hand' else
+                  {f: [s for s in self._slots if s[1] == f] for f in self._fingers})
+        self._pubs = {}
+        for key, slots in groups.items():
+            name = topic if self._mode == 'whole_hand' else topic.format(finger=key)
+            msg = Float64MultiArray()
+            labels = ','.join(s[0] for s in slots)
+            msg.layout.dim = [MultiArrayDimension(label=f'{self._layout}:{labels}',
+                                                  size=len(self._pack(slots, {}).tolist()),
+                                                  stride=len(self._pack(slots, {}).tolist()))]
+            self._pubs[key] = (node.create_publisher(Float64MultiArray, name, 10), msg, slots)
+        self._published = 0
+        self._error = ''
+        rate = float(values.get('output.ramp_rate') or 50.0)
+        self._timer = node.create_timer(1.0 / rate, self._on_timer)
+
+    def _pack(self, slots, gains) -> np.ndarray:
+        m = len(slots)
+        if self._form == 'diagonal':
+            k = np.zeros(m)
+            d = np.zeros(m)
+            for a, (_, f, i) in enumerate(slots):
+                if f in gains:
+                    k[a] = gains[f].stiffness[i]
+                    d[a] = gains[f].damping[i]
+        else:
+            k = np.zeros((m, m))
+            d = np.zeros((m, m))
+            for a, (_, fa, ia) in enumerate(slots):
+                for b, (_, fb, ib) in enumerate(slots):
+                    if fa == fb and fa in gains:
+                        k[a, b] = gains[fa].stiffness[ia, ib]
+                        d[a, b] = gains[fa].damping[ia, ib]
+        return pack(self._k_scale * k, self._d_scale * d, self._layout)
+
+    def push(self, commands: Sequence[FingerCommand], now: float) -> None:
+        """
+        Take the planned gains and publish the next ramp step.
+
+        :param commands: per-finger commands (SI, planner joint order).
+        :param now: node clock, s.
+        """
+        for c in commands:
+            if c.finger not in self._fingers:
+                continue
+            n = len(c.joints)
+            if not self._ramps.ramp(c.finger).active:
+                k0, d0 = self._initial
+                shape = (n,) if self._form == 'diagonal' else (n, n)
+                eye = np.ones(n) if self._form == 'diagonal' else np.eye(n)
+                self._ramps.activate(c.finger, np.broadcast_to(k0 * eye, shape),
+                                     np.broadcast_to(d0 * eye, shape), now)
+            if self._form == 'diagonal':
+                self._ramps.set_target(c.finger, c.joint_stiffness_diagonal,
+                                       c.joint_damping_diagonal)
+            else:
+                self._ramps.set_target(c.finger, c.joint_stiffness, c.joint_damping)
+        self._send(now)
+
+    def _send(self, now: float) -> None:
+        gains = self._ramps.advance(now)
+        if not gains:
+            return
+        for _, (pub, msg, slots) in self._pubs.items():
+            if not any(f in gains for _, f, _ in slots):
+                continue
+            data = self._pack(slots, gains)
+            if not np.all(np.isfinite(data)):
+                self._error = 'non-finite gains were not published'
+                continue
+            msg.data = [float(x) for x in data]
+            pub.publish(msg)
+            self._published += 1
+
+    def _on_timer(self) -> None:
+        if self._ramps.ramping:
+            self._send(now_seconds(self._node))
+
+    def status(self) -> AdapterStatus:
+        """Return the adapter's state."""
+        values = (('messages published', str(self._published)),
+                  ('layout', f'{self._layout} ({self._form})'),
+                  ('units', f'stiffness x{self._k_scale:g}, damping x{self._d_scale:g}'))
+        if self._error:
+            return AdapterStatus(self.name, 2, self._error, values)
+        if self._ramps.ramping:
+            return AdapterStatus(self.name, 0, 'ramping towards the planned gains', values)
+        return AdapterStatus(self.name, 0, 'gains published', values)
+
+    def close(self) -> None:
+        """Destroy the publishers and the timer."""
+        self._node.destroy_timer(self._timer)
+        for pub, _, _ in self._pubs.values():
+            self._node.destroy_publisher(pub)
+
+
+__all__ = ['GAIN_FORMS', 'LAYOUTS', 'MODES', 'pack', 'Ros2ControlAdapter', 'UNITS']

@@ -1,0 +1,411 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Each adapter against a stand-in node written here (private rclpy Context per test)."""
+
+from pathlib import Path
+import time
+
+from compliance_planner.adapters import (
+    adapter_names, allegro_digits, FingerCommand, joint_bounds_from_parameters, JointMap,
+)
+from compliance_planner.errors import InputError
+from compliance_planner.finger_kinematics import flatten_parameters
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy')
+
+ROOT = Path(__file__).resolve().parent.parent
+PRESETS = ROOT / 'config' / 'presets'
+
+
+def _params(*files) -> dict:
+    out = {}
+    for f in files:
+        data = yaml.safe_load(Path(f).read_text())
+        out.update(flatten_parameters(data['compliance_planner']['ros__parameters']))
+    return out
+
+
+ALLEGRO = _params(ROOT / 'config' / 'allegro_right.yaml')
+FINGERS = {f: tuple(ALLEGRO[f'hand.{f}.joints']) for f in ALLEGRO['hand.fingers']}
+
+
+def _command(finger, k_diag, d_diag, *, K_f=None, D_f=None):
+    n = len(FINGERS[finger])
+    k = np.broadcast_to(np.asarray(k_diag, float), (n,)).copy()
+    d = np.broadcast_to(np.asarray(d_diag, float), (n,)).copy()
+    return FingerCommand(finger=finger, joints=FINGERS[finger], joint_stiffness=np.diag(k),
+                         joint_damping=np.diag(d), joint_stiffness_diagonal=k,
+                         joint_damping_diagonal=d,
+                         fingertip_stiffness=np.eye(3) * 100.0 if K_f is None else K_f,
+                         fingertip_damping=np.eye(3) * 0.5 if D_f is None else D_f)
+
+
+@pytest.fixture
+def ros(ros_domain_id):
+    """Yield (context, executor, make_node); everything is torn down afterwards."""
+    from rclpy.executors import SingleThreadedExecutor
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    nodes = []
+
+    def make_node(name, **kwargs):
+        node = rclpy.create_node(name, context=ctx, **kwargs)
+        ex.add_node(node)
+        nodes.append(node)
+        return node
+
+    try:
+        yield ctx, ex, make_node
+    finally:
+        for n in nodes:
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _spin_until(ex, cond, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.02)
+        if cond():
+            return True
+    return False
+
+
+def _recorder(node, topic, qos=10):
+    from std_msgs.msg import Float64MultiArray
+    got = []
+    node.create_subscription(Float64MultiArray, topic, lambda m: got.append(list(m.data)), qos)
+    return got
+
+
+# --- shared pieces (no ROS) ---------------------------------------------------------------
+
+def test_presets_map_every_allegro_joint():
+    hand_joints = [j for js in FINGERS.values() for j in js]
+    for name in ('allegro_ros1_naming', 'allegro_ros2_naming'):
+        m = JointMap.from_parameters(_params(PRESETS / f'{name}.yaml'), hand_joints)
+        assert sorted(m.planner) == sorted(hand_joints), name
+    m = JointMap.from_parameters(_params(PRESETS / 'allegro_ros2_naming.yaml'), hand_joints)
+    # ROS 2 naming: finger digit 0 thumb, 1 index, 2 middle, 3 ring; joint digit base to tip
+    for finger, digit in (('thumb', 0), ('index', 1), ('middle', 2), ('ring', 3)):
+        for i, j in enumerate(FINGERS[finger]):
+            assert allegro_digits(m.to_driver(j)) == (digit, i), (finger, j)
+    assert m.driver[0] == 'ah_joint00'  # thumb first
+    left = _params(ROOT / 'config' / 'allegro_right.yaml', PRESETS / 'allegro_left.yaml')
+    assert left['hand.urdf_path'].endswith('allegro_left_hand.urdf')
+    assert left['hand.index.joints'] == ALLEGRO['hand.index.joints']
+
+
+def test_left_preset_loads_as_a_hand():
+    pytest.importorskip('pinocchio')
+    from compliance_planner.finger_kinematics import load_hand
+    params = _params(ROOT / 'config' / 'allegro_right.yaml', PRESETS / 'allegro_left.yaml')
+    hand = load_hand(params)
+    assert hand.finger_names == ('index', 'middle', 'ring', 'thumb')
+
+
+def test_joint_map_and_names_are_checked():
+    with pytest.raises(InputError, match='twice'):
+        JointMap(('a', 'b'), ('x', 'x'))
+    with pytest.raises(InputError, match='not finger joints'):
+        JointMap.from_parameters({'output.joint_map.planner': ['nope'],
+                                  'output.joint_map.driver': ['x']}, ['a'])
+    with pytest.raises(InputError, match='not an Allegro'):
+        allegro_digits('joint_0.0')
+    with pytest.raises(InputError, match='unknown adapter'):
+        adapter_names({'output.adapter': ['ros2_control', 'shadow']})
+    b = joint_bounds_from_parameters(ALLEGRO, 'thumb', 4)
+    assert_allclose(b.stiffness_max, 12.0)  # from limits.thumb.joint_stiffness_max
+
+
+# --- ros2_control -------------------------------------------------------------------------
+
+def test_ros2_control_whole_hand_in_the_controller_order(ros):
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+              'output.ros2_control.layout': 'interleaved',
+              'output.ros2_control.stiffness_scale': 2.0,
+              'output.ros2_control.initial_stiffness': 1.0,
+              'output.ros2_control.initial_damping': 0.01,
+              'output.safety.stiffness_rate_max': 1000.0}  # large: reach in one push
+    planner = make_node('compliance_planner')
+    controller = make_node('stand_in_controller')
+    got = _recorder(controller, 'joint_gain_controller/commands')
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    assert _spin_until(ex, lambda: planner.count_subscribers('joint_gain_controller/commands'))
+    gains = {'index': 3.0, 'middle': 4.0, 'ring': 5.0, 'thumb': 6.0}
+    cmds = [_command(f, k, 0.02) for f, k in gains.items()]
+    adapter.push(cmds, now=0.0)   # activation: the gains in force
+    adapter.push(cmds, now=1.0)   # 1 s later: at the target
+    assert _spin_until(ex, lambda: len(got) >= 2)
+    first, last = np.array(got[0]), np.array(got[-1])
+    assert first.size == last.size == 32
+    # first message = the configured gains in force, scaled; no step
+    assert_allclose(first[0::2], 2.0 * 1.0)
+    assert_allclose(first[1::2], 0.01)
+    # controller order is thumb, index, middle, ring (ah_joint00 ... ah_joint33)
+    assert_allclose(last[0::2], 2.0 * np.repeat([6.0, 3.0, 4.0, 5.0], 4))
+    assert_allclose(last[1::2], 0.02)
+    assert adapter.status().level == 0
+    adapter.close()
+
+
+def test_ros2_control_per_finger_matrix_ramps_without_step(ros):
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, 'output.ros2_control.mode': 'per_finger',
+              'output.ros2_control.gains': 'matrix',
+              'output.ros2_control.layout': 'stiffness',
+              'output.safety.stiffness_rate_max': 10.0, 'output.ramp_rate': 1000.0}
+    planner = make_node('compliance_planner')
+    controller = make_node('stand_in_controller')
+    got = _recorder(controller, 'index_gain_controller/commands')
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    assert _spin_until(ex, lambda: planner.count_subscribers('index_gain_controller/commands'))
+    K = np.array([[4.0, 1.0, 0.0, 0.0], [1.0, 3.0, 0.5, 0.0],
+                  [0.0, 0.5, 2.0, 0.2], [0.0, 0.0, 0.2, 1.0]])
+    cmd = FingerCommand('index', FINGERS['index'], K, 0.01 * K, np.diag(K).copy(),
+                        0.01 * np.diag(K), np.eye(3), np.eye(3))
+    for i in range(6):  # step target at t = 0; pushes every 0.1 s
+        adapter.push([cmd], now=0.1 * i)
+    assert _spin_until(ex, lambda: len(got) >= 6)
+    seq = [np.array(m).reshape(4, 4) for m in got[:6]]
+    assert_allclose(seq[0], 0.0)  # initial_stiffness 0: the gains in force
+    for a, b in zip(seq, seq[1:]):
+        assert np.max(np.abs(b - a)) <= 10.0 * 0.1 + 1e-9  # rate x dt
+        assert np.linalg.eigvalsh(b)[0] >= -1e-12
+    # on the straight line to K: the largest element (4.0) moves 1.0 per 0.1 s, so after
+    # k pushes the output is K * min(k / 4, 1)
+    for i in range(6):
+        assert_allclose(seq[i], K * min(i / 4.0, 1.0), rtol=1e-12, atol=1e-12)
+    adapter.close()
+
+
+# --- allegro_ros2 -------------------------------------------------------------------------
+
+class StandInAllegroDriver:
+    """Declare the driver's p_gain/d_gain parameters and record what is set."""
+
+    def __init__(self, node, names, initial_p, initial_d, reject=()):
+        self.node = node
+        self.received = []
+        self.reject = set(reject)
+        for n in names:
+            node.declare_parameter(n, initial_p if n.startswith('p_gain') else initial_d)
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        if any(p.name in self.reject for p in params):
+            return SetParametersResult(successful=False, reason='above the driver limit')
+        # SetParameters (not atomic) calls this once per parameter
+        self.received.extend((p.name, p.value) for p in params)
+        return SetParametersResult(successful=True)
+
+
+def _allegro_names():
+    out = []
+    for f, label in enumerate(('Thumb', 'Index', 'Middle', 'Ring')):
+        for j in range(4):
+            out += [f'p_gain/{label}/ah_joint{f}{j}', f'd_gain/{label}/ah_joint{f}{j}']
+    return out
+
+
+def test_allegro_ros2_reads_gains_in_force_then_ramps_through_set_parameters(ros):
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+              'output.allegro_ros2.node': '/dev_ah_v4',
+              'output.allegro_ros2.stiffness_scale': 100.0,  # driver units per N*m/rad
+              'output.allegro_ros2.damping_scale': 1000.0,
+              'output.allegro_ros2.rate': 20.0,
+              'output.safety.stiffness_rate_max': 2.0, 'output.safety.damping_rate_max': 1.0}
+    driver_node = make_node('dev_ah_v4')
+    driver = StandInAllegroDriver(driver_node, _allegro_names(), 50.0, 5.0)
+    planner = make_node('compliance_planner')
+    adapter = AllegroRos2Adapter(planner, values, FINGERS)
+    names = adapter.parameter_names
+    assert names['index'][0] == ('p_gain/Index/ah_joint10', 'd_gain/Index/ah_joint10')
+    assert names['thumb'][3] == ('p_gain/Thumb/ah_joint03', 'd_gain/Thumb/ah_joint03')
+    target = {'index': 3.0, 'middle': 4.0, 'ring': 5.0, 'thumb': 6.0}
+    cmds = [_command(f, k, 0.02) for f, k in target.items()]
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 4.0:  # the planner publishes at 50 Hz for 4 s
+        adapter.push(cmds, now=planner.get_clock().now().nanoseconds * 1e-9)
+        ex.spin_once(timeout_sec=0.02)
+    assert driver.received, adapter.status()
+    # rate limit: one GetParameters, then at most rate x time SetParameters calls
+    calls = int(dict(adapter.status().values)['calls'])
+    assert 2 <= calls <= 1 + 20.0 * 4.0 + 1, calls
+    # ramp from the gains in force (50 / 100 = 0.5 N*m/rad): the first value set is within
+    # rate x (1 / 20 Hz + scheduling slack) of them, in driver units
+    seq = [v for n, v in driver.received if n == 'p_gain/Thumb/ah_joint00']
+    assert 50.0 < seq[0] <= 50.0 + 100.0 * 2.0 * 0.2, seq[0]
+    # every later set moves by a bounded amount (no step), and the sequence is monotone
+    assert all(b >= a for a, b in zip(seq, seq[1:]))
+    assert max(b - a for a, b in zip([50.0] + seq, seq)) <= 100.0 * 2.0 * 0.3
+    # the thumb (0.5 -> 6.0 N*m/rad at 2 N*m/rad/s) took 2.75 s: many small steps
+    assert len(seq) >= 10, seq
+    # after 4 s every joint has arrived, in driver units
+    current = {n: driver_node.get_parameter(n).value for n in _allegro_names()}
+    assert_allclose(current['p_gain/Index/ah_joint13'], 300.0)
+    assert_allclose(current['p_gain/Thumb/ah_joint00'], 600.0)
+    # damping 5 / 1000 = 0.005 -> 0.02 N*s*m/rad: arrived, in driver units
+    assert_allclose(current['d_gain/Ring/ah_joint32'], 20.0)
+    st = adapter.status()
+    assert st.level == 0, st
+    adapter.close()
+
+
+def test_allegro_ros2_reports_a_rejected_parameter(ros):
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+              'output.allegro_ros2.rate': 50.0}
+    driver_node = make_node('dev_ah_v4')
+    StandInAllegroDriver(driver_node, _allegro_names(), 1.0, 0.1,
+                         reject={'p_gain/Middle/ah_joint21'})
+    planner = make_node('compliance_planner')
+    adapter = AllegroRos2Adapter(planner, values, FINGERS)
+    cmds = [_command(f, 2.0, 0.2) for f in FINGERS]
+
+    def pushed_and_failed():
+        adapter.push(cmds, now=planner.get_clock().now().nanoseconds * 1e-9)
+        return adapter.status().level == 2
+
+    assert _spin_until(ex, pushed_and_failed)
+    st = adapter.status()
+    assert 'p_gain/Middle/ah_joint21' in st.message and 'above the driver limit' in st.message
+    adapter.close()
+
+
+def test_allegro_ros2_reports_missing_parameters_and_waits_for_the_driver(ros):
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+              'output.allegro_ros2.p_gain_name': '0_p_gain/{finger}/{joint}'}
+    planner = make_node('compliance_planner')
+    adapter = AllegroRos2Adapter(planner, values, FINGERS)
+    cmds = [_command(f, 2.0, 0.2) for f in FINGERS]
+    adapter.push(cmds, now=0.0)
+    assert adapter.status().level == 1  # no driver yet: a warning, not a block
+    driver_node = make_node('dev_ah_v4')
+    StandInAllegroDriver(driver_node, _allegro_names(), 1.0, 0.1)
+    assert _spin_until(ex, lambda: adapter.status().level == 2)
+    msg = adapter.status().message
+    assert 'does not declare' in msg and "'0_p_gain/" in msg, msg
+    adapter.close()
+
+
+# --- leap ---------------------------------------------------------------------------------
+
+def test_leap_publishes_the_closest_scalar_gains(ros):
+    from compliance_planner.adapters.leap import closest_scalar, DEFAULT_JOINT_FACTORS
+    from compliance_planner.adapters.leap import LeapAdapter
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    _, ex, make_node = ros
+    planner = make_node('compliance_planner')
+    listener = make_node('stand_in_leap')
+    qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    got = _recorder(listener, 'leap/recommended_gains', qos)
+    adapter = LeapAdapter(planner, {**ALLEGRO, 'output.leap.stiffness_scale': 100.0}, FINGERS)
+    # gains the LEAP node can express exactly: c_i * s
+    c = np.array(DEFAULT_JOINT_FACTORS)
+    joints = [j for js in FINGERS.values() for j in js]
+    k = dict(zip(joints, 2.0 * c))
+    cmds = [FingerCommand(f, js, np.eye(4), np.eye(4), np.array([k[j] for j in js]),
+                          np.array([0.1 * k[j] for j in js]), np.eye(3), np.eye(3))
+            for f, js in FINGERS.items()]
+    adapter.push(cmds[:2], now=0.0)
+    assert adapter.recommendation is None  # not every joint planned yet
+    adapter.push(cmds[2:], now=0.0)
+    assert _spin_until(ex, lambda: got)
+    kp, kd, ek, ed = got[-1]
+    assert_allclose([kp, kd], [200.0, 0.2], rtol=1e-12)
+    assert_allclose([ek, ed], 0.0, atol=1e-12)
+    # a plan it cannot express: the least-squares scalar and its error
+    s, e = closest_scalar(np.array([1.0, 3.0]), np.array([1.0, 1.0]))
+    assert_allclose([s, e], [2.0, np.sqrt(2.0) / np.sqrt(10.0)])
+    adapter.close()
+
+
+# --- cartesian ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize('fmt', ['matrix', 'diagonal'])
+def test_cartesian_rotates_into_the_controller_frame(ros, fmt):
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, 'output.cartesian.format': fmt,
+              'output.cartesian.frame': 'link_3.0_tip',
+              'output.cartesian.rotational_stiffness': 0.3}
+    planner = make_node('compliance_planner')
+    ctrl = make_node('stand_in_cartesian')
+    got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
+    got_d = _recorder(ctrl, 'index_cartesian_impedance/damping')
+    Rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
+    adapter = CartesianAdapter(planner, values, FINGERS, frame_rotation=lambda f: Rz)
+    assert adapter.frame == 'link_3.0_tip'
+    assert _spin_until(ex, lambda: planner.count_subscribers(
+        'index_cartesian_impedance/damping'))
+    K_f = np.diag([100.0, 200.0, 300.0])
+    K_f[0, 1] = K_f[1, 0] = 10.0
+    D_f = np.diag([1.0, 2.0, 3.0])
+    cmd = _command('index', 1.0, 0.01, K_f=K_f, D_f=D_f)
+    adapter.push([cmd], now=0.0)
+    adapter.push([cmd], now=1.0)  # no rate limit configured: at the target
+    assert _spin_until(ex, lambda: len(got_k) >= 2 and len(got_d) >= 2)
+    K_c = Rz.T @ K_f @ Rz  # x_ctrl = y_base: diag (200, 100, 300), coupling -10
+    if fmt == 'matrix':
+        assert len(got_k[-1]) == 9
+        assert_allclose(np.reshape(got_k[-1], (3, 3)), K_c)
+        assert_allclose(np.reshape(got_d[-1], (3, 3)), np.diag([2.0, 1.0, 3.0]))
+    else:
+        assert len(got_k[-1]) == 6
+        assert_allclose(got_k[-1], [200.0, 100.0, 300.0, 0.3, 0.3, 0.3])
+        assert_allclose(got_d[-1], [2.0, 1.0, 3.0, 0.0, 0.0, 0.0])
+        assert any(k.startswith('diagonal error') for k, _ in adapter.status().values)
+    assert_allclose(got_k[0][:1], 0.0)  # first message: the initial (in force) gains
+    adapter.close()
+
+
+def test_cartesian_needs_the_rotation_of_a_frame_other_than_the_base(ros):
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    with pytest.raises(InputError, match='frame_rotation'):
+        CartesianAdapter(planner, {**ALLEGRO, 'output.cartesian.frame': 'link_3.0_tip'},
+                         FINGERS)
+
+
+def test_make_adapters_builds_several_at_once(ros):
+    from compliance_planner.adapters import make_adapters
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+              'output.adapter': ['ros2_control', 'allegro_ros2', 'leap', 'cartesian']}
+    adapters = make_adapters(planner, values, FINGERS)
+    assert [a.name for a in adapters] == ['ros2_control', 'allegro_ros2', 'leap', 'cartesian']
+    for a in adapters:
+        a.push([_command(f, 1.0, 0.01) for f in FINGERS], now=0.0)
+        assert a.status().name == a.name
+        a.close()

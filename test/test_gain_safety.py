@@ -1,0 +1,169 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Safety on the way out: bounds, rates, and no step on activation or on re-planning."""
+
+from compliance_planner.errors import InputError, ShapeError
+from compliance_planner.gain_safety import clamp_gains, GainBounds, GainRamp, rate_limit
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+DT = 0.01  # s, a 100 Hz publisher
+
+
+def _run(ramp, targets, t0=0.0):
+    """Feed (stiffness, damping) targets one per DT; return the published sequence."""
+    out = []
+    for i, (k, d) in enumerate(targets):
+        out.append(ramp.step(k, d, t0 + (i + 1) * DT))
+    return out
+
+
+def _assert_no_step(prev, seq, k_rate, d_rate):
+    """Check that every published value is within rate * DT of the one before."""
+    k_prev, d_prev = prev
+    for g in seq:
+        assert np.all(np.abs(g.stiffness - k_prev) <= k_rate * DT * (1 + 1e-12) + 1e-15), (
+            g.stiffness, k_prev)
+        assert np.all(np.abs(g.damping - d_prev) <= d_rate * DT * (1 + 1e-12) + 1e-15), (
+            g.damping, d_prev)
+        k_prev, d_prev = g.stiffness, g.damping
+
+
+def test_activation_starts_at_the_gains_in_force_and_ramps_to_a_step_target():
+    b = GainBounds.create(4, stiffness_max=10.0, damping_max=0.5, stiffness_rate_max=20.0,
+                          damping_rate_max=1.0)
+    ramp = GainRamp(b)
+    k0 = np.array([1.0, 2.0, 3.0, 4.0])
+    d0 = np.full(4, 0.1)
+    first = ramp.activate(k0, d0, now=0.0)
+    assert_allclose(first.stiffness, k0, atol=0)  # the first output IS the gains in force
+    assert_allclose(first.damping, d0, atol=0)
+    target = (np.array([8.0, 2.0, 0.0, 9.0]), np.array([0.3, 0.1, 0.0, 0.2]))
+    seq = _run(ramp, [target] * 100)
+    _assert_no_step((k0, d0), seq, 20.0, 1.0)
+    assert seq[0].ramping and not seq[-1].ramping
+    assert_allclose(seq[-1].stiffness, target[0])
+    assert_allclose(seq[-1].damping, target[1])
+    # 7 N*m/rad at 20 N*m/rad/s takes 0.35 s = 35 steps: reached exactly then, not before
+    assert seq[33].ramping and not seq[35].ramping
+
+
+def test_replanning_mid_ramp_does_not_step():
+    b = GainBounds.create(2, stiffness_rate_max=5.0, damping_rate_max=0.5)
+    ramp = GainRamp(b)
+    ramp.activate(np.zeros(2), np.zeros(2), now=0.0)
+    up = (np.array([4.0, 4.0]), np.array([0.4, 0.4]))
+    down = (np.array([0.5, 3.0]), np.array([0.0, 0.4]))
+    seq = _run(ramp, [up] * 30 + [down] * 30 + [up] * 100)
+    _assert_no_step((np.zeros(2), np.zeros(2)), seq, 5.0, 0.5)
+    # the re-plan at step 30 reverses the first joint from where it was, not from a target
+    assert_allclose(seq[29].stiffness[0], 1.5)
+    assert_allclose(seq[30].stiffness[0], 1.45)
+    assert_allclose(seq[-1].stiffness, up[0])
+
+
+def test_bounds_clip_the_target_and_in_force_gains_outside_are_ramped_in():
+    b = GainBounds.create(3, stiffness_min=0.5, stiffness_max=[10.0, 10.0, 12.0],
+                          damping_max=0.2, stiffness_rate_max=100.0, damping_rate_max=10.0)
+    ramp = GainRamp(b)
+    ramp.activate(np.array([20.0, 0.0, 5.0]), np.array([1.0, 0.0, 0.1]), now=0.0)
+    target = (np.array([50.0, 0.0, 11.0]), np.array([0.5, 0.1, 0.1]))
+    seq = _run(ramp, [target] * 50)
+    _assert_no_step((np.array([20.0, 0.0, 5.0]), np.array([1.0, 0.0, 0.1])), seq, 100.0, 10.0)
+    assert seq[0].bounded
+    assert_allclose(seq[-1].stiffness, [10.0, 0.5, 11.0])
+    assert_allclose(seq[-1].damping, [0.2, 0.1, 0.1])
+    # once inside, it stays inside
+    inside = [g for g in seq if np.all(g.stiffness <= [10.0, 10.0, 12.0])]
+    assert inside and all(np.all(g.stiffness >= 0.0) for g in inside)
+
+
+def test_matrix_gains_stay_psd_and_rate_limited(rng):
+    n = 4
+    A = rng.normal(size=(n, n))
+    B = rng.normal(size=(n, 2))
+    K0 = A @ A.T
+    K1 = 30.0 * B @ B.T  # rank 2: PSD, singular
+    rates = np.array([5.0, 10.0, 10.0, 20.0])
+    b = GainBounds.create(n, stiffness_max=[8.0, 50.0, 50.0, 50.0], stiffness_rate_max=rates,
+                          damping_rate_max=rates)
+    ramp = GainRamp(b)
+    ramp.activate(K0, 0.1 * K0, now=0.0)
+    bounded = clamp_gains(K1, np.zeros(n), np.array([8.0, 50.0, 50.0, 50.0]))
+    elem_rate = np.minimum.outer(rates, rates)
+    # along a straight line the slowest element sets the time to arrive
+    steps = int(np.ceil(np.max(np.abs(bounded - K0) / elem_rate) / DT))
+    seq = _run(ramp, [(K1, 0.1 * K1)] * (steps + 2))
+    assert seq[steps - 2].ramping
+    prev = K0
+    for g in seq:
+        assert np.all(np.abs(g.stiffness - prev) <= elem_rate * DT * (1 + 1e-9) + 1e-12)
+        assert np.linalg.eigvalsh(g.stiffness)[0] >= -1e-9
+        assert np.linalg.eigvalsh(g.damping)[0] >= -1e-9
+        prev = g.stiffness
+    assert_allclose(seq[-1].stiffness, bounded, rtol=1e-9)
+    assert bounded[0, 0] <= 8.0 * (1 + 1e-12)
+
+
+def test_clamp_matrix_keeps_coupling_sign_and_psd(rng):
+    A = rng.normal(size=(3, 3))
+    K = 100.0 * A @ A.T
+    lo = np.array([1.0, 1.0, 500.0])
+    hi = np.array([10.0, 1e9, 1e9])
+    C = clamp_gains(K, lo, hi)
+    assert np.all(np.diag(C) <= hi * (1 + 1e-12))
+    assert np.all(np.diag(C) >= lo * (1 - 1e-12))
+    assert np.linalg.eigvalsh(C)[0] >= -1e-9
+    assert_allclose(np.sign(C[0, 1]), np.sign(K[0, 1]))
+    v = clamp_gains(np.array([-1.0, 5.0, 20.0]), np.zeros(3), np.full(3, 10.0))
+    assert_allclose(v, [0.0, 5.0, 10.0])
+
+
+def test_rate_limit_holds_for_no_time_and_moves_freely_without_limit():
+    assert_allclose(rate_limit(np.ones(2), np.zeros(2), np.ones(2), 0.0), np.ones(2))
+    assert_allclose(rate_limit(np.ones(2), np.zeros(2), np.full(2, np.inf), 0.1), np.zeros(2))
+
+
+def test_non_finite_target_and_time_going_back_hold_the_gains():
+    ramp = GainRamp(GainBounds.create(2, stiffness_rate_max=1.0, damping_rate_max=1.0))
+    ramp.activate(np.ones(2), np.ones(2), now=1.0)
+    g = ramp.step(np.array([np.nan, 2.0]), np.ones(2), now=1.1)
+    assert_allclose(g.stiffness, 1.0)
+    assert 'not finite' in g.notes[0]
+    g = ramp.step(np.full(2, 5.0), np.ones(2), now=0.5)  # clock jumped back
+    assert_allclose(g.stiffness, 1.0)
+    assert any('backwards' in n for n in g.notes)
+    g = ramp.step(np.full(2, 5.0), np.ones(2), now=1.2)
+    assert_allclose(g.stiffness, 1.1)  # 0.1 s after the last good time
+
+
+def test_inactive_ramp_and_bad_bounds_are_rejected():
+    ramp = GainRamp(GainBounds.create(2))
+    with pytest.raises(InputError, match='not active'):
+        ramp.step(np.ones(2), np.ones(2), now=0.0)
+    with pytest.raises(ShapeError):
+        ramp.activate(np.ones(3), np.ones(3), now=0.0)
+    with pytest.raises(InputError, match='not finite'):
+        ramp.activate(np.array([np.inf, 1.0]), np.ones(2), now=0.0)
+    with pytest.raises(InputError, match='<= stiffness_max'):
+        GainBounds.create(2, stiffness_min=5.0, stiffness_max=1.0)
+    with pytest.raises(ShapeError):
+        GainBounds.create(2, damping_max=[1.0, 2.0, 3.0])
+    with pytest.raises(InputError, match='>= 0'):
+        GainBounds.create(2, stiffness_rate_max=-1.0)
+    ramp.activate(np.ones(2), np.ones(2), now=0.0)
+    ramp.deactivate()
+    assert not ramp.active and ramp.current is None
