@@ -197,6 +197,8 @@ class GraspStructure:
     :ivar planned: True for springs of planned contacts, shape (n_s,).
     :ivar sizes: spring count of each contact.
     :ivar planned_index: (contact, axis, torsion) arrays of the planned springs only.
+    :ivar any_torsion: some spring is a torsion spring (``torsion.any()``, kept as a bool).
+    :ivar any_planned_torsion: some planned spring is a torsion spring.
     """
 
     names: tuple[str, ...]
@@ -208,6 +210,8 @@ class GraspStructure:
     planned: npt.NDArray[np.bool_]
     sizes: tuple[int, ...]
     planned_index: tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], npt.NDArray[np.bool_]]
+    any_torsion: bool = False
+    any_planned_torsion: bool = False
 
 
 _STRUCTURES: dict = {}
@@ -246,7 +250,8 @@ def grasp_structure(grasp: Grasp) -> GraspStructure:
         planned_names=tuple(n for n, p in zip(names, planned) if p),
         passive_names=tuple(n for n, p in zip(names, planned) if not p),
         spring_contact=arrays[0], spring_axis=arrays[1], torsion=arrays[2], planned=arrays[3],
-        sizes=tuple(sizes), planned_index=(arrays[4], arrays[5], arrays[6]))
+        sizes=tuple(sizes), planned_index=(arrays[4], arrays[5], arrays[6]),
+        any_torsion=bool(arrays[2].any()), any_planned_torsion=bool(arrays[6].any()))
     if len(_STRUCTURES) > 1024:  # bound the cache; grasps of a running node repeat
         _STRUCTURES.clear()
     _STRUCTURES[key] = st
@@ -286,28 +291,37 @@ def grasp_map_from_geometry(space: str, st: GraspStructure, R_all: FloatArray,
     """
     if select is st.planned:
         ci, ai, tz = st.planned_index
+        any_torsion = st.any_planned_torsion
     else:
         ci, ai, tz = st.spring_contact, st.spring_axis, st.torsion
+        any_torsion = st.any_torsion
         if select is not None:
             ci, ai, tz = ci[select], ai[select], tz[select]
-    d = R_all[ci, :, ai]  # spring directions (the normal for torsion), (m, 3)
-    r = r_all[ci]
+            any_torsion = any_torsion and bool(tz.any())
     if space == 'planar':
+        d = R_all[ci, :, ai]  # spring directions, (m, 3)
+        r = r_all[ci]
         G = np.empty((d.shape[0], 3))
         G[:, :2] = d[:, :2]
         G[:, 2] = r[:, 0] * d[:, 1] - r[:, 1] * d[:, 0]
         return G
-    # [d, r x d], the cross product written with index arrays (np.cross is slow on small
-    # arrays)
-    G = np.concatenate((d, r[:, _NEXT] * d[:, _PREV] - r[:, _PREV] * d[:, _NEXT]), axis=1)
-    if tz.any():  # torsion about the normal n: g = [0, n]
-        G[tz, 3:] = d[tz]
+    # [d, r x d] with r x d = r_next * d_prev - r_prev * d_next (np.cross is slow on small
+    # arrays): one gather takes each spring's d, d_prev, d_next (the normal for torsion) and one
+    # its r_next, r_prev; then one product and one difference give the cross products
+    d = R_all[ci[:, None], _D_ROLL, ai[:, None]]  # (m, 9)
+    r = r_all[ci[:, None], _R_ROLL]  # (m, 6)
+    products = r * d[:, 3:]  # [r_next * d_prev, r_prev * d_next]
+    G = np.concatenate((d[:, :3], products[:, :3] - products[:, 3:]), axis=1)
+    if any_torsion:  # torsion about the normal n: g = [0, n]
+        G[tz, 3:] = G[tz, :3]
         G[tz, :3] = 0.0
     return G
 
 
-_NEXT = np.array([1, 2, 0])
-_PREV = np.array([2, 0, 1])
+#: Components gathered per spring: d, then d_prev = d[[2, 0, 1]], then d_next = d[[1, 2, 0]].
+_D_ROLL = np.array([0, 1, 2, 2, 0, 1, 1, 2, 0])
+#: and r_next = r[[1, 2, 0]], r_prev = r[[2, 0, 1]].
+_R_ROLL = np.array([1, 2, 0, 2, 0, 1])
 
 
 def grasp_map(grasp: Grasp, *, passive: bool | None = None) -> FloatArray:

@@ -43,6 +43,14 @@ the bounded minimizer); else NNLS (no upper bounds) or daqp solves the box probl
 Rank-deficient problems (e.g. 10 fingers, 30 springs for rank 20) keep proximal + polish. The
 feasibility scale uses ||A||_F (free from H) where it used ||A||_2; they differ by at most
 sqrt(rank), and only the 1e-8 tolerance depends on it.
+
+Per-plan cost (each numpy or LAPACK call costs about a microsecond at these sizes, so the hot
+path counts calls): what depends only on the sign pattern of the rows (the classification
+mapping, the zero-row masks, the trace-row test) is cached per pattern (:func:`_row_classes`);
+the default bounds are cached per spring count; a grasp without passive contacts, preloads or
+bounds skips the fixed part (zero) and tests the box with one minimum; exactly symmetric,
+finite inputs are recognized with one subtraction. These change no value: every result is
+bit-for-bit the one of the straightforward computation.
 """
 
 from collections.abc import Mapping, Sequence
@@ -51,6 +59,7 @@ import functools
 from functools import lru_cache
 import math
 from types import MappingProxyType
+from typing import NamedTuple
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.grasp import (
@@ -59,7 +68,7 @@ from compliance_planner.grasp import (
 )
 from compliance_planner.spatial import (
     check_finite, check_symmetric, element_names, elements_to_symmetric, FloatArray, Pose,
-    symmetric_to_elements,
+    symmetric_to_elements, upper_triangle_flat_index,
 )
 from compliance_planner.stiffness_mapping import (
     fingertip_stiffness, passive_stiffness, preload_stiffness, stiffness_mapping_matrix,
@@ -113,10 +122,67 @@ def _class_codes(B_scaled: FloatArray, rtol: float = CLASSIFICATION_RTOL
     """Return 0 zero, 1 positive, 2 negative, 3 free per row (indices into CLASSES)."""
     if B_scaled.size == 0:
         return np.zeros(B_scaled.shape[0], dtype=np.intp)
-    row_max = B_scaled.max(axis=1)
-    row_min = B_scaled.min(axis=1)
-    tol = rtol * max(float(row_max.max()), -float(row_min.min()))
-    return (row_max > tol) + 2 * (row_min < -tol)
+    signs = _row_signs(B_scaled, rtol)
+    n_e = B_scaled.shape[0]
+    return signs[:n_e] + 2 * signs[n_e:]
+
+
+def _row_signs(B_scaled: FloatArray, rtol: float = CLASSIFICATION_RTOL
+               ) -> npt.NDArray[np.bool_]:
+    """
+    Return [positive, negative] per row, shape (2 n_e,), of a nonempty B_scaled.
+
+    ``positive``: the row has an entry above rtol times the largest magnitude in B_scaled;
+    ``negative``: it has one below minus that.
+    """
+    extremes = np.concatenate((B_scaled.max(axis=1), -B_scaled.min(axis=1)))
+    return extremes > rtol * float(extremes.max())
+
+
+class _RowClasses(NamedTuple):
+    """
+    Everything that follows from the class of each row alone (cached per pattern, read-only).
+
+    A running node sees the same few patterns again and again, so the mapping of 21 names and
+    the row masks are built once per pattern instead of once per plan.
+    """
+
+    classification: Mapping[str, str]
+    zero_rows: npt.NDArray[np.bool_]
+    any_zero: bool
+    #: rows that are not forced zero, their count, and whether x_rx, y_ry, z_rz are all among
+    #: them (spatial only; see :data:`_TRACE_ROWS`)
+    nonzero_rows: npt.NDArray[np.bool_]
+    n_nonzero: int
+    trace_nonzero: bool
+
+
+_ROW_CLASSES: dict = {}
+
+
+def _row_classes(space: str, B_scaled: FloatArray) -> _RowClasses:
+    """Return the (cached) classes of the rows of the scaled B (:func:`classify_rows`)."""
+    n_e = B_scaled.shape[0]
+    signs = _row_signs(B_scaled) if B_scaled.size else np.zeros(2 * n_e, dtype=bool)
+    key = (space, signs.tobytes())
+    rc = _ROW_CLASSES.get(key)
+    if rc is not None:
+        return rc
+    codes = signs[:n_e] + 2 * signs[n_e:]
+    zero = codes == 0
+    nonzero = ~zero
+    zero.flags.writeable = False
+    nonzero.flags.writeable = False
+    names = element_names(space)
+    rc = _RowClasses(
+        classification=MappingProxyType(dict(zip(names, [CLASSES[c] for c in codes.tolist()]))),
+        zero_rows=zero, any_zero=bool(zero.any()), nonzero_rows=nonzero,
+        n_nonzero=int(np.count_nonzero(nonzero)),
+        trace_nonzero=space == 'spatial' and bool(np.all(nonzero[_TRACE_ROWS])))
+    if len(_ROW_CLASSES) > 1024:  # bound the cache, as grasp_structure does
+        _ROW_CLASSES.clear()
+    _ROW_CLASSES[key] = rc
+    return rc
 
 
 def _singular_values(M: FloatArray) -> FloatArray:
@@ -149,8 +215,7 @@ _CERTIFIED_COND = 1e6
 _NORMAL_EQUATIONS_COND = 1e4
 
 
-@dataclass(frozen=True)
-class _Certificate:
+class _Certificate(NamedTuple):
     """
     A proof that M (n_e, n_k) has full column rank, and the factor that solves with it.
 
@@ -179,7 +244,8 @@ def _certify(M: FloatArray) -> _Certificate | None:
         return None
     frobenius_sq = float(H.trace())  # = ||M||_F^2 = ||R||_F^2
     frobenius = math.sqrt(frobenius_sq)
-    cond_bound = math.sqrt(frobenius_sq * float((R_inv * R_inv).sum()))
+    r_inv = R_inv.ravel(order='K')  # a view (LAPACK returns Fortran order)
+    cond_bound = math.sqrt(frobenius_sq * float(r_inv @ r_inv))
     if not cond_bound <= _CERTIFIED_COND:
         return None
     return _Certificate(R, cond_bound, frobenius)
@@ -232,15 +298,14 @@ def analyze_grasp(grasp: Grasp) -> Analysis:
     return _analyze(grasp).analysis
 
 
-@dataclass(frozen=True)
-class _Prepared:
+class _Prepared(NamedTuple):
     """What a plan reuses from the analysis it builds (private)."""
 
     analysis: Analysis
     structure: GraspStructure
     R_all: FloatArray | None
     B_scaled: FloatArray
-    zero_rows: npt.NDArray[np.bool_]
+    rows: _RowClasses
     certificate: _Certificate | None
     zero_rows_negligible: bool
 
@@ -254,18 +319,14 @@ def _analyze(grasp: Grasp) -> _Prepared:
     L = grasp_length(grasp, r_all)
     s = _row_scale(grasp.space, L)
     Bs = B * s[:, None]
-    names = element_names(grasp.space)
-    codes = _class_codes(Bs)
-    zero = codes == 0
+    rows = _row_classes(grasp.space, Bs)
     cert = _certify(Bs)
     rank = len(st.planned_names) if cert is not None else _rank(Bs)
-    an = Analysis(space=grasp.space, axes=grasp.axes, elements=names,
-                  columns=st.planned_names, B=B,
-                  classification=MappingProxyType(dict(zip(names, [CLASSES[c] for c in
-                                                                   codes.tolist()]))),
-                  rank=rank, length_scale=L,
-                  passive_columns=st.passive_names, row_scale=s)
-    return _Prepared(an, st, R_all, Bs, zero, cert, _negligible_rows(Bs, zero))
+    an = Analysis(space=grasp.space, axes=grasp.axes, elements=element_names(grasp.space),
+                  columns=st.planned_names, B=B, classification=rows.classification,
+                  rank=rank, length_scale=L, passive_columns=st.passive_names, row_scale=s)
+    negligible = not rows.any_zero or _negligible_rows(Bs, rows.zero_rows)
+    return _Prepared(an, st, R_all, Bs, rows, cert, negligible)
 
 
 def _prepared_from(grasp: Grasp, an: Analysis) -> _Prepared:
@@ -274,7 +335,11 @@ def _prepared_from(grasp: Grasp, an: Analysis) -> _Prepared:
                        count=len(an.elements))
     Bs = an.B * an.row_scale[:, None]
     negligible = _negligible_rows(Bs, zero)
-    return _Prepared(an, grasp_structure(grasp), None, Bs, zero,
+    nonzero = ~zero
+    rows = _RowClasses(an.classification, zero, bool(zero.any()), nonzero,
+                       int(np.count_nonzero(nonzero)),
+                       an.space == 'spatial' and bool(np.all(nonzero[_TRACE_ROWS])))
+    return _Prepared(an, grasp_structure(grasp), None, Bs, rows,
                      _certify(Bs) if negligible else None, negligible)
 
 
@@ -305,6 +370,15 @@ def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | N
         raise InputError(f'bounds of {name}',
                          f'need 0 <= min <= max, got [{lo_v[bad]}, {hi_v[bad]}]')
     return lo_v, hi_v
+
+
+@lru_cache(maxsize=64)
+def _default_bounds(n_k: int) -> tuple[FloatArray, FloatArray]:
+    """Return the default bounds [0, inf) of n_k springs (cached per n_k and read-only)."""
+    lo, hi = np.zeros(n_k), np.full(n_k, np.inf)
+    lo.flags.writeable = False
+    hi.flags.writeable = False
+    return lo, hi
 
 
 def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
@@ -339,17 +413,20 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 def _interior_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
-                  R: FloatArray) -> FloatArray | None:
+                  R: FloatArray, *, default_box: bool = False) -> FloatArray | None:
     """
     Return the unconstrained least-squares k of A k = y if it lies within the bounds, else None.
 
     For A of full column rank the minimizer is unique, so when it is inside the box it is also
     the bounded minimizer. Solved on the normal equations with the Cholesky factor R of A^T A
     (from the rank certificate) and one step of iterative refinement; the caller uses it only
-    when cond(A) <= 1e4. None sends the caller to the active-set solvers.
+    when cond(A) <= 1e4. None sends the caller to the active-set solvers. ``default_box`` says
+    that the bounds are [0, inf) (then one minimum tests them; a NaN fails it as well).
     """
     k = dpotrs(R, A.T @ y, lower=0)[0]
     k = k + dpotrs(R, A.T @ (y - A @ k), lower=0)[0]
+    if default_box:
+        return k if k.min() >= 0.0 else None
     if (k >= lo).all() and (k <= hi).all():
         return k
     return None
@@ -501,6 +578,11 @@ def _json_float(v: float) -> float | None:
 
 def _check_matrix(field_name: str, K, n: int, *, symmetric: bool = True) -> FloatArray:
     """Return K as an (n, n) float array, checking shape, finiteness and symmetry."""
+    K = np.asarray(K, dtype=float)
+    # common case first: K - K^T is all zero exactly when K is finite (a NaN or an inf leaves a
+    # NaN or an inf in it) and exactly symmetric, where (K + K^T) / 2 would return K itself
+    if symmetric and K.shape == (n, n) and not (K - K.T).any():
+        return K.copy()
     K = check_finite(field_name, K)
     if K.shape != (n, n):
         raise ShapeError(field_name, f'({n}, {n})', str(K.shape))
@@ -556,27 +638,41 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     prep = _analyze(grasp) if analysis is None else _prepared_from(grasp, analysis)
     an = prep.analysis
     n_k = len(an.columns)
-    lo, hi = _bounds(grasp, lower, upper, n_k)
-    K_fixed = _fixed_stiffness(grasp)
-    b_des = symmetric_to_elements(K_des)
-    b_fixed = symmetric_to_elements(K_fixed)
+    if lower is None and upper is None and all(
+            c.stiffness is None and c.force is None and c.lower is None and c.upper is None
+            for c in grasp.contacts):
+        # the common grasp: no passive contacts, preloads or bounds (K_fixed = 0, k in [0, inf))
+        default_box, has_fixed = True, False
+        lo, hi = _default_bounds(n_k)
+    else:
+        default_box = False
+        has_fixed = any(c.stiffness is not None or c.force is not None for c in grasp.contacts)
+        lo, hi = _bounds(grasp, lower, upper, n_k)
+    K_fixed = _fixed_stiffness(grasp) if has_fixed else np.zeros((n, n))
+    # (without a fixed part b_fixed is zero: the subtractions and additions of it are skipped,
+    # which changes no value)
+    b_des = K_des.take(upper_triangle_flat_index(n))
+    b_fixed = symmetric_to_elements(K_fixed) if has_fixed else None
+    rows = prep.rows
     if W is None:
         sw = an.row_scale
         A = prep.B_scaled
-        nonzero_rows = ~prep.zero_rows
+        nonzero_rows = rows.nonzero_rows
+        n_nonzero, trace_requested = rows.n_nonzero, rows.trace_nonzero
     else:
-        w = symmetric_to_elements(W)
+        w = W.take(upper_triangle_flat_index(n))
         sw = np.sqrt(w) * an.row_scale
         A = an.B * sw[:, None]
-        nonzero_rows = (w > 0) & ~prep.zero_rows
-    y = sw * (b_des - b_fixed)
+        nonzero_rows = (w > 0) & rows.nonzero_rows
+        n_nonzero = int(np.count_nonzero(nonzero_rows))
+        trace_requested = grasp.space == 'spatial' and bool(np.all(nonzero_rows[_TRACE_ROWS]))
+    y = sw * (b_des - b_fixed) if has_fixed else sw * b_des
     # rank of the requested rows that are not forced zero: certified full by a Cholesky
     # factor when possible (the factor then also solves), else counted from singular values
-    n_nonzero = int(np.count_nonzero(nonzero_rows))
     if W is None:
         negligible, cert = prep.zero_rows_negligible, prep.certificate
     else:
-        negligible = _negligible_rows(A, prep.zero_rows)
+        negligible = not rows.any_zero or _negligible_rows(A, rows.zero_rows)
         cert = _certify(A) if negligible else None
     if cert is None and not negligible and n_nonzero:
         cert = _certify(A[nonzero_rows])
@@ -587,26 +683,33 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         requested_rank, scale_A = _rank_of(sv), math.sqrt(float(sv @ sv))
     # springs can never break x_rx + y_ry + z_rz = 0 (eq. 11: d . (r x d) = 0 for every spring),
     # so asking all three costs one equation that no extra spring could supply
-    structural = int(grasp.space == 'spatial' and bool(np.all(nonzero_rows[_TRACE_ROWS])))
+    structural = int(trace_requested)
     missing = max(0, n_nonzero - structural - requested_rank)
     unique = requested_rank == n_k
     k = None
     if negligible and cert is not None and cert.cond_bound <= _NORMAL_EQUATIONS_COND:
-        k = _interior_lsq(A, y, lo, hi, cert.R)
+        k = _interior_lsq(A, y, lo, hi, cert.R, default_box=default_box)
     if k is None:
         k = solve_springs(A, y, lo, hi, full_column_rank=unique)
-    achieved = an.B @ k + b_fixed
+    achieved = an.B @ k
+    if has_fixed:
+        achieved += b_fixed
     residual = achieved - b_des
-    size = _norm(sw * b_des) + _norm(sw * b_fixed)
-    k_max = float(np.abs(k).max()) if n_k else 0.0
+    if has_fixed:
+        size = _norm(sw * b_des) + _norm(sw * b_fixed)
+    else:
+        size = _norm(y)  # y = sw * b_des here
+    # every solver returns k within [lo, hi] and lo >= 0, so max |k| = max k
+    k_max = float(k.max()) if n_k else 0.0
     size = max(size, scale_A * k_max)
     tol = FEASIBILITY_RTOL * size + 1e-300
     feasible = _norm(sw * residual) <= tol
     culprits: tuple[Culprit, ...] = ()
     if not feasible:
-        culprits = tuple(_culprits(an, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
+        culprits = tuple(_culprits(an, b_des, achieved, residual, sw, tol, lo, hi,
+                                   np.zeros_like(b_des) if b_fixed is None else b_fixed,
                                    n_nonzero, requested_rank, missing))
-    all_springs = _all_springs(grasp, k)
+    all_springs = _all_springs(grasp, k) if has_fixed else k
     ranges = None
     if with_ranges:
         ranges = MappingProxyType(element_ranges(grasp, analysis=an, lower=lower, upper=upper))

@@ -102,8 +102,27 @@ def symmetric_to_elements(K: FloatArray) -> FloatArray:
     :return: vector, shape (n (n + 1) / 2,).
     """
     K = np.asarray(K, dtype=float)
+    if K.ndim == 2 and K.shape[0] == K.shape[1]:
+        return K.take(upper_triangle_flat_index(K.shape[0]))  # one gather, same values
     rows, cols = upper_triangle_indices(K.shape[0])
     return K[rows, cols]
+
+
+@lru_cache(maxsize=None)
+def upper_triangle_flat_index(n: int) -> npt.NDArray[np.intp]:
+    """
+    Return the row-major flat indices of the upper triangle of an n x n matrix.
+
+    ``K.take(upper_triangle_flat_index(n))`` equals ``K[rows, cols]`` of
+    :func:`upper_triangle_indices`. Cached per n and read-only.
+
+    :param n: matrix size.
+    :return: indices, shape (n (n + 1) / 2,).
+    """
+    rows, cols = upper_triangle_indices(n)
+    flat = rows * n + cols
+    flat.flags.writeable = False
+    return flat
 
 
 def elements_to_symmetric(k: FloatArray, n: int) -> FloatArray:
@@ -119,11 +138,27 @@ def elements_to_symmetric(k: FloatArray, n: int) -> FloatArray:
     expected = n * (n + 1) // 2
     if k.size != expected:
         raise ShapeError('stiffness elements', f'({expected},)', f'({k.size},)')
+    return k[symmetric_gather_index(n)].reshape(n, n)
+
+
+@lru_cache(maxsize=None)
+def symmetric_gather_index(n: int) -> npt.NDArray[np.intp]:
+    """
+    Return, for each entry of an n x n matrix (row-major), the index of its unique element.
+
+    ``k[symmetric_gather_index(n)].reshape(n, n)`` is the symmetric matrix of the elements ``k``
+    (one gather instead of two scatters). Cached per n and read-only.
+
+    :param n: matrix size.
+    :return: indices, shape (n * n,).
+    """
     rows, cols = upper_triangle_indices(n)
-    K = np.zeros((n, n))
-    K[rows, cols] = k
-    K[cols, rows] = k
-    return K
+    index = np.zeros((n, n), dtype=np.intp)
+    index[rows, cols] = np.arange(rows.size)
+    index[cols, rows] = np.arange(rows.size)
+    index = index.reshape(-1)
+    index.flags.writeable = False
+    return index
 
 
 def skew(v: FloatArray) -> FloatArray:

@@ -23,6 +23,8 @@ Symbols (n_s springs, n = 6 spatial or 3 planar, n_e = n (n + 1) / 2 unique elem
   (row-major) of ``g_k g_k^T``, so that ``K_oo = B K_ff`` for independent springs (eq. 10).
 """
 
+from functools import lru_cache
+
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.grasp import (
     contact_geometry, contact_lever_arms, Grasp, grasp_map, grasp_structure, GraspStructure,
@@ -32,6 +34,7 @@ from compliance_planner.spatial import (
     FloatArray, Pose, rotation_exp, skew, upper_triangle_indices,
 )
 import numpy as np
+import numpy.typing as npt
 
 
 def stiffness_mapping_matrix(G: FloatArray) -> FloatArray:
@@ -42,8 +45,17 @@ def stiffness_mapping_matrix(G: FloatArray) -> FloatArray:
     :return: B, shape (n (n + 1) / 2, n_s); rows in element order, columns in spring order.
     """
     G = np.asarray(G, dtype=float)
-    rows, cols = upper_triangle_indices(G.shape[1])
-    return G.T[rows] * G.T[cols]
+    n_e = G.shape[1] * (G.shape[1] + 1) // 2
+    factors = G.T[_element_factor_rows(G.shape[1])]  # one gather: rows i, then rows j
+    return factors[:n_e] * factors[n_e:]
+
+
+@lru_cache(maxsize=None)
+def _element_factor_rows(n: int) -> npt.NDArray[np.intp]:
+    """Return the rows i then the rows j of every element a_b = (i, j) (cached, read-only)."""
+    index = np.concatenate(upper_triangle_indices(n))
+    index.flags.writeable = False
+    return index
 
 
 def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None = None
