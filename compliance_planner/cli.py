@@ -164,8 +164,20 @@ def _cmd_forward(args) -> int:
 
 def _cmd_plan(args) -> int:
     from compliance_planner.api import load_grasp, plan
-    g = load_grasp(args.file)
-    r = plan(g, ranges=args.ranges)
+    upper = None
+    if (args.hand is None) != (args.joint_positions is None):
+        print('compliance-planner: error: --hand and --joint-positions go together',
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.hand is not None:
+        # contacts may sit on the fingers; the hand's limits bound the springs
+        from compliance_planner.gains_command import load_hand_grasp, spring_bounds
+        g, hand, _ = load_hand_grasp(args.file, args.hand, args.joint_positions)
+        bounds = spring_bounds(g, hand)
+        upper = np.array([bounds[s] for s in g.spring_names(passive=False)])
+    else:
+        g = load_grasp(args.file)
+    r = plan(g, ranges=args.ranges, upper=upper)
     if args.json:
         print_json(r.to_dict())
     else:
@@ -215,6 +227,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('file')
     p.add_argument('--json', action='store_true')
     p.add_argument('--ranges', action='store_true', help="each element's achievable range")
+    p.add_argument('--hand', help='hand configuration (ros__parameters YAML): contacts may be '
+                                  'given as {finger, link_offset, normal}; its limits bound '
+                                  'the springs')
+    p.add_argument('--joint-positions', metavar='Q_FILE',
+                   help='YAML or JSON mapping joint name to radians (with --hand)')
     p.set_defaults(func=_cmd_plan)
     p = sub.add_parser('scan', help='which compliance centres make the desired K_o plannable')
     p.add_argument('file')

@@ -695,6 +695,36 @@ class HandModel:
         T = self.frame_placement(link)
         return T.position + T.rotation @ r
 
+    def contact_frame_on_link(self, link: str, offset_link: FloatArray,
+                              normal_link: FloatArray) -> Pose:
+        """
+        Return the contact frame of a contact given on a link, in the base frame.
+
+        The contact frame's origin is the point, its z axis the inward normal (both given in the
+        link's frame); its x axis is the link's x axis made perpendicular to z (the link's y
+        axis when x is within 10 degrees of the normal), and y = z x x. The springs' axes
+        therefore turn with the link, deterministically.
+
+        :param link: the link that touches (usually a finger's tip link).
+        :param offset_link: contact point in the link's frame, shape (3,), m.
+        :param normal_link: inward normal in the link's frame, shape (3,), any nonzero length.
+        :return: T_base_contact.
+        :raises InputError: if the normal is zero or not finite.
+        """
+        n = _vector3('normal_link', normal_link)
+        length = float(np.linalg.norm(n))
+        if not length > 1e-12:
+            raise InputError('normal', f'the contact normal must be nonzero, got {n.tolist()}')
+        T = self.frame_placement(link)
+        z = T.rotation @ (n / length)
+        hint = T.rotation[:, 0] if abs(T.rotation[:, 0] @ z) < np.cos(np.radians(10.0)) else (
+            T.rotation[:, 1])
+        x = hint - (hint @ z) * z
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        return Pose(T.position + T.rotation @ _vector3('offset_link', offset_link),
+                    np.column_stack([x, y, z]))
+
     def tip_placement(self, finger: str) -> Pose:
         """Return T_base_tip of a finger's tip link."""
         return self.frame_placement(self._finger(finger).config.tip_link)

@@ -254,12 +254,42 @@ def _format_gains(result: HandGains) -> str:
     return '\n'.join(lines)
 
 
-def _cmd_gains(args) -> int:
+def contact_resolver(hand: 'HandModel'):
+    """
+    Return a grasp-file resolver for contacts given as ``{finger, link_offset, normal}``.
+
+    The hand must be updated to the joint positions of the grasp. The contact point and inward
+    normal are given in the finger's tip-link frame; see
+    :meth:`~compliance_planner.finger_kinematics.HandModel.contact_frame_on_link`.
+
+    :param hand: the hand model, updated.
+    :return: ``resolver(finger, link_offset, normal) -> T_base_contact``.
+    """
+    def resolve(finger: str, link_offset: FloatArray, normal: FloatArray):
+        return hand.contact_frame_on_link(hand.finger(finger).tip_link, link_offset, normal)
+    return resolve
+
+
+def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str | Path):
+    """
+    Load a hand at given joint positions and a grasp file whose contacts may sit on its fingers.
+
+    :param grasp_path: grasp file; positions in the hand's base frame.
+    :param hand_path: hand configuration (ros__parameters YAML).
+    :param q_path: YAML or JSON mapping joint name to radians.
+    :return: (grasp, hand updated to q, q).
+    """
     from compliance_planner.finger_kinematics import load_hand
     from compliance_planner.grasp_file import load_grasp
-    grasp = load_grasp(args.file)
-    hand = load_hand(args.hand)
-    q = hand.configuration(load_joint_positions(args.joint_positions))
+    hand = load_hand(hand_path)
+    q = hand.configuration(load_joint_positions(q_path))
+    hand.update(q)
+    grasp = load_grasp(grasp_path, contact_resolver=contact_resolver(hand))
+    return grasp, hand, q
+
+
+def _cmd_gains(args) -> int:
+    grasp, hand, q = load_hand_grasp(args.file, args.hand, args.joint_positions)
     result = compute_hand_gains(grasp, hand, q)
     if args.json:
         print_json(result.to_dict())

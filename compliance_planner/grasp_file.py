@@ -36,10 +36,11 @@ Format (all matrices in the compliance frame, positions in the grasp's reference
 Every error names the field (``contacts[1].orientation``) and the problem.
 """
 
+from collections.abc import Callable
 import math
 from pathlib import Path
 
-from compliance_planner.errors import GraspFileError, InputError
+from compliance_planner.errors import CompliancePlannerError, GraspFileError, InputError
 from compliance_planner.grasp import Contact, CONTACT_MODELS, Grasp, planar_pose, spring_axes
 from compliance_planner.spatial import (
     axes_for, check_symmetric, Pose, quaternion_to_rotation, rotation_to_quaternion,
@@ -124,12 +125,53 @@ def _pose(field: str, data: dict, space: str, *, default_identity: bool = False)
     return Pose(p, R)
 
 
-def grasp_from_dict(data, *, source: str = '<memory>') -> Grasp:
+ContactResolver = Callable[[str, np.ndarray, np.ndarray], Pose]
+
+
+def _finger_contact_pose(field: str, c: dict, space: str,
+                         resolver: ContactResolver | None) -> Pose:
+    """Return the pose of a contact given as ``{finger, link_offset, normal}``."""
+    for key in ('position', 'orientation'):
+        if key in c:
+            raise GraspFileError(f'{field}.{key}',
+                                 'give either a pose or finger/link_offset/normal, not both')
+    if space != 'spatial':
+        raise GraspFileError(f'{field}.finger', 'contacts on a finger link need a spatial grasp')
+    for key in ('finger', 'link_offset', 'normal'):
+        if key not in c:
+            raise GraspFileError(f'{field}.{key}', 'is required for a contact given on a finger')
+    finger = c['finger']
+    if not isinstance(finger, str) or not finger:
+        raise GraspFileError(f'{field}.finger', f'expected a finger name, got {finger!r}')
+    offset = _vector(f'{field}.link_offset', c['link_offset'], 3)
+    normal = _vector(f'{field}.normal', c['normal'], 3)
+    if not np.linalg.norm(normal) > 1e-12:
+        raise GraspFileError(f'{field}.normal', 'the inward normal must be nonzero')
+    if resolver is None:
+        raise GraspFileError(f'{field}.finger',
+                             'contacts given on a finger link need a hand model '
+                             '(--hand and --joint-positions)')
+    try:
+        return resolver(finger, offset, normal)
+    except CompliancePlannerError as exc:
+        raise GraspFileError(f'{field}.finger', str(exc)) from None
+
+
+def grasp_from_dict(data, *, source: str = '<memory>',
+                    contact_resolver: ContactResolver | None = None) -> Grasp:
     """
     Build a grasp from the parsed YAML of a grasp file.
 
+    A contact may be given on a finger instead of as a pose: ``{finger, link_offset, normal}``
+    (the contact point and inward normal in the finger's tip-link frame); its name defaults to
+    the finger's. Such contacts need ``contact_resolver(finger, link_offset, normal)`` returning
+    the contact frame in the grasp's reference frame (the hand's base), e.g. from
+    :meth:`~compliance_planner.finger_kinematics.HandModel.contact_frame_on_link` at given joint
+    positions.
+
     :param data: the mapping of a grasp file.
     :param source: a name for error messages.
+    :param contact_resolver: places contacts given on a finger (see above).
     :return: the grasp.
     :raises GraspFileError: naming the field and the problem.
     """
@@ -158,7 +200,8 @@ def grasp_from_dict(data, *, source: str = '<memory>') -> Grasp:
         if not isinstance(c, dict):
             raise GraspFileError(field, 'expected a mapping')
         _unknown(field, c, _CONTACT_KEYS)
-        name = c.get('name')
+        on_finger = 'finger' in c or 'link_offset' in c or 'normal' in c
+        name = c.get('name', c.get('finger') if on_finger else None)
         if not isinstance(name, str) or not name:
             raise GraspFileError(f'{field}.name', 'is required and must be a non-empty string')
         if name in names:
@@ -172,11 +215,10 @@ def grasp_from_dict(data, *, source: str = '<memory>') -> Grasp:
             axes = spring_axes(space, model)
         except InputError as exc:
             raise GraspFileError(f'{field}.model', exc.problem) from None
-        if 'finger' in c or 'link_offset' in c or 'normal' in c:
-            raise GraspFileError(f'{field}.finger',
-                                 'contacts given on a finger link need a hand model '
-                                 '(--hand and --joint-positions)')
-        pose = _pose(field, c, space)
+        if on_finger:
+            pose = _finger_contact_pose(field, c, space, contact_resolver)
+        else:
+            pose = _pose(field, c, space)
         hand = c.get('hand')
         if hand is not None and not isinstance(hand, str):
             raise GraspFileError(f'{field}.hand', f'expected a string, got {hand!r}')
@@ -217,11 +259,12 @@ def grasp_from_dict(data, *, source: str = '<memory>') -> Grasp:
                  desired_stiffness=desired, weights=weights, source=source)
 
 
-def load_grasp(path: str | Path) -> Grasp:
+def load_grasp(path: str | Path, *, contact_resolver: ContactResolver | None = None) -> Grasp:
     """
     Read a grasp file.
 
     :param path: path of a YAML grasp file.
+    :param contact_resolver: places contacts given on a finger (see :func:`grasp_from_dict`).
     :return: the grasp.
     :raises GraspFileError: when the file cannot be read or a field is invalid.
     """
@@ -234,7 +277,7 @@ def load_grasp(path: str | Path) -> Grasp:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise GraspFileError(str(path), f'not valid YAML: {exc}') from None
-    return grasp_from_dict(data, source=str(path))
+    return grasp_from_dict(data, source=str(path), contact_resolver=contact_resolver)
 
 
 def grasp_to_dict(grasp: Grasp) -> dict:
