@@ -31,11 +31,10 @@ import subprocess
 import sys
 import time
 
+from conftest import ros_env
 import pytest
 
-from conftest import ros_env
-
-TALKER = r'''
+TALKER = r"""
 import sys, time
 import rclpy
 from std_msgs.msg import Float64MultiArray
@@ -48,9 +47,9 @@ while time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.02)
 node.destroy_node()
 rclpy.shutdown()
-'''
+"""
 
-LISTENER = r'''
+LISTENER = r"""
 import sys, time
 import rclpy
 from std_msgs.msg import Float64MultiArray
@@ -65,7 +64,7 @@ while time.monotonic() < deadline:
 print(count[0])
 node.destroy_node()
 rclpy.shutdown()
-'''
+"""
 
 
 def _interfaces() -> list[str]:
