@@ -1,0 +1,287 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark the planner node against an rclpy echo node measured in the same run.
+
+1. Latency, ping-pong: publish one desired stiffness, wait until every finger output (3 per
+   finger) has arrived; p50/p99 over ``--samples``. The same for an echo node (one
+   Float64MultiArray of 36 in, the same out), both with the SingleThreadedExecutor.
+2. Load: desired stiffness and joint states at ``--rate`` Hz for ``--seconds`` s; plans
+   completed (``~/achieved_stiffness`` is the last message of each plan), dropped updates
+   (desired sent minus plans; inputs keep only the latest, so an overloaded node drops) and
+   the node's CPU (utime + stime from /proc, in cores).
+
+Every process runs with DDS on loopback (``demo.loopback_env``: LOCALHOST discovery, its own
+ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
+Usage: ``.venv/bin/python bench/bench_node.py [--samples 300] [--rate 1000] [--seconds 10]``.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+CONFIG = ROOT / 'config' / 'allegro_right.yaml'
+NODE_OVERRIDES = ['-p', 'planner.max_stiffness_rate:=0.0', '-p',
+                  'planner.max_joint_stiffness_rate:=0.0', '-p', 'timeouts.input:=0.0']
+
+
+def echo_main() -> None:
+    """Run the echo node: echo_in -> echo_out (Float64MultiArray), SingleThreadedExecutor."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+    rclpy.init()
+    node = rclpy.create_node('echo')
+    pub = node.create_publisher(Float64MultiArray, 'echo_out', 1)
+    node.create_subscription(Float64MultiArray, 'echo_in', pub.publish, 1)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        ex.spin()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rclpy.try_shutdown()
+
+
+def node_lat_ok(ping) -> bool:
+    """Return True when one ping of the node gets all its outputs."""
+    return ping(1) is not None
+
+
+def cpu_seconds(pid: int) -> float:
+    """Return utime + stime of a process, s."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def percentiles(samples_s: list[float]) -> dict:
+    a = np.asarray(samples_s) * 1e6
+    return {'p50_us': float(np.percentile(a, 50)), 'p99_us': float(np.percentile(a, 99)),
+            'max_us': float(a.max()), 'n': int(a.size)}
+
+
+def run(args) -> dict:
+    from compliance_planner.demo import loopback_env
+    env = loopback_env(args.domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
+                                           'FASTDDS_DEFAULT_PROFILES_FILE',
+                                           'FASTRTPS_DEFAULT_PROFILES_FILE')})
+    node_proc = subprocess.Popen(
+        [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
+         '--params-file', str(CONFIG), *NODE_OVERRIDES], env=env, cwd=str(ROOT))
+    echo_proc = subprocess.Popen([sys.executable, __file__, '--echo'], env=env, cwd=str(ROOT))
+    try:
+        return _measure(args, node_proc, echo_proc)
+    finally:
+        for p in (node_proc, echo_proc):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+
+def _measure(args, node_proc, echo_proc) -> dict:
+    import compliance_planner.conversions as conv
+    from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
+    from compliance_planner.finger_kinematics import load_hand
+    from geometry_msgs.msg import Pose, PoseArray
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    hand = load_hand(CONFIG)
+    grasp = scenario_grasp(hand)
+    from compliance_planner.parameters import core_config, read_parameter_file
+    center = core_config(_full(read_parameter_file(CONFIG))).default_center
+    K0 = realisable_stiffness(grasp, PHASE_SPRINGS[0], center)
+    rclpy.init()
+    node = rclpy.create_node('bench_driver')
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    pub_js = node.create_publisher(JointState, 'joint_states', 10)
+    pub_c = node.create_publisher(PoseArray, 'contacts', 1)
+    pub_d = node.create_publisher(Float64MultiArray, 'desired_stiffness', 1)
+    pub_e = node.create_publisher(Float64MultiArray, 'echo_in', 1)
+    count = {'fingers': 0, 'echo': 0, 'achieved': 0}
+
+    def bump(key):
+        def cb(_msg):
+            count[key] += 1
+        return cb
+
+    subs = []
+    for f in grasp['fingers']:
+        for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
+            subs.append(node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}',
+                                                 bump('fingers'), 10))
+    node.create_subscription(Float64MultiArray, 'echo_out', bump('echo'), 10)
+    node.create_subscription(Float64MultiArray, 'compliance_planner/achieved_stiffness',
+                             bump('achieved'), 100)
+
+    def spin_until(cond, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.001)
+            if cond():
+                return True
+        return False
+
+    assert spin_until(lambda: pub_d.get_subscription_count() and pub_e.get_subscription_count()
+                      and pub_c.get_subscription_count(), 30.0), 'nodes did not come up'
+    contacts = PoseArray()
+    contacts.header.frame_id = 'palm_link'
+    for p, q in zip(grasp['positions'], grasp['quaternions']):
+        pose = Pose()
+        conv.fill_point(pose.position, p)
+        conv.fill_quaternion(pose.orientation, q)
+        contacts.poses.append(pose)
+    js = JointState(name=grasp['joint_names'], position=grasp['joint_positions'])
+    pub_js.publish(js)
+    spin_until(lambda: False, 0.3)
+    pub_c.publish(contacts)
+    spin_until(lambda: False, 0.3)
+    n_out = 3 * len(grasp['fingers'])
+    desired = Float64MultiArray()
+
+    def ping_node(i):
+        desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
+        start = count['fingers']
+        t0 = time.perf_counter()
+        pub_d.publish(desired)
+        ok = spin_until(lambda: count['fingers'] - start >= n_out, 2.0)
+        return time.perf_counter() - t0 if ok else None
+
+    echo_msg = Float64MultiArray()
+    echo_msg.data = conv.to_double_array(K0)
+
+    def ping_echo(_i):
+        start = count['echo']
+        t0 = time.perf_counter()
+        pub_e.publish(echo_msg)
+        ok = spin_until(lambda: count['echo'] > start, 2.0)
+        return time.perf_counter() - t0 if ok else None
+
+    for _ in range(20):  # warm-up
+        ping_node(0)
+        ping_echo(0)
+    if not node_lat_ok(ping_node):
+        raise RuntimeError(f'the node does not answer: {count}')
+    node_lat, echo_lat = [], []
+    for i in range(args.samples):  # interleaved, so both see the same machine load
+        for fn, out in ((ping_node, node_lat), (ping_echo, echo_lat)):
+            dt = fn(i)
+            if dt is not None:
+                out.append(dt)
+            spin_until(lambda: False, 0.002)
+    latency = {'node_all_finger_outputs': percentiles(node_lat),
+               'echo': percentiles(echo_lat)}
+    latency['p99_ratio'] = latency['node_all_finger_outputs']['p99_us'] / latency['echo'][
+        'p99_us']
+
+    # load: desired + joint states at args.rate for args.seconds, paced in a thread
+    for s in subs:
+        node.destroy_subscription(s)
+    spin_until(lambda: False, 0.3)
+    sent = {'desired': 0}
+    stop = threading.Event()
+
+    def pace():
+        period = 1.0 / args.rate
+        t_next = time.perf_counter()
+        i = 0
+        while not stop.is_set():
+            t_next += period
+            desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
+            pub_d.publish(desired)
+            pub_js.publish(js)
+            sent['desired'] += 1
+            i += 1
+            delay = t_next - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+
+    plans0 = count['achieved']
+    cpu0, wall0 = cpu_seconds(node_proc.pid), time.perf_counter()
+    th = threading.Thread(target=pace, daemon=True)
+    th.start()
+    spin_until(lambda: False, args.seconds)
+    stop.set()
+    th.join()
+    cpu1, wall1 = cpu_seconds(node_proc.pid), time.perf_counter()
+    spin_until(lambda: False, 0.5)  # drain
+    plans = count['achieved'] - plans0
+    load = {'rate_hz': args.rate, 'seconds': round(wall1 - wall0, 3),
+            'desired_sent': sent['desired'], 'joint_states_sent': sent['desired'],
+            'plans_published': plans, 'dropped_updates': max(0, sent['desired'] - plans),
+            'node_cpu_cores': (cpu1 - cpu0) / (wall1 - wall0)}
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return {'latency': latency, 'load_1khz': load}
+
+
+def _full(values):
+    from compliance_planner.parameters import parameter_specs, with_defaults
+    return with_defaults(values, parameter_specs(values['hand.fingers']))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--echo', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--samples', type=int, default=300)
+    parser.add_argument('--rate', type=float, default=1000.0)
+    parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--domain-id', type=int, default=None)
+    parser.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'node.json'))
+    args = parser.parse_args()
+    if args.echo:
+        echo_main()
+        return 0
+    results = run(args)
+    lat, load = results['latency'], results['load_1khz']
+    results['goals'] = {
+        'p99_at_most_2x_echo': lat['p99_ratio'] <= 2.0,
+        'no_drops_at_1khz': load['dropped_updates'] == 0,
+        'under_half_a_core': load['node_cpu_cores'] < 0.5,
+    }
+    results['setup'] = {
+        'executor': 'SingleThreadedExecutor (node, echo and driver)',
+        'node_overrides': NODE_OVERRIDES, 'config': str(CONFIG.relative_to(ROOT)),
+        'machine': f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end',
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(results, indent=2) + '\n')
+    print(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1227 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The planner node's logic without ROS: inputs, planning, staleness, rate limits, output guard.
+
+:class:`PlannerCore` is what ``planner_node`` runs; the MCAP replay tool runs the same code
+without DDS. It takes decoded inputs (numpy arrays, see ``conversions``), keeps only the latest
+of each, and :meth:`PlannerCore.step` returns what to publish.
+
+Symbols (per finger of n joints; base frame = ``hand.base_frame``):
+
+- ``K_f``: fingertip Cartesian stiffness, shape (3, 3), base frame, N/m;
+  ``K_f = R diag(k) R^T`` with k the finger's three planned springs (contact frame x, y, z)
+  and R = R_base_contact.
+- ``J``: contact-point translational Jacobian, shape (3, n), base frame, m/rad.
+- ``K_theta``: joint stiffness, shape (n, n), N*m/rad; ``K_theta = J^T K_f J`` (computed by
+  the gain model, which also handles singular fingers and limits).
+- ``K_o``: object stiffness about the compliance centre, shape (6, 6), compliance frame.
+
+Time: ``now`` is in seconds (any monotonic clock, the node's clock in the node); stamps are
+integer nanoseconds and are only carried through to the outputs.
+
+Rate limiting: a finger's published setpoint moves from the last published one towards the
+target by ``S + alpha (T - S)`` with one alpha in [0, 1] for K_f, K_theta and the diagonal,
+the largest that keeps every element's change within ``max rate * dt``. A convex combination
+of symmetric PSD matrices is symmetric PSD, so rate limiting never breaks the output guard.
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Callable, Mapping, Protocol, Sequence
+
+from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
+from compliance_planner.grasp import Contact, Grasp, spring_axes
+from compliance_planner.joint_gains import (
+    controlled_directions, diagonal_approximation, fingertip_stiffness_base, joint_stiffness,
+    null_space_basis, spring_directions, spring_upper_bounds,
+)
+from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
+from compliance_planner.spatial import (
+    check_symmetric, elements_to_symmetric, FloatArray, Pose, QUATERNION_NORM_TOLERANCE,
+    quaternion_to_rotation, skew,
+)
+import numpy as np
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
+
+#: Inputs whose age can be watched (``timeouts.watched_inputs``).
+WATCHABLE_INPUTS = ('contacts', 'joint_states', 'desired_stiffness')
+#: What to do when a watched input is stale (``timeouts.on_stale``).
+STALE_ACTIONS = ('hold', 'ramp_to_free_space')
+#: A quaternion whose norm is off by less than this is renormalized, else rejected.
+QUATERNION_ACCEPT_TOLERANCE = 1e-3
+#: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
+GUARD_RTOL = 1e-9
+#: Status name prefix (``<node>: planner``, ``<node>: finger <name>``).
+STATUS_PREFIX = 'compliance_planner'
+
+
+class HandKinematics(Protocol):
+    """What the core needs from the hand model (``finger_kinematics.HandModel`` has it)."""
+
+    base_frame: str
+    finger_names: tuple[str, ...]
+
+    def configuration(self, joint_positions: Mapping[str, float], *,
+                      require_fingers: bool = True, ignore_unknown: bool = False) -> FloatArray:
+        """Return q from joint name -> position."""
+
+    def update(self, q: FloatArray) -> None:
+        """Compute the kinematics at q."""
+
+    def contact_jacobian(self, finger: str, point_base: FloatArray | None = None
+                         ) -> FloatArray:
+        """Return J, shape (3, n), base frame."""
+
+    def tip_position(self, finger: str) -> FloatArray:
+        """Return the default contact point, base frame."""
+
+
+@dataclass(frozen=True)
+class FingerJointGains:
+    """
+    Joint gains of one finger for a fingertip stiffness.
+
+    :ivar stiffness: K_theta, shape (n, n), N*m/rad.
+    :ivar diagonal: gains for per-joint controllers, shape (n,), N*m/rad.
+    :ivar singular: the finger's Jacobian lost rank (some K_f directions are not realizable).
+    :ivar notes: sentences for the diagnostics (clamped gains, singular directions).
+    """
+
+    stiffness: FloatArray
+    diagonal: FloatArray
+    singular: bool = False
+    notes: tuple[str, ...] = ()
+
+
+class GainModel(Protocol):
+    """Joint-gain maths the core needs (adapter over ``joint_gains``)."""
+
+    def spring_upper_bounds(self, finger: str, J: FloatArray, R_base_contact: FloatArray
+                            ) -> FloatArray:
+        """Return the largest stiffness of each spring of the contact model, N/m."""
+
+    def joint_gains(self, finger: str, J: FloatArray, K_f: FloatArray,
+                    R_base_contact: FloatArray) -> 'FingerJointGains':
+        """Return K_theta and the diagonal gains for K_f (base frame)."""
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """
+    The node parameters the core uses (names in ``parameters.yaml``).
+
+    :ivar fingers: finger names, the order of the contacts' poses (``hand.fingers``).
+    :ivar joints: finger -> joint names (``hand.<finger>.joints``).
+    :ivar base_frame: frame of every input and output (``hand.base_frame``).
+    :ivar default_center: default compliance frame in the base frame
+        (``planner.compliance_frame.*``).
+    :ivar contact_model: model of every contact (``planner.contact_model``).
+    :ivar spring_min: lower bound of every spring, N/m (``planner.spring_min``).
+    :ivar spring_max: upper bound of every spring, N/m (``planner.spring_max``).
+    :ivar default_weights: element weights, shape (6, 6), or None for all 1
+        (``planner.weights``).
+    :ivar free_space_stiffness: Cartesian stiffness of a finger without contact, N/m,
+        isotropic (``planner.free_space_stiffness``).
+    :ivar free_space_joint_stiffness: joint stiffness of a finger without contact, N*m/rad
+        (``gains.free_space_joint_stiffness``).
+    :ivar input_timeout: age after which a watched input is stale, s; 0 = never
+        (``timeouts.input``).
+    :ivar watched_inputs: inputs whose age is watched (``timeouts.watched_inputs``).
+    :ivar on_stale: ``hold`` or ``ramp_to_free_space`` (``timeouts.on_stale``).
+    :ivar max_stiffness_rate: largest change of a K_f element, N/m/s; 0 = unlimited
+        (``planner.max_stiffness_rate``).
+    :ivar max_joint_stiffness_rate: largest change of a K_theta element, N*m/rad/s;
+        0 = unlimited (``planner.max_joint_stiffness_rate``).
+    """
+
+    fingers: tuple[str, ...]
+    joints: Mapping[str, tuple[str, ...]]
+    base_frame: str
+    default_center: Pose = field(default_factory=Pose.identity)
+    contact_model: str = 'point_with_friction'
+    spring_min: float = 0.0
+    spring_max: float = math.inf
+    default_weights: FloatArray | None = None
+    free_space_stiffness: float = 0.0
+    free_space_joint_stiffness: float = 0.5
+    input_timeout: float = 0.5
+    watched_inputs: tuple[str, ...] = ('contacts', 'joint_states')
+    on_stale: str = 'hold'
+    max_stiffness_rate: float = 0.0
+    max_joint_stiffness_rate: float = 0.0
+
+
+@dataclass(frozen=True)
+class FingerOutput:
+    """
+    The setpoints of one finger, ready to publish.
+
+    :ivar finger: finger name.
+    :ivar joint_names: the finger's joints, order of K_theta's rows and columns.
+    :ivar in_contact: False when the finger gets its free-space gains.
+    :ivar stiffness: K_f, shape (3, 3), base frame, N/m.
+    :ivar joint_stiffness: K_theta, shape (n, n), N*m/rad.
+    :ivar joint_stiffness_diagonal: shape (n,), N*m/rad.
+    :ivar position: contact point (or default tip point out of contact), base frame, m, or
+        None when unknown.
+    :ivar target_reached: False while rate limiting still moves it towards its target.
+    """
+
+    finger: str
+    joint_names: tuple[str, ...]
+    in_contact: bool
+    stiffness: FloatArray
+    joint_stiffness: FloatArray
+    joint_stiffness_diagonal: FloatArray
+    position: FloatArray | None = None
+    target_reached: bool = True
+
+
+@dataclass(frozen=True)
+class Status:
+    """
+    One diagnostic status (diagnostic_msgs/DiagnosticStatus without ROS).
+
+    :ivar level: OK, WARN, ERROR or STALE.
+    :ivar name: e.g. ``compliance_planner: finger index``.
+    :ivar message: a sentence; for WARN and ERROR, the reason.
+    :ivar values: (key, value) pairs.
+    """
+
+    level: int
+    name: str
+    message: str
+    values: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """
+    What one :meth:`PlannerCore.step` asks the node to publish.
+
+    :ivar stamp_ns: stamp of the input that caused these outputs, ns.
+    :ivar fingers: one output per finger, in finger order.
+    :ivar achieved_stiffness: K_o of the published K_f about the compliance centre, shape
+        (6, 6), compliance frame.
+    :ivar desired_stiffness: K_o asked, shape (6, 6), compliance frame.
+    :ivar center: the compliance frame used, in the base frame.
+    :ivar planned: True when a new plan was computed in this step.
+    :ivar feasible: whether the latest plan met the target.
+    :ivar reason: why the outputs are published: ``plan``, ``ramp``, ``stale`` or ``timer``.
+    """
+
+    stamp_ns: int
+    fingers: tuple[FingerOutput, ...]
+    achieved_stiffness: FloatArray
+    desired_stiffness: FloatArray | None
+    center: Pose
+    planned: bool
+    feasible: bool
+    reason: str
+
+
+def guard_gain(field_name: str, K: FloatArray) -> tuple[FloatArray | None, str | None]:
+    """
+    Return a gain matrix safe to publish, or the reason it is not.
+
+    Rejects non-finite values, asymmetry beyond roundoff and eigenvalues clearly below zero;
+    roundoff (symmetry and eigenvalues within ``GUARD_RTOL`` of the largest magnitude) is
+    removed: the result is exactly symmetric and PSD, with a non-negative diagonal.
+
+    :param field_name: named in the reason.
+    :param K: the matrix, shape (n, n).
+    :return: (safe matrix, None) or (None, reason).
+    """
+    K = np.asarray(K, dtype=float)
+    if K.ndim != 2 or K.shape[0] != K.shape[1]:
+        return None, f'{field_name}: not square, shape {K.shape}'
+    if not math.isfinite(float(np.abs(K).sum())):  # any NaN or inf (or overflow) rejects
+        return None, f'{field_name}: non-finite value'
+    scale = float(np.abs(K).max(initial=0.0))
+    if scale == 0.0:
+        return np.zeros_like(K), None
+    if float(np.abs(K - K.T).max()) > GUARD_RTOL * scale:
+        return None, f'{field_name}: not symmetric'
+    S = 0.5 * (K + K.T)
+    w_min = float(np.linalg.eigvalsh(S)[0])
+    if w_min < -1e-6 * scale:
+        return None, f'{field_name}: not positive semi-definite (eigenvalue {w_min:.6g})'
+    if w_min < 0.0:
+        w, V = np.linalg.eigh(S)
+        S = (V * np.maximum(w, 0.0)) @ V.T
+        S = 0.5 * (S + S.T)
+    return S, None
+
+
+def guard_diagonal(field_name: str, d: FloatArray) -> tuple[FloatArray | None, str | None]:
+    """
+    Return per-joint gains safe to publish (finite, >= 0), or the reason they are not.
+
+    :param field_name: named in the reason.
+    :param d: gains, shape (n,).
+    :return: (gains, None) or (None, reason); roundoff below zero is set to 0.
+    """
+    d = np.asarray(d, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(d)):
+        return None, f'{field_name}: non-finite value'
+    scale = float(np.max(np.abs(d), initial=0.0))
+    if np.any(d < -1e-6 * max(scale, 1e-300)):
+        i = int(np.argmin(d))
+        return None, f'{field_name}: negative gain {d[i]:.6g} at index {i}'
+    return np.maximum(d, 0.0), None
+
+
+def parse_stiffness_values(field_name: str, values: FloatArray, *, n: int = 6) -> FloatArray:
+    """
+    Return a symmetric n x n matrix from n*n row-major values or the n(n+1)/2 upper triangle.
+
+    :param field_name: message field named in errors (e.g. ``desired_stiffness.data``).
+    :param values: the values.
+    :param n: matrix size.
+    :return: shape (n, n), symmetric.
+    :raises ShapeError: for another size.
+    :raises InputError: for a non-finite value or an asymmetric full matrix.
+    """
+    v = np.asarray(values, dtype=float).reshape(-1)
+    n_tri = n * (n + 1) // 2
+    if v.size not in (n * n, n_tri):
+        raise ShapeError(field_name, f'{n * n} values ({n}x{n} row-major) or {n_tri} '
+                                     '(upper triangle)', f'{v.size} values')
+    if not np.all(np.isfinite(v)):
+        i = int(np.argmax(~np.isfinite(v)))
+        raise InputError(f'{field_name}[{i}]', f'non-finite value {v[i]}')
+    if v.size == n_tri:
+        return elements_to_symmetric(v, n)
+    return check_symmetric(field_name, v.reshape(n, n))
+
+
+def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
+    """
+    Return the rotation of a quaternion (x, y, z, w), renormalizing small norm errors.
+
+    :param field_name: message field named in errors.
+    :param q: shape (4,).
+    :raises InputError: for a non-finite or clearly non-unit quaternion.
+    """
+    q = np.asarray(q, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise InputError(field_name, 'quaternion has a non-finite value')
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > QUATERNION_ACCEPT_TOLERANCE:
+        raise InputError(field_name, f'quaternion is not of unit norm (norm {norm:.6g})')
+    q = q / norm
+    assert abs(float(np.linalg.norm(q)) - 1.0) <= QUATERNION_NORM_TOLERANCE
+    return quaternion_to_rotation(q, field=field_name)
+
+
+def stiffness_ellipsoid(K: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """
+    Return the principal stiffnesses and axes of a 3x3 stiffness (for an ellipsoid marker).
+
+    :param K: symmetric PSD, shape (3, 3), N/m.
+    :return: (eigenvalues (3,) >= 0, rotation (3, 3) whose columns are the principal axes,
+        right-handed).
+    """
+    w, V = np.linalg.eigh(0.5 * (K + K.T))
+    if np.linalg.det(V) < 0:
+        V[:, 2] = -V[:, 2]
+    return np.maximum(w, 0.0), V
+
+
+def object_stiffness(center: Pose, points: Sequence[FloatArray], K_fs: Sequence[FloatArray]
+                     ) -> FloatArray:
+    """
+    Return the spring part of K_o for fingertip stiffnesses at contact points (eq. 5).
+
+    A small object displacement (d, theta) at the centre (compliance axes) moves a contact at
+    r (from the centre, compliance axes) by ``d + theta x r = H u`` with ``H = [I, -[r]x]``,
+    so ``K_o = sum_i H_i^T (R^T K_f,i R) H_i`` with R = R_base_compliance.
+
+    :param center: the compliance frame in the base frame.
+    :param points: contact points, base frame, m.
+    :param K_fs: fingertip stiffnesses, each (3, 3), base frame, N/m.
+    :return: K_o, shape (6, 6), compliance frame.
+    """
+    R = center.rotation
+    K_o = np.zeros((6, 6))
+    H = np.zeros((3, 6))
+    H[:, :3] = np.eye(3)
+    for p, K_f in zip(points, K_fs):
+        r = R.T @ (np.asarray(p, dtype=float) - center.position)
+        H[:, 3:] = -skew(r)
+        K_o += H.T @ (R.T @ K_f @ R) @ H
+    return 0.5 * (K_o + K_o.T)
+
+
+@dataclass
+class _Contacts:
+    stamp_ns: int
+    received: float
+    in_contact: tuple[bool, ...]
+    positions: FloatArray
+    rotations: tuple[FloatArray | None, ...]
+
+
+@dataclass
+class _Setpoint:
+    stiffness: FloatArray
+    joint_stiffness: FloatArray
+    diagonal: FloatArray
+
+
+def _guard_fast(s: _Setpoint) -> _Setpoint | None:
+    """
+    Return the symmetrized setpoint when it is clearly safe, else None (use the full guard).
+
+    One eigvalsh of the block diagonal [K_f, K_theta] instead of two calls; any doubt
+    (non-finite, asymmetry beyond roundoff, an eigenvalue or a gain below zero) falls back to
+    :func:`guard_gain` and :func:`guard_diagonal`, which also give the reason.
+    """
+    K_f, K_t, d = s.stiffness, s.joint_stiffness, s.diagonal
+    n = d.shape[0] if d.ndim == 1 else -1
+    if K_f.shape != (3, 3) or K_t.shape != (n, n):
+        return None
+    A_f, A_t = np.abs(K_f), np.abs(K_t)
+    if not math.isfinite(float(A_f.sum() + A_t.sum() + np.abs(d).sum())):
+        return None
+    if (float(np.abs(K_f - K_f.T).max()) > GUARD_RTOL * float(A_f.max())
+            or float(np.abs(K_t - K_t.T).max()) > GUARD_RTOL * float(A_t.max())
+            or float(d.min()) < 0.0):
+        return None
+    B = np.zeros((3 + n, 3 + n))
+    B[:3, :3] = 0.5 * (K_f + K_f.T)
+    B[3:, 3:] = 0.5 * (K_t + K_t.T)
+    if float(np.linalg.eigvalsh(B)[0]) < 0.0:
+        return None
+    return _Setpoint(B[:3, :3].copy(), B[3:, 3:].copy(), d.copy())
+
+
+class PlannerCore:
+    """
+    The planner node without ROS: latest-only inputs, planning, staleness, rate limits.
+
+    Feed decoded messages to the ``on_*`` methods (each returns True when the message was
+    accepted, False when it was rejected; the reason goes to the diagnostics), then call
+    :meth:`step` to get what to publish. Nothing is queued: each input keeps only its
+    latest value.
+
+    Example::
+
+        core = PlannerCore(config, hand, gains)
+        core.on_joint_states(names, positions, stamp_ns=t, now=now)
+        core.on_contacts(positions, quaternions, frame_id='palm_link', stamp_ns=t, now=now)
+        core.on_desired(values, stamp_ns=t, now=now)
+        out = core.step(now)          # StepOutput or None
+        statuses = core.diagnostics(now)
+    """
+
+    def __init__(self, config: CoreConfig, hand: HandKinematics, gains: GainModel) -> None:
+        """
+        Create the core.
+
+        :param config: the parameters.
+        :param hand: the hand model (queried after each joint-state update).
+        :param gains: the joint-gain model.
+        """
+        self._hand = hand
+        self._gains = gains
+        self._config = config
+        self.configure(config)
+        self._contacts: _Contacts | None = None
+        self._desired: FloatArray | None = None
+        self._desired_stamp = 0
+        self._desired_received: float | None = None
+        self._weights: FloatArray | None = None
+        self._center = config.default_center
+        self._joint_positions: dict[str, float] = {}
+        self._joint_received: dict[str, float] = {}
+        self._joints_dirty = True
+        self._dirty = False
+        self._input_errors: dict[str, str] = {}
+        self._input_warnings: dict[str, str] = {}
+        self._stamps: dict[str, tuple[int, float]] = {}
+        self._grasp: Grasp | None = None
+        self._grasp_key: tuple | None = None
+        self._analysis = None
+        self._result: PlanResult | None = None
+        self._targets: dict[str, _Setpoint] = {}
+        self._published: dict[str, _Setpoint] = {}
+        self._last_output_time: float | None = None
+        self._last_stamp = 0
+        self._finger_notes: dict[str, tuple[int, str]] = {}
+        self._planner_note: tuple[int, str] = (OK, 'waiting for inputs')
+        self._guard_errors: dict[str, str] = {}
+        self._jacobians: dict[str, FloatArray] = {}
+        self._jac_cache: dict[str, tuple] = {}
+        self._kin_version = 0
+        self._stale: tuple[str, ...] = ()
+        self.plan_count = 0
+        self.rejected_count = 0
+
+    # --- configuration --------------------------------------------------------------------
+
+    def configure(self, config: CoreConfig) -> None:
+        """
+        Apply new parameters (run-time changes: weights, bounds, limits, rates, timeouts).
+
+        The fingers, joints and base frame must not change (they are read-only parameters).
+
+        :param config: the parameters.
+        """
+        old = getattr(self, '_config', None)
+        if old is not None and (old.fingers != config.fingers
+                                or old.base_frame != config.base_frame):
+            raise InputError('config', 'fingers and base frame are read-only')
+        self._config = config
+        self._free = {}
+        for f in config.fingers:
+            n = len(config.joints[f])
+            k_j = np.full(n, float(config.free_space_joint_stiffness))
+            self._free[f] = _Setpoint(np.eye(3) * float(config.free_space_stiffness),
+                                      np.diag(k_j), k_j)
+        if hasattr(self, '_dirty'):
+            self._dirty = True
+            self._grasp_key = None
+
+    @property
+    def config(self) -> CoreConfig:
+        """Return the parameters in use."""
+        return self._config
+
+    @property
+    def last_result(self) -> PlanResult | None:
+        """Return the latest plan (None before the first)."""
+        return self._result
+
+    @property
+    def plan_pending(self) -> bool:
+        """Return True when an input changed since the last plan."""
+        return self._dirty
+
+    # --- inputs ---------------------------------------------------------------------------
+
+    def _reject(self, topic: str, exc: Exception) -> bool:
+        self._input_errors[topic] = f'rejected {topic} message: {exc}'
+        self.rejected_count += 1
+        return False
+
+    def reject_message(self, topic: str, exc: Exception) -> bool:
+        """
+        Record a message that could not even be decoded (ERROR diagnostic until a good one).
+
+        :param topic: the input's name.
+        :param exc: the reason.
+        :return: False.
+        """
+        return self._reject(topic, exc)
+
+    def _accept(self, topic: str) -> None:
+        self._input_errors.pop(topic, None)
+        self._input_warnings.pop(topic, None)
+
+    def _check_stamp(self, topic: str, stamp_ns: int, now: float) -> str | None:
+        """
+        Return a WARN for a stamp older than the previous one, or running ahead of the clock.
+
+        The message is still used (latest received wins). Stamps and receive times may come
+        from different clocks, so only their progressions are compared: a stamp that
+        advanced more than 1 s beyond the receive time is flagged. Stamp 0 (unset) is not
+        checked.
+        """
+        stamp_ns = int(stamp_ns)
+        prev = self._stamps.get(topic)
+        if stamp_ns <= 0:
+            return None
+        if prev is not None and stamp_ns < prev[0]:
+            return (f'{topic}.header.stamp {stamp_ns * 1e-9:.9f} s is older than the previous '
+                    f'message ({prev[0] * 1e-9:.9f} s): out of order')
+        warning = None
+        if prev is not None:
+            ahead = (stamp_ns - prev[0]) * 1e-9 - (now - prev[1])
+            if ahead > 1.0:
+                warning = (f'{topic}.header.stamp ran {ahead:.3g} s ahead of the receive '
+                           'clock (stamp from the future?)')
+        return warning
+
+    def _note_stamp(self, topic: str, stamp_ns: int, now: float, warning: str | None) -> None:
+        if int(stamp_ns) > 0:
+            self._stamps[topic] = (int(stamp_ns), float(now))
+        if warning:
+            self._input_warnings[topic] = warning
+
+    def on_contacts(self, positions: FloatArray, quaternions: FloatArray, *, frame_id: str,
+                    stamp_ns: int, now: float) -> bool:
+        """
+        Take a contacts message (geometry_msgs/PoseArray decoded).
+
+        :param positions: contact points, shape (n_fingers, 3), base frame, m; a row with a
+            NaN marks a finger out of contact.
+        :param quaternions: contact frames (z = inward normal), shape (n_fingers, 4), (x, y,
+            z, w), base frame.
+        :param frame_id: ``header.frame_id``; must be the base frame.
+        :param stamp_ns: ``header.stamp``, ns.
+        :param now: receive time, s.
+        :return: True if accepted.
+        """
+        try:
+            if frame_id != self._config.base_frame:
+                raise InputError('contacts.header.frame_id',
+                                 f'unknown frame {frame_id!r}; expected '
+                                 f'{self._config.base_frame!r} (no tf look-ups)')
+            P = np.asarray(positions, dtype=float).reshape(-1, 3)
+            Q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
+            n = len(self._config.fingers)
+            if P.shape[0] != n or Q.shape[0] != n:
+                raise ShapeError('contacts.poses', f'{n} poses (one per finger: '
+                                 f'{", ".join(self._config.fingers)})', f'{P.shape[0]} poses')
+            stamp_warning = self._check_stamp('contacts', stamp_ns, now)
+            in_contact = []
+            rotations = []
+            for i, finger in enumerate(self._config.fingers):
+                p = P[i]
+                if np.any(np.isnan(p)):
+                    in_contact.append(False)
+                    rotations.append(None)
+                    continue
+                if not np.all(np.isfinite(p)):
+                    raise InputError(f'contacts.poses[{i}].position ({finger})',
+                                     'infinite value')
+                rotations.append(rotation_from_quaternion(
+                    f'contacts.poses[{i}].orientation ({finger})', Q[i]))
+                in_contact.append(True)
+        except CompliancePlannerError as exc:
+            return self._reject('contacts', exc)
+        self._accept('contacts')
+        self._note_stamp('contacts', stamp_ns, now, stamp_warning)
+        self._contacts = _Contacts(int(stamp_ns), float(now), tuple(in_contact), P.copy(),
+                                   tuple(rotations))
+        self._last_stamp = int(stamp_ns)
+        self._dirty = True
+        return True
+
+    def on_desired(self, values: FloatArray, *, stamp_ns: int, now: float) -> bool:
+        """
+        Take a desired stiffness (std_msgs/Float64MultiArray data).
+
+        :param values: 36 values (6x6 row-major) or 21 (upper triangle), compliance frame,
+            order (x, y, z, rx, ry, rz); N/m, N/rad, N*m/rad.
+        :param stamp_ns: the stamp to give the outputs (the message has no header: the
+            receive time), ns.
+        :param now: receive time, s.
+        :return: True if accepted.
+        """
+        try:
+            K = parse_stiffness_values('desired_stiffness.data', values)
+        except CompliancePlannerError as exc:
+            return self._reject('desired_stiffness', exc)
+        self._accept('desired_stiffness')
+        self._desired = K
+        self._desired_stamp = int(stamp_ns)
+        self._desired_received = float(now)
+        self._last_stamp = int(stamp_ns)
+        self._dirty = True
+        return True
+
+    def on_weights(self, values: FloatArray, *, stamp_ns: int, now: float) -> bool:
+        """
+        Take element weights (std_msgs/Float64MultiArray data, same layouts as the stiffness).
+
+        :param values: 36 or 21 values, >= 0, 0 = don't care.
+        :param stamp_ns: stamp for the outputs, ns.
+        :param now: receive time, s.
+        :return: True if accepted.
+        """
+        try:
+            W = parse_stiffness_values('desired_stiffness_weights.data', values)
+            if np.any(W < 0):
+                i = int(np.argmin(W.reshape(-1)))
+                raise InputError(f'desired_stiffness_weights.data[{i}]',
+                                 f'weights must be >= 0, got {W.reshape(-1)[i]:.6g}')
+        except CompliancePlannerError as exc:
+            return self._reject('desired_stiffness_weights', exc)
+        self._accept('desired_stiffness_weights')
+        self._weights = W
+        self._last_stamp = int(stamp_ns)
+        self._dirty = True
+        return True
+
+    def on_compliance_frame(self, position: FloatArray, quaternion: FloatArray, *,
+                            frame_id: str, stamp_ns: int, now: float) -> bool:
+        """
+        Take the compliance frame (geometry_msgs/PoseStamped decoded).
+
+        :param position: centre, base frame, shape (3,), m.
+        :param quaternion: orientation (x, y, z, w), base frame.
+        :param frame_id: ``header.frame_id``; must be the base frame.
+        :param stamp_ns: ``header.stamp``, ns.
+        :param now: receive time, s.
+        :return: True if accepted.
+        """
+        try:
+            if frame_id != self._config.base_frame:
+                raise InputError('compliance_frame.header.frame_id',
+                                 f'unknown frame {frame_id!r}; expected '
+                                 f'{self._config.base_frame!r} (no tf look-ups)')
+            p = np.asarray(position, dtype=float).reshape(3)
+            if not np.all(np.isfinite(p)):
+                raise InputError('compliance_frame.pose.position', 'non-finite value')
+            R = rotation_from_quaternion('compliance_frame.pose.orientation', quaternion)
+            stamp_warning = self._check_stamp('compliance_frame', stamp_ns, now)
+        except CompliancePlannerError as exc:
+            return self._reject('compliance_frame', exc)
+        self._accept('compliance_frame')
+        self._note_stamp('compliance_frame', stamp_ns, now, stamp_warning)
+        self._center = Pose(p.copy(), R)
+        self._last_stamp = int(stamp_ns)
+        self._dirty = True
+        return True
+
+    def on_joint_states(self, names: Sequence[str], positions: FloatArray, *, stamp_ns: int,
+                        now: float) -> bool:
+        """
+        Take joint positions by name (sensor_msgs/JointState, possibly partial).
+
+        Names that are not finger joints are ignored. Does not plan by itself: the Jacobians
+        are refreshed at the next plan.
+
+        :param names: joint names.
+        :param positions: same length, rad (m for prismatic joints).
+        :param stamp_ns: ``header.stamp``, ns.
+        :param now: receive time, s.
+        :return: True if accepted.
+        """
+        try:
+            pos = np.asarray(positions, dtype=float).reshape(-1)
+            if pos.size != len(names):
+                raise ShapeError('joint_states.position', f'{len(names)} values (one per '
+                                 'name)', f'{pos.size} values')
+            known = self._known_joints
+            update = {}
+            for i, name in enumerate(names):
+                if name in known:
+                    v = float(pos[i])
+                    if not math.isfinite(v):
+                        raise InputError(f'joint_states.position[{i}] ({name})',
+                                         f'non-finite value {v}')
+                    update[name] = v
+        except CompliancePlannerError as exc:
+            return self._reject('joint_states', exc)
+        self._accept('joint_states')
+        if names and not update:
+            unknown = ', '.join(list(names)[:5]) + (' ...' if len(names) > 5 else '')
+            self._input_warnings['joint_states'] = (
+                f'joint_states names no finger joint (ignored): {unknown}')
+        old = self._joint_positions
+        if any(old.get(name) != v for name, v in update.items()):
+            self._joints_dirty = True  # unchanged positions keep the Jacobians
+        old.update(update)
+        for name in update:
+            self._joint_received[name] = float(now)
+        return True
+
+    @property
+    def _known_joints(self) -> frozenset[str]:
+        known = getattr(self, '_known_joint_set', None)
+        if known is None:
+            known = frozenset(j for f in self._config.fingers for j in self._config.joints[f])
+            self._known_joint_set = known
+        return known
+
+    # --- staleness ------------------------------------------------------------------------
+
+    def stale_inputs(self, now: float) -> tuple[str, ...]:
+        """
+        Return the watched inputs older than the timeout (an input never received is not stale).
+
+        :param now: s.
+        """
+        timeout = self._config.input_timeout
+        if timeout <= 0.0:
+            return ()
+        out = []
+        watched = self._config.watched_inputs
+        if 'contacts' in watched and self._contacts is not None:
+            if now - self._contacts.received > timeout:
+                out.append('contacts')
+        if 'desired_stiffness' in watched and self._desired_received is not None:
+            if now - self._desired_received > timeout:
+                out.append('desired_stiffness')
+        if 'joint_states' in watched and self._joint_received:
+            needed = self._needed_joints()
+            times = [self._joint_received[j] for j in needed if j in self._joint_received]
+            if times and now - min(times) > timeout:
+                out.append('joint_states')
+        return tuple(out)
+
+    def _needed_joints(self) -> list[str]:
+        if self._contacts is None:
+            fingers = self._config.fingers
+        else:
+            fingers = [f for f, c in zip(self._config.fingers, self._contacts.in_contact) if c]
+        return [j for f in fingers for j in self._config.joints[f]]
+
+    # --- planning -------------------------------------------------------------------------
+
+    def _ready(self) -> str | None:
+        """Return why no plan can be made yet, or None."""
+        if self._desired is None:
+            return 'waiting for desired_stiffness'
+        if self._contacts is None:
+            return 'waiting for contacts'
+        missing = [j for j in self._needed_joints() if j not in self._joint_positions]
+        if missing:
+            return 'waiting for joint_states of ' + ', '.join(missing)
+        return None
+
+    def _update_kinematics(self) -> None:
+        if not self._joints_dirty:
+            return
+        q = self._hand.configuration(self._joint_positions, require_fingers=False,
+                                     ignore_unknown=True)
+        self._hand.update(q)
+        self._kin_version += 1
+        self._joints_dirty = False
+        self._jacobians = {}
+
+    def _plan(self) -> None:
+        """Plan for the latest inputs; set targets and notes."""
+        cfg = self._config
+        contacts = self._contacts
+        self._update_kinematics()
+        axes = spring_axes('spatial', cfg.contact_model)
+        notes: dict[str, tuple[int, str]] = {}
+        jac: dict[str, FloatArray] = {}
+        uppers = []
+        lowers = []
+        grasp_contacts = []
+        for i, f in enumerate(cfg.fingers):
+            if not contacts.in_contact[i]:
+                notes[f] = (OK, 'out of contact: free-space gains')
+                continue
+            p = contacts.positions[i]
+            R = contacts.rotations[i]
+            cached = self._jac_cache.get(f)
+            if cached is not None and cached[0] == self._kin_version and np.array_equal(
+                    cached[1], p):
+                J = cached[2]
+            else:
+                J = self._hand.contact_jacobian(f, p)
+                self._jac_cache[f] = (self._kin_version, p.copy(), J)
+            jac[f] = J
+            hi = np.asarray(self._gains.spring_upper_bounds(f, J, R), dtype=float).reshape(-1)
+            hi = np.clip(np.where(np.isnan(hi), 0.0, hi), 0.0, cfg.spring_max)
+            lo = np.minimum(np.full(hi.size, cfg.spring_min), hi)
+            if np.any(lo < cfg.spring_min):
+                notes[f] = (WARN, 'joint limits cap springs below planner.spring_min: '
+                            + ', '.join(f'{f}.{a} <= {v:.6g} N/m' for a, v in zip(axes, hi)
+                                        if v < cfg.spring_min))
+            uppers.append(hi)
+            lowers.append(lo)
+            grasp_contacts.append(Contact(f, Pose(p, R), cfg.contact_model))
+        self._jacobians = jac
+        key = (contacts.positions.tobytes(), contacts.in_contact, self._center.position.tobytes(),
+               self._center.rotation.tobytes(),
+               tuple(r.tobytes() for r in contacts.rotations if r is not None))
+        result = None
+        if grasp_contacts:
+            if key != self._grasp_key:
+                self._grasp = Grasp('spatial', self._center, tuple(grasp_contacts))
+                self._analysis = analyze_grasp(self._grasp)
+                self._grasp_key = key
+            weights = self._weights if self._weights is not None else cfg.default_weights
+            result = plan_grasp(self._grasp, self._desired, weights,
+                                lower=np.concatenate(lowers), upper=np.concatenate(uppers),
+                                analysis=self._analysis)
+        self._result = result
+        targets = {}
+        for i, f in enumerate(cfg.fingers):
+            if f not in jac:
+                targets[f] = self._free[f]
+                continue
+            k = np.array([result.springs[f'{f}.{a}'] for a in axes])
+            R = contacts.rotations[i]
+            K_f = fingertip_stiffness_base(k, R, axes)
+            K_f = 0.5 * (K_f + K_f.T)
+            g = self._gains.joint_gains(f, jac[f], K_f, R)
+            level = WARN if g.singular or g.notes else OK
+            msg = '; '.join(g.notes) if g.notes else (
+                'singular finger' if g.singular else 'in contact')
+            if f in notes:
+                level = max(level, notes[f][0])
+                msg = notes[f][1] + '; ' + msg
+            notes[f] = (level, msg)
+            target = self._guard(f, _Setpoint(K_f, np.asarray(g.stiffness, dtype=float),
+                                              np.asarray(g.diagonal, dtype=float)))
+            # a target that fails the guard keeps the finger where it is (ERROR diagnostic)
+            targets[f] = target if target is not None else self._published.get(
+                f, self._free[f])
+        self._targets = targets
+        self._finger_notes = notes
+        if result is None:
+            self._planner_note = (WARN, 'no finger in contact: all fingers get free-space '
+                                        'gains')
+        elif not result.feasible:
+            reasons = [c.reason for c in result.culprits]
+            more = f' (+{len(reasons) - 3} more)' if len(reasons) > 3 else ''
+            self._planner_note = (WARN, 'infeasible target, nearest plan published; '
+                                        + ' | '.join(reasons[:3]) + more)
+        else:
+            self._planner_note = (OK, 'feasible plan')
+        self._dirty = False
+        self.plan_count += 1
+
+    # --- stepping -------------------------------------------------------------------------
+
+    def step(self, now: float, *, always: bool = False) -> StepOutput | None:
+        """
+        Plan if an input changed, apply staleness and rate limits, and return the outputs.
+
+        :param now: s (same clock as the inputs' ``now``).
+        :param always: return outputs even when nothing changed (timer publish mode).
+        :return: the outputs to publish, or None when there is nothing (new) to publish:
+            not ready yet, holding a stale output, or nothing changed.
+        """
+        cfg = self._config
+        was_stale = bool(self._stale)
+        self._stale = self.stale_inputs(now)
+        if was_stale and not self._stale:
+            self._dirty = True  # fresh again: plan instead of holding or ramping down
+        planned = False
+        reason = 'timer' if always else 'ramp'
+        if self._stale:
+            if cfg.on_stale == 'hold':
+                return None
+            self._targets = dict(self._free)
+            reason = 'stale'
+        elif self._dirty or (self._joints_dirty and always):
+            why = self._ready()
+            if why is not None:
+                self._planner_note = (OK, why)
+                return None
+            try:
+                self._plan()
+            except CompliancePlannerError as exc:
+                self._planner_note = (ERROR, f'planning failed: {exc}')
+                self._dirty = False
+                return None
+            planned = True
+            reason = 'plan'
+        if not self._targets:
+            return None
+        dt = 0.0 if self._last_output_time is None else max(0.0, now - self._last_output_time)
+        outputs = []
+        moved = False
+        for f in cfg.fingers:
+            target = self._targets[f]  # already guarded
+            prev = self._published.get(f)
+            if prev is None:
+                prev = self._free[f]
+                moved = True
+            if prev is target:
+                new, reached = target, True
+            else:
+                new, reached = self._rate_limit(prev, target, dt)
+                if new is not target:  # an intermediate setpoint: guard it too
+                    new = self._guard(f, new) or prev
+                moved = True
+            self._published[f] = new
+            outputs.append(self._finger_output(f, new, reached))
+        if not (planned or moved or always):
+            return None
+        self._last_output_time = now
+        return StepOutput(
+            stamp_ns=self._last_stamp, fingers=tuple(outputs),
+            achieved_stiffness=self._achieved(outputs), desired_stiffness=self._desired,
+            center=self._center, planned=planned,
+            feasible=bool(self._result.feasible) if self._result is not None else False,
+            reason=reason)
+
+    def _rate_limit(self, prev: _Setpoint, target: _Setpoint, dt: float
+                    ) -> tuple[_Setpoint, bool]:
+        cfg = self._config
+        alpha = 1.0
+        pairs = ((prev.stiffness, target.stiffness, cfg.max_stiffness_rate),
+                 (prev.joint_stiffness, target.joint_stiffness, cfg.max_joint_stiffness_rate),
+                 (prev.diagonal, target.diagonal, cfg.max_joint_stiffness_rate))
+        for a, b, rate in pairs:
+            if a.shape != b.shape:
+                return target, True
+            if rate > 0.0:
+                change = float(np.max(np.abs(b - a), initial=0.0))
+                if change > rate * dt:
+                    alpha = min(alpha, rate * dt / change)
+        if alpha >= 1.0:
+            return target, True
+        return _Setpoint(prev.stiffness + alpha * (target.stiffness - prev.stiffness),
+                         prev.joint_stiffness + alpha * (target.joint_stiffness
+                                                         - prev.joint_stiffness),
+                         prev.diagonal + alpha * (target.diagonal - prev.diagonal)), False
+
+    def _guard(self, finger: str, s: _Setpoint) -> _Setpoint | None:
+        fast = _guard_fast(s)
+        if fast is not None:
+            self._guard_errors.pop(finger, None)
+            return fast
+        K_f, r1 = guard_gain(f'fingers/{finger}/stiffness', s.stiffness)
+        K_t, r2 = guard_gain(f'fingers/{finger}/joint_stiffness', s.joint_stiffness)
+        d, r3 = guard_diagonal(f'fingers/{finger}/joint_stiffness_diagonal', s.diagonal)
+        reasons = [r for r in (r1, r2, r3) if r]
+        if reasons:
+            self._guard_errors[finger] = ('output withheld, last safe output kept: '
+                                          + '; '.join(reasons))
+            return None
+        self._guard_errors.pop(finger, None)
+        return _Setpoint(K_f, K_t, d)
+
+    def _finger_output(self, f: str, s: _Setpoint, reached: bool) -> FingerOutput:
+        i = self._config.fingers.index(f)
+        in_contact = bool(self._contacts is not None and self._contacts.in_contact[i]
+                          and not (self._stale and self._config.on_stale != 'hold'))
+        position = None
+        if self._contacts is not None and self._contacts.in_contact[i]:
+            position = self._contacts.positions[i].copy()
+        return FingerOutput(f, tuple(self._config.joints[f]), in_contact, s.stiffness,
+                            s.joint_stiffness, s.diagonal, position, reached)
+
+    def _achieved(self, outputs: Sequence[FingerOutput]) -> FloatArray:
+        pts = [o.position for o in outputs if o.in_contact and o.position is not None]
+        Ks = [o.stiffness for o in outputs if o.in_contact and o.position is not None]
+        return object_stiffness(self._center, pts, Ks)
+
+    def tip_positions(self) -> dict[str, FloatArray]:
+        """
+        Return each finger's default contact point at the latest joint states (for markers).
+
+        :return: finger -> point, base frame, m (fingers with unknown joints left out).
+        """
+        out = {}
+        try:
+            self._update_kinematics()
+        except CompliancePlannerError:
+            return out
+        for f in self._config.fingers:
+            if all(j in self._joint_positions for j in self._config.joints[f]):
+                out[f] = np.asarray(self._hand.tip_position(f), dtype=float)
+        return out
+
+    # --- diagnostics ----------------------------------------------------------------------
+
+    def status_key(self, now: float) -> tuple:
+        """
+        Return a cheap summary of the statuses: it changes when a level or a reason changes.
+
+        :param now: s.
+        """
+        return (self._planner_note, tuple(sorted(self._finger_notes.items())),
+                tuple(sorted(self._input_errors.items())),
+                tuple(sorted(self._input_warnings.items())), self.stale_inputs(now),
+                tuple(sorted(self._guard_errors.items())))
+
+    def diagnostics(self, now: float) -> tuple[Status, ...]:
+        """
+        Return one status for the planner and one per finger, with reasons.
+
+        :param now: s, for the staleness check.
+        """
+        cfg = self._config
+        stale = self.stale_inputs(now)
+        level, message = self._planner_note
+        values = [('plans', str(self.plan_count)), ('rejected_messages',
+                                                    str(self.rejected_count))]
+        if self._input_errors:
+            level = ERROR
+            message = '; '.join(self._input_errors.values())
+        elif self._input_warnings:
+            level = max(level, WARN)
+            message = '; '.join(self._input_warnings.values()) + '; ' + message
+        elif stale:
+            level = max(level, WARN)
+            action = ('holding the last output' if cfg.on_stale == 'hold'
+                      else 'ramping to free-space gains')
+            message = (f'stale input: {", ".join(stale)} older than {cfg.input_timeout:g} s; '
+                       f'{action}')
+        if self._result is not None:
+            values.append(('feasible', str(bool(self._result.feasible))))
+            for c in self._result.culprits:
+                values.append((f'culprit {c.element}', c.reason))
+        statuses = [Status(level, f'{STATUS_PREFIX}: planner', message, tuple(values))]
+        for f in cfg.fingers:
+            lvl, msg = self._finger_notes.get(f, (OK, 'no plan yet'))
+            if f in self._guard_errors:
+                lvl, msg = ERROR, self._guard_errors[f]
+            vals = []
+            s = self._published.get(f)
+            if s is not None:
+                vals.append(('stiffness_diagonal', ' '.join(f'{v:.6g}'
+                                                            for v in np.diag(s.stiffness))))
+                vals.append(('joint_stiffness_diagonal', ' '.join(f'{v:.6g}'
+                                                                  for v in s.diagonal)))
+            statuses.append(Status(lvl, f'{STATUS_PREFIX}: finger {f}', msg, tuple(vals)))
+        return tuple(statuses)
+
+
+@dataclass(frozen=True)
+class GainLimits:
+    """
+    The limits and gain settings of the joint-gain model (``limits.*``, ``gains.*``).
+
+    :ivar joints: finger -> joint names.
+    :ivar joint_stiffness_max: finger -> K_max, shape (n,), N*m/rad.
+    :ivar joint_torque_max: finger -> tau_max, shape (n,), N*m.
+    :ivar max_deflection: m.
+    :ivar fingertip_stiffness_max: N/m.
+    :ivar null_space_stiffness: N*m/rad.
+    :ivar singular_value_min: m/rad.
+    :ivar contact_model: the contact model (spring axes).
+    """
+
+    joints: Mapping[str, tuple[str, ...]]
+    joint_stiffness_max: Mapping[str, FloatArray]
+    joint_torque_max: Mapping[str, FloatArray]
+    max_deflection: float
+    fingertip_stiffness_max: float
+    null_space_stiffness: float
+    singular_value_min: float
+    contact_model: str = 'point_with_friction'
+
+
+class HandGains:
+    """
+    The joint-gain model of the core: an adapter over :mod:`compliance_planner.joint_gains`.
+
+    Spring upper bounds come from ``joint_gains.spring_upper_bounds`` with the null-space
+    stiffness of a redundant finger reserved from each joint's stiffness budget; K_theta and
+    the diagonal gains from ``joint_stiffness``, ``null_space_basis`` and
+    ``diagonal_approximation`` (the terms of ``finger_gains`` without a preload, computed once
+    per Jacobian). Diagnostics notes name clamped diagonal gains and the lost directions of a
+    near-singular finger.
+    """
+
+    def __init__(self, limits: GainLimits) -> None:
+        """
+        Create the model.
+
+        :param limits: the limits (replace with :meth:`set_limits` at run time).
+        """
+        self.set_limits(limits)
+
+    def set_limits(self, limits: GainLimits) -> None:
+        """
+        Use new limits from now on.
+
+        :param limits: the limits.
+        """
+        self._limits = limits
+        self._axes = spring_axes('spatial', limits.contact_model)
+        self._cache: dict[str, tuple] = {}
+
+    @property
+    def limits(self) -> GainLimits:
+        """Return the limits in use."""
+        return self._limits
+
+    def _prepared(self, finger: str, J: FloatArray, R_base_contact: FloatArray) -> dict:
+        """Return the J-dependent quantities of a finger, cached until J or R changes."""
+        key = (J.tobytes(), np.asarray(R_base_contact).tobytes())
+        entry = self._cache.get(finger)
+        if entry is not None and entry[0] == key:
+            return entry[1]
+        lim = self._limits
+        D = spring_directions(R_base_contact, self._axes)
+        V0 = null_space_basis(J, D)
+        K_null = lim.null_space_stiffness * (V0 @ V0.T)
+        s, _, U_lost = controlled_directions(J, lim.singular_value_min)
+        upper = spring_upper_bounds(
+            J, D, joint_stiffness_max=lim.joint_stiffness_max[finger],
+            joint_torque_max=lim.joint_torque_max[finger], max_deflection=lim.max_deflection,
+            fingertip_stiffness_max=lim.fingertip_stiffness_max,
+            reserved_stiffness=np.diag(K_null).copy())
+        notes = ()
+        if U_lost.shape[1] > 0:
+            lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
+            notes = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
+                     + f' m/rad, lost fingertip directions (base frame) {lost}',)
+        prepared = {'K_null': K_null, 'upper': upper, 'singular': bool(U_lost.shape[1] > 0),
+                    'notes': notes}
+        self._cache[finger] = (key, prepared)
+        return prepared
+
+    def spring_upper_bounds(self, finger: str, J: FloatArray, R_base_contact: FloatArray
+                            ) -> FloatArray:
+        """
+        Return the largest stiffness of each spring that keeps the joint limits (eq. 5).
+
+        The null-space stiffness of a redundant finger is reserved from each joint's budget.
+
+        :param finger: finger name.
+        :param J: contact Jacobian, base frame, shape (3, n), m/rad.
+        :param R_base_contact: contact frame axes, base frame, shape (3, 3).
+        :return: shape (m,), N/m.
+        """
+        return self._prepared(finger, J, R_base_contact)['upper']
+
+    def joint_gains(self, finger: str, J: FloatArray, K_f: FloatArray,
+                    R_base_contact: FloatArray) -> FingerJointGains:
+        """
+        Return K_theta = J^T K_f J + K_null, the diagonal gains and notes (eq. 2, 3, 6).
+
+        The same terms as ``joint_gains.finger_gains`` without a preload force (the node plans
+        no preloads) and without its diagnostic extras, from the module's own functions.
+
+        :param finger: finger name.
+        :param J: contact Jacobian, base frame, shape (3, n), m/rad.
+        :param K_f: fingertip stiffness, base frame, shape (3, 3), N/m.
+        :param R_base_contact: contact frame axes, base frame, shape (3, 3).
+        """
+        lim = self._limits
+        prepared = self._prepared(finger, J, R_base_contact)
+        K_theta = joint_stiffness(J, K_f) + prepared['K_null']
+        d = diagonal_approximation(K_theta, joint_stiffness_max=lim.joint_stiffness_max[finger])
+        notes = []
+        raw = np.diag(K_theta)
+        for name, r, v in zip(lim.joints[finger], raw, d):
+            if r > v + 1e-9 * max(abs(r), 1.0):
+                notes.append(f'{name} diagonal gain clamped from {r:.6g} to {v:.6g} N*m/rad '
+                             '(limits joint_stiffness_max)')
+        notes.extend(prepared['notes'])
+        return FingerJointGains(K_theta, d, prepared['singular'], tuple(notes))
+
+
+def gain_limits(values: Mapping[str, object], effort_limits: Callable[[str], FloatArray]
+                ) -> GainLimits:
+    """
+    Build the gain model's limits from node parameters (dotted names, defaults filled in).
+
+    :param values: name -> value.
+    :param effort_limits: finger -> URDF effort limits (used where joint_torque_max is empty).
+    """
+    fingers = tuple(values['hand.fingers'])
+    k_max, tau_max, joints = {}, {}, {}
+    for f in fingers:
+        joints[f] = tuple(values[f'hand.{f}.joints'])
+        k_max[f] = np.asarray(values[f'limits.{f}.joint_stiffness_max'], dtype=float)
+        tau = values.get(f'limits.{f}.joint_torque_max') or []
+        tau_max[f] = (np.asarray(tau, dtype=float) if len(tau)
+                      else np.asarray(effort_limits(f), dtype=float))
+    return GainLimits(
+        joints=joints, joint_stiffness_max=k_max, joint_torque_max=tau_max,
+        max_deflection=float(values['limits.max_deflection']),
+        fingertip_stiffness_max=float(values['limits.fingertip_stiffness_max']),
+        null_space_stiffness=float(values['gains.null_space_stiffness']),
+        singular_value_min=float(values['gains.singular_value_min']),
+        contact_model=str(values.get('planner.contact_model', 'point_with_friction')))

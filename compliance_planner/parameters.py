@@ -1,0 +1,407 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node's parameter schema (``parameters.yaml``): specs, validation, descriptor fields.
+
+No rclpy here: ``planner_node`` turns :func:`descriptor_fields` into a ParameterDescriptor,
+calls :func:`validate_value` from its on-set callback and :func:`core_config` from its
+post-set callback.
+
+The schema uses generate_parameter_library's leaf format (``type``, ``description``,
+``default_value``, ``read_only``, ``validation``) and its ``__map_<param>`` groups, expanded once
+per finger of ``hand.fingers``: ``__map_hand.fingers: {joints: ...}`` under ``hand`` gives
+``hand.index.joints``, ``hand.thumb.joints``, ... Supported validators: ``gt<>``, ``gt_eq<>``,
+``lt<>``, ``lt_eq<>``, ``bounds<>``, ``one_of<>``, ``fixed_size<>``, ``size_gt<>``,
+``not_empty<>``, ``unique<>``, ``element_bounds<>``, ``lower_element_bounds<>``,
+``subset_of<>``, and three of this package: ``unit_quaternion<>``, ``stiffness_layout<>``
+(21 or 36 values, a symmetric 6x6; ``["empty"]`` also allows none) and ``same_size_as<>``
+(as many values as the finger's parameter named, e.g. ``joints``).
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from compliance_planner.errors import InputError
+from compliance_planner.node_logic import CoreConfig, STALE_ACTIONS, WATCHABLE_INPUTS
+from compliance_planner.spatial import elements_to_symmetric, Pose, quaternion_to_rotation
+import numpy as np
+import yaml
+
+#: Name of the node (top key of the schema and of the parameter files).
+NODE_NAME = 'compliance_planner'
+SCHEMA_PATH = Path(__file__).with_name('parameters.yaml')
+TYPES = ('bool', 'int', 'double', 'string', 'bool_array', 'int_array', 'double_array',
+         'string_array')
+_MAP_PREFIX = '__map_'
+_NO_DEFAULT = object()
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """
+    One parameter of the schema.
+
+    :ivar name: dotted name, e.g. ``limits.index.joint_stiffness_max``.
+    :ivar param_type: one of :data:`TYPES` (the schema's ``type``).
+    :ivar description: with units and frame.
+    :ivar default: the default value, or :data:`REQUIRED`.
+    :ivar read_only: structural parameter (set once at start).
+    :ivar validation: validator name -> arguments (gpl format).
+    :ivar finger: the finger of a mapped parameter, else None.
+    """
+
+    name: str
+    param_type: str
+    description: str
+    default: Any
+    read_only: bool
+    validation: Mapping[str, Any]
+    finger: str | None = None
+
+    @property
+    def required(self) -> bool:
+        """Return True when the parameter has no default."""
+        return self.default is _NO_DEFAULT
+
+
+REQUIRED = _NO_DEFAULT
+
+
+def load_schema(path: str | Path | None = None) -> dict:
+    """
+    Read the schema tree (the mapping under ``compliance_planner``).
+
+    :param path: schema file (default the packaged ``parameters.yaml``).
+    """
+    data = yaml.safe_load(Path(path or SCHEMA_PATH).read_text())
+    return data[NODE_NAME]
+
+
+def _is_leaf(node: Mapping) -> bool:
+    return isinstance(node, Mapping) and 'type' in node and not isinstance(node['type'], Mapping)
+
+
+def _walk(tree: Mapping, prefix: str, fingers: Sequence[str], finger: str | None,
+          out: dict[str, ParameterSpec]) -> None:
+    for key, node in tree.items():
+        if key.startswith(_MAP_PREFIX):
+            for f in fingers:
+                _walk(node, f'{prefix}{f}.', fingers, f, out)
+            continue
+        name = prefix + key
+        if _is_leaf(node):
+            if node['type'] not in TYPES:
+                raise InputError(name, f'unknown type {node["type"]!r} in the schema')
+            out[name] = ParameterSpec(
+                name=name, param_type=node['type'], description=str(node.get('description', '')),
+                default=node.get('default_value', _NO_DEFAULT),
+                read_only=bool(node.get('read_only', False)),
+                validation=dict(node.get('validation') or {}), finger=finger)
+        else:
+            _walk(node, name + '.', fingers, finger, out)
+
+
+def parameter_specs(fingers: Sequence[str] = (), schema: Mapping | None = None
+                    ) -> dict[str, ParameterSpec]:
+    """
+    Return every parameter of the schema, mapped groups expanded for the given fingers.
+
+    :param fingers: the values of ``hand.fingers`` (none: only the unmapped parameters).
+    :param schema: a schema tree (default :func:`load_schema`).
+    :return: name -> spec, in schema order.
+    """
+    out: dict[str, ParameterSpec] = {}
+    _walk(load_schema() if schema is None else schema, '', tuple(fingers), None, out)
+    return out
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f'{value:g}'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_fmt(v) for v in value) + ']'
+    return repr(value)
+
+
+def check_type(spec: ParameterSpec, value: Any) -> str | None:
+    """
+    Return why value does not have the spec's type, or None.
+
+    Integers are not accepted for doubles (as rclpy does; write ``50.0``).
+
+    :param spec: the parameter.
+    :param value: the value.
+    """
+    t = spec.param_type
+    scalar = {'bool': (bool,), 'int': (int,), 'double': (float,), 'string': (str,)}
+    base = t.replace('_array', '')
+    ok_types = scalar[base]
+
+    def ok(v):
+        return isinstance(v, ok_types) and (base == 'bool' or not isinstance(v, bool))
+
+    if t.endswith('_array'):
+        if not isinstance(value, (list, tuple)) or not all(ok(v) for v in value):
+            return (f'parameter {spec.name!r}: expected a list of {base} values, got '
+                    f'{_fmt(value)}')
+    elif not ok(value):
+        return f'parameter {spec.name!r}: expected a {t}, got {_fmt(value)}'
+    return None
+
+
+def _reject(spec: ParameterSpec, rule: str, value: Any) -> str:
+    return f'parameter {spec.name!r}: {rule}; got {_fmt(value)}'
+
+
+def validate_value(spec: ParameterSpec, value: Any,
+                   lookup: Callable[[str], Any] | None = None) -> str | None:
+    """
+    Return why value is not valid for the parameter, or None if it is.
+
+    The reason names the parameter, the bounds and the value, e.g.
+    ``parameter 'planner.spring_max': must be within [0, 1e+06]; got -1``.
+
+    :param spec: the parameter.
+    :param value: the candidate value.
+    :param lookup: name -> current value of another parameter (for ``same_size_as<>``).
+    """
+    reason = check_type(spec, value)
+    if reason:
+        return reason
+    values = list(value) if isinstance(value, (list, tuple)) else [value]
+    numeric = spec.param_type in ('int', 'double', 'int_array', 'double_array')
+    if numeric and not all(math.isfinite(v) for v in values):
+        return _reject(spec, 'must be finite', value)
+    for rule, args in spec.validation.items():
+        args = [] if args is None else list(args) if isinstance(args, (list, tuple)) else [args]
+        if rule == 'gt<>' and not all(v > args[0] for v in values):
+            return _reject(spec, f'must be > {_fmt(args[0])}', value)
+        if rule == 'gt_eq<>' and not all(v >= args[0] for v in values):
+            return _reject(spec, f'must be >= {_fmt(args[0])}', value)
+        if rule == 'lt<>' and not all(v < args[0] for v in values):
+            return _reject(spec, f'must be < {_fmt(args[0])}', value)
+        if rule == 'lt_eq<>' and not all(v <= args[0] for v in values):
+            return _reject(spec, f'must be <= {_fmt(args[0])}', value)
+        if rule in ('bounds<>', 'element_bounds<>') and not all(
+                args[0] <= v <= args[1] for v in values):
+            return _reject(spec, f'must be within [{_fmt(args[0])}, {_fmt(args[1])}]', value)
+        if rule == 'lower_element_bounds<>' and not all(v >= args[0] for v in values):
+            return _reject(spec, f'every element must be >= {_fmt(args[0])}', value)
+        if rule == 'one_of<>' and value not in args[0]:
+            return _reject(spec, f'must be one of {_fmt(list(args[0]))}', value)
+        if rule == 'subset_of<>' and not all(v in args[0] for v in values):
+            return _reject(spec, f'every element must be one of {_fmt(list(args[0]))}', value)
+        if rule == 'fixed_size<>' and len(values) != args[0]:
+            return _reject(spec, f'must have exactly {args[0]} values', value)
+        if rule == 'size_gt<>' and not len(values) > args[0]:
+            return _reject(spec, f'must have more than {args[0]} values', value)
+        if rule == 'not_empty<>' and (len(value) == 0):
+            return _reject(spec, 'must not be empty', value)
+        if rule == 'unique<>' and len(set(values)) != len(values):
+            return _reject(spec, 'must not repeat a value', value)
+        if rule == 'unit_quaternion<>':
+            norm = math.sqrt(sum(v * v for v in values))
+            if abs(norm - 1.0) > 1e-6:
+                return _reject(spec, f'must be a unit quaternion (x, y, z, w); norm {norm:.6g}',
+                               value)
+        if rule == 'stiffness_layout<>':
+            allowed = (21, 36) + ((0,) if 'empty' in args else ())
+            if len(values) not in allowed:
+                return _reject(spec, 'must have ' + ' or '.join(str(a) for a in allowed)
+                               + ' values (6x6 row-major, or its upper triangle)', value)
+            if len(values) == 36:
+                K = np.asarray(values, dtype=float).reshape(6, 6)
+                if not np.allclose(K, K.T, rtol=1e-9, atol=0.0):
+                    return _reject(spec, 'must be a symmetric 6x6', value)
+        if rule == 'same_size_as<>' and lookup is not None and spec.finger is not None:
+            other = f'hand.{spec.finger}.{args[0]}'
+            n = len(lookup(other) or [])
+            allowed_sizes = {n} | ({0} if 'empty' in args[1:] else set())
+            if len(values) not in allowed_sizes:
+                extra = ' (or none)' if 'empty' in args[1:] else ''
+                return _reject(spec, f'must have {n} values{extra}, one per joint of {other}',
+                               value)
+    return None
+
+
+def validate_parameters(values: Mapping[str, Any], specs: Mapping[str, ParameterSpec]
+                        ) -> list[str]:
+    """
+    Validate a whole parameter set (defaults filled in); return every reason found.
+
+    :param values: name -> value.
+    :param specs: from :func:`parameter_specs`.
+    """
+    reasons = []
+    for name, spec in specs.items():
+        if name not in values or values[name] is None:
+            if spec.required:
+                reasons.append(f'parameter {name!r} is required: {spec.description}')
+            continue
+        reason = validate_value(spec, values[name], values.get)
+        if reason:
+            reasons.append(reason)
+    return reasons
+
+
+def with_defaults(values: Mapping[str, Any], specs: Mapping[str, ParameterSpec]
+                  ) -> dict[str, Any]:
+    """
+    Return values with the schema default of every parameter not given (or None).
+
+    :param values: name -> value (None = not set).
+    :param specs: the specs.
+    """
+    out = {k: v for k, v in values.items() if v is not None}
+    for name, spec in specs.items():
+        if name not in out and not spec.required:
+            out[name] = spec.default
+    return out
+
+
+def descriptor_fields(spec: ParameterSpec) -> dict[str, Any]:
+    """
+    Return the fields of an rcl_interfaces/ParameterDescriptor for a spec.
+
+    Scalar bounds become ``floating_point_range`` / ``integer_range`` (inclusive; a strict
+    ``gt<>`` is also checked in the on-set callback); every validator is also written out in
+    ``additional_constraints``.
+
+    :param spec: the parameter.
+    :return: ``{'description', 'read_only', 'additional_constraints', 'range'}`` with
+        range ``(from, to)`` or None.
+    """
+    lo, hi = -math.inf, math.inf
+    v = spec.validation
+    if spec.param_type in ('int', 'double'):
+        for rule in ('gt<>', 'gt_eq<>'):
+            if rule in v:
+                lo = max(lo, v[rule][0])
+        for rule in ('lt<>', 'lt_eq<>'):
+            if rule in v:
+                hi = min(hi, v[rule][0])
+        if 'bounds<>' in v:
+            lo, hi = max(lo, v['bounds<>'][0]), min(hi, v['bounds<>'][1])
+    rng = None
+    if math.isfinite(lo) or math.isfinite(hi):
+        big = 2 ** 31 - 1 if spec.param_type == 'int' else 1.7976931348623157e308
+        rng = (lo if math.isfinite(lo) else -big, hi if math.isfinite(hi) else big)
+    constraints = ', '.join(f'{k}{"" if a is None else " " + _fmt(a)}' for k, a in v.items())
+    return {'description': spec.description, 'read_only': spec.read_only,
+            'additional_constraints': constraints, 'range': rng}
+
+
+def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """
+    Read a ``ros__parameters`` file into flat dotted names (``/**`` is accepted too).
+
+    :param path: the YAML file.
+    :param node_name: the node key.
+    :return: name -> value.
+    """
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    out: dict[str, Any] = {}
+    for key in ('/**', node_name, '/' + node_name):
+        node = data.get(key)
+        if isinstance(node, Mapping) and isinstance(node.get('ros__parameters'), Mapping):
+            _flatten(node['ros__parameters'], '', out)
+    return out
+
+
+def _flatten(tree: Mapping, prefix: str, out: dict) -> None:
+    for k, v in tree.items():
+        if isinstance(v, Mapping):
+            _flatten(v, f'{prefix}{k}.', out)
+        else:
+            out[prefix + k] = v
+
+
+def weights_matrix(values: Sequence[float]) -> np.ndarray | None:
+    """
+    Return the 6x6 weights of ``planner.weights`` (None when empty: all 1).
+
+    :param values: 0, 21 or 36 values.
+    """
+    v = np.asarray(list(values), dtype=float)
+    if v.size == 0:
+        return None
+    return v.reshape(6, 6) if v.size == 36 else elements_to_symmetric(v, 6)
+
+
+def core_config(values: Mapping[str, Any]) -> CoreConfig:
+    """
+    Build the core's configuration from validated parameters (defaults filled in).
+
+    :param values: name -> value.
+    :return: the configuration.
+    """
+    fingers = tuple(values['hand.fingers'])
+    q = np.asarray(values['planner.compliance_frame.orientation'], dtype=float)
+    center = Pose(np.asarray(values['planner.compliance_frame.position'], dtype=float),
+                  quaternion_to_rotation(q / np.linalg.norm(q)))
+    watched = tuple(values['timeouts.watched_inputs'])
+    assert set(watched) <= set(WATCHABLE_INPUTS)
+    assert values['timeouts.on_stale'] in STALE_ACTIONS
+    spring_max = min(float(values['planner.spring_max']),
+                     float(values['limits.fingertip_stiffness_max']))
+    return CoreConfig(
+        fingers=fingers,
+        joints={f: tuple(values[f'hand.{f}.joints']) for f in fingers},
+        base_frame=str(values['hand.base_frame']),
+        default_center=center,
+        contact_model=str(values['planner.contact_model']),
+        spring_min=float(values['planner.spring_min']),
+        spring_max=spring_max,
+        default_weights=weights_matrix(values['planner.weights']),
+        free_space_stiffness=float(values['planner.free_space_stiffness']),
+        free_space_joint_stiffness=float(values['gains.free_space_joint_stiffness']),
+        input_timeout=float(values['timeouts.input']),
+        watched_inputs=watched,
+        on_stale=str(values['timeouts.on_stale']),
+        max_stiffness_rate=float(values['planner.max_stiffness_rate']),
+        max_joint_stiffness_rate=float(values['planner.max_joint_stiffness_rate']))
+
+
+def build_core(values: Mapping[str, Any], *, robot_description: str | None = None):
+    """
+    Build a :class:`~compliance_planner.node_logic.PlannerCore` from node parameters.
+
+    Loads the hand (Pinocchio, through ``finger_kinematics``), the gain model and the core:
+    what the node does at start, and what the MCAP replay tool does without DDS.
+
+    :param values: name -> value, e.g. :func:`read_parameter_file` of the config.
+    :param robot_description: URDF XML overriding ``hand.urdf_path``.
+    :return: (core, hand model, gain model).
+    :raises InputError: listing every invalid parameter.
+    :raises KinematicsModelError: for a bad hand configuration or URDF.
+    """
+    from compliance_planner.finger_kinematics import load_hand
+    from compliance_planner.node_logic import gain_limits, HandGains, PlannerCore
+    fingers = values.get('hand.fingers') or []
+    specs = parameter_specs(fingers)
+    full = with_defaults(values, specs)
+    reasons = validate_parameters(full, specs)
+    if reasons:
+        raise InputError('parameters', '; '.join(reasons))
+    hand_values = {k: v for k, v in full.items() if k.split('.')[0] in ('hand', 'limits', 'gains')}
+    if not hand_values.get('limits.' + fingers[0] + '.joint_torque_max', [1]):
+        for f in fingers:
+            if not hand_values.get(f'limits.{f}.joint_torque_max'):
+                hand_values.pop(f'limits.{f}.joint_torque_max', None)
+    hand = load_hand(hand_values, robot_description=robot_description)
+    gains = HandGains(gain_limits(full, hand.joint_torque_max))
+    return PlannerCore(core_config(full), hand, gains), hand, gains

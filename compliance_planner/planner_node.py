@@ -1,0 +1,470 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``compliance_planner`` ROS 2 node: translation between messages and :class:`PlannerCore`.
+
+Run as ``compliance_planner_node --ros-args --params-file config/allegro_right.yaml``. All the
+logic (validation, latest-only inputs, staleness, rate limits, the output guard) is in
+:mod:`compliance_planner.node_logic`; this module declares the parameters of
+``parameters.yaml``, converts messages (:mod:`compliance_planner.conversions`) and publishes
+what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
+"""
+
+import os
+import sys
+
+from builtin_interfaces.msg import Time
+import compliance_planner.conversions as conv
+from compliance_planner.errors import CompliancePlannerError
+from compliance_planner.node_logic import (
+    ERROR, FingerOutput, gain_limits, OK, PlannerCore, STALE, StepOutput, stiffness_ellipsoid,
+    WARN,
+)
+from compliance_planner.parameters import (
+    build_core, core_config, descriptor_fields, NODE_NAME, parameter_specs, ParameterSpec,
+    validate_value, with_defaults,
+)
+from compliance_planner.spatial import rotation_to_quaternion
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray, PoseStamped
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult,
+)
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from visualization_msgs.msg import Marker, MarkerArray
+
+_TYPES = {
+    'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
+    'double': Parameter.Type.DOUBLE, 'string': Parameter.Type.STRING,
+    'bool_array': Parameter.Type.BOOL_ARRAY, 'int_array': Parameter.Type.INTEGER_ARRAY,
+    'double_array': Parameter.Type.DOUBLE_ARRAY, 'string_array': Parameter.Type.STRING_ARRAY,
+}
+_LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
+           ERROR: DiagnosticStatus.ERROR, STALE: DiagnosticStatus.STALE}
+#: Smallest ellipsoid semi-axis of a marker, m (a zero stiffness stays visible).
+MIN_MARKER_RADIUS = 0.001
+
+
+def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
+    """
+    Return the ParameterDescriptor of a schema leaf.
+
+    :param spec: the leaf.
+    """
+    fields = descriptor_fields(spec)
+    d = ParameterDescriptor(name=spec.name, type=_TYPES[spec.param_type].value,
+                            description=fields['description'], read_only=fields['read_only'],
+                            additional_constraints=fields['additional_constraints'])
+    if fields['range'] is not None:
+        lo, hi = fields['range']
+        if spec.param_type == 'int':
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                         to_value=float(hi), step=0.0)]
+    return d
+
+
+class _FingerPublishers:
+    """The three publishers of one finger and their preallocated messages."""
+
+    def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile):
+        n = len(joints)
+        label = ','.join(joints)
+        self.stiffness = node.create_publisher(Float64MultiArray, f'fingers/{finger}/stiffness',
+                                               qos)
+        self.joint_stiffness = node.create_publisher(
+            Float64MultiArray, f'fingers/{finger}/joint_stiffness', qos)
+        self.diagonal = node.create_publisher(
+            Float64MultiArray, f'fingers/{finger}/joint_stiffness_diagonal', qos)
+        self.stiffness_msg = Float64MultiArray()
+        conv.set_matrix_layout(self.stiffness_msg.layout, MultiArrayDimension, 3, 3,
+                               row_label='x,y,z', col_label='x,y,z')
+        self.joint_msg = Float64MultiArray()
+        conv.set_matrix_layout(self.joint_msg.layout, MultiArrayDimension, n, n,
+                               row_label=label, col_label=label)
+        self.diagonal_msg = Float64MultiArray()
+        conv.set_vector_layout(self.diagonal_msg.layout, MultiArrayDimension, n, label=label)
+
+    def publish(self, out: FingerOutput) -> None:
+        self.stiffness_msg.data = conv.to_double_array(out.stiffness)
+        self.joint_msg.data = conv.to_double_array(out.joint_stiffness)
+        self.diagonal_msg.data = conv.to_double_array(out.joint_stiffness_diagonal)
+        self.stiffness.publish(self.stiffness_msg)
+        self.joint_stiffness.publish(self.joint_msg)
+        self.diagonal.publish(self.diagonal_msg)
+
+
+class CompliancePlannerNode(Node):
+    """
+    Plan per-finger stiffness setpoints and joint gains from contacts and a desired stiffness.
+
+    Inputs (relative names): ``contacts`` (PoseArray), ``desired_stiffness`` and
+    ``desired_stiffness_weights`` (Float64MultiArray), ``compliance_frame`` (PoseStamped),
+    ``joint_states`` (JointState). Outputs: ``fingers/<finger>/{stiffness, joint_stiffness,
+    joint_stiffness_diagonal}``, ``~/achieved_stiffness``, ``/diagnostics``, ``~/markers``.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        """
+        Declare the parameters, load the hand and create the topics.
+
+        :param kwargs: passed to rclpy's Node (context, parameter_overrides, cli_args, ...).
+        :raises CompliancePlannerError: for invalid parameters (every reason listed) or a bad
+            hand model.
+        """
+        super().__init__(NODE_NAME, **kwargs)
+        base_specs = parameter_specs(())
+        self._declare(base_specs['hand.fingers'])
+        fingers = list(self.get_parameter('hand.fingers').value or [])
+        self._specs = parameter_specs(fingers)
+        for spec in self._specs.values():
+            if spec.name != 'hand.fingers':
+                self._declare(spec)
+        values = self._values()
+        core, self._hand, self._gains = build_core(values)
+        self._core: PlannerCore = core
+        self._fingers = tuple(fingers)
+        self._mode = values['publish.mode']
+        self._marker_scale = float(values['publish.marker_scale'])
+        self._base_frame = values['hand.base_frame']
+        self._last_output: StepOutput | None = None
+        self._last_status_key = None
+        self._markers_dirty = False
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+
+        reliability = (ReliabilityPolicy.BEST_EFFORT if values['qos.reliability'] == 'best_effort'
+                       else ReliabilityPolicy.RELIABLE)
+        qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(values['qos.depth']),
+                            reliability=reliability)
+        qos_js = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                            depth=int(values['qos.joint_states_depth']), reliability=reliability)
+        qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                             depth=int(values['qos.output_depth']),
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self._finger_pubs = {
+            f: _FingerPublishers(self, f, tuple(values[f'hand.{f}.joints']), qos_out)
+            for f in fingers}
+        self._achieved_pub = self.create_publisher(Float64MultiArray, '~/achieved_stiffness',
+                                                   qos_out)
+        self._achieved_msg = Float64MultiArray()
+        conv.set_matrix_layout(self._achieved_msg.layout, MultiArrayDimension, 6, 6,
+                               row_label='x,y,z,rx,ry,rz', col_label='x,y,z,rx,ry,rz')
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
+
+        self.create_subscription(PoseArray, 'contacts', self._on_contacts, qos_in)
+        self.create_subscription(Float64MultiArray, 'desired_stiffness', self._on_desired,
+                                 qos_in)
+        self.create_subscription(Float64MultiArray, 'desired_stiffness_weights',
+                                 self._on_weights, qos_in)
+        self.create_subscription(PoseStamped, 'compliance_frame', self._on_compliance_frame,
+                                 qos_in)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, qos_js)
+
+        if self._mode == 'timer':
+            self.create_timer(1.0 / float(values['publish.rate']), self._on_publish_timer)
+        else:
+            self.create_timer(1.0 / float(values['publish.watchdog_rate']), self._on_watchdog)
+        self.create_timer(1.0 / float(values['publish.diagnostics_rate']),
+                          self._publish_diagnostics)
+        if float(values['publish.markers_rate']) > 0.0:
+            self.create_timer(1.0 / float(values['publish.markers_rate']), self._on_markers)
+        self.get_logger().info(
+            f'planning for fingers {", ".join(fingers)} in frame {self._base_frame!r}, '
+            f'publish mode {self._mode}')
+
+    # --- parameters -----------------------------------------------------------------------
+
+    def _declare(self, spec: ParameterSpec) -> None:
+        descriptor = descriptor_for(spec)
+        typed = _TYPES[spec.param_type]
+        if spec.required or (isinstance(spec.default, list) and not spec.default):
+            # no default, or an empty list (whose type rclpy cannot infer): declare by type
+            self.declare_parameter(spec.name, typed, descriptor)
+        else:
+            default = spec.default
+            if spec.param_type == 'double':
+                default = float(default)
+            elif spec.param_type == 'double_array':
+                default = [float(v) for v in default]
+            self.declare_parameter(spec.name, default, descriptor)
+
+    def _values(self) -> dict:
+        """Return every declared parameter's value, schema defaults for those not set."""
+        out = {}
+        for name in self._specs:
+            p = self.get_parameter_or(name, None)
+            v = None if p is None or p.type_ == Parameter.Type.NOT_SET else p.value
+            if v is not None and hasattr(v, 'tolist'):
+                v = v.tolist()
+            elif isinstance(v, tuple):
+                v = list(v)
+            out[name] = v
+        return with_defaults(out, self._specs)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a parameter change (apply happens in the post-set callback)."""
+        current = self._values()
+        proposed = dict(current)
+        for p in params:
+            v = p.value
+            proposed[p.name] = list(v) if isinstance(v, (tuple, list)) or hasattr(
+                v, 'tolist') else v
+        for p in params:
+            spec = self._specs.get(p.name)
+            if spec is None:
+                continue  # e.g. use_sim_time
+            if p.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False,
+                                           reason=f'parameter {p.name!r} cannot be unset')
+            reason = validate_value(spec, proposed[p.name], proposed.get)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        try:
+            core_config(proposed)
+            gain_limits(proposed, self._hand.joint_torque_max)
+        except (CompliancePlannerError, ValueError, KeyError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if proposed['planner.spring_min'] > proposed['planner.spring_max']:
+            return SetParametersResult(
+                successful=False,
+                reason=(f"parameter 'planner.spring_min' must be <= planner.spring_max "
+                        f"({proposed['planner.spring_max']:g}); got "
+                        f"{proposed['planner.spring_min']:g}"))
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params: list[Parameter]) -> None:
+        """Apply accepted parameters: new limits, bounds, weights, rates; replan."""
+        values = self._values()
+        self._core.configure(core_config(values))
+        self._gains.set_limits(gain_limits(values, self._hand.joint_torque_max))
+        self._marker_scale = float(values['publish.marker_scale'])
+        if self._mode == 'on_input':
+            self._step()
+
+    # --- inputs ---------------------------------------------------------------------------
+
+    def _now(self) -> tuple[int, float]:
+        ns = self.get_clock().now().nanoseconds
+        return ns, ns * 1e-9
+
+    def _on_contacts(self, msg: PoseArray) -> None:
+        ns, now = self._now()
+        try:
+            d = conv.pose_array_to_numpy(msg)
+        except (CompliancePlannerError, ValueError) as exc:
+            self._rejected('contacts', exc, now)
+            return
+        ok = self._core.on_contacts(d.positions, d.quaternions, frame_id=d.frame_id,
+                                    stamp_ns=d.stamp_ns, now=now)
+        self._after_input(ok, now)
+
+    def _on_desired(self, msg: Float64MultiArray) -> None:
+        ns, now = self._now()
+        ok = self._core.on_desired(conv.float64_array_values(msg), stamp_ns=ns, now=now)
+        self._after_input(ok, now)
+
+    def _on_weights(self, msg: Float64MultiArray) -> None:
+        ns, now = self._now()
+        ok = self._core.on_weights(conv.float64_array_values(msg), stamp_ns=ns, now=now)
+        self._after_input(ok, now)
+
+    def _on_compliance_frame(self, msg: PoseStamped) -> None:
+        ns, now = self._now()
+        d = conv.pose_stamped_to_numpy(msg)
+        ok = self._core.on_compliance_frame(d.position, d.quaternion, frame_id=d.frame_id,
+                                            stamp_ns=d.stamp_ns, now=now)
+        self._after_input(ok, now)
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        ns, now = self._now()
+        try:
+            d = conv.joint_state_to_numpy(msg)
+        except (CompliancePlannerError, ValueError) as exc:
+            self._rejected('joint_states', exc, now)
+            return
+        ok = self._core.on_joint_states(d.names, d.positions, stamp_ns=d.stamp_ns, now=now)
+        if not ok:
+            self._publish_diagnostics()
+        elif self._mode == 'on_input' and self._core.plan_pending:
+            self._step(now)
+
+    def _rejected(self, topic: str, exc: Exception, now: float) -> None:
+        self._core.reject_message(topic, exc)
+        self._publish_diagnostics()
+
+    def _after_input(self, accepted: bool, now: float) -> None:
+        if not accepted:
+            self._publish_diagnostics()
+            return
+        if self._mode == 'on_input':
+            self._step(now)
+
+    # --- outputs --------------------------------------------------------------------------
+
+    def _step(self, now: float | None = None, *, always: bool = False) -> None:
+        if now is None:
+            now = self._now()[1]
+        try:
+            out = self._core.step(now, always=always)
+        except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
+            self.get_logger().error(f'step failed: {exc}', throttle_duration_sec=5.0)
+            out = None
+        if out is not None:
+            self._publish(out)
+        key = self._core.status_key(now)
+        if key != self._last_status_key:
+            self._publish_diagnostics()
+
+    def _on_watchdog(self) -> None:
+        self._step()
+
+    def _on_publish_timer(self) -> None:
+        self._step(always=True)
+
+    def _publish(self, out: StepOutput) -> None:
+        for f in out.fingers:
+            self._finger_pubs[f.finger].publish(f)
+        self._achieved_msg.data = conv.to_double_array(out.achieved_stiffness)
+        self._achieved_pub.publish(self._achieved_msg)
+        self._last_output = out
+        self._markers_dirty = True
+
+    def _publish_diagnostics(self) -> None:
+        ns, now = self._now()
+        msg = DiagnosticArray()
+        stamp = self._last_output.stamp_ns if self._last_output is not None else ns
+        conv.set_stamp(msg.header.stamp, stamp if stamp > 0 else ns)
+        for s in self._core.diagnostics(now):
+            st = DiagnosticStatus()
+            st.level = _LEVELS[s.level]
+            st.name = s.name
+            st.message = s.message
+            st.hardware_id = self._base_frame
+            st.values = [KeyValue(key=k, value=v) for k, v in s.values]
+            msg.status.append(st)
+        self._diag_pub.publish(msg)
+        self._last_status_key = self._core.status_key(now)
+
+    def _on_markers(self) -> None:
+        if self._last_output is None or not self._markers_dirty:
+            return
+        self._markers_pub.publish(self.markers(self._last_output))
+        self._markers_dirty = False
+
+    def markers(self, out: StepOutput) -> MarkerArray:
+        """
+        Return the stiffness ellipsoids of a step: desired and achieved, one per fingertip.
+
+        Semi-axes are ``publish.marker_scale`` times the principal stiffnesses (translational
+        block), at least 1 mm, along the principal axes.
+
+        :param out: the step.
+        """
+        arr = MarkerArray()
+        stamp = Time()
+        conv.set_stamp(stamp, out.stamp_ns)
+        center = out.center
+        items = []
+        R = center.rotation  # translational blocks into the base frame
+        if out.desired_stiffness is not None:
+            K_des = R @ out.desired_stiffness[:3, :3] @ R.T
+            items.append(('desired', 0, K_des, center.position, (0.2, 0.4, 1.0, 0.35)))
+        K_ach = R @ out.achieved_stiffness[:3, :3] @ R.T
+        items.append(('achieved', 0, K_ach, center.position, (0.1, 0.9, 0.2, 0.5)))
+        tips = None
+        for i, f in enumerate(out.fingers):
+            p = f.position
+            if p is None:
+                tips = self._core.tip_positions() if tips is None else tips
+                p = tips.get(f.finger)
+            if p is None:
+                continue
+            color = (1.0, 0.5, 0.0, 0.7) if f.in_contact else (0.6, 0.6, 0.6, 0.5)
+            items.append(('fingertips', i, f.stiffness, p, color))
+        for ns, mid, K, p, color in items:
+            m = Marker()
+            m.header.frame_id = self._base_frame
+            m.header.stamp = stamp
+            m.ns, m.id = ns, int(mid)
+            m.type, m.action = Marker.SPHERE, Marker.ADD
+            w, V = stiffness_ellipsoid(K)
+            radii = np.maximum(self._marker_scale * w, MIN_MARKER_RADIUS)
+            conv.fill_point(m.pose.position, p)
+            conv.fill_quaternion(m.pose.orientation, rotation_to_quaternion(V))
+            conv.fill_point(m.scale, 2.0 * radii)
+            m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in color)
+            arr.markers.append(m)
+        return arr
+
+    @property
+    def core(self) -> PlannerCore:
+        """Return the PlannerCore this node runs."""
+        return self._core
+
+
+def make_executor():
+    """
+    Return the executor: SingleThreadedExecutor, or EventsExecutor when asked for.
+
+    ``COMPLIANCE_PLANNER_EXECUTOR=events`` selects ``rclpy.experimental.EventsExecutor``
+    (faster dispatch, see NOTES.md). It is not the default: with rclpy 7.1.6 this node's
+    timers did not fire under it, it used a full core while idle and did not stop on SIGINT
+    or SIGTERM (docs/node.md).
+    """
+    if os.environ.get('COMPLIANCE_PLANNER_EXECUTOR', '') == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def main(args: list[str] | None = None) -> int:
+    """
+    Run the node until shutdown (the ``compliance_planner_node`` console script).
+
+    :param args: command line (default sys.argv), ``--ros-args --params-file ...``.
+    :return: process exit code.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = CompliancePlannerNode()
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except CompliancePlannerError as exc:
+        print(f'compliance_planner_node: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,447 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""PlannerCore without ROS: planning against the core, bad inputs, staleness, rate limits."""
+
+import dataclasses
+from pathlib import Path
+
+from compliance_planner.grasp import Contact, Grasp
+from compliance_planner.joint_gains import finger_gains, spring_directions
+from compliance_planner.node_logic import (
+    ERROR, FingerJointGains, guard_diagonal, guard_gain, OK, parse_stiffness_values,
+    PlannerCore, WARN,
+)
+from compliance_planner.planning import plan_grasp
+from compliance_planner.spatial import Pose
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+pytest.importorskip('pinocchio')
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / 'config' / 'allegro_right.yaml'
+NO_RAMP_CORE = {'planner.max_stiffness_rate': 0.0, 'planner.max_joint_stiffness_rate': 0.0,
+                'timeouts.input': 0.0}
+
+
+@pytest.fixture(scope='module')
+def params():
+    from compliance_planner.parameters import read_parameter_file
+    return read_parameter_file(CONFIG)
+
+
+def make_core(params, **overrides):
+    """Return (core, hand, gains, grasp) for the Allegro config with parameter overrides."""
+    from compliance_planner.demo import scenario_grasp
+    from compliance_planner.parameters import build_core
+    values = dict(params)
+    values.update(overrides)
+    core, hand, gains = build_core(values)
+    return core, hand, gains, scenario_grasp(hand)
+
+
+def feed(core, grasp, K, now, *, positions=None, stamp=1):
+    """Feed joint states, contacts and a desired stiffness at time now."""
+    assert core.on_joint_states(grasp['joint_names'], grasp['joint_positions'], stamp_ns=stamp,
+                                now=now)
+    P = grasp['positions'] if positions is None else positions
+    assert core.on_contacts(P, grasp['quaternions'], frame_id='palm_link', stamp_ns=stamp,
+                            now=now)
+    assert core.on_desired(np.asarray(K).reshape(-1), stamp_ns=stamp, now=now)
+
+
+def desired_a(core, grasp):
+    from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness
+    return realisable_stiffness(grasp, PHASE_SPRINGS[0], core.config.default_center)
+
+
+def expected_plan(core, hand, gains, grasp, K, in_contact=None):
+    """Compute the plan independently: plan_grasp + joint_gains.finger_gains per finger."""
+    cfg = core.config
+    lim = gains.limits
+    fingers = cfg.fingers
+    in_contact = in_contact or [True] * len(fingers)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    contacts, uppers, Js = [], [], {}
+    for i, f in enumerate(fingers):
+        if not in_contact[i]:
+            continue
+        p, R = grasp['positions'][i], grasp['rotations'][i]
+        J = hand.contact_jacobian(f, p)
+        Js[f] = J
+        D = spring_directions(R)
+        fg0 = finger_gains(finger=f, joints=lim.joints[f], J=J, K_f=np.zeros((3, 3)),
+                           directions=D, null_space_stiffness=lim.null_space_stiffness)
+        reserved = np.diag(fg0.joint_stiffness)
+        from compliance_planner.joint_gains import spring_upper_bounds
+        u = spring_upper_bounds(J, D, joint_stiffness_max=lim.joint_stiffness_max[f],
+                                joint_torque_max=lim.joint_torque_max[f],
+                                max_deflection=lim.max_deflection,
+                                fingertip_stiffness_max=lim.fingertip_stiffness_max,
+                                reserved_stiffness=reserved)
+        uppers.append(np.minimum(u, cfg.spring_max))
+        contacts.append(Contact(f, Pose(p, R)))
+    grasp_obj = Grasp('spatial', cfg.default_center, tuple(contacts))
+    result = plan_grasp(grasp_obj, K, None, upper=np.concatenate(uppers))
+    out = {}
+    for i, f in enumerate(fingers):
+        if f not in Js:
+            continue
+        R = grasp['rotations'][i]
+        k = np.array([result.springs[f'{f}.{a}'] for a in 'xyz'])
+        K_f = (R * k) @ R.T
+        fg = finger_gains(finger=f, joints=lim.joints[f], J=Js[f], K_f=K_f,
+                          directions=spring_directions(R),
+                          null_space_stiffness=lim.null_space_stiffness,
+                          joint_stiffness_max=lim.joint_stiffness_max[f],
+                          singular_value_min=lim.singular_value_min)
+        out[f] = (K_f, fg.joint_stiffness, fg.joint_stiffness_diagonal)
+    return result, out
+
+
+def assert_safe(out):
+    """Every published gain is finite, symmetric PSD, diagonals >= 0."""
+    for f in out.fingers:
+        for K in (f.stiffness, f.joint_stiffness):
+            assert np.all(np.isfinite(K))
+            assert_allclose(K, K.T, atol=0.0)
+            assert np.linalg.eigvalsh(K)[0] >= -1e-12 * max(1.0, np.abs(K).max())
+        assert np.all(f.joint_stiffness_diagonal >= 0.0)
+
+
+def test_plan_matches_core_and_joint_gains(params):
+    core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                                    'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0, stamp=42)
+    out = core.step(0.0)
+    assert out is not None and out.planned and out.feasible
+    assert out.stamp_ns == 42
+    result, expected = expected_plan(core, hand, gains, grasp, K)
+    assert result.feasible
+    for f in out.fingers:
+        K_f, K_t, d = expected[f.finger]
+        assert f.in_contact
+        assert_allclose(f.stiffness, K_f, rtol=1e-9, atol=1e-9)
+        assert_allclose(f.joint_stiffness, K_t, rtol=1e-9, atol=1e-12)
+        assert_allclose(f.joint_stiffness_diagonal, d, rtol=1e-9, atol=1e-12)
+    # the achieved stiffness of the published K_f equals the plan's and the desired one
+    assert_allclose(out.achieved_stiffness, result.achieved_stiffness, rtol=1e-9, atol=1e-9)
+    assert_allclose(out.achieved_stiffness, K, rtol=1e-6, atol=1e-6)
+    assert_safe(out)
+    assert all(s.level == OK for s in core.diagnostics(0.0))
+
+
+def test_released_finger_gets_free_space_gains(params):
+    core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                                    'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    P = grasp['positions'].copy()
+    P[2] = np.nan  # ring out of contact
+    feed(core, grasp, K, 0.0, positions=P)
+    out = core.step(0.0)
+    ring = out.fingers[2]
+    assert ring.finger == 'ring' and not ring.in_contact
+    assert_allclose(ring.stiffness, 50.0 * np.eye(3))
+    assert_allclose(ring.joint_stiffness, 0.5 * np.eye(4))
+    assert_allclose(ring.joint_stiffness_diagonal, np.full(4, 0.5))
+    result, expected = expected_plan(core, hand, gains, grasp, K, [True, True, False, True])
+    for f in out.fingers:
+        if f.finger in expected:
+            assert_allclose(f.stiffness, expected[f.finger][0], rtol=1e-9, atol=1e-9)
+    if not result.feasible:
+        planner = core.diagnostics(0.0)[0]
+        assert planner.level == WARN and 'infeasible' in planner.message
+        assert result.culprits[0].element in planner.message
+
+
+def test_infeasible_target_warns_naming_culprits(params):
+    core, _, _, grasp = make_core(params)
+    K = np.diag([300.0, 300.0, 300.0, 1.0, 1.0, 1.0])  # 21 elements, 12 springs
+    feed(core, grasp, K, 0.0)
+    out = core.step(0.0)
+    assert out is not None and not out.feasible
+    assert_safe(out)
+    planner = core.diagnostics(0.0)[0]
+    assert planner.level == WARN
+    culprits = core.last_result.culprits
+    assert culprits and culprits[0].reason in planner.message
+    assert any(k.startswith('culprit ') for k, _ in planner.values)
+
+
+BAD_INPUTS = [
+    # (method, kwargs builder, field named in the ERROR)
+    ('on_desired', lambda g: {'values': np.ones(10)}, 'desired_stiffness.data'),
+    ('on_desired', lambda g: {'values': np.r_[np.nan, np.zeros(20)]},
+     'desired_stiffness.data[0]'),
+    ('on_desired', lambda g: {'values': np.r_[np.zeros(35), np.inf]},
+     'desired_stiffness.data[35]'),
+    # asymmetric full matrix
+    ('on_desired', lambda g: {'values': np.triu(np.ones((6, 6))).reshape(-1)},
+     'not symmetric'),
+    ('on_weights', lambda g: {'values': -np.ones(21)}, 'weights must be >= 0'),
+    ('on_contacts', lambda g: {'positions': g['positions'], 'quaternions': g['quaternions'],
+                               'frame_id': 'world'}, 'unknown frame'),
+    ('on_contacts', lambda g: {'positions': g['positions'][:3],
+                               'quaternions': g['quaternions'][:3],
+                               'frame_id': 'palm_link'}, 'contacts.poses'),
+    # an infinite position is an error (NaN would mean "out of contact")
+    ('on_contacts', lambda g: {'positions': np.where(np.arange(12).reshape(4, 3) == 4,
+                                                     np.inf, g['positions']),
+                               'quaternions': g['quaternions'], 'frame_id': 'palm_link'},
+     'contacts.poses[1].position'),
+    ('on_contacts', lambda g: {'positions': g['positions'],
+                               'quaternions': g['quaternions'] * 2.0,
+                               'frame_id': 'palm_link'}, 'not of unit norm'),
+    ('on_joint_states', lambda g: {'names': ['joint_1.0'], 'positions': [np.nan]},
+     'joint_states.position[0] (joint_1.0)'),
+    ('on_joint_states', lambda g: {'names': ['joint_1.0', 'joint_2.0'], 'positions': [0.1]},
+     'joint_states.position'),
+    ('on_compliance_frame', lambda g: {'position': np.zeros(3),
+                                       'quaternion': np.array([0.0, 0.0, 0.0, 1.0]),
+                                       'frame_id': 'base'}, 'unknown frame'),
+    ('on_compliance_frame', lambda g: {'position': np.array([np.nan, 0.0, 0.0]),
+                                       'quaternion': np.array([0.0, 0.0, 0.0, 1.0]),
+                                       'frame_id': 'palm_link'}, 'compliance_frame.pose'),
+]
+
+
+@pytest.mark.parametrize('method, build, field', BAD_INPUTS)
+def test_bad_message_is_rejected_with_error_and_nothing_published(
+        params, method, build, field):
+    core, _, _, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                             'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    first = core.step(0.0)
+    assert first is not None
+    plans = core.plan_count
+    accepted = getattr(core, method)(**build(grasp), stamp_ns=7, now=0.01)
+    assert accepted is False
+    assert core.step(0.01) is None  # nothing from that message
+    assert core.plan_count == plans
+    planner = core.diagnostics(0.01)[0]
+    assert planner.level == ERROR
+    assert field in planner.message, planner.message
+    # the core keeps running: a good message on that input clears the error and plans again
+    good = {'on_weights': {'values': np.ones(21)},
+            'on_compliance_frame': {'position': np.array([0.079, 0.002, 0.068]),
+                                    'quaternion': np.array([0.0, 0.0, 0.0, 1.0]),
+                                    'frame_id': 'palm_link'}}
+    if method in good:
+        assert getattr(core, method)(**good[method], stamp_ns=8, now=0.02)
+    feed(core, grasp, K * 1.01, 0.02)
+    assert core.step(0.02) is not None
+    assert core.diagnostics(0.02)[0].level != ERROR
+
+
+def test_latest_only_inputs(params):
+    core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                                    'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K * 3.0, 0.0, stamp=1)
+    feed(core, grasp, K * 2.0, 0.0, stamp=2)
+    feed(core, grasp, K, 0.0, stamp=3)
+    out = core.step(0.0)
+    assert core.plan_count == 1  # one plan for three queued updates, with the latest
+    assert out.stamp_ns == 3
+    assert_allclose(out.achieved_stiffness, K, rtol=1e-6, atol=1e-6)
+    assert core.step(0.001) is None  # nothing new
+
+
+def test_rate_limit_bounds_every_step_and_converges(params):
+    rate, joint_rate = 2000.0, 20.0
+    core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': rate,
+                                                    'planner.max_joint_stiffness_rate':
+                                                        joint_rate})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    prev = core.step(0.0)  # starts from the free-space gains (dt = 0: no move yet)
+    assert_allclose(prev.fingers[0].stiffness, 50.0 * np.eye(3))
+    _, expected = expected_plan(core, hand, gains, grasp, K)
+    dt = 0.002
+    reached = False
+    for k in range(1, 400):
+        now = k * dt
+        out = core.step(now)
+        if out is None:
+            reached = True
+            break
+        assert_safe(out)
+        for a, b in zip(prev.fingers, out.fingers):
+            assert np.max(np.abs(b.stiffness - a.stiffness)) <= rate * dt * (1 + 1e-9)
+            assert np.max(np.abs(b.joint_stiffness - a.joint_stiffness)) <= (
+                joint_rate * dt * (1 + 1e-9))
+        prev = out
+    assert reached, 'the ramp never reached the target'
+    for f in prev.fingers:
+        assert f.target_reached
+        assert_allclose(f.stiffness, expected[f.finger][0], rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize('action', ['hold', 'ramp_to_free_space'])
+def test_stale_inputs(params, action):
+    core, _, _, grasp = make_core(params, **{'timeouts.on_stale': action,
+                                             'timeouts.input': 0.5,
+                                             'planner.max_stiffness_rate': 1000.0,
+                                             'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    core.step(0.0)
+    for k in range(1, 40):  # settle on the plan while inputs are fresh
+        assert core.on_desired(K.reshape(-1), stamp_ns=1, now=k * 0.01)
+        core.on_joint_states(grasp['joint_names'], grasp['joint_positions'], stamp_ns=1,
+                             now=k * 0.01)
+        core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                         stamp_ns=1, now=k * 0.01)
+        core.step(k * 0.01)
+    assert core.stale_inputs(0.4) == ()
+    assert set(core.stale_inputs(1.0)) == {'contacts', 'joint_states'}
+    out = core.step(1.0)
+    planner = core.diagnostics(1.0)[0]
+    assert planner.level == WARN and 'stale input' in planner.message
+    if action == 'hold':
+        assert out is None
+        return
+    assert out is not None and out.reason == 'stale'
+    last = out
+    for k in range(1, 200):
+        out = core.step(1.0 + k * 0.01)
+        if out is None:
+            break
+        assert np.max(np.abs(out.fingers[0].stiffness - last.fingers[0].stiffness)) <= (
+            1000.0 * 0.01 * (1 + 1e-9))
+        last = out
+    for f in last.fingers:
+        assert_allclose(f.stiffness, 50.0 * np.eye(3), atol=1e-9)
+        assert not f.in_contact
+
+
+def test_runtime_bounds_change_replans(params):
+    from compliance_planner.parameters import core_config, parameter_specs, with_defaults
+    core, _, _, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                             'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    out = core.step(0.0)
+    k_max = max(float(np.max(np.linalg.eigvalsh(f.stiffness))) for f in out.fingers)
+    values = with_defaults(dict(params), parameter_specs(params['hand.fingers']))
+    values['planner.spring_max'] = 0.5 * k_max
+    core.configure(core_config(values))
+    out = core.step(0.01)
+    assert out is not None and out.planned
+    springs = core.last_result.spring_vector
+    assert np.max(springs) <= 0.5 * k_max * (1 + 1e-9)
+
+
+class _BrokenGains:
+    """A gain model that returns NaN joint stiffness for one finger."""
+
+    def __init__(self, inner, finger):
+        self.inner, self.finger = inner, finger
+
+    def spring_upper_bounds(self, finger, J, R):
+        return self.inner.spring_upper_bounds(finger, J, R)
+
+    def joint_gains(self, finger, J, K_f, R):
+        g = self.inner.joint_gains(finger, J, K_f, R)
+        if finger == self.finger:
+            return FingerJointGains(np.full_like(g.stiffness, np.nan), g.diagonal)
+        return g
+
+
+def test_guard_withholds_non_finite_output(params):
+    core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                                    'planner.max_joint_stiffness_rate': 0.0})
+    broken = PlannerCore(core.config, hand, _BrokenGains(gains, 'thumb'))
+    K = desired_a(core, grasp)
+    feed(broken, grasp, K, 0.0)
+    out = broken.step(0.0)
+    thumb = out.fingers[3]
+    # last safe output = free-space gains; never the NaN
+    assert_allclose(thumb.joint_stiffness, 0.5 * np.eye(4))
+    assert_safe(out)
+    status = broken.diagnostics(0.0)[4]
+    assert status.level == ERROR and 'non-finite' in status.message
+
+
+@pytest.mark.parametrize('K, ok', [
+    (np.diag([1.0, 2.0, 3.0]), True),
+    (np.diag([1.0, 0.0, 0.0]), True),
+    (np.array([[1.0, 2.0], [2.0, 1.0]]), False),  # eigenvalue -1
+    (np.array([[1.0, 0.1], [0.0, 1.0]]), False),  # asymmetric
+    (np.array([[np.nan, 0.0], [0.0, 1.0]]), False),
+    (np.array([[1.0, 1.0], [1.0, 1.0 - 1e-13]]), True),  # PSD up to roundoff: projected
+])
+def test_guard_gain(K, ok):
+    safe, reason = guard_gain('K', K)
+    assert (safe is not None) == ok, reason
+    if ok:
+        assert_allclose(safe, safe.T, atol=0.0)
+        assert np.linalg.eigvalsh(safe)[0] >= 0.0 or abs(np.linalg.eigvalsh(safe)[0]) < 1e-15
+
+
+def test_guard_diagonal():
+    assert guard_diagonal('d', np.array([1.0, -1.0]))[0] is None
+    assert guard_diagonal('d', np.array([1.0, np.inf]))[0] is None
+    safe, _ = guard_diagonal('d', np.array([1.0, -1e-12]))
+    assert np.all(safe >= 0.0)
+
+
+def test_parse_stiffness_layouts():
+    K = np.arange(36.0).reshape(6, 6)
+    K = K + K.T
+    from compliance_planner.spatial import symmetric_to_elements
+    assert_allclose(parse_stiffness_values('f', K.reshape(-1)), K)
+    assert_allclose(parse_stiffness_values('f', symmetric_to_elements(K)), K)
+
+
+def test_config_is_frozen_dataclass(params):
+    core, _, _, _ = make_core(params)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        core.config.spring_max = 1.0
+
+
+def test_out_of_order_and_future_stamps_warn(params):
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 10.0, stamp=5_000_000_000)
+    core.step(10.0)
+    # 2 s older than the previous contacts: used (latest received wins) but named
+    assert core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                            stamp_ns=3_000_000_000, now=10.01)
+    planner = core.diagnostics(10.01)[0]
+    assert planner.level == WARN and 'contacts.header.stamp' in planner.message
+    assert 'older than the previous' in planner.message
+    # a stamp that advanced 100 s while the receive clock advanced 10 ms
+    assert core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                            stamp_ns=103_000_000_000, now=10.02)
+    assert 'ahead of the receive clock' in core.diagnostics(10.02)[0].message
+    # in step again: the warning goes
+    assert core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                            stamp_ns=103_010_000_000, now=10.03)
+    assert core.diagnostics(10.03)[0].level == OK
+
+
+def test_joint_states_without_finger_joints_warn(params):
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    assert core.on_joint_states(['arm_joint_1', 'arm_joint_2'], [0.1, 0.2], stamp_ns=1, now=0.0)
+    planner = core.diagnostics(0.0)[0]
+    assert planner.level == WARN and 'arm_joint_1' in planner.message
+    # a mixed message (arm + finger joints) is fine: the others are ignored
+    assert core.on_joint_states(['arm_joint_1', *grasp['joint_names']],
+                                [0.1, *grasp['joint_positions']], stamp_ns=2, now=0.01)
+    assert 'arm_joint_1' not in core.diagnostics(0.01)[0].message

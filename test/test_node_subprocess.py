@@ -1,0 +1,164 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The console script in its own process, with the parameter file, driven by a test node.
+
+Runs ``compliance_planner_node`` when it is installed in the venv, else its entry point
+(``compliance_planner.planner_node:main``, read from setup.py) with the same python, and checks
+that the outputs equal the planning core's for the same inputs.
+"""
+
+import os
+from pathlib import Path
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import ros_env
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('pinocchio')
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / 'config' / 'allegro_right.yaml'
+
+
+def node_command() -> list[str]:
+    """Return the console script, or its entry point run with this python."""
+    setup = (ROOT / 'setup.py').read_text()
+    m = re.search(r"'compliance_planner_node\s*=\s*([\w.]+):(\w+)'", setup)
+    assert m, 'console script compliance_planner_node missing from setup.py'
+    script = shutil.which('compliance_planner_node', path=str(Path(sys.executable).parent))
+    args = ['--ros-args', '--params-file', str(CONFIG)]
+    if script:
+        return [script, *args]
+    module, func = m.groups()
+    return [sys.executable, '-c', f'import sys; from {module} import {func}; sys.exit({func}())',
+            *args]
+
+
+@pytest.fixture
+def node_process(ros_domain_id):
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    proc = subprocess.Popen(node_command(), env=env, cwd=str(ROOT), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    yield proc
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def test_subprocess_outputs_equal_core(node_process):
+    from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
+    import compliance_planner.conversions as conv
+    from compliance_planner.parameters import build_core, read_parameter_file
+    from geometry_msgs.msg import Pose, PoseArray
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    core, hand, _ = build_core(read_parameter_file(CONFIG))
+    grasp = scenario_grasp(hand)
+    K = realisable_stiffness(grasp, PHASE_SPRINGS[1], core.config.default_center)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('subprocess_driver', context=ctx, use_global_arguments=False)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        latest = {}
+        for f in grasp['fingers']:
+            for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
+                topic = f'fingers/{f}/{n}'
+                node.create_subscription(
+                    Float64MultiArray, topic,
+                    lambda m, t=topic: latest.__setitem__(t, conv.float64_array_values(m)), 10)
+        pub_js = node.create_publisher(JointState, 'joint_states', 10)
+        pub_c = node.create_publisher(PoseArray, 'contacts', 1)
+        pub_d = node.create_publisher(Float64MultiArray, 'desired_stiffness', 1)
+
+        def spin_until(cond, seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.02)
+                if cond():
+                    return True
+                assert node_process.poll() is None, node_process.stdout.read()
+            return False
+
+        assert spin_until(lambda: pub_d.get_subscription_count() > 0
+                          and pub_c.get_subscription_count() > 0, 20.0)
+        contacts = PoseArray()
+        contacts.header.frame_id = 'palm_link'
+        for p, q in zip(grasp['positions'], grasp['quaternions']):
+            pose = Pose()
+            conv.fill_point(pose.position, p)
+            conv.fill_quaternion(pose.orientation, q)
+            contacts.poses.append(pose)
+        desired = Float64MultiArray()
+        desired.data = conv.to_double_array(K)
+        js = JointState(name=grasp['joint_names'], position=grasp['joint_positions'])
+
+        # the same inputs through the core, long after any ramp
+        expected = None
+        for now in (0.0, 50.0, 100.0):
+            core.on_joint_states(js.name, list(js.position), stamp_ns=1, now=now)
+            core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                             stamp_ns=1, now=now)
+            core.on_desired(K.reshape(-1), stamp_ns=1, now=now)
+            expected = core.step(now) or expected
+
+        def matches():
+            for fo in expected.fingers:
+                for n, v in (('stiffness', fo.stiffness), ('joint_stiffness', fo.joint_stiffness),
+                             ('joint_stiffness_diagonal', fo.joint_stiffness_diagonal)):
+                    got = latest.get(f'fingers/{fo.finger}/{n}')
+                    if got is None or got.shape != v.reshape(-1).shape or not np.allclose(
+                            got, v.reshape(-1), rtol=1e-12, atol=1e-12):
+                        return False
+            return True
+
+        end = time.monotonic() + 15.0
+        ok = False
+        while time.monotonic() < end and not ok:  # keep inputs fresh while the ramp runs
+            pub_js.publish(js)
+            pub_c.publish(contacts)
+            pub_d.publish(desired)
+            ok = spin_until(matches, 0.05)
+        assert ok, f'outputs never matched the core; got {sorted(latest)}'
+        for fo in expected.fingers:
+            assert_allclose(latest[f'fingers/{fo.finger}/stiffness'], fo.stiffness.reshape(-1),
+                            rtol=1e-12, atol=1e-12)
+        node.destroy_node()
+        ex.shutdown()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    # a clean shutdown on SIGINT
+    node_process.send_signal(signal.SIGINT)
+    assert node_process.wait(timeout=10) == 0

@@ -1,0 +1,128 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The parameter schema: every leaf documented, the Allegro config valid, bad values rejected."""
+
+from pathlib import Path
+import re
+
+from compliance_planner.parameters import (
+    core_config, descriptor_fields, parameter_specs, read_parameter_file, validate_parameters,
+    validate_value, with_defaults,
+)
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / 'config' / 'allegro_right.yaml'
+FINGERS = ['index', 'middle', 'ring', 'thumb']
+UNITS = re.compile(r'(N/m|N\*m|m/rad|\bm\b|\bs\b|Hz|rad|frame|quaternion|N\*m/rad)')
+
+
+@pytest.fixture(scope='module')
+def specs():
+    return parameter_specs(FINGERS)
+
+
+@pytest.fixture(scope='module')
+def values(specs):
+    return with_defaults(read_parameter_file(CONFIG), specs)
+
+
+def test_every_leaf_is_documented(specs):
+    assert len(specs) > 40
+    for spec in specs.values():
+        assert spec.description.endswith('.'), spec.name
+        if spec.param_type in ('double', 'double_array') and 'weights' not in spec.name:
+            assert UNITS.search(spec.description), f'{spec.name}: no unit or frame'
+
+
+def test_structural_parameters_are_read_only(specs):
+    for name in ('hand.urdf_path', 'hand.robot_description', 'hand.base_frame',
+                 'hand.fingers', 'hand.index.joints', 'hand.thumb.tip_link'):
+        assert specs[name].read_only, name
+    for name in ('planner.weights', 'planner.spring_max', 'limits.index.joint_stiffness_max',
+                 'limits.max_deflection', 'planner.max_stiffness_rate'):
+        assert not specs[name].read_only, name  # run-time changeable
+
+
+def test_mapped_groups_expand_per_finger(specs):
+    for f in FINGERS:
+        assert f'hand.{f}.joints' in specs and f'limits.{f}.joint_stiffness_max' in specs
+    assert parameter_specs([]).keys().isdisjoint({'hand.index.joints'})
+
+
+def test_allegro_config_is_valid(specs, values):
+    assert validate_parameters(values, specs) == []
+    cfg = core_config(values)
+    assert cfg.fingers == tuple(FINGERS) and cfg.base_frame == 'palm_link'
+    assert cfg.joints['thumb'] == ('joint_12.0', 'joint_13.0', 'joint_14.0', 'joint_15.0')
+    assert np.allclose(cfg.default_center.rotation, np.eye(3))
+
+
+REJECTED = [
+    # (parameter, bad value, text that the reason must contain: bounds or rule)
+    ('planner.spring_max', -1.0, '[0, 1e+06]'),
+    ('planner.spring_max', float('nan'), 'finite'),
+    ('planner.spring_max', 100, 'expected a double'),  # an int is not a double (rclpy too)
+    ('limits.max_deflection', 0.0, '> 0'),
+    ('publish.rate', 5000.0, '<= 2000'),
+    ('timeouts.on_stale', 'explode', "one of ['hold', 'ramp_to_free_space']"),
+    ('timeouts.watched_inputs', ['contacts', 'tf'], 'every element must be one of'),
+    ('planner.compliance_frame.orientation', [0.0, 0.0, 0.0, 2.0], 'unit quaternion'),
+    ('planner.compliance_frame.position', [0.0, 0.0], 'exactly 3 values'),
+    ('planner.weights', [1.0] * 10, '21 or 36'),
+    ('planner.weights', [-1.0] * 21, '>= 0'),
+    # asymmetric 6x6
+    ('planner.weights', list(np.triu(np.ones((6, 6))).reshape(-1)), 'symmetric'),
+    ('limits.index.joint_stiffness_max', [1.0, 2.0], '4 values, one per joint'),
+    ('limits.index.joint_stiffness_max', [1.0, -2.0, 1.0, 1.0], '>= 0'),
+    ('hand.fingers', ['index', 'index'], 'repeat'),
+    ('qos.depth', 0, '[1, 1000]'),
+]
+
+
+@pytest.mark.parametrize('name, value, expected', REJECTED)
+def test_bad_values_are_rejected_with_reason(specs, values, name, value, expected):
+    reason = validate_value(specs[name], value, values.get)
+    assert reason is not None, f'{name}={value!r} accepted'
+    assert name in reason  # names the parameter
+    assert expected in reason  # the bounds or the rule
+    assert 'got' in reason  # and the value
+
+
+@pytest.mark.parametrize('name, value', [
+    ('planner.weights', []),
+    ('planner.weights', [1.0] * 21),
+    ('planner.spring_max', 0.0),
+    ('limits.index.joint_torque_max', []),  # empty = URDF effort limits
+    ('timeouts.watched_inputs', ['desired_stiffness']),
+])
+def test_good_values_are_accepted(specs, values, name, value):
+    assert validate_value(specs[name], value, values.get) is None
+
+
+def test_descriptor_ranges(specs):
+    d = descriptor_fields(specs['planner.spring_max'])
+    assert d['range'] == (0.0, 1.0e6) and not d['read_only']
+    assert 'bounds<>' in d['additional_constraints']
+    assert descriptor_fields(specs['qos.depth'])['range'] == (1, 1000)
+    assert descriptor_fields(specs['hand.fingers'])['range'] is None
+
+
+def test_missing_required_parameter_is_reported(specs, values):
+    v = dict(values)
+    del v['limits.ring.joint_stiffness_max']
+    reasons = validate_parameters(v, specs)
+    assert any('limits.ring.joint_stiffness_max' in r and 'required' in r for r in reasons)

@@ -1,0 +1,335 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The node in-process (a private rclpy Context per test), driven by a test node."""
+
+from pathlib import Path
+import time
+
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('pinocchio')
+
+import compliance_planner.conversions as conv  # noqa: E402, I100, I202
+from compliance_planner.demo import (  # noqa: E402
+    PHASE_SPRINGS, realisable_stiffness, scenario_grasp,
+)
+from compliance_planner.parameters import build_core, read_parameter_file  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / 'config' / 'allegro_right.yaml'
+NO_RAMP = {'planner.max_stiffness_rate': 0.0, 'planner.max_joint_stiffness_rate': 0.0}
+#: No ramps and no staleness: outputs change only when an input does.
+QUIET = {**NO_RAMP, 'timeouts.input': 0.0}
+
+
+class Harness:
+    """The node under test and a driver node in one private context."""
+
+    def __init__(self, ctx, overrides):
+        from compliance_planner.planner_node import CompliancePlannerNode
+        self.values = read_parameter_file(CONFIG)
+        self.values.update(overrides)
+        params = [Parameter(k, value=v) for k, v in self.values.items()]
+        self.node = CompliancePlannerNode(context=ctx, parameter_overrides=params,
+                                          use_global_arguments=False)
+        self.driver = rclpy.create_node('driver', context=ctx, use_global_arguments=False)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.driver)
+        core, hand, _ = build_core(self.values)
+        self.core = core  # the planning core alone, for the comparison
+        self.grasp = scenario_grasp(hand)
+        self.fingers = self.grasp['fingers']
+        self.js = self.driver.create_publisher(JointState, 'joint_states', 10)
+        self.contacts = self.driver.create_publisher(PoseArray, 'contacts', 10)
+        self.desired = self.driver.create_publisher(Float64MultiArray, 'desired_stiffness', 10)
+        self.received: dict[str, list] = {}
+        for f in self.fingers:
+            for name in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
+                self._keep(Float64MultiArray, f'fingers/{f}/{name}')
+        self._keep(Float64MultiArray, 'compliance_planner/achieved_stiffness')
+        self._keep(DiagnosticArray, '/diagnostics')
+        self._keep(MarkerArray, 'compliance_planner/markers')
+
+    def _keep(self, msg_type, topic):
+        self.received[topic] = []
+        self.driver.create_subscription(msg_type, topic, self.received[topic].append, 50)
+
+    def spin(self, seconds, until=None):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+            if until is not None and until():
+                return True
+        return until is None
+
+    def wait_connected(self):
+        assert self.spin(10.0, lambda: self.desired.get_subscription_count() > 0
+                         and self.contacts.get_subscription_count() > 0
+                         and self.js.get_subscription_count() > 0)
+
+    def contacts_msg(self, stamp_ns=1, release=None):
+        msg = PoseArray()
+        msg.header.frame_id = 'palm_link'
+        conv.set_stamp(msg.header.stamp, stamp_ns)
+        for i, (p, q) in enumerate(zip(self.grasp['positions'], self.grasp['quaternions'])):
+            pose = Pose()
+            conv.fill_point(pose.position, np.full(3, np.nan) if i == release else p)
+            conv.fill_quaternion(pose.orientation, q)
+            msg.poses.append(pose)
+        return msg
+
+    def send_grasp(self, K, *, stamp_ns=1, desired_first=False):
+        js = JointState(name=self.grasp['joint_names'], position=self.grasp['joint_positions'])
+        self.js.publish(js)
+        self.spin(0.05)
+        msg = Float64MultiArray()
+        msg.data = conv.to_double_array(K)
+        if desired_first:
+            self.desired.publish(msg)
+            self.spin(0.05)
+            self.contacts.publish(self.contacts_msg(stamp_ns))
+        else:
+            self.contacts.publish(self.contacts_msg(stamp_ns))
+            self.spin(0.05)
+            self.desired.publish(msg)
+
+    def latest(self, topic):
+        msgs = self.received[topic]
+        return msgs[-1] if msgs else None
+
+    def expected(self, K, release=None):
+        P = np.array(self.grasp['positions'])
+        if release is not None:
+            P[release] = np.nan
+        c = self.core
+        out = None
+        self.t_core = getattr(self, 't_core', 0.0) + 100.0
+        for dt in (0.0, 10.0, 20.0):  # long enough for any ramp to end
+            now = self.t_core + dt
+            c.on_joint_states(self.grasp['joint_names'], self.grasp['joint_positions'],
+                              stamp_ns=1, now=now)
+            c.on_contacts(P, self.grasp['quaternions'], frame_id='palm_link', stamp_ns=1,
+                          now=now)
+            c.on_desired(np.asarray(K).reshape(-1), stamp_ns=1, now=now)
+            out = c.step(now) or out
+        assert all(f.target_reached for f in out.fingers)
+        return out
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.driver.destroy_node()
+
+
+@pytest.fixture
+def harness_factory(ros_domain_id):
+    made = []
+    ctx = Context()
+    rclpy.init(context=ctx)
+
+    def make(**overrides):
+        h = Harness(ctx, overrides)
+        made.append(h)
+        h.wait_connected()
+        return h
+
+    yield make
+    for h in made:
+        h.close()
+    rclpy.shutdown(context=ctx)
+
+
+def finger_values(h, f):
+    return [conv.float64_array_values(h.latest(f'fingers/{f}/{name}'))
+            for name in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal')]
+
+
+def all_fingers_received(h):
+    return all(h.latest(f'fingers/{f}/{n}') is not None for f in h.fingers
+               for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'))
+
+
+def statuses(h):
+    out = []
+    for msg in h.received['/diagnostics']:
+        out.extend(msg.status)
+    return out
+
+
+def test_outputs_equal_the_core(harness_factory):
+    h = harness_factory(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h)
+                  and h.latest('compliance_planner/achieved_stiffness') is not None)
+    h.spin(0.2)
+    expected = h.expected(K)
+    for fo in expected.fingers:
+        k, kt, d = finger_values(h, fo.finger)
+        assert_allclose(k, fo.stiffness.reshape(-1), rtol=1e-12, atol=1e-12)
+        assert_allclose(kt, fo.joint_stiffness.reshape(-1), rtol=1e-12, atol=1e-12)
+        assert_allclose(d, fo.joint_stiffness_diagonal, rtol=1e-12, atol=1e-12)
+        msg = h.latest(f'fingers/{fo.finger}/joint_stiffness')
+        labels = ','.join(fo.joint_names)
+        assert [(x.label, x.size, x.stride) for x in msg.layout.dim] == [
+            (labels, 4, 16), (labels, 4, 4)]
+    achieved = conv.float64_array_values(h.latest('compliance_planner/achieved_stiffness'))
+    assert_allclose(achieved.reshape(6, 6), K, rtol=1e-6, atol=1e-6)
+    assert_allclose(achieved, expected.achieved_stiffness.reshape(-1), rtol=1e-12, atol=1e-12)
+
+
+def test_released_finger_and_rate_limited_ramp(harness_factory):
+    h = harness_factory(**{'planner.max_stiffness_rate': 500.0,
+                           'planner.max_joint_stiffness_rate': 5.0})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    expected = h.expected(K)
+    target = expected.fingers[2].stiffness.reshape(-1)
+
+    def ring_at(values):
+        msg = h.latest('fingers/ring/stiffness')
+        return msg is not None and np.allclose(conv.float64_array_values(msg), values,
+                                               atol=1e-9)
+
+    # ramps up from the free-space gains to the plan (watchdog keeps the ramp going)
+    assert h.spin(5.0, lambda: ring_at(target))
+    series = [conv.float64_array_values(m) for m in h.received['fingers/ring/stiffness']]
+    assert len(series) > 3  # it took several steps (about 64 N/m at 500 N/m/s)
+    assert_allclose(series[0], 50.0 * np.eye(3).reshape(-1), atol=1e-9)
+    steps = [np.max(np.abs(b - a)) for a, b in zip(series, series[1:])]
+    assert max(steps) <= 500.0 * 0.2  # no jump: at most 0.2 s worth of the rate per step
+    # release the ring finger: it goes to its free-space gains
+    h.contacts.publish(h.contacts_msg(release=2))
+    assert h.spin(5.0, lambda: ring_at(50.0 * np.eye(3).reshape(-1)))
+
+
+@pytest.mark.parametrize('kind, expected_field', [
+    ('size', 'desired_stiffness.data: expected 36 values'),
+    ('nan', 'desired_stiffness.data[3]'),
+    ('frame', "unknown frame 'world'"),
+])
+def test_bad_message_gives_error_and_no_output(harness_factory, kind, expected_field):
+    h = harness_factory(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    h.spin(0.2)
+    before = {t: len(v) for t, v in h.received.items() if t.startswith('fingers/')}
+    if kind == 'frame':
+        msg = h.contacts_msg()
+        msg.header.frame_id = 'world'
+        h.contacts.publish(msg)
+    else:
+        bad = Float64MultiArray()
+        bad.data = [1.0] * 10 if kind == 'size' else [0.0, 0.0, 0.0, float('nan')] + [0.0] * 32
+        h.desired.publish(bad)
+
+    def error_seen():
+        return any(s.level == b'\x02' and expected_field in s.message for s in statuses(h))
+
+    assert h.spin(5.0, error_seen), [s.message for s in statuses(h)]
+    h.spin(0.2)
+    after = {t: len(v) for t, v in h.received.items() if t.startswith('fingers/')}
+    assert after == before  # nothing was published from the bad message
+    # still running: a good message is planned and published
+    h.send_grasp(K * 1.5)
+    assert h.spin(5.0, lambda: len(h.received['fingers/index/stiffness'])
+                  > before['fingers/index/stiffness'])
+
+
+def test_parameters_rejected_and_changed_at_run_time(harness_factory):
+    h = harness_factory(**QUIET)
+    node = h.node
+    r = node.set_parameters([Parameter('limits.index.joint_stiffness_max',
+                                       value=[1.0, 2.0])])[0]
+    assert not r.successful and 'limits.index.joint_stiffness_max' in r.reason
+    assert '4 values' in r.reason and '[1, 2]' in r.reason
+    r = node.set_parameters([Parameter('planner.spring_max', value=-5.0)])[0]
+    assert not r.successful and 'planner.spring_max' in r.reason and '-5' in r.reason
+    r = node.set_parameters([Parameter('timeouts.on_stale', value='panic')])[0]
+    assert not r.successful and "'hold'" in r.reason and 'panic' in r.reason
+    r = node.set_parameters([Parameter('hand.base_frame', value='world')])[0]
+    assert not r.successful and 'read-only' in r.reason
+    r = node.set_parameters([Parameter('planner.spring_min', value=3000.0)])[0]
+    assert not r.successful and 'spring_min' in r.reason
+    # descriptors carry description and range
+    d = node.describe_parameter('planner.spring_max')
+    assert 'N/m' in d.description and d.floating_point_range[0].to_value == 1.0e6
+    # a run-time bound change replans with the new bound
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[1], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    assert node.set_parameters([Parameter('planner.spring_max', value=20.0)])[0].successful
+
+    def capped():
+        return all(np.max(np.linalg.eigvalsh(
+            conv.float64_array_values(h.latest(f'fingers/{f}/stiffness')).reshape(3, 3)))
+            <= 20.0 + 1e-6 for f in h.fingers)
+
+    assert h.spin(5.0, capped)
+    assert node.core.config.spring_max == 20.0
+
+
+def test_markers_and_stamps(harness_factory):
+    h = harness_factory(**QUIET, **{'publish.markers_rate': 20.0})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    stamp = 1_234_000_000_567
+    h.send_grasp(K, stamp_ns=stamp, desired_first=True)  # contacts cause the last plan
+    assert h.spin(5.0, lambda: h.latest('compliance_planner/markers') is not None)
+    markers = h.latest('compliance_planner/markers').markers
+    assert {(m.ns, m.id) for m in markers} == {('desired', 0), ('achieved', 0)} | {
+        ('fingertips', i) for i in range(4)}
+    for m in markers:
+        assert m.header.frame_id == 'palm_link'
+        assert conv.stamp_to_ns(m.header.stamp) == stamp
+        assert min(m.scale.x, m.scale.y, m.scale.z) > 0.0
+    tip = next(m for m in markers if m.ns == 'fingertips' and m.id == 1)
+    assert_allclose([tip.pose.position.x, tip.pose.position.y, tip.pose.position.z],
+                    h.grasp['positions'][1])
+    assert h.spin(3.0, lambda: any(conv.stamp_to_ns(m.header.stamp) == stamp
+                                   for m in h.received['/diagnostics']))
+
+
+def test_stale_inputs_warn_and_ramp_to_free_space(harness_factory):
+    h = harness_factory(**NO_RAMP, **{'timeouts.input': 0.3,
+                                      'timeouts.on_stale': 'ramp_to_free_space'})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+
+    def stale_warned():
+        return any(s.level == b'\x01' and 'stale input' in s.message for s in statuses(h))
+
+    assert h.spin(5.0, stale_warned)
+
+    def all_free():
+        return all(np.allclose(finger_values(h, f)[0], 50.0 * np.eye(3).reshape(-1))
+                   for f in h.fingers)
+
+    assert h.spin(5.0, all_free)
