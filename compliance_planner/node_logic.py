@@ -90,6 +90,13 @@ class HandKinematics(Protocol):
     def tip_position(self, finger: str) -> FloatArray:
         """Return the default contact point, base frame."""
 
+    def frame_placement(self, frame: str) -> Pose:
+        """Return T_base_frame (contacts.frame tip)."""
+
+    def contact_frame_on_link(self, link: str, offset_link: FloatArray,
+                              normal_link: FloatArray) -> Pose:
+        """Return T_base_contact of a point and inward normal on a link (fingertips)."""
+
 
 @dataclass(frozen=True)
 class FingerJointGains:
@@ -164,6 +171,13 @@ class CoreConfig:
     on_stale: str = 'hold'
     max_stiffness_rate: float = 0.0
     max_joint_stiffness_rate: float = 0.0
+    # contacts from the finger kinematics (``contacts.*``; see _contacts_in_base)
+    contact_frame: str = 'base'
+    contact_source: str = 'topic'
+    refresh_rate: float = 0.0
+    tip_links: Mapping[str, str] = field(default_factory=dict)
+    in_contact: Mapping[str, bool] = field(default_factory=dict)
+    tip_contacts: Mapping[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -375,6 +389,7 @@ class _Contacts:
     in_contact: tuple[bool, ...]
     positions: FloatArray
     rotations: tuple[FloatArray | None, ...]
+    frame: str = 'base'  # 'base', 'tip' (poses in the tip links) or 'fingertips' (config)
 
 
 @dataclass
@@ -472,6 +487,7 @@ class PlannerCore:
         self._stale: tuple[str, ...] = ()
         self.plan_count = 0
         self.rejected_count = 0
+        self._init_kinematic_contacts()
 
     # --- configuration --------------------------------------------------------------------
 
@@ -497,6 +513,7 @@ class PlannerCore:
         if hasattr(self, '_dirty'):
             self._dirty = True
             self._grasp_key = None
+            self._configure_kinematic_contacts()
 
     @property
     def config(self) -> CoreConfig:
@@ -573,16 +590,15 @@ class PlannerCore:
             NaN marks a finger out of contact.
         :param quaternions: contact frames (z = inward normal), shape (n_fingers, 4), (x, y,
             z, w), base frame.
-        :param frame_id: ``header.frame_id``; must be the base frame.
+        :param frame_id: ``header.frame_id``; must be the base frame. With ``contacts.frame``
+            ``tip`` it must be empty and row i of positions and quaternions is in finger i's
+            tip-link frame; with ``contacts.source`` ``fingertips`` every message is rejected.
         :param stamp_ns: ``header.stamp``, ns.
         :param now: receive time, s.
         :return: True if accepted.
         """
         try:
-            if frame_id != self._config.base_frame:
-                raise InputError('contacts.header.frame_id',
-                                 f'unknown frame {frame_id!r}; expected '
-                                 f'{self._config.base_frame!r} (no tf look-ups)')
+            self._check_contacts_frame(frame_id)
             P = np.asarray(positions, dtype=float).reshape(-1, 3)
             Q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
             n = len(self._config.fingers)
@@ -609,7 +625,7 @@ class PlannerCore:
         self._accept('contacts')
         self._note_stamp('contacts', stamp_ns, now, stamp_warning)
         self._contacts = _Contacts(int(stamp_ns), float(now), tuple(in_contact), P.copy(),
-                                   tuple(rotations))
+                                   tuple(rotations), self._config.contact_frame)
         self._last_stamp = int(stamp_ns)
         self._dirty = True
         return True
@@ -687,6 +703,7 @@ class PlannerCore:
         self._accept('compliance_frame')
         self._note_stamp('compliance_frame', stamp_ns, now, stamp_warning)
         self._center = Pose(p.copy(), R)
+        self._center_given = True
         self._last_stamp = int(stamp_ns)
         self._dirty = True
         return True
@@ -729,6 +746,7 @@ class PlannerCore:
         old = self._joint_positions
         if any(old.get(name) != v for name, v in update.items()):
             self._joints_dirty = True  # unchanged positions keep the Jacobians
+            self._note_kinematic_change(stamp_ns, now)
         old.update(update)
         for name in update:
             self._joint_received[name] = float(now)
@@ -755,7 +773,8 @@ class PlannerCore:
             return ()
         out = []
         watched = self._config.watched_inputs
-        if 'contacts' in watched and self._contacts is not None:
+        if 'contacts' in watched and self._contacts is not None and (
+                self._contacts.frame != 'fingertips'):
             if now - self._contacts.received > timeout:
                 out.append('contacts')
         if 'desired_stiffness' in watched and self._desired_received is not None:
@@ -801,7 +820,8 @@ class PlannerCore:
     def _plan(self) -> None:
         """Plan for the latest inputs; set targets and notes."""
         cfg = self._config
-        contacts = self._contacts
+        contacts = self._contacts_in_base()
+        self._update_center(contacts)
         self._update_kinematics()
         axes = spring_axes('spatial', cfg.contact_model)
         notes: dict[str, tuple[int, str]] = {}
@@ -885,6 +905,165 @@ class PlannerCore:
         self._dirty = False
         self.plan_count += 1
 
+    # --- contacts from the finger kinematics (contacts.frame tip, contacts.source fingertips) -
+
+    @property
+    def grasp(self) -> Grasp | None:
+        """Return the grasp of the latest plan with a finger in contact (base frame)."""
+        return self._grasp
+
+    @property
+    def _kinematic_contacts(self) -> bool:
+        """Return True when the contacts' base-frame poses follow the joint states."""
+        cfg = self._config
+        return cfg.contact_source == 'fingertips' or cfg.contact_frame == 'tip'
+
+    def _init_kinematic_contacts(self) -> None:
+        self._center_given = False  # a compliance_frame message was received
+        if self._center is None:  # no default centre: the centroid, from the first plan on
+            self._center = Pose.identity()
+        self._derived_contacts: _Contacts | None = None
+        self._kin_pending = False
+        self._kin_stamp = 0
+        self._last_refresh: float | None = None
+        self._configure_kinematic_contacts()
+
+    def _configure_kinematic_contacts(self) -> None:
+        """With contacts.source fingertips, take the contacts from the parameters."""
+        cfg = self._config
+        if cfg.contact_source != 'fingertips':
+            return
+        flags = tuple(bool(cfg.in_contact.get(f, True)) for f in cfg.fingers)
+        P = np.array([self._tip_contact(f)[0] for f in cfg.fingers], dtype=float)
+        self._contacts = _Contacts(0, 0.0, flags, P.reshape(-1, 3), (None,) * len(flags),
+                                   'fingertips')
+
+    def _tip_contact(self, finger: str) -> tuple[FloatArray, FloatArray]:
+        """Return (point, inward normal) of a fingertip contact, tip-link frame."""
+        return self._config.tip_contacts.get(finger, (np.zeros(3), np.array([0.0, 0.0, 1.0])))
+
+    def _tip_link(self, finger: str) -> str:
+        link = self._config.tip_links.get(finger)
+        return link if link else self._hand.finger(finger).tip_link
+
+    def _check_contacts_frame(self, frame_id: str) -> None:
+        """Raise InputError for a contacts header.frame_id that contacts.* does not expect."""
+        cfg = self._config
+        if cfg.contact_source == 'fingertips':
+            raise InputError('contacts', 'contacts.source is fingertips: the contacts come '
+                             'from the contacts.<finger>.* parameters, not from this topic')
+        if cfg.contact_frame == 'tip':
+            if frame_id != '':
+                raise InputError('contacts.header.frame_id',
+                                 f'unknown frame {frame_id!r}; contacts.frame is tip: pose i '
+                                 "is in finger i's tip link, leave header.frame_id empty")
+            return
+        if frame_id != cfg.base_frame:
+            raise InputError('contacts.header.frame_id',
+                             f'unknown frame {frame_id!r}; expected '
+                             f'{cfg.base_frame!r} (no tf look-ups)')
+
+    def _contacts_in_base(self) -> _Contacts:
+        """
+        Return the latest contacts with their poses in the base frame.
+
+        ``tip``: pose i of the message is in finger i's tip-link frame,
+        ``T_base_contact = T_base_tip T_tip_contact`` at the latest joint states.
+        ``fingertips``: the configured point and inward normal on each tip link in contact
+        (``HandKinematics.contact_frame_on_link``). Base-frame contacts are returned as given.
+        """
+        c = self._contacts
+        if c.frame == 'base':
+            return c
+        self._update_kinematics()
+        P = np.full((len(self._config.fingers), 3), np.nan)
+        rotations = []
+        for i, f in enumerate(self._config.fingers):
+            if not c.in_contact[i]:
+                rotations.append(None)
+                continue
+            if c.frame == 'tip':
+                T = self._hand.frame_placement(self._tip_link(f))
+                P[i] = T.position + T.rotation @ c.positions[i]
+                R = T.rotation @ c.rotations[i]
+            else:
+                offset, normal = self._tip_contact(f)
+                T = self._hand.contact_frame_on_link(self._tip_link(f), offset, normal)
+                P[i], R = T.position, T.rotation
+            rotations.append(np.asarray(R, dtype=float))
+        self._derived_contacts = _Contacts(c.stamp_ns, c.received, c.in_contact, P,
+                                           tuple(rotations), 'base')
+        return self._derived_contacts
+
+    def _output_contacts(self) -> _Contacts | None:
+        """Return the base-frame contacts the outputs show (of the latest plan when derived)."""
+        c = self._contacts
+        return c if c is None or c.frame == 'base' else self._derived_contacts
+
+    def _update_center(self, contacts: _Contacts) -> None:
+        """
+        Set the compliance frame of a plan when no compliance_frame message was received.
+
+        ``planner.compliance_frame.position`` given: that frame; empty: the centroid of the
+        active contacts with the base frame's axes (unchanged when no finger is in contact).
+        """
+        if self._center_given:
+            return
+        if self._config.default_center is not None:
+            self._center = self._config.default_center
+            return
+        active = [p for p, on in zip(contacts.positions, contacts.in_contact) if on]
+        if active:
+            self._center = Pose(np.mean(np.asarray(active, dtype=float), axis=0), np.eye(3))
+
+    def _note_kinematic_change(self, stamp_ns: int, now: float) -> None:
+        """Joint positions changed: with contacts from the kinematics, a refresh is due."""
+        if not self._kinematic_contacts or self._contacts is None:
+            return
+        self._kin_pending = True
+        self._kin_stamp = int(stamp_ns)
+        self._refresh_if_due(now)
+
+    def _refresh_if_due(self, now: float) -> None:
+        """Ask for a replan on the latest joint states, at most at contacts.refresh_rate."""
+        if not self._kin_pending:
+            return
+        rate = self._config.refresh_rate
+        last = self._last_refresh
+        if rate > 0.0 and last is not None and now - last < 1.0 / rate:
+            return  # the watchdog (or the next joint states) picks it up when due
+        self._kin_pending = False
+        self._last_refresh = float(now)
+        self._dirty = True
+        self._last_stamp = self._kin_stamp  # the outputs carry the joint states' stamp
+
+    def _contact_diagnostics(self) -> list[tuple[str, str]]:
+        """Return the planner status values that say where contacts and centre come from."""
+        cfg = self._config
+        out = []
+        shown = self._output_contacts()
+        active = [] if shown is None else [f for f, on in zip(cfg.fingers, shown.in_contact)
+                                           if on]
+        if self._kinematic_contacts:
+            if cfg.contact_source == 'fingertips':
+                on = [f for f in cfg.fingers if cfg.in_contact.get(f, True)]
+                what = ('fingertips: configured points on the tip links (contacts.<finger>.'
+                        'link_offset, normal), in contact: ' + (', '.join(on) or 'none'))
+            else:
+                what = 'contacts topic, pose i in the tip link of finger i'
+            rate = (f'at most {cfg.refresh_rate:g} Hz' if cfg.refresh_rate > 0.0
+                    else 'on every change')
+            out.append(('contacts', f'{what}; placed in {cfg.base_frame} by forward '
+                                    f'kinematics, replanned from joint_states {rate}'))
+        if cfg.default_center is None and not self._center_given:
+            p = ', '.join(f'{v:.4f}' for v in self._center.position)
+            out.append(('compliance_frame',
+                        f'centroid of the active contacts ({", ".join(active) or "none yet"}) '
+                        f'at [{p}] m, {cfg.base_frame} axes: no compliance frame given '
+                        '(planner.compliance_frame.position empty, no compliance_frame '
+                        'message)'))
+        return out
+
     # --- stepping -------------------------------------------------------------------------
 
     def step(self, now: float, *, always: bool = False) -> StepOutput | None:
@@ -899,6 +1078,7 @@ class PlannerCore:
         cfg = self._config
         was_stale = bool(self._stale)
         self._stale = self.stale_inputs(now)
+        self._refresh_if_due(now)
         if was_stale and not self._stale:
             self._dirty = True  # fresh again: plan instead of holding or ramping down
         planned = False
@@ -908,7 +1088,7 @@ class PlannerCore:
                 return None
             self._targets = dict(self._free)
             reason = 'stale'
-        elif self._dirty or (self._joints_dirty and always):
+        elif self._dirty or (self._joints_dirty and always and not self._kinematic_contacts):
             why = self._ready()
             if why is not None:
                 self._planner_note = (OK, why)
@@ -990,11 +1170,12 @@ class PlannerCore:
 
     def _finger_output(self, f: str, s: _Setpoint, reached: bool) -> FingerOutput:
         i = self._config.fingers.index(f)
-        in_contact = bool(self._contacts is not None and self._contacts.in_contact[i]
+        contacts = self._output_contacts()
+        in_contact = bool(contacts is not None and contacts.in_contact[i]
                           and not (self._stale and self._config.on_stale != 'hold'))
         position = None
-        if self._contacts is not None and self._contacts.in_contact[i]:
-            position = self._contacts.positions[i].copy()
+        if contacts is not None and contacts.in_contact[i]:
+            position = contacts.positions[i].copy()
         return FingerOutput(f, tuple(self._config.joints[f]), in_contact, s.stiffness,
                             s.joint_stiffness, s.diagonal, position, reached)
 
@@ -1043,6 +1224,7 @@ class PlannerCore:
         level, message = self._planner_note
         values = [('plans', str(self.plan_count)), ('rejected_messages',
                                                     str(self.rejected_count))]
+        values.extend(self._contact_diagnostics())
         if self._input_errors:
             level = ERROR
             message = '; '.join(self._input_errors.values())

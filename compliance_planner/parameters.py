@@ -27,7 +27,9 @@ per finger of ``hand.fingers``: ``__map_hand.fingers: {joints: ...}`` under ``ha
 ``not_empty<>``, ``unique<>``, ``element_bounds<>``, ``lower_element_bounds<>``,
 ``subset_of<>``, and three of this package: ``unit_quaternion<>``, ``stiffness_layout<>``
 (21 or 36 values, a symmetric 6x6; ``["empty"]`` also allows none) and ``same_size_as<>``
-(as many values as the finger's parameter named, e.g. ``joints``).
+(as many values as the finger's parameter named, e.g. ``joints``; ``"empty"`` also allows
+none, ``"one"`` also allows a single value for every joint), ``fixed_size_or_empty<>``
+(exactly n values or none) and ``nonzero_norm<>`` (a vector of nonzero length).
 """
 
 from dataclasses import dataclass
@@ -213,6 +215,10 @@ def validate_value(spec: ParameterSpec, value: Any,
             return _reject(spec, 'must not be empty', value)
         if rule == 'unique<>' and len(set(values)) != len(values):
             return _reject(spec, 'must not repeat a value', value)
+        if rule == 'fixed_size_or_empty<>' and len(values) not in (0, args[0]):
+            return _reject(spec, f'must have exactly {args[0]} values (or none)', value)
+        if rule == 'nonzero_norm<>' and not math.sqrt(sum(v * v for v in values)) > 1e-12:
+            return _reject(spec, 'must be a nonzero vector', value)
         if rule == 'unit_quaternion<>':
             norm = math.sqrt(sum(v * v for v in values))
             if abs(norm - 1.0) > 1e-6:
@@ -230,9 +236,11 @@ def validate_value(spec: ParameterSpec, value: Any,
         if rule == 'same_size_as<>' and lookup is not None and spec.finger is not None:
             other = f'hand.{spec.finger}.{args[0]}'
             n = len(lookup(other) or [])
-            allowed_sizes = {n} | ({0} if 'empty' in args[1:] else set())
+            allowed_sizes = ({n} | ({0} if 'empty' in args[1:] else set())
+                             | ({1} if 'one' in args[1:] else set()))
             if len(values) not in allowed_sizes:
                 extra = ' (or none)' if 'empty' in args[1:] else ''
+                extra += ' (or 1 for all)' if 'one' in args[1:] else ''
                 return _reject(spec, f'must have {n} values{extra}, one per joint of {other}',
                                value)
     return None
@@ -351,8 +359,10 @@ def core_config(values: Mapping[str, Any]) -> CoreConfig:
     """
     fingers = tuple(values['hand.fingers'])
     q = np.asarray(values['planner.compliance_frame.orientation'], dtype=float)
-    center = Pose(np.asarray(values['planner.compliance_frame.position'], dtype=float),
-                  quaternion_to_rotation(q / np.linalg.norm(q)))
+    position = list(values['planner.compliance_frame.position'] or [])
+    # empty position: no default centre given, the core uses the active contacts' centroid
+    center = (Pose(np.asarray(position, dtype=float),
+                   quaternion_to_rotation(q / np.linalg.norm(q))) if position else None)
     watched = tuple(values['timeouts.watched_inputs'])
     assert set(watched) <= set(WATCHABLE_INPUTS)
     assert values['timeouts.on_stale'] in STALE_ACTIONS
@@ -373,7 +383,32 @@ def core_config(values: Mapping[str, Any]) -> CoreConfig:
         watched_inputs=watched,
         on_stale=str(values['timeouts.on_stale']),
         max_stiffness_rate=float(values['planner.max_stiffness_rate']),
-        max_joint_stiffness_rate=float(values['planner.max_joint_stiffness_rate']))
+        max_joint_stiffness_rate=float(values['planner.max_joint_stiffness_rate']),
+        **contact_settings(values))
+
+
+def contact_settings(values: Mapping[str, Any]) -> dict[str, Any]:
+    """
+    Return the CoreConfig fields of the ``contacts.*`` parameters (contacts from kinematics).
+
+    :param values: name -> value (defaults filled in; missing ones take the schema default).
+    :return: ``contact_frame``, ``contact_source``, ``refresh_rate``, ``tip_links``,
+        ``in_contact`` and ``tip_contacts`` (finger -> (point, unit inward normal), tip-link
+        frame).
+    """
+    fingers = tuple(values['hand.fingers'])
+    tip_contacts, in_contact, tip_links = {}, {}, {}
+    for f in fingers:
+        offset = np.asarray(values.get(f'contacts.{f}.link_offset', [0.0, 0.0, 0.0]),
+                            dtype=float)
+        normal = np.asarray(values.get(f'contacts.{f}.normal', [0.0, 0.0, 1.0]), dtype=float)
+        tip_contacts[f] = (offset, normal / np.linalg.norm(normal))
+        in_contact[f] = bool(values.get(f'contacts.{f}.in_contact', True))
+        tip_links[f] = str(values.get(f'hand.{f}.tip_link', ''))
+    return {'contact_frame': str(values.get('contacts.frame', 'base')),
+            'contact_source': str(values.get('contacts.source', 'topic')),
+            'refresh_rate': float(values.get('contacts.refresh_rate', 50.0)),
+            'tip_links': tip_links, 'in_contact': in_contact, 'tip_contacts': tip_contacts}
 
 
 def build_core(values: Mapping[str, Any], *, robot_description: str | None = None):

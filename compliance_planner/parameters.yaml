@@ -3,7 +3,8 @@
 # for structural items, validation. compliance_planner/parameters.py turns each leaf into a
 # ParameterDescriptor and validates values against it (on set, with a reason naming the
 # parameter, the bounds and the value). Groups under __map_hand.fingers exist once per finger.
-# Custom validators (not in gpl): unit_quaternion<>, stiffness_layout<>, same_size_as<>.
+# Custom validators (not in gpl): unit_quaternion<>, stiffness_layout<>, same_size_as<>,
+# fixed_size_or_empty<>, nonzero_norm<>.
 compliance_planner:
   hand:
     urdf_path:
@@ -50,6 +51,46 @@ compliance_planner:
         description: "Default contact point on the tip link (markers of fingers out of contact), tip-link frame, m."
         validation:
           fixed_size<>: [3]
+  contacts:
+    frame:
+      type: string
+      default_value: "base"
+      read_only: true
+      description: "Frame of the contacts poses: base (every pose in hand.base_frame, header.frame_id = the base frame) or tip (pose i in finger i's tip-link frame hand.<finger>.tip_link, header.frame_id empty; placed in the base frame by forward kinematics from the latest joint_states)."
+      validation:
+        one_of<>: [["base", "tip"]]
+    source:
+      type: string
+      default_value: "topic"
+      read_only: true
+      description: "Where the contacts come from: topic (the contacts PoseArray) or fingertips (no contact input: each finger with contacts.<finger>.in_contact touches at contacts.<finger>.link_offset with inward normal contacts.<finger>.normal, tip-link frame, so the grasp follows joint_states)."
+      validation:
+        one_of<>: [["topic", "fingertips"]]
+    refresh_rate:
+      type: double
+      default_value: 50.0
+      description: "Largest rate of the replans caused by joint_states when the contacts come from the kinematics (contacts.frame tip or contacts.source fingertips), Hz; latest joint states only; 0 = replan on every joint change."
+      validation:
+        bounds<>: [0.0, 2000.0]
+    __map_hand.fingers:
+      in_contact:
+        type: bool
+        default_value: true
+        description: "contacts.source fingertips: the finger touches the object at its configured point (false = free-space gains), changeable at run time; unused with contacts.source topic."
+      link_offset:
+        type: double_array
+        default_value: [0.0, 0.0, 0.0]
+        description: "contacts.source fingertips: contact point on the finger's tip link, tip-link frame (hand.<finger>.tip_link), m."
+        validation:
+          fixed_size<>: [3]
+          element_bounds<>: [-1.0, 1.0]
+      normal:
+        type: double_array
+        default_value: [0.0, 0.0, 1.0]
+        description: "contacts.source fingertips: inward normal of the object surface at the contact (the contact frame's z axis), tip-link frame, any nonzero length."
+        validation:
+          fixed_size<>: [3]
+          nonzero_norm<>: null
   limits:
     max_deflection:
       type: double
@@ -109,15 +150,15 @@ compliance_planner:
     compliance_frame:
       position:
         type: double_array
-        default_value: [0.0, 0.0, 0.1]
-        description: "Default compliance centre (used until compliance_frame is received), base frame, m."
+        default_value: []
+        description: "Default compliance centre (used until compliance_frame is received), base frame, m; empty (not set) = the centroid of the active contacts, with the base frame's axes (orientation then ignored; said in the diagnostics)."
         validation:
-          fixed_size<>: [3]
+          fixed_size_or_empty<>: [3]
           element_bounds<>: [-10.0, 10.0]
       orientation:
         type: double_array
         default_value: [0.0, 0.0, 0.0, 1.0]
-        description: "Default compliance frame orientation, quaternion (x, y, z, w), base frame."
+        description: "Default compliance frame orientation, quaternion (x, y, z, w), base frame (used with an explicit planner.compliance_frame.position)."
         validation:
           fixed_size<>: [4]
           unit_quaternion<>: null
@@ -253,3 +294,383 @@ compliance_planner:
       description: "History depth of the outputs."
       validation:
         bounds<>: [1, 1000]
+  damping:
+    ratio:
+      type: double
+      default_value: 1.0
+      description: "Damping ratio zeta asked for every mode of the joint and fingertip damping (fingers/<finger>/joint_damping, damping), dimensionless (1 = critical; the modes of K v = w^2 M v, w in rad/s)."
+      validation:
+        bounds<>: [0.0, 10.0]
+    method:
+      type: string
+      default_value: "modal"
+      description: "Damping synthesis: modal (D = M V diag(2 zeta w) V^T M from K and the URDF joint inertia M; every mode gets the ratio) or unit_mass (D = 2 zeta sqrtm(K), the ratio only when M = I)."
+      validation:
+        one_of<>: [["modal", "unit_mass"]]
+    zero_mode_damping:
+      type: double
+      default_value: 0.0
+      description: "Modal damping of zero-stiffness modes (modal method), 1/s: the damping along such a mode is this times M; 0 leaves them undamped."
+      validation:
+        bounds<>: [0.0, 1.0e+4]
+    __map_hand.fingers:
+      armature:
+        type: double_array
+        default_value: []
+        description: "Rotor and gearbox inertia reflected to each joint of the finger, added to the diagonal of the URDF joint inertia, kg*m^2, joint order; empty = 0."
+        validation:
+          same_size_as<>: ["joints", "empty"]
+          lower_element_bounds<>: [0.0]
+      joint_damping_max:
+        type: double_array
+        default_value: []
+        description: "Upper limit of each diagonal D gain (joint_damping_diagonal) of the finger, N*m*s/rad, joint order; empty = none."
+        validation:
+          same_size_as<>: ["joints", "empty"]
+          lower_element_bounds<>: [0.0]
+  output:
+    adapter:
+      type: string_array
+      default_value: []
+      read_only: true
+      description: "Hand-stack adapters fed with the planned gains after each publish (several at once): any of ros2_control, allegro_ros2, leap, cartesian; empty = none."
+      validation:
+        unique<>: null
+        subset_of<>: [["ros2_control", "allegro_ros2", "leap", "cartesian"]]
+    ramp_rate:
+      type: double
+      default_value: 50.0
+      read_only: true
+      description: "Rate of the adapters' ramp timers, which keep a gain ramp moving between plans, Hz."
+      validation:
+        gt<>: [0.0]
+        lt_eq<>: [1000.0]
+    joint_map:
+      planner:
+        type: string_array
+        default_value: []
+        read_only: true
+        description: "Planner (URDF) joint names of the driver's joints, pairwise with output.joint_map.driver, in the driver's order; both empty = the planner's names and order."
+        validation:
+          unique<>: null
+      driver:
+        type: string_array
+        default_value: []
+        read_only: true
+        description: "The driver's names of the joints in output.joint_map.planner, same order."
+        validation:
+          unique<>: null
+    safety:
+      stiffness_rate_max:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Largest change per second of a joint stiffness gain an adapter sends (ramp from the gains in force, never a step), N*m/rad/s; 0 = none."
+        validation:
+          bounds<>: [0.0, 1.0e+9]
+      damping_rate_max:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Largest change per second of a joint damping gain an adapter sends, N*m*s/rad/s; 0 = none."
+        validation:
+          bounds<>: [0.0, 1.0e+9]
+      __map_hand.fingers:
+        stiffness_min:
+          type: double_array
+          default_value: []
+          read_only: true
+          description: "Lowest joint stiffness gain an adapter sends, per joint (1 value = every joint), N*m/rad; empty = 0."
+          validation:
+            same_size_as<>: ["joints", "empty", "one"]
+            lower_element_bounds<>: [0.0]
+        stiffness_max:
+          type: double_array
+          default_value: []
+          read_only: true
+          description: "Highest joint stiffness gain an adapter sends, per joint (1 value = every joint), N*m/rad; empty = limits.<finger>.joint_stiffness_max."
+          validation:
+            same_size_as<>: ["joints", "empty", "one"]
+            lower_element_bounds<>: [0.0]
+        damping_min:
+          type: double_array
+          default_value: []
+          read_only: true
+          description: "Lowest joint damping gain an adapter sends, per joint (1 value = every joint), N*m*s/rad; empty = 0."
+          validation:
+            same_size_as<>: ["joints", "empty", "one"]
+            lower_element_bounds<>: [0.0]
+        damping_max:
+          type: double_array
+          default_value: []
+          read_only: true
+          description: "Highest joint damping gain an adapter sends, per joint (1 value = every joint), N*m*s/rad; empty = none."
+          validation:
+            same_size_as<>: ["joints", "empty", "one"]
+            lower_element_bounds<>: [0.0]
+    ros2_control:
+      mode:
+        type: string
+        default_value: "whole_hand"
+        read_only: true
+        description: "whole_hand (one message for the hand) or per_finger (one message per finger)."
+        validation:
+          one_of<>: [["whole_hand", "per_finger"]]
+      topic:
+        type: string
+        default_value: ""
+        read_only: true
+        description: "Gain command topic ({finger} in it for per_finger); empty = joint_gain_controller/commands (whole_hand) or {finger}_gain_controller/commands (per_finger)."
+      joints:
+        type: string_array
+        default_value: []
+        read_only: true
+        description: "The controller's joint order, driver names (output.joint_map.driver); empty = the joint map's order."
+        validation:
+          unique<>: null
+      layout:
+        type: string
+        default_value: "stiffness_damping"
+        read_only: true
+        description: "Message layout: stiffness, damping, stiffness_damping (all P then all D) or interleaved (P0, D0, P1, D1, ...)."
+        validation:
+          one_of<>: [["stiffness", "damping", "stiffness_damping", "interleaved"]]
+      gains:
+        type: string
+        default_value: "diagonal"
+        read_only: true
+        description: "diagonal (one gain per joint) or matrix (K_theta then D_theta, m x m row-major over the message's joints, zero between fingers)."
+        validation:
+          one_of<>: [["diagonal", "matrix"]]
+      stiffness_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Controller stiffness units per N*m/rad (sent = scale x SI)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+      damping_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Controller damping units per N*m*s/rad (sent = scale x SI)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+      initial_stiffness:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "The controller's joint stiffness before the first command (its configured default; the ramp starts there, a topic cannot be read back), N*m/rad."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+      initial_damping:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "The controller's joint damping before the first command, N*m*s/rad."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+    allegro_ros2:
+      node:
+        type: string
+        default_value: "/dev_ah_v4"
+        read_only: true
+        description: "The Allegro ROS 2 driver node (services <node>/get_parameters and <node>/set_parameters)."
+        validation:
+          not_empty<>: null
+      p_gain_name:
+        type: string
+        default_value: "p_gain/{finger}/{joint}"
+        read_only: true
+        description: "Name template of a joint's P gain parameter on the driver; placeholders {finger} (finger_labels), {joint} (driver joint name), {finger_digit}, {joint_digit}."
+        validation:
+          not_empty<>: null
+      d_gain_name:
+        type: string
+        default_value: "d_gain/{finger}/{joint}"
+        read_only: true
+        description: "Name template of a joint's D gain parameter on the driver (placeholders as p_gain_name)."
+        validation:
+          not_empty<>: null
+      finger_labels:
+        type: string_array
+        default_value: ["Thumb", "Index", "Middle", "Ring"]
+        read_only: true
+        description: "The driver's finger label per finger digit F of ah_joint<F><J>."
+        validation:
+          not_empty<>: null
+      stiffness_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Driver P gain units per N*m/rad (sent = scale x SI; uncalibrated: the driver does not state its units)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+      damping_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Driver D gain units per N*m*s/rad (sent = scale x SI; uncalibrated)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+      rate:
+        type: double
+        default_value: 5.0
+        read_only: true
+        description: "Largest number of SetParameters calls per second (one call in flight), Hz."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1000.0]
+      timeout:
+        type: double
+        default_value: 2.0
+        read_only: true
+        description: "Time after which an unanswered driver call is dropped and reported, s."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [3600.0]
+    leap:
+      topic:
+        type: string
+        default_value: "leap/recommended_gains"
+        read_only: true
+        description: "Topic of the recommended [kP, kD, fit_error_P, fit_error_D] (transient local)."
+        validation:
+          not_empty<>: null
+      joints:
+        type: string_array
+        default_value: []
+        read_only: true
+        description: "Planner joint names in LEAP motor-id order; empty = the hand's joints in order."
+        validation:
+          unique<>: null
+      joint_factors:
+        type: double_array
+        default_value: []
+        read_only: true
+        description: "Factor c of each motor, motor-id order: its register gain is c times kP (N*m/rad per N*m/rad); empty = 0.75 on motors 0, 4, 8 and 1 elsewhere (16 joints), else all 1."
+        validation:
+          lower_element_bounds<>: [0.0]
+      stiffness_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Dynamixel P gain register units per N*m/rad (uncalibrated)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+      damping_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Dynamixel D gain register units per N*m*s/rad (uncalibrated)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+    cartesian:
+      frame:
+        type: string
+        default_value: ""
+        read_only: true
+        description: "Frame (URDF link) of the Cartesian controllers' gains; empty = hand.base_frame."
+      format:
+        type: string
+        default_value: "matrix"
+        read_only: true
+        description: "matrix (3x3 row-major, 9 values) or diagonal (x, y, z, rx, ry, rz: the diagonal in the frame, then the rotational gains)."
+        validation:
+          one_of<>: [["matrix", "diagonal"]]
+      stiffness_topic:
+        type: string
+        default_value: "{finger}_cartesian_impedance/stiffness"
+        read_only: true
+        description: "Fingertip stiffness topic per finger, with {finger}."
+        validation:
+          not_empty<>: null
+      damping_topic:
+        type: string
+        default_value: "{finger}_cartesian_impedance/damping"
+        read_only: true
+        description: "Fingertip damping topic per finger, with {finger}; empty = no damping sent."
+      stiffness_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Controller stiffness units per N/m (sent = scale x SI)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+      damping_scale:
+        type: double
+        default_value: 1.0
+        read_only: true
+        description: "Controller damping units per N*s/m (sent = scale x SI)."
+        validation:
+          gt<>: [0.0]
+          lt_eq<>: [1.0e+9]
+      stiffness_max:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Largest fingertip stiffness sent per axis, N/m; 0 = none."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+      damping_max:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Largest fingertip damping sent per axis, N*s/m; 0 = none."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+      stiffness_rate_max:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Largest change per second of a fingertip stiffness element sent, N/m/s; 0 = none."
+        validation:
+          bounds<>: [0.0, 1.0e+9]
+      damping_rate_max:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Largest change per second of a fingertip damping element sent, N*s/m/s; 0 = none."
+        validation:
+          bounds<>: [0.0, 1.0e+9]
+      initial_stiffness:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "The Cartesian controller's stiffness before the first command, isotropic (the ramp starts there), N/m."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+      initial_damping:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "The Cartesian controller's damping before the first command, isotropic, N*s/m."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+      rotational_stiffness:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Rotational stiffness sent in the diagonal format (rx, ry, rz), N*m/rad."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+      rotational_damping:
+        type: double
+        default_value: 0.0
+        read_only: true
+        description: "Rotational damping sent in the diagonal format (rx, ry, rz), N*m*s/rad."
+        validation:
+          bounds<>: [0.0, 1.0e+6]
+  record:
+    path:
+      type: string
+      default_value: ""
+      read_only: true
+      description: "MCAP file the node records its inputs (as received) and outputs (as published) to, under their resolved topic names; closed on shutdown; empty = no recording."

@@ -22,22 +22,24 @@ logic (validation, latest-only inputs, staleness, rate limits, the output guard)
 what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
 """
 
+from dataclasses import replace as dataclass_replace
 import os
 import sys
 
-from builtin_interfaces.msg import Time
+from compliance_planner.adapters import FingerCommand, make_adapters
 import compliance_planner.conversions as conv
+from compliance_planner.damping_outputs import damping_settings, DampingOutputs
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_logic import (
-    ERROR, FingerOutput, gain_limits, OK, PlannerCore, STALE, StepOutput, stiffness_ellipsoid,
+    ERROR, FingerOutput, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StepOutput,
     WARN,
 )
+import compliance_planner.outputs as outputs
 from compliance_planner.parameters import (
     build_core, core_config, descriptor_fields, NODE_NAME, parameter_specs, ParameterSpec,
     validate_value, with_defaults,
 )
-from compliance_planner.spatial import rotation_to_quaternion
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 import numpy as np
 from rcl_interfaces.msg import (
@@ -50,7 +52,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 _TYPES = {
     'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
@@ -61,7 +63,7 @@ _TYPES = {
 _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
            ERROR: DiagnosticStatus.ERROR, STALE: DiagnosticStatus.STALE}
 #: Smallest ellipsoid semi-axis of a marker, m (a zero stiffness stays visible).
-MIN_MARKER_RADIUS = 0.001
+MIN_MARKER_RADIUS = outputs.MIN_MARKER_RADIUS
 
 
 def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
@@ -88,16 +90,37 @@ class _FingerPublishers:
     """The three publishers of one finger and their preallocated messages."""
 
     def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile):
-        n = len(joints)
-        label = ','.join(joints)
         self.stiffness = node.create_publisher(Float64MultiArray, f'fingers/{finger}/stiffness',
                                                qos)
         self.joint_stiffness = node.create_publisher(
             Float64MultiArray, f'fingers/{finger}/joint_stiffness', qos)
         self.diagonal = node.create_publisher(
             Float64MultiArray, f'fingers/{finger}/joint_stiffness_diagonal', qos)
-        self.stiffness_msg = Float64MultiArray()
-        conv.set_matrix_layout(self.stiffness_msg.layout, MultiArrayDimension, 3, 3,
+        self.messages = outputs.FingerMessages(outputs.rclpy_kit(), joints)  # shared layouts
+        self.stiffness_msg = self.messages.stiffness
+        self.joint_msg = self.messages.joint_stiffness
+        self.diagonal_msg = self.messages.diagonal
+
+    def publish(self, out: FingerOutput) -> None:
+        self.messages.fill(out)
+        self.stiffness.publish(self.stiffness_msg)
+        self.joint_stiffness.publish(self.joint_msg)
+        self.diagonal.publish(self.diagonal_msg)
+
+
+class _FingerDampingPublishers:
+    """The three damping publishers of one finger (layouts as the stiffness topics)."""
+
+    def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile):
+        n = len(joints)
+        label = ','.join(joints)
+        self.damping = node.create_publisher(Float64MultiArray, f'fingers/{finger}/damping', qos)
+        self.joint_damping = node.create_publisher(
+            Float64MultiArray, f'fingers/{finger}/joint_damping', qos)
+        self.diagonal = node.create_publisher(
+            Float64MultiArray, f'fingers/{finger}/joint_damping_diagonal', qos)
+        self.damping_msg = Float64MultiArray()
+        conv.set_matrix_layout(self.damping_msg.layout, MultiArrayDimension, 3, 3,
                                row_label='x,y,z', col_label='x,y,z')
         self.joint_msg = Float64MultiArray()
         conv.set_matrix_layout(self.joint_msg.layout, MultiArrayDimension, n, n,
@@ -105,12 +128,12 @@ class _FingerPublishers:
         self.diagonal_msg = Float64MultiArray()
         conv.set_vector_layout(self.diagonal_msg.layout, MultiArrayDimension, n, label=label)
 
-    def publish(self, out: FingerOutput) -> None:
-        self.stiffness_msg.data = conv.to_double_array(out.stiffness)
-        self.joint_msg.data = conv.to_double_array(out.joint_stiffness)
-        self.diagonal_msg.data = conv.to_double_array(out.joint_stiffness_diagonal)
-        self.stiffness.publish(self.stiffness_msg)
-        self.joint_stiffness.publish(self.joint_msg)
+    def publish(self, d) -> None:
+        self.damping_msg.data = conv.to_double_array(d.fingertip_damping)
+        self.joint_msg.data = conv.to_double_array(d.joint_damping)
+        self.diagonal_msg.data = conv.to_double_array(d.joint_damping_diagonal)
+        self.damping.publish(self.damping_msg)
+        self.joint_damping.publish(self.joint_msg)
         self.diagonal.publish(self.diagonal_msg)
 
 
@@ -121,7 +144,9 @@ class CompliancePlannerNode(Node):
     Inputs (relative names): ``contacts`` (PoseArray), ``desired_stiffness`` and
     ``desired_stiffness_weights`` (Float64MultiArray), ``compliance_frame`` (PoseStamped),
     ``joint_states`` (JointState). Outputs: ``fingers/<finger>/{stiffness, joint_stiffness,
-    joint_stiffness_diagonal}``, ``~/achieved_stiffness``, ``/diagnostics``, ``~/markers``.
+    joint_stiffness_diagonal}``, ``fingers/<finger>/{damping, joint_damping,
+    joint_damping_diagonal}``, ``~/achieved_stiffness``, ``/diagnostics``, ``~/markers``, the
+    adapters' outputs (``output.adapter``) and, with ``record.path``, an MCAP recording.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -167,13 +192,12 @@ class CompliancePlannerNode(Node):
             for f in fingers}
         self._achieved_pub = self.create_publisher(Float64MultiArray, '~/achieved_stiffness',
                                                    qos_out)
-        self._achieved_msg = Float64MultiArray()
-        conv.set_matrix_layout(self._achieved_msg.layout, MultiArrayDimension, 6, 6,
-                               row_label='x,y,z,rx,ry,rz', col_label='x,y,z,rx,ry,rz')
+        self._achieved_msg = outputs.achieved_message(outputs.rclpy_kit())
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
 
-        self.create_subscription(PoseArray, 'contacts', self._on_contacts, qos_in)
+        if values['contacts.source'] == 'topic':  # fingertips: contacts from the kinematics
+            self.create_subscription(PoseArray, 'contacts', self._on_contacts, qos_in)
         self.create_subscription(Float64MultiArray, 'desired_stiffness', self._on_desired,
                                  qos_in)
         self.create_subscription(Float64MultiArray, 'desired_stiffness_weights',
@@ -190,6 +214,7 @@ class CompliancePlannerNode(Node):
                           self._publish_diagnostics)
         if float(values['publish.markers_rate']) > 0.0:
             self.create_timer(1.0 / float(values['publish.markers_rate']), self._on_markers)
+        self._setup_outputs(values, qos_out)  # damping, adapters, then the recording
         self.get_logger().info(
             f'planning for fingers {", ".join(fingers)} in frame {self._base_frame!r}, '
             f'publish mode {self._mode}')
@@ -260,6 +285,7 @@ class CompliancePlannerNode(Node):
         self._core.configure(core_config(values))
         self._gains.set_limits(gain_limits(values, self._hand.joint_torque_max))
         self._marker_scale = float(values['publish.marker_scale'])
+        self._damping.configure(damping_settings(values))
         if self._mode == 'on_input':
             self._step()
 
@@ -333,7 +359,7 @@ class CompliancePlannerNode(Node):
             out = None
         if out is not None:
             self._publish(out)
-        key = self._core.status_key(now)
+        key = self._status_key(now)
         if key != self._last_status_key:
             self._publish_diagnostics()
 
@@ -346,26 +372,19 @@ class CompliancePlannerNode(Node):
     def _publish(self, out: StepOutput) -> None:
         for f in out.fingers:
             self._finger_pubs[f.finger].publish(f)
-        self._achieved_msg.data = conv.to_double_array(out.achieved_stiffness)
-        self._achieved_pub.publish(self._achieved_msg)
+        dampings = self._publish_damping(out)
+        self._achieved_pub.publish(outputs.fill_achieved(self._achieved_msg, out))
         self._last_output = out
         self._markers_dirty = True
+        self._push_adapters(out, dampings)
 
     def _publish_diagnostics(self) -> None:
         ns, now = self._now()
-        msg = DiagnosticArray()
-        stamp = self._last_output.stamp_ns if self._last_output is not None else ns
-        conv.set_stamp(msg.header.stamp, stamp if stamp > 0 else ns)
-        for s in self._core.diagnostics(now):
-            st = DiagnosticStatus()
-            st.level = _LEVELS[s.level]
-            st.name = s.name
-            st.message = s.message
-            st.hardware_id = self._base_frame
-            st.values = [KeyValue(key=k, value=v) for k, v in s.values]
-            msg.status.append(st)
+        msg = outputs.diagnostics_message(
+            outputs.rclpy_kit(), self._output_statuses(self._core.diagnostics(now)),
+            outputs.diagnostics_stamp_ns(self._last_output, ns), hardware_id=self._base_frame)
         self._diag_pub.publish(msg)
-        self._last_status_key = self._core.status_key(now)
+        self._last_status_key = self._status_key(now)
 
     def _on_markers(self) -> None:
         if self._last_output is None or not self._markers_dirty:
@@ -382,41 +401,98 @@ class CompliancePlannerNode(Node):
 
         :param out: the step.
         """
-        arr = MarkerArray()
-        stamp = Time()
-        conv.set_stamp(stamp, out.stamp_ns)
-        center = out.center
-        items = []
-        R = center.rotation  # translational blocks into the base frame
-        if out.desired_stiffness is not None:
-            K_des = R @ out.desired_stiffness[:3, :3] @ R.T
-            items.append(('desired', 0, K_des, center.position, (0.2, 0.4, 1.0, 0.35)))
-        K_ach = R @ out.achieved_stiffness[:3, :3] @ R.T
-        items.append(('achieved', 0, K_ach, center.position, (0.1, 0.9, 0.2, 0.5)))
-        tips = None
-        for i, f in enumerate(out.fingers):
-            p = f.position
-            if p is None:
-                tips = self._core.tip_positions() if tips is None else tips
-                p = tips.get(f.finger)
-            if p is None:
-                continue
-            color = (1.0, 0.5, 0.0, 0.7) if f.in_contact else (0.6, 0.6, 0.6, 0.5)
-            items.append(('fingertips', i, f.stiffness, p, color))
-        for ns, mid, K, p, color in items:
-            m = Marker()
-            m.header.frame_id = self._base_frame
-            m.header.stamp = stamp
-            m.ns, m.id = ns, int(mid)
-            m.type, m.action = Marker.SPHERE, Marker.ADD
-            w, V = stiffness_ellipsoid(K)
-            radii = np.maximum(self._marker_scale * w, MIN_MARKER_RADIUS)
-            conv.fill_point(m.pose.position, p)
-            conv.fill_quaternion(m.pose.orientation, rotation_to_quaternion(V))
-            conv.fill_point(m.scale, 2.0 * radii)
-            m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in color)
-            arr.markers.append(m)
-        return arr
+        return outputs.markers_message(outputs.rclpy_kit(), out, frame_id=self._base_frame,
+                                       marker_scale=self._marker_scale,
+                                       tip_positions=self._core.tip_positions)
+
+    # --- damping, adapters, recording (docs/damping_and_adapters.md) ---------------------
+
+    def _setup_outputs(self, values: dict, qos_out: QoSProfile) -> None:
+        """Create the damping publishers, the adapters and, last, the recording."""
+        self._damping = DampingOutputs(self._hand, damping_settings(values))
+        joints = {f: tuple(values[f'hand.{f}.joints']) for f in self._fingers}
+        self._damping_pubs = {f: _FingerDampingPublishers(self, f, joints[f], qos_out)
+                              for f in self._fingers}
+        hand = self._hand
+        self._adapters = make_adapters(
+            self, values, joints,
+            frame_rotation=lambda frame: hand.frame_placement(frame).rotation)
+        self._recorder = None
+        path = str(values.get('record.path') or '')
+        if path:  # after every publisher and subscription exists: it hooks them all
+            from compliance_planner.node_recording import NodeRecorder
+            self._recorder = NodeRecorder(self, path)
+            self.get_logger().info(f'recording {len(self._recorder.topics)} topics to {path}')
+
+    def _publish_damping(self, out: StepOutput) -> dict:
+        """Publish each finger's damping beside its stiffness; return finger -> damping."""
+        dampings = {}
+        for f in out.fingers:
+            d = self._damping.compute(f)  # cached while the stiffness and q are unchanged
+            if d is not None:
+                self._damping_pubs[f.finger].publish(d)
+                dampings[f.finger] = d
+        return dampings
+
+    def _push_adapters(self, out: StepOutput, dampings: dict) -> None:
+        """Feed the published gains to every adapter (node clock)."""
+        if not self._adapters:
+            return
+        cmds = [FingerCommand.from_outputs(f, dampings[f.finger]) for f in out.fingers
+                if f.finger in dampings]
+        now = self._now()[1]
+        for a in self._adapters:
+            try:
+                a.push(cmds, now)
+            except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
+                self.get_logger().error(f'adapter {a.name}: {exc}', throttle_duration_sec=5.0)
+
+    def _output_statuses(self, statuses) -> list[Status]:
+        """Add the damping values (and guard errors) to the finger statuses, then adapters."""
+        errors = self._damping.errors()
+        prefix = f'{STATUS_PREFIX}: finger '
+        out = []
+        for s in statuses:
+            if s.name.startswith(prefix):
+                f = s.name[len(prefix):]
+                s = dataclass_replace(s, values=tuple(s.values) + self._damping.status_values(f))
+                if f in errors:
+                    message = errors[f] if s.level < ERROR else f'{s.message}; {errors[f]}'
+                    s = dataclass_replace(s, level=ERROR, message=message)
+            out.append(s)
+        for a in self._adapters:
+            st = a.status()
+            out.append(Status(min(int(st.level), ERROR), f'{STATUS_PREFIX}: adapter {st.name}',
+                              st.message, tuple(st.values)))
+        return out
+
+    def _status_key(self, now: float) -> tuple:
+        """Return the core's status key with the damping errors and adapter states."""
+        return (self._core.status_key(now), tuple(sorted(self._damping.errors().items())),
+                tuple((st.level, st.message) for st in (a.status() for a in self._adapters)))
+
+    @property
+    def adapters(self) -> tuple:
+        """Return the hand-stack adapters, in ``output.adapter`` order."""
+        return tuple(self._adapters)
+
+    @property
+    def recorder(self):
+        """Return the recording (:class:`NodeRecorder`), or None when off."""
+        return self._recorder
+
+    def destroy_node(self) -> None:
+        """Close the adapters and the recording, then destroy the node."""
+        for a in getattr(self, '_adapters', ()):
+            try:
+                a.close()
+            except Exception as exc:  # noqa: B902 - closing the others matters more
+                self.get_logger().error(f'adapter {a.name}: close failed: {exc}')
+        self._adapters = []
+        recorder, self._recorder = getattr(self, '_recorder', None), None
+        if recorder is not None:
+            recorder.close()
+        super().destroy_node()
 
     @property
     def core(self) -> PlannerCore:

@@ -25,6 +25,32 @@ compliance_planner:
         joints: ["joint_12.0", "joint_13.0", "joint_14.0", "joint_15.0"]
         tip_link: "link_15.0_tip"
         contact_offset: [0.0, 0.0, 0.0]
+    # --- contacts (planner_node; schema: compliance_planner/parameters.yaml) ---
+    contacts:
+      frame: "base"      # base: contacts poses in palm_link; tip: pose i in finger i's tip link
+      source: "topic"    # topic: the contacts PoseArray; fingertips: the points below
+      refresh_rate: 50.0  # Hz, replans caused by joint_states (contacts from kinematics)
+      # Fingertip contacts (source fingertips), tip-link frame: each link_*_tip carries the
+      # URDF's collision sphere of radius 0.012 m centred at its origin; the point is on that
+      # sphere at 45 deg between the flexion side (+x: distal joints turn about +y) and the
+      # end of the finger (+z), r * (1, 0, 1) / sqrt(2); normal = the sphere's outward
+      # normal there (the object's inward normal). See docs/node.md.
+      index:
+        in_contact: true
+        link_offset: [0.0084853, 0.0, 0.0084853]
+        normal: [0.7071068, 0.0, 0.7071068]
+      middle:
+        in_contact: true
+        link_offset: [0.0084853, 0.0, 0.0084853]
+        normal: [0.7071068, 0.0, 0.7071068]
+      ring:
+        in_contact: true
+        link_offset: [0.0084853, 0.0, 0.0084853]
+        normal: [0.7071068, 0.0, 0.7071068]
+      thumb:
+        in_contact: true
+        link_offset: [0.0084853, 0.0, 0.0084853]
+        normal: [0.7071068, 0.0, 0.7071068]
     limits:
       max_deflection: 0.008
       fingertip_stiffness_max: 2000.0

@@ -1,0 +1,180 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node's own recording (``record.path``): its inputs and outputs to one MCAP file.
+
+:class:`NodeRecorder` wraps, once the node is built, every subscription's callback and every
+publisher's ``publish`` of the node whose type has a schema (:data:`bag_io.RECORDED_TYPES`),
+except ``/rosout`` and ``/parameter_events``:
+
+- an input is serialized (``rclpy.serialization.serialize_message``) and written as received,
+  before the node handles it, under its resolved topic name (e.g. ``/contacts``);
+- an output is serialized once, published as those bytes (``Publisher.publish`` takes
+  serialized bytes) and written, under its resolved name (e.g.
+  ``/compliance_planner/achieved_stiffness``). The adapters' publishers are the node's too, so
+  their topics are recorded as well.
+
+Log and publish time = the node clock at that moment, ns. :meth:`NodeRecorder.close` writes
+the MCAP summary (the node calls it from ``destroy_node``); a write error stops the
+recording with one ERROR log line, never the node.
+"""
+
+from pathlib import Path
+
+from compliance_planner.bag_io import BagRecorder, RECORDED_TYPES
+from rclpy.serialization import serialize_message
+
+#: Topics of every node that are not recorded.
+EXCLUDED_TOPICS = ('/rosout', '/parameter_events')
+
+
+def _align(pos: int, n: int) -> int:
+    return (pos + n - 1) // n * n
+
+
+def _string(pos: int, s: str) -> int:
+    return _align(pos, 4) + 4 + len(s.encode('utf-8')) + 1
+
+
+def _float64_sequence(pos: int, n: int) -> int:
+    pos = _align(pos, 4) + 4
+    return _align(pos, 8) + 8 * n if n else pos
+
+
+def _joint_state_length(msg) -> int:
+    pos = _string(8, msg.header.frame_id)  # stamp: int32 sec, uint32 nanosec
+    pos = _align(pos, 4) + 4
+    for name in msg.name:
+        pos = _string(pos, name)
+    for seq in (msg.position, msg.velocity, msg.effort):
+        pos = _float64_sequence(pos, len(seq))
+    return 4 + pos  # + the encapsulation header
+
+
+def _float64_multi_array_length(msg) -> int:
+    pos = 4
+    for d in msg.layout.dim:
+        pos = _align(_string(pos, d.label), 4) + 8  # size, stride
+    pos = _align(pos, 4) + 4  # data_offset
+    return 4 + _float64_sequence(pos, len(msg.data))
+
+
+#: Exact CDR size of the types whose ``serialize_message`` bytes can be longer than their
+#: content: rmw_fastrtps reports its size estimate, which reserves the 8-byte alignment of an
+#: empty float64 sequence, so a JointState without efforts gets trailing bytes. Decoders
+#: ignore them, but rosbags rejects more than 3 (``CDR message size mismatch``).
+_EXACT_LENGTH = {'sensor_msgs/msg/JointState': _joint_state_length,
+                 'std_msgs/msg/Float64MultiArray': _float64_multi_array_length}
+
+
+def serialize_exact(msg, type_name: str) -> bytes:
+    """Return ``serialize_message(msg)`` without trailing bytes beyond the CDR content."""
+    data = serialize_message(msg)
+    exact = _EXACT_LENGTH.get(type_name)
+    if exact is not None:
+        n = exact(msg)
+        if n < len(data):
+            data = data[:n]
+    return data
+
+
+def type_name(msg_type) -> str:
+    """Return ``pkg/msg/Type`` of an rclpy message class."""
+    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+
+
+class NodeRecorder:
+    """Record a node's inputs and outputs (see the module docstring)."""
+
+    def __init__(self, node, path: str | Path) -> None:
+        """
+        Open the file and hook the node's subscriptions and publishers.
+
+        :param node: the node, fully built (every subscription and publisher created).
+        :param path: the MCAP file (created or truncated).
+        """
+        self._node = node
+        self._path = str(path)
+        self._recorder = BagRecorder(path, node_name=node.get_name(),
+                                     metadata={'node': node.get_fully_qualified_name()})
+        self.topics: dict[str, str] = {}
+        for sub in list(node.subscriptions):
+            t = self._register(sub.topic_name, sub.msg_type)
+            if t is not None:
+                sub.callback = self._wrap_callback(t, self.topics[t], sub.callback)
+        for pub in list(node.publishers):
+            t = self._register(pub.topic_name, pub.msg_type)
+            if t is not None:
+                pub.publish = self._wrap_publish(t, self.topics[t], pub.publish)
+
+    @property
+    def path(self) -> str:
+        """Return the file written."""
+        return self._path
+
+    @property
+    def message_count(self) -> int:
+        """Return how many messages were written."""
+        return self._recorder.message_count
+
+    def _register(self, topic: str, msg_type) -> str | None:
+        name = type_name(msg_type)
+        if topic in EXCLUDED_TOPICS or name not in RECORDED_TYPES:
+            return None
+        self._recorder.register(topic, name)
+        self.topics[topic] = name
+        return topic
+
+    def _now_ns(self) -> int:
+        return self._node.get_clock().now().nanoseconds
+
+    def _write(self, topic: str, data: bytes) -> None:
+        rec = self._recorder
+        if rec is None:
+            return
+        try:
+            rec.write(topic, data, self._now_ns())
+        except Exception as exc:  # noqa: B902 - a full disk must not stop the node
+            self._recorder = None
+            self._node.get_logger().error(f'recording to {self._path} stopped: {exc}')
+            try:
+                rec.close()
+            except Exception:  # noqa: B902
+                pass
+
+    def _wrap_callback(self, topic: str, type_name: str, callback):
+        def record_then_handle(msg):
+            if self._recorder is not None:
+                self._write(topic, serialize_exact(msg, type_name))
+            return callback(msg)
+        return record_then_handle
+
+    def _wrap_publish(self, topic: str, type_name: str, publish):
+        def publish_and_record(msg):
+            if self._recorder is None:
+                return publish(msg)
+            data = msg if isinstance(msg, bytes) else serialize_exact(msg, type_name)
+            publish(data)
+            self._write(topic, data)
+        return publish_and_record
+
+    def close(self) -> None:
+        """Write the summary and close the file; idempotent."""
+        rec, self._recorder = self._recorder, None
+        if rec is not None:
+            rec.close()
+
+
+__all__ = ['EXCLUDED_TOPICS', 'NodeRecorder', 'serialize_exact', 'type_name']

@@ -1,0 +1,370 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node's output messages, built from :class:`~compliance_planner.node_logic.StepOutput`.
+
+One translation for the node (``planner_node``, rclpy messages) and the MCAP replay
+(``replay``, ROS-free messages): what a step, a diagnostics update and a markers update
+publish -- layouts and labels, data, levels, stamps, marker geometry -- is decided here only.
+
+The functions take a :class:`MessageKit`, the message constructors to fill:
+:func:`rclpy_kit` (the generated rclpy classes; imports them on first use) or
+:func:`plain_kit` (:class:`PlainMessage` objects holding only the fields set here, which
+:class:`~compliance_planner.bag_io.BagRecorder` encodes, the other fields taking their
+defaults). This module imports no rclpy itself.
+
+Topics (relative, as the node creates them): :func:`finger_topic`, :data:`ACHIEVED_TOPIC`,
+:data:`DIAGNOSTICS_TOPIC`, :data:`MARKERS_TOPIC`; :func:`resolve_topic` gives the names the
+node's topics resolve to without a namespace (what a recorder records).
+"""
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import compliance_planner.conversions as conv
+from compliance_planner.node_logic import (
+    ERROR, FingerOutput, OK, STALE, Status, StepOutput, stiffness_ellipsoid, WARN,
+)
+from compliance_planner.spatial import rotation_to_quaternion
+import numpy as np
+
+#: Per-finger outputs, in publish order: ``fingers/<finger>/<name>``.
+FINGER_OUTPUTS = ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal')
+ACHIEVED_TOPIC = '~/achieved_stiffness'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+MARKERS_TOPIC = '~/markers'
+
+#: Labels of the two dims of a fingertip stiffness (base frame) and of K_o.
+CARTESIAN_LABEL = 'x,y,z'
+OBJECT_LABEL = 'x,y,z,rx,ry,rz'
+
+#: Smallest ellipsoid semi-axis of a marker, m (a zero stiffness stays visible).
+MIN_MARKER_RADIUS = 0.001
+
+#: PlannerCore level -> diagnostic_msgs/DiagnosticStatus level (OK 0, WARN 1, ERROR 2, STALE 3).
+LEVELS = {OK: 0, WARN: 1, ERROR: 2, STALE: 3}
+
+#: Marker colours (r, g, b, a) by namespace; a finger out of contact is grey.
+COLOR_DESIRED = (0.2, 0.4, 1.0, 0.35)
+COLOR_ACHIEVED = (0.1, 0.9, 0.2, 0.5)
+COLOR_IN_CONTACT = (1.0, 0.5, 0.0, 0.7)
+COLOR_FREE = (0.6, 0.6, 0.6, 0.5)
+
+
+def finger_topic(finger: str, name: str) -> str:
+    """Return the relative topic of a finger output, e.g. ``fingers/index/stiffness``."""
+    return f'fingers/{finger}/{name}'
+
+
+def resolve_topic(topic: str, node_name: str) -> str:
+    """Return a relative or private topic as the node (no namespace) resolves it."""
+    if topic.startswith('~/'):
+        return f'/{node_name}/{topic[2:]}'
+    return topic if topic.startswith('/') else '/' + topic
+
+
+@dataclass(frozen=True)
+class MessageKit:
+    """
+    The message constructors the builders fill (rclpy classes or ROS-free stand-ins).
+
+    :ivar float64_multi_array: std_msgs/Float64MultiArray.
+    :ivar dimension: std_msgs/MultiArrayDimension.
+    :ivar diagnostic_array: diagnostic_msgs/DiagnosticArray.
+    :ivar diagnostic_status: diagnostic_msgs/DiagnosticStatus.
+    :ivar key_value: diagnostic_msgs/KeyValue, called with ``key=`` and ``value=``.
+    :ivar marker_array: visualization_msgs/MarkerArray.
+    :ivar marker: visualization_msgs/Marker.
+    :ivar time: builtin_interfaces/Time.
+    :ivar levels: DiagnosticStatus level (0..3) -> the value the ``level`` field takes.
+    :ivar sphere: ``Marker.SPHERE``.
+    :ivar add: ``Marker.ADD``.
+    """
+
+    float64_multi_array: Callable[[], Any]
+    dimension: Callable[[], Any]
+    diagnostic_array: Callable[[], Any]
+    diagnostic_status: Callable[[], Any]
+    key_value: Callable[..., Any]
+    marker_array: Callable[[], Any]
+    marker: Callable[[], Any]
+    time: Callable[[], Any]
+    levels: Mapping[int, Any]
+    sphere: int = 2
+    add: int = 0
+
+
+_RCLPY_KIT: MessageKit | None = None
+
+
+def rclpy_kit() -> MessageKit:
+    """Return the kit of the generated rclpy message classes (imported on first call)."""
+    global _RCLPY_KIT
+    if _RCLPY_KIT is None:
+        from builtin_interfaces.msg import Time
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+        from visualization_msgs.msg import Marker, MarkerArray
+        _RCLPY_KIT = MessageKit(
+            Float64MultiArray, MultiArrayDimension, DiagnosticArray, DiagnosticStatus,
+            KeyValue, MarkerArray, Marker, Time,
+            {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR,
+             3: DiagnosticStatus.STALE},
+            int(Marker.SPHERE), int(Marker.ADD))
+    return _RCLPY_KIT
+
+
+class PlainMessage(SimpleNamespace):
+    """
+    A ROS-free message: its fields as attributes (nested messages are PlainMessages too).
+
+    Fields left out take the type's defaults when :class:`~compliance_planner.bag_io.
+    BagRecorder` encodes it (mcap-ros2-support fills them from the schema).
+    """
+
+
+def _stamp() -> PlainMessage:
+    return PlainMessage(sec=0, nanosec=0)
+
+
+def _header() -> PlainMessage:
+    return PlainMessage(stamp=_stamp(), frame_id='')
+
+
+def _plain_marker() -> PlainMessage:
+    return PlainMessage(
+        header=_header(), ns='', id=0, type=0, action=0,
+        pose=PlainMessage(position=PlainMessage(x=0.0, y=0.0, z=0.0),
+                          orientation=PlainMessage(x=0.0, y=0.0, z=0.0, w=1.0)),
+        scale=PlainMessage(x=0.0, y=0.0, z=0.0),
+        color=PlainMessage(r=0.0, g=0.0, b=0.0, a=0.0))
+
+
+_PLAIN_KIT = MessageKit(
+    float64_multi_array=lambda: PlainMessage(
+        layout=PlainMessage(dim=[], data_offset=0), data=[]),
+    dimension=lambda: PlainMessage(label='', size=0, stride=0),
+    diagnostic_array=lambda: PlainMessage(header=_header(), status=[]),
+    diagnostic_status=lambda: PlainMessage(level=0, name='', message='', hardware_id='',
+                                           values=[]),
+    key_value=lambda key='', value='': PlainMessage(key=key, value=value),
+    marker_array=lambda: PlainMessage(markers=[]),
+    marker=_plain_marker,
+    time=_stamp,
+    levels={0: 0, 1: 1, 2: 2, 3: 3})
+
+
+def plain_kit() -> MessageKit:
+    """Return the kit of ROS-free :class:`PlainMessage` constructors (for the replay)."""
+    return _PLAIN_KIT
+
+
+def matrix_message(kit: MessageKit, rows: int, cols: int, *, row_label: str,
+                   col_label: str) -> Any:
+    """Return a Float64MultiArray with a row-major ``rows`` x ``cols`` layout, no data yet."""
+    msg = kit.float64_multi_array()
+    conv.set_matrix_layout(msg.layout, kit.dimension, rows, cols, row_label=row_label,
+                           col_label=col_label)
+    return msg
+
+
+def vector_message(kit: MessageKit, size: int, *, label: str) -> Any:
+    """Return a Float64MultiArray with a 1-dim layout of ``size``, no data yet."""
+    msg = kit.float64_multi_array()
+    conv.set_vector_layout(msg.layout, kit.dimension, size, label=label)
+    return msg
+
+
+class FingerMessages:
+    """
+    The three output messages of one finger, layouts set once (as the node preallocates).
+
+    :meth:`fill` sets their data from a :class:`FingerOutput` and returns them, in publish
+    order (``stiffness``, ``joint_stiffness``, ``joint_stiffness_diagonal``). With
+    ``fresh=True`` it returns new messages sharing the preallocated layouts instead (for a
+    caller that keeps them, like the replay).
+    """
+
+    def __init__(self, kit: MessageKit, joints: Sequence[str]) -> None:
+        """
+        Build the messages of a finger.
+
+        :param kit: message constructors.
+        :param joints: the finger's joints, order of K_theta (they label its dims).
+        """
+        n = len(joints)
+        label = ','.join(joints)
+        self._kit = kit
+        self.stiffness = matrix_message(kit, 3, 3, row_label=CARTESIAN_LABEL,
+                                        col_label=CARTESIAN_LABEL)
+        self.joint_stiffness = matrix_message(kit, n, n, row_label=label, col_label=label)
+        self.diagonal = vector_message(kit, n, label=label)
+
+    def _new(self, template: Any) -> Any:
+        msg = self._kit.float64_multi_array()
+        msg.layout = template.layout
+        return msg
+
+    def fill(self, out: FingerOutput, *, fresh: bool = False) -> tuple[Any, Any, Any]:
+        """
+        Set the data of the finger's messages.
+
+        :param out: the finger's output of a step.
+        :param fresh: return new messages (sharing the layouts) instead of the preallocated.
+        :return: (stiffness, joint_stiffness, joint_stiffness_diagonal) messages.
+        """
+        msgs = (self.stiffness, self.joint_stiffness, self.diagonal)
+        if fresh:
+            msgs = tuple(self._new(m) for m in msgs)
+        msgs[0].data = conv.to_double_array(out.stiffness)
+        msgs[1].data = conv.to_double_array(out.joint_stiffness)
+        msgs[2].data = conv.to_double_array(out.joint_stiffness_diagonal)
+        return msgs
+
+
+def achieved_message(kit: MessageKit) -> Any:
+    """Return the ``~/achieved_stiffness`` message (6x6 layout, no data yet)."""
+    return matrix_message(kit, 6, 6, row_label=OBJECT_LABEL, col_label=OBJECT_LABEL)
+
+
+def fill_achieved(msg: Any, out: StepOutput) -> Any:
+    """Set the data of an ``~/achieved_stiffness`` message from a step; return it."""
+    msg.data = conv.to_double_array(out.achieved_stiffness)
+    return msg
+
+
+class StepMessages:
+    """
+    Every message one step publishes, under the node's relative topic names.
+
+    The node publishes the fingers' three messages finger by finger, then
+    ``~/achieved_stiffness``; :meth:`messages` returns them in that order.
+    """
+
+    def __init__(self, kit: MessageKit, joints: Mapping[str, Sequence[str]]) -> None:
+        """
+        Build the messages of every finger.
+
+        :param kit: message constructors.
+        :param joints: finger -> its joints, in finger order.
+        """
+        self._kit = kit
+        self.fingers = {f: FingerMessages(kit, j) for f, j in joints.items()}
+        self.topics = {f: tuple(finger_topic(f, n) for n in FINGER_OUTPUTS) for f in joints}
+        self.achieved = achieved_message(kit)
+
+    def messages(self, out: StepOutput, *, fresh: bool = False) -> list[tuple[str, Any]]:
+        """Return (relative topic, message) for a step, in publish order."""
+        items = []
+        for f in out.fingers:
+            items += zip(self.topics[f.finger], self.fingers[f.finger].fill(f, fresh=fresh))
+        msg = self.achieved
+        if fresh:
+            msg = self._kit.float64_multi_array()
+            msg.layout = self.achieved.layout
+        items.append((ACHIEVED_TOPIC, fill_achieved(msg, out)))
+        return items
+
+
+def diagnostics_stamp_ns(last_output: StepOutput | None, now_ns: int) -> int:
+    """Return the stamp of ``/diagnostics``: the latest published step's, else now."""
+    stamp = last_output.stamp_ns if last_output is not None else now_ns
+    return int(stamp if stamp > 0 else now_ns)
+
+
+def diagnostics_message(kit: MessageKit, statuses: Iterable[Status], stamp_ns: int, *,
+                        hardware_id: str) -> Any:
+    """
+    Return the ``/diagnostics`` DiagnosticArray of the core's statuses.
+
+    :param kit: message constructors.
+    :param statuses: :meth:`PlannerCore.diagnostics`.
+    :param stamp_ns: header stamp (:func:`diagnostics_stamp_ns`).
+    :param hardware_id: the hand's base frame.
+    """
+    msg = kit.diagnostic_array()
+    conv.set_stamp(msg.header.stamp, stamp_ns)
+    out = []
+    for s in statuses:
+        st = kit.diagnostic_status()
+        st.level = kit.levels[LEVELS[s.level]]
+        st.name = s.name
+        st.message = s.message
+        st.hardware_id = hardware_id
+        st.values = [kit.key_value(key=k, value=v) for k, v in s.values]
+        out.append(st)
+    msg.status = out
+    return msg
+
+
+def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_scale: float,
+                    tip_positions: Callable[[], Mapping[str, Any]]) -> Any:
+    """
+    Return the stiffness ellipsoids of a step: desired and achieved, one per fingertip.
+
+    Semi-axes are ``marker_scale`` times the principal stiffnesses (translational block), at
+    least :data:`MIN_MARKER_RADIUS`, along the principal axes: ns ``desired`` and
+    ``achieved`` at the compliance centre, ns ``fingertips`` id i at each contact point (a
+    finger out of contact at its default tip point, from ``tip_positions()``, grey).
+
+    :param kit: message constructors.
+    :param out: the step.
+    :param frame_id: the base frame.
+    :param marker_scale: ``publish.marker_scale``, m/(N/m).
+    :param tip_positions: returns finger -> default tip point (called only when needed).
+    """
+    arr = kit.marker_array()
+    center = out.center
+    items = []
+    R = center.rotation  # translational blocks into the base frame
+    if out.desired_stiffness is not None:
+        K_des = R @ out.desired_stiffness[:3, :3] @ R.T
+        items.append(('desired', 0, K_des, center.position, COLOR_DESIRED))
+    K_ach = R @ out.achieved_stiffness[:3, :3] @ R.T
+    items.append(('achieved', 0, K_ach, center.position, COLOR_ACHIEVED))
+    tips = None
+    for i, f in enumerate(out.fingers):
+        p = f.position
+        if p is None:
+            tips = tip_positions() if tips is None else tips
+            p = tips.get(f.finger)
+        if p is None:
+            continue
+        color = COLOR_IN_CONTACT if f.in_contact else COLOR_FREE
+        items.append(('fingertips', i, f.stiffness, p, color))
+    markers = []
+    for ns, mid, K, p, color in items:
+        m = kit.marker()
+        m.header.frame_id = frame_id
+        conv.set_stamp(m.header.stamp, out.stamp_ns)
+        m.ns, m.id = ns, int(mid)
+        m.type, m.action = kit.sphere, kit.add
+        w, V = stiffness_ellipsoid(K)
+        radii = np.maximum(marker_scale * w, MIN_MARKER_RADIUS)
+        conv.fill_point(m.pose.position, p)
+        conv.fill_quaternion(m.pose.orientation, rotation_to_quaternion(V))
+        conv.fill_point(m.scale, 2.0 * radii)
+        m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in color)
+        markers.append(m)
+    arr.markers = markers
+    return arr
+
+
+__all__ = ['ACHIEVED_TOPIC', 'achieved_message', 'diagnostics_message', 'diagnostics_stamp_ns',
+           'DIAGNOSTICS_TOPIC', 'fill_achieved', 'finger_topic', 'FINGER_OUTPUTS',
+           'FingerMessages', 'LEVELS', 'markers_message', 'MARKERS_TOPIC', 'MessageKit',
+           'MIN_MARKER_RADIUS', 'plain_kit', 'PlainMessage', 'rclpy_kit', 'resolve_topic',
+           'StepMessages']

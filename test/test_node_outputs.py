@@ -1,0 +1,389 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The node's damping topics and adapters, in-process (private Context, own ROS domain)."""
+
+from pathlib import Path
+import time
+
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('pinocchio')
+
+import compliance_planner.conversions as conv  # noqa: E402, I100, I202
+from compliance_planner.damping import finger_damping  # noqa: E402
+from compliance_planner.damping_outputs import (  # noqa: E402
+    damping_settings, DampingOutputs,
+)
+from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness  # noqa: E402
+from compliance_planner.finger_kinematics import flatten_parameters  # noqa: E402
+from compliance_planner.node_logic import FingerOutput  # noqa: E402
+from compliance_planner.parameters import parameter_specs, with_defaults  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from test_planner_node import (  # noqa: E402
+    all_fingers_received, CONFIG, Harness, NO_RAMP, QUIET, statuses,
+)
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parent.parent
+DAMPING_TOPICS = ('damping', 'joint_damping', 'joint_damping_diagonal')
+
+
+def _preset(name):
+    data = yaml.safe_load((ROOT / 'config' / 'presets' / f'{name}.yaml').read_text())
+    return flatten_parameters(data['compliance_planner']['ros__parameters'])
+
+
+@pytest.fixture
+def make(ros_domain_id):
+    """Yield a factory of harnesses (overrides as keywords); more nodes may join them."""
+    made = []
+    ctx = Context()
+    rclpy.init(context=ctx)
+
+    def factory(**overrides):
+        h = Harness(ctx, overrides)
+        h.ctx = ctx
+        for f in h.fingers:
+            for name in DAMPING_TOPICS:
+                h._keep(Float64MultiArray, f'fingers/{f}/{name}')
+        made.append(h)
+        h.wait_connected()
+        pubs = h.node._damping_pubs
+        assert h.spin(10.0, lambda: all(p.damping.get_subscription_count() > 0
+                                        and p.diagonal.get_subscription_count() > 0
+                                        for p in pubs.values()))
+        return h
+
+    yield factory
+    for h in made:
+        h.close()
+    rclpy.shutdown(context=ctx)
+
+
+def _values(h, topic):
+    msg = h.latest(topic)
+    return None if msg is None else conv.float64_array_values(msg)
+
+
+def _damping_received(h):
+    return all(h.latest(f'fingers/{f}/{n}') is not None for f in h.fingers
+               for n in DAMPING_TOPICS)
+
+
+def _finger_status(h, finger):
+    for msg in reversed(h.received['/diagnostics']):
+        for s in msg.status:
+            if s.name == f'compliance_planner: finger {finger}':
+                return s
+    return None
+
+
+# --- damping topics ------------------------------------------------------------------------
+
+def test_damping_topics_beside_the_stiffness(make):
+    h = make(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h) and _damping_received(h))
+    h.spin(0.2)
+    expected = h.expected(K)
+    hand = h.core._hand  # at the grasp's configuration (the core just planned there)
+    for fo in expected.fingers:
+        f = fo.finger
+        n = len(fo.joint_names)
+        ref = finger_damping(
+            finger=f, joints=fo.joint_names, J=hand.contact_jacobian(f, fo.position),
+            M=hand.joint_inertia(f), K_theta=fo.joint_stiffness, K_f=fo.stiffness,
+            joint_stiffness_diagonal=fo.joint_stiffness_diagonal, zeta=1.0, method='modal',
+            singular_value_min=h.values['gains.singular_value_min'])
+        D_t = _values(h, f'fingers/{f}/joint_damping').reshape(n, n)
+        D_f = _values(h, f'fingers/{f}/damping').reshape(3, 3)
+        d = _values(h, f'fingers/{f}/joint_damping_diagonal')
+        assert_allclose(D_t, ref.joint_damping, rtol=1e-9, atol=1e-12)
+        assert_allclose(D_f, ref.fingertip_damping, rtol=1e-9, atol=1e-12)
+        assert_allclose(d, ref.joint_damping_diagonal, rtol=1e-9, atol=1e-12)
+        for D in (D_t, D_f):  # the guard: symmetric PSD, finite
+            assert np.array_equal(D, D.T)
+            assert np.min(np.linalg.eigvalsh(D)) >= 0.0
+        assert np.all(d >= 0.0) and np.any(d > 0.0)
+        # layouts as the stiffness topics
+        labels = ','.join(fo.joint_names)
+        msg = h.latest(f'fingers/{f}/joint_damping')
+        assert [(x.label, x.size, x.stride) for x in msg.layout.dim] == [
+            (labels, n, n * n), (labels, n, n)]
+        msg = h.latest(f'fingers/{f}/joint_damping_diagonal')
+        assert [(x.label, x.size, x.stride) for x in msg.layout.dim] == [(labels, n, n)]
+        msg = h.latest(f'fingers/{f}/damping')
+        assert [(x.label, x.size, x.stride) for x in msg.layout.dim] == [
+            ('x,y,z', 3, 9), ('x,y,z', 3, 3)]
+    # one damping message per stiffness message
+    for f in h.fingers:
+        assert len(h.received[f'fingers/{f}/joint_damping']) == len(
+            h.received[f'fingers/{f}/joint_stiffness'])
+
+    # diagnostics: the diagonal projection's error and the modal ratio range, per finger
+    def reported():
+        s = _finger_status(h, 'index')
+        return s is not None and 'fingertip_damping_error' in {kv.key for kv in s.values}
+
+    assert h.spin(3.0, reported)
+    for f in h.fingers:
+        values = {kv.key: kv.value for kv in _finger_status(h, f).values}
+        ref_lo = float(values['diagonal_damping_ratio_min'])
+        ref_hi = float(values['diagonal_damping_ratio_max'])
+        assert 0.0 < ref_lo <= ref_hi
+        assert float(values['fingertip_damping_error']) >= 0.0
+        assert len(values['joint_damping_diagonal'].split()) == 4
+
+
+def test_damping_parameters_at_run_time(make):
+    h = make(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: _damping_received(h))
+    h.spin(0.2)
+    before = _values(h, 'fingers/index/joint_damping')
+    node = h.node
+    r = node.set_parameters([Parameter('damping.method', value='critical')])[0]
+    assert not r.successful and 'damping.method' in r.reason and 'critical' in r.reason
+    r = node.set_parameters([Parameter('damping.ratio', value=-1.0)])[0]
+    assert not r.successful and 'damping.ratio' in r.reason
+    r = node.set_parameters([Parameter('damping.index.armature', value=[0.1, 0.2])])[0]
+    assert not r.successful and '4 values' in r.reason
+    d = node.describe_parameter('damping.ratio')
+    assert d.floating_point_range[0].to_value == 10.0
+    assert node.describe_parameter('output.adapter').read_only
+    assert node.describe_parameter('record.path').read_only
+    # a modal D is linear in zeta (K_theta has full rank: null-space stiffness)
+    before_diag = _values(h, 'fingers/index/joint_damping_diagonal')
+    assert node.set_parameters([Parameter('damping.ratio', value=0.5)])[0].successful
+    assert h.spin(3.0, lambda: np.allclose(_values(h, 'fingers/index/joint_damping'),
+                                           0.5 * before, rtol=1e-9, atol=1e-12)
+                  and np.allclose(_values(h, 'fingers/index/joint_damping_diagonal'),
+                                  0.5 * before_diag, rtol=1e-9, atol=1e-12))
+    # armature adds inertia: more damping for the same ratio
+    half = _values(h, 'fingers/index/joint_damping_diagonal')
+    assert node.set_parameters([Parameter('damping.index.armature',
+                                          value=[1e-3] * 4)])[0].successful
+    assert h.spin(3.0, lambda: not np.allclose(
+        _values(h, 'fingers/index/joint_damping_diagonal'), half))
+    assert np.all(_values(h, 'fingers/index/joint_damping_diagonal') > half)
+
+
+# --- the damping cache and guard (no ROS) --------------------------------------------------
+
+class _CountingHand:
+    """A hand model stand-in: fixed J and M, counts the inertia computations."""
+
+    def __init__(self, M):
+        self.M = np.asarray(M, float)
+        self.q = np.zeros(4)
+        self.inertia_calls = 0
+
+    def joint_inertia(self, finger):
+        self.inertia_calls += 1
+        return self.M
+
+    def contact_jacobian(self, finger, point=None):
+        return np.array([[0.05, 0.04, 0.02, 0.01], [0.0, 0.03, 0.02, 0.01],
+                         [0.01, 0.0, 0.01, 0.02]])
+
+
+def _settings():
+    values = yaml.safe_load(CONFIG.read_text())['compliance_planner']['ros__parameters']
+    flat = flatten_parameters(values)
+    return damping_settings(with_defaults(flat, parameter_specs(flat['hand.fingers'])))
+
+
+def _output(scale=1.0):
+    J = _CountingHand(np.eye(4)).contact_jacobian('index')
+    K_f = scale * np.diag([300.0, 200.0, 100.0])
+    K_t = J.T @ K_f @ J + scale * 0.05 * np.eye(4)  # all of it scales: D by sqrt(scale)
+    return FingerOutput('index', ('a', 'b', 'c', 'd'), True, K_f, K_t, np.diag(K_t).copy(),
+                        np.zeros(3))
+
+
+def test_damping_is_cached_per_stiffness_and_inertia_per_configuration():
+    hand = _CountingHand(np.diag([2e-4, 1.5e-4, 1e-4, 5e-5]))
+    outs = DampingOutputs(hand, _settings())
+    a = outs.compute(_output())
+    assert outs.compute(_output()) is a and outs.computed == 1  # unchanged stiffness
+    b = outs.compute(_output(2.0))
+    assert outs.computed == 2 and hand.inertia_calls == 1  # same q: inertia reused
+    assert_allclose(b.joint_damping, np.sqrt(2.0) * a.joint_damping, rtol=1e-9)
+    hand.q = np.ones(4)  # new joint states
+    outs.compute(_output(2.0))
+    assert outs.computed == 3 and hand.inertia_calls == 2
+    outs.configure(_settings())  # a damping parameter changed: recompute
+    outs.compute(_output(2.0))
+    assert outs.computed == 4 and hand.inertia_calls == 2
+
+
+def test_damping_guard_keeps_the_last_safe_damping():
+    hand = _CountingHand(np.diag([2e-4, 1.5e-4, 1e-4, 5e-5]))
+    outs = DampingOutputs(hand, _settings())
+    good = outs.compute(_output())
+    assert outs.errors() == {}
+    hand.M = np.diag([2e-4, np.nan, 1e-4, 5e-5])  # a broken inertia: no damping from it
+    hand.q = np.ones(4)
+    kept = outs.compute(_output(2.0))
+    assert kept is good
+    assert 'damping withheld' in outs.errors()['index']
+    assert dict(outs.status_values('index'))['fingertip_damping_error'] == (
+        f'{good.report.fingertip_damping_error:.6g}')
+    hand.M = np.diag([2e-4, 1.5e-4, 1e-4, 5e-5])
+    hand.q = np.zeros(4)
+    assert outs.compute(_output(2.0)) is not good and outs.errors() == {}
+
+
+# --- adapters through the node -------------------------------------------------------------
+
+class StandInAllegroDriver:
+    """The Allegro ROS 2 driver's 32 gain parameters; records every set (node clock)."""
+
+    def __init__(self, node, initial_p, initial_d):
+        self.node = node
+        self.received = []
+        for f, label in enumerate(('Thumb', 'Index', 'Middle', 'Ring')):
+            for j in range(4):
+                node.declare_parameter(f'p_gain/{label}/ah_joint{f}{j}', initial_p)
+                node.declare_parameter(f'd_gain/{label}/ah_joint{f}{j}', initial_d)
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        self.received.extend((p.name, p.value) for p in params)
+        return SetParametersResult(successful=True)
+
+    def value(self, name):
+        return self.node.get_parameter(name).value
+
+
+def _adapter_status(h, name):
+    for msg in reversed(h.received['/diagnostics']):
+        for s in msg.status:
+            if s.name == f'compliance_planner: adapter {name}':
+                return s
+    return None
+
+
+def test_allegro_adapter_through_the_node(make, ros_domain_id):
+    driver_node = None
+    overrides = {**QUIET, **_preset('allegro_ros2_naming'),
+                 'output.adapter': ['allegro_ros2'],
+                 'output.allegro_ros2.stiffness_scale': 100.0,
+                 'output.allegro_ros2.damping_scale': 1000.0,
+                 'output.allegro_ros2.rate': 20.0,
+                 'output.safety.stiffness_rate_max': 1.0,
+                 'output.safety.damping_rate_max': 1.0}
+    h = make(**overrides)
+    driver_node = rclpy.create_node('dev_ah_v4', context=h.ctx, use_global_arguments=False)
+    driver = StandInAllegroDriver(driver_node, 50.0, 5.0)
+    h.executor.add_node(driver_node)
+    try:
+        K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+        h.send_grasp(K)
+        assert h.spin(5.0, lambda: _damping_received(h))
+        k_plan = _values(h, 'fingers/index/joint_stiffness_diagonal')
+        d_plan = _values(h, 'fingers/index/joint_damping_diagonal')
+
+        def arrived():
+            return np.allclose([driver.value(f'p_gain/Index/ah_joint1{j}') for j in range(4)],
+                               100.0 * k_plan, rtol=1e-9) and np.allclose(
+                [driver.value(f'd_gain/Index/ah_joint1{j}') for j in range(4)],
+                1000.0 * d_plan, rtol=1e-9)
+
+        assert h.spin(10.0, arrived), (driver.received[-4:], 100.0 * k_plan)
+        # ramped from the gains in force (50 driver units = 0.5 N*m/rad): no step
+        seq = [v for n, v in driver.received if n == 'p_gain/Index/ah_joint10']
+        steps = np.abs(np.diff([50.0] + seq))
+        assert len(seq) >= 3 and np.max(steps) <= 100.0 * 1.0 * 0.3, seq
+        # one status per adapter in /diagnostics
+        assert h.spin(3.0, lambda: _adapter_status(h, 'allegro_ros2') is not None
+                      and _adapter_status(h, 'allegro_ros2').message == 'gains set')
+        st = _adapter_status(h, 'allegro_ros2')
+        assert st.level == b'\x00' and st.hardware_id == 'palm_link'
+        assert {kv.key: kv.value for kv in st.values}['driver node'] == '/dev_ah_v4'
+    finally:
+        h.executor.remove_node(driver_node)
+        driver_node.destroy_node()
+
+
+def _stamped_recorder(node, topic, qos=10):
+    got = []
+    node.create_subscription(Float64MultiArray, topic,
+                             lambda m: got.append((time.monotonic(), np.array(m.data))), qos)
+    return got
+
+
+def test_gain_ramp_on_activation_and_replan(make):
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    rate = 2.0  # N*m/rad/s
+    h = make(**NO_RAMP, **{'timeouts.input': 0.0, 'output.adapter': ['ros2_control', 'leap'],
+                           'output.ros2_control.layout': 'stiffness',
+                           'output.ros2_control.initial_stiffness': 0.2,
+                           'output.safety.stiffness_rate_max': rate,
+                           'output.ramp_rate': 50.0})
+    got = _stamped_recorder(h.driver, 'joint_gain_controller/commands')
+    leap = _stamped_recorder(h.driver, 'leap/recommended_gains',
+                             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    pub = h.node.adapters[0]._pubs[''][0]
+    assert h.spin(10.0, lambda: pub.get_subscription_count() > 0)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+
+    def planned():
+        return np.concatenate([_values(h, f'fingers/{f}/joint_stiffness_diagonal')
+                               for f in h.fingers])  # planner joint order = the map's order
+
+    def at(target):
+        return lambda: got and np.allclose(got[-1][1], target, atol=1e-9)
+
+    target = planned()
+    assert h.spin(10.0, at(target))
+    series = np.array([v for _, v in got])
+    # activation: the first command is exactly the gains in force, then no step
+    assert_allclose(series[0], 0.2, atol=0.0)
+    steps = np.max(np.abs(np.diff(series, axis=0)), axis=1)
+    assert np.max(steps) <= rate * 0.2, np.max(steps)  # at most 0.2 s worth per message
+    assert len(series) > 5  # the ramp took many messages (timer between plans)
+    # a re-plan mid-way changes only the target: the output stays continuous
+    n0 = len(got)
+    h.send_grasp(0.3 * K)
+    new_target = np.concatenate([fo.joint_stiffness_diagonal
+                                 for fo in h.expected(0.3 * K).fingers])
+    assert not np.allclose(new_target, target)
+    assert h.spin(10.0, at(new_target))
+    series = np.array([v for _, v in got[n0 - 1:]])
+    steps = np.max(np.abs(np.diff(series, axis=0)), axis=1)
+    assert np.max(np.abs(new_target - target)) > rate * 0.2  # so a jump would show
+    assert len(series) >= 3 and np.max(steps) <= rate * 0.2, np.max(steps)
+    # the leap adapter published its recommendation; one status per adapter
+    assert h.spin(3.0, lambda: leap)
+    assert leap[-1][1].shape == (4,)
+    assert h.spin(3.0, lambda: _adapter_status(h, 'ros2_control') is not None
+                  and _adapter_status(h, 'leap') is not None)
+    names = [s.name for s in h.received['/diagnostics'][-1].status]
+    assert names.count('compliance_planner: adapter ros2_control') == 1
+    assert names.count('compliance_planner: adapter leap') == 1
+    assert len([s for s in statuses(h) if s.name.startswith('compliance_planner: adapter')]) >= 2

@@ -1,0 +1,139 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""record.path: the node in-process records its inputs and outputs; read back two ways."""
+
+from collections import Counter
+
+import numpy as np
+from numpy.testing import assert_array_equal
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('pinocchio')
+pytest.importorskip('mcap_ros2')
+
+from compliance_planner import bag_io  # noqa: E402, I100, I202
+import compliance_planner.conversions as conv  # noqa: E402
+from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from test_planner_node import all_fingers_received, Harness, QUIET  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def recorded(ros_domain_id, tmp_path):
+    """Run the node with record.path, feed one grasp, shut down; return (path, harness)."""
+    path = tmp_path / 'run.mcap'
+    ctx = Context()
+    rclpy.init(context=ctx)
+    h = Harness(ctx, {**QUIET, 'record.path': str(path), 'publish.markers_rate': 20.0})
+    try:
+        h._keep(Float64MultiArray, 'fingers/index/joint_damping')
+        h.wait_connected()
+        assert h.spin(10.0, lambda: h.node._damping_pubs['index'].joint_damping
+                      .get_subscription_count() > 0)
+        assert h.node.recorder is not None and h.node.recorder.path == str(path)
+        K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+        h.send_grasp(K)
+        assert h.spin(5.0, lambda: all_fingers_received(h)
+                      and h.latest('fingers/index/joint_damping') is not None
+                      and h.latest('compliance_planner/markers') is not None)
+        h.spin(0.3)
+    finally:
+        h.close()  # destroy_node closes the recording
+        rclpy.shutdown(context=ctx)
+    return path, h
+
+
+def test_recording_reads_back_with_bag_io(recorded):
+    path, h = recorded
+    msgs = list(bag_io.read_messages(path))
+    counts = Counter(m.topic for m in msgs)
+    # inputs as received, under their resolved names (one of each was sent)
+    assert counts['/joint_states'] == 1 and counts['/contacts'] == 1
+    assert counts['/desired_stiffness'] == 1
+    # outputs as published, resolved names; the test's subscriber got every one of them
+    for f in h.fingers:
+        for name in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
+            assert counts[f'/fingers/{f}/{name}'] == len(h.received[f'fingers/{f}/{name}'])
+        for name in ('damping', 'joint_damping', 'joint_damping_diagonal'):
+            assert counts[f'/fingers/{f}/{name}'] >= 1
+    achieved = '/compliance_planner/achieved_stiffness'
+    assert counts[achieved] == len(h.received['compliance_planner/achieved_stiffness']) >= 1
+    assert counts['/diagnostics'] >= 1 and counts['/compliance_planner/markers'] >= 1
+    assert counts['/fingers/index/joint_damping'] == len(
+        h.received['fingers/index/joint_damping'])
+    assert '/rosout' not in counts and '/parameter_events' not in counts
+    # a recorded output equals what the subscriber received, bit for bit
+    last = [m for m in msgs if m.topic == achieved][-1]
+    received = conv.float64_array_values(h.latest('compliance_planner/achieved_stiffness'))
+    assert_array_equal(np.asarray(last.message.data), received)
+    rec_d = [m for m in msgs if m.topic == '/fingers/index/joint_damping'][-1]
+    assert_array_equal(np.asarray(rec_d.message.data),
+                       conv.float64_array_values(h.latest('fingers/index/joint_damping')))
+    assert [d.label for d in rec_d.message.layout.dim] == [','.join(
+        h.values['hand.index.joints'])] * 2
+    # the recorded input is the message sent
+    js = next(m for m in msgs if m.topic == '/joint_states').message
+    assert list(js.name) == list(h.grasp['joint_names'])
+    assert_array_equal(js.position, h.grasp['joint_positions'])
+    # log times: inputs before the outputs they caused
+    t_in = max(m.log_time for m in msgs if m.topic == '/desired_stiffness')
+    t_out = max(m.log_time for m in msgs if m.topic == achieved)
+    assert t_in <= t_out
+
+
+def test_recording_reads_back_with_rosbags(recorded):
+    highlevel = pytest.importorskip('rosbags.highlevel')
+    path, h = recorded
+    seen = Counter()
+    last = {}
+    types = {}
+    with highlevel.AnyReader([path]) as reader:
+        for conn, _, raw in reader.messages(connections=reader.connections):
+            seen[conn.topic] += 1
+            types[conn.topic] = conn.msgtype
+            last[conn.topic] = reader.deserialize(raw, conn.msgtype)
+    assert types['/contacts'] == 'geometry_msgs/msg/PoseArray'
+    assert types['/joint_states'] == 'sensor_msgs/msg/JointState'
+    assert types['/diagnostics'] == 'diagnostic_msgs/msg/DiagnosticArray'
+    assert types['/fingers/thumb/damping'] == 'std_msgs/msg/Float64MultiArray'
+    assert seen['/contacts'] == 1
+    assert seen['/fingers/ring/stiffness'] == len(h.received['fingers/ring/stiffness'])
+    assert_array_equal(last['/fingers/ring/stiffness'].data,
+                       conv.float64_array_values(h.latest('fingers/ring/stiffness')))
+    received = conv.float64_array_values(h.latest('compliance_planner/achieved_stiffness'))
+    assert_array_equal(last['/compliance_planner/achieved_stiffness'].data, received)
+    assert last['/contacts'].header.frame_id == 'palm_link'
+
+
+def test_serialized_bytes_are_trimmed_to_the_cdr_content():
+    """rmw_fastrtps pads an empty float64 sequence's estimate; rosbags rejects the excess."""
+    import io
+    from compliance_planner.node_recording import serialize_exact
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=['joint_0.0', 'joint_1.0'], position=[0.1, 0.2])  # no vel, effort
+    buf = io.BytesIO()
+    with bag_io.BagRecorder(buf) as rec:
+        rec.write('/joint_states', msg, 1)  # encoded by mcap-ros2-support: the exact size
+    (ref,) = list(bag_io.read_messages(buf))
+    data = serialize_exact(msg, 'sensor_msgs/msg/JointState')
+    assert len(data) == len(ref.data) <= len(serialize_message(msg))
+    assert data == serialize_message(msg)[:len(data)]
+    d = Float64MultiArray(data=[1.0, 2.0])
+    assert serialize_exact(d, 'std_msgs/msg/Float64MultiArray') == serialize_message(d)
