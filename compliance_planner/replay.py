@@ -1,0 +1,658 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``compliance-planner replay``: feed a recorded bag through the planner, offline or live.
+
+Offline (default): the recorded inputs, in recorded (log-time) order, drive
+:class:`~compliance_planner.node_logic.PlannerCore` -- the code the node runs -- on the
+recorded timeline (``now`` = log time), configured by the node's parameter file, and the
+outputs are built by :mod:`compliance_planner.outputs`, the translation the node publishes
+with. :class:`OfflineNode` mirrors the node's callbacks and timers: a step after each
+accepted contacts, desired stiffness, weights or compliance frame message and after a joint
+state while a plan waits for one; ``/diagnostics`` when a message is rejected, when the status
+changes and at ``publish.diagnostics_rate``; the watchdog (or publish timer) and ``~/markers``
+timers. No DDS, no rclpy.
+
+``--live``: the inputs are published over loopback DDS to a running node (or one started with
+``--start-node``), in lockstep (default) or at the recorded timing, and what the node publishes
+is recorded (:mod:`compliance_planner.replay_live`).
+
+Both write OUT.mcap (the inputs, then the outputs under the node's topic names) and print a
+summary; if IN.mcap holds outputs already, the largest deviation from them.
+"""
+
+from dataclasses import dataclass, field
+import io
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Any, BinaryIO, Iterable
+
+import compliance_planner.bag_io as bag_io
+import compliance_planner.conversions as conv
+from compliance_planner.errors import CompliancePlannerError, InputError
+import compliance_planner.outputs as outputs
+import numpy as np
+
+#: Topics of the node's outputs compared against the goldens (plan outputs, no wall-clock).
+PLAN_OUTPUTS = bag_io.FINGER_OUTPUTS
+
+
+@dataclass
+class ReplaySummary:
+    """
+    What a replay did.
+
+    :ivar messages_in: input messages fed to the planner.
+    :ivar messages_out: output messages written.
+    :ivar plans: plans computed.
+    :ivar infeasible: plans whose target was not met (nearest plan published).
+    :ivar rejected: input messages the planner rejected (NaN, wrong size, wrong frame).
+    :ivar skipped: topics not fed (unknown name or type), topic -> (schema name, count).
+    :ivar compared: output messages compared with outputs recorded in the input bag.
+    :ivar max_deviation: largest absolute difference of any compared value (NaN when none).
+    :ivar deviation_by_topic: topic -> largest absolute difference.
+    :ivar mismatches: count mismatches or non-numeric differences, described.
+    :ivar bag_duration_s: recorded duration of the inputs, s.
+    :ivar wall_time_s: time the replay took, s.
+    """
+
+    messages_in: int = 0
+    messages_out: int = 0
+    plans: int = 0
+    infeasible: int = 0
+    rejected: int = 0
+    skipped: dict[str, tuple[str, int]] = field(default_factory=dict)
+    compared: int = 0
+    max_deviation: float = math.nan
+    deviation_by_topic: dict[str, float] = field(default_factory=dict)
+    mismatches: list[str] = field(default_factory=list)
+    bag_duration_s: float = 0.0
+    wall_time_s: float = 0.0
+
+    @property
+    def speed(self) -> float:
+        """Return recorded duration / wall time (x real time)."""
+        return self.bag_duration_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    def one_line(self) -> str:
+        """Return the summary in one line."""
+        dev = ('' if not self.compared else
+               f', max deviation {self.max_deviation:.3g} over {self.compared} messages')
+        return (f'{self.messages_in} in, {self.messages_out} out, {self.plans} plans, '
+                f'{self.infeasible} infeasible, {self.rejected} rejected{dev}')
+
+    def to_dict(self) -> dict:
+        """Return the JSON form."""
+        return {'messages_in': self.messages_in, 'messages_out': self.messages_out,
+                'plans': self.plans, 'infeasible': self.infeasible, 'rejected': self.rejected,
+                'skipped': {t: {'type': s, 'count': c} for t, (s, c) in self.skipped.items()},
+                'compared': self.compared,
+                'max_deviation': None if math.isnan(self.max_deviation) else self.max_deviation,
+                'deviation_by_topic': self.deviation_by_topic, 'mismatches': self.mismatches,
+                'bag_duration_s': self.bag_duration_s, 'wall_time_s': self.wall_time_s}
+
+    def report(self) -> str:
+        """Return the multi-line summary printed by the command."""
+        lines = [f'messages in:  {self.messages_in}', f'messages out: {self.messages_out}',
+                 f'plans:        {self.plans}', f'infeasible:   {self.infeasible}',
+                 f'rejected:     {self.rejected}']
+        for topic, (schema, count) in sorted(self.skipped.items()):
+            lines.append(f'skipped {topic} ({schema or "no schema"}, {count} messages): '
+                         'not an input of the planner')
+        if self.compared:
+            lines.append(f'compared with the recorded outputs: {self.compared} messages, '
+                         f'max deviation {self.max_deviation:.3g}')
+            for topic, dev in sorted(self.deviation_by_topic.items()):
+                lines.append(f'  {topic}: {dev:.3g}')
+        for m in self.mismatches[:10]:
+            lines.append(f'mismatch: {m}')
+        if self.wall_time_s > 0:
+            lines.append(f'{self.bag_duration_s:.3f} s of recording in {self.wall_time_s:.3f} s '
+                         f'({self.speed:.1f}x real time)')
+        return '\n'.join(lines)
+
+
+# --- the node's behaviour, offline --------------------------------------------------------
+# Messages are built by compliance_planner.outputs, the translation the node publishes with;
+# OfflineNode mirrors the node's callbacks and timers (planner_node.CompliancePlannerNode):
+# which input steps the core, when /diagnostics goes out, what the timers do.
+
+#: Exceptions the node's step catches (it logs them and publishes nothing).
+_STEP_ERRORS = (CompliancePlannerError, ValueError, np.linalg.LinAlgError)
+
+
+def build_core(params_file: str | Path, *, node_name: str = bag_io.NODE_NAME):
+    """
+    Build the planner core as the node does (``parameters.build_core``), from its file.
+
+    :return: (core, flat parameters with defaults).
+    :raises InputError: if a parameter is invalid.
+    """
+    import compliance_planner.parameters as prm
+    values = prm.read_parameter_file(params_file, node_name=node_name)
+    specs = prm.parameter_specs(tuple(values.get('hand.fingers') or ()))
+    values = prm.with_defaults(values, specs)
+    try:
+        core, _, _ = prm.build_core(values)
+    except InputError as exc:
+        raise InputError('params', f'{params_file}: {exc}') from exc
+    return core, values
+
+
+@dataclass
+class StepRecord:
+    """
+    One step that published outputs offline.
+
+    :ivar t_ns: log time.
+    :ivar cause: index (in the replayed inputs) of the input whose callback stepped, or None
+        for a timer step.
+    :ivar planned: a new plan was computed.
+    :ivar feasible: the plan met the target.
+    :ivar reached: every finger's published setpoint is its target (no rate limit active).
+    :ivar messages: (topic, ordinal of the message on its topic).
+    """
+
+    t_ns: int
+    cause: int | None
+    planned: bool
+    feasible: bool
+    reached: bool
+    messages: list[tuple[str, int]]
+
+
+class OfflineNode:
+    """
+    The planner node's callbacks, timers and publishing on a recorded timeline, without ROS.
+
+    :meth:`feed` takes one recorded input and returns what the node publishes in that
+    callback, as (topic, log time ns, message); :meth:`advance` runs the node's timers due up
+    to a time (watchdog or publish timer, diagnostics, markers, in the node's creation order;
+    they start at the first message). Messages are :class:`~compliance_planner.outputs.
+    PlainMessage` objects built by :mod:`compliance_planner.outputs`, the node's translation.
+    """
+
+    def __init__(self, params_file: str | Path, *, node_name: str = bag_io.NODE_NAME) -> None:
+        """Build the planner core from the node's parameter file."""
+        self.core, params = build_core(params_file, node_name=node_name)
+        self.fingers = self.core.config.fingers
+        self.node_name = node_name
+        self.mode = str(params.get('publish.mode', 'on_input'))
+        self.base_frame = str(params['hand.base_frame'])
+        self.marker_scale = float(params.get('publish.marker_scale', 2.0e-5))
+        self._kit = outputs.plain_kit()
+        self._messages = outputs.StepMessages(
+            self._kit, {f: tuple(self.core.config.joints[f]) for f in self.fingers})
+        self._topic = {}  # relative -> resolved names
+        rate = float(params['publish.rate'] if self.mode == 'timer'
+                     else params['publish.watchdog_rate'])
+        # [period ns, callback]: the node's timers in creation order
+        self._timers = [[int(round(1e9 / rate)), self._on_timer],
+                        [int(round(1e9 / float(params['publish.diagnostics_rate']))),
+                         self._on_diagnostics_timer]]
+        if float(params['publish.markers_rate']) > 0.0:
+            self._timers.append([int(round(1e9 / float(params['publish.markers_rate']))),
+                                 self._on_markers])
+        self._next: list[int] | None = None
+        self._last_output = None
+        self._last_status_key = None
+        self._markers_dirty = False
+        self._out: list[tuple[str, int, Any]] = []
+        self._count: dict[str, int] = {}
+        self._cause: int | None = None
+        self.infeasible = 0
+        self.steps: list[StepRecord] = []
+
+    # --- publishing ---
+
+    def _emit(self, topic: str, t_ns: int, msg: Any) -> tuple[str, int]:
+        name = self._topic.get(topic)
+        if name is None:
+            name = self._topic[topic] = outputs.resolve_topic(topic, self.node_name)
+        n = self._count.get(name, 0)
+        self._count[name] = n + 1
+        self._out.append((name, t_ns, msg))
+        return name, n
+
+    def _publish(self, out, t_ns: int) -> None:
+        if out.planned and not out.feasible:
+            self.infeasible += 1
+        sent = [self._emit(topic, t_ns, msg)
+                for topic, msg in self._messages.messages(out, fresh=True)]
+        self.steps.append(StepRecord(t_ns, self._cause, out.planned, out.feasible,
+                                     all(f.target_reached for f in out.fingers), sent))
+        self._last_output = out
+        self._markers_dirty = True
+
+    def _publish_diagnostics(self, t_ns: int) -> None:
+        now = t_ns * 1e-9  # as the node: clock ns * 1e-9
+        msg = outputs.diagnostics_message(
+            self._kit, self.core.diagnostics(now),
+            outputs.diagnostics_stamp_ns(self._last_output, t_ns), hardware_id=self.base_frame)
+        self._emit(outputs.DIAGNOSTICS_TOPIC, t_ns, msg)
+        self._last_status_key = self.core.status_key(now)
+
+    def _step(self, t_ns: int, *, always: bool = False) -> None:
+        now = t_ns * 1e-9  # as the node: clock ns * 1e-9
+        try:
+            out = self.core.step(now, always=always)
+        except _STEP_ERRORS:
+            out = None
+        if out is not None:
+            self._publish(out, t_ns)
+        if self.core.status_key(now) != self._last_status_key:
+            self._publish_diagnostics(t_ns)
+
+    def _after_input(self, accepted: bool, t_ns: int) -> None:
+        if not accepted:
+            self._publish_diagnostics(t_ns)
+        elif self.mode == 'on_input':
+            self._step(t_ns)
+
+    def _rejected(self, topic: str, exc: Exception, t_ns: int) -> None:
+        self.core.reject_message(topic, exc)
+        self._publish_diagnostics(t_ns)
+
+    # --- timers ---
+
+    def _on_timer(self, t_ns: int) -> None:
+        self._step(t_ns, always=self.mode == 'timer')
+
+    def _on_diagnostics_timer(self, t_ns: int) -> None:
+        self._publish_diagnostics(t_ns)
+
+    def _on_markers(self, t_ns: int) -> None:
+        if self._last_output is None or not self._markers_dirty:
+            return
+        msg = outputs.markers_message(self._kit, self._last_output, frame_id=self.base_frame,
+                                      marker_scale=self.marker_scale,
+                                      tip_positions=self.core.tip_positions)
+        self._emit(outputs.MARKERS_TOPIC, t_ns, msg)
+        self._markers_dirty = False
+
+    def _take(self) -> list[tuple[str, int, Any]]:
+        out, self._out = self._out, []
+        return out
+
+    def advance(self, t_ns: int) -> list[tuple[str, int, Any]]:
+        """Run the timers due at or before ``t_ns``; return what they published."""
+        if self._next is None:
+            self._next = [t_ns + period for period, _ in self._timers]
+            return []
+        self._cause = None
+        while True:
+            due = min(self._next)
+            if due > t_ns:
+                break
+            i = self._next.index(due)  # ties: creation order, as the executor takes them
+            self._timers[i][1](due)
+            self._next[i] += self._timers[i][0]
+        return self._take()
+
+    def feed(self, topic: str, msg: Any, t_ns: int, *, index: int | None = None
+             ) -> list[tuple[str, int, Any]]:
+        """
+        Run the node's callback of one input received at ``t_ns``; return what it published.
+
+        :param topic: the input topic (:data:`~compliance_planner.bag_io.INPUT_TOPICS`).
+        :param msg: the decoded message.
+        :param t_ns: receive time (the log time), ns.
+        :param index: the input's index, kept in :attr:`steps` as the cause.
+        """
+        core = self.core
+        now = t_ns * 1e-9  # as the node: clock ns * 1e-9
+        self._cause = index
+        if topic == '/joint_states':
+            try:
+                d = conv.joint_state_to_numpy(msg)
+            except (CompliancePlannerError, ValueError) as exc:
+                self._rejected('joint_states', exc, t_ns)
+                return self._take()
+            if not core.on_joint_states(d.names, d.positions, stamp_ns=d.stamp_ns, now=now):
+                self._publish_diagnostics(t_ns)
+            elif self.mode == 'on_input' and core.plan_pending:
+                self._step(t_ns)
+        elif topic == '/contacts':
+            try:
+                d = conv.pose_array_to_numpy(msg)
+            except (CompliancePlannerError, ValueError) as exc:
+                self._rejected('contacts', exc, t_ns)
+                return self._take()
+            self._after_input(core.on_contacts(d.positions, d.quaternions, frame_id=d.frame_id,
+                                               stamp_ns=d.stamp_ns, now=now), t_ns)
+        elif topic == '/compliance_frame':
+            d = conv.pose_stamped_to_numpy(msg)
+            self._after_input(core.on_compliance_frame(
+                d.position, d.quaternion, frame_id=d.frame_id, stamp_ns=d.stamp_ns, now=now),
+                t_ns)
+        elif topic == '/desired_stiffness':
+            self._after_input(core.on_desired(conv.float64_array_values(msg), stamp_ns=t_ns,
+                                              now=now), t_ns)
+        elif topic == '/desired_stiffness_weights':
+            self._after_input(core.on_weights(conv.float64_array_values(msg), stamp_ns=t_ns,
+                                              now=now), t_ns)
+        return self._take()
+
+
+# --- comparing with recorded outputs ------------------------------------------------------
+
+
+def _numbers(msg: Any) -> np.ndarray | None:
+    data = getattr(msg, 'data', None)
+    if data is None:
+        return None
+    return np.asarray(data, dtype=float).reshape(-1)
+
+
+def _layout(msg: Any) -> tuple:
+    layout = getattr(msg, 'layout', None)
+    if layout is None:
+        return ()
+    return (tuple((str(d.label), int(d.size), int(d.stride)) for d in layout.dim),
+            int(layout.data_offset))
+
+
+def _values_deviation(va: np.ndarray, vb: np.ndarray) -> float:
+    """Return max |a - b| (NaN equals NaN; a NaN against a number is inf)."""
+    if va.shape != vb.shape:
+        return math.inf
+    same_nan = np.isnan(va) & np.isnan(vb)
+    d = float(np.max(np.where(same_nan, 0.0, np.abs(va - vb)), initial=0.0))
+    return d if not math.isnan(d) else math.inf
+
+
+def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
+                    summary: ReplaySummary, *, topics: Iterable[str] | None = None) -> None:
+    """
+    Compare produced outputs with recorded ones, message by message in order, per topic.
+
+    Float64MultiArray topics are compared by value (NaN equals NaN) and layout; other topics
+    field by field, floats by value and everything else (strings, ints) for equality (both
+    decoded from CDR, so defaults compare alike). Fills
+    ``compared``, ``max_deviation``, ``deviation_by_topic`` and ``mismatches``.
+
+    :param recorded: topic -> messages decoded from the input bag.
+    :param produced: topic -> messages produced by the replay (decoded or PlainMessage).
+    :param topics: restrict to these topics (default every recorded output topic).
+    """
+    names = sorted(recorded) if topics is None else sorted(t for t in topics if t in recorded)
+    worst = 0.0
+    for topic in names:
+        a, b = recorded.get(topic, []), produced.get(topic, [])
+        if len(a) != len(b):
+            summary.mismatches.append(f'{topic}: {len(a)} recorded, {len(b)} produced')
+        dev = 0.0
+        for k, (ra, rb) in enumerate(zip(a, b)):
+            summary.compared += 1
+            va, vb = _numbers(ra), _numbers(rb)
+            if va is None or vb is None:
+                d = _struct_deviation(_canonical(ra), _canonical(rb))
+                if d == math.inf:
+                    summary.mismatches.append(f'{topic}[{k}]: message differs')
+                dev = max(dev, d)
+                continue
+            if _layout(ra) != _layout(rb):
+                summary.mismatches.append(f'{topic}[{k}]: layout differs')
+                dev = math.inf
+            d = _values_deviation(va, vb)
+            if d == math.inf:
+                summary.mismatches.append(f'{topic}[{k}]: {va.size} values recorded, '
+                                          f'{vb.size} produced, or NaN against a number')
+            dev = max(dev, d)
+        summary.deviation_by_topic[topic] = dev
+        worst = max(worst, dev)
+    if summary.compared:
+        summary.max_deviation = worst
+
+
+def _plain(v: Any) -> Any:
+    """Return a decoded message as nested dicts and lists (NaN kept as float)."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if hasattr(v, '__slots__') and not isinstance(v, (str, bytes)):
+        return {k: _plain(getattr(v, k)) for k in v.__slots__}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, (bytes, bytearray)):
+        return list(v)
+    return v
+
+
+def _canonical(msg: Any) -> Any:
+    """
+    Return a decoded message as nested dicts and lists, for comparison.
+
+    A MarkerArray's ellipsoids are compared by shape, ``R diag(scale) R^T`` with R the
+    marker's orientation, not by orientation: the principal axes of a stiffness with equal
+    principal values are arbitrary, and roundoff turns them (and flips the quaternion's sign).
+    """
+    d = _plain(msg)
+    if isinstance(d, dict) and isinstance(d.get('markers'), list):
+        from compliance_planner.spatial import quaternion_to_rotation
+        for m in d['markers']:
+            o, sc = m['pose']['orientation'], m['scale']
+            R = quaternion_to_rotation(np.array([o['x'], o['y'], o['z'], o['w']]))
+            shape = R @ np.diag([sc['x'], sc['y'], sc['z']]) @ R.T
+            m['pose']['orientation'] = None
+            m['scale'] = [float(v) for v in shape.reshape(-1)]
+    return d
+
+
+def _struct_deviation(a: Any, b: Any) -> float:
+    """Return the largest difference of two messages' floats; inf if anything else differs."""
+    if isinstance(a, float) and isinstance(b, float):
+        if math.isnan(a) or math.isnan(b):
+            return 0.0 if math.isnan(a) and math.isnan(b) else math.inf
+        return abs(a - b)
+    if isinstance(a, dict) and isinstance(b, dict):
+        if a.keys() != b.keys():
+            return math.inf
+        return max((_struct_deviation(a[k], b[k]) for k in a), default=0.0)
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return math.inf
+        return max((_struct_deviation(x, y) for x, y in zip(a, b)), default=0.0)
+    return 0.0 if a == b else math.inf
+
+
+def _decoded(items: list[tuple[str, int, Any]], node_name: str) -> dict[str, list]:
+    """Return produced messages by topic, the non-numeric ones round-tripped through CDR."""
+    by_topic: dict[str, list] = {}
+    other = []
+    for topic, t, msg in items:
+        if bag_io.known_topic_type(topic, node_name=node_name) == bag_io.FLOAT64_MULTI_ARRAY:
+            by_topic.setdefault(topic, []).append(msg)
+        else:
+            by_topic.setdefault(topic, [])
+            other.append((topic, t, msg))
+    if other:
+        buf = io.BytesIO()
+        with bag_io.BagRecorder(buf, node_name=node_name, compression='none') as rec:
+            for topic, t, msg in other:
+                rec.write(topic, msg, t)
+        decoded = {}
+        for m in bag_io.read_messages(io.BytesIO(buf.getvalue())):
+            decoded.setdefault(m.topic, []).append(m.message)
+        by_topic.update(decoded)
+    return by_topic
+
+
+# --- offline replay -----------------------------------------------------------------------
+
+
+def _split_inputs(source, summary: ReplaySummary, node_name: str):
+    """Return (inputs in order, recorded outputs by topic) and note skipped topics."""
+    inputs = []
+    recorded = {}
+    types = {info.topic: info for info in bag_io.list_topics(source)}
+    for m in bag_io.read_messages(source):
+        expected = bag_io.known_topic_type(m.topic, node_name=node_name)
+        if expected is None or expected != m.type_name:
+            name, count = summary.skipped.get(m.topic, (m.schema_name, 0))
+            summary.skipped[m.topic] = (name, count + 1)
+            continue
+        if m.topic in bag_io.INPUT_TOPICS:
+            inputs.append(m)
+        else:
+            recorded.setdefault(m.topic, []).append(m)
+    for topic, info in types.items():  # channels mcap-ros2 cannot decode at all
+        if topic not in summary.skipped and not info.readable:
+            summary.skipped[topic] = (info.schema_name, info.message_count)
+    return inputs, recorded
+
+
+def read_inputs(source: str | Path | BinaryIO, *, node_name: str = bag_io.NODE_NAME):
+    """
+    Return a bag's planner inputs in log-time order and its recorded outputs by topic.
+
+    :return: (summary with ``skipped`` filled, inputs and topic -> recorded outputs, as
+        BagMessages).
+    """
+    summary = ReplaySummary()
+    inputs, recorded = _split_inputs(source, summary, node_name)
+    return summary, inputs, recorded
+
+
+def write_out(out: str | Path | BinaryIO, inputs, produced: list[tuple[str, int, Any]], *,
+              node_name: str, metadata: dict[str, str], copy_inputs: bool = True) -> None:
+    """Write OUT.mcap: the inputs (CDR as recorded) and the outputs, in log-time order."""
+    with bag_io.BagRecorder(out, node_name=node_name, metadata=metadata) as rec:
+        merged = ([(m.log_time, 0, i, m.topic, m.data) for i, m in enumerate(inputs)]
+                  if copy_inputs else [])
+        merged += [(t, 1, i, topic, msg) for i, (topic, t, msg) in enumerate(produced)]
+        merged.sort(key=lambda x: (x[0], x[1], x[2]))
+        for t, _, _, topic, msg in merged:
+            rec.write(topic, msg, t)
+
+
+def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,
+                   params_file: str | Path, node_name: str = bag_io.NODE_NAME,
+                   copy_inputs: bool = True, node: OfflineNode | None = None) -> ReplaySummary:
+    """
+    Replay a bag's inputs through the node's callbacks and timers offline; write and compare.
+
+    :param source: IN.mcap (path or stream).
+    :param out: OUT.mcap (path or stream), or None to write nothing.
+    :param params_file: the node's parameter file.
+    :param node_name: the node's name (its private topics are ``/<node_name>/...``).
+    :param copy_inputs: also write the inputs to OUT (as the node's recorder does).
+    :param node: the OfflineNode to run (default a new one; pass one to read its
+        :attr:`~OfflineNode.steps` afterwards).
+    :return: the summary.
+    """
+    summary, inputs, recorded = read_inputs(source, node_name=node_name)
+    node = node or OfflineNode(params_file, node_name=node_name)
+    start = time.perf_counter()  # the replay loop only: not reading, model loading, writing
+    produced: list[tuple[str, int, Any]] = []
+    for i, m in enumerate(inputs):
+        produced += node.advance(m.log_time)
+        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    summary.wall_time_s = time.perf_counter() - start
+    summary.messages_in = len(inputs)
+    summary.messages_out = len(produced)
+    summary.plans = node.core.plan_count
+    summary.rejected = node.core.rejected_count
+    summary.infeasible = node.infeasible
+    if inputs:
+        summary.bag_duration_s = (inputs[-1].log_time - inputs[0].log_time) / 1e9
+    if out is not None:
+        write_out(out, inputs, produced, node_name=node_name, copy_inputs=copy_inputs,
+                  metadata={'replay': 'offline', 'params': Path(params_file).name})
+    if recorded:
+        compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
+                        _decoded(produced, node_name), summary)
+    return summary
+
+
+# --- the command --------------------------------------------------------------------------
+
+
+def _cmd_replay(args) -> int:
+    from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK
+    if not Path(args.bag).is_file():
+        print(f'compliance-planner: error: no such bag: {args.bag}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.live:
+        try:
+            from compliance_planner.replay_live import replay_live
+        except ImportError as exc:
+            print(f'compliance-planner: error: --live needs rclpy: {exc}', file=sys.stderr)
+            return EXIT_BAD_INPUT
+        from compliance_planner.replay_live import LiveReplayError
+        try:
+            summary = replay_live(args.bag, args.out, params_file=args.params, rate=args.rate,
+                                  node_name=args.node_name, timeout=args.timeout,
+                                  start_node=args.start_node, node_args=args.node_arg)
+        except LiveReplayError as exc:
+            print(f'compliance-planner: error: {exc}', file=sys.stderr)
+            return EXIT_BAD_INPUT
+    else:
+        summary = replay_offline(args.bag, args.out, params_file=args.params,
+                                 node_name=args.node_name)
+    if args.json:
+        from compliance_planner.cli import print_json
+        print_json(summary.to_dict())
+    else:
+        print(summary.report())
+    if summary.compared and (summary.mismatches or not summary.max_deviation <= args.tolerance):
+        print(f'compliance-planner: outputs deviate from the recorded ones by more than '
+              f'{args.tolerance:g}', file=sys.stderr)
+        return EXIT_INFEASIBLE
+    return EXIT_OK
+
+
+def add_parser(subparsers) -> None:
+    """Register ``compliance-planner replay`` (called by ``cli._add_extensions``)."""
+    p = subparsers.add_parser(
+        'replay', help='feed a recorded MCAP bag through the planner (offline or --live)',
+        description=__doc__.split('\n\n')[1].replace('\n', ' '))
+    p.add_argument('bag', metavar='IN.mcap', help='recorded inputs (and optionally outputs)')
+    p.add_argument('--out', metavar='OUT.mcap', default=None,
+                   help='write the inputs and the produced outputs here')
+    p.add_argument('--params', default='config/allegro_right.yaml',
+                   help="the node's parameter file (ros__parameters YAML)")
+    p.add_argument('--live', action='store_true',
+                   help='publish the inputs to a running node over loopback DDS instead')
+    p.add_argument('--rate', choices=('fast', 'recorded'), default='fast',
+                   help='with --live: fast = lockstep, each input once the node has handled '
+                        'the previous one (default); recorded = at the recorded timing')
+    p.add_argument('--start-node', action='store_true',
+                   help='with --live: start the node (python -m compliance_planner.planner_node '
+                        '--ros-args --params-file PARAMS) instead of connecting to a running one')
+    p.add_argument('--node-arg', action='append', default=[], metavar='ARG',
+                   help='with --start-node: one more argument after --ros-args (repeat), e.g. '
+                        '--node-arg=-p --node-arg=planner.max_stiffness_rate:=0.0')
+    p.add_argument('--timeout', type=float, default=10.0,
+                   help='with --live: seconds to wait for the node, and for each reply')
+    p.add_argument('--node-name', default=bag_io.NODE_NAME,
+                   help='name of the node (its private topics are /<name>/...)')
+    p.add_argument('--tolerance', type=float, default=1e-9,
+                   help='largest deviation from recorded outputs accepted (exit 1 beyond)')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.set_defaults(func=_cmd_replay)
+
+
+def replay_bytes(data: bytes, *, params_file: str | Path, **kwargs: Any
+                 ) -> tuple[ReplaySummary, bytes]:
+    """Replay an in-memory bag; return the summary and OUT's bytes (for tests and benches)."""
+    out = io.BytesIO()
+    summary = replay_offline(io.BytesIO(data), out, params_file=params_file, **kwargs)
+    return summary, out.getvalue()
+
+
+__all__ = ['add_parser', 'build_core', 'compare_outputs', 'OfflineNode', 'read_inputs',
+           'replay_bytes', 'replay_offline', 'ReplaySummary', 'StepRecord', 'write_out']

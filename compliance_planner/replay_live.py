@@ -1,0 +1,387 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``compliance-planner replay --live``: a bag's inputs to a running node over loopback DDS.
+
+The inputs are published in recorded order (their recorded CDR bytes, unchanged) to the node
+``/<node_name>`` -- one already running, or one started here with ``--start-node`` -- and
+everything it publishes is recorded.
+
+``rate='fast'`` (default), lockstep: each input is published, then followed by a
+``get_parameters`` call to the node (two for a joint state, which no output confirms), and
+the next input is sent only after the reply. Both go over the same loopback transport to the
+node's participant and the node's executor handles ready subscriptions before services, so
+the reply means the node's callback for that input has run and published: the outputs
+received up to the reply are the node's *response* to that input. This takes the ordering
+races out (a joint state overtaken by the contacts that follow it) at one or two round trips
+per message (3-8 ms per message here). ``wait_for_all_acked`` is not used: with Fast DDS's
+default heartbeat period an acknowledgement takes up to 3 s. ``rate='recorded'``: inputs at
+their recorded offsets, no barrier (responses are then whatever arrived before the next
+input).
+
+The node runs on its own clock, so its receive times are the wall clock, not the recorded
+ones: rate-limited ramps and staleness play out in wall time and the node's watchdog and
+diagnostics timers tick in wall time. Comparable with the recorded outputs is each plan's
+response: for every input that produced a step's outputs, the last message per plan topic
+(finger stiffness, joint stiffness, diagonal, achieved stiffness) in its response, against
+the last recorded messages at that input's log time (several inputs at one log time take the
+last recorded sets in order). Equal to 1e-9 when the node's outputs for a plan do not depend
+on timing (no ramp in progress); see test/test_replay_live.py.
+"""
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import BinaryIO, Sequence
+
+import compliance_planner.bag_io as bag_io
+from compliance_planner.errors import CompliancePlannerError
+import compliance_planner.outputs as outputs
+from compliance_planner.replay import read_inputs, ReplaySummary, write_out
+import numpy as np
+
+#: Loopback-only DDS (see docs/node.md): set in this process (and a started node) unless set.
+_PROFILE_DIRS = (Path(__file__).resolve().parent.parent / 'config',
+                 Path(sys.prefix) / 'share' / 'compliance_planner' / 'config')
+
+
+class LiveReplayError(CompliancePlannerError):
+    """Raised when the node cannot be reached or stops answering."""
+
+
+@dataclass
+class LiveResponse:
+    """
+    The plan outputs the node published in response to one input (lockstep mode).
+
+    :ivar index: the input's index in the replayed inputs.
+    :ivar topic: the input's topic.
+    :ivar log_time: the input's recorded log time, ns.
+    :ivar values: plan topic -> the last values received on it in the response.
+    :ivar feasible: the planner status's ``feasible`` value after the response (None unknown).
+    """
+
+    index: int
+    topic: str
+    log_time: int
+    values: dict[str, np.ndarray]
+    feasible: bool | None = None
+
+
+@dataclass
+class LiveSummary(ReplaySummary):
+    """A live replay's summary; :attr:`responses` per input that produced plan outputs."""
+
+    responses: list[LiveResponse] = field(default_factory=list)
+    rate: str = 'fast'
+
+
+def loopback_environment(env: dict | None = None) -> dict:
+    """Return ``env`` (default os.environ, changed in place) with loopback-only DDS defaults."""
+    env = os.environ if env is None else env
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    for folder in _PROFILE_DIRS:
+        profile = folder / 'fastdds_loopback.xml'
+        if profile.is_file():
+            env.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(profile))
+            env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(profile))
+            break
+    return env
+
+
+def node_command(params_file: str | Path, node_args: Sequence[str] = ()) -> list[str]:
+    """Return the command that starts the node with a parameter file."""
+    return [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
+            '--params-file', str(params_file), *node_args]
+
+
+def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
+    fingers = list(values.get('hand.fingers') or [])
+    finger_topics = [outputs.resolve_topic(outputs.finger_topic(f, n), node_name)
+                     for f in fingers for n in outputs.FINGER_OUTPUTS]
+    return finger_topics, outputs.resolve_topic(outputs.ACHIEVED_TOPIC, node_name)
+
+
+def _planner_status(msg) -> dict[str, str] | None:
+    for st in msg.status:
+        if st.name.endswith(': planner'):
+            return {kv.key: kv.value for kv in st.values}
+    return None
+
+
+class _Driver:
+    """The replaying rclpy node: input publishers, output recorders, the barrier."""
+
+    def __init__(self, node_name: str, values: dict, timeout: float) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rcl_interfaces.srv import GetParameters
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray, PoseStamped
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from visualization_msgs.msg import MarkerArray
+        self._rclpy = rclpy
+        self.timeout = float(timeout)
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, args=[])
+        self.node = rclpy.create_node('compliance_planner_replay', context=self.ctx,
+                                      use_global_arguments=False,
+                                      start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        types = {bag_io.JOINT_STATE: JointState, bag_io.POSE_ARRAY: PoseArray,
+                 bag_io.POSE_STAMPED: PoseStamped, bag_io.FLOAT64_MULTI_ARRAY: Float64MultiArray}
+        self.publishers = {t: self.node.create_publisher(types[k], t, qos)
+                           for t, k in bag_io.INPUT_TOPICS.items()}
+        self.finger_topics, self.achieved_topic = _plan_topics(values, node_name)
+        self.plan_topics = set(self.finger_topics) | {self.achieved_topic}
+        self.received: list[tuple[str, int, bytes, int]] = []  # topic, wall ns, CDR, input
+        self.current = -1
+        self.window: dict[str, bytes] = {}
+        self.planner: dict[str, str] | None = None
+        self.diagnostics_seen = 0
+        out_types = {t: Float64MultiArray for t in self.plan_topics}
+        out_types['/diagnostics'] = DiagnosticArray
+        out_types[outputs.resolve_topic(outputs.MARKERS_TOPIC, node_name)] = MarkerArray
+        self._diag_type = DiagnosticArray
+        for topic, kind in out_types.items():
+            self.node.create_subscription(kind, topic, lambda data, t=topic: self._on(t, data),
+                                          qos, raw=True)
+        self.client = self.node.create_client(GetParameters, f'/{node_name}/get_parameters')
+        self._request = GetParameters.Request(names=['publish.mode'])
+
+    def _on(self, topic: str, data: bytes) -> None:
+        self.received.append((topic, time.time_ns(), data, self.current))
+        if topic in self.plan_topics:
+            self.window[topic] = data
+        elif topic == '/diagnostics':
+            from rclpy.serialization import deserialize_message
+            status = _planner_status(deserialize_message(data, self._diag_type))
+            if status is not None:
+                self.planner = status
+                self.diagnostics_seen += 1
+
+    def spin_until(self, cond, seconds: float) -> bool:
+        end = time.monotonic() + seconds
+        while not cond():
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+        return True
+
+    def connect(self, proc: subprocess.Popen | None) -> None:
+        def ready():
+            if proc is not None and proc.poll() is not None:
+                raise LiveReplayError(f'the node exited with code {proc.returncode}')
+            return self.client.service_is_ready() and all(
+                p.get_subscription_count() > 0 for p in self.publishers.values())
+        if not self.spin_until(ready, self.timeout):
+            raise LiveReplayError(
+                f'no node answered on {self.client.srv_name} with subscriptions to every '
+                f'input within {self.timeout:g} s (start one, or use --start-node)')
+
+    def barrier(self) -> None:
+        """Return once the node has handled everything published before (see module doc)."""
+        future = self.client.call_async(self._request)
+        if not self.spin_until(future.done, self.timeout):
+            raise LiveReplayError(f'the node did not answer within {self.timeout:g} s')
+        for _ in range(3):  # outputs published before the reply, still in our queues
+            self.executor.spin_once(timeout_sec=0.0)
+
+    def close(self) -> None:
+        try:
+            self.node.destroy_node()
+            self.executor.shutdown()
+        finally:
+            self._rclpy.try_shutdown(context=self.ctx)
+
+
+def _start_node(params_file, node_args, log) -> subprocess.Popen:
+    env = loopback_environment(dict(os.environ))
+    root = str(Path(__file__).resolve().parent.parent)
+    env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
+    return subprocess.Popen(node_command(params_file, node_args), env=env, stdout=log,
+                            stderr=subprocess.STDOUT)
+
+
+def _stop_node(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
+                      summary: ReplaySummary) -> None:
+    """
+    Compare each plan response with the recorded outputs at its input's log time.
+
+    :param recorded: topic -> recorded BagMessages (log-time order).
+    :param responses: the live responses, input order.
+    """
+    from compliance_planner.replay import _values_deviation
+    at: dict[tuple[str, int], list] = {}
+    for topic, msgs in recorded.items():
+        for m in msgs:
+            at.setdefault((topic, m.log_time), []).append(m.message)
+    by_time: dict[int, list[LiveResponse]] = {}
+    for r in responses:
+        by_time.setdefault(r.log_time, []).append(r)
+    worst = 0.0
+    for t, group in by_time.items():
+        for k, r in enumerate(group):
+            back = len(group) - k  # the k-th of n responses at t <-> the n-k-th set from the end
+            for topic, values in r.values.items():
+                msgs = at.get((topic, t), [])
+                if len(msgs) < back:
+                    summary.mismatches.append(f'{topic}: no recorded output for the response '
+                                              f'to input {r.index} ({r.topic}, t={t})')
+                    continue
+                ref = np.asarray(msgs[-back].data, dtype=float).reshape(-1)
+                d = _values_deviation(ref, values)
+                summary.compared += 1
+                summary.deviation_by_topic[topic] = max(summary.deviation_by_topic.get(
+                    topic, 0.0), d)
+                worst = max(worst, d)
+    if summary.compared:
+        summary.max_deviation = worst
+
+
+def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,
+                params_file: str | Path, rate: str = 'fast',
+                node_name: str = bag_io.NODE_NAME, timeout: float = 10.0,
+                start_node: bool = False, node_args: Sequence[str] = (),
+                final_diagnostics: bool = True) -> LiveSummary:
+    """
+    Publish a bag's inputs to the node over loopback DDS, record and compare its outputs.
+
+    :param source: IN.mcap.
+    :param out: OUT.mcap (the inputs at their log times, then the outputs), or None.
+    :param params_file: the node's parameter file (its fingers name the output topics; the
+        node started with ``start_node`` uses it).
+    :param rate: ``'fast'`` (lockstep) or ``'recorded'``.
+    :param node_name: the node's name.
+    :param timeout: seconds to wait for the node to appear and for each reply.
+    :param start_node: start the node as a subprocess (stopped with SIGINT at the end).
+    :param node_args: more arguments for the started node, after ``--ros-args
+        --params-file PARAMS`` (e.g. ``['-p', 'timeouts.input:=0.0']``).
+    :param final_diagnostics: wait (up to one diagnostics period + 0.5 s) for a
+        ``/diagnostics`` published after the last input, for exact plan and rejection counts.
+    :return: the summary (plans and rejections from the node's planner status, relative to
+        the first status seen when connecting to a node already running).
+    :raises LiveReplayError: when the node does not appear or stops answering.
+    """
+    import compliance_planner.parameters as prm
+    if rate not in ('fast', 'recorded'):
+        raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
+    loopback_environment()
+    base, inputs, recorded = read_inputs(source, node_name=node_name)
+    summary = LiveSummary(skipped=base.skipped, rate=rate)
+    values = prm.read_parameter_file(params_file, node_name=node_name)
+    values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
+    diag_period = 1.0 / float(values['publish.diagnostics_rate'])
+    log = tempfile.TemporaryFile() if start_node else None
+    proc = _start_node(params_file, node_args, log) if start_node else None
+    driver = None
+    try:
+        driver = _Driver(node_name, values, timeout)
+        driver.connect(proc)
+        baseline = {'plans': 0, 'rejected_messages': 0}
+        if not start_node:  # counters of a node that ran before
+            driver.spin_until(lambda: driver.planner is not None, diag_period + 0.5)
+            if driver.planner is not None:
+                baseline = {k: int(driver.planner.get(k, 0)) for k in baseline}
+        start = time.perf_counter()
+        wall0 = time.monotonic()
+        t_first = inputs[0].log_time if inputs else 0
+        for i, m in enumerate(inputs):
+            pub = driver.publishers[m.topic]
+            if rate == 'recorded':
+                due = wall0 + (m.log_time - t_first) / 1e9
+                wait = max(0.0, due - time.monotonic())
+                driver.spin_until(lambda: False, wait)  # handles outputs while waiting
+            driver.window = {}
+            driver.current = i
+            pub.publish(m.data)
+            if rate == 'fast':
+                driver.barrier()
+                if m.topic == '/joint_states':  # no output confirms it: a second round trip
+                    driver.barrier()
+            else:
+                driver.executor.spin_once(timeout_sec=0.0)
+            window = driver.window
+            if driver.achieved_topic in window:
+                from rclpy.serialization import deserialize_message
+                from std_msgs.msg import Float64MultiArray
+                vals = {t: np.asarray(deserialize_message(d, Float64MultiArray).data,
+                                      dtype=float) for t, d in window.items()}
+                feasible = None
+                if driver.planner is not None and 'feasible' in driver.planner:
+                    feasible = driver.planner['feasible'] == 'True'
+                summary.responses.append(LiveResponse(i, m.topic, m.log_time, vals, feasible))
+        driver.barrier()
+        summary.wall_time_s = time.perf_counter() - start
+        if final_diagnostics:
+            seen = driver.diagnostics_seen
+            driver.spin_until(lambda: driver.diagnostics_seen > seen, diag_period + 0.5)
+        if driver.planner is not None:
+            summary.plans = int(driver.planner.get('plans', 0)) - baseline['plans']
+            summary.rejected = (int(driver.planner.get('rejected_messages', 0))
+                                - baseline['rejected_messages'])
+        summary.infeasible = sum(1 for r in summary.responses if r.feasible is False)
+        received = list(driver.received)
+    finally:
+        if driver is not None:
+            driver.close()
+        if proc is not None:
+            _stop_node(proc)
+            log.close()
+    summary.messages_in = len(inputs)
+    summary.messages_out = len(received)
+    if inputs:
+        summary.bag_duration_s = (inputs[-1].log_time - inputs[0].log_time) / 1e9
+    if out is not None:
+        produced = []
+        wall_first = received[0][1] if received else 0
+        for topic, wall_ns, data, index in received:
+            if rate == 'fast':
+                t = inputs[index].log_time if index >= 0 else t_first
+            else:
+                t = t_first + (wall_ns - wall_first)
+            produced.append((topic, t, data))
+        write_out(out, inputs, produced, node_name=node_name,
+                  metadata={'replay': f'live ({rate})', 'params': Path(params_file).name})
+    plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
+    if plan_recorded:
+        compare_responses(plan_recorded, summary.responses, summary)
+    return summary
+
+
+__all__ = ['compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',
+           'loopback_environment', 'node_command', 'replay_live']

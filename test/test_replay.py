@@ -1,0 +1,162 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Golden tests of the offline replay, the scenario generator and the replay command.
+
+The committed bags under test/data/ hold a scenario's inputs and the outputs the planner
+produced for them. Replaying them must reproduce those outputs to 1e-9; a change of the
+planning code that alters outputs fails here until the goldens are regenerated on purpose
+(see test/data/README.md).
+"""
+
+import io
+from pathlib import Path
+
+import compliance_planner.bag_io as bag_io
+import compliance_planner.replay as replay
+import compliance_planner.scenarios as scenarios
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / 'test' / 'data'
+PARAMS = ROOT / 'config' / 'allegro_right.yaml'
+TOLERANCE = 1e-9
+
+
+@pytest.mark.parametrize('name', scenarios.COMMITTED)
+def test_offline_replay_reproduces_the_goldens(name):
+    """Every output topic, message by message, within 1e-9 (text-equal for diagnostics)."""
+    summary = replay.replay_offline(DATA / f'{name}.mcap', None, params_file=PARAMS)
+    assert summary.compared == summary.messages_out > 0
+    assert not summary.mismatches, summary.mismatches
+    assert summary.max_deviation <= TOLERANCE, summary.report()
+
+
+@pytest.mark.parametrize('name', scenarios.COMMITTED)
+def test_committed_inputs_are_what_the_generator_makes(name):
+    """The inputs in test/data/ are regenerated bit for bit (the generator is deterministic)."""
+    generated = io.BytesIO()
+    scenarios.write_scenario(scenarios.build_scenario(name, PARAMS), generated)
+    ours = [(m.topic, m.log_time, m.data) for m in bag_io.read_messages(generated)]
+    committed = [(m.topic, m.log_time, m.data)
+                 for m in bag_io.read_messages(DATA / f'{name}.mcap', decode=False)
+                 if m.topic in bag_io.INPUT_TOPICS]
+    assert ours == committed
+
+
+def test_committed_bags_stay_small():
+    """About 1 MB at most in total."""
+    total = sum(p.stat().st_size for p in DATA.glob('*.mcap'))
+    assert total <= 1_100_000, f'{total} bytes under test/data'
+    assert (DATA / 'README.md').is_file()
+
+
+def test_scenarios_cover_the_behaviours():
+    """Rejections in nan_message, a finger out of contact, staleness, and a 1 kHz joint rate."""
+    summary = replay.replay_offline(DATA / 'nan_message.mcap', None, params_file=PARAMS)
+    assert summary.rejected == 2  # one NaN joint state, one NaN desired stiffness
+    loss = scenarios.build_scenario('contact_loss', PARAMS)
+    rows = [m[2]['poses'][2]['position']['x'] for m in loss.messages if m[0] == '/contacts']
+    assert rows[0] == rows[0] and rows[-1] != rows[-1]  # ring: in contact, then NaN
+    gap = scenarios.build_scenario('stale_gap', PARAMS)
+    times = [t for topic, t, _ in gap.messages if topic == '/joint_states']
+    assert max(b - a for a, b in zip(times, times[1:])) > 500_000_000  # > timeouts.input
+    sphere = scenarios.build_scenario('sphere_grasp', PARAMS)
+    times = [t for topic, t, _ in sphere.messages if topic == '/joint_states']
+    assert {b - a for a, b in zip(times, times[1:])} == {1_000_000}
+
+
+def test_a_changed_output_is_detected():
+    """Perturb one recorded value by 1e-6: the replay reports it and the command exits 1."""
+    src = DATA / 'sphere_grasp.mcap'
+    buf = io.BytesIO()
+    changed = False
+    with bag_io.BagRecorder(buf) as rec:
+        for m in bag_io.read_messages(src):
+            msg = m.message
+            if not changed and m.topic == '/fingers/index/stiffness':
+                data = list(msg.data)
+                data[0] += 1e-6
+                layout = {'dim': [{'label': d.label, 'size': d.size, 'stride': d.stride}
+                                  for d in msg.layout.dim], 'data_offset': 0}
+                msg = {'layout': layout, 'data': data}
+                changed = True
+            rec.write(m.topic, msg if isinstance(msg, dict) else m.data, m.log_time)
+    summary = replay.replay_offline(io.BytesIO(buf.getvalue()), None, params_file=PARAMS)
+    assert summary.deviation_by_topic['/fingers/index/stiffness'] == pytest.approx(1e-6)
+    assert summary.max_deviation > TOLERANCE
+
+
+def test_replay_command(tmp_path, capsys):
+    """CLI: summary printed, OUT.mcap written with inputs and outputs, exit 0 on the goldens."""
+    from compliance_planner.cli import EXIT_OK, main
+    out = tmp_path / 'out.mcap'
+    rc = main(['replay', str(DATA / 'nan_message.mcap'), '--out', str(out),
+               '--params', str(PARAMS)])
+    text = capsys.readouterr().out
+    assert rc == EXIT_OK, text
+    assert 'rejected:     2' in text and 'max deviation 0' in text
+    topics = {i.topic for i in bag_io.list_topics(out)}
+    assert '/joint_states' in topics and '/fingers/thumb/joint_stiffness' in topics
+    # OUT is itself a golden: replaying it reproduces its outputs
+    again = replay.replay_offline(out, None, params_file=PARAMS)
+    assert again.max_deviation <= TOLERANCE and not again.mismatches
+
+
+def test_replay_skips_unknown_topics_and_accepts_short_type_names(tmp_path, capsys):
+    """A foreign bag: pkg/Type schema names, an unknown topic and a wrong-type topic."""
+    from mcap_ros2.writer import Writer
+    path = tmp_path / 'foreign.mcap'
+    with open(path, 'wb') as f:
+        w = Writer(f)
+        js = w.register_msgdef('sensor_msgs/JointState',
+                               bag_io.load_schema_text('sensor_msgs/msg/JointState'))
+        arr = w.register_msgdef('std_msgs/Float64MultiArray',
+                                bag_io.load_schema_text(bag_io.FLOAT64_MULTI_ARRAY))
+        w.write_message('/joint_states', js, {'name': ['joint_0.0'], 'position': [0.1]},
+                        log_time=1)
+        w.write_message('/tf_like', arr, {'data': [1.0]}, log_time=2)
+        w.write_message('/contacts', arr, {'data': [1.0]}, log_time=3)  # wrong type
+        w.finish()
+    from compliance_planner.cli import main
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == 0
+    text = capsys.readouterr().out
+    assert 'messages in:  1' in text
+    assert 'skipped /tf_like' in text and 'skipped /contacts' in text
+
+
+def test_live_without_node_is_a_clear_error(capsys, ros_domain_id):
+    """--live with no node on the domain: the command says so and exits 2."""
+    pytest.importorskip('rclpy')
+    from compliance_planner.cli import EXIT_BAD_INPUT, main
+    rc = main(['replay', str(DATA / 'nan_message.mcap'), '--live', '--timeout', '1',
+               '--params', str(PARAMS)])
+    assert rc == EXIT_BAD_INPUT
+    assert 'no node answered' in capsys.readouterr().err
+
+
+def test_outputs_module_builds_the_node_layouts():
+    """The shared translation: labels and layouts of docs/node.md, in publish order."""
+    import compliance_planner.outputs as outputs
+    summary, inputs, recorded = replay.read_inputs(DATA / 'sphere_grasp.mcap')
+    msg = recorded['/fingers/index/joint_stiffness'][0].message
+    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [
+        ('joint_0.0,joint_1.0,joint_2.0,joint_3.0', 4, 16),
+        ('joint_0.0,joint_1.0,joint_2.0,joint_3.0', 4, 4)]
+    msg = recorded['/compliance_planner/achieved_stiffness'][0].message
+    assert [d.label for d in msg.layout.dim] == [outputs.OBJECT_LABEL] * 2
+    diag = recorded['/diagnostics'][0].message
+    assert {s.hardware_id for s in diag.status} == {'palm_link'}
+    assert '/compliance_planner/markers' in recorded

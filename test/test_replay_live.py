@@ -1,0 +1,139 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Golden test of the live replay: the node in its own process plans as the committed bags say.
+
+The node is started as ``python -m compliance_planner.planner_node --ros-args --params-file
+config/allegro_right.yaml`` plus three overrides that take the wall clock out of its outputs:
+no rate limits (``planner.max_stiffness_rate``, ``planner.max_joint_stiffness_rate`` = 0) and
+no staleness (``timeouts.input`` = 0). The node runs on the wall clock, so with the rate limits
+of allegro_right.yaml its ramps depend on how fast the replay goes; and in these short bags no
+golden plan ever reaches its target under those limits (every committed plan output is
+mid-ramp), so the committed output values cannot be compared with a live node directly.
+
+Compared, for a committed bag's inputs replayed in lockstep (``rate='fast'``):
+
+- which inputs cause a plan, and the plan, rejection and infeasible counts: live == the
+  committed goldens (their offline replay, which reproduces them to 1e-9);
+- per plan, matched by the input that caused it: the finger ``stiffness``, ``joint_stiffness``,
+  ``joint_stiffness_diagonal`` and ``~/achieved_stiffness`` the node publishes, against the
+  offline replay (the same OfflineNode that reproduces the goldens) of the same inputs with the
+  same three overrides, to 1e-9.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+from conftest import ros_env
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+pytest.importorskip('pinocchio')
+
+import compliance_planner.bag_io as bag_io  # noqa: E402, I100, I202
+import compliance_planner.replay as replay  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / 'test' / 'data'
+PARAMS = ROOT / 'config' / 'allegro_right.yaml'
+TOLERANCE = 1e-9
+#: Overrides that make the node's plan outputs independent of wall-clock timing.
+UNTIMED = ['-p', 'planner.max_stiffness_rate:=0.0', '-p', 'planner.max_joint_stiffness_rate:=0.0',
+           '-p', 'timeouts.input:=0.0']
+
+
+@pytest.fixture
+def node_process(ros_domain_id):
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    cmd = [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
+           '--params-file', str(PARAMS), *UNTIMED]
+    proc = subprocess.Popen(cmd, env=env, cwd=str(ROOT), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    yield proc
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _untimed_params(tmp_path: Path) -> Path:
+    """Write allegro_right.yaml with the three overrides of the live node."""
+    data = yaml.safe_load(PARAMS.read_text())
+    p = data['compliance_planner']['ros__parameters']
+    p['planner']['max_stiffness_rate'] = 0.0
+    p['planner']['max_joint_stiffness_rate'] = 0.0
+    p['timeouts']['input'] = 0.0
+    path = tmp_path / 'untimed.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _offline(bag: Path, params: Path):
+    """Return (plan steps by the input that caused them, messages by topic, summary)."""
+    node = replay.OfflineNode(params)
+    summary, inputs, _ = replay.read_inputs(bag)
+    produced = []
+    for i, m in enumerate(inputs):
+        produced += node.advance(m.log_time)
+        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    by_topic = {}
+    for topic, _, msg in produced:
+        by_topic.setdefault(topic, []).append(
+            np.asarray(msg.data, dtype=float) if hasattr(msg, 'data') else None)
+    plans = {s.cause: s for s in node.steps if s.planned and s.cause is not None}
+    return plans, by_topic, node
+
+
+@pytest.mark.parametrize('name', ['nan_message', 'contact_loss'])
+def test_live_replay_reproduces_the_golden_plans(name, node_process, tmp_path):
+    from compliance_planner.replay_live import replay_live
+    bag = DATA / f'{name}.mcap'
+    golden = replay.replay_offline(bag, None, params_file=PARAMS)
+    assert not golden.mismatches and golden.max_deviation <= TOLERANCE, golden.report()
+    golden_plans, _, _ = _offline(bag, PARAMS)
+    untimed = _untimed_params(tmp_path)
+    plans, expected, _ = _offline(bag, untimed)
+    assert sorted(plans) == sorted(golden_plans)  # the overrides change no trigger
+    out = tmp_path / 'live.mcap'
+    live = replay_live(bag, out, params_file=PARAMS, rate='fast', timeout=20.0)
+    assert node_process.poll() is None
+    assert [r.index for r in live.responses] == sorted(golden_plans)
+    assert (live.plans, live.rejected, live.infeasible) == (
+        golden.plans, golden.rejected, golden.infeasible)
+    compared = 0
+    worst = 0.0
+    for r in live.responses:
+        for topic, ordinal in plans[r.index].messages:
+            ref = expected[topic][ordinal]
+            got = r.values[topic]
+            assert got.shape == ref.shape, topic
+            worst = max(worst, float(np.max(np.abs(got - ref), initial=0.0)))
+            compared += 1
+    assert compared == len(plans) * 13  # per plan: 4 fingers x 3 topics, achieved_stiffness
+    assert worst <= TOLERANCE, f'max deviation {worst:.3g} over {compared} messages'
+    # OUT holds the inputs and what the node published
+    topics = {i.topic for i in bag_io.list_topics(out)}
+    assert {'/joint_states', '/fingers/ring/stiffness', '/diagnostics'} <= topics
