@@ -338,6 +338,36 @@ def grasp_map(grasp: Grasp, *, passive: bool | None = None) -> FloatArray:
     return grasp_map_from_geometry(grasp.space, st, R_all, r_all, select)
 
 
+def check_grasp_finite(grasp: Grasp) -> None:
+    """
+    Raise if a number of the grasp is NaN or infinite (a grasp built in code is not checked).
+
+    Checks the compliance centre's pose and every contact's pose, fixed stiffness, preload force
+    and lower bound; an upper bound may be inf (none) but not NaN.
+
+    :param grasp: the grasp.
+    :raises InputError: naming the first contact and field that is not finite.
+    """
+    values = [('compliance_center.position', grasp.center.position),
+              ('compliance_center.rotation', grasp.center.rotation)]
+    for c in grasp.contacts:
+        values += [(f'contacts[{c.name}].position', c.pose.position),
+                   (f'contacts[{c.name}].rotation', c.pose.rotation),
+                   (f'contacts[{c.name}].stiffness', c.stiffness),
+                   (f'contacts[{c.name}].force', c.force),
+                   (f'contacts[{c.name}].lower', c.lower)]
+    for name, value in values:
+        if value is None:
+            continue
+        arr = np.asarray(value, dtype=float)
+        if not np.isfinite(arr).all():
+            bad = np.argwhere(~np.isfinite(arr))[0].tolist()
+            raise InputError(name, f'non-finite value {arr[tuple(bad)]} at index {bad}')
+    for c in grasp.contacts:
+        if c.upper is not None and np.isnan(np.asarray(c.upper, dtype=float)).any():
+            raise InputError(f'contacts[{c.name}].upper', 'NaN bound (use inf for none)')
+
+
 def grasp_length(grasp: Grasp, r_all: FloatArray | None = None) -> float:
     """
     Return a characteristic length L of the grasp: the largest contact distance from the centre.

@@ -31,6 +31,26 @@ contribution (the most even springs), by a small proximal term followed by an ex
 the free springs. Feasibility is decided on the residual with a tolerance, never with exact
 equalities (an exact equality LP calls about 1 in 64 truly feasible random grasps infeasible).
 
+Feasibility tolerance: a plan is feasible when ``||W^1/2 S r|| <= 1e-8 * max(||W^1/2 S b_des||,
+||W^1/2 S b_achieved||, ||W^1/2 S b_fixed||)`` (plus 1e-300), all in the same weighted, scaled
+units; with weights also ``|| |A| K_ff ||`` (the springs' contributions before they cancel,
+which the diagonals bound when every weight is 1). It never uses a norm of A: one large column
+(a soft finger's torsion, scaled by 1/L^2 in a small grasp) would inflate it. An infeasible
+plan names its culprits in order of weighted residual, at least enough of them for the rest to
+be within the tolerance (never none).
+
+Box solves: springs fixed by their bounds (lo == hi) are substituted out; daqp solves in units
+of each column's norm, with one step of iterative refinement (it works on the normal
+equations); the polish of the proximal solution counts a spring as free relative to the
+problem's spring scale, and when its step leaves the bounds walks to them instead of giving up.
+
+Inputs: a grasp built in code is checked for NaN and inf where it costs nothing on the hot path
+(B and the fixed part are tested; :func:`~compliance_planner.grasp.check_grasp_finite` then
+names the field). Bounds must be 0 <= min <= max with a finite min, of one per planned spring
+(or a scalar). A grasp without planned springs (no contacts, or only passive ones) plans no
+springs: achieved = the fixed part, feasible when that is the desired stiffness, culprits
+otherwise.
+
 Fast path (the node plans at up to 1 kHz). When the requested rows of the scaled B have full
 column rank the bounded least-squares minimizer is unique, so "most even" has nothing to
 choose and the proximal term and polish are skipped: the same minimizer is computed directly.
@@ -40,9 +60,7 @@ the rank is the one the SVD would count); otherwise the rank comes from singular
 before. With that factor, if cond <= 1e4, the unconstrained minimizer is solved on the normal
 equations with one refinement step and kept when it lies within the bounds (then it is also
 the bounded minimizer); else NNLS (no upper bounds) or daqp solves the box problem exactly.
-Rank-deficient problems (e.g. 10 fingers, 30 springs for rank 20) keep proximal + polish. The
-feasibility scale uses ||A||_F (free from H) where it used ||A||_2; they differ by at most
-sqrt(rank), and only the 1e-8 tolerance depends on it.
+Rank-deficient problems (e.g. 10 fingers, 30 springs for rank 20) keep proximal + polish.
 
 Per-plan cost (each numpy or LAPACK call costs about a microsecond at these sizes, so the hot
 path counts calls): what depends only on the sign pattern of the rows (the classification
@@ -63,8 +81,8 @@ from typing import NamedTuple
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.grasp import (
-    contact_geometry, Grasp, grasp_length, grasp_map_from_geometry, grasp_structure,
-    GraspStructure, spring_axes,
+    check_grasp_finite, contact_geometry, Grasp, grasp_length, grasp_map_from_geometry,
+    grasp_structure, GraspStructure, spring_axes,
 )
 from compliance_planner.spatial import (
     check_finite, check_symmetric, element_names, elements_to_symmetric, FloatArray, Pose,
@@ -82,7 +100,8 @@ CLASSES = ('zero', 'positive', 'negative', 'free')
 
 #: An entry of the scaled B smaller than this times the largest entry counts as zero.
 CLASSIFICATION_RTOL = 1e-9
-#: A plan is feasible when its weighted scaled residual is below this times the target's size.
+#: A plan is feasible when its weighted scaled residual is below this times the largest of the
+#: target's, the achieved and the fixed stiffness's sizes (same units; see the module text).
 FEASIBILITY_RTOL = 1e-8
 #: Relative size of the proximal term that selects the most even springs.
 PROXIMAL_RTOL = 1e-4
@@ -160,10 +179,22 @@ class _RowClasses(NamedTuple):
 _ROW_CLASSES: dict = {}
 
 
-def _row_classes(space: str, B_scaled: FloatArray) -> _RowClasses:
-    """Return the (cached) classes of the rows of the scaled B (:func:`classify_rows`)."""
+def _row_classes(space: str, B_scaled: FloatArray) -> _RowClasses | None:
+    """
+    Return the (cached) classes of the rows of the scaled B (:func:`classify_rows`).
+
+    None when B_scaled holds a NaN or an inf (its largest magnitude, which the classes need
+    anyway, is then not finite): the caller names the input.
+    """
     n_e = B_scaled.shape[0]
-    signs = _row_signs(B_scaled) if B_scaled.size else np.zeros(2 * n_e, dtype=bool)
+    if B_scaled.size:
+        extremes = np.concatenate((B_scaled.max(axis=1), -B_scaled.min(axis=1)))
+        peak = float(extremes.max())
+        if not math.isfinite(peak):
+            return None
+        signs = extremes > CLASSIFICATION_RTOL * peak  # = _row_signs(B_scaled)
+    else:
+        signs = np.zeros(2 * n_e, dtype=bool)
     key = (space, signs.tobytes())
     rc = _ROW_CLASSES.get(key)
     if rc is not None:
@@ -320,6 +351,9 @@ def _analyze(grasp: Grasp) -> _Prepared:
     s = _row_scale(grasp.space, L)
     Bs = B * s[:, None]
     rows = _row_classes(grasp.space, Bs)
+    if rows is None:  # a NaN or an inf in B: name the input (a grasp built in code)
+        check_grasp_finite(grasp)
+        raise InputError('contacts', 'the grasp map is not finite (lever arms overflow)')
     cert = _certify(Bs)
     rank = len(st.planned_names) if cert is not None else _rank(Bs)
     an = Analysis(space=grasp.space, axes=grasp.axes, elements=element_names(grasp.space),
@@ -345,7 +379,13 @@ def _prepared_from(grasp: Grasp, an: Analysis) -> _Prepared:
 
 def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | None = None,
             n_planned: int | None = None) -> tuple[FloatArray, FloatArray]:
-    """Return per-spring bounds of the planned springs (default [0, inf))."""
+    """
+    Return per-spring bounds of the planned springs (default [0, inf)).
+
+    :raises ShapeError: when a contact's bounds or the call's (a scalar or one per planned
+        spring) have the wrong size.
+    :raises InputError: unless 0 <= min <= max, min finite, max not NaN, for every spring.
+    """
     if lower is None and upper is None and all(
             c.lower is None and c.upper is None for c in grasp.contacts):
         n = len(grasp.spring_names(passive=False)) if n_planned is None else n_planned
@@ -355,21 +395,34 @@ def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | N
         if c.passive:
             continue
         n = len(spring_axes(grasp.space, c.model))
-        lo.append(np.zeros(n) if c.lower is None else np.asarray(c.lower, dtype=float))
-        hi.append(np.full(n, np.inf) if c.upper is None else np.asarray(c.upper, dtype=float))
+        lo.append(np.zeros(n) if c.lower is None else _bound_array(
+            f'contacts[{c.name}].lower', c.lower, n))
+        hi.append(np.full(n, np.inf) if c.upper is None else _bound_array(
+            f'contacts[{c.name}].upper', c.upper, n))
     lo_v = np.concatenate(lo) if lo else np.zeros(0)
     hi_v = np.concatenate(hi) if hi else np.zeros(0)
     if lower is not None:
-        lo_v = np.maximum(lo_v, np.asarray(lower, dtype=float))
+        lo_v = np.maximum(lo_v, _bound_array('lower', lower, lo_v.size, scalar=True))
     if upper is not None:
-        hi_v = np.minimum(hi_v, np.asarray(upper, dtype=float))
-    if np.any(lo_v < 0) or np.any(hi_v < lo_v) or np.any(np.isnan(lo_v)) or np.any(
-            np.isnan(hi_v)):
-        bad = int(np.argmax((lo_v < 0) | (hi_v < lo_v) | np.isnan(lo_v) | np.isnan(hi_v)))
+        hi_v = np.minimum(hi_v, _bound_array('upper', upper, hi_v.size, scalar=True))
+    # (NaN fails every comparison, so "not (0 <= lo <= hi)" also catches a NaN)
+    bad_mask = ~((lo_v >= 0) & (hi_v >= lo_v)) | np.isinf(lo_v)
+    if bad_mask.any():
+        bad = int(np.argmax(bad_mask))
         name = grasp.spring_names(passive=False)[bad]
         raise InputError(f'bounds of {name}',
-                         f'need 0 <= min <= max, got [{lo_v[bad]}, {hi_v[bad]}]')
+                         f'need 0 <= min <= max with a finite min, got [{lo_v[bad]}, '
+                         f'{hi_v[bad]}]')
     return lo_v, hi_v
+
+
+def _bound_array(field_name: str, value, n: int, *, scalar: bool = False) -> FloatArray:
+    """Return bounds as a float array of shape (n,) (a scalar too when allowed)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (n,) or (scalar and arr.ndim == 0):
+        return arr
+    raise ShapeError(field_name, f'({n},) one per planned spring' + (' or a scalar' if scalar
+                                                                     else ''), str(arr.shape))
 
 
 @lru_cache(maxsize=64)
@@ -387,24 +440,63 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
     Solve min ||A k - y||^2 + ||reg * k||^2 subject to lo <= k <= hi.
 
     NNLS on the shifted variable when there are no upper bounds, else a box-constrained active
-    set on the normal equations (daqp, falling back to scipy's BVLS).
+    set on the normal equations (daqp, falling back to scipy's BVLS). Springs fixed by their
+    bounds (lo == hi) are substituted out first: BVLS rejects them, and their columns (which
+    may be huge, e.g. a torsion spring scaled by 1/L^2) would only spoil the conditioning of
+    the normal equations that daqp works on.
     """
     n = A.shape[1]
+    if not np.any(np.isfinite(hi)):
+        if reg is not None:
+            A = np.vstack([A, np.diag(reg)])
+            y = np.concatenate([y, np.zeros(n)])
+        z, _ = nnls(A, y - A @ lo, maxiter=50 * max(n, 1))
+        return lo + z
+    fixed = lo == hi
+    if fixed.any():
+        k = np.array(lo, dtype=float)
+        free = ~fixed
+        if free.any():
+            k[free] = _box_lsq(A[:, free], y - A[:, fixed] @ k[fixed], k[free], hi[free],
+                               None if reg is None else reg[free])
+        return k
     if reg is not None:
         A = np.vstack([A, np.diag(reg)])
         y = np.concatenate([y, np.zeros(n)])
-    if not np.any(np.isfinite(hi)):
-        z, _ = nnls(A, y - A @ lo, maxiter=50 * max(n, 1))
-        return lo + z
     try:
         import daqp
-        H = A.T @ A
+        # in units of each column's norm (unit diagonal of H): daqp's tolerances are absolute,
+        # so a spring whose column is 1e-6 of the others' (a soft finger's torsion at 1/L^2 in
+        # a large grasp) would otherwise be left at its bound
+        d = np.sqrt(np.einsum('ij,ij->j', A, A))
+        d = np.where(d > 0, d, 1.0)
+        A_d = A / d
+        H = A_d.T @ A_d
         H = 0.5 * (H + H.T)
-        f = -(A.T @ y)
-        x, _, flag, _ = daqp.solve(H, f, np.zeros((0, n)), np.where(np.isfinite(hi), hi, 1e30),
-                                   lo.copy(), np.zeros(n, dtype=np.int32))
+        f = -(A_d.T @ y)
+        upper = np.where(np.isfinite(hi), hi * d, 1e30)
+        lower = lo * d
+        sense = np.zeros(n, dtype=np.int32)
+        u, _, flag, _ = daqp.solve(H, f, np.zeros((0, n)), upper, lower.copy(), sense)
         if flag == 1:
-            return np.clip(np.asarray(x, dtype=float), lo, hi)
+            u = np.clip(np.asarray(u, dtype=float), lower, upper)
+            # one step of iterative refinement: daqp works on the normal equations, whose
+            # rounding (cond(A)^2 eps relative to the target) can leave a residual of 1e-8 of
+            # a reachable target and springs of 1e-9 of the largest at the wrong bound; the
+            # same QP on the residual, in the box around u, has that error relative to the
+            # residual instead. Kept when it lowers the residual.
+            r = y - A_d @ u
+            k = np.clip(u / d, lo, hi)
+            r_norm = _norm(r)
+            if r_norm <= 1e-12 * _norm(y):  # exact to rounding already
+                return k
+            du, _, flag, _ = daqp.solve(H, -(A_d.T @ r), np.zeros((0, n)), upper - u,
+                                        lower - u, sense)
+            if flag == 1:
+                k2 = np.clip((u + np.asarray(du, dtype=float)) / d, lo, hi)
+                if _norm(A @ k2 - y) < _norm(A @ k - y):
+                    return k2
+            return k
     except ImportError:  # pragma: no cover - daqp is a declared dependency
         pass
     from scipy.optimize import lsq_linear
@@ -457,19 +549,11 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
     # proximal term: least norm in units of each column's contribution (most even springs)
     k_reg = _box_lsq(A, y, lo, hi, PROXIMAL_RTOL * sigma * col / sigma)
     candidates = [k_reg]
-    # exact polish on the springs strictly inside their bounds: min-norm least squares
-    span = np.maximum(np.abs(k_reg), 1.0)
-    free = (k_reg > lo + 1e-12 * span) & (k_reg < hi - 1e-12 * span)
-    if np.any(free):
-        k_pol = k_reg.copy()
-        k_pol[~free] = np.where(np.abs(k_reg[~free] - lo[~free]) <= np.abs(
-            k_reg[~free] - hi[~free]), lo[~free], hi[~free])
-        rhs = y - A[:, ~free] @ k_pol[~free]
-        z, *_ = np.linalg.lstsq(A[:, free] / col[free], rhs, rcond=1e-12)
-        k_pol[free] = z / col[free]
-        slack = 1e-9 * np.maximum(np.abs(k_pol), 1.0)
-        if np.all(k_pol >= lo - slack) and np.all(k_pol <= hi + slack):
-            candidates.insert(0, np.clip(k_pol, lo, hi))
+    # the problem's spring scale: the largest spring, or the springs that the target takes
+    k_scale = max(float(np.max(np.abs(k_reg))), _norm(y) / sigma, 1e-300)
+    k_pol = _polish(A, y, lo, hi, k_reg, col, k_scale)
+    if k_pol is not None:
+        candidates.insert(0, k_pol)
     residuals = [float(np.linalg.norm(A @ k - y)) for k in candidates]
     best = min(residuals)
     scale = float(np.linalg.norm(y)) + sigma * float(np.max(np.abs(k_reg), initial=0.0))
@@ -479,6 +563,50 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
     k_exact = _box_lsq(A, y, lo, hi, None)
     return k_exact if np.linalg.norm(A @ k_exact - y) < best else candidates[int(
         np.argmin(residuals))]
+
+
+def _polish(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, k0: FloatArray,
+            col: FloatArray, k_scale: float) -> FloatArray | None:
+    """
+    Return k0 polished: the min-norm least squares on its springs strictly inside the bounds.
+
+    "Inside" is relative to the problem's spring scale ``k_scale`` (an absolute floor would
+    call every spring of a tiny target "at its bound" and leave the proximal bias). The
+    min-norm step (in units of each column's contribution) is taken whole when it stays within
+    the bounds (to 1e-9); otherwise only as far as the bounds allow, the springs it stops at
+    are fixed there and the step is solved again on the rest (an active-set walk: the residual
+    never grows along it, so the proximal bias is still removed when the step leaves the box).
+
+    :return: the polished springs within [lo, hi], or None when no spring is inside.
+    """
+    span = np.maximum(np.abs(k0), k_scale)
+    free = (k0 > lo + 1e-12 * span) & (k0 < hi - 1e-12 * span)
+    if not np.any(free):
+        return None
+    k = k0.copy()
+    k[~free] = np.where(np.abs(k0[~free] - lo[~free]) <= np.abs(k0[~free] - hi[~free]),
+                        lo[~free], hi[~free])
+    for _ in range(k.size):
+        rhs = y - A[:, ~free] @ k[~free]
+        z, *_ = np.linalg.lstsq(A[:, free] / col[free], rhs, rcond=1e-12)
+        target = k.copy()
+        target[free] = z / col[free]
+        slack = 1e-9 * np.maximum(np.abs(target), k_scale)
+        if np.all(target >= lo - slack) and np.all(target <= hi + slack):
+            return np.clip(target, lo, hi)
+        # walk toward the target until the first spring reaches a bound; fix it there
+        d = target - k
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t_each = np.where(d < 0, (lo - k) / d, np.where(d > 0, (hi - k) / d, np.inf))
+        t_each = np.where(free, np.maximum(t_each, 0.0), np.inf)
+        t = min(float(t_each.min()), 1.0)
+        k = np.clip(k + t * d, lo, hi)
+        stop = free & (t_each <= t)
+        k[stop] = np.where(d[stop] < 0, lo[stop], hi[stop])
+        free &= ~stop
+        if not np.any(free):
+            break
+    return np.clip(k, lo, hi)
 
 
 @dataclass(frozen=True)
@@ -598,7 +726,12 @@ def _fixed_stiffness(grasp: Grasp) -> FloatArray:
     if all(c.stiffness is None and c.force is None for c in grasp.contacts):
         return np.zeros((grasp.dim, grasp.dim))
     K_geo = preload_stiffness(grasp)
-    return passive_stiffness(grasp) + 0.5 * (K_geo + K_geo.T)
+    K_fixed = passive_stiffness(grasp) + 0.5 * (K_geo + K_geo.T)
+    if not np.isfinite(K_fixed).all():  # name the input (a grasp built in code)
+        check_grasp_finite(grasp)
+        raise InputError('contacts', 'the passive and preload stiffness is not finite '
+                                     '(overflow)')
+    return K_fixed
 
 
 def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
@@ -616,8 +749,11 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     :param upper: extra upper bounds per planned spring, e.g. from joint limits.
     :param with_ranges: also compute every element's achievable range.
     :param analysis: a precomputed :func:`analyze_grasp` of this grasp.
-    :return: the plan.
-    :raises InputError: when no desired stiffness is given or an input is invalid.
+    :return: the plan; a grasp without planned springs gives one with no springs.
+    :raises InputError: when no desired stiffness is given or an input is invalid (NaN, inf,
+        asymmetric, negative weight, bounds outside 0 <= min <= max or an infinite min, a NaN
+        or inf in the grasp's poses, fixed stiffnesses or preload forces).
+    :raises ShapeError: when an array (desired, weights, bounds) has the wrong shape.
     """
     n = grasp.dim
     if desired is None:
@@ -677,10 +813,10 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     if cert is None and not negligible and n_nonzero:
         cert = _certify(A[nonzero_rows])
     if cert is not None:
-        requested_rank, scale_A = n_k, cert.frobenius
+        requested_rank = n_k
     else:
         sv = _singular_values(A[nonzero_rows]) if n_nonzero else np.zeros(0)
-        requested_rank, scale_A = _rank_of(sv), math.sqrt(float(sv @ sv))
+        requested_rank = _rank_of(sv)
     # springs can never break x_rx + y_ry + z_rz = 0 (eq. 11: d . (r x d) = 0 for every spring),
     # so asking all three costs one equation that no extra spring could supply
     structural = int(trace_requested)
@@ -695,13 +831,17 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     if has_fixed:
         achieved += b_fixed
     residual = achieved - b_des
+    # feasibility tolerance, relative to the sizes of the target, the achieved and the fixed
+    # stiffness in the same weighted, scaled units as the residual (never to a norm of A,
+    # which a single large column such as a soft finger's torsion at 1/L^2 inflates)
+    size = max(_norm(sw * b_des) if has_fixed else _norm(y), _norm(sw * achieved))
     if has_fixed:
-        size = _norm(sw * b_des) + _norm(sw * b_fixed)
-    else:
-        size = _norm(y)  # y = sw * b_des here
-    # every solver returns k within [lo, hi] and lo >= 0, so max |k| = max k
-    k_max = float(k.max()) if n_k else 0.0
-    size = max(size, scale_A * k_max)
+        size = max(size, _norm(sw * b_fixed))
+    if W is not None and n_k:
+        # weights may keep off-diagonals whose diagonals are don't-care: the rounding of
+        # B k there is relative to the springs' contributions before they cancel, |A| k
+        # (without weights the diagonals, which never cancel, bound it: no term needed)
+        size = max(size, _norm(np.abs(A) @ k))
     tol = FEASIBILITY_RTOL * size + 1e-300
     feasible = _norm(sw * residual) <= tol
     culprits: tuple[Culprit, ...] = ()
@@ -762,7 +902,7 @@ def _norm(v: FloatArray) -> float:
 
 def _negligible_rows(A: FloatArray, rows: npt.NDArray[np.bool_]) -> bool:
     """Return True when dropping these rows cannot move A's singular values beyond rounding."""
-    if not rows.any():
+    if not rows.any() or not A.size:
         return True
     return float(np.abs(A[rows]).max()) <= 1e-13 * max(float(np.abs(A).max()), 1e-300)
 
@@ -794,16 +934,29 @@ _TRACE_ROWS = np.array([element_names('spatial').index(e) for e in ('x_rx', 'y_r
 
 def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
               n_requested: int, requested_rank: int, missing: int) -> list[Culprit]:
-    """Name the elements that the nearest plan misses, each with a reason."""
+    """
+    Name the elements that the nearest plan misses, each with a reason.
+
+    Elements in order of their weighted residual: every one above max(tol, 1e-6 of the
+    largest), and at least as many as it takes for the rest's residual norm to be within tol
+    (so that a residual spread thinly over many elements, none above tol but together above
+    it, still names the elements that make the plan infeasible; never none).
+    """
     out = []
     weighted = np.abs(sw * residual)
     threshold = max(tol, 1e-6 * float(np.max(weighted, initial=0.0)))
+    order = np.argsort(-weighted)
+    # rest[j] = norm of the residual without the j largest elements
+    tail = np.cumsum((weighted[order] ** 2)[::-1])[::-1]
+    rest = np.sqrt(np.append(tail, 0.0))
+    n_needed = max(1, int(np.argmax(rest <= tol)))
     trace_asked = trace_gap = 0.0
     if an.space == 'spatial':
         trace_asked = float(np.sum(b_des[_TRACE_ROWS]))
         trace_gap = float(np.sum(sw[_TRACE_ROWS] * (b_des - b_fixed)[_TRACE_ROWS]))
-    for i in np.argsort(-weighted):
-        if weighted[i] <= threshold:
+    extremes = None  # every element's range over the spring box, built once when needed
+    for rank, i in enumerate(order):
+        if weighted[i] <= threshold and rank >= n_needed:
             break
         e = an.elements[i]
         cls = an.classification[e]
@@ -831,17 +984,22 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
                 reason = (f'{e} can only be at most {_fmt(fixed)} with these contacts; '
                           f'{_fmt(v)} was asked')
         else:
-            row = _classified_rows(an)[i]
-            low = float(_element_extreme(row, lo, hi, +1)) + fixed
-            high = float(-_element_extreme(row, lo, hi, -1)) + fixed
+            if extremes is None:
+                extremes = _element_extremes(_classified_rows(an), lo, hi)
+            low = float(extremes[0][i]) + fixed
+            high = float(extremes[1][i]) + fixed
             if v < low - 1e-9 * max(abs(low), 1.0) or v > high + 1e-9 * max(abs(high), 1.0):
                 reason = (f'{e} can only reach [{_fmt(low)}, {_fmt(high)}] within the spring '
                           f'bounds; {_fmt(v)} was asked')
             elif missing > 0:
+                needed = requested_rank + missing
+                identity = ('' if needed == n_requested else
+                            ' (x_rx + y_ry + z_rz = 0 holds for any springs)')
                 reason = (f'{e} cannot be set independently of the other requested elements: '
-                          f'{n_requested} requested elements need {n_requested} independent '
-                          f'springs, these contacts give {requested_rank} ({missing} missing); '
-                          f'{_fmt(v)} was asked, {_fmt(float(achieved[i]))} is the nearest')
+                          f'{n_requested} requested elements need {needed} independent '
+                          f'springs{identity}, these contacts give {requested_rank} '
+                          f'({missing} missing); {_fmt(v)} was asked, '
+                          f'{_fmt(float(achieved[i]))} is the nearest')
             else:
                 reason = (f'{e} conflicts with the other requested elements under '
                           f'K_ff >= 0 and the spring bounds; {_fmt(v)} was asked, '
@@ -864,11 +1022,26 @@ def _classified_rows(an: Analysis) -> FloatArray:
     return np.where(np.abs(Bs) > tol, an.B, 0.0)
 
 
-def _element_extreme(row: FloatArray, lo: FloatArray, hi: FloatArray, sign: int) -> float:
-    """Return min over the box of sign * row . k (separable: each k at a bound)."""
-    c = sign * row
-    pos, neg = c > 0, c < 0
-    return float(np.sum(c[pos] * lo[pos]) + np.sum(c[neg] * hi[neg]))
+def _element_extremes(rows: FloatArray, lo: FloatArray, hi: FloatArray
+                      ) -> tuple[FloatArray, FloatArray]:
+    """
+    Return min and max over the spring box of every row . k (separable: each k at a bound).
+
+    :param rows: rows of B, shape (n_e, n_k).
+    :param lo: lower bounds, shape (n_k,), finite.
+    :param hi: upper bounds, shape (n_k,), inf for none.
+    :return: (low, high), each shape (n_e,); -inf / +inf where an unbounded spring counts.
+    """
+    unbounded = ~np.isfinite(hi)
+    hi_finite = np.where(unbounded, 0.0, hi)
+    pos = np.maximum(rows, 0.0)
+    neg = np.minimum(rows, 0.0)
+    low = pos @ lo + neg @ hi_finite
+    high = pos @ hi_finite + neg @ lo
+    if np.any(unbounded):
+        low = np.where(np.any(neg[:, unbounded] < 0.0, axis=1), -np.inf, low)
+        high = np.where(np.any(pos[:, unbounded] > 0.0, axis=1), np.inf, high)
+    return low, high
 
 
 def element_ranges(grasp: Grasp, *, analysis: Analysis | None = None,
@@ -898,11 +1071,10 @@ def element_ranges(grasp: Grasp, *, analysis: Analysis | None = None,
             raise InputError('element', f'unknown element {e!r}; known: {", ".join(an.elements)}')
     out: dict[str, tuple[float, float]] = {}
     if not hold:
-        B_clean = _classified_rows(an)
+        low, high = _element_extremes(_classified_rows(an), lo, hi)
         for e in names:
             i = index[e]
-            out[e] = (_element_extreme(B_clean[i], lo, hi, +1) + b_fixed[i],
-                      -_element_extreme(B_clean[i], lo, hi, -1) + b_fixed[i])
+            out[e] = (float(low[i] + b_fixed[i]), float(high[i] + b_fixed[i]))
         return out
     s = an.row_scale
     held = [index[e] for e in hold]

@@ -423,3 +423,244 @@ def test_ranges_of_elements_forced_zero_by_rounding():
     for e, c in an.classification.items():
         if c == 'zero':
             assert ranges[e] == (0.0, 0.0), e
+
+
+# ---------------------------------------------------------------------------------------------
+# regressions of the fuzzing findings (test/test_fuzz_core.py)
+
+def three_fingers(**contact):
+    """Return three point contacts on the axes, 5 cm from the centre."""
+    points = ([0.05, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, 0.05])
+    return Grasp('spatial', Pose.identity(), tuple(
+        Contact(f'c{i}', Pose(np.array(p), np.eye(3)), **contact)
+        for i, p in enumerate(points)))
+
+
+K_300 = np.diag([300.0, 300.0, 300.0, 1.0, 1.0, 1.0])
+
+
+@pytest.mark.parametrize('kwarg', ['lower', 'upper'])
+def test_bounds_of_the_wrong_length_raise_shape_error(kwarg):
+    from compliance_planner.errors import ShapeError
+    with pytest.raises(ShapeError, match=kwarg):
+        plan_grasp(three_fingers(), K_300, **{kwarg: np.ones(4)})
+    with pytest.raises(ShapeError, match=f'contacts\\[c0\\].{kwarg}'):
+        plan_grasp(three_fingers(**{kwarg: np.ones(2)}), K_300)
+    # a scalar applies to every spring
+    result = plan_grasp(three_fingers(), K_300, **{kwarg: 100.0})
+    assert result.spring_vector.shape == (9,)
+
+
+def test_infinite_lower_bound_is_rejected():
+    from compliance_planner.errors import InputError
+    with pytest.raises(InputError, match='finite min'):
+        plan_grasp(three_fingers(), K_300, lower=np.full(9, math.inf))
+
+
+@pytest.mark.parametrize('space', ['spatial', 'planar'])
+def test_grasp_without_contacts_plans_no_springs(space):
+    grasp = Grasp(space, Pose.identity(), ())
+    n = grasp.dim
+    result = plan_grasp(grasp, np.eye(n), with_ranges=True)
+    assert result.spring_vector.shape == (0,) and dict(result.springs) == {}
+    assert not result.feasible and result.culprits
+    assert all(c.classification == 'zero' for c in result.culprits)
+    assert_allclose(result.achieved_stiffness, 0.0)
+    assert result.rank == 0 and result.requested_rank == 0
+    assert plan_grasp(grasp, np.zeros((n, n))).feasible
+
+
+def test_grasp_with_only_passive_contacts_achieves_the_fixed_part():
+    from compliance_planner.stiffness_mapping import passive_stiffness
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('p', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)), stiffness=np.ones(3)),))
+    K_fixed = passive_stiffness(grasp)
+    result = plan_grasp(grasp, K_fixed)
+    assert result.feasible and result.culprits == ()
+    assert_allclose(result.achieved_stiffness, K_fixed)
+    assert result.spring_vector.shape == (0,)
+    other = plan_grasp(grasp, K_300)
+    assert not other.feasible
+    assert {c.element for c in other.culprits} >= {'x_x', 'y_y', 'z_z'}
+    assert_allclose(other.achieved_stiffness, K_fixed)
+
+
+@pytest.mark.parametrize('bad, field', [
+    ('position_nan', 'contacts[c0].position'), ('position_inf', 'contacts[c0].position'),
+    ('rotation_nan', 'contacts[c0].rotation'), ('force_nan', 'contacts[c0].force'),
+    ('passive_stiffness_nan', 'contacts[c0].stiffness'),
+    ('passive_position_nan', 'contacts[c0].position'),
+    ('center_nan', 'compliance_center.position')])
+def test_non_finite_grasp_raises_input_error_naming_the_field(bad, field):
+    from compliance_planner.errors import InputError
+    good = three_fingers()
+    c0, center = good.contacts[0], good.center
+    nan_position = np.array([math.nan, 0.0, 0.0])
+    if bad == 'position_nan':
+        c0 = Contact('c0', Pose(nan_position, np.eye(3)))
+    elif bad == 'position_inf':
+        c0 = Contact('c0', Pose(np.array([math.inf, 0.0, 0.0]), np.eye(3)))
+    elif bad == 'rotation_nan':
+        c0 = Contact('c0', Pose(c0.pose.position, np.full((3, 3), math.nan)))
+    elif bad == 'force_nan':
+        c0 = Contact('c0', c0.pose, force=np.array([math.nan, 0.0, 1.0]))
+    elif bad == 'passive_stiffness_nan':
+        c0 = Contact('c0', c0.pose, stiffness=np.array([math.nan, 1.0, 1.0]))
+    elif bad == 'passive_position_nan':
+        c0 = Contact('c0', Pose(nan_position, np.eye(3)), stiffness=np.ones(3))
+    else:
+        center = Pose(nan_position, np.eye(3))
+    grasp = Grasp('spatial', center, (c0,) + good.contacts[1:])
+    with np.errstate(all='ignore'), pytest.raises(InputError) as info:
+        plan_grasp(grasp, K_300)
+    assert info.value.field == field
+
+
+def test_bvls_fallback_handles_fixed_springs(monkeypatch):
+    # daqp failing sends the box problem to scipy's BVLS, which rejects lower == upper
+    import daqp
+    monkeypatch.setattr(daqp, 'solve', lambda H, f, *args: (np.zeros(len(f)), 0.0, -5, {}))
+    rng = np.random.default_rng(3)
+    grasp = random_grasp(rng, 4)
+    B = mapping(grasp)
+    lo, hi = np.zeros(12), np.full(12, 1000.0)
+    lo[[1, 5]] = hi[[1, 5]] = [0.0, 200.0]  # two springs fixed by their bounds
+    x = np.clip(rng.uniform(0, 1000, 12), lo, hi)
+    K = elements_to_symmetric(B @ x, 6)
+    result = plan_grasp(grasp, K, lower=lo, upper=hi)
+    assert_reproduces(result, K)
+    assert result.spring_vector[1] == 0.0 and result.spring_vector[5] == 200.0
+
+
+def soft_finger_in_a_tiny_grasp():
+    """Return the fuzz case: a soft finger 2 um from two contacts at the centre, and bounds."""
+    z, eye = np.zeros(3), np.eye(3)
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('c0', Pose(z, eye)), Contact('c1', Pose(z, eye), 'frictionless'),
+        Contact('c2', Pose(np.array([0.0, 0.0, 1.953125e-06]), eye), 'soft_finger')))
+    lower = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    upper = np.array([math.inf, 1e3, 1001.0, 0.0, 0.0, 1e3, 1001.0, 0.0])
+    return grasp, lower, upper
+
+
+def test_feasibility_tolerance_ignores_a_large_unused_column():
+    # the torsion column (1/L^2 = 2.6e11) made the tolerance 1e-8 * ||A||_F * max(k) = 2.6e6:
+    # a plan missing y_y by 1381 N/m was feasible. The target is reachable exactly.
+    grasp, lower, upper = soft_finger_in_a_tiny_grasp()
+    desired = np.zeros((6, 6))
+    desired[0, 0], desired[1, 1], desired[2, 2] = 1.53357090e-07, 1.07585351e-06, 2.0
+    desired[1, 3] = desired[3, 1] = -1.70618348e-12
+    desired[3, 3] = 3.33238961e-18
+    result = plan_grasp(grasp, desired, lower=lower, upper=upper)
+    assert result.feasible
+    assert max(abs(v) for v in result.residual.values()) <= 1e-9 * 2.0
+    # and a miss of 1381 N/m in y_y is one: infeasible, y_y named
+    far = desired.copy()
+    far[1, 1] += 1381.0
+    other = plan_grasp(grasp, far, lower=lower, upper=upper)
+    assert not other.feasible
+    assert other.culprits[0].element == 'y_y'
+
+
+def test_infeasible_plan_always_names_a_culprit():
+    # a residual spread thinly over the forced-zero elements: each below tol, the norm above
+    pts = ([0.05, 0.0, 0.0], [-0.025, 0.04, 0.0], [-0.025, -0.04, 0.0])
+    grasp = Grasp('spatial', Pose.identity(), tuple(
+        Contact(f'c{i}', Pose(np.array(p), np.eye(3))) for i, p in enumerate(pts)))
+    an = analyze_grasp(grasp)
+    names = element_names('spatial')
+    zero = [names.index(e) for e, c in an.classification.items() if c == 'zero']
+    reached = an.B @ np.full(9, 1000.0)
+    found_spread = False
+    for eps in np.geomspace(1e-9, 1e-3, 60):
+        b = reached.copy()
+        b[zero] = eps
+        result = plan_grasp(grasp, elements_to_symmetric(b, 6))
+        if result.feasible:
+            continue
+        assert result.culprits
+        assert {c.element for c in result.culprits} <= {names[i] for i in zero}
+        found_spread = found_spread or len(result.culprits) > 1
+    assert found_spread
+
+
+def test_tiny_reachable_target_is_polished():
+    # springs of 1e-7 N/m: an absolute 1 N/m floor in the polish left the proximal bias
+    z, eye = np.zeros(3), np.eye(3)
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('c0', Pose(np.array([0.0, 500.0, 0.0]), eye), 'soft_finger'),
+        Contact('c1', Pose(z, eye), 'frictionless', lower=np.zeros(1), upper=np.zeros(1))))
+    k = np.array([6.36961687e-07, 2.69786714e-07, 4.09735239e-08, 1.6125e-08, 0.0])
+    G = grasp_map(grasp)
+    desired = (G.T * k) @ G
+    result = plan_grasp(grasp, 0.5 * (desired + desired.T))
+    assert result.feasible, [c.reason for c in result.culprits]
+
+
+@pytest.mark.parametrize('scale', [1e-9, 1e-4, 1e4])
+def test_rank_deficient_plan_is_scale_invariant(scale):
+    # 10 fingers: proximal + polish; scaling the target scales the springs, whatever the units
+    rng = np.random.default_rng(5)
+    grasp = random_grasp(rng, 10, models=MODELS)
+    B = mapping(grasp)
+    x = rng.uniform(0, 1000, B.shape[1])
+    x[rng.random(x.size) < 0.3] = 0.0
+    K = elements_to_symmetric(B @ x, 6)
+    base = plan_grasp(grasp, K)
+    scaled = plan_grasp(grasp, K * scale)
+    assert base.feasible and scaled.feasible
+    assert_allclose(scaled.spring_vector, base.spring_vector * scale, rtol=0,
+                    atol=1e-6 * scale * base.spring_vector.max())
+
+
+@pytest.mark.parametrize('seed', range(24))
+def test_rank_deficient_round_trip_with_upper_bounds(seed):
+    # springs at their upper bounds: the polish of the proximal solution leaves the box, and
+    # the proximal bias (1e-8 relative) used to be returned: reachable, reported infeasible
+    rng = np.random.default_rng(seed)
+    contacts = []
+    for i in range(10):
+        model = MODELS[i % 3]
+        n = len(spring_axes('spatial', model))
+        contacts.append(Contact(
+            f'f{i}', Pose(rng.normal(size=3) * 0.05, rotation_exp(rng.normal(size=3))), model,
+            upper=rng.choice([300.0, 1000.0, np.inf], n)))
+    grasp = Grasp('spatial', Pose.identity(), tuple(contacts))
+    B = mapping(grasp)
+    hi = np.concatenate([c.upper for c in contacts])
+    x = np.minimum(rng.uniform(0, 1000, B.shape[1]), hi)
+    x[rng.random(x.size) < 0.2] = 0.0
+    K = elements_to_symmetric(B @ x, 6)
+    result = plan_grasp(grasp, K)
+    assert_reproduces(result, K)
+    assert np.all(result.spring_vector <= hi)
+
+
+def test_tiny_column_with_upper_bounds_is_solved():
+    # one soft finger 500 m away: its torsion column is 4e-6 of the others; daqp's absolute
+    # tolerances left the torsion at its bound (1.6e-6 relative miss) before column scaling
+    grasp = Grasp('spatial', Pose.identity(), (Contact(
+        'c0', Pose(np.array([-400.0, -250.0, 150.0]), rotation_exp([0.3, -0.2, 0.5])),
+        'soft_finger', lower=np.array([1.0, 50.0, 0.0, 0.0]),
+        upper=np.array([1e6, 1050.0, 0.0, 1e6])),))
+    k = np.array([9340.0, 849.0, 0.0, 7755.0])
+    G = grasp_map(grasp)
+    K = (G.T * k) @ G
+    result = plan_grasp(grasp, 0.5 * (K + K.T))
+    assert result.feasible, [c.reason for c in result.culprits]
+    assert_allclose(result.spring_vector, k, rtol=1e-6)
+
+
+@pytest.mark.parametrize('upper', [[0.0, 0.0, 10.0, 10.0], [10.0] * 4, None])
+def test_soft_finger_near_the_centre_with_upper_bounds(upper):
+    # r = 1 mm: the torsion column (1/L^2 = 1e6) swamped the normal spring in daqp's normal
+    # equations (k_z = 1.7e-6 instead of 1, reported infeasible) before column scaling
+    R = np.array([[-1.0, -2.0, 2.0], [2.0, 1.0, 2.0], [-2.0, 2.0, 1.0]]) / 3.0
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('c0', Pose(np.array([0.0, 0.0, 1e-3]), R), 'soft_finger', lower=np.zeros(4),
+                upper=None if upper is None else np.array(upper)),))
+    G = grasp_map(grasp)
+    K = (G.T * np.array([0.0, 0.0, 1.0, 1.0])) @ G
+    result = plan_grasp(grasp, 0.5 * (K + K.T))
+    assert result.feasible, [c.reason for c in result.culprits]
+    assert_allclose(result.spring_vector, [0.0, 0.0, 1.0, 1.0], rtol=0, atol=1e-9)
