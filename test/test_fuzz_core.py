@@ -1,0 +1,689 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Property-based fuzzing of the planning core (hypothesis).
+
+Grasps are random, degenerate ones on purpose: coincident contacts, contacts at the centre,
+collinear and coplanar contacts, length scales from 1e-9 m to 1e6 m, every contact model,
+passive contacts, preloads, per-contact and per-call spring bounds (some invalid). Desired
+stiffnesses are reachable, random symmetric (indefinite too), PSD, zero, asymmetric, NaN, inf,
+of the wrong shape, with magnitudes up to 1e12. Weights are random, some invalid.
+
+Properties checked on every example (:func:`check_plan_case`):
+
+1. ``plan_grasp`` either returns or raises one of the documented errors
+   (:class:`~compliance_planner.errors.CompliancePlannerError` and subclasses); an invalid
+   input (NaN, inf, asymmetry, wrong shape, negative weight, bad bound) must raise, a valid
+   one must not raise ``InputError``/``ShapeError``.
+2. Every returned spring is finite and within the combined bounds (contact's and call's).
+3. The achieved K_o is finite and symmetric; it is PSD (to rounding, after the unit scaling
+   diag(1, 1/L) that makes its blocks comparable) when no contact has a preload force. With
+   preloads, the term of eq. 4 may legitimately make K_o indefinite: only symmetry is claimed.
+4. The achieved K_o equals G^T K_f G + sym(K_geo) recomputed here from the springs with an
+   independent grasp map; the reported residual equals achieved - desired.
+5. A plan reported feasible reproduces the target on every weighted element (to 1e-6 of the
+   magnitudes summed in that element); a target built from springs inside the bounds is
+   reported feasible when B is well conditioned.
+
+Inputs that hit a known bug (``KNOWN_BUGS``) are kept out of these properties and pinned by a
+strict xfail test (remove the xfail and the exclusion when fixed). The ``test_bug_*`` tests
+without xfail pin bugs that this fuzzing found and that are fixed (regression tests).
+
+``make test`` runs a bounded, derandomized number of examples; ``bench/fuzz_long.py`` runs the
+same properties for >= 1e5 examples.
+"""
+
+import copy
+import math
+
+from compliance_planner.errors import (
+    CompliancePlannerError, GraspFileError, InputError, ShapeError,
+)
+from compliance_planner.grasp import Contact, Grasp, spring_axes
+from compliance_planner.grasp_file import grasp_from_dict
+from compliance_planner.planning import analyze_grasp, plan_grasp
+from compliance_planner.spatial import (
+    element_names, elements_to_symmetric, Pose, quaternion_to_rotation, rotation_about_z,
+    symmetric_to_elements,
+)
+from compliance_planner.stiffness_mapping import preload_stiffness
+from hypothesis import given, HealthCheck, settings, strategies as st
+import numpy as np
+import pytest
+
+#: Examples per property in ``make test``: bounded and derandomized (reproducible CI).
+CI_SETTINGS = settings(max_examples=200, deadline=None, derandomize=True, database=None,
+                       suppress_health_check=list(HealthCheck))
+
+SCALES = (1e-9, 1e-6, 1e-3, 0.05, 1.0, 1e3, 1e6)
+MAGNITUDES = (0.0, 1e-6, 1.0, 300.0, 1e4, 1e8, 1e12)
+LAYOUTS = ('random', 'coincident', 'at_center', 'collinear', 'coplanar')
+MODELS = {'spatial': ('point_with_friction', 'frictionless', 'soft_finger'),
+          'planar': ('point_with_friction', 'frictionless')}
+DESIRED_KINDS = ('reachable', 'reachable', 'reachable', 'random_symmetric', 'random_symmetric',
+                 'psd', 'zero', 'asymmetric', 'nan', 'inf', 'wrong_shape')
+WEIGHT_KINDS = ('none',) * 6 + ('ones', 'random', 'random', 'negative', 'nan', 'asymmetric')
+BOUND_KINDS = ('none',) * 4 + ('valid', 'valid', 'negative', 'nan', 'crossed')
+INVALID_DESIRED = {'asymmetric', 'nan', 'inf', 'wrong_shape'}
+INVALID_WEIGHTS = {'negative', 'nan', 'asymmetric'}
+# a negative extra lower bound is combined with the contact's own (max), so it is valid
+INVALID_BOUNDS = {'nan', 'crossed'}
+
+
+class PropertyFailure(AssertionError):
+    """A property of the planning core does not hold for one example."""
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise PropertyFailure(message)
+
+
+def _unit_quaternion(v) -> np.ndarray:
+    q = np.asarray(v, dtype=float)
+    norm = float(np.linalg.norm(q))
+    return np.array([0.0, 0.0, 0.0, 1.0]) if norm < 1e-3 else q / norm
+
+
+_unit = st.floats(-1.0, 1.0, allow_nan=False)
+
+
+@st.composite
+def grasps(draw, *, allow_forces: bool = True) -> Grasp:
+    """Draw a finite, possibly degenerate grasp with at least one planned contact."""
+    space = draw(st.sampled_from(('spatial', 'spatial', 'planar')))
+    n = draw(st.integers(1, 6))
+    scale = draw(st.sampled_from(SCALES))
+    layout = draw(st.sampled_from(LAYOUTS))
+    centre = np.array(draw(st.lists(_unit, min_size=3, max_size=3))) * scale
+    if space == 'planar':
+        centre[2] = 0.0
+    direction = np.array(draw(st.lists(_unit, min_size=3, max_size=3))) + [1e-3, 0.0, 0.0]
+    direction /= np.linalg.norm(direction)
+    points = []
+    for i in range(n):
+        raw = np.array(draw(st.lists(_unit, min_size=3, max_size=3)))
+        if layout == 'coincident':
+            p = centre + scale * np.array([0.3, -0.2, 0.1])
+        elif layout == 'at_center':
+            p = centre.copy()
+        elif layout == 'collinear':
+            p = centre + scale * raw[0] * direction
+        elif layout == 'coplanar':
+            p = centre + scale * np.array([raw[0], raw[1], 0.0])
+        else:
+            p = centre + scale * raw
+        if space == 'planar':
+            p[2] = 0.0
+        points.append(p)
+    planned_index = draw(st.integers(0, n - 1))
+    with_forces = allow_forces and draw(st.booleans()) and draw(st.booleans())
+    contacts = []
+    for i, p in enumerate(points):
+        model = draw(st.sampled_from(MODELS[space]))
+        k = len(spring_axes(space, model))
+        if space == 'planar':
+            rotation = rotation_about_z(draw(st.floats(-math.pi, math.pi)))
+        elif draw(st.booleans()):
+            rotation = np.eye(3)
+        else:
+            rotation = quaternion_to_rotation(_unit_quaternion(
+                draw(st.lists(_unit, min_size=4, max_size=4))))
+        passive = i != planned_index and draw(st.integers(0, 4)) == 0
+        stiffness = lower = upper = None
+        if passive:
+            stiffness = np.array(draw(st.lists(st.sampled_from(MAGNITUDES), min_size=k,
+                                               max_size=k)))
+        elif draw(st.booleans()):
+            lower = np.array(draw(st.lists(st.sampled_from((0.0, 0.0, 1.0, 100.0)),
+                                           min_size=k, max_size=k)))
+            upper = lower + np.array(draw(st.lists(
+                st.sampled_from((0.0, 10.0, 1e3, 1e6, math.inf)), min_size=k, max_size=k)))
+        force = None
+        if with_forces:
+            size = 2 if space == 'planar' else 3
+            force = np.array(draw(st.lists(st.floats(-50.0, 50.0), min_size=size,
+                                           max_size=size)))
+        contacts.append(Contact(f'c{i}', Pose(p, rotation), model, stiffness=stiffness,
+                                lower=lower, upper=upper, force=force))
+    if space == 'planar':
+        centre_rotation = rotation_about_z(draw(st.floats(-math.pi, math.pi)))
+    else:
+        centre_rotation = quaternion_to_rotation(_unit_quaternion(
+            draw(st.lists(_unit, min_size=4, max_size=4))))
+    return Grasp(space, Pose(centre, centre_rotation), tuple(contacts))
+
+
+def grasp_map_reference(grasp: Grasp, *, passive: bool | None = None) -> np.ndarray:
+    """Return G one spring at a time from its definition (independent of grasp.py's code)."""
+    R_c = grasp.center.rotation
+    rows = []
+    for c in grasp.contacts:
+        if passive is not None and c.passive != passive:
+            continue
+        R = R_c.T @ c.pose.rotation
+        r = R_c.T @ (c.pose.position - grasp.center.position)
+        for axis in spring_axes(grasp.space, c.model):
+            d = R[:, 2 if axis == 'tz' else 'xyz'.index(axis)]
+            if grasp.space == 'planar':
+                rows.append([d[0], d[1], r[0] * d[1] - r[1] * d[0]])
+            elif axis == 'tz':
+                rows.append([0.0, 0.0, 0.0, *d])
+            else:
+                rows.append([*d, *np.cross(r, d)])
+    return np.array(rows, dtype=float).reshape(-1, grasp.dim)
+
+
+def combined_bounds(grasp: Grasp, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+    """Return the planned springs' bounds: the contacts' own combined with the call's."""
+    lo, hi = [], []
+    for c in grasp.contacts:
+        if c.passive:
+            continue
+        k = len(spring_axes(grasp.space, c.model))
+        lo.append(np.zeros(k) if c.lower is None else np.asarray(c.lower, dtype=float))
+        hi.append(np.full(k, math.inf) if c.upper is None else np.asarray(c.upper, dtype=float))
+    lo_v, hi_v = np.concatenate(lo), np.concatenate(hi)
+    if lower is not None:
+        lo_v = np.maximum(lo_v, lower)
+    if upper is not None:
+        hi_v = np.minimum(hi_v, upper)
+    return lo_v, hi_v
+
+
+def _length(grasp: Grasp) -> float:
+    r = np.array([c.pose.position - grasp.center.position for c in grasp.contacts])
+    L = float(np.sqrt((r * r).sum(axis=1).max()))
+    return L if L > 1e-12 else 1.0
+
+
+def _unit_scaling(grasp: Grasp) -> np.ndarray:
+    """Return diag(1, 1/L) of the grasp's space (linear axes 1, rotational 1/L)."""
+    L = _length(grasp)
+    n_lin = 2 if grasp.space == 'planar' else 3
+    return np.array([1.0] * n_lin + [1.0 / L] * (grasp.dim - n_lin))
+
+
+@st.composite
+def plan_cases(draw, *, allow_forces: bool = True) -> dict:
+    """Draw a grasp and everything a plan call takes (desired, weights, bounds)."""
+    grasp = draw(grasps(allow_forces=allow_forces))
+    n = grasp.dim
+    G = grasp_map_reference(grasp, passive=False)
+    n_k = G.shape[0]
+    D = _unit_scaling(grasp)
+    magnitude = draw(st.sampled_from(MAGNITUDES[1:]))
+    kind = draw(st.sampled_from(DESIRED_KINDS))
+    rng = np.random.default_rng(draw(st.integers(0, 2 ** 32 - 1)))
+    bound_kind = draw(st.sampled_from(BOUND_KINDS))
+    lower = upper = None
+    if bound_kind == 'valid':
+        lower = rng.choice([0.0, 0.0, 1.0, 50.0], n_k)
+        upper = lower + rng.choice([0.0, 1e3, 1e6, math.inf], n_k)
+        if draw(st.booleans()):
+            lower = None
+    elif bound_kind == 'negative':
+        lower = rng.uniform(-10.0, 10.0, n_k)
+        lower[rng.integers(n_k)] = -1.0
+    elif bound_kind == 'nan':
+        upper = np.full(n_k, 1e3)
+        upper[rng.integers(n_k)] = math.nan
+    elif bound_kind == 'crossed':
+        lower = np.full(n_k, 10.0)
+        upper = np.full(n_k, 1e3)
+        upper[rng.integers(n_k)] = 1.0
+    reachable = False
+    if kind == 'reachable' and bound_kind not in INVALID_BOUNDS:
+        lo, hi = combined_bounds(grasp, lower, upper)
+        if np.all(lo <= hi):
+            x = rng.uniform(0.0, 1.0, n_k) * magnitude
+            x[rng.random(n_k) < 0.2] = 0.0
+            x = np.clip(x, lo, hi)
+            K_spring = (G.T * x) @ G
+            K_geo = preload_stiffness(grasp)
+            K_p = grasp_map_reference(grasp, passive=True)
+            k_p = np.concatenate([c.stiffness for c in grasp.contacts if c.passive] or
+                                 [np.zeros(0)])
+            desired = K_spring + (K_p.T * k_p) @ K_p + 0.5 * (K_geo + K_geo.T)
+            desired = 0.5 * (desired + desired.T)
+            reachable = True
+        else:
+            desired = np.eye(n) * magnitude
+    elif kind in ('reachable', 'random_symmetric'):
+        A = rng.normal(size=(n, n)) * magnitude
+        desired = (A + A.T) / (2 * D[:, None] * D[None, :])
+    elif kind == 'psd':
+        A = rng.normal(size=(n, n))
+        desired = (A @ A.T) * magnitude / (D[:, None] * D[None, :])
+    elif kind == 'zero':
+        desired = np.zeros((n, n))
+    elif kind == 'asymmetric':
+        desired = np.eye(n) * magnitude
+        desired[0, n - 1] = magnitude + 1.0
+    elif kind in ('nan', 'inf'):
+        desired = np.eye(n) * magnitude
+        i, j = rng.integers(n, size=2)
+        desired[i, j] = desired[j, i] = math.nan if kind == 'nan' else -math.inf
+    else:
+        desired = np.eye(n + draw(st.sampled_from((-1, 1)))) * magnitude
+    weight_kind = draw(st.sampled_from(WEIGHT_KINDS))
+    weights = None
+    if weight_kind == 'ones':
+        weights = np.ones((n, n))
+    elif weight_kind == 'random':
+        w = rng.choice([0.0, 0.5, 1.0, 2.0, 1e6], (n, n))
+        weights = np.triu(w) + np.triu(w, 1).T
+    elif weight_kind == 'negative':
+        weights = np.ones((n, n))
+        weights[0, 0] = -1.0
+    elif weight_kind == 'nan':
+        weights = np.ones((n, n))
+        weights[n - 1, n - 1] = math.nan
+    elif weight_kind == 'asymmetric':
+        weights = np.ones((n, n))
+        weights[0, 1] = 3.0
+    invalid = (kind in INVALID_DESIRED or weight_kind in INVALID_WEIGHTS
+               or bound_kind in INVALID_BOUNDS)
+    if bound_kind not in INVALID_BOUNDS:  # the call's bounds may cross the contact's own
+        lo, hi = combined_bounds(grasp, lower, upper)
+        invalid = invalid or bool(np.any(lo > hi))
+    return {'grasp': grasp, 'desired': desired, 'weights': weights, 'lower': lower,
+            'upper': upper, 'invalid': invalid, 'reachable': reachable, 'kind': kind}
+
+
+def _condition_scaled(grasp: Grasp, weights) -> float:
+    """Return cond of the row-scaled, weighted B of the planned springs (inf when singular)."""
+    an = analyze_grasp(grasp)
+    A = an.B * an.row_scale[:, None]
+    if weights is not None:
+        A = A * np.sqrt(symmetric_to_elements(weights))[:, None]
+    A = A[np.abs(A).max(axis=1) > 0] if A.size else A
+    if A.shape[0] < A.shape[1] or A.size == 0:
+        return math.inf
+    s = np.linalg.svd(A, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+
+
+#: Known bugs (each pinned by a strict xfail test below): name -> test on (case, failure).
+#: Empty now: bvls_fixed_spring, tolerance_false_feasible, infeasible_without_culprit and
+#: reachable_reported_infeasible were fixed; their pins (test_bug_*) are regression tests.
+#: An example that fails a property only through one of them counts as ``known:<name>``.
+KNOWN_BUGS: dict = {}
+
+
+def _known_label(name: str, case: dict) -> str:
+    """Return ``known:<bug>`` with a hint of the inputs involved (for the long run's counts)."""
+    grasp = case['grasp']
+    hints = []
+    if any(c.model == 'soft_finger' for c in grasp.contacts):
+        hints.append('soft_finger')
+    scale = float(np.abs(np.asarray(case['desired'], dtype=float)).max(initial=0.0))
+    if scale < 1.0:
+        hints.append('target_below_1')
+    L = _length(grasp)
+    if L < 1e-3 or L > 10.0:
+        hints.append('extreme_length')
+    return f'known:{name}[{",".join(hints) or "other"}]'
+
+
+def check_plan_case(case: dict) -> str:
+    """
+    Check properties 1-5 on one case; return the outcome.
+
+    :return: ``rejected`` (an invalid input raised InputError/ShapeError),
+        ``documented_error``, ``feasible``, ``infeasible`` or ``known:<bug>``.
+    :raises PropertyFailure: when a property does not hold (other than by a known bug).
+    """
+    try:
+        return _check_plan_case(case)
+    except PropertyFailure as exc:
+        for name, matches in KNOWN_BUGS.items():
+            if matches(case, str(exc)):
+                return _known_label(name, case)
+        raise
+
+
+def _check_plan_case(case: dict) -> str:
+    grasp = case['grasp']
+    desired, weights = case['desired'], case['weights']
+    try:
+        result = plan_grasp(grasp, desired, weights, lower=case['lower'], upper=case['upper'])
+    except (InputError, ShapeError) as exc:
+        _require(case['invalid'], f'valid input rejected: {type(exc).__name__}: {exc}')
+        return 'rejected'
+    except CompliancePlannerError:
+        return 'documented_error'
+    except Exception as exc:  # noqa: B902 - the property is precisely "nothing else"
+        raise PropertyFailure(f'undocumented exception {type(exc).__name__}: {exc}') from exc
+    _require(not case['invalid'], 'invalid input was accepted: '
+             f'desired kind {case["kind"]}, weights {weights}, bounds {case["lower"]}, '
+             f'{case["upper"]}')
+    n = grasp.dim
+    lo, hi = combined_bounds(grasp, case['lower'], case['upper'])
+    k = np.asarray(result.spring_vector, dtype=float)
+    _require(k.shape == lo.shape, f'spring vector shape {k.shape}, expected {lo.shape}')
+    _require(bool(np.isfinite(k).all()), f'non-finite spring: {k}')
+    _require(bool(np.all(k >= lo) and np.all(k <= hi)),
+             f'spring out of bounds: k={k}, lo={lo}, hi={hi}')
+    _require(list(result.springs.values()) == k.tolist(), 'springs dict != spring_vector')
+    K = np.asarray(result.achieved_stiffness)
+    _require(K.shape == (n, n) and bool(np.isfinite(K).all()), f'achieved not finite: {K}')
+    _require(bool(np.array_equal(K, K.T)), 'achieved K_o is not symmetric')
+    # recompute the achieved stiffness from the springs with an independent grasp map
+    G = grasp_map_reference(grasp, passive=False)
+    G_p = grasp_map_reference(grasp, passive=True)
+    k_p = np.concatenate([np.asarray(c.stiffness, dtype=float) for c in grasp.contacts
+                          if c.passive] or [np.zeros(0)])
+    K_geo = preload_stiffness(grasp)
+    K_spring = (G.T * k) @ G + (G_p.T * k_p) @ G_p
+    K_ref = K_spring + 0.5 * (K_geo + K_geo.T)
+    D = _unit_scaling(grasp)
+    outer = D[:, None] * D[None, :]
+    # rounding bound on each element: sum of |terms| that make it (scaled to common units)
+    terms = ((np.abs(G).T * k) @ np.abs(G) + (np.abs(G_p).T * k_p) @ np.abs(G_p)
+             + np.abs(K_geo) + np.abs(K_geo.T)) * outer
+    size = max(float(terms.max(initial=0.0)), 1e-300)
+    err = np.abs(K - K_ref) * outer
+    _require(bool((err <= 1e-9 * size + 1e-12 * terms).all()),
+             f'achieved != G^T K_f G + sym(K_geo): max scaled error {err.max():.3g} of '
+             f'{size:.3g}')
+    # reported residual = achieved - desired, element by element
+    names = element_names(grasp.space)
+    _require(tuple(result.residual) == names, 'residual names differ')
+    recomputed = symmetric_to_elements(K) - symmetric_to_elements(np.asarray(desired, float))
+    reported = np.array(list(result.residual.values()))
+    _require(bool(np.allclose(reported, recomputed, rtol=1e-12, atol=0.0)),
+             f'reported residual {reported} != achieved - desired {recomputed}')
+    # PSD when no preload forces (only then: K_geo may legitimately be indefinite)
+    if all(c.force is None for c in grasp.contacts):
+        eig = np.linalg.eigvalsh(K * outer)
+        _require(float(eig.min()) >= -1e-9 * size,
+                 f'achieved K_o not PSD without preloads: min eig {eig.min():.3g} '
+                 f'(scaled size {size:.3g})')
+    # feasible plans reproduce the target on the weighted elements
+    w = np.ones(len(names)) if weights is None else symmetric_to_elements(weights)
+    s = symmetric_to_elements(outer)
+    b_des = symmetric_to_elements(np.asarray(desired, dtype=float))
+    magnitude = s * (np.abs(b_des) + symmetric_to_elements(terms / outer))
+    if result.feasible:
+        miss = np.sqrt(w) * s * np.abs(recomputed)
+        _require(bool(np.all(miss <= 1e-6 * (np.sqrt(w) * magnitude).max() + 1e-300)),
+                 f'feasible but the target is missed: weighted scaled miss {miss.max():.3g}')
+        _require(result.culprits == (), 'feasible with culprits')
+        return 'feasible'
+    _require(len(result.culprits) > 0, 'infeasible without a culprit')
+    if case['reachable'] and _condition_scaled(grasp, weights) < 1e6:
+        raise PropertyFailure('a target made from springs within the bounds was reported '
+                              f'infeasible: {[c.reason for c in result.culprits]}')
+    return 'infeasible'
+
+
+@CI_SETTINGS
+@given(plan_cases())
+def test_plan_properties(case):
+    check_plan_case(case)
+
+
+@CI_SETTINGS
+@given(plan_cases(allow_forces=False))
+def test_plan_properties_without_preloads(case):
+    check_plan_case(case)
+
+
+# ---------------------------------------------------------------------------------------------
+# grasp files: a valid file with one field broken must raise GraspFileError, never anything else
+
+JUNK = (None, True, 'x', '', [], {}, [1.0], [math.nan] * 3, [math.inf] * 4, [[1.0]], -1.0,
+        0.0, 1e308, math.nan, [0.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0, 4.0], ['a', 'b', 'c'],
+        [[0.0] * 6] * 6, {'min': [0.0]}, {'min': [5.0] * 3, 'max': [1.0] * 3}, 'soft_finger',
+        [1, 2, 3])
+TOP_FIELDS = ('space', 'compliance_center', 'contacts', 'desired_stiffness', 'weights',
+              'unknown_key')
+CONTACT_FIELDS = ('name', 'hand', 'position', 'orientation', 'model', 'stiffness', 'bounds',
+                  'force', 'finger', 'bogus')
+
+
+def _valid_file(n_contacts: int, planar: bool) -> dict:
+    n = 3 if planar else 6
+    contacts = []
+    for i in range(n_contacts):
+        angle = 2 * math.pi * i / n_contacts
+        xy = [0.05 * math.cos(angle), 0.05 * math.sin(angle)]
+        if planar:
+            contacts.append({'name': f'c{i}', 'position': xy, 'orientation': angle + math.pi})
+        else:
+            contacts.append({'name': f'c{i}', 'position': xy + [0.01 * i],
+                             'orientation': [0.0, 0.0, 0.0, 1.0]})
+    return {'space': 'planar' if planar else 'spatial', 'contacts': contacts,
+            'desired_stiffness': (np.eye(n) * 300.0).tolist()}
+
+
+@CI_SETTINGS
+@given(st.integers(1, 4), st.booleans(), st.lists(st.tuples(
+    st.sampled_from(TOP_FIELDS + CONTACT_FIELDS), st.integers(0, 3), st.sampled_from(JUNK)),
+    min_size=1, max_size=3))
+def test_grasp_file_errors_are_documented(n_contacts, planar, edits):
+    data = _valid_file(n_contacts, planar)
+    for field_name, index, value in edits:
+        if field_name in CONTACT_FIELDS:
+            contacts = data['contacts']
+            if isinstance(contacts, list) and contacts and isinstance(contacts[0], dict):
+                contacts[index % len(contacts)][field_name] = copy.deepcopy(value)
+        else:
+            data[field_name] = copy.deepcopy(value)
+    try:
+        grasp = grasp_from_dict(data)
+    except GraspFileError:
+        return
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'grasp_from_dict raised {type(exc).__name__}: {exc}') from exc
+    try:
+        plan_grasp(grasp)
+    except CompliancePlannerError:
+        return
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'plan of a loaded grasp raised {type(exc).__name__}: '
+                              f'{exc}') from exc
+
+
+_json = st.recursive(
+    st.none() | st.booleans() | st.floats() | st.integers(-10, 10) | st.text(max_size=4),
+    lambda children: st.lists(children, max_size=7) | st.dictionaries(
+        st.sampled_from(TOP_FIELDS + CONTACT_FIELDS + ('min', 'max')), children, max_size=4),
+    max_leaves=30)
+
+
+@CI_SETTINGS
+@given(_json)
+def test_arbitrary_grasp_data_raises_grasp_file_error(data):
+    try:
+        grasp_from_dict(data)
+    except GraspFileError:
+        pass
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'grasp_from_dict raised {type(exc).__name__}: {exc}') from exc
+
+
+# ---------------------------------------------------------------------------------------------
+# the spatial helpers on hostile input
+
+@CI_SETTINGS
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=6))
+def test_quaternion_errors_are_documented(q):
+    try:
+        R = quaternion_to_rotation(q)
+    except (InputError, ShapeError):
+        return
+    assert np.isfinite(R).all()
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-5)
+    assert np.linalg.det(R) > 0
+
+
+def test_zero_quaternion_is_rejected():
+    with pytest.raises(InputError, match='unit norm'):
+        quaternion_to_rotation([0.0, 0.0, 0.0, 0.0])
+
+
+@CI_SETTINGS
+@given(st.sampled_from((3, 6)), st.lists(st.floats(-1e12, 1e12), min_size=0, max_size=25))
+def test_elements_round_trip_or_shape_error(n, values):
+    try:
+        K = elements_to_symmetric(np.array(values), n)
+    except ShapeError:
+        assert len(values) != n * (n + 1) // 2
+        return
+    assert np.array_equal(K, K.T)
+    assert symmetric_to_elements(K).tolist() == [float(v) for v in values]
+
+
+# ---------------------------------------------------------------------------------------------
+# bugs found by the fuzzing: fixed ones as regression tests, open ones as strict xfails
+
+def _three_fingers(**contact) -> Grasp:
+    points = ([0.05, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, 0.05])
+    return Grasp('spatial', Pose.identity(), tuple(
+        Contact(f'c{i}', Pose(np.array(p), np.eye(3)), **contact) for i, p in enumerate(points)))
+
+
+K_300 = np.diag([300.0, 300.0, 300.0, 1.0, 1.0, 1.0])
+
+
+@pytest.mark.parametrize('kwarg', ['lower', 'upper'])
+def test_bug_wrong_length_call_bounds_raise_shape_error(kwarg):
+    try:
+        plan_grasp(_three_fingers(), K_300, **{kwarg: np.ones(4)})
+    except ShapeError:
+        return
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'{type(exc).__name__}: {exc}') from exc
+    raise PropertyFailure('accepted')
+
+
+def test_bug_infinite_lower_bound_raises_input_error():
+    try:
+        plan_grasp(_three_fingers(), K_300, lower=np.full(9, math.inf))
+    except InputError:
+        return
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'{type(exc).__name__}: {exc}') from exc
+    raise PropertyFailure('accepted')
+
+
+@pytest.mark.parametrize('contacts', ['none', 'passive_only'])
+def test_bug_grasp_without_planned_springs(contacts):
+    passive = (Contact('p', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)),
+                       stiffness=np.ones(3)),)
+    grasp = Grasp('spatial', Pose.identity(), () if contacts == 'none' else passive)
+    try:
+        plan_grasp(grasp, K_300)
+    except CompliancePlannerError:
+        return
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'{type(exc).__name__}: {exc}') from exc
+
+
+@pytest.mark.parametrize('bad', ['position_nan', 'position_inf', 'force_nan',
+                                 'passive_stiffness_nan'])
+def test_bug_non_finite_grasp_raises_input_error(bad):
+    good = _three_fingers()
+    c0 = good.contacts[0]
+    if bad.startswith('position'):
+        value = math.nan if bad == 'position_nan' else math.inf
+        c0 = Contact('c0', Pose(np.array([value, 0.0, 0.0]), np.eye(3)))
+    elif bad == 'force_nan':
+        c0 = Contact('c0', c0.pose, force=np.array([math.nan, 0.0, 1.0]))
+    else:
+        c0 = Contact('c0', c0.pose, stiffness=np.array([math.nan, 1.0, 1.0]))
+    grasp = Grasp('spatial', Pose.identity(), (c0,) + good.contacts[1:])
+    try:
+        result = plan_grasp(grasp, K_300)
+    except InputError:
+        return
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'{type(exc).__name__}: {exc}') from exc
+    raise PropertyFailure(f'accepted; springs {result.spring_vector}')
+
+
+def test_bug_fixed_spring_in_bvls_fallback():
+    z, eye = np.zeros(3), np.eye(3)
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('c0', Pose(z, eye)),
+        Contact('c1', Pose(np.array([0.0, 0.0, 1e-9]), eye), 'soft_finger',
+                upper=np.zeros(4))))
+    try:
+        plan_grasp(grasp, np.diag([1.0, 1.0, 1.0, 0.0, 0.0, 0.0]))
+    except CompliancePlannerError:
+        return
+    except Exception as exc:  # noqa: B902
+        raise PropertyFailure(f'{type(exc).__name__}: {exc}') from exc
+
+
+def test_bug_soft_finger_small_grasp_false_feasible():
+    z, eye = np.zeros(3), np.eye(3)
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('c0', Pose(z, eye)), Contact('c1', Pose(z, eye), 'frictionless'),
+        Contact('c2', Pose(np.array([0.0, 0.0, 1.953125e-06]), eye), 'soft_finger')))
+    desired = np.zeros((6, 6))
+    desired[0, 0], desired[1, 1], desired[2, 2] = 1.53357090e-07, 1.07585351e-06, 2.0
+    desired[1, 3] = desired[3, 1] = -1.70618348e-12
+    desired[3, 3] = 3.33238961e-18
+    lower = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    upper = np.array([math.inf, 1e3, 1001.0, 0.0, 0.0, 1e3, 1001.0, 0.0])
+    result = plan_grasp(grasp, desired, lower=lower, upper=upper)
+    miss = max(abs(v) for k, v in result.residual.items() if k in ('x_x', 'y_y', 'z_z'))
+    if result.feasible and miss > 1e-3:
+        raise PropertyFailure(f'feasible with a miss of {miss:.6g} N/m')
+
+
+def test_bug_infeasible_plan_names_a_culprit():
+    pts = ([0.05, 0.0, 0.0], [-0.025, 0.04, 0.0], [-0.025, -0.04, 0.0])
+    grasp = Grasp('spatial', Pose.identity(), tuple(
+        Contact(f'c{i}', Pose(np.array(p), np.eye(3))) for i, p in enumerate(pts)))
+    an = analyze_grasp(grasp)
+    names = element_names('spatial')
+    reached = an.B @ np.full(9, 1000.0)
+    for eps in np.geomspace(1e-9, 1e-3, 60):  # forced-zero elements asked a little off zero
+        b = reached.copy()
+        for e, cls in an.classification.items():
+            if cls == 'zero':
+                b[names.index(e)] = eps
+        result = plan_grasp(grasp, elements_to_symmetric(b, 6))
+        if not result.feasible and not result.culprits:
+            raise PropertyFailure(f'infeasible without a culprit at eps={eps:.6g}')
+
+
+def test_bug_reachable_tiny_target_reported_infeasible():
+    z, eye = np.zeros(3), np.eye(3)
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('c0', Pose(np.array([0.0, 500.0, 0.0]), eye), 'soft_finger'),
+        Contact('c1', Pose(z, eye), 'frictionless', lower=np.zeros(1), upper=np.zeros(1))))
+    k = np.array([6.36961687e-07, 2.69786714e-07, 4.09735239e-08, 1.6125e-08, 0.0])
+    G = grasp_map_reference(grasp)
+    desired = (G.T * k) @ G
+    result = plan_grasp(grasp, 0.5 * (desired + desired.T))
+    if not result.feasible:
+        raise PropertyFailure(f'reported infeasible; springs {result.spring_vector}')
+
+
+def test_bug_soft_finger_reachable_target_infeasible():
+    R = np.array([[-1.0, -2.0, 2.0], [2.0, 1.0, 2.0], [-2.0, 2.0, 1.0]]) / 3.0
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('c0', Pose(np.array([0.0, 0.0, 1e-3]), R), 'soft_finger',
+                lower=np.zeros(4), upper=np.array([0.0, 0.0, 10.0, 10.0])),))
+    G = grasp_map_reference(grasp)
+    desired = (G.T * np.array([0.0, 0.0, 1.0, 1.0])) @ G
+    result = plan_grasp(grasp, 0.5 * (desired + desired.T))
+    if not result.feasible:
+        raise PropertyFailure(f'reported infeasible; springs {result.spring_vector}')
