@@ -188,6 +188,16 @@ class _Spec:
     contact_lost: Callable[[int, str], bool] = lambda t_ms, finger: False
     silent: Callable[[int], bool] = lambda t_ms: False  # no joint states / contacts at t
     corrupt: Callable[[str, int, dict], dict] = lambda topic, t_ms, msg: msg
+    weights: Callable[[int], FloatArray | None] = lambda t_ms: None  # ms -> 6x6 weights or None
+
+
+def _translational_weights(t_ms: int) -> FloatArray | None:
+    """Weights that ask only the translational block (a plannable target for four fingers)."""
+    if t_ms != 0:
+        return None
+    W = np.zeros((6, 6))
+    W[:3, :3] = 1.0
+    return W
 
 
 def _default_stiffness(t_ms: int) -> FloatArray | None:
@@ -208,6 +218,9 @@ def _generate(hand: _Hand, spec: _Spec) -> Iterator[tuple[str, int, dict]]:
                 'header': _header(t_ns, base),
                 'pose': {'position': dict(zip('xyz', map(float, center))),
                          'orientation': {'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 1.0}}}))
+        W = spec.weights(t_ms)
+        if W is not None:
+            out.append(('/desired_stiffness_weights', bag_io.float64_multi_array(W, rows=6)))
         K = stiffness(t_ms)
         if K is not None:
             out.append(('/desired_stiffness', bag_io.float64_multi_array(K, rows=6)))
@@ -266,7 +279,8 @@ SCENARIOS: dict[str, tuple[str, Callable[[], _Spec]]] = {
     'sphere_grasp': ('four-finger grasp of a sphere (radial normals), 300 N/m, 3 N*m/rad, 1 s',
                      lambda: _Spec(grasp='sphere')),
     'box_grasp': ('four-finger grasp of a box (face normals: fingers on one face, thumb on the '
-                  'opposite), 1 s', lambda: _Spec(grasp='box')),
+                  'opposite), weights on the translational block only (plannable), 1 s',
+                  lambda: _Spec(grasp='box', weights=_translational_weights)),
     'stiffness_sweep': ('sphere grasp; desired stiffness stepped every 50 ms from 50 to 5000 '
                         'N/m (0.5 to 50 N*m/rad), the stiff end beyond the limits, 1 s',
                         lambda: _Spec(grasp='sphere', stiffness=_sweep)),
