@@ -20,7 +20,7 @@ export AMENT_PREFIX_PATH := $(VENV)
 ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 80 + 20 )))
 export ROS_DOMAIN_ID
 
-.PHONY: all venv demo test test-fast fuzz bench clean
+.PHONY: all venv demo test test-fast bench fuzz-long soak clean
 
 all: test
 
@@ -50,6 +50,16 @@ test-fast: venv
 
 bench: venv
 	$(BIN)/python bench/bench_plan.py
+	$(BIN)/python bench/bench_gains.py
+	$(BIN)/python bench/bench_replay.py
+	$(BIN)/python bench/bench_node.py
+
+# long runs, documented in README "Reliability" (not in CI)
+fuzz-long: venv
+	$(BIN)/python bench/fuzz_long.py --examples 100000 --node-examples 10000 --chunk 10000
+
+soak: venv
+	$(BIN)/python bench/soak.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -23,8 +23,8 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
    (desired sent minus plans; inputs keep only the latest, so an overloaded node drops) and
    the node's CPU (utime + stime from /proc, in cores).
 
-Every process runs with DDS on loopback (``demo.loopback_env``: LOCALHOST discovery, its own
-ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
+Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
+its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
 Usage: ``.venv/bin/python bench/bench_node.py [--samples 300] [--rate 1000] [--seconds 10]``.
 """
 
@@ -32,7 +32,6 @@ import argparse
 import json
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import threading
@@ -85,27 +84,19 @@ def percentiles(samples_s: list[float]) -> dict:
 
 
 def run(args) -> dict:
-    from compliance_planner.demo import loopback_env
+    from compliance_planner.node_process import loopback_env, node_command, stop_process
     env = loopback_env(args.domain_id)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
                                            'FASTDDS_DEFAULT_PROFILES_FILE',
                                            'FASTRTPS_DEFAULT_PROFILES_FILE')})
-    node_proc = subprocess.Popen(
-        [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
-         '--params-file', str(CONFIG), *NODE_OVERRIDES], env=env, cwd=str(ROOT))
+    node_proc = subprocess.Popen(node_command(CONFIG, NODE_OVERRIDES), env=env, cwd=str(ROOT))
     echo_proc = subprocess.Popen([sys.executable, __file__, '--echo'], env=env, cwd=str(ROOT))
     try:
         return _measure(args, node_proc, echo_proc)
     finally:
         for p in (node_proc, echo_proc):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            stop_process(p, timeout=5.0)
 
 
 def _measure(args, node_proc, echo_proc) -> dict:

@@ -33,11 +33,11 @@ answered and matched the core. ``python -m compliance_planner.demo --help`` for 
 import argparse
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import time
 
+from compliance_planner.node_process import loopback_env, node_command, stop_process
 import numpy as np
 
 #: An ordinary Allegro right-hand grasp posture (rad): fingers half closed, thumb opposed.
@@ -59,32 +59,6 @@ def default_config() -> Path:
     if here.is_file():
         return here
     return Path(sys.prefix) / 'share' / 'compliance_planner' / 'config' / 'allegro_right.yaml'
-
-
-def fastdds_profile() -> Path:
-    """Return the loopback plus shared-memory Fast DDS profile kept in the repo."""
-    here = ROOT / 'config' / 'fastdds_loopback.xml'
-    if here.is_file():
-        return here
-    return Path(sys.prefix) / 'share' / 'compliance_planner' / 'config' / 'fastdds_loopback.xml'
-
-
-def loopback_env(domain_id: int | None = None) -> dict:
-    """
-    Return this process's environment with DDS confined to loopback and its own domain.
-
-    :param domain_id: ROS_DOMAIN_ID (default: the environment's, else one from the pid).
-    """
-    env = dict(os.environ)
-    profile = str(fastdds_profile())
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['FASTDDS_DEFAULT_PROFILES_FILE'] = profile
-    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
-    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    if domain_id is None:
-        domain_id = int(env.get('ROS_DOMAIN_ID') or (os.getpid() % 80 + 120))
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    return env
 
 
 def contact_frame(point: np.ndarray, center: np.ndarray) -> np.ndarray:
@@ -152,20 +126,12 @@ def run(args: argparse.Namespace) -> int:
     config = Path(args.config)
     print(f'compliance_planner demo: config {config}, ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, '
           'DDS on loopback + shared memory', flush=True)
-    node_cmd = [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
-                '--params-file', str(config)]
     in_repo = (ROOT / 'compliance_planner').is_dir()
-    child = subprocess.Popen(node_cmd, env=env, cwd=str(ROOT) if in_repo else None)
+    child = subprocess.Popen(node_command(config), env=env, cwd=str(ROOT) if in_repo else None)
     try:
         return _drive(args, config, child)
     finally:
-        if child.poll() is None:
-            child.send_signal(signal.SIGINT)
-            try:
-                child.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                child.kill()
-                child.wait()
+        stop_process(child, timeout=5.0)
 
 
 def _drive(args, config: Path, child: subprocess.Popen) -> int:

@@ -44,22 +44,17 @@ on timing (no ramp in progress); see test/test_replay_live.py.
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
-import signal
 import subprocess
-import sys
 import tempfile
 import time
 from typing import BinaryIO, Sequence
 
 import compliance_planner.bag_io as bag_io
 from compliance_planner.errors import CompliancePlannerError
+from compliance_planner.node_process import loopback_env, node_command, stop_process
 import compliance_planner.outputs as outputs
 from compliance_planner.replay import read_inputs, ReplaySummary, write_out
 import numpy as np
-
-#: Loopback-only DDS (see docs/node.md): set in this process (and a started node) unless set.
-_PROFILE_DIRS = (Path(__file__).resolve().parent.parent / 'config',
-                 Path(sys.prefix) / 'share' / 'compliance_planner' / 'config')
 
 
 class LiveReplayError(CompliancePlannerError):
@@ -91,25 +86,6 @@ class LiveSummary(ReplaySummary):
 
     responses: list[LiveResponse] = field(default_factory=list)
     rate: str = 'fast'
-
-
-def loopback_environment(env: dict | None = None) -> dict:
-    """Return ``env`` (default os.environ, changed in place) with loopback-only DDS defaults."""
-    env = os.environ if env is None else env
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    for folder in _PROFILE_DIRS:
-        profile = folder / 'fastdds_loopback.xml'
-        if profile.is_file():
-            env.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(profile))
-            env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(profile))
-            break
-    return env
-
-
-def node_command(params_file: str | Path, node_args: Sequence[str] = ()) -> list[str]:
-    """Return the command that starts the node with a parameter file."""
-    return [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
-            '--params-file', str(params_file), *node_args]
 
 
 def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
@@ -220,21 +196,12 @@ class _Driver:
 
 
 def _start_node(params_file, node_args, log) -> subprocess.Popen:
-    env = loopback_environment(dict(os.environ))
+    # loopback-only DDS unless the user's environment says otherwise (they may run the node)
+    env = loopback_env(keep_existing=True)
     root = str(Path(__file__).resolve().parent.parent)
     env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
     return subprocess.Popen(node_command(params_file, node_args), env=env, stdout=log,
                             stderr=subprocess.STDOUT)
-
-
-def _stop_node(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
@@ -300,7 +267,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     import compliance_planner.parameters as prm
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
-    loopback_environment()
+    loopback_env(env=os.environ, keep_existing=True)
     base, inputs, recorded = read_inputs(source, node_name=node_name)
     summary = LiveSummary(skipped=base.skipped, rate=rate)
     values = prm.read_parameter_file(params_file, node_name=node_name)
@@ -360,7 +327,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         if driver is not None:
             driver.close()
         if proc is not None:
-            _stop_node(proc)
+            stop_process(proc)
             log.close()
     summary.messages_in = len(inputs)
     summary.messages_out = len(received)
@@ -384,4 +351,4 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
 
 
 __all__ = ['compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',
-           'loopback_environment', 'node_command', 'replay_live']
+           'replay_live']

@@ -29,6 +29,7 @@ import subprocess
 import sys
 import time
 
+from compliance_planner.node_process import stop_process
 from conftest import ros_env
 import numpy as np
 from numpy.testing import assert_allclose
@@ -64,13 +65,7 @@ def node_process(ros_domain_id):
     proc = subprocess.Popen(node_command(), env=env, cwd=str(ROOT), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     yield proc
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_process(proc)
 
 
 def test_subprocess_outputs_equal_core(node_process):

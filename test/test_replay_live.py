@@ -35,9 +35,7 @@ Compared, for a committed bag's inputs replayed in lockstep (``rate='fast'``):
 
 import os
 from pathlib import Path
-import signal
 import subprocess
-import sys
 
 from conftest import ros_env
 import numpy as np
@@ -48,6 +46,7 @@ pytest.importorskip('rclpy')
 pytest.importorskip('pinocchio')
 
 import compliance_planner.bag_io as bag_io  # noqa: E402, I100, I202
+from compliance_planner.node_process import node_command, stop_process  # noqa: E402
 import compliance_planner.replay as replay  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -65,18 +64,10 @@ UNTIMED = ['-p', 'planner.max_stiffness_rate:=0.0', '-p', 'planner.max_joint_sti
 def node_process(ros_domain_id):
     env = ros_env(ros_domain_id)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    cmd = [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
-           '--params-file', str(PARAMS), *UNTIMED]
-    proc = subprocess.Popen(cmd, env=env, cwd=str(ROOT), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(node_command(PARAMS, UNTIMED), env=env, cwd=str(ROOT),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     yield proc
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_process(proc)
 
 
 def _untimed_params(tmp_path: Path) -> Path:
