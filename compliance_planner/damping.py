@@ -53,6 +53,7 @@ Symbols, for a finger of n joints (docs/damping_and_adapters.md):
 """
 
 from dataclasses import dataclass
+import math
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.joint_gains import (
@@ -61,12 +62,15 @@ from compliance_planner.joint_gains import (
 from compliance_planner.spatial import check_symmetric, FloatArray
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 
 #: Damping methods: modal (generalized eigenproblem of K and M) or the unit-mass rule.
 DAMPING_METHODS = ('modal', 'unit_mass')
 
 #: A mode whose w^2 is below this fraction of the largest is a zero-stiffness mode.
 ZERO_MODE_RTOL = 1e-9
+
+_max_reduce = np.maximum.reduce
 
 
 @dataclass(frozen=True)
@@ -109,6 +113,97 @@ def _check_inertia(M: FloatArray, n: int) -> FloatArray:
     return M
 
 
+def _symmetric_part(K: FloatArray, shape: tuple[int, int], rtol: float = 1e-6
+                    ) -> FloatArray | None:
+    """
+    Return (K + K^T) / 2 when :func:`check_symmetric` would accept K with this shape, else None.
+
+    The hot path's check (unchecked kernels follow it); None sends the caller to the checked
+    public functions, which raise the error.
+    """
+    K = np.asarray(K, dtype=float)
+    if K.shape != shape or not K.size:
+        return None
+    scale = float(_max_reduce(np.abs(K), axis=None))  # = np.abs(K).max(), no wrapper
+    if not math.isfinite(scale):  # NaN or inf anywhere
+        return None
+    if float(_max_reduce(np.abs(K - K.T), axis=None)) > rtol * max(scale, 1e-300):
+        return None
+    return 0.5 * (K + K.T)
+
+
+def _eigenvalues(S: FloatArray) -> FloatArray:
+    """Return ``numpy.linalg.eigvalsh(S)`` of a finite symmetric matrix."""
+    return np.linalg.eigvalsh(S)
+
+
+def _positive_definite(M: FloatArray, n: int) -> FloatArray | None:
+    """Return :func:`_check_inertia` of M when it would pass, else None."""
+    M = _symmetric_part(M, (n, n))
+    if M is None or not float(_eigenvalues(M)[0]) > 0.0:
+        return None
+    return M
+
+
+def _eigh_pair(K: FloatArray, M: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """
+    Return ``scipy.linalg.eigh(K, M)`` for finite symmetric K, M (M positive definite).
+
+    The LAPACK driver that eigh uses for this problem (``dsygvd``, lower triangle), without
+    eigh's argument checks: the same results, bit for bit.
+    """
+    w2, V, info = lapack.dsygvd(K, M, itype=1, jobz='V', uplo='L')
+    if info != 0:
+        return scipy.linalg.eigh(K, M)  # raises eigh's error
+    return w2, V
+
+
+def _modal_kernel(K: FloatArray, M: FloatArray, zeta: float, zero_mode_damping: float,
+                  rtol: float) -> tuple[FloatArray, FloatArray, int, int]:
+    """
+    Return (D, w, zero modes, negative modes) of eq. D1, D2, inputs unchecked.
+
+    The per-mode terms are taken on Python floats (n is a finger's few joints: numpy's call
+    overhead would dominate); they are the same IEEE operations as the array form.
+
+    :param K: symmetric stiffness, shape (n, n), n >= 1, finite.
+    :param M: symmetric positive definite inertia, shape (n, n).
+    """
+    w2, V = _eigh_pair(K, M)  # eq. (D1): V^T M V = I, V^T K V = diag(w2), w2 ascending
+    values = w2.tolist()
+    scale = max(abs(values[0]), abs(values[-1]), 1e-300)  # = max(|w2|), w2 sorted
+    limit, negative = rtol * scale, -rtol * scale
+    twice_zeta = 2.0 * zeta
+    w, modal = [], []
+    zeros = negatives = 0
+    for x in values:
+        if x <= limit:  # a zero-stiffness mode: the floor
+            zeros += 1
+            negatives += x < negative
+            w.append(0.0)
+            modal.append(zero_mode_damping)
+        else:
+            wi = math.sqrt(x)
+            w.append(wi)
+            modal.append(twice_zeta * wi)
+    MV = M @ V
+    D = (MV * np.array(modal)) @ MV.T  # eq. (D2)
+    D = 0.5 * (D + D.T)
+    return D, np.array(w), zeros, negatives
+
+
+def _fingertip_inertia_kernel(J: FloatArray, M: FloatArray, singular_value_min: float
+                              ) -> tuple[FloatArray, FloatArray]:
+    """Return :func:`fingertip_inertia` of a checked J (3, n) and symmetric PD M (n, n)."""
+    _, U_r, _ = controlled_directions(J, singular_value_min)
+    if U_r.shape[1] == 0:
+        return np.zeros((0, 0)), U_r
+    JU = U_r.T @ J  # (r, n)
+    C = JU @ np.linalg.solve(M, JU.T)
+    Lam = np.linalg.inv(0.5 * (C + C.T))
+    return 0.5 * (Lam + Lam.T), U_r
+
+
 def modal_damping(K: FloatArray, M: FloatArray, *, zeta: float = 1.0,
                   zero_mode_damping: float = 0.0, rtol: float = ZERO_MODE_RTOL
                   ) -> ModalDamping:
@@ -136,16 +231,8 @@ def modal_damping(K: FloatArray, M: FloatArray, *, zeta: float = 1.0,
         raise InputError('zero_mode_damping', f'must be finite and >= 0, got {zero_mode_damping}')
     if n == 0:
         return ModalDamping(np.zeros((0, 0)), np.zeros(0), 0, 0, 'modal', zeta)
-    w2, V = scipy.linalg.eigh(K, M)  # eq. (D1): V^T M V = I, V^T K V = diag(w2)
-    scale = max(float(np.max(np.abs(w2))), 1e-300)
-    zero = w2 <= rtol * scale
-    w = np.where(zero, 0.0, np.sqrt(np.maximum(w2, 0.0)))
-    modal = np.where(zero, float(zero_mode_damping), 2.0 * zeta * w)
-    MV = M @ V
-    D = (MV * modal) @ MV.T  # eq. (D2)
-    D = 0.5 * (D + D.T)
-    return ModalDamping(D, w, int(np.count_nonzero(zero)),
-                        int(np.count_nonzero(w2 < -rtol * scale)), 'modal', zeta)
+    D, w, zeros, negatives = _modal_kernel(K, M, zeta, float(zero_mode_damping), rtol)
+    return ModalDamping(D, w, zeros, negatives, 'modal', zeta)
 
 
 def unit_mass_damping(K: FloatArray, *, zeta: float = 1.0) -> ModalDamping:
@@ -287,13 +374,7 @@ def fingertip_inertia(J: FloatArray, M: FloatArray, *, singular_value_min: float
     if J.ndim != 2 or J.shape[0] != 3:
         raise ShapeError('J', '(3, n)', str(J.shape))
     M = _check_inertia(M, J.shape[1])
-    _, U_r, _ = controlled_directions(J, singular_value_min)
-    if U_r.shape[1] == 0:
-        return np.zeros((0, 0)), U_r
-    JU = U_r.T @ J  # (r, n)
-    C = JU @ np.linalg.solve(M, JU.T)
-    Lam = np.linalg.inv(0.5 * (C + C.T))
-    return 0.5 * (Lam + Lam.T), U_r
+    return _fingertip_inertia_kernel(J, M, singular_value_min)
 
 
 @dataclass(frozen=True)
