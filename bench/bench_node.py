@@ -181,7 +181,12 @@ def _measure(args, node_proc, echo_proc) -> dict:
         ok = spin_until(lambda: count['echo'] > start, 2.0)
         return time.perf_counter() - t0 if ok else None
 
-    for _ in range(20):  # warm-up
+    for _ in range(20):  # warm-up; repeat the grasp until the node has it (volatile QoS can
+        # drop a message sent right after discovery)
+        if count['fingers'] == 0:
+            pub_js.publish(js)
+            pub_c.publish(contacts)
+            spin_until(lambda: False, 0.2)
         ping_node(0)
         ping_echo(0)
     if not node_lat_ok(ping_node):
