@@ -22,6 +22,7 @@ repo's DDS settings. The test asserts that no RTPS packet (DDS's wire protocol, 
 packets, which proves the capture ran while DDS was talking.
 """
 
+import contextlib
 import os
 from pathlib import Path
 import shutil
@@ -110,31 +111,48 @@ def _start_capture(interface: str, pcap: Path) -> subprocess.Popen:
     return proc
 
 
-@pytest.mark.ros
-def test_no_dds_packet_leaves_loopback(tmp_path):
-    """Capture on every non-loopback interface (and lo, as the control) while nodes talk."""
+@contextlib.contextmanager
+def rtps_capture(folder: Path):
+    """
+    Capture every non-loopback interface, and lo as the control, around a block.
+
+    Skips the test where tcpdump is missing or cannot capture. After the block, call the
+    yielded ``check(talked)``: it asserts that the processes talked, that lo saw RTPS (the
+    capture works) and that no other interface saw a single RTPS packet.
+    """
     if shutil.which('tcpdump') is None:
         pytest.skip('tcpdump is not installed (Debian package tcpdump)')
     if os.geteuid() != 0:
         pytest.skip('capturing needs root')
     interfaces = _interfaces()
-    captures = {name: _start_capture(name, tmp_path / f'{name}.pcap')
+    captures = {name: _start_capture(name, folder / f'{name}.pcap')
                 for name in interfaces + ['lo']}
-    env = ros_env()
+
+    def check(talked: bool) -> None:
+        assert talked, 'the processes did not talk: the capture proves nothing'
+        assert _rtps_packets(folder / 'lo.pcap') > 0, 'no RTPS seen on lo: capture not working'
+        leaked = {name: _rtps_packets(folder / f'{name}.pcap') for name in interfaces}
+        assert not any(leaked.values()), f'RTPS packets left loopback: {leaked}'
+
     try:
-        listener = subprocess.Popen([sys.executable, '-c', LISTENER, '4.0'], env=env,
-                                    stdout=subprocess.PIPE, text=True)
-        time.sleep(0.5)
-        talker = subprocess.run([sys.executable, '-c', TALKER, '2.5'], env=env, timeout=60)
-        received = int(listener.communicate(timeout=60)[0].strip() or 0)
+        yield check
     finally:
         time.sleep(0.3)
         for proc in captures.values():
             proc.send_signal(signal.SIGINT)
         for proc in captures.values():
             proc.wait(timeout=10)
+
+
+@pytest.mark.ros
+def test_no_dds_packet_leaves_loopback(tmp_path):
+    """Capture on every non-loopback interface (and lo, as the control) while nodes talk."""
+    env = ros_env()
+    with rtps_capture(tmp_path) as check:
+        listener = subprocess.Popen([sys.executable, '-c', LISTENER, '4.0'], env=env,
+                                    stdout=subprocess.PIPE, text=True)
+        time.sleep(0.5)
+        talker = subprocess.run([sys.executable, '-c', TALKER, '2.5'], env=env, timeout=60)
+        received = int(listener.communicate(timeout=60)[0].strip() or 0)
     assert talker.returncode == 0
-    assert received > 0, 'the nodes did not talk: the capture proves nothing'
-    assert _rtps_packets(tmp_path / 'lo.pcap') > 0, 'no RTPS seen on lo: capture not working'
-    leaked = {name: _rtps_packets(tmp_path / f'{name}.pcap') for name in interfaces}
-    assert not any(leaked.values()), f'RTPS packets left loopback: {leaked}'
+    check(received > 0)

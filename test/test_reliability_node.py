@@ -36,7 +36,6 @@ and a client exchange messages).
 
 import os
 from pathlib import Path
-import shutil
 import signal
 import subprocess
 import sys
@@ -44,6 +43,7 @@ import threading
 import time
 
 from builtin_interfaces.msg import Time
+from compliance_planner.node_process import node_command, stop_process
 from conftest import ros_env
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
@@ -552,70 +552,50 @@ def test_flood_10khz_for_2s(harness):
 def test_node_traffic_stays_on_loopback(tmp_path):
     """Capture every non-loopback interface while the node process and a client talk."""
     import test_dds_loopback as lb
-    if shutil.which('tcpdump') is None:
-        pytest.skip('tcpdump is not installed (Debian package tcpdump)')
-    if os.geteuid() != 0:
-        pytest.skip('capturing needs root')
-    interfaces = lb._interfaces()
-    captures = {name: lb._start_capture(name, tmp_path / f'{name}.pcap')
-                for name in interfaces + ['lo']}
-    env = ros_env()
-    env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
-    node = subprocess.Popen([sys.executable, '-m', 'compliance_planner.planner_node',
-                             '--ros-args', '--params-file', str(PARAMS)], env=env,
-                            cwd=str(ROOT), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
-    client = rclpy.create_node('loopback_client', context=context)
-    from rclpy.executors import SingleThreadedExecutor
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(client)
-    received = [0]
-    try:
-        base = Baseline()
-        subs = [client.create_subscription(
-            Float64MultiArray, f'/fingers/{f}/stiffness',
-            lambda m: received.__setitem__(0, received[0] + 1), 10)
-            for f in base.template.config.fingers]
-        pubs = {
-            'joint_states': client.create_publisher(JointState, '/joint_states', 10),
-            'contacts': client.create_publisher(PoseArray, '/contacts', 10),
-            'desired_stiffness': client.create_publisher(Float64MultiArray,
-                                                         '/desired_stiffness', 10),
-            'compliance_frame': client.create_publisher(PoseStamped,
-                                                        '/compliance_frame', 10),
-        }
-        deadline = time.monotonic() + 20.0
-        while time.monotonic() < deadline and received[0] < 12:
-            ns = time.time_ns()
-            pubs['joint_states'].publish(joints_msg(base.joint_names, base.joint_positions,
-                                                    ns))
-            pubs['compliance_frame'].publish(frame_msg(base.center, [0.0, 0.0, 0.0, 1.0],
-                                                       base.frame, ns))
-            pubs['desired_stiffness'].publish(array_msg(base.desired * (1.0 + 0.1 * (
-                received[0] % 3))))
-            pubs['contacts'].publish(contacts_msg(base.positions, base.quaternions,
-                                                  base.frame, ns))
-            executor.spin_once(timeout_sec=0.02)
-            assert node.poll() is None, node.stderr.read()
-        del subs
-    finally:
-        time.sleep(0.3)
-        for proc in captures.values():
-            proc.send_signal(signal.SIGINT)
-        for proc in captures.values():
-            proc.wait(timeout=10)
-        executor.shutdown(timeout_sec=1.0)
-        client.destroy_node()
-        rclpy.try_shutdown(context=context)
-        node.send_signal(signal.SIGINT)
+    with lb.rtps_capture(tmp_path) as check:
+        env = ros_env()
+        env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+        node = subprocess.Popen(node_command(PARAMS), env=env,
+                                cwd=str(ROOT), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+        client = rclpy.create_node('loopback_client', context=context)
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(client)
+        received = [0]
         try:
-            node.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            node.wait(timeout=5)
-    assert received[0] > 0, 'the node and the client did not talk: the capture proves nothing'
-    assert lb._rtps_packets(tmp_path / 'lo.pcap') > 0, 'no RTPS on lo: capture not working'
-    leaked = {name: lb._rtps_packets(tmp_path / f'{name}.pcap') for name in interfaces}
-    assert not any(leaked.values()), f'RTPS packets left loopback: {leaked}'
+            base = Baseline()
+            subs = [client.create_subscription(
+                Float64MultiArray, f'/fingers/{f}/stiffness',
+                lambda m: received.__setitem__(0, received[0] + 1), 10)
+                for f in base.template.config.fingers]
+            pubs = {
+                'joint_states': client.create_publisher(JointState, '/joint_states', 10),
+                'contacts': client.create_publisher(PoseArray, '/contacts', 10),
+                'desired_stiffness': client.create_publisher(Float64MultiArray,
+                                                             '/desired_stiffness', 10),
+                'compliance_frame': client.create_publisher(PoseStamped,
+                                                            '/compliance_frame', 10),
+            }
+            deadline = time.monotonic() + 20.0
+            while time.monotonic() < deadline and received[0] < 12:
+                ns = time.time_ns()
+                pubs['joint_states'].publish(joints_msg(base.joint_names, base.joint_positions,
+                                                        ns))
+                pubs['compliance_frame'].publish(frame_msg(base.center, [0.0, 0.0, 0.0, 1.0],
+                                                           base.frame, ns))
+                pubs['desired_stiffness'].publish(array_msg(base.desired * (1.0 + 0.1 * (
+                    received[0] % 3))))
+                pubs['contacts'].publish(contacts_msg(base.positions, base.quaternions,
+                                                      base.frame, ns))
+                executor.spin_once(timeout_sec=0.02)
+                assert node.poll() is None, node.stderr.read()
+            del subs
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            client.destroy_node()
+            rclpy.try_shutdown(context=context)
+            stop_process(node)
+    check(received[0] > 0)
