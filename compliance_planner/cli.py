@@ -24,7 +24,7 @@ import math
 import sys
 from typing import Sequence
 
-from compliance_planner.errors import CompliancePlannerError
+from compliance_planner.errors import CompliancePlannerError, InputError
 import numpy as np
 
 EXIT_OK = 0
@@ -67,14 +67,12 @@ def format_sign_table(analysis) -> str:
 
     :param analysis: an :class:`~compliance_planner.planning.Analysis`.
     """
-    from compliance_planner.planning import classify_rows
     width = max([len(c) for c in analysis.columns] + [3])
     name_w = max(len(e) for e in analysis.elements)
     lines = [' ' * (name_w + 2) + ' '.join(c.rjust(width) for c in analysis.columns)
              + '  class']
     Bs = analysis.B * analysis.row_scale[:, None]
     tol = 1e-9 * float(np.max(np.abs(Bs))) if Bs.size else 0.0
-    classify_rows(Bs)
     for i, e in enumerate(analysis.elements):
         cells = []
         for v in Bs[i]:
@@ -192,11 +190,21 @@ def _cmd_scan(args) -> int:
     g = load_grasp(args.file)
     dim = 2 if g.space == 'planar' else 3
     if args.line:
+        if len(args.line) != 2 * dim:
+            raise InputError('--line', f'expected {2 * dim} values (start and end, {dim} each) '
+                                       f'for a {g.space} grasp, got {len(args.line)}')
+        if args.steps < 1:
+            raise InputError('--steps', f'expected at least 1, got {args.steps}')
         start = np.array(args.line[:dim], dtype=float)
         stop = np.array(args.line[dim:2 * dim], dtype=float)
         positions = np.linspace(start, stop, args.steps)
     else:
+        if len(args.point) % dim:
+            raise InputError('--point', f'expected {dim} values per point for a {g.space} '
+                                        f'grasp, got {len(args.point)} values')
         positions = np.array(args.point, dtype=float).reshape(-1, dim)
+    if not np.all(np.isfinite(positions)):
+        raise InputError('--line' if args.line else '--point', 'holds a NaN or inf')
     entries = scan_centers(g, positions)
     if args.json:
         print_json({'candidates': [e.to_dict() for e in entries]})

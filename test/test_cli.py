@@ -159,3 +159,15 @@ def test_command_runs_as_a_module(tmp_path):
                           cwd=Path(__file__).resolve().parent.parent)
     assert proc.returncode == 1, proc.stderr
     assert json.loads(proc.stdout)['feasible'] is False
+
+
+@pytest.mark.parametrize('args, field', [
+    (['--point', '0', '0'], '--point'),  # 2 values for a spatial grasp
+    (['--line', '0', '0', '0', '1'], '--line'),  # 4 values instead of 6
+    (['--line', '0', '0', '0', '0', '0', '0.1', '--steps', '0'], '--steps'),
+    (['--point', '0', 'nan', '0'], '--point'),
+])
+def test_scan_bad_candidates_exit_2_naming_the_option(tmp_path, capsys, args, field):
+    path = write_grasp(tmp_path, np.diag([100.0, 100.0, 100.0, 1.0, 1.0, 1.0]))
+    assert cli.main(['scan', str(path), *args]) == cli.EXIT_BAD_INPUT
+    assert f'error: {field}:' in capsys.readouterr().err
