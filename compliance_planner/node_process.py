@@ -65,7 +65,8 @@ def loopback_env(domain_id: int | None = None, *, env: dict | None = None,
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     elif not keep_existing:
-        env['ROS_DOMAIN_ID'] = str(env.get('ROS_DOMAIN_ID') or (os.getpid() % 80 + 120))
+        # 1-100: ROS's advice for Linux (higher domains reach the ephemeral port range)
+        env['ROS_DOMAIN_ID'] = str(env.get('ROS_DOMAIN_ID') or (os.getpid() % 100 + 1))
     return env
 
 

@@ -34,6 +34,7 @@ from compliance_planner.node_logic import (
     ERROR, FingerOutput, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StepOutput,
     WARN,
 )
+from compliance_planner.node_process import loopback_env
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import (
     build_core, core_config, descriptor_fields, NODE_NAME, parameter_specs, ParameterSpec,
@@ -176,7 +177,7 @@ class CompliancePlannerNode(Node):
         self._last_status_key = None
         self._markers_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self.add_post_set_parameters_callback(self._guard(self._post_set_parameters))
 
         reliability = (ReliabilityPolicy.BEST_EFFORT if values['qos.reliability'] == 'best_effort'
                        else ReliabilityPolicy.RELIABLE)
@@ -197,23 +198,30 @@ class CompliancePlannerNode(Node):
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
 
         if values['contacts.source'] == 'topic':  # fingertips: contacts from the kinematics
-            self.create_subscription(PoseArray, 'contacts', self._on_contacts, qos_in)
-        self.create_subscription(Float64MultiArray, 'desired_stiffness', self._on_desired,
-                                 qos_in)
+            self.create_subscription(PoseArray, 'contacts',
+                                     self._guard(self._on_contacts, 'contacts'), qos_in)
+        self.create_subscription(Float64MultiArray, 'desired_stiffness',
+                                 self._guard(self._on_desired, 'desired_stiffness'), qos_in)
         self.create_subscription(Float64MultiArray, 'desired_stiffness_weights',
-                                 self._on_weights, qos_in)
-        self.create_subscription(PoseStamped, 'compliance_frame', self._on_compliance_frame,
+                                 self._guard(self._on_weights, 'desired_stiffness_weights'),
                                  qos_in)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, qos_js)
+        self.create_subscription(PoseStamped, 'compliance_frame',
+                                 self._guard(self._on_compliance_frame, 'compliance_frame'),
+                                 qos_in)
+        self.create_subscription(JointState, 'joint_states',
+                                 self._guard(self._on_joint_states, 'joint_states'), qos_js)
 
         if self._mode == 'timer':
-            self.create_timer(1.0 / float(values['publish.rate']), self._on_publish_timer)
+            self.create_timer(1.0 / float(values['publish.rate']),
+                              self._guard(self._on_publish_timer))
         else:
-            self.create_timer(1.0 / float(values['publish.watchdog_rate']), self._on_watchdog)
+            self.create_timer(1.0 / float(values['publish.watchdog_rate']),
+                              self._guard(self._on_watchdog))
         self.create_timer(1.0 / float(values['publish.diagnostics_rate']),
-                          self._publish_diagnostics)
+                          self._guard(self._publish_diagnostics))
         if float(values['publish.markers_rate']) > 0.0:
-            self.create_timer(1.0 / float(values['publish.markers_rate']), self._on_markers)
+            self.create_timer(1.0 / float(values['publish.markers_rate']),
+                              self._guard(self._on_markers))
         self._setup_outputs(values, qos_out)  # damping, adapters, then the recording
         self.get_logger().info(
             f'planning for fingers {", ".join(fingers)} in frame {self._base_frame!r}, '
@@ -294,6 +302,32 @@ class CompliancePlannerNode(Node):
     def _now(self) -> tuple[int, float]:
         ns = self.get_clock().now().nanoseconds
         return ns, ns * 1e-9
+
+    def _guard(self, callback, topic: str | None = None):
+        """
+        Wrap a subscription, timer or parameter callback so that nothing it raises stops the node.
+
+        An unexpected exception is logged (throttled); for an input it also rejects that
+        message with an ERROR diagnostic naming the input, and the last safe outputs stay.
+
+        :param callback: the bound method.
+        :param topic: the input it handles, or None for a timer or the parameter callback.
+        :return: the wrapped callback.
+        """
+        def guarded(*args):
+            try:
+                return callback(*args)
+            except Exception as exc:  # noqa: B902 - a callback must never stop the node
+                self.get_logger().error(f'{callback.__name__} failed: {exc!r}',
+                                        throttle_duration_sec=5.0)
+                if topic is not None:
+                    try:
+                        self._rejected(topic, exc, self._now()[1])
+                    except Exception:  # noqa: B902 - keep the node up even then
+                        pass
+            return None
+        guarded.__name__ = callback.__name__
+        return guarded
 
     def _on_contacts(self, msg: PoseArray) -> None:
         ns, now = self._now()
@@ -505,7 +539,7 @@ def make_executor():
     Return the executor: SingleThreadedExecutor, or EventsExecutor when asked for.
 
     ``COMPLIANCE_PLANNER_EXECUTOR=events`` selects ``rclpy.experimental.EventsExecutor``
-    (faster dispatch, see NOTES.md). It is not the default: with rclpy 7.1.6 this node's
+    (about 10x faster dispatch). It is not the default: with rclpy 7.1.6 this node's
     timers did not fire under it, it used a full core while idle and did not stop on SIGINT
     or SIGTERM (docs/node.md).
     """
@@ -522,6 +556,9 @@ def main(args: list[str] | None = None) -> int:
     :param args: command line (default sys.argv), ``--ros-args --params-file ...``.
     :return: process exit code.
     """
+    # DDS stays on this machine unless the environment says otherwise: LOCALHOST discovery and
+    # the loopback plus shared-memory profile are defaults, never overrides (README)
+    loopback_env(env=os.environ, keep_existing=True)
     rclpy.init(args=args)
     node = None
     code = 0

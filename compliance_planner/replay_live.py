@@ -268,6 +268,9 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
     loopback_env(env=os.environ, keep_existing=True)
+    if start_node and 'ROS_DOMAIN_ID' not in os.environ:
+        # the node we start and this driver get a domain of their own, not the shared 0
+        loopback_env(env=os.environ, keep_existing=True, domain_id=os.getpid() % 100 + 1)
     base, inputs, recorded = read_inputs(source, node_name=node_name)
     summary = LiveSummary(skipped=base.skipped, rate=rate)
     values = prm.read_parameter_file(params_file, node_name=node_name)

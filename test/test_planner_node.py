@@ -29,7 +29,7 @@ from compliance_planner.demo import (  # noqa: E402
     PHASE_SPRINGS, realisable_stiffness, scenario_grasp,
 )
 from compliance_planner.parameters import build_core, read_parameter_file  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -333,3 +333,28 @@ def test_stale_inputs_warn_and_ramp_to_free_space(harness_factory):
                    for f in h.fingers)
 
     assert h.spin(5.0, all_free)
+
+
+def test_an_unexpected_exception_in_a_callback_keeps_the_node_up(harness_factory):
+    """A bug inside an input callback becomes an ERROR naming the input, not a dead node."""
+    h = harness_factory(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    before = len(h.received['fingers/index/stiffness'])
+    real = h.node._core.on_desired
+
+    def broken(*args, **kwargs):
+        raise RuntimeError('injected failure')
+
+    h.node._core.on_desired = broken
+    msg = Float64MultiArray()
+    msg.data = conv.to_double_array(K)
+    h.desired.publish(msg)
+    assert h.spin(5.0, lambda: any(
+        s.level == DiagnosticStatus.ERROR and 'desired_stiffness' in s.message
+        and 'injected failure' in s.message for s in statuses(h)))
+    assert len(h.received['fingers/index/stiffness']) == before  # nothing from that message
+    h.node._core.on_desired = real  # the node still runs and plans again
+    h.desired.publish(msg)
+    assert h.spin(5.0, lambda: len(h.received['fingers/index/stiffness']) > before)
