@@ -320,8 +320,16 @@ def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict
     :param path: the YAML file.
     :param node_name: the node key.
     :return: name -> value.
+    :raises InputError: when the file cannot be read or is not YAML.
     """
-    data = yaml.safe_load(Path(path).read_text()) or {}
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except OSError as exc:
+        raise InputError(str(path), f'cannot read the parameter file: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise InputError(str(path), f'not valid YAML: {exc}') from None
+    if not isinstance(data, Mapping):
+        raise InputError(str(path), 'a parameter file must be a mapping')
     out: dict[str, Any] = {}
     for key in ('/**', node_name, '/' + node_name):
         node = data.get(key)

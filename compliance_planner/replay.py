@@ -586,6 +586,14 @@ def _cmd_replay(args) -> int:
     if not Path(args.bag).is_file():
         print(f'compliance-planner: error: no such bag: {args.bag}', file=sys.stderr)
         return EXIT_BAD_INPUT
+    with open(args.bag, 'rb') as f:
+        if f.read(8) != b'\x89MCAP0\r\n':
+            print(f'compliance-planner: error: {args.bag}: not an MCAP file (bad magic)',
+                  file=sys.stderr)
+            return EXIT_BAD_INPUT
+    if args.params is None:
+        from compliance_planner.demo import default_config
+        args.params = str(default_config())
     if args.live:
         try:
             from compliance_planner.replay_live import replay_live
@@ -623,8 +631,9 @@ def add_parser(subparsers) -> None:
     p.add_argument('bag', metavar='IN.mcap', help='recorded inputs (and optionally outputs)')
     p.add_argument('--out', metavar='OUT.mcap', default=None,
                    help='write the inputs and the produced outputs here')
-    p.add_argument('--params', default='config/allegro_right.yaml',
-                   help="the node's parameter file (ros__parameters YAML)")
+    p.add_argument('--params', default=None,
+                   help="the node's parameter file (ros__parameters YAML; default the bundled "
+                        'config/allegro_right.yaml)')
     p.add_argument('--live', action='store_true',
                    help='publish the inputs to a running node over loopback DDS instead')
     p.add_argument('--rate', choices=('fast', 'recorded'), default='fast',

@@ -160,3 +160,19 @@ def test_outputs_module_builds_the_node_layouts():
     diag = recorded['/diagnostics'][0].message
     assert {s.hardware_id for s in diag.status} == {'palm_link'}
     assert '/compliance_planner/markers' in recorded
+
+
+def test_replay_bad_inputs_exit_2(tmp_path, capsys, monkeypatch):
+    """A file that is not MCAP, and a missing parameter file, are bad input (exit 2)."""
+    from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_OK, main
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(b'not an mcap file at all')
+    assert main(['replay', str(junk)]) == EXIT_BAD_INPUT
+    assert 'not an MCAP file' in capsys.readouterr().err
+    assert main(['replay', str(DATA / 'nan_message.mcap'), '--params',
+                 str(tmp_path / 'missing.yaml')]) == EXIT_BAD_INPUT
+    assert 'cannot read the parameter file' in capsys.readouterr().err
+    # without --params, from another directory, the bundled Allegro configuration is used
+    monkeypatch.chdir(tmp_path)
+    assert main(['replay', str(DATA / 'nan_message.mcap'), '--out',
+                 str(tmp_path / 'out.mcap')]) == EXIT_OK
