@@ -21,8 +21,8 @@ Sequences may be ``array.array``, lists, tuples or numpy arrays. The readers che
 finiteness and raise :class:`~compliance_planner.errors.InputError` naming the message field.
 
 The writers fill message objects that the caller constructed (so this module never imports
-rclpy); every double goes through ``float()`` or an ``array.array('d')``, never an int (see
-NOTES.md: an int in a float64 field serializes to garbage when field checks are off).
+rclpy); every double goes through ``float()`` or an ``array.array('d')``, never an int (with
+the Jazzy wheels' field checks off, an int in a float64 field serializes to garbage).
 
 Layout of an n x m matrix in a ``std_msgs/Float64MultiArray`` (row-major, as REP 103
 covariances): ``layout.dim[0] = {label: row_label, size: n, stride: n * m}``,

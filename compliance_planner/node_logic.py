@@ -254,8 +254,9 @@ def guard_gain(field_name: str, K: FloatArray) -> tuple[FloatArray | None, str |
     Return a gain matrix safe to publish, or the reason it is not.
 
     Rejects non-finite values, asymmetry beyond roundoff and eigenvalues clearly below zero;
-    roundoff (symmetry and eigenvalues within ``GUARD_RTOL`` of the largest magnitude) is
-    removed: the result is exactly symmetric and PSD, with a non-negative diagonal.
+    roundoff (asymmetry within ``GUARD_RTOL``, eigenvalues down to -1e-6 of the largest
+    magnitude) is removed: the result is exactly symmetric and PSD, with a non-negative
+    diagonal.
 
     :param field_name: named in the reason.
     :param K: the matrix, shape (n, n).

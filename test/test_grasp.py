@@ -153,7 +153,7 @@ def test_planar_grasp_map_is_the_derivative_of_the_stretch(seed, models):
 
 
 def test_grasp_map_rows_are_d_and_r_cross_d():
-    # the NOTES.md rule by hand: a contact at r = (0.1, 0.2, 0.3) with identity frame
+    # the g = [d, r x d] rule by hand: a contact at r = (0.1, 0.2, 0.3) with identity frame
     grasp = Grasp('spatial', Pose.identity(),
                   (Contact('c', Pose(np.array([0.1, 0.2, 0.3]), np.eye(3))),))
     r = np.array([0.1, 0.2, 0.3])

@@ -32,7 +32,7 @@ only the axis of each spring matters. So each test below
    17 and 21 it does: none of those printed signs contradicts a right-handed derivation), builds
    the grasp from random positive x_i, y_i, z_i and that r, and compares B entry by entry.
 
-The expected matrices are transcribed from the paper (with the NOTES.md erratum for eq. 21), not
+The expected matrices are transcribed from the paper (with the eq. 21 erratum), not
 computed with the package. Where the paper's reading and the physics differ (T-peg at O_2, pen
 at O_c2, the pen's count of independent elements) the test says why and checks the physics.
 """
@@ -139,7 +139,7 @@ def eq21(x, y, z, *, erratum: bool = True) -> np.ndarray:
      16 rx_rx (y_i^2, x_i^2, 0)       17 rx_ry (+-y_i z_i, 0, 0)   18 rx_rz (0, x_i z_i, 0)
      19 ry_ry (z_i^2, 0, x_i^2)       20 ry_rz (0, 0, -+x_i y_i)   21 rz_rz (0, z_i^2, y_i^2)
     rows 2, 3, 4, 8, 10, 15 all zero; +- is (+, -, +, -, +) over fingers 1-5.
-    The extraction prints finger 5 in row 16 as (y_5^2, 0, x_5^2); NOTES.md corrects it to
+    The extraction prints finger 5 in row 16 as (y_5^2, 0, x_5^2); the erratum corrects it to
     (y_5^2, x_5^2, 0), the pattern of fingers 1-4. ``erratum=False`` returns the misprint.
     """
     B = np.zeros((21, 15))
@@ -347,7 +347,7 @@ def test_eq21_l_peg_3d(seed):
     assert a.elements == SPATIAL
     assert a.columns == tuple(f'f{i}.{s}' for i in range(1, 6) for s in 'xyz')
     assert_B(a.B, eq21(x, y, z))
-    # the extraction's finger-5 entry in the rx_rx row is a misprint (NOTES.md): g g^T of the y
+    # the extraction's finger-5 entry in the rx_rx row is a misprint (erratum): g g^T of the y
     # spring (along y, g_rx = -r_z = -x_5) puts x_5^2 there, and the z spring (along x) has
     # g_rx = 0
     assert not np.allclose(a.B, eq21(x, y, z, erratum=False))
@@ -433,7 +433,7 @@ def test_eq26_27_pen_at_oc2(seed):
     np.testing.assert_allclose(b_xry, e_xry, atol=1e-15)  # eq. 26: +z_1, +z_2, +z_3 ...
     np.testing.assert_allclose(b_yrx, e_yrx, atol=1e-15)  # eq. 27: -z_1, -z_2, -z_3 ...
     # ... and -z_4 4K_fxx, +z_4 4K_fyy from the saddle. The paper calls the elements free
-    # (eq. 28) because of that last term; but the saddle's stiffness is not planned (NOTES.md),
+    # (eq. 28) because of that last term; but the saddle's stiffness is not planned (passive),
     # so the planned rows keep one sign: positive / negative, shifted by the saddle's fixed
     # part. What eq. 28 needs, K_xry = K_yrx = 0, is inside the reachable range.
     assert a.classification['x_ry'] == 'positive'
