@@ -22,7 +22,7 @@ Symbols (shapes for n_s springs in all, n = 6 spatial or 3 planar):
   ``u_f = G u_o`` (eq. 3). For a spring along the unit direction d at the contact point r
   (both in the compliance frame, r measured from the compliance centre) the row is
   ``g = [d, r x d]`` in space and ``[d_x, d_y, r_x d_y - r_y d_x]`` in the plane
-  (NOTES.md); a soft finger's torsion spring about the normal n has ``g = [0, n]``.
+  (docs/theory.md); a soft finger's torsion spring about the normal n has ``g = [0, n]``.
 
 Contact models and their springs (the contact frame's z axis is the inward normal):
 
@@ -199,6 +199,9 @@ class GraspStructure:
     :ivar planned_index: (contact, axis, torsion) arrays of the planned springs only.
     :ivar any_torsion: some spring is a torsion spring (``torsion.any()``, kept as a bool).
     :ivar any_planned_torsion: some planned spring is a torsion spring.
+    :ivar planned_rows: row ``3 contact + axis`` of each planned spring among the rows of all
+        contact axes (see :func:`grasp_map_from_geometry`), or None when that is every row in
+        order (every contact planned, with springs along x, y, z: point contacts with friction).
     """
 
     names: tuple[str, ...]
@@ -212,9 +215,13 @@ class GraspStructure:
     planned_index: tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], npt.NDArray[np.bool_]]
     any_torsion: bool = False
     any_planned_torsion: bool = False
+    planned_rows: npt.NDArray[np.intp] | None = None
 
 
 _STRUCTURES: dict = {}
+#: (space, contacts, structure) of the last call: a node re-plans one grasp's contacts many
+#: times, and a structure depends only on its frozen contacts' names, models and passivity
+_LAST_STRUCTURE: list = [None, None, None]
 
 
 def grasp_structure(grasp: Grasp) -> GraspStructure:
@@ -225,9 +232,13 @@ def grasp_structure(grasp: Grasp) -> GraspStructure:
     :return: its structure.
     :raises InputError: for a contact model that does not exist in the grasp's space.
     """
+    last = _LAST_STRUCTURE
+    if grasp.contacts is last[1] and grasp.space == last[0]:
+        return last[2]
     key = (grasp.space,) + tuple((c.name, c.model, c.stiffness is None) for c in grasp.contacts)
     st = _STRUCTURES.get(key)
     if st is not None:
+        last[:] = grasp.space, grasp.contacts, st
         return st
     names, contact, axis, torsion, planned, sizes = [], [], [], [], [], []
     for i, c in enumerate(grasp.contacts):
@@ -245,16 +256,22 @@ def grasp_structure(grasp: Grasp) -> GraspStructure:
     arrays += [arrays[0][planned_arr], arrays[1][planned_arr], arrays[2][planned_arr]]
     for arr in arrays:
         arr.flags.writeable = False
+    rows = 3 * arrays[4] + arrays[5]
+    rows.flags.writeable = False
+    every_row = rows.size == 3 * len(grasp.contacts) and bool(
+        (rows == np.arange(rows.size)).all())
     st = GraspStructure(
         names=tuple(names),
         planned_names=tuple(n for n, p in zip(names, planned) if p),
         passive_names=tuple(n for n, p in zip(names, planned) if not p),
         spring_contact=arrays[0], spring_axis=arrays[1], torsion=arrays[2], planned=arrays[3],
         sizes=tuple(sizes), planned_index=(arrays[4], arrays[5], arrays[6]),
-        any_torsion=bool(arrays[2].any()), any_planned_torsion=bool(arrays[6].any()))
+        any_torsion=bool(arrays[2].any()), any_planned_torsion=bool(arrays[6].any()),
+        planned_rows=None if every_row else rows)
     if len(_STRUCTURES) > 1024:  # bound the cache; grasps of a running node repeat
         _STRUCTURES.clear()
     _STRUCTURES[key] = st
+    last[:] = grasp.space, grasp.contacts, st
     return st
 
 
@@ -305,21 +322,27 @@ def grasp_map_from_geometry(space: str, st: GraspStructure, R_all: FloatArray,
         G[:, :2] = d[:, :2]
         G[:, 2] = r[:, 0] * d[:, 1] - r[:, 1] * d[:, 0]
         return G
-    # [d, r x d] with r x d = r_next * d_prev - r_prev * d_next (np.cross is slow on small
-    # arrays): one gather takes each spring's d, d_prev, d_next (the normal for torsion) and one
-    # its r_next, r_prev; then one product and one difference give the cross products
-    d = R_all[ci[:, None], _D_ROLL, ai[:, None]]  # (m, 9)
-    r = r_all[ci[:, None], _R_ROLL]  # (m, 6)
-    products = r * d[:, 3:]  # [r_next * d_prev, r_prev * d_next]
-    G = np.concatenate((d[:, :3], products[:, :3] - products[:, 3:]), axis=1)
+    # [d, r x d] for all three axes of every contact at once, as rows (contact, axis) of
+    # ``axes`` (n_contacts * 3, 6); the planned springs are then one row gather, or none when
+    # they are every row (np.cross and per-spring 2-D gathers cost more). Per column d of R_c:
+    # r x d = r_next * d_prev - r_prev * d_next, the same products and difference as the
+    # per-spring form, so G is the same to the bit
+    d_t = R_all.transpose(0, 2, 1)  # (n_contacts, axis, component)
+    products = d_t.take(_D_ROLL, axis=2) * r_all.take(_R_ROLL, axis=1)[:, None, :]
+    axes = np.concatenate((d_t, products[:, :, :3] - products[:, :, 3:]), axis=2).reshape(-1, 6)
+    if select is st.planned:
+        G = axes if st.planned_rows is None else axes.take(st.planned_rows, axis=0)
+    else:
+        G = axes.take(3 * ci + ai, axis=0)
     if any_torsion:  # torsion about the normal n: g = [0, n]
         G[tz, 3:] = G[tz, :3]
         G[tz, :3] = 0.0
     return G
 
 
-#: Components gathered per spring: d, then d_prev = d[[2, 0, 1]], then d_next = d[[1, 2, 0]].
-_D_ROLL = np.array([0, 1, 2, 2, 0, 1, 1, 2, 0])
+#: Components gathered per axis d for the cross products: d_prev = d[[2, 0, 1]], then
+#: d_next = d[[1, 2, 0]].
+_D_ROLL = np.array([2, 0, 1, 1, 2, 0])
 #: and r_next = r[[1, 2, 0]], r_prev = r[[2, 0, 1]].
 _R_ROLL = np.array([1, 2, 0, 2, 0, 1])
 
@@ -380,5 +403,7 @@ def grasp_length(grasp: Grasp, r_all: FloatArray | None = None) -> float:
     :return: L, m.
     """
     r = contact_lever_arms(grasp) if r_all is None else r_all
-    L = math.sqrt(float((r * r).sum(axis=1).max())) if len(r) else 0.0
+    # squared distances in Python floats: for the few contacts of a grasp this is cheaper
+    # than a numpy row reduction, and (x*x + y*y) + z*z is the same sum numpy's forms
+    L = math.sqrt(max(x * x + y * y + z * z for x, y, z in r.tolist())) if len(r) else 0.0
     return L if L > 1e-12 else 1.0

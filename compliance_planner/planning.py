@@ -67,8 +67,11 @@ path counts calls): what depends only on the sign pattern of the rows (the class
 mapping, the zero-row masks, the trace-row test) is cached per pattern (:func:`_row_classes`);
 the default bounds are cached per spring count; a grasp without passive contacts, preloads or
 bounds skips the fixed part (zero) and tests the box with one minimum; exactly symmetric,
-finite inputs are recognized with one subtraction. These change no value: every result is
-bit-for-bit the one of the straightforward computation.
+finite inputs are recognized with one subtraction. The row classes are looked up by the
+entries' sign pattern (two comparisons, no row reductions); G is built for all contact axes at
+once; the frozen results are filled without their generated ``__init__`` (:func:`_construct`)
+and the per-element residual mapping is built on first access. These change no value: every
+result is bit-for-bit the one of the straightforward computation.
 """
 
 from collections.abc import Mapping, Sequence
@@ -85,7 +88,7 @@ from compliance_planner.grasp import (
     grasp_structure, GraspStructure, spring_axes,
 )
 from compliance_planner.spatial import (
-    check_finite, check_symmetric, element_names, elements_to_symmetric, FloatArray, Pose,
+    check_finite, check_symmetric, element_names, FloatArray, Pose, symmetric_gather_index,
     symmetric_to_elements, upper_triangle_flat_index,
 )
 from compliance_planner.stiffness_mapping import (
@@ -188,17 +191,26 @@ def _row_classes(space: str, B_scaled: FloatArray) -> _RowClasses | None:
     """
     n_e = B_scaled.shape[0]
     if B_scaled.size:
-        extremes = np.concatenate((B_scaled.max(axis=1), -B_scaled.min(axis=1)))
-        peak = float(extremes.max())
+        # the largest magnitude (= the largest of the row extremes that _row_signs compares);
+        # the cache key is the entries' sign pattern (above / below +-rtol * peak), from which
+        # the row signs follow on a miss: two comparisons instead of two row reductions
+        peak = float(np.abs(B_scaled).max())
         if not math.isfinite(peak):
             return None
-        signs = extremes > CLASSIFICATION_RTOL * peak  # = _row_signs(B_scaled)
+        threshold = CLASSIFICATION_RTOL * peak
+        above = B_scaled > threshold
+        below = B_scaled < -threshold
+        key = (space, B_scaled.shape, above.tobytes(), below.tobytes())
+        rc = _ROW_CLASSES.get(key)
+        if rc is not None:
+            return rc
+        signs = np.concatenate((above.any(axis=1), below.any(axis=1)))  # = _row_signs
     else:
         signs = np.zeros(2 * n_e, dtype=bool)
-    key = (space, signs.tobytes())
-    rc = _ROW_CLASSES.get(key)
-    if rc is not None:
-        return rc
+        key = (space, B_scaled.shape)
+        rc = _ROW_CLASSES.get(key)
+        if rc is not None:
+            return rc
     codes = signs[:n_e] + 2 * signs[n_e:]
     zero = codes == 0
     nonzero = ~zero
@@ -319,6 +331,19 @@ class Analysis:
                 'length_scale': self.length_scale}
 
 
+def _construct(cls, **fields):
+    """
+    Return the frozen dataclass ``cls(**fields)`` without its generated ``__init__``.
+
+    That ``__init__`` sets each field through ``object.__setattr__`` (about 1.5 us for a
+    PlanResult, on a hot path of about 60 us); this fills the instance's ``__dict__`` at once.
+    Every field must be given (defaults included); the classes have no ``__post_init__``.
+    """
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
+
+
 def analyze_grasp(grasp: Grasp) -> Analysis:
     """
     Build B for the planned springs and classify every element (eq. 10/11).
@@ -356,9 +381,10 @@ def _analyze(grasp: Grasp) -> _Prepared:
         raise InputError('contacts', 'the grasp map is not finite (lever arms overflow)')
     cert = _certify(Bs)
     rank = len(st.planned_names) if cert is not None else _rank(Bs)
-    an = Analysis(space=grasp.space, axes=grasp.axes, elements=element_names(grasp.space),
-                  columns=st.planned_names, B=B, classification=rows.classification,
-                  rank=rank, length_scale=L, passive_columns=st.passive_names, row_scale=s)
+    an = _construct(Analysis, space=grasp.space, axes=grasp.axes,
+                    elements=element_names(grasp.space), columns=st.planned_names, B=B,
+                    classification=rows.classification, rank=rank, length_scale=L,
+                    passive_columns=st.passive_names, row_scale=s)
     negligible = not rows.any_zero or _negligible_rows(Bs, rows.zero_rows)
     return _Prepared(an, st, R_all, Bs, rows, cert, negligible)
 
@@ -423,6 +449,14 @@ def _bound_array(field_name: str, value, n: int, *, scalar: bool = False) -> Flo
         return arr
     raise ShapeError(field_name, f'({n},) one per planned spring' + (' or a scalar' if scalar
                                                                      else ''), str(arr.shape))
+
+
+@lru_cache(maxsize=None)
+def _ones(n: int) -> FloatArray:
+    """Return a read-only n x n array of ones (copying it is cheaper than numpy.ones)."""
+    out = np.ones((n, n))
+    out.flags.writeable = False
+    return out
 
 
 @lru_cache(maxsize=64)
@@ -515,8 +549,8 @@ def _interior_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
     when cond(A) <= 1e4. None sends the caller to the active-set solvers. ``default_box`` says
     that the bounds are [0, inf) (then one minimum tests them; a NaN fails it as well).
     """
-    k = dpotrs(R, A.T @ y, lower=0)[0]
-    k = k + dpotrs(R, A.T @ (y - A @ k), lower=0)[0]
+    k = dpotrs(R, A.T @ y)[0]  # (upper factor: LAPACK's default, lower=0, as R is)
+    k = k + dpotrs(R, A.T @ (y - A @ k))[0]
     if default_box:
         return k if k.min() >= 0.0 else None
     if (k >= lo).all() and (k <= hi).all():
@@ -843,7 +877,9 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         # (without weights the diagonals, which never cancel, bound it: no term needed)
         size = max(size, _norm(np.abs(A) @ k))
     tol = FEASIBILITY_RTOL * size + 1e-300
-    feasible = _norm(sw * residual) <= tol
+    # a norm that overflowed (targets beyond ~1e150) must not compare as inf <= inf
+    res = _norm(sw * residual)
+    feasible = math.isfinite(res) and math.isfinite(tol) and res <= tol
     culprits: tuple[Culprit, ...] = ()
     if not feasible:
         culprits = tuple(_culprits(an, b_des, achieved, residual, sw, tol, lo, hi,
@@ -853,18 +889,27 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     ranges = None
     if with_ranges:
         ranges = MappingProxyType(element_ranges(grasp, analysis=an, lower=lower, upper=upper))
-    return PlanResult(
+    # the per-element residual mapping is built on first access (the residual array is
+    # private to this result; the springs mapping is not, since spring_vector is exposed)
+    return _construct(
+        PlanResult,
         analysis=an, feasible=feasible, springs=MappingProxyType(dict(zip(an.columns,
                                                                           k.tolist()))),
         spring_vector=k,
         fingertip_stiffness=_LazyMapping(functools.partial(
             fingertip_stiffness, grasp, all_springs, R_all=prep.R_all,
             structure=prep.structure)),
-        desired_stiffness=K_des, weights=np.ones((n, n)) if W is None else W,
-        achieved_stiffness=elements_to_symmetric(achieved, n), fixed_stiffness=K_fixed,
-        residual=MappingProxyType(dict(zip(an.elements, residual.tolist()))),
+        desired_stiffness=K_des, weights=_ones(n).copy() if W is None else W,
+        achieved_stiffness=achieved.take(symmetric_gather_index(n)).reshape(n, n),
+        fixed_stiffness=K_fixed,
+        residual=_LazyMapping(functools.partial(_named_values, an.elements, residual)),
         culprits=culprits, requested_rank=requested_rank, missing_springs=missing,
         ranges=ranges)
+
+
+def _named_values(names: tuple[str, ...], values: FloatArray) -> dict[str, float]:
+    """Return {name: float value} in order (a lazily built result mapping)."""
+    return dict(zip(names, values.tolist()))
 
 
 class _LazyMapping(Mapping):

@@ -664,3 +664,15 @@ def test_soft_finger_near_the_centre_with_upper_bounds(upper):
     result = plan_grasp(grasp, 0.5 * (K + K.T))
     assert result.feasible, [c.reason for c in result.culprits]
     assert_allclose(result.spring_vector, [0.0, 0.0, 1.0, 1.0], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('scale', [1e155, 1e200, 1e300])
+def test_targets_so_large_that_norms_overflow_are_not_feasible(scale):
+    # found in review: the residual norm and the tolerance both overflowed to inf, and
+    # inf <= inf reported an unreachable target as feasible
+    rng = np.random.default_rng(5)
+    grasp = random_grasp(rng, 4)
+    result = plan_grasp(grasp, np.eye(6) * scale)
+    assert not result.feasible
+    assert result.culprits
+    assert np.isfinite(result.spring_vector).all()
