@@ -150,11 +150,7 @@ def _measure(args, node_proc, echo_proc) -> dict:
                       and pub_c.get_subscription_count(), 30.0), 'nodes did not come up'
     contacts = PoseArray()
     contacts.header.frame_id = 'palm_link'
-    for p, q in zip(grasp['positions'], grasp['quaternions']):
-        pose = Pose()
-        conv.fill_point(pose.position, p)
-        conv.fill_quaternion(pose.orientation, q)
-        contacts.poses.append(pose)
+    conv.fill_poses(contacts.poses, Pose, grasp['positions'], grasp['quaternions'])
     js = JointState(name=grasp['joint_names'], position=grasp['joint_positions'])
     pub_js.publish(js)
     spin_until(lambda: False, 0.3)

@@ -272,6 +272,24 @@ def fill_quaternion(quaternion, q_xyzw: FloatArray) -> None:
     quaternion.z, quaternion.w = float(q_xyzw[2]), float(q_xyzw[3])
 
 
+def fill_poses(poses: list, pose_factory, positions: FloatArray, quaternions: FloatArray,
+               *, released: int | None = None) -> None:
+    """
+    Append one geometry_msgs/Pose per contact to a PoseArray's ``poses``.
+
+    :param poses: the message's ``poses`` list.
+    :param pose_factory: the Pose class (rclpy's, or a stand-in).
+    :param positions: contact points, shape (n, 3), m.
+    :param quaternions: contact frames, shape (n, 4), order (x, y, z, w).
+    :param released: index of a finger out of contact: its position is written as NaN.
+    """
+    for i, (p, q) in enumerate(zip(positions, quaternions)):
+        pose = pose_factory()
+        fill_point(pose.position, np.full(3, np.nan) if i == released else p)
+        fill_quaternion(pose.orientation, q)
+        poses.append(pose)
+
+
 def require_size(field: str, values: FloatArray, sizes: tuple[int, ...]) -> None:
     """
     Raise unless values has one of the given sizes.

@@ -194,14 +194,8 @@ def _drive(args, config: Path, child: subprocess.Popen) -> int:
         msg = PoseArray()
         msg.header.frame_id = core.config.base_frame
         conv.set_stamp(msg.header.stamp, node.get_clock().now().nanoseconds)
-        for i in range(len(fingers)):
-            pose = PoseMsg()
-            p = grasp['positions'][i]
-            if release and i == released:
-                p = np.full(3, np.nan)
-            conv.fill_point(pose.position, p)
-            conv.fill_quaternion(pose.orientation, grasp['quaternions'][i])
-            msg.poses.append(pose)
+        conv.fill_poses(msg.poses, PoseMsg, grasp['positions'][:len(fingers)],
+                        grasp['quaternions'], released=released if release else None)
         return msg
 
     def joint_msg() -> JointState:

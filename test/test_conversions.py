@@ -120,3 +120,17 @@ def test_real_messages_round_trip(monkeypatch):
 
     js = sensor_msgs.JointState(name=['a'], position=[0.5])
     assert conv.joint_state_to_numpy(js).positions[0] == 0.5
+
+
+def test_fill_poses_writes_each_contact_and_nan_for_a_released_finger():
+    geometry_msgs = pytest.importorskip('geometry_msgs.msg')
+    positions = np.array([[0.01, 0.02, 0.03], [0.04, 0.05, 0.06], [0.07, 0.08, 0.09]])
+    quaternions = np.array([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.6, 0.8], [0.6, 0.0, 0.0, 0.8]])
+    msg = geometry_msgs.PoseArray()
+    msg.header.frame_id = 'palm_link'
+    conv.fill_poses(msg.poses, geometry_msgs.Pose, positions, quaternions, released=1)
+    d = conv.pose_array_to_numpy(msg)
+    assert len(msg.poses) == 3
+    assert_array_equal(d.positions[[0, 2]], positions[[0, 2]])
+    assert np.isnan(d.positions[1]).all()
+    assert_array_equal(d.quaternions, quaternions)

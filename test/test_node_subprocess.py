@@ -111,11 +111,7 @@ def test_subprocess_outputs_equal_core(node_process):
                           and pub_c.get_subscription_count() > 0, 20.0)
         contacts = PoseArray()
         contacts.header.frame_id = 'palm_link'
-        for p, q in zip(grasp['positions'], grasp['quaternions']):
-            pose = Pose()
-            conv.fill_point(pose.position, p)
-            conv.fill_quaternion(pose.orientation, q)
-            contacts.poses.append(pose)
+        conv.fill_poses(contacts.poses, Pose, grasp['positions'], grasp['quaternions'])
         desired = Float64MultiArray()
         desired.data = conv.to_double_array(K)
         js = JointState(name=grasp['joint_names'], position=grasp['joint_positions'])

@@ -97,11 +97,8 @@ class Harness:
         msg = PoseArray()
         msg.header.frame_id = 'palm_link'
         conv.set_stamp(msg.header.stamp, stamp_ns)
-        for i, (p, q) in enumerate(zip(self.grasp['positions'], self.grasp['quaternions'])):
-            pose = Pose()
-            conv.fill_point(pose.position, np.full(3, np.nan) if i == release else p)
-            conv.fill_quaternion(pose.orientation, q)
-            msg.poses.append(pose)
+        conv.fill_poses(msg.poses, Pose, self.grasp['positions'], self.grasp['quaternions'],
+                        released=release)
         return msg
 
     def send_grasp(self, K, *, stamp_ns=1, desired_first=False):
