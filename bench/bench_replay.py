@@ -18,7 +18,9 @@ Offline replay speed of the 60 s, 1 kHz ``long_run`` scenario; goal >= 20x real 
 Writes bench/results/replay.json. The replay loop is timed (model loading, reading and
 writing excluded), and inside it the time spent in ``PlannerCore.step`` (planning, rate
 limits, guard), to separate the replay's own cost (callbacks, message building) from the
-planning code's; reading and writing the bags alone is timed separately.
+planning code's; reading and writing the bags alone is timed separately, as the replay does
+it (inputs decoded by the fast CDR decoder, ``bag_io.read_messages(fast=True)``; outputs
+encoded by ``compliance_planner.cdr`` where it applies).
 
 Run: .venv/bin/python bench/bench_replay.py [--seconds 60]
 """
@@ -70,7 +72,7 @@ def main() -> int:
     total = time.perf_counter() - t0
     # the read + dispatch + write path alone: no planning
     t1 = time.perf_counter()
-    inputs = list(bag_io.read_messages(io.BytesIO(data)))
+    inputs = list(bag_io.read_messages(io.BytesIO(data), fast=True))
     sink = io.BytesIO()
     with bag_io.BagRecorder(sink) as rec:
         for m in inputs:

@@ -45,6 +45,7 @@ import time
 from types import SimpleNamespace
 from typing import Any, BinaryIO, Iterable, Iterator, Mapping, Sequence
 
+import compliance_planner.cdr as cdr
 from compliance_planner.errors import CompliancePlannerError, InputError
 from mcap.exceptions import McapError
 from mcap.reader import make_reader, NonSeekingReader
@@ -410,7 +411,12 @@ class BagRecorder:
         message = msg_or_values
         if type_name == FLOAT64_MULTI_ARRAY and isinstance(message, (np.ndarray, list, tuple)):
             message = float64_multi_array(message)
-        elif isinstance(message, (dict, SimpleNamespace)) or type_name == DIAGNOSTIC_ARRAY:
+        if type_name in cdr.ENCODERS:  # the bulk outputs: the same bytes, without mcap-ros2
+            data = cdr.encode(type_name, message)
+            if data is not None:
+                self._write_raw(topic, schema, data, log_time, pub_time, seq)
+                return
+        if isinstance(message, (dict, SimpleNamespace)) or type_name == DIAGNOSTIC_ARRAY:
             message = _plain(message)  # rclpy's byte fields (DiagnosticStatus.level) need it
         try:
             self._writer.write_message(topic, schema, message, log_time=log_time,
@@ -570,8 +576,29 @@ def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
             stream.close()
 
 
+def _schema_lines(text: str) -> list[str]:
+    """Return a ``ros2msg`` schema's lines without comments, blank lines and extra spaces."""
+    lines = (line.split('#', 1)[0].split() for line in text.splitlines())
+    return [' '.join(words) for words in lines if words]
+
+
+def _fast_type(channel, schema) -> str | None:
+    """Return the type a channel holds if :func:`cdr.decode` reads it, else None."""
+    if channel.message_encoding != MessageEncoding.CDR or schema.encoding != SchemaEncoding.ROS2:
+        return None
+    type_name = _normalized_or_raw(schema.name)
+    if type_name not in cdr.DECODERS:
+        return None
+    try:
+        committed = load_schema_text(type_name)
+        text = bytes(schema.data).decode('utf-8')
+    except (BagError, UnicodeDecodeError):
+        return None
+    return type_name if _schema_lines(text) == _schema_lines(committed) else None
+
+
 def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None = None,
-                  decode: bool = True) -> Iterator[BagMessage]:
+                  decode: bool = True, fast: bool = False) -> Iterator[BagMessage]:
     """
     Yield the messages of a bag in log-time order (ties in file order).
 
@@ -584,6 +611,10 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     :param source: path or seekable binary stream.
     :param topics: only these topics (default all).
     :param decode: decode each message with mcap-ros2-support (else ``message`` is None).
+    :param fast: decode the types of :data:`compliance_planner.cdr.DECODERS` with that fast
+        decoder when the channel's schema is the committed one (comments and blank lines
+        aside): the same values, as :class:`~compliance_planner.cdr.CdrMessage` objects;
+        anything it cannot read goes to mcap-ros2-support as before.
     :raises BagError: if a schema does not parse.
     """
     wanted = None if topics is None else set(topics)
@@ -591,6 +622,8 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     stream, owned = _open(source)
     try:
         decoders = {}
+        fast_types = {}  # channel id -> type name for cdr.decode, or None
+        type_names = {}  # schema name -> normalized
         for schema, channel, record in _iter_raw(
                 stream, None if wanted is None else sorted(wanted)):
             if schema is None:
@@ -605,14 +638,26 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
                         raise BagError(f'{channel.topic}: schema {schema.name!r} does not '
                                        f'parse: {exc}') from exc
                     decoders[channel.id] = decoder
+                    fast_types[channel.id] = (_fast_type(channel, schema)
+                                              if fast and decoder is not None else None)
                 if decoder is None:
                     continue
-                message = decoder(record.data)
+                fast_type = fast_types[channel.id]
+                if fast_type is not None:
+                    try:
+                        message = cdr.decode(fast_type, record.data)
+                    except cdr.CdrError:
+                        message = decoder(record.data)
+                else:
+                    message = decoder(record.data)
             elif not (channel.message_encoding == MessageEncoding.CDR
                       and schema.encoding == SchemaEncoding.ROS2):
                 continue
-            yield BagMessage(channel.topic, _normalized_or_raw(schema.name), schema.name,
-                             record.log_time, record.publish_time, record.data, message)
+            type_name = type_names.get(schema.name)
+            if type_name is None:
+                type_name = type_names[schema.name] = _normalized_or_raw(schema.name)
+            yield BagMessage(channel.topic, type_name, schema.name, record.log_time,
+                             record.publish_time, record.data, message)
     finally:
         if owned:
             stream.close()

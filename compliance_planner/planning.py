@@ -389,8 +389,33 @@ def _analyze(grasp: Grasp) -> _Prepared:
     return _Prepared(an, st, R_all, Bs, rows, cert, negligible)
 
 
+#: What :func:`_prepared_from` derives from an analysis, keyed on the analysis' contents.
+_PREPARED: dict = {}
+
+
 def _prepared_from(grasp: Grasp, an: Analysis) -> _Prepared:
-    """Return the plan inputs for an analysis the caller computed."""
+    """
+    Return the plan inputs for an analysis the caller computed.
+
+    The scaled B, the row classes and the rank certificate depend on the analysis alone
+    (a node passes the same one for every plan until the contacts move), so they are cached,
+    keyed on the bytes of everything they are computed from: B, the row scale, the space and
+    the classification. The cached arrays are read-only.
+    """
+    B, s = an.B, an.row_scale
+    key = (an.space, B.shape, B.tobytes(), s.tobytes(), tuple(an.classification.values()))
+    derived = _PREPARED.get(key)
+    if derived is None:
+        derived = _derive_prepared(an)
+        if len(_PREPARED) >= 256:  # bound the cache, as _row_classes does
+            _PREPARED.clear()
+        _PREPARED[key] = derived
+    Bs, rows, cert, negligible = derived
+    return _Prepared(an, grasp_structure(grasp), None, Bs, rows, cert, negligible)
+
+
+def _derive_prepared(an: Analysis) -> tuple:
+    """Return (scaled B, row classes, certificate or None, negligible) of an analysis."""
     zero = np.fromiter((v == 'zero' for v in an.classification.values()), dtype=bool,
                        count=len(an.elements))
     Bs = an.B * an.row_scale[:, None]
@@ -399,8 +424,10 @@ def _prepared_from(grasp: Grasp, an: Analysis) -> _Prepared:
     rows = _RowClasses(an.classification, zero, bool(zero.any()), nonzero,
                        int(np.count_nonzero(nonzero)),
                        an.space == 'spatial' and bool(np.all(nonzero[_TRACE_ROWS])))
-    return _Prepared(an, grasp_structure(grasp), None, Bs, rows,
-                     _certify(Bs) if negligible else None, negligible)
+    cert = _certify(Bs) if negligible else None
+    for arr in (Bs, zero, nonzero) + (() if cert is None else (cert.R,)):
+        arr.flags.writeable = False
+    return Bs, rows, cert, negligible
 
 
 def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | None = None,
@@ -975,6 +1002,7 @@ def _fmt(v: float) -> str:
 
 #: Rows of x_rx, y_ry, z_rz among the 21 spatial elements (the trace of the coupling block).
 _TRACE_ROWS = np.array([element_names('spatial').index(e) for e in ('x_rx', 'y_ry', 'z_rz')])
+_TRACE_ROW_SET = frozenset(_TRACE_ROWS.tolist())
 
 
 def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
@@ -999,19 +1027,25 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
     if an.space == 'spatial':
         trace_asked = float(np.sum(b_des[_TRACE_ROWS]))
         trace_gap = float(np.sum(sw[_TRACE_ROWS] * (b_des - b_fixed)[_TRACE_ROWS]))
+    trace_conflict = abs(trace_gap) > threshold
+    # the loop reads Python floats and ints (numpy scalars cost about 0.1 us per access and
+    # ``i in ndarray`` a few us; the values are the same doubles)
+    weighted_l, b_des_l, b_fixed_l = weighted.tolist(), b_des.tolist(), b_fixed.tolist()
+    achieved_l = achieved.tolist()
+    elements, classification = an.elements, an.classification
     extremes = None  # every element's range over the spring box, built once when needed
-    for rank, i in enumerate(order):
-        if weighted[i] <= threshold and rank >= n_needed:
+    for rank, i in enumerate(order.tolist()):
+        if weighted_l[i] <= threshold and rank >= n_needed:
             break
-        e = an.elements[i]
-        cls = an.classification[e]
-        v = float(b_des[i])
-        fixed = float(b_fixed[i])
-        if i in _TRACE_ROWS and abs(trace_gap) > threshold:
+        e = elements[i]
+        cls = classification[e]
+        v = b_des_l[i]
+        fixed = b_fixed_l[i]
+        if trace_conflict and i in _TRACE_ROW_SET:
             reason = (f'{e}: x_rx + y_ry + z_rz is zero for any springs (each spring acts along '
                       f'its own line, d . (r x d) = 0), but the asked values sum to '
                       f'{_fmt(trace_asked)}; {_fmt(v)} was asked, '
-                      f'{_fmt(float(achieved[i]))} is the nearest')
+                      f'{_fmt(achieved_l[i])} is the nearest')
         elif cls == 'zero' and abs(v - fixed) > 0:
             if fixed == 0.0:
                 reason = f'{e} is forced to zero with these contacts; {_fmt(v)} was asked'
@@ -1030,9 +1064,9 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
                           f'{_fmt(v)} was asked')
         else:
             if extremes is None:
-                extremes = _element_extremes(_classified_rows(an), lo, hi)
-            low = float(extremes[0][i]) + fixed
-            high = float(extremes[1][i]) + fixed
+                extremes = _box_extremes(an, lo, hi)
+            low = extremes[0][i] + fixed
+            high = extremes[1][i] + fixed
             if v < low - 1e-9 * max(abs(low), 1.0) or v > high + 1e-9 * max(abs(high), 1.0):
                 reason = (f'{e} can only reach [{_fmt(low)}, {_fmt(high)}] within the spring '
                           f'bounds; {_fmt(v)} was asked')
@@ -1044,12 +1078,38 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
                           f'{n_requested} requested elements need {needed} independent '
                           f'springs{identity}, these contacts give {requested_rank} '
                           f'({missing} missing); {_fmt(v)} was asked, '
-                          f'{_fmt(float(achieved[i]))} is the nearest')
+                          f'{_fmt(achieved_l[i])} is the nearest')
             else:
                 reason = (f'{e} conflicts with the other requested elements under '
                           f'K_ff >= 0 and the spring bounds; {_fmt(v)} was asked, '
-                          f'{_fmt(float(achieved[i]))} is the nearest')
-        out.append(Culprit(e, v, float(achieved[i]), cls, reason))
+                          f'{_fmt(achieved_l[i])} is the nearest')
+        out.append(_construct(Culprit, element=e, desired=v, achieved=achieved_l[i],
+                              classification=cls, reason=reason))
+    return out
+
+
+#: The (cached) element extremes over the spring box: (B, row scale, bounds) bytes -> lists.
+_BOX_EXTREMES: dict = {}
+
+
+def _box_extremes(an: Analysis, lo: FloatArray, hi: FloatArray
+                  ) -> tuple[list[float], list[float]]:
+    """
+    Return :func:`_element_extremes` of the classified rows of B over [lo, hi], as lists.
+
+    They depend on the contact geometry and the bounds only, not on the target, so they are
+    cached, keyed on the bytes (and shapes) of everything they are computed from: B, the row
+    scale and both bounds. A node replanning on a periodic motion sees the same few again.
+    """
+    B, s = an.B, an.row_scale
+    key = (B.shape, B.tobytes(), s.tobytes(), lo.shape, lo.tobytes(), hi.shape, hi.tobytes())
+    out = _BOX_EXTREMES.get(key)
+    if out is None:
+        low, high = _element_extremes(_classified_rows(an), lo, hi)
+        out = (low.tolist(), high.tolist())
+        if len(_BOX_EXTREMES) >= 256:  # bound the cache, as _row_classes does
+            _BOX_EXTREMES.clear()
+        _BOX_EXTREMES[key] = out
     return out
 
 

@@ -499,7 +499,7 @@ def _split_inputs(source, summary: ReplaySummary, node_name: str):
     inputs = []
     recorded = {}
     types = {info.topic: info for info in bag_io.list_topics(source)}
-    for m in bag_io.read_messages(source):
+    for m in bag_io.read_messages(source, fast=True):
         expected = bag_io.known_topic_type(m.topic, node_name=node_name)
         if expected is None or expected != m.type_name:
             name, count = summary.skipped.get(m.topic, (m.schema_name, 0))

@@ -676,3 +676,97 @@ def test_targets_so_large_that_norms_overflow_are_not_feasible(scale):
     assert not result.feasible
     assert result.culprits
     assert np.isfinite(result.spring_vector).all()
+
+
+# --- caches of the geometry-only parts (exactly invalidated) ------------------------------
+
+
+def _clear_plan_caches():
+    import compliance_planner.planning as planning
+    planning._PREPARED.clear()
+    planning._BOX_EXTREMES.clear()
+
+
+def _same_plan(a, b):
+    """Return True when two plans agree bit for bit (springs, achieved, culprits)."""
+    return (a.feasible == b.feasible
+            and a.spring_vector.tobytes() == b.spring_vector.tobytes()
+            and a.achieved_stiffness.tobytes() == b.achieved_stiffness.tobytes()
+            and [c.to_dict() for c in a.culprits] == [c.to_dict() for c in b.culprits]
+            and (a.requested_rank, a.missing_springs) == (b.requested_rank, b.missing_springs))
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_cached_plans_equal_plans_computed_afresh(seed):
+    """Geometries and bounds that come back (as on a periodic motion) plan as a cold cache."""
+    rng = np.random.default_rng(100 + seed)
+    grasps = [random_grasp(rng, 4, models=MODELS[:2] if seed % 2 else MODELS[:1])
+              for _ in range(3)]
+    analyses = [analyze_grasp(g) for g in grasps]
+    K = np.diag([300.0, 300.0, 300.0, 3.0, 3.0, 3.0])  # infeasible for four fingers
+    uppers = [None, 80.0, 400.0]
+    sequence = [(int(rng.integers(3)), uppers[int(rng.integers(3))]) for _ in range(12)]
+    for i, upper in sequence:
+        n_k = len(analyses[i].columns)
+        kwargs = {} if upper is None else {'upper': np.full(n_k, upper),
+                                           'lower': np.zeros(n_k)}
+        warm = plan_grasp(grasps[i], K, analysis=analyses[i], **kwargs)
+        _clear_plan_caches()
+        cold = plan_grasp(grasps[i], K, analysis=analyses[i], **kwargs)
+        fresh = plan_grasp(grasps[i], K, **kwargs)  # its own analysis: no cache involved
+        assert not warm.feasible and warm.culprits
+        assert _same_plan(warm, cold)
+        assert [c.element for c in warm.culprits] == [c.element for c in fresh.culprits]
+        assert_allclose(warm.spring_vector, fresh.spring_vector, rtol=1e-9,
+                        atol=1e-9 * max(1.0, float(np.abs(fresh.spring_vector).max())))
+
+
+def test_cache_follows_an_analysis_changed_in_place():
+    """A B written in place (same Analysis object) is planned with its new values."""
+    import dataclasses
+    rng = np.random.default_rng(7)
+    g1, g2 = random_grasp(rng, 4), random_grasp(rng, 4)
+    a1, a2 = analyze_grasp(g1), analyze_grasp(g2)
+    K = np.diag([300.0, 300.0, 300.0, 3.0, 3.0, 3.0])
+    before = plan_grasp(g1, K, analysis=a1)
+    an = dataclasses.replace(a1, B=a1.B.copy())
+    plan_grasp(g1, K, analysis=an)  # cached under a1's bytes
+    an.B[...] = a2.B
+    object.__setattr__(an, 'classification', a2.classification)
+    object.__setattr__(an, 'row_scale', a2.row_scale)
+    changed = plan_grasp(g2, K, analysis=an)
+    _clear_plan_caches()
+    assert _same_plan(changed, plan_grasp(g2, K, analysis=an))
+    assert not _same_plan(changed, before)
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_box_extremes_cache_equals_the_element_ranges(seed):
+    """The cached ranges of the culprits are element_ranges' (uncached), bounds by bounds."""
+    import compliance_planner.planning as planning
+    rng = np.random.default_rng(200 + seed)
+    grasp = random_grasp(rng, 4, models=MODELS)
+    an = analyze_grasp(grasp)
+    n_k = len(an.columns)
+    bounds = [(np.zeros(n_k), np.full(n_k, np.inf)),
+              (rng.uniform(0, 50, n_k), rng.uniform(60, 500, n_k)),
+              (np.zeros(n_k), np.where(rng.uniform(size=n_k) < 0.5, np.inf, 100.0))]
+    for k in [0, 1, 2, 1, 0, 2, 2]:
+        lo, hi = bounds[k]
+        low, high = planning._box_extremes(an, lo, hi)
+        ranges = element_ranges(grasp, analysis=an, lower=lo, upper=hi)
+        assert [ranges[e] for e in an.elements] == list(zip(low, high))
+
+
+def test_reasons_of_an_infeasible_plan_follow_the_bounds_of_each_plan():
+    """Same contacts, other bounds: the culprit's reachable range is that of the new bounds."""
+    grasp = aligned_grasp(ABOVE)
+    an = analyze_grasp(grasp)
+    n_k = len(an.columns)
+    K = np.diag([3000.0, 600.0, 600.0, 0.0, 0.0, 0.0])
+    for upper in (500.0, 200.0, 500.0, 900.0):
+        result = plan_grasp(grasp, K, weights=_only([(0, 0)]), analysis=an,
+                            lower=np.zeros(n_k), upper=np.full(n_k, upper))
+        culprit = {c.element: c for c in result.culprits}['x_x']
+        assert culprit.reason == (f'x_x can only reach [0, {3 * upper:g}] within the spring '
+                                  'bounds; 3000 was asked')
