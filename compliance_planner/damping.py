@@ -192,6 +192,84 @@ def _modal_kernel(K: FloatArray, M: FloatArray, zeta: float, zero_mode_damping: 
     return D, np.array(w), zeros, negatives
 
 
+def _symmetric_parts(K: FloatArray, rtol: float = 1e-6) -> tuple[FloatArray, FloatArray]:
+    """
+    Return ((K + K^T) / 2, accepted) for a stack K of shape (b, n, n), n >= 1.
+
+    ``accepted[i]`` is True when :func:`_symmetric_part` would accept ``K[i]`` (finite,
+    symmetric to ``rtol`` of its largest magnitude); the rows it rejects are meaningless.
+    """
+    b = K.shape[0]
+    scale = _max_reduce(np.abs(K).reshape(b, -1), axis=1)  # NaN where K[i] has a NaN
+    with np.errstate(invalid='ignore'):  # inf - inf: rejected by the scale anyway
+        asym = _max_reduce(np.abs(K - K.transpose(0, 2, 1)).reshape(b, -1), axis=1)
+    accepted = np.isfinite(scale) & (asym <= rtol * np.maximum(scale, 1e-300))
+    return 0.5 * (K + K.transpose(0, 2, 1)), accepted
+
+
+def _cholesky_factors(M: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    """
+    Return (L, L^-1) with ``M = L L^T`` for a symmetric positive definite M, or None.
+
+    The factors of the batched modal kernel (:func:`_modal_kernel_batch`); None when the
+    factorization fails or is not finite (the caller then uses the checked functions).
+    """
+    try:
+        L = np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        return None
+    Linv = scipy.linalg.solve_triangular(L, np.eye(L.shape[0]), lower=True)
+    if not (np.all(np.isfinite(L)) and np.all(np.isfinite(Linv))):
+        return None
+    return L, Linv
+
+
+def _modal_kernel_batch(K: FloatArray, G: FloatArray, B: FloatArray, zeta: float,
+                        zero_mode_damping: float, rtol: float
+                        ) -> tuple[FloatArray, FloatArray]:
+    """
+    Return (D, modal): the modal damping (eq. D1, D2) of a stack of problems, inputs unchecked.
+
+    Problem i is ``K_i v = w^2 M_i v`` given through a factor of its inertia: with
+    ``M_i = L_i L_i^T``, ``G_i = L_i^-1 C_i`` and ``B_i = C_i^T L_i`` for a map ``C_i`` (the
+    identity for the joint space, ``U_r^T`` for the fingertip), the standard symmetric problem
+    ``G_i K_i G_i^T y = w^2 y`` has the modes ``v = L_i^-T y`` and the damping
+    ``C_i^T M V diag(modal) V^T M C_i = (B_i Y) diag(modal) (B_i Y)^T``. The zero-mode rule
+    is :func:`_modal_kernel`'s (``w^2 <= rtol max|w^2|`` gets ``zero_mode_damping``). Agrees
+    with :func:`_modal_kernel` (LAPACK's generalized driver, which makes the same reduction)
+    to roundoff, not bit for bit.
+
+    Zero padding is allowed: a problem padded with zero rows and columns of K and G (and zero
+    columns of B) gets extra zero modes, which neither change ``max|w^2|`` nor reach D (B maps
+    them to zero; a cluster of zero modes all get the same floor, so their mixing does not
+    matter).
+
+    :param K: symmetric stiffnesses, shape (b, m, m), finite.
+    :param G: shape (b, k, m).
+    :param B: shape (b, p, k).
+    :param zeta: damping ratio, >= 0.
+    :param zero_mode_damping: the floor, >= 0.
+    :param rtol: zero-mode threshold relative to ``max|w^2|``.
+    :return: D, shape (b, p, p), exactly symmetric; the modal dampings, shape (b, k), 1/s,
+        ascending when ``zero_mode_damping`` is 0. A problem that overflowed has a modal
+        damping that is not finite (its D is meaningless: the caller uses the checked
+        functions).
+    :raises numpy.linalg.LinAlgError: when an eigen-decomposition does not converge.
+    """
+    A = G @ K @ G.transpose(0, 2, 1)  # symmetric to roundoff; eigh reads the lower triangle
+    w2, Y = np.linalg.eigh(A)  # ascending
+    scale = _max_reduce(np.abs(w2), axis=1)  # NaN or inf where a problem overflowed
+    zero = w2 <= (rtol * np.maximum(scale, 1e-300))[:, None]
+    modal = np.sqrt(np.maximum(w2, 0.0))
+    modal *= 2.0 * zeta
+    modal[zero] = zero_mode_damping
+    BY = B @ Y
+    D = (BY * modal[:, None, :]) @ BY.transpose(0, 2, 1)
+    D = D + D.transpose(0, 2, 1)
+    D *= 0.5
+    return D, modal
+
+
 def _fingertip_inertia_kernel(J: FloatArray, M: FloatArray, singular_value_min: float
                               ) -> tuple[FloatArray, FloatArray]:
     """Return :func:`fingertip_inertia` of a checked J (3, n) and symmetric PD M (n, n)."""

@@ -16,24 +16,30 @@
 The damping beside each published stiffness, for the node (no ROS).
 
 For every :class:`~compliance_planner.node_logic.FingerOutput` the node publishes,
-:class:`DampingOutputs` runs :func:`compliance_planner.damping.finger_damping` on the
-published K_theta and K_f with the finger's joint inertia
-(:meth:`~compliance_planner.finger_kinematics.HandModel.joint_inertia`) and the contact
-Jacobian at the output's contact point (the default tip point out of contact).
+:class:`DampingOutputs` computes the damping of
+:func:`compliance_planner.damping.finger_damping` for the published K_theta and K_f with the
+finger's joint inertia (:meth:`~compliance_planner.finger_kinematics.HandModel.joint_inertia`)
+and the contact Jacobian at the output's contact point (the default tip point out of contact).
 
 Cost: the inertia (one CRBA of the hand) is computed once per finger per configuration of the
 hand model (it changes only when the planner takes new joint states); the damping is computed
 again only when the finger's published stiffness, contact point or configuration changed, or
 a ``damping.*`` parameter did. A ramp changes the stiffness at every step, so it recomputes at
-every step. A recomputation checks the inputs once and runs the unchecked kernels of
-:mod:`compliance_planner.damping` (the same operations, bit for bit, as the checked public
-functions, which it falls back to for any input they would reject or another method); the
-contact Jacobian and the inertia terms (M with armature, U_r, Lambda_r) are kept while q and
-the contact point are unchanged. Measured on the Allegro at the demo grasp (2 vCPU): about
-0.065 ms per finger when it recomputes (D_theta, its diagonal, D_f; 0.28 ms by the checked
-functions, in the same process), about 10 us when cached; the report
-(:attr:`FingerDampingOutput.report`: diagonal projection error, modal ratios) is computed
-only when the diagnostics ask for it.
+every step. :meth:`DampingOutputs.compute_step` computes the fingers of a step together: the
+contact Jacobian, the inertia terms (M with armature, U_r, Lambda_r) and their Cholesky
+factors are kept while q and the contact point are unchanged, so that the generalized
+eigenproblems of the joint space and of the fingertip, of all the fingers with the same joint
+count, become one batched standard ``eigh`` (zero padded to a common size); the inputs are
+checked on the stack, and so is the output guard (its eigenvalue test certified from the
+modal dampings where it provably holds). The results agree with the checked functions of
+:mod:`compliance_planner.damping` to roundoff (1e-14 of the norm on the Allegro; not bit for
+bit), which it falls back to for another method or any input the batch does not take.
+Measured on the Allegro at the demo grasp, 4 fingers whose stiffness changed at every step,
+q and contacts unchanged (2 vCPU, the same process): 67 us per step (median; 62 us min),
+against 296 us by the per-finger path it replaced (:meth:`DampingOutputs.compute` of each
+finger, 4.4x; the batched ``eigh`` is about 15 us of it), about 3 us when nothing changed.
+The report (:attr:`FingerDampingOutput.report`: diagonal projection error, modal
+ratios) is computed only when the diagnostics ask for it.
 
 The output guard of the stiffnesses applies: nothing non-finite and no matrix that is not
 symmetric PSD is let out (roundoff removed, as for the stiffness); a damping that fails keeps
@@ -44,11 +50,11 @@ from dataclasses import dataclass
 from functools import cached_property
 import math
 import sys
-from typing import Mapping
+from typing import Mapping, Sequence
 
 from compliance_planner.damping import (
-    _eigenvalues, _modal_kernel, _positive_definite, _symmetric_part, damping_for,
-    finger_damping, FingerDamping, fingertip_damping, ZERO_MODE_RTOL,
+    _cholesky_factors, _eigenvalues, _modal_kernel_batch, _positive_definite, _symmetric_parts,
+    damping_for, finger_damping, FingerDamping, fingertip_damping, ZERO_MODE_RTOL,
 )
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.joint_gains import diagonal_approximation
@@ -140,13 +146,39 @@ class FingerDampingOutput:
         return finger_damping(**self.inputs)
 
 
-@dataclass(frozen=True)
+#: A damping whose smallest modal damping is at least this times its largest, times the
+#: condition number of its map B B^T, is positive definite far above roundoff (see _batch).
+_CERTIFICATE_RTOL = 1e-8
+
+
+@dataclass(frozen=True, eq=False)
 class _Geometry:
-    """The checked inertia terms of a finger at one J, q and armature."""
+    """
+    The checked inertia terms of a finger at one J, q and armature, and their factors.
+
+    The factors pose the finger's two modal problems for the batched kernel
+    (:func:`~compliance_planner.damping._modal_kernel_batch`), both of size
+    ``m = max(n, 3)`` (zero padded): with ``M = L L^T`` and ``Lambda_r = L_r L_r^T``, the
+    joint space has ``G = L^-1``, ``B = L``, the fingertip ``G = L_r^-1 U_r^T``,
+    ``B = U_r L_r`` (the padding adds modes that B maps to zero). ``cond`` is the condition
+    number of ``B B^T`` of each (inf when B B^T is singular: the fingertip with r < 3).
+    Compared by identity.
+    """
 
     M: FloatArray  # joint inertia with armature, symmetrized, positive definite
     U_r: FloatArray  # controlled directions, (3, r)
     Lam: FloatArray  # Lambda_r, (r, r), symmetric positive definite
+    G: FloatArray  # (2, m, m): joint, fingertip
+    B: FloatArray  # (2, m, m): joint, fingertip
+    cond: FloatArray  # (2,): joint, fingertip
+
+
+def _condition(B: FloatArray) -> float:
+    """Return the condition number of B B^T for a square B (inf when singular)."""
+    sv = np.linalg.svd(B, compute_uv=False)
+    if not (sv.size and np.all(np.isfinite(sv)) and sv[-1] > 0.0):
+        return math.inf
+    return float((sv[0] / sv[-1]) ** 2)
 
 
 def _geometry(J: FloatArray, M: FloatArray, arm: FloatArray, singular_value_min: float
@@ -155,7 +187,8 @@ def _geometry(J: FloatArray, M: FloatArray, arm: FloatArray, singular_value_min:
     Return the inertia terms, or None when a check of the damping functions would fail.
 
     :func:`~compliance_planner.damping.fingertip_inertia` (with ``controlled_directions``)
-    on ``M + diag(arm)``, by the same operations, and the checks of the modal damping.
+    on ``M + diag(arm)``, by the same operations, the checks of the modal damping, and the
+    Cholesky factors of the two inertias (None when one fails: the checked functions decide).
     """
     n = M.shape[0]
     if n == 0 or J.shape != (3, n) or not math.isfinite(float(_sum(np.abs(J), axis=None))):
@@ -163,13 +196,20 @@ def _geometry(J: FloatArray, M: FloatArray, arm: FloatArray, singular_value_min:
     M_a = _positive_definite(M + np.diag(arm), n)
     if M_a is None:
         return None
+    factors = _cholesky_factors(M_a)
+    if factors is None:
+        return None
+    m = max(n, 3)
+    G, B = np.zeros((2, m, m)), np.zeros((2, m, m))
+    B[0, :n, :n], G[0, :n, :n] = factors
+    cond = np.array([_condition(factors[0]), math.inf])
     U, sv, _ = np.linalg.svd(J, full_matrices=True)
     s_full = np.zeros(3)
     s_full[:sv.size] = sv
     U_r = U[:, s_full >= singular_value_min].copy()
     r = U_r.shape[1]
-    if r == 0:
-        return _Geometry(M_a, U_r, np.zeros((0, 0)))
+    if r == 0:  # no fingertip damping: B maps every mode to zero
+        return _Geometry(M_a, U_r, np.zeros((0, 0)), G, B, cond)
     JU = U_r.T @ J  # (r, n)
     try:
         C = JU @ np.linalg.solve(M_a, JU.T)
@@ -179,7 +219,15 @@ def _geometry(J: FloatArray, M: FloatArray, arm: FloatArray, singular_value_min:
     Lam = _positive_definite(0.5 * (Lam + Lam.T), r)
     if Lam is None:
         return None
-    return _Geometry(M_a, U_r, Lam)
+    factors = _cholesky_factors(Lam)
+    if factors is None:
+        return None
+    L_r, L_r_inv = factors
+    G[1, :r, :3] = L_r_inv @ U_r.T
+    B[1, :3, :r] = U_r @ L_r
+    if r == 3:
+        cond[1] = _condition(B[1, :3, :3])
+    return _Geometry(M_a, U_r, Lam, G, B, cond)
 
 
 def _published_terms(out: FingerOutput, J: FloatArray, M: FloatArray, arm: FloatArray,
@@ -219,6 +267,31 @@ def _guard_diagonal(field_name: str, d: FloatArray) -> tuple[FloatArray | None, 
     return guard_diagonal(field_name, d)
 
 
+def _output(job: '_Job', joint: tuple, tip: tuple, diag: tuple
+            ) -> tuple[FingerDampingOutput | None, str | None]:
+    """Return the output of a job's guarded terms, or (None, the guard's reasons)."""
+    reasons = [r for r in (joint[1], tip[1], diag[1]) if r]
+    if reasons:
+        return None, '; '.join(reasons)
+    out = job.out
+    return FingerDampingOutput(out.finger, joint[0], diag[0], tip[0], tuple(out.joint_names),
+                               job.inputs), None
+
+
+class _Job:
+    """One finger's damping synthesis within a step."""
+
+    __slots__ = ('out', 'J', 'M', 'arm', 'inputs', 'geometry', 'K', 'K_f', 'result')
+
+    def __init__(self, out: FingerOutput, J: FloatArray, M: FloatArray, arm: FloatArray,
+                 inputs: dict) -> None:
+        self.out, self.J, self.M, self.arm, self.inputs = out, J, M, arm, inputs
+        self.geometry: _Geometry | None = None  # set when the batched path takes the job
+        self.K: FloatArray | None = None  # K_theta as floats, (n, n)
+        self.K_f: FloatArray | None = None  # K_f as floats, (3, 3)
+        self.result: tuple[FingerDampingOutput | None, str | None] | None = None
+
+
 class DampingOutputs:
     """Damping for each finger output, cached, guarded, with diagnostics values."""
 
@@ -244,6 +317,8 @@ class DampingOutputs:
         self._settings = settings
         self._cache: dict[str, tuple[tuple, FingerDampingOutput | None]] = {}
         self._arm: dict[str, FloatArray] = {}
+        self._state: dict[str, tuple] = {}  # finger -> (q, point, (J, M, armature, geometry))
+        self._stacks: dict[int, tuple] = {}  # joint count -> (geometries, stacked factors)
         # the checks of damping_for that depend on the settings only, made once
         zeta, floor = settings.zeta, settings.zero_mode_damping
         self._fast = (settings.method == 'modal' and np.isfinite(zeta) and zeta >= 0.0
@@ -266,27 +341,56 @@ class DampingOutputs:
         """
         Return the damping to publish beside a finger output.
 
+        :meth:`compute_step` with this finger alone.
+
         :param out: the finger output just published.
         :return: the damping, or the finger's last safe damping when this one fails the
             guard (the reason is in :meth:`errors`), or None when there is none yet.
         """
-        f = out.finger
+        return self.compute_step((out,))[out.finger]
+
+    def compute_step(self, outs: Sequence[FingerOutput]
+                     ) -> dict[str, FingerDampingOutput | None]:
+        """
+        Return the damping to publish beside every finger output of a step.
+
+        A finger whose stiffness, contact point and configuration are unchanged (and no
+        ``damping.*`` parameter changed) gets its cached damping; the others are computed
+        together: the joint and fingertip modal problems of all fingers with the same joint
+        count in one batched eigen-decomposition, guarded together.
+
+        :param outs: the finger outputs just published (one per finger).
+        :return: finger -> the damping, or the finger's last safe damping when this one
+            fails the guard (the reason is in :meth:`errors`), or None when there is none
+            yet; in the order of ``outs``.
+        """
         q_key = np.asarray(self._hand.q).tobytes()
-        p = out.position
-        key = (q_key, b'' if p is None else np.asarray(p, float).tobytes(),
-               np.asarray(out.stiffness).tobytes(), np.asarray(out.joint_stiffness).tobytes(),
-               np.asarray(out.joint_stiffness_diagonal).tobytes())
-        cached = self._cache.get(f)
-        if cached is not None and cached[0] == key:
-            return cached[1] if cached[1] is not None else self._safe.get(f)
-        result, reason = self._synthesize(out, q_key, key[1])
-        if reason:
-            self._errors[f] = 'damping withheld, last safe damping kept: ' + reason
-        else:
-            self._errors.pop(f, None)
-            self._safe[f] = result
-        self._cache[f] = (key, result)
-        return result if result is not None else self._safe.get(f)
+        result: dict[str, FingerDampingOutput | None] = {}
+        todo = []
+        for out in outs:
+            f = out.finger
+            p = out.position
+            key = (q_key, b'' if p is None else np.asarray(p, float).tobytes(),
+                   np.asarray(out.stiffness).tobytes(),
+                   np.asarray(out.joint_stiffness).tobytes(),
+                   np.asarray(out.joint_stiffness_diagonal).tobytes())
+            cached = self._cache.get(f)
+            if cached is not None and cached[0] == key:
+                result[f] = cached[1] if cached[1] is not None else self._safe.get(f)
+            else:
+                result[f] = None
+                todo.append((out, key))
+        if todo:
+            for (out, key), (damping, reason) in zip(todo, self._synthesize(todo, q_key)):
+                f = out.finger
+                if reason:
+                    self._errors[f] = 'damping withheld, last safe damping kept: ' + reason
+                else:
+                    self._errors.pop(f, None)
+                    self._safe[f] = damping
+                self._cache[f] = (key, damping)
+                result[f] = damping if damping is not None else self._safe.get(f)
+        return result
 
     def _contact_jacobian(self, finger: str, position: FloatArray | None, q_key: bytes,
                           p_key: bytes) -> FloatArray:
@@ -306,38 +410,19 @@ class DampingOutputs:
         self._arm[finger] = arm
         return arm
 
-    def _synthesize(self, out: FingerOutput, q_key: bytes, p_key: bytes
-                    ) -> tuple[FingerDampingOutput | None, str | None]:
-        s = self._settings
-        f = out.finger
-        try:
-            J = self._contact_jacobian(f, out.position, q_key, p_key)
-            M = self._joint_inertia(f, q_key)
-            inputs = {
-                'finger': f, 'joints': tuple(out.joint_names), 'J': J, 'M': M,
-                'K_theta': out.joint_stiffness, 'K_f': out.stiffness,
-                'joint_stiffness_diagonal': out.joint_stiffness_diagonal, 'zeta': s.zeta,
-                'method': s.method, 'zero_mode_damping': s.zero_mode_damping,
-                'armature': s.armature.get(f, 0.0),
-                'joint_damping_max': s.joint_damping_max.get(f),
-                'singular_value_min': s.singular_value_min}
-            # the terms of finger_damping that are published (its report waits for the
-            # diagnostics): D_theta, its diagonal and D_f
-            arm = self._armature(f, M.shape[0])
-            terms = self._fast_terms(out, J, M, arm, q_key) if self._fast else None
-            if terms is None:  # other method, or an input the checks reject: they raise
-                terms = _published_terms(out, J, M, arm, s)
-            D_joint, d, D_tip = terms
-        except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
-            return None, f'damping synthesis failed: {exc}'
-        self.computed += 1
-        D_t, r1 = _guard_gain(f'fingers/{f}/joint_damping', D_joint)
-        D_f, r2 = _guard_gain(f'fingers/{f}/damping', D_tip)
-        diag, r3 = _guard_diagonal(f'fingers/{f}/joint_damping_diagonal', d)
-        reasons = [r for r in (r1, r2, r3) if r]
-        if reasons:
-            return None, '; '.join(reasons)
-        return FingerDampingOutput(f, D_t, diag, D_f, tuple(out.joint_names), inputs), None
+    def _finger_state(self, finger: str, position: FloatArray | None, q_key: bytes,
+                      p_key: bytes) -> tuple:
+        """Return (J, M, armature, geometry or None), kept while q and the point are unchanged."""
+        entry = self._state.get(finger)
+        if entry is not None and entry[0] == q_key and entry[1] == p_key:
+            return entry[2]
+        J = self._contact_jacobian(finger, position, q_key, p_key)
+        M = self._joint_inertia(finger, q_key)
+        arm = self._armature(finger, M.shape[0])
+        geometry = self._finger_geometry(finger, J, M, arm, q_key) if self._fast else None
+        state = (J, M, arm, geometry)
+        self._state[finger] = (q_key, p_key, state)
+        return state
 
     def _finger_geometry(self, finger: str, J: FloatArray, M: FloatArray, arm: FloatArray,
                          q_key: bytes) -> _Geometry | None:
@@ -349,40 +434,195 @@ class DampingOutputs:
         self._geometry[finger] = (key, geometry)
         return geometry
 
-    def _fast_terms(self, out: FingerOutput, J: FloatArray, M: FloatArray, arm: FloatArray,
-                    q_key: bytes) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-        """
-        Return the terms of :func:`_published_terms` for the modal method, or None.
-
-        The same computation, bit for bit, with the inputs checked once: the inertia terms
-        (M with armature, U_r, Lambda_r) are kept while J, q and the armature are unchanged,
-        and the stiffnesses get the checks of ``check_symmetric`` without its error paths.
-        None when a check fails (the caller then runs the checked functions, which raise).
-        """
-        geometry = self._finger_geometry(out.finger, J, M, arm, q_key)
-        if geometry is None:
-            return None
+    def _synthesize(self, todo: Sequence[tuple[FingerOutput, tuple]], q_key: bytes
+                    ) -> list[tuple[FingerDampingOutput | None, str | None]]:
+        """Return (damping, None) or (None, reason) for every (output, cache key) of todo."""
         s = self._settings
-        n = M.shape[0]
-        K = _symmetric_part(out.joint_stiffness, (n, n))
-        K_f = _symmetric_part(out.stiffness, (3, 3))
-        if K is None or K_f is None:
-            return None
-        zeta, floor = float(s.zeta), float(s.zero_mode_damping)
-        D_joint = _modal_kernel(K, geometry.M, zeta, floor, ZERO_MODE_RTOL)[0]
-        d = np.maximum(D_joint.diagonal(), 0.0)  # diagonal_approximation, D_joint (n, n)
-        d_max = s.joint_damping_max.get(out.finger)
+        d_max = s.joint_damping_max
+        results: list = [None] * len(todo)
+        jobs: list[tuple[int, _Job]] = []
+        groups: dict[int, list[_Job]] = {}  # joint count -> the jobs of the batched path
+        for i, (out, key) in enumerate(todo):
+            f = out.finger
+            try:
+                J, M, arm, geometry = self._finger_state(f, out.position, q_key, key[1])
+                inputs = {
+                    'finger': f, 'joints': tuple(out.joint_names), 'J': J, 'M': M,
+                    'K_theta': out.joint_stiffness, 'K_f': out.stiffness,
+                    'joint_stiffness_diagonal': out.joint_stiffness_diagonal, 'zeta': s.zeta,
+                    'method': s.method, 'zero_mode_damping': s.zero_mode_damping,
+                    'armature': s.armature.get(f, 0.0), 'joint_damping_max': d_max.get(f),
+                    'singular_value_min': s.singular_value_min}
+                job = _Job(out, J, M, arm, inputs)
+                if geometry is not None:  # the batched path, for the inputs it takes
+                    n = M.shape[0]
+                    K = np.asarray(out.joint_stiffness, dtype=float)
+                    K_f = np.asarray(out.stiffness, dtype=float)
+                    limit = d_max.get(f)
+                    if (K.shape == (n, n) and K_f.shape == (3, 3)
+                            and (limit is None or np.shape(limit) == (n,))):
+                        job.geometry, job.K, job.K_f = geometry, K, K_f
+                        groups.setdefault(n, []).append(job)
+            except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
+                results[i] = (None, f'damping synthesis failed: {exc}')
+                continue
+            jobs.append((i, job))
+        for n, group in groups.items():
+            self._batch(n, group)
+        for i, job in jobs:
+            results[i] = job.result if job.result is not None else self._checked(job)
+        return results
+
+    def _checked(self, job: _Job) -> tuple[FingerDampingOutput | None, str | None]:
+        """
+        Return a job's result by the checked functions, guarded.
+
+        For another method, or an input the batched path does not take: the checked
+        functions raise for an input they reject.
+        """
+        f = job.out.finger
+        try:
+            # the terms of finger_damping that are published (its report waits for the
+            # diagnostics): D_theta, its diagonal and D_f
+            D_joint, d, D_tip = _published_terms(job.out, job.J, job.M, job.arm,
+                                                 self._settings)
+        except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
+            return None, f'damping synthesis failed: {exc}'
+        self.computed += 1
+        return _output(job, _guard_gain(f'fingers/{f}/joint_damping', D_joint),
+                       _guard_gain(f'fingers/{f}/damping', D_tip),
+                       _guard_diagonal(f'fingers/{f}/joint_damping_diagonal', d))
+
+    def _factors(self, n: int, jobs: Sequence[_Job]) -> tuple:
+        """
+        Return the stacks of a group of n joints, kept while its geometries are unchanged.
+
+        G, B (2b, m, m), the certificate margins (2b,), the index of each problem's first mode
+        that is not padding, joint_damping_max (b, n) or None, and a zero padded stiffness
+        buffer (b, 2, m, m).
+        """
+        geometries = tuple(job.geometry for job in jobs)
+        entry = self._stacks.get(n)
+        if entry is not None and entry[0] == geometries:  # by identity
+            return entry[1]
+        m = max(n, 3)
+        G = np.array([g.G for g in geometries]).reshape(-1, m, m)
+        B = np.array([g.B for g in geometries]).reshape(-1, m, m)
+        margin = 1.0 / (_CERTIFICATE_RTOL * np.array([g.cond for g in geometries]).reshape(-1))
+        # the first mode of each problem that is not padding (modes come ascending: padding
+        # sorts among the zero modes, in front of every mode with stiffness)
+        first = np.array([(m - n, m - max(g.U_r.shape[1], 1)) for g in geometries]).reshape(-1)
+        limits = [self._settings.joint_damping_max.get(job.out.finger) for job in jobs]
+        d_max = None
+        if any(v is not None for v in limits):
+            d_max = np.array([np.full(n, np.inf) if v is None else np.asarray(v, dtype=float)
+                              for v in limits])
+        stacks = (G, B, margin, (np.arange(first.size), first), d_max,
+                  np.zeros((len(jobs), 2, m, m)))
+        self._stacks[n] = (geometries, stacks)
+        return stacks
+
+    def _batch(self, n: int, jobs: Sequence[_Job]) -> None:
+        """
+        Set the results of jobs of n joints, modal method, in one batch.
+
+        The computation of :func:`_published_terms` to roundoff (not bit for bit: a
+        Cholesky-reduced batched ``eigh`` in place of LAPACK's generalized driver) and the
+        guard: the joint and fingertip problems of every finger in one stack (interleaved,
+        zero padded to ``m = max(n, 3)``), the stiffnesses checked as ``check_symmetric`` does,
+        on the stack; the inertia factors kept while J, q and the armature are unchanged.
+        A job whose input a check rejects (or whose problem overflows) keeps no result: the
+        caller runs the checked functions, which raise or compute it.
+
+        The guard's common case on the stack: D is finite, nonzero and exactly symmetric
+        (S = D), and its smallest eigenvalue is not below 0. That last test needs no
+        eigenvalues for a D = B Y diag(modal) Y^T B^T whose smallest modal damping is at
+        least ``_CERTIFICATE_RTOL`` times the largest times cond(B B^T): its smallest
+        eigenvalue is then at least that fraction of its norm, some 1e6 times what the
+        roundoff of D and of ``eigvalsh`` can reach, so ``eigvalsh`` would find it >= 0. The
+        other matrices get one ``eigvalsh`` on the stack (zero padding only adds zero
+        eigenvalues: the same test); any that fails a test goes to the guard itself.
+        """
+        s = self._settings
+        b, m = len(jobs), max(n, 3)
+        G, B, margin, first, d_max, P = self._factors(n, jobs)
+        if n == m:
+            P[:, 0] = [job.K for job in jobs]
+        else:
+            P[:, 0, :n, :n] = [job.K for job in jobs]
+        P[:, 1, :3, :3] = [job.K_f for job in jobs]
+        K = P.reshape(2 * b, m, m)
+        # check_symmetric on the stack: exactly symmetric and finite at once, else each
+        if not ((K == K.transpose(0, 2, 1)).all() and math.isfinite(float(_sum(K, axis=None)))):
+            K, accepted = _symmetric_parts(K)
+            take = accepted[0::2] & accepted[1::2]
+            if not take.all():  # rejected inputs may be non-finite: left out of the batch
+                idx = np.flatnonzero(take)
+                if not idx.size:
+                    return
+                rows = np.stack((2 * idx, 2 * idx + 1), axis=1).reshape(-1)
+                jobs, K, G, B = [jobs[i] for i in idx], K[rows], G[rows], B[rows]
+                margin, first = margin[rows], (first[0][:rows.size], first[1][rows])
+                d_max = None if d_max is None else d_max[idx]
+                b = len(jobs)
+        floor = float(s.zero_mode_damping)
+        try:
+            D, modal = _modal_kernel_batch(K, G, B, float(s.zeta), floor, ZERO_MODE_RTOL)
+        except np.linalg.LinAlgError:
+            return
+        # the certificate: the smallest modal damping that reaches D (the first mode that is
+        # not padding: zero modes come first, with the floor) and the largest
+        lo = modal[first]
+        hi = modal[:, -1] if floor == 0.0 else np.maximum(_max(modal, axis=1), floor)
+        certified = lo * margin > hi  # False for NaN; margin 0 when B B^T is singular
+        # diagonal_approximation of D_theta (the diagonal of D is >= 0: a sum of squares
+        # times modal dampings >= 0)
+        d = np.maximum(D[0::2].diagonal(axis1=1, axis2=2)[:, :n], 0.0)
         if d_max is not None:
-            d = np.minimum(d, np.asarray(d_max, dtype=float).reshape(-1))
-        U_r = geometry.U_r
-        r = U_r.shape[1]
-        if r == 0:
-            return D_joint, d, np.zeros((3, 3))
-        K_r = _symmetric_part(U_r.T @ K_f @ U_r, (r, r))
-        if K_r is None:
-            return None
-        D_r = _modal_kernel(K_r, geometry.Lam, zeta, floor, ZERO_MODE_RTOL)[0]
-        return D_joint, d, U_r @ D_r @ U_r.T
+            d = np.minimum(d, d_max)
+        D_joint = D[0::2] if n == m else np.ascontiguousarray(D[0::2, :n, :n])
+        D_tip = D[1::2] if m == 3 else np.ascontiguousarray(D[1::2, :3, :3])
+        if (certified.all() and math.isfinite(float(_sum(D, axis=None)))
+                and (d_max is None or bool(((d >= 0.0) & (d <= _FLOAT_MAX)).all()))):
+            # the guard's common case for every matrix
+            for k, job in enumerate(jobs):
+                out = job.out
+                job.result = (FingerDampingOutput(out.finger, D_joint[k], d[k], D_tip[k],
+                                                  tuple(out.joint_names), job.inputs), None)
+            self.computed += b
+            return
+        self._guard_batch(jobs, D, modal, certified, d, D_joint, D_tip)
+
+    def _guard_batch(self, jobs: Sequence[_Job], D: FloatArray, modal: FloatArray,
+                     certified: FloatArray, d: FloatArray, D_joint: FloatArray,
+                     D_tip: FloatArray) -> None:
+        """Guard the results of :meth:`_batch` one by one, when its common case does not hold."""
+        b = len(jobs)
+        done = np.isfinite(modal).all(axis=1)
+        done = done[0::2] & done[1::2]
+        A = np.abs(D).reshape(2 * b, -1)
+        passes = np.isfinite(_sum(A, axis=1)) & (_max(A, axis=1) > 0.0)
+        uncertain = passes & ~certified
+        if uncertain.any():
+            idx = np.flatnonzero(uncertain)
+            try:
+                passes[idx] = np.linalg.eigvalsh(D[idx])[:, 0] >= 0.0  # False for NaN
+            except np.linalg.LinAlgError:  # the guard decides, matrix by matrix
+                passes[idx] = False
+        diag_passes = ((d >= 0.0) & (d <= _FLOAT_MAX)).all(axis=1)  # False for NaN
+        d_safe = np.maximum(d, 0.0)
+        for k, job in enumerate(jobs):
+            if not done[k]:
+                continue  # overflowed: the checked functions
+            self.computed += 1
+            f = job.out.finger
+            job.result = _output(
+                job, (D_joint[k], None) if passes[2 * k]
+                else guard_gain(f'fingers/{f}/joint_damping', D_joint[k]),
+                (D_tip[k], None) if passes[2 * k + 1]
+                else guard_gain(f'fingers/{f}/damping', D_tip[k]),
+                (d_safe[k], None) if diag_passes[k]
+                else guard_diagonal(f'fingers/{f}/joint_damping_diagonal', d[k]))
 
     def errors(self) -> dict[str, str]:
         """Return finger -> why its latest damping was withheld (fingers with an error)."""

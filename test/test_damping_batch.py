@@ -1,0 +1,379 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The batched damping of a step (DampingOutputs.compute_step) against the checked functions."""
+
+from pathlib import Path
+
+from compliance_planner import damping as dm
+from compliance_planner.damping_outputs import DampingOutputs, DampingSettings
+from compliance_planner.node_logic import FingerOutput
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ALLEGRO = ROOT / 'config' / 'allegro_right.yaml'
+RTOL = 1e-10  # relative to the matrix norm
+
+
+def _spd(rng, n, scale=1.0):
+    A = rng.normal(size=(n, n))
+    return scale * (A @ A.T + n * np.eye(n))
+
+
+def _psd(rng, n, rank, scale=1.0):
+    A = rng.normal(size=(n, rank))
+    K = scale * (A @ A.T)
+    return 0.5 * (K + K.T)
+
+
+class _Hand:
+    """A hand model stand-in: per finger a fixed J (3, n) and M (n, n)."""
+
+    def __init__(self, fingers):
+        self.fingers = dict(fingers)  # name -> (J, M)
+        self.q = np.zeros(1)
+
+    def joint_inertia(self, finger):
+        return self.fingers[finger][1]
+
+    def contact_jacobian(self, finger, point=None):
+        return self.fingers[finger][0]
+
+
+def _settings(fingers, *, zeta=1.0, method='modal', floor=0.0, armature=None, d_max=None,
+              singular_value_min=0.0):
+    armature = armature or {}
+    d_max = d_max or {}
+    return DampingSettings(
+        zeta=zeta, method=method, zero_mode_damping=floor,
+        armature={f: np.asarray(armature.get(f, np.zeros(n)), float) for f, n in fingers.items()},
+        joint_damping_max={f: d_max.get(f) for f in fingers},
+        singular_value_min=singular_value_min)
+
+
+def _output(finger, K_f, K, position=None):
+    n = K.shape[0]
+    return FingerOutput(finger, tuple(f'{finger}_{i}' for i in range(n)), True, K_f, K,
+                        np.maximum(np.diag(K), 0.0).copy(), position)
+
+
+def _reference(hand, out, s):
+    f = out.finger
+    J = hand.contact_jacobian(f, out.position)
+    return dm.finger_damping(
+        finger=f, joints=out.joint_names, J=J, M=hand.joint_inertia(f),
+        K_theta=out.joint_stiffness, K_f=out.stiffness,
+        joint_stiffness_diagonal=out.joint_stiffness_diagonal, zeta=s.zeta, method=s.method,
+        zero_mode_damping=s.zero_mode_damping, armature=s.armature.get(f, 0.0),
+        joint_damping_max=s.joint_damping_max.get(f), singular_value_min=s.singular_value_min)
+
+
+def _close(a, b, scale):
+    assert np.linalg.norm(np.asarray(a) - np.asarray(b)) <= RTOL * max(scale, 1e-300), (a, b)
+
+
+def _assert_matches(hand, out, s, d):
+    """Assert that the published damping agrees with finger_damping and passed the guard."""
+    ref = _reference(hand, out, s)
+    norm_t = float(np.linalg.norm(ref.joint_damping))
+    _close(d.joint_damping, ref.joint_damping, norm_t)
+    _close(d.joint_damping_diagonal, ref.joint_damping_diagonal, norm_t)
+    _close(d.fingertip_damping, ref.fingertip_damping,
+           float(np.linalg.norm(ref.fingertip_damping)))
+    for D in (d.joint_damping, d.fingertip_damping):  # the guard: finite, symmetric PSD
+        assert np.all(np.isfinite(D))
+        assert np.array_equal(D, D.T)
+        # PSD to roundoff (guard_gain's removal of roundoff eigenvalues below 0 rebuilds D,
+        # which eigvalsh may find at -1e-16 of its norm again)
+        assert np.linalg.eigvalsh(D)[0] >= -1e-13 * np.linalg.norm(D)
+    assert np.all(d.joint_damping_diagonal >= 0.0)
+    assert d.joint_names == out.joint_names
+
+
+# --- the batched kernel ----------------------------------------------------------------------
+
+@pytest.mark.parametrize('floor', [0.0, 3.0])
+def test_batched_kernel_is_the_modal_damping(rng, floor):
+    n, b = 4, 6
+    Ks, Ms, Gs, Bs = [], [], [], []
+    for i in range(b):
+        K = _psd(rng, n, rank=i % (n + 1), scale=10.0 ** rng.uniform(-2, 3))  # zero modes
+        M = _spd(rng, n, 1e-4)
+        L, L_inv = dm._cholesky_factors(M)
+        Ks.append(K)
+        Ms.append(M)
+        Gs.append(L_inv)
+        Bs.append(L)
+    D, modal = dm._modal_kernel_batch(np.array(Ks), np.array(Gs), np.array(Bs), 0.7, floor,
+                                      dm.ZERO_MODE_RTOL)
+    assert modal.shape == (b, n) and np.all(np.isfinite(modal))
+    for i in range(b):
+        ref = dm.modal_damping(Ks[i], Ms[i], zeta=0.7, zero_mode_damping=floor)
+        assert np.array_equal(D[i], D[i].T)
+        _close(D[i], ref.damping, float(np.linalg.norm(ref.damping)))
+
+
+def test_batched_kernel_with_zero_padding(rng):
+    """A 2x2 problem padded to 3x3 (zero rows of K and G, zero columns of B): the same D."""
+    K = _psd(rng, 2, 1)  # one zero mode too
+    M = _spd(rng, 2, 1e-3)
+    L, L_inv = dm._cholesky_factors(M)
+    pad = np.zeros((3, 3))
+    Kp, Gp, Bp = pad.copy(), pad.copy(), pad.copy()
+    Kp[:2, :2], Gp[:2, :2], Bp[:2, :2] = K, L_inv, L
+    for floor in (0.0, 2.0):
+        D, _ = dm._modal_kernel_batch(Kp[None], Gp[None], Bp[None], 1.0, floor,
+                                      dm.ZERO_MODE_RTOL)
+        ref = dm.modal_damping(K, M, zero_mode_damping=floor).damping
+        _close(D[0, :2, :2], ref, float(np.linalg.norm(ref)))
+        assert np.all(D[0, 2] == 0.0) and np.all(D[0, :, 2] == 0.0)
+
+
+# --- compute_step against the checked functions -------------------------------------------
+
+@pytest.fixture(scope='module')
+def allegro():
+    pytest.importorskip('pinocchio')
+    from compliance_planner.finger_kinematics import load_hand
+    return load_hand(ALLEGRO)
+
+
+def _random_step(rng, hand, fingers, *, rank_deficient=True, points=True):
+    outs = []
+    for f in fingers:
+        n = len(hand.finger(f).joints)
+        rank = int(rng.integers(0, n + 1)) if rank_deficient else n
+        K = _psd(rng, n, rank, scale=10.0 ** rng.uniform(-1, 1))
+        K_f = _psd(rng, 3, int(rng.integers(0, 4)) if rank_deficient else 3,
+                   scale=10.0 ** rng.uniform(1, 3))
+        position = None if not points or rng.random() < 0.5 else (
+            hand.tip_position(f) + rng.normal(scale=0.003, size=3))
+        outs.append(_output(f, K_f, K, position))
+    return outs
+
+
+@pytest.mark.parametrize('floor', [0.0, 2.5])
+def test_compute_step_matches_the_checked_functions_at_random_postures(rng, allegro, floor):
+    hand = allegro
+    fingers = {f: len(hand.finger(f).joints) for f in hand.finger_names}
+    for trial in range(12):
+        q = hand.configuration({j: float(rng.uniform(0.0, 1.0))
+                                for f in hand.config.fingers for j in f.joints})
+        hand.update(q)
+        s = _settings(fingers, zeta=float(rng.uniform(0.3, 1.5)), floor=floor,
+                      armature={f: rng.uniform(0.0, 1e-4, size=n) for f, n in fingers.items()}
+                      if trial % 2 else None,
+                      d_max={f: np.full(n, 0.05) for f, n in fingers.items()} if trial % 3 == 0
+                      else None,
+                      singular_value_min=hand.config.singular_value_min)
+        outs = DampingOutputs(hand, s)
+        for _ in range(3):  # new stiffnesses at the same q and contacts (factors reused)
+            step = _random_step(rng, hand, fingers)
+            result = outs.compute_step(step)
+            assert list(result) == [o.finger for o in step] and outs.errors() == {}
+            for o in step:
+                _assert_matches(hand, o, s, result[o.finger])
+
+
+def test_compute_step_full_rank_allegro_is_certified_and_matches(rng, allegro):
+    """Full-rank stiffnesses (the node's common case): no eigvalsh is needed by the guard."""
+    hand = allegro
+    hand.update(hand.configuration({j: 0.4 for f in hand.config.fingers for j in f.joints}))
+    fingers = {f: len(hand.finger(f).joints) for f in hand.finger_names}
+    s = _settings(fingers, singular_value_min=hand.config.singular_value_min)
+    outs = DampingOutputs(hand, s)
+    outs.compute_step(_random_step(rng, hand, fingers, points=False))  # the factors
+    step = _random_step(rng, hand, fingers, rank_deficient=False, points=False)
+    calls = []
+    real = np.linalg.eigvalsh
+
+    def counting(a, *args, **kwargs):
+        calls.append(np.shape(a))
+        return real(a, *args, **kwargs)
+
+    np.linalg.eigvalsh = counting
+    try:
+        result = outs.compute_step(step)
+    finally:
+        np.linalg.eigvalsh = real
+    assert calls == []
+    for o in step:
+        _assert_matches(hand, o, s, result[o.finger])
+        for D in (result[o.finger].joint_damping, result[o.finger].fingertip_damping):
+            assert np.linalg.eigvalsh(D)[0] > 0.0  # what the certificate promised
+
+
+def test_fingers_with_different_joint_counts(rng):
+    fingers = {}
+    for name, n in (('two', 2), ('three', 3), ('four_a', 4), ('five', 5), ('four_b', 4)):
+        fingers[name] = (rng.normal(scale=0.05, size=(3, n)), _spd(rng, n, 1e-4))
+    hand = _Hand(fingers)
+    counts = {f: v[1].shape[0] for f, v in fingers.items()}
+    s = _settings(counts, zeta=0.8, floor=1.5, d_max={'four_b': np.full(4, 1e-3)},
+                  singular_value_min=1e-6)  # 'two' controls 2 directions only
+    outs = DampingOutputs(hand, s)
+    for rank_f in (3, 1, 0):
+        step = [_output(f, _psd(rng, 3, rank_f, 200.0), _psd(rng, n, max(n - 1, 1)))
+                for f, n in counts.items()]
+        result = outs.compute_step(step)
+        assert outs.errors() == {}
+        for o in step:
+            _assert_matches(hand, o, s, result[o.finger])
+    assert np.all(result['four_b'].joint_damping_diagonal <= 1e-3)
+
+
+def test_lost_directions_get_no_fingertip_damping(rng):
+    """A singular finger (r < 3): D_f stays on the controlled directions, as the checked one."""
+    J = np.outer([1.0, 0.0, 0.0], [0.05, 0.04, 0.02, 0.01]) + np.outer(
+        [0.0, 1.0, 0.0], [0.0, 0.03, 0.02, 0.01])  # rank 2
+    hand = _Hand({'index': (J, _spd(rng, 4, 1e-4)), 'middle': (J.copy(), _spd(rng, 4, 1e-4))})
+    s = _settings({'index': 4, 'middle': 4}, singular_value_min=1e-3)
+    outs = DampingOutputs(hand, s)
+    step = [_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in ('index', 'middle')]
+    result = outs.compute_step(step)
+    for o in step:
+        _assert_matches(hand, o, s, result[o.finger])
+        assert abs(result[o.finger].fingertip_damping[2] @ [0.0, 0.0, 1.0]) < 1e-12
+
+
+def test_compute_is_compute_step_of_one_finger(rng):
+    J = rng.normal(scale=0.05, size=(3, 4))
+    M = _spd(rng, 4, 1e-4)
+    s = _settings({'index': 4})
+    o = _output('index', _spd(rng, 3, 100.0), _spd(rng, 4))
+    a = DampingOutputs(_Hand({'index': (J, M)}), s).compute(o)
+    b = DampingOutputs(_Hand({'index': (J, M)}), s).compute_step([o])['index']
+    for name in ('joint_damping', 'joint_damping_diagonal', 'fingertip_damping'):
+        assert np.array_equal(getattr(a, name), getattr(b, name))
+    assert_allclose(a.report.joint_damping, a.joint_damping, rtol=1e-10, atol=1e-15)
+
+
+def test_only_changed_fingers_are_recomputed(rng):
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
+               for f in ('index', 'middle', 'ring')}
+    hand = _Hand(fingers)
+    outs = DampingOutputs(hand, _settings(dict.fromkeys(fingers, 4)))
+    step = [_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers]
+    first = outs.compute_step(step)
+    assert outs.computed == 3
+    again = outs.compute_step(step)
+    assert outs.computed == 3 and all(again[f] is first[f] for f in fingers)
+    step[1] = _output('middle', 2.0 * step[1].stiffness, 2.0 * step[1].joint_stiffness)
+    changed = outs.compute_step(step)
+    assert outs.computed == 4
+    assert changed['index'] is first['index'] and changed['ring'] is first['ring']
+    assert_allclose(changed['middle'].joint_damping, np.sqrt(2.0) * first['middle'].joint_damping,
+                    rtol=1e-9)
+    hand.q = np.ones(1)  # new joint states: every finger again
+    outs.compute_step(step)
+    assert outs.computed == 7
+
+
+# --- the guard and the fallback ---------------------------------------------------------------
+
+@pytest.mark.parametrize('bad', ['nan', 'inf', 'asymmetric', 'shape'])
+def test_bad_stiffness_keeps_the_last_safe_damping_others_unaffected(rng, bad):
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
+               for f in ('index', 'middle', 'ring', 'thumb')}
+    hand = _Hand(fingers)
+    s = _settings(dict.fromkeys(fingers, 4))
+    outs = DampingOutputs(hand, s)
+    good = outs.compute_step([_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers])
+    step = [_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers]
+    K = step[1].joint_stiffness.copy()
+    if bad == 'nan':
+        K[0, 1] = K[1, 0] = np.nan
+    elif bad == 'inf':
+        K[2, 2] = np.inf
+    elif bad == 'asymmetric':
+        K[0, 3] += 1.0
+    else:
+        K = K[:3, :3]
+    step[1] = _output('middle', step[1].stiffness, K)
+    result = outs.compute_step(step)
+    assert result['middle'] is good['middle']  # the last safe damping
+    assert set(outs.errors()) == {'middle'}
+    assert outs.errors()['middle'].startswith(
+        'damping withheld, last safe damping kept: damping synthesis failed')
+    for o in step:
+        if o.finger != 'middle':
+            _assert_matches(hand, o, s, result[o.finger])
+    # a good stiffness again: published, the error cleared
+    step[1] = _output('middle', _spd(rng, 3, 100.0), _spd(rng, 4))
+    result = outs.compute_step(step)
+    assert outs.errors() == {}
+    _assert_matches(hand, step[1], s, result['middle'])
+
+
+def test_nan_fingertip_stiffness_and_nan_inertia(rng):
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
+               for f in ('index', 'middle')}
+    hand = _Hand(fingers)
+    outs = DampingOutputs(hand, _settings(dict.fromkeys(fingers, 4)))
+    K_f = _spd(rng, 3, 100.0)
+    K_f[1, 1] = np.nan
+    result = outs.compute_step([_output('index', K_f, _spd(rng, 4)),
+                                _output('middle', _spd(rng, 3, 100.0), _spd(rng, 4))])
+    assert result['index'] is None and result['middle'] is not None  # no safe damping yet
+    assert set(outs.errors()) == {'index'}
+    M = fingers['middle'][1].copy()
+    M[0, 0] = np.nan
+    hand.fingers['middle'] = (fingers['middle'][0], M)
+    hand.q = np.ones(1)
+    kept = result['middle']
+    result = outs.compute_step([_output('index', _spd(rng, 3, 100.0), _spd(rng, 4)),
+                                _output('middle', _spd(rng, 3, 100.0), _spd(rng, 4))])
+    assert result['middle'] is kept and set(outs.errors()) == {'middle'}
+    assert result['index'] is not None
+
+
+def test_guard_withholds_a_damping_that_is_not_psd(rng, monkeypatch):
+    """A kernel result that is not PSD (here: forced) is never published."""
+    import compliance_planner.damping_outputs as do
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
+               for f in ('index', 'middle')}
+    hand = _Hand(fingers)
+    outs = DampingOutputs(hand, _settings(dict.fromkeys(fingers, 4)))
+    good = outs.compute_step([_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers])
+    real = do._modal_kernel_batch
+
+    def broken(*args):
+        D, modal = real(*args)
+        D = D.copy()
+        D[2] -= 10.0 * np.linalg.norm(D[2]) * np.eye(D.shape[1])  # middle's D_theta < 0
+        modal = modal.copy()
+        modal[2, 0] = -1.0  # no certificate either
+        return D, modal
+
+    monkeypatch.setattr(do, '_modal_kernel_batch', broken)
+    result = outs.compute_step([_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers])
+    assert result['middle'] is good['middle']
+    assert 'fingers/middle/joint_damping: not positive semi-definite' in outs.errors()['middle']
+    assert result['index'] is not good['index'] and 'index' not in outs.errors()
+
+
+def test_other_method_uses_the_checked_functions(rng):
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
+               for f in ('index', 'middle')}
+    hand = _Hand(fingers)
+    s = _settings(dict.fromkeys(fingers, 4), method='unit_mass')
+    outs = DampingOutputs(hand, s)
+    step = [_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers]
+    result = outs.compute_step(step)
+    for o in step:
+        ref = _reference(hand, o, s)
+        assert_allclose(result[o.finger].joint_damping, ref.joint_damping, rtol=1e-12)
+        assert_allclose(result[o.finger].fingertip_damping, ref.fingertip_damping, rtol=1e-12)
