@@ -235,6 +235,105 @@ class FingerMessages:
         return msgs
 
 
+def _padding(labels: Sequence[str]) -> tuple[list[tuple[int, int]], int]:
+    """
+    Return the alignment padding spans of a Float64MultiArray's bytes and where its data starts.
+
+    XCDR1 offsets after the 4-byte encapsulation header: the dim count, each dim (string
+    label with its NUL, padded to 4; size; stride), data_offset, the data length, then 0 or
+    4 bytes so that the float64 values start on a multiple of 8. rclpy's serializer leaves
+    padding bytes uninitialised; the encoder writes zeros there.
+    """
+    spans = []
+    off = 4
+    for label in labels:
+        off += 4 + len(label.encode()) + 1
+        spans.append((4 + off, 4 + off + (-off % 4)))
+        off += -off % 4 + 8
+    off += 8  # data_offset and the data length
+    spans.append((4 + off, 4 + off + (-off % 8)))
+    return [(a, b) for a, b in spans if b > a], 4 + off + (-off % 8)
+
+
+class Float64ArrayEncoder:
+    """
+    The serialized form (CDR) of a Float64MultiArray whose layout and size never change.
+
+    A publisher that sends bytes skips rclpy's message conversion, about 10 us of the 16 us a
+    ``publish()`` costs on this machine (docs/node.md). The bytes are the template message's
+    serialization up to its data (alignment padding zeroed, :func:`_padding`), then the values
+    as native float64: ``data`` is the last field, its length is in the prefix. The
+    constructor checks that with two serializations, so a layout this does not hold for
+    raises instead of encoding wrongly.
+    """
+
+    def __init__(self, template: Any, size: int, serialize: Callable[[Any], bytes]) -> None:
+        """
+        Serialize the template twice to find the prefix.
+
+        :param template: the message with its layout set (its data is overwritten).
+        :param size: the number of values every message has.
+        :param serialize: message -> CDR bytes (``rclpy.serialization.serialize_message``).
+        :raises ValueError: if the serialization does not end with the data.
+        """
+        self.size = int(size)
+        spans, data_start = _padding([d.label for d in template.layout.dim])
+        probe = np.arange(1.0, self.size + 1.0)
+        for values in (probe, np.zeros(self.size)):
+            template.data = conv.to_double_array(values)
+            raw = serialize(template)
+            if len(raw) != data_start + 8 * self.size or raw[data_start:] != values.tobytes():
+                raise ValueError('Float64MultiArray serialization does not end with its data')
+            prefix = bytearray(raw[:data_start])
+            for a, b in spans:
+                prefix[a:b] = bytes(b - a)
+            prefix = bytes(prefix)
+            if values is not probe and prefix != self._prefix:
+                raise ValueError('Float64MultiArray serialization prefix depends on the data')
+            self._prefix = prefix
+
+    def encode(self, values: Any) -> bytes:
+        """
+        Return the serialized message with these values as its data.
+
+        :param values: ``size`` floats (any array shape, taken row-major).
+        :raises ValueError: for another number of values.
+        """
+        a = np.ascontiguousarray(values, dtype=np.float64)
+        if a.size != self.size:
+            raise ValueError(f'expected {self.size} values, got {a.size}')
+        return self._prefix + a.tobytes()
+
+
+class FingerEncoders:
+    """
+    The three serialized outputs of one finger (stiffness or damping: the same layouts).
+
+    Layouts as :class:`FingerMessages`: a 3x3 ``x,y,z`` matrix, the n x n joint matrix and the
+    n-vector, dims labelled with the joint names.
+    """
+
+    def __init__(self, kit: MessageKit, joints: Sequence[str],
+                 serialize: Callable[[Any], bytes]) -> None:
+        """
+        Build the encoders of a finger.
+
+        :param kit: message constructors (rclpy's: the serializer takes them).
+        :param joints: the finger's joints, order of K_theta.
+        :param serialize: message -> CDR bytes.
+        """
+        n = len(joints)
+        msgs = FingerMessages(kit, joints)
+        self.cartesian = Float64ArrayEncoder(msgs.stiffness, 9, serialize)
+        self.joint = Float64ArrayEncoder(msgs.joint_stiffness, n * n, serialize)
+        self.diagonal = Float64ArrayEncoder(msgs.diagonal, n, serialize)
+
+    def encode(self, cartesian: Any, joint: Any, diagonal: Any) -> tuple[bytes, bytes, bytes]:
+        """Return the three messages' bytes, in publish order."""
+        return (self.cartesian.encode(cartesian), self.joint.encode(joint),
+                self.diagonal.encode(diagonal))
+
+
 def achieved_message(kit: MessageKit) -> Any:
     """Return the ``~/achieved_stiffness`` message (6x6 layout, no data yet)."""
     return matrix_message(kit, 6, 6, row_label=OBJECT_LABEL, col_label=OBJECT_LABEL)
@@ -365,6 +464,6 @@ def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_s
 
 __all__ = ['ACHIEVED_TOPIC', 'achieved_message', 'diagnostics_message', 'diagnostics_stamp_ns',
            'DIAGNOSTICS_TOPIC', 'fill_achieved', 'finger_topic', 'FINGER_OUTPUTS',
-           'FingerMessages', 'LEVELS', 'markers_message', 'MARKERS_TOPIC', 'MessageKit',
-           'MIN_MARKER_RADIUS', 'plain_kit', 'PlainMessage', 'rclpy_kit', 'resolve_topic',
-           'StepMessages']
+           'FingerEncoders', 'FingerMessages', 'Float64ArrayEncoder', 'LEVELS',
+           'markers_message', 'MARKERS_TOPIC', 'MessageKit', 'MIN_MARKER_RADIUS', 'plain_kit',
+           'PlainMessage', 'rclpy_kit', 'resolve_topic', 'StepMessages']

@@ -258,6 +258,13 @@ compliance_planner:
       description: "Rate of ~/markers, Hz; 0 = no markers."
       validation:
         bounds<>: [0.0, 100.0]
+    executor:
+      type: string
+      default_value: "events"
+      read_only: true
+      description: "Executor that spins the node: events (rclpy.experimental.EventsExecutor, about 10x cheaper dispatch per message) or single_threaded (rclpy's SingleThreadedExecutor)."
+      validation:
+        one_of<>: [["events", "single_threaded"]]
     marker_scale:
       type: double
       default_value: 2.0e-5

@@ -31,7 +31,7 @@ import compliance_planner.conversions as conv
 from compliance_planner.damping_outputs import damping_settings, DampingOutputs
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_logic import (
-    ERROR, FingerOutput, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StepOutput,
+    ERROR, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StepOutput,
     WARN,
 )
 from compliance_planner.node_process import loopback_env
@@ -51,8 +51,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 _TYPES = {
@@ -65,6 +66,8 @@ _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
            ERROR: DiagnosticStatus.ERROR, STALE: DiagnosticStatus.STALE}
 #: Smallest ellipsoid semi-axis of a marker, m (a zero stiffness stays visible).
 MIN_MARKER_RADIUS = outputs.MIN_MARKER_RADIUS
+#: Per-finger damping outputs, in publish order: ``fingers/<finger>/<name>``.
+DAMPING_OUTPUTS = ('damping', 'joint_damping', 'joint_damping_diagonal')
 
 
 def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
@@ -88,54 +91,23 @@ def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
 
 
 class _FingerPublishers:
-    """The three publishers of one finger and their preallocated messages."""
+    """
+    Three publishers of one finger and the encoders of their messages.
 
-    def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile):
-        self.stiffness = node.create_publisher(Float64MultiArray, f'fingers/{finger}/stiffness',
-                                               qos)
-        self.joint_stiffness = node.create_publisher(
-            Float64MultiArray, f'fingers/{finger}/joint_stiffness', qos)
-        self.diagonal = node.create_publisher(
-            Float64MultiArray, f'fingers/{finger}/joint_stiffness_diagonal', qos)
-        self.messages = outputs.FingerMessages(outputs.rclpy_kit(), joints)  # shared layouts
-        self.stiffness_msg = self.messages.stiffness
-        self.joint_msg = self.messages.joint_stiffness
-        self.diagonal_msg = self.messages.diagonal
+    Publishes serialized bytes (:class:`outputs.FingerEncoders`): the same messages as
+    :class:`outputs.FingerMessages` would give, without rclpy's per-message conversion.
+    """
 
-    def publish(self, out: FingerOutput) -> None:
-        self.messages.fill(out)
-        self.stiffness.publish(self.stiffness_msg)
-        self.joint_stiffness.publish(self.joint_msg)
-        self.diagonal.publish(self.diagonal_msg)
+    def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile,
+                 names: tuple[str, str, str]):
+        self.publishers = tuple(
+            node.create_publisher(Float64MultiArray, outputs.finger_topic(finger, n), qos)
+            for n in names)
+        self._encoders = outputs.FingerEncoders(outputs.rclpy_kit(), joints, serialize_message)
 
-
-class _FingerDampingPublishers:
-    """The three damping publishers of one finger (layouts as the stiffness topics)."""
-
-    def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile):
-        n = len(joints)
-        label = ','.join(joints)
-        self.damping = node.create_publisher(Float64MultiArray, f'fingers/{finger}/damping', qos)
-        self.joint_damping = node.create_publisher(
-            Float64MultiArray, f'fingers/{finger}/joint_damping', qos)
-        self.diagonal = node.create_publisher(
-            Float64MultiArray, f'fingers/{finger}/joint_damping_diagonal', qos)
-        self.damping_msg = Float64MultiArray()
-        conv.set_matrix_layout(self.damping_msg.layout, MultiArrayDimension, 3, 3,
-                               row_label='x,y,z', col_label='x,y,z')
-        self.joint_msg = Float64MultiArray()
-        conv.set_matrix_layout(self.joint_msg.layout, MultiArrayDimension, n, n,
-                               row_label=label, col_label=label)
-        self.diagonal_msg = Float64MultiArray()
-        conv.set_vector_layout(self.diagonal_msg.layout, MultiArrayDimension, n, label=label)
-
-    def publish(self, d) -> None:
-        self.damping_msg.data = conv.to_double_array(d.fingertip_damping)
-        self.joint_msg.data = conv.to_double_array(d.joint_damping)
-        self.diagonal_msg.data = conv.to_double_array(d.joint_damping_diagonal)
-        self.damping.publish(self.damping_msg)
-        self.joint_damping.publish(self.joint_msg)
-        self.diagonal.publish(self.diagonal_msg)
+    def publish(self, cartesian, joint, diagonal) -> None:
+        for pub, data in zip(self.publishers, self._encoders.encode(cartesian, joint, diagonal)):
+            pub.publish(data)
 
 
 class CompliancePlannerNode(Node):
@@ -189,11 +161,13 @@ class CompliancePlannerNode(Node):
                              depth=int(values['qos.output_depth']),
                              reliability=ReliabilityPolicy.RELIABLE)
         self._finger_pubs = {
-            f: _FingerPublishers(self, f, tuple(values[f'hand.{f}.joints']), qos_out)
+            f: _FingerPublishers(self, f, tuple(values[f'hand.{f}.joints']), qos_out,
+                                 outputs.FINGER_OUTPUTS)
             for f in fingers}
-        self._achieved_pub = self.create_publisher(Float64MultiArray, '~/achieved_stiffness',
+        self._achieved_pub = self.create_publisher(Float64MultiArray, outputs.ACHIEVED_TOPIC,
                                                    qos_out)
-        self._achieved_msg = outputs.achieved_message(outputs.rclpy_kit())
+        self._achieved_encoder = outputs.Float64ArrayEncoder(
+            outputs.achieved_message(outputs.rclpy_kit()), 36, serialize_message)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
 
@@ -405,9 +379,10 @@ class CompliancePlannerNode(Node):
 
     def _publish(self, out: StepOutput) -> None:
         for f in out.fingers:
-            self._finger_pubs[f.finger].publish(f)
+            self._finger_pubs[f.finger].publish(f.stiffness, f.joint_stiffness,
+                                                f.joint_stiffness_diagonal)
         dampings = self._publish_damping(out)
-        self._achieved_pub.publish(outputs.fill_achieved(self._achieved_msg, out))
+        self._achieved_pub.publish(self._achieved_encoder.encode(out.achieved_stiffness))
         self._last_output = out
         self._markers_dirty = True
         self._push_adapters(out, dampings)
@@ -445,7 +420,7 @@ class CompliancePlannerNode(Node):
         """Create the damping publishers, the adapters and, last, the recording."""
         self._damping = DampingOutputs(self._hand, damping_settings(values))
         joints = {f: tuple(values[f'hand.{f}.joints']) for f in self._fingers}
-        self._damping_pubs = {f: _FingerDampingPublishers(self, f, joints[f], qos_out)
+        self._damping_pubs = {f: _FingerPublishers(self, f, joints[f], qos_out, DAMPING_OUTPUTS)
                               for f in self._fingers}
         hand = self._hand
         self._adapters = make_adapters(
@@ -461,11 +436,12 @@ class CompliancePlannerNode(Node):
     def _publish_damping(self, out: StepOutput) -> dict:
         """Publish each finger's damping beside its stiffness; return finger -> damping."""
         dampings = {}
-        for f in out.fingers:
-            d = self._damping.compute(f)  # cached while the stiffness and q are unchanged
+        # all fingers at once, batched; cached while the stiffness and q are unchanged
+        for finger, d in self._damping.compute_step(out.fingers).items():
             if d is not None:
-                self._damping_pubs[f.finger].publish(d)
-                dampings[f.finger] = d
+                self._damping_pubs[finger].publish(d.fingertip_damping, d.joint_damping,
+                                                   d.joint_damping_diagonal)
+                dampings[finger] = d
         return dampings
 
     def _push_adapters(self, out: StepOutput, dampings: dict) -> None:
@@ -534,19 +510,39 @@ class CompliancePlannerNode(Node):
         return self._core
 
 
-def make_executor():
+def make_executor(kind: str = 'events', *, context=None):
     """
-    Return the executor: SingleThreadedExecutor, or EventsExecutor when asked for.
+    Return the executor of ``publish.executor``: EventsExecutor or SingleThreadedExecutor.
 
-    ``COMPLIANCE_PLANNER_EXECUTOR=events`` selects ``rclpy.experimental.EventsExecutor``
-    (about 10x faster dispatch). It is not the default: with rclpy 7.1.6 this node's
-    timers did not fire under it, it used a full core while idle and did not stop on SIGINT
-    or SIGTERM (docs/node.md).
+    ``rclpy.experimental.EventsExecutor`` dispatches a message in 10-22 us against 135-210 us
+    (docs/node.md). Its ``spin()`` does not return on SIGINT or SIGTERM in rclpy 7.1.6:
+    :func:`spin` drives it by ``spin_once`` with a timeout instead, which does.
+
+    :param kind: ``events`` or ``single_threaded``; the environment variable
+        ``COMPLIANCE_PLANNER_EXECUTOR`` overrides it (same values).
+    :param context: the rclpy Context (default: the global one).
     """
-    if os.environ.get('COMPLIANCE_PLANNER_EXECUTOR', '') == 'events':
+    kind = os.environ.get('COMPLIANCE_PLANNER_EXECUTOR', '') or kind
+    if kind == 'events':
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+        return EventsExecutor(context=context)
+    if kind != 'single_threaded':
+        raise CompliancePlannerError(
+            f"executor must be 'events' or 'single_threaded', got {kind!r}")
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor, context=None, *, period: float = 0.1) -> None:
+    """
+    Spin until the context shuts down (SIGINT, SIGTERM or ``rclpy.shutdown``).
+
+    :param executor: from :func:`make_executor`, with the node added.
+    :param context: the rclpy Context (default: the global one).
+    :param period: longest wait of one ``spin_once``, s (how soon a signal is noticed).
+    """
+    context = context or rclpy.get_default_context()
+    while context.ok():
+        executor.spin_once(timeout_sec=period)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -564,9 +560,9 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = CompliancePlannerNode()
-        executor = make_executor()
+        executor = make_executor(node.get_parameter('publish.executor').value)
         executor.add_node(node)
-        executor.spin()
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except CompliancePlannerError as exc:

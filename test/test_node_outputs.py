@@ -68,9 +68,8 @@ def make(ros_domain_id):
         made.append(h)
         h.wait_connected()
         pubs = h.node._damping_pubs
-        assert h.spin(10.0, lambda: all(p.damping.get_subscription_count() > 0
-                                        and p.diagonal.get_subscription_count() > 0
-                                        for p in pubs.values()))
+        assert h.spin(10.0, lambda: all(pub.get_subscription_count() > 0
+                                        for p in pubs.values() for pub in p.publishers))
         return h
 
     yield factory

@@ -44,7 +44,7 @@ def recorded(ros_domain_id, tmp_path):
     try:
         h._keep(Float64MultiArray, 'fingers/index/joint_damping')
         h.wait_connected()
-        assert h.spin(10.0, lambda: h.node._damping_pubs['index'].joint_damping
+        assert h.spin(10.0, lambda: h.node._damping_pubs['index'].publishers[1]
                       .get_subscription_count() > 0)
         assert h.node.recorder is not None and h.node.recorder.path == str(path)
         K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
