@@ -45,13 +45,13 @@ from typing import Callable, Mapping, Protocol, Sequence
 from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
-    controlled_directions, diagonal_approximation, fingertip_stiffness_base, joint_stiffness,
-    null_space_basis, spring_directions, spring_upper_bounds,
+    controlled_directions, joint_stiffness, null_space_basis, spring_directions,
+    spring_upper_bounds,
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
     check_symmetric, elements_to_symmetric, FloatArray, Pose, QUATERNION_NORM_TOLERANCE,
-    quaternion_to_rotation, skew,
+    quaternion_to_rotation,
 )
 import numpy as np
 
@@ -66,6 +66,8 @@ STALE_ACTIONS = ('hold', 'ramp_to_free_space')
 QUATERNION_ACCEPT_TOLERANCE = 1e-3
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
+_FLOAT_MAX = 1.7976931348623157e308  # sys.float_info.max
+_AXIS_INDEX = {'x': 0, 'y': 1, 'z': 2}
 #: Status name prefix (``<node>: planner``, ``<node>: finger <name>``).
 STATUS_PREFIX = 'compliance_planner'
 
@@ -372,14 +374,20 @@ def object_stiffness(center: Pose, points: Sequence[FloatArray], K_fs: Sequence[
     :param K_fs: fingertip stiffnesses, each (3, 3), base frame, N/m.
     :return: K_o, shape (6, 6), compliance frame.
     """
-    R = center.rotation
     K_o = np.zeros((6, 6))
-    H = np.zeros((3, 6))
-    H[:, :3] = np.eye(3)
-    for p, K_f in zip(points, K_fs):
-        r = R.T @ (np.asarray(p, dtype=float) - center.position)
-        H[:, 3:] = -skew(r)
-        K_o += H.T @ (R.T @ K_f @ R) @ H
+    if not len(points):
+        return K_o
+    R = center.rotation
+    r = (np.asarray(points, dtype=float).reshape(-1, 3) - center.position) @ R  # R^T (p - c)
+    K = R.T @ np.asarray(K_fs, dtype=float).reshape(-1, 3, 3) @ R  # compliance axes
+    S = np.zeros_like(K)  # [r]x, so H = [I, -S] and H^T K H = [[K, -K S], [S K, -S K S]]
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    SK = S @ K
+    K_o[:3, :3] = K.sum(axis=0)
+    K_o[3:, :3] = SK.sum(axis=0)
+    K_o[:3, 3:] = -(K @ S).sum(axis=0)
+    K_o[3:, 3:] = -(SK @ S).sum(axis=0)
     return 0.5 * (K_o + K_o.T)
 
 
@@ -400,31 +408,115 @@ class _Setpoint:
     diagonal: FloatArray
 
 
-def _guard_fast(s: _Setpoint) -> _Setpoint | None:
-    """
-    Return the symmetrized setpoint when it is clearly safe, else None (use the full guard).
+@dataclass
+class _PlanGeometry:
+    """The parts of a plan that only the configuration and the contacts change."""
 
-    One eigvalsh of the block diagonal [K_f, K_theta] instead of two calls; any doubt
-    (non-finite, asymmetry beyond roundoff, an eigenvalue or a gain below zero) falls back to
-    :func:`guard_gain` and :func:`guard_diagonal`, which also give the reason.
+    key: tuple
+    limits: object
+    jacobians: dict[str, FloatArray]
+    directions: dict[str, FloatArray]
+    notes: dict[str, tuple[int, str]]
+    lower: FloatArray | None
+    upper: FloatArray | None
+    spring_names: dict[str, list[str]]
+
+
+def guard_gains(field_names: Sequence[str], Ks: Sequence[FloatArray]
+                ) -> list[tuple[FloatArray | None, str | None]]:
     """
-    K_f, K_t, d = s.stiffness, s.joint_stiffness, s.diagonal
-    n = d.shape[0] if d.ndim == 1 else -1
-    if K_f.shape != (3, 3) or K_t.shape != (n, n):
+    Return :func:`guard_gain` of each matrix, the common case with stacked LAPACK calls.
+
+    Matrices of one shape that are finite, nonzero and symmetric to roundoff are checked
+    together (one eigvalsh for all, one eigh for those whose roundoff reaches below zero),
+    with the operations of :func:`guard_gain`; any other is passed to it, which gives the
+    reason.
+
+    :param field_names: named in the reasons, one per matrix.
+    :param Ks: the matrices.
+    :return: (safe matrix, None) or (None, reason) per matrix, in order.
+    """
+    out: list = [None] * len(Ks)
+    by_shape: dict[tuple, list[int]] = {}
+    for i, K in enumerate(Ks):
+        shape = np.shape(K)
+        if len(shape) == 2 and shape[0] == shape[1] and shape[0] > 0:
+            by_shape.setdefault(shape, []).append(i)
+        else:
+            out[i] = guard_gain(field_names[i], K)
+    for idx in by_shape.values():
+        K = np.array([Ks[i] for i in idx], dtype=float)
+        Kt = K.transpose(0, 2, 1)
+        A = np.abs(K)
+        with np.errstate(invalid='ignore', over='ignore'):
+            common = np.isfinite(A.sum(axis=(1, 2)))
+            scale = A.max(axis=(1, 2))
+            common &= (scale > 0.0) & (np.abs(K - Kt).max(axis=(1, 2)) <= GUARD_RTOL * scale)
+        S = 0.5 * (K + Kt)
+        w_min = np.full(len(idx), -np.inf)
+        if common.any():
+            w_min[common] = np.linalg.eigvalsh(S[common])[:, 0]
+        common &= w_min >= -1e-6 * scale
+        clip = common & (w_min < 0.0)
+        if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
+            w, V = np.linalg.eigh(S[clip])
+            C = (V * np.maximum(w, 0.0)[:, None, :]) @ V.transpose(0, 2, 1)
+            S[clip] = 0.5 * (C + C.transpose(0, 2, 1))
+        for row, i in enumerate(idx):
+            out[i] = (S[row].copy(), None) if common[row] else guard_gain(field_names[i], Ks[i])
+    return out
+
+
+def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
+    """
+    Return the symmetrized setpoints when all of them are clearly safe, else None.
+
+    One stacked check: same joint count, all finite, the largest asymmetry within
+    ``GUARD_RTOL`` of the smallest matrix scale, no negative diagonal gain, no negative
+    eigenvalue (one eigvalsh of the block diagonals [K_f, K_theta]). Passing it implies that
+    :func:`guard_gain` and :func:`guard_diagonal` return exactly these matrices and gains;
+    None sends the caller to them.
+    """
+    if not setpoints:
+        return []
+    d0 = setpoints[0].diagonal
+    n = d0.shape[0] if d0.ndim == 1 else -1
+    if n < 1 or any(s.stiffness.shape != (3, 3) or s.joint_stiffness.shape != (n, n)
+                    or s.diagonal.shape != (n,) for s in setpoints):
         return None
-    A_f, A_t = np.abs(K_f), np.abs(K_t)
-    if not math.isfinite(float(A_f.sum() + A_t.sum() + np.abs(d).sum())):
+    F = len(setpoints)
+    M = np.zeros((F, 3 + n, 3 + n))
+    for i, s in enumerate(setpoints):
+        M[i, :3, :3] = s.stiffness
+        M[i, 3:, 3:] = s.joint_stiffness
+    d = np.array([s.diagonal for s in setpoints], dtype=float)
+    A = np.abs(M)
+    scale = min(float(A[:, :3, :3].max(axis=(1, 2)).min()),
+                float(A[:, 3:, 3:].max(axis=(1, 2)).min()))
+    Mt = M.transpose(0, 2, 1)
+    # NaN fails every comparison; a zero matrix (scale 0) is left to guard_gain
+    if not (float(A.sum()) + float(np.abs(d).sum()) < math.inf and scale > 0.0
+            and float(np.abs(M - Mt).max()) <= GUARD_RTOL * scale
+            and float(d.min()) >= 0.0):
         return None
-    if (float(np.abs(K_f - K_f.T).max()) > GUARD_RTOL * float(A_f.max())
-            or float(np.abs(K_t - K_t.T).max()) > GUARD_RTOL * float(A_t.max())
-            or float(d.min()) < 0.0):
+    B = 0.5 * (M + Mt)
+    if not float(np.linalg.eigvalsh(B)[:, 0].min()) >= 0.0:
         return None
-    B = np.zeros((3 + n, 3 + n))
-    B[:3, :3] = 0.5 * (K_f + K_f.T)
-    B[3:, 3:] = 0.5 * (K_t + K_t.T)
-    if float(np.linalg.eigvalsh(B)[0]) < 0.0:
-        return None
-    return _Setpoint(B[:3, :3].copy(), B[3:, 3:].copy(), d.copy())
+    return [_Setpoint(B[i, :3, :3].copy(), B[i, 3:, 3:].copy(), np.maximum(d[i], 0.0))
+            for i in range(F)]
+
+
+def guard_diagonals(field_names: Sequence[str], ds: Sequence[FloatArray]
+                    ) -> list[tuple[FloatArray | None, str | None]]:
+    """Return :func:`guard_diagonal` of each gain vector (finite gains >= 0 directly)."""
+    out = []
+    for name, d in zip(field_names, ds):
+        d = np.asarray(d, dtype=float).reshape(-1)
+        if all(0.0 <= v <= _FLOAT_MAX for v in d.tolist()):  # False for NaN
+            out.append((np.maximum(d, 0.0), None))
+        else:
+            out.append(guard_diagonal(name, d))
+    return out
 
 
 class PlannerCore:
@@ -484,6 +576,7 @@ class PlannerCore:
         self._guard_errors: dict[str, str] = {}
         self._jacobians: dict[str, FloatArray] = {}
         self._jac_cache: dict[str, tuple] = {}
+        self._geometry: _PlanGeometry | None = None
         self._kin_version = 0
         self._stale: tuple[str, ...] = ()
         self.plan_count = 0
@@ -505,6 +598,7 @@ class PlannerCore:
                                 or old.base_frame != config.base_frame):
             raise InputError('config', 'fingers and base frame are read-only')
         self._config = config
+        self._config_version = getattr(self, '_config_version', 0) + 1
         self._free = {}
         for f in config.fingers:
             n = len(config.joints[f])
@@ -818,15 +912,27 @@ class PlannerCore:
         self._joints_dirty = False
         self._jacobians = {}
 
-    def _plan(self) -> None:
-        """Plan for the latest inputs; set targets and notes."""
+    def _plan_geometry(self, contacts: _Contacts) -> '_PlanGeometry':
+        """
+        Return what a plan needs that does not depend on the desired stiffness or weights.
+
+        Jacobians, spring bounds and their notes, spring directions and the grasp: kept while
+        the hand configuration, the contacts, the compliance frame, the parameters and the
+        gain limits are the same objects or values (``_kin_version`` counts configurations).
+        """
         cfg = self._config
-        contacts = self._contacts_in_base()
-        self._update_center(contacts)
-        self._update_kinematics()
+        key = (self._kin_version, self._config_version, contacts.positions.tobytes(),
+               contacts.in_contact,
+               self._center.position.tobytes(), self._center.rotation.tobytes(),
+               tuple(r.tobytes() for r in contacts.rotations if r is not None))
+        limits = getattr(self._gains, 'limits', None)  # set_limits makes a new object
+        geo = self._geometry
+        if geo is not None and geo.key == key and geo.limits is limits:
+            return geo
         axes = spring_axes('spatial', cfg.contact_model)
         notes: dict[str, tuple[int, str]] = {}
         jac: dict[str, FloatArray] = {}
+        directions: dict[str, FloatArray] = {}
         uppers = []
         lowers = []
         grasp_contacts = []
@@ -835,7 +941,6 @@ class PlannerCore:
                 notes[f] = (OK, 'out of contact: free-space gains')
                 continue
             p = contacts.positions[i]
-            R = contacts.rotations[i]
             cached = self._jac_cache.get(f)
             if cached is not None and cached[0] == self._kin_version and np.array_equal(
                     cached[1], p):
@@ -844,6 +949,17 @@ class PlannerCore:
                 J = self._hand.contact_jacobian(f, p)
                 self._jac_cache[f] = (self._kin_version, p.copy(), J)
             jac[f] = J
+        prepare = getattr(self._gains, 'prepare', None)  # all fingers at once, if it can
+        if prepare is not None:
+            prepare([(f, jac[f], contacts.rotations[i]) for i, f in enumerate(cfg.fingers)
+                     if f in jac])
+        for i, f in enumerate(cfg.fingers):
+            if f not in jac:
+                continue
+            p = contacts.positions[i]
+            R = contacts.rotations[i]
+            J = jac[f]
+            directions[f] = spring_directions(R, axes)
             hi = np.asarray(self._gains.spring_upper_bounds(f, J, R), dtype=float).reshape(-1)
             hi = np.clip(np.where(np.isnan(hi), 0.0, hi), 0.0, cfg.spring_max)
             lo = np.minimum(np.full(hi.size, cfg.spring_min), hi)
@@ -854,31 +970,54 @@ class PlannerCore:
             uppers.append(hi)
             lowers.append(lo)
             grasp_contacts.append(Contact(f, Pose(p, R), cfg.contact_model))
+        grasp_key = key[2:]
+        if grasp_contacts and grasp_key != self._grasp_key:
+            self._grasp = Grasp('spatial', self._center, tuple(grasp_contacts))
+            self._analysis = analyze_grasp(self._grasp)
+            self._grasp_key = grasp_key
+        keep = [a != 'tz' for a in axes]
+        geo = _PlanGeometry(
+            key, limits, jac, directions, notes,
+            np.concatenate(lowers) if lowers else None,
+            np.concatenate(uppers) if uppers else None,
+            {f: [f'{f}.{a}' for a, k in zip(axes, keep) if k] for f in jac})
+        self._geometry = geo
+        return geo
+
+    def _plan(self) -> None:
+        """Plan for the latest inputs; set targets and notes."""
+        cfg = self._config
+        contacts = self._contacts_in_base()
+        self._update_center(contacts)
+        self._update_kinematics()
+        geo = self._plan_geometry(contacts)
+        jac = geo.jacobians
         self._jacobians = jac
-        key = (contacts.positions.tobytes(), contacts.in_contact, self._center.position.tobytes(),
-               self._center.rotation.tobytes(),
-               tuple(r.tobytes() for r in contacts.rotations if r is not None))
+        notes = dict(geo.notes)
         result = None
-        if grasp_contacts:
-            if key != self._grasp_key:
-                self._grasp = Grasp('spatial', self._center, tuple(grasp_contacts))
-                self._analysis = analyze_grasp(self._grasp)
-                self._grasp_key = key
+        if jac:
             weights = self._weights if self._weights is not None else cfg.default_weights
-            result = plan_grasp(self._grasp, self._desired, weights,
-                                lower=np.concatenate(lowers), upper=np.concatenate(uppers),
-                                analysis=self._analysis)
+            result = plan_grasp(self._grasp, self._desired, weights, lower=geo.lower,
+                                upper=geo.upper, analysis=self._analysis)
         self._result = result
         targets = {}
-        for i, f in enumerate(cfg.fingers):
+        in_contact = [(i, f) for i, f in enumerate(cfg.fingers) if f in jac]
+        for f in cfg.fingers:
             if f not in jac:
                 targets[f] = self._free[f]
-                continue
-            k = np.array([result.springs[f'{f}.{a}'] for a in axes])
-            R = contacts.rotations[i]
-            K_f = fingertip_stiffness_base(k, R, axes)
-            K_f = 0.5 * (K_f + K_f.T)
-            g = self._gains.joint_gains(f, jac[f], K_f, R)
+        springs = result.springs if result is not None else {}
+        K_fs = []
+        for i, f in in_contact:
+            D = geo.directions[f]  # K_f = R diag(k) R^T (eq. 1), translational springs
+            K_f = (D * np.array([springs[name] for name in geo.spring_names[f]])) @ D.T
+            K_fs.append(0.5 * (K_f + K_f.T))
+        many = getattr(self._gains, 'joint_gains_many', None)
+        items = [(f, jac[f], K_f, contacts.rotations[i])
+                 for (i, f), K_f in zip(in_contact, K_fs)]
+        gains = many(items) if many is not None else [self._gains.joint_gains(*it)
+                                                      for it in items]
+        pending = []
+        for (i, f), K_f, g in zip(in_contact, K_fs, gains):
             level = WARN if g.singular or g.notes else OK
             msg = '; '.join(g.notes) if g.notes else (
                 'singular finger' if g.singular else 'in contact')
@@ -886,12 +1025,13 @@ class PlannerCore:
                 level = max(level, notes[f][0])
                 msg = notes[f][1] + '; ' + msg
             notes[f] = (level, msg)
-            target = self._guard(f, _Setpoint(K_f, np.asarray(g.stiffness, dtype=float),
-                                              np.asarray(g.diagonal, dtype=float)))
+            pending.append((f, _Setpoint(K_f, np.asarray(g.stiffness, dtype=float),
+                                         np.asarray(g.diagonal, dtype=float))))
+        for f, target in self._guard_all(pending):
             # a target that fails the guard keeps the finger where it is (ERROR diagnostic)
             targets[f] = target if target is not None else self._published.get(
                 f, self._free[f])
-        self._targets = targets
+        self._targets = {f: targets[f] for f in cfg.fingers}
         self._finger_notes = notes
         if result is None:
             self._planner_note = (WARN, 'no finger in contact: all fingers get free-space '
@@ -1105,8 +1245,8 @@ class PlannerCore:
         if not self._targets:
             return None
         dt = 0.0 if self._last_output_time is None else max(0.0, now - self._last_output_time)
-        outputs = []
         moved = False
+        news, ramps = {}, []
         for f in cfg.fingers:
             target = self._targets[f]  # already guarded
             prev = self._published.get(f)
@@ -1114,12 +1254,20 @@ class PlannerCore:
                 prev = self._free[f]
                 moved = True
             if prev is target:
-                new, reached = target, True
+                news[f] = (target, True)
             else:
                 new, reached = self._rate_limit(prev, target, dt)
+                news[f] = (new, reached)
                 if new is not target:  # an intermediate setpoint: guard it too
-                    new = self._guard(f, new) or prev
+                    ramps.append((f, new, prev))
                 moved = True
+        if ramps:
+            guarded = self._guard_all([(f, new) for f, new, _ in ramps])
+            for (f, _, prev), (_, safe) in zip(ramps, guarded):
+                news[f] = (safe or prev, news[f][1])
+        outputs = []
+        for f in cfg.fingers:
+            new, reached = news[f]
             self._published[f] = new
             outputs.append(self._finger_output(f, new, reached))
         if not (planned or moved or always):
@@ -1153,21 +1301,38 @@ class PlannerCore:
                                                          - prev.joint_stiffness),
                          prev.diagonal + alpha * (target.diagonal - prev.diagonal)), False
 
-    def _guard(self, finger: str, s: _Setpoint) -> _Setpoint | None:
-        fast = _guard_fast(s)
-        if fast is not None:
-            self._guard_errors.pop(finger, None)
-            return fast
-        K_f, r1 = guard_gain(f'fingers/{finger}/stiffness', s.stiffness)
-        K_t, r2 = guard_gain(f'fingers/{finger}/joint_stiffness', s.joint_stiffness)
-        d, r3 = guard_diagonal(f'fingers/{finger}/joint_stiffness_diagonal', s.diagonal)
-        reasons = [r for r in (r1, r2, r3) if r]
-        if reasons:
-            self._guard_errors[finger] = ('output withheld, last safe output kept: '
-                                          + '; '.join(reasons))
-            return None
-        self._guard_errors.pop(finger, None)
-        return _Setpoint(K_f, K_t, d)
+    def _guard_all(self, items: Sequence[tuple[str, _Setpoint]]
+                   ) -> list[tuple[str, _Setpoint | None]]:
+        """
+        Return (finger, its setpoint made safe, or None) for each item (the output guard).
+
+        Every matrix goes through :func:`guard_gain` (by :func:`guard_gains`, all fingers at
+        once) and the diagonal through :func:`guard_diagonal`; a finger with any reason is
+        withheld (None) and the reasons are kept for its diagnostics.
+        """
+        names = [f for f, _ in items]
+        clear = _clearly_safe([s for _, s in items])
+        if clear is not None:
+            for f in names:
+                self._guard_errors.pop(f, None)
+            return list(zip(names, clear))
+        K_f = guard_gains([f'fingers/{f}/stiffness' for f in names],
+                          [s.stiffness for _, s in items])
+        K_t = guard_gains([f'fingers/{f}/joint_stiffness' for f in names],
+                          [s.joint_stiffness for _, s in items])
+        d = guard_diagonals([f'fingers/{f}/joint_stiffness_diagonal' for f in names],
+                            [s.diagonal for _, s in items])
+        out = []
+        for f, (a, r1), (b, r2), (c, r3) in zip(names, K_f, K_t, d):
+            reasons = [r for r in (r1, r2, r3) if r]
+            if reasons:
+                self._guard_errors[f] = ('output withheld, last safe output kept: '
+                                         + '; '.join(reasons))
+                out.append((f, None))
+            else:
+                self._guard_errors.pop(f, None)
+                out.append((f, _Setpoint(a, b, c)))
+        return out
 
     def _finger_output(self, f: str, s: _Setpoint, reached: bool) -> FingerOutput:
         i = self._config.fingers.index(f)
@@ -1334,15 +1499,88 @@ class HandGains:
             joint_torque_max=lim.joint_torque_max[finger], max_deflection=lim.max_deflection,
             fingertip_stiffness_max=lim.fingertip_stiffness_max,
             reserved_stiffness=np.diag(K_null).copy())
+        prepared = self._prepared_entry(finger, K_null, upper, s, U_lost, J.shape[1])
+        self._cache[finger] = (key, prepared)
+        return prepared
+
+    def prepare(self, items: Sequence[tuple[str, FloatArray, FloatArray]]) -> None:
+        """
+        Compute the J-dependent terms of several fingers at once (what :meth:`_prepared` keeps).
+
+        Fingers with the same joint count share the stacked SVDs of ``D^T J`` (null space,
+        eq. 3) and of J (controlled directions) and the vectorised spring bounds: the
+        operations of ``null_space_basis``, ``controlled_directions`` and
+        ``spring_upper_bounds``, each matrix by the same LAPACK call. A finger whose inputs
+        those functions would reject is left to :meth:`_prepared`, which raises.
+
+        :param items: (finger, J (3, n), R_base_contact (3, 3)) for the fingers in contact.
+        """
+        lim = self._limits
+        groups: dict[int, list] = {}
+        for f, J, R in items:
+            J = np.asarray(J, dtype=float)
+            R = np.asarray(R, dtype=float)
+            key = (J.tobytes(), R.tobytes())
+            entry = self._cache.get(f)
+            if entry is not None and entry[0] == key:
+                continue
+            if (J.ndim == 2 and J.shape[0] == 3 and J.shape[1] > 0 and R.shape == (3, 3)
+                    and math.isfinite(float(J.sum()) + float(R.sum()))):
+                groups.setdefault(J.shape[1], []).append((f, J, R, key))
+        cols = [_AXIS_INDEX[a] for a in self._axes if a != 'tz']
+        m = len(cols)
+        for n, group in groups.items():
+            fingers = [g[0] for g in group]
+            try:
+                k_max = np.array([np.asarray(lim.joint_stiffness_max[f], dtype=float)
+                                  .reshape(n) for f in fingers])
+                tau_max = np.array([np.asarray(lim.joint_torque_max[f], dtype=float)
+                                    .reshape(n) for f in fingers])
+            except ValueError:
+                continue  # a limit of the wrong size: _prepared raises the error
+            if not (np.isfinite(k_max).all() and np.isfinite(tau_max).all()
+                    and lim.max_deflection > 0.0 and m > 0):
+                continue
+            Js = np.array([g[1] for g in group])
+            D = np.array([g[2] for g in group])[:, :, cols]
+            A = D.transpose(0, 2, 1) @ Js  # (F, m, n)
+            if n > m:
+                V0 = np.linalg.svd(A, full_matrices=True)[2][:, m:].transpose(0, 2, 1)
+            else:
+                V0 = np.zeros((len(group), n, 0))
+            K_null = lim.null_space_stiffness * (V0 @ V0.transpose(0, 2, 1))
+            U, sv, _ = np.linalg.svd(Js, full_matrices=True)
+            k_res = np.array([np.diag(K).copy() for K in K_null])
+            k_avail = np.maximum(k_max - k_res, 0.0)[:, None, :]
+            tau_avail = np.maximum(tau_max - np.zeros(n), 0.0)[:, None, :]
+            jt = np.abs(A)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                by_k = np.where(jt > 0.0, k_avail / (m * jt ** 2), np.inf)
+                by_tau = np.where(jt > 0.0, tau_avail / (m * lim.max_deflection * jt), np.inf)
+            upper = np.minimum(np.minimum(np.min(by_k, axis=2), np.min(by_tau, axis=2)),
+                               float(lim.fingertip_stiffness_max))
+            for i, (f, J, R, key) in enumerate(group):
+                s = sv[i].copy()
+                s_full = np.zeros(3)
+                s_full[:s.size] = s
+                U_lost = U[i][:, ~(s_full >= lim.singular_value_min)]
+                self._cache[f] = (key, self._prepared_entry(f, K_null[i].copy(), upper[i],
+                                                            s, U_lost, n))
+
+    def _prepared_entry(self, finger: str, K_null: FloatArray, upper: FloatArray,
+                        s: FloatArray, U_lost: FloatArray, n: int) -> dict:
+        """Return the cache entry of a finger from its terms (notes, clamp limits)."""
         notes = ()
         if U_lost.shape[1] > 0:
             lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
             notes = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
                      + f' m/rad, lost fingertip directions (base frame) {lost}',)
-        prepared = {'K_null': K_null, 'upper': upper, 'singular': bool(U_lost.shape[1] > 0),
-                    'notes': notes}
-        self._cache[finger] = (key, prepared)
-        return prepared
+        k_max = np.asarray(self._limits.joint_stiffness_max[finger], dtype=float).reshape(-1)
+        if k_max.shape != (n,):
+            raise ShapeError(f'limits.{finger}.joint_stiffness_max', f'({n},)',
+                             str(k_max.shape))
+        return {'K_null': K_null, 'upper': upper, 'singular': bool(U_lost.shape[1] > 0),
+                'notes': notes, 'k_max': k_max}
 
     def spring_upper_bounds(self, finger: str, J: FloatArray, R_base_contact: FloatArray
                             ) -> FloatArray:
@@ -1357,6 +1595,48 @@ class HandGains:
         :return: shape (m,), N/m.
         """
         return self._prepared(finger, J, R_base_contact)['upper']
+
+    def joint_gains_many(self, items: Sequence[tuple[str, FloatArray, FloatArray, FloatArray]]
+                         ) -> list[FingerJointGains]:
+        """
+        Return :meth:`joint_gains` for several fingers, those of one joint count at once.
+
+        :param items: (finger, J, K_f, R_base_contact) per finger.
+        """
+        out: list = [None] * len(items)
+        groups: dict[int, list[int]] = {}
+        for i, (f, J, K_f, R) in enumerate(items):
+            J = np.asarray(J)
+            if J.ndim == 2 and J.shape[0] == 3 and np.shape(K_f) == (3, 3):
+                groups.setdefault(J.shape[1], []).append(i)
+            else:
+                out[i] = self.joint_gains(f, J, K_f, R)
+        lim = self._limits
+        for n, idx in groups.items():
+            prepared = [self._prepared(items[i][0], items[i][1], items[i][3]) for i in idx]
+            Js = np.array([items[i][1] for i in idx], dtype=float)
+            K_fs = np.array([items[i][2] for i in idx], dtype=float)
+            K_theta = (Js.transpose(0, 2, 1) @ K_fs @ Js
+                       + np.array([p['K_null'] for p in prepared]))
+            if not np.isfinite(K_theta).all():  # the checked path names the bad input
+                for i in idx:
+                    out[i] = self.joint_gains(*items[i])
+                continue
+            raw = np.diagonal(K_theta, axis1=1, axis2=2)
+            d = np.minimum(np.maximum(raw, 0.0), np.array([p['k_max'] for p in prepared]))
+            clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
+            for row, (i, p) in enumerate(zip(idx, prepared)):
+                f = items[i][0]
+                notes = []
+                if clamped[row]:
+                    for name, r, v in zip(lim.joints[f], raw[row], d[row]):
+                        if r > v + 1e-9 * max(abs(r), 1.0):
+                            notes.append(f'{name} diagonal gain clamped from {r:.6g} to '
+                                         f'{v:.6g} N*m/rad (limits joint_stiffness_max)')
+                notes.extend(p['notes'])
+                out[i] = FingerJointGains(K_theta[row].copy(), d[row].copy(), p['singular'],
+                                          tuple(notes))
+        return out
 
     def joint_gains(self, finger: str, J: FloatArray, K_f: FloatArray,
                     R_base_contact: FloatArray) -> FingerJointGains:
@@ -1374,13 +1654,15 @@ class HandGains:
         lim = self._limits
         prepared = self._prepared(finger, J, R_base_contact)
         K_theta = joint_stiffness(J, K_f) + prepared['K_null']
-        d = diagonal_approximation(K_theta, joint_stiffness_max=lim.joint_stiffness_max[finger])
+        raw = K_theta.diagonal()
+        # diagonal_approximation(K_theta, joint_stiffness_max=...) without its checks
+        d = np.minimum(np.maximum(raw, 0.0), prepared['k_max'])
         notes = []
-        raw = np.diag(K_theta)
-        for name, r, v in zip(lim.joints[finger], raw, d):
-            if r > v + 1e-9 * max(abs(r), 1.0):
-                notes.append(f'{name} diagonal gain clamped from {r:.6g} to {v:.6g} N*m/rad '
-                             '(limits joint_stiffness_max)')
+        if (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any():
+            for name, r, v in zip(lim.joints[finger], raw, d):
+                if r > v + 1e-9 * max(abs(r), 1.0):
+                    notes.append(f'{name} diagonal gain clamped from {r:.6g} to {v:.6g} '
+                                 'N*m/rad (limits joint_stiffness_max)')
         notes.extend(prepared['notes'])
         return FingerJointGains(K_theta, d, prepared['singular'], tuple(notes))
 

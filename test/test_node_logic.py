@@ -19,6 +19,7 @@ from pathlib import Path
 
 from compliance_planner.grasp import Contact, Grasp
 from compliance_planner.joint_gains import finger_gains, spring_directions
+import compliance_planner.node_logic as nl
 from compliance_planner.node_logic import (
     ERROR, FingerJointGains, guard_diagonal, guard_gain, OK, parse_stiffness_values,
     PlannerCore, WARN,
@@ -445,3 +446,152 @@ def test_joint_states_without_finger_joints_warn(params):
     assert core.on_joint_states(['arm_joint_1', *grasp['joint_names']],
                                 [0.1, *grasp['joint_positions']], stamp_ns=2, now=0.01)
     assert 'arm_joint_1' not in core.diagnostics(0.01)[0].message
+
+
+def _random_gain(rng, n, kind):
+    C = rng.normal(size=(n, n))
+    K = C @ C.T * 10.0 ** rng.uniform(-2, 3)
+    if kind == 'rank_deficient':  # J^T K_f J of a 4-joint finger: roundoff eigenvalues ~0
+        J = rng.normal(size=(min(n - 1, 3), n))
+        K = J.T @ np.diag(rng.random(J.shape[0])) @ J * 100.0
+    elif kind == 'nan':
+        K[0, -1] = np.nan
+    elif kind == 'inf':
+        K[-1, -1] = np.inf
+    elif kind == 'asymmetric':
+        K[0, -1] += 1e-3 * np.abs(K).max()
+    elif kind == 'roundoff':
+        K[-1, 0] += 1e-14 * np.abs(K).max()
+    elif kind == 'indefinite':
+        K -= (np.linalg.eigvalsh(K)[-1] * (rng.random() + 0.1)) * np.eye(n)
+    elif kind == 'slightly_negative':  # below zero by more than roundoff: rejected
+        w, V = np.linalg.eigh(K)
+        w[0] = -1e-5 * abs(w[-1])
+        K = (V * w) @ V.T
+    elif kind == 'zero':
+        K = np.zeros((n, n))
+    elif kind == 'wrong_shape':
+        K = K[:, :-1]
+    return K
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_batched_guard_equals_guard_gain_of_each_matrix(seed):
+    rng = np.random.default_rng(seed)
+    kinds = ['ok', 'rank_deficient', 'nan', 'inf', 'asymmetric', 'roundoff', 'indefinite',
+             'slightly_negative', 'zero', 'wrong_shape']
+    Ks = [_random_gain(rng, int(rng.choice([2, 3, 4])), str(rng.choice(kinds)))
+          for _ in range(60)]
+    names = [f'm{i}' for i in range(len(Ks))]
+    batched = nl.guard_gains(names, Ks)
+    clipped = 0
+    for name, K, (S, reason) in zip(names, Ks, batched):
+        S1, reason1 = guard_gain(name, K)
+        assert reason == reason1
+        assert (S is None) == (S1 is None)
+        if S is not None:
+            assert_allclose(S, S1, rtol=0, atol=1e-14 * max(np.abs(S1).max(), 1e-300))
+            assert_allclose(S, S.T, atol=0)
+            clipped += float(np.linalg.eigvalsh(0.5 * (K + K.T))[0]) < 0.0
+    assert clipped > 0  # the roundoff branch ran
+
+
+def test_batched_diagonal_guard_equals_guard_diagonal():
+    cases = [np.array([1.0, 0.0, 2.5]), np.array([-0.0, 1.0]), np.array([np.nan, 1.0]),
+             np.array([1.0, -1e-12]), np.array([1.0, -1.0]), np.array([np.inf]), np.zeros(0)]
+    for (d, r), case in zip(nl.guard_diagonals(['d'] * len(cases), cases), cases):
+        d1, r1 = guard_diagonal('d', case)
+        assert r == r1
+        assert (d is None) == (d1 is None)
+        if d is not None:
+            assert d.tobytes() == d1.tobytes()
+
+
+def test_object_stiffness_is_eq5_of_the_grasp_map():
+    from compliance_planner.spatial import quaternion_to_rotation
+    from compliance_planner.stiffness_mapping import forward_stiffness
+    rng = np.random.default_rng(11)
+    for n_contacts in (0, 1, 3, 5):
+        q = rng.normal(size=4)
+        center = Pose(rng.normal(size=3) * 0.05, quaternion_to_rotation(q / np.linalg.norm(q)))
+        points, K_base, contacts, blocks = [], [], [], []
+        for i in range(n_contacts):
+            p = rng.normal(size=3) * 0.05
+            qc = rng.normal(size=4)
+            R = quaternion_to_rotation(qc / np.linalg.norm(qc))
+            A = rng.normal(size=(3, 3))
+            K = A @ A.T * 300.0
+            points.append(p)
+            K_base.append(K)
+            contacts.append(Contact(f'c{i}', Pose(p, R), 'point_with_friction'))
+            blocks.append(R.T @ K @ R)  # the same springs in the contact frame
+        K_o = nl.object_stiffness(center, points, K_base)
+        if not n_contacts:
+            assert not K_o.any()
+            continue
+        expected = forward_stiffness(Grasp('spatial', center, tuple(contacts)), blocks,
+                                     include_preload=False)
+        assert_allclose(K_o, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+        assert_allclose(K_o, K_o.T, atol=0)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
+    rng = np.random.default_rng(seed)
+    kinds = ['ok'] * 8 + ['rank_deficient', 'roundoff', 'zero', 'nan', 'asymmetric',
+                          'indefinite']
+    hits = 0
+    for _ in range(200):
+        n = int(rng.choice([3, 4]))
+        sps = []
+        for _ in range(4):
+            A = rng.normal(size=(3, 3))
+            d = np.abs(rng.normal(size=n)) * float(rng.choice([1.0, 1.0, 1.0, -1.0]))
+            sps.append(nl._Setpoint(A @ A.T, _random_gain(rng, n, str(rng.choice(kinds))), d))
+        clear = nl._clearly_safe(sps)
+        full = [(guard_gain('k', s.stiffness), guard_gain('t', s.joint_stiffness),
+                 guard_diagonal('d', s.diagonal)) for s in sps]
+        if clear is None:
+            continue
+        hits += 1
+        for c, ((K_f, r1), (K_t, r2), (d, r3)) in zip(clear, full):
+            assert r1 is None and r2 is None and r3 is None
+            assert c.stiffness.tobytes() == K_f.tobytes()
+            assert c.joint_stiffness.tobytes() == K_t.tobytes()
+            assert c.diagonal.tobytes() == d.tobytes()
+    assert hits > 0
+
+
+def test_gain_terms_prepared_together_equal_one_finger_at_a_time():
+    from compliance_planner.node_logic import GainLimits, HandGains
+    from compliance_planner.spatial import quaternion_to_rotation
+    rng = np.random.default_rng(3)
+    for n, model in ((4, 'point_with_friction'), (3, 'point_with_friction'),
+                     (2, 'point_with_friction'), (4, 'frictionless'), (4, 'soft_finger')):
+        fingers = ('a', 'b', 'c')
+        limits = GainLimits(
+            joints={f: tuple(f'{f}{j}' for j in range(n)) for f in fingers},
+            joint_stiffness_max={f: rng.uniform(2.0, 20.0, n) for f in fingers},
+            joint_torque_max={f: rng.uniform(0.2, 1.0, n) for f in fingers},
+            max_deflection=0.01, fingertip_stiffness_max=2000.0, null_space_stiffness=0.3,
+            singular_value_min=0.02, contact_model=model)
+        items = []
+        for k, f in enumerate(fingers):
+            J = rng.normal(size=(3, n)) * 0.05
+            if k == 1:  # near-singular finger: a lost direction and its note
+                U, s, Vt = np.linalg.svd(J)
+                s[-1] = 1e-4
+                J = (U[:, :s.size] * s) @ Vt[:s.size]
+            q = rng.normal(size=4)
+            items.append((f, J, quaternion_to_rotation(q / np.linalg.norm(q))))
+        together, alone = HandGains(limits), HandGains(limits)
+        together.prepare(items)
+        assert set(together._cache) == set(fingers)
+        for f, J, R in items:
+            a = together._prepared(f, J, R)  # from the cache filled by prepare
+            b = alone._prepared(f, J, R)  # computed by the checked functions
+            assert a['notes'] == b['notes'] and a['singular'] == b['singular']
+            assert_allclose(a['upper'], b['upper'], rtol=1e-12, atol=0)
+            assert_allclose(a['K_null'], b['K_null'], rtol=0, atol=1e-15)
+            assert_allclose(a['k_max'], b['k_max'], rtol=0, atol=0)
+        assert any(together._prepared(f, J, R)['singular'] for f, J, R in items)
