@@ -558,6 +558,7 @@ class PlannerCore:
         self._center = config.default_center
         self._joint_positions: dict[str, float] = {}
         self._joint_received: dict[str, float] = {}
+        self._joint_index: dict[tuple, tuple] = {}
         self._joints_dirty = True
         self._dirty = False
         self._input_errors: dict[str, str] = {}
@@ -822,15 +823,22 @@ class PlannerCore:
             if pos.size != len(names):
                 raise ShapeError('joint_states.position', f'{len(names)} values (one per '
                                  'name)', f'{pos.size} values')
-            known = self._known_joints
+            names = tuple(names)
+            index = self._joint_index.get(names)
+            if index is None:  # the finger joints among these names, once per name list
+                known = self._known_joints
+                index = tuple((i, name) for i, name in enumerate(names) if name in known)
+                if len(self._joint_index) > 64:
+                    self._joint_index.clear()
+                self._joint_index[names] = index
+            values = pos.tolist()
             update = {}
-            for i, name in enumerate(names):
-                if name in known:
-                    v = float(pos[i])
-                    if not math.isfinite(v):
-                        raise InputError(f'joint_states.position[{i}] ({name})',
-                                         f'non-finite value {v}')
-                    update[name] = v
+            for i, name in index:
+                v = values[i]
+                if not math.isfinite(v):
+                    raise InputError(f'joint_states.position[{i}] ({name})',
+                                     f'non-finite value {v}')
+                update[name] = v
         except CompliancePlannerError as exc:
             return self._reject('joint_states', exc)
         self._accept('joint_states')
@@ -839,12 +847,12 @@ class PlannerCore:
             self._input_warnings['joint_states'] = (
                 f'joint_states names no finger joint (ignored): {unknown}')
         old = self._joint_positions
-        if any(old.get(name) != v for name, v in update.items()):
+        get = old.get
+        if any(get(name) != v for name, v in update.items()):
             self._joints_dirty = True  # unchanged positions keep the Jacobians
             self._note_kinematic_change(stamp_ns, now)
         old.update(update)
-        for name in update:
-            self._joint_received[name] = float(now)
+        self._joint_received.update(dict.fromkeys(update, float(now)))
         return True
 
     @property
@@ -1596,6 +1604,13 @@ class HandGains:
         """
         return self._prepared(finger, J, R_base_contact)['upper']
 
+    def _clamp_notes(self, finger: str, raw: FloatArray, d: FloatArray) -> list[str]:
+        """Return a note for each joint whose diagonal gain was clamped below diag(K_theta)."""
+        return [f'{name} diagonal gain clamped from {r:.6g} to {v:.6g} N*m/rad '
+                '(limits joint_stiffness_max)'
+                for name, r, v in zip(self._limits.joints[finger], raw, d)
+                if r > v + 1e-9 * max(abs(r), 1.0)]
+
     def joint_gains_many(self, items: Sequence[tuple[str, FloatArray, FloatArray, FloatArray]]
                          ) -> list[FingerJointGains]:
         """
@@ -1611,7 +1626,6 @@ class HandGains:
                 groups.setdefault(J.shape[1], []).append(i)
             else:
                 out[i] = self.joint_gains(f, J, K_f, R)
-        lim = self._limits
         for n, idx in groups.items():
             prepared = [self._prepared(items[i][0], items[i][1], items[i][3]) for i in idx]
             Js = np.array([items[i][1] for i in idx], dtype=float)
@@ -1627,12 +1641,7 @@ class HandGains:
             clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
             for row, (i, p) in enumerate(zip(idx, prepared)):
                 f = items[i][0]
-                notes = []
-                if clamped[row]:
-                    for name, r, v in zip(lim.joints[f], raw[row], d[row]):
-                        if r > v + 1e-9 * max(abs(r), 1.0):
-                            notes.append(f'{name} diagonal gain clamped from {r:.6g} to '
-                                         f'{v:.6g} N*m/rad (limits joint_stiffness_max)')
+                notes = self._clamp_notes(f, raw[row], d[row]) if clamped[row] else []
                 notes.extend(p['notes'])
                 out[i] = FingerJointGains(K_theta[row].copy(), d[row].copy(), p['singular'],
                                           tuple(notes))
@@ -1651,7 +1660,6 @@ class HandGains:
         :param K_f: fingertip stiffness, base frame, shape (3, 3), N/m.
         :param R_base_contact: contact frame axes, base frame, shape (3, 3).
         """
-        lim = self._limits
         prepared = self._prepared(finger, J, R_base_contact)
         K_theta = joint_stiffness(J, K_f) + prepared['K_null']
         raw = K_theta.diagonal()
@@ -1659,10 +1667,7 @@ class HandGains:
         d = np.minimum(np.maximum(raw, 0.0), prepared['k_max'])
         notes = []
         if (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any():
-            for name, r, v in zip(lim.joints[finger], raw, d):
-                if r > v + 1e-9 * max(abs(r), 1.0):
-                    notes.append(f'{name} diagonal gain clamped from {r:.6g} to {v:.6g} '
-                                 'N*m/rad (limits joint_stiffness_max)')
+            notes = self._clamp_notes(finger, raw, d)
         notes.extend(prepared['notes'])
         return FingerJointGains(K_theta, d, prepared['singular'], tuple(notes))
 
