@@ -420,6 +420,7 @@ class HandModel:
         self._base_id = self._frame_id(config.base_frame, 'base frame')
         self._q = pin.neutral(model)
         self._hessians_ready = False
+        self._inertia = None
         owner: dict[str, str] = {}
         fingers = {}
         base_support = self._support(model.frames[self._base_id].parentJoint)
@@ -634,6 +635,7 @@ class HandModel:
         pin.computeJointJacobians(self._model, self._data, q)
         pin.updateFramePlacements(self._model, self._data)
         self._hessians_ready = False
+        self._inertia = None
         if not self._base_fixed:
             oMb = self._data.oMf[self._base_id]
             self._R_w_b = oMb.rotation
@@ -818,10 +820,10 @@ class HandModel:
         """
         Return a finger's joint-space inertia at the last :meth:`update`'s configuration.
 
-        Runs Pinocchio's CRBA (``pin.crba``) for the whole hand and returns the finger's block
-        ``M[idx, idx]`` (rows and columns in the finger's joint order): the inertia the
-        finger's joints feel with the other joints held, which is what a per-finger controller
-        sees. M is symmetrised from its upper triangle (the part CRBA is specified to fill). The
+        Runs Pinocchio's CRBA (``pin.crba``) for the whole hand, once per configuration, and
+        returns the finger's block ``M[idx, idx]`` (rows and columns in the finger's joint
+        order): the inertia the finger's joints feel with the other joints held, which is what
+        a per-finger controller sees. M is symmetrised from its upper triangle (the part CRBA is specified to fill). The
         URDF's link inertias only: motor and gearbox (armature) inertia is not included
         unless the URDF declares it.
 
@@ -830,8 +832,10 @@ class HandModel:
             definite when every link of the finger has mass.
         """
         f = self._finger(finger)
-        upper = np.triu(np.asarray(pin.crba(self._model, self._data, self._q)))
-        M = upper + np.triu(upper, 1).T
+        M = self._inertia
+        if M is None:  # one CRBA per configuration, shared by the fingers
+            upper = np.triu(np.asarray(pin.crba(self._model, self._data, self._q)))
+            M = self._inertia = upper + np.triu(upper, 1).T
         return M[np.ix_(f.idx_v, f.idx_v)].copy()
 
 
