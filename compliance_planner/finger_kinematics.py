@@ -823,9 +823,9 @@ class HandModel:
         Runs Pinocchio's CRBA (``pin.crba``) for the whole hand, once per configuration, and
         returns the finger's block ``M[idx, idx]`` (rows and columns in the finger's joint
         order): the inertia the finger's joints feel with the other joints held, which is what
-        a per-finger controller sees. M is symmetrised from its upper triangle (the part CRBA is specified to fill). The
-        URDF's link inertias only: motor and gearbox (armature) inertia is not included
-        unless the URDF declares it.
+        a per-finger controller sees. M is symmetrised from its upper triangle (the part CRBA
+        is specified to fill). The URDF's link inertias only: motor and gearbox (armature)
+        inertia is not included unless the URDF declares it.
 
         :param finger: finger name.
         :return: M, shape (n, n), kg*m^2 (kg for a prismatic joint), symmetric positive
