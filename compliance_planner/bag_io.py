@@ -77,10 +77,15 @@ INPUT_TOPICS = {
 #: The node's default name (its private topics are recorded under ``/<node>/...``).
 NODE_NAME = 'compliance_planner'
 
-#: Per-finger outputs: ``/fingers/<finger>/<name>``, all std_msgs/msg/Float64MultiArray.
+#: Per-finger outputs: ``/fingers/<finger>/<name>``, all std_msgs/msg/Float64MultiArray
+#: (``outputs.FINGER_OUTPUTS``; repeated here to keep this module light).
 FINGER_OUTPUTS = ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal')
+#: Per-finger damping outputs, published after every finger's stiffness outputs
+#: (``outputs.DAMPING_OUTPUTS``).
+DAMPING_OUTPUTS = ('damping', 'joint_damping', 'joint_damping_diagonal')
 
-_FINGER_TOPIC = re.compile(r'^/fingers/([A-Za-z0-9_]+)/(' + '|'.join(FINGER_OUTPUTS) + r')$')
+_FINGER_TOPIC = re.compile(r'^/fingers/([A-Za-z0-9_]+)/('
+                           + '|'.join(FINGER_OUTPUTS + DAMPING_OUTPUTS) + r')$')
 _TYPE_NAME = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/(?:msg/)?([A-Za-z][A-Za-z0-9_]*)$')
 _MSG_FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _PRIMITIVES = frozenset((
@@ -102,13 +107,16 @@ def output_topics(finger_names: Iterable[str], *,
     """
     Return the topics the node publishes, under their resolved names, with their types.
 
+    The finger stiffness and damping topics, ``~/achieved_stiffness``, ``/diagnostics`` and
+    ``~/markers``; not the adapters' topics (``output.adapter``).
+
     :param finger_names: the hand's fingers (parameter ``hand.finger_names``).
     :param node_name: the node's name, for its private topics (``~/achieved_stiffness``).
     :return: topic name -> type name (``pkg/msg/Type``).
     """
     topics = {}
     for finger in finger_names:
-        for name in FINGER_OUTPUTS:
+        for name in FINGER_OUTPUTS + DAMPING_OUTPUTS:
             topics[f'/fingers/{finger}/{name}'] = FLOAT64_MULTI_ARRAY
     topics[f'/{node_name}/achieved_stiffness'] = FLOAT64_MULTI_ARRAY
     topics['/diagnostics'] = DIAGNOSTIC_ARRAY

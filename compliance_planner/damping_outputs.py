@@ -46,11 +46,11 @@ symmetric PSD is let out (roundoff removed, as for the stiffness); a damping tha
 the finger's last safe damping and is reported (:meth:`DampingOutputs.errors`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace as dataclass_replace
 from functools import cached_property
 import math
 import sys
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 from compliance_planner.damping import (
     _cholesky_factors, _eigenvalues, _modal_kernel_batch, _positive_definite, _symmetric_parts,
@@ -59,7 +59,7 @@ from compliance_planner.damping import (
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.joint_gains import diagonal_approximation
 from compliance_planner.node_logic import (
-    FingerOutput, guard_diagonal, guard_gain, GUARD_RTOL,
+    ERROR, FingerOutput, guard_diagonal, guard_gain, GUARD_RTOL, Status, STATUS_PREFIX,
 )
 from compliance_planner.spatial import FloatArray
 import numpy as np
@@ -657,4 +657,44 @@ class DampingOutputs:
                 ('diagonal_damping_ratio_min', lo), ('diagonal_damping_ratio_max', hi))
 
 
-__all__ = ['damping_settings', 'DampingOutputs', 'DampingSettings', 'FingerDampingOutput']
+def damping_statuses(statuses: Iterable[Status], damping: DampingOutputs) -> list[Status]:
+    """
+    Return the core's statuses with the damping values and guard errors of each finger.
+
+    What the node publishes on ``/diagnostics`` for the planner and the fingers (the node then
+    appends its adapters' statuses), and the offline replay too: each
+    ``compliance_planner: finger <f>`` status gets :meth:`DampingOutputs.status_values`
+    appended; a finger whose latest damping was withheld (:meth:`DampingOutputs.errors`) goes
+    to ERROR, the reason as its message (after the core's when that was an ERROR already).
+
+    :param statuses: :meth:`~compliance_planner.node_logic.PlannerCore.diagnostics`.
+    :param damping: the damping outputs of the published steps.
+    """
+    errors = damping.errors()
+    prefix = f'{STATUS_PREFIX}: finger '
+    out = []
+    for s in statuses:
+        if s.name.startswith(prefix):
+            f = s.name[len(prefix):]
+            s = dataclass_replace(s, values=tuple(s.values) + damping.status_values(f))
+            if f in errors:
+                message = errors[f] if s.level < ERROR else f'{s.message}; {errors[f]}'
+                s = dataclass_replace(s, level=ERROR, message=message)
+        out.append(s)
+    return out
+
+
+def damping_status_key(damping: DampingOutputs) -> tuple:
+    """
+    Return the damping part of the node's status key: the guard errors, sorted by finger.
+
+    A change of it (as of :meth:`~compliance_planner.node_logic.PlannerCore.status_key`)
+    publishes ``/diagnostics`` at once.
+
+    :param damping: the damping outputs of the published steps.
+    """
+    return tuple(sorted(damping.errors().items()))
+
+
+__all__ = ['damping_settings', 'damping_status_key', 'damping_statuses', 'DampingOutputs',
+           'DampingSettings', 'FingerDampingOutput']

@@ -25,9 +25,11 @@ The functions take a :class:`MessageKit`, the message constructors to fill:
 :class:`~compliance_planner.bag_io.BagRecorder` encodes, the other fields taking their
 defaults). This module imports no rclpy itself.
 
-Topics (relative, as the node creates them): :func:`finger_topic`, :data:`ACHIEVED_TOPIC`,
-:data:`DIAGNOSTICS_TOPIC`, :data:`MARKERS_TOPIC`; :func:`resolve_topic` gives the names the
-node's topics resolve to without a namespace (what a recorder records).
+Topics (relative, as the node creates them): :func:`finger_topic` of :data:`FINGER_OUTPUTS`
+and :data:`DAMPING_OUTPUTS`, :data:`ACHIEVED_TOPIC`, :data:`DIAGNOSTICS_TOPIC`,
+:data:`MARKERS_TOPIC`; :func:`resolve_topic` gives the names the node's topics resolve to
+without a namespace (what a recorder records). The damping values and errors the node adds to
+its diagnostics: :func:`~compliance_planner.damping_outputs.damping_statuses`.
 """
 
 from dataclasses import dataclass
@@ -43,6 +45,9 @@ import numpy as np
 
 #: Per-finger outputs, in publish order: ``fingers/<finger>/<name>``.
 FINGER_OUTPUTS = ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal')
+#: Per-finger damping outputs, in publish order: ``fingers/<finger>/<name>``; layouts as the
+#: stiffness outputs of the same position (3x3 fingertip, n x n joint, n-vector).
+DAMPING_OUTPUTS = ('damping', 'joint_damping', 'joint_damping_diagonal')
 ACHIEVED_TOPIC = '~/achieved_stiffness'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 MARKERS_TOPIC = '~/markers'
@@ -193,9 +198,12 @@ class FingerMessages:
     The three output messages of one finger, layouts set once (as the node preallocates).
 
     :meth:`fill` sets their data from a :class:`FingerOutput` and returns them, in publish
-    order (``stiffness``, ``joint_stiffness``, ``joint_stiffness_diagonal``). With
-    ``fresh=True`` it returns new messages sharing the preallocated layouts instead (for a
-    caller that keeps them, like the replay).
+    order (``stiffness``, ``joint_stiffness``, ``joint_stiffness_diagonal``);
+    :meth:`fill_damping` from a finger's damping (``damping``, ``joint_damping``,
+    ``joint_damping_diagonal``: the same layouts). With ``fresh=True`` they return new
+    messages sharing the preallocated layouts instead (for a caller that keeps them, like the
+    replay). One instance holds one triple: use one for the stiffness and another for the
+    damping when the preallocated messages are returned.
     """
 
     def __init__(self, kit: MessageKit, joints: Sequence[str]) -> None:
@@ -218,21 +226,46 @@ class FingerMessages:
         msg.layout = template.layout
         return msg
 
+    def fill_values(self, cartesian: Any, joint: Any, diagonal: Any, *,
+                    fresh: bool = False) -> tuple[Any, Any, Any]:
+        """
+        Set the data of the finger's messages from three arrays.
+
+        :param cartesian: the 3x3 fingertip matrix (stiffness or damping), base frame.
+        :param joint: the n x n joint matrix.
+        :param diagonal: the n per-joint gains.
+        :param fresh: return new messages (sharing the layouts) instead of the preallocated.
+        :return: the (3x3, n x n, n) messages.
+        """
+        msgs = (self.stiffness, self.joint_stiffness, self.diagonal)
+        if fresh:
+            msgs = tuple(self._new(m) for m in msgs)
+        msgs[0].data = conv.to_double_array(cartesian)
+        msgs[1].data = conv.to_double_array(joint)
+        msgs[2].data = conv.to_double_array(diagonal)
+        return msgs
+
     def fill(self, out: FingerOutput, *, fresh: bool = False) -> tuple[Any, Any, Any]:
         """
-        Set the data of the finger's messages.
+        Set the data of the finger's messages from its stiffness output.
 
         :param out: the finger's output of a step.
         :param fresh: return new messages (sharing the layouts) instead of the preallocated.
         :return: (stiffness, joint_stiffness, joint_stiffness_diagonal) messages.
         """
-        msgs = (self.stiffness, self.joint_stiffness, self.diagonal)
-        if fresh:
-            msgs = tuple(self._new(m) for m in msgs)
-        msgs[0].data = conv.to_double_array(out.stiffness)
-        msgs[1].data = conv.to_double_array(out.joint_stiffness)
-        msgs[2].data = conv.to_double_array(out.joint_stiffness_diagonal)
-        return msgs
+        return self.fill_values(out.stiffness, out.joint_stiffness,
+                                out.joint_stiffness_diagonal, fresh=fresh)
+
+    def fill_damping(self, damping: Any, *, fresh: bool = False) -> tuple[Any, Any, Any]:
+        """
+        Set the data of the finger's messages from its damping.
+
+        :param damping: a :class:`~compliance_planner.damping_outputs.FingerDampingOutput`.
+        :param fresh: return new messages (sharing the layouts) instead of the preallocated.
+        :return: (damping, joint_damping, joint_damping_diagonal) messages.
+        """
+        return self.fill_values(damping.fingertip_damping, damping.joint_damping,
+                                damping.joint_damping_diagonal, fresh=fresh)
 
 
 def _padding(labels: Sequence[str]) -> tuple[list[tuple[int, int]], int]:
@@ -345,11 +378,25 @@ def fill_achieved(msg: Any, out: StepOutput) -> Any:
     return msg
 
 
+def published_dampings(dampings: Mapping[str, Any] | None) -> list[tuple[str, Any]]:
+    """
+    Return the (finger, damping) a step publishes, in publish order.
+
+    :param dampings: :meth:`~compliance_planner.damping_outputs.DampingOutputs.compute_step`
+        of the step (finger -> damping or None, in finger order), or None for no damping.
+    :return: the fingers that have a damping (None: nothing published for it), in order.
+    """
+    if not dampings:
+        return []
+    return [(f, d) for f, d in dampings.items() if d is not None]
+
+
 class StepMessages:
     """
     Every message one step publishes, under the node's relative topic names.
 
-    The node publishes the fingers' three messages finger by finger, then
+    The node publishes the fingers' three stiffness messages finger by finger, then the three
+    damping messages of every finger that has a damping (:func:`published_dampings`), then
     ``~/achieved_stiffness``; :meth:`messages` returns them in that order.
     """
 
@@ -363,13 +410,27 @@ class StepMessages:
         self._kit = kit
         self.fingers = {f: FingerMessages(kit, j) for f, j in joints.items()}
         self.topics = {f: tuple(finger_topic(f, n) for n in FINGER_OUTPUTS) for f in joints}
+        self.damping = {f: FingerMessages(kit, j) for f, j in joints.items()}
+        self.damping_topics = {f: tuple(finger_topic(f, n) for n in DAMPING_OUTPUTS)
+                               for f in joints}
         self.achieved = achieved_message(kit)
 
-    def messages(self, out: StepOutput, *, fresh: bool = False) -> list[tuple[str, Any]]:
-        """Return (relative topic, message) for a step, in publish order."""
+    def messages(self, out: StepOutput, *, fresh: bool = False,
+                 dampings: Mapping[str, Any] | None = None) -> list[tuple[str, Any]]:
+        """
+        Return (relative topic, message) for a step, in publish order.
+
+        :param out: the step.
+        :param fresh: new messages (sharing the layouts) instead of the preallocated.
+        :param dampings: the step's dampings (:meth:`~compliance_planner.damping_outputs.
+            DampingOutputs.compute_step` of ``out.fingers``), or None for no damping topics.
+        """
         items = []
         for f in out.fingers:
             items += zip(self.topics[f.finger], self.fingers[f.finger].fill(f, fresh=fresh))
+        for finger, d in published_dampings(dampings):
+            items += zip(self.damping_topics[finger],
+                         self.damping[finger].fill_damping(d, fresh=fresh))
         msg = self.achieved
         if fresh:
             msg = self._kit.float64_multi_array()
@@ -462,8 +523,9 @@ def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_s
     return arr
 
 
-__all__ = ['ACHIEVED_TOPIC', 'achieved_message', 'diagnostics_message', 'diagnostics_stamp_ns',
-           'DIAGNOSTICS_TOPIC', 'fill_achieved', 'finger_topic', 'FINGER_OUTPUTS',
-           'FingerEncoders', 'FingerMessages', 'Float64ArrayEncoder', 'LEVELS',
-           'markers_message', 'MARKERS_TOPIC', 'MessageKit', 'MIN_MARKER_RADIUS', 'plain_kit',
-           'PlainMessage', 'rclpy_kit', 'resolve_topic', 'StepMessages']
+__all__ = ['ACHIEVED_TOPIC', 'achieved_message', 'DAMPING_OUTPUTS', 'diagnostics_message',
+           'diagnostics_stamp_ns', 'DIAGNOSTICS_TOPIC', 'fill_achieved', 'finger_topic',
+           'FINGER_OUTPUTS', 'FingerEncoders', 'FingerMessages', 'Float64ArrayEncoder',
+           'LEVELS', 'markers_message', 'MARKERS_TOPIC', 'MessageKit', 'MIN_MARKER_RADIUS',
+           'plain_kit', 'PlainMessage', 'published_dampings', 'rclpy_kit', 'resolve_topic',
+           'StepMessages']

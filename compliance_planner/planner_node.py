@@ -22,13 +22,14 @@ logic (validation, latest-only inputs, staleness, rate limits, the output guard)
 what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
 """
 
-from dataclasses import replace as dataclass_replace
 import os
 import sys
 
 from compliance_planner.adapters import FingerCommand, make_adapters
 import compliance_planner.conversions as conv
-from compliance_planner.damping_outputs import damping_settings, DampingOutputs
+from compliance_planner.damping_outputs import (
+    damping_settings, damping_status_key, damping_statuses, DampingOutputs,
+)
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_logic import (
     ERROR, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StepOutput,
@@ -67,7 +68,7 @@ _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
 #: Smallest ellipsoid semi-axis of a marker, m (a zero stiffness stays visible).
 MIN_MARKER_RADIUS = outputs.MIN_MARKER_RADIUS
 #: Per-finger damping outputs, in publish order: ``fingers/<finger>/<name>``.
-DAMPING_OUTPUTS = ('damping', 'joint_damping', 'joint_damping_diagonal')
+DAMPING_OUTPUTS = outputs.DAMPING_OUTPUTS
 
 
 def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
@@ -420,8 +421,9 @@ class CompliancePlannerNode(Node):
         """Create the damping publishers, the adapters and, last, the recording."""
         self._damping = DampingOutputs(self._hand, damping_settings(values))
         joints = {f: tuple(values[f'hand.{f}.joints']) for f in self._fingers}
-        self._damping_pubs = {f: _FingerPublishers(self, f, joints[f], qos_out, DAMPING_OUTPUTS)
-                              for f in self._fingers}
+        self._damping_pubs = {
+            f: _FingerPublishers(self, f, joints[f], qos_out, outputs.DAMPING_OUTPUTS)
+            for f in self._fingers}
         hand = self._hand
         self._adapters = make_adapters(
             self, values, joints,
@@ -436,12 +438,12 @@ class CompliancePlannerNode(Node):
     def _publish_damping(self, out: StepOutput) -> dict:
         """Publish each finger's damping beside its stiffness; return finger -> damping."""
         dampings = {}
-        # all fingers at once, batched; cached while the stiffness and q are unchanged
-        for finger, d in self._damping.compute_step(out.fingers).items():
-            if d is not None:
-                self._damping_pubs[finger].publish(d.fingertip_damping, d.joint_damping,
-                                                   d.joint_damping_diagonal)
-                dampings[finger] = d
+        # all fingers at once, batched; cached while the stiffness and q are unchanged; the
+        # order and selection of outputs.StepMessages (the replay's)
+        for finger, d in outputs.published_dampings(self._damping.compute_step(out.fingers)):
+            self._damping_pubs[finger].publish(d.fingertip_damping, d.joint_damping,
+                                               d.joint_damping_diagonal)
+            dampings[finger] = d
         return dampings
 
     def _push_adapters(self, out: StepOutput, dampings: dict) -> None:
@@ -459,17 +461,7 @@ class CompliancePlannerNode(Node):
 
     def _output_statuses(self, statuses) -> list[Status]:
         """Add the damping values (and guard errors) to the finger statuses, then adapters."""
-        errors = self._damping.errors()
-        prefix = f'{STATUS_PREFIX}: finger '
-        out = []
-        for s in statuses:
-            if s.name.startswith(prefix):
-                f = s.name[len(prefix):]
-                s = dataclass_replace(s, values=tuple(s.values) + self._damping.status_values(f))
-                if f in errors:
-                    message = errors[f] if s.level < ERROR else f'{s.message}; {errors[f]}'
-                    s = dataclass_replace(s, level=ERROR, message=message)
-            out.append(s)
+        out = damping_statuses(statuses, self._damping)  # as the offline replay
         for a in self._adapters:
             st = a.status()
             out.append(Status(min(int(st.level), ERROR), f'{STATUS_PREFIX}: adapter {st.name}',
@@ -478,7 +470,7 @@ class CompliancePlannerNode(Node):
 
     def _status_key(self, now: float) -> tuple:
         """Return the core's status key with the damping errors and adapter states."""
-        return (self._core.status_key(now), tuple(sorted(self._damping.errors().items())),
+        return (self._core.status_key(now), damping_status_key(self._damping),
                 tuple((st.level, st.message) for st in (a.status() for a in self._adapters)))
 
     @property

@@ -19,7 +19,10 @@ Offline (default): the recorded inputs, in recorded (log-time) order, drive
 :class:`~compliance_planner.node_logic.PlannerCore` -- the code the node runs -- on the
 recorded timeline (``now`` = log time), configured by the node's parameter file, and the
 outputs are built by :mod:`compliance_planner.outputs`, the translation the node publishes
-with. :class:`OfflineNode` mirrors the node's callbacks and timers: a step after each
+with, the damping beside each stiffness by the node's ``DampingOutputs`` and the damping
+values and errors of the diagnostics by ``damping_statuses``
+(:mod:`compliance_planner.damping_outputs`), as the node (its adapters are not run).
+:class:`OfflineNode` mirrors the node's callbacks and timers: a step after each
 accepted contacts, desired stiffness, weights or compliance frame message and after a joint
 state while a plan waits for one; ``/diagnostics`` when a message is rejected, when the status
 changes and at ``publish.diagnostics_rate``; the watchdog (or publish timer) and ``~/markers``
@@ -43,12 +46,15 @@ from typing import Any, BinaryIO, Iterable
 
 import compliance_planner.bag_io as bag_io
 import compliance_planner.conversions as conv
+from compliance_planner.damping_outputs import (
+    damping_settings, damping_status_key, damping_statuses, DampingOutputs,
+)
 from compliance_planner.errors import CompliancePlannerError, InputError
 import compliance_planner.outputs as outputs
 import numpy as np
 
 #: Topics of the node's outputs compared against the goldens (plan outputs, no wall-clock).
-PLAN_OUTPUTS = bag_io.FINGER_OUTPUTS
+PLAN_OUTPUTS = bag_io.FINGER_OUTPUTS + bag_io.DAMPING_OUTPUTS
 
 
 @dataclass
@@ -135,6 +141,19 @@ class ReplaySummary:
 _STEP_ERRORS = (CompliancePlannerError, ValueError, np.linalg.LinAlgError)
 
 
+def _build(params_file: str | Path, node_name: str):
+    """Return (core, hand, flat parameters with defaults) as the node builds them."""
+    import compliance_planner.parameters as prm
+    values = prm.read_parameter_file(params_file, node_name=node_name)
+    specs = prm.parameter_specs(tuple(values.get('hand.fingers') or ()))
+    values = prm.with_defaults(values, specs)
+    try:
+        core, hand, _ = prm.build_core(values)
+    except InputError as exc:
+        raise InputError('params', f'{params_file}: {exc}') from exc
+    return core, hand, values
+
+
 def build_core(params_file: str | Path, *, node_name: str = bag_io.NODE_NAME):
     """
     Build the planner core as the node does (``parameters.build_core``), from its file.
@@ -142,14 +161,7 @@ def build_core(params_file: str | Path, *, node_name: str = bag_io.NODE_NAME):
     :return: (core, flat parameters with defaults).
     :raises InputError: if a parameter is invalid.
     """
-    import compliance_planner.parameters as prm
-    values = prm.read_parameter_file(params_file, node_name=node_name)
-    specs = prm.parameter_specs(tuple(values.get('hand.fingers') or ()))
-    values = prm.with_defaults(values, specs)
-    try:
-        core, _, _ = prm.build_core(values)
-    except InputError as exc:
-        raise InputError('params', f'{params_file}: {exc}') from exc
+    core, _, values = _build(params_file, node_name)
     return core, values
 
 
@@ -183,12 +195,16 @@ class OfflineNode:
     callback, as (topic, log time ns, message); :meth:`advance` runs the node's timers due up
     to a time (watchdog or publish timer, diagnostics, markers, in the node's creation order;
     they start at the first message). Messages are :class:`~compliance_planner.outputs.
-    PlainMessage` objects built by :mod:`compliance_planner.outputs`, the node's translation.
+    PlainMessage` objects built by :mod:`compliance_planner.outputs`, the node's translation:
+    each step's stiffness, damping (:attr:`damping`, the node's ``DampingOutputs``) and
+    achieved stiffness messages, in the node's publish order; ``/diagnostics`` with the damping
+    values and errors the node adds (not its adapters' statuses: no adapter runs offline).
     """
 
     def __init__(self, params_file: str | Path, *, node_name: str = bag_io.NODE_NAME) -> None:
-        """Build the planner core from the node's parameter file."""
-        self.core, params = build_core(params_file, node_name=node_name)
+        """Build the planner core and the damping outputs from the node's parameter file."""
+        self.core, self.hand, params = _build(params_file, node_name)
+        self.damping = DampingOutputs(self.hand, damping_settings(params))
         self.fingers = self.core.config.fingers
         self.node_name = node_name
         self.mode = str(params.get('publish.mode', 'on_input'))
@@ -231,20 +247,25 @@ class OfflineNode:
     def _publish(self, out, t_ns: int) -> None:
         if out.planned and not out.feasible:
             self.infeasible += 1
+        dampings = self.damping.compute_step(out.fingers)  # as the node, after the stiffness
         sent = [self._emit(topic, t_ns, msg)
-                for topic, msg in self._messages.messages(out, fresh=True)]
+                for topic, msg in self._messages.messages(out, fresh=True, dampings=dampings)]
         self.steps.append(StepRecord(t_ns, self._cause, out.planned, out.feasible,
                                      all(f.target_reached for f in out.fingers), sent))
         self._last_output = out
         self._markers_dirty = True
 
+    def _status_key(self, now: float) -> tuple:
+        """Return the node's status key without the adapters' part (no adapters offline)."""
+        return self.core.status_key(now), damping_status_key(self.damping)
+
     def _publish_diagnostics(self, t_ns: int) -> None:
         now = t_ns * 1e-9  # as the node: clock ns * 1e-9
         msg = outputs.diagnostics_message(
-            self._kit, self.core.diagnostics(now),
+            self._kit, damping_statuses(self.core.diagnostics(now), self.damping),
             outputs.diagnostics_stamp_ns(self._last_output, t_ns), hardware_id=self.base_frame)
         self._emit(outputs.DIAGNOSTICS_TOPIC, t_ns, msg)
-        self._last_status_key = self.core.status_key(now)
+        self._last_status_key = self._status_key(now)
 
     def _step(self, t_ns: int, *, always: bool = False) -> None:
         now = t_ns * 1e-9  # as the node: clock ns * 1e-9
@@ -254,7 +275,7 @@ class OfflineNode:
             out = None
         if out is not None:
             self._publish(out, t_ns)
-        if self.core.status_key(now) != self._last_status_key:
+        if self._status_key(now) != self._last_status_key:
             self._publish_diagnostics(t_ns)
 
     def _after_input(self, accepted: bool, t_ns: int) -> None:

@@ -35,10 +35,10 @@ The node runs on its own clock, so its receive times are the wall clock, not the
 ones: rate-limited ramps and staleness play out in wall time and the node's watchdog and
 diagnostics timers tick in wall time. Comparable with the recorded outputs is each plan's
 response: for every input that produced a step's outputs, the last message per plan topic
-(finger stiffness, joint stiffness, diagonal, achieved stiffness) in its response, against
-the last recorded messages at that input's log time (several inputs at one log time take the
-last recorded sets in order). Equal to 1e-9 when the node's outputs for a plan do not depend
-on timing (no ramp in progress); see test/test_replay_live.py.
+(finger stiffness, joint stiffness, diagonal, the three damping topics, achieved stiffness) in
+its response, against the last recorded messages at that input's log time (several inputs at
+one log time take the last recorded sets in order). Equal to 1e-9 when the node's outputs for
+a plan do not depend on timing (no ramp in progress); see test/test_replay_live.py.
 """
 
 from dataclasses import dataclass, field
@@ -91,7 +91,8 @@ class LiveSummary(ReplaySummary):
 def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
     fingers = list(values.get('hand.fingers') or [])
     finger_topics = [outputs.resolve_topic(outputs.finger_topic(f, n), node_name)
-                     for f in fingers for n in outputs.FINGER_OUTPUTS]
+                     for f in fingers
+                     for n in outputs.FINGER_OUTPUTS + outputs.DAMPING_OUTPUTS]
     return finger_topics, outputs.resolve_topic(outputs.ACHIEVED_TOPIC, node_name)
 
 

@@ -51,6 +51,10 @@ def _write_sample_bag(out) -> None:
             rec.write(f'/fingers/{finger}/stiffness', [1.0 + i, 2.0, 3.0], 5_000 + i)
             rec.write(f'/fingers/{finger}/joint_stiffness', np.eye(4), 6_000 + i)
             rec.write(f'/fingers/{finger}/joint_stiffness_diagonal', np.ones(4), 7_000 + i)
+        for i, finger in enumerate(FINGERS):  # damping after every finger's stiffness
+            rec.write(f'/fingers/{finger}/damping', 0.1 * np.eye(3), 7_500 + i)
+            rec.write(f'/fingers/{finger}/joint_damping', 0.01 * np.eye(4), 7_600 + i)
+            rec.write(f'/fingers/{finger}/joint_damping_diagonal', np.full(4, 0.01), 7_700 + i)
         rec.write('/compliance_planner/achieved_stiffness', np.eye(6), 8_000)
         rec.write('/diagnostics', {'status': [{'level': 1, 'name': 'planner',
                                                'message': 'ok', 'values': [
@@ -81,6 +85,23 @@ def test_recorder_writes_every_topic_with_its_type(sample_bag):
     assert reader.get_header().profile == 'ros2'
 
 
+def test_output_topics_are_the_nodes():
+    """The damping topics are the node's outputs too, typed like the stiffness ones."""
+    import compliance_planner.outputs as outputs
+    assert bag_io.FINGER_OUTPUTS == outputs.FINGER_OUTPUTS
+    assert bag_io.DAMPING_OUTPUTS == outputs.DAMPING_OUTPUTS
+    topics = bag_io.output_topics(['index'])
+    for name in outputs.FINGER_OUTPUTS + outputs.DAMPING_OUTPUTS:
+        topic = outputs.resolve_topic(outputs.finger_topic('index', name), bag_io.NODE_NAME)
+        assert topics[topic] == bag_io.FLOAT64_MULTI_ARRAY
+        assert bag_io.known_topic_type(topic) == bag_io.FLOAT64_MULTI_ARRAY
+        assert bag_io.known_topic_type(topic.replace('index', 'pinky_2')) == (
+            bag_io.FLOAT64_MULTI_ARRAY)
+    assert bag_io.known_topic_type('/fingers/index/damping_ratio') is None
+    assert bag_io.known_topic_type('/compliance_planner/achieved_stiffness') == (
+        bag_io.FLOAT64_MULTI_ARRAY)
+
+
 def test_read_messages_decodes_in_log_time_order(sample_bag):
     """Values come back as written, ordered by log time."""
     msgs = list(bag_io.read_messages(sample_bag))
@@ -101,7 +122,7 @@ def test_mcap_own_reader_decodes_the_bag(sample_bag):
     sample_bag.seek(0)
     reader = make_reader(sample_bag, decoder_factories=[DecoderFactory()])
     topics = [c.topic for _, c, _, _ in reader.iter_decoded_messages()]
-    assert len(topics) == 5 + 3 * len(FINGERS) + 3
+    assert len(topics) == 5 + 6 * len(FINGERS) + 3
 
 
 def test_messages_deserialize_into_rclpy_classes(sample_bag):
@@ -152,7 +173,7 @@ def test_rosbags_reads_the_bag(tmp_path):
     np.testing.assert_array_equal(seen['/fingers/index/joint_stiffness'][1].data,
                                   np.eye(4).reshape(-1))
     assert seen['/diagnostics'][1].status[0].name == 'planner'
-    assert len(seen) == 5 + 3 * len(FINGERS) + 3
+    assert len(seen) == 5 + 6 * len(FINGERS) + 3
 
 
 def test_reader_accepts_short_type_names_and_skips_foreign_channels():

@@ -57,9 +57,11 @@ def test_committed_inputs_are_what_the_generator_makes(name):
 
 
 def test_committed_bags_stay_small():
-    """About 1 MB at most in total."""
-    total = sum(p.stat().st_size for p in DATA.glob('*.mcap'))
-    assert total <= 1_100_000, f'{total} bytes under test/data'
+    """Under 1 MB each, about 1.6 MB in total (with the damping topics)."""
+    sizes = {p.name: p.stat().st_size for p in DATA.glob('*.mcap')}
+    assert all(size <= 1_000_000 for size in sizes.values()), sizes
+    total = sum(sizes.values())
+    assert total <= 1_700_000, f'{total} bytes under test/data'
     assert (DATA / 'README.md').is_file()
 
 

@@ -28,9 +28,10 @@ Compared, for a committed bag's inputs replayed in lockstep (``rate='fast'``):
 - which inputs cause a plan, and the plan, rejection and infeasible counts: live == the
   committed goldens (their offline replay, which reproduces them to 1e-9);
 - per plan, matched by the input that caused it: the finger ``stiffness``, ``joint_stiffness``,
-  ``joint_stiffness_diagonal`` and ``~/achieved_stiffness`` the node publishes, against the
-  offline replay (the same OfflineNode that reproduces the goldens) of the same inputs with the
-  same three overrides, to 1e-9.
+  ``joint_stiffness_diagonal``, ``damping``, ``joint_damping``, ``joint_damping_diagonal`` and
+  ``~/achieved_stiffness`` the node publishes, against the offline replay (the same
+  OfflineNode that reproduces the goldens) of the same inputs with the same three overrides,
+  to 1e-9.
 """
 
 import os
@@ -115,16 +116,21 @@ def test_live_replay_reproduces_the_golden_plans(name, node_process, tmp_path):
     assert (live.plans, live.rejected, live.infeasible) == (
         golden.plans, golden.rejected, golden.infeasible)
     compared = 0
-    worst = 0.0
+    worst = {'stiffness': 0.0, 'damping': 0.0}
     for r in live.responses:
+        assert set(r.values) == {topic for topic, _ in plans[r.index].messages}
         for topic, ordinal in plans[r.index].messages:
             ref = expected[topic][ordinal]
             got = r.values[topic]
             assert got.shape == ref.shape, topic
-            worst = max(worst, float(np.max(np.abs(got - ref), initial=0.0)))
+            kind = 'damping' if topic.rsplit('/', 1)[-1] in bag_io.DAMPING_OUTPUTS else (
+                'stiffness')
+            worst[kind] = max(worst[kind], float(np.max(np.abs(got - ref), initial=0.0)))
             compared += 1
-    assert compared == len(plans) * 13  # per plan: 4 fingers x 3 topics, achieved_stiffness
-    assert worst <= TOLERANCE, f'max deviation {worst:.3g} over {compared} messages'
+    # per plan: 4 fingers x (3 stiffness + 3 damping topics), achieved_stiffness
+    assert compared == len(plans) * 25
+    assert max(worst.values()) <= TOLERANCE, f'max deviation {worst} over {compared} messages'
     # OUT holds the inputs and what the node published
     topics = {i.topic for i in bag_io.list_topics(out)}
-    assert {'/joint_states', '/fingers/ring/stiffness', '/diagnostics'} <= topics
+    assert {'/joint_states', '/fingers/ring/stiffness', '/fingers/ring/joint_damping',
+            '/diagnostics'} <= topics
