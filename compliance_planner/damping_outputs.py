@@ -686,14 +686,14 @@ def damping_statuses(statuses: Iterable[Status], damping: DampingOutputs) -> lis
 
 def damping_status_key(damping: DampingOutputs) -> tuple:
     """
-    Return the damping part of the node's status key: the guard errors, sorted by finger.
+    Return the damping part of the node's status key: the fingers with a damping error.
 
     A change of it (as of :meth:`~compliance_planner.node_logic.PlannerCore.status_key`)
     publishes ``/diagnostics`` at once.
 
     :param damping: the damping outputs of the published steps.
     """
-    return tuple(sorted(damping.errors().items()))
+    return tuple(sorted(damping.errors()))
 
 
 __all__ = ['damping_settings', 'damping_status_key', 'damping_statuses', 'DampingOutputs',

@@ -39,6 +39,7 @@ of symmetric PSD matrices is symmetric PSD, so rate limiting never breaks the ou
 """
 
 from dataclasses import dataclass, field
+import functools
 import math
 from typing import Callable, Mapping, Protocol, Sequence
 
@@ -301,6 +302,20 @@ def guard_diagonal(field_name: str, d: FloatArray) -> tuple[FloatArray | None, s
         i = int(np.argmin(d))
         return None, f'{field_name}: negative gain {d[i]:.6g} at index {i}'
     return np.maximum(d, 0.0), None
+
+
+_DIGITS = str.maketrans('', '', '0123456789.')
+
+
+@functools.lru_cache(maxsize=512)
+def reason_key(text: str) -> str:
+    """
+    Return a diagnostics reason without its digits (what kind of reason it is).
+
+    ``infeasible target ...; 3 was asked, 1.0068 is the nearest`` and the same with 1.0069
+    have the same key; ``no finger in contact`` has another.
+    """
+    return text.translate(_DIGITS)
 
 
 def parse_stiffness_values(field_name: str, values: FloatArray, *, n: int = 6) -> FloatArray:
@@ -1378,14 +1393,21 @@ class PlannerCore:
 
     def status_key(self, now: float) -> tuple:
         """
-        Return a cheap summary of the statuses: it changes when a level or a reason changes.
+        Return a cheap summary of the statuses, which changes when a level or a reason does.
+
+        It changes when a level changes or a reason appears, clears or changes kind, not when
+        only the numbers in a reason do (:func:`reason_key`). The node publishes
+        ``/diagnostics`` at once when this changes and otherwise at
+        ``publish.diagnostics_rate``: an infeasible target whose nearest values move with
+        every plan must not publish diagnostics at the plan rate.
 
         :param now: s.
         """
-        return (self._planner_note, tuple(sorted(self._finger_notes.items())),
-                tuple(sorted(self._input_errors.items())),
-                tuple(sorted(self._input_warnings.items())), self.stale_inputs(now),
-                tuple(sorted(self._guard_errors.items())))
+        return ((self._planner_note[0], reason_key(self._planner_note[1])),
+                tuple((f, note[0], reason_key(note[1]))
+                      for f, note in sorted(self._finger_notes.items())),
+                tuple(sorted(self._input_errors)), tuple(sorted(self._input_warnings)),
+                self.stale_inputs(now), tuple(sorted(self._guard_errors)))
 
     def diagnostics(self, now: float) -> tuple[Status, ...]:
         """

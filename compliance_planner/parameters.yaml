@@ -247,7 +247,7 @@ compliance_planner:
       type: double
       default_value: 1.0
       read_only: true
-      description: "Rate of /diagnostics, Hz; a change of any status level or message is also published at once."
+      description: "Rate of /diagnostics, Hz; a change of any status level, or a reason that appears or clears, is also published at once."
       validation:
         gt<>: [0.0]
         lt_eq<>: [100.0]

@@ -88,6 +88,10 @@ class LiveSummary(ReplaySummary):
     rate: str = 'fast'
 
 
+#: Longest wait for the rest of a plan's outputs once one has arrived, s.
+PLAN_SETTLE_S = 0.5
+
+
 def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
     fingers = list(values.get('hand.fingers') or [])
     finger_topics = [outputs.resolve_topic(outputs.finger_topic(f, n), node_name)
@@ -187,6 +191,12 @@ class _Driver:
             raise LiveReplayError(f'the node did not answer within {self.timeout:g} s')
         for _ in range(3):  # outputs published before the reply, still in our queues
             self.executor.spin_once(timeout_sec=0.0)
+        # DDS orders nothing across topics: the reply can overtake some of a plan's outputs.
+        # Once one of them is here, wait (at most PLAN_SETTLE_S) until all of them are.
+        deadline = time.monotonic() + PLAN_SETTLE_S
+        while (self.window and not self.plan_topics <= self.window.keys()
+               and time.monotonic() < deadline):
+            self.executor.spin_once(timeout_sec=0.005)
 
     def close(self) -> None:
         try:

@@ -595,3 +595,12 @@ def test_gain_terms_prepared_together_equal_one_finger_at_a_time():
             assert_allclose(a['K_null'], b['K_null'], rtol=0, atol=1e-15)
             assert_allclose(a['k_max'], b['k_max'], rtol=0, atol=0)
         assert any(together._prepared(f, J, R)['singular'] for f, J, R in items)
+
+
+def test_reason_key_ignores_numbers_but_not_the_kind_of_reason():
+    a = 'infeasible target, nearest plan published; x_x: 300 was asked, 475.26 is the nearest'
+    b = 'infeasible target, nearest plan published; x_x: 300 was asked, 475.271 is the nearest'
+    c = 'infeasible target, nearest plan published; y_y: 300 was asked, 475.26 is the nearest'
+    assert nl.reason_key(a) == nl.reason_key(b)
+    assert nl.reason_key(a) != nl.reason_key(c)
+    assert nl.reason_key('no finger in contact') != nl.reason_key('feasible plan')

@@ -177,5 +177,5 @@ def test_damping_statuses_add_values_and_errors():
     assert out[2].level == ERROR and out[2].message == damping.errors()['ring']
     assert out[3].level == ERROR and out[3].message == (
         'singular; damping withheld, last safe damping kept: y')
-    assert damping_status_key(damping) == tuple(sorted(damping.errors().items()))
+    assert damping_status_key(damping) == tuple(sorted(damping.errors()))
     assert damping_status_key(_Damping({})) == ()
