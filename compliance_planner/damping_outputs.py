@@ -59,7 +59,8 @@ from compliance_planner.damping import (
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.joint_gains import diagonal_approximation
 from compliance_planner.node_logic import (
-    ERROR, FingerOutput, guard_diagonal, guard_gain, GUARD_RTOL, Status, STATUS_PREFIX,
+    ERROR, FingerOutput, guard_diagonal, guard_gain, guard_gains, GUARD_RTOL, Status,
+    STATUS_PREFIX,
 )
 from compliance_planner.spatial import FloatArray
 import numpy as np
@@ -228,6 +229,79 @@ def _geometry(J: FloatArray, M: FloatArray, arm: FloatArray, singular_value_min:
     if r == 3:
         cond[1] = _condition(B[1, :3, :3])
     return _Geometry(M_a, U_r, Lam, G, B, cond)
+
+
+def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
+                singular_value_min: float) -> list[_Geometry | None]:
+    """
+    Return :func:`_geometry` of several fingers of one joint count, stacked where it can.
+
+    The same terms by the same reductions on stacks (one eigvalsh, Cholesky, inverse and SVD
+    for all fingers; their results agree with the one-finger calls to roundoff). A finger
+    with a lost fingertip direction, or any stack a check rejects, is passed to
+    :func:`_geometry`, which decides and gives the same result as before.
+
+    :param items: (J (3, n), M (n, n), armature (n,)) per finger, the same n.
+    :param singular_value_min: ``damping.singular_value_min``, m/rad.
+    """
+    def each(idx):
+        return [_geometry(*items[i], singular_value_min) for i in idx]
+
+    F = len(items)
+    n = items[0][1].shape[0] if items and items[0][1].ndim == 2 else 0
+    if F < 2 or n == 0 or any(J.shape != (3, n) or M.shape != (n, n) or arm.shape != (n,)
+                              for J, M, arm in items):
+        return each(range(F))
+    J = np.array([it[0] for it in items], dtype=float)
+    M_a = np.array([it[1] for it in items], dtype=float)
+    diag = np.arange(n)
+    M_a[:, diag, diag] += np.array([it[2] for it in items], dtype=float)
+    if not (math.isfinite(float(_sum(np.abs(J), axis=None)))
+            and math.isfinite(float(_sum(np.abs(M_a), axis=None)))):
+        return each(range(F))
+    M_a, accepted = _symmetric_parts(M_a)
+    if not accepted.all() or not float(np.linalg.eigvalsh(M_a)[:, 0].min()) > 0.0:
+        return each(range(F))
+    try:
+        L = np.linalg.cholesky(M_a)
+    except np.linalg.LinAlgError:
+        return each(range(F))
+    Linv = np.linalg.inv(L)
+    U, sv, _ = np.linalg.svd(J, full_matrices=True)
+    s_full = np.zeros((F, 3))
+    s_full[:, :sv.shape[1]] = sv
+    full = (s_full >= singular_value_min).all(axis=1)  # r = 3: the stacked fingertip terms
+    out: list[_Geometry | None] = [None] * F
+    rows = np.flatnonzero(full)
+    if rows.size:
+        JU = U[rows].transpose(0, 2, 1) @ J[rows]  # U_r^T J, (b, 3, n)
+        try:
+            C = JU @ np.linalg.solve(M_a[rows], JU.transpose(0, 2, 1))
+            Lam = np.linalg.inv(0.5 * (C + C.transpose(0, 2, 1)))
+            Lam, ok = _symmetric_parts(0.5 * (Lam + Lam.transpose(0, 2, 1)))
+            ok &= np.linalg.eigvalsh(np.where(ok[:, None, None], Lam, np.eye(3)))[:, 0] > 0.0
+            L_r = np.linalg.cholesky(np.where(ok[:, None, None], Lam, np.eye(3)))
+            L_r_inv = np.linalg.inv(L_r)
+        except np.linalg.LinAlgError:
+            return each(range(F))
+        m = max(n, 3)
+        G, B = np.zeros((rows.size, 2, m, m)), np.zeros((rows.size, 2, m, m))
+        B[:, 0, :n, :n], G[:, 0, :n, :n] = L[rows], Linv[rows]
+        G[:, 1, :3, :3] = L_r_inv @ U[rows].transpose(0, 2, 1)
+        B[:, 1, :3, :3] = U[rows] @ L_r
+        sv_L = np.linalg.svd(L[rows], compute_uv=False)
+        sv_B = np.linalg.svd(B[:, 1, :3, :3], compute_uv=False)
+        finite = (np.isfinite(L[rows]).all(axis=(1, 2)) & np.isfinite(Linv[rows]).all(axis=(1, 2))
+                  & np.isfinite(L_r).all(axis=(1, 2)) & np.isfinite(L_r_inv).all(axis=(1, 2)))
+        for k, i in enumerate(rows):
+            if not (ok[k] and finite[k] and sv_L[k, -1] > 0.0 and sv_B[k, -1] > 0.0):
+                continue  # decided by _geometry below
+            cond = np.array([(sv_L[k, 0] / sv_L[k, -1]) ** 2, (sv_B[k, 0] / sv_B[k, -1]) ** 2])
+            out[i] = _Geometry(M_a[i].copy(), U[i].copy(), Lam[k].copy(), G[k], B[k], cond)
+    rest = [i for i in range(F) if out[i] is None]
+    for i, g in zip(rest, each(rest)):
+        out[i] = g
+    return out
 
 
 def _published_terms(out: FingerOutput, J: FloatArray, M: FloatArray, arm: FloatArray,
@@ -424,6 +498,34 @@ class DampingOutputs:
         self._state[finger] = (q_key, p_key, state)
         return state
 
+    def _prepare_states(self, todo: Sequence[tuple[FingerOutput, tuple]], q_key: bytes) -> None:
+        """Fill the finger states that q or the contact point changed, geometries stacked."""
+        if not self._fast:
+            return
+        groups: dict[int, list] = {}
+        for out, key in todo:
+            f = out.finger
+            entry = self._state.get(f)
+            if entry is not None and entry[0] == q_key and entry[1] == key[1]:
+                continue
+            try:
+                J = self._contact_jacobian(f, out.position, q_key, key[1])
+                M = self._joint_inertia(f, q_key)
+            except (CompliancePlannerError, ValueError, np.linalg.LinAlgError):
+                continue  # _finger_state raises it again, for the reason
+            arm = self._armature(f, M.shape[0])
+            groups.setdefault(M.shape[0], []).append((f, key[1], J, M, arm))
+        for group in groups.values():
+            if len(group) < 2:
+                continue  # one finger: _finger_state's own path
+            geometries = _geometries([(J, M, arm) for _, _, J, M, arm in group],
+                                     self._settings.singular_value_min)
+            for (f, p_key, J, M, arm), geometry in zip(group, geometries):
+                key = (q_key, J.shape, J.tobytes(), arm.tobytes(),
+                       self._settings.singular_value_min)
+                self._geometry[f] = (key, geometry)
+                self._state[f] = (q_key, p_key, (J, M, arm, geometry))
+
     def _finger_geometry(self, finger: str, J: FloatArray, M: FloatArray, arm: FloatArray,
                          q_key: bytes) -> _Geometry | None:
         key = (q_key, J.shape, J.tobytes(), arm.tobytes(), self._settings.singular_value_min)
@@ -439,6 +541,7 @@ class DampingOutputs:
         """Return (damping, None) or (None, reason) for every (output, cache key) of todo."""
         s = self._settings
         d_max = s.joint_damping_max
+        self._prepare_states(todo, q_key)
         results: list = [None] * len(todo)
         jobs: list[tuple[int, _Job]] = []
         groups: dict[int, list[_Job]] = {}  # joint count -> the jobs of the batched path
@@ -611,16 +714,27 @@ class DampingOutputs:
                 passes[idx] = False
         diag_passes = ((d >= 0.0) & (d <= _FLOAT_MAX)).all(axis=1)  # False for NaN
         d_safe = np.maximum(d, 0.0)
+        # the others go through guard_gain, all at once (roundoff below zero is common: a
+        # rank-deficient stiffness with no zero-mode floor has zero-damping modes)
+        names, matrices, slots = [], [], []
+        for k, job in enumerate(jobs):
+            if done[k]:
+                f = job.out.finger
+                for j, (name, M) in enumerate(((f'fingers/{f}/joint_damping', D_joint[k]),
+                                               (f'fingers/{f}/damping', D_tip[k]))):
+                    if not passes[2 * k + j]:
+                        names.append(name)
+                        matrices.append(M)
+                        slots.append(2 * k + j)
+        guarded = dict(zip(slots, guard_gains(names, matrices)))
         for k, job in enumerate(jobs):
             if not done[k]:
                 continue  # overflowed: the checked functions
             self.computed += 1
             f = job.out.finger
             job.result = _output(
-                job, (D_joint[k], None) if passes[2 * k]
-                else guard_gain(f'fingers/{f}/joint_damping', D_joint[k]),
-                (D_tip[k], None) if passes[2 * k + 1]
-                else guard_gain(f'fingers/{f}/damping', D_tip[k]),
+                job, (D_joint[k], None) if passes[2 * k] else guarded[2 * k],
+                (D_tip[k], None) if passes[2 * k + 1] else guarded[2 * k + 1],
                 (d_safe[k], None) if diag_passes[k]
                 else guard_diagonal(f'fingers/{f}/joint_damping_diagonal', d[k]))
 

@@ -377,3 +377,45 @@ def test_other_method_uses_the_checked_functions(rng):
         ref = _reference(hand, o, s)
         assert_allclose(result[o.finger].joint_damping, ref.joint_damping, rtol=1e-12)
         assert_allclose(result[o.finger].fingertip_damping, ref.fingertip_damping, rtol=1e-12)
+
+
+@pytest.mark.parametrize('n', [2, 3, 4, 5])
+def test_stacked_geometries_equal_one_finger_at_a_time(n):
+    from compliance_planner.damping_outputs import _geometries, _geometry
+    rng = np.random.default_rng(n)
+    items = []
+    for k in range(5):
+        J = rng.normal(size=(3, n)) * 0.05
+        if k == 2:  # a lost fingertip direction: not stacked, same answer
+            U, s, Vt = np.linalg.svd(J)
+            s[-1] = 1e-6
+            J = (U[:, :s.size] * s) @ Vt[:s.size]
+        M = _spd(rng, n, 1e-4)
+        arm = np.full(n, 1e-5 * k)
+        items.append((J, M, arm))
+    svmin = 1e-3
+    stacked = _geometries(items, svmin)
+    for (J, M, arm), g in zip(items, stacked):
+        one = _geometry(J, M, arm, svmin)
+        assert (g is None) == (one is None)
+        if g is None:
+            continue
+        assert g.U_r.shape == one.U_r.shape
+        for a, b in ((g.M, one.M), (g.Lam, one.Lam), (g.G, one.G), (g.B, one.B)):
+            assert_allclose(a, b, rtol=0, atol=1e-9 * max(np.abs(b).max(), 1e-300))
+        assert_allclose(g.cond, one.cond, rtol=1e-8)
+        # what the kernel uses: G^T G is the inverse inertia, B B^T the inertia
+        assert_allclose(g.B[0] @ g.B[0].T, one.B[0] @ one.B[0].T, rtol=1e-10,
+                        atol=1e-10 * np.abs(one.M).max())
+
+
+def test_stacked_geometries_reject_what_the_checks_reject():
+    from compliance_planner.damping_outputs import _geometries, _geometry
+    rng = np.random.default_rng(0)
+    good = (rng.normal(size=(3, 4)) * 0.05, _spd(rng, 4, 1e-4), np.zeros(4))
+    bad_M = (good[0], -_spd(rng, 4, 1e-4), np.zeros(4))  # not positive definite
+    nan_J = (np.full((3, 4), np.nan), good[1], np.zeros(4))
+    for items in ([good, bad_M, good], [nan_J, good], [good, good]):
+        got = _geometries(items, 1e-3)
+        want = [_geometry(*it, 1e-3) for it in items]
+        assert [g is None for g in got] == [w is None for w in want]
