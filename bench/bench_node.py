@@ -17,7 +17,9 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
 
 1. Latency, ping-pong: publish one desired stiffness, wait until every finger output (3 per
    finger) has arrived; p50/p99 over ``--samples``. The same for an echo node (one
-   Float64MultiArray of 36 in, the same out), both with the SingleThreadedExecutor.
+   Float64MultiArray of 36 in, the same out). Node, echo node and driver all spin the same
+   executor (``--executor``; the node's default, ``events``, unless told otherwise), so the
+   ratio compares the node with rclpy itself, not two executors.
 2. Load: desired stiffness and joint states at ``--rate`` Hz for ``--seconds`` s; plans
    completed (``~/achieved_stiffness`` is the last message of each plan), dropped updates
    (desired sent minus plans; inputs keep only the latest, so an overloaded node drops) and
@@ -47,20 +49,21 @@ NODE_OVERRIDES = ['-p', 'planner.max_stiffness_rate:=0.0', '-p',
                   'planner.max_joint_stiffness_rate:=0.0', '-p', 'timeouts.input:=0.0']
 
 
-def echo_main() -> None:
-    """Run the echo node: echo_in -> echo_out (Float64MultiArray), SingleThreadedExecutor."""
+def echo_main(executor: str) -> None:
+    """Run the echo node: echo_in -> echo_out (Float64MultiArray), spun as the node spins."""
+    from compliance_planner.planner_node import make_executor, spin
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from std_msgs.msg import Float64MultiArray
     rclpy.init()
     node = rclpy.create_node('echo')
     pub = node.create_publisher(Float64MultiArray, 'echo_out', 1)
     node.create_subscription(Float64MultiArray, 'echo_in', pub.publish, 1)
-    ex = SingleThreadedExecutor()
+    ex = make_executor(executor)
     ex.add_node(node)
     try:
-        ex.spin()
-    except KeyboardInterrupt:
+        spin(ex)
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         rclpy.try_shutdown()
@@ -90,8 +93,10 @@ def run(args) -> dict:
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
                                            'FASTDDS_DEFAULT_PROFILES_FILE',
                                            'FASTRTPS_DEFAULT_PROFILES_FILE')})
-    node_proc = subprocess.Popen(node_command(CONFIG, NODE_OVERRIDES), env=env, cwd=str(ROOT))
-    echo_proc = subprocess.Popen([sys.executable, __file__, '--echo'], env=env, cwd=str(ROOT))
+    overrides = NODE_OVERRIDES + ['-p', f'publish.executor:={args.executor}']
+    node_proc = subprocess.Popen(node_command(CONFIG, overrides), env=env, cwd=str(ROOT))
+    echo_proc = subprocess.Popen([sys.executable, __file__, '--echo', '--executor',
+                                  args.executor], env=env, cwd=str(ROOT))
     try:
         return _measure(args, node_proc, echo_proc)
     finally:
@@ -104,8 +109,8 @@ def _measure(args, node_proc, echo_proc) -> dict:
     from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
     from compliance_planner.finger_kinematics import load_hand
     from geometry_msgs.msg import Pose, PoseArray
+    from compliance_planner.planner_node import make_executor
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -116,7 +121,7 @@ def _measure(args, node_proc, echo_proc) -> dict:
     K0 = realisable_stiffness(grasp, PHASE_SPRINGS[0], center)
     rclpy.init()
     node = rclpy.create_node('bench_driver')
-    ex = SingleThreadedExecutor()
+    ex = make_executor(args.executor)
     ex.add_node(node)
     pub_js = node.create_publisher(JointState, 'joint_states', 10)
     pub_c = node.create_publisher(PoseArray, 'contacts', 1)
@@ -253,9 +258,14 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--domain-id', type=int, default=None)
     parser.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'node.json'))
+    parser.add_argument('--executor', choices=('events', 'single_threaded'), default='events',
+                        help='executor of node, echo node and driver (the goals use it)')
+    parser.add_argument('--compare', choices=('events', 'single_threaded', 'none'),
+                        default='single_threaded',
+                        help='also run with this executor, recorded beside (none: skip)')
     args = parser.parse_args()
     if args.echo:
-        echo_main()
+        echo_main(args.executor)
         return 0
     results = run(args)
     lat, load = results['latency'], results['load_1khz']
@@ -265,10 +275,14 @@ def main() -> int:
         'under_half_a_core': load['node_cpu_cores'] < 0.5,
     }
     results['setup'] = {
-        'executor': 'SingleThreadedExecutor (node, echo and driver)',
-        'node_overrides': NODE_OVERRIDES, 'config': str(CONFIG.relative_to(ROOT)),
+        'executor': f'{args.executor} (node, echo node and driver)',
+        'node_overrides': NODE_OVERRIDES + ['-p', f'publish.executor:={args.executor}'],
+        'config': str(CONFIG.relative_to(ROOT)),
         'machine': f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end',
     }
+    if args.compare not in ('none', args.executor):
+        other = argparse.Namespace(**{**vars(args), 'executor': args.compare})
+        results[f'with_{args.compare}'] = run(other)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(results, indent=2) + '\n')
     print(json.dumps(results, indent=2))

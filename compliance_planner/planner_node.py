@@ -24,6 +24,7 @@ what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
 
 import os
 import sys
+import time
 
 from compliance_planner.adapters import FingerCommand, make_adapters
 import compliance_planner.conversions as conv
@@ -48,6 +49,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult,
 )
 import rclpy
+from rclpy.clock_type import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -275,7 +277,12 @@ class CompliancePlannerNode(Node):
     # --- inputs ---------------------------------------------------------------------------
 
     def _now(self) -> tuple[int, float]:
-        ns = self.get_clock().now().nanoseconds
+        """Return the node clock's time (ns, s): system time unless ROS time is active."""
+        clock = self.get_clock()
+        if clock.clock_type == ClockType.ROS_TIME and not clock.ros_time_is_active:
+            ns = time.time_ns()  # what the clock reads (rcutils system time), without a Time
+        else:
+            ns = clock.now().nanoseconds
         return ns, ns * 1e-9
 
     def _guard(self, callback, topic: str | None = None):

@@ -355,3 +355,13 @@ def test_an_unexpected_exception_in_a_callback_keeps_the_node_up(harness_factory
     h.node._core.on_desired = real  # the node still runs and plans again
     h.desired.publish(msg)
     assert h.spin(5.0, lambda: len(h.received['fingers/index/stiffness']) > before)
+
+
+def test_node_time_is_its_clock_system_or_simulated(harness_factory):
+    h = harness_factory()
+    ns, s = h.node._now()
+    assert abs(ns - h.node.get_clock().now().nanoseconds) < 50_000_000  # same clock, 50 ms
+    assert s == ns * 1e-9
+    h.node.set_parameters([Parameter('use_sim_time', value=True)])  # no /clock yet: time 0
+    assert h.node.get_clock().ros_time_is_active
+    assert h.node._now() == (h.node.get_clock().now().nanoseconds, 0.0)
