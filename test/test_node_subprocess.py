@@ -153,3 +153,25 @@ def test_subprocess_outputs_equal_core(node_process):
     # a clean shutdown on SIGINT
     node_process.send_signal(signal.SIGINT)
     assert node_process.wait(timeout=10) == 0
+
+
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+def test_node_stops_on_sigterm_with_either_executor(ros_domain_id, executor):
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    env.pop('COMPLIANCE_PLANNER_EXECUTOR', None)
+    proc = subprocess.Popen(node_command() + ['-p', f'publish.executor:={executor}'], env=env,
+                            cwd=str(ROOT), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        for line in proc.stdout:  # up: it logs its fingers once spinning is next
+            if 'planning for fingers' in line:
+                break
+        time.sleep(0.5)
+        assert proc.poll() is None
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+        assert time.monotonic() - t0 < 2.0
+    finally:
+        stop_process(proc)
