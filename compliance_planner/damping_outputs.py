@@ -59,8 +59,8 @@ from compliance_planner.damping import (
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.joint_gains import diagonal_approximation
 from compliance_planner.node_logic import (
-    ERROR, FingerOutput, guard_diagonal, guard_gain, guard_gains, GUARD_RTOL, Status,
-    STATUS_PREFIX,
+    ERROR, FingerOutput, guard_diagonal, guard_gain, guard_gains, GUARD_RTOL, reason_key,
+    Status, STATUS_PREFIX,
 )
 from compliance_planner.spatial import FloatArray
 import numpy as np
@@ -800,14 +800,14 @@ def damping_statuses(statuses: Iterable[Status], damping: DampingOutputs) -> lis
 
 def damping_status_key(damping: DampingOutputs) -> tuple:
     """
-    Return the damping part of the node's status key: the fingers with a damping error.
+    Return the damping part of the node's status key: each damping error, by kind.
 
     A change of it (as of :meth:`~compliance_planner.node_logic.PlannerCore.status_key`)
     publishes ``/diagnostics`` at once.
 
     :param damping: the damping outputs of the published steps.
     """
-    return tuple(sorted(damping.errors()))
+    return tuple((f, reason_key(v)) for f, v in sorted(damping.errors().items()))
 
 
 __all__ = ['damping_settings', 'damping_status_key', 'damping_statuses', 'DampingOutputs',

@@ -304,18 +304,25 @@ def guard_diagonal(field_name: str, d: FloatArray) -> tuple[FloatArray | None, s
     return np.maximum(d, 0.0), None
 
 
-_DIGITS = str.maketrans('', '', '0123456789.')
+_NUMBER_CHARS = str.maketrans('', '', '0123456789.+-eE')
 
 
 @functools.lru_cache(maxsize=512)
 def reason_key(text: str) -> str:
     """
-    Return a diagnostics reason without its digits (what kind of reason it is).
+    Return a diagnostics reason without the characters numbers are written with.
 
-    ``infeasible target ...; 3 was asked, 1.0068 is the nearest`` and the same with 1.0069
-    have the same key; ``no finger in contact`` has another.
+    Digits, signs, decimal points and exponent letters (``{:.6g}`` writes ``-1.2e-07``) go:
+    ``infeasible target ...; 3 was asked, 1.0068 is the nearest`` and the same with -1.2e-07
+    have the same key; ``no finger in contact`` has another. The key only compares reasons
+    (it is not shown), so the letters e it also drops from the words do no harm.
     """
-    return text.translate(_DIGITS)
+    return text.translate(_NUMBER_CHARS)
+
+
+def _reasons_key(reasons: Mapping[str, str]) -> tuple:
+    """Return (name, :func:`reason_key` of its reason) for each entry, sorted by name."""
+    return tuple((k, reason_key(v)) for k, v in sorted(reasons.items()))
 
 
 def parse_stiffness_values(field_name: str, values: FloatArray, *, n: int = 6) -> FloatArray:
@@ -948,9 +955,11 @@ class PlannerCore:
                contacts.in_contact,
                self._center.position.tobytes(), self._center.rotation.tobytes(),
                tuple(r.tobytes() for r in contacts.rotations if r is not None))
-        limits = getattr(self._gains, 'limits', None)  # set_limits makes a new object
+        # HandGains.set_limits makes a new limits object; a gain model without one may change
+        # its bounds at any time, so its geometry is computed for every plan
+        limits = getattr(self._gains, 'limits', None)
         geo = self._geometry
-        if geo is not None and geo.key == key and geo.limits is limits:
+        if geo is not None and limits is not None and geo.key == key and geo.limits is limits:
             return geo
         axes = spring_axes('spatial', cfg.contact_model)
         notes: dict[str, tuple[int, str]] = {}
@@ -1406,8 +1415,8 @@ class PlannerCore:
         return ((self._planner_note[0], reason_key(self._planner_note[1])),
                 tuple((f, note[0], reason_key(note[1]))
                       for f, note in sorted(self._finger_notes.items())),
-                tuple(sorted(self._input_errors)), tuple(sorted(self._input_warnings)),
-                self.stale_inputs(now), tuple(sorted(self._guard_errors)))
+                _reasons_key(self._input_errors), _reasons_key(self._input_warnings),
+                self.stale_inputs(now), _reasons_key(self._guard_errors))
 
     def diagnostics(self, now: float) -> tuple[Status, ...]:
         """

@@ -249,16 +249,22 @@ def test_lost_directions_get_no_fingertip_damping(rng):
         assert abs(result[o.finger].fingertip_damping[2] @ [0.0, 0.0, 1.0]) < 1e-12
 
 
-def test_compute_is_compute_step_of_one_finger(rng):
+def test_one_finger_compute_equals_the_checked_functions(rng):
+    """compute() of a lone finger (no stack to share) against finger_damping itself."""
     J = rng.normal(scale=0.05, size=(3, 4))
     M = _spd(rng, 4, 1e-4)
     s = _settings({'index': 4})
     o = _output('index', _spd(rng, 3, 100.0), _spd(rng, 4))
     a = DampingOutputs(_Hand({'index': (J, M)}), s).compute(o)
-    b = DampingOutputs(_Hand({'index': (J, M)}), s).compute_step([o])['index']
-    for name in ('joint_damping', 'joint_damping_diagonal', 'fingertip_damping'):
-        assert np.array_equal(getattr(a, name), getattr(b, name))
-    assert_allclose(a.report.joint_damping, a.joint_damping, rtol=1e-10, atol=1e-15)
+    ref = dm.finger_damping(
+        finger='index', joints=tuple(o.joint_names), J=J, M=M, K_theta=o.joint_stiffness,
+        K_f=o.stiffness, joint_stiffness_diagonal=o.joint_stiffness_diagonal, zeta=s.zeta,
+        method=s.method, zero_mode_damping=s.zero_mode_damping,
+        singular_value_min=s.singular_value_min)
+    for got, want in ((a.joint_damping, ref.joint_damping),
+                      (a.joint_damping_diagonal, ref.joint_damping_diagonal),
+                      (a.fingertip_damping, ref.fingertip_damping)):
+        assert_allclose(got, want, rtol=0, atol=RTOL * max(np.abs(want).max(), 1e-300))
 
 
 def test_only_changed_fingers_are_recomputed(rng):

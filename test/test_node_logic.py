@@ -604,3 +604,86 @@ def test_reason_key_ignores_numbers_but_not_the_kind_of_reason():
     assert nl.reason_key(a) == nl.reason_key(b)
     assert nl.reason_key(a) != nl.reason_key(c)
     assert nl.reason_key('no finger in contact') != nl.reason_key('feasible plan')
+    # signs and exponents of {:.6g} are numbers too
+    assert nl.reason_key('x_y: 0 was asked, -1.2e-07 is the nearest') == nl.reason_key(
+        'x_y: 0 was asked, 3.4e+07 is the nearest')
+
+
+def test_status_key_changes_with_the_kind_of_an_input_warning(params):
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    feed(core, grasp, desired_a(core, grasp), 10.0, stamp=10_000_000_000)
+    core.step(10.0)
+    late = core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                            stamp_ns=9_000_000_000, now=10.1)  # older than the last
+    key_old = core.status_key(10.1)
+    ahead = core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                             stamp_ns=60_000_000_000, now=10.2)  # far ahead of the clock
+    assert late and ahead
+    assert core.status_key(10.2) != key_old
+
+
+def _same_outputs(a, b):
+    assert a is not None and b is not None
+    for fa, fb in zip(a.fingers, b.fingers):
+        for x, y in ((fa.stiffness, fb.stiffness), (fa.joint_stiffness, fb.joint_stiffness),
+                     (fa.joint_stiffness_diagonal, fb.joint_stiffness_diagonal)):
+            assert_allclose(x, y, rtol=1e-12, atol=1e-12)
+    assert_allclose(a.achieved_stiffness, b.achieved_stiffness, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize('change', ['limits', 'config', 'joints'])
+def test_cached_plan_terms_follow_every_run_time_change(params, change):
+    """After set_limits, configure or new joint states a core plans as a fresh one does."""
+    from compliance_planner.node_logic import gain_limits
+    from compliance_planner.parameters import core_config, parameter_specs, with_defaults
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    core.step(0.0)
+    values = with_defaults({**params, **NO_RAMP_CORE}, parameter_specs(params['hand.fingers']))
+    positions = np.asarray(grasp['joint_positions'], dtype=float)
+    now = 0.01
+    if change == 'limits':  # caps springs through the gain model's bounds only
+        values['limits.fingertip_stiffness_max'] = 90.0
+        values['gains.null_space_stiffness'] = 0.05
+        gains.set_limits(gain_limits(values, hand.joint_torque_max))
+    elif change == 'config':  # caps springs through the core's own bound only
+        values['planner.spring_max'] = 90.0
+        core.configure(core_config(values))
+    else:
+        positions = positions + 0.02
+        assert core.on_joint_states(grasp['joint_names'], positions, stamp_ns=2, now=now)
+    assert core.on_desired(np.asarray(K).reshape(-1) * 1.1, stamp_ns=2, now=now)
+    out = core.step(now)
+    fresh, _, _, _ = make_core(values)
+    feed(fresh, {**grasp, 'joint_positions': positions}, np.asarray(K) * 1.1, now, stamp=2)
+    _same_outputs(out, fresh.step(now))
+    if change != 'joints':
+        assert np.max(core.last_result.spring_vector) <= 90.0 * (1 + 1e-9)
+
+
+class _LimitlessGains:
+    """A gain model with only the protocol's two methods; its bounds change at will."""
+
+    def __init__(self, inner):
+        self.inner, self.cap = inner, None
+
+    def spring_upper_bounds(self, finger, J, R):
+        u = self.inner.spring_upper_bounds(finger, J, R)
+        return u if self.cap is None else np.minimum(u, self.cap)
+
+    def joint_gains(self, finger, J, K_f, R):
+        return self.inner.joint_gains(finger, J, K_f, R)
+
+
+def test_a_gain_model_without_limits_is_asked_at_every_plan(params):
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    model = _LimitlessGains(gains)
+    core = PlannerCore(core.config, hand, model)
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    assert core.step(0.0) is not None
+    model.cap = 10.0
+    assert core.on_desired(np.asarray(K).reshape(-1) * 1.01, stamp_ns=2, now=0.01)
+    assert core.step(0.01) is not None
+    assert np.max(core.last_result.spring_vector) <= 10.0 * (1 + 1e-9)

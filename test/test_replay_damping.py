@@ -17,17 +17,15 @@ The offline replay's damping topics and damped diagnostics, as the node publishe
 
 The damping messages of every step are checked against
 :func:`compliance_planner.damping.finger_damping` computed independently from the stiffness
-messages the replay wrote for that step (and the hand's J and M at that moment); the
-diagnostics against the node's own ``_output_statuses`` / ``_status_key`` for the same core
-and damping state.
+messages the replay wrote for that step (and the hand's J and M at that moment); the damping
+values in ``/diagnostics`` against the damping messages written before them.
 """
 
 from pathlib import Path
-from types import SimpleNamespace
 
 from compliance_planner.damping import finger_damping
 from compliance_planner.damping_outputs import damping_status_key, damping_statuses
-from compliance_planner.node_logic import ERROR, OK, Status, WARN
+from compliance_planner.node_logic import ERROR, OK, reason_key, Status, WARN
 import compliance_planner.outputs as outputs
 import compliance_planner.replay as replay
 import numpy as np
@@ -131,23 +129,30 @@ def test_goldens_hold_the_damping_topics_and_damped_diagnostics():
 
 
 @pytest.mark.parametrize('name', ['nan_message', 'contact_loss'])
-def test_offline_diagnostics_are_the_nodes(name):
-    """The node's _output_statuses (no adapters) and status key on the replay's state."""
-    pytest.importorskip('rclpy')
-    from compliance_planner.planner_node import CompliancePlannerNode
-    node = _run(name)
-    now = node._last_output.stamp_ns * 1e-9 + 0.01
-    core_statuses = node.core.diagnostics(now)
-    live_self = SimpleNamespace(_damping=node.damping, _adapters=[], _core=node.core)
-    expected = CompliancePlannerNode._output_statuses(live_self, core_statuses)
-    assert damping_statuses(core_statuses, node.damping) == expected
-    key = CompliancePlannerNode._status_key(live_self, now)
-    assert node._status_key(now) == key[:2] and key[2] == ()
-    # and what the replay publishes: the same function, in the message
-    msg = outputs.diagnostics_message(outputs.plain_kit(), expected, 0, hardware_id='palm_link')
-    for st in msg.status:
-        if ': finger ' in st.name:
-            assert DAMPING_KEYS <= {kv.key for kv in st.values}
+def test_offline_diagnostics_carry_the_published_damping(name):
+    """Each finger status of /diagnostics names the damping diagonal last written for it."""
+    node = _Recording(PARAMS)
+    summary, inputs, _ = replay.read_inputs(DATA / f'{name}.mcap')
+    produced = []
+    for i, m in enumerate(inputs):
+        produced += node.advance(m.log_time)
+        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    last_diagonal = {}
+    checked = 0
+    for topic, _, msg in produced:
+        if topic.endswith('/joint_damping_diagonal'):
+            last_diagonal[topic.split('/')[2]] = _data(msg)
+        elif topic == '/diagnostics':
+            for st in msg.status:
+                if ': finger ' not in st.name or st.name.split()[-1] not in last_diagonal:
+                    continue
+                values = {kv.key: kv.value for kv in st.values}
+                assert DAMPING_KEYS <= set(values), st.name
+                shown = np.array([float(v) for v in values['joint_damping_diagonal'].split()])
+                d = last_diagonal[st.name.split()[-1]]
+                assert_allclose(shown, d, rtol=1e-5, atol=1e-12)  # printed with 6 digits
+                checked += 1
+    assert checked >= 4
 
 
 class _Damping:
@@ -177,5 +182,6 @@ def test_damping_statuses_add_values_and_errors():
     assert out[2].level == ERROR and out[2].message == damping.errors()['ring']
     assert out[3].level == ERROR and out[3].message == (
         'singular; damping withheld, last safe damping kept: y')
-    assert damping_status_key(damping) == tuple(sorted(damping.errors()))
+    assert damping_status_key(damping) == tuple(
+        (f, reason_key(v)) for f, v in sorted(damping.errors().items()))
     assert damping_status_key(_Damping({})) == ()
