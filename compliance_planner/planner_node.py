@@ -541,7 +541,14 @@ def spin(executor, context=None, *, period: float = 0.1) -> None:
     """
     context = context or rclpy.get_default_context()
     while context.ok():
-        executor.spin_once(timeout_sec=period)
+        try:
+            executor.spin_once(timeout_sec=period)
+        except Exception:  # noqa: B902 - a signal can shut the context down mid-call
+            if context.ok():
+                raise
+            # e.g. RCLError 'failed to initialize wait set: the given context is not valid'
+            # when SIGTERM lands between ok() and the wait: that is a shutdown, not an error
+            break
 
 
 def main(args: list[str] | None = None) -> int:
