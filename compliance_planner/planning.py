@@ -469,6 +469,30 @@ def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | N
     return lo_v, hi_v
 
 
+_LAST_BOUNDS: list = [None]  # (grasp, (lower, upper bytes, n_k), (lo, hi)) of the last plan
+
+
+def _bounds_of_plan(grasp: Grasp, lower: FloatArray | None, upper: FloatArray | None,
+                    n_k: int) -> tuple[FloatArray, FloatArray]:
+    """
+    Return :func:`_bounds` for a plan, the last result again for the same grasp and bounds.
+
+    A node plans with one grasp and one set of bounds until the contacts or the limits
+    change: the combination of the contacts' bounds with the call's is kept (read-only) for
+    the same grasp object and the same bytes of ``lower`` and ``upper``.
+    """
+    key = (None if lower is None else np.asarray(lower, dtype=float).tobytes(),
+           None if upper is None else np.asarray(upper, dtype=float).tobytes(), n_k)
+    last = _LAST_BOUNDS[0]
+    if last is not None and last[0] is grasp and last[1] == key:
+        return last[2]
+    lo, hi = _bounds(grasp, lower, upper, n_k)
+    lo.flags.writeable = False
+    hi.flags.writeable = False
+    _LAST_BOUNDS[0] = (grasp, key, (lo, hi))
+    return lo, hi
+
+
 def _bound_array(field_name: str, value, n: int, *, scalar: bool = False) -> FloatArray:
     """Return bounds as a float array of shape (n,) (a scalar too when allowed)."""
     arr = np.asarray(value, dtype=float)
@@ -844,7 +868,7 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     else:
         default_box = False
         has_fixed = any(c.stiffness is not None or c.force is not None for c in grasp.contacts)
-        lo, hi = _bounds(grasp, lower, upper, n_k)
+        lo, hi = _bounds_of_plan(grasp, lower, upper, n_k)
     K_fixed = _fixed_stiffness(grasp) if has_fixed else np.zeros((n, n))
     # (without a fixed part b_fixed is zero: the subtractions and additions of it are skipped,
     # which changes no value)

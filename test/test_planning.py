@@ -770,3 +770,29 @@ def test_reasons_of_an_infeasible_plan_follow_the_bounds_of_each_plan():
         culprit = {c.element: c for c in result.culprits}['x_x']
         assert culprit.reason == (f'x_x can only reach [0, {3 * upper:g}] within the spring '
                                   'bounds; 3000 was asked')
+
+
+def test_plan_bounds_follow_the_grasp_and_the_bound_values():
+    import compliance_planner.planning as pl
+    from compliance_planner.grasp import Contact, Grasp
+    from compliance_planner.spatial import Pose
+    eye = np.eye(3)
+    pts = ([0.05, 0, 0], [-0.05, 0.02, 0], [0, -0.05, 0.01])
+    grasp = Grasp('spatial', Pose.identity(), tuple(
+        Contact(f'c{i}', Pose(np.array(p, float), eye), 'point_with_friction')
+        for i, p in enumerate(pts)))
+    n_k = 9
+    desired = np.diag([300.0, 300, 300, 1, 1, 1])
+    hi_a, hi_b = np.full(n_k, 80.0), np.full(n_k, 40.0)
+    k_a = pl.plan_grasp(grasp, desired, upper=hi_a).spring_vector
+    k_b = pl.plan_grasp(grasp, desired, upper=hi_b).spring_vector  # new values: new bounds
+    assert np.max(k_a) <= 80.0 + 1e-9 and np.max(k_b) <= 40.0 + 1e-9 and np.max(k_a) > 40.0
+    hi_b[:] = 80.0  # the same array object, new values
+    assert np.max(pl.plan_grasp(grasp, desired, upper=hi_b).spring_vector) > 40.0
+    lo, hi = pl._bounds_of_plan(grasp, None, np.full(n_k, 80.0), n_k)
+    want_lo, want_hi = pl._bounds(grasp, None, np.full(n_k, 80.0), n_k)
+    assert np.array_equal(lo, want_lo) and np.array_equal(hi, want_hi)
+    assert not hi.flags.writeable
+    other = Grasp('spatial', Pose.identity(), tuple(
+        Contact(c.name, c.pose, c.model, upper=np.full(3, 10.0)) for c in grasp.contacts))
+    assert np.max(pl._bounds_of_plan(other, None, np.full(n_k, 80.0), n_k)[1]) == 10.0
