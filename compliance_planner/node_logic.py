@@ -442,6 +442,27 @@ class _PlanGeometry:
     lower: FloatArray | None
     upper: FloatArray | None
     spring_names: dict[str, list[str]]
+    maps: list['_StiffnessMap'] | None = None
+
+
+@dataclass
+class _StiffnessMap:
+    """
+    The linear maps from the springs of fingers of one joint count to K_f and K_theta.
+
+    ``K_f = sum_a k_a d_a d_a^T`` (eq. 1) and ``K_theta = sum_a k_a (J^T d_a)(J^T d_a)^T
+    + K_null`` (eq. 2, 3) for the translational springs a of each finger, so a plan's gains
+    are two matrix products for all these fingers at once.
+    """
+
+    fingers: list[str]
+    index: FloatArray  # (F, m): positions of each finger's springs in the spring vector
+    P: FloatArray  # (F, m, 9): d_a d_a^T, row-major
+    Q: FloatArray  # (F, m, n * n): (J^T d_a)(J^T d_a)^T, row-major
+    K_null: FloatArray  # (F, n, n)
+    k_max: FloatArray  # (F, n): joint_stiffness_max
+    notes: list[tuple[str, ...]]
+    singular: list[bool]
 
 
 def guard_gains(field_names: Sequence[str], Ks: Sequence[FloatArray]
@@ -1013,8 +1034,65 @@ class PlannerCore:
             np.concatenate(lowers) if lowers else None,
             np.concatenate(uppers) if uppers else None,
             {f: [f'{f}.{a}' for a, k in zip(axes, keep) if k] for f in jac})
+        geo.maps = self._stiffness_maps(geo, contacts)
         self._geometry = geo
         return geo
+
+    def _stiffness_maps(self, geo: _PlanGeometry, contacts: _Contacts
+                        ) -> list[_StiffnessMap] | None:
+        """Return the linear spring maps of the fingers in contact, or None (per finger)."""
+        terms = getattr(self._gains, 'terms', None)  # HandGains: K_null, k_max, notes
+        if terms is None or self._analysis is None or not geo.jacobians:
+            return None
+        column = {name: i for i, name in enumerate(self._analysis.columns)}
+        groups: dict[int, list[str]] = {}
+        for f in self._config.fingers:
+            if f in geo.jacobians:
+                groups.setdefault(geo.jacobians[f].shape[1], []).append(f)
+        rows = {f: i for i, f in enumerate(self._config.fingers)}
+        maps = []
+        for n, fingers in groups.items():
+            try:
+                index = np.array([[column[name] for name in geo.spring_names[f]]
+                                  for f in fingers])
+            except KeyError:
+                return None
+            D = np.array([geo.directions[f] for f in fingers])  # (F, 3, m)
+            JD = np.array([geo.jacobians[f] for f in fingers]).transpose(0, 2, 1) @ D
+            prepared = [terms(f, geo.jacobians[f], contacts.rotations[rows[f]])
+                        for f in fingers]
+            F, m = index.shape
+            P = (D.transpose(0, 2, 1)[:, :, :, None] * D.transpose(0, 2, 1)[:, :, None, :])
+            Q = (JD.transpose(0, 2, 1)[:, :, :, None] * JD.transpose(0, 2, 1)[:, :, None, :])
+            maps.append(_StiffnessMap(
+                fingers, index, P.reshape(F, m, 9), Q.reshape(F, m, n * n),
+                np.array([t['K_null'] for t in prepared]),
+                np.array([t['k_max'] for t in prepared]),
+                [t['notes'] for t in prepared], [t['singular'] for t in prepared]))
+        return maps
+
+    def _mapped_gains(self, geo: _PlanGeometry, result: PlanResult
+                      ) -> dict[str, tuple[_Setpoint, tuple[str, ...], bool]]:
+        """Return finger -> (setpoint, gain notes, singular) from the spring maps."""
+        out = {}
+        k_all = result.spring_vector
+        clamp_notes = self._gains.clamp_notes
+        for mp in geo.maps:
+            F = len(mp.fingers)
+            n = mp.k_max.shape[1]
+            k = k_all[mp.index][:, None, :]  # (F, 1, m)
+            K_f = (k @ mp.P).reshape(F, 3, 3)
+            K_f = 0.5 * (K_f + K_f.transpose(0, 2, 1))
+            K_t = (k @ mp.Q).reshape(F, n, n) + mp.K_null
+            raw = np.diagonal(K_t, axis1=1, axis2=2)
+            d = np.minimum(np.maximum(raw, 0.0), mp.k_max)
+            clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
+            for row, f in enumerate(mp.fingers):
+                notes = clamp_notes(f, raw[row], d[row]) if clamped[row] else []
+                notes.extend(mp.notes[row])
+                out[f] = (_Setpoint(K_f[row], K_t[row].copy(), d[row].copy()), tuple(notes),
+                          mp.singular[row])
+        return out
 
     def _plan(self) -> None:
         """Plan for the latest inputs; set targets and notes."""
@@ -1037,28 +1115,30 @@ class PlannerCore:
         for f in cfg.fingers:
             if f not in jac:
                 targets[f] = self._free[f]
-        springs = result.springs if result is not None else {}
-        K_fs = []
-        for i, f in in_contact:
-            D = geo.directions[f]  # K_f = R diag(k) R^T (eq. 1), translational springs
-            K_f = (D * np.array([springs[name] for name in geo.spring_names[f]])) @ D.T
-            K_fs.append(0.5 * (K_f + K_f.T))
-        many = getattr(self._gains, 'joint_gains_many', None)
-        items = [(f, jac[f], K_f, contacts.rotations[i])
-                 for (i, f), K_f in zip(in_contact, K_fs)]
-        gains = many(items) if many is not None else [self._gains.joint_gains(*it)
-                                                      for it in items]
+        if geo.maps is not None and result is not None:
+            mapped = self._mapped_gains(geo, result)
+            gains = [(f, *mapped[f]) for _, f in in_contact]
+        else:
+            springs = result.springs if result is not None else {}
+            gains = []
+            for i, f in in_contact:
+                D = geo.directions[f]  # K_f = R diag(k) R^T (eq. 1), translational springs
+                K_f = (D * np.array([springs[name] for name in geo.spring_names[f]])) @ D.T
+                K_f = 0.5 * (K_f + K_f.T)
+                g = self._gains.joint_gains(f, jac[f], K_f, contacts.rotations[i])
+                gains.append((f, _Setpoint(K_f, np.asarray(g.stiffness, dtype=float),
+                                           np.asarray(g.diagonal, dtype=float)),
+                              tuple(g.notes), bool(g.singular)))
         pending = []
-        for (i, f), K_f, g in zip(in_contact, K_fs, gains):
-            level = WARN if g.singular or g.notes else OK
-            msg = '; '.join(g.notes) if g.notes else (
-                'singular finger' if g.singular else 'in contact')
+        for f, setpoint, gain_notes, singular in gains:
+            level = WARN if singular or gain_notes else OK
+            msg = '; '.join(gain_notes) if gain_notes else (
+                'singular finger' if singular else 'in contact')
             if f in notes:
                 level = max(level, notes[f][0])
                 msg = notes[f][1] + '; ' + msg
             notes[f] = (level, msg)
-            pending.append((f, _Setpoint(K_f, np.asarray(g.stiffness, dtype=float),
-                                         np.asarray(g.diagonal, dtype=float))))
+            pending.append((f, setpoint))
         for f, target in self._guard_all(pending):
             # a target that fails the guard keeps the finger where it is (ERROR diagnostic)
             targets[f] = target if target is not None else self._published.get(
@@ -1635,48 +1715,21 @@ class HandGains:
         """
         return self._prepared(finger, J, R_base_contact)['upper']
 
-    def _clamp_notes(self, finger: str, raw: FloatArray, d: FloatArray) -> list[str]:
+    def terms(self, finger: str, J: FloatArray, R_base_contact: FloatArray) -> dict:
+        """
+        Return the J-dependent gain terms of a finger (cached until J or R changes).
+
+        ``K_null`` (n, n), ``k_max`` (n,), ``upper`` (spring bounds), ``singular`` and the
+        singular-finger ``notes``: with them the core maps springs to K_theta itself.
+        """
+        return self._prepared(finger, J, R_base_contact)
+
+    def clamp_notes(self, finger: str, raw: FloatArray, d: FloatArray) -> list[str]:
         """Return a note for each joint whose diagonal gain was clamped below diag(K_theta)."""
         return [f'{name} diagonal gain clamped from {r:.6g} to {v:.6g} N*m/rad '
                 '(limits joint_stiffness_max)'
                 for name, r, v in zip(self._limits.joints[finger], raw, d)
                 if r > v + 1e-9 * max(abs(r), 1.0)]
-
-    def joint_gains_many(self, items: Sequence[tuple[str, FloatArray, FloatArray, FloatArray]]
-                         ) -> list[FingerJointGains]:
-        """
-        Return :meth:`joint_gains` for several fingers, those of one joint count at once.
-
-        :param items: (finger, J, K_f, R_base_contact) per finger.
-        """
-        out: list = [None] * len(items)
-        groups: dict[int, list[int]] = {}
-        for i, (f, J, K_f, R) in enumerate(items):
-            J = np.asarray(J)
-            if J.ndim == 2 and J.shape[0] == 3 and np.shape(K_f) == (3, 3):
-                groups.setdefault(J.shape[1], []).append(i)
-            else:
-                out[i] = self.joint_gains(f, J, K_f, R)
-        for n, idx in groups.items():
-            prepared = [self._prepared(items[i][0], items[i][1], items[i][3]) for i in idx]
-            Js = np.array([items[i][1] for i in idx], dtype=float)
-            K_fs = np.array([items[i][2] for i in idx], dtype=float)
-            K_theta = (Js.transpose(0, 2, 1) @ K_fs @ Js
-                       + np.array([p['K_null'] for p in prepared]))
-            if not np.isfinite(K_theta).all():  # the checked path names the bad input
-                for i in idx:
-                    out[i] = self.joint_gains(*items[i])
-                continue
-            raw = np.diagonal(K_theta, axis1=1, axis2=2)
-            d = np.minimum(np.maximum(raw, 0.0), np.array([p['k_max'] for p in prepared]))
-            clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
-            for row, (i, p) in enumerate(zip(idx, prepared)):
-                f = items[i][0]
-                notes = self._clamp_notes(f, raw[row], d[row]) if clamped[row] else []
-                notes.extend(p['notes'])
-                out[i] = FingerJointGains(K_theta[row].copy(), d[row].copy(), p['singular'],
-                                          tuple(notes))
-        return out
 
     def joint_gains(self, finger: str, J: FloatArray, K_f: FloatArray,
                     R_base_contact: FloatArray) -> FingerJointGains:
@@ -1698,7 +1751,7 @@ class HandGains:
         d = np.minimum(np.maximum(raw, 0.0), prepared['k_max'])
         notes = []
         if (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any():
-            notes = self._clamp_notes(finger, raw, d)
+            notes = self.clamp_notes(finger, raw, d)
         notes.extend(prepared['notes'])
         return FingerJointGains(K_theta, d, prepared['singular'], tuple(notes))
 

@@ -687,3 +687,36 @@ def test_a_gain_model_without_limits_is_asked_at_every_plan(params):
     assert core.on_desired(np.asarray(K).reshape(-1) * 1.01, stamp_ns=2, now=0.01)
     assert core.step(0.01) is not None
     assert np.max(core.last_result.spring_vector) <= 10.0 * (1 + 1e-9)
+
+
+class _NoTermsGains:
+    """HandGains through the protocol's two methods only: the core's per-finger path."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.limits = inner.limits
+
+    def spring_upper_bounds(self, finger, J, R):
+        return self.inner.spring_upper_bounds(finger, J, R)
+
+    def joint_gains(self, finger, J, K_f, R):
+        return self.inner.joint_gains(finger, J, K_f, R)
+
+
+@pytest.mark.parametrize('model', ['point_with_friction', 'frictionless'])
+@pytest.mark.parametrize('released', [None, 'ring'])
+def test_spring_maps_give_the_gains_of_the_per_finger_path(params, model, released):
+    """K_f, K_theta and the diagonal from the linear spring maps = J^T K_f J per finger."""
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE,
+                                         **{'planner.contact_model': model})
+    other = PlannerCore(core.config, hand, _NoTermsGains(gains))
+    K = desired_a(core, grasp)
+    P = np.array(grasp['positions'], dtype=float)
+    if released:
+        P[list(grasp['fingers']).index(released)] = np.nan
+    for c in (core, other):
+        feed(c, grasp, K, 0.0, positions=P)
+    a, b = core.step(0.0), other.step(0.0)
+    assert core._geometry.maps is not None and other._geometry.maps is None
+    _same_outputs(a, b)
+    assert core.diagnostics(0.0) == other.diagnostics(0.0)
