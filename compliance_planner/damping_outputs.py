@@ -673,9 +673,11 @@ class DampingOutputs:
             D, modal = _modal_kernel_batch(K, G, B, float(s.zeta), floor, ZERO_MODE_RTOL)
         except np.linalg.LinAlgError:
             return
-        # the certificate: the smallest modal damping that reaches D (the first mode that is
-        # not padding: zero modes come first, with the floor) and the largest
-        lo = modal[first]
+        # the certificate: the smallest modal damping that reaches D (over the modes that are
+        # not padding, which come first; with a floor > 0 the zero modes' floor need not be
+        # the smallest) and the largest
+        real = np.arange(modal.shape[1])[None, :] >= first[1][:, None]
+        lo = np.where(real, modal, np.inf).min(axis=1)
         hi = modal[:, -1] if floor == 0.0 else np.maximum(_max(modal, axis=1), floor)
         certified = lo * margin > hi  # False for NaN; margin 0 when B B^T is singular
         # diagonal_approximation of D_theta (the diagonal of D is >= 0: a sum of squares
