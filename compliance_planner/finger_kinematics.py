@@ -421,6 +421,7 @@ class HandModel:
         self._q = pin.neutral(model)
         self._hessians_ready = False
         self._inertia = None
+        self._jacobians = {}
         owner: dict[str, str] = {}
         fingers = {}
         base_support = self._support(model.frames[self._base_id].parentJoint)
@@ -636,6 +637,7 @@ class HandModel:
         pin.updateFramePlacements(self._model, self._data)
         self._hessians_ready = False
         self._inertia = None
+        self._jacobians = {}
         if not self._base_fixed:
             oMb = self._data.oMf[self._base_id]
             self._R_w_b = oMb.rotation
@@ -756,16 +758,27 @@ class HandModel:
         :param finger: finger name.
         :param point_base: the contact point, base frame, shape (3,), m; default the finger's
             contact_offset on its tip link.
-        :return: J, shape (3, n), columns in the finger's joint order, m/rad.
+        :return: J, shape (3, n), columns in the finger's joint order, m/rad; read-only and
+            shared with every caller asking for the same finger and point until the next
+            :meth:`update`.
         """
         f = self._finger(finger)
+        key = (finger, None if point_base is None else np.asarray(point_base, float).tobytes())
+        J = self._jacobians.get(key)
+        if J is not None:  # the planner and the damping ask for the same J at each update
+            return J
         if point_base is None:
             point_base = self.point_in_base(f.config.tip_link, f.config.contact_offset)
         lever_w = self._contact_lever(f, point_base)
         J6 = pin.getFrameJacobian(self._model, self._data, f.tip_frame_id,
                                   pin.LOCAL_WORLD_ALIGNED)[:, f.idx_v]
         J_w = J6[:3] - _skew(lever_w) @ J6[3:]
-        return J_w if self._base_identity else self._R_w_b.T @ J_w
+        J = J_w if self._base_identity else self._R_w_b.T @ J_w
+        J.flags.writeable = False  # shared by every caller until the next update
+        if len(self._jacobians) > 64:
+            self._jacobians.clear()
+        self._jacobians[key] = J
+        return J
 
     def contact_jacobians(self, points_base: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
         """
