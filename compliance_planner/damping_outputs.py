@@ -260,7 +260,8 @@ def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
             and math.isfinite(float(_sum(np.abs(M_a), axis=None)))):
         return each(range(F))
     M_a, accepted = _symmetric_parts(M_a)
-    if not accepted.all() or not float(np.linalg.eigvalsh(M_a)[:, 0].min()) > 0.0:
+    w_M = np.linalg.eigvalsh(M_a) if accepted.all() else None
+    if w_M is None or not float(w_M[:, 0].min()) > 0.0:
         return each(range(F))
     try:
         L = np.linalg.cholesky(M_a)
@@ -279,7 +280,8 @@ def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
             C = JU @ np.linalg.solve(M_a[rows], JU.transpose(0, 2, 1))
             Lam = np.linalg.inv(0.5 * (C + C.transpose(0, 2, 1)))
             Lam, ok = _symmetric_parts(0.5 * (Lam + Lam.transpose(0, 2, 1)))
-            ok &= np.linalg.eigvalsh(np.where(ok[:, None, None], Lam, np.eye(3)))[:, 0] > 0.0
+            w_Lam = np.linalg.eigvalsh(np.where(ok[:, None, None], Lam, np.eye(3)))
+            ok &= w_Lam[:, 0] > 0.0
             L_r = np.linalg.cholesky(np.where(ok[:, None, None], Lam, np.eye(3)))
             L_r_inv = np.linalg.inv(L_r)
         except np.linalg.LinAlgError:
@@ -289,14 +291,15 @@ def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
         B[:, 0, :n, :n], G[:, 0, :n, :n] = L[rows], Linv[rows]
         G[:, 1, :3, :3] = L_r_inv @ U[rows].transpose(0, 2, 1)
         B[:, 1, :3, :3] = U[rows] @ L_r
-        sv_L = np.linalg.svd(L[rows], compute_uv=False)
-        sv_B = np.linalg.svd(B[:, 1, :3, :3], compute_uv=False)
+        # cond(B B^T): B B^T is M_a for the joints and U_r Lambda_r U_r^T (U_r orthogonal)
+        # at the fingertip, so the eigenvalues above give it without another SVD
+        w_J, w_T = w_M[rows], w_Lam
         finite = (np.isfinite(L[rows]).all(axis=(1, 2)) & np.isfinite(Linv[rows]).all(axis=(1, 2))
                   & np.isfinite(L_r).all(axis=(1, 2)) & np.isfinite(L_r_inv).all(axis=(1, 2)))
         for k, i in enumerate(rows):
-            if not (ok[k] and finite[k] and sv_L[k, -1] > 0.0 and sv_B[k, -1] > 0.0):
+            if not (ok[k] and finite[k]):
                 continue  # decided by _geometry below
-            cond = np.array([(sv_L[k, 0] / sv_L[k, -1]) ** 2, (sv_B[k, 0] / sv_B[k, -1]) ** 2])
+            cond = np.array([w_J[k, -1] / w_J[k, 0], w_T[k, -1] / w_T[k, 0]])
             out[i] = _Geometry(M_a[i].copy(), U[i].copy(), Lam[k].copy(), G[k], B[k], cond)
     rest = [i for i in range(F) if out[i] is None]
     for i, g in zip(rest, each(rest)):
