@@ -175,3 +175,71 @@ def test_node_stops_on_sigterm_with_either_executor(ros_domain_id, executor):
         assert time.monotonic() - t0 < 2.0
     finally:
         stop_process(proc)
+
+
+def test_timer_mode_publishes_at_its_rate_under_the_events_executor(ros_domain_id):
+    """The publish timer fires under the default executor (spin_once loop): about 50 Hz."""
+    from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
+    import compliance_planner.conversions as conv
+    from compliance_planner.parameters import build_core, read_parameter_file
+    from geometry_msgs.msg import Pose, PoseArray
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    env.pop('COMPLIANCE_PLANNER_EXECUTOR', None)
+    proc = subprocess.Popen(node_command() + ['-p', 'publish.mode:=timer', '-p',
+                                              'publish.rate:=50.0', '-p', 'timeouts.input:=0.0'],
+                            env=env, cwd=str(ROOT), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    core, hand, _ = build_core(read_parameter_file(CONFIG))
+    grasp = scenario_grasp(hand)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('timer_driver', context=ctx, use_global_arguments=False)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        count = [0]
+        node.create_subscription(Float64MultiArray, 'compliance_planner/achieved_stiffness',
+                                 lambda _m: count.__setitem__(0, count[0] + 1), 10)
+        pub_js = node.create_publisher(JointState, 'joint_states', 10)
+        pub_c = node.create_publisher(PoseArray, 'contacts', 1)
+        pub_d = node.create_publisher(Float64MultiArray, 'desired_stiffness', 1)
+
+        def spin(seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+
+        end = time.monotonic() + 20.0
+        while pub_d.get_subscription_count() == 0 and time.monotonic() < end:
+            spin(0.05)
+        contacts = PoseArray()
+        contacts.header.frame_id = 'palm_link'
+        conv.fill_poses(contacts.poses, Pose, grasp['positions'], grasp['quaternions'])
+        desired = Float64MultiArray()
+        desired.data = conv.to_double_array(
+            realisable_stiffness(grasp, PHASE_SPRINGS[0], core.config.default_center))
+        js = JointState(name=grasp['joint_names'], position=grasp['joint_positions'])
+        end = time.monotonic() + 10.0
+        while count[0] == 0 and time.monotonic() < end:
+            pub_js.publish(js)
+            pub_c.publish(contacts)
+            pub_d.publish(desired)
+            spin(0.1)
+        assert count[0] > 0, 'no output in timer mode'
+        start, t0 = count[0], time.monotonic()
+        spin(2.0)
+        rate = (count[0] - start) / (time.monotonic() - t0)
+        # publish.rate 50 Hz with unchanged inputs: the timer fires steadily, never faster (a wide
+        # lower bound: the machines are shared)
+        assert 20.0 <= rate <= 60.0, rate
+        node.destroy_node()
+        ex.shutdown()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        stop_process(proc)
