@@ -53,14 +53,14 @@ import sys
 from typing import Iterable, Mapping, Sequence
 
 from compliance_planner.damping import (
-    _cholesky_factors, _eigenvalues, _modal_kernel_batch, _positive_definite, _symmetric_parts,
+    _cholesky_factors, _modal_kernel_batch, _positive_definite, _symmetric_parts,
     damping_for, finger_damping, FingerDamping, fingertip_damping, ZERO_MODE_RTOL,
 )
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.joint_gains import diagonal_approximation
 from compliance_planner.node_logic import (
-    ERROR, FingerOutput, guard_diagonal, guard_gain, guard_gains, GUARD_RTOL, reason_key,
-    Status, STATUS_PREFIX,
+    ERROR, FingerOutput, guard_diagonal, guard_diagonals, guard_gains, reason_key, Status,
+    STATUS_PREFIX,
 )
 from compliance_planner.spatial import FloatArray
 import numpy as np
@@ -319,31 +319,6 @@ def _published_terms(out: FingerOutput, J: FloatArray, M: FloatArray, arm: Float
     return D_joint, d, D_tip
 
 
-def _guard_gain(field_name: str, K: FloatArray) -> tuple[FloatArray | None, str | None]:
-    """
-    Return ``guard_gain(field_name, K)`` for a float matrix of the synthesis, faster.
-
-    The common case (finite, nonzero, symmetric to roundoff, no eigenvalue below 0) by the
-    same operations as the guard; anything else by the guard itself.
-    """
-    A = np.abs(K)
-    if K.ndim == 2 and K.shape[0] == K.shape[1] and math.isfinite(float(_sum(A, axis=None))):
-        scale = float(_max(A, axis=None))
-        if scale > 0.0 and float(_max(np.abs(K - K.T), axis=None)) <= GUARD_RTOL * scale:
-            S = 0.5 * (K + K.T)
-            if float(_eigenvalues(S)[0]) >= 0.0:  # False for NaN: the guard decides
-                return S, None
-    return guard_gain(field_name, K)
-
-
-def _guard_diagonal(field_name: str, d: FloatArray) -> tuple[FloatArray | None, str | None]:
-    """Return ``guard_diagonal(field_name, d)``: finite gains >= 0 directly, else by it."""
-    d = np.asarray(d, dtype=float).reshape(-1)
-    if all(0.0 <= v <= _FLOAT_MAX for v in d.tolist()):  # False for NaN
-        return np.maximum(d, 0.0), None
-    return guard_diagonal(field_name, d)
-
-
 def _output(job: '_Job', joint: tuple, tip: tuple, diag: tuple
             ) -> tuple[FingerDampingOutput | None, str | None]:
     """Return the output of a job's guarded terms, or (None, the guard's reasons)."""
@@ -595,9 +570,10 @@ class DampingOutputs:
         except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
             return None, f'damping synthesis failed: {exc}'
         self.computed += 1
-        return _output(job, _guard_gain(f'fingers/{f}/joint_damping', D_joint),
-                       _guard_gain(f'fingers/{f}/damping', D_tip),
-                       _guard_diagonal(f'fingers/{f}/joint_damping_diagonal', d))
+        joint, tip = guard_gains([f'fingers/{f}/joint_damping', f'fingers/{f}/damping'],
+                                 [D_joint, D_tip])
+        return _output(job, joint, tip,
+                       guard_diagonals([f'fingers/{f}/joint_damping_diagonal'], [d])[0])
 
     def _factors(self, n: int, jobs: Sequence[_Job]) -> tuple:
         """

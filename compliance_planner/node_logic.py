@@ -41,6 +41,7 @@ of symmetric PSD matrices is symmetric PSD, so rate limiting never breaks the ou
 from dataclasses import dataclass, field
 import functools
 import math
+import sys
 from typing import Callable, Mapping, Protocol, Sequence
 
 from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
@@ -67,7 +68,7 @@ STALE_ACTIONS = ('hold', 'ramp_to_free_space')
 QUATERNION_ACCEPT_TOLERANCE = 1e-3
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
-_FLOAT_MAX = 1.7976931348623157e308  # sys.float_info.max
+_FLOAT_MAX = sys.float_info.max
 _AXIS_INDEX = {'x': 0, 'y': 1, 'z': 2}
 #: Status name prefix (``<node>: planner``, ``<node>: finger <name>``).
 STATUS_PREFIX = 'compliance_planner'
