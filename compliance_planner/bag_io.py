@@ -54,11 +54,11 @@ from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 import numpy as np
 
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
-POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
-FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
-DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+JOINT_STATE = cdr.JOINT_STATE
+POSE_ARRAY = cdr.POSE_ARRAY
+POSE_STAMPED = cdr.POSE_STAMPED
+FLOAT64_MULTI_ARRAY = cdr.FLOAT64_MULTI_ARRAY
+DIAGNOSTIC_ARRAY = cdr.DIAGNOSTIC_ARRAY
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 
 #: Every message type the node reads or writes; each has a schema in ``msg_schemas/``.

@@ -69,8 +69,6 @@ _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
            ERROR: DiagnosticStatus.ERROR, STALE: DiagnosticStatus.STALE}
 #: Smallest ellipsoid semi-axis of a marker, m (a zero stiffness stays visible).
 MIN_MARKER_RADIUS = outputs.MIN_MARKER_RADIUS
-#: Per-finger damping outputs, in publish order: ``fingers/<finger>/<name>``.
-DAMPING_OUTPUTS = outputs.DAMPING_OUTPUTS
 
 
 def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
