@@ -205,11 +205,32 @@ def spring_upper_bounds(J: FloatArray, directions: FloatArray, *,
     tau_avail = np.maximum(tau_max - tau_res, 0.0)
     if m == 0:
         return np.zeros(0)
-    jt = np.abs(D.T @ J)  # (m, n): |j_a[i]|
+    return upper_bounds_kernel(D.T @ J, k_avail, tau_avail, max_deflection,
+                               fingertip_stiffness_max)
+
+
+def upper_bounds_kernel(DJ: FloatArray, k_avail: FloatArray, tau_avail: FloatArray,
+                        max_deflection: float, fingertip_stiffness_max: float) -> FloatArray:
+    """
+    Return the bounds of :func:`spring_upper_bounds` from checked terms, for one or a stack.
+
+    Spring a moves joint i by ``j_a[i] = (D^T J)[a, i]`` per metre; the m springs of a
+    finger share each joint's budget equally: ``u_a = min_i min(k_avail_i / (m j_a[i]^2),
+    tau_avail_i / (m delta |j_a[i]|))``, capped at ``fingertip_stiffness_max``.
+
+    :param DJ: D^T J, shape (..., m, n), m >= 1.
+    :param k_avail: joint stiffness budget, shape (..., 1, n) or (n,), >= 0.
+    :param tau_avail: joint torque budget, same shape, >= 0.
+    :param max_deflection: delta, > 0, m.
+    :param fingertip_stiffness_max: cap on every spring, N/m.
+    :return: shape (..., m), N/m.
+    """
+    m = DJ.shape[-2]
+    jt = np.abs(DJ)  # |j_a[i]|
     with np.errstate(divide='ignore', invalid='ignore'):
         by_k = np.where(jt > 0.0, k_avail / (m * jt ** 2), np.inf)
         by_tau = np.where(jt > 0.0, tau_avail / (m * max_deflection * jt), np.inf)
-    u = np.minimum(np.min(by_k, axis=1), np.min(by_tau, axis=1))
+    u = np.minimum(np.min(by_k, axis=-1), np.min(by_tau, axis=-1))
     return np.minimum(u, float(fingertip_stiffness_max))
 
 
@@ -398,4 +419,5 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
 
 __all__ = ['controlled_directions', 'diagonal_approximation', 'finger_gains', 'FingerGains',
            'fingertip_stiffness_base', 'fingertip_stiffness_from_joint', 'force_stiffness',
-           'joint_stiffness', 'null_space_basis', 'spring_directions', 'spring_upper_bounds']
+           'joint_stiffness', 'null_space_basis', 'spring_directions', 'spring_upper_bounds',
+           'upper_bounds_kernel']

@@ -48,7 +48,7 @@ from compliance_planner.errors import CompliancePlannerError, InputError, ShapeE
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
     controlled_directions, joint_stiffness, null_space_basis, spring_directions,
-    spring_upper_bounds,
+    spring_upper_bounds, upper_bounds_kernel,
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
@@ -1673,12 +1673,8 @@ class HandGains:
             k_res = np.array([np.diag(K).copy() for K in K_null])
             k_avail = np.maximum(k_max - k_res, 0.0)[:, None, :]
             tau_avail = np.maximum(tau_max - np.zeros(n), 0.0)[:, None, :]
-            jt = np.abs(A)
-            with np.errstate(divide='ignore', invalid='ignore'):
-                by_k = np.where(jt > 0.0, k_avail / (m * jt ** 2), np.inf)
-                by_tau = np.where(jt > 0.0, tau_avail / (m * lim.max_deflection * jt), np.inf)
-            upper = np.minimum(np.minimum(np.min(by_k, axis=2), np.min(by_tau, axis=2)),
-                               float(lim.fingertip_stiffness_max))
+            upper = upper_bounds_kernel(A, k_avail, tau_avail, lim.max_deflection,
+                                        lim.fingertip_stiffness_max)
             for i, (f, J, R, key) in enumerate(group):
                 s = sv[i].copy()
                 s_full = np.zeros(3)
