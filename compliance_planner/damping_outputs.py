@@ -752,7 +752,15 @@ class DampingOutputs:
                 ('diagonal_damping_ratio_min', lo), ('diagonal_damping_ratio_max', hi))
 
 
-def damping_statuses(statuses: Iterable[Status], damping: DampingOutputs) -> list[Status]:
+#: The finger status value of a node that does not compute the damping (``damping.compute:
+#: on_demand`` and nothing consumes it).
+DAMPING_IDLE = ('damping', 'not computed: no subscriber to fingers/<finger>/damping, '
+                'joint_damping or joint_damping_diagonal, no adapter, not recording '
+                '(damping.compute: on_demand)')
+
+
+def damping_statuses(statuses: Iterable[Status], damping: DampingOutputs, *,
+                     active: bool = True) -> list[Status]:
     """
     Return the core's statuses with the damping values and guard errors of each finger.
 
@@ -764,14 +772,18 @@ def damping_statuses(statuses: Iterable[Status], damping: DampingOutputs) -> lis
 
     :param statuses: :meth:`~compliance_planner.node_logic.PlannerCore.diagnostics`.
     :param damping: the damping outputs of the published steps.
+    :param active: False when the node did not compute the damping of its latest step
+        (``damping.compute: on_demand``, nothing consuming it): each finger status gets
+        :data:`DAMPING_IDLE` instead of values that would be out of date, and no damping error.
     """
-    errors = damping.errors()
+    errors = damping.errors() if active else {}
     prefix = f'{STATUS_PREFIX}: finger '
     out = []
     for s in statuses:
         if s.name.startswith(prefix):
             f = s.name[len(prefix):]
-            s = dataclass_replace(s, values=tuple(s.values) + damping.status_values(f))
+            extra = damping.status_values(f) if active else (DAMPING_IDLE,)
+            s = dataclass_replace(s, values=tuple(s.values) + extra)
             if f in errors:
                 message = errors[f] if s.level < ERROR else f'{s.message}; {errors[f]}'
                 s = dataclass_replace(s, level=ERROR, message=message)
@@ -779,7 +791,7 @@ def damping_statuses(statuses: Iterable[Status], damping: DampingOutputs) -> lis
     return out
 
 
-def damping_status_key(damping: DampingOutputs) -> tuple:
+def damping_status_key(damping: DampingOutputs, *, active: bool = True) -> tuple:
     """
     Return the damping part of the node's status key: each damping error, by kind.
 
@@ -787,9 +799,12 @@ def damping_status_key(damping: DampingOutputs) -> tuple:
     publishes ``/diagnostics`` at once.
 
     :param damping: the damping outputs of the published steps.
+    :param active: as for :func:`damping_statuses` (idle has a key of its own).
     """
+    if not active:
+        return ('idle',)
     return tuple((f, reason_key(v)) for f, v in sorted(damping.errors().items()))
 
 
-__all__ = ['damping_settings', 'damping_status_key', 'damping_statuses', 'DampingOutputs',
-           'DampingSettings', 'FingerDampingOutput']
+__all__ = ['DAMPING_IDLE', 'damping_settings', 'damping_status_key', 'damping_statuses',
+           'DampingOutputs', 'DampingSettings', 'FingerDampingOutput']

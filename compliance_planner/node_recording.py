@@ -19,8 +19,9 @@ The node's own recording (``record.path``): its inputs and outputs to one MCAP f
 publisher's ``publish`` of the node whose type has a schema (:data:`bag_io.RECORDED_TYPES`),
 except ``/rosout`` and ``/parameter_events``:
 
-- an input is serialized (``rclpy.serialization.serialize_message``) and written as received,
-  before the node handles it, under its resolved topic name (e.g. ``/contacts``);
+- an input is written as received (the node subscribes to serialized bytes; a message object
+  is serialized by ``rclpy.serialization.serialize_message``), before the node handles it,
+  under its resolved topic name (e.g. ``/contacts``);
 - an output is serialized once, published as those bytes (``Publisher.publish`` takes
   serialized bytes) and written, under its resolved name (e.g.
   ``/compliance_planner/achieved_stiffness``). The adapters' publishers are the node's too, so
@@ -34,6 +35,7 @@ recording with one ERROR log line, never the node.
 from pathlib import Path
 
 from compliance_planner.bag_io import BagRecorder, RECORDED_TYPES
+import compliance_planner.cdr as cdr
 from rclpy.serialization import serialize_message
 
 #: Topics of every node that are not recorded.
@@ -80,9 +82,24 @@ _EXACT_LENGTH = {'sensor_msgs/msg/JointState': _joint_state_length,
 
 
 def serialize_exact(msg, type_name: str) -> bytes:
-    """Return ``serialize_message(msg)`` without trailing bytes beyond the CDR content."""
-    data = serialize_message(msg)
+    """
+    Return ``serialize_message(msg)`` without trailing bytes beyond the CDR content.
+
+    :param msg: the message, or its serialized bytes (a raw subscription's): trimmed the same
+        way, the length from their :mod:`compliance_planner.cdr` decoding (kept whole when that
+        fails).
+    """
     exact = _EXACT_LENGTH.get(type_name)
+    if isinstance(msg, bytes):
+        data = msg
+        if exact is None:
+            return data
+        try:
+            msg = cdr.decode(type_name, data)
+        except cdr.CdrError:
+            return data
+    else:
+        data = serialize_message(msg)
     if exact is not None:
         n = exact(msg)
         if n < len(data):

@@ -302,6 +302,13 @@ compliance_planner:
       validation:
         bounds<>: [1, 1000]
   damping:
+    compute:
+      type: string
+      default_value: "on_demand"
+      read_only: true
+      description: "When the node computes the damping outputs: on_demand (only while one of the fingers/<finger>/damping, joint_damping or joint_damping_diagonal topics has a subscriber, an adapter runs or the node records; /diagnostics says so otherwise) or always (every published step, as the offline replay)."
+      validation:
+        one_of<>: [["on_demand", "always"]]
     ratio:
       type: double
       default_value: 1.0

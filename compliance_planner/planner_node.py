@@ -27,6 +27,7 @@ import sys
 import time
 
 from compliance_planner.adapters import FingerCommand, make_adapters
+import compliance_planner.cdr as cdr
 import compliance_planner.conversions as conv
 from compliance_planner.damping_outputs import (
     damping_settings, damping_status_key, damping_statuses, DampingOutputs,
@@ -54,7 +55,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
@@ -173,18 +174,12 @@ class CompliancePlannerNode(Node):
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
 
         if values['contacts.source'] == 'topic':  # fingertips: contacts from the kinematics
-            self.create_subscription(PoseArray, 'contacts',
-                                     self._guard(self._on_contacts, 'contacts'), qos_in)
-        self.create_subscription(Float64MultiArray, 'desired_stiffness',
-                                 self._guard(self._on_desired, 'desired_stiffness'), qos_in)
-        self.create_subscription(Float64MultiArray, 'desired_stiffness_weights',
-                                 self._guard(self._on_weights, 'desired_stiffness_weights'),
-                                 qos_in)
-        self.create_subscription(PoseStamped, 'compliance_frame',
-                                 self._guard(self._on_compliance_frame, 'compliance_frame'),
-                                 qos_in)
-        self.create_subscription(JointState, 'joint_states',
-                                 self._guard(self._on_joint_states, 'joint_states'), qos_js)
+            self._subscribe(PoseArray, 'contacts', self._on_contacts, qos_in)
+        self._subscribe(Float64MultiArray, 'desired_stiffness', self._on_desired, qos_in)
+        self._subscribe(Float64MultiArray, 'desired_stiffness_weights', self._on_weights,
+                        qos_in)
+        self._subscribe(PoseStamped, 'compliance_frame', self._on_compliance_frame, qos_in)
+        self._subscribe(JointState, 'joint_states', self._on_joint_states, qos_js)
 
         if self._mode == 'timer':
             self.create_timer(1.0 / float(values['publish.rate']),
@@ -309,6 +304,30 @@ class CompliancePlannerNode(Node):
         guarded.__name__ = callback.__name__
         return guarded
 
+    def _subscribe(self, msg_type, topic: str, callback, qos: QoSProfile) -> None:
+        """
+        Subscribe to an input as serialized bytes, decoded by :mod:`compliance_planner.cdr`.
+
+        rclpy would build a message object per message (for a JointState, 16 name strings);
+        the CDR decoder gives the same fields and values as attributes, 3-4x cheaper. Data
+        it does not handle (another encapsulation) goes to rclpy's ``deserialize_message``;
+        data neither decodes is rejected as the input's bad message. The ``_on_*`` callbacks
+        take message objects as well (tests, tools).
+        """
+        type_name = f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+
+        def decode_then_handle(data):
+            if isinstance(data, bytes):
+                try:
+                    data = cdr.decode(type_name, data)
+                except cdr.CdrError:
+                    data = deserialize_message(data, msg_type)
+            return callback(data)
+
+        decode_then_handle.__name__ = callback.__name__
+        self.create_subscription(msg_type, topic, self._guard(decode_then_handle, topic), qos,
+                                 raw=True)
+
     def _on_contacts(self, msg: PoseArray) -> None:
         ns, now = self._now()
         try:
@@ -425,6 +444,8 @@ class CompliancePlannerNode(Node):
     def _setup_outputs(self, values: dict, qos_out: QoSProfile) -> None:
         """Create the damping publishers, the adapters and, last, the recording."""
         self._damping = DampingOutputs(self._hand, damping_settings(values))
+        self._damping_always = values['damping.compute'] == 'always'
+        self._damping_active = True  # until a step finds nothing consuming the damping
         joints = {f: tuple(values[f'hand.{f}.joints']) for f in self._fingers}
         self._damping_pubs = {
             f: _FingerPublishers(self, f, joints[f], qos_out, outputs.DAMPING_OUTPUTS)
@@ -440,8 +461,18 @@ class CompliancePlannerNode(Node):
             self._recorder = NodeRecorder(self, path)
             self.get_logger().info(f'recording {len(self._recorder.topics)} topics to {path}')
 
+    def _damping_wanted(self) -> bool:
+        """Return whether the damping of a step is needed (``damping.compute``)."""
+        if self._damping_always or self._recorder is not None or self._adapters:
+            return True
+        return any(pub.get_subscription_count() for pubs in self._damping_pubs.values()
+                   for pub in pubs.publishers)
+
     def _publish_damping(self, out: StepOutput) -> dict:
         """Publish each finger's damping beside its stiffness; return finger -> damping."""
+        self._damping_active = self._damping_wanted()
+        if not self._damping_active:
+            return {}
         dampings = {}
         # all fingers at once, batched; cached while the stiffness and q are unchanged; the
         # order and selection of outputs.StepMessages (the replay's)
@@ -466,7 +497,8 @@ class CompliancePlannerNode(Node):
 
     def _output_statuses(self, statuses) -> list[Status]:
         """Add the damping values (and guard errors) to the finger statuses, then adapters."""
-        out = damping_statuses(statuses, self._damping)  # as the offline replay
+        out = damping_statuses(statuses, self._damping,  # as the offline replay
+                               active=self._damping_active)
         for a in self._adapters:
             st = a.status()
             out.append(Status(min(int(st.level), ERROR), f'{STATUS_PREFIX}: adapter {st.name}',
@@ -475,7 +507,8 @@ class CompliancePlannerNode(Node):
 
     def _status_key(self, now: float) -> tuple:
         """Return the core's status key with the damping errors and adapter states."""
-        return (self._core.status_key(now), damping_status_key(self._damping),
+        return (self._core.status_key(now),
+                damping_status_key(self._damping, active=self._damping_active),
                 tuple((st.level, st.message) for st in (a.status() for a in self._adapters)))
 
     @property

@@ -28,7 +28,7 @@ pytest.importorskip('pinocchio')
 import compliance_planner.conversions as conv  # noqa: E402, I100, I202
 from compliance_planner.damping import finger_damping  # noqa: E402
 from compliance_planner.damping_outputs import (  # noqa: E402
-    damping_settings, DampingOutputs,
+    DAMPING_IDLE, damping_settings, DampingOutputs,
 )
 from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness  # noqa: E402
 from compliance_planner.finger_kinematics import flatten_parameters  # noqa: E402
@@ -59,13 +59,16 @@ def make(ros_domain_id):
     ctx = Context()
     rclpy.init(context=ctx)
 
-    def factory(**overrides):
+    def factory(*, damping_subscribers=True, **overrides):
         h = Harness(ctx, overrides)
         h.ctx = ctx
+        made.append(h)
+        if not damping_subscribers:
+            h.wait_connected()
+            return h
         for f in h.fingers:
             for name in DAMPING_TOPICS:
                 h._keep(Float64MultiArray, f'fingers/{f}/{name}')
-        made.append(h)
         h.wait_connected()
         pubs = h.node._damping_pubs
         assert h.spin(10.0, lambda: all(pub.get_subscription_count() > 0
@@ -186,6 +189,46 @@ def test_damping_parameters_at_run_time(make):
     assert h.spin(3.0, lambda: not np.allclose(
         _values(h, 'fingers/index/joint_damping_diagonal'), half))
     assert np.all(_values(h, 'fingers/index/joint_damping_diagonal') > half)
+
+
+def _damping_keys(h, finger):
+    s = _finger_status(h, finger)
+    return None if s is None else {kv.key: kv.value for kv in s.values}
+
+
+def test_damping_on_demand_only_while_something_consumes_it(make):
+    h = make(damping_subscribers=False, **QUIET)  # the stiffness topics only
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h) and (_damping_keys(h, 'index') or {})
+                  .get('damping') == DAMPING_IDLE[1])
+    assert all(h.node._damping.last(f) is None for f in h.fingers)  # never computed
+    for f in h.fingers:
+        keys = _damping_keys(h, f)
+        assert keys['damping'] == DAMPING_IDLE[1] and 'joint_damping_diagonal' not in keys
+    # one damping subscriber: the next step computes every finger's damping again
+    for f in h.fingers:
+        h._keep(Float64MultiArray, f'fingers/{f}/joint_damping_diagonal')
+    pubs = h.node._damping_pubs
+    assert h.spin(10.0, lambda: all(p.publishers[2].get_subscription_count() > 0
+                                    for p in pubs.values()))
+    msg = Float64MultiArray()
+    msg.data = conv.to_double_array(1.1 * K)
+    h.desired.publish(msg)
+    assert h.spin(5.0, lambda: all(h.latest(f'fingers/{f}/joint_damping_diagonal') is not None
+                                   for f in h.fingers))
+    assert h.spin(3.0, lambda: 'joint_damping_diagonal' in (_damping_keys(h, 'ring') or {}))
+    assert 'damping' not in _damping_keys(h, 'ring')
+    assert all(h.node._damping.last(f) is not None for f in h.fingers)
+
+
+def test_damping_always_computes_without_subscribers(make):
+    h = make(damping_subscribers=False, **QUIET, **{'damping.compute': 'always'})
+    assert h.node.describe_parameter('damping.compute').read_only
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: 'joint_damping_diagonal' in (_damping_keys(h, 'index') or {}))
+    assert all(h.node._damping.last(f) is not None for f in h.fingers)
 
 
 # --- the damping cache and guard (no ROS) --------------------------------------------------

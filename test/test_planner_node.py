@@ -260,6 +260,45 @@ def test_bad_message_gives_error_and_no_output(harness_factory, kind, expected_f
                   > before['fingers/index/stiffness'])
 
 
+def test_inputs_arrive_as_bytes_and_decode_like_rclpy_messages(harness_factory):
+    from rclpy.serialization import serialize_message
+    h = harness_factory(**QUIET)
+    node = h.node
+    subs = {sub.topic_name: sub for sub in node.subscriptions}
+    assert all(subs[t].raw for t in ('/joint_states', '/contacts', '/desired_stiffness',
+                                     '/desired_stiffness_weights', '/compliance_frame'))
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    js = JointState(name=h.grasp['joint_names'], position=h.grasp['joint_positions'])
+    conv.set_stamp(js.header.stamp, 123_000_000_456)
+    desired = Float64MultiArray()
+    desired.data = conv.to_double_array(K)
+    # the callbacks get bytes, as a raw subscription delivers them
+    subs['/joint_states'].callback(serialize_message(js))
+    subs['/contacts'].callback(serialize_message(h.contacts_msg(stamp_ns=77)))
+    subs['/desired_stiffness'].callback(serialize_message(desired))
+    core = node.core
+    assert core._joint_positions == dict(zip(js.name, js.position))
+    assert core._stamps['contacts'][0] == 77
+    assert np.array_equal(core._desired, K)
+    expected = h.expected(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    for fo in expected.fingers:
+        got = finger_values(h, fo.finger)
+        assert np.array_equal(got[0], fo.stiffness.reshape(-1))
+        assert np.array_equal(got[2], fo.joint_stiffness_diagonal)
+    # bytes neither the CDR decoder nor rclpy can read: an ERROR naming the input, no output
+    before = len(h.received['fingers/index/stiffness'])
+    subs['/desired_stiffness'].callback(b'\x00\x01\x00\x00\xff\xff')
+
+    def error_seen():
+        return any(s.level == b'\x02' and 'desired_stiffness' in s.message
+                   for s in statuses(h))
+
+    assert h.spin(5.0, error_seen), [s.message for s in statuses(h)]
+    assert len(h.received['fingers/index/stiffness']) == before
+    assert np.array_equal(core._desired, K)  # the last good one kept
+
+
 def test_parameters_rejected_and_changed_at_run_time(harness_factory):
     h = harness_factory(**QUIET)
     node = h.node
