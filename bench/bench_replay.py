@@ -15,14 +15,21 @@
 """
 Offline replay speed of the 60 s, 1 kHz ``long_run`` scenario; goal >= 20x real time.
 
-Writes bench/results/replay.json. The replay loop is timed (model loading, reading and
-writing excluded), and inside it the time spent in ``PlannerCore.step`` (planning, rate
-limits, guard), to separate the replay's own cost (callbacks, message building) from the
-planning code's; reading and writing the bags alone is timed separately, as the replay does
-it (inputs decoded by the fast CDR decoder, ``bag_io.read_messages(fast=True)``; outputs
-encoded by ``compliance_planner.cdr`` where it applies).
+The replay loop is timed (model loading, reading and writing excluded: the goal's metric,
+``speed_x_real_time``), and inside it the time spent in ``PlannerCore.step`` (planning, rate
+limits, guard), in the damping (``DampingOutputs.compute_step``) and in building a step's
+messages (``StepMessages.serialized``: the CDR bytes of the Float64MultiArray topics), to
+separate the replay's own cost (callbacks, message building) from the planning code's. The
+whole replay is timed too, phase by phase: setup (parameters, model), reading IN (inputs
+decoded by the fast CDR decoder, ``bag_io.read_messages(fast=True)``), the loop, writing OUT
+(``replay.write_out``: merged in log-time order, encoded by ``compliance_planner.cdr``,
+written by ``bag_io``'s MCAP writer). Reading and writing the inputs alone is timed
+separately (``read_and_write_only_s``), as the replay does it.
 
-Run: .venv/bin/python bench/bench_replay.py [--seconds 60]
+The default run writes bench/results/replay.json; a shorter one (``--seconds``) only prints
+its results unless ``--output`` is given.
+
+Run: .venv/bin/python bench/bench_replay.py [--seconds 60] [--output PATH]
 """
 
 import argparse
@@ -42,13 +49,33 @@ import compliance_planner.scenarios as scenarios  # noqa: E402
 
 PARAMS = ROOT / 'config' / 'allegro_right.yaml'
 GOAL = 20.0
+DEFAULT_SECONDS = 60.0
+RESULTS = ROOT / 'bench' / 'results' / 'replay.json'
+
+
+def _timed(fn, acc: list):
+    """Return ``fn`` wrapped to add its run time to ``acc[0]`` and its calls to ``acc[1]``."""
+    def timed(*args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            acc[0] += time.perf_counter() - t
+            acc[1] += 1
+    return timed
 
 
 def main() -> int:
-    """Run the benchmark and write the results."""
+    """Run the benchmark, print the results and write them (default run or ``--output``)."""
     parser = argparse.ArgumentParser()
-    parser.add_argument('--seconds', type=float, default=60.0)
+    parser.add_argument('--seconds', type=float, default=DEFAULT_SECONDS)
+    parser.add_argument('--output', type=Path, default=None,
+                        help='write the results here (default: bench/results/replay.json '
+                             'for the default duration, nothing otherwise)')
     args = parser.parse_args()
+    output = args.output
+    if output is None and args.seconds == DEFAULT_SECONDS:
+        output = RESULTS
     scenario = scenarios.build_scenario('long_run', PARAMS,
                                         duration_ms=int(args.seconds * 1000))
     bag = io.BytesIO()
@@ -56,18 +83,13 @@ def main() -> int:
     data = bag.getvalue()
     t0 = time.perf_counter()
     node = replay.OfflineNode(PARAMS)
-    core_step = node.core.step
-    in_step = [0.0, 0]
-
-    def timed_step(*args, **kwargs):  # time spent in PlannerCore.step (planning included)
-        t = time.perf_counter()
-        try:
-            return core_step(*args, **kwargs)
-        finally:
-            in_step[0] += time.perf_counter() - t
-            in_step[1] += 1
-
-    node.core.step = timed_step
+    setup = time.perf_counter() - t0
+    in_step = [0.0, 0]  # time spent in PlannerCore.step (planning included)
+    in_damping = [0.0, 0]  # DampingOutputs.compute_step
+    in_messages = [0.0, 0]  # StepMessages.serialized
+    node.core.step = _timed(node.core.step, in_step)
+    node.damping.compute_step = _timed(node.damping.compute_step, in_damping)
+    node._messages.serialized = _timed(node._messages.serialized, in_messages)
     summary, out = replay.replay_bytes(data, params_file=PARAMS, node=node)
     total = time.perf_counter() - t0
     # the read + dispatch + write path alone: no planning
@@ -78,31 +100,40 @@ def main() -> int:
         for m in inputs:
             rec.write(m.topic, m.data, m.log_time)
     io_only = time.perf_counter() - t1
+    loop = summary.wall_time_s
     result = {
         'scenario': 'long_run', 'recorded_s': summary.bag_duration_s,
         'joint_state_rate_hz': scenarios.JOINT_RATE_HZ,
         'contact_rate_hz': 1000 // scenarios.CONTACT_PERIOD_MS,
         'messages_in': summary.messages_in, 'messages_out': summary.messages_out,
         'plans': summary.plans, 'bag_bytes': len(data), 'out_bytes': len(out),
-        'replay_loop_s': summary.wall_time_s, 'speed_x_real_time': summary.speed,
+        'replay_loop_s': loop, 'speed_x_real_time': summary.speed,
         'total_s_with_read_write_and_setup': total,
         'speed_x_real_time_total': summary.bag_duration_s / total,
         'read_and_write_only_s': io_only,
         'infeasible': summary.infeasible,
         'core_steps': in_step[1],
         'core_step_s': in_step[0],
-        'core_step_share_of_loop': in_step[0] / summary.wall_time_s,
-        'replay_overhead_s': summary.wall_time_s - in_step[0],
-        'loop_per_plan_ms': 1e3 * summary.wall_time_s / max(summary.plans, 1),
+        'core_step_share_of_loop': in_step[0] / loop,
+        'replay_overhead_s': loop - in_step[0],
+        'loop_per_plan_ms': 1e3 * loop / max(summary.plans, 1),
         'core_step_per_plan_ms': 1e3 * in_step[0] / max(summary.plans, 1),
         'replans_on_joint_states': summary.plans > 1000 // scenarios.CONTACT_PERIOD_MS
         * summary.bag_duration_s * 1.5,
         'goal_x_real_time': GOAL, 'goal_met': summary.speed >= GOAL,
+        # the whole replay, phase by phase (total = setup + read + loop + write + the rest)
+        'setup_s': setup,
+        'read_s': summary.read_time_s,
+        'write_s': summary.write_time_s,
+        'damping_s': in_damping[0],
+        'message_building_s': in_messages[0],
+        'loop_other_s': loop - in_step[0] - in_damping[0] - in_messages[0],
         'python': platform.python_version(), 'machine': platform.machine(),
     }
-    path = ROOT / 'bench' / 'results' / 'replay.json'
-    path.write_text(json.dumps(result, indent=2) + '\n')
-    print(json.dumps(result, indent=2))
+    text = json.dumps(result, indent=2) + '\n'
+    if output is not None:
+        output.write_text(text)
+    print(text, end='')
     return 0
 
 

@@ -37,21 +37,33 @@ under the node's resolved names (:func:`output_topics`), the private ones record
 
 import argparse
 from dataclasses import dataclass
+from io import BufferedWriter, BytesIO, RawIOBase
+from operator import itemgetter
 import os
 from pathlib import Path
 import re
+import struct
 import sys
 import time
 from types import SimpleNamespace
-from typing import Any, BinaryIO, Iterable, Iterator, Mapping, Sequence
+from typing import Any, BinaryIO, Callable, Iterable, Iterator, Mapping, Sequence
+import zlib
 
 import compliance_planner.cdr as cdr
 from compliance_planner.errors import CompliancePlannerError, InputError
-from mcap.exceptions import McapError
+from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.exceptions import McapError, UnsupportedCompressionError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader, NonSeekingReader
+from mcap.records import (
+    Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, McapRecord, Metadata, MetadataIndex,
+    Schema, Statistics, SummaryOffset,
+)
 from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import LIBRARY_IDENTIFIER as MCAP_LIBRARY_IDENTIFIER
+import mcap_ros2
 from mcap_ros2.decoder import DecoderFactory
-from mcap_ros2.writer import Writer as Ros2Writer
+from mcap_ros2.writer import McapROS2WriteError
 import numpy as np
 
 JOINT_STATE = cdr.JOINT_STATE
@@ -59,7 +71,7 @@ POSE_ARRAY = cdr.POSE_ARRAY
 POSE_STAMPED = cdr.POSE_STAMPED
 FLOAT64_MULTI_ARRAY = cdr.FLOAT64_MULTI_ARRAY
 DIAGNOSTIC_ARRAY = cdr.DIAGNOSTIC_ARRAY
-MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
+MARKER_ARRAY = cdr.MARKER_ARRAY
 
 #: Every message type the node reads or writes; each has a schema in ``msg_schemas/``.
 RECORDED_TYPES = (JOINT_STATE, POSE_ARRAY, POSE_STAMPED, FLOAT64_MULTI_ARRAY, DIAGNOSTIC_ARRAY,
@@ -316,6 +328,229 @@ def float64_multi_array(values: Any, *, rows: int | None = None) -> dict:
     return {'layout': {'dim': dims, 'data_offset': 0}, 'data': data.tolist()}
 
 
+# --- writing -------------------------------------------------------------------------------
+
+_COMPRESSIONS = ('zstd', 'lz4', 'none')
+
+_MAGIC = b'\x89MCAP0\r\n'
+#: A Message record up to its data: opcode, record length, channel, sequence, log and publish
+#: time.
+_MESSAGE = struct.Struct('<BQHIQQ')
+_MESSAGE_HEADER_SIZE = _MESSAGE.size
+#: A MessageIndex record up to its entries: opcode, record length, channel, entries' length.
+_MESSAGE_INDEX = struct.Struct('<BQHI')
+_FOOTER_CRC_HEAD = struct.Struct('<BQQQ')
+#: What the Header record names as the writer: mcap-ros2-support's writer, as before.
+LIBRARY = f'{MCAP_LIBRARY_IDENTIFIER} mcap-ros2-support/{mcap_ros2.__version__}'
+
+
+def _record_bytes(record: McapRecord) -> bytes:
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
+
+
+def _compressor(kind: str) -> tuple[str, Callable[[bytes], bytes] | None]:
+    """Return (the chunks' compression name, the compressor) for zstd, lz4 or none."""
+    if kind == 'zstd':
+        try:
+            import zstandard
+        except ImportError:
+            raise UnsupportedCompressionError('zstandard') from None
+        return 'zstd', zstandard.compress
+    if kind == 'lz4':
+        try:
+            import lz4.frame
+        except ImportError:
+            raise UnsupportedCompressionError('lz4') from None
+        return 'lz4', lz4.frame.compress
+    return '', None
+
+
+class _McapWriter:
+    """
+    A chunked MCAP writer: the bytes ``mcap.writer.Writer`` writes as mcap-ros2-support uses it.
+
+    The same records in the same order -- chunks of ``chunk_size`` (compressed per chunk),
+    schemas and channels in the chunk where they are registered, message indexes after each
+    chunk, metadata records; then a summary that repeats the schemas and channels, with the
+    statistics, the chunk and metadata indexes and the summary offsets; chunk and summary
+    CRCs, no data section CRC -- built by mcap's own record classes, except the Message and
+    MessageIndex records, which are packed here with one ``struct`` call each: the per-message
+    cost of mcap's writer (a Message object, six small writes, statistics) was most of the
+    time a replay spent writing. test/test_replay_io_write.py checks the bytes against
+    mcap-ros2-support's writer.
+    """
+
+    def __init__(self, stream: BinaryIO, *, chunk_size: int, compression: str) -> None:
+        """Take the output stream (not closed by :meth:`finish`) and the chunk settings."""
+        if isinstance(stream, RawIOBase):
+            stream = BufferedWriter(stream)
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compression, self._compress = _compressor(compression)
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: dict[int, int] = {}  # channel -> messages, in order of first message
+        self._message_count = 0
+        self._start_time = 0
+        self._end_time = 0
+        self._chunk_count = 0
+        self._metadata_count = 0
+        # the chunk being built: its records, their size, channel -> [log time, offset, ...]
+        self._parts: list[bytes] = []
+        self._size = 0
+        self._indexes: dict[int, list[int]] = {}
+        self._chunk_messages = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+
+    def start(self, profile: str, library: str) -> None:
+        """Write the magic and the Header record."""
+        self._stream.write(_MAGIC)
+        self._stream.write(_record_bytes(Header(profile, library)))
+
+    def _add_record(self, record: McapRecord) -> None:
+        raw = _record_bytes(record)
+        self._parts.append(raw)
+        self._size += len(raw)
+        if self._size > self._chunk_size:
+            self._finalize_chunk()
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> Schema:
+        """Add a Schema record to the chunk; return the schema (its id counts from 1)."""
+        schema = Schema(id=len(self._schemas) + 1, data=data, encoding=encoding, name=name)
+        self._schemas.append(schema)
+        self._add_record(schema)
+        return schema
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        """Add a Channel record (no metadata) to the chunk; return its id (from 1)."""
+        channel = Channel(id=len(self._channels) + 1, topic=topic,
+                          message_encoding=message_encoding, schema_id=schema_id, metadata={})
+        self._channels.append(channel)
+        self._add_record(channel)
+        return channel.id
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write a Metadata record (outside any chunk) and index it."""
+        offset = self._stream.tell()
+        self._metadata_count += 1
+        raw = _record_bytes(Metadata(name=name, metadata=dict(data)))
+        self._stream.write(raw)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(raw), name=name))
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int) -> None:
+        """Add a Message record to the chunk; finish the chunk once it exceeds chunk_size."""
+        if type(data) is not bytes:
+            data = bytes(data)  # the record keeps it until the chunk is written
+        size = len(data)
+        head = _MESSAGE.pack(Opcode.MESSAGE, 22 + size, channel_id, sequence, log_time,
+                             publish_time)
+        if self._message_count == 0 or log_time < self._start_time:
+            self._start_time = log_time
+        if log_time > self._end_time:
+            self._end_time = log_time
+        self._counts[channel_id] = self._counts.get(channel_id, 0) + 1
+        self._message_count += 1
+        if self._chunk_messages == 0 or log_time < self._chunk_start:
+            self._chunk_start = log_time
+        if log_time > self._chunk_end:
+            self._chunk_end = log_time
+        index = self._indexes.get(channel_id)
+        if index is None:
+            index = self._indexes[channel_id] = []
+        index.append(log_time)
+        index.append(self._size)
+        self._chunk_messages += 1
+        self._parts.append(head)
+        self._parts.append(data)
+        self._size += _MESSAGE_HEADER_SIZE + size
+        if self._size > self._chunk_size:
+            self._finalize_chunk()
+
+    def _finalize_chunk(self) -> None:
+        if self._chunk_messages == 0:
+            return  # (schemas and channels stay for the next chunk, as mcap's writer does)
+        self._chunk_count += 1
+        chunk_data = b''.join(self._parts)
+        compressed = self._compress(chunk_data) if self._compress is not None else chunk_data
+        chunk = Chunk(compression=self._compression, data=compressed,
+                      message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+                      uncompressed_crc=zlib.crc32(chunk_data),
+                      uncompressed_size=len(chunk_data))
+        stream = self._stream
+        chunk_start_offset = stream.tell()
+        raw = _record_bytes(chunk)
+        stream.write(raw)
+        offsets = {}
+        indexes = []
+        length = 0
+        index_start = stream.tell()
+        for channel_id, entries in self._indexes.items():
+            offsets[channel_id] = index_start + length
+            n = len(entries)
+            indexes.append(_MESSAGE_INDEX.pack(Opcode.MESSAGE_INDEX, 6 + 8 * n, channel_id,
+                                               8 * n))
+            indexes.append(struct.pack(f'<{n}Q', *entries))
+            length += _MESSAGE_INDEX.size + 8 * n
+        stream.write(b''.join(indexes))
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=chunk.message_start_time,
+            message_end_time=chunk.message_end_time, chunk_start_offset=chunk_start_offset,
+            chunk_length=len(raw), message_index_offsets=offsets, message_index_length=length,
+            compression=chunk.compression, compressed_size=len(compressed),
+            uncompressed_size=chunk.uncompressed_size))
+        self._parts = []
+        self._size = 0
+        self._indexes = {}
+        self._chunk_messages = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+
+    def finish(self) -> None:
+        """Write the last chunk, the data end, the summary, the footer and the magic."""
+        self._finalize_chunk()
+        stream = self._stream
+        stream.write(_record_bytes(DataEnd(0)))
+        summary_start = stream.tell()
+        builder = RecordBuilder()
+        groups = []
+        statistics = Statistics(
+            attachment_count=0, channel_count=len(self._channels),
+            channel_message_counts=self._counts, chunk_count=self._chunk_count,
+            message_count=self._message_count, metadata_count=self._metadata_count,
+            message_start_time=self._start_time, message_end_time=self._end_time,
+            schema_count=len(self._schemas))
+        for opcode, records in ((Opcode.SCHEMA, self._schemas),
+                                (Opcode.CHANNEL, self._channels),
+                                (Opcode.STATISTICS, [statistics]),
+                                (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                                (Opcode.ATTACHMENT_INDEX, []),
+                                (Opcode.METADATA_INDEX, self._metadata_indexes)):
+            group_start = builder.count
+            for record in records:
+                record.write(builder)
+            groups.append(SummaryOffset(group_opcode=opcode,
+                                        group_start=summary_start + group_start,
+                                        group_length=builder.count - group_start))
+        summary_offset_start = summary_start + builder.count
+        for offset in groups:
+            offset.write(builder)
+        summary = builder.end()
+        start = summary_start if summary else 0
+        crc = zlib.crc32(_FOOTER_CRC_HEAD.pack(Opcode.FOOTER, 8 + 8 + 4, start,
+                                               summary_offset_start), zlib.crc32(summary))
+        stream.write(summary)
+        stream.write(_record_bytes(Footer(summary_start=start,
+                                          summary_offset_start=summary_offset_start,
+                                          summary_crc=crc)))
+        stream.write(_MAGIC)
+
+
 class BagRecorder:
     """
     Write the planner's topics to an MCAP file (CDR, ``ros2msg`` schemas from msg_schemas/).
@@ -330,7 +565,10 @@ class BagRecorder:
     ``write`` takes an rclpy message, a decoded message (attribute access or dict), the bytes
     of an already CDR-serialized message (``rclpy.serialization.serialize_message(msg)``, the
     fastest path), or, for Float64MultiArray topics, the values themselves (a numpy array,
-    list or tuple; written flat with an empty layout).
+    list or tuple; written flat with an empty layout) or a
+    :class:`~compliance_planner.cdr.SerializedArray`. :meth:`write_many` writes a list of
+    messages at once (the offline replay's OUT.mcap). The file is what mcap-ros2-support's
+    writer writes for the same messages, byte for byte (:class:`_McapWriter`).
     """
 
     def __init__(self, output: str | Path | BinaryIO, *,
@@ -348,22 +586,22 @@ class BagRecorder:
         :param metadata: optional key-value pairs written as an MCAP metadata record
             ``compliance_planner``.
         """
-        from mcap.writer import CompressionType
-        kinds = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                 'none': CompressionType.NONE}
-        if compression not in kinds:
+        if compression not in _COMPRESSIONS:
             raise InputError('compression',
-                             f'expected one of {sorted(kinds)}, got {compression!r}')
+                             f'expected one of {sorted(_COMPRESSIONS)}, got {compression!r}')
         self._file = None
         if isinstance(output, (str, Path)):
             self._file = open(output, 'wb')  # noqa: SIM115 - closed in close()
             output = self._file
-        self._writer = Ros2Writer(output, chunk_size=chunk_size, compression=kinds[compression])
+        self._writer = _McapWriter(output, chunk_size=chunk_size, compression=compression)
+        self._writer.start(profile='ros2', library=LIBRARY)
         self._node_name = node_name
         self._topic_types = {t: normalize_type_name(n) for t, n in (topic_types or {}).items()}
-        self._schemas = {}
-        self._channels = {}
-        self._sequence = {}
+        self._schemas: dict[str, Schema] = {}
+        self._channel_ids: dict[str, int] = {}
+        self._encoders: dict[int, Callable[[Any], bytes]] = {}  # schema id -> mcap-ros2's
+        self._routes: dict[str, tuple[str, Schema]] = {}  # topic -> (type, schema) written
+        self._sequence: dict[str, int] = {}
         self.message_count = 0
         if metadata:
             self._writer.add_metadata('compliance_planner', dict(metadata))
@@ -377,6 +615,7 @@ class BagRecorder:
     def register(self, topic: str, type_name: str) -> None:
         """Declare the type of a topic that is not one of the node's own."""
         self._topic_types[topic] = normalize_type_name(type_name)
+        self._routes.pop(topic, None)
 
     def topic_type(self, topic: str) -> str:
         """Return the type recorded for a topic; raise BagError if it is unknown."""
@@ -386,12 +625,19 @@ class BagRecorder:
             raise BagError(f'unknown topic {topic!r}: register() its type first')
         return type_name
 
-    def _schema(self, type_name: str):
+    def _schema(self, type_name: str) -> Schema:
         schema = self._schemas.get(type_name)
         if schema is None:
-            schema = self._writer.register_msgdef(type_name, load_schema_text(type_name))
+            schema = self._writer.register_schema(type_name, SchemaEncoding.ROS2,
+                                                  load_schema_text(type_name).encode())
             self._schemas[type_name] = schema
         return schema
+
+    def _route(self, topic: str) -> tuple[str, Schema]:
+        """Return a topic's (type, schema), registering the schema on first use."""
+        type_name = self.topic_type(topic)
+        route = self._routes[topic] = (type_name, self._schema(type_name))
+        return route
 
     def write(self, topic: str, msg_or_values: Any, stamp: Any = None, *,
               publish_time: Any = None) -> None:
@@ -406,15 +652,21 @@ class BagRecorder:
         """
         if self._writer is None:
             raise BagError('write() after close()')
-        type_name = self.topic_type(topic)
-        schema = self._schema(type_name)
-        log_time = time.time_ns() if stamp is None else to_nanoseconds(stamp)
+        route = self._routes.get(topic)
+        type_name, schema = route if route is not None else self._route(topic)
+        if type(stamp) is int:
+            log_time = stamp
+        else:
+            log_time = time.time_ns() if stamp is None else to_nanoseconds(stamp)
         pub_time = log_time if publish_time is None else to_nanoseconds(publish_time)
         seq = self._sequence.get(topic, 0)
         self._sequence[topic] = seq + 1
         self.message_count += 1
         if isinstance(msg_or_values, (bytes, bytearray, memoryview)):
             self._write_raw(topic, schema, bytes(msg_or_values), log_time, pub_time, seq)
+            return
+        if type(msg_or_values) is cdr.SerializedArray and type_name == FLOAT64_MULTI_ARRAY:
+            self._write_raw(topic, schema, msg_or_values.raw, log_time, pub_time, seq)
             return
         message = msg_or_values
         if type_name == FLOAT64_MULTI_ARRAY and isinstance(message, (np.ndarray, list, tuple)):
@@ -424,23 +676,83 @@ class BagRecorder:
             if data is not None:
                 self._write_raw(topic, schema, data, log_time, pub_time, seq)
                 return
+        elif type_name == MARKER_ARRAY:
+            data = cdr.encode_marker_array(message)
+            if data is not None:
+                self._write_raw(topic, schema, data, log_time, pub_time, seq)
+                return
         if isinstance(message, (dict, SimpleNamespace)) or type_name == DIAGNOSTIC_ARRAY:
             message = _plain(message)  # rclpy's byte fields (DiagnosticStatus.level) need it
         try:
-            self._writer.write_message(topic, schema, message, log_time=log_time,
-                                       publish_time=pub_time, sequence=seq)
+            self._write_encoded(topic, schema, message, log_time, pub_time, seq)
         except (ValueError, TypeError, AttributeError) as exc:
             raise BagError(f'{topic}: cannot encode as {type_name}: {exc}') from exc
 
+    def write_many(self, items: Iterable[tuple[str, int, Any]]) -> None:
+        """
+        Write messages given as (topic, log time ns, message), as :meth:`write` each.
+
+        The same records as ``write(topic, message, log_time)`` one by one (publish time =
+        log time), with less work per message for CDR bytes (``bytes``) and
+        :class:`~compliance_planner.cdr.SerializedArray` messages once their topic has a
+        channel: the bulk path of the replay's OUT.mcap.
+
+        :param items: (topic, log time as int ns, message, CDR bytes or values).
+        :raises BagError: as :meth:`write`.
+        """
+        if self._writer is None:
+            raise BagError('write() after close()')
+        add = self._writer.add_message
+        sequence = self._sequence
+        lanes: dict[str, tuple[int, bool]] = {}  # topic -> (channel id, Float64MultiArray)
+        count = 0
+        try:
+            for topic, log_time, msg in items:
+                lane = lanes.get(topic)
+                if lane is not None and type(log_time) is int:
+                    kind = type(msg)
+                    if kind is bytes:
+                        data = msg
+                    elif kind is cdr.SerializedArray and lane[1]:
+                        data = msg.raw
+                    else:
+                        data = None
+                    if data is not None:
+                        seq = sequence.get(topic, 0)
+                        sequence[topic] = seq + 1
+                        count += 1
+                        add(lane[0], log_time, data, log_time, seq)
+                        continue
+                self.write(topic, msg, log_time)
+                if lane is None and topic in self._channel_ids and topic in self._routes:
+                    lanes[topic] = (self._channel_ids[topic],
+                                    self._routes[topic][0] == FLOAT64_MULTI_ARRAY)
+        finally:
+            self.message_count += count
+
     def _write_raw(self, topic, schema, data, log_time, pub_time, seq) -> None:
-        mcap_writer = self._writer._writer  # the underlying mcap.writer.Writer
-        channel_id = self._writer._channel_ids.get(topic)
+        channel_id = self._channel_ids.get(topic)
         if channel_id is None:
-            channel_id = mcap_writer.register_channel(
-                topic=topic, message_encoding=MessageEncoding.CDR, schema_id=schema.id)
-            self._writer._channel_ids[topic] = channel_id
-        mcap_writer.add_message(channel_id=channel_id, log_time=log_time,
-                                publish_time=pub_time, sequence=seq, data=data)
+            channel_id = self._channel_ids[topic] = self._writer.register_channel(
+                topic, MessageEncoding.CDR, schema.id)
+        self._writer.add_message(channel_id, log_time, data, pub_time, seq)
+
+    def _write_encoded(self, topic, schema, message, log_time, pub_time, seq) -> None:
+        """Encode with mcap-ros2-support and write, as its ``Writer.write_message`` does."""
+        encoder = self._encoders.get(schema.id)
+        if encoder is None:
+            if schema.encoding != SchemaEncoding.ROS2:
+                raise McapROS2WriteError(f'can\'t parse schema with encoding "{schema.encoding}"')
+            from mcap_ros2._dynamic import serialize_dynamic
+            type_dict = serialize_dynamic(schema.name, schema.data.decode())
+            if schema.name not in type_dict:
+                raise McapROS2WriteError(f'schema parsing failed for "{schema.name}"')
+            encoder = self._encoders[schema.id] = type_dict[schema.name]
+        channel_id = self._channel_ids.get(topic)
+        if channel_id is None:
+            channel_id = self._channel_ids[topic] = self._writer.register_channel(
+                topic, MessageEncoding.CDR, schema.id)
+        self._writer.add_message(channel_id, log_time, encoder(message), pub_time, seq)
 
     def close(self) -> None:
         """Write the summary and close the file; idempotent."""
@@ -535,21 +847,160 @@ def _summary_or_none(stream: BinaryIO):
 
 def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
     """
-    Yield (schema, channel, message): log-time order, or file order without a summary.
+    Yield (schema, channel, log time, publish time, data) of each message.
 
-    A bag without a summary (the recorder did not close it) is read front to back up to its
-    last complete record.
+    In log-time order, or in file order without a summary: a bag without a summary (the
+    recorder did not close it) is read front to back up to its last complete record.
     """
     stream.seek(0)
     if _summary_or_none(stream) is not None:
         stream.seek(0)
-        yield from make_reader(stream).iter_messages(topics=topics, log_time_order=True)
+        for schema, channel, m in make_reader(stream).iter_messages(topics=topics,
+                                                                    log_time_order=True):
+            yield schema, channel, m.log_time, m.publish_time, m.data
         return
     stream.seek(0)
     try:
-        yield from NonSeekingReader(stream).iter_messages(topics=topics, log_time_order=False)
+        for schema, channel, m in NonSeekingReader(stream).iter_messages(
+                topics=topics, log_time_order=False):
+            yield schema, channel, m.log_time, m.publish_time, m.data
     except (McapError, EOFError):
         return
+
+
+_CHUNK_HEAD = struct.Struct('<QQQII')  # start and end time, uncompressed size, CRC, name length
+_RECORD_HEAD = struct.Struct('<BQ')
+_MESSAGE_FIELDS = struct.Struct('<HIQQ')  # channel, sequence, log time, publish time
+_U64 = struct.Struct('<Q')
+
+
+class _NotPlain(Exception):
+    """The bag is not one :func:`_chunked_messages` reads with certainty (use mcap's reader)."""
+
+
+def _decompress(compression: str, data: bytes, uncompressed_size: int) -> bytes:
+    """Return a chunk's records, as mcap's reader decompresses them."""
+    if compression == 'zstd':
+        try:
+            import zstandard
+        except ImportError:
+            raise _NotPlain from None
+        return zstandard.decompress(data, uncompressed_size)
+    if compression == 'lz4':
+        try:
+            import lz4.frame
+        except ImportError:
+            raise _NotPlain from None
+        return lz4.frame.decompress(data)
+    return data  # '' (and, as mcap's reader takes them, unknown names)
+
+
+def _chunk_records(stream: BinaryIO, index: ChunkIndex) -> bytes:
+    """Return the records of the chunk an index points to, read as mcap's reader does."""
+    stream.seek(index.chunk_start_offset + 1 + 8)
+    head = stream.read(_CHUNK_HEAD.size)
+    if len(head) != _CHUNK_HEAD.size:
+        raise _NotPlain
+    _, _, uncompressed_size, _, name_length = _CHUNK_HEAD.unpack(head)
+    name = stream.read(name_length)
+    size = stream.read(8)
+    if len(name) != name_length or len(size) != 8:
+        raise _NotPlain
+    (data_length,) = _U64.unpack(size)
+    if data_length > index.chunk_length:  # not this chunk's records
+        raise _NotPlain
+    data = stream.read(data_length)
+    if len(data) != data_length:
+        raise _NotPlain
+    try:
+        return _decompress(name.decode('utf-8'), data, uncompressed_size)
+    except _NotPlain:
+        raise
+    except Exception as exc:  # a damaged chunk: mcap's reader raises its own error
+        raise _NotPlain from exc
+
+
+def _check_record(records: bytes, start: int, end: int, kind: type) -> None:
+    """Parse a Schema or Channel record of a chunk, as mcap's reader does; it must fit."""
+    reader = ReadDataStream(BytesIO(records[start:]))
+    try:
+        kind.read(reader)
+    except Exception as exc:
+        raise _NotPlain from exc
+    if reader.count != end - start:
+        raise _NotPlain
+
+
+def _chunked_messages(stream: BinaryIO, summary) -> list[tuple[int, int, int, bytes]] | None:
+    """
+    Return a bag's messages as (log time, channel id, publish time, data), or None.
+
+    In the order of mcap's ``iter_messages(log_time_order=True)``: by log time, ties by the
+    chunk's offset then the record's place in it. Read here, a chunk at a time, when mcap's
+    reader yields exactly that order: each chunk indexed once, its index's start time not
+    after its first message (mcap's reader opens a chunk when the merge reaches that time).
+    The records are parsed with ``struct`` instead of a record object each. Anything else --
+    no chunk index, a record that runs past its chunk, an unknown channel, a missing
+    decompressor -- returns None, and the caller reads with mcap's reader, which then does
+    what it does with such a bag.
+    """
+    if summary is None or not summary.chunk_indexes:
+        return None
+    indexes = sorted(summary.chunk_indexes, key=lambda i: i.chunk_start_offset)
+    if len({i.chunk_start_offset for i in indexes}) != len(indexes):
+        return None
+    channels = summary.channels
+    out: list[tuple[int, int, int, bytes]] = []
+    try:
+        for index in indexes:
+            records = _chunk_records(stream, index)
+            first = len(out)
+            off, n = 0, len(records)
+            while off < n:
+                if off + 9 > n:
+                    return None
+                opcode, length = _RECORD_HEAD.unpack_from(records, off)
+                off += 9
+                end = off + length
+                if end > n:
+                    return None
+                if opcode == Opcode.MESSAGE:
+                    if length < 22:
+                        return None
+                    channel_id, _, log_time, publish_time = _MESSAGE_FIELDS.unpack_from(
+                        records, off)
+                    if channel_id not in channels:
+                        return None
+                    out.append((log_time, channel_id, publish_time, records[off + 22:end]))
+                elif opcode == Opcode.CHANNEL:
+                    _check_record(records, off, end, Channel)
+                elif opcode == Opcode.SCHEMA:
+                    _check_record(records, off, end, Schema)
+                off = end
+            if len(out) > first and min(m[0] for m in out[first:]) < index.message_start_time:
+                return None
+    except _NotPlain:
+        return None
+    out.sort(key=itemgetter(0))  # stable: ties stay in (chunk offset, record) order
+    return out
+
+
+def _iter_chunked(stream: BinaryIO) -> Iterator[tuple] | None:
+    """Return :func:`_iter_raw`'s tuples from :func:`_chunked_messages`, or None."""
+    stream.seek(0)
+    summary = _summary_or_none(stream)
+    messages = _chunked_messages(stream, summary)
+    if messages is None:
+        return None
+    channels, schemas = summary.channels, summary.schemas
+    rows = {}
+    for cid, channel in channels.items():
+        schema = schemas.get(channel.schema_id) if channel.schema_id else None
+        if channel.schema_id and schema is None:
+            return None  # mcap's reader raises KeyError for it
+        rows[cid] = (schema, channel)
+    return ((*rows[cid], log_time, publish_time, data)
+            for log_time, cid, publish_time, data in messages)
 
 
 def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
@@ -563,7 +1014,7 @@ def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
         summary = _summary_or_none(stream)
         if summary is None:
             counts, channels, schemas = {}, {}, {}
-            for schema, channel, _ in _iter_raw(stream, None):
+            for schema, channel, *_ in _iter_raw(stream, None):
                 counts[channel.id] = counts.get(channel.id, 0) + 1
                 channels[channel.id] = channel
                 if schema is not None:
@@ -622,50 +1073,52 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     :param fast: decode the types of :data:`compliance_planner.cdr.DECODERS` with that fast
         decoder when the channel's schema is the committed one (comments and blank lines
         aside): the same values, as :class:`~compliance_planner.cdr.CdrMessage` objects;
-        anything it cannot read goes to mcap-ros2-support as before.
+        anything it cannot read goes to mcap-ros2-support as before. Without ``topics``, the
+        chunks are also read here rather than by mcap's reader (:func:`_chunked_messages`,
+        the same messages in the same order), the whole bag before the first message.
     :raises BagError: if a schema does not parse.
     """
     wanted = None if topics is None else set(topics)
     factory = DecoderFactory()
     stream, owned = _open(source)
     try:
-        decoders = {}
-        fast_types = {}  # channel id -> type name for cdr.decode, or None
+        rows = _iter_chunked(stream) if fast and wanted is None else None
+        if rows is None:
+            rows = _iter_raw(stream, None if wanted is None else sorted(wanted))
+        plans = {}  # channel id -> (decoder or None, fast type or None), or None: skipped
         type_names = {}  # schema name -> normalized
-        for schema, channel, record in _iter_raw(
-                stream, None if wanted is None else sorted(wanted)):
+        for schema, channel, log_time, publish_time, data in rows:
             if schema is None:
                 continue
             message = None
             if decode:
-                decoder = decoders.get(channel.id, False)
-                if decoder is False:
+                plan = plans.get(channel.id, False)
+                if plan is False:
                     try:
                         decoder = factory.decoder_for(channel.message_encoding, schema)
                     except Exception as exc:  # the vendored rosidl parser raises many kinds
                         raise BagError(f'{channel.topic}: schema {schema.name!r} does not '
                                        f'parse: {exc}') from exc
-                    decoders[channel.id] = decoder
-                    fast_types[channel.id] = (_fast_type(channel, schema)
-                                              if fast and decoder is not None else None)
-                if decoder is None:
+                    plan = plans[channel.id] = None if decoder is None else (
+                        decoder, _fast_type(channel, schema) if fast else None)
+                if plan is None:
                     continue
-                fast_type = fast_types[channel.id]
+                decoder, fast_type = plan
                 if fast_type is not None:
                     try:
-                        message = cdr.decode(fast_type, record.data)
+                        message = cdr.decode(fast_type, data)
                     except cdr.CdrError:
-                        message = decoder(record.data)
+                        message = decoder(data)
                 else:
-                    message = decoder(record.data)
+                    message = decoder(data)
             elif not (channel.message_encoding == MessageEncoding.CDR
                       and schema.encoding == SchemaEncoding.ROS2):
                 continue
             type_name = type_names.get(schema.name)
             if type_name is None:
                 type_name = type_names[schema.name] = _normalized_or_raw(schema.name)
-            yield BagMessage(channel.topic, type_name, schema.name, record.log_time,
-                             record.publish_time, record.data, message)
+            yield BagMessage(channel.topic, type_name, schema.name, log_time, publish_time, data,
+                             message)
     finally:
         if owned:
             stream.close()

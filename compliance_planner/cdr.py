@@ -16,11 +16,12 @@
 A fast CDR codec for the few message types the offline replay handles in bulk (no rclpy).
 
 mcap-ros2-support decodes and encodes any ``ros2msg`` schema field by field in Python (about
-40 us to decode a JointState, 25 us to encode a small Float64MultiArray). The planner's bags
-hold five types, so this module has a hand-written decoder for each input type
-(sensor_msgs/JointState, geometry_msgs/PoseArray and PoseStamped, std_msgs/Float64MultiArray)
-and an encoder for the bulk outputs (std_msgs/Float64MultiArray, diagnostic_msgs/
-DiagnosticArray), for the ROS 2 definitions committed under ``msg_schemas/``.
+40 us to decode a JointState, 25 us to encode a small Float64MultiArray, 400 us a MarkerArray
+of six markers). The planner's bags hold six types, so this module has a hand-written decoder
+for each input type (sensor_msgs/JointState, geometry_msgs/PoseArray and PoseStamped,
+std_msgs/Float64MultiArray) and an encoder for the outputs (std_msgs/Float64MultiArray,
+diagnostic_msgs/DiagnosticArray, visualization_msgs/MarkerArray), for the ROS 2 definitions
+committed under ``msg_schemas/``.
 
 Both follow mcap-ros2-support exactly, so that they can stand in for it:
 
@@ -30,15 +31,18 @@ Both follow mcap-ros2-support exactly, so that they can stand in for it:
   :class:`CdrMessage` objects (fields as attributes, sequences as lists, the same Python
   values). Anything else (another encapsulation, short data) raises :class:`CdrError`;
   callers fall back to mcap-ros2-support, which then raises its own error.
-* :func:`encode` returns the bytes mcap-ros2-support's writer produces for the same message
-  (padding zeroed), or None when the message is not one it handles with certainty: only
-  dicts and ``SimpleNamespace`` objects (e.g. :class:`~compliance_planner.outputs.
-  PlainMessage`) read through their ``vars()``, as ``bag_io``'s conversion reads them, with
-  every field present, strings as ``str``, integers as ints, floats as real numbers. For
-  None the caller takes the general path.
+* :func:`encode` (and :func:`encode_marker_array`, for the node's markers) returns the bytes
+  mcap-ros2-support's writer produces for the same message (padding zeroed), or None when
+  the message is not one it handles with certainty: only dicts and ``SimpleNamespace``
+  objects (e.g. :class:`~compliance_planner.outputs.PlainMessage`) read through their
+  ``vars()``, as ``bag_io``'s conversion reads them, with every field present, strings as
+  ``str``, integers as ints, floats as real numbers. For None the caller takes the general
+  path. A :class:`SerializedArray` (a Float64MultiArray serialized already, what the replay
+  publishes) is its own bytes.
 
 test/test_cdr.py checks both byte for byte against mcap-ros2-support and rclpy.serialization
-on random messages.
+on random messages, test/test_replay_io_codec.py the MarkerArray encoder and the
+:class:`SerializedArray` messages.
 """
 
 import array
@@ -53,6 +57,7 @@ POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
 POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 
 #: The encapsulation header of little-endian plain CDR (what mcap-ros2-support writes).
 HEADER_LE = b'\x00\x01\x00\x00'
@@ -62,6 +67,10 @@ _TIME = struct.Struct('<iI')
 _POSE = struct.Struct('<7d')
 _DIM_TAIL = struct.Struct('<II')
 _U8 = struct.Struct('<B')
+_STAMP_AND_LENGTH = struct.Struct('<iII')  # a header's stamp, its frame_id's length
+_I32 = struct.Struct('<i')
+_POSE_AND_SCALE = struct.Struct('<10d')
+_COLOR = struct.Struct('<4f')
 
 
 class CdrError(ValueError):
@@ -70,6 +79,46 @@ class CdrError(ValueError):
 
 class CdrMessage(SimpleNamespace):
     """A decoded message: its fields as attributes, nested messages as CdrMessages."""
+
+
+class SerializedArray:
+    """
+    A std_msgs/Float64MultiArray held as its CDR bytes, written to a bag as they are.
+
+    What the offline replay publishes on its Float64MultiArray topics
+    (:class:`~compliance_planner.outputs.Float64ArrayEncoder`): :attr:`raw` is the whole
+    serialized message (encapsulation header included), :attr:`layout` the message's layout
+    (attribute access, shared by the messages of a topic), :attr:`data` its values read back
+    from the bytes, an ``array.array('d')`` as ``conversions.to_double_array`` makes them.
+    :class:`~compliance_planner.bag_io.BagRecorder` writes :attr:`raw` untouched.
+
+    :ivar raw: the CDR bytes.
+    :ivar layout: the layout (``dim`` with ``label``, ``size``, ``stride``; ``data_offset``).
+    :ivar data_start: offset of the first value in :attr:`raw`.
+    """
+
+    __slots__ = ('raw', 'layout', 'data_start')
+
+    def __init__(self, raw: bytes, layout: Any, data_start: int) -> None:
+        """Hold the bytes of a message whose values start at ``data_start``."""
+        self.raw = raw
+        self.layout = layout
+        self.data_start = data_start
+
+    @property
+    def data(self) -> array.array:
+        """Return the values (a new ``array.array('d')``)."""
+        out = array.array('d')
+        out.frombytes(self.raw[self.data_start:])
+        return out
+
+    def __bytes__(self) -> bytes:
+        """Return the CDR bytes."""
+        return self.raw
+
+    def __repr__(self) -> str:
+        """Return the layout and values."""
+        return f'SerializedArray(layout={self.layout!r}, data={list(self.data)!r})'
 
 
 # --- decoding -----------------------------------------------------------------------------
@@ -136,13 +185,22 @@ def _names(data: bytes, off: int) -> tuple[list[str], int]:
 
 
 def _joint_state(data: bytes) -> CdrMessage:
-    header, off = _header(data, 4)
+    # the header inline: stamp at 4, the frame_id's length at 12 (both aligned already)
+    sec, nanosec, n = _STAMP_AND_LENGTH.unpack_from(data, 4)
+    off = 16 + n
+    if n <= 1:
+        frame_id = ''
+    elif off > len(data):
+        raise CdrError('string runs past the end of the data')
+    else:
+        frame_id = data[16:off - 1].decode('utf-8')
     names, off = _names(data, off)
     position, off = _float64s(data, off)
     velocity, off = _float64s(data, off)
     effort, off = _float64s(data, off)
-    return CdrMessage(header=header, name=names, position=position, velocity=velocity,
-                      effort=effort)
+    return CdrMessage(header=CdrMessage(stamp=CdrMessage(sec=sec, nanosec=nanosec),
+                                        frame_id=frame_id),
+                      name=names, position=position, velocity=velocity, effort=effort)
 
 
 def _pose_array(data: bytes) -> CdrMessage:
@@ -323,6 +381,92 @@ def _encode_diagnostic_array(msg: Any) -> bytearray:
     return out
 
 
+def _put_int32(out: bytearray, value: Any) -> None:
+    if not isinstance(value, (int, np.integer)):
+        raise _NotHandled
+    out += bytes(-(len(out) - 4) % 4)
+    out += _I32.pack(int(value))
+
+
+def _reals(obj: Any, names: tuple[str, ...]) -> list:
+    """Return the float fields of a message, each a real number (else _NotHandled)."""
+    fields = _fields(obj)
+    values = [_get(fields, name) for name in names]
+    for v in values:
+        if not isinstance(v, (float, int, np.floating, np.integer)):
+            raise _NotHandled
+    return values
+
+
+#: The Marker fields the node leaves at their defaults: a marker that sets any of them is
+#: not handled (the general encoder fills the defaults of the absent ones from the schema).
+_MARKER_DEFAULTED = ('lifetime', 'frame_locked', 'points', 'colors', 'texture_resource',
+                     'texture', 'uv_coordinates', 'text', 'mesh_resource', 'mesh_file',
+                     'mesh_use_embedded_materials')
+_XYZ = ('x', 'y', 'z')
+_XYZW = ('x', 'y', 'z', 'w')
+_RGBA = ('r', 'g', 'b', 'a')
+
+
+def _marker_defaults() -> bytes:
+    """
+    Return the bytes of the defaulted Marker fields, from a 4-aligned offset.
+
+    They follow the colour (four float32), so they always start 4-aligned, and hold nothing
+    aligned to 8: the same bytes for every marker.
+    """
+    out = bytearray(HEADER_LE)
+    _put_int32(out, 0)  # lifetime: builtin_interfaces/Duration
+    _put_uint32(out, 0)
+    out += _U8.pack(0)  # frame_locked
+    _put_uint32(out, 0)  # points[]
+    _put_uint32(out, 0)  # colors[]
+    _put_string(out, '')  # texture_resource
+    _put_header(out, {'stamp': {'sec': 0, 'nanosec': 0}, 'frame_id': ''})  # texture
+    _put_string(out, '')  # texture.format
+    _put_uint32(out, 0)  # texture.data[]
+    _put_uint32(out, 0)  # uv_coordinates[]
+    _put_string(out, '')  # text
+    _put_string(out, '')  # mesh_resource
+    _put_string(out, '')  # mesh_file.filename
+    _put_uint32(out, 0)  # mesh_file.data[]
+    out += _U8.pack(0)  # mesh_use_embedded_materials
+    return bytes(out[len(HEADER_LE):])
+
+
+_MARKER_TAIL = _marker_defaults()
+
+
+def _put_marker(out: bytearray, marker: Any) -> None:
+    m = _fields(marker)
+    for name in _MARKER_DEFAULTED:
+        if m.get(name) is not None:
+            raise _NotHandled
+    _put_header(out, _get(m, 'header'))
+    _put_string(out, _get(m, 'ns'))
+    _put_int32(out, _get(m, 'id'))
+    _put_int32(out, _get(m, 'type'))
+    _put_int32(out, _get(m, 'action'))
+    pose = _fields(_get(m, 'pose'))
+    values = (_reals(_get(pose, 'position'), _XYZ) + _reals(_get(pose, 'orientation'), _XYZW)
+              + _reals(_get(m, 'scale'), _XYZ))
+    color = _reals(_get(m, 'color'), _RGBA)
+    out += bytes(-(len(out) - 4) % 8)
+    out += _POSE_AND_SCALE.pack(*values)  # Pose and Vector3: float64s, 8-aligned, 80 bytes
+    out += _COLOR.pack(*color)
+    out += _MARKER_TAIL
+
+
+def _encode_marker_array(msg: Any) -> bytearray:
+    fields = _fields(msg)
+    markers = _sequence(_get(fields, 'markers'))
+    out = bytearray(HEADER_LE)
+    out += _U32.pack(len(markers))
+    for marker in markers:
+        _put_marker(out, marker)
+    return out
+
+
 #: type name -> encoder of a dict or SimpleNamespace message (raises _NotHandled).
 ENCODERS: dict[str, Callable[[Any], bytearray]] = {
     FLOAT64_MULTI_ARRAY: _encode_float64_multi_array,
@@ -335,10 +479,13 @@ def encode(type_name: str, msg: Any) -> bytes | None:
     Return a message serialized as mcap-ros2-support's writer does, or None.
 
     :param type_name: ``pkg/msg/Type``.
-    :param msg: a dict or SimpleNamespace message (nested fields alike).
+    :param msg: a dict or SimpleNamespace message (nested fields alike), or a
+        :class:`SerializedArray` (its bytes, for a Float64MultiArray).
     :return: the CDR bytes, or None when the type or the message is not one this encoder
         handles with certainty (then use the general encoder).
     """
+    if type(msg) is SerializedArray:  # serialized already
+        return msg.raw if type_name == FLOAT64_MULTI_ARRAY else None
     encoder = ENCODERS.get(type_name)
     if encoder is None:
         return None
@@ -348,5 +495,25 @@ def encode(type_name: str, msg: Any) -> bytes | None:
         return None
 
 
-__all__ = ['CdrError', 'CdrMessage', 'decode', 'DECODERS', 'encode', 'ENCODERS',
-           'HEADER_LE']
+def encode_marker_array(msg: Any) -> bytes | None:
+    """
+    Return a visualization_msgs/MarkerArray serialized as mcap-ros2-support's writer does, or None.
+
+    The node's markers (:func:`compliance_planner.outputs.markers_message`): every marker
+    with its header, ``ns``, ``id``, ``type``, ``action``, ``pose``, ``scale`` and ``color``
+    set, the other fields absent (their defaults); as :func:`encode`, only dicts and
+    ``SimpleNamespace`` objects with strings as ``str``, integers as ints and floats as real
+    numbers, else None. (Not one of :data:`ENCODERS`: :func:`encode` leaves MarkerArrays to
+    the general encoder.)
+
+    :param msg: a dict or SimpleNamespace MarkerArray (nested fields alike).
+    :return: the CDR bytes, or None.
+    """
+    try:
+        return bytes(_encode_marker_array(msg))
+    except (_NotHandled, struct.error, OverflowError, UnicodeEncodeError):
+        return None
+
+
+__all__ = ['CdrError', 'CdrMessage', 'decode', 'DECODERS', 'encode', 'encode_marker_array',
+           'ENCODERS', 'HEADER_LE', 'MARKER_ARRAY', 'SerializedArray']

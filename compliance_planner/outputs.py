@@ -23,7 +23,9 @@ The functions take a :class:`MessageKit`, the message constructors to fill:
 :func:`rclpy_kit` (the generated rclpy classes; imports them on first use) or
 :func:`plain_kit` (:class:`PlainMessage` objects holding only the fields set here, which
 :class:`~compliance_planner.bag_io.BagRecorder` encodes, the other fields taking their
-defaults). This module imports no rclpy itself.
+defaults). A step's Float64MultiArrays also come serialized (:meth:`StepMessages.serialized`,
+:class:`Float64ArrayEncoder`): the replay's messages are their CDR bytes. This module imports
+no rclpy itself.
 
 Topics (relative, as the node creates them): :func:`finger_topic` of :data:`FINGER_OUTPUTS`
 and :data:`DAMPING_OUTPUTS`, :data:`ACHIEVED_TOPIC`, :data:`DIAGNOSTICS_TOPIC`,
@@ -36,6 +38,7 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+import compliance_planner.cdr as cdr
 import compliance_planner.conversions as conv
 from compliance_planner.node_logic import (
     ERROR, FingerOutput, OK, STALE, Status, StepOutput, stiffness_ellipsoid, WARN,
@@ -177,6 +180,21 @@ def plain_kit() -> MessageKit:
     return _PLAIN_KIT
 
 
+def plain_serialize(msg: Any) -> bytes:
+    """
+    Return a :class:`PlainMessage` Float64MultiArray's CDR bytes, as BagRecorder writes it.
+
+    The serializer of :class:`Float64ArrayEncoder` for the :func:`plain_kit` messages
+    (:func:`compliance_planner.cdr.encode`, mcap-ros2-support's bytes).
+
+    :raises ValueError: if the message is not one the fast encoder handles.
+    """
+    raw = cdr.encode(cdr.FLOAT64_MULTI_ARRAY, msg)
+    if raw is None:
+        raise ValueError('not a Float64MultiArray that compliance_planner.cdr encodes')
+    return raw
+
+
 def matrix_message(kit: MessageKit, rows: int, cols: int, *, row_label: str,
                    col_label: str) -> Any:
     """Return a Float64MultiArray with a row-major ``rows`` x ``cols`` layout, no data yet."""
@@ -298,6 +316,10 @@ class Float64ArrayEncoder:
     as native float64: ``data`` is the last field, its length is in the prefix. The
     constructor checks that with two serializations, so a layout this does not hold for
     raises instead of encoding wrongly.
+
+    :ivar size: the number of values.
+    :ivar layout: the template's layout (what :meth:`message` hands out).
+    :ivar data_start: offset of the first value in the bytes.
     """
 
     def __init__(self, template: Any, size: int, serialize: Callable[[Any], bytes]) -> None:
@@ -310,7 +332,9 @@ class Float64ArrayEncoder:
         :raises ValueError: if the serialization does not end with the data.
         """
         self.size = int(size)
+        self.layout = template.layout
         spans, data_start = _padding([d.label for d in template.layout.dim])
+        self.data_start = data_start
         probe = np.arange(1.0, self.size + 1.0)
         for values in (probe, np.zeros(self.size)):
             template.data = conv.to_double_array(values)
@@ -336,6 +360,15 @@ class Float64ArrayEncoder:
         if a.size != self.size:
             raise ValueError(f'expected {self.size} values, got {a.size}')
         return self._prefix + a.tobytes()
+
+    def message(self, values: Any) -> cdr.SerializedArray:
+        """
+        Return the serialized message with these values, with its layout and data readable.
+
+        :param values: ``size`` floats (any array shape, taken row-major).
+        :raises ValueError: for another number of values.
+        """
+        return cdr.SerializedArray(self.encode(values), self.layout, self.data_start)
 
 
 class FingerEncoders:
@@ -365,6 +398,16 @@ class FingerEncoders:
         """Return the three messages' bytes, in publish order."""
         return (self.cartesian.encode(cartesian), self.joint.encode(joint),
                 self.diagonal.encode(diagonal))
+
+    def messages(self, cartesian: Any, joint: Any, diagonal: Any
+                 ) -> tuple[cdr.SerializedArray, cdr.SerializedArray, cdr.SerializedArray]:
+        """
+        Return the three messages serialized (:meth:`Float64ArrayEncoder.message`), in order.
+
+        :raises ValueError: if an array has another number of values than its layout.
+        """
+        return (self.cartesian.message(cartesian), self.joint.message(joint),
+                self.diagonal.message(diagonal))
 
 
 def achieved_message(kit: MessageKit) -> Any:
@@ -397,17 +440,25 @@ class StepMessages:
 
     The node publishes the fingers' three stiffness messages finger by finger, then the three
     damping messages of every finger that has a damping (:func:`published_dampings`), then
-    ``~/achieved_stiffness``; :meth:`messages` returns them in that order.
+    ``~/achieved_stiffness``; :meth:`messages` returns them in that order, :meth:`serialized`
+    too, each message serialized already.
     """
 
-    def __init__(self, kit: MessageKit, joints: Mapping[str, Sequence[str]]) -> None:
+    def __init__(self, kit: MessageKit, joints: Mapping[str, Sequence[str]], *,
+                 serialize: Callable[[Any], bytes] = plain_serialize) -> None:
         """
         Build the messages of every finger.
 
         :param kit: message constructors.
         :param joints: finger -> its joints, in finger order.
+        :param serialize: message of the kit -> CDR bytes, for :meth:`serialized` (default
+            :func:`plain_serialize`, for the :func:`plain_kit`).
         """
         self._kit = kit
+        self._joints = {f: tuple(j) for f, j in joints.items()}
+        self._serialize = serialize
+        self._encoders: dict[str, FingerEncoders | None] | None = None  # built on first use
+        self._achieved_encoder: Float64ArrayEncoder | None = None
         self.fingers = {f: FingerMessages(kit, j) for f, j in joints.items()}
         self.topics = {f: tuple(finger_topic(f, n) for n in FINGER_OUTPUTS) for f in joints}
         self.damping = {f: FingerMessages(kit, j) for f, j in joints.items()}
@@ -437,6 +488,71 @@ class StepMessages:
             msg.layout = self.achieved.layout
         items.append((ACHIEVED_TOPIC, fill_achieved(msg, out)))
         return items
+
+    def _build_encoders(self) -> dict[str, 'FingerEncoders | None']:
+        """Return finger -> its encoders (None where a layout does not serialize as expected)."""
+        encoders = {}
+        for f, joints in self._joints.items():
+            try:
+                encoders[f] = FingerEncoders(self._kit, joints, self._serialize)
+            except (ValueError, TypeError):
+                encoders[f] = None
+        try:
+            self._achieved_encoder = Float64ArrayEncoder(achieved_message(self._kit), 36,
+                                                         self._serialize)
+        except (ValueError, TypeError):
+            self._achieved_encoder = None
+        return encoders
+
+    def serialized(self, out: StepOutput, *,
+                   dampings: Mapping[str, Any] | None = None) -> list[tuple[str, Any]]:
+        """
+        Return (relative topic, message) for a step as :meth:`messages` with ``fresh=True``.
+
+        The same topics, order, layouts and values, each message serialized already: a
+        :class:`~compliance_planner.cdr.SerializedArray` holding the bytes
+        :class:`~compliance_planner.bag_io.BagRecorder` writes for the message
+        :meth:`messages` returns (:class:`FingerEncoders`). A finger whose arrays do not have
+        their layout's sizes gets the messages of :meth:`messages` instead.
+
+        :param out: the step.
+        :param dampings: the step's dampings, as for :meth:`messages`.
+        """
+        encoders = self._encoders
+        if encoders is None:
+            encoders = self._encoders = self._build_encoders()
+        items = []
+        for f in out.fingers:
+            finger = f.finger
+            items += zip(self.topics[finger], self._triple(
+                encoders.get(finger), self.fingers[finger], f.stiffness, f.joint_stiffness,
+                f.joint_stiffness_diagonal))
+        for finger, d in published_dampings(dampings):
+            items += zip(self.damping_topics[finger], self._triple(
+                encoders.get(finger), self.damping[finger], d.fingertip_damping,
+                d.joint_damping, d.joint_damping_diagonal))
+        msg = None
+        if self._achieved_encoder is not None:
+            try:
+                msg = self._achieved_encoder.message(out.achieved_stiffness)
+            except ValueError:
+                msg = None
+        if msg is None:
+            msg = self._kit.float64_multi_array()
+            msg.layout = self.achieved.layout
+            fill_achieved(msg, out)
+        items.append((ACHIEVED_TOPIC, msg))
+        return items
+
+    @staticmethod
+    def _triple(encoders: 'FingerEncoders | None', messages: FingerMessages, cartesian: Any,
+                joint: Any, diagonal: Any) -> tuple[Any, Any, Any]:
+        if encoders is not None:
+            try:
+                return encoders.messages(cartesian, joint, diagonal)
+            except ValueError:
+                pass
+        return messages.fill_values(cartesian, joint, diagonal, fresh=True)
 
 
 def diagnostics_stamp_ns(last_output: StepOutput | None, now_ns: int) -> int:
@@ -527,5 +643,5 @@ __all__ = ['ACHIEVED_TOPIC', 'achieved_message', 'DAMPING_OUTPUTS', 'diagnostics
            'diagnostics_stamp_ns', 'DIAGNOSTICS_TOPIC', 'fill_achieved', 'finger_topic',
            'FINGER_OUTPUTS', 'FingerEncoders', 'FingerMessages', 'Float64ArrayEncoder',
            'LEVELS', 'markers_message', 'MARKERS_TOPIC', 'MessageKit', 'MIN_MARKER_RADIUS',
-           'plain_kit', 'PlainMessage', 'published_dampings', 'rclpy_kit', 'resolve_topic',
-           'StepMessages']
+           'plain_kit', 'plain_serialize', 'PlainMessage', 'published_dampings', 'rclpy_kit',
+           'resolve_topic', 'StepMessages']

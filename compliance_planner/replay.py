@@ -36,13 +36,16 @@ Both write OUT.mcap (the inputs, then the outputs under the node's topic names) 
 summary; if IN.mcap holds outputs already, the largest deviation from them.
 """
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+import gc
 import io
 import math
+from operator import itemgetter
 from pathlib import Path
 import sys
 import time
-from typing import Any, BinaryIO, Iterable
+from typing import Any, BinaryIO, Iterable, Iterator
 
 import compliance_planner.bag_io as bag_io
 import compliance_planner.conversions as conv
@@ -52,6 +55,7 @@ from compliance_planner.damping_outputs import (
 from compliance_planner.errors import CompliancePlannerError, InputError
 import compliance_planner.outputs as outputs
 import numpy as np
+
 
 #: Topics of the node's outputs compared against the goldens (plan outputs, no wall-clock).
 PLAN_OUTPUTS = bag_io.FINGER_OUTPUTS + bag_io.DAMPING_OUTPUTS
@@ -73,7 +77,10 @@ class ReplaySummary:
     :ivar deviation_by_topic: topic -> largest absolute difference.
     :ivar mismatches: count mismatches or non-numeric differences, described.
     :ivar bag_duration_s: recorded duration of the inputs, s.
-    :ivar wall_time_s: time the replay took, s.
+    :ivar wall_time_s: time the replay took, s (the replay loop: not reading, writing or
+        comparing).
+    :ivar read_time_s: time reading IN took, s (offline replay; not in :meth:`to_dict`).
+    :ivar write_time_s: time writing OUT took, s (offline replay; not in :meth:`to_dict`).
     """
 
     messages_in: int = 0
@@ -88,6 +95,8 @@ class ReplaySummary:
     mismatches: list[str] = field(default_factory=list)
     bag_duration_s: float = 0.0
     wall_time_s: float = 0.0
+    read_time_s: float = 0.0
+    write_time_s: float = 0.0
 
     @property
     def speed(self) -> float:
@@ -194,11 +203,13 @@ class OfflineNode:
     :meth:`feed` takes one recorded input and returns what the node publishes in that
     callback, as (topic, log time ns, message); :meth:`advance` runs the node's timers due up
     to a time (watchdog or publish timer, diagnostics, markers, in the node's creation order;
-    they start at the first message). Messages are :class:`~compliance_planner.outputs.
-    PlainMessage` objects built by :mod:`compliance_planner.outputs`, the node's translation:
-    each step's stiffness, damping (:attr:`damping`, the node's ``DampingOutputs``) and
-    achieved stiffness messages, in the node's publish order; ``/diagnostics`` with the damping
-    values and errors the node adds (not its adapters' statuses: no adapter runs offline).
+    they start at the first message). Messages are built by :mod:`compliance_planner.outputs`,
+    the node's translation: each step's stiffness, damping (:attr:`damping`, the node's
+    ``DampingOutputs``) and achieved stiffness messages, in the node's publish order, as
+    :class:`~compliance_planner.cdr.SerializedArray` objects (their CDR bytes, with
+    ``layout`` and ``data``: ``outputs.StepMessages.serialized``); ``/diagnostics`` with the
+    damping values and errors the node adds (not its adapters' statuses: no adapter runs
+    offline) and ``~/markers`` as :class:`~compliance_planner.outputs.PlainMessage` objects.
     """
 
     def __init__(self, params_file: str | Path, *, node_name: str = bag_io.NODE_NAME) -> None:
@@ -249,7 +260,7 @@ class OfflineNode:
             self.infeasible += 1
         dampings = self.damping.compute_step(out.fingers)  # as the node, after the stiffness
         sent = [self._emit(topic, t_ns, msg)
-                for topic, msg in self._messages.messages(out, fresh=True, dampings=dampings)]
+                for topic, msg in self._messages.serialized(out, dampings=dampings)]
         self.steps.append(StepRecord(t_ns, self._cause, out.planned, out.feasible,
                                      all(f.target_reached for f in out.fingers), sent))
         self._last_output = out
@@ -515,8 +526,33 @@ def _decoded(items: list[tuple[str, int, Any]], node_name: str) -> dict[str, lis
 # --- offline replay -----------------------------------------------------------------------
 
 
+@contextmanager
+def _gc_paused() -> Iterator[None]:
+    """
+    Pause the cyclic garbage collector while a bag is read into memory.
+
+    Reading keeps every decoded message -- about ten objects per JointState, 750 000 for a
+    60 s bag at 1 kHz -- and makes no reference cycles, yet the collector would traverse the
+    growing heap again and again (half the reading time). Reference counting frees
+    everything as usual; the collector runs again afterwards.
+    """
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+
+
 def _split_inputs(source, summary: ReplaySummary, node_name: str):
     """Return (inputs in order, recorded outputs by topic) and note skipped topics."""
+    with _gc_paused():
+        return _split(source, summary, node_name)
+
+
+def _split(source, summary: ReplaySummary, node_name: str):
     inputs = []
     recorded = {}
     types = {info.topic: info for info in bag_io.list_topics(source)}
@@ -550,14 +586,28 @@ def read_inputs(source: str | Path | BinaryIO, *, node_name: str = bag_io.NODE_N
 
 def write_out(out: str | Path | BinaryIO, inputs, produced: list[tuple[str, int, Any]], *,
               node_name: str, metadata: dict[str, str], copy_inputs: bool = True) -> None:
-    """Write OUT.mcap: the inputs (CDR as recorded) and the outputs, in log-time order."""
+    """
+    Write OUT.mcap: the inputs (CDR as recorded) and the outputs, in log-time order.
+
+    At equal log times the inputs come first, each list in its own order: a stable sort by
+    log time of the inputs followed by the outputs (a merge, when both are in log-time order
+    already, as the offline replay's are).
+
+    :param inputs: the inputs (``topic``, ``log_time`` and ``data``, as BagMessages have).
+    :param produced: the outputs, (topic, log time ns, message or CDR bytes).
+    """
+    _write(out, [(m.topic, m.log_time, m.data) for m in inputs] if copy_inputs else [],
+           produced, node_name=node_name, metadata=metadata)
+
+
+def _write(out: str | Path | BinaryIO, inputs: list[tuple[str, int, bytes]],
+           produced: list[tuple[str, int, Any]], *, node_name: str,
+           metadata: dict[str, str]) -> None:
+    """Write :func:`write_out`'s OUT.mcap from the inputs as (topic, log time, CDR bytes)."""
+    merged = inputs + produced
+    merged.sort(key=itemgetter(1))
     with bag_io.BagRecorder(out, node_name=node_name, metadata=metadata) as rec:
-        merged = ([(m.log_time, 0, i, m.topic, m.data) for i, m in enumerate(inputs)]
-                  if copy_inputs else [])
-        merged += [(t, 1, i, topic, msg) for i, (topic, t, msg) in enumerate(produced)]
-        merged.sort(key=lambda x: (x[0], x[1], x[2]))
-        for t, _, _, topic, msg in merged:
-            rec.write(topic, msg, t)
+        rec.write_many(merged)
 
 
 def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,
@@ -575,24 +625,33 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
         :attr:`~OfflineNode.steps` afterwards).
     :return: the summary.
     """
+    start = time.perf_counter()
     summary, inputs, recorded = read_inputs(source, node_name=node_name)
+    summary.read_time_s = time.perf_counter() - start
     node = node or OfflineNode(params_file, node_name=node_name)
+    # what OUT.mcap needs of the inputs; each decoded input is let go once fed (the garbage
+    # collector, which runs in the loop, need not traverse the fed ones)
+    records = [(m.topic, m.log_time, m.data) for m in inputs]
     start = time.perf_counter()  # the replay loop only: not reading, model loading, writing
     produced: list[tuple[str, int, Any]] = []
-    for i, m in enumerate(inputs):
+    for i in range(len(inputs)):
+        m = inputs[i]
+        inputs[i] = None
         produced += node.advance(m.log_time)
         produced += node.feed(m.topic, m.message, m.log_time, index=i)
     summary.wall_time_s = time.perf_counter() - start
-    summary.messages_in = len(inputs)
+    summary.messages_in = len(records)
     summary.messages_out = len(produced)
     summary.plans = node.core.plan_count
     summary.rejected = node.core.rejected_count
     summary.infeasible = node.infeasible
-    if inputs:
-        summary.bag_duration_s = (inputs[-1].log_time - inputs[0].log_time) / 1e9
+    if records:
+        summary.bag_duration_s = (records[-1][1] - records[0][1]) / 1e9
     if out is not None:
-        write_out(out, inputs, produced, node_name=node_name, copy_inputs=copy_inputs,
-                  metadata={'replay': 'offline', 'params': Path(params_file).name})
+        start = time.perf_counter()
+        _write(out, records if copy_inputs else [], produced, node_name=node_name,
+               metadata={'replay': 'offline', 'params': Path(params_file).name})
+        summary.write_time_s = time.perf_counter() - start
     if recorded:
         compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
                         _decoded(produced, node_name), summary)
