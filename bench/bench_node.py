@@ -23,7 +23,11 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
 2. Load: desired stiffness and joint states at ``--rate`` Hz for ``--seconds`` s; plans
    completed (``~/achieved_stiffness`` is the last message of each plan), dropped updates
    (desired sent minus plans; inputs keep only the latest, so an overloaded node drops) and
-   the node's CPU (utime + stime from /proc, in cores).
+   the node's CPU (utime + stime from /proc, in cores). Run twice: with nothing but
+   ``~/achieved_stiffness`` subscribed (``load_1khz``, the goal's; the node computes no
+   damping then, ``damping.compute`` ``on_demand``), and with per-joint PD controllers
+   listening to every finger's ``joint_stiffness_diagonal`` and ``joint_damping_diagonal``
+   (``load_1khz_per_joint_controllers``: the damping is computed as well).
 
 Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
 its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
@@ -208,41 +212,55 @@ def _measure(args, node_proc, echo_proc) -> dict:
     for s in subs:
         node.destroy_subscription(s)
     spin_until(lambda: False, 0.3)
-    sent = {'desired': 0}
-    stop = threading.Event()
 
-    def pace():
-        period = 1.0 / args.rate
-        t_next = time.perf_counter()
-        i = 0
-        while not stop.is_set():
-            t_next += period
-            desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
-            pub_d.publish(desired)
-            pub_js.publish(js)
-            sent['desired'] += 1
-            i += 1
-            delay = t_next - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
+    def load_run():
+        sent = {'desired': 0}
+        stop = threading.Event()
 
-    plans0 = count['achieved']
-    cpu0, wall0 = cpu_seconds(node_proc.pid), time.perf_counter()
-    th = threading.Thread(target=pace, daemon=True)
-    th.start()
-    spin_until(lambda: False, args.seconds)
-    stop.set()
-    th.join()
-    cpu1, wall1 = cpu_seconds(node_proc.pid), time.perf_counter()
-    spin_until(lambda: False, 0.5)  # drain
-    plans = count['achieved'] - plans0
-    load = {'rate_hz': args.rate, 'seconds': round(wall1 - wall0, 3),
-            'desired_sent': sent['desired'], 'joint_states_sent': sent['desired'],
-            'plans_published': plans, 'dropped_updates': max(0, sent['desired'] - plans),
-            'node_cpu_cores': (cpu1 - cpu0) / (wall1 - wall0)}
+        def pace():
+            period = 1.0 / args.rate
+            t_next = time.perf_counter()
+            i = 0
+            while not stop.is_set():
+                t_next += period
+                desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
+                pub_d.publish(desired)
+                pub_js.publish(js)
+                sent['desired'] += 1
+                i += 1
+                delay = t_next - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+
+        plans0 = count['achieved']
+        cpu0, wall0 = cpu_seconds(node_proc.pid), time.perf_counter()
+        th = threading.Thread(target=pace, daemon=True)
+        th.start()
+        spin_until(lambda: False, args.seconds)
+        stop.set()
+        th.join()
+        cpu1, wall1 = cpu_seconds(node_proc.pid), time.perf_counter()
+        spin_until(lambda: False, 0.5)  # drain
+        plans = count['achieved'] - plans0
+        return {'rate_hz': args.rate, 'seconds': round(wall1 - wall0, 3),
+                'desired_sent': sent['desired'], 'joint_states_sent': sent['desired'],
+                'plans_published': plans, 'dropped_updates': max(0, sent['desired'] - plans),
+                'node_cpu_cores': (cpu1 - cpu0) / (wall1 - wall0)}
+
+    load = load_run()
+    # again with per-joint PD controllers listening: joint_stiffness_diagonal and
+    # joint_damping_diagonal of every finger (the node then computes the damping too)
+    pd_subs = [node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}', bump('pd'), 10)
+               for f in grasp['fingers']
+               for n in ('joint_stiffness_diagonal', 'joint_damping_diagonal')]
+    count['pd'] = 0
+    assert spin_until(lambda: all(s.get_publisher_count() for s in pd_subs), 10.0)
+    pd0 = count['pd']
+    load_pd = load_run()
+    load_pd['pd_messages_received'] = count['pd'] - pd0
     node.destroy_node()
     rclpy.try_shutdown()
-    return {'latency': latency, 'load_1khz': load}
+    return {'latency': latency, 'load_1khz': load, 'load_1khz_per_joint_controllers': load_pd}
 
 
 def _full(values):

@@ -277,11 +277,11 @@ def guard_gain(field_name: str, K: FloatArray) -> tuple[FloatArray | None, str |
     if float(np.abs(K - K.T).max()) > GUARD_RTOL * scale:
         return None, f'{field_name}: not symmetric'
     S = 0.5 * (K + K.T)
-    w_min = float(np.linalg.eigvalsh(S)[0])
+    w, V = np.linalg.eigh(S)  # one decomposition decides and, for roundoff, clips
+    w_min = float(w[0])
     if w_min < -1e-6 * scale:
         return None, f'{field_name}: not positive semi-definite (eigenvalue {w_min:.6g})'
     if w_min < 0.0:
-        w, V = np.linalg.eigh(S)
         S = (V * np.maximum(w, 0.0)) @ V.T
         S = 0.5 * (S + S.T)
     return S, None
@@ -347,7 +347,10 @@ def parse_stiffness_values(field_name: str, values: FloatArray, *, n: int = 6) -
         raise InputError(f'{field_name}[{i}]', f'non-finite value {v[i]}')
     if v.size == n_tri:
         return elements_to_symmetric(v, n)
-    return check_symmetric(field_name, v.reshape(n, n))
+    K = v.reshape(n, n)
+    if not (K - K.T).any():  # exactly symmetric: check_symmetric would return K itself
+        return K.copy()
+    return check_symmetric(field_name, K)
 
 
 def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
@@ -381,6 +384,30 @@ def stiffness_ellipsoid(K: FloatArray) -> tuple[FloatArray, FloatArray]:
     if np.linalg.det(V) < 0:
         V[:, 2] = -V[:, 2]
     return np.maximum(w, 0.0), V
+
+
+def object_stiffness_map(center: Pose, points: Sequence[FloatArray]) -> FloatArray:
+    """
+    Return T, shape (36, 9 F), with ``K_o = T @ [vec K_f,1, ..., vec K_f,F]`` (eq. 5, row-major).
+
+    :func:`object_stiffness` as one linear map of the fingertip stiffnesses for fixed contact
+    points and compliance frame: with ``G_i = R H_i`` (3, 6), ``K_o = sum_i G_i^T K_f,i G_i``
+    and ``vec(G^T K G) = (G^T kron G^T) vec(K)``. Symmetrize the result as
+    :func:`object_stiffness` does.
+
+    :param center: the compliance frame in the base frame.
+    :param points: contact points, base frame, m.
+    """
+    R = center.rotation
+    r = (np.asarray(points, dtype=float).reshape(-1, 3) - center.position) @ R
+    F = r.shape[0]
+    H = np.zeros((F, 3, 6))  # H_i = [I, -[r_i]x]: fingertip motion per object twist
+    H[:, [0, 1, 2], [0, 1, 2]] = 1.0
+    H[:, 0, 4], H[:, 0, 5], H[:, 1, 5] = r[:, 2], -r[:, 1], r[:, 0]
+    H[:, 1, 3], H[:, 2, 3], H[:, 2, 4] = -r[:, 2], r[:, 1], -r[:, 0]
+    G = R @ H  # (F, 3, 6), base-frame fingertip motion
+    # T[p, q, i, j, k] = G_i[j, p] G_i[k, q]: (G^T K G)[p, q] = sum_jk G[j, p] K[j, k] G[k, q]
+    return np.einsum('ijp,ikq->pqijk', G, G).reshape(36, 9 * F)
 
 
 def object_stiffness(center: Pose, points: Sequence[FloatArray], K_fs: Sequence[FloatArray]
@@ -498,13 +525,16 @@ def guard_gains(field_names: Sequence[str], Ks: Sequence[FloatArray]
             common &= (scale > 0.0) & (np.abs(K - Kt).max(axis=(1, 2)) <= GUARD_RTOL * scale)
         S = 0.5 * (K + Kt)
         w_min = np.full(len(idx), -np.inf)
-        if common.any():
-            w_min[common] = np.linalg.eigvalsh(S[common])[:, 0]
+        rows = np.flatnonzero(common)
+        if rows.size:  # guard_gain's one eigh, stacked
+            w, V = np.linalg.eigh(S[rows])
+            w_min[rows] = w[:, 0]
         common &= w_min >= -1e-6 * scale
         clip = common & (w_min < 0.0)
         if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
-            w, V = np.linalg.eigh(S[clip])
-            C = (V * np.maximum(w, 0.0)[:, None, :]) @ V.transpose(0, 2, 1)
+            sel = clip[rows]
+            Wc, Vc = w[sel], V[sel]
+            C = (Vc * np.maximum(Wc, 0.0)[:, None, :]) @ Vc.transpose(0, 2, 1)
             S[clip] = 0.5 * (C + C.transpose(0, 2, 1))
         for row, i in enumerate(idx):
             out[i] = (S[row].copy(), None) if common[row] else guard_gain(field_names[i], Ks[i])
@@ -516,10 +546,11 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     Return the symmetrized setpoints when all of them are clearly safe, else None.
 
     One stacked check: same joint count, all finite, the largest asymmetry within
-    ``GUARD_RTOL`` of the smallest matrix scale, no negative diagonal gain, no negative
-    eigenvalue (one eigvalsh of the block diagonals [K_f, K_theta]). Passing it implies that
-    :func:`guard_gain` and :func:`guard_diagonal` return exactly these matrices and gains;
-    None sends the caller to them.
+    ``GUARD_RTOL`` of the smallest matrix scale, no negative diagonal gain, and every block of
+    the block diagonals [K_f, K_theta] clearly positive definite (one Cholesky,
+    :func:`_certainly_positive`). Passing it implies that :func:`guard_gain` and
+    :func:`guard_diagonal` return exactly these matrices and gains; None (a singular block:
+    a spring at 0) sends the caller to them.
     """
     if not setpoints:
         return []
@@ -535,8 +566,8 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
         M[i, 3:, 3:] = s.joint_stiffness
     d = np.array([s.diagonal for s in setpoints], dtype=float)
     A = np.abs(M)
-    scale = min(float(A[:, :3, :3].max(axis=(1, 2)).min()),
-                float(A[:, 3:, 3:].max(axis=(1, 2)).min()))
+    s_f, s_t = A[:, :3, :3].max(axis=(1, 2)), A[:, 3:, 3:].max(axis=(1, 2))
+    scale = min(float(s_f.min()), float(s_t.min()))
     Mt = M.transpose(0, 2, 1)
     # NaN fails every comparison; a zero matrix (scale 0) is left to guard_gain
     if not (float(A.sum()) + float(np.abs(d).sum()) < math.inf and scale > 0.0
@@ -544,10 +575,37 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
             and float(d.min()) >= 0.0):
         return None
     B = 0.5 * (M + Mt)
-    if not float(np.linalg.eigvalsh(B)[:, 0].min()) >= 0.0:
-        return None
-    return [_Setpoint(B[i, :3, :3].copy(), B[i, 3:, 3:].copy(), np.maximum(d[i], 0.0))
-            for i in range(F)]
+    if not _certainly_positive(B, s_f, s_t):
+        return None  # a block singular or close to it: guard_gain decides (one eigh each)
+    K_f, K_t, d = B[:, :3, :3].copy(), B[:, 3:, 3:].copy(), np.maximum(d, 0.0)
+    return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
+
+
+#: Margin of the Cholesky certificate of :func:`_certainly_positive`, relative to each block's
+#: largest magnitude.
+PD_MARGIN = 1e-9
+
+
+def _certainly_positive(B: FloatArray, s_f: FloatArray, s_t: FloatArray) -> bool:
+    """
+    Return True when every block of the block diagonals B = [K_f, K_theta] is clearly PD.
+
+    A Cholesky factor of ``B - PD_MARGIN * s * I`` (s = each block's largest magnitude before
+    symmetrizing: ``s_f`` of the K_f blocks, ``s_t`` of the K_theta blocks, shape (F,))
+    proves ``lambda_min(B) >= PD_MARGIN * s`` up to the factorization's backward error (about
+    n eps s), so the eigenvalues :func:`guard_gain` computes cannot fall below zero either.
+    False (a singular block: a spring at 0) leaves the decision to :func:`guard_gain`.
+    """
+    F, N = B.shape[:2]
+    C = B.copy()
+    diag = C.reshape(F, N * N)[:, ::N + 1]  # a view of each matrix's diagonal
+    diag[:, :3] -= PD_MARGIN * s_f[:, None]
+    diag[:, 3:] -= PD_MARGIN * s_t[:, None]
+    try:
+        np.linalg.cholesky(C)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def guard_diagonals(field_names: Sequence[str], ds: Sequence[FloatArray]
@@ -618,6 +676,7 @@ class PlannerCore:
         self._last_stamp = 0
         self._finger_notes: dict[str, tuple[int, str]] = {}
         self._planner_note: tuple[int, str] = (OK, 'waiting for inputs')
+        self._achieved_map: tuple | None = None  # (points, centre) key, object_stiffness_map
         self._guard_errors: dict[str, str] = {}
         self._jacobians: dict[str, FloatArray] = {}
         self._jac_cache: dict[str, tuple] = {}
@@ -1379,10 +1438,11 @@ class PlannerCore:
             for (f, _, prev), (_, safe) in zip(ramps, guarded):
                 news[f] = (safe or prev, news[f][1])
         outputs = []
-        for f in cfg.fingers:
+        contacts = self._output_contacts()
+        for i, f in enumerate(cfg.fingers):
             new, reached = news[f]
             self._published[f] = new
-            outputs.append(self._finger_output(f, new, reached))
+            outputs.append(self._finger_output(i, f, new, reached, contacts))
         if not (planned or moved or always):
             return None
         self._last_output_time = now
@@ -1447,21 +1507,29 @@ class PlannerCore:
                 out.append((f, _Setpoint(a, b, c)))
         return out
 
-    def _finger_output(self, f: str, s: _Setpoint, reached: bool) -> FingerOutput:
-        i = self._config.fingers.index(f)
-        contacts = self._output_contacts()
-        in_contact = bool(contacts is not None and contacts.in_contact[i]
-                          and not (self._stale and self._config.on_stale != 'hold'))
-        position = None
-        if contacts is not None and contacts.in_contact[i]:
-            position = contacts.positions[i].copy()
-        return FingerOutput(f, tuple(self._config.joints[f]), in_contact, s.stiffness,
+    def _finger_output(self, i: int, f: str, s: _Setpoint, reached: bool,
+                       contacts: _Contacts | None) -> FingerOutput:
+        """Return finger i's output (contacts: :meth:`_output_contacts`)."""
+        cfg = self._config
+        touching = bool(contacts is not None and contacts.in_contact[i])
+        in_contact = touching and not (self._stale and cfg.on_stale != 'hold')
+        position = contacts.positions[i].copy() if touching else None
+        return FingerOutput(f, tuple(cfg.joints[f]), in_contact, s.stiffness,
                             s.joint_stiffness, s.diagonal, position, reached)
 
     def _achieved(self, outputs: Sequence[FingerOutput]) -> FloatArray:
-        pts = [o.position for o in outputs if o.in_contact and o.position is not None]
-        Ks = [o.stiffness for o in outputs if o.in_contact and o.position is not None]
-        return object_stiffness(self._center, pts, Ks)
+        """Return K_o of the outputs (:func:`object_stiffness`, its map kept per geometry)."""
+        on = [o for o in outputs if o.in_contact and o.position is not None]
+        if not on:
+            return np.zeros((6, 6))
+        c = self._center
+        pts = np.array([o.position for o in on], dtype=float)
+        key = (pts.tobytes(), c.position.tobytes(), c.rotation.tobytes())
+        cached = self._achieved_map
+        if cached is None or cached[0] != key:
+            cached = self._achieved_map = (key, object_stiffness_map(c, pts))
+        K_o = (cached[1] @ np.concatenate([o.stiffness.reshape(-1) for o in on])).reshape(6, 6)
+        return 0.5 * (K_o + K_o.T)
 
     def tip_positions(self) -> dict[str, FloatArray]:
         """

@@ -465,7 +465,8 @@ class CompliancePlannerNode(Node):
         """Return whether the damping of a step is needed (``damping.compute``)."""
         if self._damping_always or self._recorder is not None or self._adapters:
             return True
-        return any(pub.get_subscription_count() for pubs in self._damping_pubs.values()
+        # the handles' own count: rclpy's wrapper (a context manager per call) costs 3x
+        return any(pub.handle.get_subscription_count() for pubs in self._damping_pubs.values()
                    for pub in pubs.publishers)
 
     def _publish_damping(self, out: StepOutput) -> dict:

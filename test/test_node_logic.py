@@ -526,6 +526,8 @@ def test_object_stiffness_is_eq5_of_the_grasp_map():
             contacts.append(Contact(f'c{i}', Pose(p, R), 'point_with_friction'))
             blocks.append(R.T @ K @ R)  # the same springs in the contact frame
         K_o = nl.object_stiffness(center, points, K_base)
+        T = nl.object_stiffness_map(center, points)
+        assert T.shape == (36, 9 * n_contacts)
         if not n_contacts:
             assert not K_o.any()
             continue
@@ -533,6 +535,36 @@ def test_object_stiffness_is_eq5_of_the_grasp_map():
                                      include_preload=False)
         assert_allclose(K_o, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
         assert_allclose(K_o, K_o.T, atol=0)
+        # the linear map of the same springs (what PlannerCore._achieved keeps per geometry)
+        K_map = (T @ np.concatenate([K.reshape(-1) for K in K_base])).reshape(6, 6)
+        assert_allclose(K_map, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+def test_cholesky_certificate_only_for_clearly_positive_blocks():
+    rng = np.random.default_rng(5)
+    n = 4
+
+    def block_diag(eig_f, eig_t):
+        B = np.zeros((1, 3 + n, 3 + n))
+        for sl, eig in ((slice(0, 3), eig_f), (slice(3, 3 + n), eig_t)):
+            Q = np.linalg.qr(rng.normal(size=(len(eig), len(eig))))[0]
+            B[0, sl, sl] = (Q * np.asarray(eig)) @ Q.T
+        B = 0.5 * (B + B.transpose(0, 2, 1))
+        A = np.abs(B)
+        return B, A[:, :3, :3].max(axis=(1, 2)), A[:, 3:, 3:].max(axis=(1, 2))
+
+    cases = {  # eigenvalues of K_f, of K_theta -> certified
+        'well conditioned': (([300.0, 200.0, 100.0], [2.0, 1.0, 0.5, 0.05]), True),
+        'a spring at zero': (([300.0, 200.0, 0.0], [2.0, 1.0, 0.5, 0.05]), False),
+        'roundoff below zero': (([300.0, 200.0, -1e-13], [2.0, 1.0, 0.5, 0.05]), False),
+        'under the margin': (([300.0, 200.0, 1e-10], [2.0, 1.0, 0.5, 0.05]), False),
+        'K_theta singular': (([300.0, 200.0, 100.0], [2.0, 1.0, 0.5, 0.0]), False),
+    }
+    for name, ((ef, et), certified) in cases.items():
+        B, s_f, s_t = block_diag(ef, et)
+        assert nl._certainly_positive(B, s_f, s_t) is certified, name
+        if certified:  # what the certificate stands for: eigvalsh finds no negative value
+            assert np.linalg.eigvalsh(B)[:, 0].min() >= nl.PD_MARGIN * 0.5 * 0.05
 
 
 @pytest.mark.parametrize('seed', range(6))
