@@ -30,7 +30,8 @@ timers. No DDS, no rclpy.
 
 ``--live``: the inputs are published over loopback DDS to a running node (or one started with
 ``--start-node``), in lockstep (default) or at the recorded timing, and what the node publishes
-is recorded (:mod:`compliance_planner.replay_live`).
+is recorded (:mod:`compliance_planner.replay_live`); ``--clock`` runs the node on the bag's
+clock (simulated time), so that its outputs reproduce the offline replay's message by message.
 
 Both write OUT.mcap (the inputs, then the outputs under the node's topic names) and print a
 summary; if IN.mcap holds outputs already, the largest deviation from them.
@@ -55,6 +56,58 @@ from compliance_planner.damping_outputs import (
 from compliance_planner.errors import CompliancePlannerError, InputError
 import compliance_planner.outputs as outputs
 import numpy as np
+
+
+def timer_period_ns(rate_hz: float) -> int:
+    """Return the period of a node timer at ``rate_hz`` as rclpy's ``create_timer`` sets it."""
+    return int(float(1.0 / float(rate_hz)) * 1e9)  # rclpy: int(timer_period_sec * S_TO_NS)
+
+
+def timer_periods(params: dict) -> list[int]:
+    """
+    Return the periods (ns) of the node's timers, in the node's creation order.
+
+    The watchdog (``publish.watchdog_rate``; ``publish.rate`` in timer mode), diagnostics
+    (``publish.diagnostics_rate``) and, when ``publish.markers_rate`` > 0, markers timers.
+
+    :param params: the node's parameters (dotted names, defaults filled in).
+    """
+    mode = str(params.get('publish.mode', 'on_input'))
+    rate = float(params['publish.rate'] if mode == 'timer' else params['publish.watchdog_rate'])
+    periods = [timer_period_ns(rate), timer_period_ns(float(params['publish.diagnostics_rate']))]
+    if float(params['publish.markers_rate']) > 0.0:
+        periods.append(timer_period_ns(float(params['publish.markers_rate'])))
+    return periods
+
+
+def first_due(period_ns: int, t_ns: int) -> int:
+    """Return a timer's first due time after ``t_ns``: the next multiple of its period."""
+    return (int(t_ns) // period_ns + 1) * period_ns
+
+
+def timer_due_times(params: dict, input_times: Iterable[int]) -> dict[int, bool]:
+    """
+    Return the clock ticks of a replay on the bag's clock: time -> whether a timer is due.
+
+    The replay's timer model (:meth:`OfflineNode.advance`, and a node on simulated time that
+    started before the bag, as rcl times it): every timer fires at the first input's time,
+    then at each multiple of its period (rcl counts periods from the timer's creation, at clock
+    0, and fires a timer once when the clock passes one or more of its due times). The ticks
+    are the input times and the due times up to the last input.
+
+    :param params: the node's parameters (dotted names, defaults filled in).
+    :param input_times: the inputs' log times, ns, in order.
+    """
+    times = [int(t) for t in input_times]
+    if not times:
+        return {}
+    ticks = dict.fromkeys(times, False)
+    t0, t1 = times[0], times[-1]
+    ticks[t0] = True
+    for period in timer_periods(params):
+        for t in range(first_due(period, t0), t1 + 1, period):
+            ticks[t] = True
+    return ticks
 
 
 #: Topics of the node's outputs compared against the goldens (plan outputs, no wall-clock).
@@ -203,9 +256,11 @@ class OfflineNode:
     :meth:`feed` takes one recorded input and returns what the node publishes in that
     callback, as (topic, log time ns, message); :meth:`advance` runs the node's timers due up
     to a time (watchdog or publish timer, diagnostics, markers, in the node's creation order;
-    they start at the first message). Messages are built by :mod:`compliance_planner.outputs`,
-    the node's translation: each step's stiffness, damping (:attr:`damping`, the node's
-    ``DampingOutputs``) and achieved stiffness messages, in the node's publish order, as
+    each fires at the first message's time, then at the multiples of its period:
+    :func:`timer_due_times`, the timing of a node on the bag's clock). Messages are built by
+    :mod:`compliance_planner.outputs`, the node's translation: each step's stiffness,
+    damping (:attr:`damping`, the node's ``DampingOutputs``) and achieved stiffness messages,
+    in the node's publish order, as
     :class:`~compliance_planner.cdr.SerializedArray` objects (their CDR bytes, with
     ``layout`` and ``data``: ``outputs.StepMessages.serialized``); ``/diagnostics`` with the
     damping values and errors the node adds (not its adapters' statuses: no adapter runs
@@ -225,15 +280,9 @@ class OfflineNode:
         self._messages = outputs.StepMessages(
             self._kit, {f: tuple(self.core.config.joints[f]) for f in self.fingers})
         self._topic = {}  # relative -> resolved names
-        rate = float(params['publish.rate'] if self.mode == 'timer'
-                     else params['publish.watchdog_rate'])
         # [period ns, callback]: the node's timers in creation order
-        self._timers = [[int(round(1e9 / rate)), self._on_timer],
-                        [int(round(1e9 / float(params['publish.diagnostics_rate']))),
-                         self._on_diagnostics_timer]]
-        if float(params['publish.markers_rate']) > 0.0:
-            self._timers.append([int(round(1e9 / float(params['publish.markers_rate']))),
-                                 self._on_markers])
+        callbacks = (self._on_timer, self._on_diagnostics_timer, self._on_markers)
+        self._timers = [list(pc) for pc in zip(timer_periods(params), callbacks)]
         self._next: list[int] | None = None
         self._last_output = None
         self._last_status_key = None
@@ -322,10 +371,11 @@ class OfflineNode:
 
     def advance(self, t_ns: int) -> list[tuple[str, int, Any]]:
         """Run the timers due at or before ``t_ns``; return what they published."""
-        if self._next is None:
-            self._next = [t_ns + period for period, _ in self._timers]
-            return []
         self._cause = None
+        if self._next is None:  # the clock starts: every timer fires (see timer_due_times)
+            for _, callback in self._timers:
+                callback(t_ns)
+            self._next = [first_due(period, t_ns) for period, _ in self._timers]
         while True:
             due = min(self._next)
             if due > t_ns:
@@ -684,8 +734,9 @@ def _cmd_replay(args) -> int:
         try:
             summary = replay_live(args.bag, args.out, params_file=args.params, rate=args.rate,
                                   node_name=args.node_name, timeout=args.timeout,
-                                  start_node=args.start_node, node_args=args.node_arg)
-        except LiveReplayError as exc:
+                                  start_node=args.start_node, node_args=args.node_arg,
+                                  clock=args.clock)
+        except (LiveReplayError, ValueError) as exc:
             print(f'compliance-planner: error: {exc}', file=sys.stderr)
             return EXIT_BAD_INPUT
     else:
@@ -719,6 +770,10 @@ def add_parser(subparsers) -> None:
     p.add_argument('--rate', choices=('fast', 'recorded'), default='fast',
                    help='with --live: fast = lockstep, each input once the node has handled '
                         'the previous one (default); recorded = at the recorded timing')
+    p.add_argument('--clock', action='store_true',
+                   help='with --live (lockstep): run the node on the clock of the bag (/clock '
+                        'ticks at every input and timer time; a node with use_sim_time, which '
+                        '--start-node starts): the outputs then reproduce the offline replay')
     p.add_argument('--start-node', action='store_true',
                    help='with --live: start the node (python -m compliance_planner.planner_node '
                         '--ros-args --params-file PARAMS) instead of connecting to a running one')

@@ -31,14 +31,30 @@ default heartbeat period an acknowledgement takes up to 3 s. ``rate='recorded'``
 their recorded offsets, no barrier (responses are then whatever arrived before the next
 input).
 
-The node runs on its own clock, so its receive times are the wall clock, not the recorded
-ones: rate-limited ramps and staleness play out in wall time and the node's watchdog and
-diagnostics timers tick in wall time. Comparable with the recorded outputs is each plan's
-response: for every input that produced a step's outputs, the last message per plan topic
-(finger stiffness, joint stiffness, diagonal, the three damping topics, achieved stiffness) in
-its response, against the last recorded messages at that input's log time (several inputs at
-one log time take the last recorded sets in order). Equal to 1e-9 when the node's outputs for
-a plan do not depend on timing (no ramp in progress); see test/test_replay_live.py.
+Without ``clock`` the node runs on its own clock, so its receive times are the wall clock,
+not the recorded ones: rate-limited ramps and staleness play out in wall time and the node's
+watchdog and diagnostics timers tick in wall time. Comparable with the recorded outputs is
+then each plan's response: for every input that produced a step's outputs, the last message
+per plan topic (finger stiffness, joint stiffness, diagonal, the three damping topics,
+achieved stiffness) in its response, against the last recorded messages at that input's log
+time (several inputs at one log time take the last recorded sets in order). Equal to 1e-9
+when the node's outputs for a plan do not depend on timing (no ramp in progress).
+
+``clock=True`` (``--clock``, lockstep only) runs the node on the bag's clock, as ``ros2 bag
+play --clock`` does: the node (started here with ``use_sim_time:=true`` and the
+single-threaded executor, or a freshly started one with ``use_sim_time``) gets
+``rosgraph_msgs/Clock`` ticks at every input's log time and at every time one of its timers
+is due (:func:`compliance_planner.replay.timer_due_times`, the offline replay's timer model:
+every timer fires at the first input's time, then at the multiples of its period, as rcl
+times them from a clock that started at 0), each tick followed by a barrier (two when a timer
+is due: the first lets the clock callback run, the second the timers it made ready), and the
+inputs follow their tick. Receive times, ramps, staleness and timers are then the offline
+replay's, so everything the node publishes -- every plan, ramp, damping, marker and
+diagnostics message -- is compared message by message with the recorded outputs, as the
+offline replay compares (:func:`compliance_planner.replay.compare_outputs`): the committed
+goldens are reproduced live. A closing tick at the next diagnostics time after the last
+input makes the node report its final counts; what it publishes then is not recorded.
+See test/test_replay_live.py.
 """
 
 from dataclasses import dataclass, field
@@ -86,6 +102,7 @@ class LiveSummary(ReplaySummary):
 
     responses: list[LiveResponse] = field(default_factory=list)
     rate: str = 'fast'
+    clock: bool = False
 
 
 #: Longest wait for the rest of a plan's outputs once one has arrived, s.
@@ -136,6 +153,9 @@ class _Driver:
                  bag_io.POSE_STAMPED: PoseStamped, bag_io.FLOAT64_MULTI_ARRAY: Float64MultiArray}
         self.publishers = {t: self.node.create_publisher(types[k], t, qos)
                            for t, k in bag_io.INPUT_TOPICS.items()}
+        self.clock_ns = 0  # the last clock tick (clock mode)
+        self.recording = True
+        self._clock_pub = None
         self.finger_topics, self.achieved_topic = _plan_topics(values, node_name)
         self.plan_topics = set(self.finger_topics) | {self.achieved_topic}
         self.received: list[tuple[str, int, bytes, int]] = []  # topic, wall ns, CDR, input
@@ -154,10 +174,11 @@ class _Driver:
         self._request = GetParameters.Request(names=['publish.mode'])
 
     def _on(self, topic: str, data: bytes) -> None:
-        self.received.append((topic, time.time_ns(), data, self.current))
-        if topic in self.plan_topics:
-            self.window[topic] = data
-        elif topic == '/diagnostics':
+        if self.recording:
+            self.received.append((topic, time.time_ns(), data, self.current, self.clock_ns))
+            if topic in self.plan_topics:
+                self.window[topic] = data
+        if topic == '/diagnostics':
             from rclpy.serialization import deserialize_message
             status = _planner_status(deserialize_message(data, self._diag_type))
             if status is not None:
@@ -183,6 +204,34 @@ class _Driver:
             raise LiveReplayError(
                 f'no node answered on {self.client.srv_name} with subscriptions to every '
                 f'input within {self.timeout:g} s (start one, or use --start-node)')
+
+    def use_clock(self) -> None:
+        """Publish ``/clock`` (as rclpy's TimeSource subscribes to it: best effort, depth 1)."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        self._clock_msg = Clock()
+        self._clock_pub = self.node.create_publisher(
+            Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def node_parameter(self, name: str):
+        """Return a parameter value of the node (None when it has no such parameter)."""
+        from rclpy.parameter import parameter_value_to_python
+        from rcl_interfaces.srv import GetParameters
+        future = self.client.call_async(GetParameters.Request(names=[name]))
+        if not self.spin_until(future.done, self.timeout):
+            raise LiveReplayError(f'the node did not answer within {self.timeout:g} s')
+        values = future.result().values
+        return parameter_value_to_python(values[0]) if values else None
+
+    def tick(self, t_ns: int, *, timers: bool) -> None:
+        """Set the node's clock to ``t_ns``; return once it (and any timer due) has run."""
+        self.clock_ns = int(t_ns)
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(int(t_ns), 10 ** 9)
+        self.window = {}
+        self._clock_pub.publish(self._clock_msg)
+        self.barrier()
+        if timers:
+            self.barrier()
 
     def barrier(self) -> None:
         """Return once the node has handled everything published before (see module doc)."""
@@ -251,11 +300,15 @@ def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
         summary.max_deviation = worst
 
 
+#: Node arguments added in clock mode when the node is started here.
+CLOCK_NODE_ARGS = ('-p', 'use_sim_time:=true', '-p', 'publish.executor:=single_threaded')
+
+
 def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,
                 params_file: str | Path, rate: str = 'fast',
                 node_name: str = bag_io.NODE_NAME, timeout: float = 10.0,
                 start_node: bool = False, node_args: Sequence[str] = (),
-                final_diagnostics: bool = True) -> LiveSummary:
+                final_diagnostics: bool = True, clock: bool = False) -> LiveSummary:
     """
     Publish a bag's inputs to the node over loopback DDS, record and compare its outputs.
 
@@ -270,38 +323,57 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     :param node_args: more arguments for the started node, after ``--ros-args
         --params-file PARAMS`` (e.g. ``['-p', 'timeouts.input:=0.0']``).
     :param final_diagnostics: wait (up to one diagnostics period + 0.5 s) for a
-        ``/diagnostics`` published after the last input, for exact plan and rejection counts.
+        ``/diagnostics`` published after the last input, for exact plan and rejection counts
+        (clock mode: after the closing tick).
+    :param clock: run the node on the bag's clock (see the module docstring); needs
+        ``rate='fast'`` and a node with ``use_sim_time`` (``start_node`` starts one so).
     :return: the summary (plans and rejections from the node's planner status, relative to
         the first status seen when connecting to a node already running).
     :raises LiveReplayError: when the node does not appear or stops answering.
     """
     import compliance_planner.parameters as prm
+    from compliance_planner.replay import compare_outputs, timer_due_times, timer_period_ns
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
+    if clock and rate != 'fast':
+        raise ValueError("clock=True needs rate='fast' (lockstep)")
     loopback_env(env=os.environ, keep_existing=True)
     if start_node and 'ROS_DOMAIN_ID' not in os.environ:
         # the node we start and this driver get a domain of their own, not the shared 0
         loopback_env(env=os.environ, keep_existing=True, domain_id=os.getpid() % 100 + 1)
     base, inputs, recorded = read_inputs(source, node_name=node_name)
-    summary = LiveSummary(skipped=base.skipped, rate=rate)
+    summary = LiveSummary(skipped=base.skipped, rate=rate, clock=bool(clock))
     values = prm.read_parameter_file(params_file, node_name=node_name)
     values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
     diag_period = 1.0 / float(values['publish.diagnostics_rate'])
     log = tempfile.TemporaryFile() if start_node else None
+    if clock and start_node:
+        node_args = list(node_args) + list(CLOCK_NODE_ARGS)
     proc = _start_node(params_file, node_args, log) if start_node else None
     driver = None
+    t_first = inputs[0].log_time if inputs else 0
+    due = timer_due_times(values, [m.log_time for m in inputs]) if clock else {}
     try:
         driver = _Driver(node_name, values, timeout)
         driver.connect(proc)
+        if clock:
+            if driver.node_parameter('use_sim_time') is not True:
+                raise LiveReplayError('--clock needs the node started with use_sim_time:=true '
+                                      '(--start-node does that)')
+            driver.use_clock()
         baseline = {'plans': 0, 'rejected_messages': 0}
-        if not start_node:  # counters of a node that ran before
+        if not start_node and not clock:  # counters of a node that ran before
             driver.spin_until(lambda: driver.planner is not None, diag_period + 0.5)
             if driver.planner is not None:
                 baseline = {k: int(driver.planner.get(k, 0)) for k in baseline}
         start = time.perf_counter()
         wall0 = time.monotonic()
-        t_first = inputs[0].log_time if inputs else 0
+        ticks = iter(sorted(due))
+        next_tick = next(ticks, None)
         for i, m in enumerate(inputs):
+            while next_tick is not None and next_tick <= m.log_time:  # the clock, the timers
+                driver.tick(next_tick, timers=bool(due[next_tick]))
+                next_tick = next(ticks, None)
             pub = driver.publishers[m.topic]
             if rate == 'recorded':
                 due = wall0 + (m.log_time - t_first) / 1e9
@@ -328,6 +400,11 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 summary.responses.append(LiveResponse(i, m.topic, m.log_time, vals, feasible))
         driver.barrier()
         summary.wall_time_s = time.perf_counter() - start
+        if clock and inputs:  # the closing tick: the node's final counts, not recorded
+            driver.recording = False
+            driver.planner = None
+            period = timer_period_ns(float(values['publish.diagnostics_rate']))
+            driver.tick((inputs[-1].log_time // period + 1) * period, timers=True)
         if final_diagnostics:
             seen = driver.diagnostics_seen
             driver.spin_until(lambda: driver.diagnostics_seen > seen, diag_period + 0.5)
@@ -347,21 +424,39 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     summary.messages_out = len(received)
     if inputs:
         summary.bag_duration_s = (inputs[-1].log_time - inputs[0].log_time) / 1e9
+    produced = []
+    wall_first = received[0][1] if received else 0
+    for topic, wall_ns, data, index, clock_ns in received:
+        if clock:
+            t = clock_ns  # the node's clock when it published
+        elif rate == 'fast':
+            t = inputs[index].log_time if index >= 0 else t_first
+        else:
+            t = t_first + (wall_ns - wall_first)
+        produced.append((topic, t, data))
+    metadata = {'replay': f'live ({rate}{", clock" if clock else ""})',
+                'params': Path(params_file).name}
     if out is not None:
-        produced = []
-        wall_first = received[0][1] if received else 0
-        for topic, wall_ns, data, index in received:
-            if rate == 'fast':
-                t = inputs[index].log_time if index >= 0 else t_first
-            else:
-                t = t_first + (wall_ns - wall_first)
-            produced.append((topic, t, data))
-        write_out(out, inputs, produced, node_name=node_name,
-                  metadata={'replay': f'live ({rate})', 'params': Path(params_file).name})
+        write_out(out, inputs, produced, node_name=node_name, metadata=metadata)
+    if clock and recorded:  # everything, message by message, as the offline replay compares
+        compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
+                        _decode_outputs(inputs, produced, node_name), summary)
+        return summary
     plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
     if plan_recorded:
         compare_responses(plan_recorded, summary.responses, summary)
     return summary
+
+
+def _decode_outputs(inputs, produced, node_name: str) -> dict[str, list]:
+    """Return the node's outputs by topic, decoded as a bag reader decodes them."""
+    import io
+    buf = io.BytesIO()
+    write_out(buf, inputs, produced, node_name=node_name, metadata={}, copy_inputs=False)
+    by_topic: dict[str, list] = {}
+    for m in bag_io.read_messages(io.BytesIO(buf.getvalue())):
+        by_topic.setdefault(m.topic, []).append(m.message)
+    return by_topic
 
 
 __all__ = ['compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',

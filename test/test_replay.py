@@ -178,3 +178,53 @@ def test_replay_bad_inputs_exit_2(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(['replay', str(DATA / 'nan_message.mcap'), '--out',
                  str(tmp_path / 'out.mcap')]) == EXIT_OK
+
+
+def _params():
+    from compliance_planner.parameters import (
+        parameter_specs, read_parameter_file, with_defaults,
+    )
+    values = read_parameter_file(PARAMS)
+    return with_defaults(values, parameter_specs(values['hand.fingers']))
+
+
+def test_timer_model_fires_at_the_first_input_then_at_multiples_of_the_period():
+    params = _params()
+    periods = replay.timer_periods(params)  # watchdog, diagnostics, markers
+    assert periods == [replay.timer_period_ns(params['publish.watchdog_rate']),
+                       replay.timer_period_ns(params['publish.diagnostics_rate']),
+                       replay.timer_period_ns(params['publish.markers_rate'])]
+    t0 = 1_750_000_000_003_000_000  # 3 ms past a multiple of every period
+    inputs = [t0, t0 + 5_000_000, t0 + 250_000_000]
+    ticks = replay.timer_due_times(params, inputs)
+    assert ticks[t0] is True and ticks[t0 + 5_000_000] is False
+    expected = {t0} | {t for p in periods
+                       for t in range((t0 // p + 1) * p, inputs[-1] + 1, p)}
+    assert {t for t, due in ticks.items() if due} == expected
+    assert set(ticks) == expected | set(inputs)
+    # the offline node fires its timers at exactly those times, in creation order
+    node = replay.OfflineNode(PARAMS)
+    fired = []
+    node._timers = [[p, (lambda t, i=i: fired.append((t, i)))]
+                    for i, (p, _) in enumerate(node._timers)]
+    for t in inputs:
+        node.advance(t)
+    per_timer = sorted([(t0, i) for i in range(3)] + [
+        (t, i) for i, p in enumerate(periods)
+        for t in range((t0 // p + 1) * p, inputs[-1] + 1, p)])
+    assert fired == per_timer  # time order; ties in creation order
+
+
+def test_timer_periods_are_what_rclpy_gives_the_node():
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('timers', context=ctx, use_global_arguments=False)
+        for rate in (50.0, 7.0, 1.0, 3.3):
+            timer = node.create_timer(1.0 / rate, lambda: None)
+            assert timer.timer_period_ns == replay.timer_period_ns(rate), rate
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -13,7 +13,14 @@
 # limitations under the License.
 
 """
-Golden test of the live replay: the node in its own process plans as the committed bags say.
+Golden tests of the live replay: the node in its own process plans as the committed bags say.
+
+On the bag's clock (``clock=True``, ``--clock``): the node started with ``use_sim_time`` gets
+a ``/clock`` tick at every input and timer time, so everything it publishes for a committed
+bag -- plans, ramps, damping, markers, diagnostics -- equals the committed goldens message by
+message (:func:`test_live_replay_on_the_bag_clock_reproduces_the_goldens`, every scenario).
+
+On its own (wall) clock, below:
 
 The node is started as ``python -m compliance_planner.planner_node --ros-args --params-file
 config/allegro_right.yaml`` plus three overrides that take the wall clock out of its outputs:
@@ -49,6 +56,7 @@ pytest.importorskip('pinocchio')
 import compliance_planner.bag_io as bag_io  # noqa: E402, I100, I202
 from compliance_planner.node_process import node_command, stop_process  # noqa: E402
 import compliance_planner.replay as replay  # noqa: E402
+from compliance_planner.scenarios import COMMITTED  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -134,3 +142,35 @@ def test_live_replay_reproduces_the_golden_plans(name, node_process, tmp_path):
     topics = {i.topic for i in bag_io.list_topics(out)}
     assert {'/joint_states', '/fingers/ring/stiffness', '/fingers/ring/joint_damping',
             '/diagnostics'} <= topics
+
+
+@pytest.mark.parametrize('name', COMMITTED)
+def test_live_replay_on_the_bag_clock_reproduces_the_goldens(name, ros_domain_id, tmp_path):
+    from compliance_planner.replay_live import replay_live
+    out = tmp_path / 'live.mcap'  # (ros_domain_id: the started node's domain, via os.environ)
+    live = replay_live(DATA / f'{name}.mcap', out, params_file=PARAMS, clock=True,
+                       start_node=True, timeout=20.0)
+    golden = replay.replay_offline(DATA / f'{name}.mcap', None, params_file=PARAMS)
+    assert not live.mismatches, live.mismatches
+    # every committed output message, plan or not, diagnostics and markers included
+    assert live.compared == golden.compared == golden.messages_out > 0
+    assert live.max_deviation <= TOLERANCE, live.report()
+    assert set(live.deviation_by_topic) == set(golden.deviation_by_topic)
+    assert (live.plans, live.rejected, live.infeasible) == (
+        golden.plans, golden.rejected, golden.infeasible)
+    # OUT holds the inputs and the outputs on the bag's clock
+    recorded = {}
+    for m in bag_io.read_messages(out, decode=False):
+        recorded.setdefault(m.topic, []).append(m.log_time)
+    t = sorted(recorded['/joint_states'])
+    assert all(t[0] <= x <= t[-1] for x in recorded['/fingers/ring/stiffness'])
+
+
+def test_clock_mode_needs_a_node_on_simulated_time(node_process, tmp_path):
+    from compliance_planner.replay_live import LiveReplayError, replay_live
+    bag = DATA / 'nan_message.mcap'
+    with pytest.raises(ValueError, match='lockstep'):
+        replay_live(bag, None, params_file=PARAMS, rate='recorded', clock=True)
+    with pytest.raises(LiveReplayError, match='use_sim_time'):  # node_process: wall clock
+        replay_live(bag, None, params_file=PARAMS, clock=True, timeout=20.0)
+    assert node_process.poll() is None
