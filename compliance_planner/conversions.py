@@ -169,7 +169,7 @@ def joint_state_to_numpy(msg) -> JointStateData:
     :return: stamp, names and positions.
     :raises ShapeError: if ``position`` and ``name`` differ in length.
     """
-    names = tuple(str(n) for n in msg.name)
+    names = tuple(msg.name)  # str in rclpy, mcap-ros2 and cdr messages alike
     positions = np.asarray(msg.position, dtype=float).reshape(-1)
     if positions.size != len(names):
         raise ShapeError('joint_states.position', f'{len(names)} values (one per name)',

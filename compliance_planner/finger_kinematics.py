@@ -419,6 +419,8 @@ class HandModel:
         self._data = model.createData()
         self._base_id = self._frame_id(config.base_frame, 'base frame')
         self._q = pin.neutral(model)
+        self._joint_slots: dict[str, tuple[int, int, int]] | None = None  # see configuration
+        self._neutral: FloatArray | None = None
         self._hessians_ready = False
         self._inertia = None
         self._jacobians = {}
@@ -592,9 +594,17 @@ class HandModel:
         :return: q, shape (nq,).
         :raises InputError: for an unknown joint, a non-finite value or a missing finger joint.
         """
-        q = pin.neutral(self._model)
+        slots = self._joint_slots
+        if slots is None:  # name -> (idx_q, nq, nv) of every joint of the model, once
+            model = self._model
+            slots = self._joint_slots = {
+                name: (joint.idx_q, joint.nq, joint.nv)
+                for name, joint in zip(model.names, model.joints) if name != 'universe'}
+            self._neutral = pin.neutral(model)
+        q = self._neutral.copy()
         for name, value in joint_positions.items():
-            if not self._model.existJointName(name):
+            slot = slots.get(name)
+            if slot is None:
                 if ignore_unknown:
                     continue
                 raise InputError('joint_positions', f'unknown joint {name!r}')
@@ -603,17 +613,16 @@ class HandModel:
             except (TypeError, ValueError):
                 raise InputError(f'joint_positions.{name}', f'expected a number, got {value!r}'
                                  ) from None
-            if not np.isfinite(v):
+            if not math.isfinite(v):
                 raise InputError(f'joint_positions.{name}', 'value is not finite')
-            joint = self._model.joints[self._model.getJointId(name)]
-            if joint.nq == 1:
-                q[joint.idx_q] = v
-            elif joint.nq == 2 and joint.nv == 1:  # continuous joint: (cos, sin)
-                q[joint.idx_q:joint.idx_q + 2] = (np.cos(v), np.sin(v))
+            idx_q, nq, nv = slot
+            if nq == 1:
+                q[idx_q] = v
+            elif nq == 2 and nv == 1:  # continuous joint: (cos, sin)
+                q[idx_q:idx_q + 2] = (np.cos(v), np.sin(v))
             else:
                 raise InputError(f'joint_positions.{name}',
-                                 f'joint has {joint.nv} degrees of freedom; give only 1-DoF '
-                                 'joints')
+                                 f'joint has {nv} degrees of freedom; give only 1-DoF joints')
         if require_fingers:
             missing = [j for f in self._config.fingers for j in f.joints
                        if j not in joint_positions]
