@@ -579,12 +579,14 @@ def _decoded(items: list[tuple[str, int, Any]], node_name: str) -> dict[str, lis
 @contextmanager
 def _gc_paused() -> Iterator[None]:
     """
-    Pause the cyclic garbage collector while a bag is read into memory.
+    Pause the cyclic garbage collector while a bag is read into memory, and while replayed.
 
     Reading keeps every decoded message -- about ten objects per JointState, 750 000 for a
     60 s bag at 1 kHz -- and makes no reference cycles, yet the collector would traverse the
-    growing heap again and again (half the reading time). Reference counting frees
-    everything as usual; the collector runs again afterwards.
+    growing heap again and again (half the reading time); the replay loop likewise keeps
+    every output for OUT.mcap (165 000 for that bag: 11 % of the loop, same peak memory with
+    the collector paused). Reference counting frees everything as usual; the collector runs
+    again afterwards.
     """
     if not gc.isenabled():
         yield
@@ -684,11 +686,12 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     records = [(m.topic, m.log_time, m.data) for m in inputs]
     start = time.perf_counter()  # the replay loop only: not reading, model loading, writing
     produced: list[tuple[str, int, Any]] = []
-    for i in range(len(inputs)):
-        m = inputs[i]
-        inputs[i] = None
-        produced += node.advance(m.log_time)
-        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    with _gc_paused():  # the outputs kept for OUT.mcap grow as the inputs did when read
+        for i in range(len(inputs)):
+            m = inputs[i]
+            inputs[i] = None
+            produced += node.advance(m.log_time)
+            produced += node.feed(m.topic, m.message, m.log_time, index=i)
     summary.wall_time_s = time.perf_counter() - start
     summary.messages_in = len(records)
     summary.messages_out = len(produced)
