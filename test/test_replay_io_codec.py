@@ -33,6 +33,7 @@ from hypothesis import given, settings, strategies as st
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 import numpy as np
 import pytest
+from test_cdr import _namespace  # a dict message as nested PlainMessages
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / 'test' / 'data'
@@ -53,14 +54,6 @@ MARKERS = _encoder(cdr.MARKER_ARRAY)
 def _reference(msg) -> bytes:
     """Return mcap-ros2-support's bytes, through bag_io's conversion as BagRecorder does."""
     return MARKERS(bag_io._plain(msg))
-
-
-def _namespace(v):
-    if isinstance(v, dict):
-        return PlainMessage(**{k: _namespace(x) for k, x in v.items()})
-    if isinstance(v, list):
-        return [_namespace(x) for x in v]
-    return v
 
 
 # --- the markers encoder -------------------------------------------------------------------

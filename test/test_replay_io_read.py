@@ -24,32 +24,17 @@ with certainty (no chunk index) go to mcap's reader.
 import io
 from pathlib import Path
 import random
-import struct
-from types import SimpleNamespace
 
 import compliance_planner.bag_io as bag_io
 import compliance_planner.replay as replay
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 import pytest
+from test_cdr import _plain  # a decoded message as nested dicts, floats as their bits
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / 'test' / 'data'
 PARAMS = ROOT / 'config' / 'allegro_right.yaml'
-
-
-def _plain(v):
-    """Return a decoded message as nested dicts and lists, floats as their bits."""
-    if isinstance(v, float):
-        return ('f', struct.pack('<d', v))
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    slots = getattr(type(v), '__slots__', None)
-    if slots and not isinstance(v, (str, bytes)):
-        return {k: _plain(getattr(v, k)) for k in slots}
-    if isinstance(v, SimpleNamespace):
-        return {k: _plain(x) for k, x in vars(v).items()}
-    return v
 
 
 def _rows(source, **kwargs):
