@@ -87,6 +87,11 @@ class JointStateData:
     positions: FloatArray
 
 
+def type_name(msg_type) -> str:
+    """Return ``pkg/msg/Type`` of an rclpy message class."""
+    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+
+
 def stamp_to_ns(stamp) -> int:
     """
     Return a builtin_interfaces/Time (``sec``, ``nanosec``) as integer nanoseconds.

@@ -36,6 +36,7 @@ from pathlib import Path
 
 from compliance_planner.bag_io import BagRecorder, RECORDED_TYPES
 import compliance_planner.cdr as cdr
+from compliance_planner.conversions import type_name
 from rclpy.serialization import serialize_message
 
 #: Topics of every node that are not recorded.
@@ -105,11 +106,6 @@ def serialize_exact(msg, type_name: str) -> bytes:
         if n < len(data):
             data = data[:n]
     return data
-
-
-def type_name(msg_type) -> str:
-    """Return ``pkg/msg/Type`` of an rclpy message class."""
-    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
 
 
 class NodeRecorder:

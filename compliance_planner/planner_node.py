@@ -314,12 +314,12 @@ class CompliancePlannerNode(Node):
         data neither decodes is rejected as the input's bad message. The ``_on_*`` callbacks
         take message objects as well (tests, tools).
         """
-        type_name = f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+        name = conv.type_name(msg_type)
 
         def decode_then_handle(data):
             if isinstance(data, bytes):
                 try:
-                    data = cdr.decode(type_name, data)
+                    data = cdr.decode(name, data)
                 except cdr.CdrError:
                     data = deserialize_message(data, msg_type)
             return callback(data)
