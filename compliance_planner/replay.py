@@ -551,12 +551,17 @@ def _struct_deviation(a: Any, b: Any) -> float:
     return 0.0 if a == b else math.inf
 
 
-def _decoded(items: list[tuple[str, int, Any]], node_name: str) -> dict[str, list]:
-    """Return produced messages by topic, the non-numeric ones round-tripped through CDR."""
+def decoded_outputs(items: list[tuple[str, int, Any]], node_name: str) -> dict[str, list]:
+    """
+    Return produced messages by topic, the non-numeric ones round-tripped through CDR.
+
+    Messages given as CDR bytes (a live node's) are decoded the same way, whatever the type.
+    """
     by_topic: dict[str, list] = {}
     other = []
     for topic, t, msg in items:
-        if bag_io.known_topic_type(topic, node_name=node_name) == bag_io.FLOAT64_MULTI_ARRAY:
+        if (type(msg) is not bytes and bag_io.known_topic_type(topic, node_name=node_name)
+                == bag_io.FLOAT64_MULTI_ARRAY):
             by_topic.setdefault(topic, []).append(msg)
         else:
             by_topic.setdefault(topic, [])
@@ -707,7 +712,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
         summary.write_time_s = time.perf_counter() - start
     if recorded:
         compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
-                        _decoded(produced, node_name), summary)
+                        decoded_outputs(produced, node_name), summary)
     return summary
 
 
@@ -801,5 +806,6 @@ def replay_bytes(data: bytes, *, params_file: str | Path, **kwargs: Any
     return summary, out.getvalue()
 
 
-__all__ = ['add_parser', 'build_core', 'compare_outputs', 'OfflineNode', 'read_inputs',
-           'replay_bytes', 'replay_offline', 'ReplaySummary', 'StepRecord', 'write_out']
+__all__ = ['add_parser', 'build_core', 'compare_outputs', 'decoded_outputs', 'first_due',
+           'OfflineNode', 'read_inputs', 'replay_bytes', 'replay_offline', 'ReplaySummary',
+           'StepRecord', 'timer_due_times', 'timer_period_ns', 'timer_periods', 'write_out']

@@ -332,7 +332,9 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     :raises LiveReplayError: when the node does not appear or stops answering.
     """
     import compliance_planner.parameters as prm
-    from compliance_planner.replay import compare_outputs, timer_due_times, timer_period_ns
+    from compliance_planner.replay import (
+        compare_outputs, decoded_outputs, timer_due_times, timer_period_ns,
+    )
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
     if clock and rate != 'fast':
@@ -440,23 +442,13 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         write_out(out, inputs, produced, node_name=node_name, metadata=metadata)
     if clock and recorded:  # everything, message by message, as the offline replay compares
         compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
-                        _decode_outputs(inputs, produced, node_name), summary)
+                        decoded_outputs(produced, node_name), summary)
         return summary
     plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
     if plan_recorded:
         compare_responses(plan_recorded, summary.responses, summary)
     return summary
 
-
-def _decode_outputs(inputs, produced, node_name: str) -> dict[str, list]:
-    """Return the node's outputs by topic, decoded as a bag reader decodes them."""
-    import io
-    buf = io.BytesIO()
-    write_out(buf, inputs, produced, node_name=node_name, metadata={}, copy_inputs=False)
-    by_topic: dict[str, list] = {}
-    for m in bag_io.read_messages(io.BytesIO(buf.getvalue())):
-        by_topic.setdefault(m.topic, []).append(m.message)
-    return by_topic
 
 
 __all__ = ['compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',
