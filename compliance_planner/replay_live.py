@@ -450,6 +450,5 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     return summary
 
 
-
 __all__ = ['compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',
            'replay_live']
