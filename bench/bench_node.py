@@ -27,7 +27,10 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
    ``~/achieved_stiffness`` subscribed (``load_1khz``, the goal's; the node computes no
    damping then, ``damping.compute`` ``on_demand``), and with per-joint PD controllers
    listening to every finger's ``joint_stiffness_diagonal`` and ``joint_damping_diagonal``
-   (``load_1khz_per_joint_controllers``: the damping is computed as well).
+   (``load_1khz_per_joint_controllers``: the damping is computed as well). Beside them the
+   same traffic to a floor node (``load_1khz_floor_node``, in the echo node's process): the
+   planner's subscriptions and its 13 messages per desired stiffness, as serialized bytes,
+   without any planning: what rclpy and Fast DDS cost alone for that pattern.
 
 Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
 its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
@@ -53,16 +56,46 @@ NODE_OVERRIDES = ['-p', 'planner.max_stiffness_rate:=0.0', '-p',
                   'planner.max_joint_stiffness_rate:=0.0', '-p', 'timeouts.input:=0.0']
 
 
+#: Topics of the floor node (the planner's message pattern, no planning).
+FLOOR_FINGERS = ('index', 'middle', 'ring', 'thumb')
+
+
 def echo_main(executor: str) -> None:
-    """Run the echo node: echo_in -> echo_out (Float64MultiArray), spun as the node spins."""
+    """
+    Run the echo node (echo_in -> echo_out) and the floor node, spun as the node spins.
+
+    The floor node has the planner's traffic without its work: it takes ``floor/joint_states``
+    and ``floor/desired_stiffness`` as the planner does (serialized, depth 10 and 1) and for
+    each desired stiffness publishes what a plan publishes with no damping consumer: three
+    finger topics per finger (9, 16 and 4 values) and ``floor/achieved_stiffness`` (36), as
+    serialized bytes made once.
+    """
     from compliance_planner.planner_node import make_executor, spin
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
     rclpy.init()
     node = rclpy.create_node('echo')
     pub = node.create_publisher(Float64MultiArray, 'echo_out', 1)
     node.create_subscription(Float64MultiArray, 'echo_in', pub.publish, 1)
+    outputs = []
+    for f in FLOOR_FINGERS:
+        for name, size in (('stiffness', 9), ('joint_stiffness', 16),
+                           ('joint_stiffness_diagonal', 4)):
+            outputs.append((node.create_publisher(Float64MultiArray, f'floor/fingers/{f}/{name}',
+                                                  1),
+                            serialize_message(Float64MultiArray(data=[1.0] * size))))
+    outputs.append((node.create_publisher(Float64MultiArray, 'floor/achieved_stiffness', 1),
+                    serialize_message(Float64MultiArray(data=[1.0] * 36))))
+
+    def plan(_data):
+        for p, data in outputs:
+            p.publish(data)
+
+    node.create_subscription(Float64MultiArray, 'floor/desired_stiffness', plan, 1, raw=True)
+    node.create_subscription(JointState, 'floor/joint_states', lambda _d: None, 10, raw=True)
     ex = make_executor(executor)
     ex.add_node(node)
     try:
@@ -213,7 +246,8 @@ def _measure(args, node_proc, echo_proc) -> dict:
         node.destroy_subscription(s)
     spin_until(lambda: False, 0.3)
 
-    def load_run():
+    def load_run(target=(pub_d, pub_js, 'achieved', node_proc.pid)):
+        to_desired, to_joints, key, pid = target
         sent = {'desired': 0}
         stop = threading.Event()
 
@@ -224,30 +258,39 @@ def _measure(args, node_proc, echo_proc) -> dict:
             while not stop.is_set():
                 t_next += period
                 desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
-                pub_d.publish(desired)
-                pub_js.publish(js)
+                to_desired.publish(desired)
+                to_joints.publish(js)
                 sent['desired'] += 1
                 i += 1
                 delay = t_next - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
 
-        plans0 = count['achieved']
-        cpu0, wall0 = cpu_seconds(node_proc.pid), time.perf_counter()
+        plans0 = count[key]
+        cpu0, wall0 = cpu_seconds(pid), time.perf_counter()
         th = threading.Thread(target=pace, daemon=True)
         th.start()
         spin_until(lambda: False, args.seconds)
         stop.set()
         th.join()
-        cpu1, wall1 = cpu_seconds(node_proc.pid), time.perf_counter()
+        cpu1, wall1 = cpu_seconds(pid), time.perf_counter()
         spin_until(lambda: False, 0.5)  # drain
-        plans = count['achieved'] - plans0
+        plans = count[key] - plans0
         return {'rate_hz': args.rate, 'seconds': round(wall1 - wall0, 3),
                 'desired_sent': sent['desired'], 'joint_states_sent': sent['desired'],
                 'plans_published': plans, 'dropped_updates': max(0, sent['desired'] - plans),
                 'node_cpu_cores': (cpu1 - cpu0) / (wall1 - wall0)}
 
     load = load_run()
+    # the same traffic to the floor node (rclpy and Fast DDS alone, in the echo process)
+    floor_d = node.create_publisher(Float64MultiArray, 'floor/desired_stiffness', 1)
+    floor_js = node.create_publisher(JointState, 'floor/joint_states', 10)
+    count['floor'] = 0
+    node.create_subscription(Float64MultiArray, 'floor/achieved_stiffness', bump('floor'), 100)
+    assert spin_until(lambda: (floor_d.get_subscription_count()
+                               and floor_js.get_subscription_count()), 10.0)
+    spin_until(lambda: False, 0.3)
+    floor = load_run((floor_d, floor_js, 'floor', echo_proc.pid))
     # again with per-joint PD controllers listening: joint_stiffness_diagonal and
     # joint_damping_diagonal of every finger (the node then computes the damping too)
     pd_subs = [node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}', bump('pd'), 10)
@@ -260,7 +303,8 @@ def _measure(args, node_proc, echo_proc) -> dict:
     load_pd['pd_messages_received'] = count['pd'] - pd0
     node.destroy_node()
     rclpy.try_shutdown()
-    return {'latency': latency, 'load_1khz': load, 'load_1khz_per_joint_controllers': load_pd}
+    return {'latency': latency, 'load_1khz': load, 'load_1khz_floor_node': floor,
+            'load_1khz_per_joint_controllers': load_pd}
 
 
 def _full(values):
