@@ -35,6 +35,8 @@ import time
 from conftest import ros_env
 import pytest
 
+#: Publishes for argv[1] s once the listener is matched (waiting up to argv[2] s for it): a
+#: loaded machine may take seconds to start both processes and discover each other.
 TALKER = r"""
 import sys, time
 import rclpy
@@ -42,6 +44,9 @@ from std_msgs.msg import Float64MultiArray
 rclpy.init()
 node = rclpy.create_node('loopback_talker')
 pub = node.create_publisher(Float64MultiArray, 'loopback_probe', 10)
+wait_until = time.monotonic() + float(sys.argv[2])
+while pub.get_subscription_count() == 0 and time.monotonic() < wait_until:
+    rclpy.spin_once(node, timeout_sec=0.05)
 deadline = time.monotonic() + float(sys.argv[1])
 while time.monotonic() < deadline:
     pub.publish(Float64MultiArray(data=[1.0] * 36))
@@ -50,6 +55,7 @@ node.destroy_node()
 rclpy.shutdown()
 """
 
+#: Counts messages until it has argv[2] of them or argv[1] s have passed; prints the count.
 LISTENER = r"""
 import sys, time
 import rclpy
@@ -60,7 +66,7 @@ count = [0]
 node.create_subscription(Float64MultiArray, 'loopback_probe',
                          lambda m: count.__setitem__(0, count[0] + 1), 10)
 deadline = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < deadline:
+while time.monotonic() < deadline and count[0] < int(sys.argv[2]):
     rclpy.spin_once(node, timeout_sec=0.05)
 print(count[0])
 node.destroy_node()
@@ -149,10 +155,11 @@ def test_no_dds_packet_leaves_loopback(tmp_path):
     """Capture on every non-loopback interface (and lo, as the control) while nodes talk."""
     env = ros_env()
     with rtps_capture(tmp_path) as check:
-        listener = subprocess.Popen([sys.executable, '-c', LISTENER, '4.0'], env=env,
+        listener = subprocess.Popen([sys.executable, '-c', LISTENER, '40', '20'], env=env,
                                     stdout=subprocess.PIPE, text=True)
         time.sleep(0.5)
-        talker = subprocess.run([sys.executable, '-c', TALKER, '2.5'], env=env, timeout=60)
+        talker = subprocess.run([sys.executable, '-c', TALKER, '2.0', '30'], env=env,
+                                timeout=60)
         received = int(listener.communicate(timeout=60)[0].strip() or 0)
     assert talker.returncode == 0
     check(received > 0)
