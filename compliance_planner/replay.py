@@ -385,6 +385,27 @@ class OfflineNode:
             self._next[i] += self._timers[i][0]
         return self._take()
 
+    def run(self, inputs: list, *, release: bool = False) -> list[tuple[str, int, Any]]:
+        """
+        Replay recorded inputs in order, the timers due before each.
+
+        :meth:`advance` to each input's log time, then its callback (:meth:`feed`, its index
+        in ``inputs`` as the cause).
+
+        :param inputs: BagMessages (``topic``, ``log_time``, ``message``), log-time order.
+        :param release: set each entry of ``inputs`` to None once fed (the offline replay lets
+            the decoded inputs go).
+        :return: everything published, as (topic, log time ns, message).
+        """
+        produced: list[tuple[str, int, Any]] = []
+        for i in range(len(inputs)):
+            m = inputs[i]
+            if release:
+                inputs[i] = None
+            produced += self.advance(m.log_time)
+            produced += self.feed(m.topic, m.message, m.log_time, index=i)
+        return produced
+
     def feed(self, topic: str, msg: Any, t_ns: int, *, index: int | None = None
              ) -> list[tuple[str, int, Any]]:
         """
@@ -690,13 +711,8 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     # collector, which runs in the loop, need not traverse the fed ones)
     records = [(m.topic, m.log_time, m.data) for m in inputs]
     start = time.perf_counter()  # the replay loop only: not reading, model loading, writing
-    produced: list[tuple[str, int, Any]] = []
     with _gc_paused():  # the outputs kept for OUT.mcap grow as the inputs did when read
-        for i in range(len(inputs)):
-            m = inputs[i]
-            inputs[i] = None
-            produced += node.advance(m.log_time)
-            produced += node.feed(m.topic, m.message, m.log_time, index=i)
+        produced = node.run(inputs, release=True)
     summary.wall_time_s = time.perf_counter() - start
     summary.messages_in = len(records)
     summary.messages_out = len(produced)

@@ -133,10 +133,7 @@ def test_offline_diagnostics_carry_the_published_damping(name):
     """Each finger status of /diagnostics names the damping diagonal last written for it."""
     node = _Recording(PARAMS)
     summary, inputs, _ = replay.read_inputs(DATA / f'{name}.mcap')
-    produced = []
-    for i, m in enumerate(inputs):
-        produced += node.advance(m.log_time)
-        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    produced = node.run(inputs)
     last_diagonal = {}
     checked = 0
     for topic, _, msg in produced:

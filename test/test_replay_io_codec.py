@@ -165,10 +165,7 @@ class _Steps(replay.OfflineNode):
 def _run(name, node_class=replay.OfflineNode):
     node = node_class(PARAMS)
     summary, inputs, _ = replay.read_inputs(DATA / f'{name}.mcap')
-    produced = []
-    for i, m in enumerate(inputs):
-        produced += node.advance(m.log_time)
-        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    produced = node.run(inputs)
     return node, produced
 
 

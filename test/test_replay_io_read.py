@@ -164,10 +164,7 @@ def test_replay_frees_fed_inputs_but_keeps_its_results():
     summary = replay.replay_offline(DATA / 'stale_gap.mcap', None, params_file=PARAMS)
     _, inputs, _ = replay.read_inputs(DATA / 'stale_gap.mcap')
     node = replay.OfflineNode(PARAMS)
-    produced = []
-    for i, m in enumerate(inputs):
-        produced += node.advance(m.log_time)
-        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    produced = node.run(inputs)
     assert summary.messages_in == len(inputs) and all(m is not None for m in inputs)
     assert summary.messages_out == len(produced) == summary.compared > 0
     assert (summary.plans, summary.rejected, summary.infeasible) == (

@@ -225,10 +225,7 @@ def test_replay_out_is_what_mcap_ros2_writes(name, tmp_path):
     node = replay.OfflineNode(PARAMS)
     summary = replay.replay_offline(DATA / f'{name}.mcap', path, params_file=PARAMS)
     _, inputs, _ = replay.read_inputs(DATA / f'{name}.mcap')
-    produced = []
-    for i, m in enumerate(inputs):
-        produced += node.advance(m.log_time)
-        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    produced = node.run(inputs)
     assert len(produced) == summary.messages_out
     assert any(type(msg) is cdr.SerializedArray for _, _, msg in produced)
     merged = [(m.log_time, 0, i, m.topic, m.data) for i, m in enumerate(inputs)]

@@ -95,10 +95,7 @@ def _offline(bag: Path, params: Path):
     """Return (plan steps by the input that caused them, messages by topic, summary)."""
     node = replay.OfflineNode(params)
     summary, inputs, _ = replay.read_inputs(bag)
-    produced = []
-    for i, m in enumerate(inputs):
-        produced += node.advance(m.log_time)
-        produced += node.feed(m.topic, m.message, m.log_time, index=i)
+    produced = node.run(inputs)
     by_topic = {}
     for topic, _, msg in produced:
         by_topic.setdefault(topic, []).append(
