@@ -107,9 +107,19 @@ class _FingerPublishers:
             for n in names)
         self._encoders = outputs.FingerEncoders(outputs.rclpy_kit(), joints, serialize_message)
 
-    def publish(self, cartesian, joint, diagonal) -> None:
-        for pub, data in zip(self.publishers, self._encoders.encode(cartesian, joint, diagonal)):
-            pub.publish(data)
+    def publish(self, cartesian, joint, diagonal, *, every: bool = False) -> None:
+        """
+        Publish the three messages, each only while its topic has a subscriber.
+
+        A message no subscription is matched to reaches nobody (the outputs are volatile), so
+        it is neither encoded nor written; ``every`` publishes all three regardless (the
+        recording hooks the publishers and records what they publish).
+        """
+        enc = self._encoders
+        for pub, encoder, value in zip(self.publishers, (enc.cartesian, enc.joint, enc.diagonal),
+                                       (cartesian, joint, diagonal)):
+            if every or pub.handle.get_subscription_count():
+                pub.publish(encoder.encode(value))
 
 
 class CompliancePlannerNode(Node):
@@ -403,11 +413,13 @@ class CompliancePlannerNode(Node):
         self._step(always=True)
 
     def _publish(self, out: StepOutput) -> None:
+        every = self._recorder is not None
         for f in out.fingers:
             self._finger_pubs[f.finger].publish(f.stiffness, f.joint_stiffness,
-                                                f.joint_stiffness_diagonal)
+                                                f.joint_stiffness_diagonal, every=every)
         dampings = self._publish_damping(out)
-        self._achieved_pub.publish(self._achieved_encoder.encode(out.achieved_stiffness))
+        if every or self._achieved_pub.handle.get_subscription_count():
+            self._achieved_pub.publish(self._achieved_encoder.encode(out.achieved_stiffness))
         self._last_output = out
         self._markers_dirty = True
         self._push_adapters(out, dampings)
@@ -423,6 +435,8 @@ class CompliancePlannerNode(Node):
     def _on_markers(self) -> None:
         if self._last_output is None or not self._markers_dirty:
             return
+        if self._recorder is None and not self._markers_pub.handle.get_subscription_count():
+            return  # nobody would receive them; built once a subscriber (or recording) appears
         self._markers_pub.publish(self.markers(self._last_output))
         self._markers_dirty = False
 
@@ -479,7 +493,8 @@ class CompliancePlannerNode(Node):
         # order and selection of outputs.StepMessages (the replay's)
         for finger, d in outputs.published_dampings(self._damping.compute_step(out.fingers)):
             self._damping_pubs[finger].publish(d.fingertip_damping, d.joint_damping,
-                                               d.joint_damping_diagonal)
+                                               d.joint_damping_diagonal,
+                                               every=self._recorder is not None)
             dampings[finger] = d
         return dampings
 

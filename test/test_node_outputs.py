@@ -40,6 +40,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from test_planner_node import (  # noqa: E402
     all_fingers_received, CONFIG, Harness, NO_RAMP, QUIET, statuses,
 )
+from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -220,6 +221,64 @@ def test_damping_on_demand_only_while_something_consumes_it(make):
     assert h.spin(3.0, lambda: 'joint_damping_diagonal' in (_damping_keys(h, 'ring') or {}))
     assert 'damping' not in _damping_keys(h, 'ring')
     assert all(h.node._damping.last(f) is not None for f in h.fingers)
+
+
+def _count_publishes(pub, counts, key):
+    publish = pub.publish
+
+    def counted(data):
+        counts[key] = counts.get(key, 0) + 1
+        return publish(data)
+    pub.publish = counted
+
+
+def test_outputs_published_only_while_subscribed(make):
+    """A topic nobody subscribes to is not published (nor encoded); one subscribed again is."""
+    h = make(damping_subscribers=False, **QUIET, **{'publish.markers_rate': 20.0})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h)
+                  and h.latest('compliance_planner/markers') is not None)
+    gone = {'/fingers/index/joint_stiffness', '/compliance_planner/markers'}
+    for sub in list(h.driver.subscriptions):
+        if sub.topic_name in gone:
+            h.driver.destroy_subscription(sub)
+    index_joint = h.node._finger_pubs['index'].publishers[1]
+    assert h.spin(10.0, lambda: index_joint.get_subscription_count() == 0
+                  and h.node._markers_pub.get_subscription_count() == 0)
+    counts = {}
+    for f, pubs in h.node._finger_pubs.items():
+        for name, pub in zip(('stiffness', 'joint_stiffness', 'diagonal'), pubs.publishers):
+            _count_publishes(pub, counts, (f, name))
+    _count_publishes(h.node._markers_pub, counts, 'markers')
+    n0 = len(h.received['compliance_planner/achieved_stiffness'])
+    for scale in (1.05, 1.1):
+        msg = Float64MultiArray()
+        msg.data = conv.to_double_array(scale * K)
+        h.desired.publish(msg)
+        assert h.spin(5.0, lambda: len(h.received['compliance_planner/achieved_stiffness'])
+                      > n0)
+        n0 = len(h.received['compliance_planner/achieved_stiffness'])
+    h.spin(0.3)  # markers are due at 20 Hz and dirty
+    assert ('index', 'joint_stiffness') not in counts and 'markers' not in counts
+    for f in h.fingers:
+        assert counts[(f, 'stiffness')] == 2 and counts[(f, 'diagonal')] == 2
+        if f != 'index':
+            assert counts[(f, 'joint_stiffness')] == 2
+    # subscribed again: the next plan publishes it, and the markers follow at their rate
+    h._keep(Float64MultiArray, 'fingers/index/joint_stiffness')
+    h._keep(MarkerArray, 'compliance_planner/markers')
+    assert h.spin(10.0, lambda: index_joint.get_subscription_count() == 1
+                  and h.node._markers_pub.get_subscription_count() == 1)
+    msg = Float64MultiArray()
+    msg.data = conv.to_double_array(1.2 * K)
+    h.desired.publish(msg)
+    assert h.spin(5.0, lambda: h.latest('fingers/index/joint_stiffness') is not None
+                  and h.latest('compliance_planner/markers') is not None)
+    assert counts[('index', 'joint_stiffness')] == 1 and counts['markers'] >= 1
+    sent = conv.float64_array_values(h.latest('fingers/index/joint_stiffness'))
+    assert_allclose(sent, h.node._last_output.fingers[0].joint_stiffness.reshape(-1),
+                    rtol=0, atol=0)
 
 
 def test_damping_always_computes_without_subscribers(make):
