@@ -449,6 +449,24 @@ def test_gain_ramp_on_activation_and_replan(make):
                              QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     pub = h.node.adapters[0]._pubs[''][0]
     assert h.spin(10.0, lambda: pub.get_subscription_count() > 0)
+    # the node clock at each command: the limit is per node-clock second, so a loaded machine
+    # whose ramp timer fires late may take a larger step, never a faster one
+    sent_at = []
+    publish = pub.publish
+
+    def stamped(msg):
+        sent_at.append(h.node.get_clock().now().nanoseconds * 1e-9)
+        return publish(msg)
+    pub.publish = stamped
+
+    def within_rate(first):
+        values = np.array([v for _, v in got[first:]])
+        t = np.array(sent_at[first:len(got)])
+        steps = np.max(np.abs(np.diff(values, axis=0)), axis=1)
+        # the adapter's dt is taken a few us before the publish: 5 ms of slack
+        allowed = rate * (np.diff(t) + 5e-3) + 1e-9
+        return values, steps, allowed
+
     K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
     h.send_grasp(K)
     assert h.spin(5.0, lambda: all_fingers_received(h))
@@ -462,11 +480,12 @@ def test_gain_ramp_on_activation_and_replan(make):
 
     target = planned()
     assert h.spin(10.0, at(target))
-    series = np.array([v for _, v in got])
+    h.spin(0.1)  # every command sent so far received
+    assert len(sent_at) >= len(got)
+    series, steps, allowed = within_rate(0)
     # activation: the first command is exactly the gains in force, then no step
     assert_allclose(series[0], 0.2, atol=0.0)
-    steps = np.max(np.abs(np.diff(series, axis=0)), axis=1)
-    assert np.max(steps) <= rate * 0.2, np.max(steps)  # at most 0.2 s worth per message
+    assert np.all(steps <= allowed), np.max(steps - allowed)  # rate * node-clock dt at most
     assert len(series) > 5  # the ramp took many messages (timer between plans)
     # a re-plan mid-way changes only the target: the output stays continuous
     n0 = len(got)
@@ -475,10 +494,10 @@ def test_gain_ramp_on_activation_and_replan(make):
                                  for fo in h.expected(0.3 * K).fingers])
     assert not np.allclose(new_target, target)
     assert h.spin(10.0, at(new_target))
-    series = np.array([v for _, v in got[n0 - 1:]])
-    steps = np.max(np.abs(np.diff(series, axis=0)), axis=1)
+    h.spin(0.1)
+    series, steps, allowed = within_rate(n0 - 1)
     assert np.max(np.abs(new_target - target)) > rate * 0.2  # so a jump would show
-    assert len(series) >= 3 and np.max(steps) <= rate * 0.2, np.max(steps)
+    assert len(series) >= 3 and np.all(steps <= allowed), np.max(steps - allowed)
     # the leap adapter published its recommendation; one status per adapter
     assert h.spin(3.0, lambda: leap)
     assert leap[-1][1].shape == (4,)
