@@ -51,11 +51,13 @@ from rcl_interfaces.msg import (
 )
 import rclpy
 from rclpy.clock_type import ClockType
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
@@ -68,6 +70,17 @@ _TYPES = {
 }
 _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
            ERROR: DiagnosticStatus.ERROR, STALE: DiagnosticStatus.STALE}
+#: How to start the node (there is no launch wheel: the console script with --ros-args).
+USAGE = ('compliance_planner_node --ros-args --params-file config/allegro_right.yaml '
+         '[-p NAME:=VALUE ...]')
+HELP = """Plan per-finger stiffness setpoints and joint gains for a desired object stiffness.
+
+Subscribes to contacts, desired_stiffness, desired_stiffness_weights, compliance_frame and
+joint_states; publishes fingers/<finger>/{stiffness,joint_stiffness,joint_stiffness_diagonal}
+(and the damping topics), ~/achieved_stiffness, ~/markers and /diagnostics. Every topic and
+parameter is described in docs/node.md. DDS stays on loopback unless the environment says
+otherwise (ROS_AUTOMATIC_DISCOVERY_RANGE, FASTDDS_DEFAULT_PROFILES_FILE); ROS_DOMAIN_ID is the
+environment's."""
 #: Smallest ellipsoid semi-axis of a marker, m (a zero stiffness stays visible).
 MIN_MARKER_RADIUS = outputs.MIN_MARKER_RADIUS
 
@@ -145,7 +158,14 @@ class CompliancePlannerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         base_specs = parameter_specs(())
         self._declare(base_specs['hand.fingers'])
-        fingers = list(self.get_parameter('hand.fingers').value or [])
+        try:
+            fingers = list(self.get_parameter('hand.fingers').value or [])
+        except ParameterUninitializedException:
+            fingers = []
+        if not fingers:
+            raise CompliancePlannerError(
+                'hand.fingers is not set: start the node with a parameter file, '
+                f'e.g. {USAGE}')
         self._specs = parameter_specs(fingers)
         for spec in self._specs.values():
             if spec.name != 'hand.fingers':
@@ -608,6 +628,10 @@ def main(args: list[str] | None = None) -> int:
     # DDS stays on this machine unless the environment says otherwise: LOCALHOST discovery and
     # the loopback plus shared-memory profile are defaults, never overrides (README)
     loopback_env(env=os.environ, keep_existing=True)
+    argv = sys.argv if args is None else args
+    if any(a in ('-h', '--help') for a in remove_ros_args(list(argv))[1:]):
+        print(f'usage: {USAGE}\n\n{HELP}')
+        return 0
     rclpy.init(args=args)
     node = None
     code = 0

@@ -243,3 +243,20 @@ def test_timer_mode_publishes_at_its_rate_under_the_events_executor(ros_domain_i
     finally:
         rclpy.try_shutdown(context=ctx)
         stop_process(proc)
+
+
+def test_help_and_missing_parameter_file(ros_domain_id):
+    """``--help`` prints the usage without starting ROS; no parameter file is a clear error."""
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    command = node_command()[:-3]  # without --ros-args --params-file CONFIG
+    shown = subprocess.run([*command, '--help'], env=env, cwd=str(ROOT), capture_output=True,
+                           text=True, timeout=60)
+    assert shown.returncode == 0, shown.stderr
+    assert shown.stdout.startswith('usage: compliance_planner_node --ros-args --params-file')
+    assert 'docs/node.md' in shown.stdout and not shown.stderr
+    bare = subprocess.run(command, env=env, cwd=str(ROOT), capture_output=True, text=True,
+                          timeout=60)
+    assert bare.returncode == 1
+    assert 'hand.fingers is not set: start the node with a parameter file' in bare.stderr
+    assert 'Traceback' not in bare.stderr + bare.stdout
