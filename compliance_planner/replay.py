@@ -778,11 +778,23 @@ def _cmd_replay(args) -> int:
     return EXIT_OK
 
 
+#: ``compliance-planner replay --help``: plain text (the module docstring is Sphinx markup).
+REPLAY_DESCRIPTION = (
+    'Offline (default): feed the recorded inputs (/joint_states, /contacts, /compliance_frame, '
+    '/desired_stiffness, /desired_stiffness_weights), in recorded order and on the recorded '
+    'timeline, through the planning code the node runs, configured by its parameter file, '
+    'with its callbacks and timers (no DDS, no rclpy), and write the outputs the '
+    'node publishes: finger stiffness, joint gains and damping, ~/achieved_stiffness, '
+    '~/markers and /diagnostics (adapters are not run offline). --live instead publishes the '
+    'inputs to a running node over loopback DDS and records what it publishes. Both print a '
+    'summary, and the largest deviation from the outputs IN.mcap already holds.')
+
+
 def add_parser(subparsers) -> None:
     """Register ``compliance-planner replay`` (called by ``cli._add_extensions``)."""
     p = subparsers.add_parser(
         'replay', help='feed a recorded MCAP bag through the planner (offline or --live)',
-        description=__doc__.split('\n\n')[1].replace('\n', ' '))
+        description=REPLAY_DESCRIPTION)
     p.add_argument('bag', metavar='IN.mcap', help='recorded inputs (and optionally outputs)')
     p.add_argument('--out', metavar='OUT.mcap', default=None,
                    help='write the inputs and the produced outputs here')
