@@ -3,7 +3,8 @@
 #   make test   every test, linters included
 # Both create or reuse .venv/ with the pinned dependencies (requirements.txt) and this package
 # installed (a plain, non-editable install, so that data_files such as config/ and the ament index
-# marker land in .venv/share/; see ../shared/ros/NOTES.md). Sources changed? make reinstalls.
+# marker land in .venv/share/: an editable install misses them). Sources changed? make
+# reinstalls.
 
 PYTHON ?= python3
 VENV := $(CURDIR)/.venv
