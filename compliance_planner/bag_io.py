@@ -864,7 +864,7 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
         for schema, channel, m in NonSeekingReader(stream).iter_messages(
                 topics=topics, log_time_order=False):
             yield schema, channel, m.log_time, m.publish_time, m.data
-    except (McapError, EOFError):
+    except (McapError, EOFError, struct.error):  # a record cut short: the end of the bag
         return
 
 
@@ -1014,7 +1014,7 @@ def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
         summary = _summary_or_none(stream)
         if summary is None:
             counts, channels, schemas = {}, {}, {}
-            for schema, channel, *_ in _iter_raw(stream, None):
+            for schema, channel, *_ in _damage_as_bag_error(_iter_raw(stream, None), source):
                 counts[channel.id] = counts.get(channel.id, 0) + 1
                 channels[channel.id] = channel
                 if schema is not None:
@@ -1076,8 +1076,34 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
         anything it cannot read goes to mcap-ros2-support as before. Without ``topics``, the
         chunks are also read here rather than by mcap's reader (:func:`_chunked_messages`,
         the same messages in the same order), the whole bag before the first message.
-    :raises BagError: if a schema does not parse.
+    :raises BagError: if a schema does not parse, a message does not decode or the file is
+        damaged (a chunk that does not decompress, a record that does not parse).
     """
+    return _damage_as_bag_error(
+        _read_messages(source, topics=topics, decode=decode, fast=fast), source)
+
+
+def _damage_as_bag_error(items: Iterator, source) -> Iterator:
+    """Yield ``items``; an error of the readers beneath (not ours) becomes a BagError."""
+    try:
+        while True:
+            try:
+                item = next(items)
+            except StopIteration:
+                return
+            except CompliancePlannerError:
+                raise
+            except Exception as exc:  # noqa: B902 - mcap, zstd, lz4, struct, codecs: damage
+                name = source if isinstance(source, (str, Path)) else 'the bag'
+                raise BagError(f'{name}: damaged MCAP data ({type(exc).__name__}: {exc})'
+                               ) from exc
+            yield item
+    finally:
+        items.close()
+
+
+def _read_messages(source, *, topics, decode: bool, fast: bool) -> Iterator[BagMessage]:
+    """:func:`read_messages` without the translation of damage into BagError."""
     wanted = None if topics is None else set(topics)
     factory = DecoderFactory()
     stream, owned = _open(source)
@@ -1104,13 +1130,18 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
                 if plan is None:
                     continue
                 decoder, fast_type = plan
-                if fast_type is not None:
-                    try:
-                        message = cdr.decode(fast_type, data)
-                    except cdr.CdrError:
+                try:
+                    if fast_type is not None:
+                        try:
+                            message = cdr.decode(fast_type, data)
+                        except cdr.CdrError:
+                            message = decoder(data)
+                    else:
                         message = decoder(data)
-                else:
-                    message = decoder(data)
+                except Exception as exc:  # noqa: B902 - mcap-ros2's decoder raises many kinds
+                    raise BagError(f'{channel.topic}: the message at log time {log_time} ns '
+                                   f'does not decode as {schema.name}: '
+                                   f'{type(exc).__name__}: {exc}') from exc
             elif not (channel.message_encoding == MessageEncoding.CDR
                       and schema.encoding == SchemaEncoding.ROS2):
                 continue

@@ -228,3 +228,38 @@ def test_timer_periods_are_what_rclpy_gives_the_node():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def _inputs_rewritten(path, change):
+    """Return a bag of ``path``'s inputs (uncompressed), ``change(i, topic, data)`` applied."""
+    items = [(m.topic, m.log_time, change(i, m.topic, bytes(m.data)))
+             for i, m in enumerate(bag_io.read_messages(path, decode=False))
+             if m.topic in bag_io.INPUT_TOPICS]
+    buf = io.BytesIO()
+    with bag_io.BagRecorder(buf, compression='none') as rec:
+        rec.write_many(items)
+    return buf.getvalue()
+
+
+def test_damaged_bags_give_a_bag_error_not_a_traceback():
+    from compliance_planner.errors import CompliancePlannerError
+    src = DATA / 'sphere_grasp.mcap'
+    first_js = next(i for i, m in enumerate(bag_io.read_messages(src, decode=False))
+                    if m.topic == '/joint_states')
+    # a JointState whose CDR ends inside its name strings: neither decoder reads it
+    cut = _inputs_rewritten(src, lambda i, t, d: d[:24] if i == first_js else d)
+    with pytest.raises(bag_io.BagError, match='/joint_states: the message at log time'):
+        replay.replay_bytes(cut, params_file=PARAMS)
+    # a file cut inside a record: read up to the last complete one, as a killed recorder's
+    whole = src.read_bytes()
+    summary, _ = replay.replay_bytes(whole[:3 * len(whole) // 4 + 5], params_file=PARAMS)
+    assert 0 < summary.messages_in
+    # bytes of a compressed chunk overwritten: the chunk does not decompress
+    for k in range(1, 9):
+        damaged = bytearray(whole)
+        at = k * len(whole) // 10
+        damaged[at:at + 64] = bytes(64)
+        try:
+            replay.replay_bytes(bytes(damaged), params_file=PARAMS)
+        except CompliancePlannerError as exc:
+            assert isinstance(exc, bag_io.BagError), exc
