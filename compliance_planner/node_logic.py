@@ -350,7 +350,21 @@ def parse_stiffness_values(field_name: str, values: FloatArray, *, n: int = 6) -
     K = v.reshape(n, n)
     if not (K - K.T).any():  # exactly symmetric: check_symmetric would return K itself
         return K.copy()
-    return check_symmetric(field_name, K)
+    with np.errstate(over='ignore'):
+        S = check_symmetric(field_name, K)
+    if not np.all(np.isfinite(S)):  # (K + K^T) / 2 overflows for values near the float limit
+        i = int(np.argmax(~np.isfinite(S.reshape(-1))))
+        raise InputError(f'{field_name}[{i}]', f'value {v[i]:.6g} overflows when symmetrized '
+                                               '((K + K^T) / 2)')
+    return S
+
+
+def _rows(field_name: str, values: FloatArray, width: int) -> FloatArray:
+    """Return ``values`` as rows of ``width`` floats, or raise a ShapeError naming the field."""
+    v = np.asarray(values, dtype=float)
+    if v.size % width:
+        raise ShapeError(field_name, f'{width} values per pose', f'{v.size} values')
+    return v.reshape(-1, width)
 
 
 def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
@@ -677,6 +691,7 @@ class PlannerCore:
         self._finger_notes: dict[str, tuple[int, str]] = {}
         self._planner_note: tuple[int, str] = (OK, 'waiting for inputs')
         self._achieved_map: tuple | None = None  # (points, centre) key, object_stiffness_map
+        self._last_achieved = np.zeros((6, 6))  # the last finite K_o of _achieved
         self._guard_errors: dict[str, str] = {}
         self._jacobians: dict[str, FloatArray] = {}
         self._jac_cache: dict[str, tuple] = {}
@@ -798,8 +813,8 @@ class PlannerCore:
         """
         try:
             self._check_contacts_frame(frame_id)
-            P = np.asarray(positions, dtype=float).reshape(-1, 3)
-            Q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
+            P = _rows('contacts.poses.position', positions, 3)
+            Q = _rows('contacts.poses.orientation', quaternions, 4)
             n = len(self._config.fingers)
             if P.shape[0] != n or Q.shape[0] != n:
                 raise ShapeError('contacts.poses', f'{n} poses (one per finger: '
@@ -892,7 +907,9 @@ class PlannerCore:
                 raise InputError('compliance_frame.header.frame_id',
                                  f'unknown frame {frame_id!r}; expected '
                                  f'{self._config.base_frame!r} (no tf look-ups)')
-            p = np.asarray(position, dtype=float).reshape(3)
+            p = _rows('compliance_frame.pose.position', position, 3).reshape(-1)
+            if p.size != 3:
+                raise ShapeError('compliance_frame.pose.position', '3 values', f'{p.size}')
             if not np.all(np.isfinite(p)):
                 raise InputError('compliance_frame.pose.position', 'non-finite value')
             R = rotation_from_quaternion('compliance_frame.pose.orientation', quaternion)
@@ -979,17 +996,23 @@ class PlannerCore:
             return ()
         out = []
         watched = self._config.watched_inputs
+
+        def stale(received: float) -> bool:
+            # received more than a timeout in the future: the clock went back (a sim-time
+            # reset, a bag played again), so the input's age is unknown: stale as well
+            return abs(now - received) > timeout
+
         if 'contacts' in watched and self._contacts is not None and (
                 self._contacts.frame != 'fingertips'):
-            if now - self._contacts.received > timeout:
+            if stale(self._contacts.received):
                 out.append('contacts')
         if 'desired_stiffness' in watched and self._desired_received is not None:
-            if now - self._desired_received > timeout:
+            if stale(self._desired_received):
                 out.append('desired_stiffness')
         if 'joint_states' in watched and self._joint_received:
             needed = self._needed_joints()
             times = [self._joint_received[j] for j in needed if j in self._joint_received]
-            if times and now - min(times) > timeout:
+            if times and (now - min(times) > timeout or max(times) - now > timeout):
                 out.append('joint_states')
         return tuple(out)
 
@@ -1528,8 +1551,16 @@ class PlannerCore:
         cached = self._achieved_map
         if cached is None or cached[0] != key:
             cached = self._achieved_map = (key, object_stiffness_map(c, pts))
-        K_o = (cached[1] @ np.concatenate([o.stiffness.reshape(-1) for o in on])).reshape(6, 6)
-        return 0.5 * (K_o + K_o.T)
+        with np.errstate(over='ignore', invalid='ignore'):
+            K_o = (cached[1] @ np.concatenate([o.stiffness.reshape(-1) for o in on])
+                   ).reshape(6, 6)
+            K_o = 0.5 * (K_o + K_o.T)
+        if not np.all(np.isfinite(K_o)):
+            # lever arms so long (a centre or contact ~1e154 m away) that K_o overflows: the
+            # planner is in ERROR for that geometry; keep the last finite K_o published
+            return self._last_achieved.copy()
+        self._last_achieved = K_o
+        return K_o
 
     def tip_positions(self) -> dict[str, FloatArray]:
         """

@@ -752,3 +752,80 @@ def test_spring_maps_give_the_gains_of_the_per_finger_path(params, model, releas
     assert core._geometry.maps is not None and other._geometry.maps is None
     _same_outputs(a, b)
     assert core.diagnostics(0.0) == other.diagnostics(0.0)
+
+
+# --- inputs at the edges of floating point (found by an adversarial fuzzing round) ----------
+
+def test_desired_that_overflows_when_symmetrized_is_rejected(params):
+    core, _, _, grasp = make_core(params)
+    K = np.eye(6)
+    K[0, 1], K[1, 0] = 1.7e308, np.nextafter(1.7e308, 0.0)  # finite, symmetric to 1e-16
+    assert not np.isfinite(0.5 * (K + K.T)).all()  # what a plain symmetrization gives
+    assert not core.on_desired(K.reshape(-1), stamp_ns=1, now=1.0)
+    text = ' '.join(s.message for s in core.diagnostics(1.0))
+    assert 'overflows when symmetrized' in text and 'desired_stiffness' in text
+    # an ordinary asymmetric-by-roundoff matrix is still accepted, symmetrized
+    K = desired_a(core, grasp)
+    K2 = K.copy()
+    K2[0, 1] += 1e-12 * abs(K[0, 1]) + 1e-300
+    assert core.on_desired(K2.reshape(-1), stamp_ns=2, now=1.1)
+
+
+def test_achieved_stays_finite_when_the_lever_arms_overflow(params):
+    core, _, _, grasp = make_core(params)
+    feed(core, grasp, desired_a(core, grasp), 10.0)
+    first = core.step(10.0)
+    assert first is not None and np.isfinite(first.achieved_stiffness).all()
+    far = core.config.default_center.position + 1e160
+    assert core.on_compliance_frame(far, [0.0, 0.0, 0.0, 1.0], frame_id='palm_link',
+                                    stamp_ns=2, now=10.01)
+    core.step(10.01)
+    assert core.diagnostics(10.01)[0].level == nl.ERROR  # planning failed for that geometry
+    out = core.step(10.02, always=True)  # a timer step still publishes the fingers' gains
+    assert out is not None and np.isfinite(out.achieved_stiffness).all()
+    for f in out.fingers:
+        assert np.isfinite(f.stiffness).all() and np.isfinite(f.joint_stiffness).all()
+
+
+def test_inputs_are_stale_after_the_clock_goes_back(params):
+    core, _, _, grasp = make_core(params, **{'timeouts.input': 0.5})
+    feed(core, grasp, desired_a(core, grasp), 1000.0)
+    assert core.step(1000.0) is not None and core.stale_inputs(1000.2) == ()
+    # a sim-time reset: the inputs' age is unknown, so they are stale, as if old
+    assert 'contacts' in core.stale_inputs(0.0) and 'joint_states' in core.stale_inputs(0.0)
+    assert 'contacts' in core.stale_inputs(999.0)  # more than a timeout back
+    assert core.stale_inputs(999.7) == ()  # within a timeout either way: fresh
+
+
+def test_misshaped_poses_are_rejected_not_raised(params):
+    core, _, _, grasp = make_core(params)
+    P = np.asarray(grasp['positions'], dtype=float)
+    Q = np.asarray(grasp['quaternions'], dtype=float)
+    assert not core.on_contacts(np.append(P, 0.0), Q, frame_id='palm_link', stamp_ns=1,
+                                now=1.0)  # 13 values
+    assert 'contacts.poses.position' in ' '.join(s.message for s in core.diagnostics(1.0))
+    assert not core.on_contacts(P, Q.reshape(-1)[:14], frame_id='palm_link', stamp_ns=1,
+                                now=1.0)  # 14 of 16 values
+    for position in ([0.0] * 4, []):
+        assert not core.on_compliance_frame(position, [0.0, 0.0, 0.0, 1.0],
+                                            frame_id='palm_link', stamp_ns=1, now=1.0)
+    assert core.on_contacts(P, Q, frame_id='palm_link', stamp_ns=1, now=1.0)
+
+
+def test_markers_leave_out_ellipsoids_that_overflow(params):
+    import compliance_planner.outputs as outputs
+    from compliance_planner.spatial import quaternion_to_rotation
+    core, _, _, grasp = make_core(params)
+    feed(core, grasp, desired_a(core, grasp), 1.0)
+    out = core.step(1.0)
+    s = np.sqrt(0.5)
+    turned = Pose(out.center.position, quaternion_to_rotation([s, 0.0, 0.0, s]))
+    huge = dataclasses.replace(out, desired_stiffness=1e308 * np.eye(6), center=turned)
+
+    def markers(step):
+        return outputs.markers_message(outputs.plain_kit(), step, frame_id='palm_link',
+                                       marker_scale=2e-5, tip_positions=core.tip_positions)
+    kept = markers(huge).markers
+    assert [m.ns for m in kept] == [m.ns for m in markers(out).markers if m.ns != 'desired']
+    for m in kept:
+        assert np.isfinite([m.scale.x, m.scale.y, m.scale.z, m.pose.orientation.w]).all()
