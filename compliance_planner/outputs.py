@@ -606,10 +606,12 @@ def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_s
     center = out.center
     items = []
     R = center.rotation  # translational blocks into the base frame
-    if out.desired_stiffness is not None:
-        K_des = R @ out.desired_stiffness[:3, :3] @ R.T
+    with np.errstate(over='ignore', invalid='ignore'):  # overflow: left out below
+        K_des = (None if out.desired_stiffness is None
+                 else R @ out.desired_stiffness[:3, :3] @ R.T)
+        K_ach = R @ out.achieved_stiffness[:3, :3] @ R.T
+    if K_des is not None:
         items.append(('desired', 0, K_des, center.position, COLOR_DESIRED))
-    K_ach = R @ out.achieved_stiffness[:3, :3] @ R.T
     items.append(('achieved', 0, K_ach, center.position, COLOR_ACHIEVED))
     tips = None
     for i, f in enumerate(out.fingers):
@@ -623,13 +625,17 @@ def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_s
         items.append(('fingertips', i, f.stiffness, p, color))
     markers = []
     for ns, mid, K, p, color in items:
+        if not (np.all(np.isfinite(K)) and np.all(np.isfinite(p))):
+            continue  # e.g. a desired stiffness near the float limit, rotated: nothing to draw
+        w, V = stiffness_ellipsoid(K)
+        radii = np.maximum(marker_scale * w, MIN_MARKER_RADIUS)
+        if not np.all(np.isfinite(radii)):
+            continue
         m = kit.marker()
         m.header.frame_id = frame_id
         conv.set_stamp(m.header.stamp, out.stamp_ns)
         m.ns, m.id = ns, int(mid)
         m.type, m.action = kit.sphere, kit.add
-        w, V = stiffness_ellipsoid(K)
-        radii = np.maximum(marker_scale * w, MIN_MARKER_RADIUS)
         conv.fill_point(m.pose.position, p)
         conv.fill_quaternion(m.pose.orientation, rotation_to_quaternion(V))
         conv.fill_point(m.scale, 2.0 * radii)
