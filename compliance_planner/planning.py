@@ -1043,8 +1043,10 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
     weighted = np.abs(sw * residual)
     threshold = max(tol, 1e-6 * float(np.max(weighted, initial=0.0)))
     order = np.argsort(-weighted)
-    # rest[j] = norm of the residual without the j largest elements
-    tail = np.cumsum((weighted[order] ** 2)[::-1])[::-1]
+    # rest[j] = norm of the residual without the j largest elements; a square that overflows
+    # (residuals near 1e154 and up) is inf, which is as far above tol as the true value
+    with np.errstate(over='ignore'):
+        tail = np.cumsum((weighted[order] ** 2)[::-1])[::-1]
     rest = np.sqrt(np.append(tail, 0.0))
     n_needed = max(1, int(np.argmax(rest <= tol)))
     trace_asked = trace_gap = 0.0
