@@ -29,8 +29,9 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
    listening to every finger's ``joint_stiffness_diagonal`` and ``joint_damping_diagonal``
    (``load_1khz_per_joint_controllers``: the damping is computed as well). Beside them the
    same traffic to a floor node (``load_1khz_floor_node``, in the echo node's process): the
-   planner's subscriptions and its 13 messages per desired stiffness, as serialized bytes,
-   without any planning: what rclpy and Fast DDS cost alone for that pattern.
+   planner's subscriptions and its messages per desired stiffness (13, each sent only while
+   subscribed, as the planner does), as serialized bytes, without any planning: what rclpy
+   and Fast DDS cost alone for that pattern.
 
 Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
 its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
@@ -68,7 +69,7 @@ def echo_main(executor: str) -> None:
     and ``floor/desired_stiffness`` as the planner does (serialized, depth 10 and 1) and for
     each desired stiffness publishes what a plan publishes with no damping consumer: three
     finger topics per finger (9, 16 and 4 values) and ``floor/achieved_stiffness`` (36), as
-    serialized bytes made once.
+    serialized bytes made once, each only while it has a subscriber (the planner's rule).
     """
     from compliance_planner.planner_node import make_executor, spin
     import rclpy
@@ -91,8 +92,9 @@ def echo_main(executor: str) -> None:
                     serialize_message(Float64MultiArray(data=[1.0] * 36))))
 
     def plan(_data):
-        for p, data in outputs:
-            p.publish(data)
+        for p, data in outputs:  # as the planner: only the topics someone subscribes to
+            if p.handle.get_subscription_count():
+                p.publish(data)
 
     node.create_subscription(Float64MultiArray, 'floor/desired_stiffness', plan, 1, raw=True)
     node.create_subscription(JointState, 'floor/joint_states', lambda _d: None, 10, raw=True)
