@@ -249,6 +249,15 @@ def test_allegro_ros2_reads_gains_in_force_then_ramps_through_set_parameters(ros
     assert names['thumb'][3] == ('p_gain/Thumb/ah_joint03', 'd_gain/Thumb/ah_joint03')
     target = {'index': 3.0, 'middle': 4.0, 'ring': 5.0, 'thumb': 6.0}
     cmds = [_command(f, k, 0.02) for f, k in target.items()]
+    # the node-clock time and values of each call the adapter sends: its limits are per
+    # node-clock second, so a loop stalled on a loaded machine sends a larger step, not a faster
+    sends = []
+    send = adapter._send
+
+    def recorded(client, req, names, done, now):
+        sends.append((client is adapter._set, now, dict(names)))
+        return send(client, req, names, done, now)
+    adapter._send = recorded
     t0 = time.monotonic()
     while time.monotonic() - t0 < 4.0:  # the planner publishes at 50 Hz for 4 s
         adapter.push(cmds, now=planner.get_clock().now().nanoseconds * 1e-9)
@@ -257,13 +266,19 @@ def test_allegro_ros2_reads_gains_in_force_then_ramps_through_set_parameters(ros
     # rate limit: one GetParameters, then at most rate x time SetParameters calls
     calls = int(dict(adapter.status().values)['calls'])
     assert 2 <= calls <= 1 + 20.0 * 4.0 + 1, calls
-    # ramp from the gains in force (50 / 100 = 0.5 N*m/rad): the first value set is within
-    # rate x (1 / 20 Hz + scheduling slack) of them, in driver units
+    # ramp from the gains in force (50 / 100 = 0.5 N*m/rad), read before the first set: each
+    # set moves at most rate x the node-clock time since the call before, in driver units
     seq = [v for n, v in driver.received if n == 'p_gain/Thumb/ah_joint00']
-    assert 50.0 < seq[0] <= 50.0 + 100.0 * 2.0 * 0.2, seq[0]
-    # every later set moves by a bounded amount (no step), and the sequence is monotone
+    name = 'p_gain/Thumb/ah_joint00'
+    t_read = next(now for is_set, now, _ in sends if not is_set)
+    sets = [(now, values[name]) for is_set, now, values in sends if is_set and name in values]
+    assert [v for _, v in sets] == seq  # what the driver received, in order
+    times = np.array([t_read] + [now for now, _ in sets])
+    values = np.array([50.0] + seq)
+    assert 50.0 < seq[0]
+    assert np.all(np.diff(values) <= 100.0 * 2.0 * np.diff(times) * (1 + 1e-9) + 1e-9)
+    # no step backwards: the sequence is monotone
     assert all(b >= a for a, b in zip(seq, seq[1:]))
-    assert max(b - a for a, b in zip([50.0] + seq, seq)) <= 100.0 * 2.0 * 0.3
     # the thumb (0.5 -> 6.0 N*m/rad at 2 N*m/rad/s) took 2.75 s: many small steps
     assert len(seq) >= 10, seq
     # after 4 s every joint has arrived, in driver units

@@ -449,23 +449,24 @@ def test_gain_ramp_on_activation_and_replan(make):
                              QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     pub = h.node.adapters[0]._pubs[''][0]
     assert h.spin(10.0, lambda: pub.get_subscription_count() > 0)
-    # the node clock at each command: the limit is per node-clock second, so a loaded machine
-    # whose ramp timer fires late may take a larger step, never a faster one
+    # the node-clock time of each command (the ramp's advance that sent it): the limit is per
+    # node-clock second, so a ramp timer firing late on a loaded machine takes a larger step
     sent_at = []
-    publish = pub.publish
+    ramps = h.node.adapters[0]._ramps
+    advance = ramps.advance
 
-    def stamped(msg):
-        sent_at.append(h.node.get_clock().now().nanoseconds * 1e-9)
-        return publish(msg)
-    pub.publish = stamped
+    def advanced(now):
+        gains = advance(now)
+        if gains:  # ros2_control publishes every advance that moves a finger
+            sent_at.append(now)
+        return gains
+    ramps.advance = advanced
 
     def within_rate(first):
         values = np.array([v for _, v in got[first:]])
         t = np.array(sent_at[first:len(got)])
         steps = np.max(np.abs(np.diff(values, axis=0)), axis=1)
-        # the adapter's dt is taken a few us before the publish: 5 ms of slack
-        allowed = rate * (np.diff(t) + 5e-3) + 1e-9
-        return values, steps, allowed
+        return values, steps, rate * np.diff(t) * (1 + 1e-9) + 1e-12
 
     K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
     h.send_grasp(K)

@@ -204,6 +204,17 @@ def test_outputs_equal_the_core(harness_factory):
 def test_released_finger_and_rate_limited_ramp(harness_factory):
     h = harness_factory(**{'planner.max_stiffness_rate': 500.0,
                            'planner.max_joint_stiffness_rate': 5.0})
+    # the node-clock time of each step that published: the rate limit is per node-clock
+    # second, so a watchdog firing late on a loaded machine takes a larger step, never faster
+    stepped_at = []
+    core, step = h.node._core, h.node._core.step
+
+    def stepped(now, **kwargs):
+        out = step(now, **kwargs)
+        if out is not None:
+            stepped_at.append(now)
+        return out
+    core.step = stepped
     K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
     h.send_grasp(K)
     expected = h.expected(K)
@@ -219,8 +230,9 @@ def test_released_finger_and_rate_limited_ramp(harness_factory):
     series = [conv.float64_array_values(m) for m in h.received['fingers/ring/stiffness']]
     assert len(series) > 3  # it took several steps (about 64 N/m at 500 N/m/s)
     assert_allclose(series[0], 50.0 * np.eye(3).reshape(-1), atol=1e-9)
-    steps = [np.max(np.abs(b - a)) for a, b in zip(series, series[1:])]
-    assert max(steps) <= 500.0 * 0.2  # no jump: at most 0.2 s worth of the rate per step
+    steps = np.array([np.max(np.abs(b - a)) for a, b in zip(series, series[1:])])
+    dt = np.diff(stepped_at[:len(series)])
+    assert np.all(steps <= 500.0 * dt * (1 + 1e-9) + 1e-9), (steps, dt)  # no jump
     # release the ring finger: it goes to its free-space gains
     h.contacts.publish(h.contacts_msg(release=2))
     assert h.spin(5.0, lambda: ring_at(50.0 * np.eye(3).reshape(-1)))
