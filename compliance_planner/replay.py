@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import gc
 import io
 import math
-from operator import itemgetter
+from operator import attrgetter, itemgetter
 from pathlib import Path
 import sys
 import time
@@ -647,7 +647,16 @@ def _split(source, summary: ReplaySummary, node_name: str):
     for topic, info in types.items():  # channels mcap-ros2 cannot decode at all
         if topic not in summary.skipped and not info.readable:
             summary.skipped[topic] = (info.schema_name, info.message_count)
+    last = max(inputs, key=attrgetter('log_time'), default=None)
+    if last is not None and last.log_time > MAX_STAMP_NS:
+        raise bag_io.BagError(f'{last.topic}: log time {last.log_time} ns is past what the '
+                              'stamps of the outputs (builtin_interfaces/Time, int32 seconds) '
+                              'hold')
     return inputs, recorded
+
+
+#: The latest time a builtin_interfaces/Time stamp holds (int32 seconds), ns.
+MAX_STAMP_NS = (2 ** 31 - 1) * 10 ** 9 + 999_999_999
 
 
 def read_inputs(source: str | Path | BinaryIO, *, node_name: str = bag_io.NODE_NAME):

@@ -263,3 +263,15 @@ def test_damaged_bags_give_a_bag_error_not_a_traceback():
             replay.replay_bytes(bytes(damaged), params_file=PARAMS)
         except CompliancePlannerError as exc:
             assert isinstance(exc, bag_io.BagError), exc
+
+
+def test_log_times_past_int32_seconds_are_a_bag_error():
+    src = DATA / 'sphere_grasp.mcap'
+    items = [(m.topic, m.log_time + 2 ** 62, bytes(m.data))
+             for m in bag_io.read_messages(src, decode=False) if m.topic in bag_io.INPUT_TOPICS]
+    buf = io.BytesIO()
+    with bag_io.BagRecorder(buf, compression='none') as rec:
+        rec.write_many(items)
+    with pytest.raises(bag_io.BagError, match='int32 seconds'):
+        replay.replay_bytes(buf.getvalue(), params_file=PARAMS)
+    assert replay.MAX_STAMP_NS // 10 ** 9 == 2 ** 31 - 1
