@@ -22,6 +22,7 @@ logic (validation, latest-only inputs, staleness, rate limits, the output guard)
 what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
 """
 
+import json
 import os
 import sys
 import time
@@ -60,6 +61,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 _TYPES = {
@@ -203,6 +205,7 @@ class CompliancePlannerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
 
+        self._handled: dict[str, int] = {}  # resolved input topic -> callbacks run (~/sync)
         if values['contacts.source'] == 'topic':  # fingertips: contacts from the kinematics
             self._subscribe(PoseArray, 'contacts', self._on_contacts, qos_in)
         self._subscribe(Float64MultiArray, 'desired_stiffness', self._on_desired, qos_in)
@@ -210,6 +213,7 @@ class CompliancePlannerNode(Node):
                         qos_in)
         self._subscribe(PoseStamped, 'compliance_frame', self._on_compliance_frame, qos_in)
         self._subscribe(JointState, 'joint_states', self._on_joint_states, qos_js)
+        self.create_service(Trigger, '~/sync', self._on_sync)
 
         if self._mode == 'timer':
             self.create_timer(1.0 / float(values['publish.rate']),
@@ -345,18 +349,39 @@ class CompliancePlannerNode(Node):
         take message objects as well (tests, tools).
         """
         name = conv.type_name(msg_type)
+        counts, resolved = self._handled, []
 
         def decode_then_handle(data):
-            if isinstance(data, bytes):
-                try:
-                    data = cdr.decode(name, data)
-                except cdr.CdrError:
-                    data = deserialize_message(data, msg_type)
-            return callback(data)
+            try:
+                if isinstance(data, bytes):
+                    try:
+                        data = cdr.decode(name, data)
+                    except cdr.CdrError:
+                        data = deserialize_message(data, msg_type)
+                return callback(data)
+            finally:  # handled (accepted or not): what ~/sync reports
+                counts[resolved[0]] += 1
 
         decode_then_handle.__name__ = callback.__name__
-        self.create_subscription(msg_type, topic, self._guard(decode_then_handle, topic), qos,
-                                 raw=True)
+        sub = self.create_subscription(msg_type, topic, self._guard(decode_then_handle, topic),
+                                       qos, raw=True)
+        resolved.append(sub.topic_name)
+        counts[sub.topic_name] = 0
+
+    def _on_sync(self, request: Trigger.Request, response: Trigger.Response
+                 ) -> Trigger.Response:
+        """
+        Answer ``~/sync``: the node clock and the messages handled per input topic.
+
+        ``message`` is JSON, ``{"clock_ns": <node clock, ns>, "handled": {<resolved input
+        topic>: <messages whose callback has run>}}``: the lockstep of ``compliance-planner
+        replay --live`` waits on it (DDS orders nothing across topics, so a reply on another
+        topic is no proof that an input, or a /clock tick, was handled).
+        """
+        response.success = True
+        response.message = json.dumps({'clock_ns': self.get_clock().now().nanoseconds,
+                                       'handled': self._handled})
+        return response
 
     def _on_contacts(self, msg: PoseArray) -> None:
         ns, now = self._now()

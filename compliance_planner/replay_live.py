@@ -19,14 +19,15 @@ The inputs are published in recorded order (their recorded CDR bytes, unchanged)
 ``/<node_name>`` -- one already running, or one started here with ``--start-node`` -- and
 everything it publishes is recorded.
 
-``rate='fast'`` (default), lockstep: each input is published, then followed by a
-``get_parameters`` call to the node (two for a joint state, which no output confirms), and
-the next input is sent only after the reply. Both go over the same loopback transport to the
-node's participant and the node's executor handles ready subscriptions before services, so
-the reply means the node's callback for that input has run and published: the outputs
-received up to the reply are the node's *response* to that input. This takes the ordering
-races out (a joint state overtaken by the contacts that follow it) at one or two round trips
-per message (3-8 ms per message here). ``wait_for_all_acked`` is not used: with Fast DDS's
+``rate='fast'`` (default), lockstep: each input is published, then the node's ``~/sync``
+service (std_srvs/Trigger: the node clock and the messages handled per input topic, as JSON)
+is asked until the node has handled every input sent, and the next input is sent only then:
+the outputs received up to that point (and the plan topics still on their way, see
+:meth:`_Driver.barrier`) are the node's *response* to that input. DDS orders nothing across
+topics, so a reply alone proves nothing: under load a ``get_parameters`` round trip, which
+is what a node without ``~/sync`` still gets, could overtake the input. This takes the
+ordering races out (a joint state overtaken by the contacts that follow it) at a round trip
+or two per message. ``wait_for_all_acked`` is not used: with Fast DDS's
 default heartbeat period an acknowledgement takes up to 3 s. ``rate='recorded'``: inputs at
 their recorded offsets, no barrier (responses are then whatever arrived before the next
 input).
@@ -46,18 +47,20 @@ single-threaded executor, or a freshly started one with ``use_sim_time``) gets
 ``rosgraph_msgs/Clock`` ticks at every input's log time and at every time one of its timers
 is due (:func:`compliance_planner.replay.timer_due_times`, the offline replay's timer model:
 every timer fires at the first input's time, then at the multiples of its period, as rcl
-times them from a clock that started at 0), each tick followed by a barrier (two when a timer
-is due: the first lets the clock callback run, the second the timers it made ready), and the
-inputs follow their tick. Receive times, ramps, staleness and timers are then the offline
-replay's, so everything the node publishes -- every plan, ramp, damping, marker and
-diagnostics message -- is compared message by message with the recorded outputs, as the
-offline replay compares (:func:`compliance_planner.replay.compare_outputs`): the committed
-goldens are reproduced live. A closing tick at the next diagnostics time after the last
-input makes the node report its final counts; what it publishes then is not recorded.
+times them from a clock that started at 0), each tick followed by ``~/sync`` calls until the
+node's clock is at the tick (sent again while it is not: ``/clock`` is best effort) and,
+when a timer is due, a barrier for the timers it made ready; the inputs follow their tick.
+Receive times, ramps, staleness and timers are then the offline replay's, so everything the
+node publishes -- every plan, ramp, damping, marker and diagnostics message -- is compared
+message by message with the recorded outputs, as the offline replay compares
+(:func:`compliance_planner.replay.compare_outputs`): the committed goldens are reproduced
+live. A closing tick at the next diagnostics time after the last input makes the node report
+its final counts; what it publishes then is not recorded.
 See test/test_replay_live.py.
 """
 
 from dataclasses import dataclass, field
+import json
 import os
 from pathlib import Path
 import subprocess
@@ -172,6 +175,11 @@ class _Driver:
                                           qos, raw=True)
         self.client = self.node.create_client(GetParameters, f'/{node_name}/get_parameters')
         self._request = GetParameters.Request(names=['publish.mode'])
+        from std_srvs.srv import Trigger
+        self._sync = self.node.create_client(Trigger, f'/{node_name}/sync')
+        self._sync_request = Trigger.Request()
+        self.use_sync = False  # set by connect() when the node offers ~/sync
+        self.sent: dict[str, int] = {}  # input topic -> messages published
 
     def _on(self, topic: str, data: bytes) -> None:
         if self.recording:
@@ -204,6 +212,43 @@ class _Driver:
             raise LiveReplayError(
                 f'no node answered on {self.client.srv_name} with subscriptions to every '
                 f'input within {self.timeout:g} s (start one, or use --start-node)')
+        # ~/sync (this version of the node): a lockstep that does not rely on DDS ordering
+        # across topics; without it (an older node) the parameter service round trip is used
+        self.use_sync = self.spin_until(self._sync.service_is_ready, 1.0)
+        if self.use_sync:
+            self.sent = dict(self._node_state()[1])
+
+    def publish(self, topic: str, data: bytes) -> None:
+        """Publish an input's CDR bytes, counted for :meth:`barrier`."""
+        self.publishers[topic].publish(data)
+        self.sent[topic] = self.sent.get(topic, 0) + 1
+
+    def _node_state(self) -> tuple[int, dict[str, int]]:
+        """Return the node's clock (ns) and the messages it has handled per input topic."""
+        future = self._sync.call_async(self._sync_request)
+        if not self.spin_until(future.done, self.timeout):
+            raise LiveReplayError(f'the node did not answer on {self._sync.srv_name} within '
+                                  f'{self.timeout:g} s')
+        state = json.loads(future.result().message)
+        return int(state['clock_ns']), state['handled']
+
+    def _wait_handled(self, clock_ns: int | None = None) -> None:
+        """Return once the node has handled every input sent (and its clock reached a tick)."""
+        deadline = time.monotonic() + self.timeout
+        while True:
+            now_ns, handled = self._node_state()
+            inputs_done = all(handled.get(t, 0) >= n for t, n in self.sent.items())
+            clock_done = clock_ns is None or now_ns >= clock_ns
+            if inputs_done and clock_done:
+                return
+            if time.monotonic() > deadline:
+                raise LiveReplayError(
+                    f'the node did not handle the inputs sent within {self.timeout:g} s '
+                    f'(sent {self.sent}, handled {handled}; clock {now_ns} ns, tick '
+                    f'{clock_ns} ns)')
+            if not clock_done:  # /clock is best effort: the tick may have been dropped
+                self._clock_pub.publish(self._clock_msg)
+            self.executor.spin_once(timeout_sec=0.001)
 
     def use_clock(self) -> None:
         """Publish ``/clock`` (as rclpy's TimeSource subscribes to it: best effort, depth 1)."""
@@ -229,15 +274,28 @@ class _Driver:
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(int(t_ns), 10 ** 9)
         self.window = {}
         self._clock_pub.publish(self._clock_msg)
+        if self.use_sync:  # the node's clock is at the tick: its timers due are ready
+            self._wait_handled(clock_ns=self.clock_ns)
+            if timers:
+                self.barrier()
+            return
         self.barrier()
         if timers:
             self.barrier()
 
-    def barrier(self) -> None:
-        """Return once the node has handled everything published before (see module doc)."""
-        future = self.client.call_async(self._request)
-        if not self.spin_until(future.done, self.timeout):
-            raise LiveReplayError(f'the node did not answer within {self.timeout:g} s')
+    def barrier(self, *, every_input: bool = True) -> None:
+        """
+        Return once the node has handled everything published before (see module doc).
+
+        :param every_input: wait for every input sent to be handled (lockstep); False for
+            inputs sent at the recorded timing, which the node's latest-only inputs may drop.
+        """
+        if self.use_sync and every_input:
+            self._wait_handled()
+        else:
+            future = self.client.call_async(self._request)
+            if not self.spin_until(future.done, self.timeout):
+                raise LiveReplayError(f'the node did not answer within {self.timeout:g} s')
         for _ in range(3):  # outputs published before the reply, still in our queues
             self.executor.spin_once(timeout_sec=0.0)
         # DDS orders nothing across topics: the reply can overtake some of a plan's outputs.
@@ -376,18 +434,17 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             while next_tick is not None and next_tick <= m.log_time:  # the clock, the timers
                 driver.tick(next_tick, timers=bool(due[next_tick]))
                 next_tick = next(ticks, None)
-            pub = driver.publishers[m.topic]
             if rate == 'recorded':
                 due = wall0 + (m.log_time - t_first) / 1e9
                 wait = max(0.0, due - time.monotonic())
                 driver.spin_until(lambda: False, wait)  # handles outputs while waiting
             driver.window = {}
             driver.current = i
-            pub.publish(m.data)
+            driver.publish(m.topic, m.data)
             if rate == 'fast':
                 driver.barrier()
-                if m.topic == '/joint_states':  # no output confirms it: a second round trip
-                    driver.barrier()
+                if m.topic == '/joint_states' and not driver.use_sync:
+                    driver.barrier()  # no output confirms it: a second round trip
             else:
                 driver.executor.spin_once(timeout_sec=0.0)
             window = driver.window
@@ -400,7 +457,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 if driver.planner is not None and 'feasible' in driver.planner:
                     feasible = driver.planner['feasible'] == 'True'
                 summary.responses.append(LiveResponse(i, m.topic, m.log_time, vals, feasible))
-        driver.barrier()
+        driver.barrier(every_input=rate == 'fast')
         summary.wall_time_s = time.perf_counter() - start
         if clock and inputs:  # the closing tick: the node's final counts, not recorded
             driver.recording = False

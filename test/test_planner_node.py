@@ -416,3 +416,33 @@ def test_node_time_is_its_clock_system_or_simulated(harness_factory):
     h.node.set_parameters([Parameter('use_sim_time', value=True)])  # no /clock yet: time 0
     assert h.node.get_clock().ros_time_is_active
     assert h.node._now() == (h.node.get_clock().now().nanoseconds, 0.0)
+
+
+def test_sync_reports_the_clock_and_the_inputs_handled(harness_factory):
+    import json
+    from std_srvs.srv import Trigger
+    h = harness_factory(**QUIET)
+    client = h.driver.create_client(Trigger, '/compliance_planner/sync')
+    assert h.spin(10.0, client.service_is_ready)
+
+    def state():
+        future = client.call_async(Trigger.Request())
+        assert h.spin(5.0, future.done)
+        reply = future.result()
+        assert reply.success
+        return json.loads(reply.message)
+
+    first = state()
+    assert set(first['handled']) == {
+        '/contacts', '/desired_stiffness', '/desired_stiffness_weights', '/compliance_frame',
+        '/joint_states'}
+    assert all(n == 0 for n in first['handled'].values())
+    assert abs(first['clock_ns'] - h.node.get_clock().now().nanoseconds) < 5e9
+    js = JointState(name=h.grasp['joint_names'], position=h.grasp['joint_positions'])
+    h.js.publish(js)
+    bad = Float64MultiArray()
+    bad.data = [1.0, 2.0]  # rejected: still handled
+    h.desired.publish(bad)
+    assert h.spin(5.0, lambda: state()['handled']['/joint_states'] == 1
+                  and state()['handled']['/desired_stiffness'] == 1)
+    assert state()['handled']['/contacts'] == 0

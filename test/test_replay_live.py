@@ -104,9 +104,19 @@ def _offline(bag: Path, params: Path):
     return plans, by_topic, node
 
 
-@pytest.mark.parametrize('name', ['nan_message', 'contact_loss'])
-def test_live_replay_reproduces_the_golden_plans(name, node_process, tmp_path):
+@pytest.mark.parametrize('name, sync', [('nan_message', True), ('contact_loss', True),
+                                        ('nan_message', False)])
+def test_live_replay_reproduces_the_golden_plans(name, sync, node_process, tmp_path,
+                                                 monkeypatch):
+    import compliance_planner.replay_live as rl
     from compliance_planner.replay_live import replay_live
+    connect = rl._Driver.connect
+
+    def connect_and_check(driver, proc):
+        connect(driver, proc)
+        assert driver.use_sync  # this node offers ~/sync
+        driver.use_sync = sync  # False: the get_parameters round trips, as for an older node
+    monkeypatch.setattr(rl._Driver, 'connect', connect_and_check)
     bag = DATA / f'{name}.mcap'
     golden = replay.replay_offline(bag, None, params_file=PARAMS)
     assert not golden.mismatches and golden.max_deviation <= TOLERANCE, golden.report()
