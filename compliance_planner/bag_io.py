@@ -860,11 +860,17 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
             yield schema, channel, m.log_time, m.publish_time, m.data
         return
     stream.seek(0)
+    n = 0
     try:
         for schema, channel, m in NonSeekingReader(stream).iter_messages(
                 topics=topics, log_time_order=False):
+            n += 1
             yield schema, channel, m.log_time, m.publish_time, m.data
-    except (McapError, EOFError, struct.error):  # a record cut short: the end of the bag
+    except (McapError, EOFError, struct.error) as exc:  # a record cut short: the end
+        if n == 0:
+            raise BagError('the bag ends before its first complete message (cut short? a '
+                           'recorder writes its chunks whole: '
+                           f'{type(exc).__name__}: {exc})') from exc
         return
 
 
@@ -1056,8 +1062,20 @@ def _fast_type(channel, schema) -> str | None:
     return type_name if _schema_lines(text) == _schema_lines(committed) else None
 
 
+@dataclass(frozen=True)
+class UndecodableMessage:
+    """
+    The ``message`` of a BagMessage neither decoder reads (``read_messages(undecodable='keep')``).
+
+    :ivar error: why, e.g. ``CdrError: ...``.
+    """
+
+    error: str
+
+
 def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None = None,
-                  decode: bool = True, fast: bool = False) -> Iterator[BagMessage]:
+                  decode: bool = True, fast: bool = False,
+                  undecodable: str = 'raise') -> Iterator[BagMessage]:
     """
     Yield the messages of a bag in log-time order (ties in file order).
 
@@ -1076,11 +1094,17 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
         anything it cannot read goes to mcap-ros2-support as before. Without ``topics``, the
         chunks are also read here rather than by mcap's reader (:func:`_chunked_messages`,
         the same messages in the same order), the whole bag before the first message.
-    :raises BagError: if a schema does not parse, a message does not decode or the file is
-        damaged (a chunk that does not decompress, a record that does not parse).
+    :param undecodable: a message whose CDR neither decoder reads: ``'raise'`` a BagError, or
+        ``'keep'`` it, its ``message`` an :class:`UndecodableMessage` (the replay rejects it as
+        the node rejects bytes it cannot decode).
+    :raises BagError: if a schema does not parse, a message does not decode (``'raise'``) or
+        the file is damaged (a chunk that does not decompress, a record that does not parse).
     """
+    if undecodable not in ('raise', 'keep'):
+        raise ValueError(f"undecodable must be 'raise' or 'keep', got {undecodable!r}")
     return _damage_as_bag_error(
-        _read_messages(source, topics=topics, decode=decode, fast=fast), source)
+        _read_messages(source, topics=topics, decode=decode, fast=fast,
+                       keep_undecodable=undecodable == 'keep'), source)
 
 
 def _damage_as_bag_error(items: Iterator, source) -> Iterator:
@@ -1102,7 +1126,8 @@ def _damage_as_bag_error(items: Iterator, source) -> Iterator:
         items.close()
 
 
-def _read_messages(source, *, topics, decode: bool, fast: bool) -> Iterator[BagMessage]:
+def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable: bool
+                   ) -> Iterator[BagMessage]:
     """:func:`read_messages` without the translation of damage into BagError."""
     wanted = None if topics is None else set(topics)
     factory = DecoderFactory()
@@ -1139,9 +1164,12 @@ def _read_messages(source, *, topics, decode: bool, fast: bool) -> Iterator[BagM
                     else:
                         message = decoder(data)
                 except Exception as exc:  # noqa: B902 - mcap-ros2's decoder raises many kinds
-                    raise BagError(f'{channel.topic}: the message at log time {log_time} ns '
-                                   f'does not decode as {schema.name}: '
-                                   f'{type(exc).__name__}: {exc}') from exc
+                    if keep_undecodable:
+                        message = UndecodableMessage(f'{type(exc).__name__}: {exc}')
+                    else:
+                        raise BagError(f'{channel.topic}: the message at log time {log_time} '
+                                       f'ns does not decode as {schema.name}: '
+                                       f'{type(exc).__name__}: {exc}') from exc
             elif not (channel.message_encoding == MessageEncoding.CDR
                       and schema.encoding == SchemaEncoding.ROS2):
                 continue

@@ -419,6 +419,11 @@ class OfflineNode:
         core = self.core
         now = t_ns * 1e-9  # as the node: clock ns * 1e-9
         self._cause = index
+        if isinstance(msg, bag_io.UndecodableMessage):  # as the node: bytes it cannot decode
+            name = topic.lstrip('/')
+            self._rejected(name, InputError(name, f'message does not decode: {msg.error}'),
+                           t_ns)
+            return self._take()
         if topic == '/joint_states':
             try:
                 d = conv.joint_state_to_numpy(msg)
@@ -634,7 +639,7 @@ def _split(source, summary: ReplaySummary, node_name: str):
     inputs = []
     recorded = {}
     types = {info.topic: info for info in bag_io.list_topics(source)}
-    for m in bag_io.read_messages(source, fast=True):
+    for m in bag_io.read_messages(source, fast=True, undecodable='keep'):
         expected = bag_io.known_topic_type(m.topic, node_name=node_name)
         if expected is None or expected != m.type_name:
             name, count = summary.skipped.get(m.topic, (m.schema_name, 0))

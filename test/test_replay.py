@@ -246,14 +246,29 @@ def test_damaged_bags_give_a_bag_error_not_a_traceback():
     src = DATA / 'sphere_grasp.mcap'
     first_js = next(i for i, m in enumerate(bag_io.read_messages(src, decode=False))
                     if m.topic == '/joint_states')
-    # a JointState whose CDR ends inside its name strings: neither decoder reads it
+    # a JointState whose CDR ends inside its name strings: neither decoder reads it. Reading
+    # the bag raises; the replay rejects that one message, as the node rejects bytes it
+    # cannot decode, and goes on
     cut = _inputs_rewritten(src, lambda i, t, d: d[:24] if i == first_js else d)
     with pytest.raises(bag_io.BagError, match='/joint_states: the message at log time'):
-        replay.replay_bytes(cut, params_file=PARAMS)
+        list(bag_io.read_messages(io.BytesIO(cut)))
+    kept = [m for m in bag_io.read_messages(io.BytesIO(cut), undecodable='keep')
+            if isinstance(m.message, bag_io.UndecodableMessage)]
+    assert len(kept) == 1 and kept[0].topic == '/joint_states'
+    intact = _inputs_rewritten(src, lambda i, t, d: d)
+    base, _ = replay.replay_bytes(intact, params_file=PARAMS)
+    summary, out = replay.replay_bytes(cut, params_file=PARAMS)
+    assert summary.rejected == base.rejected + 1
+    texts = [st.message for m in bag_io.read_messages(io.BytesIO(out), undecodable='keep')
+             if m.topic == '/diagnostics' for st in m.message.status]
+    assert any('joint_states' in t and 'does not decode' in t for t in texts), texts[:5]
     # a file cut inside a record: read up to the last complete one, as a killed recorder's
     whole = src.read_bytes()
     summary, _ = replay.replay_bytes(whole[:3 * len(whole) // 4 + 5], params_file=PARAMS)
     assert 0 < summary.messages_in
+    # ... and one cut inside its first chunk holds nothing: said, not a replay of nothing
+    with pytest.raises(bag_io.BagError, match='ends before its first complete message'):
+        replay.replay_bytes(whole[:len(whole) // 2], params_file=PARAMS)
     # bytes of a compressed chunk overwritten: the chunk does not decompress
     for k in range(1, 9):
         damaged = bytearray(whole)
