@@ -841,8 +841,8 @@ def _summary_or_none(stream: BinaryIO):
     """Return a bag's summary, or None if it has none or ends early (a killed recorder)."""
     try:
         return make_reader(stream).get_summary()
-    except (McapError, EOFError, ValueError):
-        return None
+    except (McapError, EOFError, ValueError, struct.error, OSError):  # OSError: a seek
+        return None  # before the start of a file shorter than a footer
 
 
 def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
@@ -859,6 +859,7 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
                                                                     log_time_order=True):
             yield schema, channel, m.log_time, m.publish_time, m.data
         return
+    size = stream.seek(0, 2)
     stream.seek(0)
     n = 0
     try:
@@ -867,7 +868,11 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
             n += 1
             yield schema, channel, m.log_time, m.publish_time, m.data
     except (McapError, EOFError, struct.error) as exc:  # a record cut short: the end
-        if n == 0:
+        at = stream.tell()
+        if at < size:  # bytes follow the record that does not parse: damage, not a cut
+            raise BagError(f'a record before byte {at} of {size} does not parse '
+                           f'({type(exc).__name__}: {exc})') from exc
+        if n == 0 and topics is None:
             raise BagError('the bag ends before its first complete message (cut short? a '
                            'recorder writes its chunks whole: '
                            f'{type(exc).__name__}: {exc})') from exc
@@ -1117,6 +1122,9 @@ def _damage_as_bag_error(items: Iterator, source) -> Iterator:
                 return
             except CompliancePlannerError:
                 raise
+            except OSError as exc:  # not there, a directory, no permission
+                name = source if isinstance(source, (str, Path)) else 'the bag'
+                raise BagError(f'{name}: {exc.strerror or exc}') from exc
             except Exception as exc:  # noqa: B902 - mcap, zstd, lz4, struct, codecs: damage
                 name = source if isinstance(source, (str, Path)) else 'the bag'
                 raise BagError(f'{name}: damaged MCAP data ({type(exc).__name__}: {exc})'
@@ -1155,17 +1163,20 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                 if plan is None:
                     continue
                 decoder, fast_type = plan
+                first = None  # the checked decoder's reason, the one the node gives
                 try:
                     if fast_type is not None:
                         try:
                             message = cdr.decode(fast_type, data)
-                        except cdr.CdrError:
+                        except cdr.CdrError as exc:
+                            first = exc
                             message = decoder(data)
                     else:
                         message = decoder(data)
                 except Exception as exc:  # noqa: B902 - mcap-ros2's decoder raises many kinds
                     if keep_undecodable:
-                        message = UndecodableMessage(f'{type(exc).__name__}: {exc}')
+                        message = UndecodableMessage(
+                            str(first) if first is not None else f'{type(exc).__name__}: {exc}')
                     else:
                         raise BagError(f'{channel.topic}: the message at log time {log_time} '
                                        f'ns does not decode as {schema.name}: '

@@ -1544,7 +1544,8 @@ class PlannerCore:
         """Return K_o of the outputs (:func:`object_stiffness`, its map kept per geometry)."""
         on = [o for o in outputs if o.in_contact and o.position is not None]
         if not on:
-            return np.zeros((6, 6))
+            self._last_achieved = np.zeros((6, 6))
+            return self._last_achieved.copy()
         c = self._center
         pts = np.array([o.position for o in on], dtype=float)
         key = (pts.tobytes(), c.position.tobytes(), c.rotation.tobytes())

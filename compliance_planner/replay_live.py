@@ -348,7 +348,12 @@ def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
                     summary.mismatches.append(f'{topic}: no recorded output for the response '
                                               f'to input {r.index} ({r.topic}, t={t})')
                     continue
-                ref = np.asarray(msgs[-back].data, dtype=float).reshape(-1)
+                data = getattr(msgs[-back], 'data', None)
+                if data is None:  # a recorded output that does not decode
+                    summary.mismatches.append(f'{topic}: the recorded output for the response '
+                                              f'to input {r.index} does not decode')
+                    continue
+                ref = np.asarray(data, dtype=float).reshape(-1)
                 d = _values_deviation(ref, values)
                 summary.compared += 1
                 summary.deviation_by_topic[topic] = max(summary.deviation_by_topic.get(

@@ -783,8 +783,21 @@ def test_achieved_stays_finite_when_the_lever_arms_overflow(params):
     assert core.diagnostics(10.01)[0].level == nl.ERROR  # planning failed for that geometry
     out = core.step(10.02, always=True)  # a timer step still publishes the fingers' gains
     assert out is not None and np.isfinite(out.achieved_stiffness).all()
+    assert np.array_equal(out.achieved_stiffness, first.achieved_stiffness)  # the last finite
     for f in out.fingers:
         assert np.isfinite(f.stiffness).all() and np.isfinite(f.joint_stiffness).all()
+    # every finger released (K_o = 0 published), then back in contact about the far centre:
+    # the last K_o published is 0, not the earlier grasp's
+    P = np.asarray(grasp['positions'], dtype=float)
+    assert core.on_contacts(np.full_like(P, np.nan), grasp['quaternions'],
+                            frame_id='palm_link', stamp_ns=3, now=10.03)
+    released = core.step(10.03, always=True)
+    assert released is not None and not released.achieved_stiffness.any()
+    assert core.on_contacts(P, grasp['quaternions'], frame_id='palm_link', stamp_ns=4,
+                            now=10.04)
+    core.step(10.04)
+    again = core.step(10.05, always=True)
+    assert again is not None and not again.achieved_stiffness.any()
 
 
 def test_inputs_are_stale_after_the_clock_goes_back(params):

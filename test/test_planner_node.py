@@ -24,7 +24,8 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('pinocchio')
 
-import compliance_planner.conversions as conv  # noqa: E402, I100, I202
+import compliance_planner.cdr as cdr  # noqa: E402, I100, I202
+import compliance_planner.conversions as conv  # noqa: E402
 from compliance_planner.demo import (  # noqa: E402
     PHASE_SPRINGS, realisable_stiffness, scenario_grasp,
 )
@@ -309,6 +310,18 @@ def test_inputs_arrive_as_bytes_and_decode_like_rclpy_messages(harness_factory):
     assert h.spin(5.0, error_seen), [s.message for s in statuses(h)]
     assert len(h.received['fingers/index/stiffness']) == before
     assert np.array_equal(core._desired, K)  # the last good one kept
+    # the reason is the one the offline replay gives for the same bytes in a bag
+    from compliance_planner.bag_io import UndecodableMessage
+    from compliance_planner.replay import OfflineNode
+    offline = OfflineNode(CONFIG)
+    try:
+        cdr.decode('std_msgs/msg/Float64MultiArray', b'\x00\x01\x00\x00\xff\xff')
+    except cdr.CdrError as exc:
+        reason = str(exc)
+    offline.feed('/desired_stiffness', UndecodableMessage(reason), 1)
+    want = offline.core.diagnostics(1e-9)[0].message
+    assert 'desired_stiffness: message does not decode: ' in want
+    assert want in [s.message for s in statuses(h)]
 
 
 def test_parameters_rejected_and_changed_at_run_time(harness_factory):

@@ -290,3 +290,38 @@ def test_log_times_past_int32_seconds_are_a_bag_error():
     with pytest.raises(bag_io.BagError, match='int32 seconds'):
         replay.replay_bytes(buf.getvalue(), params_file=PARAMS)
     assert replay.MAX_STAMP_NS // 10 ** 9 == 2 ** 31 - 1
+
+
+def _first_record(data: bytes, opcode: int) -> int:
+    """Return the offset of the first MCAP record with ``opcode`` (after the magic)."""
+    at = 8
+    while data[at] != opcode:
+        at += 9 + int.from_bytes(data[at + 1:at + 9], 'little')
+    return at
+
+
+def test_damage_inside_a_bag_without_summary_is_not_taken_for_its_end():
+    whole = (DATA / 'nan_message.mcap').read_bytes()
+    cut = bytearray(whole[:3 * len(whole) // 4])  # a killed recorder: no summary
+    assert list(bag_io.read_messages(io.BytesIO(bytes(cut)), decode=False))
+    chunk = _first_record(bytes(cut), 0x06)
+    cut[chunk] = 0x05  # the first chunk's opcode made a Message's: its channel id is unknown
+    with pytest.raises(bag_io.BagError, match='a record before byte .* does not parse'):
+        replay.replay_bytes(bytes(cut), params_file=PARAMS)
+    # a topic filter that matches nothing in an intact stretch: no messages, no error
+    assert list(bag_io.read_messages(io.BytesIO(whole[:3 * len(whole) // 4]),
+                                     topics=['/nothing'])) == []
+
+
+def test_live_comparison_reports_a_recorded_output_that_does_not_decode():
+    import numpy as np
+    from compliance_planner.replay_live import compare_responses, LiveResponse
+    topic = '/fingers/index/stiffness'
+    recorded = bag_io.BagMessage(topic, bag_io.FLOAT64_MULTI_ARRAY,
+                                 'std_msgs/msg/Float64MultiArray', 5, 5, b'',
+                                 bag_io.UndecodableMessage('cut short'))
+    summary = replay.ReplaySummary()
+    compare_responses({topic: [recorded]},
+                      [LiveResponse(0, '/contacts', 5, {topic: np.zeros(9)})], summary)
+    assert summary.mismatches == [f'{topic}: the recorded output for the response to input 0 '
+                                  'does not decode']
