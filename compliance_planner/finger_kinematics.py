@@ -56,9 +56,9 @@ from typing import Mapping
 
 from compliance_planner.errors import InputError, KinematicsModelError, ShapeError
 from compliance_planner.spatial import FloatArray, Pose
+from compliance_planner.yaml_file import read_yaml, YamlFileError
 import numpy as np
 import pinocchio as pin
-import yaml
 
 #: Node name under which the hand parameters sit in a ``ros__parameters`` file.
 NODE_NAME = 'compliance_planner'
@@ -302,11 +302,9 @@ def load_hand_config(path: str | Path, *, node_name: str = NODE_NAME) -> HandCon
     """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise KinematicsModelError(f'{path}: cannot read: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise KinematicsModelError(f'{path}: not valid YAML: {exc}') from None
+        data = read_yaml(path)
+    except YamlFileError as exc:
+        raise KinematicsModelError(f'{path}: {exc.reason}') from None
     if not isinstance(data, dict):
         raise KinematicsModelError(f'{path}: expected a mapping')
     node = data.get(node_name, data.get('/**'))

@@ -36,8 +36,8 @@ from compliance_planner.joint_gains import (
 )
 from compliance_planner.planning import plan_grasp, PlanResult
 from compliance_planner.spatial import FloatArray
+from compliance_planner.yaml_file import read_yaml, YamlFileError
 import numpy as np
-import yaml
 
 if TYPE_CHECKING:  # pragma: no cover
     from compliance_planner.finger_kinematics import HandModel
@@ -212,11 +212,9 @@ def load_joint_positions(path: str | Path) -> dict[str, float]:
     """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise InputError(str(path), f'cannot read: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise InputError(str(path), f'not valid YAML or JSON: {exc}') from None
+        data = read_yaml(path)  # JSON is YAML
+    except YamlFileError as exc:
+        raise InputError(str(path), exc.reason) from None
     if not isinstance(data, dict) or not data:
         raise InputError(str(path), 'expected a mapping of joint name to radians')
     out = {}
@@ -224,7 +222,10 @@ def load_joint_positions(path: str | Path) -> dict[str, float]:
         if (not isinstance(name, str) or isinstance(value, bool)
                 or not isinstance(value, (int, float))):
             raise InputError(f'{path}: {name}', f'expected joint name: radians, got {value!r}')
-        out[name] = float(value)
+        try:
+            out[name] = float(value)
+        except OverflowError:  # an integer beyond a double
+            raise InputError(f'{path}: {name}', 'a number too large for a double') from None
     return out
 
 

@@ -45,8 +45,8 @@ from compliance_planner.grasp import Contact, CONTACT_MODELS, Grasp, planar_pose
 from compliance_planner.spatial import (
     axes_for, check_symmetric, Pose, quaternion_to_rotation, rotation_to_quaternion,
 )
+from compliance_planner.yaml_file import read_yaml, YamlFileError
 import numpy as np
-import yaml
 
 _TOP_KEYS = {'space', 'compliance_center', 'contacts', 'desired_stiffness', 'weights'}
 _CONTACT_KEYS = {'name', 'hand', 'position', 'orientation', 'model', 'stiffness', 'bounds',
@@ -60,6 +60,8 @@ def _vector(field: str, value, size: int) -> np.ndarray:
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}')
     try:
         arr = np.asarray(value, dtype=float)
+    except OverflowError:  # an integer beyond a double
+        raise GraspFileError(field, 'holds a number too large for a double') from None
     except (TypeError, ValueError):
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}') from None
     if arr.ndim != 1 or arr.size != size:
@@ -74,7 +76,11 @@ def _scalar(field: str, value) -> float:
     """Return a finite float, or raise naming the field."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise GraspFileError(field, f'expected a number, got {value!r}')
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an integer beyond a double
+        raise GraspFileError(field, 'is a number too large for a double') from None
+    if not finite:
         raise GraspFileError(field, 'is NaN or inf')
     return float(value)
 
@@ -86,6 +92,8 @@ def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
         raise GraspFileError(field, f'expected {n} rows of {n} numbers')
     try:
         arr = np.asarray(value, dtype=float)
+    except OverflowError:  # an integer beyond a double
+        raise GraspFileError(field, 'holds a number too large for a double') from None
     except (TypeError, ValueError):
         raise GraspFileError(field, 'holds a value that is not a number') from None
     if not np.all(np.isfinite(arr)):
@@ -270,13 +278,9 @@ def load_grasp(path: str | Path, *, contact_resolver: ContactResolver | None = N
     """
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise GraspFileError(str(path), f'cannot read: {exc.strerror}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise GraspFileError(str(path), f'not valid YAML: {exc}') from None
+        data = read_yaml(path)
+    except YamlFileError as exc:
+        raise GraspFileError(str(path), exc.reason) from None
     return grasp_from_dict(data, source=str(path), contact_resolver=contact_resolver)
 
 

@@ -40,6 +40,7 @@ from typing import Any, Callable, Mapping, Sequence
 from compliance_planner.errors import InputError
 from compliance_planner.node_logic import CoreConfig, STALE_ACTIONS, WATCHABLE_INPUTS
 from compliance_planner.spatial import elements_to_symmetric, Pose, quaternion_to_rotation
+from compliance_planner.yaml_file import read_yaml, YamlFileError
 import numpy as np
 import yaml
 
@@ -126,9 +127,20 @@ def parameter_specs(fingers: Sequence[str] = (), schema: Mapping | None = None
     :param schema: a schema tree (default :func:`load_schema`).
     :return: name -> spec, in schema order.
     """
+    if isinstance(fingers, (str, bytes)) or not isinstance(fingers, Sequence) or not all(
+            isinstance(f, str) for f in fingers):
+        raise InputError('hand.fingers', f'expected a list of finger names, got {fingers!r}')
     out: dict[str, ParameterSpec] = {}
     _walk(load_schema() if schema is None else schema, '', tuple(fingers), None, out)
     return out
+
+
+def _finite(v: Any) -> bool:
+    """Return whether a number is finite as a double (an int too large for one is not)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _fmt(value: Any) -> str:
@@ -186,8 +198,8 @@ def validate_value(spec: ParameterSpec, value: Any,
         return reason
     values = list(value) if isinstance(value, (list, tuple)) else [value]
     numeric = spec.param_type in ('int', 'double', 'int_array', 'double_array')
-    if numeric and not all(math.isfinite(v) for v in values):
-        return _reject(spec, 'must be finite', value)
+    if numeric and not all(_finite(v) for v in values):
+        return _reject(spec, 'must be finite (and fit a double)', value)
     for rule, args in spec.validation.items():
         args = [] if args is None else list(args) if isinstance(args, (list, tuple)) else [args]
         if rule == 'gt<>' and not all(v > args[0] for v in values):
@@ -235,7 +247,8 @@ def validate_value(spec: ParameterSpec, value: Any,
                     return _reject(spec, 'must be a symmetric 6x6', value)
         if rule == 'same_size_as<>' and lookup is not None and spec.finger is not None:
             other = f'hand.{spec.finger}.{args[0]}'
-            n = len(lookup(other) or [])
+            sized = lookup(other)
+            n = len(sized) if isinstance(sized, (list, tuple)) else 0  # (its own check rejects)
             allowed_sizes = ({n} | ({0} if 'empty' in args[1:] else set())
                              | ({1} if 'one' in args[1:] else set()))
             if len(values) not in allowed_sizes:
@@ -323,23 +336,27 @@ def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict
     :raises InputError: when the file cannot be read or is not YAML.
     """
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except OSError as exc:
-        raise InputError(str(path), f'cannot read the parameter file: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise InputError(str(path), f'not valid YAML: {exc}') from None
+        data = read_yaml(path, what='the parameter file') or {}
+    except YamlFileError as exc:
+        raise InputError(str(path), exc.reason) from None
     if not isinstance(data, Mapping):
         raise InputError(str(path), 'a parameter file must be a mapping')
     out: dict[str, Any] = {}
     for key in ('/**', node_name, '/' + node_name):
         node = data.get(key)
         if isinstance(node, Mapping) and isinstance(node.get('ros__parameters'), Mapping):
-            _flatten(node['ros__parameters'], '', out)
+            try:
+                _flatten(node['ros__parameters'], '', out)
+            except InputError as exc:
+                raise InputError(str(path), str(exc)) from None
     return out
 
 
 def _flatten(tree: Mapping, prefix: str, out: dict) -> None:
     for k, v in tree.items():
+        if not isinstance(k, str):
+            raise InputError(f'{prefix}{k!r}', 'a parameter name must be a string '
+                                               f'(a YAML key, got {type(k).__name__})')
         if isinstance(v, Mapping):
             _flatten(v, f'{prefix}{k}.', out)
         else:

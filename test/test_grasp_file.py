@@ -126,3 +126,25 @@ def test_unreadable_files_name_the_path(tmp_path):
     with pytest.raises(GraspFileError, match='not valid YAML') as info:
         load_grasp(bad)
     assert info.value.field == str(bad)
+    # bytes that are not UTF-8 text, and nesting deeper than the parser's recursion
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'space: planar\ncontacts: \xff\xfe\x00\n')
+    with pytest.raises(GraspFileError, match='not UTF-8 text'):
+        load_grasp(binary)
+    deep = tmp_path / 'deep.yaml'
+    deep.write_text('contacts: ' + '[' * 5000 + ']' * 5000 + '\n')
+    with pytest.raises(GraspFileError, match='nested too deeply'):
+        load_grasp(deep)
+
+
+def test_every_yaml_loader_reports_unreadable_files(tmp_path):
+    """The grasp, hand, joint-position and parameter files share one reader."""
+    from compliance_planner.errors import CompliancePlannerError
+    from compliance_planner.finger_kinematics import load_hand_config
+    from compliance_planner.gains_command import load_joint_positions
+    from compliance_planner.parameters import read_parameter_file
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'\xff\xfe\x00garbage')
+    for load in (load_grasp, load_hand_config, load_joint_positions, read_parameter_file):
+        with pytest.raises(CompliancePlannerError, match='not UTF-8 text'):
+            load(binary)
