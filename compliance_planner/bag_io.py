@@ -591,7 +591,10 @@ class BagRecorder:
                              f'expected one of {sorted(_COMPRESSIONS)}, got {compression!r}')
         self._file = None
         if isinstance(output, (str, Path)):
-            self._file = open(output, 'wb')  # noqa: SIM115 - closed in close()
+            try:
+                self._file = open(output, 'wb')  # noqa: SIM115 - closed in close()
+            except OSError as exc:
+                raise BagError(f'{output}: cannot write: {exc.strerror or exc}') from None
             output = self._file
         self._writer = _McapWriter(output, chunk_size=chunk_size, compression=compression)
         self._writer.start(profile='ros2', library=LIBRARY)

@@ -30,6 +30,8 @@ import numpy as np
 EXIT_OK = 0
 EXIT_INFEASIBLE = 1
 EXIT_BAD_INPUT = 2
+#: Most points ``scan --line`` evaluates (each is a plan).
+MAX_SCAN_STEPS = 100_000
 
 _SIGN = {'zero': '0', 'positive': '+', 'negative': '-', 'free': '+-'}
 
@@ -193,8 +195,8 @@ def _cmd_scan(args) -> int:
         if len(args.line) != 2 * dim:
             raise InputError('--line', f'expected {2 * dim} values (start and end, {dim} each) '
                                        f'for a {g.space} grasp, got {len(args.line)}')
-        if args.steps < 1:
-            raise InputError('--steps', f'expected at least 1, got {args.steps}')
+        if not 1 <= args.steps <= MAX_SCAN_STEPS:
+            raise InputError('--steps', f'expected 1 to {MAX_SCAN_STEPS}, got {args.steps}')
         start = np.array(args.line[:dim], dtype=float)
         stop = np.array(args.line[dim:2 * dim], dtype=float)
         positions = np.linspace(start, stop, args.steps)

@@ -207,7 +207,10 @@ def _build(params_file: str | Path, node_name: str):
     """Return (core, hand, flat parameters with defaults) as the node builds them."""
     import compliance_planner.parameters as prm
     values = prm.read_parameter_file(params_file, node_name=node_name)
-    specs = prm.parameter_specs(tuple(values.get('hand.fingers') or ()))
+    try:
+        specs = prm.parameter_specs(values.get('hand.fingers') or ())
+    except InputError as exc:
+        raise InputError('params', f'{params_file}: {exc}') from exc
     values = prm.with_defaults(values, specs)
     try:
         core, hand, _ = prm.build_core(values)
@@ -749,6 +752,22 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
 # --- the command --------------------------------------------------------------------------
 
 
+def _out_problem(args) -> str | None:
+    """Return why ``--out`` or ``--tolerance`` cannot be used, or None."""
+    if not (math.isfinite(args.tolerance) and args.tolerance >= 0.0):
+        return f'--tolerance: expected a finite value >= 0, got {args.tolerance}'
+    if args.out is None:
+        return None
+    out = Path(args.out)
+    if out.is_dir():
+        return f'--out {out}: is a directory'
+    if not out.parent.is_dir():
+        return f'--out {out}: no directory {out.parent}'
+    if out.exists() and out.resolve() == Path(args.bag).resolve():
+        return f'--out {out}: is IN.mcap itself; write the outputs elsewhere'
+    return None
+
+
 def _cmd_replay(args) -> int:
     from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK
     if not Path(args.bag).is_file():
@@ -759,6 +778,10 @@ def _cmd_replay(args) -> int:
             print(f'compliance-planner: error: {args.bag}: not an MCAP file (bad magic)',
                   file=sys.stderr)
             return EXIT_BAD_INPUT
+    problem = _out_problem(args)
+    if problem:  # before the replay, not after it
+        print(f'compliance-planner: error: {problem}', file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.params is None:
         from compliance_planner.demo import default_config
         args.params = str(default_config())

@@ -166,8 +166,40 @@ def test_command_runs_as_a_module(tmp_path):
     (['--line', '0', '0', '0', '1'], '--line'),  # 4 values instead of 6
     (['--line', '0', '0', '0', '0', '0', '0.1', '--steps', '0'], '--steps'),
     (['--point', '0', 'nan', '0'], '--point'),
+    (['--line', '0', '0', '0', '0', '0', '0.1', '--steps', str(10 ** 20)], '--steps'),
 ])
 def test_scan_bad_candidates_exit_2_naming_the_option(tmp_path, capsys, args, field):
     path = write_grasp(tmp_path, np.diag([100.0, 100.0, 100.0, 1.0, 1.0, 1.0]))
     assert cli.main(['scan', str(path), *args]) == cli.EXIT_BAD_INPUT
     assert f'error: {field}:' in capsys.readouterr().err
+
+
+def test_numbers_beyond_a_double_in_a_grasp_file_exit_2(tmp_path, capsys):
+    path = Path(write_grasp(tmp_path, np.diag([100.0, 100.0, 100.0, 1.0, 1.0, 1.0])))
+    data = yaml.safe_load(path.read_text())
+    data['contacts'][0]['position'][0] = 10 ** 400  # YAML ints are unbounded
+    path.write_text(yaml.safe_dump(data))
+    assert cli.main(['plan', str(path)]) == cli.EXIT_BAD_INPUT
+    assert 'contacts[0].position: holds a number too large for a double' in (
+        capsys.readouterr().err)
+
+
+@pytest.mark.parametrize('out, tolerance, expected', [
+    ('missing_dir/o.mcap', '1e-9', 'no directory'),
+    ('.', '1e-9', 'is a directory'),
+    ('IN', '1e-9', 'is IN.mcap itself'),
+    ('o.mcap', '-1', '--tolerance: expected a finite value >= 0'),
+    ('o.mcap', 'nan', '--tolerance: expected a finite value >= 0'),
+])
+def test_replay_refuses_bad_out_and_tolerance_before_replaying(
+        tmp_path, capsys, monkeypatch, out, tolerance, expected):
+    import shutil
+    bag = tmp_path / 'in.mcap'
+    shutil.copy(Path(__file__).resolve().parent / 'data' / 'sphere_grasp.mcap', bag)
+    before = bag.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    target = str(bag) if out == 'IN' else out
+    assert cli.main(['replay', str(bag), '--out', target, '--tolerance', tolerance]) == (
+        cli.EXIT_BAD_INPUT)
+    assert expected in capsys.readouterr().err
+    assert bag.read_bytes() == before

@@ -126,3 +126,32 @@ def test_missing_required_parameter_is_reported(specs, values):
     del v['limits.ring.joint_stiffness_max']
     reasons = validate_parameters(v, specs)
     assert any('limits.ring.joint_stiffness_max' in r and 'required' in r for r in reasons)
+
+
+@pytest.mark.parametrize('text, expected', [
+    ('compliance_planner:\n  ros__parameters:\n    hand:\n      5: x\n',
+     'hand.5: a parameter name must be a string'),
+    ('compliance_planner:\n  ros__parameters:\n    7: x\n', 'a parameter name must be a string'),
+])
+def test_parameter_files_with_keys_that_are_not_names(tmp_path, text, expected):
+    from compliance_planner.errors import InputError
+    path = tmp_path / 'p.yaml'
+    path.write_text(text)
+    with pytest.raises(InputError, match=expected) as info:
+        read_parameter_file(path)
+    assert str(path) in str(info.value)
+
+
+def test_parameters_of_the_wrong_kind_are_reasons_not_exceptions():
+    from compliance_planner.errors import InputError
+    for fingers in (5, 'index', [1, 2], True):
+        with pytest.raises(InputError, match='hand.fingers: expected a list of finger names'):
+            parameter_specs(fingers)
+    specs = parameter_specs(['index'])
+    depth = validate_value(specs['qos.depth'], 10 ** 400)
+    assert depth is not None and 'must be finite (and fit a double)' in depth
+    values = with_defaults(read_parameter_file(CONFIG), parameter_specs(
+        read_parameter_file(CONFIG)['hand.fingers']))
+    values['hand.index.joints'] = 5  # not a list: its own type check says so, no TypeError
+    reasons = validate_parameters(values, parameter_specs(values['hand.fingers']))
+    assert any("'hand.index.joints'" in r for r in reasons), reasons
