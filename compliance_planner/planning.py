@@ -531,6 +531,9 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
     the normal equations that daqp works on.
     """
     n = A.shape[1]
+    if not (np.isfinite(A).all() and np.isfinite(y).all()):  # nnls and BVLS would raise
+        raise InputError('contacts', 'the planning problem is not finite (preload forces or '
+                                     'targets overflow)')
     if not np.any(np.isfinite(hi)):
         if reg is not None:
             A = np.vstack([A, np.diag(reg)])

@@ -701,8 +701,11 @@ def _write(out: str | Path | BinaryIO, inputs: list[tuple[str, int, bytes]],
     """Write :func:`write_out`'s OUT.mcap from the inputs as (topic, log time, CDR bytes)."""
     merged = inputs + produced
     merged.sort(key=itemgetter(1))
-    with bag_io.BagRecorder(out, node_name=node_name, metadata=metadata) as rec:
-        rec.write_many(merged)
+    try:
+        with bag_io.BagRecorder(out, node_name=node_name, metadata=metadata) as rec:
+            rec.write_many(merged)
+    except OSError as exc:  # a full disk, a closed pipe
+        raise bag_io.BagError(f'{out}: cannot write: {exc.strerror or exc}') from None
 
 
 def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,

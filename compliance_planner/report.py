@@ -664,6 +664,16 @@ def _scale_note(data: ReportData) -> str:
     return note
 
 
+def _drawable(P: np.ndarray) -> np.ndarray:
+    """Return the points of the grasp panel, or raise when they cannot set axis limits."""
+    with np.errstate(over='ignore', invalid='ignore'):
+        ok = np.isfinite(P).all() and np.isfinite(P.max(axis=0) - P.min(axis=0)).all()
+    if not ok:
+        raise InputError('report', 'the grasp is too large to draw: its extent or its '
+                                   'stiffness ellipsoids overflow')
+    return P
+
+
 def _draw_grasp(fig, spec, data: ReportData):
     """Draw contacts, their frames, the compliance centre and the ellipsoids (3D or 2D)."""
     from matplotlib.lines import Line2D
@@ -709,7 +719,7 @@ def _draw_grasp(fig, spec, data: ReportData):
                 ax.fill(xy[0], xy[1], color=achieved_color, alpha=0.2)
                 ax.plot(xy[0], xy[1], color=achieved_color, lw=0.8)
                 pts += list(np.vstack([xy, np.zeros(xy.shape[1])]).T)
-        P = np.array(pts)
+        P = _drawable(np.array(pts))
         lo, hi = P[:, :2].min(axis=0), P[:, :2].max(axis=0)
         pad = 0.1 * max(float(np.max(hi - lo)), L)
         lo, hi = lo - pad, hi + pad
@@ -751,7 +761,7 @@ def _draw_grasp(fig, spec, data: ReportData):
                 X = _ellipsoid_points(e, s, R_c, where, False)
                 ax.plot_surface(*X, color=achieved_color, alpha=0.25, lw=0, shade=True)
                 pts += list(X.reshape(3, -1).T)
-        P = np.array(pts)
+        P = _drawable(np.array(pts))
         mid = 0.5 * (P.min(axis=0) + P.max(axis=0))
         half = 0.55 * max(float(np.max(P.max(axis=0) - P.min(axis=0))), L)
         ax.set_xlim(mid[0] - half, mid[0] + half)

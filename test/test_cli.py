@@ -203,3 +203,20 @@ def test_replay_refuses_bad_out_and_tolerance_before_replaying(
         cli.EXIT_BAD_INPUT)
     assert expected in capsys.readouterr().err
     assert bag.read_bytes() == before
+
+
+@pytest.mark.parametrize('command, change, expected', [
+    (['plan'], lambda c: c.update(force=[1e308, 1e308, 1e308]),
+     'contacts: the planning problem is not finite'),
+    (['report', '--out', 'r.png'], lambda c: c.update(position=[1e154, 1e154, 1e154]),
+     'report: the grasp is too large to draw'),
+])
+def test_grasps_too_large_to_plan_or_draw_exit_2(tmp_path, capsys, monkeypatch, command,
+                                                 change, expected):
+    path = Path(write_grasp(tmp_path, np.diag([100.0, 100.0, 100.0, 1.0, 1.0, 1.0])))
+    data = yaml.safe_load(path.read_text())
+    change(data['contacts'][0])
+    path.write_text(yaml.safe_dump(data))
+    monkeypatch.chdir(tmp_path)
+    assert cli.main([command[0], str(path), *command[1:]]) == cli.EXIT_BAD_INPUT
+    assert expected in capsys.readouterr().err
