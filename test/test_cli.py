@@ -205,6 +205,8 @@ def test_replay_refuses_bad_out_and_tolerance_before_replaying(
     assert bag.read_bytes() == before
 
 
+@pytest.mark.filterwarnings('ignore:overflow:RuntimeWarning',
+                            'ignore:invalid value:RuntimeWarning')
 @pytest.mark.parametrize('command, change, expected', [
     (['plan'], lambda c: c.update(force=[1e308, 1e308, 1e308]),
      'contacts: the planning problem is not finite'),
