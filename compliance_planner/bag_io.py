@@ -1117,6 +1117,7 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
 
 def _damage_as_bag_error(items: Iterator, source) -> Iterator:
     """Yield ``items``; an error of the readers beneath (not ours) becomes a BagError."""
+    name = source if isinstance(source, (str, Path)) else 'the bag'
     try:
         while True:
             try:
@@ -1126,10 +1127,8 @@ def _damage_as_bag_error(items: Iterator, source) -> Iterator:
             except CompliancePlannerError:
                 raise
             except OSError as exc:  # not there, a directory, no permission
-                name = source if isinstance(source, (str, Path)) else 'the bag'
                 raise BagError(f'{name}: {exc.strerror or exc}') from exc
             except Exception as exc:  # noqa: B902 - mcap, zstd, lz4, struct, codecs: damage
-                name = source if isinstance(source, (str, Path)) else 'the bag'
                 raise BagError(f'{name}: damaged MCAP data ({type(exc).__name__}: {exc})'
                                ) from exc
             yield item
