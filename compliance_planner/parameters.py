@@ -52,6 +52,21 @@ TYPES = ('bool', 'int', 'double', 'string', 'bool_array', 'int_array', 'double_a
 _MAP_PREFIX = '__map_'
 _NO_DEFAULT = object()
 
+#: Longest timer period the node creates, s (about 31.7 years): the schema's rates only need
+#: to be > 0, and a period of 1/rate beyond this (a rate below 1e-9 Hz) would overflow rcl's
+#: int64 nanoseconds.
+MAX_TIMER_PERIOD_S = 1.0e9
+
+
+def timer_period_s(rate_hz: float) -> float:
+    """
+    Return the period (s) of a timer at ``rate_hz`` (> 0), at most :data:`MAX_TIMER_PERIOD_S`.
+
+    A rate so low that its timer would fire after decades (down to a subnormal, whose
+    inverse is inf) gets the longest period instead of an overflow in ``create_timer``.
+    """
+    return min(1.0 / float(rate_hz), MAX_TIMER_PERIOD_S)
+
 
 @dataclass(frozen=True)
 class ParameterSpec:

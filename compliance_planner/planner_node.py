@@ -42,7 +42,7 @@ from compliance_planner.node_process import loopback_env
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import (
     build_core, core_config, descriptor_fields, NODE_NAME, parameter_specs, ParameterSpec,
-    validate_value, with_defaults,
+    timer_period_s, validate_value, with_defaults,
 )
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
@@ -216,15 +216,15 @@ class CompliancePlannerNode(Node):
         self.create_service(Trigger, '~/sync', self._on_sync)
 
         if self._mode == 'timer':
-            self.create_timer(1.0 / float(values['publish.rate']),
+            self.create_timer(timer_period_s(values['publish.rate']),
                               self._guard(self._on_publish_timer))
         else:
-            self.create_timer(1.0 / float(values['publish.watchdog_rate']),
+            self.create_timer(timer_period_s(values['publish.watchdog_rate']),
                               self._guard(self._on_watchdog))
-        self.create_timer(1.0 / float(values['publish.diagnostics_rate']),
+        self.create_timer(timer_period_s(values['publish.diagnostics_rate']),
                           self._guard(self._publish_diagnostics))
         if float(values['publish.markers_rate']) > 0.0:
-            self.create_timer(1.0 / float(values['publish.markers_rate']),
+            self.create_timer(timer_period_s(values['publish.markers_rate']),
                               self._guard(self._on_markers))
         self._setup_outputs(values, qos_out)  # damping, adapters, then the recording
         self.get_logger().info(

@@ -55,12 +55,13 @@ from compliance_planner.damping_outputs import (
 )
 from compliance_planner.errors import CompliancePlannerError, InputError
 import compliance_planner.outputs as outputs
+from compliance_planner.parameters import timer_period_s
 import numpy as np
 
 
 def timer_period_ns(rate_hz: float) -> int:
     """Return the period of a node timer at ``rate_hz`` as rclpy's ``create_timer`` sets it."""
-    return int(float(1.0 / float(rate_hz)) * 1e9)  # rclpy: int(timer_period_sec * S_TO_NS)
+    return int(timer_period_s(rate_hz) * 1e9)  # rclpy: int(timer_period_sec * S_TO_NS)
 
 
 def timer_periods(params: dict) -> list[int]:

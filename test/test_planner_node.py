@@ -459,3 +459,20 @@ def test_sync_reports_the_clock_and_the_inputs_handled(harness_factory):
     assert h.spin(5.0, lambda: state()['handled']['/joint_states'] == 1
                   and state()['handled']['/desired_stiffness'] == 1)
     assert state()['handled']['/contacts'] == 0
+
+
+def test_rates_too_low_for_rcl_get_the_longest_timer_period(harness_factory):
+    import compliance_planner.replay as replay
+    from compliance_planner.parameters import MAX_TIMER_PERIOD_S
+    rates = {'publish.watchdog_rate': 1e-300, 'publish.diagnostics_rate': 5e-324,
+             'publish.markers_rate': 1e-12}
+    h = harness_factory(**QUIET, **rates)
+    with pytest.raises(OverflowError):  # what these rates (the schema's > 0) did uncapped
+        h.driver.create_timer(1.0 / rates['publish.watchdog_rate'], lambda: None)
+    longest = int(MAX_TIMER_PERIOD_S * 1e9)
+    assert sorted(t.timer_period_ns for t in h.node.timers)[-3:] == [longest] * 3
+    assert replay.timer_periods({'publish.mode': 'on_input', 'publish.rate': 100.0,
+                                 **rates}) == [longest] * 3  # the offline timer model too
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)  # and the node plans as usual
+    assert h.spin(5.0, lambda: all_fingers_received(h))

@@ -42,6 +42,7 @@ from compliance_planner.adapters import (
     JointMap, now_seconds,
 )
 from compliance_planner.errors import InputError
+from compliance_planner.parameters import timer_period_s
 import numpy as np
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -89,7 +90,7 @@ class AllegroRos2Adapter:
         d_tmpl = str(values.get(pre + 'd_gain_name') or 'd_gain/{finger}/{joint}')
         self._k_scale = _positive(values, pre + 'stiffness_scale', 1.0)
         self._d_scale = _positive(values, pre + 'damping_scale', 1.0)
-        self._period = 1.0 / _positive(values, pre + 'rate', 5.0)
+        self._period = timer_period_s(_positive(values, pre + 'rate', 5.0))
         self._timeout = _positive(values, pre + 'timeout', 2.0)
         target = str(values.get(pre + 'node') or '/dev_ah_v4').rstrip('/')
         self._target = target

@@ -46,6 +46,7 @@ from compliance_planner.adapters import (
 )
 from compliance_planner.errors import InputError
 from compliance_planner.gain_safety import GainBounds
+from compliance_planner.parameters import timer_period_s
 from compliance_planner.spatial import FloatArray
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -143,7 +144,7 @@ class CartesianAdapter:
         self._diagonal_error: dict[str, float] = {}
         self._published = 0
         rate = float(values.get('output.ramp_rate') or 50.0)
-        self._timer = node.create_timer(1.0 / rate, self._on_timer)
+        self._timer = node.create_timer(timer_period_s(rate), self._on_timer)
 
     @property
     def frame(self) -> str:

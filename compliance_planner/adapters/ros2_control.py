@@ -42,6 +42,7 @@ from compliance_planner.adapters import (
     now_seconds,
 )
 from compliance_planner.errors import InputError
+from compliance_planner.parameters import timer_period_s
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -153,7 +154,7 @@ class Ros2ControlAdapter:
         self._published = 0
         self._error = ''
         rate = float(values.get('output.ramp_rate') or 50.0)
-        self._timer = node.create_timer(1.0 / rate, self._on_timer)
+        self._timer = node.create_timer(timer_period_s(rate), self._on_timer)
 
     def _pack(self, slots, gains) -> np.ndarray:
         m = len(slots)
