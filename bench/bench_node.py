@@ -16,10 +16,14 @@
 Benchmark the planner node against an rclpy echo node measured in the same run.
 
 1. Latency, ping-pong: publish one desired stiffness, wait until every finger output (3 per
-   finger) has arrived; p50/p99 over ``--samples``. The same for an echo node (one
-   Float64MultiArray of 36 in, the same out). Node, echo node and driver all spin the same
-   executor (``--executor``; the node's default, ``events``, unless told otherwise), so the
-   ratio compares the node with rclpy itself, not two executors.
+   finger) has arrived; p50/p99 over ``--samples`` (2000 by default: the p99 of 300 is the
+   third largest sample, which moved the ratio between 1.5 and 2.9 from run to run). The same
+   for an echo node (one Float64MultiArray of 36 in, the same out). The driver takes every
+   output as serialized bytes (``raw=True``, ``--driver-receive``) and notes the time in the
+   callback of the last one, so that its own deserialization is not counted. Node, echo node
+   and driver all spin the same executor (``--executor``; the node's default, ``events``,
+   unless told otherwise), so the ratio compares the node with rclpy itself, not two
+   executors.
 2. Load: desired stiffness and joint states at ``--rate`` Hz for ``--seconds`` s; plans
    completed (``~/achieved_stiffness`` is the last message of each plan), dropped updates
    (desired sent minus plans; inputs keep only the latest, so an overloaded node drops) and
@@ -32,10 +36,13 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
    planner's subscriptions and its messages per desired stiffness (13, each sent only while
    subscribed, as the planner does), as serialized bytes, without any planning: what rclpy
    and Fast DDS cost alone for that pattern.
+3. The node's own callbacks per update, in one process (``callbacks_in_process``): hot (back
+   to back) and paced at ``--rate``, and ``node_cpu_estimate_cores`` = the floor node's CPU
+   plus rate x the paced cost, to set beside ``load_1khz``'s measured CPU.
 
 Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
 its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
-Usage: ``.venv/bin/python bench/bench_node.py [--samples 300] [--rate 1000] [--seconds 10]``.
+Usage: ``.venv/bin/python bench/bench_node.py [--samples 2000] [--rate 1000] [--seconds 10]``.
 """
 
 import argparse
@@ -167,20 +174,23 @@ def _measure(args, node_proc, echo_proc) -> dict:
     pub_d = node.create_publisher(Float64MultiArray, 'desired_stiffness', 1)
     pub_e = node.create_publisher(Float64MultiArray, 'echo_in', 1)
     count = {'fingers': 0, 'echo': 0, 'achieved': 0}
+    last = {}  # perf_counter time of the latest message, per key
+    raw = args.driver_receive == 'raw'
 
     def bump(key):
         def cb(_msg):
             count[key] += 1
+            last[key] = time.perf_counter()
         return cb
 
     subs = []
     for f in grasp['fingers']:
         for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
             subs.append(node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}',
-                                                 bump('fingers'), 10))
-    node.create_subscription(Float64MultiArray, 'echo_out', bump('echo'), 10)
+                                                 bump('fingers'), 10, raw=raw))
+    node.create_subscription(Float64MultiArray, 'echo_out', bump('echo'), 10, raw=raw)
     node.create_subscription(Float64MultiArray, 'compliance_planner/achieved_stiffness',
-                             bump('achieved'), 100)
+                             bump('achieved'), 100, raw=raw)
 
     def spin_until(cond, seconds):
         end = time.monotonic() + seconds
@@ -209,7 +219,7 @@ def _measure(args, node_proc, echo_proc) -> dict:
         t0 = time.perf_counter()
         pub_d.publish(desired)
         ok = spin_until(lambda: count['fingers'] - start >= n_out, 2.0)
-        return time.perf_counter() - t0 if ok else None
+        return last['fingers'] - t0 if ok else None  # when the last output arrived
 
     echo_msg = Float64MultiArray()
     echo_msg.data = conv.to_double_array(K0)
@@ -219,7 +229,7 @@ def _measure(args, node_proc, echo_proc) -> dict:
         t0 = time.perf_counter()
         pub_e.publish(echo_msg)
         ok = spin_until(lambda: count['echo'] > start, 2.0)
-        return time.perf_counter() - t0 if ok else None
+        return last['echo'] - t0 if ok else None
 
     for _ in range(20):  # warm-up; repeat the grasp until the node has it (volatile QoS can
         # drop a message sent right after discovery)
@@ -288,14 +298,16 @@ def _measure(args, node_proc, echo_proc) -> dict:
     floor_d = node.create_publisher(Float64MultiArray, 'floor/desired_stiffness', 1)
     floor_js = node.create_publisher(JointState, 'floor/joint_states', 10)
     count['floor'] = 0
-    node.create_subscription(Float64MultiArray, 'floor/achieved_stiffness', bump('floor'), 100)
+    node.create_subscription(Float64MultiArray, 'floor/achieved_stiffness', bump('floor'), 100,
+                             raw=raw)
     assert spin_until(lambda: (floor_d.get_subscription_count()
                                and floor_js.get_subscription_count()), 10.0)
     spin_until(lambda: False, 0.3)
     floor = load_run((floor_d, floor_js, 'floor', echo_proc.pid))
     # again with per-joint PD controllers listening: joint_stiffness_diagonal and
     # joint_damping_diagonal of every finger (the node then computes the damping too)
-    pd_subs = [node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}', bump('pd'), 10)
+    pd_subs = [node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}', bump('pd'), 10,
+                                        raw=raw)
                for f in grasp['fingers']
                for n in ('joint_stiffness_diagonal', 'joint_damping_diagonal')]
     count['pd'] = 0
@@ -309,6 +321,79 @@ def _measure(args, node_proc, echo_proc) -> dict:
             'load_1khz_per_joint_controllers': load_pd}
 
 
+def callbacks_in_process(args, n: int = 3000) -> dict:
+    """
+    Time the node's own callbacks per update (desired stiffness + joint state), in one process.
+
+    The load run's traffic handed straight to the node's subscription callbacks as serialized
+    bytes (no executor, no DDS receive), ``~/achieved_stiffness`` subscribed as in
+    ``load_1khz``: back to back (``hot_us``, caches warm) and paced at ``--rate`` with a
+    sleep between updates (``paced_us``), as the node sees them. On a shared VM the paced cost
+    is about twice the hot one: the caches are cold again after each sleep (touching 8 MB
+    between updates costs as much). ``floor + rate x paced`` then estimates the node's CPU.
+    """
+    from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
+    from compliance_planner.finger_kinematics import load_hand
+    import compliance_planner.conversions as conv
+    from compliance_planner.parameters import core_config, read_parameter_file
+    from compliance_planner.planner_node import CompliancePlannerNode
+    from geometry_msgs.msg import Pose, PoseArray
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    hand = load_hand(CONFIG)
+    grasp = scenario_grasp(hand)
+    center = core_config(_full(read_parameter_file(CONFIG))).default_center
+    K0 = realisable_stiffness(grasp, PHASE_SPRINGS[0], center)
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(CONFIG), *NODE_OVERRIDES,
+                                  '-p', f'publish.executor:={args.executor}'])
+    try:
+        node = CompliancePlannerNode(context=ctx)
+        listener = rclpy.create_node('bench_callbacks', context=ctx)
+        listener.create_subscription(Float64MultiArray, '/compliance_planner/achieved_stiffness',
+                                     lambda _m: None, 10, raw=True)
+        end = time.monotonic() + 10.0
+        while not node._achieved_pub.get_subscription_count() and time.monotonic() < end:
+            time.sleep(0.01)
+        cb = {s.topic_name.rsplit('/', 1)[-1]: s.callback for s in node.subscriptions}
+        contacts = PoseArray()
+        contacts.header.frame_id = 'palm_link'
+        conv.fill_poses(contacts.poses, Pose, grasp['positions'], grasp['quaternions'])
+        js = serialize_message(JointState(name=grasp['joint_names'],
+                                          position=grasp['joint_positions']))
+        cb['joint_states'](js)
+        cb['contacts'](serialize_message(contacts))
+        desired = [serialize_message(Float64MultiArray(
+            data=conv.to_double_array(K0 * (1.0 + 1e-4 * i)))) for i in range(100)]
+        plans0 = node._core.plan_count
+
+        def updates(paced: bool) -> float:
+            busy = 0.0
+            for i in range(n):
+                t = time.perf_counter()
+                cb['desired_stiffness'](desired[i % 100])
+                cb['joint_states'](js)
+                dt = time.perf_counter() - t
+                busy += dt
+                if paced:
+                    time.sleep(max(0.0, 1.0 / args.rate - dt))
+            return busy / n * 1e6
+
+        updates(False)  # warm-up
+        hot, paced = updates(False), updates(True)
+        planned = node._core.plan_count - plans0
+        node.destroy_node()
+        listener.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert planned == 3 * n, f'{planned} plans for {3 * n} updates'
+    return {'updates': n, 'hot_us': hot, 'paced_us': paced, 'paced_over_hot': paced / hot}
+
+
 def _full(values):
     from compliance_planner.parameters import parameter_specs, with_defaults
     return with_defaults(values, parameter_specs(values['hand.fingers']))
@@ -317,7 +402,7 @@ def _full(values):
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--echo', action='store_true', help=argparse.SUPPRESS)
-    parser.add_argument('--samples', type=int, default=300)
+    parser.add_argument('--samples', type=int, default=2000)
     parser.add_argument('--rate', type=float, default=1000.0)
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--domain-id', type=int, default=None)
@@ -327,11 +412,17 @@ def main() -> int:
     parser.add_argument('--compare', choices=('events', 'single_threaded', 'none'),
                         default='single_threaded',
                         help='also run with this executor, recorded beside (none: skip)')
+    parser.add_argument('--driver-receive', choices=('raw', 'messages'), default='raw',
+                        help='how the driver takes the outputs: raw (serialized bytes, '
+                             'raw=True; the default) or messages (deserialized)')
     args = parser.parse_args()
     if args.echo:
         echo_main(args.executor)
         return 0
     results = run(args)
+    results['callbacks_in_process'] = cb = callbacks_in_process(args)
+    cb['node_cpu_estimate_cores'] = (results['load_1khz_floor_node']['node_cpu_cores']
+                                     + args.rate * cb['paced_us'] * 1e-6)
     lat, load = results['latency'], results['load_1khz']
     results['goals'] = {
         'p99_at_most_2x_echo': lat['p99_ratio'] <= 2.0,
@@ -340,6 +431,8 @@ def main() -> int:
     }
     results['setup'] = {
         'executor': f'{args.executor} (node, echo node and driver)',
+        'driver_receive': (f'{args.driver_receive}; latency = time of the last output '
+                           'message in its callback - time before publishing the input'),
         'node_overrides': NODE_OVERRIDES + ['-p', f'publish.executor:={args.executor}'],
         'config': str(CONFIG.relative_to(ROOT)),
         'machine': f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end',
