@@ -27,7 +27,12 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
 2. Load: desired stiffness and joint states at ``--rate`` Hz for ``--seconds`` s; plans
    completed (``~/achieved_stiffness`` is the last message of each plan), dropped updates
    (desired sent minus plans; inputs keep only the latest, so an overloaded node drops) and
-   the node's CPU (utime + stime from /proc, in cores). Run twice: with nothing but
+   the node's CPU (utime + stime from /proc, in cores). The sender keeps the rate but never
+   sends two desired stiffnesses less than half a period apart (``send_gap_ms``): it used to
+   catch up after a late wake-up with a back-to-back pair, which a depth-1 reader coalesces
+   even when idle (in one run 11 such pairs for 12 drops of the node, 8 for 6 of the floor
+   node). Without them both still drop some updates: stalls of the scheduler on two shared
+   cores, which the floor node sees too. Run twice: with nothing but
    ``~/achieved_stiffness`` subscribed (``load_1khz``, the goal's; the node computes no
    damping then, ``damping.compute`` ``on_demand``), and with per-joint PD controllers
    listening to every finger's ``joint_stiffness_diagonal`` and ``joint_damping_diagonal``
@@ -263,17 +268,28 @@ def _measure(args, node_proc, echo_proc) -> dict:
         sent = {'desired': 0}
         stop = threading.Event()
 
+        gaps = []
+
         def pace():
+            # on the schedule, but never two desired stiffnesses less than half a period
+            # apart: a late wake-up (this thread shares the GIL with the spinning one) shifts
+            # the schedule instead of sending a back-to-back pair, which any depth-1 reader
+            # coalesces into one update, the floor node too
             period = 1.0 / args.rate
             t_next = time.perf_counter()
+            last = None
             i = 0
             while not stop.is_set():
-                t_next += period
                 desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
                 to_desired.publish(desired)
+                t_sent = time.perf_counter()
+                if last is not None:
+                    gaps.append(t_sent - last)
+                last = t_sent
                 to_joints.publish(js)
                 sent['desired'] += 1
                 i += 1
+                t_next = max(t_next + period, t_sent + 0.5 * period)
                 delay = t_next - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
@@ -291,7 +307,11 @@ def _measure(args, node_proc, echo_proc) -> dict:
         return {'rate_hz': args.rate, 'seconds': round(wall1 - wall0, 3),
                 'desired_sent': sent['desired'], 'joint_states_sent': sent['desired'],
                 'plans_published': plans, 'dropped_updates': max(0, sent['desired'] - plans),
-                'node_cpu_cores': (cpu1 - cpu0) / (wall1 - wall0)}
+                'node_cpu_cores': (cpu1 - cpu0) / (wall1 - wall0),
+                'send_gap_ms': {'min': float(np.min(gaps)) * 1e3,
+                                'p50': float(np.percentile(gaps, 50)) * 1e3,
+                                'p99': float(np.percentile(gaps, 99)) * 1e3,
+                                'max': float(np.max(gaps)) * 1e3}}
 
     load = load_run()
     # the same traffic to the floor node (rclpy and Fast DDS alone, in the echo process)
