@@ -53,19 +53,26 @@ _MAP_PREFIX = '__map_'
 _NO_DEFAULT = object()
 
 #: Longest timer period the node creates, s (about 31.7 years): the schema's rates only need
-#: to be > 0, and a period of 1/rate beyond this (a rate below 1e-9 Hz) would overflow rcl's
-#: int64 nanoseconds.
+#: to be > 0, and rclpy's ``create_timer`` overflows int64 nanoseconds beyond about 9.2e9 s
+#: (a rate below about 1.1e-10 Hz). This bound is well inside that, and keeps the replay's
+#: timer model in range: every bag stamped after 2001 starts after the first multiple of
+#: 1e18 ns, and the closing tick (2e18 ns) fits the /clock message's int32 seconds.
 MAX_TIMER_PERIOD_S = 1.0e9
 
 
 def timer_period_s(rate_hz: float) -> float:
     """
-    Return the period (s) of a timer at ``rate_hz`` (> 0), at most :data:`MAX_TIMER_PERIOD_S`.
+    Return the period (s) of a timer at ``rate_hz``, at most :data:`MAX_TIMER_PERIOD_S`.
 
-    A rate so low that its timer would fire after decades (down to a subnormal, whose
-    inverse is inf) gets the longest period instead of an overflow in ``create_timer``.
+    A rate so low that its timer would fire after decades (1e-300 Hz, say, whose period does
+    not fit int64 ns) gets the longest period instead of an overflow in ``create_timer``.
+
+    :raises ValueError: for a rate that is not > 0 (0, negative or NaN).
     """
-    return min(1.0 / float(rate_hz), MAX_TIMER_PERIOD_S)
+    rate = float(rate_hz)
+    if not rate > 0.0:
+        raise ValueError(f'a timer rate must be > 0 Hz, got {rate_hz!r}')
+    return min(1.0 / rate, MAX_TIMER_PERIOD_S)
 
 
 @dataclass(frozen=True)

@@ -410,7 +410,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     summary = LiveSummary(skipped=base.skipped, rate=rate, clock=bool(clock))
     values = prm.read_parameter_file(params_file, node_name=node_name)
     values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
-    diag_period = 1.0 / float(values['publish.diagnostics_rate'])
+    # the wait for a diagnostics array: one period of it, but no longer than the timeout
+    diag_period = min(prm.timer_period_s(values['publish.diagnostics_rate']), timeout)
     log = tempfile.TemporaryFile() if start_node else None
     if clock and start_node:
         node_args = list(node_args) + list(CLOCK_NODE_ARGS)

@@ -292,6 +292,23 @@ def test_allegro_ros2_reads_gains_in_force_then_ramps_through_set_parameters(ros
     adapter.close()
 
 
+def test_allegro_ros2_timer_runs_once_per_timeout_at_a_lower_rate(ros):
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    from compliance_planner.parameters import MAX_TIMER_PERIOD_S
+    _, _, make_node = ros
+    base = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+            'output.allegro_ros2.timeout': 0.3}
+    planner = make_node('compliance_planner')
+    for rate, period_s in ((20.0, 0.05), (1.0, 0.3), (1e-300, 0.3)):
+        adapter = AllegroRos2Adapter(planner, {**base, 'output.allegro_ros2.rate': rate},
+                                     FINGERS)
+        # the calls stay throttled to the rate (capped at the longest timer period); the
+        # timer also checks for an unanswered call, so it runs at least once per timeout
+        assert adapter._period == min(1.0 / rate, MAX_TIMER_PERIOD_S)
+        assert adapter._timer.timer_period_ns == int(period_s * 1e9), rate
+        adapter.close()
+
+
 def test_allegro_ros2_reports_a_rejected_parameter(ros):
     from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
     _, ex, make_node = ros

@@ -476,3 +476,16 @@ def test_rates_too_low_for_rcl_get_the_longest_timer_period(harness_factory):
     K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
     h.send_grasp(K)  # and the node plans as usual
     assert h.spin(5.0, lambda: all_fingers_received(h))
+
+
+def test_timer_mode_and_ramp_timers_get_the_longest_period_too(harness_factory):
+    from compliance_planner.parameters import MAX_TIMER_PERIOD_S, timer_period_s
+    h = harness_factory(**QUIET, **{
+        'publish.mode': 'timer', 'publish.rate': 1e-300, 'output.ramp_rate': 1e-300,
+        'output.adapter': ['ros2_control']})
+    periods = [t.timer_period_ns for t in h.node.timers]
+    # the publish timer and ros2_control's ramp timer
+    assert periods.count(int(MAX_TIMER_PERIOD_S * 1e9)) == 2
+    for bad in (0.0, -1.0, float('nan')):
+        with pytest.raises(ValueError):
+            timer_period_s(bad)

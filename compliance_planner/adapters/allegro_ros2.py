@@ -123,7 +123,9 @@ class AllegroRos2Adapter:
         self._calls = 0
         self._accepted = 0
         self._state = 'waiting for the driver'
-        self._timer = node.create_timer(self._period, self._on_timer)
+        # at least once per timeout, so that an unanswered call is reported even when the
+        # rate is lower than that and no plan pushes
+        self._timer = node.create_timer(min(self._period, self._timeout), self._on_timer)
 
     # --- names ------------------------------------------------------------------------
 
