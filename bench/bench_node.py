@@ -16,8 +16,8 @@
 Benchmark the planner node against an rclpy echo node measured in the same run.
 
 1. Latency, ping-pong: publish one desired stiffness, wait until every finger output (3 per
-   finger) has arrived; p50/p99 over ``--samples`` (2000 by default: the p99 of 300 is the
-   third largest sample, which moved the ratio between 1.5 and 2.9 from run to run). The same
+   finger) has arrived; p50/p99 over ``--samples`` (2000 by default: the p99 of 300 is about
+   the fourth largest sample, which moved the ratio between 1.5 and 2.9 from run to run). The same
    for an echo node (one Float64MultiArray of 36 in, the same out). The driver takes every
    output as serialized bytes (``raw=True``, ``--driver-receive``) and notes the time in the
    callback of the last one, so that its own deserialization is not counted. Node, echo node
@@ -27,14 +27,14 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
 2. Load: desired stiffness and joint states at ``--rate`` Hz for ``--seconds`` s; plans
    completed (``~/achieved_stiffness`` is the last message of each plan), dropped updates
    (desired sent minus plans; inputs keep only the latest, so an overloaded node drops) and
-   the node's CPU (utime + stime from /proc, in cores). The sender keeps the rate but never
-   sends two desired stiffnesses less than half a period apart (``send_gap_ms``): it used to
-   catch up after a late wake-up with a back-to-back pair, which a depth-1 reader coalesces
-   even when idle (in one run 11 such pairs for 12 drops of the node, 8 for 6 of the floor
-   node). Without them both still drop some updates: stalls of the scheduler on two shared
-   cores, which the floor node sees too. Run twice: with nothing but
-   ``~/achieved_stiffness`` subscribed (``load_1khz``, the goal's; the node computes no
-   damping then, ``damping.compute`` ``on_demand``), and with per-joint PD controllers
+   the node's CPU (utime + stime from /proc, in cores). The sender keeps a fixed schedule
+   (``sent_rate_hz``) but never sends two desired stiffnesses less than half a period apart
+   (``send_gap_ms``): after a late wake-up it used to send a back-to-back pair, which a
+   depth-1 reader coalesces into one update even when it is idle (in one run 11 pairs less
+   than 0.2 ms apart beside 12 drops of the node). Without them both the node and the floor
+   node still drop a few updates: stalls of the scheduler on two shared cores. Run twice:
+   with nothing but ``~/achieved_stiffness`` subscribed (``load_1khz``, the goal's; the node
+   computes no damping then, ``damping.compute`` ``on_demand``), and with per-joint PD controllers
    listening to every finger's ``joint_stiffness_diagonal`` and ``joint_damping_diagonal``
    (``load_1khz_per_joint_controllers``: the damping is computed as well). Beside them the
    same traffic to a floor node (``load_1khz_floor_node``, in the echo node's process): the
@@ -42,8 +42,9 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
    subscribed, as the planner does), as serialized bytes, without any planning: what rclpy
    and Fast DDS cost alone for that pattern.
 3. The node's own callbacks per update, in one process (``callbacks_in_process``): hot (back
-   to back) and paced at ``--rate``, and ``node_cpu_estimate_cores`` = the floor node's CPU
-   plus rate x the paced cost, to set beside ``load_1khz``'s measured CPU.
+   to back), paced at ``--rate`` and with the caches flushed between updates, and
+   ``node_cpu_estimate_cores`` = the floor node's CPU plus rate x the paced cost, to set
+   beside ``load_1khz``'s measured CPU.
 
 Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
 its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
@@ -247,14 +248,19 @@ def _measure(args, node_proc, echo_proc) -> dict:
     if not node_lat_ok(ping_node):
         raise RuntimeError(f'the node does not answer: {count}')
     node_lat, echo_lat = [], []
+    timeouts = {'node_all_finger_outputs': 0, 'echo': 0}
     for i in range(args.samples):  # interleaved, so both see the same machine load
-        for fn, out in ((ping_node, node_lat), (ping_echo, echo_lat)):
+        for fn, out, key in ((ping_node, node_lat, 'node_all_finger_outputs'),
+                             (ping_echo, echo_lat, 'echo')):
             dt = fn(i)
             if dt is not None:
                 out.append(dt)
+            else:  # let its late outputs arrive, so that they do not answer the next ping
+                timeouts[key] += 1
+                spin_until(lambda: False, 0.5)
             spin_until(lambda: False, 0.002)
     latency = {'node_all_finger_outputs': percentiles(node_lat),
-               'echo': percentiles(echo_lat)}
+               'echo': percentiles(echo_lat), 'timeouts': timeouts}
     latency['p99_ratio'] = latency['node_all_finger_outputs']['p99_us'] / latency['echo'][
         'p99_us']
 
@@ -271,26 +277,26 @@ def _measure(args, node_proc, echo_proc) -> dict:
         gaps = []
 
         def pace():
-            # on the schedule, but never two desired stiffnesses less than half a period
-            # apart: a late wake-up (this thread shares the GIL with the spinning one) shifts
-            # the schedule instead of sending a back-to-back pair, which any depth-1 reader
-            # coalesces into one update, the floor node too
+            # on a fixed schedule, but never two desired stiffnesses less than half a period
+            # apart: after a late wake-up (this thread shares the GIL with the spinning one)
+            # it catches up at up to twice the rate instead of sending a back-to-back pair,
+            # which any depth-1 reader coalesces into one update, the floor node's too
             period = 1.0 / args.rate
-            t_next = time.perf_counter()
-            last = None
+            t_sched = time.perf_counter()
+            t_prev = None
             i = 0
             while not stop.is_set():
                 desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
                 to_desired.publish(desired)
                 t_sent = time.perf_counter()
-                if last is not None:
-                    gaps.append(t_sent - last)
-                last = t_sent
+                if t_prev is not None:
+                    gaps.append(t_sent - t_prev)
+                t_prev = t_sent
                 to_joints.publish(js)
                 sent['desired'] += 1
                 i += 1
-                t_next = max(t_next + period, t_sent + 0.5 * period)
-                delay = t_next - time.perf_counter()
+                t_sched += period
+                delay = max(t_sched, t_sent + 0.5 * period) - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
 
@@ -308,10 +314,10 @@ def _measure(args, node_proc, echo_proc) -> dict:
                 'desired_sent': sent['desired'], 'joint_states_sent': sent['desired'],
                 'plans_published': plans, 'dropped_updates': max(0, sent['desired'] - plans),
                 'node_cpu_cores': (cpu1 - cpu0) / (wall1 - wall0),
-                'send_gap_ms': {'min': float(np.min(gaps)) * 1e3,
-                                'p50': float(np.percentile(gaps, 50)) * 1e3,
-                                'p99': float(np.percentile(gaps, 99)) * 1e3,
-                                'max': float(np.max(gaps)) * 1e3}}
+                'sent_rate_hz': sent['desired'] / (wall1 - wall0),
+                'send_gap_ms': None if not gaps else {
+                    'min': float(np.min(gaps)) * 1e3, 'p50': float(np.percentile(gaps, 50)) * 1e3,
+                    'p99': float(np.percentile(gaps, 99)) * 1e3, 'max': float(np.max(gaps)) * 1e3}}
 
     load = load_run()
     # the same traffic to the floor node (rclpy and Fast DDS alone, in the echo process)
@@ -347,10 +353,14 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
 
     The load run's traffic handed straight to the node's subscription callbacks as serialized
     bytes (no executor, no DDS receive), ``~/achieved_stiffness`` subscribed as in
-    ``load_1khz``: back to back (``hot_us``, caches warm) and paced at ``--rate`` with a
-    sleep between updates (``paced_us``), as the node sees them. On a shared VM the paced cost
-    is about twice the hot one: the caches are cold again after each sleep (touching 8 MB
-    between updates costs as much). ``floor + rate x paced`` then estimates the node's CPU.
+    ``load_1khz`` (by a subscription in this process: cheaper to deliver to than another
+    process's): back to back (``hot_us``, caches warm), paced at ``--rate`` with a sleep
+    between updates (``paced_us``), as the node sees them, and back to back with 8 MB written
+    between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.6-1.7x the
+    hot one and close to the flushed one: the caches are cold again after each sleep.
+    ``floor + rate x paced`` then estimates the node's CPU (``node_cpu_estimate_cores``, set
+    beside ``load_1khz``'s by the caller). ``plans`` counts the plans of each phase (one per
+    update when every desired stiffness is new).
     """
     from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
     from compliance_planner.finger_kinematics import load_hand
@@ -379,6 +389,8 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
         end = time.monotonic() + 10.0
         while not node._achieved_pub.get_subscription_count() and time.monotonic() < end:
             time.sleep(0.01)
+        if not node._achieved_pub.get_subscription_count():
+            raise RuntimeError('the in-process listener did not match ~/achieved_stiffness')
         cb = {s.topic_name.rsplit('/', 1)[-1]: s.callback for s in node.subscriptions}
         contacts = PoseArray()
         contacts.header.frame_id = 'palm_link'
@@ -389,29 +401,36 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
         cb['contacts'](serialize_message(contacts))
         desired = [serialize_message(Float64MultiArray(
             data=conv.to_double_array(K0 * (1.0 + 1e-4 * i)))) for i in range(100)]
-        plans0 = node._core.plan_count
+        junk = bytearray(8 << 20)
+        plans = {}
 
-        def updates(paced: bool) -> float:
+        def updates(name: str, between=None) -> float:
             busy = 0.0
+            plans0 = node._core.plan_count
             for i in range(n):
                 t = time.perf_counter()
                 cb['desired_stiffness'](desired[i % 100])
                 cb['joint_states'](js)
                 dt = time.perf_counter() - t
                 busy += dt
-                if paced:
-                    time.sleep(max(0.0, 1.0 / args.rate - dt))
+                if between is not None:
+                    between(dt)
+            plans[name] = node._core.plan_count - plans0
             return busy / n * 1e6
 
-        updates(False)  # warm-up
-        hot, paced = updates(False), updates(True)
-        planned = node._core.plan_count - plans0
+        def flush(_dt):
+            junk[::64] = bytes(len(junk) // 64)
+
+        updates('warm-up')
+        hot = updates('hot')
+        paced = updates('paced', lambda dt: time.sleep(max(0.0, 1.0 / args.rate - dt)))
+        flushed = updates('caches_flushed', flush)
         node.destroy_node()
         listener.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
-    assert planned == 3 * n, f'{planned} plans for {3 * n} updates'
-    return {'updates': n, 'hot_us': hot, 'paced_us': paced, 'paced_over_hot': paced / hot}
+    return {'updates': n, 'hot_us': hot, 'paced_us': paced, 'caches_flushed_us': flushed,
+            'paced_over_hot': paced / hot, 'plans': plans}
 
 
 def _full(values):
