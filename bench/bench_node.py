@@ -156,21 +156,39 @@ def run(args) -> dict:
             stop_process(p, timeout=5.0)
 
 
-def _measure(args, node_proc, echo_proc) -> dict:
+def _traffic():
+    """
+    Return the benchmark's grasp, desired stiffness and input messages.
+
+    The demo's grasp on the Allegro hand, a stiffness it realises (the demo's first phase)
+    and the contacts (PoseArray) and joint states (JointState) of that grasp.
+    """
     import compliance_planner.conversions as conv
     from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
     from compliance_planner.finger_kinematics import load_hand
+    from compliance_planner.parameters import core_config, read_parameter_file
     from geometry_msgs.msg import Pose, PoseArray
+    from sensor_msgs.msg import JointState
+
+    grasp = scenario_grasp(load_hand(CONFIG))
+    center = core_config(_full(read_parameter_file(CONFIG))).default_center
+    K0 = realisable_stiffness(grasp, PHASE_SPRINGS[0], center)
+    contacts = PoseArray()
+    contacts.header.frame_id = 'palm_link'
+    conv.fill_poses(contacts.poses, Pose, grasp['positions'], grasp['quaternions'])
+    js = JointState(name=grasp['joint_names'], position=grasp['joint_positions'])
+    return grasp, K0, contacts, js
+
+
+def _measure(args, node_proc, echo_proc) -> dict:
+    import compliance_planner.conversions as conv
     from compliance_planner.planner_node import make_executor
+    from geometry_msgs.msg import PoseArray
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    hand = load_hand(CONFIG)
-    grasp = scenario_grasp(hand)
-    from compliance_planner.parameters import core_config, read_parameter_file
-    center = core_config(_full(read_parameter_file(CONFIG))).default_center
-    K0 = realisable_stiffness(grasp, PHASE_SPRINGS[0], center)
+    grasp, K0, contacts, js = _traffic()
     rclpy.init()
     node = rclpy.create_node('bench_driver')
     ex = make_executor(args.executor)
@@ -208,10 +226,6 @@ def _measure(args, node_proc, echo_proc) -> dict:
 
     assert spin_until(lambda: pub_d.get_subscription_count() and pub_e.get_subscription_count()
                       and pub_c.get_subscription_count(), 30.0), 'nodes did not come up'
-    contacts = PoseArray()
-    contacts.header.frame_id = 'palm_link'
-    conv.fill_poses(contacts.poses, Pose, grasp['positions'], grasp['quaternions'])
-    js = JointState(name=grasp['joint_names'], position=grasp['joint_positions'])
     pub_js.publish(js)
     spin_until(lambda: False, 0.3)
     pub_c.publish(contacts)
@@ -362,22 +376,14 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
     beside ``load_1khz``'s by the caller). ``plans`` counts the plans of each phase (one per
     update when every desired stiffness is new).
     """
-    from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness, scenario_grasp
-    from compliance_planner.finger_kinematics import load_hand
     import compliance_planner.conversions as conv
-    from compliance_planner.parameters import core_config, read_parameter_file
     from compliance_planner.planner_node import CompliancePlannerNode
-    from geometry_msgs.msg import Pose, PoseArray
     import rclpy
     from rclpy.context import Context
     from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    hand = load_hand(CONFIG)
-    grasp = scenario_grasp(hand)
-    center = core_config(_full(read_parameter_file(CONFIG))).default_center
-    K0 = realisable_stiffness(grasp, PHASE_SPRINGS[0], center)
+    _, K0, contacts, js_msg = _traffic()
     ctx = Context()
     rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(CONFIG), *NODE_OVERRIDES,
                                   '-p', f'publish.executor:={args.executor}'])
@@ -392,11 +398,7 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
         if not node._achieved_pub.get_subscription_count():
             raise RuntimeError('the in-process listener did not match ~/achieved_stiffness')
         cb = {s.topic_name.rsplit('/', 1)[-1]: s.callback for s in node.subscriptions}
-        contacts = PoseArray()
-        contacts.header.frame_id = 'palm_link'
-        conv.fill_poses(contacts.poses, Pose, grasp['positions'], grasp['quaternions'])
-        js = serialize_message(JointState(name=grasp['joint_names'],
-                                          position=grasp['joint_positions']))
+        js = serialize_message(js_msg)
         cb['joint_states'](js)
         cb['contacts'](serialize_message(contacts))
         desired = [serialize_message(Float64MultiArray(
