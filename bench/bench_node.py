@@ -370,7 +370,7 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
     ``load_1khz`` (by a subscription in this process: cheaper to deliver to than another
     process's): back to back (``hot_us``, caches warm), paced at ``--rate`` with a sleep
     between updates (``paced_us``), as the node sees them, and back to back with 8 MB written
-    between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.6-1.7x the
+    between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.6-2.3x the
     hot one and close to the flushed one: the caches are cold again after each sleep.
     ``floor + rate x paced`` then estimates the node's CPU (``node_cpu_estimate_cores``, set
     beside ``load_1khz``'s by the caller). ``plans`` counts the plans of each phase (one per
