@@ -38,6 +38,18 @@ class InputError(CompliancePlannerError, ValueError):
         self.problem = problem
 
 
+def undecodable(topic: str, error: object) -> InputError:
+    """
+    Return the error of an input whose bytes no decoder reads.
+
+    The node and the offline replay reject such a message with this same reason.
+
+    :param topic: the input, as the node names it (``joint_states``).
+    :param error: the decoder's error.
+    """
+    return InputError(topic, f'message does not decode: {error}')
+
+
 class GraspFileError(InputError):
     """Raised when a grasp file cannot be read or one of its fields is invalid."""
 

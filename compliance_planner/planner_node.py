@@ -33,7 +33,7 @@ import compliance_planner.conversions as conv
 from compliance_planner.damping_outputs import (
     damping_settings, damping_status_key, damping_statuses, DampingOutputs,
 )
-from compliance_planner.errors import CompliancePlannerError, InputError
+from compliance_planner.errors import CompliancePlannerError, undecodable
 from compliance_planner.node_logic import (
     ERROR, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StepOutput,
     WARN,
@@ -361,7 +361,7 @@ class CompliancePlannerNode(Node):
                             data = deserialize_message(data, msg_type)
                         except Exception:  # noqa: B902 - rclpy raises RMWError and others
                             # the reason the offline replay gives for the same bytes
-                            raise InputError(topic, f'message does not decode: {exc}') from None
+                            raise undecodable(topic, exc) from None
                 return callback(data)
             finally:  # handled (accepted or not): what ~/sync reports
                 counts[resolved[0]] += 1

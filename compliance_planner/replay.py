@@ -53,7 +53,7 @@ import compliance_planner.conversions as conv
 from compliance_planner.damping_outputs import (
     damping_settings, damping_status_key, damping_statuses, DampingOutputs,
 )
-from compliance_planner.errors import CompliancePlannerError, InputError
+from compliance_planner.errors import CompliancePlannerError, InputError, undecodable
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import timer_period_s
 import numpy as np
@@ -425,8 +425,7 @@ class OfflineNode:
         self._cause = index
         if isinstance(msg, bag_io.UndecodableMessage):  # as the node: bytes it cannot decode
             name = topic.lstrip('/')
-            self._rejected(name, InputError(name, f'message does not decode: {msg.error}'),
-                           t_ns)
+            self._rejected(name, undecodable(name, msg.error), t_ns)
             return self._take()
         if topic == '/joint_states':
             try:
