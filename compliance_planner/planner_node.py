@@ -466,7 +466,7 @@ class CompliancePlannerNode(Node):
         for f in out.fingers:
             self._finger_pubs[f.finger].publish(f.stiffness, f.joint_stiffness,
                                                 f.joint_stiffness_diagonal, every=every)
-        dampings = self._publish_damping(out)
+        dampings = self._publish_damping(out, every=every)
         if every or self._achieved_pub.handle.get_subscription_count():
             self._achieved_pub.publish(self._achieved_encoder.encode(out.achieved_stiffness))
         self._last_output = out
@@ -532,8 +532,12 @@ class CompliancePlannerNode(Node):
         return any(pub.handle.get_subscription_count() for pubs in self._damping_pubs.values()
                    for pub in pubs.publishers)
 
-    def _publish_damping(self, out: StepOutput) -> dict:
-        """Publish each finger's damping beside its stiffness; return finger -> damping."""
+    def _publish_damping(self, out: StepOutput, *, every: bool) -> dict:
+        """
+        Publish each finger's damping beside its stiffness; return finger -> damping.
+
+        :param every: publish to topics without a subscriber as well (recording).
+        """
         self._damping_active = self._damping_wanted()
         if not self._damping_active:
             return {}
@@ -542,8 +546,7 @@ class CompliancePlannerNode(Node):
         # order and selection of outputs.StepMessages (the replay's)
         for finger, d in outputs.published_dampings(self._damping.compute_step(out.fingers)):
             self._damping_pubs[finger].publish(d.fingertip_damping, d.joint_damping,
-                                               d.joint_damping_diagonal,
-                                               every=self._recorder is not None)
+                                               d.joint_damping_diagonal, every=every)
             dampings[finger] = d
         return dampings
 
