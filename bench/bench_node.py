@@ -18,7 +18,9 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
 1. Latency, ping-pong: publish one desired stiffness, wait until every finger output (3 per
    finger) has arrived; p50/p99 over ``--samples`` (2000 by default: the p99 of 300 is about
    the fourth largest sample, which moved the ratio between 1.5 and 2.9 from run to run). The same
-   for an echo node (one Float64MultiArray of 36 in, the same out). The driver takes every
+   for an echo node (one Float64MultiArray of 36 in, the same out) and for the floor node
+   below (its 12 finger messages, made once, for each desired stiffness: what the outputs'
+   pattern costs in rclpy with no planning, ``floor_p99_ratio``). The driver takes every
    output as serialized bytes (``raw=True``, ``--driver-receive``) and notes the time in the
    callback of the last one, so that its own deserialization is not counted. Node, echo node
    and driver all spin the same executor (``--executor``; the node's default, ``events``,
@@ -197,7 +199,8 @@ def _measure(args, node_proc, echo_proc) -> dict:
     pub_c = node.create_publisher(PoseArray, 'contacts', 1)
     pub_d = node.create_publisher(Float64MultiArray, 'desired_stiffness', 1)
     pub_e = node.create_publisher(Float64MultiArray, 'echo_in', 1)
-    count = {'fingers': 0, 'echo': 0, 'achieved': 0}
+    floor_d = node.create_publisher(Float64MultiArray, 'floor/desired_stiffness', 1)
+    count = {'fingers': 0, 'echo': 0, 'achieved': 0, 'floor_fingers': 0}
     last = {}  # perf_counter time of the latest message, per key
     raw = args.driver_receive == 'raw'
 
@@ -212,6 +215,10 @@ def _measure(args, node_proc, echo_proc) -> dict:
         for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
             subs.append(node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}',
                                                  bump('fingers'), 10, raw=raw))
+    for f in FLOOR_FINGERS:  # the floor node's finger outputs, for its latency
+        for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
+            subs.append(node.create_subscription(Float64MultiArray, f'floor/fingers/{f}/{n}',
+                                                 bump('floor_fingers'), 10, raw=raw))
     node.create_subscription(Float64MultiArray, 'echo_out', bump('echo'), 10, raw=raw)
     node.create_subscription(Float64MultiArray, 'compliance_planner/achieved_stiffness',
                              bump('achieved'), 100, raw=raw)
@@ -225,7 +232,8 @@ def _measure(args, node_proc, echo_proc) -> dict:
         return False
 
     assert spin_until(lambda: pub_d.get_subscription_count() and pub_e.get_subscription_count()
-                      and pub_c.get_subscription_count(), 30.0), 'nodes did not come up'
+                      and pub_c.get_subscription_count() and floor_d.get_subscription_count(),
+                      30.0), 'nodes did not come up'
     pub_js.publish(js)
     spin_until(lambda: False, 0.3)
     pub_c.publish(contacts)
@@ -240,6 +248,16 @@ def _measure(args, node_proc, echo_proc) -> dict:
         pub_d.publish(desired)
         ok = spin_until(lambda: count['fingers'] - start >= n_out, 2.0)
         return last['fingers'] - t0 if ok else None  # when the last output arrived
+
+    n_floor = 3 * len(FLOOR_FINGERS)
+
+    def ping_floor(i):
+        desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
+        start = count['floor_fingers']
+        t0 = time.perf_counter()
+        floor_d.publish(desired)
+        ok = spin_until(lambda: count['floor_fingers'] - start >= n_floor, 2.0)
+        return last['floor_fingers'] - t0 if ok else None
 
     echo_msg = Float64MultiArray()
     echo_msg.data = conv.to_double_array(K0)
@@ -258,13 +276,17 @@ def _measure(args, node_proc, echo_proc) -> dict:
             pub_c.publish(contacts)
             spin_until(lambda: False, 0.2)
         ping_node(0)
+        ping_floor(0)
         ping_echo(0)
     if not node_lat_ok(ping_node):
         raise RuntimeError(f'the node does not answer: {count}')
-    node_lat, echo_lat = [], []
-    timeouts = {'node_all_finger_outputs': 0, 'echo': 0}
-    for i in range(args.samples):  # interleaved, so both see the same machine load
+    if not node_lat_ok(ping_floor):
+        raise RuntimeError(f'the floor node does not answer: {count}')
+    node_lat, floor_lat, echo_lat = [], [], []
+    timeouts = {'node_all_finger_outputs': 0, 'floor_node_all_finger_outputs': 0, 'echo': 0}
+    for i in range(args.samples):  # interleaved, so all see the same machine load
         for fn, out, key in ((ping_node, node_lat, 'node_all_finger_outputs'),
+                             (ping_floor, floor_lat, 'floor_node_all_finger_outputs'),
                              (ping_echo, echo_lat, 'echo')):
             dt = fn(i)
             if dt is not None:
@@ -274,9 +296,12 @@ def _measure(args, node_proc, echo_proc) -> dict:
                 spin_until(lambda: False, 0.5)
             spin_until(lambda: False, 0.002)
     latency = {'node_all_finger_outputs': percentiles(node_lat),
+               'floor_node_all_finger_outputs': percentiles(floor_lat),
                'echo': percentiles(echo_lat), 'timeouts': timeouts}
-    latency['p99_ratio'] = latency['node_all_finger_outputs']['p99_us'] / latency['echo'][
-        'p99_us']
+    echo_p99 = latency['echo']['p99_us']
+    latency['p99_ratio'] = latency['node_all_finger_outputs']['p99_us'] / echo_p99
+    # the same 12 finger messages without any planning: what the outputs' pattern costs
+    latency['floor_p99_ratio'] = latency['floor_node_all_finger_outputs']['p99_us'] / echo_p99
 
     # load: desired + joint states at args.rate for args.seconds, paced in a thread
     for s in subs:
@@ -335,7 +360,6 @@ def _measure(args, node_proc, echo_proc) -> dict:
 
     load = load_run()
     # the same traffic to the floor node (rclpy and Fast DDS alone, in the echo process)
-    floor_d = node.create_publisher(Float64MultiArray, 'floor/desired_stiffness', 1)
     floor_js = node.create_publisher(JointState, 'floor/joint_states', 10)
     count['floor'] = 0
     node.create_subscription(Float64MultiArray, 'floor/achieved_stiffness', bump('floor'), 100,
@@ -373,7 +397,10 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
     between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.6-2.3x the
     hot one and close to the flushed one: the caches are cold again after each sleep.
     ``floor + rate x paced`` then estimates the node's CPU (``node_cpu_estimate_cores``, set
-    beside ``load_1khz``'s by the caller). ``plans`` counts the plans of each phase (one per
+    beside ``load_1khz``'s by the caller). ``plumbing_hot_us`` / ``plumbing_paced_us``: the
+    same with ``PlannerCore._plan`` replaced by one that keeps the last targets, what the
+    callbacks cost around a plan that costs nothing (``plumbing_cpu_estimate_cores`` = floor
+    + rate x ``plumbing_paced_us``). ``plans`` counts the plans of each phase (one per
     update when every desired stiffness is new).
     """
     import compliance_planner.conversions as conv
@@ -423,16 +450,33 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
         def flush(_dt):
             junk[::64] = bytes(len(junk) // 64)
 
+        def pace(dt):
+            time.sleep(max(0.0, 1.0 / args.rate - dt))
+
         updates('warm-up')
         hot = updates('hot')
-        paced = updates('paced', lambda dt: time.sleep(max(0.0, 1.0 / args.rate - dt)))
+        paced = updates('paced', pace)
         flushed = updates('caches_flushed', flush)
+        # the counterfactual of a plan that costs nothing: PlannerCore._plan replaced by one
+        # that keeps the last targets (every other callback step runs: parsing, staleness,
+        # rate limits, outputs, K_o, publishing, joint states, the status key)
+        core = node._core
+
+        def no_plan():
+            core._dirty = False
+            core.plan_count += 1
+
+        core._plan = no_plan
+        updates('plumbing warm-up')
+        plumbing_hot = updates('plumbing_hot')
+        plumbing_paced = updates('plumbing_paced', pace)
         node.destroy_node()
         listener.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
     return {'updates': n, 'hot_us': hot, 'paced_us': paced, 'caches_flushed_us': flushed,
-            'paced_over_hot': paced / hot, 'plans': plans}
+            'paced_over_hot': paced / hot, 'plumbing_hot_us': plumbing_hot,
+            'plumbing_paced_us': plumbing_paced, 'plans': plans}
 
 
 def _full(values):
@@ -462,8 +506,9 @@ def main() -> int:
         return 0
     results = run(args)
     results['callbacks_in_process'] = cb = callbacks_in_process(args)
-    cb['node_cpu_estimate_cores'] = (results['load_1khz_floor_node']['node_cpu_cores']
-                                     + args.rate * cb['paced_us'] * 1e-6)
+    floor_cores = results['load_1khz_floor_node']['node_cpu_cores']
+    cb['node_cpu_estimate_cores'] = floor_cores + args.rate * cb['paced_us'] * 1e-6
+    cb['plumbing_cpu_estimate_cores'] = floor_cores + args.rate * cb['plumbing_paced_us'] * 1e-6
     lat, load = results['latency'], results['load_1khz']
     results['goals'] = {
         'p99_at_most_2x_echo': lat['p99_ratio'] <= 2.0,
