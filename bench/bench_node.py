@@ -241,23 +241,18 @@ def _measure(args, node_proc, echo_proc) -> dict:
     n_out = 3 * len(grasp['fingers'])
     desired = Float64MultiArray()
 
-    def ping_node(i):
-        desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
-        start = count['fingers']
-        t0 = time.perf_counter()
-        pub_d.publish(desired)
-        ok = spin_until(lambda: count['fingers'] - start >= n_out, 2.0)
-        return last['fingers'] - t0 if ok else None  # when the last output arrived
+    def pinger(pub, key, n_out):
+        def ping(i):  # one desired stiffness; the time when its last finger output arrived
+            desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
+            start = count[key]
+            t0 = time.perf_counter()
+            pub.publish(desired)
+            ok = spin_until(lambda: count[key] - start >= n_out, 2.0)
+            return last[key] - t0 if ok else None
+        return ping
 
-    n_floor = 3 * len(FLOOR_FINGERS)
-
-    def ping_floor(i):
-        desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
-        start = count['floor_fingers']
-        t0 = time.perf_counter()
-        floor_d.publish(desired)
-        ok = spin_until(lambda: count['floor_fingers'] - start >= n_floor, 2.0)
-        return last['floor_fingers'] - t0 if ok else None
+    ping_node = pinger(pub_d, 'fingers', n_out)
+    ping_floor = pinger(floor_d, 'floor_fingers', 3 * len(FLOOR_FINGERS))
 
     echo_msg = Float64MultiArray()
     echo_msg.data = conv.to_double_array(K0)
