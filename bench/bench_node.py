@@ -46,7 +46,8 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
 3. The node's own callbacks per update, in one process (``callbacks_in_process``): hot (back
    to back), paced at ``--rate`` and with the caches flushed between updates, and
    ``node_cpu_estimate_cores`` = the floor node's CPU plus rate x the paced cost, to set
-   beside ``load_1khz``'s measured CPU.
+   beside ``load_1khz``'s measured CPU; the same around a plan that costs nothing
+   (``plumbing_*``), what the goals leave for the plan.
 
 Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
 its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
@@ -389,7 +390,7 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
     ``load_1khz`` (by a subscription in this process: cheaper to deliver to than another
     process's): back to back (``hot_us``, caches warm), paced at ``--rate`` with a sleep
     between updates (``paced_us``), as the node sees them, and back to back with 8 MB written
-    between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.6-2.3x the
+    between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.5-2.3x the
     hot one and close to the flushed one: the caches are cold again after each sleep.
     ``floor + rate x paced`` then estimates the node's CPU (``node_cpu_estimate_cores``, set
     beside ``load_1khz``'s by the caller). ``plumbing_hot_us`` / ``plumbing_paced_us``: the
