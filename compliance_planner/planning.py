@@ -884,7 +884,7 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         nonzero_rows = rows.nonzero_rows
         n_nonzero, trace_requested = rows.n_nonzero, rows.trace_nonzero
     else:
-        w = W.take(upper_triangle_flat_index(n))
+        w = _relative_weights(W.take(upper_triangle_flat_index(n)))
         sw = np.sqrt(w) * an.row_scale
         A = an.B * sw[:, None]
         nonzero_rows = (w > 0) & rows.nonzero_rows
@@ -994,9 +994,45 @@ class _LazyMapping(Mapping):
         return repr(self._get())
 
 
+def _relative_weights(w: FloatArray) -> FloatArray:
+    """
+    Return element weights divided by the power of 4 that brings the largest into [1/2, 2).
+
+    Weights are relative: multiplying them all by c scales the weighted residual by sqrt(c)
+    and changes neither the plan nor its feasibility. Weights of 1e-200 or 1e200 (with a small
+    or large target) underflowed or overflowed the weighted problem: planned as feasible with
+    every spring at 0, or rejected as not finite. A power of 4 divides exactly and its square
+    root, a power of 2, scales sqrt(w) exactly; weights whose largest is already in [1/2, 2)
+    (as the default 1) are used as they are.
+    """
+    peak = float(w.max(initial=0.0))
+    if not 0.0 < peak < math.inf:
+        return w
+    e = math.frexp(peak)[1] // 2  # peak = m * 2^(2e + r), m in [0.5, 1), r in {0, 1}
+    return w if e == 0 else np.ldexp(w, -2 * e)  # (a subnormal peak's 4^-e overflows)
+
+
+#: Sums of squares within these bounds neither underflowed nor overflowed (sqrt(v . v) holds).
+_SQUARES_MIN, _SQUARES_MAX = 1e-280, 1e280
+
+
 def _norm(v: FloatArray) -> float:
-    """Return the 2-norm of a vector (cheaper than numpy.linalg.norm on small vectors)."""
-    return math.sqrt(float(v @ v))
+    """
+    Return the 2-norm of a vector (cheaper than numpy.linalg.norm on small vectors).
+
+    sqrt(v . v), except when the sum of squares left the range where it is exact to rounding
+    (entries below about 1e-150 underflow to zero when squared, above 1e150 they overflow:
+    numpy.linalg.norm does the same): then the norm of v / max|v|, times max|v|. NaN stays
+    NaN; an inf entry gives inf.
+    """
+    squares = float(v @ v)
+    if _SQUARES_MIN < squares < _SQUARES_MAX:
+        return math.sqrt(squares)
+    peak = float(np.max(np.abs(v), initial=0.0))
+    if not 0.0 < peak < math.inf:  # 0, inf or NaN
+        return peak
+    u = v / peak
+    return peak * math.sqrt(float(u @ u))
 
 
 def _negligible_rows(A: FloatArray, rows: npt.NDArray[np.bool_]) -> bool:
@@ -1044,13 +1080,16 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
     """
     out = []
     weighted = np.abs(sw * residual)
-    threshold = max(tol, 1e-6 * float(np.max(weighted, initial=0.0)))
+    peak = float(np.max(weighted, initial=0.0))
+    threshold = max(tol, 1e-6 * peak)
     order = np.argsort(-weighted)
-    # rest[j] = norm of the residual without the j largest elements; a square that overflows
-    # (residuals near 1e154 and up) is inf, which is as far above tol as the true value
-    with np.errstate(over='ignore'):
-        tail = np.cumsum((weighted[order] ** 2)[::-1])[::-1]
-    rest = np.sqrt(np.append(tail, 0.0))
+    # rest[j] = norm of the residual without the j largest elements, in units of the largest
+    # (whose squares neither underflow nor overflow, as the residual's norm, _norm); an inf
+    # or NaN residual keeps its own units (inf is as far above tol as the true value)
+    unit = peak if 0.0 < peak < math.inf else 1.0
+    with np.errstate(over='ignore', invalid='ignore'):
+        tail = np.cumsum(((weighted[order] / unit) ** 2)[::-1])[::-1]
+    rest = unit * np.sqrt(np.append(tail, 0.0))
     n_needed = max(1, int(np.argmax(rest <= tol)))
     trace_asked = trace_gap = 0.0
     if an.space == 'spatial':

@@ -678,6 +678,34 @@ def test_targets_so_large_that_norms_overflow_are_not_feasible(scale):
     assert np.isfinite(result.spring_vector).all()
 
 
+def _scaled_plan_cases():
+    """Return (grasp, weights, target) cases: infeasible and reachable, weighted."""
+    rng = np.random.default_rng(11)
+    grasp = random_grasp(rng, 3)
+    G = grasp_map(grasp)
+    reachable = (G.T * rng.uniform(10.0, 1000.0, G.shape[0])) @ G
+    W = rng.choice([0.5, 1.0, 2.0], (6, 6))
+    W = np.triu(W) + np.triu(W, 1).T
+    return [(grasp, W, np.diag([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])),
+            (grasp, W, 0.5 * (reachable + reachable.T))]
+
+
+@pytest.mark.parametrize('c', [1e-200, 1e-100, 4.0, 1e6, 1e200])
+@pytest.mark.parametrize('scale', [1e-300, 1e-150, 1.0, 1e150, 1e300])
+def test_plans_scale_with_the_target_and_not_with_the_weights(c, scale):
+    # found by the long fuzz run: squares of weighted residuals below about 1e-150 underflowed
+    # to 0 (feasible with every spring at 0), weights of 1e200 overflowed (not finite)
+    for grasp, W, K in _scaled_plan_cases():
+        ref = plan_grasp(grasp, K, W)
+        result = plan_grasp(grasp, K * scale, W * c)
+        assert result.feasible == ref.feasible
+        assert [x.element for x in result.culprits] == [x.element for x in ref.culprits]
+        assert_allclose(result.spring_vector / scale, ref.spring_vector, rtol=1e-9,
+                        atol=1e-9 * float(np.max(ref.spring_vector)))
+        if c == 4.0 and scale == 1.0:  # weights divided by a power of 4: the same plan
+            assert result.spring_vector.tobytes() == ref.spring_vector.tobytes()
+
+
 # --- caches of the geometry-only parts (exactly invalidated) ------------------------------
 
 
