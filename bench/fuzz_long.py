@@ -48,8 +48,15 @@ import test_fuzz_core as core_fuzz  # noqa: E402
 
 
 def _run_chunk(prop, strategy, n: int, chunk_seed: int, counts: Counter) -> dict:
-    """Run one chunk; return its record."""
+    """
+    Run one chunk; return its record.
+
+    A failing chunk records its shrunk example (``example``: the repr of the last input that
+    failed, which is the one hypothesis shrank to): the seed alone does not bring it back (a
+    chunk that failed in a long run passed when run again from its seed in a new process).
+    """
     ran = [0]
+    failing = [None]
 
     @seed(chunk_seed)
     @settings(max_examples=n, deadline=None, database=None, derandomize=False,
@@ -57,7 +64,12 @@ def _run_chunk(prop, strategy, n: int, chunk_seed: int, counts: Counter) -> dict
     @given(strategy)
     def run(case):
         ran[0] += 1
-        outcome = prop(case)
+        try:
+            outcome = prop(case)
+        except Exception:  # noqa: B902 - noted, then hypothesis shrinks it
+            with np.printoptions(precision=17, threshold=10_000):
+                failing[0] = repr(case)[:20_000]
+            raise
         counts[outcome] += 1
 
     start = time.monotonic()
@@ -67,7 +79,10 @@ def _run_chunk(prop, strategy, n: int, chunk_seed: int, counts: Counter) -> dict
     except Exception as exc:  # noqa: B902 - a failing chunk is recorded, the run goes on
         failure = f'{type(exc).__name__}: {exc}'[:4000]
     seconds = round(time.monotonic() - start, 1)
-    return {'seed': chunk_seed, 'examples': ran[0], 'seconds': seconds, 'failure': failure}
+    record = {'seed': chunk_seed, 'examples': ran[0], 'seconds': seconds, 'failure': failure}
+    if failure is not None:
+        record['example'] = failing[0]
+    return record
 
 
 def _node_prop():
