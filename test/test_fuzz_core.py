@@ -699,8 +699,9 @@ def test_bug_soft_finger_reachable_target_infeasible():
 
 
 def test_bug_tiny_preload_reported_feasible():
-    # planar, one contact 1 nm from the centre with a preload of 1.5e-298 N: K_geo ~ 1e-289
-    # cannot be cancelled, but its squares underflowed in the residual's norm (0 <= tol)
+    # planar, one contact 1 nm from the centre with a preload of 1.5e-298 N (K_geo ~ 1e-289,
+    # the target 0): a plan missing it by 1e-289 was feasible, the squares of the miss having
+    # underflowed in the residual's norm (0 <= tol)
     grasp = Grasp('planar', Pose.identity(), (
         Contact('c0', Pose(np.array([1e-9, 0.0, 0.0]), np.eye(3)), 'point_with_friction',
                 force=np.array([1.46538777e-298, 0.0])),))
