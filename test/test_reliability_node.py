@@ -536,7 +536,20 @@ def flood(h: Harness, seconds: float, rate_hz: float, *, invalid_every: int = 10
         delay = next_t - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-    return {'sent': sent, 'seconds': time.monotonic() - start}
+    seconds = time.monotonic() - start
+    # let the flood's last messages in: one still in flight after a recovery rejects again
+    # (the planner ERROR a recovery then finds); drained when the node's plan and rejected
+    # counts stay the same for 0.3 s
+    core, counts, since = h.node.core, None, time.monotonic()
+    end = since + 10.0
+    while time.monotonic() < end:
+        now_counts = (core.plan_count, core.rejected_count)
+        if now_counts != counts:
+            counts, since = now_counts, time.monotonic()
+        elif time.monotonic() - since >= 0.3:
+            break
+        time.sleep(0.02)
+    return {'sent': sent, 'seconds': seconds}
 
 
 @pytest.mark.ros
