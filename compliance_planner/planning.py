@@ -534,6 +534,15 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
     if not (np.isfinite(A).all() and np.isfinite(y).all()):  # nnls and BVLS would raise
         raise InputError('contacts', 'the planning problem is not finite (preload forces or '
                                      'targets overflow)')
+    peak = float(np.max(np.abs(A), initial=0.0))
+    e = math.frexp(peak)[1]  # peak in [2^(e-1), 2^e)
+    if peak > 0.0 and not -64 <= e <= 65:
+        # entries beyond about 1e-19 or 1e19 (a column of rounding, 1e-172, weighted alone):
+        # nnls' and daqp's tolerances are absolute and the squares of the normal equations
+        # underflow, so the problem is solved in units of a power of 2 near its largest entry
+        # (exact; the same springs minimize it)
+        A, y = np.ldexp(A, 1 - e), np.ldexp(y, 1 - e)
+        reg = None if reg is None else np.ldexp(reg, 1 - e)
     if not np.any(np.isfinite(hi)):
         if reg is not None:
             A = np.vstack([A, np.diag(reg)])
@@ -556,7 +565,7 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
         # in units of each column's norm (unit diagonal of H): daqp's tolerances are absolute,
         # so a spring whose column is 1e-6 of the others' (a soft finger's torsion at 1/L^2 in
         # a large grasp) would otherwise be left at its bound
-        d = np.sqrt(np.einsum('ij,ij->j', A, A))
+        d = _column_norms(A)
         d = np.where(d > 0, d, 1.0)
         A_d = A / d
         H = A_d.T @ A_d
@@ -631,7 +640,7 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
         return np.zeros(0)
     if full_column_rank:
         return _box_lsq(A, y, lo, hi, None)
-    col = np.linalg.norm(A, axis=0)
+    col = _column_norms(A)
     col = np.where(col > 0, col, 1.0)
     sigma = float(np.max(col))
     # proximal term: least norm in units of each column's contribution (most even springs)
@@ -642,14 +651,14 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
     k_pol = _polish(A, y, lo, hi, k_reg, col, k_scale)
     if k_pol is not None:
         candidates.insert(0, k_pol)
-    residuals = [float(np.linalg.norm(A @ k - y)) for k in candidates]
+    residuals = [_norm(A @ k - y) for k in candidates]
     best = min(residuals)
-    scale = float(np.linalg.norm(y)) + sigma * float(np.max(np.abs(k_reg), initial=0.0))
+    scale = _norm(y) + sigma * float(np.max(np.abs(k_reg), initial=0.0))
     if residuals[0] <= best + 1e-12 * max(scale, 1e-300):
         return candidates[0]
     # the polish left the bounds and the proximal term costs residual: take the exact optimum
     k_exact = _box_lsq(A, y, lo, hi, None)
-    return k_exact if np.linalg.norm(A @ k_exact - y) < best else candidates[int(
+    return k_exact if _norm(A @ k_exact - y) < best else candidates[int(
         np.argmin(residuals))]
 
 
@@ -884,8 +893,8 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         nonzero_rows = rows.nonzero_rows
         n_nonzero, trace_requested = rows.n_nonzero, rows.trace_nonzero
     else:
-        w = _relative_weights(W.take(upper_triangle_flat_index(n)))
-        sw = np.sqrt(w) * an.row_scale
+        w = W.take(upper_triangle_flat_index(n))
+        sw = _weight_roots(w) * an.row_scale
         A = an.B * sw[:, None]
         nonzero_rows = (w > 0) & rows.nonzero_rows
         n_nonzero = int(np.count_nonzero(nonzero_rows))
@@ -930,8 +939,10 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         # B k there is relative to the springs' contributions before they cancel, |A| k
         # (without weights the diagonals, which never cancel, bound it: no term needed)
         size = max(size, _norm(np.abs(A) @ k))
-    tol = FEASIBILITY_RTOL * size + 1e-300
-    # a norm that overflowed (targets beyond ~1e150) must not compare as inf <= inf
+    # (no absolute floor: a floor of 1e-300 planned a target 1e-300 off by 2e-4 as feasible;
+    # size 0 means a residual of 0)
+    tol = FEASIBILITY_RTOL * size
+    # a norm that overflowed (a target near 1e308) must not compare as inf <= inf
     res = _norm(sw * residual)
     feasible = math.isfinite(res) and math.isfinite(tol) and res <= tol
     culprits: tuple[Culprit, ...] = ()
@@ -994,22 +1005,33 @@ class _LazyMapping(Mapping):
         return repr(self._get())
 
 
-def _relative_weights(w: FloatArray) -> FloatArray:
+def _weight_roots(w: FloatArray) -> FloatArray:
     """
-    Return element weights divided by the power of 4 that brings the largest into [1/2, 2).
+    Return sqrt(w) of element weights, times a power of 2 when its largest is extreme.
 
     Weights are relative: multiplying them all by c scales the weighted residual by sqrt(c)
-    and changes neither the plan nor its feasibility. Weights of 1e-200 or 1e200 (with a small
-    or large target) underflowed or overflowed the weighted problem: planned as feasible with
-    every spring at 0, or rejected as not finite. A power of 4 divides exactly and its square
-    root, a power of 2, scales sqrt(w) exactly; weights whose largest is already in [1/2, 2)
-    (as the default 1) are used as they are.
+    and changes neither the plan nor its feasibility. Roots whose largest is below 2^-33 or
+    from 2^33 up (weights beyond about 1e-20 or 1e20) are brought into [1, 2) at their
+    largest, exactly (a power of 2; in the root's domain, so that a weight 1e-300 times the
+    largest is not lost); weights of 1e-200 or 1e200 with a small or large target underflowed
+    or overflowed the weighted problem (planned as feasible with every spring at 0, or
+    rejected as not finite). Other weights are used as they are.
     """
-    peak = float(w.max(initial=0.0))
+    r = np.sqrt(w)
+    peak = float(r.max(initial=0.0))
     if not 0.0 < peak < math.inf:
-        return w
-    e = math.frexp(peak)[1] // 2  # peak = m * 2^(2e + r), m in [0.5, 1), r in {0, 1}
-    return w if e == 0 else np.ldexp(w, -2 * e)  # (a subnormal peak's 4^-e overflows)
+        return r
+    e = math.frexp(peak)[1]  # peak in [2^(e-1), 2^e)
+    return r if -32 <= e <= 33 else np.ldexp(r, 1 - e)
+
+
+def _column_norms(A: FloatArray) -> FloatArray:
+    """Return the 2-norms of A's columns, each as :func:`_norm` computes it."""
+    squares = np.einsum('ij,ij->j', A, A)
+    out = np.sqrt(squares)
+    for j in np.flatnonzero(~((squares > _SQUARES_MIN) & (squares < _SQUARES_MAX))):
+        out[j] = _norm(A[:, j])  # underflowed or overflowed: in units of its largest
+    return out
 
 
 #: Sums of squares within these bounds neither underflowed nor overflowed (sqrt(v . v) holds).

@@ -667,7 +667,7 @@ def test_soft_finger_near_the_centre_with_upper_bounds(upper):
 
 
 @pytest.mark.parametrize('scale', [1e155, 1e200, 1e300])
-def test_targets_so_large_that_norms_overflow_are_not_feasible(scale):
+def test_targets_so_large_that_their_squares_overflow_are_not_feasible(scale):
     # found in review: the residual norm and the tolerance both overflowed to inf, and
     # inf <= inf reported an unreachable target as feasible
     rng = np.random.default_rng(5)
@@ -679,31 +679,49 @@ def test_targets_so_large_that_norms_overflow_are_not_feasible(scale):
 
 
 def _scaled_plan_cases():
-    """Return (grasp, weights, target) cases: infeasible and reachable, weighted."""
+    """Return (grasp, weights or None, target): infeasible, near-feasible and reachable."""
     rng = np.random.default_rng(11)
     grasp = random_grasp(rng, 3)
     G = grasp_map(grasp)
     reachable = (G.T * rng.uniform(10.0, 1000.0, G.shape[0])) @ G
+    reachable = 0.5 * (reachable + reachable.T)
+    near = reachable.copy()
+    near[0, 0] *= 1.0 + 1e-3  # misses by about 2e-4 of the target: infeasible at any scale
     W = rng.choice([0.5, 1.0, 2.0], (6, 6))
     W = np.triu(W) + np.triu(W, 1).T
-    return [(grasp, W, np.diag([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])),
-            (grasp, W, 0.5 * (reachable + reachable.T))]
+    infeasible = np.diag([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])
+    return [(grasp, w, K) for w in (None, W) for K in (infeasible, near, reachable)]
 
 
 @pytest.mark.parametrize('c', [1e-200, 1e-100, 4.0, 1e6, 1e200])
 @pytest.mark.parametrize('scale', [1e-300, 1e-150, 1.0, 1e150, 1e300])
 def test_plans_scale_with_the_target_and_not_with_the_weights(c, scale):
-    # found by the long fuzz run: squares of weighted residuals below about 1e-150 underflowed
-    # to 0 (feasible with every spring at 0), weights of 1e200 overflowed (not finite)
+    # found by the long fuzz run and its review: squares of weighted residuals below about
+    # 1e-150 underflowed to 0 (feasible with every spring at 0), weights of 1e200 overflowed
+    # (not finite), and an absolute tolerance floor of 1e-300 planned a target of 1e-300 that
+    # misses by 2e-4 as feasible
     for grasp, W, K in _scaled_plan_cases():
         ref = plan_grasp(grasp, K, W)
-        result = plan_grasp(grasp, K * scale, W * c)
+        result = plan_grasp(grasp, K * scale, None if W is None else W * c)
         assert result.feasible == ref.feasible
         assert [x.element for x in result.culprits] == [x.element for x in ref.culprits]
         assert_allclose(result.spring_vector / scale, ref.spring_vector, rtol=1e-9,
                         atol=1e-9 * float(np.max(ref.spring_vector)))
-        if c == 4.0 and scale == 1.0:  # weights divided by a power of 4: the same plan
-            assert result.spring_vector.tobytes() == ref.spring_vector.tobytes()
+
+
+@pytest.mark.parametrize('angle', [1e-20, 1e-86, 1e-150])
+def test_target_reachable_through_a_column_of_tiny_entries_is_feasible(angle):
+    # found in review: a frictionless contact turned by 1e-86 rad reaches y_y with an entry of
+    # B of 1e-172; with only y_y weighted that column is the whole problem, and nnls' and
+    # daqp's absolute tolerances (and the column norms' squares) left its spring at 0
+    grasp = Grasp('planar', planar_pose(np.zeros(2), 0.0), (
+        Contact('c0', planar_pose(np.array([1.0, 0.0]), angle), 'frictionless'),))
+    G = grasp_map(grasp)
+    W = np.zeros((3, 3))
+    W[1, 1] = 1.0
+    result = plan_grasp(grasp, G.T @ G, W)
+    assert result.feasible, [c.reason for c in result.culprits]
+    assert_allclose(result.spring_vector, [1.0], rtol=1e-9)
 
 
 # --- caches of the geometry-only parts (exactly invalidated) ------------------------------
