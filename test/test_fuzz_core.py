@@ -53,7 +53,7 @@ from compliance_planner.errors import (
 )
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.grasp_file import grasp_from_dict
-from compliance_planner.planning import analyze_grasp, CLASSIFICATION_RTOL, plan_grasp
+from compliance_planner.planning import analyze_grasp, plan_grasp
 from compliance_planner.spatial import (
     element_names, elements_to_symmetric, Pose, quaternion_to_rotation, rotation_about_z,
     symmetric_to_elements,
@@ -304,18 +304,9 @@ def plan_cases(draw, *, allow_forces: bool = True) -> dict:
 
 
 def _condition_scaled(grasp: Grasp, weights) -> float:
-    """
-    Return cond of the row-scaled, weighted B of the planned springs (inf when singular).
-
-    Entries of the scaled B within ``CLASSIFICATION_RTOL`` of its largest count as zero, as
-    the planner classifies them (rounding in the grasp map, e.g. -3.7e-172 beside 1: a target
-    reachable only through such an entry, its other elements don't-care, asks a forced-zero
-    element and is infeasible by the planner's definition).
-    """
+    """Return cond of the row-scaled, weighted B of the planned springs (inf when singular)."""
     an = analyze_grasp(grasp)
     A = an.B * an.row_scale[:, None]
-    if A.size:
-        A = np.where(np.abs(A) > CLASSIFICATION_RTOL * float(np.abs(A).max()), A, 0.0)
     if weights is not None:
         A = A * np.sqrt(symmetric_to_elements(weights))[:, None]
     A = A[np.abs(A).max(axis=1) > 0] if A.size else A
@@ -699,9 +690,9 @@ def test_bug_soft_finger_reachable_target_infeasible():
 
 
 def test_bug_tiny_preload_reported_feasible():
-    # planar, one contact 1 nm from the centre with a preload of 1.5e-298 N (K_geo ~ 1e-289,
-    # the target 0): a plan missing it by 1e-289 was feasible, the squares of the miss having
-    # underflowed in the residual's norm (0 <= tol)
+    # planar, one contact 1 nm from the centre with a preload of 1.5e-298 N (K_geo ~ 1.5e-307,
+    # 1e-289 in the planner's scaled units; the target 0): a plan missing it was feasible, the
+    # squares of the miss having underflowed in the residual's norm (0 <= tol)
     grasp = Grasp('planar', Pose.identity(), (
         Contact('c0', Pose(np.array([1e-9, 0.0, 0.0]), np.eye(3)), 'point_with_friction',
                 force=np.array([1.46538777e-298, 0.0])),))
