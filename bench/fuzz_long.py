@@ -52,8 +52,9 @@ def _run_chunk(prop, strategy, n: int, chunk_seed: int, counts: Counter) -> dict
     Run one chunk; return its record.
 
     A failing chunk records its shrunk example (``example``: the repr of the last input that
-    failed, which is the one hypothesis shrank to): the seed alone does not bring it back (a
-    chunk that failed in a long run passed when run again from its seed in a new process).
+    failed, which is the one hypothesis shrank to unless the failure is flaky): the seed alone
+    does not bring it back (a chunk that failed in a long run passed when run again from its
+    seed in a new process).
     """
     ran = [0]
     failing = [None]
