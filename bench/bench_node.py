@@ -19,11 +19,11 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
    finger) has arrived; p50/p99 over ``--samples`` (2000 by default: the p99 of 300 is about
    the fourth largest sample, which moved the ratio between 1.5 and 2.9 from run to run). The same
    for an echo node (one Float64MultiArray of 36 in, the same out) and for the floor node
-   below (its 12 finger messages, made once, for each desired stiffness: what the outputs'
-   pattern costs in rclpy with no planning, ``floor_p99_ratio``). The driver takes every
-   output as serialized bytes (``raw=True``, ``--driver-receive``) and notes the time in the
-   callback of the last one, so that its own deserialization is not counted. Node, echo node
-   and driver all spin the same executor (``--executor``; the node's default, ``events``,
+   below (the node's 12 finger messages and K_o, made once, for each desired stiffness: what
+   the outputs' pattern costs in rclpy with no planning, ``floor_p99_ratio``). The driver
+   takes every output as serialized bytes (``raw=True``, ``--driver-receive``) and notes the
+   time in the callback of the last one, so that its own deserialization is not counted. Node,
+   echo node and driver all spin the same executor (``--executor``; the node's default, ``events``,
    unless told otherwise), so the ratio compares the node with rclpy itself, not two
    executors.
 2. Load: desired stiffness and joint states at ``--rate`` Hz for ``--seconds`` s; plans
@@ -73,39 +73,44 @@ NODE_OVERRIDES = ['-p', 'planner.max_stiffness_rate:=0.0', '-p',
                   'planner.max_joint_stiffness_rate:=0.0', '-p', 'timeouts.input:=0.0']
 
 
-#: Topics of the floor node (the planner's message pattern, no planning).
-FLOOR_FINGERS = ('index', 'middle', 'ring', 'thumb')
-
-
 def echo_main(executor: str) -> None:
     """
     Run the echo node (echo_in -> echo_out) and the floor node, spun as the node spins.
 
     The floor node has the planner's traffic without its work: it takes ``floor/joint_states``
     and ``floor/desired_stiffness`` as the planner does (serialized, depth 10 and 1) and for
-    each desired stiffness publishes what a plan publishes with no damping consumer: three
-    finger topics per finger (9, 16 and 4 values) and ``floor/achieved_stiffness`` (36), as
+    each desired stiffness publishes what a plan publishes with no damping consumer: the three
+    finger topics of each finger of the configuration and ``floor/achieved_stiffness``, with
+    the node's layouts (``outputs.FingerEncoders``: dims labelled with the joint names), as
     serialized bytes made once, each only while it has a subscriber (the planner's rule).
     """
+    import compliance_planner.outputs as out
+    from compliance_planner.parameters import read_parameter_file
     from compliance_planner.planner_node import make_executor, spin
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
+    values = read_parameter_file(CONFIG)
     rclpy.init()
     node = rclpy.create_node('echo')
     pub = node.create_publisher(Float64MultiArray, 'echo_out', 1)
     node.create_subscription(Float64MultiArray, 'echo_in', pub.publish, 1)
     outputs = []
-    for f in FLOOR_FINGERS:
-        for name, size in (('stiffness', 9), ('joint_stiffness', 16),
-                           ('joint_stiffness_diagonal', 4)):
+    kit = out.rclpy_kit()
+    for f in values['hand.fingers']:
+        joints = tuple(values[f'hand.{f}.joints'])
+        n = len(joints)
+        data = out.FingerEncoders(kit, joints, serialize_message).encode(
+            np.ones((3, 3)), np.ones((n, n)), np.ones(n))
+        for name, message in zip(('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'),
+                                 data):
             outputs.append((node.create_publisher(Float64MultiArray, f'floor/fingers/{f}/{name}',
-                                                  1),
-                            serialize_message(Float64MultiArray(data=[1.0] * size))))
+                                                  1), message))
+    achieved = out.Float64ArrayEncoder(out.achieved_message(kit), 36, serialize_message)
     outputs.append((node.create_publisher(Float64MultiArray, 'floor/achieved_stiffness', 1),
-                    serialize_message(Float64MultiArray(data=[1.0] * 36))))
+                    achieved.encode(np.ones((6, 6)))))
 
     def plan(_data):
         for p, data in outputs:  # as the planner: only the topics someone subscribes to
@@ -216,13 +221,17 @@ def _measure(args, node_proc, echo_proc) -> dict:
         for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
             subs.append(node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}',
                                                  bump('fingers'), 10, raw=raw))
-    for f in FLOOR_FINGERS:  # the floor node's finger outputs, for its latency
+    for f in grasp['fingers']:  # the floor node's finger outputs, for its latency
         for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
             subs.append(node.create_subscription(Float64MultiArray, f'floor/fingers/{f}/{n}',
                                                  bump('floor_fingers'), 10, raw=raw))
     node.create_subscription(Float64MultiArray, 'echo_out', bump('echo'), 10, raw=raw)
+    # K_o of both, subscribed from the start: 13 messages per ping from the node and the floor
     node.create_subscription(Float64MultiArray, 'compliance_planner/achieved_stiffness',
                              bump('achieved'), 100, raw=raw)
+    count['floor'] = 0
+    node.create_subscription(Float64MultiArray, 'floor/achieved_stiffness', bump('floor'), 100,
+                             raw=raw)
 
     def spin_until(cond, seconds):
         end = time.monotonic() + seconds
@@ -242,28 +251,25 @@ def _measure(args, node_proc, echo_proc) -> dict:
     n_out = 3 * len(grasp['fingers'])
     desired = Float64MultiArray()
 
-    def pinger(pub, key, n_out):
-        def ping(i):  # one desired stiffness; the time when its last finger output arrived
-            desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
+    def pinger(pub, key, n_out, message):
+        def ping(i):  # one input; the time when the last of its n_out outputs arrived
+            msg = message(i)
             start = count[key]
             t0 = time.perf_counter()
-            pub.publish(desired)
+            pub.publish(msg)
             ok = spin_until(lambda: count[key] - start >= n_out, 2.0)
             return last[key] - t0 if ok else None
         return ping
 
-    ping_node = pinger(pub_d, 'fingers', n_out)
-    ping_floor = pinger(floor_d, 'floor_fingers', 3 * len(FLOOR_FINGERS))
+    def varied(i):  # a new desired stiffness each ping
+        desired.data = conv.to_double_array(K0 * (1.0 + 1e-4 * (i % 100)))
+        return desired
 
     echo_msg = Float64MultiArray()
     echo_msg.data = conv.to_double_array(K0)
-
-    def ping_echo(_i):
-        start = count['echo']
-        t0 = time.perf_counter()
-        pub_e.publish(echo_msg)
-        ok = spin_until(lambda: count['echo'] > start, 2.0)
-        return last['echo'] - t0 if ok else None
+    ping_node = pinger(pub_d, 'fingers', n_out, varied)
+    ping_floor = pinger(floor_d, 'floor_fingers', n_out, varied)
+    ping_echo = pinger(pub_e, 'echo', 1, lambda _i: echo_msg)
 
     for _ in range(20):  # warm-up; repeat the grasp until the node has it (volatile QoS can
         # drop a message sent right after discovery)
@@ -357,9 +363,6 @@ def _measure(args, node_proc, echo_proc) -> dict:
     load = load_run()
     # the same traffic to the floor node (rclpy and Fast DDS alone, in the echo process)
     floor_js = node.create_publisher(JointState, 'floor/joint_states', 10)
-    count['floor'] = 0
-    node.create_subscription(Float64MultiArray, 'floor/achieved_stiffness', bump('floor'), 100,
-                             raw=raw)
     assert spin_until(lambda: (floor_d.get_subscription_count()
                                and floor_js.get_subscription_count()), 10.0)
     spin_until(lambda: False, 0.3)
@@ -390,7 +393,7 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
     ``load_1khz`` (by a subscription in this process: cheaper to deliver to than another
     process's): back to back (``hot_us``, caches warm), paced at ``--rate`` with a sleep
     between updates (``paced_us``), as the node sees them, and back to back with 8 MB written
-    between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.5-2.3x the
+    between updates (``caches_flushed_us``). On this shared VM the paced cost is 1.3-2.3x the
     hot one and close to the flushed one: the caches are cold again after each sleep.
     ``floor + rate x paced`` then estimates the node's CPU (``node_cpu_estimate_cores``, set
     beside ``load_1khz``'s by the caller). ``plumbing_hot_us`` / ``plumbing_paced_us``: the
@@ -453,9 +456,11 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
         hot = updates('hot')
         paced = updates('paced', pace)
         flushed = updates('caches_flushed', flush)
-        # the counterfactual of a plan that costs nothing: PlannerCore._plan replaced by one
-        # that keeps the last targets (every other callback step runs: parsing, staleness,
-        # rate limits, outputs, K_o, publishing, joint states, the status key)
+        # the counterfactual of a plan that costs nothing: PlannerCore._plan (the contacts in
+        # the base frame, kinematics and Jacobians, the plan geometry, plan_grasp, the gains
+        # and the output guard) replaced by one that keeps the last targets; the rest of the
+        # callbacks runs: parsing, staleness, the outputs and K_o, publishing, the joint
+        # states' bookkeeping, the status key (rate limits are off in this benchmark)
         core = node._core
 
         def no_plan():
