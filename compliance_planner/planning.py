@@ -534,15 +534,14 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
     if not (np.isfinite(A).all() and np.isfinite(y).all()):  # nnls and BVLS would raise
         raise InputError('contacts', 'the planning problem is not finite (preload forces or '
                                      'targets overflow)')
-    peak = float(np.max(np.abs(A), initial=0.0))
-    e = math.frexp(peak)[1]  # peak in [2^(e-1), 2^e)
-    if peak > 0.0 and not -64 <= e <= 65:
+    unit = _unit_exponent(float(np.max(np.abs(A), initial=0.0)), 64)
+    if unit:
         # entries beyond about 1e-19 or 1e19 (a column of rounding, 1e-172, weighted alone):
         # nnls' and daqp's tolerances are absolute and the squares of the normal equations
         # underflow, so the problem is solved in units of a power of 2 near its largest entry
         # (exact; the same springs minimize it)
-        A, y = np.ldexp(A, 1 - e), np.ldexp(y, 1 - e)
-        reg = None if reg is None else np.ldexp(reg, 1 - e)
+        A, y = np.ldexp(A, unit), np.ldexp(y, unit)
+        reg = None if reg is None else np.ldexp(reg, unit)
     if not np.any(np.isfinite(hi)):
         if reg is not None:
             A = np.vstack([A, np.diag(reg)])
@@ -1018,11 +1017,20 @@ def _weight_roots(w: FloatArray) -> FloatArray:
     rejected as not finite). Other weights are used as they are.
     """
     r = np.sqrt(w)
-    peak = float(r.max(initial=0.0))
+    unit = _unit_exponent(float(r.max(initial=0.0)), 32)
+    return np.ldexp(r, unit) if unit else r
+
+
+def _unit_exponent(peak: float, limit: int) -> int:
+    """
+    Return k with ``peak * 2^k`` in [1, 2), for a peak below 2^-(limit + 1) or from 2^(limit + 1).
+
+    0 for a peak within that range, and for 0, inf and NaN (nothing to scale).
+    """
     if not 0.0 < peak < math.inf:
-        return r
+        return 0
     e = math.frexp(peak)[1]  # peak in [2^(e-1), 2^e)
-    return r if -32 <= e <= 33 else np.ldexp(r, 1 - e)
+    return 0 if -limit <= e <= limit + 1 else 1 - e
 
 
 def _column_norms(A: FloatArray) -> FloatArray:
