@@ -206,7 +206,7 @@ def _measure(args, node_proc, echo_proc) -> dict:
     pub_d = node.create_publisher(Float64MultiArray, 'desired_stiffness', 1)
     pub_e = node.create_publisher(Float64MultiArray, 'echo_in', 1)
     floor_d = node.create_publisher(Float64MultiArray, 'floor/desired_stiffness', 1)
-    count = {'fingers': 0, 'echo': 0, 'achieved': 0, 'floor_fingers': 0}
+    count = {'fingers': 0, 'echo': 0, 'achieved': 0, 'floor_fingers': 0, 'floor': 0}
     last = {}  # perf_counter time of the latest message, per key
     raw = args.driver_receive == 'raw'
 
@@ -216,20 +216,16 @@ def _measure(args, node_proc, echo_proc) -> dict:
             last[key] = time.perf_counter()
         return cb
 
-    subs = []
-    for f in grasp['fingers']:
-        for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
-            subs.append(node.create_subscription(Float64MultiArray, f'fingers/{f}/{n}',
-                                                 bump('fingers'), 10, raw=raw))
-    for f in grasp['fingers']:  # the floor node's finger outputs, for its latency
-        for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
-            subs.append(node.create_subscription(Float64MultiArray, f'floor/fingers/{f}/{n}',
-                                                 bump('floor_fingers'), 10, raw=raw))
+    subs = []  # the finger outputs of the node and of the floor node, for their latency
+    for prefix, key in (('', 'fingers'), ('floor/', 'floor_fingers')):
+        for f in grasp['fingers']:
+            for n in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
+                subs.append(node.create_subscription(
+                    Float64MultiArray, f'{prefix}fingers/{f}/{n}', bump(key), 10, raw=raw))
     node.create_subscription(Float64MultiArray, 'echo_out', bump('echo'), 10, raw=raw)
     # K_o of both, subscribed from the start: 13 messages per ping from the node and the floor
     node.create_subscription(Float64MultiArray, 'compliance_planner/achieved_stiffness',
                              bump('achieved'), 100, raw=raw)
-    count['floor'] = 0
     node.create_subscription(Float64MultiArray, 'floor/achieved_stiffness', bump('floor'), 100,
                              raw=raw)
 
