@@ -570,7 +570,9 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
         H = A_d.T @ A_d
         H = 0.5 * (H + H.T)
         f = -(A_d.T @ y)
-        upper = np.where(np.isfinite(hi), hi * d, 1e30)
+        # no upper bound: daqp's infinity (1e30), or less where a column is so small that
+        # the spring would leave the floating-point range (k = u / d <= 1e300)
+        upper = np.where(np.isfinite(hi), hi * d, np.minimum(1e30, _SPRING_MAX * d))
         lower = lo * d
         sense = np.zeros(n, dtype=np.int32)
         u, _, flag, _ = daqp.solve(H, f, np.zeros((0, n)), upper, lower.copy(), sense)
@@ -586,18 +588,66 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
             r_norm = _norm(r)
             if r_norm <= 1e-12 * _norm(y):  # exact to rounding already
                 return k
+            res = _norm(A @ k - y)
             du, _, flag, _ = daqp.solve(H, -(A_d.T @ r), np.zeros((0, n)), upper - u,
                                         lower - u, sense)
             if flag == 1:
                 k2 = np.clip((u + np.asarray(du, dtype=float)) / d, lo, hi)
-                if _norm(A @ k2 - y) < _norm(A @ k - y):
-                    return k2
-            return k
+                res2 = _norm(A @ k2 - y)
+                if res2 < res:
+                    k, res = k2, res2
+            return _polish_ill_conditioned(A, A_d, H, y, (lower, upper), d, (lo, hi), k, res)
     except ImportError:  # pragma: no cover - daqp is a declared dependency
         pass
     from scipy.optimize import lsq_linear
     res = lsq_linear(A, y, bounds=(lo, np.where(np.isfinite(hi), hi, np.inf)), method='bvls')
     return np.clip(res.x, lo, hi)
+
+
+#: The largest spring an unbounded spring is given (N/m or its units; the float range is
+#: about 1.8e308): a column so small that more would be asked is capped here.
+_SPRING_MAX = 1e300
+
+
+#: Below this smallest eigenvalue of daqp's H (unit diagonal; cond(A) above 1e4) daqp's
+#: normal equations lose the accuracy that the feasibility test asks for.
+_NORMAL_EQUATIONS_EIG_MIN = 1e-8
+
+
+def _polish_ill_conditioned(A: FloatArray, A_d: FloatArray, H: FloatArray, y: FloatArray,
+                            box_d: tuple[FloatArray, FloatArray], d: FloatArray,
+                            box: tuple[FloatArray, FloatArray], k: FloatArray,
+                            res: float) -> FloatArray:
+    """
+    Return daqp's springs k, or BVLS's on A itself when H is ill-conditioned and that is better.
+
+    daqp solves the normal equations H = A_d^T A_d (A_d = A / d, in units of each column's
+    norm d, bounds ``box_d``): their rounding is cond(A)^2 eps, and once H's smallest
+    eigenvalue is below daqp's zero tolerance (1e-11, cond(A) above about 3e5) daqp treats H
+    as singular and splits the springs along the nearly null direction as if it were one
+    (two nearly coincident contacts: a reachable target missed by 1e-7 of its size, or a
+    spring left at its bound, bug 14). For cond(A) above 1e4 the bounded least squares is
+    solved again by scipy's BVLS, which works on A_d (QR: cond(A), not its square); kept,
+    within ``box``, when it lowers the residual ``res`` of k.
+    """
+    try:
+        if float(np.linalg.eigvalsh(H)[0]) >= _NORMAL_EQUATIONS_EIG_MIN:
+            return k
+    except np.linalg.LinAlgError:  # pragma: no cover - the eigensolver did not converge
+        pass
+    lower, upper = box_d
+    if not np.all(lower < upper):  # bounds that the scaling made equal: k stands
+        return k
+    from scipy.optimize import lsq_linear
+    try:
+        z = lsq_linear(A_d, y, bounds=(lower, upper), method='bvls').x
+    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - k stands
+        return k
+    with np.errstate(over='ignore', invalid='ignore'):
+        k_b = np.clip(np.asarray(z, dtype=float) / d, box[0], box[1])
+        if not np.isfinite(k_b).all():
+            return k
+        return k_b if _norm(A @ k_b - y) < res else k
 
 
 def _interior_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
@@ -686,7 +736,12 @@ def _polish(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, k0: Fl
         rhs = y - A[:, ~free] @ k[~free]
         z, *_ = np.linalg.lstsq(A[:, free] / col[free], rhs, rcond=1e-12)
         target = k.copy()
-        target[free] = z / col[free]
+        with np.errstate(over='ignore', invalid='ignore'):
+            target[free] = z / col[free]
+        if not np.isfinite(target).all():
+            # a column so small (1e-268 of the others) that its least-norm spring leaves the
+            # floating-point range: no polish (bug 15)
+            return None
         slack = 1e-9 * np.maximum(np.abs(target), k_scale)
         if np.all(target >= lo - slack) and np.all(target <= hi + slack):
             return np.clip(target, lo, hi)

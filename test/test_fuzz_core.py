@@ -16,8 +16,9 @@
 Property-based fuzzing of the planning core (hypothesis).
 
 Grasps are random, degenerate ones on purpose: coincident contacts, contacts at the centre,
-collinear and coplanar contacts, length scales from 1e-9 m to 1e6 m, every contact model,
-passive contacts, preloads, per-contact and per-call spring bounds (some invalid). Desired
+collinear and coplanar contacts, pairs of nearly coincident contacts, length scales from
+1e-9 m to 1e6 m, every contact model, passive contacts, preloads, per-contact and per-call
+spring bounds (some invalid). Desired
 stiffnesses are reachable, random symmetric (indefinite too), PSD, zero, asymmetric, NaN, inf,
 of the wrong shape, with magnitudes up to 1e12. Weights are random, some invalid.
 
@@ -69,7 +70,7 @@ CI_SETTINGS = settings(max_examples=200, deadline=None, derandomize=True, databa
 
 SCALES = (1e-9, 1e-6, 1e-3, 0.05, 1.0, 1e3, 1e6)
 MAGNITUDES = (0.0, 1e-6, 1.0, 300.0, 1e4, 1e8, 1e12)
-LAYOUTS = ('random', 'coincident', 'at_center', 'collinear', 'coplanar')
+LAYOUTS = ('random', 'coincident', 'at_center', 'collinear', 'coplanar', 'nearly_coincident')
 MODELS = {'spatial': ('point_with_friction', 'frictionless', 'soft_finger'),
           'planar': ('point_with_friction', 'frictionless')}
 DESIRED_KINDS = ('reachable', 'reachable', 'reachable', 'random_symmetric', 'random_symmetric',
@@ -112,10 +113,14 @@ def grasps(draw, *, allow_forces: bool = True) -> Grasp:
         centre[2] = 0.0
     direction = np.array(draw(st.lists(_unit, min_size=3, max_size=3))) + [1e-3, 0.0, 0.0]
     direction /= np.linalg.norm(direction)
+    # pairs of contacts this gap (times the scale) apart: full rank, cond(B) 1e3-1e9 (bug 14)
+    gap = draw(st.sampled_from((1e-7, 1e-6, 1e-5, 1e-4))) if layout == 'nearly_coincident' else 0
     points = []
     for i in range(n):
         raw = np.array(draw(st.lists(_unit, min_size=3, max_size=3)))
-        if layout == 'coincident':
+        if layout == 'nearly_coincident':
+            p = points[-1] + scale * gap * raw if i % 2 else centre + scale * raw
+        elif layout == 'coincident':
             p = centre + scale * np.array([0.3, -0.2, 0.1])
         elif layout == 'at_center':
             p = centre.copy()
@@ -424,10 +429,28 @@ def _check_plan_case(case: dict) -> str:
         _require(result.culprits == (), 'feasible with culprits')
         return 'feasible'
     _require(len(result.culprits) > 0, 'infeasible without a culprit')
-    if case['reachable'] and _condition_scaled(grasp, weights) < 1e6:
+    if (case['reachable'] and _condition_scaled(grasp, weights) < 1e6
+            and not _asks_rounding_of_a_zero_row(result, w, s * np.abs(b_des), magnitude)):
         raise PropertyFailure('a target made from springs within the bounds was reported '
                               f'infeasible: {[c.reason for c in result.culprits]}')
     return 'infeasible'
+
+
+def _asks_rounding_of_a_zero_row(result, w, asked, magnitude) -> bool:
+    """
+    Return True when the target's only weighted misses are rounding on forced-zero elements.
+
+    An element whose row of B stays below ``CLASSIFICATION_RTOL`` (1e-9) of B's largest entry
+    is forced to zero (documented): a contact normal along x to rounding (an angle of
+    pi - 1e-16) leaves 5.7e-16 in x_y, so a target made from its spring asks 5.7e-14 there,
+    and with x_x don't-care that is all the weights see. Such a target is reachable only
+    through rounding: each culprit must be forced to zero and asked at most 2e-9 of the
+    target's largest (scaled) magnitude.
+    """
+    names = list(result.residual)
+    limit = 2e-9 * float(magnitude.max(initial=0.0))
+    return all(c.classification == 'zero' and w[names.index(c.element)] > 0
+               and asked[names.index(c.element)] <= limit for c in result.culprits)
 
 
 @CI_SETTINGS
@@ -701,3 +724,110 @@ def test_bug_tiny_preload_reported_feasible():
     miss = max(abs(v) for v in result.residual.values())
     if fixed == 0.0 or (result.feasible and miss > 1e-6 * fixed):
         raise PropertyFailure(f'feasible with a miss of {miss:.6g} (fixed part {fixed:.6g})')
+
+
+def _planar_contact(name, xy, angle, model='point_with_friction', **bounds):
+    return Contact(name, Pose(np.array([xy[0], xy[1], 0.0]), rotation_about_z(angle)), model,
+                   **{k: None if v is None else np.asarray(v, dtype=float)
+                      for k, v in bounds.items()})
+
+
+def _made_from(grasp, k):
+    G = grasp_map_reference(grasp)
+    desired = (G.T * np.asarray(k, dtype=float)) @ G
+    return 0.5 * (desired + desired.T)
+
+
+@pytest.mark.parametrize('center, contacts, k', [
+    # two contacts 0.35 um apart (scaled cond(B) 9.6e5): daqp split the springs along the
+    # nearly null direction (a 2e-7 miss on x_y and x_phi)
+    (((0.0, 0.0), 0.0),
+     (('c0', (0.05, 0.0), math.pi, {'upper': [10.0, 10.0]}),
+      ('c1', (0.05, 3.5e-7), math.pi - 0.3, {'upper': [10.0, 10.0]})),
+     [0.5e-6, 0.2e-6, 0.7e-6, 0.1e-6]),
+    # two contacts 0.33 um apart (cond 9.3e5), every spring inside its bounds: daqp left
+    # c1.y at 0
+    (((0.0, 0.0), 0.0),
+     (('c0', (-0.04829728329078046, -0.011997809738777378), -3.12530251518666,
+       {'upper': [10.0, 10.0]}),
+      ('c1', (-0.0482971671092259, -0.011998126302961928), -3.0819098265123146,
+       {'upper': [10.0, 10.0]})),
+     [7.060957727053007e-07, 1.9258445820028447e-09, 9.784401340319866e-07,
+      1.712247175122472e-08]),
+    # contacts 9 pm apart (cond 9.2e5) with c1.x at its lower bound 0: daqp gave c0.x and
+    # c1.x half each (found by a fuzz search)
+    (((5e-07, 3.2332231193813497e-07), 0.4047379003333207),
+     (('c0', (5e-07, 3.2332231193813497e-07), 0.0,
+       {'lower': [1.0, 1.0], 'upper': [1000001.0, 11.0]}),
+      ('c1', (5.000086678980258e-07, 3.2332149384640644e-07), 0.0,
+       {'lower': [0.0, 1.0], 'upper': [math.inf, 1.0]}),
+      ('c2', (7.772865392660356e-07, 2.9715151210496037e-07), math.pi / 2,
+       {'lower': [100.0], 'upper': [1100.0], 'model': 'frictionless'})),
+     [5481.59, 1.0, 0.0, 1.0, 100.0]),
+])
+def test_bug_nearly_coincident_contacts_reachable_reported_infeasible(center, contacts, k):
+    # bug 14: a full-rank problem of cond(B) above about 3e5 has an eigenvalue of daqp's
+    # normal equations below its zero tolerance, so daqp solved it as if it were singular
+    built = []
+    for name, xy, angle, opts in contacts:
+        opts = dict(opts)
+        built.append(_planar_contact(name, xy, angle, opts.pop('model', 'point_with_friction'),
+                                     **opts))
+    (cx, cy), angle = center
+    grasp = Grasp('planar', Pose(np.array([cx, cy, 0.0]), rotation_about_z(angle)),
+                  tuple(built))
+    assert _condition_scaled(grasp, None) < 1e6  # property 5 holds it to feasibility
+    result = plan_grasp(grasp, _made_from(grasp, k))
+    if not result.feasible:
+        raise PropertyFailure('a target made from springs within the bounds was reported '
+                              f'infeasible; springs {result.spring_vector}, made from {k}')
+
+
+def test_bug_tiny_column_gives_an_infinite_spring():
+    # bug 15: contacts 1e-82 m and 1e-9 m from the centre, x_x and y_y don't-care: c1.x
+    # reaches the weighted elements only through entries of about 1e-270 of the others, and
+    # daqp's infinity (1e30) in units of its column norm, or the polish's least-norm step,
+    # was an infinite spring
+    y = -1.3961542094516148e-101
+    grasp = Grasp('planar', Pose(np.array([2.811401277871089e-82, y, 0.0]),
+                                 rotation_about_z(1.6992002795e-313)), (
+        _planar_contact('c0', (2.811401277871089e-82, y), 3.141592653589793e-300,
+                        lower=[0.0, 0.0], upper=[0.0, 1e6]),
+        _planar_contact('c1', (8.542968782722833e-10, y), 0.0),
+        _planar_contact('c2', (-5.058620310498884e-10, y), 1.397419848571289,
+                        lower=[0.0, 0.0], upper=[1000.0, 1e6]),
+        _planar_contact('c3', (-5.453069999928858e-10, y), 2.6790242254401395),
+        _planar_contact('c4', (8.344524979420505e-10, y), 1.6124584615926807, 'frictionless',
+                        lower=[1.0], upper=[1001.0])))
+    desired = np.array([[994413436370.8096, -35492781469.626114, 19.354455424526314],
+                        [-35492781469.626114, 599964260003.497, 369.44487538366275],
+                        [19.354455424526314, 369.44487538366275, 3.936505165053635e-07]])
+    weights = np.array([[0.0, 2.0, 1.0], [2.0, 0.0, 1.0], [1.0, 1.0, 1e6]])
+    result = plan_grasp(grasp, desired, weights)
+    k = np.asarray(result.spring_vector)
+    if not np.isfinite(k).all():
+        raise PropertyFailure(f'non-finite spring: {k}')
+    _check_plan_case({'grasp': grasp, 'desired': desired, 'weights': weights, 'lower': None,
+                      'upper': None, 'invalid': False, 'reachable': False, 'kind': 'random'})
+
+
+def test_rounding_asked_of_a_forced_zero_element_is_not_held_reachable():
+    # one frictionless contact at the centre turned by pi - 1e-16 (normal along -x to
+    # rounding: x_y of B is -5.7e-16, forced to zero), x_x don't-care, x_y and y_y weighted:
+    # the target made from k = 100 asks x_y = -5.7e-14, which the planner names as forced to
+    # zero (found by a fuzz search); the property must not call that reachable-infeasible
+    grasp = Grasp('planar', Pose(np.array([0.025, -0.023142783352274356, 0.0]), np.eye(3)), (
+        _planar_contact('c0', (0.025, -0.023142783352274356), 3.1415926535897927,
+                        'frictionless', lower=[100.0], upper=[1100.0]),))
+    weights = np.array([[0.0, 0.5, 1e6], [0.5, 0.5, 1.0], [1e6, 1.0, 2.0]])
+    desired = _made_from(grasp, [100.0])
+    result = plan_grasp(grasp, desired, weights)
+    assert [(c.element, c.classification) for c in result.culprits] == [('x_y', 'zero')]
+    case = {'grasp': grasp, 'desired': desired, 'weights': weights, 'lower': None,
+            'upper': None, 'invalid': False, 'reachable': True, 'kind': 'reachable'}
+    assert _check_plan_case(case) == 'infeasible'
+    # the same target asked 1e-6 of its size off zero there is a real miss
+    far = desired.copy()
+    far[0, 1] = far[1, 0] = -1e-4
+    with pytest.raises(PropertyFailure, match='reported infeasible'):
+        _check_plan_case({**case, 'desired': far})
