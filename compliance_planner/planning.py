@@ -570,9 +570,10 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
         H = A_d.T @ A_d
         H = 0.5 * (H + H.T)
         f = -(A_d.T @ y)
-        # no upper bound: daqp's infinity (1e30), or less where a column is so small that
-        # the spring would leave the floating-point range (k = u / d <= 1e300)
-        upper = np.where(np.isfinite(hi), hi * d, np.minimum(1e30, _SPRING_MAX * d))
+        # no upper bound: daqp's infinity (1e30), or less where a column is so small (below
+        # 1e-270) that the spring would leave the floating-point range (k = u / d <= 1e300)
+        with np.errstate(over='ignore'):
+            upper = np.where(np.isfinite(hi), hi * d, np.minimum(1e30, _SPRING_MAX * d))
         lower = lo * d
         sense = np.zeros(n, dtype=np.int32)
         u, _, flag, _ = daqp.solve(H, f, np.zeros((0, n)), upper, lower.copy(), sense)
@@ -596,6 +597,8 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
                 res2 = _norm(A @ k2 - y)
                 if res2 < res:
                     k, res = k2, res2
+            if reg is not None:  # H has the proximal term: eigenvalues >= about 1e-8
+                return k
             return _polish_ill_conditioned(A, A_d, H, y, (lower, upper), d, (lo, hi), k, res)
     except ImportError:  # pragma: no cover - daqp is a declared dependency
         pass
@@ -605,11 +608,13 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 #: The largest spring an unbounded spring is given (N/m or its units; the float range is
-#: about 1.8e308): a column so small that more would be asked is capped here.
+#: about 1.8e308): a column so small (below 1e-270 of the target's units) that more would be
+#: asked is capped here. Such a spring contributes nothing measurable to any element; it comes
+#: back at up to 1e300 (the node's springs are bounded by ``planner.spring_max``).
 _SPRING_MAX = 1e300
 
 
-#: Below this smallest eigenvalue of daqp's H (unit diagonal; cond(A) above 1e4) daqp's
+#: Below this smallest eigenvalue of daqp's H (unit diagonal; cond(A_d) above 1e4) daqp's
 #: normal equations lose the accuracy that the feasibility test asks for.
 _NORMAL_EQUATIONS_EIG_MIN = 1e-8
 
@@ -619,16 +624,17 @@ def _polish_ill_conditioned(A: FloatArray, A_d: FloatArray, H: FloatArray, y: Fl
                             box: tuple[FloatArray, FloatArray], k: FloatArray,
                             res: float) -> FloatArray:
     """
-    Return daqp's springs k, or BVLS's on A itself when H is ill-conditioned and that is better.
+    Return daqp's springs k, or BVLS's on A_d when H is ill-conditioned and that is better.
 
     daqp solves the normal equations H = A_d^T A_d (A_d = A / d, in units of each column's
-    norm d, bounds ``box_d``): their rounding is cond(A)^2 eps, and once H's smallest
-    eigenvalue is below daqp's zero tolerance (1e-11, cond(A) above about 3e5) daqp treats H
-    as singular and splits the springs along the nearly null direction as if it were one
-    (two nearly coincident contacts: a reachable target missed by 1e-7 of its size, or a
-    spring left at its bound, bug 14). For cond(A) above 1e4 the bounded least squares is
-    solved again by scipy's BVLS, which works on A_d (QR: cond(A), not its square); kept,
-    within ``box``, when it lowers the residual ``res`` of k.
+    norm d, bounds ``box_d``; no proximal term): their rounding is cond(A_d)^2 eps, and once
+    H's smallest eigenvalue is below daqp's zero tolerance (1e-11, cond(A_d) above about
+    3e5) daqp treats H as singular and splits the springs along the nearly null direction as
+    if it were one (two nearly coincident contacts: a reachable target missed by 1e-7 of its
+    size, or a spring left at its bound, bug 14). For cond(A_d) above 1e4 the bounded least
+    squares is solved again by scipy's BVLS, which works on A_d itself (``lstsq``, an SVD:
+    cond(A_d), not its square); kept, within ``box``, when it lowers the residual ``res``
+    of k.
     """
     try:
         if float(np.linalg.eigvalsh(H)[0]) >= _NORMAL_EQUATIONS_EIG_MIN:

@@ -18,9 +18,9 @@ Property-based fuzzing of the planning core (hypothesis).
 Grasps are random, degenerate ones on purpose: coincident contacts, contacts at the centre,
 collinear and coplanar contacts, pairs of nearly coincident contacts, length scales from
 1e-9 m to 1e6 m, every contact model, passive contacts, preloads, per-contact and per-call
-spring bounds (some invalid). Desired
-stiffnesses are reachable, random symmetric (indefinite too), PSD, zero, asymmetric, NaN, inf,
-of the wrong shape, with magnitudes up to 1e12. Weights are random, some invalid.
+spring bounds (some invalid). Desired stiffnesses are reachable, random symmetric
+(indefinite too), PSD, zero, asymmetric, NaN, inf, of the wrong shape, with magnitudes up
+to 1e12. Weights are random, some invalid.
 
 Properties checked on every example (:func:`check_plan_case`):
 
@@ -49,6 +49,7 @@ same properties for >= 1e5 examples.
 import copy
 import math
 
+from compliance_planner import planning
 from compliance_planner.errors import (
     CompliancePlannerError, GraspFileError, InputError, ShapeError,
 )
@@ -430,27 +431,38 @@ def _check_plan_case(case: dict) -> str:
         return 'feasible'
     _require(len(result.culprits) > 0, 'infeasible without a culprit')
     if (case['reachable'] and _condition_scaled(grasp, weights) < 1e6
-            and not _asks_rounding_of_a_zero_row(result, w, s * np.abs(b_des), magnitude)):
+            and not _asks_rounding_of_a_zero_row(result, G, s, w, b_des)):
         raise PropertyFailure('a target made from springs within the bounds was reported '
                               f'infeasible: {[c.reason for c in result.culprits]}')
     return 'infeasible'
 
 
-def _asks_rounding_of_a_zero_row(result, w, asked, magnitude) -> bool:
+def _asks_rounding_of_a_zero_row(result, G, s, w, b_des) -> bool:
     """
-    Return True when the target's only weighted misses are rounding on forced-zero elements.
+    Return True when the target's only misses are rounding asked of rows of B that are zero.
 
     An element whose row of B stays below ``CLASSIFICATION_RTOL`` (1e-9) of B's largest entry
     is forced to zero (documented): a contact normal along x to rounding (an angle of
     pi - 1e-16) leaves 5.7e-16 in x_y, so a target made from its spring asks 5.7e-14 there,
     and with x_x don't-care that is all the weights see. Such a target is reachable only
-    through rounding: each culprit must be forced to zero and asked at most 2e-9 of the
-    target's largest (scaled) magnitude.
+    through rounding. Decided without the planner's classification: from the independent
+    grasp map G (B's column of spring j is G_j^T G_j in element order), scaled by ``s``, each
+    culprit's row must be within 2e-9 of B's largest entry and weighted, and its asked
+    (scaled) value within 2e-9 of the largest asked.
     """
+    n = G.shape[1]
+    pairs = [(a, b) for a in range(n) for b in range(a, n)]
+    B = np.abs(np.array([G[:, a] * G[:, b] for a, b in pairs])) * s[:, None]  # (n_e, n_k)
+    asked = np.abs(s * b_des)
+    row_limit = 2e-9 * float(B.max(initial=0.0))
+    asked_limit = 2e-9 * float(asked.max(initial=0.0))
     names = list(result.residual)
-    limit = 2e-9 * float(magnitude.max(initial=0.0))
-    return all(c.classification == 'zero' and w[names.index(c.element)] > 0
-               and asked[names.index(c.element)] <= limit for c in result.culprits)
+    for c in result.culprits:
+        i = names.index(c.element)
+        if not (w[i] > 0 and float(B[i].max(initial=0.0)) <= row_limit
+                and asked[i] <= asked_limit):
+            return False
+    return True
 
 
 @CI_SETTINGS
@@ -809,6 +821,20 @@ def test_bug_tiny_column_gives_an_infinite_spring():
         raise PropertyFailure(f'non-finite spring: {k}')
     _check_plan_case({'grasp': grasp, 'desired': desired, 'weights': weights, 'lower': None,
                       'upper': None, 'invalid': False, 'reachable': False, 'kind': 'random'})
+
+
+def test_bug_unbounded_spring_of_a_subnormal_column_is_finite():
+    # bug 15 in the solver itself (the input above reaches only the polish's part of it): an
+    # unbounded spring whose column is 1e-300 of the others, asked 1e10 through it; daqp's
+    # infinity (1e30) in units of that column's norm was a spring of inf
+    A = np.array([[1.0, 0.0, 3e-300], [0.0, 1.0, 0.0], [0.5, 0.2, 1e-300]])
+    y = np.array([3e10, 1.0, 1e10])
+    lo, hi = np.zeros(3), np.array([10.0, 10.0, np.inf])
+    for k in (planning._box_lsq(A, y, lo, hi, None),
+              planning.solve_springs(A, y, lo, hi, full_column_rank=True),
+              planning.solve_springs(A, y, lo, hi)):
+        if not (np.isfinite(k).all() and (k >= lo).all() and (k <= hi).all()):
+            raise PropertyFailure(f'spring not finite or out of bounds: {k}')
 
 
 def test_rounding_asked_of_a_forced_zero_element_is_not_held_reachable():
