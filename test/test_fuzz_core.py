@@ -397,6 +397,10 @@ def _check_plan_case(case: dict) -> str:
     K_ref = K_spring + 0.5 * (K_geo + K_geo.T)
     D = _unit_scaling(grasp)
     outer = D[:, None] * D[None, :]
+    # in units of a power of 2 near its largest entry (1/L^2 for a grasp of L = 1 nm): every
+    # comparison below is between quantities scaled alike, and a K_o of 1e293 times 1e18
+    # would overflow (the scaled K_o's eigenvalues were NaN)
+    outer = np.ldexp(outer, -math.frexp(float(outer.max()))[1])
     # rounding bound on each element: sum of |terms| that make it (scaled to common units)
     terms = ((np.abs(G).T * k) @ np.abs(G) + (np.abs(G_p).T * k_p) @ np.abs(G_p)
              + np.abs(K_geo) + np.abs(K_geo.T)) * outer
