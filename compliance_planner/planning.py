@@ -656,6 +656,32 @@ def _polish_ill_conditioned(A: FloatArray, A_d: FloatArray, H: FloatArray, y: Fl
         return k_b if _norm(A @ k_b - y) < res else k
 
 
+def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArray,
+                      hi: FloatArray, unique: bool) -> FloatArray:
+    """
+    Solve again with each spring capped where its contribution to K_o could overflow.
+
+    A spring that the weighted problem A barely sees (its column 1e-300 of the others: it
+    acts on don't-care elements, which the weights take out of A, and reaches the weighted
+    ones only through rounding) may be given a spring of 1e307 by the least-norm step, which
+    is in units of its column in A; through B the don't-care elements then overflow (an
+    achieved K_o of inf, bug 16). Capping every unbounded spring at 1e300 / (n_k |B_j|_max)
+    bounds each element of B k by 1e300, and the plan is the best within those caps (called
+    only when B k overflowed, so ordinary plans never see the caps).
+
+    :raises InputError: when the lower bounds alone make K_o overflow.
+    """
+    n_k = B.shape[1]
+    with np.errstate(divide='ignore'):
+        cap = _SPRING_MAX / (n_k * np.max(np.abs(B), axis=0, initial=0.0))
+    k = solve_springs(A, y, lo, np.minimum(hi, np.maximum(cap, lo)), full_column_rank=unique)
+    with np.errstate(over='ignore', invalid='ignore'):
+        if np.isfinite(B @ k).all():
+            return k
+    raise InputError('lower', 'the lower bounds of the springs alone make the operational '
+                              'stiffness overflow')
+
+
 def _interior_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
                   R: FloatArray, *, default_box: bool = False) -> FloatArray | None:
     """
@@ -984,7 +1010,11 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         k = _interior_lsq(A, y, lo, hi, cert.R, default_box=default_box)
     if k is None:
         k = solve_springs(A, y, lo, hi, full_column_rank=unique)
-    achieved = an.B @ k
+    with np.errstate(over='ignore', invalid='ignore'):
+        achieved = an.B @ k
+    if not np.isfinite(achieved).all():
+        k = _springs_in_range(an.B, A, y, lo, hi, unique)
+        achieved = an.B @ k
     if has_fixed:
         achieved += b_fixed
     residual = achieved - b_des

@@ -841,6 +841,31 @@ def test_bug_unbounded_spring_of_a_subnormal_column_is_finite():
             raise PropertyFailure(f'spring not finite or out of bounds: {k}')
 
 
+@pytest.mark.parametrize('asked, feasible', [(-1.5e15, True), (-3e15, False)])
+def test_bug_springs_of_dont_care_elements_overflow_k_o(asked, feasible):
+    # bug 16 (found by the long run): two soft fingers at the centre, the compliance frame
+    # turned by 1e-293 about y, rz_rz don't-care: the torsion springs reach the weighted
+    # rx_rz only through entries of 1e-293, so asking -3e15 there takes two springs of
+    # 1.5e308, finite each, whose sum on rz_rz was an achieved K_o of inf; half of it fits
+    eps = 1e-293
+    rotation = np.array([[1.0, 0.0, eps], [0.0, 1.0, 0.0], [-eps, 0.0, 1.0]])
+    grasp = Grasp('spatial', Pose(np.zeros(3), rotation), tuple(
+        Contact(f'c{i}', Pose(np.zeros(3), np.eye(3)), 'soft_finger') for i in range(2)))
+    weights = np.ones((6, 6))
+    weights[5, 5] = 0.0
+    desired = np.eye(6)
+    desired[3, 5] = desired[5, 3] = asked
+    result = plan_grasp(grasp, desired, weights)
+    K = np.asarray(result.achieved_stiffness)
+    if not np.isfinite(K).all():
+        raise PropertyFailure(f'achieved not finite: {K}')
+    assert result.feasible == feasible
+    assert _check_plan_case({'grasp': grasp, 'desired': desired, 'weights': weights,
+                             'lower': None, 'upper': None, 'invalid': False,
+                             'reachable': False, 'kind': 'random'}) == (
+        'feasible' if feasible else 'infeasible')
+
+
 def test_rounding_asked_of_a_forced_zero_element_is_not_held_reachable():
     # one frictionless contact at the centre turned by pi - 1e-16 (normal along -x to
     # rounding: x_y of B is -5.7e-16, forced to zero), x_x don't-care, x_y and y_y weighted:
