@@ -22,6 +22,7 @@ planning code that alters outputs fails here until the goldens are regenerated o
 """
 
 import io
+import math
 from pathlib import Path
 
 import compliance_planner.bag_io as bag_io
@@ -44,16 +45,47 @@ def test_offline_replay_reproduces_the_goldens(name):
     assert summary.max_deviation <= TOLERANCE, summary.report()
 
 
+def _fields(message, path=''):
+    """Yield (path, value) for every leaf of a decoded message."""
+    if isinstance(message, (list, tuple)):
+        for i, item in enumerate(message):
+            yield from _fields(item, f'{path}[{i}]')
+    elif hasattr(message, '__slots__'):
+        for name in message.__slots__:
+            yield from _fields(getattr(message, name), f'{path}.{name}')
+    else:
+        yield path, message
+
+
+def _inputs(source):
+    return [(m.topic, m.log_time, list(_fields(m.message)))
+            for m in bag_io.read_messages(source, topics=bag_io.INPUT_TOPICS)]
+
+
 @pytest.mark.parametrize('name', scenarios.COMMITTED)
 def test_committed_inputs_are_what_the_generator_makes(name):
-    """The inputs in test/data/ are regenerated bit for bit (the generator is deterministic)."""
+    """
+    The inputs in test/data/ are regenerated: the same messages, values to 1e-12.
+
+    On one machine the generator is deterministic to the bit, but the last bits of its
+    kinematics and trigonometry depend on the CPU's vector instructions (bags made on one
+    machine differed on an AMD EPYC in up to three bits of a double), so floats are compared
+    to 1e-12 (relative) and everything else exactly.
+    """
     generated = io.BytesIO()
     scenarios.write_scenario(scenarios.build_scenario(name, PARAMS), generated)
-    ours = [(m.topic, m.log_time, m.data) for m in bag_io.read_messages(generated)]
-    committed = [(m.topic, m.log_time, m.data)
-                 for m in bag_io.read_messages(DATA / f'{name}.mcap', decode=False)
-                 if m.topic in bag_io.INPUT_TOPICS]
-    assert ours == committed
+    generated.seek(0)
+    ours, committed = _inputs(generated), _inputs(DATA / f'{name}.mcap')
+    assert [m[:2] for m in ours] == [m[:2] for m in committed]
+    for (topic, t, a), (_, _, b) in zip(ours, committed):
+        assert [p for p, _ in a] == [p for p, _ in b], (topic, t)
+        for (p, x), (_, y) in zip(a, b):
+            if isinstance(x, float) and math.isnan(x):
+                assert math.isnan(y), (topic, t, p, x, y)
+            elif isinstance(x, float):
+                assert abs(x - y) <= 1e-12 * max(abs(x), abs(y), 1e-3), (topic, t, p, x, y)
+            else:
+                assert x == y, (topic, t, p, x, y)
 
 
 def test_committed_bags_stay_small():
