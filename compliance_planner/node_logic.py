@@ -690,6 +690,8 @@ class PlannerCore:
         self._last_stamp = 0
         self._finger_notes: dict[str, tuple[int, str]] = {}
         self._planner_note: tuple[int, str] = (OK, 'waiting for inputs')
+        # (the infeasible note, its key: the culprits by element, whatever their ranking)
+        self._infeasible_key: tuple[tuple[int, str], tuple] | None = None
         self._achieved_map: tuple | None = None  # (points, centre) key, object_stiffness_map
         self._last_achieved = np.zeros((6, 6))  # the last finite K_o of _achieved
         self._guard_errors: dict[str, str] = {}
@@ -1236,6 +1238,8 @@ class PlannerCore:
             more = f' (+{len(reasons) - 3} more)' if len(reasons) > 3 else ''
             self._planner_note = (WARN, 'infeasible target, nearest plan published; '
                                         + ' | '.join(reasons[:3]) + more)
+            self._infeasible_key = (self._planner_note, tuple(sorted(
+                (c.element, reason_key(c.reason)) for c in result.culprits)))
         else:
             self._planner_note = (OK, 'feasible plan')
         self._dirty = False
@@ -1589,11 +1593,18 @@ class PlannerCore:
         only the numbers in a reason do (:func:`reason_key`). The node publishes
         ``/diagnostics`` at once when this changes and otherwise at
         ``publish.diagnostics_rate``: an infeasible target whose nearest values move with
-        every plan must not publish diagnostics at the plan rate.
+        every plan must not publish diagnostics at the plan rate. Nor must one whose culprits
+        only change places: the message names the first three by their weighted miss, whose
+        ranking moves with contacts that move, so an infeasible note's key is its culprits
+        sorted by element.
 
         :param now: s.
         """
-        return ((self._planner_note[0], reason_key(self._planner_note[1])),
+        note = self._planner_note
+        infeasible = self._infeasible_key
+        planner_key = (infeasible[1] if infeasible is not None and infeasible[0] is note
+                       else reason_key(note[1]))
+        return ((note[0], planner_key),
                 tuple((f, note[0], reason_key(note[1]))
                       for f, note in sorted(self._finger_notes.items())),
                 _reasons_key(self._input_errors), _reasons_key(self._input_warnings),

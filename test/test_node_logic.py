@@ -654,6 +654,36 @@ def test_status_key_changes_with_the_kind_of_an_input_warning(params):
     assert core.status_key(10.2) != key_old
 
 
+def test_status_key_ignores_the_ranking_of_culprits_that_move(params):
+    # the demo's target, realisable only at the demo's grasp, with contacts that move by up
+    # to 0.1 mm (a hand stack streaming its contacts): every plan misses all 21 elements by
+    # similar amounts, and the three the message names change places from plan to plan;
+    # /diagnostics must not go out at the plan rate for that
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    core.step(0.0)
+    assert core.last_result.feasible
+    key_feasible = core.status_key(0.0)
+    keys, named, messages = set(), set(), set()
+    for i in range(1, 12):
+        moved = grasp['positions'] + 1e-4 * np.array(
+            [[np.sin(i + j), np.cos(i + 2 * j), 0.0] for j in range(4)])
+        assert core.on_contacts(moved, grasp['quaternions'], frame_id='palm_link',
+                                stamp_ns=1 + i, now=0.01 * i)
+        core.step(0.01 * i)
+        result = core.last_result
+        assert not result.feasible
+        named.add(tuple(c.element for c in result.culprits[:3]))
+        messages.add(core.diagnostics(0.01 * i)[0].message)
+        keys.add(core.status_key(0.01 * i))
+    assert len(named) > 1 and len(messages) > 1  # the ranking moved, and the message with it
+    assert len(keys) == 1 and key_feasible not in keys
+    core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                     stamp_ns=20, now=0.2)
+    core.step(0.2)
+    assert core.last_result.feasible and core.status_key(0.2) == key_feasible
+
+
 def _same_outputs(a, b):
     assert a is not None and b is not None
     for fa, fb in zip(a.fingers, b.fingers):
