@@ -1010,9 +1010,8 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         k = _interior_lsq(A, y, lo, hi, cert.R, default_box=default_box)
     if k is None:
         k = solve_springs(A, y, lo, hi, full_column_rank=unique)
-    with np.errstate(over='ignore', invalid='ignore'):
-        achieved = an.B @ k
-    if not np.isfinite(achieved).all():
+    achieved = an.B @ k
+    if not np.isfinite(achieved).all():  # (a warning of overflow in that rare case)
         k = _springs_in_range(an.B, A, y, lo, hi, unique)
         achieved = an.B @ k
     if has_fixed:
