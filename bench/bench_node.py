@@ -55,7 +55,9 @@ Usage: ``.venv/bin/python bench/bench_node.py [--samples 2000] [--rate 1000] [--
 """
 
 import argparse
+import copy
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -395,8 +397,15 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
     beside ``load_1khz``'s by the caller). ``plumbing_hot_us`` / ``plumbing_paced_us``: the
     same with ``PlannerCore._plan`` replaced by one that keeps the last targets, what the
     callbacks cost around a plan that costs nothing (``plumbing_cpu_estimate_cores`` = floor
-    + rate x ``plumbing_paced_us``). ``plans`` counts the plans of each phase (one per
-    update when every desired stiffness is new).
+    + rate x ``plumbing_paced_us``). ``contacts_hot_us``: back to back with a new contacts
+    message in place of the desired stiffness in each update (the contact points moved in x
+    and y by up to 0.1 mm each, 100 variants, the desired stiffness the last one: a hand
+    stack streaming its contacts), so that every plan recomputes the plan geometry
+    (Jacobians, spring bounds, B and its analysis, spring maps); the demo's stiffness is
+    realisable only at the demo's grasp, so these plans are infeasible and name the culprits
+    too (``contacts_infeasible_plans`` counts them). Not part of the goals' traffic.
+    ``plans`` counts the plans of each phase (one per update when every desired stiffness or
+    contacts message is new).
     """
     import compliance_planner.conversions as conv
     from compliance_planner.planner_node import CompliancePlannerNode
@@ -425,15 +434,23 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
         cb['contacts'](serialize_message(contacts))
         desired = [serialize_message(Float64MultiArray(
             data=conv.to_double_array(K0 * (1.0 + 1e-4 * i)))) for i in range(100)]
+        moved = []
+        for i in range(100):
+            c = copy.deepcopy(contacts)
+            for j, pose in enumerate(c.poses):
+                pose.position.x += 1e-4 * math.sin(i + j)
+                pose.position.y += 1e-4 * math.cos(i + 2 * j)
+            moved.append(serialize_message(c))
         junk = bytearray(8 << 20)
         plans = {}
 
-        def updates(name: str, between=None) -> float:
+        def updates(name: str, between=None, topic='desired_stiffness', inputs=desired
+                    ) -> float:
             busy = 0.0
             plans0 = node._core.plan_count
             for i in range(n):
                 t = time.perf_counter()
-                cb['desired_stiffness'](desired[i % 100])
+                cb[topic](inputs[i % 100])
                 cb['joint_states'](js)
                 dt = time.perf_counter() - t
                 busy += dt
@@ -452,6 +469,18 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
         hot = updates('hot')
         paced = updates('paced', pace)
         flushed = updates('caches_flushed', flush)
+        updates('contacts warm-up', topic='contacts', inputs=moved)
+        infeasible = [0]
+        core_plan = node._core._plan
+
+        def counted_plan():
+            core_plan()
+            infeasible[0] += not node._core.last_result.feasible
+
+        node._core._plan = counted_plan
+        contacts_hot = updates('contacts_hot', topic='contacts', inputs=moved)
+        node._core._plan = core_plan
+        cb['contacts'](serialize_message(contacts))  # the grasp of the other phases again
         # the counterfactual of a plan that costs nothing: PlannerCore._plan (the contacts in
         # the base frame, kinematics and Jacobians, the plan geometry, plan_grasp, the gains
         # and the output guard) replaced by one that keeps the last targets; the rest of the
@@ -472,7 +501,9 @@ def callbacks_in_process(args, n: int = 3000) -> dict:
     finally:
         rclpy.try_shutdown(context=ctx)
     return {'updates': n, 'hot_us': hot, 'paced_us': paced, 'caches_flushed_us': flushed,
-            'paced_over_hot': paced / hot, 'plumbing_hot_us': plumbing_hot,
+            'paced_over_hot': paced / hot, 'contacts_hot_us': contacts_hot,
+            'contacts_infeasible_plans': infeasible[0],
+            'plumbing_hot_us': plumbing_hot,
             'plumbing_paced_us': plumbing_paced, 'plans': plans}
 
 
