@@ -546,7 +546,10 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
         if reg is not None:
             A = np.vstack([A, np.diag(reg)])
             y = np.concatenate([y, np.zeros(n)])
-        z, _ = nnls(A, y - A @ lo, maxiter=50 * max(n, 1))
+        r = y - A @ lo
+        if not np.isfinite(r).all():  # (nnls would raise a bare ValueError)
+            raise _lower_bounds_overflow()
+        z, _ = nnls(A, r, maxiter=50 * max(n, 1))
         return lo + z
     fixed = lo == hi
     if fixed.any():
@@ -667,7 +670,9 @@ def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArra
     is in units of its column in A; through B the don't-care elements then overflow (an
     achieved K_o of inf, bug 16). Capping every unbounded spring at 1e300 / (n_k |B_j|_max)
     bounds each element of B k by 1e300, and the plan is the best within those caps (called
-    only when B k overflowed, so ordinary plans never see the caps).
+    only when B k overflowed, so ordinary plans never see the caps). The nearest plan is not
+    continuous across that threshold: a weighted element reached only through such springs
+    gets what the caps allow, often nothing (it is then a culprit).
 
     :raises InputError: when the lower bounds alone make K_o overflow.
     """
@@ -678,8 +683,13 @@ def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArra
     with np.errstate(over='ignore', invalid='ignore'):
         if np.isfinite(B @ k).all():
             return k
-    raise InputError('lower', 'the lower bounds of the springs alone make the operational '
-                              'stiffness overflow')
+    raise _lower_bounds_overflow()
+
+
+def _lower_bounds_overflow() -> InputError:
+    """Return the error of lower bounds (the call's or the contacts') that overflow K_o."""
+    return InputError('lower', 'the lower bounds of the springs (of the call or of the '
+                               'contacts) alone make the operational stiffness overflow')
 
 
 def _interior_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
@@ -734,7 +744,9 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
         candidates.insert(0, k_pol)
     residuals = [_norm(A @ k - y) for k in candidates]
     best = min(residuals)
-    scale = _norm(y) + sigma * float(np.max(np.abs(k_reg), initial=0.0))
+    # the rounding of A k: the springs' contributions before they cancel (not sigma max|k|,
+    # which one huge spring of a tiny column inflates until any candidate passes)
+    scale = _norm(y) + _norm(np.abs(A) @ np.abs(k_reg))
     if residuals[0] <= best + 1e-12 * max(scale, 1e-300):
         return candidates[0]
     # the polish left the bounds and the proximal term costs residual: take the exact optimum
@@ -935,7 +947,8 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     :return: the plan; a grasp without planned springs gives one with no springs.
     :raises InputError: when no desired stiffness is given or an input is invalid (NaN, inf,
         asymmetric, negative weight, bounds outside 0 <= min <= max or an infinite min, a NaN
-        or inf in the grasp's poses, fixed stiffnesses or preload forces).
+        or inf in the grasp's poses, fixed stiffnesses or preload forces, lower bounds whose
+        springs alone make K_o overflow).
     :raises ShapeError: when an array (desired, weights, bounds) has the wrong shape.
     """
     n = grasp.dim

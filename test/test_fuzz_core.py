@@ -841,6 +841,7 @@ def test_bug_unbounded_spring_of_a_subnormal_column_is_finite():
             raise PropertyFailure(f'spring not finite or out of bounds: {k}')
 
 
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
 @pytest.mark.parametrize('asked, feasible', [(-1.5e15, True), (-3e15, False)])
 def test_bug_springs_of_dont_care_elements_overflow_k_o(asked, feasible):
     # bug 16 (found by the long run): two soft fingers at the centre, the compliance frame
@@ -864,6 +865,49 @@ def test_bug_springs_of_dont_care_elements_overflow_k_o(asked, feasible):
                              'lower': None, 'upper': None, 'invalid': False,
                              'reachable': False, 'kind': 'random'}) == (
         'feasible' if feasible else 'infeasible')
+
+
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+@pytest.mark.parametrize('model', ['point_with_friction', 'soft_finger'])
+@pytest.mark.parametrize('scale', [1.0, 1e6])
+def test_bug_one_huge_spring_lets_a_worse_polish_through(model, scale):
+    # bug 17 (found by the review of fix 16): bug 16's two soft fingers at the centre with
+    # rz_rz don't-care, plus a contact off the centre; the target is made from k = scale on
+    # every spring but the torsions. The proximal plan gives the torsions (columns of 1e-293)
+    # springs of 1e289, and the polish's acceptance test, at 1e-12 of sigma max|k|, let
+    # through a polish that left every other spring at 0: infeasible, the whole target missed
+    eps = 1e-293
+    rotation = np.array([[1.0, 0.0, eps], [0.0, 1.0, 0.0], [-eps, 0.0, 1.0]])
+    grasp = Grasp('spatial', Pose(np.zeros(3), rotation), tuple(
+        Contact(f'c{i}', Pose(np.zeros(3), np.eye(3)), 'soft_finger') for i in range(2)) + (
+        Contact('p', Pose(np.array([0.05, 0.02, 0.03]), np.eye(3)), model),))
+    n_k = len(analyze_grasp(grasp).columns)
+    k = np.full(n_k, scale)
+    k[[3, 7]] = 0.0  # the torsions of c0 and c1
+    desired = _made_from(grasp, k)
+    weights = np.ones((6, 6))
+    weights[5, 5] = 0.0
+    result = plan_grasp(grasp, desired, weights)
+    if not result.feasible:
+        raise PropertyFailure('a target made from springs within the bounds was reported '
+                              f'infeasible; springs {result.spring_vector}, made from {k}')
+    assert _check_plan_case({'grasp': grasp, 'desired': desired, 'weights': weights,
+                             'lower': None, 'upper': None, 'invalid': False,
+                             'reachable': True, 'kind': 'reachable'}) == 'feasible'
+
+
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning',
+                            'ignore:invalid value encountered:RuntimeWarning')
+@pytest.mark.parametrize('upper', [None, 1.5e308])
+def test_bug_lower_bounds_that_overflow_k_o_raise_input_error(upper):
+    # bug 18 (found by the review of fix 16): lower bounds of 1e308 on two point contacts are
+    # valid bounds whose springs alone overflow K_o; nnls raised a bare ValueError (no upper
+    # bound), and the daqp path (with one) gave springs whose K_o was inf
+    grasp = Grasp('spatial', Pose(np.zeros(3), np.eye(3)), tuple(
+        Contact(f'c{i}', Pose(np.array([0.05 * i, 0.02, 0.0]), np.eye(3))) for i in range(2)))
+    with pytest.raises(InputError, match='lower bounds of the springs'):
+        plan_grasp(grasp, np.eye(6), lower=np.full(6, 1e308),
+                   upper=None if upper is None else np.full(6, upper))
 
 
 def test_rounding_asked_of_a_forced_zero_element_is_not_held_reachable():
