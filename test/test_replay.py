@@ -57,9 +57,9 @@ def _fields(message, path=''):
         yield path, message
 
 
-def _inputs(source):
+def _inputs(source, topics=None):
     return [(m.topic, m.log_time, list(_fields(m.message)))
-            for m in bag_io.read_messages(source, topics=bag_io.INPUT_TOPICS)]
+            for m in bag_io.read_messages(source, topics=topics)]
 
 
 @pytest.mark.parametrize('name', scenarios.COMMITTED)
@@ -75,7 +75,8 @@ def test_committed_inputs_are_what_the_generator_makes(name):
     generated = io.BytesIO()
     scenarios.write_scenario(scenarios.build_scenario(name, PARAMS), generated)
     generated.seek(0)
-    ours, committed = _inputs(generated), _inputs(DATA / f'{name}.mcap')
+    ours = _inputs(generated)  # (all its topics: a stray one fails the comparison)
+    committed = _inputs(DATA / f'{name}.mcap', bag_io.INPUT_TOPICS)
     assert [m[:2] for m in ours] == [m[:2] for m in committed]
     for (topic, t, a), (_, _, b) in zip(ours, committed):
         assert [p for p, _ in a] == [p for p, _ in b], (topic, t)
@@ -83,7 +84,8 @@ def test_committed_inputs_are_what_the_generator_makes(name):
             if isinstance(x, float) and math.isnan(x):
                 assert math.isnan(y), (topic, t, p, x, y)
             elif isinstance(x, float):
-                assert abs(x - y) <= 1e-12 * max(abs(x), abs(y), 1e-3), (topic, t, p, x, y)
+                assert x == y or abs(x - y) <= 1e-12 * max(abs(x), abs(y), 1e-3), (
+                    topic, t, p, x, y)
             else:
                 assert x == y, (topic, t, p, x, y)
 
