@@ -668,11 +668,12 @@ def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArra
     acts on don't-care elements, which the weights take out of A, and reaches the weighted
     ones only through rounding) may be given a spring of 1e307 by the least-norm step, which
     is in units of its column in A; through B the don't-care elements then overflow (an
-    achieved K_o of inf, bug 16). Capping every unbounded spring at 1e300 / (n_k |B_j|_max)
-    bounds each element of B k by 1e300, and the plan is the best within those caps (called
-    only when B k overflowed, so ordinary plans never see the caps). The nearest plan is not
-    continuous across that threshold: a weighted element reached only through such springs
-    gets what the caps allow, often nothing (it is then a culprit).
+    achieved K_o of inf, bug 16). Capping every spring at 1e300 / (n_k |B_j|_max) (or its
+    lower bound, if higher) bounds each element of B k by 1e300 beyond what the lower bounds
+    force, and the plan is the best within those caps (called only when B k overflowed, so
+    ordinary plans never see the caps). The nearest plan is not continuous across that
+    threshold: a weighted element reached only through such springs gets what the caps
+    allow, often nothing (it is then a culprit).
 
     :raises InputError: when the lower bounds alone make K_o overflow.
     """
