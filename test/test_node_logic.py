@@ -664,7 +664,8 @@ def test_status_key_ignores_the_ranking_of_culprits_that_move(params):
     core.step(0.0)
     assert core.last_result.feasible
     key_feasible = core.status_key(0.0)
-    keys, named, messages = set(), set(), set()
+    # per set of culprits (a culprit that comes or goes is a new reason: the key may change)
+    keys, named, messages = {}, {}, {}
     for i in range(1, 12):
         moved = grasp['positions'] + 1e-4 * np.array(
             [[np.sin(i + j), np.cos(i + 2 * j), 0.0] for j in range(4)])
@@ -673,11 +674,13 @@ def test_status_key_ignores_the_ranking_of_culprits_that_move(params):
         core.step(0.01 * i)
         result = core.last_result
         assert not result.feasible
-        named.add(tuple(c.element for c in result.culprits[:3]))
-        messages.add(core.diagnostics(0.01 * i)[0].message)
-        keys.add(core.status_key(0.01 * i))
-    assert len(named) > 1 and len(messages) > 1  # the ranking moved, and the message with it
-    assert len(keys) == 1 and key_feasible not in keys
+        culprits = frozenset(c.element for c in result.culprits)
+        named.setdefault(culprits, set()).add(tuple(c.element for c in result.culprits[:3]))
+        messages.setdefault(culprits, set()).add(core.diagnostics(0.01 * i)[0].message)
+        keys.setdefault(culprits, set()).add(core.status_key(0.01 * i))
+    # the ranking moved within one set of culprits, and the message with it
+    assert any(len(named[c]) > 1 and len(messages[c]) > 1 for c in named)
+    assert all(len(k) == 1 and key_feasible not in k for k in keys.values())
     core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
                      stamp_ns=20, now=0.2)
     core.step(0.2)
