@@ -660,7 +660,7 @@ def _polish_ill_conditioned(A: FloatArray, A_d: FloatArray, H: FloatArray, y: Fl
 
 
 def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArray,
-                      hi: FloatArray, unique: bool) -> FloatArray:
+                      hi: FloatArray, unique: bool) -> tuple[FloatArray, FloatArray]:
     """
     Solve again with each spring capped where its contribution to K_o could overflow.
 
@@ -675,6 +675,7 @@ def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArra
     threshold: a weighted element reached only through such springs gets what the caps
     allow, often nothing (it is then a culprit).
 
+    :return: the springs and B k.
     :raises InputError: when the lower bounds alone make K_o overflow.
     """
     n_k = B.shape[1]
@@ -682,8 +683,9 @@ def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArra
         cap = _SPRING_MAX / (n_k * np.max(np.abs(B), axis=0, initial=0.0))
     k = solve_springs(A, y, lo, np.minimum(hi, np.maximum(cap, lo)), full_column_rank=unique)
     with np.errstate(over='ignore', invalid='ignore'):
-        if np.isfinite(B @ k).all():
-            return k
+        achieved = B @ k
+    if np.isfinite(achieved).all():
+        return k, achieved
     raise _lower_bounds_overflow()
 
 
@@ -1026,8 +1028,7 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         k = solve_springs(A, y, lo, hi, full_column_rank=unique)
     achieved = an.B @ k
     if not np.isfinite(achieved).all():  # (a warning of overflow in that rare case)
-        k = _springs_in_range(an.B, A, y, lo, hi, unique)
-        achieved = an.B @ k
+        k, achieved = _springs_in_range(an.B, A, y, lo, hi, unique)
     if has_fixed:
         achieved += b_fixed
     residual = achieved - b_des

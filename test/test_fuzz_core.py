@@ -841,6 +841,14 @@ def test_bug_unbounded_spring_of_a_subnormal_column_is_finite():
             raise PropertyFailure(f'spring not finite or out of bounds: {k}')
 
 
+def _torsions_at_the_centre(*more):
+    """Two soft fingers at the centre of a frame turned by 1e-293 about y, then ``more``."""
+    eps = 1e-293
+    rotation = np.array([[1.0, 0.0, eps], [0.0, 1.0, 0.0], [-eps, 0.0, 1.0]])
+    return Grasp('spatial', Pose(np.zeros(3), rotation), tuple(
+        Contact(f'c{i}', Pose(np.zeros(3), np.eye(3)), 'soft_finger') for i in range(2)) + more)
+
+
 @pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
 @pytest.mark.parametrize('asked, feasible', [(-1.5e15, True), (-3e15, False)])
 def test_bug_springs_of_dont_care_elements_overflow_k_o(asked, feasible):
@@ -848,10 +856,7 @@ def test_bug_springs_of_dont_care_elements_overflow_k_o(asked, feasible):
     # turned by 1e-293 about y, rz_rz don't-care: the torsion springs reach the weighted
     # rx_rz only through entries of 1e-293, so asking -3e15 there takes two springs of
     # 1.5e308, finite each, whose sum on rz_rz was an achieved K_o of inf; half of it fits
-    eps = 1e-293
-    rotation = np.array([[1.0, 0.0, eps], [0.0, 1.0, 0.0], [-eps, 0.0, 1.0]])
-    grasp = Grasp('spatial', Pose(np.zeros(3), rotation), tuple(
-        Contact(f'c{i}', Pose(np.zeros(3), np.eye(3)), 'soft_finger') for i in range(2)))
+    grasp = _torsions_at_the_centre()
     weights = np.ones((6, 6))
     weights[5, 5] = 0.0
     desired = np.eye(6)
@@ -876,11 +881,8 @@ def test_bug_one_huge_spring_lets_a_worse_polish_through(model, scale):
     # every spring but the torsions. The proximal plan gives the torsions (columns of 1e-293)
     # springs of 1e289, and the polish's acceptance test, at 1e-12 of sigma max|k|, let
     # through a polish that left every other spring at 0: infeasible, the whole target missed
-    eps = 1e-293
-    rotation = np.array([[1.0, 0.0, eps], [0.0, 1.0, 0.0], [-eps, 0.0, 1.0]])
-    grasp = Grasp('spatial', Pose(np.zeros(3), rotation), tuple(
-        Contact(f'c{i}', Pose(np.zeros(3), np.eye(3)), 'soft_finger') for i in range(2)) + (
-        Contact('p', Pose(np.array([0.05, 0.02, 0.03]), np.eye(3)), model),))
+    grasp = _torsions_at_the_centre(
+        Contact('p', Pose(np.array([0.05, 0.02, 0.03]), np.eye(3)), model))
     n_k = len(analyze_grasp(grasp).columns)
     k = np.full(n_k, scale)
     k[[3, 7]] = 0.0  # the torsions of c0 and c1

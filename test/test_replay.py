@@ -45,20 +45,20 @@ def test_offline_replay_reproduces_the_goldens(name):
     assert summary.max_deviation <= TOLERANCE, summary.report()
 
 
-def _fields(message, path=''):
-    """Yield (path, value) for every leaf of a decoded message."""
-    if isinstance(message, (list, tuple)):
-        for i, item in enumerate(message):
+def _fields(plain, path=''):
+    """Yield (path, value) for every leaf of a message made plain by ``replay._plain``."""
+    if isinstance(plain, dict):
+        for name, item in plain.items():
+            yield from _fields(item, f'{path}.{name}')
+    elif isinstance(plain, list):
+        for i, item in enumerate(plain):
             yield from _fields(item, f'{path}[{i}]')
-    elif hasattr(message, '__slots__'):
-        for name in message.__slots__:
-            yield from _fields(getattr(message, name), f'{path}.{name}')
     else:
-        yield path, message
+        yield path, plain
 
 
 def _inputs(source, topics=None):
-    return [(m.topic, m.log_time, list(_fields(m.message)))
+    return [(m.topic, m.log_time, list(_fields(replay._plain(m.message))))
             for m in bag_io.read_messages(source, topics=topics)]
 
 
