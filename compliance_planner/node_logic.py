@@ -378,12 +378,88 @@ def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
     q = np.asarray(q, dtype=float)
     if not np.all(np.isfinite(q)):
         raise InputError(field_name, 'quaternion has a non-finite value')
-    norm = float(np.linalg.norm(q))
+    with np.errstate(over='ignore'):  # a norm that overflows is inf: not of unit norm
+        norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > QUATERNION_ACCEPT_TOLERANCE:
         raise InputError(field_name, f'quaternion is not of unit norm (norm {norm:.6g})')
     q = q / norm
     assert abs(float(np.linalg.norm(q)) - 1.0) <= QUATERNION_NORM_TOLERANCE
     return quaternion_to_rotation(q, field=field_name)
+
+
+def _rotation_terms() -> tuple[FloatArray, FloatArray]:
+    """
+    Return C (16, 9), c (9,): row-major R = vec(q q^T) @ C + c for a unit q (x, y, z, w).
+
+    The terms of :func:`spatial.quaternion_to_rotation`, e.g. R00 = 1 - 2 (y y + z z) and
+    R01 = 2 (x y - z w), as one linear map of the products q_a q_b (a <= b).
+    """
+    x, y, z, w = range(4)
+    terms = {  # (row, column): [(coefficient, a, b)], and the constant 1 on the diagonal
+        (0, 0): [(-2, y, y), (-2, z, z)], (0, 1): [(2, x, y), (-2, z, w)],
+        (0, 2): [(2, x, z), (2, y, w)], (1, 0): [(2, x, y), (2, z, w)],
+        (1, 1): [(-2, x, x), (-2, z, z)], (1, 2): [(2, y, z), (-2, x, w)],
+        (2, 0): [(2, x, z), (-2, y, w)], (2, 1): [(2, y, z), (2, x, w)],
+        (2, 2): [(-2, x, x), (-2, y, y)]}
+    C = np.zeros((16, 9))
+    for (i, j), products in terms.items():
+        for coefficient, a, b in products:
+            C[4 * a + b, 3 * i + j] = coefficient
+    return C, np.eye(3).reshape(9)
+
+
+_ROTATION_OF_QQ, _ROTATION_ONE = _rotation_terms()
+
+
+def _contact_rotations(P: FloatArray, Q: FloatArray
+                       ) -> tuple[list[bool], list[FloatArray | None]] | None:
+    """
+    Return (in contact, rotations) of contact rows P (F, 3) and Q (F, 4), all at once.
+
+    The common case of :func:`_checked_contact_rotations` as a few array operations: every
+    position finite or NaN-marked, every quaternion of a finger in contact finite and within
+    ``QUATERNION_ACCEPT_TOLERANCE`` of unit norm, renormalized (the rotation of
+    :func:`rotation_from_quaternion` to roundoff). None when any row is not: the checked path
+    then names the field and the problem.
+    """
+    with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+        on = ~np.isnan(P).any(axis=1)
+        norm = np.sqrt((Q * Q).sum(axis=1))
+        # False for NaN and inf: a non-finite quaternion or position goes the checked way
+        if not (np.isfinite(P[on]).all()
+                and (np.abs(norm[on] - 1.0) <= QUATERNION_ACCEPT_TOLERANCE).all()):
+            return None
+        q = Q / norm[:, None]
+        R = (q[:, :, None] * q[:, None, :]).reshape(-1, 16) @ _ROTATION_OF_QQ + _ROTATION_ONE
+    R = R.reshape(-1, 3, 3)
+    in_contact = on.tolist()
+    return in_contact, [R[i] if c else None for i, c in enumerate(in_contact)]
+
+
+def _checked_contact_rotations(fingers: Sequence[str], P: FloatArray, Q: FloatArray
+                               ) -> tuple[list[bool], list[FloatArray | None]]:
+    """
+    Return (in contact, rotations) of contact rows, row by row; raise for the first bad one.
+
+    A row with a NaN position is out of contact (no rotation); any other must have a finite
+    position and a quaternion :func:`rotation_from_quaternion` takes.
+
+    :raises InputError: naming the pose's field and finger.
+    """
+    in_contact: list[bool] = []
+    rotations: list[FloatArray | None] = []
+    for i, finger in enumerate(fingers):
+        p = P[i]
+        if np.any(np.isnan(p)):
+            in_contact.append(False)
+            rotations.append(None)
+            continue
+        if not np.all(np.isfinite(p)):
+            raise InputError(f'contacts.poses[{i}].position ({finger})', 'infinite value')
+        rotations.append(rotation_from_quaternion(
+            f'contacts.poses[{i}].orientation ({finger})', Q[i]))
+        in_contact.append(True)
+    return in_contact, rotations
 
 
 def stiffness_ellipsoid(K: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -822,20 +898,8 @@ class PlannerCore:
                 raise ShapeError('contacts.poses', f'{n} poses (one per finger: '
                                  f'{", ".join(self._config.fingers)})', f'{P.shape[0]} poses')
             stamp_warning = self._check_stamp('contacts', stamp_ns, now)
-            in_contact = []
-            rotations = []
-            for i, finger in enumerate(self._config.fingers):
-                p = P[i]
-                if np.any(np.isnan(p)):
-                    in_contact.append(False)
-                    rotations.append(None)
-                    continue
-                if not np.all(np.isfinite(p)):
-                    raise InputError(f'contacts.poses[{i}].position ({finger})',
-                                     'infinite value')
-                rotations.append(rotation_from_quaternion(
-                    f'contacts.poses[{i}].orientation ({finger})', Q[i]))
-                in_contact.append(True)
+            in_contact, rotations = (_contact_rotations(P, Q)
+                                     or _checked_contact_rotations(self._config.fingers, P, Q))
         except CompliancePlannerError as exc:
             return self._reject('contacts', exc)
         self._accept('contacts')

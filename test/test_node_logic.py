@@ -858,6 +858,48 @@ def test_misshaped_poses_are_rejected_not_raised(params):
     assert core.on_contacts(P, Q, frame_id='palm_link', stamp_ns=1, now=1.0)
 
 
+def test_contact_rotations_at_once_are_the_checked_ones():
+    """The stacked quaternion path gives the rotations of the row-by-row one, or defers."""
+    from compliance_planner.spatial import quaternion_to_rotation
+    rng = np.random.default_rng(20261223)
+    fingers = ['a', 'b', 'c', 'd']
+    for trial in range(200):
+        Q = rng.normal(size=(4, 4))
+        Q /= np.linalg.norm(Q, axis=1)[:, None]
+        Q *= 1.0 + rng.uniform(-9e-4, 9e-4, size=(4, 1))  # within the accepted norm error
+        P = rng.normal(size=(4, 3)) * 0.05
+        off = trial % 5
+        if off < 4:
+            P[off, trial % 3] = np.nan  # out of contact: its quaternion is not looked at
+            Q[off] = [np.nan, np.inf, 0.0, 0.0] if trial % 2 else 0.0
+        fast = nl._contact_rotations(P, Q)
+        assert fast is not None
+        checked = nl._checked_contact_rotations(fingers, P, Q)
+        assert fast[0] == checked[0] == [i != off for i in range(4)]
+        for i, (R, R_checked) in enumerate(zip(fast[1], checked[1])):
+            if i == off:
+                assert R is None and R_checked is None
+                continue
+            assert_allclose(R, R_checked, rtol=0.0, atol=1e-14)
+            assert_allclose(R, quaternion_to_rotation(Q[i] / np.linalg.norm(Q[i])),
+                            rtol=0.0, atol=1e-14)
+            assert_allclose(R @ R.T, np.eye(3), rtol=0.0, atol=1e-14)
+            assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-14)
+    # a row the checked path rejects is left to it, which names the field
+    P = np.zeros((4, 3))
+    Q = np.tile([0.0, 0.0, 0.0, 1.0], (4, 1))
+    for bad_P, bad_Q in ((None, [0.0, 0.0, 0.0, 1.01]), (None, [np.nan, 0.0, 0.0, 1.0]),
+                         (None, [1e200, 0.0, 0.0, 1.0]), ([np.inf, 0.0, 0.0], None)):
+        P2, Q2 = P.copy(), Q.copy()
+        if bad_P is not None:
+            P2[2] = bad_P
+        if bad_Q is not None:
+            Q2[2] = bad_Q
+        assert nl._contact_rotations(P2, Q2) is None
+        with pytest.raises(nl.CompliancePlannerError, match=r'contacts\.poses\[2\]'):
+            nl._checked_contact_rotations(fingers, P2, Q2)
+
+
 def test_markers_leave_out_ellipsoids_that_overflow(params):
     import compliance_planner.outputs as outputs
     from compliance_planner.spatial import quaternion_to_rotation
