@@ -907,8 +907,11 @@ def _check_matrix(field_name: str, K, n: int, *, symmetric: bool = True) -> Floa
     K = np.asarray(K, dtype=float)
     # common case first: K - K^T is all zero exactly when K is finite (a NaN or an inf leaves a
     # NaN or an inf in it) and exactly symmetric, where (K + K^T) / 2 would return K itself
-    if symmetric and K.shape == (n, n) and not (K - K.T).any():
-        return K.copy()
+    if symmetric and K.shape == (n, n):
+        with np.errstate(invalid='ignore'):  # inf - inf: NaN, checked below
+            asymmetric = (K - K.T).any()
+        if not asymmetric:
+            return K.copy()
     K = check_finite(field_name, K)
     if K.shape != (n, n):
         raise ShapeError(field_name, f'({n}, {n})', str(K.shape))

@@ -516,6 +516,19 @@ def test_non_finite_grasp_raises_input_error_naming_the_field(bad, field):
     assert info.value.field == field
 
 
+@pytest.mark.parametrize('value', [math.inf, -math.inf, math.nan])
+def test_non_finite_desired_raises_input_error_without_a_warning(value):
+    import warnings
+    from compliance_planner.errors import InputError
+    K = K_300.copy()
+    K[0, 4] = K[4, 0] = value  # symmetric: K - K^T has inf - inf (NaN) where it is inf
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        with pytest.raises(InputError) as info:
+            plan_grasp(three_fingers(), K)
+    assert 'non-finite' in str(info.value) and '[0, 4]' in str(info.value)
+
+
 def test_bvls_fallback_handles_fixed_springs(monkeypatch):
     # daqp failing sends the box problem to scipy's BVLS, which rejects lower == upper
     import daqp
