@@ -27,6 +27,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
         ('share/' + package_name + '/config/examples', glob('config/examples/*.yaml')),
+        ('share/' + package_name + '/config/examples/forward',
+         glob('config/examples/forward/*.yaml')),
         ('share/' + package_name + '/config/presets', glob('config/presets/*.yaml')),
         ('share/' + package_name + '/msg_schemas', glob('msg_schemas/*.msg')),
     ],

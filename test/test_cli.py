@@ -94,6 +94,27 @@ def test_forward_json(tmp_path, capsys):
     np.testing.assert_allclose(data['stiffness'], feasible_target(), rtol=1e-12, atol=1e-9)
 
 
+def test_bundled_forward_example_gives_what_the_plan_of_its_grasp_achieves(capsys):
+    """forward on the L-peg with its springs = the K_o plan finds for l_peg_3d.yaml (eq. 5)."""
+    examples = Path(__file__).resolve().parent.parent / 'config' / 'examples'
+    rc, out, _ = run(capsys, ['forward', str(examples / 'forward' / 'l_peg_3d_springs.yaml'),
+                              '--json'])
+    assert rc == 0
+    forward = json.loads(out)
+    rc, out, _ = run(capsys, ['plan', str(examples / 'l_peg_3d.yaml'), '--json'])
+    assert rc == 0
+    plan = json.loads(out)
+    assert plan['feasible'] is True and forward['elements'] == plan['elements']
+    springs = yaml.safe_load((examples / 'forward' / 'l_peg_3d_springs.yaml').read_text())
+    for c in springs['contacts']:  # the plan's springs are the file's (a unique plan)
+        for axis, k in zip('xyz', c['stiffness']):
+            assert plan['springs'][f'{c["name"]}.{axis}'] == pytest.approx(k, rel=1e-9)
+    K = np.array(forward['stiffness'])
+    np.testing.assert_allclose(K, plan['achieved_stiffness'], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(K, K.T, rtol=0.0, atol=1e-9)
+    assert np.linalg.eigvalsh(K).min() > 0.0
+
+
 @pytest.mark.parametrize('ranges', [False, True])
 def test_plan_json_feasible(tmp_path, capsys, ranges):
     argv = ['plan', write_grasp(tmp_path, feasible_target()), '--json']
