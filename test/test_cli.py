@@ -95,7 +95,7 @@ def test_forward_json(tmp_path, capsys):
 
 
 def test_bundled_forward_example_gives_what_the_plan_of_its_grasp_achieves(capsys):
-    """forward on the L-peg with its springs = the K_o plan finds for l_peg_3d.yaml (eq. 5)."""
+    """Forward on the L-peg with its springs = the K_o plan finds for l_peg_3d.yaml (eq. 5)."""
     examples = Path(__file__).resolve().parent.parent / 'config' / 'examples'
     rc, out, _ = run(capsys, ['forward', str(examples / 'forward' / 'l_peg_3d_springs.yaml'),
                               '--json'])
