@@ -777,6 +777,7 @@ class PlannerCore:
         self._kin_version = 0
         self._stale: tuple[str, ...] = ()
         self.plan_count = 0
+        self.infeasible_count = 0  # published plans whose target was not met
         self.rejected_count = 0
         self._init_kinematic_contacts()
 
@@ -1537,12 +1538,12 @@ class PlannerCore:
         if not (planned or moved or always):
             return None
         self._last_output_time = now
+        feasible = bool(self._result.feasible) if self._result is not None else False
+        self.infeasible_count += planned and not feasible
         return StepOutput(
             stamp_ns=self._last_stamp, fingers=tuple(outputs),
             achieved_stiffness=self._achieved(outputs), desired_stiffness=self._desired,
-            center=self._center, planned=planned,
-            feasible=bool(self._result.feasible) if self._result is not None else False,
-            reason=reason)
+            center=self._center, planned=planned, feasible=feasible, reason=reason)
 
     def _rate_limit(self, prev: _Setpoint, target: _Setpoint, dt: float
                     ) -> tuple[_Setpoint, bool]:
@@ -1683,8 +1684,9 @@ class PlannerCore:
         cfg = self._config
         stale = self.stale_inputs(now)
         level, message = self._planner_note
-        values = [('plans', str(self.plan_count)), ('rejected_messages',
-                                                    str(self.rejected_count))]
+        values = [('plans', str(self.plan_count)),
+                  ('infeasible_plans', str(self.infeasible_count)),
+                  ('rejected_messages', str(self.rejected_count))]
         values.extend(self._contact_diagnostics())
         if self._input_errors:
             level = ERROR

@@ -294,7 +294,6 @@ class OfflineNode:
         self._out: list[tuple[str, int, Any]] = []
         self._count: dict[str, int] = {}
         self._cause: int | None = None
-        self.infeasible = 0
         self.steps: list[StepRecord] = []
 
     # --- publishing ---
@@ -309,8 +308,6 @@ class OfflineNode:
         return name, n
 
     def _publish(self, out, t_ns: int) -> None:
-        if out.planned and not out.feasible:
-            self.infeasible += 1
         dampings = self.damping.compute_step(out.fingers)  # as the node, after the stiffness
         sent = [self._emit(topic, t_ns, msg)
                 for topic, msg in self._messages.serialized(out, dampings=dampings)]
@@ -738,7 +735,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     summary.messages_out = len(produced)
     summary.plans = node.core.plan_count
     summary.rejected = node.core.rejected_count
-    summary.infeasible = node.infeasible
+    summary.infeasible = node.core.infeasible_count
     if records:
         summary.bag_duration_s = (records[-1][1] - records[0][1]) / 1e9
     if out is not None:

@@ -427,7 +427,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 raise LiveReplayError('--clock needs the node started with use_sim_time:=true '
                                       '(--start-node does that)')
             driver.use_clock()
-        baseline = {'plans': 0, 'rejected_messages': 0}
+        baseline = {'plans': 0, 'infeasible_plans': 0, 'rejected_messages': 0}
         if not start_node and not clock:  # counters of a node that ran before
             driver.spin_until(lambda: driver.planner is not None, diag_period + 0.5)
             if driver.planner is not None:
@@ -477,7 +477,12 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             summary.plans = int(driver.planner.get('plans', 0)) - baseline['plans']
             summary.rejected = (int(driver.planner.get('rejected_messages', 0))
                                 - baseline['rejected_messages'])
-        summary.infeasible = sum(1 for r in summary.responses if r.feasible is False)
+        if driver.planner is not None and 'infeasible_plans' in driver.planner:
+            # the node's count of infeasible plans (ramp and watchdog steps are not plans)
+            summary.infeasible = (int(driver.planner['infeasible_plans'])
+                                  - baseline['infeasible_plans'])
+        else:  # an older node: the responses after which its status said feasible: False
+            summary.infeasible = sum(1 for r in summary.responses if r.feasible is False)
         received = list(driver.received)
     finally:
         if driver is not None:

@@ -183,6 +183,31 @@ def test_infeasible_target_warns_naming_culprits(params):
     assert any(k.startswith('culprit ') for k, _ in planner.values)
 
 
+def test_infeasible_plans_are_counted_once_per_plan_not_per_ramp_step(params):
+    core, _, _, grasp = make_core(params)  # rate limits on: each plan ramps over many steps
+    infeasible = np.diag([300.0, 300.0, 300.0, 1.0, 1.0, 1.0])
+    feasible = desired_a(core, grasp)
+
+    def value(key):
+        return dict(core.diagnostics(now)[0].values)[key]
+    outputs = []
+    now = 0.0
+    for K, n_steps in ((infeasible, 30), (feasible, 30), (infeasible * 1.1, 30)):
+        feed(core, grasp, K, now)
+        for _ in range(n_steps):
+            out = core.step(now)
+            if out is not None:
+                outputs.append(out)
+            now += 0.02
+    plans = [o for o in outputs if o.planned]
+    ramps = [o for o in outputs if not o.planned]
+    assert len(plans) == core.plan_count == 3 and ramps  # the ramp steps carry no plan
+    assert [o.feasible for o in plans] == [False, True, False]
+    assert any(not o.feasible for o in ramps)  # a ramp after an infeasible plan says so too
+    assert core.infeasible_count == 2
+    assert (value('plans'), value('infeasible_plans')) == ('3', '2')
+
+
 BAD_INPUTS = [
     # (method, kwargs builder, field named in the ERROR)
     ('on_desired', lambda g: {'values': np.ones(10)}, 'desired_stiffness.data'),

@@ -168,5 +168,5 @@ def test_replay_frees_fed_inputs_but_keeps_its_results():
     assert summary.messages_in == len(inputs) and all(m is not None for m in inputs)
     assert summary.messages_out == len(produced) == summary.compared > 0
     assert (summary.plans, summary.rejected, summary.infeasible) == (
-        node.core.plan_count, node.core.rejected_count, node.infeasible)
+        node.core.plan_count, node.core.rejected_count, node.core.infeasible_count)
     assert summary.bag_duration_s == (inputs[-1].log_time - inputs[0].log_time) / 1e9
