@@ -52,7 +52,7 @@ from rcl_interfaces.msg import (
 )
 import rclpy
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -676,6 +676,9 @@ def main(args: list[str] | None = None) -> int:
         pass
     except CompliancePlannerError as exc:
         print(f'compliance_planner_node: {exc}', file=sys.stderr)
+        code = 1
+    except ParameterException as exc:  # a -p or file value rclpy rejects at declaration
+        print(f'compliance_planner_node: invalid parameter: {exc}', file=sys.stderr)
         code = 1
     finally:
         if node is not None:

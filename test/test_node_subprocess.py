@@ -260,3 +260,12 @@ def test_help_and_missing_parameter_file(ros_domain_id):
     assert bare.returncode == 1
     assert 'hand.fingers is not set: start the node with a parameter file' in bare.stderr
     assert 'Traceback' not in bare.stderr + bare.stdout
+    # a value rclpy rejects when the node declares it: the reason, without a traceback
+    for override, words in (('timeouts.input:=-5.0', ('timeouts.input', '3600', '-5.0')),
+                            ('timeouts.input:=abc', ('timeouts.input', 'DOUBLE'))):
+        bad = subprocess.run([*node_command(), '-p', override], env=env, cwd=str(ROOT),
+                             capture_output=True, text=True, timeout=60)
+        assert bad.returncode == 1, bad.stderr
+        assert 'Traceback' not in bad.stderr + bad.stdout, bad.stderr
+        assert 'compliance_planner_node: invalid parameter' in bad.stderr
+        assert all(w in bad.stderr for w in words), bad.stderr
