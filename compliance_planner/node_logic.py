@@ -1152,27 +1152,34 @@ class PlannerCore:
                 J = self._hand.contact_jacobian(f, p)
                 self._jac_cache[f] = (self._kin_version, p.copy(), J)
             jac[f] = J
+        active = [(i, f) for i, f in enumerate(cfg.fingers) if f in jac]
         prepare = getattr(self._gains, 'prepare', None)  # all fingers at once, if it can
         if prepare is not None:
-            prepare([(f, jac[f], contacts.rotations[i]) for i, f in enumerate(cfg.fingers)
-                     if f in jac])
-        for i, f in enumerate(cfg.fingers):
-            if f not in jac:
-                continue
-            p = contacts.positions[i]
+            prepare([(f, jac[f], contacts.rotations[i]) for i, f in active])
+        cols = [_AXIS_INDEX[a] for a in axes if a != 'tz']
+        bounds = []
+        for i, f in active:
             R = contacts.rotations[i]
-            J = jac[f]
-            directions[f] = spring_directions(R, axes)
-            hi = np.asarray(self._gains.spring_upper_bounds(f, J, R), dtype=float).reshape(-1)
-            hi = np.clip(np.where(np.isnan(hi), 0.0, hi), 0.0, cfg.spring_max)
-            lo = np.minimum(np.full(hi.size, cfg.spring_min), hi)
-            if np.any(lo < cfg.spring_min):
-                notes[f] = (WARN, 'joint limits cap springs below planner.spring_min: '
-                            + ', '.join(f'{f}.{a} <= {v:.6g} N/m' for a, v in zip(axes, hi)
-                                        if v < cfg.spring_min))
-            uppers.append(hi)
-            lowers.append(lo)
-            grasp_contacts.append(Contact(f, Pose(p, R), cfg.contact_model))
+            directions[f] = R[:, cols]  # spring_directions(R, axes), R checked on arrival
+            bounds.append(np.asarray(self._gains.spring_upper_bounds(f, jac[f], R),
+                                     dtype=float).reshape(-1))
+            grasp_contacts.append(Contact(f, Pose(contacts.positions[i], R), cfg.contact_model))
+        if bounds:
+            if len({b.size for b in bounds}) == 1:  # one contact model: every finger at once
+                H = np.array(bounds)
+                H = np.clip(np.where(np.isnan(H), 0.0, H), 0.0, cfg.spring_max)
+                uppers, lowers = list(H), list(np.minimum(H, cfg.spring_min))
+                capped = (H < cfg.spring_min).any(axis=1).tolist()
+            else:
+                uppers = [np.clip(np.where(np.isnan(b), 0.0, b), 0.0, cfg.spring_max)
+                          for b in bounds]
+                lowers = [np.minimum(hi, cfg.spring_min) for hi in uppers]
+                capped = [bool((hi < cfg.spring_min).any()) for hi in uppers]
+            for (_, f), hi, cap in zip(active, uppers, capped):
+                if cap:
+                    notes[f] = (WARN, 'joint limits cap springs below planner.spring_min: '
+                                + ', '.join(f'{f}.{a} <= {v:.6g} N/m'
+                                            for a, v in zip(axes, hi) if v < cfg.spring_min))
         grasp_key = key[2:]
         if grasp_contacts and grasp_key != self._grasp_key:
             self._grasp = Grasp('spatial', self._center, tuple(grasp_contacts))
@@ -1774,6 +1781,7 @@ class HandGains:
         self._limits = limits
         self._axes = spring_axes('spatial', limits.contact_model)
         self._cache: dict[str, tuple] = {}
+        self._stacks: dict[tuple, tuple | None] = {}
 
     @property
     def limits(self) -> GainLimits:
@@ -1821,25 +1829,24 @@ class HandGains:
             entry = self._cache.get(f)
             if entry is not None and entry[0] == key:
                 continue
-            if (J.ndim == 2 and J.shape[0] == 3 and J.shape[1] > 0 and R.shape == (3, 3)
-                    and math.isfinite(float(J.sum()) + float(R.sum()))):
+            if J.ndim == 2 and J.shape[0] == 3 and J.shape[1] > 0 and R.shape == (3, 3):
                 groups.setdefault(J.shape[1], []).append((f, J, R, key))
         cols = [_AXIS_INDEX[a] for a in self._axes if a != 'tz']
         m = len(cols)
         for n, group in groups.items():
-            fingers = [g[0] for g in group]
-            try:
-                k_max = np.array([np.asarray(lim.joint_stiffness_max[f], dtype=float)
-                                  .reshape(n) for f in fingers])
-                tau_max = np.array([np.asarray(lim.joint_torque_max[f], dtype=float)
-                                    .reshape(n) for f in fingers])
-            except ValueError:
-                continue  # a limit of the wrong size: _prepared raises the error
-            if not (np.isfinite(k_max).all() and np.isfinite(tau_max).all()
-                    and lim.max_deflection > 0.0 and m > 0):
-                continue
             Js = np.array([g[1] for g in group])
-            D = np.array([g[2] for g in group])[:, :, cols]
+            Rs = np.array([g[2] for g in group])
+            if not math.isfinite(float(Js.sum()) + float(Rs.sum())):
+                keep = [i for i, (_, J, R, _) in enumerate(group)
+                        if math.isfinite(float(J.sum()) + float(R.sum()))]
+                if not keep:
+                    continue
+                group, Js, Rs = [group[i] for i in keep], Js[keep], Rs[keep]
+            limits = self._limit_stacks(n, tuple(g[0] for g in group))
+            if limits is None or not (lim.max_deflection > 0.0 and m > 0):
+                continue  # a limit of the wrong size or not finite: _prepared raises the error
+            k_max, tau_max = limits
+            D = Rs[:, :, cols]
             A = D.transpose(0, 2, 1) @ Js  # (F, m, n)
             if n > m:
                 V0 = np.linalg.svd(A, full_matrices=True)[2][:, m:].transpose(0, 2, 1)
@@ -1847,18 +1854,42 @@ class HandGains:
                 V0 = np.zeros((len(group), n, 0))
             K_null = lim.null_space_stiffness * (V0 @ V0.transpose(0, 2, 1))
             U, sv, _ = np.linalg.svd(Js, full_matrices=True)
-            k_res = np.array([np.diag(K).copy() for K in K_null])
+            k_res = np.diagonal(K_null, axis1=1, axis2=2)
             k_avail = np.maximum(k_max - k_res, 0.0)[:, None, :]
             tau_avail = np.maximum(tau_max - np.zeros(n), 0.0)[:, None, :]
             upper = upper_bounds_kernel(A, k_avail, tau_avail, lim.max_deflection,
                                         lim.fingertip_stiffness_max)
+            s_full = np.zeros((len(group), 3))
+            s_full[:, :sv.shape[1]] = sv
+            lost = ~(s_full >= lim.singular_value_min)  # (F, 3); True for NaN
+            any_lost = lost.any(axis=1).tolist()
             for i, (f, J, R, key) in enumerate(group):
-                s = sv[i].copy()
-                s_full = np.zeros(3)
-                s_full[:s.size] = s
-                U_lost = U[i][:, ~(s_full >= lim.singular_value_min)]
+                U_lost = U[i][:, lost[i]] if any_lost[i] else U[i][:, :0]
                 self._cache[f] = (key, self._prepared_entry(f, K_null[i].copy(), upper[i],
-                                                            s, U_lost, n))
+                                                            sv[i].copy(), U_lost, n))
+
+    def _limit_stacks(self, n: int, fingers: tuple[str, ...]
+                      ) -> tuple[FloatArray, FloatArray] | None:
+        """
+        Return joint_stiffness_max and joint_torque_max of fingers of n joints, stacked (F, n).
+
+        Kept until :meth:`set_limits`; None when a limit has not n values or is not finite.
+        """
+        key = (n, fingers)
+        if key not in self._stacks:
+            lim = self._limits
+            try:
+                k_max = np.array([np.asarray(lim.joint_stiffness_max[f], dtype=float)
+                                  .reshape(n) for f in fingers])
+                tau_max = np.array([np.asarray(lim.joint_torque_max[f], dtype=float)
+                                    .reshape(n) for f in fingers])
+            except ValueError:
+                stacks = None
+            else:
+                stacks = ((k_max, tau_max) if np.isfinite(k_max).all()
+                          and np.isfinite(tau_max).all() else None)
+            self._stacks[key] = stacks
+        return self._stacks[key]
 
     def _prepared_entry(self, finger: str, K_null: FloatArray, upper: FloatArray,
                         s: FloatArray, U_lost: FloatArray, n: int) -> dict:

@@ -208,6 +208,45 @@ def test_infeasible_plans_are_counted_once_per_plan_not_per_ramp_step(params):
     assert (value('plans'), value('infeasible_plans')) == ('3', '2')
 
 
+def test_joint_limits_below_spring_min_are_named_per_finger(params):
+    """Springs whose joint-limit bound is below planner.spring_min: lowered, and named."""
+    from compliance_planner.joint_gains import spring_directions, spring_upper_bounds
+    spring_min = 340.0  # between the Allegro bounds of this grasp (about 320 to 480 N/m)
+    core, hand, gains, grasp = make_core(params, **{'planner.spring_min': spring_min})
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    assert core.step(0.0) is not None
+    lim = gains.limits
+    named = 0
+    for i, f in enumerate(core.config.fingers):
+        # the bound independently: joint_gains.spring_upper_bounds with the null-space
+        # stiffness of the finger reserved (the Allegro fingers have 4 joints, 3 springs)
+        J = core._jacobians[f]
+        R = core._contacts_in_base().rotations[i]
+        D = spring_directions(R)
+        V0 = np.linalg.svd(D.T @ J)[2][3:].T
+        K_null = lim.null_space_stiffness * V0 @ V0.T
+        hi = np.minimum(spring_upper_bounds(
+            J, D, joint_stiffness_max=lim.joint_stiffness_max[f],
+            joint_torque_max=lim.joint_torque_max[f], max_deflection=lim.max_deflection,
+            fingertip_stiffness_max=lim.fingertip_stiffness_max,
+            reserved_stiffness=np.diag(K_null)), 2000.0)
+        status = next(st for st in core.diagnostics(0.0) if st.name.endswith(f'finger {f}'))
+        low = [a for a, v in zip('xyz', hi) if v < spring_min]
+        if low:
+            named += 1
+            assert status.level == WARN
+            assert 'joint limits cap springs below planner.spring_min' in status.message
+            for a, v in zip('xyz', hi):
+                assert (f'{f}.{a} <= {v:.6g} N/m' in status.message) == (a in low), (
+                    f, a, status.message)
+        else:
+            assert 'planner.spring_min' not in status.message
+        # the plan's springs keep the lowered bound: min(spring_min, hi) <= k <= hi
+        k = np.array([core.last_result.springs[f'{f}.{a}'] for a in 'xyz'])
+        assert np.all(k <= hi * (1 + 1e-9)) and np.all(k >= np.minimum(spring_min, hi) - 1e-6)
+    assert 0 < named < 4
+
+
 BAD_INPUTS = [
     # (method, kwargs builder, field named in the ERROR)
     ('on_desired', lambda g: {'values': np.ones(10)}, 'desired_stiffness.data'),
