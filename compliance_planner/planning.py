@@ -439,21 +439,23 @@ def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | N
         spring) have the wrong size.
     :raises InputError: unless 0 <= min <= max, min finite, max not NaN, for every spring.
     """
-    if lower is None and upper is None and all(
-            c.lower is None and c.upper is None for c in grasp.contacts):
+    if all(c.lower is None and c.upper is None for c in grasp.contacts):
         n = len(grasp.spring_names(passive=False)) if n_planned is None else n_planned
-        return np.zeros(n), np.full(n, np.inf)
-    lo, hi = [], []
-    for c in grasp.contacts:
-        if c.passive:
-            continue
-        n = len(spring_axes(grasp.space, c.model))
-        lo.append(np.zeros(n) if c.lower is None else _bound_array(
-            f'contacts[{c.name}].lower', c.lower, n))
-        hi.append(np.full(n, np.inf) if c.upper is None else _bound_array(
-            f'contacts[{c.name}].upper', c.upper, n))
-    lo_v = np.concatenate(lo) if lo else np.zeros(0)
-    hi_v = np.concatenate(hi) if hi else np.zeros(0)
+        lo_v, hi_v = np.zeros(n), np.full(n, np.inf)  # no contact bounds its own springs
+        if lower is None and upper is None:
+            return lo_v, hi_v
+    else:
+        lo, hi = [], []
+        for c in grasp.contacts:
+            if c.passive:
+                continue
+            n = len(spring_axes(grasp.space, c.model))
+            lo.append(np.zeros(n) if c.lower is None else _bound_array(
+                f'contacts[{c.name}].lower', c.lower, n))
+            hi.append(np.full(n, np.inf) if c.upper is None else _bound_array(
+                f'contacts[{c.name}].upper', c.upper, n))
+        lo_v = np.concatenate(lo) if lo else np.zeros(0)
+        hi_v = np.concatenate(hi) if hi else np.zeros(0)
     if lower is not None:
         lo_v = np.maximum(lo_v, _bound_array('lower', lower, lo_v.size, scalar=True))
     if upper is not None:
