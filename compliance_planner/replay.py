@@ -811,6 +811,12 @@ def _cmd_replay(args) -> int:
     if summary.compared and (summary.mismatches or not summary.max_deviation <= args.tolerance):
         print(f'compliance-planner: outputs deviate from the recorded ones by more than '
               f'{args.tolerance:g}', file=sys.stderr)
+        if any(m.endswith(' produced') for m in summary.mismatches):
+            print('compliance-planner: some topics have more or fewer outputs than recorded: '
+                  "outputs a node recorded on the wall clock follow its timers' wake-ups and "
+                  'latest-only coalescing, which a replay on the bag clock does not repeat; '
+                  'they compare message by message when recorded on the bag clock '
+                  '(replay --live --clock, or the offline replay itself)', file=sys.stderr)
         return EXIT_INFEASIBLE
     return EXIT_OK
 

@@ -135,6 +135,25 @@ def test_a_changed_output_is_detected():
     assert summary.max_deviation > TOLERANCE
 
 
+def test_outputs_missing_from_a_recording_exit_1_and_say_why(tmp_path, capsys):
+    """A recording with fewer outputs on a topic than the replay makes (a wall-clock one)."""
+    from compliance_planner.cli import EXIT_INFEASIBLE, main
+    path = tmp_path / 'fewer.mcap'
+    dropped = 0
+    with open(path, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        for m in bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False):
+            if m.topic == '/fingers/ring/stiffness' and dropped < 3:
+                dropped += 1  # as a node coalescing inputs would: fewer outputs
+                continue
+            rec.write(m.topic, m.data, m.log_time)
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    captured = capsys.readouterr()
+    assert 'mismatch: /fingers/ring/stiffness:' in captured.out
+    assert 'outputs deviate from the recorded ones' in captured.err
+    assert 'more or fewer outputs than recorded' in captured.err
+    assert 'bag clock' in captured.err
+
+
 def test_replay_command(tmp_path, capsys):
     """CLI: summary printed, OUT.mcap written with inputs and outputs, exit 0 on the goldens."""
     from compliance_planner.cli import EXIT_OK, main
