@@ -247,6 +247,28 @@ def test_joint_limits_below_spring_min_are_named_per_finger(params):
     assert 0 < named < 4
 
 
+def test_joint_states_with_a_name_twice_take_its_last_value(params):
+    core, _, _, grasp = make_core(params)
+    names, q = list(grasp['joint_names']), list(grasp['joint_positions'])
+    j = names[0]
+    assert core.on_joint_states(names + [j], q + [q[0] + 0.1], stamp_ns=1, now=0.0)
+    assert core._joint_positions[j] == q[0] + 0.1  # the last of the two
+    assert all(core._joint_positions[n] == v for n, v in zip(names[1:], q[1:]))
+    version = core._kin_version
+    core._update_kinematics()
+    refreshed = core._kin_version
+    assert refreshed > version
+    # the same message again changes nothing: the kinematics are not refreshed
+    assert core.on_joint_states(names + [j], q + [q[0] + 0.1], stamp_ns=2, now=0.01)
+    core._update_kinematics()
+    assert core._kin_version == refreshed
+    # a non-finite value is rejected wherever the name appears, naming its index
+    assert not core.on_joint_states([j, j] + names[1:], [np.nan, q[0]] + q[1:], stamp_ns=3,
+                                    now=0.02)
+    assert f'joint_states.position[0] ({j})' in core.diagnostics(0.02)[0].message
+    assert core._joint_positions[j] == q[0] + 0.1  # nothing taken from that message
+
+
 BAD_INPUTS = [
     # (method, kwargs builder, field named in the ERROR)
     ('on_desired', lambda g: {'values': np.ones(10)}, 'desired_stiffness.data'),
