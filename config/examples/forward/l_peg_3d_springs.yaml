@@ -5,8 +5,9 @@
 # along its x axis (the operational z, the stem) and 200 N/m along y and z. So
 #     compliance-planner forward config/examples/forward/l_peg_3d_springs.yaml --json
 # prints the K_o that `compliance-planner plan config/examples/l_peg_3d.yaml` achieves (that
-# plan is feasible and unique: its springs are these). Springs on a contact make it passive for
-# `plan`, so this file is for `forward` (and `analyze`); it is not a paper case.
+# plan is feasible and unique: its springs are these). Springs on a contact make it passive, so
+# `plan` and `analyze` find no spring to plan here: this file is for `forward`; it is not a paper
+# case.
 space: spatial
 compliance_center:
   position: [0.0, 0.0, 0.0]
