@@ -53,7 +53,7 @@ from compliance_planner.joint_gains import (
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
     check_symmetric, elements_to_symmetric, FloatArray, Pose, QUATERNION_NORM_TOLERANCE,
-    quaternion_to_rotation,
+    quaternion_to_rotation, quaternions_to_rotations,
 )
 import numpy as np
 
@@ -387,30 +387,6 @@ def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
     return quaternion_to_rotation(q, field=field_name)
 
 
-def _rotation_terms() -> tuple[FloatArray, FloatArray]:
-    """
-    Return C (16, 9), c (9,): row-major R = vec(q q^T) @ C + c for a unit q (x, y, z, w).
-
-    The terms of :func:`spatial.quaternion_to_rotation`, e.g. R00 = 1 - 2 (y y + z z) and
-    R01 = 2 (x y - z w), as one linear map of the products q_a q_b (a <= b).
-    """
-    x, y, z, w = range(4)
-    terms = {  # (row, column): [(coefficient, a, b)], and the constant 1 on the diagonal
-        (0, 0): [(-2, y, y), (-2, z, z)], (0, 1): [(2, x, y), (-2, z, w)],
-        (0, 2): [(2, x, z), (2, y, w)], (1, 0): [(2, x, y), (2, z, w)],
-        (1, 1): [(-2, x, x), (-2, z, z)], (1, 2): [(2, y, z), (-2, x, w)],
-        (2, 0): [(2, x, z), (-2, y, w)], (2, 1): [(2, y, z), (2, x, w)],
-        (2, 2): [(-2, x, x), (-2, y, y)]}
-    C = np.zeros((16, 9))
-    for (i, j), products in terms.items():
-        for coefficient, a, b in products:
-            C[4 * a + b, 3 * i + j] = coefficient
-    return C, np.eye(3).reshape(9)
-
-
-_ROTATION_OF_QQ, _ROTATION_ONE = _rotation_terms()
-
-
 def _contact_rotations(P: FloatArray, Q: FloatArray
                        ) -> tuple[list[bool], list[FloatArray | None]] | None:
     """
@@ -429,9 +405,7 @@ def _contact_rotations(P: FloatArray, Q: FloatArray
         if not (np.isfinite(P[on]).all()
                 and (np.abs(norm[on] - 1.0) <= QUATERNION_ACCEPT_TOLERANCE).all()):
             return None
-        q = Q / norm[:, None]
-        R = (q[:, :, None] * q[:, None, :]).reshape(-1, 16) @ _ROTATION_OF_QQ + _ROTATION_ONE
-    R = R.reshape(-1, 3, 3)
+        R = quaternions_to_rotations(Q / norm[:, None])
     in_contact = on.tolist()
     return in_contact, [R[i] if c else None for i, c in enumerate(in_contact)]
 

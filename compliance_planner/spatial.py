@@ -209,6 +209,46 @@ def quaternion_to_rotation(q_xyzw: FloatArray, *, field: str = 'orientation') ->
     ])
 
 
+def _rotation_terms() -> tuple[FloatArray, FloatArray]:
+    """
+    Return C (16, 9), c (9,): row-major R = vec(q q^T) @ C + c for a unit q (x, y, z, w).
+
+    The terms of :func:`quaternion_to_rotation`, e.g. R00 = 1 - 2 (y y + z z) and
+    R01 = 2 (x y - z w), as one linear map of the products q_a q_b (a <= b).
+    """
+    x, y, z, w = range(4)
+    terms = {  # (row, column): [(coefficient, a, b)], and the constant 1 on the diagonal
+        (0, 0): [(-2, y, y), (-2, z, z)], (0, 1): [(2, x, y), (-2, z, w)],
+        (0, 2): [(2, x, z), (2, y, w)], (1, 0): [(2, x, y), (2, z, w)],
+        (1, 1): [(-2, x, x), (-2, z, z)], (1, 2): [(2, y, z), (-2, x, w)],
+        (2, 0): [(2, x, z), (-2, y, w)], (2, 1): [(2, y, z), (2, x, w)],
+        (2, 2): [(-2, x, x), (-2, y, y)]}
+    C = np.zeros((16, 9))
+    for (i, j), products in terms.items():
+        for coefficient, a, b in products:
+            C[4 * a + b, 3 * i + j] = coefficient
+    return C, np.eye(3).reshape(9)
+
+
+_ROTATION_OF_QQ, _ROTATION_ONE = _rotation_terms()
+
+
+def quaternions_to_rotations(q_xyzw: FloatArray) -> FloatArray:
+    """
+    Return the rotations of unit quaternions (x, y, z, w), all at once, unchecked.
+
+    The stacked form of :func:`quaternion_to_rotation` (its terms to roundoff) for callers
+    that have checked the quaternions and normalized them; a row that is not finite gives a
+    rotation that is not.
+
+    :param q_xyzw: shape (n, 4), unit norm.
+    :return: shape (n, 3, 3).
+    """
+    q = np.asarray(q_xyzw, dtype=float).reshape(-1, 4)
+    R = (q[:, :, None] * q[:, None, :]).reshape(-1, 16) @ _ROTATION_OF_QQ + _ROTATION_ONE
+    return R.reshape(-1, 3, 3)
+
+
 def rotation_to_quaternion(R: FloatArray) -> FloatArray:
     """
     Convert a rotation matrix to a unit quaternion (x, y, z, w) with w >= 0.

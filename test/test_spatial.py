@@ -20,7 +20,8 @@ import math
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.spatial import (
     check_symmetric, displacement_transform, element_names, elements_to_symmetric, Pose,
-    quaternion_to_rotation, rotation_about_z, rotation_exp, rotation_to_quaternion, skew,
+    quaternion_to_rotation, quaternions_to_rotations, rotation_about_z, rotation_exp,
+    rotation_to_quaternion, skew,
     symmetric_to_elements, upper_triangle_indices,
 )
 import numpy as np
@@ -110,6 +111,25 @@ def test_quaternion_round_trips(rng):
     for axis in np.eye(3):
         R = rotation_exp(axis * (math.pi - 1e-3))
         assert_allclose(quaternion_to_rotation(rotation_to_quaternion(R)), R, atol=1e-12)
+
+
+def test_stacked_quaternions_give_the_rotations_one_at_a_time(rng):
+    Q = rng.normal(size=(300, 4))
+    Q /= np.linalg.norm(Q, axis=1)[:, None]
+    R = quaternions_to_rotations(Q)
+    assert R.shape == (300, 3, 3)
+    for q, Ri in zip(Q, R):
+        # (quaternion_to_rotation normalizes q once more: a few ulps of 1 apart)
+        assert_allclose(Ri, quaternion_to_rotation(q), rtol=0, atol=4e-15)
+        assert_allclose(Ri @ Ri.T, np.eye(3), rtol=0, atol=4e-15)
+    # the known ones, and the conventions: w last, +90 deg about z takes x to y
+    s = math.sqrt(0.5)
+    known = quaternions_to_rotations([[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0],
+                                      [0.0, 0.0, s, s]])
+    assert_allclose(known[0], np.eye(3), atol=0)
+    assert_allclose(known[1], np.diag([1.0, -1.0, -1.0]), atol=0)
+    assert_allclose(known[2] @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)
+    assert quaternions_to_rotations(np.zeros((0, 4))).shape == (0, 3, 3)
 
 
 @pytest.mark.parametrize('q, error, match', [
