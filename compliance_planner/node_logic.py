@@ -1139,16 +1139,14 @@ class PlannerCore:
                                      dtype=float).reshape(-1))
             grasp_contacts.append(Contact(f, Pose(contacts.positions[i], R), cfg.contact_model))
         if bounds:
-            if len({b.size for b in bounds}) == 1:  # one contact model: every finger at once
-                H = np.array(bounds)
-                H = np.clip(np.where(np.isnan(H), 0.0, H), 0.0, cfg.spring_max)
-                uppers, lowers = list(H), list(np.minimum(H, cfg.spring_min))
-                capped = (H < cfg.spring_min).any(axis=1).tolist()
-            else:
-                uppers = [np.clip(np.where(np.isnan(b), 0.0, b), 0.0, cfg.spring_max)
-                          for b in bounds]
-                lowers = [np.minimum(hi, cfg.spring_min) for hi in uppers]
-                capped = [bool((hi < cfg.spring_min).any()) for hi in uppers]
+            for (_, f), b in zip(active, bounds):  # one contact model: as many for every finger
+                if b.size != bounds[0].size:
+                    raise ShapeError(f'spring upper bounds of {f}', f'{bounds[0].size} values '
+                                     f'(as {active[0][1]})', f'{b.size} values')
+            H = np.array(bounds)  # every finger at once
+            H = np.clip(np.where(np.isnan(H), 0.0, H), 0.0, cfg.spring_max)
+            uppers, lowers = list(H), list(np.minimum(H, cfg.spring_min))
+            capped = (H < cfg.spring_min).any(axis=1).tolist()
             for (_, f), hi, cap in zip(active, uppers, capped):
                 if cap:
                     notes[f] = (WARN, 'joint limits cap springs below planner.spring_min: '

@@ -840,6 +840,29 @@ def test_a_gain_model_without_limits_is_asked_at_every_plan(params):
     assert np.max(core.last_result.spring_vector) <= 10.0 * (1 + 1e-9)
 
 
+def test_a_gain_model_whose_bounds_differ_in_size_fails_the_plan_naming_the_finger(params):
+    """Spring bounds are one per spring of the contact model: a finger with fewer is named."""
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    model = _LimitlessGains(gains)
+    core = PlannerCore(core.config, hand, model)
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    first = core.step(0.0)
+    assert first is not None
+    inner = model.spring_upper_bounds
+    model.spring_upper_bounds = lambda f, J, R: inner(f, J, R)[:2] if f == 'ring' else (
+        inner(f, J, R))
+    assert core.on_desired(np.asarray(K).reshape(-1) * 1.01, stamp_ns=2, now=0.01)
+    assert core.step(0.01) is None  # nothing published from that plan
+    planner = core.diagnostics(0.01)[0]
+    assert planner.level == ERROR
+    assert 'planning failed: spring upper bounds of ring' in planner.message
+    assert '3 values (as index)' in planner.message and 'got 2 values' in planner.message
+    model.spring_upper_bounds = inner  # the core keeps running and plans again
+    assert core.on_desired(np.asarray(K).reshape(-1) * 1.02, stamp_ns=3, now=0.02)
+    assert core.step(0.02) is not None
+
+
 class _NoTermsGains:
     """HandGains through the protocol's two methods only: the core's per-finger path."""
 
