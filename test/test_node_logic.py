@@ -827,13 +827,19 @@ class _LimitlessGains:
         return self.inner.joint_gains(finger, J, K_f, R)
 
 
-def test_a_gain_model_without_limits_is_asked_at_every_plan(params):
+def _limitless_core(params):
+    """Return (core, its _LimitlessGains model, K) after a first plan of desired_a."""
     core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
     model = _LimitlessGains(gains)
     core = PlannerCore(core.config, hand, model)
     K = desired_a(core, grasp)
     feed(core, grasp, K, 0.0)
     assert core.step(0.0) is not None
+    return core, model, K
+
+
+def test_a_gain_model_without_limits_is_asked_at_every_plan(params):
+    core, model, K = _limitless_core(params)
     model.cap = 10.0
     assert core.on_desired(np.asarray(K).reshape(-1) * 1.01, stamp_ns=2, now=0.01)
     assert core.step(0.01) is not None
@@ -842,13 +848,7 @@ def test_a_gain_model_without_limits_is_asked_at_every_plan(params):
 
 def test_a_gain_model_whose_bounds_differ_in_size_fails_the_plan_naming_the_finger(params):
     """Spring bounds are one per spring of the contact model: a finger with fewer is named."""
-    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
-    model = _LimitlessGains(gains)
-    core = PlannerCore(core.config, hand, model)
-    K = desired_a(core, grasp)
-    feed(core, grasp, K, 0.0)
-    first = core.step(0.0)
-    assert first is not None
+    core, model, K = _limitless_core(params)
     inner = model.spring_upper_bounds
     model.spring_upper_bounds = lambda f, J, R: inner(f, J, R)[:2] if f == 'ring' else (
         inner(f, J, R))
