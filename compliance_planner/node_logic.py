@@ -1838,7 +1838,7 @@ class HandGains:
             for i, (f, J, R, key) in enumerate(group):
                 U_lost = U[i][:, lost[i]] if any_lost[i] else U[i][:, :0]
                 self._cache[f] = (key, self._prepared_entry(f, K_null[i].copy(), upper[i],
-                                                            sv[i].copy(), U_lost, n))
+                                                            sv[i].copy(), U_lost, n, k_max[i]))
 
     def _limit_stacks(self, n: int, fingers: tuple[str, ...]
                       ) -> tuple[FloatArray, FloatArray] | None:
@@ -1864,14 +1864,22 @@ class HandGains:
         return self._stacks[key]
 
     def _prepared_entry(self, finger: str, K_null: FloatArray, upper: FloatArray,
-                        s: FloatArray, U_lost: FloatArray, n: int) -> dict:
-        """Return the cache entry of a finger from its terms (notes, clamp limits)."""
+                        s: FloatArray, U_lost: FloatArray, n: int,
+                        k_max: FloatArray | None = None) -> dict:
+        """
+        Return the cache entry of a finger from its terms (notes, clamp limits).
+
+        :param k_max: the finger's joint_stiffness_max when already read and checked (n,)
+            (:meth:`_limit_stacks`); default read from the limits here.
+        """
         notes = ()
         if U_lost.shape[1] > 0:
             lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
             notes = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
                      + f' m/rad, lost fingertip directions (base frame) {lost}',)
-        k_max = np.asarray(self._limits.joint_stiffness_max[finger], dtype=float).reshape(-1)
+        if k_max is None:
+            k_max = np.asarray(self._limits.joint_stiffness_max[finger],
+                               dtype=float).reshape(-1)
         if k_max.shape != (n,):
             raise ShapeError(f'limits.{finger}.joint_stiffness_max', f'({n},)',
                              str(k_max.shape))
