@@ -29,6 +29,8 @@ setup(
         ('share/' + package_name + '/config/examples', glob('config/examples/*.yaml')),
         ('share/' + package_name + '/config/examples/forward',
          glob('config/examples/forward/*.yaml')),
+        ('share/' + package_name + '/config/examples/allegro',
+         glob('config/examples/allegro/*.yaml')),
         ('share/' + package_name + '/config/presets', glob('config/presets/*.yaml')),
         ('share/' + package_name + '/msg_schemas', glob('msg_schemas/*.msg')),
     ],

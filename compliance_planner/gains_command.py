@@ -24,6 +24,7 @@ from the contacts' ``stiffness``. Pinocchio is imported only when the command ru
 
 from dataclasses import dataclass
 from pathlib import Path
+import sys
 from types import MappingProxyType
 from typing import Mapping, TYPE_CHECKING
 
@@ -271,6 +272,31 @@ def contact_resolver(hand: 'HandModel'):
     return resolve
 
 
+def check_hand_parameters(path: str | Path) -> None:
+    """
+    Check a hand configuration as the node checks its parameter file.
+
+    Every parameter against the node's schema (ranges, types, sizes, the rules between
+    parameters: the node's own messages), and the names the node does not know, which are
+    warned about on stderr (a misspelt name would leave its default in place).
+
+    :param path: the ``ros__parameters`` YAML file.
+    :raises InputError: listing every invalid parameter, named with the file.
+    """
+    import compliance_planner.parameters as prm
+    values = prm.read_parameter_file(path)
+    try:
+        specs = prm.parameter_specs(values.get('hand.fingers') or ())
+    except InputError as exc:
+        raise InputError(str(path), str(exc)) from None
+    reasons = prm.validate_parameters(prm.with_defaults(values, specs), specs)
+    if reasons:
+        raise InputError(str(path), '; '.join(reasons))
+    warning = prm.unknown_parameters_warning(values, specs)
+    if warning:
+        print(f'compliance-planner: warning: {path}: {warning}', file=sys.stderr)
+
+
 def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str | Path):
     """
     Load a hand at given joint positions and a grasp file whose contacts may sit on its fingers.
@@ -282,6 +308,7 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
     """
     from compliance_planner.finger_kinematics import load_hand
     from compliance_planner.grasp_file import load_grasp
+    check_hand_parameters(hand_path)
     hand = load_hand(hand_path)
     q = hand.configuration(load_joint_positions(q_path))
     hand.update(q)
@@ -300,7 +327,12 @@ def _cmd_gains(args) -> int:
             print(format_plan(result.plan))
             print()
         print(_format_gains(result))
-    if result.plan is not None and not result.plan.feasible:
+    beyond = [f for f, ok in result.within_limits.items() if not ok]
+    for f in beyond:  # fixed springs: a plan keeps within the limits by its spring bounds
+        print(f'compliance-planner: the joint stiffness of {f} exceeds '
+              f'limits.{f}.joint_stiffness_max (its diagonal gains are clipped to it)',
+              file=sys.stderr)
+    if beyond or (result.plan is not None and not result.plan.feasible):
         return EXIT_INFEASIBLE
     return EXIT_OK
 
@@ -309,16 +341,17 @@ def add_parser(subparsers) -> None:
     """
     Register ``gains`` on the ``compliance-planner`` subparsers.
 
-    Exit status: 0 ok, 1 plan infeasible (gains of the nearest plan are printed), 2 bad input
-    (``EXIT_BAD_INPUT``, from the command's error handler).
+    Exit status: 0 ok, 1 plan infeasible (gains of the nearest plan are printed) or a finger's
+    joint stiffness beyond its limits (fixed springs), 2 bad input (``EXIT_BAD_INPUT``, from
+    the command's error handler).
 
     :param subparsers: the object returned by ``ArgumentParser.add_subparsers``.
     """
     p = subparsers.add_parser(
         'gains', help='joint stiffness K_theta = J^T K_f J per finger, and diagonal gains',
         description='Joint gains per finger from the planned (or fixed) fingertip springs. '
-                    f'Exit status: {EXIT_OK} ok, {EXIT_INFEASIBLE} infeasible plan, '
-                    f'{EXIT_BAD_INPUT} bad input.')
+                    f'Exit status: {EXIT_OK} ok, {EXIT_INFEASIBLE} infeasible plan or joint '
+                    f'stiffness beyond the limits (fixed springs), {EXIT_BAD_INPUT} bad input.')
     p.add_argument('file', help="grasp file (YAML), positions in the hand's base frame")
     p.add_argument('--hand', required=True,
                    help='hand configuration (ros__parameters YAML, e.g. '

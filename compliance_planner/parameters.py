@@ -33,9 +33,10 @@ none, ``"one"`` also allows a single value for every joint), ``fixed_size_or_emp
 """
 
 from dataclasses import dataclass
+import difflib
 import math
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from compliance_planner.errors import InputError
 from compliance_planner.node_logic import CoreConfig, STALE_ACTIONS, WATCHABLE_INPUTS
@@ -298,7 +299,79 @@ def validate_parameters(values: Mapping[str, Any], specs: Mapping[str, Parameter
         reason = validate_value(spec, values[name], values.get)
         if reason:
             reasons.append(reason)
+    if not reasons:
+        reasons += cross_check(values)
     return reasons
+
+
+def cross_check(values: Mapping[str, Any]) -> list[str]:
+    """
+    Return why valid parameter values do not go together (rules between parameters).
+
+    ``planner.spring_min <= planner.spring_max``: checked at start, by the offline tools and
+    by the node's on-set callback alike.
+
+    :param values: name -> value, each valid on its own (defaults filled in).
+    """
+    lo, hi = values.get('planner.spring_min'), values.get('planner.spring_max')
+    if isinstance(lo, float) and isinstance(hi, float) and lo > hi:
+        return [f"parameter 'planner.spring_min' must be <= planner.spring_max ({hi:g}); "
+                f'got {lo:g}']
+    return []
+
+
+#: Parameters that rclpy declares on every node (they are no typo in a parameter file).
+RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+def unknown_parameters(names: Iterable[str], specs: Mapping[str, ParameterSpec]) -> list[str]:
+    """
+    Return the names that are no parameter of the node, each with the closest known name.
+
+    rclpy ignores a parameter file's values for parameters the node does not declare, so a
+    misspelt name silently leaves the default in place: the node warns about these at start
+    and the offline tools on stderr. rclpy's own parameters (:data:`RCLPY_PARAMETERS`,
+    ``qos_overrides.*``) are known.
+
+    :param names: the names a parameter file (or ``-p``) sets.
+    :param specs: the node's parameters (:func:`parameter_specs` of its fingers).
+    :return: e.g. ``["'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)"]``,
+        sorted by name.
+    """
+    out = []
+    for name in sorted(set(names)):
+        if name in specs or name in RCLPY_PARAMETERS or name.startswith('qos_overrides.'):
+            continue
+        close = difflib.get_close_matches(name, list(specs), n=1, cutoff=0.75)
+        out.append(f'{name!r}' + (f' (did you mean {close[0]!r}?)' if close else ''))
+    return out
+
+
+def unknown_parameters_warning(names: Iterable[str], specs: Mapping[str, ParameterSpec]
+                               ) -> str | None:
+    """Return the warning for :func:`unknown_parameters` of names, or None when all are known."""
+    unknown = unknown_parameters(names, specs)
+    if not unknown:
+        return None
+    return ('unknown parameters, ignored (their defaults are used): ' + ', '.join(unknown))
+
+
+def parameter_file_warning(path: str | Path, *, node_name: str = NODE_NAME) -> str | None:
+    """
+    Return :func:`unknown_parameters_warning` of a parameter file, or None.
+
+    None as well when the file cannot be read or names no valid finger list: the tool that
+    reads it then says why.
+
+    :param path: the ``ros__parameters`` YAML file.
+    :param node_name: the node key.
+    """
+    try:
+        values = read_parameter_file(path, node_name=node_name)
+        specs = parameter_specs(values.get('hand.fingers') or ())
+    except InputError:
+        return None
+    return unknown_parameters_warning(values, specs)
 
 
 def with_defaults(values: Mapping[str, Any], specs: Mapping[str, ParameterSpec]

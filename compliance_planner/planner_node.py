@@ -26,6 +26,7 @@ import json
 import os
 import sys
 import time
+from typing import Sequence
 
 from compliance_planner.adapters import FingerCommand, make_adapters
 import compliance_planner.cdr as cdr
@@ -41,8 +42,8 @@ from compliance_planner.node_logic import (
 from compliance_planner.node_process import loopback_env
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import (
-    build_core, core_config, descriptor_fields, NODE_NAME, parameter_specs, ParameterSpec,
-    timer_period_s, validate_value, with_defaults,
+    build_core, core_config, cross_check, descriptor_fields, NODE_NAME, parameter_specs,
+    ParameterSpec, timer_period_s, unknown_parameters_warning, validate_value, with_defaults,
 )
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
@@ -172,6 +173,9 @@ class CompliancePlannerNode(Node):
         for spec in self._specs.values():
             if spec.name != 'hand.fingers':
                 self._declare(spec)
+        warning = unknown_parameters_warning(self._parameter_overrides, self._specs)
+        if warning:  # rclpy ignores them: a misspelt name would leave its default in place
+            self.get_logger().warning(warning)
         values = self._values()
         core, self._hand, self._gains = build_core(values)
         self._core: PlannerCore = core
@@ -283,12 +287,9 @@ class CompliancePlannerNode(Node):
             gain_limits(proposed, self._hand.joint_torque_max)
         except (CompliancePlannerError, ValueError, KeyError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if proposed['planner.spring_min'] > proposed['planner.spring_max']:
-            return SetParametersResult(
-                successful=False,
-                reason=(f"parameter 'planner.spring_min' must be <= planner.spring_max "
-                        f"({proposed['planner.spring_max']:g}); got "
-                        f"{proposed['planner.spring_min']:g}"))
+        reasons = cross_check(proposed)
+        if reasons:
+            return SetParametersResult(successful=False, reason='; '.join(reasons))
         return SetParametersResult(successful=True)
 
     def _post_set_parameters(self, params: list[Parameter]) -> None:
@@ -650,6 +651,19 @@ def spin(executor, context=None, *, period: float = 0.1) -> None:
             break
 
 
+def _params_file_problem(argv: Sequence[str]) -> str | None:
+    """Return why a ``--params-file`` of the command line cannot be read, or None."""
+    for flag, path in zip(argv, list(argv[1:]) + [None]):
+        if flag == '--params-file':
+            if path is None:
+                return '--params-file needs a path'
+            if not os.path.isfile(path):
+                return f'cannot read the parameter file {path}: no such file'
+            if not os.access(path, os.R_OK):
+                return f'cannot read the parameter file {path}: permission denied'
+    return None
+
+
 def main(args: list[str] | None = None) -> int:
     """
     Run the node until shutdown (the ``compliance_planner_node`` console script).
@@ -661,6 +675,10 @@ def main(args: list[str] | None = None) -> int:
     # the loopback plus shared-memory profile are defaults, never overrides (README)
     loopback_env(env=os.environ, keep_existing=True)
     argv = sys.argv if args is None else args
+    problem = _params_file_problem(argv)
+    if problem:  # rclpy's own error is a traceback quoting its C parser
+        print(f'compliance_planner_node: {problem}', file=sys.stderr)
+        return 1
     if any(a in ('-h', '--help') for a in remove_ros_args(list(argv))[1:]):
         print(f'usage: {USAGE}\n\n{HELP}')
         return 0

@@ -785,6 +785,10 @@ def _cmd_replay(args) -> int:
     if args.params is None:
         from compliance_planner.demo import default_config
         args.params = str(default_config())
+    from compliance_planner.parameters import parameter_file_warning
+    warning = parameter_file_warning(args.params, node_name=args.node_name)
+    if warning:
+        print(f'compliance-planner: warning: {args.params}: {warning}', file=sys.stderr)
     if args.live:
         try:
             from compliance_planner.replay_live import replay_live

@@ -191,6 +191,81 @@ def test_bad_input_exits_2(tmp_path, capsys, hand, case, message):
     assert message in err
 
 
+def test_bundled_allegro_example_runs_as_the_readme_says(capsys):
+    # README and docs/hands.md: the one `gains` example a new user can run as written
+    ex = ROOT / 'config' / 'examples' / 'allegro'
+    rc, out, err = run(capsys, str(ex / 'tip_grasp.yaml'), '--hand', HAND,
+                       '--joint-positions', str(ex / 'tip_grasp_q.yaml'), '--json')
+    assert rc == EXIT_OK, err
+    data = json.loads(out)
+    assert data['feasible'] and data['springs_source'] == 'plan'
+    assert set(data['fingers']) == {'index', 'middle', 'ring', 'thumb'}
+    assert all(entry['within_limits'] for entry in data['fingers'].values())
+    assert_allclose(np.array(data['achieved_stiffness'])[:3, :3], 300.0 * np.eye(3), atol=1e-6)
+    # the contacts sit at the tip links' origins at that posture (how the file was made)
+    hand = load_hand(HAND)
+    q = yaml.safe_load((ex / 'tip_grasp_q.yaml').read_text())
+    hand.update(hand.configuration(q))
+    g = yaml.safe_load((ex / 'tip_grasp.yaml').read_text())
+    for c in g['contacts']:
+        assert_allclose(c['position'], hand.tip_position(c['name']), atol=1e-6)
+
+
+def test_fixed_springs_beyond_the_joint_limits_exit_1_naming_the_finger(
+        tmp_path, capsys, hand):
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[5000.0, 5000.0, 5000.0])
+    rc, out, err = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file,
+                       '--json')
+    data = json.loads(out)  # still printed in full
+    assert not data['fingers']['index']['within_limits']
+    assert rc == 1
+    assert 'joint stiffness of index exceeds limits.index.joint_stiffness_max' in err
+    # within the limits: 0, and nothing on stderr
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[50.0, 50.0, 50.0])
+    rc, _, err = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file)
+    assert rc == EXIT_OK and not err
+
+
+def _hand_file(tmp_path, edit) -> str:
+    cfg = yaml.safe_load(Path(HAND).read_text())
+    params = cfg['compliance_planner']['ros__parameters']
+    params['hand']['urdf_path'] = str(load_hand(HAND).config.urdf_path)
+    edit(params)
+    path = tmp_path / 'hand.yaml'
+    path.write_text(yaml.safe_dump(cfg))
+    return str(path)
+
+
+def test_hand_file_is_checked_as_the_node_checks_it(tmp_path, capsys, hand):
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0])
+
+    def deflection(p):  # the node rejects it (range (0, 1] m) at start
+        p['limits']['max_deflection'] = 5.0
+
+    def springs(p):
+        p['planner']['spring_min'] = 3000.0
+
+    for edit, words in ((deflection, ('limits.max_deflection', 'must be <= 1', 'got 5')),
+                        (springs, ('planner.spring_min', 'must be <= planner.spring_max'))):
+        hand_file = _hand_file(tmp_path, edit)
+        rc, _, err = run(capsys, grasp_file, '--hand', hand_file, '--joint-positions', q_file)
+        assert rc == EXIT_BAD_INPUT, err
+        assert hand_file in err and all(w in err for w in words), err
+
+
+def test_misspelt_hand_parameter_is_warned_about(tmp_path, capsys, hand):
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0])
+
+    def typo(p):
+        p['gains']['null_space_stifness'] = p['gains'].pop('null_space_stiffness')
+
+    hand_file = _hand_file(tmp_path, typo)
+    rc, _, err = run(capsys, grasp_file, '--hand', hand_file, '--joint-positions', q_file)
+    assert rc == EXIT_OK
+    assert ('unknown parameters, ignored (their defaults are used): '
+            "'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)") in err
+
+
 def test_allegro_limits_leave_room_for_150_n_per_m(hand, rng):
     # ordinary postures: the middle 60 % of every joint's range; any contact orientation
     m = hand._model

@@ -269,3 +269,42 @@ def test_help_and_missing_parameter_file(ros_domain_id):
         assert 'Traceback' not in bad.stderr + bad.stdout, bad.stderr
         assert 'compliance_planner_node: invalid parameter' in bad.stderr
         assert all(w in bad.stderr for w in words), bad.stderr
+    # a parameter file that is not there, and valid values that do not go together
+    command = node_command()
+    missing = subprocess.run([*command[:-1], str(ROOT / 'config' / 'allegro_rigth.yaml')],
+                             env=env, cwd=str(ROOT), capture_output=True, text=True, timeout=60)
+    assert missing.returncode == 1
+    assert missing.stderr.strip() == ('compliance_planner_node: cannot read the parameter file '
+                                      f"{ROOT / 'config' / 'allegro_rigth.yaml'}: no such file")
+    crossed = subprocess.run([*command, '-p', 'planner.spring_min:=2500.0'], env=env,
+                             cwd=str(ROOT), capture_output=True, text=True, timeout=60)
+    assert crossed.returncode == 1
+    assert 'Traceback' not in crossed.stderr + crossed.stdout, crossed.stderr
+    assert ("parameter 'planner.spring_min' must be <= planner.spring_max (2000); got 2500"
+            in crossed.stderr), crossed.stderr
+
+
+def test_misspelt_parameter_is_warned_about_at_start(ros_domain_id):
+    """A misspelt name is ignored by rclpy (undeclared): the node warns about it."""
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    proc = subprocess.Popen([*node_command(), '-p', 'gains.null_space_stifness:=0.1'], env=env,
+                            cwd=str(ROOT), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    lines = []
+    try:
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if 'planning for fingers' in line:
+                break
+    finally:
+        stop_process(proc)
+    text = ''.join(lines)
+    assert 'planning for fingers' in text, text  # it starts all the same
+    assert ('[WARN]' in text and 'unknown parameters, ignored (their defaults are used): '
+            "'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)"
+            in text), text

@@ -155,3 +155,37 @@ def test_parameters_of_the_wrong_kind_are_reasons_not_exceptions():
     values['hand.index.joints'] = 5  # not a list: its own type check says so, no TypeError
     reasons = validate_parameters(values, parameter_specs(values['hand.fingers']))
     assert any("'hand.index.joints'" in r for r in reasons), reasons
+
+
+def test_spring_min_above_spring_max_is_rejected_wherever_the_file_is_read(specs, values):
+    from compliance_planner.errors import InputError
+    from compliance_planner.parameters import build_core, cross_check
+    assert validate_parameters(values, specs) == []
+    bad = dict(values, **{'planner.spring_min': 2500.0, 'planner.spring_max': 2000.0})
+    expected = ("parameter 'planner.spring_min' must be <= planner.spring_max (2000); "
+                'got 2500')
+    assert cross_check(bad) == [expected]
+    assert validate_parameters(bad, specs) == [expected]
+    # the start of the node, the offline replay and the demo build the core through this
+    with pytest.raises(InputError, match=re.escape(expected)):
+        build_core(bad)
+    assert cross_check(dict(bad, **{'planner.spring_min': 2000.0})) == []  # equal is fine
+
+
+def test_unknown_parameters_are_named_with_the_closest_known_name(specs, tmp_path):
+    from compliance_planner.parameters import (
+        parameter_file_warning, unknown_parameters, unknown_parameters_warning,
+    )
+    names = ['gains.null_space_stifness', 'use_sim_time', 'planner.spring_max',
+             'qos_overrides./parameter_events.publisher.depth', 'completely.else']
+    assert unknown_parameters(names, specs) == [
+        "'completely.else'",
+        "'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)"]
+    assert unknown_parameters_warning(['planner.spring_max', 'use_sim_time'], specs) is None
+    assert parameter_file_warning(CONFIG) is None  # the bundled file has no stray names
+    typo = tmp_path / 'typo.yaml'
+    typo.write_text(CONFIG.read_text().replace('null_space_stiffness:', 'null_space_stifness:'))
+    assert parameter_file_warning(typo) == (
+        'unknown parameters, ignored (their defaults are used): '
+        "'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)")
+    assert parameter_file_warning(tmp_path / 'missing.yaml') is None  # the reader says why
