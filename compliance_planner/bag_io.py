@@ -1210,7 +1210,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         for path in write_schema_files(args.out_dir):
             print(path)
         return 0
-    for info in list_topics(args.bag):
+    try:
+        topics = list_topics(args.bag)
+    except (BagError, OSError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        print(f'{parser.prog}: error: {args.bag}: {reason}', file=sys.stderr)
+        return 2
+    for info in topics:
         print(f'{info.topic:<48} {info.schema_name:<40} {info.message_count:>8}')
     return 0
 

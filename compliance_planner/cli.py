@@ -21,6 +21,7 @@ Exit status: 0 ok, 1 infeasible (the nearest plan is still printed), 2 bad input
 import argparse
 import json
 import math
+import os
 import sys
 from typing import Sequence
 
@@ -30,6 +31,8 @@ import numpy as np
 EXIT_OK = 0
 EXIT_INFEASIBLE = 1
 EXIT_BAD_INPUT = 2
+#: Exit status when stdout's reader went away (``| head``), as 128 + SIGPIPE in a shell.
+EXIT_PIPE_CLOSED = 141
 #: Most points ``scan --line`` evaluates (each is a plan).
 MAX_SCAN_STEPS = 100_000
 
@@ -279,6 +282,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CompliancePlannerError as exc:
         print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # e.g. `| head`: the reader is gone, nothing to report to it
+        # Python would complain again when it flushes stdout at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_PIPE_CLOSED
 
 
 if __name__ == '__main__':

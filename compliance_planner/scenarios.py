@@ -45,6 +45,7 @@ import sys
 from typing import Any, Callable, Iterator, Sequence
 
 import compliance_planner.bag_io as bag_io
+from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.spatial import FloatArray, rotation_to_quaternion
 import numpy as np
 
@@ -343,16 +344,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Generate scenario bags; with the default --with-outputs, add the planner's outputs."""
     parser = argparse.ArgumentParser(prog='python -m compliance_planner.scenarios',
                                      description='Generate the deterministic scenario bags.')
-    parser.add_argument('--params', default='config/allegro_right.yaml',
-                        help='ros__parameters file of the hand and planner')
+    parser.add_argument('--params', default=None,
+                        help='ros__parameters file of the hand and planner (default the '
+                             "bundled config/allegro_right.yaml, the repo's or the installed "
+                             'copy)')
     parser.add_argument('--out', default='test/data', help='output folder')
     parser.add_argument('names', nargs='*', default=list(COMMITTED),
                         help=f'scenarios (default the committed ones); known: '
                              f'{", ".join(SCENARIOS)}')
     parser.add_argument('--inputs-only', action='store_true',
                         help='write only the inputs (no offline replay)')
-    parser.add_argument('--duration-ms', type=int, default=None)
+    parser.add_argument('--duration-ms', type=int, default=None,
+                        help="length of each scenario, ms (default the scenario's own)")
     args = parser.parse_args(argv)
+    if args.params is None:
+        from compliance_planner.demo import default_config
+        args.params = str(default_config())
+    try:
+        return _generate_bags(args)
+    except CompliancePlannerError as exc:
+        print(f'{parser.prog}: error: {exc}', file=sys.stderr)
+        return 2
+
+
+def _generate_bags(args: argparse.Namespace) -> int:
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in args.names:

@@ -182,6 +182,48 @@ def test_command_runs_as_a_module(tmp_path):
     assert json.loads(proc.stdout)['feasible'] is False
 
 
+def test_output_to_a_closed_pipe_is_not_a_traceback(tmp_path):
+    # `compliance-planner plan FILE | head`: the reader gone before the first line
+    import os
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run([sys.executable, '-m', 'compliance_planner.cli', 'plan',
+                               write_grasp(tmp_path, feasible_target())], stdout=write_end,
+                              stderr=subprocess.PIPE, text=True, timeout=60,
+                              cwd=Path(__file__).resolve().parent.parent)
+    finally:
+        os.close(write_end)
+    assert proc.returncode == cli.EXIT_PIPE_CLOSED
+    assert proc.stderr == ''
+
+
+def test_module_tools_report_bad_input_in_one_line(tmp_path, capsys):
+    import compliance_planner.bag_io as bag_io
+    import compliance_planner.scenarios as scenarios
+    not_a_bag = tmp_path / 'notes.txt'
+    not_a_bag.write_text('# not a bag\n' * 10)
+    for argv, words in ((['info', str(tmp_path / 'missing.mcap')], 'No such file'),
+                        (['info', str(not_a_bag)], 'does not parse')):
+        assert bag_io.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith('python -m compliance_planner.bag_io: error: ' + argv[1])
+        assert words in err and err.count('\n') == 1
+    assert scenarios.main(['--out', str(tmp_path), 'bogus']) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('python -m compliance_planner.scenarios: error: scenario: '
+                          "unknown 'bogus'")
+
+
+def test_scenarios_default_parameter_file_does_not_depend_on_the_working_directory(
+        tmp_path, monkeypatch, capsys):
+    import compliance_planner.scenarios as scenarios
+    monkeypatch.chdir(tmp_path)  # no config/ here
+    assert scenarios.main(['--out', str(tmp_path / 'bags'), '--inputs-only',
+                           '--duration-ms', '20', 'sphere_grasp']) == 0
+    assert (tmp_path / 'bags' / 'sphere_grasp.mcap').stat().st_size > 0
+
+
 @pytest.mark.parametrize('args, field', [
     (['--point', '0', '0'], '--point'),  # 2 values for a spatial grasp
     (['--line', '0', '0', '0', '1'], '--line'),  # 4 values instead of 6
