@@ -228,17 +228,32 @@ def build_parser() -> argparse.ArgumentParser:
         prog='compliance-planner',
         description='Plan fingertip springs for a desired operational stiffness (offline).')
     sub = parser.add_subparsers(dest='command', required=True)
-    p = sub.add_parser('analyze', help="B, its sign pattern and each element's class")
-    p.add_argument('file', help='grasp file (YAML)')
-    p.add_argument('--json', action='store_true', help='print one JSON object')
+    grasp_help = 'grasp file (YAML; README "Grasp files")'
+    json_help = 'print one JSON object'
+    bad = f'{EXIT_BAD_INPUT} bad input (the file, field and problem on stderr).'
+    p = sub.add_parser(
+        'analyze', help="B, its sign pattern and each element's class",
+        description="B of eq. 10, its sign pattern and each element's class (free, positive, "
+                    f'negative, zero). Exit status: {EXIT_OK} ok, {bad}')
+    p.add_argument('file', help=grasp_help)
+    p.add_argument('--json', action='store_true', help=json_help)
     p.set_defaults(func=_cmd_analyze)
-    p = sub.add_parser('forward', help="K_o from the contacts' springs and forces")
-    p.add_argument('file')
-    p.add_argument('--json', action='store_true')
+    p = sub.add_parser(
+        'forward', help="K_o from the contacts' springs and forces",
+        description="K_o = G^T K_f G (eq. 5) of the contacts' springs, plus the geometric "
+                    'term of their forces (eq. 4). Exit status: '
+                    f'{EXIT_OK} ok, {bad}')
+    p.add_argument('file', help=grasp_help + ', every contact with its stiffness')
+    p.add_argument('--json', action='store_true', help=json_help)
     p.set_defaults(func=_cmd_forward)
-    p = sub.add_parser('plan', help='springs for the desired stiffness')
-    p.add_argument('file')
-    p.add_argument('--json', action='store_true')
+    p = sub.add_parser(
+        'plan', help='springs for the desired stiffness',
+        description='Springs K_ff >= 0 (within their bounds) for the desired K_o (eq. 10); '
+                    'when it cannot be reached, the nearest plan and the elements that miss '
+                    f'it, each with the reason. Exit status: {EXIT_OK} feasible, '
+                    f'{EXIT_INFEASIBLE} infeasible (the nearest plan is still printed), {bad}')
+    p.add_argument('file', help=grasp_help + ', with desired_stiffness')
+    p.add_argument('--json', action='store_true', help=json_help)
     p.add_argument('--ranges', action='store_true', help="each element's achievable range")
     p.add_argument('--hand', help='hand configuration (ros__parameters YAML): contacts may be '
                                   'given as {finger, link_offset, normal}; its limits bound '
@@ -246,15 +261,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--joint-positions', metavar='Q_FILE',
                    help='YAML or JSON mapping joint name to radians (with --hand)')
     p.set_defaults(func=_cmd_plan)
-    p = sub.add_parser('scan', help='which compliance centres make the desired K_o plannable')
-    p.add_argument('file')
+    p = sub.add_parser(
+        'scan', help='which compliance centres make the desired K_o plannable',
+        description='Plan the desired K_o about each candidate compliance centre (the '
+                    f"grasp's contacts fixed). Exit status: {EXIT_OK} when at least one "
+                    f'candidate is feasible, {EXIT_INFEASIBLE} when none is, {bad}')
+    p.add_argument('file', help=grasp_help + ', with desired_stiffness')
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument('--line', nargs='+', type=float, metavar='V',
                        help='start and end position (2 x 3 values; planar 2 x 2)')
     group.add_argument('--point', nargs='+', type=float, metavar='V', action='extend',
                        help='candidate positions, 3 values each (planar 2)')
     p.add_argument('--steps', type=int, default=11, help='points along --line')
-    p.add_argument('--json', action='store_true')
+    p.add_argument('--json', action='store_true', help=json_help)
     p.set_defaults(func=_cmd_scan)
     _add_extensions(sub)
     return parser

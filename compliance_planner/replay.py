@@ -817,10 +817,12 @@ def _cmd_replay(args) -> int:
               f'{args.tolerance:g}', file=sys.stderr)
         if any(m.endswith(' produced') for m in summary.mismatches):
             print('compliance-planner: some topics have more or fewer outputs than recorded: '
-                  "outputs a node recorded on the wall clock follow its timers' wake-ups and "
-                  'latest-only coalescing, which a replay on the bag clock does not repeat; '
-                  'they compare message by message when recorded on the bag clock '
-                  '(replay --live --clock, or the offline replay itself)', file=sys.stderr)
+                  'either the bag was recorded with other parameters than --params (rates, '
+                  "timeouts, publish mode: replay with the recording's own), or a node "
+                  "recorded it on the wall clock, where its timers' wake-ups and latest-only "
+                  'coalescing are not repeated by a replay on the bag clock; such outputs '
+                  'compare message by message when recorded on the bag clock (replay --live '
+                  '--clock, or the offline replay itself)', file=sys.stderr)
         return EXIT_INFEASIBLE
     return EXIT_OK
 
@@ -834,7 +836,9 @@ REPLAY_DESCRIPTION = (
     'node publishes: finger stiffness, joint gains and damping, ~/achieved_stiffness, '
     '~/markers and /diagnostics (adapters are not run offline). --live instead publishes the '
     'inputs to a running node over loopback DDS and records what it publishes. Both print a '
-    'summary, and the largest deviation from the outputs IN.mcap already holds.')
+    'summary, and the largest deviation from the outputs IN.mcap already holds. Exit status: '
+    '0 ok, 1 outputs that deviate from the recorded ones by more than --tolerance (or more or '
+    'fewer of them), 2 bad input.')
 
 
 def add_parser(subparsers) -> None:

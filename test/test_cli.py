@@ -285,3 +285,13 @@ def test_grasps_too_large_to_plan_or_draw_exit_2(tmp_path, capsys, monkeypatch, 
     monkeypatch.chdir(tmp_path)
     assert cli.main([command[0], str(path), *command[1:]]) == cli.EXIT_BAD_INPUT
     assert expected in capsys.readouterr().err
+
+
+def test_every_subcommand_documents_its_arguments_and_exit_status():
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == 'command')
+    assert {'analyze', 'forward', 'plan', 'scan', 'gains', 'report', 'replay'} <= set(sub.choices)
+    for name, p in sub.choices.items():
+        assert 'Exit status' in (p.description or ''), name
+        for action in p._actions:
+            assert action.help, f'{name} {action.dest}'

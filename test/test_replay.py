@@ -152,6 +152,7 @@ def test_outputs_missing_from_a_recording_exit_1_and_say_why(tmp_path, capsys):
     assert 'outputs deviate from the recorded ones' in captured.err
     assert 'more or fewer outputs than recorded' in captured.err
     assert 'bag clock' in captured.err
+    assert 'other parameters than --params' in captured.err
 
 
 def test_replay_command(tmp_path, capsys):
