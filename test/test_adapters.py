@@ -19,6 +19,7 @@ import time
 
 from compliance_planner.adapters import (
     adapter_names, allegro_digits, FingerCommand, joint_bounds_from_parameters, JointMap,
+    WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.finger_kinematics import flatten_parameters
@@ -152,6 +153,7 @@ def test_ros2_control_whole_hand_in_the_controller_order(ros):
     controller = make_node('stand_in_controller')
     got = _recorder(controller, 'joint_gain_controller/commands')
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    assert adapter.status().message == WAITING  # nothing published yet: not 'gains published'
     assert _spin_until(ex, lambda: planner.count_subscribers('joint_gain_controller/commands'))
     gains = {'index': 3.0, 'middle': 4.0, 'ring': 5.0, 'thumb': 6.0}
     cmds = [_command(f, k, 0.02) for f, k in gains.items()]
@@ -167,6 +169,7 @@ def test_ros2_control_whole_hand_in_the_controller_order(ros):
     assert_allclose(last[0::2], 2.0 * np.repeat([6.0, 3.0, 4.0, 5.0], 4))
     assert_allclose(last[1::2], 0.02)
     assert adapter.status().level == 0
+    assert adapter.status().message == 'gains published'
     adapter.close()
 
 
@@ -397,6 +400,7 @@ def test_cartesian_rotates_into_the_controller_frame(ros, fmt):
     Rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
     adapter = CartesianAdapter(planner, values, FINGERS, frame_rotation=lambda f: Rz)
     assert adapter.frame == 'link_3.0_tip'
+    assert adapter.status().message == WAITING
     assert _spin_until(ex, lambda: planner.count_subscribers(
         'index_cartesian_impedance/damping'))
     K_f = np.diag([100.0, 200.0, 300.0])
@@ -416,6 +420,7 @@ def test_cartesian_rotates_into_the_controller_frame(ros, fmt):
         assert_allclose(got_k[-1], [200.0, 100.0, 300.0, 0.3, 0.3, 0.3])
         assert_allclose(got_d[-1], [2.0, 1.0, 3.0, 0.0, 0.0, 0.0])
         assert any(k.startswith('diagonal error') for k, _ in adapter.status().values)
+    assert adapter.status().message == 'gains published'
     assert_allclose(got_k[0][:1], 0.0)  # first message: the initial (in force) gains
     adapter.close()
 

@@ -91,6 +91,10 @@ class FingerCommand:
             fingertip_damping=np.asarray(damping.fingertip_damping, dtype=float))
 
 
+#: An adapter's status before it has sent any gains (no plan yet, or none for its fingers).
+WAITING = 'waiting for the first plan (no gains sent yet)'
+
+
 @dataclass(frozen=True)
 class AdapterStatus:
     """
@@ -348,4 +352,4 @@ def make_adapters(node, values: Mapping[str, object], fingers: Mapping[str, Sequ
 
 __all__ = ['ADAPTER_NAMES', 'Adapter', 'adapter_names', 'AdapterStatus', 'allegro_digits',
            'FingerCommand', 'FingerRamps', 'joint_bounds_from_parameters', 'JointMap',
-           'make_adapters', 'now_seconds']
+           'make_adapters', 'now_seconds', 'WAITING']

@@ -39,7 +39,7 @@ from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, allegro_digits, FingerCommand, FingerRamps, joint_bounds_from_parameters,
-    JointMap, now_seconds,
+    JointMap, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -276,6 +276,8 @@ class AllegroRos2Adapter:
             return AdapterStatus(self.name, 1, self._state, values)
         if self._ramps.ramping:
             return AdapterStatus(self.name, 0, 'ramping towards the planned gains', values)
+        if not self._accepted:
+            return AdapterStatus(self.name, 0, WAITING, values)
         return AdapterStatus(self.name, 0, 'gains set', values)
 
     def close(self) -> None:

@@ -42,7 +42,7 @@ Parameters (``output.cartesian.*``):
 from typing import Callable, Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, FingerCommand, FingerRamps, now_seconds,
+    AdapterStatus, FingerCommand, FingerRamps, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.gain_safety import GainBounds
@@ -199,7 +199,8 @@ class CartesianAdapter:
                   ('messages published', str(self._published))]
         values += [(f'diagonal error {f}', f'{100 * e:.1f} %')
                    for f, e in self._diagonal_error.items()]
-        msg = 'ramping towards the planned gains' if self._ramps.ramping else 'gains published'
+        msg = ('ramping towards the planned gains' if self._ramps.ramping
+               else 'gains published' if self._published else WAITING)
         return AdapterStatus(self.name, 0, msg, tuple(values))
 
     def close(self) -> None:

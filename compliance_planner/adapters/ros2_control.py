@@ -39,7 +39,7 @@ from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, FingerCommand, FingerRamps, joint_bounds_from_parameters, JointMap,
-    now_seconds,
+    now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -227,6 +227,8 @@ class Ros2ControlAdapter:
             return AdapterStatus(self.name, 2, self._error, values)
         if self._ramps.ramping:
             return AdapterStatus(self.name, 0, 'ramping towards the planned gains', values)
+        if not self._published:
+            return AdapterStatus(self.name, 0, WAITING, values)
         return AdapterStatus(self.name, 0, 'gains published', values)
 
     def close(self) -> None:
