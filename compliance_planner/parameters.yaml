@@ -109,7 +109,7 @@ compliance_planner:
     __map_hand.fingers:
       joint_stiffness_max:
         type: double_array
-        description: "Per-joint stiffness limit of the finger, joint order, N*m/rad."
+        description: "Per-joint stiffness limit of the finger, joint order, N*m/rad; each > 0."
         validation:
           same_size_as<>: ["joints"]
           lower_element_bounds<>: [0.0]
