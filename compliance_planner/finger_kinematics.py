@@ -388,6 +388,11 @@ class _Finger:
     effort_limit: FloatArray
 
 
+#: How far outside its URDF range (a fraction of the range) a joint position is named by
+#: :meth:`HandModel.joint_limit_violations`: encoders read a little beyond the limits.
+JOINT_LIMIT_MARGIN = 0.05
+
+
 class HandModel:
     """
     A hand's kinematic model (Pinocchio, no geometry) checked against its configuration.
@@ -418,6 +423,7 @@ class HandModel:
         self._base_id = self._frame_id(config.base_frame, 'base frame')
         self._q = pin.neutral(model)
         self._joint_slots: dict[str, tuple[int, int, int]] | None = None  # see configuration
+        self._limit_checks: list | None = None  # see joint_limit_violations
         self._neutral: FloatArray | None = None
         self._hessians_ready = False
         self._inertia = None
@@ -628,6 +634,43 @@ class HandModel:
                 raise InputError('joint_positions', f'no position for finger joints: '
                                                     f'{", ".join(missing)}')
         return q
+
+    def joint_limit_violations(self, q: FloatArray | None = None) -> list[str]:
+        """
+        Return the finger joints of q outside their URDF position range, as sentences.
+
+        A joint more than :data:`JOINT_LIMIT_MARGIN` of its range outside ``[lower, upper]``
+        is named with its value and range (e.g. positions given in degrees). Joints without a
+        finite range (continuous) are never named. Nothing here rejects the posture: the
+        kinematics at q are still well defined.
+
+        :param q: configuration, shape (nq,); default the last :meth:`update`'s.
+        :return: e.g. ``['joint_15.0 = 40 rad is outside its URDF range [-0.162, 1.719] rad
+            (radians expected)']``, in finger order; empty when every joint is in range.
+        """
+        checks = self._limit_checks
+        if checks is None:  # (name, idx_q, lower, upper, margin, unit) of each finger joint
+            model = self._model
+            checks = []
+            for f in self._config.fingers:
+                for j, jid in zip(f.joints, self._fingers[f.name].joint_ids):
+                    joint = model.joints[jid]
+                    lo = float(model.lowerPositionLimit[joint.idx_q])
+                    hi = float(model.upperPositionLimit[joint.idx_q])
+                    if joint.nq != 1 or not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+                        continue
+                    unit = 'm' if 'Prismatic' in joint.shortname() else 'rad'
+                    checks.append((j, joint.idx_q, lo, hi, JOINT_LIMIT_MARGIN * (hi - lo), unit))
+            self._limit_checks = checks
+        q = self._q if q is None else np.asarray(q, dtype=float)
+        out = []
+        for name, i, lo, hi, margin, unit in checks:
+            v = float(q[i])
+            if v < lo - margin or v > hi + margin:
+                expected = 'radians' if unit == 'rad' else 'metres'
+                out.append(f'{name} = {v:.6g} {unit} is outside its URDF range '
+                           f'[{lo:.4g}, {hi:.4g}] {unit} ({expected} expected)')
+        return out
 
     def update(self, q: FloatArray) -> None:
         """

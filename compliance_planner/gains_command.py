@@ -311,6 +311,8 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
     check_hand_parameters(hand_path)
     hand = load_hand(hand_path)
     q = hand.configuration(load_joint_positions(q_path))
+    for problem in hand.joint_limit_violations(q):  # e.g. degrees: planned all the same
+        print(f'compliance-planner: warning: {q_path}: {problem}', file=sys.stderr)
     hand.update(q)
     grasp = load_grasp(grasp_path, contact_resolver=contact_resolver(hand))
     return grasp, hand, q

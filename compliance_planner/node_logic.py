@@ -1082,6 +1082,15 @@ class PlannerCore:
             return
         q = self._hand.configuration(self._joint_positions, require_fingers=False,
                                      ignore_unknown=True)
+        check = getattr(self._hand, 'joint_limit_violations', None)
+        problems = check(q) if check is not None else []
+        if problems:  # planned all the same: the kinematics at q are defined
+            more = len(problems) - 3
+            self._input_warnings['joint_positions'] = 'joint_states: ' + '; '.join(
+                problems[:3]) + (f'; and {more} more joints outside their range' if more > 0
+                                 else '')
+        else:
+            self._input_warnings.pop('joint_positions', None)
         self._hand.update(q)
         self._kin_version += 1
         self._joints_dirty = False

@@ -349,3 +349,22 @@ def test_base_frame_other_than_the_root(rng):
     offset = mount.finger('f').contact_offset
     assert_allclose(mount.contact_jacobian('f', p_mount),
                     _fd_point_jacobian(mount, 'f', offset, q), atol=1e-8)
+
+
+def test_joint_limit_violations_use_the_urdf_limits():
+    # FINGER3_URDF's own <limit> tags: yaw [-1, 1], pitch1 and pitch2 [-1, 2] rad
+    hand = fk_mod.load_hand(finger3_parameters())
+    ranges = {'yaw': (-1.0, 1.0), 'pitch1': (-1.0, 2.0), 'pitch2': (-1.0, 2.0)}
+    inside = {j: 0.5 * (lo + hi) for j, (lo, hi) in ranges.items()}
+    assert hand.joint_limit_violations(hand.configuration(inside)) == []
+    hand.update(hand.configuration(inside))
+    assert hand.joint_limit_violations() == []  # default: the last update's q
+    for j, (lo, hi) in ranges.items():
+        span = hi - lo
+        near = dict(inside, **{j: hi + 0.04 * span})  # within the margin: an encoder's excess
+        assert hand.joint_limit_violations(hand.configuration(near)) == []
+        for v in (lo - 0.06 * span, hi + 0.06 * span, np.degrees(hi)):
+            q = hand.configuration(dict(inside, **{j: v}))
+            assert hand.joint_limit_violations(q) == [
+                f'{j} = {v:.6g} rad is outside its URDF range [{lo:.4g}, {hi:.4g}] rad '
+                '(radians expected)']

@@ -282,3 +282,14 @@ def test_allegro_limits_leave_room_for_150_n_per_m(hand, rng):
                 fingertip_stiffness_max=cfg.fingertip_stiffness_max,
                 reserved_stiffness=np.full(4, cfg.null_space_stiffness))
             assert np.all(u >= 150.0), (name, u)
+
+
+def test_joint_positions_in_degrees_are_warned_about(tmp_path, capsys, hand):
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0])
+    q = json.loads(Path(q_file).read_text())
+    q['joint_15.0'] = 40.0  # degrees (or a typo): far beyond its range
+    Path(q_file).write_text(json.dumps(q))
+    _, _, err = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file)
+    assert (f'compliance-planner: warning: {q_file}: joint_15.0 = 40 rad is outside its URDF '
+            'range') in err
+    assert err.count('outside its URDF range') == 1  # the other joints are in range

@@ -1026,3 +1026,31 @@ def test_markers_leave_out_ellipsoids_that_overflow(params):
     assert [m.ns for m in kept] == [m.ns for m in markers(out).markers if m.ns != 'desired']
     for m in kept:
         assert np.isfinite([m.scale.x, m.scale.y, m.scale.z, m.pose.orientation.w]).all()
+
+
+def test_joint_positions_outside_the_urdf_range_warn_in_the_diagnostics(params):
+    # degrees for radians: planned all the same, but the planner status says which joint
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    assert core.step(0.0) is not None
+    planner = core.diagnostics(0.0)[0]
+    assert 'URDF range' not in planner.message
+    degrees = list(np.degrees(grasp['joint_positions']))
+    names = grasp['joint_names']
+    assert core.on_joint_states(names, degrees, stamp_ns=2, now=0.1)
+    assert core.on_desired(K.reshape(-1), stamp_ns=2, now=0.1)
+    assert core.step(0.1) is not None
+    planner = core.diagnostics(0.1)[0]
+    assert planner.level == WARN
+    i = names.index('joint_1.0')  # 0.5 rad = 28.6 deg, range [-0.196, 1.61] rad
+    assert planner.message.startswith(
+        f'joint_states: joint_1.0 = {degrees[i]:.6g} rad is outside its URDF range '
+        '[-0.196, 1.61] rad (radians expected); '), planner.message
+    # the first three, then a count (13 of the 16 joints: the 0.0 rad ones stay in range)
+    assert planner.message.count('outside its URDF range') == 3
+    assert '; and 10 more joints outside their range' in planner.message
+    assert core.on_joint_states(names, grasp['joint_positions'], stamp_ns=3, now=0.2)
+    assert core.on_desired(K.reshape(-1), stamp_ns=3, now=0.2)
+    assert core.step(0.2) is not None
+    assert 'URDF range' not in core.diagnostics(0.2)[0].message  # cleared once in range
