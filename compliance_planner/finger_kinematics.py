@@ -373,8 +373,9 @@ def resolve_urdf_path(path: str, *, base_dir: str | None = None) -> Path:
     for candidate in tried:
         if candidate.is_file():
             return candidate
+    looked = dict.fromkeys(str(t) for t in tried)  # each place once, in the order tried
     raise KinematicsModelError(f'URDF {path!r} not found; looked in: '
-                               + (', '.join(str(t) for t in tried) or 'nowhere'))
+                               + (', '.join(looked) or 'nowhere'))
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,8 @@ from pathlib import Path
 from compliance_planner.errors import CompliancePlannerError, GraspFileError, InputError
 from compliance_planner.grasp import Contact, CONTACT_MODELS, Grasp, planar_pose, spring_axes
 from compliance_planner.spatial import (
-    axes_for, check_symmetric, Pose, quaternion_to_rotation, rotation_to_quaternion,
+    axes_for, check_symmetric, negative_weight, Pose, quaternion_to_rotation,
+    rotation_to_quaternion,
 )
 from compliance_planner.yaml_file import read_yaml, YamlFileError
 import numpy as np
@@ -85,11 +86,20 @@ def _scalar(field: str, value) -> float:
     return float(value)
 
 
+def _shape_of(value) -> str:
+    """Return what a value that should be a list of rows is, for a message."""
+    if not isinstance(value, list):
+        return f'{type(value).__name__} {value!r}'[:80]
+    lengths = [len(r) if isinstance(r, list) else type(r).__name__ for r in value]
+    return f'{len(value)} rows of ' + ', '.join(str(n) for n in lengths[:8]) + (
+        ' ...' if len(lengths) > 8 else '')
+
+
 def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
     """Return an (n, n) finite (symmetric) matrix given as a list of rows."""
     if not isinstance(value, list) or len(value) != n or not all(
             isinstance(r, list) and len(r) == n for r in value):
-        raise GraspFileError(field, f'expected {n} rows of {n} numbers')
+        raise GraspFileError(field, f'expected {n} rows of {n} numbers, got {_shape_of(value)}')
     try:
         arr = np.asarray(value, dtype=float)
     except OverflowError:  # an integer beyond a double
@@ -262,7 +272,7 @@ def grasp_from_dict(data, *, source: str = '<memory>',
     if data.get('weights') is not None:
         weights = _matrix('weights', data['weights'], n)
         if np.any(weights < 0):
-            raise GraspFileError('weights', 'weights must be >= 0')
+            raise GraspFileError('weights', negative_weight(weights, space))
     return Grasp(space=space, center=center, contacts=tuple(contacts),
                  desired_stiffness=desired, weights=weights, source=source)
 

@@ -88,8 +88,8 @@ from compliance_planner.grasp import (
     grasp_structure, GraspStructure, spring_axes,
 )
 from compliance_planner.spatial import (
-    check_finite, check_symmetric, element_names, FloatArray, Pose, symmetric_gather_index,
-    symmetric_to_elements, upper_triangle_flat_index,
+    check_finite, check_symmetric, element_names, FloatArray, negative_weight, Pose,
+    symmetric_gather_index, symmetric_to_elements, upper_triangle_flat_index,
 )
 from compliance_planner.stiffness_mapping import (
     fingertip_stiffness, passive_stiffness, preload_stiffness, stiffness_mapping_matrix,
@@ -972,7 +972,7 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     else:
         W = _check_matrix('weights', weights, n)
         if (W < 0).any():
-            raise InputError('weights', 'weights must be >= 0')
+            raise InputError('weights', negative_weight(W, grasp.space))
         if (W == 1.0).all():
             W = None  # the same as no weights; keeps the faster path
     prep = _analyze(grasp) if analysis is None else _prepared_from(grasp, analysis)

@@ -94,6 +94,23 @@ def element_names(space: str) -> tuple[str, ...]:
     return tuple(f'{axes[i]}_{axes[j]}' for i, j in zip(rows, cols))
 
 
+def negative_weight(W: FloatArray, space: str) -> str | None:
+    """
+    Return why element weights are not all >= 0, naming the first negative one, or None.
+
+    :param W: weights, shape (n, n), the axes of ``space`` (checked finite).
+    :param space: ``'spatial'`` or ``'planar'``.
+    :return: e.g. ``'weights must be >= 0; x_rx is -1'``.
+    """
+    W = np.asarray(W, dtype=float)
+    bad = np.argwhere(W < 0)
+    if not bad.size:
+        return None
+    axes = axes_for(space)
+    i, j = sorted(bad[0].tolist())
+    return f'weights must be >= 0; {axes[i]}_{axes[j]} is {W[i, j]:.6g}'
+
+
 def symmetric_to_elements(K: FloatArray) -> FloatArray:
     """
     Flatten a symmetric matrix into its unique elements (upper triangle, row-major).

@@ -72,7 +72,8 @@ BAD = [
     (['contacts', 0, 'force'], [0.0, math.nan, 1.0], 'contacts[0].force', 'NaN or inf'),
     (['contacts', 0, 'position'], [0.0, math.inf, 1.0], 'contacts[0].position', 'NaN or inf'),
     (['desired_stiffness'], asymmetric(), 'desired_stiffness', 'not symmetric'),
-    (['desired_stiffness'], np.eye(3).tolist(), 'desired_stiffness', '6 rows of 6'),
+    (['desired_stiffness'], np.eye(3).tolist(), 'desired_stiffness',
+     'expected 6 rows of 6 numbers, got 3 rows of 3, 3, 3'),
     (['contacts', 2, 'stiffness'], [-1.0], 'contacts[2].stiffness', '>= 0'),
     (['contacts', 2, 'stiffness'], [1.0, 2.0], 'contacts[2].stiffness', 'expected 1 values'),
     (['contacts', 0, 'model'], 'magnetic', 'contacts[0].model', 'unknown model'),
@@ -84,6 +85,9 @@ BAD = [
     (['space'], 'conformal', 'space', "expected 'spatial' or 'planar'"),
     (['contacts'], [], 'contacts', 'non-empty list'),
     (['weights'], (-np.ones((6, 6))).tolist(), 'weights', '>= 0'),
+    (['weights'], [[1.0] * 6] * 3 + [[1.0, 1.0, 1.0, 1.0, -2.0, 1.0],
+                                     [1.0, 1.0, 1.0, -2.0, 1.0, 1.0], [1.0] * 6],
+     'weights', 'weights must be >= 0; rx_ry is -2'),
     # a planar grasp reads the spatial centre position as a wrong length
     (['space'], 'planar', 'compliance_center.position', 'expected 2 values'),
 ]

@@ -387,8 +387,12 @@ def test_plan_rejects_bad_inputs():
     asym[0, 1] = 1.0
     with pytest.raises(ValueError, match='not symmetric'):
         plan_grasp(grasp, asym)
-    with pytest.raises(ValueError, match='weights must be >= 0'):
+    with pytest.raises(ValueError, match='weights must be >= 0; x_x is -1'):
         plan_grasp(grasp, np.eye(6), -np.ones((6, 6)))
+    W = np.ones((6, 6))
+    W[5, 2] = W[2, 5] = -0.5
+    with pytest.raises(ValueError, match='weights must be >= 0; z_rz is -0.5'):
+        plan_grasp(grasp, np.eye(6), W)
     with pytest.raises(ValueError, match=r'expected \(6, 6\)'):
         plan_grasp(grasp, np.eye(3))
 
