@@ -115,6 +115,34 @@ def _format_matrix(M: np.ndarray, axes) -> str:
     return '\n'.join(lines)
 
 
+def _culprit_lines(culprits) -> list[str]:
+    """
+    Return the culprits' reasons, those that share one said once for all of them.
+
+    A reason is ``<element> <why>[; <asked> was asked, <nearest> is the nearest]``; culprits
+    with the same ``<why>`` (e.g. too few independent springs, for every requested element)
+    get one line naming them all, then one line each with the asked and nearest values.
+    """
+    groups: dict[str, list] = {}
+    for c in culprits:
+        why = c.reason[len(c.element):] if c.reason.startswith(c.element) else c.reason
+        cut = why.rfind('; ')
+        if cut >= 0 and ' was asked' in why[cut:]:
+            why = why[:cut]
+        groups.setdefault(why, []).append(c)
+    lines = []
+    for why, group in groups.items():
+        if len(group) == 1:
+            lines.append(f'  - {group[0].reason}')
+            continue
+        names = ', '.join(c.element for c in group)
+        lines.append(f'  - {names}{why}:' if why.startswith(':') else f'  - {names}:{why}:')
+        width = max(len(c.element) for c in group)
+        lines += [f'      {c.element:<{width}}  {c.desired:.6g} asked, {c.achieved:.6g} the '
+                  'nearest' for c in group]
+    return lines
+
+
 def format_plan(result) -> str:
     """Return a readable summary of a plan."""
     lines = ['feasible: ' + ('yes' if result.feasible else 'no (nearest plan below)'), '',
@@ -125,7 +153,7 @@ def format_plan(result) -> str:
               '', 'achieved stiffness:',
               _format_matrix(result.achieved_stiffness, result.axes)]
     if result.culprits:
-        lines += ['', 'culprits:'] + [f'  - {c.reason}' for c in result.culprits]
+        lines += ['', 'culprits:'] + _culprit_lines(result.culprits)
     if result.missing_springs:
         lines.append(f'\nthe requested elements need {result.missing_springs} more independent '
                      'springs to be set freely')

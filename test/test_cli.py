@@ -295,3 +295,24 @@ def test_every_subcommand_documents_its_arguments_and_exit_status():
         assert 'Exit status' in (p.description or ''), name
         for action in p._actions:
             assert action.help, f'{name} {action.dest}'
+
+
+def test_text_output_says_a_reason_shared_by_culprits_once():
+    from compliance_planner.planning import Culprit
+    shared = ('cannot be set independently of the other requested elements: 21 requested '
+              'elements need 20 independent springs, these contacts give 12 (8 missing)')
+    culprits = [
+        Culprit('x_x', 300.0, 784.5, 'positive',
+                f'x_x {shared}; 300 was asked, 784.5 is the nearest'),
+        Culprit('ry_ry', 3.0, 1.4, 'positive',
+                'ry_ry can only reach [0, 1.4] within the spring bounds; 3 was asked'),
+        Culprit('rx_ry', 0.0, 0.04, 'free', f'rx_ry {shared}; 0 was asked, 0.04 is the nearest'),
+    ]
+    lines = cli._culprit_lines(culprits)
+    assert lines == [
+        f'  - x_x, rx_ry: {shared}:',
+        '      x_x    300 asked, 784.5 the nearest',
+        '      rx_ry  0 asked, 0.04 the nearest',
+        '  - ry_ry can only reach [0, 1.4] within the spring bounds; 3 was asked']
+    # one culprit: its reason as it is
+    assert cli._culprit_lines(culprits[:1]) == [f'  - {culprits[0].reason}']
