@@ -88,6 +88,10 @@ def format_sign_table(analysis) -> str:
                  f'{len(analysis.columns)} planned springs'
                  + (f', passive: {", ".join(analysis.passive_columns)}'
                     if analysis.passive_columns else ''))
+    if not analysis.columns:
+        lines.append('no spring to plan (every contact is passive): the classes say what '
+                     'planning can change, which is nothing here; `forward` gives the K_o of '
+                     'the passive springs')
     return '\n'.join(lines)
 
 

@@ -83,6 +83,13 @@ def test_analyze_text(tmp_path, capsys):
     rc, out, _ = run(capsys, ['analyze', write_grasp(tmp_path, None)])
     assert rc == 0
     assert 'x_ry' in out and 'positive' in out and 'rank' in out
+    assert 'no spring to plan' not in out
+    # every contact passive (the forward example): the zero classes are explained
+    forward = Path(__file__).resolve().parent.parent / 'config' / 'examples' / 'forward'
+    rc, out, _ = run(capsys, ['analyze', str(forward / 'l_peg_3d_springs.yaml')])
+    assert rc == 0
+    assert 'rank 0 of 21 elements, 0 planned springs' in out
+    assert 'no spring to plan (every contact is passive)' in out
 
 
 def test_forward_json(tmp_path, capsys):
