@@ -182,8 +182,15 @@ def _cmd_analyze(args) -> int:
 
 def _cmd_forward(args) -> int:
     from compliance_planner.api import forward, load_grasp
+    from compliance_planner.stiffness_mapping import preload_moment_imbalance
     g = load_grasp(args.file)
     r = forward(g)
+    m = preload_moment_imbalance(g)
+    if m is not None:  # eq. 4's preload term is then asymmetric: say why K_o is
+        print('compliance-planner: warning: the contact forces are not in moment balance '
+              'about the compliance centre (net moment '
+              + ', '.join(f'{v:.6g}' for v in m) + ' N*m, compliance frame): the preload '
+              'term of eq. 4, and K_o, are not symmetric', file=sys.stderr)
     if args.json:
         print_json({'elements': list(r.elements), 'stiffness': r.stiffness.tolist(),
                     'spring_stiffness': r.spring_stiffness.tolist(),

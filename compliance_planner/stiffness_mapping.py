@@ -137,6 +137,29 @@ def preload_stiffness(grasp: Grasp, forces: FloatArray | None = None) -> FloatAr
     return K_geo
 
 
+def preload_moment_imbalance(grasp: Grasp) -> FloatArray | None:
+    """
+    Return the net moment of the preloads about the compliance centre when it is not ~0.
+
+    :func:`preload_stiffness` is symmetric exactly when ``sum_i r_i x f_i = 0`` (the paper,
+    below eq. 4); a net moment beyond roundoff (1e-9 of ``sum_i |r_i| |f_i|``) makes K_o
+    asymmetric, which a person reading it should be told.
+
+    :param grasp: the grasp (its contacts' ``force``, contact frame, N).
+    :return: the net moment, shape (3,), compliance frame, N*m; None when the preloads are in
+        moment balance, absent, or the grasp is planar (its term is a scalar).
+    """
+    if grasp.space != 'spatial':
+        return None
+    f_all = contact_forces(grasp)
+    r_all = contact_lever_arms(grasp)
+    scale = float(np.sum(np.linalg.norm(r_all, axis=1) * np.linalg.norm(f_all, axis=1)))
+    m = np.cross(r_all, f_all).sum(axis=0) if len(f_all) else np.zeros(3)
+    if not scale > 0.0 or float(np.linalg.norm(m)) <= 1e-9 * scale:
+        return None
+    return m
+
+
 def contact_forces(grasp: Grasp) -> FloatArray:
     """
     Return each contact's preload force in the compliance frame (zero when none is given).

@@ -323,3 +323,20 @@ def test_text_output_says_a_reason_shared_by_culprits_once():
         '  - ry_ry can only reach [0, 1.4] within the spring bounds; 3 was asked']
     # one culprit: its reason as it is
     assert cli._culprit_lines(culprits[:1]) == [f'  - {culprits[0].reason}']
+
+
+def test_forward_warns_when_the_preloads_are_not_in_moment_balance(tmp_path, capsys):
+    forward = Path(__file__).resolve().parent.parent / 'config' / 'examples' / 'forward'
+    g = yaml.safe_load((forward / 'l_peg_3d_springs.yaml').read_text())
+    rc, out, err = run(capsys, ['forward', str(forward / 'l_peg_3d_springs.yaml'), '--json'])
+    assert rc == 0 and err == ''  # no preloads
+    for c in g['contacts']:
+        c['force'] = [1.0, 0.5, 5.0]  # the same force in every contact frame: a net moment
+    path = tmp_path / 'unbalanced.yaml'
+    path.write_text(yaml.safe_dump(g))
+    rc, out, err = run(capsys, ['forward', str(path), '--json'])
+    assert rc == 0
+    K = np.array(json.loads(out)['stiffness'])
+    assert np.abs(K - K.T).max() > 0.1  # what the warning explains
+    assert 'not in moment balance about the compliance centre' in err
+    assert 'K_o, are not symmetric' in err

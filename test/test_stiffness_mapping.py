@@ -22,7 +22,7 @@ from compliance_planner.spatial import (
 )
 from compliance_planner.stiffness_mapping import (
     contact_wrench, fingertip_stiffness, forward_stiffness, passive_stiffness,
-    preload_stiffness, spring_matrix, stiffness_mapping_matrix,
+    preload_moment_imbalance, preload_stiffness, spring_matrix, stiffness_mapping_matrix,
 )
 import numpy as np
 from numpy.testing import assert_allclose
@@ -185,6 +185,16 @@ def test_preload_term_is_symmetric_in_moment_balance(rng):
         for c in base.contacts))
     K_u = preload_stiffness(unbalanced)
     assert np.abs(K_u - K_u.T).max() > 1e-6 * np.abs(K_u).max()
+    # the net moment names the asymmetry: K_geo - K_geo^T = [m]x with m = sum r x f
+    assert preload_moment_imbalance(balanced) is None
+    m = preload_moment_imbalance(unbalanced)
+    R_rc = base.center.rotation
+    m_ref = sum(np.cross(R_rc.T @ (c.pose.position - base.center.position),
+                         R_rc.T @ c.pose.rotation @ c.force) for c in unbalanced.contacts)
+    assert_allclose(m, m_ref, atol=1e-12)
+    A = K_u[3:, 3:] - K_u[3:, 3:].T
+    assert_allclose(np.array([A[2, 1], A[0, 2], A[1, 0]]), m, atol=1e-9 * np.abs(m).max())
+    assert preload_moment_imbalance(base) is None  # no preloads
 
 
 def test_planar_preload_term(rng):
