@@ -204,6 +204,31 @@ def _cmd_forward(args) -> int:
     return EXIT_OK
 
 
+def desired_not_psd_warning(grasp) -> str | None:
+    """
+    Return a warning when the desired K_o can be no spring's: not PSD, no preloads, all weighed.
+
+    Springs >= 0 and passive springs give a PSD K_o; only preload forces (eq. 4) can make it
+    indefinite. A desired K_o with an eigenvalue below zero (beyond 1e-9 of its largest
+    magnitude) is then unreachable as a whole, whatever the contacts: most likely a sign
+    error. With zero weights (don't-care elements) the asked matrix need not be PSD.
+
+    :param grasp: the grasp, with its desired stiffness and weights.
+    """
+    K = grasp.desired_stiffness
+    W = grasp.weights
+    if K is None or any(c.force is not None for c in grasp.contacts) or (
+            W is not None and not np.all(np.asarray(W) > 0.0)):
+        return None
+    K = np.asarray(K, dtype=float)
+    w_min = float(np.linalg.eigvalsh(0.5 * (K + K.T))[0])
+    if not w_min < -1e-9 * float(np.abs(K).max(initial=0.0)):
+        return None
+    return (f'the desired stiffness is not positive semi-definite (smallest eigenvalue '
+            f'{w_min:.6g}): springs >= 0 without preloads give only PSD stiffnesses, so it '
+            'cannot be reached as a whole (a sign error?); the nearest plan follows')
+
+
 def _cmd_plan(args) -> int:
     from compliance_planner.api import load_grasp, plan
     upper = None
@@ -219,6 +244,9 @@ def _cmd_plan(args) -> int:
         upper = np.array([bounds[s] for s in g.spring_names(passive=False)])
     else:
         g = load_grasp(args.file)
+    warning = desired_not_psd_warning(g)
+    if warning:
+        print(f'compliance-planner: warning: {warning}', file=sys.stderr)
     r = plan(g, ranges=args.ranges, upper=upper)
     if args.json:
         print_json(r.to_dict())

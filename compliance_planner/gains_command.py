@@ -28,7 +28,9 @@ import sys
 from types import MappingProxyType
 from typing import Mapping, TYPE_CHECKING
 
-from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json
+from compliance_planner.cli import (
+    desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json,
+)
 from compliance_planner.errors import InputError
 from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.joint_gains import (
@@ -320,6 +322,9 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
 
 def _cmd_gains(args) -> int:
     grasp, hand, q = load_hand_grasp(args.file, args.hand, args.joint_positions)
+    warning = desired_not_psd_warning(grasp)
+    if warning:
+        print(f'compliance-planner: warning: {warning}', file=sys.stderr)
     result = compute_hand_gains(grasp, hand, q)
     if args.json:
         print_json(result.to_dict())

@@ -340,3 +340,20 @@ def test_forward_warns_when_the_preloads_are_not_in_moment_balance(tmp_path, cap
     assert np.abs(K - K.T).max() > 0.1  # what the warning explains
     assert 'not in moment balance about the compliance centre' in err
     assert 'K_o, are not symmetric' in err
+
+
+def test_plan_warns_about_a_desired_stiffness_no_springs_can_give(tmp_path, capsys):
+    K = feasible_target()
+    rc, _, err = run(capsys, ['plan', write_grasp(tmp_path, K)])
+    assert rc == 0 and err == ''  # PSD (and reachable): nothing to say
+    K[0, 0] = -1000.0  # a sign error
+    rc, _, err = run(capsys, ['plan', write_grasp(tmp_path, K)])
+    assert rc == 1
+    w_min = np.linalg.eigvalsh(K)[0]
+    assert (f'warning: the desired stiffness is not positive semi-definite (smallest '
+            f'eigenvalue {w_min:.6g})') in err
+    # with don't-care elements the asked matrix need not be PSD: no warning
+    W = np.ones((6, 6))
+    W[0, :] = W[:, 0] = 0.0
+    rc, _, err = run(capsys, ['plan', write_grasp(tmp_path, K, weights=W.tolist())])
+    assert 'not positive semi-definite' not in err
