@@ -31,7 +31,7 @@ from typing import Mapping, TYPE_CHECKING
 from compliance_planner.cli import (
     desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json,
 )
-from compliance_planner.errors import InputError
+from compliance_planner.errors import InputError, KinematicsModelError
 from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.joint_gains import (
     finger_gains, FingerGains, fingertip_stiffness_base, force_stiffness, null_space_basis,
@@ -311,8 +311,17 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
     from compliance_planner.finger_kinematics import load_hand
     from compliance_planner.grasp_file import load_grasp
     check_hand_parameters(hand_path)
-    hand = load_hand(hand_path)
-    q = hand.configuration(load_joint_positions(q_path))
+    try:
+        hand = load_hand(hand_path)
+    except KinematicsModelError as exc:  # name the file among the command's three
+        if str(hand_path) in str(exc):
+            raise
+        raise KinematicsModelError(f'{hand_path}: {exc}') from None
+    positions = load_joint_positions(q_path)
+    try:
+        q = hand.configuration(positions)
+    except InputError as exc:
+        raise InputError(f'{q_path}: {exc.field}', exc.problem) from None
     for problem in hand.joint_limit_violations(q):  # e.g. degrees: planned all the same
         print(f'compliance-planner: warning: {q_path}: {problem}', file=sys.stderr)
     hand.update(q)

@@ -189,6 +189,11 @@ def test_bad_input_exits_2(tmp_path, capsys, hand, case, message):
     rc, _, err = run(capsys, grasp_file, '--hand', hand_file, '--joint-positions', q_file)
     assert rc == EXIT_BAD_INPUT
     assert message in err
+    # which of the three files: the hand's or the joint positions' (the grasp file's own
+    # errors name their field in it)
+    named = {'missing_joint': q_file, 'bad_hand': hand_file}.get(case)
+    if named is not None:
+        assert err.startswith(f'compliance-planner: error: {named}: '), err
 
 
 def test_bundled_allegro_example_runs_as_the_readme_says(capsys):
