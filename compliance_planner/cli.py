@@ -283,8 +283,12 @@ def _cmd_scan(args) -> int:
     else:
         for e in entries:
             where = ', '.join(f'{v:.4g}' for v in e.position)
-            state = 'plannable' if e.feasible else 'not plannable: ' + '; '.join(
-                c.element for c in e.culprits)
+            names = [c.element for c in e.culprits]  # the largest misses first
+            more = f' and {len(names) - 5} more' if len(names) > 5 else ''
+            state = ('plannable' if e.feasible else
+                     f'not plannable: {len(names)} element{"s" if len(names) != 1 else ""} '
+                     'missed: ' + ', '.join(names[:5])
+                     + more)
             print(f'[{where}]  {state}')
     return EXIT_OK if any(e.feasible for e in entries) else EXIT_INFEASIBLE
 

@@ -357,3 +357,22 @@ def test_plan_warns_about_a_desired_stiffness_no_springs_can_give(tmp_path, caps
     W[0, :] = W[:, 0] = 0.0
     rc, _, err = run(capsys, ['plan', write_grasp(tmp_path, K, weights=W.tolist())])
     assert 'not positive semi-definite' not in err
+
+
+def test_scan_text_names_the_largest_misses_and_counts_the_rest(capsys):
+    example = Path(__file__).resolve().parent.parent / 'config' / 'examples' / 'l_peg_3d.yaml'
+    argv = ['scan', str(example), '--line', '0', '0', '0', '0', '0', '0.1', '--steps', '3']
+    rc, out, _ = run(capsys, argv + ['--json'])
+    assert rc == 0
+    candidates = json.loads(out)['candidates']
+    rc, out, _ = run(capsys, argv)
+    lines = out.splitlines()
+    assert len(lines) == len(candidates) == 3
+    for line, c in zip(lines, candidates):
+        if c['feasible']:
+            assert line.endswith('  plannable')
+            continue
+        names = [k['element'] for k in c['culprits']]
+        assert len(names) > 5  # the case this checks
+        assert line.endswith(f'not plannable: {len(names)} elements missed: '
+                             + ', '.join(names[:5]) + f' and {len(names) - 5} more')
