@@ -642,8 +642,9 @@ class HandModel:
 
         A joint more than :data:`JOINT_LIMIT_MARGIN` of its range outside ``[lower, upper]``
         is named with its value and range (e.g. positions given in degrees). Joints without a
-        finite range (continuous) are never named. Nothing here rejects the posture: the
-        kinematics at q are still well defined.
+        finite, nonempty range (continuous, or lower = upper, as some URDFs write "no limits")
+        are never named. Nothing here rejects the posture: the kinematics at q are still well
+        defined.
 
         :param q: configuration, shape (nq,); default the last :meth:`update`'s.
         :return: e.g. ``['joint_15.0 = 40 rad is outside its URDF range [-0.162, 1.719] rad
@@ -658,7 +659,7 @@ class HandModel:
                     joint = model.joints[jid]
                     lo = float(model.lowerPositionLimit[joint.idx_q])
                     hi = float(model.upperPositionLimit[joint.idx_q])
-                    if joint.nq != 1 or not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+                    if joint.nq != 1 or not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
                         continue
                     unit = 'm' if 'Prismatic' in joint.shortname() else 'rad'
                     checks.append((j, joint.idx_q, lo, hi, JOINT_LIMIT_MARGIN * (hi - lo), unit))

@@ -368,3 +368,15 @@ def test_joint_limit_violations_use_the_urdf_limits():
             assert hand.joint_limit_violations(q) == [
                 f'{j} = {v:.6g} rad is outside its URDF range [{lo:.4g}, {hi:.4g}] rad '
                 '(radians expected)']
+
+
+def test_joint_limit_violations_skip_joints_without_a_range():
+    # lower = upper = 0: how some URDFs write "no limits"; never named
+    params = finger3_parameters()
+    params['hand.robot_description'] = FINGER3_URDF.replace(
+        'lower="-1" upper="1"', 'lower="0" upper="0"')
+    hand = fk_mod.load_hand(params)
+    q = hand.configuration({'yaw': 2.5, 'pitch1': 0.5, 'pitch2': 0.5})
+    assert hand.joint_limit_violations(q) == []
+    q = hand.configuration({'yaw': 2.5, 'pitch1': 9.0, 'pitch2': 0.5})
+    assert [v.split(' = ')[0] for v in hand.joint_limit_violations(q)] == ['pitch1']
