@@ -291,12 +291,12 @@ def check_hand_parameters(path: str | Path) -> None:
         specs = prm.parameter_specs(values.get('hand.fingers') or ())
     except InputError as exc:
         raise InputError(str(path), str(exc)) from None
+    warning = prm.unknown_parameters_warning(values, specs)
+    if warning:  # first: a misspelt required name is then reported as missing
+        print(f'compliance-planner: warning: {path}: {warning}', file=sys.stderr)
     reasons = prm.validate_parameters(prm.with_defaults(values, specs), specs)
     if reasons:
         raise InputError(str(path), '; '.join(reasons))
-    warning = prm.unknown_parameters_warning(values, specs)
-    if warning:
-        print(f'compliance-planner: warning: {path}: {warning}', file=sys.stderr)
 
 
 def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str | Path):

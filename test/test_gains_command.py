@@ -270,6 +270,17 @@ def test_misspelt_hand_parameter_is_warned_about(tmp_path, capsys, hand):
     assert ('unknown parameters, ignored (their defaults are used): '
             "'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)") in err
 
+    def required_typo(p):  # a required name misspelt: reported missing, and the typo named
+        p['limits']['index']['joint_stiffnes_max'] = p['limits']['index'].pop(
+            'joint_stiffness_max')
+
+    hand_file = _hand_file(tmp_path, required_typo)
+    rc, _, err = run(capsys, grasp_file, '--hand', hand_file, '--joint-positions', q_file)
+    assert rc == EXIT_BAD_INPUT
+    warning, error = err.splitlines()[:2]
+    assert "'limits.index.joint_stiffnes_max' (did you mean " in warning
+    assert "'limits.index.joint_stiffness_max' is required" in error
+
 
 def test_allegro_limits_leave_room_for_150_n_per_m(hand, rng):
     # ordinary postures: the middle 60 % of every joint's range; any contact orientation
