@@ -680,23 +680,46 @@ class DampingOutputs:
     def _guard_batch(self, jobs: Sequence[_Job], D: FloatArray, modal: FloatArray,
                      certified: FloatArray, d: FloatArray, D_joint: FloatArray,
                      D_tip: FloatArray) -> None:
-        """Guard the results of :meth:`_batch` one by one, when its common case does not hold."""
+        """
+        Guard the results of :meth:`_batch` one by one, when its common case does not hold.
+
+        The matrices the certificate leaves uncertain get :func:`guard_gain`'s own test and
+        roundoff clip, stacked: D is exactly symmetric (so guard_gain's symmetric part is D
+        itself), and one ``eigh`` of the joint matrices and one of the fingertip ones decide
+        (``w_min >= 0``: D as it is; down to ``-1e-6`` of its largest magnitude: ``V max(w, 0)
+        V^T``, symmetrized). A matrix that fails, or that is too large for those operations to
+        be exact, goes to :func:`guard_gains`, which gives the reason.
+        """
         b = len(jobs)
         done = np.isfinite(modal).all(axis=1)
         done = done[0::2] & done[1::2]
         A = np.abs(D).reshape(2 * b, -1)
-        passes = np.isfinite(_sum(A, axis=1)) & (_max(A, axis=1) > 0.0)
-        uncertain = passes & ~certified
-        if uncertain.any():
-            idx = np.flatnonzero(uncertain)
+        scale = _max(A, axis=1)
+        # finite, nonzero and small enough that 0.5 (D + D^T) is D exactly (False for NaN)
+        passes = np.isfinite(_sum(A, axis=1)) & (scale > 0.0) & (scale <= _FLOAT_MAX / 4.0)
+        guarded: dict[int, tuple] = {}  # slot 2k (joint) or 2k + 1 (fingertip) -> guard result
+        for parity, stack in ((0, D_joint), (1, D_tip)):
+            rows = np.flatnonzero(passes[parity::2] & ~certified[parity::2] & done)
+            if not rows.size:
+                continue
             try:
-                passes[idx] = np.linalg.eigvalsh(D[idx])[:, 0] >= 0.0  # False for NaN
+                w, V = np.linalg.eigh(stack[rows])  # guard_gain's one eigh, stacked
             except np.linalg.LinAlgError:  # the guard decides, matrix by matrix
-                passes[idx] = False
+                passes[2 * rows + parity] = False
+                continue
+            w_min = w[:, 0]
+            keep = w_min >= -1e-6 * scale[2 * rows + parity]
+            passes[2 * rows[~keep] + parity] = False
+            clip = keep & (w_min < 0.0)
+            if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
+                Vc = V[clip]
+                C = (Vc * np.maximum(w[clip], 0.0)[:, None, :]) @ Vc.transpose(0, 2, 1)
+                C = 0.5 * (C + C.transpose(0, 2, 1))
+                for k, M in zip(rows[clip].tolist(), C):
+                    guarded[2 * k + parity] = (M, None)
         diag_passes = ((d >= 0.0) & (d <= _FLOAT_MAX)).all(axis=1)  # False for NaN
         d_safe = np.maximum(d, 0.0)
-        # the others go through guard_gain, all at once (roundoff below zero is common: a
-        # rank-deficient stiffness with no zero-mode floor has zero-damping modes)
+        # the others go through guard_gain, all at once, for their reasons
         names, matrices, slots = [], [], []
         for k, job in enumerate(jobs):
             if done[k]:
@@ -707,15 +730,16 @@ class DampingOutputs:
                         names.append(name)
                         matrices.append(M)
                         slots.append(2 * k + j)
-        guarded = dict(zip(slots, guard_gains(names, matrices)))
+        if slots:
+            guarded.update(zip(slots, guard_gains(names, matrices)))
         for k, job in enumerate(jobs):
             if not done[k]:
                 continue  # overflowed: the checked functions
             self.computed += 1
             f = job.out.finger
             job.result = _output(
-                job, (D_joint[k], None) if passes[2 * k] else guarded[2 * k],
-                (D_tip[k], None) if passes[2 * k + 1] else guarded[2 * k + 1],
+                job, guarded.get(2 * k, (D_joint[k], None)),
+                guarded.get(2 * k + 1, (D_tip[k], None)),
                 (d_safe[k], None) if diag_passes[k]
                 else guard_diagonal(f'fingers/{f}/joint_damping_diagonal', d[k]))
 

@@ -425,3 +425,40 @@ def test_stacked_geometries_reject_what_the_checks_reject():
         got = _geometries(items, 1e-3)
         want = [_geometry(*it, 1e-3) for it in items]
         assert [g is None for g in got] == [w is None for w in want]
+
+
+def test_uncertain_dampings_get_guard_gains_own_decision(rng, allegro, monkeypatch):
+    """Zero-damping modes (no certificate): each published D is guard_gain of the kernel's D."""
+    import compliance_planner.damping_outputs as do
+    from compliance_planner.node_logic import guard_gain
+    hand = allegro
+    fingers = {f: len(hand.finger(f).joints) for f in hand.finger_names}
+    kernel = do._modal_kernel_batch
+    raw = []
+
+    def recorded(*args):
+        D, modal = kernel(*args)
+        raw.append(D.copy())
+        return D, modal
+
+    monkeypatch.setattr(do, '_modal_kernel_batch', recorded)
+    clipped = 0
+    for trial in range(8):
+        hand.update(hand.configuration({j: float(rng.uniform(0.0, 1.0))
+                                        for f in hand.config.fingers for j in f.joints}))
+        outs = DampingOutputs(hand, _settings(fingers, singular_value_min=1e-9))
+        step = _random_step(rng, hand, fingers, points=False)  # ranks 0 to full
+        raw.clear()
+        result = outs.compute_step(step)
+        assert len(raw) == 1  # one batch: every finger has 4 joints
+        D = raw[0]
+        for k, o in enumerate(step):
+            d = result[o.finger]
+            for name, published, K in (('joint_damping', d.joint_damping, D[2 * k]),
+                                       ('damping', d.fingertip_damping, D[2 * k + 1, :3, :3])):
+                expected, reason = guard_gain(name, K)
+                assert reason is None
+                assert_allclose(published, expected, rtol=0,
+                                atol=1e-14 * max(np.abs(expected).max(), 1e-300))
+                clipped += bool(np.linalg.eigh(K)[0][0] < 0.0)
+    assert clipped > 0  # the roundoff clip ran
