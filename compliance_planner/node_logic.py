@@ -607,14 +607,17 @@ def guard_gains(field_names: Sequence[str], Ks: Sequence[FloatArray]
 
 def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     """
-    Return the symmetrized setpoints when all of them are clearly safe, else None.
+    Return the setpoints made safe when all of them pass the guard together, else None.
 
     One stacked check: same joint count, all finite, the largest asymmetry within
-    ``GUARD_RTOL`` of the smallest matrix scale, no negative diagonal gain, and every block of
+    ``GUARD_RTOL`` of the smallest matrix scale, no negative diagonal gain. Then every block of
     the block diagonals [K_f, K_theta] clearly positive definite (one Cholesky,
-    :func:`_certainly_positive`). Passing it implies that :func:`guard_gain` and
-    :func:`guard_diagonal` return exactly these matrices and gains; None (a singular block:
-    a spring at 0) sends the caller to them.
+    :func:`_certainly_positive`): :func:`guard_gain` and :func:`guard_diagonal` would return
+    exactly these symmetrized matrices and gains. Otherwise (a singular block: a spring at 0)
+    guard_gain's own decision, stacked as :func:`guard_gains` makes it (one eigh of the K_f
+    blocks and one of the K_theta blocks; roundoff below zero clipped): the same matrices as
+    guard_gains. None when a check fails or a matrix is rejected: the caller's guard_gains
+    then gives the reasons.
     """
     if not setpoints:
         return []
@@ -639,9 +642,20 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
             and float(d.min()) >= 0.0):
         return None
     B = 0.5 * (M + Mt)
-    if not _certainly_positive(B, s_f, s_t):
-        return None  # a block singular or close to it: guard_gain decides (one eigh each)
     K_f, K_t, d = B[:, :3, :3].copy(), B[:, 3:, 3:].copy(), np.maximum(d, 0.0)
+    if not _certainly_positive(B, s_f, s_t):
+        # a block singular or close to it: guard_gain's eigh decides (the blocks of B are
+        # its symmetric parts, bit for bit)
+        for S, s_max in ((K_f, s_f), (K_t, s_t)):
+            w, V = np.linalg.eigh(S)
+            w_min = w[:, 0]
+            if not (w_min >= -1e-6 * s_max).all():
+                return None  # rejected (or NaN): guard_gains names it
+            clip = w_min < 0.0
+            if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
+                Vc = V[clip]
+                C = (Vc * np.maximum(w[clip], 0.0)[:, None, :]) @ Vc.transpose(0, 2, 1)
+                S[clip] = 0.5 * (C + C.transpose(0, 2, 1))
     return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
 
 

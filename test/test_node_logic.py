@@ -658,7 +658,7 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
     rng = np.random.default_rng(seed)
     kinds = ['ok'] * 8 + ['rank_deficient', 'roundoff', 'zero', 'nan', 'asymmetric',
                           'indefinite']
-    hits = 0
+    hits = clipped = 0
     for _ in range(200):
         n = int(rng.choice([3, 4]))
         sps = []
@@ -669,15 +669,23 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
         clear = nl._clearly_safe(sps)
         full = [(guard_gain('k', s.stiffness), guard_gain('t', s.joint_stiffness),
                  guard_diagonal('d', s.diagonal)) for s in sps]
-        if clear is None:
+        if clear is None:  # only for a matrix the guard rejects, or a zero one (its own case)
+            assert any(r for pair in full for _, r in pair) or any(
+                not np.any(s.joint_stiffness) for s in sps)
             continue
         hits += 1
-        for c, ((K_f, r1), (K_t, r2), (d, r3)) in zip(clear, full):
+        for c, s, ((K_f, r1), (K_t, r2), (d, r3)) in zip(clear, sps, full):
             assert r1 is None and r2 is None and r3 is None
-            assert c.stiffness.tobytes() == K_f.tobytes()
-            assert c.joint_stiffness.tobytes() == K_t.tobytes()
+            for got, K, ref in ((c.stiffness, s.stiffness, K_f),
+                                (c.joint_stiffness, s.joint_stiffness, K_t)):
+                if np.linalg.eigh(0.5 * (K + K.T))[0][0] < 0.0:  # guard_gain clipped it
+                    clipped += 1  # the stacked clip: guard_gain's terms, to roundoff
+                    assert_allclose(got, ref, rtol=0, atol=1e-14 * np.abs(ref).max())
+                    assert np.array_equal(got, got.T)
+                else:
+                    assert got.tobytes() == ref.tobytes()
             assert c.diagonal.tobytes() == d.tobytes()
-    assert hits > 0
+    assert hits > 0 and clipped > 0
 
 
 def test_gain_terms_prepared_together_equal_one_finger_at_a_time():
