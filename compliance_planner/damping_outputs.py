@@ -688,15 +688,17 @@ class DampingOutputs:
         itself), and one ``eigh`` of the joint matrices and one of the fingertip ones decide
         (``w_min >= 0``: D as it is; down to ``-1e-6`` of its largest magnitude: ``V max(w, 0)
         V^T``, symmetrized). A matrix that fails, or that is too large for those operations to
-        be exact, goes to :func:`guard_gains`, which gives the reason.
+        be exact, goes to :func:`guard_gains`, which gives the reason. A zero matrix (a finger
+        whose springs are all at 0) is guard_gain's zeros.
         """
         b = len(jobs)
         done = np.isfinite(modal).all(axis=1)
         done = done[0::2] & done[1::2]
         A = np.abs(D).reshape(2 * b, -1)
         scale = _max(A, axis=1)
+        finite = np.isfinite(_sum(A, axis=1))
         # finite, nonzero and small enough that 0.5 (D + D^T) is D exactly (False for NaN)
-        passes = np.isfinite(_sum(A, axis=1)) & (scale > 0.0) & (scale <= _FLOAT_MAX / 4.0)
+        passes = finite & (scale > 0.0) & (scale <= _FLOAT_MAX / 4.0)
         guarded: dict[int, tuple] = {}  # slot 2k (joint) or 2k + 1 (fingertip) -> guard result
         for parity, stack in ((0, D_joint), (1, D_tip)):
             rows = np.flatnonzero(passes[parity::2] & ~certified[parity::2] & done)
@@ -717,6 +719,10 @@ class DampingOutputs:
                 C = 0.5 * (C + C.transpose(0, 2, 1))
                 for k, M in zip(rows[clip].tolist(), C):
                     guarded[2 * k + parity] = (M, None)
+        for slot in np.flatnonzero(finite & (scale == 0.0)).tolist():  # guard_gain's zeros
+            k, parity = divmod(slot, 2)
+            guarded[slot] = (np.zeros_like(D_joint[k] if parity == 0 else D_tip[k]), None)
+            passes[slot] = True
         diag_passes = ((d >= 0.0) & (d <= _FLOAT_MAX)).all(axis=1)  # False for NaN
         d_safe = np.maximum(d, 0.0)
         # the others go through guard_gain, all at once, for their reasons

@@ -634,15 +634,19 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     d = np.array([s.diagonal for s in setpoints], dtype=float)
     A = np.abs(M)
     s_f, s_t = A[:, :3, :3].max(axis=(1, 2)), A[:, 3:, 3:].max(axis=(1, 2))
-    scale = min(float(s_f.min()), float(s_t.min()))
+    s_all = np.concatenate((s_f, s_t))
+    nonzero = s_all[s_all > 0.0]  # a zero matrix (every spring of a finger at 0) is its own
+    scale = float(nonzero.min()) if nonzero.size else 0.0  # case: guard_gain returns zeros
     Mt = M.transpose(0, 2, 1)
-    # NaN fails every comparison; a zero matrix (scale 0) is left to guard_gain
+    # NaN fails every comparison; every matrix zero (scale 0) is left to guard_gain
     if not (float(A.sum()) + float(np.abs(d).sum()) < math.inf and scale > 0.0
             and float(np.abs(M - Mt).max()) <= GUARD_RTOL * scale
             and float(d.min()) >= 0.0):
         return None
     B = 0.5 * (M + Mt)
     K_f, K_t, d = B[:, :3, :3].copy(), B[:, 3:, 3:].copy(), np.maximum(d, 0.0)
+    K_f[s_f == 0.0] = 0.0  # guard_gain's zeros (no -0.0)
+    K_t[s_t == 0.0] = 0.0
     if not _certainly_positive(B, s_f, s_t):
         # a block singular or close to it: guard_gain's eigh decides (the blocks of B are
         # its symmetric parts, bit for bit)

@@ -442,7 +442,7 @@ def test_uncertain_dampings_get_guard_gains_own_decision(rng, allegro, monkeypat
         return D, modal
 
     monkeypatch.setattr(do, '_modal_kernel_batch', recorded)
-    clipped = 0
+    clipped = zeros = 0
     for trial in range(8):
         hand.update(hand.configuration({j: float(rng.uniform(0.0, 1.0))
                                         for f in hand.config.fingers for j in f.joints}))
@@ -461,4 +461,7 @@ def test_uncertain_dampings_get_guard_gains_own_decision(rng, allegro, monkeypat
                 assert_allclose(published, expected, rtol=0,
                                 atol=1e-14 * max(np.abs(expected).max(), 1e-300))
                 clipped += bool(np.linalg.eigh(K)[0][0] < 0.0)
-    assert clipped > 0  # the roundoff clip ran
+                zeros += not np.any(K)
+                if not np.any(K):
+                    assert published.tobytes() == np.zeros_like(K).tobytes()
+    assert clipped > 0 and zeros > 0  # the roundoff clip and the zero case ran

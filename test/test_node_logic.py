@@ -658,7 +658,7 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
     rng = np.random.default_rng(seed)
     kinds = ['ok'] * 8 + ['rank_deficient', 'roundoff', 'zero', 'nan', 'asymmetric',
                           'indefinite']
-    hits = clipped = 0
+    hits = clipped = zeros = 0
     for _ in range(200):
         n = int(rng.choice([3, 4]))
         sps = []
@@ -669,9 +669,8 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
         clear = nl._clearly_safe(sps)
         full = [(guard_gain('k', s.stiffness), guard_gain('t', s.joint_stiffness),
                  guard_diagonal('d', s.diagonal)) for s in sps]
-        if clear is None:  # only for a matrix the guard rejects, or a zero one (its own case)
-            assert any(r for pair in full for _, r in pair) or any(
-                not np.any(s.joint_stiffness) for s in sps)
+        if clear is None:  # only for a matrix the guard rejects (a zero one is taken too)
+            assert any(r for pair in full for _, r in pair)
             continue
         hits += 1
         for c, s, ((K_f, r1), (K_t, r2), (d, r3)) in zip(clear, sps, full):
@@ -684,8 +683,9 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
                     assert np.array_equal(got, got.T)
                 else:
                     assert got.tobytes() == ref.tobytes()
+                    zeros += not np.any(K)  # guard_gain's zeros, +0.0 included
             assert c.diagonal.tobytes() == d.tobytes()
-    assert hits > 0 and clipped > 0
+    assert hits > 0 and clipped > 0 and zeros > 0
 
 
 def test_gain_terms_prepared_together_equal_one_finger_at_a_time():
