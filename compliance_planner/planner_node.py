@@ -173,8 +173,11 @@ class CompliancePlannerNode(Node):
         for spec in self._specs.values():
             if spec.name != 'hand.fingers':
                 self._declare(spec)
-        warning = unknown_parameters_warning(self._parameter_overrides, self._specs)
-        if warning:  # rclpy ignores them: a misspelt name would leave its default in place
+        # rclpy's overrides (parameter files and -p, by name; no public accessor) that no
+        # declaration took: rclpy ignores them, so a misspelt name would keep its default
+        overrides = getattr(self, '_parameter_overrides', None) or {}
+        warning = unknown_parameters_warning(overrides, self._specs)
+        if warning:
             self.get_logger().warning(warning)
         values = self._values()
         core, self._hand, self._gains = build_core(values)
