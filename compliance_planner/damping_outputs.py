@@ -59,8 +59,8 @@ from compliance_planner.damping import (
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.joint_gains import diagonal_approximation
 from compliance_planner.node_logic import (
-    ERROR, FingerOutput, guard_diagonal, guard_diagonals, guard_gains, reason_key, Status,
-    STATUS_PREFIX,
+    ERROR, FingerOutput, guard_diagonal, guard_diagonals, guard_gains, psd_by_eigh, reason_key,
+    Status, STATUS_PREFIX,
 )
 from compliance_planner.spatial import FloatArray
 import numpy as np
@@ -686,8 +686,9 @@ class DampingOutputs:
         The matrices the certificate leaves uncertain get :func:`guard_gain`'s own test and
         roundoff clip, stacked: D is exactly symmetric (so guard_gain's symmetric part is D
         itself), and one ``eigh`` of the joint matrices and one of the fingertip ones decide
-        (``w_min >= 0``: D as it is; down to ``-1e-6`` of its largest magnitude: ``V max(w, 0)
-        V^T``, symmetrized). A matrix that fails, or that is too large for those operations to
+        (:func:`~compliance_planner.node_logic.psd_by_eigh`: ``w_min >= 0``, D as it is; down
+        to ``-1e-6`` of its largest magnitude, ``V max(w, 0) V^T``, symmetrized). A matrix
+        that fails, or that is too large for those operations to
         be exact, goes to :func:`guard_gains`, which gives the reason. A zero matrix (a finger
         whose springs are all at 0) is guard_gain's zeros.
         """
@@ -704,21 +705,15 @@ class DampingOutputs:
             rows = np.flatnonzero(passes[parity::2] & ~certified[parity::2] & done)
             if not rows.size:
                 continue
+            sub = stack[rows]  # a copy: D itself, or its roundoff clipped
             try:
-                w, V = np.linalg.eigh(stack[rows])  # guard_gain's one eigh, stacked
+                accepted = psd_by_eigh(sub, scale[2 * rows + parity])
             except np.linalg.LinAlgError:  # the guard decides, matrix by matrix
                 passes[2 * rows + parity] = False
                 continue
-            w_min = w[:, 0]
-            keep = w_min >= -1e-6 * scale[2 * rows + parity]
-            passes[2 * rows[~keep] + parity] = False
-            clip = keep & (w_min < 0.0)
-            if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
-                Vc = V[clip]
-                C = (Vc * np.maximum(w[clip], 0.0)[:, None, :]) @ Vc.transpose(0, 2, 1)
-                C = 0.5 * (C + C.transpose(0, 2, 1))
-                for k, M in zip(rows[clip].tolist(), C):
-                    guarded[2 * k + parity] = (M, None)
+            passes[2 * rows[~accepted] + parity] = False
+            for k, M in zip(rows[accepted].tolist(), sub[accepted]):
+                guarded[2 * k + parity] = (M, None)
         for slot in np.flatnonzero(finite & (scale == 0.0)).tolist():  # guard_gain's zeros
             k, parity = divmod(slot, 2)
             guarded[slot] = (np.zeros_like(D_joint[k] if parity == 0 else D_tip[k]), None)

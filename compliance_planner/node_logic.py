@@ -557,15 +557,38 @@ class _StiffnessMap:
     singular: list[bool]
 
 
+def psd_by_eigh(S: FloatArray, scale: FloatArray) -> np.ndarray:
+    """
+    Make :func:`guard_gain`'s decision for a stack of exactly symmetric matrices, in place.
+
+    One eigh for all: a matrix whose smallest eigenvalue is >= 0 is kept as it is, one whose
+    smallest is down to ``-1e-6 * scale`` (roundoff) becomes ``V max(w, 0) V^T``, symmetrized;
+    any other (clearly not PSD, or NaN) is left as it is and rejected.
+
+    :param S: shape (b, n, n), each exactly symmetric (guard_gain's symmetric part); changed.
+    :param scale: each matrix's largest magnitude before symmetrizing, shape (b,).
+    :return: accepted, shape (b,) bool.
+    :raises numpy.linalg.LinAlgError: when the eigen-decomposition does not converge.
+    """
+    w, V = np.linalg.eigh(S)
+    w_min = w[:, 0]
+    accepted = w_min >= -1e-6 * scale
+    clip = accepted & (w_min < 0.0)
+    if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
+        Vc = V[clip]
+        C = (Vc * np.maximum(w[clip], 0.0)[:, None, :]) @ Vc.transpose(0, 2, 1)
+        S[clip] = 0.5 * (C + C.transpose(0, 2, 1))
+    return accepted
+
+
 def guard_gains(field_names: Sequence[str], Ks: Sequence[FloatArray]
                 ) -> list[tuple[FloatArray | None, str | None]]:
     """
     Return :func:`guard_gain` of each matrix, the common case with stacked LAPACK calls.
 
     Matrices of one shape that are finite, nonzero and symmetric to roundoff are checked
-    together (one eigvalsh for all, one eigh for those whose roundoff reaches below zero),
-    with the operations of :func:`guard_gain`; any other is passed to it, which gives the
-    reason.
+    together (:func:`psd_by_eigh`: one eigh for all, with the operations of
+    :func:`guard_gain`); any other is passed to it, which gives the reason.
 
     :param field_names: named in the reasons, one per matrix.
     :param Ks: the matrices.
@@ -588,18 +611,11 @@ def guard_gains(field_names: Sequence[str], Ks: Sequence[FloatArray]
             scale = A.max(axis=(1, 2))
             common &= (scale > 0.0) & (np.abs(K - Kt).max(axis=(1, 2)) <= GUARD_RTOL * scale)
         S = 0.5 * (K + Kt)
-        w_min = np.full(len(idx), -np.inf)
         rows = np.flatnonzero(common)
         if rows.size:  # guard_gain's one eigh, stacked
-            w, V = np.linalg.eigh(S[rows])
-            w_min[rows] = w[:, 0]
-        common &= w_min >= -1e-6 * scale
-        clip = common & (w_min < 0.0)
-        if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
-            sel = clip[rows]
-            Wc, Vc = w[sel], V[sel]
-            C = (Vc * np.maximum(Wc, 0.0)[:, None, :]) @ Vc.transpose(0, 2, 1)
-            S[clip] = 0.5 * (C + C.transpose(0, 2, 1))
+            sub = S[rows]
+            common[rows] = psd_by_eigh(sub, scale[rows])
+            S[rows] = sub
         for row, i in enumerate(idx):
             out[i] = (S[row].copy(), None) if common[row] else guard_gain(field_names[i], Ks[i])
     return out
@@ -650,16 +666,11 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     if not _certainly_positive(B, s_f, s_t):
         # a block singular or close to it: guard_gain's eigh decides (the blocks of B are
         # its symmetric parts, bit for bit)
-        for S, s_max in ((K_f, s_f), (K_t, s_t)):
-            w, V = np.linalg.eigh(S)
-            w_min = w[:, 0]
-            if not (w_min >= -1e-6 * s_max).all():
+        try:
+            if not (psd_by_eigh(K_f, s_f).all() and psd_by_eigh(K_t, s_t).all()):
                 return None  # rejected (or NaN): guard_gains names it
-            clip = w_min < 0.0
-            if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
-                Vc = V[clip]
-                C = (Vc * np.maximum(w[clip], 0.0)[:, None, :]) @ Vc.transpose(0, 2, 1)
-                S[clip] = 0.5 * (C + C.transpose(0, 2, 1))
+        except np.linalg.LinAlgError:
+            return None
     return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
 
 
