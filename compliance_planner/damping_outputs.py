@@ -683,14 +683,12 @@ class DampingOutputs:
         """
         Guard the results of :meth:`_batch` one by one, when its common case does not hold.
 
-        The matrices the certificate leaves uncertain get :func:`guard_gain`'s own test and
-        roundoff clip, stacked: D is exactly symmetric (so guard_gain's symmetric part is D
-        itself), and one ``eigh`` of the joint matrices and one of the fingertip ones decide
-        (:func:`~compliance_planner.node_logic.psd_by_eigh`: ``w_min >= 0``, D as it is; down
-        to ``-1e-6`` of its largest magnitude, ``V max(w, 0) V^T``, symmetrized). A matrix
-        that fails, or that is too large for those operations to
-        be exact, goes to :func:`guard_gains`, which gives the reason. A zero matrix (a finger
-        whose springs are all at 0) is guard_gain's zeros.
+        The matrices the certificate leaves uncertain get :func:`guard_gain`'s own decision,
+        stacked: D is exactly symmetric (so guard_gain's symmetric part is D itself), and
+        :func:`~compliance_planner.node_logic.psd_by_eigh` decides for the joint matrices and
+        for the fingertip ones. A matrix that fails, or that is too large for those operations
+        to be exact, goes to :func:`guard_gains`, which gives the reason. A zero matrix (a
+        finger whose springs are all at 0) is guard_gain's zeros.
         """
         b = len(jobs)
         done = np.isfinite(modal).all(axis=1)
