@@ -674,6 +674,32 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
 
 
+def _certified_stacks(K_f: FloatArray, K_t: FloatArray, d: FloatArray
+                      ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """
+    Return the stacked setpoints made safe when one Cholesky certificate covers them, else None.
+
+    The planner's own gains (:meth:`PlannerCore._mapped_gains`): K_f (F, 3, 3) and K_theta
+    (F, n, n), each exactly symmetric, and the diagonals d (F, n). When all are finite and
+    every block is clearly positive definite (:func:`_certainly_positive`), guard_gain would
+    return each matrix as it is (its symmetric part, no roundoff to clip) and guard_diagonal
+    ``max(d, 0)``: K_f and K_theta themselves are returned, with that diagonal. None otherwise
+    (a spring at 0, NaN): the caller's :meth:`PlannerCore._guard_all` decides, matrix by
+    matrix if it must.
+    """
+    F, n = d.shape
+    with np.errstate(over='ignore', invalid='ignore'):  # inf - inf: NaN, not finite either
+        if not math.isfinite(float(K_f.sum()) + float(K_t.sum()) + float(d.sum())):
+            return None
+    M = np.zeros((F, 3 + n, 3 + n))
+    M[:, :3, :3] = K_f
+    M[:, 3:, 3:] = K_t
+    s_f, s_t = np.abs(K_f).max(axis=(1, 2)), np.abs(K_t).max(axis=(1, 2))
+    if not _certainly_positive(M, s_f, s_t):
+        return None
+    return K_f, K_t, np.maximum(d, 0.0)
+
+
 #: Margin of the Cholesky certificate of :func:`_certainly_positive`, relative to each block's
 #: largest magnitude.
 PD_MARGIN = 1e-9
@@ -1239,8 +1265,14 @@ class PlannerCore:
         return maps
 
     def _mapped_gains(self, geo: _PlanGeometry, result: PlanResult
-                      ) -> dict[str, tuple[_Setpoint, tuple[str, ...], bool]]:
-        """Return finger -> (setpoint, gain notes, singular) from the spring maps."""
+                      ) -> dict[str, tuple[_Setpoint, tuple[str, ...], bool, bool]]:
+        """
+        Return finger -> (setpoint, gain notes, singular, certified) from the spring maps.
+
+        K_theta is symmetrized here, as the output guard's symmetric part would be. Certified:
+        the setpoints of the map's fingers passed :func:`_certified_stacks` together, so they
+        are already what the guard returns; the others still go through the guard.
+        """
         out = {}
         k_all = result.spring_vector
         clamp_notes = self._gains.clamp_notes
@@ -1254,11 +1286,16 @@ class PlannerCore:
             raw = np.diagonal(K_t, axis1=1, axis2=2)
             d = np.minimum(np.maximum(raw, 0.0), mp.k_max)
             clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
+            K_t = 0.5 * (K_t + K_t.transpose(0, 2, 1))  # the diagonal is unchanged
+            safe = _certified_stacks(K_f, K_t, d)
+            certified = safe is not None
+            if certified:
+                K_f, K_t, d = safe
             for row, f in enumerate(mp.fingers):
                 notes = clamp_notes(f, raw[row], d[row]) if clamped[row] else []
                 notes.extend(mp.notes[row])
-                out[f] = (_Setpoint(K_f[row], K_t[row].copy(), d[row].copy()), tuple(notes),
-                          mp.singular[row])
+                out[f] = (_Setpoint(K_f[row], K_t[row], d[row]), tuple(notes),
+                          mp.singular[row], certified)
         return out
 
     def _plan(self) -> None:
@@ -1282,9 +1319,11 @@ class PlannerCore:
         for f in cfg.fingers:
             if f not in jac:
                 targets[f] = self._free[f]
+        certified = ()
         if geo.maps is not None and result is not None:
             mapped = self._mapped_gains(geo, result)
-            gains = [(f, *mapped[f]) for _, f in in_contact]
+            gains = [(f, *mapped[f][:3]) for _, f in in_contact]
+            certified = {f for f, m in mapped.items() if m[3]}
         else:
             springs = result.springs if result is not None else {}
             gains = []
@@ -1305,8 +1344,12 @@ class PlannerCore:
                 level = max(level, notes[f][0])
                 msg = notes[f][1] + '; ' + msg
             notes[f] = (level, msg)
-            pending.append((f, setpoint))
-        for f, target in self._guard_all(pending):
+            if f in certified:  # already what the guard returns
+                self._guard_errors.pop(f, None)
+                targets[f] = setpoint
+            else:
+                pending.append((f, setpoint))
+        for f, target in self._guard_all(pending) if pending else ():
             # a target that fails the guard keeps the finger where it is (ERROR diagnostic)
             targets[f] = target if target is not None else self._published.get(
                 f, self._free[f])

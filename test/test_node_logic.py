@@ -688,6 +688,56 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
     assert hits > 0 and clipped > 0 and zeros > 0
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_certified_stacks_are_what_the_guards_return(seed):
+    """The planner's stacked certificate: the guards' own results, bit for bit, or None."""
+    rng = np.random.default_rng(100 + seed)
+    kinds = ['ok'] * 6 + ['rank_deficient', 'zero', 'nan', 'inf', 'indefinite']
+    certified = uncertain = 0
+    for _ in range(200):
+        n = int(rng.choice([3, 4]))
+        K_f, K_t = [], []
+        for _ in range(4):
+            A = rng.normal(size=(3, 3))
+            K_f.append(A @ A.T if rng.random() < 0.9 else (A * [1.0, 1.0, 0.0]) @ A.T)
+            K = _random_gain(rng, n, str(rng.choice(kinds)))
+            K_t.append(0.5 * (K + K.T))  # exactly symmetric, as PlannerCore._mapped_gains
+        K_f, K_t = np.array(K_f), np.array(K_t)
+        K_f = 0.5 * (K_f + K_f.transpose(0, 2, 1))
+        d = np.abs(np.diagonal(K_t, axis1=1, axis2=2)).copy()
+        safe = nl._certified_stacks(K_f, K_t, d)
+        full = [(guard_gain('k', a), guard_gain('t', b), guard_diagonal('d', c))
+                for a, b, c in zip(K_f, K_t, d)]
+        if safe is None:
+            uncertain += 1  # left to the guard: a matrix rejected or close to singular
+            assert any(r is not None or np.linalg.eigvalsh(M)[0] <= 1e-6 * np.abs(M).max()
+                       for pair in full for M, r in pair[:2]) or any(r for _, _, (_, r) in full)
+            continue
+        certified += 1
+        for i, ((a, r1), (b, r2), (c, r3)) in enumerate(full):
+            assert r1 is None and r2 is None and r3 is None
+            assert safe[0][i].tobytes() == a.tobytes()
+            assert safe[1][i].tobytes() == b.tobytes()
+            assert safe[2][i].tobytes() == c.tobytes()
+    assert certified > 0 and uncertain > 0
+
+
+def test_a_feasible_plan_takes_the_certified_stacks_not_the_guard(params, monkeypatch):
+    """The demo's plan: every finger certified at once, no per-matrix guard (and the same)."""
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    calls = []
+    monkeypatch.setattr(nl, '_clearly_safe', lambda sps: calls.append(sps) or None)
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    out = core.step(0.0)
+    assert out is not None and out.feasible and not calls
+    assert_safe(out)
+    # the same setpoints as the guard itself gives for these gains
+    for f in out.fingers:
+        for K, name in ((f.stiffness, 'k'), (f.joint_stiffness, 't')):
+            assert guard_gain(name, K)[0].tobytes() == K.tobytes()
+    assert all(f not in core._guard_errors for f in core.config.fingers)
+
+
 def test_gain_terms_prepared_together_equal_one_finger_at_a_time():
     from compliance_planner.node_logic import GainLimits, HandGains
     from compliance_planner.spatial import quaternion_to_rotation
