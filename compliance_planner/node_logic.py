@@ -659,45 +659,60 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
             and float(np.abs(M - Mt).max()) <= GUARD_RTOL * scale
             and float(d.min()) >= 0.0):
         return None
-    B = 0.5 * (M + Mt)
-    K_f, K_t, d = B[:, :3, :3].copy(), B[:, 3:, 3:].copy(), np.maximum(d, 0.0)
+    # the blocks of B are guard_gain's symmetric parts, bit for bit
+    safe = _safe_blocks(0.5 * (M + Mt), s_f, s_t, d)
+    if safe is None:
+        return None
+    K_f, K_t, d = safe
+    return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
+
+
+def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """
+    Return the guard's (K_f, K_theta, d) stacks of block diagonals B = [K_f, K_theta], or None.
+
+    B (F, 3 + n, 3 + n): exactly symmetric and finite (guard_gain's symmetric parts); s_f and
+    s_t: each block's largest magnitude, shape (F,); d (F, n) finite and >= 0. Every block
+    clearly positive definite (one Cholesky, :func:`_certainly_positive`): guard_gain returns
+    each block as it is. Otherwise (a block singular or close to it: a spring at 0) its eigh
+    decides, stacked (:func:`psd_by_eigh`: one for the K_f blocks, one for the K_theta
+    blocks; roundoff below zero clipped). Zero blocks are guard_gain's zeros (+0.0), the
+    diagonals guard_diagonal's ``max(d, 0)``. None when a block is rejected. New arrays.
+    """
+    K_f, K_t = B[:, :3, :3].copy(), B[:, 3:, 3:].copy()
     K_f[s_f == 0.0] = 0.0  # guard_gain's zeros (no -0.0)
     K_t[s_t == 0.0] = 0.0
     if not _certainly_positive(B, s_f, s_t):
-        # a block singular or close to it: guard_gain's eigh decides (the blocks of B are
-        # its symmetric parts, bit for bit)
         try:
             if not (psd_by_eigh(K_f, s_f).all() and psd_by_eigh(K_t, s_t).all()):
                 return None  # rejected (or NaN): guard_gains names it
         except np.linalg.LinAlgError:
             return None
-    return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
+    return K_f, K_t, np.maximum(d, 0.0)
 
 
 def _certified_stacks(K_f: FloatArray, K_t: FloatArray, d: FloatArray
                       ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     """
-    Return the stacked setpoints made safe when one Cholesky certificate covers them, else None.
+    Return the stacked setpoints made safe when all of them pass the guard together, else None.
 
     The planner's own gains (:meth:`PlannerCore._mapped_gains`): K_f (F, 3, 3) and K_theta
     (F, n, n), each exactly symmetric, and the diagonals d (F, n). When all are finite and
-    every block is clearly positive definite (:func:`_certainly_positive`), guard_gain would
-    return each matrix as it is (its symmetric part, no roundoff to clip) and guard_diagonal
-    ``max(d, 0)``: K_f and K_theta themselves are returned, with that diagonal. None otherwise
-    (a spring at 0, NaN): the caller's :meth:`PlannerCore._guard_all` decides, matrix by
-    matrix if it must.
+    d >= 0, :func:`_safe_blocks` gives what guard_gain and guard_diagonal would (one
+    Cholesky when every block is clearly positive definite). None when a value is not finite,
+    a gain is negative or a matrix is rejected: the caller's :meth:`PlannerCore._guard_all`
+    then gives the reasons. The inputs are not changed.
     """
     F, n = d.shape
     with np.errstate(over='ignore', invalid='ignore'):  # inf - inf: NaN, not finite either
-        if not math.isfinite(float(K_f.sum()) + float(K_t.sum()) + float(d.sum())):
+        if not (math.isfinite(float(K_f.sum()) + float(K_t.sum()) + float(d.sum()))
+                and float(d.min()) >= 0.0):
             return None
-    M = np.zeros((F, 3 + n, 3 + n))
-    M[:, :3, :3] = K_f
-    M[:, 3:, 3:] = K_t
-    s_f, s_t = np.abs(K_f).max(axis=(1, 2)), np.abs(K_t).max(axis=(1, 2))
-    if not _certainly_positive(M, s_f, s_t):
-        return None
-    return K_f, K_t, np.maximum(d, 0.0)
+    B = np.zeros((F, 3 + n, 3 + n))
+    B[:, :3, :3] = K_f
+    B[:, 3:, 3:] = K_t
+    return _safe_blocks(B, np.abs(K_f).max(axis=(1, 2)), np.abs(K_t).max(axis=(1, 2)), d)
 
 
 #: Margin of the Cholesky certificate of :func:`_certainly_positive`, relative to each block's

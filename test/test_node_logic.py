@@ -690,36 +690,47 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
 
 @pytest.mark.parametrize('seed', range(4))
 def test_certified_stacks_are_what_the_guards_return(seed):
-    """The planner's stacked certificate: the guards' own results, bit for bit, or None."""
+    """The planner's stacked guard: the guards' own results (bit for bit unless clipped)."""
     rng = np.random.default_rng(100 + seed)
     kinds = ['ok'] * 6 + ['rank_deficient', 'zero', 'nan', 'inf', 'indefinite']
-    certified = uncertain = 0
+    certified = rejected = clipped = zeros = 0
     for _ in range(200):
         n = int(rng.choice([3, 4]))
         K_f, K_t = [], []
         for _ in range(4):
             A = rng.normal(size=(3, 3))
-            K_f.append(A @ A.T if rng.random() < 0.9 else (A * [1.0, 1.0, 0.0]) @ A.T)
+            K_f.append(A @ A.T if rng.random() < 0.8 else (A * [1.0, 1.0, 0.0]) @ A.T)
             K = _random_gain(rng, n, str(rng.choice(kinds)))
             K_t.append(0.5 * (K + K.T))  # exactly symmetric, as PlannerCore._mapped_gains
         K_f, K_t = np.array(K_f), np.array(K_t)
         K_f = 0.5 * (K_f + K_f.transpose(0, 2, 1))
+        K_f[rng.random(4) < 0.1] *= -0.0  # a finger with every spring at 0: -0.0 too
         d = np.abs(np.diagonal(K_t, axis1=1, axis2=2)).copy()
+        if rng.random() < 0.05:
+            d[0, -1] = -1.0  # a negative gain: guard_diagonal rejects it
+        inputs = [a.copy() for a in (K_f, K_t, d)]
         safe = nl._certified_stacks(K_f, K_t, d)
+        for a, b in zip(inputs, (K_f, K_t, d)):
+            assert a.tobytes() == b.tobytes()  # the inputs are left as they were
         full = [(guard_gain('k', a), guard_gain('t', b), guard_diagonal('d', c))
                 for a, b, c in zip(K_f, K_t, d)]
-        if safe is None:
-            uncertain += 1  # left to the guard: a matrix rejected or close to singular
-            assert any(r is not None or np.linalg.eigvalsh(M)[0] <= 1e-6 * np.abs(M).max()
-                       for pair in full for M, r in pair[:2]) or any(r for _, _, (_, r) in full)
+        if safe is None:  # only when the guard rejects a matrix
+            rejected += 1
+            assert any(r for pair in full for _, r in pair)
             continue
         certified += 1
         for i, ((a, r1), (b, r2), (c, r3)) in enumerate(full):
             assert r1 is None and r2 is None and r3 is None
-            assert safe[0][i].tobytes() == a.tobytes()
-            assert safe[1][i].tobytes() == b.tobytes()
+            for got, K, ref in ((safe[0][i], K_f[i], a), (safe[1][i], K_t[i], b)):
+                if np.linalg.eigh(K)[0][0] < 0.0:  # guard_gain clipped it: to roundoff
+                    clipped += 1
+                    assert_allclose(got, ref, rtol=0, atol=1e-14 * np.abs(ref).max())
+                    assert np.array_equal(got, got.T)
+                else:
+                    assert got.tobytes() == ref.tobytes()
+                    zeros += not np.any(K)  # guard_gain's zeros, +0.0
             assert safe[2][i].tobytes() == c.tobytes()
-    assert certified > 0 and uncertain > 0
+    assert certified > 0 and rejected > 0 and clipped > 0 and zeros > 0
 
 
 def test_a_feasible_plan_takes_the_certified_stacks_not_the_guard(params, monkeypatch):
