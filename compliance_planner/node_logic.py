@@ -667,8 +667,8 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
 
 
-def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray
-                 ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray, *,
+                 certify: bool = True) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     """
     Return the guard's (K_f, K_theta, d) stacks of block diagonals B = [K_f, K_theta], or None.
 
@@ -679,11 +679,13 @@ def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray
     decides, stacked (:func:`psd_by_eigh`: one for the K_f blocks, one for the K_theta
     blocks; roundoff below zero clipped). Zero blocks are guard_gain's zeros (+0.0), the
     diagonals guard_diagonal's ``max(d, 0)``. None when a block is rejected. New arrays.
+    ``certify`` False: the eigh decides without the Cholesky being tried (a certificate only
+    skips the eigh where it would keep every block as it is, so both give the same).
     """
     K_f, K_t = B[:, :3, :3].copy(), B[:, 3:, 3:].copy()
     K_f[s_f == 0.0] = 0.0  # guard_gain's zeros (no -0.0)
     K_t[s_t == 0.0] = 0.0
-    if not _certainly_positive(B, s_f, s_t):
+    if not (certify and _certainly_positive(B, s_f, s_t)):
         try:
             if not (psd_by_eigh(K_f, s_f).all() and psd_by_eigh(K_t, s_t).all()):
                 return None  # rejected (or NaN): guard_gains names it
@@ -692,7 +694,8 @@ def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray
     return K_f, K_t, np.maximum(d, 0.0)
 
 
-def _certified_stacks(K_f: FloatArray, K_t: FloatArray, d: FloatArray
+def _certified_stacks(K_f: FloatArray, K_t: FloatArray, d: FloatArray, *,
+                      certify: bool = True
                       ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     """
     Return the stacked setpoints made safe when all of them pass the guard together, else None.
@@ -702,7 +705,8 @@ def _certified_stacks(K_f: FloatArray, K_t: FloatArray, d: FloatArray
     d >= 0, :func:`_safe_blocks` gives what guard_gain and guard_diagonal would (one
     Cholesky when every block is clearly positive definite). None when a value is not finite,
     a gain is negative or a matrix is rejected: the caller's :meth:`PlannerCore._guard_all`
-    then gives the reasons. The inputs are not changed.
+    then gives the reasons. The inputs are not changed. ``certify`` False skips the Cholesky
+    (a caller that knows a block is singular): the same results, by the eigh alone.
     """
     F, n = d.shape
     with np.errstate(over='ignore', invalid='ignore'):  # inf - inf: NaN, not finite either
@@ -712,7 +716,8 @@ def _certified_stacks(K_f: FloatArray, K_t: FloatArray, d: FloatArray
     B = np.zeros((F, 3 + n, 3 + n))
     B[:, :3, :3] = K_f
     B[:, 3:, 3:] = K_t
-    return _safe_blocks(B, np.abs(K_f).max(axis=(1, 2)), np.abs(K_t).max(axis=(1, 2)), d)
+    return _safe_blocks(B, np.abs(K_f).max(axis=(1, 2)), np.abs(K_t).max(axis=(1, 2)), d,
+                        certify=certify)
 
 
 #: Margin of the Cholesky certificate of :func:`_certainly_positive`, relative to each block's
@@ -1302,7 +1307,12 @@ class PlannerCore:
             d = np.minimum(np.maximum(raw, 0.0), mp.k_max)
             clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
             K_t = 0.5 * (K_t + K_t.transpose(0, 2, 1))  # the diagonal is unchanged
-            safe = _certified_stacks(K_f, K_t, d)
+            # K_f's eigenvalues are its springs (orthonormal directions): with fewer than
+            # three springs, or one at 0 (an infeasible plan's bound), no Cholesky can pass
+            springs = k[:, 0, :]
+            likely_pd = springs.shape[1] == 3 and bool(
+                (springs.min(axis=1) > PD_MARGIN * springs.max(axis=1)).all())
+            safe = _certified_stacks(K_f, K_t, d, certify=likely_pd)
             certified = safe is not None
             if certified:
                 K_f, K_t, d = safe
@@ -1623,6 +1633,8 @@ class PlannerCore:
     def _rate_limit(self, prev: _Setpoint, target: _Setpoint, dt: float
                     ) -> tuple[_Setpoint, bool]:
         cfg = self._config
+        if cfg.max_stiffness_rate <= 0.0 and cfg.max_joint_stiffness_rate <= 0.0:
+            return target, True  # no rate limits (what the loop below returns then)
         alpha = 1.0
         pairs = ((prev.stiffness, target.stiffness, cfg.max_stiffness_rate),
                  (prev.joint_stiffness, target.joint_stiffness, cfg.max_joint_stiffness_rate),

@@ -714,6 +714,10 @@ def test_certified_stacks_are_what_the_guards_return(seed):
             assert a.tobytes() == b.tobytes()  # the inputs are left as they were
         full = [(guard_gain('k', a), guard_gain('t', b), guard_diagonal('d', c))
                 for a, b, c in zip(K_f, K_t, d)]
+        by_eigh = nl._certified_stacks(K_f, K_t, d, certify=False)  # no Cholesky: the same
+        assert (by_eigh is None) == (safe is None)
+        if safe is not None:
+            assert all(a.tobytes() == b.tobytes() for a, b in zip(safe, by_eigh))
         if safe is None:  # only when the guard rejects a matrix
             rejected += 1
             assert any(r for pair in full for _, r in pair)
