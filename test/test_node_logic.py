@@ -349,8 +349,9 @@ def test_latest_only_inputs(params):
     assert core.step(0.001) is None  # nothing new
 
 
-def test_rate_limit_bounds_every_step_and_converges(params):
-    rate, joint_rate = 2000.0, 20.0
+@pytest.mark.parametrize('rate, joint_rate', [(2000.0, 20.0), (0.0, 20.0), (2000.0, 0.0)])
+def test_rate_limit_bounds_every_step_and_converges(params, rate, joint_rate):
+    """Each limit bounds its own outputs (0 = unlimited), the other one's too (one alpha)."""
     core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': rate,
                                                     'planner.max_joint_stiffness_rate':
                                                         joint_rate})
@@ -369,11 +370,15 @@ def test_rate_limit_bounds_every_step_and_converges(params):
             break
         assert_safe(out)
         for a, b in zip(prev.fingers, out.fingers):
-            assert np.max(np.abs(b.stiffness - a.stiffness)) <= rate * dt * (1 + 1e-9)
-            assert np.max(np.abs(b.joint_stiffness - a.joint_stiffness)) <= (
-                joint_rate * dt * (1 + 1e-9))
+            if rate > 0.0:
+                assert np.max(np.abs(b.stiffness - a.stiffness)) <= rate * dt * (1 + 1e-9)
+            if joint_rate > 0.0:
+                assert np.max(np.abs(b.joint_stiffness - a.joint_stiffness)) <= (
+                    joint_rate * dt * (1 + 1e-9))
         prev = out
+        steps = k
     assert reached, 'the ramp never reached the target'
+    assert steps > 10  # it ramped: either limit alone takes many steps
     for f in prev.fingers:
         assert f.target_reached
         assert_allclose(f.stiffness, expected[f.finger][0], rtol=1e-9, atol=1e-9)
