@@ -543,15 +543,15 @@ class _StiffnessMap:
     The linear maps from the springs of fingers of one joint count to K_f and K_theta.
 
     ``K_f = sum_a k_a d_a d_a^T`` (eq. 1) and ``K_theta = sum_a k_a (J^T d_a)(J^T d_a)^T
-    + K_null`` (eq. 2, 3) for the translational springs a of each finger, so a plan's gains
-    are two matrix products for all these fingers at once.
+    + K_null`` (eq. 2, 3) for the translational springs a of each finger, as one map to the
+    block diagonal ``[K_f, K_theta]`` (N = 3 + n), so a plan's gains are one matrix product
+    for all these fingers at once.
     """
 
     fingers: list[str]
     index: FloatArray  # (F, m): positions of each finger's springs in the spring vector
-    P: FloatArray  # (F, m, 9): d_a d_a^T, row-major
-    Q: FloatArray  # (F, m, n * n): (J^T d_a)(J^T d_a)^T, row-major
-    K_null: FloatArray  # (F, n, n)
+    PQ: FloatArray  # (F, m, N * N): blockdiag(d_a d_a^T, (J^T d_a)(J^T d_a)^T), row-major
+    K_null: FloatArray  # (F, N, N): K_null in the K_theta block, zeros elsewhere
     k_max: FloatArray  # (F, n): joint_stiffness_max
     notes: list[tuple[str, ...]]
     singular: list[bool]
@@ -694,29 +694,25 @@ def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray,
     return K_f, K_t, np.maximum(d, 0.0)
 
 
-def _certified_stacks(K_f: FloatArray, K_t: FloatArray, d: FloatArray, *,
-                      certify: bool = True
+def _certified_blocks(B: FloatArray, d: FloatArray, *, certify: bool = True
                       ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     """
     Return the stacked setpoints made safe when all of them pass the guard together, else None.
 
-    The planner's own gains (:meth:`PlannerCore._mapped_gains`): K_f (F, 3, 3) and K_theta
-    (F, n, n), each exactly symmetric, and the diagonals d (F, n). When all are finite and
-    d >= 0, :func:`_safe_blocks` gives what guard_gain and guard_diagonal would (one
-    Cholesky when every block is clearly positive definite). None when a value is not finite,
-    a gain is negative or a matrix is rejected: the caller's :meth:`PlannerCore._guard_all`
-    then gives the reasons. The inputs are not changed. ``certify`` False skips the Cholesky
-    (a caller that knows a block is singular): the same results, by the eigh alone.
+    The planner's own gains (:meth:`PlannerCore._mapped_gains`): the block diagonals
+    ``B = [K_f, K_theta]`` (F, 3 + n, 3 + n), exactly symmetric, and the diagonals d (F, n).
+    When all are finite and d >= 0, :func:`_safe_blocks` gives what guard_gain and
+    guard_diagonal would (one Cholesky when every block is clearly positive definite). None
+    when a value is not finite, a gain is negative or a matrix is rejected: the caller's
+    :meth:`PlannerCore._guard_all` then gives the reasons. The inputs are not changed.
+    ``certify`` False skips the Cholesky (a caller that knows a block is singular): the same
+    results, by the eigh alone.
     """
-    F, n = d.shape
     with np.errstate(over='ignore', invalid='ignore'):  # inf - inf: NaN, not finite either
-        if not (math.isfinite(float(K_f.sum()) + float(K_t.sum()) + float(d.sum()))
-                and float(d.min()) >= 0.0):
+        if not (math.isfinite(float(B.sum()) + float(d.sum())) and float(d.min()) >= 0.0):
             return None
-    B = np.zeros((F, 3 + n, 3 + n))
-    B[:, :3, :3] = K_f
-    B[:, 3:, 3:] = K_t
-    return _safe_blocks(B, np.abs(K_f).max(axis=(1, 2)), np.abs(K_t).max(axis=(1, 2)), d,
+    A = np.abs(B)
+    return _safe_blocks(B, A[:, :3, :3].max(axis=(1, 2)), A[:, 3:, 3:].max(axis=(1, 2)), d,
                         certify=certify)
 
 
@@ -1275,11 +1271,16 @@ class PlannerCore:
             prepared = [terms(f, geo.jacobians[f], contacts.rotations[rows[f]])
                         for f in fingers]
             F, m = index.shape
-            P = (D.transpose(0, 2, 1)[:, :, :, None] * D.transpose(0, 2, 1)[:, :, None, :])
-            Q = (JD.transpose(0, 2, 1)[:, :, :, None] * JD.transpose(0, 2, 1)[:, :, None, :])
+            N = 3 + n
+            PQ = np.zeros((F, m, N, N))
+            PQ[:, :, :3, :3] = (D.transpose(0, 2, 1)[:, :, :, None]
+                                * D.transpose(0, 2, 1)[:, :, None, :])
+            PQ[:, :, 3:, 3:] = (JD.transpose(0, 2, 1)[:, :, :, None]
+                                * JD.transpose(0, 2, 1)[:, :, None, :])
+            K_null = np.zeros((F, N, N))
+            K_null[:, 3:, 3:] = [t['K_null'] for t in prepared]
             maps.append(_StiffnessMap(
-                fingers, index, P.reshape(F, m, 9), Q.reshape(F, m, n * n),
-                np.array([t['K_null'] for t in prepared]),
+                fingers, index, PQ.reshape(F, m, N * N), K_null,
                 np.array([t['k_max'] for t in prepared]),
                 [t['notes'] for t in prepared], [t['singular'] for t in prepared]))
         return maps
@@ -1289,33 +1290,30 @@ class PlannerCore:
         """
         Return finger -> (setpoint, gain notes, singular, certified) from the spring maps.
 
-        K_theta is symmetrized here, as the output guard's symmetric part would be. Certified:
-        the setpoints of the map's fingers passed :func:`_certified_stacks` together, so they
-        are already what the guard returns; the others still go through the guard.
+        K_f and K_theta come symmetrized, as the output guard's symmetric parts would be.
+        Certified: the setpoints of the map's fingers passed :func:`_certified_blocks`
+        together, so they are already what the guard returns; the others
+        still go through the guard.
         """
         out = {}
         k_all = result.spring_vector
         clamp_notes = self._gains.clamp_notes
         for mp in geo.maps:
-            F = len(mp.fingers)
-            n = mp.k_max.shape[1]
-            k = k_all[mp.index][:, None, :]  # (F, 1, m)
-            K_f = (k @ mp.P).reshape(F, 3, 3)
-            K_f = 0.5 * (K_f + K_f.transpose(0, 2, 1))
-            K_t = (k @ mp.Q).reshape(F, n, n) + mp.K_null
-            raw = np.diagonal(K_t, axis1=1, axis2=2)
+            F, N = mp.K_null.shape[:2]
+            springs = k_all[mp.index]  # (F, m)
+            M = (springs[:, None, :] @ mp.PQ).reshape(F, N, N) + mp.K_null
+            raw = np.diagonal(M, axis1=1, axis2=2)[:, 3:]  # K_theta's diagonal
             d = np.minimum(np.maximum(raw, 0.0), mp.k_max)
             clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
-            K_t = 0.5 * (K_t + K_t.transpose(0, 2, 1))  # the diagonal is unchanged
+            M = 0.5 * (M + M.transpose(0, 2, 1))  # the diagonal is unchanged
             # K_f's eigenvalues are its springs (orthonormal directions): with fewer than
-            # three springs, or one at 0 (an infeasible plan's bound), no Cholesky can pass
-            springs = k[:, 0, :]
+            # three springs, or one at 0 (an infeasible plan's bound), no Cholesky can pass,
+            # so the eigh decides at once
             likely_pd = springs.shape[1] == 3 and bool(
                 (springs.min(axis=1) > PD_MARGIN * springs.max(axis=1)).all())
-            safe = _certified_stacks(K_f, K_t, d, certify=likely_pd)
+            safe = _certified_blocks(M, d, certify=likely_pd)
             certified = safe is not None
-            if certified:
-                K_f, K_t, d = safe
+            K_f, K_t, d = safe if certified else (M[:, :3, :3], M[:, 3:, 3:], d)
             for row, f in enumerate(mp.fingers):
                 notes = clamp_notes(f, raw[row], d[row]) if clamped[row] else []
                 notes.extend(mp.notes[row])

@@ -694,7 +694,7 @@ def test_clearly_safe_setpoints_are_what_the_guards_return(seed):
 
 
 @pytest.mark.parametrize('seed', range(4))
-def test_certified_stacks_are_what_the_guards_return(seed):
+def test_certified_blocks_are_what_the_guards_return(seed):
     """The planner's stacked guard: the guards' own results (bit for bit unless clipped)."""
     rng = np.random.default_rng(100 + seed)
     kinds = ['ok'] * 6 + ['rank_deficient', 'zero', 'nan', 'inf', 'indefinite']
@@ -713,13 +713,15 @@ def test_certified_stacks_are_what_the_guards_return(seed):
         d = np.abs(np.diagonal(K_t, axis1=1, axis2=2)).copy()
         if rng.random() < 0.05:
             d[0, -1] = -1.0  # a negative gain: guard_diagonal rejects it
-        inputs = [a.copy() for a in (K_f, K_t, d)]
-        safe = nl._certified_stacks(K_f, K_t, d)
-        for a, b in zip(inputs, (K_f, K_t, d)):
+        B = np.zeros((4, 3 + n, 3 + n))
+        B[:, :3, :3], B[:, 3:, 3:] = K_f, K_t
+        inputs = [a.copy() for a in (B, d)]
+        safe = nl._certified_blocks(B, d)
+        for a, b in zip(inputs, (B, d)):
             assert a.tobytes() == b.tobytes()  # the inputs are left as they were
         full = [(guard_gain('k', a), guard_gain('t', b), guard_diagonal('d', c))
                 for a, b, c in zip(K_f, K_t, d)]
-        by_eigh = nl._certified_stacks(K_f, K_t, d, certify=False)  # no Cholesky: the same
+        by_eigh = nl._certified_blocks(B, d, certify=False)  # no Cholesky: the same
         assert (by_eigh is None) == (safe is None)
         if safe is not None:
             assert all(a.tobytes() == b.tobytes() for a, b in zip(safe, by_eigh))
@@ -742,7 +744,7 @@ def test_certified_stacks_are_what_the_guards_return(seed):
     assert certified > 0 and rejected > 0 and clipped > 0 and zeros > 0
 
 
-def test_a_feasible_plan_takes_the_certified_stacks_not_the_guard(params, monkeypatch):
+def test_a_feasible_plan_takes_the_certified_blocks_not_the_guard(params, monkeypatch):
     """The demo's plan: every finger certified at once, no per-matrix guard (and the same)."""
     core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
     calls = []
