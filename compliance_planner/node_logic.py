@@ -678,19 +678,21 @@ def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray,
     each block as it is. Otherwise (a block singular or close to it: a spring at 0) its eigh
     decides, stacked (:func:`psd_by_eigh`: one for the K_f blocks, one for the K_theta
     blocks; roundoff below zero clipped). Zero blocks are guard_gain's zeros (+0.0), the
-    diagonals guard_diagonal's ``max(d, 0)``. None when a block is rejected. New arrays.
-    ``certify`` False: the eigh decides without the Cholesky being tried (a certificate only
-    skips the eigh where it would keep every block as it is, so both give the same).
+    diagonals guard_diagonal's ``max(d, 0)``. None when a block is rejected. Certified: views
+    of B's blocks (B is not changed); otherwise new arrays. ``certify`` False: the eigh
+    decides without the Cholesky being tried (a certificate only skips the eigh where it
+    would keep every block as it is, so both give the same).
     """
+    if certify and _certainly_positive(B, s_f, s_t):  # no zero block either
+        return B[:, :3, :3], B[:, 3:, 3:], np.maximum(d, 0.0)
     K_f, K_t = B[:, :3, :3].copy(), B[:, 3:, 3:].copy()
     K_f[s_f == 0.0] = 0.0  # guard_gain's zeros (no -0.0)
     K_t[s_t == 0.0] = 0.0
-    if not (certify and _certainly_positive(B, s_f, s_t)):
-        try:
-            if not (psd_by_eigh(K_f, s_f).all() and psd_by_eigh(K_t, s_t).all()):
-                return None  # rejected (or NaN): guard_gains names it
-        except np.linalg.LinAlgError:
-            return None
+    try:
+        if not (psd_by_eigh(K_f, s_f).all() and psd_by_eigh(K_t, s_t).all()):
+            return None  # rejected (or NaN): guard_gains names it
+    except np.linalg.LinAlgError:
+        return None
     return K_f, K_t, np.maximum(d, 0.0)
 
 
@@ -1304,7 +1306,9 @@ class PlannerCore:
             M = (springs[:, None, :] @ mp.PQ).reshape(F, N, N) + mp.K_null
             raw = np.diagonal(M, axis1=1, axis2=2)[:, 3:]  # K_theta's diagonal
             d = np.minimum(np.maximum(raw, 0.0), mp.k_max)
-            clamped = (raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
+            # a gain is clamped only above its limit (d >= raw below it): mostly none is
+            clamped = ((raw > d + 1e-9 * np.maximum(np.abs(raw), 1.0)).any(axis=1)
+                       if (raw > mp.k_max).any() else None)
             M = 0.5 * (M + M.transpose(0, 2, 1))  # the diagonal is unchanged
             # K_f's eigenvalues are its springs (orthonormal directions): with fewer than
             # three springs, or one at 0 (an infeasible plan's bound), no Cholesky can pass,
@@ -1315,7 +1319,8 @@ class PlannerCore:
             certified = safe is not None
             K_f, K_t, d = safe if certified else (M[:, :3, :3], M[:, 3:, 3:], d)
             for row, f in enumerate(mp.fingers):
-                notes = clamp_notes(f, raw[row], d[row]) if clamped[row] else []
+                notes = (clamp_notes(f, raw[row], d[row])
+                         if clamped is not None and clamped[row] else [])
                 notes.extend(mp.notes[row])
                 out[f] = (_Setpoint(K_f[row], K_t[row], d[row]), tuple(notes),
                           mp.singular[row], certified)

@@ -976,6 +976,29 @@ def test_spring_maps_give_the_gains_of_the_per_finger_path(params, model, releas
     assert core.diagnostics(0.0) == other.diagnostics(0.0)
 
 
+def test_spring_maps_name_the_clamped_diagonal_gains_as_the_per_finger_path(params):
+    """A joint limit below what K_theta's diagonal asks: clamped and named, on both paths."""
+    limit = [0.01, 10.0, 0.001, 10.0]  # below the null-space stiffness's share on joint_2.0
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE,
+                                         **{'limits.index.joint_stiffness_max': limit})
+    other = PlannerCore(core.config, hand, _NoTermsGains(gains))
+    K = desired_a(core, grasp)
+    for c in (core, other):
+        feed(c, grasp, K, 0.0)
+    a, b = core.step(0.0), other.step(0.0)
+    assert core._geometry.maps is not None and other._geometry.maps is None
+    _same_outputs(a, b)
+    assert core.diagnostics(0.0) == other.diagnostics(0.0)
+    index = next(f for f in a.fingers if f.finger == 'index')
+    raw = np.diag(index.joint_stiffness)
+    status = next(st for st in core.diagnostics(0.0) if st.name.endswith('finger index'))
+    assert status.level == WARN
+    for name, r, k_max in zip(index.joint_names, raw, limit):
+        assert (f'{name} diagonal gain clamped' in status.message) == (r > k_max), name
+    assert_allclose(index.joint_stiffness_diagonal, np.minimum(raw, limit), rtol=1e-12, atol=0)
+    assert 'clamped' in status.message
+
+
 # --- inputs at the edges of floating point (found by an adversarial fuzzing round) ----------
 
 def test_desired_that_overflows_when_symmetrized_is_rejected(params):
