@@ -710,8 +710,10 @@ def _certified_blocks(B: FloatArray, d: FloatArray, *, certify: bool = True
     ``certify`` False skips the Cholesky (a caller that knows a block is singular): the same
     results, by the eigh alone.
     """
+    if B.ndim != 3 or B.shape[1] <= 3 or d.shape != (B.shape[0], B.shape[1] - 3):
+        return None  # no joints (or misshaped): the guard decides
     with np.errstate(over='ignore', invalid='ignore'):  # inf - inf: NaN, not finite either
-        if not (math.isfinite(float(B.sum()) + float(d.sum())) and float(d.min()) >= 0.0):
+        if not (math.isfinite(float(B.sum()) + float(d.sum())) and bool((d >= 0.0).all())):
             return None
     A = np.abs(B)
     return _safe_blocks(B, A[:, :3, :3].max(axis=(1, 2)), A[:, 3:, 3:].max(axis=(1, 2)), d,
@@ -1294,8 +1296,8 @@ class PlannerCore:
 
         K_f and K_theta come symmetrized, as the output guard's symmetric parts would be.
         Certified: the setpoints of the map's fingers passed :func:`_certified_blocks`
-        together, so they are already what the guard returns; the others
-        still go through the guard.
+        together, so they are already what the guard returns; the others still go through
+        the guard.
         """
         out = {}
         k_all = result.spring_vector

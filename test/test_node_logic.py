@@ -742,6 +742,9 @@ def test_certified_blocks_are_what_the_guards_return(seed):
                     zeros += not np.any(K)  # guard_gain's zeros, +0.0
             assert safe[2][i].tobytes() == c.tobytes()
     assert certified > 0 and rejected > 0 and clipped > 0 and zeros > 0
+    # no joint block, or diagonals of another shape: left to the guard
+    assert nl._certified_blocks(np.eye(3)[None], np.zeros((1, 0))) is None
+    assert nl._certified_blocks(np.eye(7)[None], np.ones((1, 3))) is None
 
 
 def test_a_feasible_plan_takes_the_certified_blocks_not_the_guard(params, monkeypatch):
