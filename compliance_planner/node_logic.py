@@ -1068,10 +1068,13 @@ class PlannerCore:
                     self._joint_index.clear()
                 self._joint_index[names] = index
             values = pos.tolist()
+            # every value finite when their sum is (NaN or inf make it NaN or inf); else (or
+            # when a large sum overflows) the finger joints' values are checked one by one
+            finite = math.isfinite(sum(values))
             update = {}
             for i, name in index:
                 v = values[i]
-                if not math.isfinite(v):
+                if not (finite or math.isfinite(v)):
                     raise InputError(f'joint_states.position[{i}] ({name})',
                                      f'non-finite value {v}')
                 update[name] = v
@@ -1083,8 +1086,8 @@ class PlannerCore:
             self._input_warnings['joint_states'] = (
                 f'joint_states names no finger joint (ignored): {unknown}')
         old = self._joint_positions
-        get = old.get
-        if any(get(name) != v for name, v in update.items()):
+        # (the values are finite: a float equals itself, and 0.0 and -0.0 are the same)
+        if not update.items() <= old.items():
             self._joints_dirty = True  # unchanged positions keep the Jacobians
             self._note_kinematic_change(stamp_ns, now)
         old.update(update)
@@ -1714,10 +1717,10 @@ class PlannerCore:
         if cached is None or cached[0] != key:
             cached = self._achieved_map = (key, object_stiffness_map(c, pts))
         with np.errstate(over='ignore', invalid='ignore'):
-            K_o = (cached[1] @ np.concatenate([o.stiffness.reshape(-1) for o in on])
+            K_o = (cached[1] @ np.array([o.stiffness for o in on], dtype=float).reshape(-1)
                    ).reshape(6, 6)
             K_o = 0.5 * (K_o + K_o.T)
-        if not np.all(np.isfinite(K_o)):
+        if not np.isfinite(K_o).all():
             # lever arms so long (a centre or contact ~1e154 m away) that K_o overflows: the
             # planner is in ERROR for that geometry; keep the last finite K_o published
             return self._last_achieved.copy()
