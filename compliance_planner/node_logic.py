@@ -733,7 +733,8 @@ def _certainly_positive(B: FloatArray, s_f: FloatArray, s_t: FloatArray) -> bool
     symmetrizing: ``s_f`` of the K_f blocks, ``s_t`` of the K_theta blocks, shape (F,))
     proves ``lambda_min(B) >= PD_MARGIN * s`` up to the factorization's backward error (about
     n eps s), so the eigenvalues :func:`guard_gain` computes cannot fall below zero either.
-    False (a singular block: a spring at 0) leaves the decision to :func:`guard_gain`.
+    False (a singular block: a spring at 0) leaves the decision to guard_gain's eigh,
+    stacked by :func:`_safe_blocks`.
     """
     F, N = B.shape[:2]
     C = B.copy()
