@@ -815,9 +815,12 @@ class PlannerCore:
         self._last_output_time: float | None = None
         self._last_stamp = 0
         self._finger_notes: dict[str, tuple[int, str]] = {}
-        self._planner_note: tuple[int, str] = (OK, 'waiting for inputs')
-        # (the infeasible note, its key: the culprits by element, whatever their ranking)
-        self._infeasible_key: tuple[tuple[int, str], tuple] | None = None
+        # the planner's (level, message); None after an infeasible plan, whose message names
+        # its culprits and is written when first read (_note)
+        self._planner_note: tuple[int, str] | None = (OK, 'waiting for inputs')
+        # that plan's culprits, their key (by element and kind of reason, whatever their
+        # ranking) and its message once written
+        self._infeasible: tuple[tuple, tuple, str | None] | None = None
         self._achieved_map: tuple | None = None  # (points, centre) key, object_stiffness_map
         self._last_achieved = np.zeros((6, 6))  # the last finite K_o of _achieved
         self._guard_errors: dict[str, str] = {}
@@ -1393,12 +1396,9 @@ class PlannerCore:
             self._planner_note = (WARN, 'no finger in contact: all fingers get free-space '
                                         'gains')
         elif not result.feasible:
-            reasons = [c.reason for c in result.culprits]
-            more = f' (+{len(reasons) - 3} more)' if len(reasons) > 3 else ''
-            self._planner_note = (WARN, 'infeasible target, nearest plan published; '
-                                        + ' | '.join(reasons[:3]) + more)
-            self._infeasible_key = (self._planner_note, tuple(sorted(
-                (c.element, reason_key(c.reason)) for c in result.culprits)))
+            self._planner_note = None
+            self._infeasible = (result.culprits, tuple(sorted(
+                (c.element, c.reason_kind) for c in result.culprits)), None)
         else:
             self._planner_note = (OK, 'feasible plan')
         self._dirty = False
@@ -1746,6 +1746,19 @@ class PlannerCore:
 
     # --- diagnostics ----------------------------------------------------------------------
 
+    def _note(self) -> tuple[int, str]:
+        """Return the planner's (level, message); an infeasible plan's names its first culprits."""
+        note = self._planner_note
+        if note is not None:
+            return note
+        culprits, key, message = self._infeasible
+        if message is None:  # the culprits' reasons are written here (Culprit.reason)
+            reasons = [c.reason for c in culprits[:3]]
+            more = f' (+{len(culprits) - 3} more)' if len(culprits) > 3 else ''
+            message = 'infeasible target, nearest plan published; ' + ' | '.join(reasons) + more
+            self._infeasible = (culprits, key, message)
+        return WARN, message
+
     def status_key(self, now: float) -> tuple:
         """
         Return a cheap summary of the statuses, which changes when a level or a reason does.
@@ -1757,15 +1770,15 @@ class PlannerCore:
         every plan must not publish diagnostics at the plan rate. Nor must one whose culprits
         only change places: the message names the first three by their weighted miss, whose
         ranking moves with contacts that move, so an infeasible note's key is its culprits
-        sorted by element.
+        sorted by element, each with the kind of its reason (``Culprit.reason_kind``: which
+        sentence, without its numbers), and reading it writes no reason.
 
         :param now: s.
         """
         note = self._planner_note
-        infeasible = self._infeasible_key
-        planner_key = (infeasible[1] if infeasible is not None and infeasible[0] is note
-                       else reason_key(note[1]))
-        return ((note[0], planner_key),
+        planner = ((WARN, self._infeasible[1]) if note is None  # an infeasible plan's culprits
+                   else (note[0], reason_key(note[1])))
+        return (planner,
                 tuple((f, note[0], reason_key(note[1]))
                       for f, note in sorted(self._finger_notes.items())),
                 _reasons_key(self._input_errors), _reasons_key(self._input_warnings),
@@ -1779,7 +1792,7 @@ class PlannerCore:
         """
         cfg = self._config
         stale = self.stale_inputs(now)
-        level, message = self._planner_note
+        level, message = self._note()
         values = [('plans', str(self.plan_count)),
                   ('infeasible_plans', str(self.infeasible_count)),
                   ('rejected_messages', str(self.rejected_count))]

@@ -337,7 +337,8 @@ def _construct(cls, **fields):
 
     That ``__init__`` sets each field through ``object.__setattr__`` (about 1.5 us for a
     PlanResult, on a hot path of about 60 us); this fills the instance's ``__dict__`` at once.
-    Every field must be given (defaults included); the classes have no ``__post_init__``.
+    Every field must be given (defaults included), but a :class:`Culprit`'s reason, which is
+    written on first access from its ``_why``; the classes have no ``__post_init__``.
     """
     obj = object.__new__(cls)
     obj.__dict__.update(fields)
@@ -814,6 +815,10 @@ class Culprit:
     """
     An element that the plan could not reach, with the reason.
 
+    The planner writes a culprit's reason when it is first read (:func:`_culprits` keeps its
+    kind and values): a node streaming infeasible plans reads the reasons only when it
+    publishes its diagnostics. The text is the same either way.
+
     :ivar element: element name.
     :ivar desired: asked value.
     :ivar achieved: value of the nearest plan.
@@ -826,6 +831,26 @@ class Culprit:
     achieved: float
     classification: str
     reason: str
+
+    def __getattr__(self, name: str):
+        """Write a planner culprit's reason on first access (only ``reason`` is missing)."""
+        why = self.__dict__.get('_why') if name == 'reason' else None
+        if why is None:
+            raise AttributeError(name)
+        text = self.__dict__['reason'] = _REASONS[why[0]](*why[1])
+        return text
+
+    @property
+    def reason_kind(self) -> str:
+        """
+        Return which sentence the reason is, without its values.
+
+        Two culprits of one element whose reasons differ only in their numbers have the same
+        kind (a key for diagnostics that must not change with every plan). For a culprit
+        made by hand, the reason itself.
+        """
+        why = self.__dict__.get('_why')
+        return why[0] if why is not None else self.reason
 
     def to_dict(self) -> dict:
         """Return the JSON form."""
@@ -1250,50 +1275,69 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
         v = b_des_l[i]
         fixed = b_fixed_l[i]
         if trace_conflict and i in _TRACE_ROW_SET:
-            reason = (f'{e}: x_rx + y_ry + z_rz is zero for any springs (each spring acts along '
-                      f'its own line, d . (r x d) = 0), but the asked values sum to '
-                      f'{_fmt(trace_asked)}; {_fmt(v)} was asked, '
-                      f'{_fmt(achieved_l[i])} is the nearest')
+            why = ('trace', (e, trace_asked, v, achieved_l[i]))
         elif cls == 'zero' and abs(v - fixed) > 0:
-            if fixed == 0.0:
-                reason = f'{e} is forced to zero with these contacts; {_fmt(v)} was asked'
-            else:
-                reason = (f'{e} is fixed at {_fmt(fixed)} by the passive contacts and preloads; '
-                          f'{_fmt(v)} was asked')
+            why = ('zero', (e, v)) if fixed == 0.0 else ('zero_fixed', (e, fixed, v))
         elif cls == 'positive' and v < fixed:
-            reason = f'{e} can only be positive with these contacts; {_fmt(v)} was asked'
-            if fixed != 0.0:
-                reason = (f'{e} can only be at least {_fmt(fixed)} with these contacts; '
-                          f'{_fmt(v)} was asked')
+            why = ('positive', (e, v)) if fixed == 0.0 else ('positive_fixed', (e, fixed, v))
         elif cls == 'negative' and v > fixed:
-            reason = f'{e} can only be negative with these contacts; {_fmt(v)} was asked'
-            if fixed != 0.0:
-                reason = (f'{e} can only be at most {_fmt(fixed)} with these contacts; '
-                          f'{_fmt(v)} was asked')
+            why = ('negative', (e, v)) if fixed == 0.0 else ('negative_fixed', (e, fixed, v))
         else:
             if extremes is None:
                 extremes = _box_extremes(an, lo, hi)
             low = extremes[0][i] + fixed
             high = extremes[1][i] + fixed
             if v < low - 1e-9 * max(abs(low), 1.0) or v > high + 1e-9 * max(abs(high), 1.0):
-                reason = (f'{e} can only reach [{_fmt(low)}, {_fmt(high)}] within the spring '
-                          f'bounds; {_fmt(v)} was asked')
+                why = ('range', (e, low, high, v))
             elif missing > 0:
                 needed = requested_rank + missing
-                identity = ('' if needed == n_requested else
-                            ' (x_rx + y_ry + z_rz = 0 holds for any springs)')
-                reason = (f'{e} cannot be set independently of the other requested elements: '
-                          f'{n_requested} requested elements need {needed} independent '
-                          f'springs{identity}, these contacts give {requested_rank} '
-                          f'({missing} missing); {_fmt(v)} was asked, '
-                          f'{_fmt(achieved_l[i])} is the nearest')
+                why = ('dependent' if needed == n_requested else 'dependent_trace',
+                       (e, n_requested, needed, requested_rank, missing, v, achieved_l[i]))
             else:
-                reason = (f'{e} conflicts with the other requested elements under '
-                          f'K_ff >= 0 and the spring bounds; {_fmt(v)} was asked, '
-                          f'{_fmt(achieved_l[i])} is the nearest')
+                why = ('conflict', (e, v, achieved_l[i]))
+        # the reason is written when first read (Culprit.__getattr__)
         out.append(_construct(Culprit, element=e, desired=v, achieved=achieved_l[i],
-                              classification=cls, reason=reason))
+                              classification=cls, _why=why))
     return out
+
+
+def _dependent_reason(e, n_requested, needed, requested_rank, missing, v, achieved,
+                      identity=''):
+    """Return the reason of an element the contacts cannot set apart from the others."""
+    return (f'{e} cannot be set independently of the other requested elements: '
+            f'{n_requested} requested elements need {needed} independent '
+            f'springs{identity}, these contacts give {requested_rank} '
+            f'({missing} missing); {_fmt(v)} was asked, {_fmt(achieved)} is the nearest')
+
+
+#: Culprit reasons by kind (:func:`_culprits`): kind -> the sentence of its values.
+_REASONS = {
+    'trace': lambda e, asked, v, achieved: (
+        f'{e}: x_rx + y_ry + z_rz is zero for any springs (each spring acts along its own '
+        f'line, d . (r x d) = 0), but the asked values sum to {_fmt(asked)}; {_fmt(v)} was '
+        f'asked, {_fmt(achieved)} is the nearest'),
+    'zero': lambda e, v: f'{e} is forced to zero with these contacts; {_fmt(v)} was asked',
+    'zero_fixed': lambda e, fixed, v: (
+        f'{e} is fixed at {_fmt(fixed)} by the passive contacts and preloads; {_fmt(v)} was '
+        f'asked'),
+    'positive': lambda e, v: (
+        f'{e} can only be positive with these contacts; {_fmt(v)} was asked'),
+    'positive_fixed': lambda e, fixed, v: (
+        f'{e} can only be at least {_fmt(fixed)} with these contacts; {_fmt(v)} was asked'),
+    'negative': lambda e, v: (
+        f'{e} can only be negative with these contacts; {_fmt(v)} was asked'),
+    'negative_fixed': lambda e, fixed, v: (
+        f'{e} can only be at most {_fmt(fixed)} with these contacts; {_fmt(v)} was asked'),
+    'range': lambda e, low, high, v: (
+        f'{e} can only reach [{_fmt(low)}, {_fmt(high)}] within the spring bounds; '
+        f'{_fmt(v)} was asked'),
+    'dependent': _dependent_reason,
+    'dependent_trace': functools.partial(
+        _dependent_reason, identity=' (x_rx + y_ry + z_rz = 0 holds for any springs)'),
+    'conflict': lambda e, v, achieved: (
+        f'{e} conflicts with the other requested elements under K_ff >= 0 and the spring '
+        f'bounds; {_fmt(v)} was asked, {_fmt(achieved)} is the nearest'),
+}
 
 
 #: The (cached) element extremes over the spring box: (B, row scale, bounds) bytes -> lists.

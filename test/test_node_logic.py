@@ -856,6 +856,33 @@ def test_status_key_ignores_the_ranking_of_culprits_that_move(params):
     assert core.last_result.feasible and core.status_key(0.2) == key_feasible
 
 
+def test_an_infeasible_plan_writes_its_reasons_only_for_its_diagnostics(params):
+    # the status key of an infeasible plan reads the culprits' kinds, not their sentences
+    # (Culprit.reason is written when first read); the diagnostics write them, and the key
+    # stays what it was
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    core.step(0.0)
+    moved = grasp['positions'] + 1e-4 * np.array(
+        [[np.sin(1 + j), np.cos(1 + 2 * j), 0.0] for j in range(4)])
+    assert core.on_contacts(moved, grasp['quaternions'], frame_id='palm_link', stamp_ns=2,
+                            now=0.01)
+    core.step(0.01)
+    culprits = core.last_result.culprits
+    assert not core.last_result.feasible and len(culprits) > 3
+    key = core.status_key(0.01)
+    assert not any('reason' in vars(c) for c in culprits)
+    status = core.diagnostics(0.01)[0]
+    reasons = [c.reason for c in culprits]
+    assert status.level == WARN
+    assert status.message == ('infeasible target, nearest plan published; '
+                              + ' | '.join(reasons[:3]) + f' (+{len(reasons) - 3} more)')
+    values = dict(status.values)
+    assert all(values[f'culprit {c.element}'] == c.reason for c in culprits)
+    assert core.status_key(0.01) == key
+    assert core.diagnostics(0.01)[0].message == status.message
+
+
 def _same_outputs(a, b):
     assert a is not None and b is not None
     for fa, fb in zip(a.fingers, b.fingers):

@@ -859,3 +859,69 @@ def test_plan_bounds_follow_the_grasp_and_the_bound_values():
     other = Grasp('spatial', Pose.identity(), tuple(
         Contact(c.name, c.pose, c.model, upper=np.full(3, 10.0)) for c in grasp.contacts))
     assert np.max(pl._bounds_of_plan(other, None, np.full(n_k, 80.0), n_k)[1]) == 10.0
+
+
+def test_culprit_reasons_are_written_when_first_read():
+    import copy
+    import dataclasses
+    import pickle
+
+    from compliance_planner.planning import _REASONS, Culprit
+    grasp = aligned_grasp(ABOVE)
+    K = np.diag([1000.0, 1000.0, 1000.0, 2.0, 2.0, 2.0])
+    K[0, 4] = K[4, 0] = -3.0
+    text = 'x_ry can only be positive with these contacts; -3 was asked'
+
+    def culprit():
+        return {c.element: c for c in plan_grasp(grasp, K).culprits}['x_ry']
+
+    c = culprit()
+    assert 'reason' not in vars(c) and c.reason_kind == 'positive'
+    assert c.reason == text and vars(c)['reason'] is c.reason  # written once, then kept
+    # the same value as a culprit made with that sentence, however it is copied
+    made = Culprit(c.element, c.desired, c.achieved, c.classification, text)
+    assert made.reason_kind == text  # a culprit made by hand: its kind is its reason
+    for other in (culprit(), pickle.loads(pickle.dumps(culprit())), copy.deepcopy(culprit()),
+                  dataclasses.replace(culprit()), copy.copy(culprit())):
+        assert other == made and hash(other) == hash(made) and repr(other) == repr(made)
+        assert other.to_dict() == made.to_dict()
+    with pytest.raises(AttributeError):
+        c.no_such_field
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.reason = 'another'
+    assert len(_REASONS) == 11
+
+
+def test_reason_kinds_tell_the_sentences_apart_not_their_numbers():
+    # a culprit's kind (the node's diagnostics key) must be the same for two culprits of an
+    # element exactly when their reasons differ in numbers only: what reason_key (the node's
+    # key of any text: the reason without its digits, signs, points and exponents) says of
+    # the sentences themselves; random grasps, some with their contacts at the centre (no
+    # moment arms: rows forced to zero), passive contacts, bounds, weights and negative targets
+    from compliance_planner.node_logic import reason_key
+    from compliance_planner.planning import _REASONS
+    rng = np.random.default_rng(20261224)
+    pairs = set()
+    for trial in range(300):
+        n = int(rng.integers(1, 5))
+        grasp = random_grasp(rng, n, models=tuple(rng.choice(MODELS, size=n)),
+                             passive=(0,) if n > 1 and trial % 4 == 1 else (),
+                             bounds=float(rng.uniform(100, 2000)) if trial % 2 else None)
+        if trial % 3 == 0:
+            grasp = Grasp('spatial', grasp.center, tuple(
+                c if c.passive else Contact(c.name, Pose(grasp.center.position.copy(),
+                                                         c.pose.rotation), c.model,
+                                            upper=c.upper)
+                for c in grasp.contacts))
+        A = rng.normal(size=(6, 6))
+        K = A @ A.T * rng.uniform(10, 1000) * (-1.0 if trial % 5 == 4 else 1.0)
+        W = None
+        if trial % 7 == 3:
+            W = (rng.random((6, 6)) < 0.5).astype(float)
+            W = np.maximum(W, W.T)
+        for c in plan_grasp(grasp, K, W).culprits:
+            pairs.add(((c.element, c.reason_kind), (c.element, reason_key(c.reason))))
+    kinds = {k for k, _ in pairs}
+    texts = {t for _, t in pairs}
+    assert len(pairs) == len(kinds) == len(texts)  # one to one
+    assert {kind for _, kind in kinds} == set(_REASONS)  # every sentence was met
