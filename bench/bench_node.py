@@ -52,6 +52,8 @@ Benchmark the planner node against an rclpy echo node measured in the same run.
 Every process runs with DDS on loopback (``node_process.loopback_env``: LOCALHOST discovery,
 its own ROS_DOMAIN_ID, the repo's Fast DDS profile). Writes ``bench/results/node.json``.
 Usage: ``.venv/bin/python bench/bench_node.py [--samples 2000] [--rate 1000] [--seconds 10]``.
+``--publication-mode ASYNCHRONOUS --compare none --out PATH`` repeats the README's comparison
+of Fast DDS's publication modes (every process; the setup records the mode).
 """
 
 import argparse
@@ -528,7 +530,14 @@ def main() -> int:
     parser.add_argument('--driver-receive', choices=('raw', 'messages'), default='raw',
                         help='how the driver takes the outputs: raw (serialized bytes, '
                              'raw=True; the default) or messages (deserialized)')
+    parser.add_argument('--publication-mode', choices=('SYNCHRONOUS', 'ASYNCHRONOUS'),
+                        default=None,
+                        help='the Fast DDS publication mode of every process '
+                             '(RMW_FASTRTPS_PUBLICATION_MODE; default: the one of the '
+                             'environment, else that of rmw_fastrtps, synchronous in Jazzy)')
     args = parser.parse_args()
+    if args.publication_mode:  # before any rclpy context: the node, echo node and driver
+        os.environ['RMW_FASTRTPS_PUBLICATION_MODE'] = args.publication_mode
     if args.echo:
         echo_main(args.executor)
         return 0
@@ -549,6 +558,7 @@ def main() -> int:
                            'message in its callback - time before publishing the input'),
         'node_overrides': NODE_OVERRIDES + ['-p', f'publish.executor:={args.executor}'],
         'config': str(CONFIG.relative_to(ROOT)),
+        'publication_mode': os.environ.get('RMW_FASTRTPS_PUBLICATION_MODE', 'rmw default'),
         'machine': f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end',
     }
     if args.compare not in ('none', args.executor):
