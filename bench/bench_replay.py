@@ -24,7 +24,10 @@ whole replay is timed too, phase by phase: setup (parameters, model), reading IN
 decoded by the fast CDR decoder, ``bag_io.read_messages(fast=True)``), the loop, writing OUT
 (``replay.write_out``: merged in log-time order, encoded by ``compliance_planner.cdr``,
 written by ``bag_io``'s MCAP writer). Reading and writing the inputs alone is timed
-separately (``read_and_write_only_s``), as the replay does it.
+separately (``read_and_write_only_s``), as the replay does it. The floor of the loop
+(``joint_states_only_loop_s``): a node fed only the scenario's joint states, which plans
+nothing; what is left of the goal's time after it, per published step, is
+``step_budget_for_goal_us``, against ``loop_per_step_us``.
 
 The default run writes bench/results/replay.json; a shorter one (``--seconds``) only prints
 its results unless ``--output`` is given.
@@ -100,6 +103,14 @@ def main() -> int:
         for m in inputs:
             rec.write(m.topic, m.data, m.log_time)
     io_only = time.perf_counter() - t1
+    # the floor of the loop: the same node fed the joint states alone (decoded, checked and
+    # kept, the timers run; no plan is ever due): what the loop costs before any step
+    joint_states = [m for m in inputs if m.topic == '/joint_states']
+    floor_node = replay.OfflineNode(PARAMS)
+    t2 = time.perf_counter()
+    floor_node.run(joint_states)
+    floor = time.perf_counter() - t2
+    steps = len(node.steps)
     loop = summary.wall_time_s
     result = {
         'scenario': 'long_run', 'recorded_s': summary.bag_duration_s,
@@ -117,6 +128,13 @@ def main() -> int:
         'core_step_share_of_loop': in_step[0] / loop,
         'replay_overhead_s': loop - in_step[0],
         'loop_per_plan_ms': 1e3 * loop / max(summary.plans, 1),
+        'steps': steps,
+        'loop_per_step_us': 1e6 * loop / max(steps, 1),
+        'joint_states_only_loop_s': floor,
+        # what each published step (plan or rate-limited step: core, damping, messages,
+        # diagnostics) may cost for the goal, once the joint states are taken in
+        'step_budget_for_goal_us': 1e6 * (summary.bag_duration_s / GOAL - floor)
+        / max(steps, 1),
         'core_step_per_plan_ms': 1e3 * in_step[0] / max(summary.plans, 1),
         'replans_on_joint_states': summary.plans > 1000 // scenarios.CONTACT_PERIOD_MS
         * summary.bag_duration_s * 1.5,
