@@ -36,8 +36,9 @@ under the node's resolved names (:func:`output_topics`), the private ones record
 """
 
 import argparse
+import contextlib
 from dataclasses import dataclass
-from io import BufferedWriter, BytesIO, RawIOBase
+from io import BufferedWriter, BytesIO, RawIOBase, StringIO
 from operator import itemgetter
 import os
 from pathlib import Path
@@ -1017,6 +1018,43 @@ def _iter_chunked(stream: BinaryIO) -> Iterator[tuple] | None:
             for log_time, cid, publish_time, data in messages)
 
 
+def bag_file(path: str | Path) -> Path:
+    """
+    Return the MCAP file of a bag given as a file or as a rosbag2 directory.
+
+    A directory (``ros2 bag record -s mcap`` writes one) names its files in ``metadata.yaml``
+    (``relative_file_paths``); without it, its one ``*.mcap`` file is taken.
+
+    :raises BagError: when the path does not exist, or is a directory that is not one bag in
+        one MCAP file (another storage, no MCAP file, or a split bag of several files).
+    """
+    path = Path(path)
+    if not path.is_dir():
+        if not path.exists():
+            raise BagError(f'no such bag: {path}')
+        return path
+    metadata = path / 'metadata.yaml'
+    if metadata.is_file():
+        from compliance_planner.yaml_file import read_yaml, YamlFileError
+        try:
+            info = (read_yaml(metadata) or {}).get('rosbag2_bagfile_information') or {}
+            storage = str(info.get('storage_identifier') or '')
+            files = [str(f) for f in info.get('relative_file_paths') or ()]
+        except (YamlFileError, AttributeError, TypeError) as exc:
+            raise BagError(f'{metadata}: not a rosbag2 metadata file '
+                           f'({getattr(exc, "reason", exc)})') from None
+        if storage and storage != 'mcap':
+            raise BagError(f'{path}: a rosbag2 bag stored as {storage!r}, not MCAP (convert '
+                           'it: ros2 bag convert, or record with -s mcap)')
+    else:
+        files = sorted(f.name for f in path.glob('*.mcap'))
+    if len(files) != 1:
+        raise BagError(f'{path}: a directory without an MCAP file' if not files else
+                       f'{path}: a split bag of {len(files)} files ({", ".join(files[:3])}'
+                       f'{" ..." if len(files) > 3 else ""}); replay each file')
+    return path / files[0]
+
+
 def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
     """
     Return the channels of a bag, from its summary (or by scanning it if it has none).
@@ -1102,11 +1140,13 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
         anything it cannot read goes to mcap-ros2-support as before. Without ``topics``, the
         chunks are also read here rather than by mcap's reader (:func:`_chunked_messages`,
         the same messages in the same order), the whole bag before the first message.
-    :param undecodable: a message whose CDR neither decoder reads: ``'raise'`` a BagError, or
-        ``'keep'`` it, its ``message`` an :class:`UndecodableMessage` (the replay rejects it as
-        the node rejects bytes it cannot decode).
-    :raises BagError: if a schema does not parse, a message does not decode (``'raise'``) or
-        the file is damaged (a chunk that does not decompress, a record that does not parse).
+    :param undecodable: a message whose CDR neither decoder reads, or whose channel's schema
+        does not parse: ``'raise'`` a BagError, or ``'keep'`` it, its ``message`` an
+        :class:`UndecodableMessage` (the replay rejects it as the node rejects bytes it
+        cannot decode, or skips it with its topic when the planner does not know the topic).
+    :raises BagError: if a schema does not parse or a message does not decode (both with
+        ``'raise'``), or if the file is damaged (a chunk that does not decompress, a record
+        that does not parse).
     """
     if undecodable not in ('raise', 'keep'):
         raise ValueError(f"undecodable must be 'raise' or 'keep', got {undecodable!r}")
@@ -1156,10 +1196,14 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                 plan = plans.get(channel.id, False)
                 if plan is False:
                     try:
-                        decoder = factory.decoder_for(channel.message_encoding, schema)
+                        # the vendored rosidl parser prints what it cannot read, then raises
+                        with contextlib.redirect_stderr(StringIO()):
+                            decoder = factory.decoder_for(channel.message_encoding, schema)
                     except Exception as exc:  # the vendored rosidl parser raises many kinds
-                        raise BagError(f'{channel.topic}: schema {schema.name!r} does not '
-                                       f'parse: {exc}') from exc
+                        reason = f'schema {schema.name!r} does not parse: {exc}'
+                        if not keep_undecodable:
+                            raise BagError(f'{channel.topic}: {reason}') from exc
+                        decoder = UndecodableMessage(reason)  # every message of the channel
                     plan = plans[channel.id] = None if decoder is None else (
                         decoder, _fast_type(channel, schema) if fast else None)
                 if plan is None:
@@ -1167,7 +1211,9 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                 decoder, fast_type = plan
                 first = None  # the checked decoder's reason, the one the node gives
                 try:
-                    if fast_type is not None:
+                    if isinstance(decoder, UndecodableMessage):
+                        message = decoder
+                    elif fast_type is not None:
                         try:
                             message = cdr.decode(fast_type, data)
                         except cdr.CdrError as exc:
@@ -1211,13 +1257,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(path)
         return 0
     try:
-        topics = list_topics(args.bag)
+        topics = list_topics(bag_file(args.bag))
     except (BagError, OSError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
         print(f'{parser.prog}: error: {args.bag}: {reason}', file=sys.stderr)
         return 2
-    for info in topics:
-        print(f'{info.topic:<48} {info.schema_name:<40} {info.message_count:>8}')
+    try:
+        for info in topics:
+            print(f'{info.topic:<48} {info.schema_name:<40} {info.message_count:>8}')
+        sys.stdout.flush()
+    except BrokenPipeError:  # | head: the reader has gone, which is not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

@@ -126,6 +126,7 @@ class ReplaySummary:
     :ivar infeasible: plans whose target was not met (nearest plan published).
     :ivar rejected: input messages the planner rejected (NaN, wrong size, wrong frame).
     :ivar skipped: topics not fed (unknown name or type), topic -> (schema name, count).
+    :ivar skip_reasons: topic -> why it was skipped (every skipped topic).
     :ivar compared: output messages compared with outputs recorded in the input bag.
     :ivar max_deviation: largest absolute difference of any compared value (NaN when none).
     :ivar deviation_by_topic: topic -> largest absolute difference.
@@ -143,6 +144,7 @@ class ReplaySummary:
     infeasible: int = 0
     rejected: int = 0
     skipped: dict[str, tuple[str, int]] = field(default_factory=dict)
+    skip_reasons: dict[str, str] = field(default_factory=dict)
     compared: int = 0
     max_deviation: float = math.nan
     deviation_by_topic: dict[str, float] = field(default_factory=dict)
@@ -168,7 +170,9 @@ class ReplaySummary:
         """Return the JSON form."""
         return {'messages_in': self.messages_in, 'messages_out': self.messages_out,
                 'plans': self.plans, 'infeasible': self.infeasible, 'rejected': self.rejected,
-                'skipped': {t: {'type': s, 'count': c} for t, (s, c) in self.skipped.items()},
+                'skipped': {t: {'type': s, 'count': c,
+                                'reason': self.skip_reasons.get(t, NOT_AN_INPUT)}
+                            for t, (s, c) in self.skipped.items()},
                 'compared': self.compared,
                 'max_deviation': None if math.isnan(self.max_deviation) else self.max_deviation,
                 'deviation_by_topic': self.deviation_by_topic, 'mismatches': self.mismatches,
@@ -181,7 +185,7 @@ class ReplaySummary:
                  f'rejected:     {self.rejected}']
         for topic, (schema, count) in sorted(self.skipped.items()):
             lines.append(f'skipped {topic} ({schema or "no schema"}, {count} messages): '
-                         'not an input of the planner')
+                         + self.skip_reasons.get(topic, NOT_AN_INPUT))
         if self.compared:
             lines.append(f'compared with the recorded outputs: {self.compared} messages, '
                          f'max deviation {self.max_deviation:.3g}')
@@ -635,6 +639,24 @@ def _split_inputs(source, summary: ReplaySummary, node_name: str):
         return _split(source, summary, node_name)
 
 
+#: Why a topic the planner does not know is skipped.
+NOT_AN_INPUT = 'not an input of the planner'
+
+
+def _skip_reason(topic: str, type_name: str, node_name: str,
+                 info: bag_io.TopicInfo | None = None) -> str:
+    """Return why a bag's topic is not fed to the planner nor compared."""
+    expected = bag_io.known_topic_type(topic, node_name=node_name)
+    if expected is None:
+        return NOT_AN_INPUT
+    role = 'an input' if topic in bag_io.INPUT_TOPICS else 'an output'
+    if expected != type_name:
+        return f'{role} of the planner, but of type {expected}'
+    return (f'{role} of the planner, but {info.message_encoding or "no"} messages with '
+            f'{info.schema_encoding or "no"} schema, not CDR with ros2msg' if info is not None
+            else f'{role} of the planner, but not readable')
+
+
 def _split(source, summary: ReplaySummary, node_name: str):
     inputs = []
     recorded = {}
@@ -643,6 +665,8 @@ def _split(source, summary: ReplaySummary, node_name: str):
         expected = bag_io.known_topic_type(m.topic, node_name=node_name)
         if expected is None or expected != m.type_name:
             name, count = summary.skipped.get(m.topic, (m.schema_name, 0))
+            if not count:
+                summary.skip_reasons[m.topic] = _skip_reason(m.topic, m.type_name, node_name)
             summary.skipped[m.topic] = (name, count + 1)
             continue
         if m.topic in bag_io.INPUT_TOPICS:
@@ -652,6 +676,7 @@ def _split(source, summary: ReplaySummary, node_name: str):
     for topic, info in types.items():  # channels mcap-ros2 cannot decode at all
         if topic not in summary.skipped and not info.readable:
             summary.skipped[topic] = (info.schema_name, info.message_count)
+            summary.skip_reasons[topic] = _skip_reason(topic, info.type_name, node_name, info)
     last = max(inputs, key=attrgetter('log_time'), default=None)
     if last is not None and last.log_time > MAX_STAMP_NS:
         raise bag_io.BagError(f'{last.topic}: log time {last.log_time} ns is past what the '
@@ -770,8 +795,10 @@ def _out_problem(args) -> str | None:
 
 def _cmd_replay(args) -> int:
     from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK
-    if not Path(args.bag).is_file():
-        print(f'compliance-planner: error: no such bag: {args.bag}', file=sys.stderr)
+    try:  # a file, or a rosbag2 directory of one MCAP file
+        args.bag = str(bag_io.bag_file(args.bag))
+    except bag_io.BagError as exc:
+        print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
     with open(args.bag, 'rb') as f:
         if f.read(8) != b'\x89MCAP0\r\n':
@@ -812,6 +839,10 @@ def _cmd_replay(args) -> int:
         print_json(summary.to_dict())
     else:
         print(summary.report())
+    if not summary.messages_in:
+        print(f'compliance-planner: warning: {args.bag}: no planner input (' + ', '.join(
+            bag_io.INPUT_TOPICS) + ' under these names and types): nothing was replayed',
+            file=sys.stderr)
     if summary.compared and (summary.mismatches or not summary.max_deviation <= args.tolerance):
         print(f'compliance-planner: outputs deviate from the recorded ones by more than '
               f'{args.tolerance:g}', file=sys.stderr)
@@ -846,7 +877,9 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         'replay', help='feed a recorded MCAP bag through the planner (offline or --live)',
         description=REPLAY_DESCRIPTION)
-    p.add_argument('bag', metavar='IN.mcap', help='recorded inputs (and optionally outputs)')
+    p.add_argument('bag', metavar='IN.mcap',
+                   help='recorded inputs (and optionally outputs): an MCAP file, or a rosbag2 '
+                        'directory of one')
     p.add_argument('--out', metavar='OUT.mcap', default=None,
                    help='write the inputs and the produced outputs here')
     p.add_argument('--params', default=None,

@@ -407,7 +407,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         # the node we start and this driver get a domain of their own, not the shared 0
         loopback_env(env=os.environ, keep_existing=True, domain_id=os.getpid() % 100 + 1)
     base, inputs, recorded = read_inputs(source, node_name=node_name)
-    summary = LiveSummary(skipped=base.skipped, rate=rate, clock=bool(clock))
+    summary = LiveSummary(skipped=base.skipped, skip_reasons=base.skip_reasons,
+                          rate=rate, clock=bool(clock))
     values = prm.read_parameter_file(params_file, node_name=node_name)
     values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
     # the wait for a diagnostics array: one period of it, but no longer than the timeout

@@ -190,7 +190,40 @@ def test_replay_skips_unknown_topics_and_accepts_short_type_names(tmp_path, caps
     assert main(['replay', str(path), '--params', str(PARAMS)]) == 0
     text = capsys.readouterr().out
     assert 'messages in:  1' in text
-    assert 'skipped /tf_like' in text and 'skipped /contacts' in text
+    assert ('skipped /tf_like (std_msgs/Float64MultiArray, 1 messages): not an input of the '
+            'planner') in text
+    assert ('skipped /contacts (std_msgs/Float64MultiArray, 1 messages): an input of the '
+            'planner, but of type geometry_msgs/msg/PoseArray') in text
+
+
+def test_replay_skips_an_unknown_topic_whose_schema_does_not_parse(tmp_path, capsys):
+    """A topic the planner does not know is skipped even when its schema does not parse."""
+    from mcap.writer import Writer
+    path = tmp_path / 'weird.mcap'
+    with open(path, 'wb') as f:
+        w = Writer(f)
+        w.start('ros2', 'test')
+        schemas = {}
+        for name, text in (('sensor_msgs/msg/JointState',
+                            bag_io.load_schema_text('sensor_msgs/msg/JointState')),
+                           ('my_pkg/msg/Weird', 'this is not ! a msg def @@@')):
+            schemas[name] = w.register_schema(name, 'ros2msg', text.encode())
+        js = w.register_channel('/joint_states', 'cdr', schemas['sensor_msgs/msg/JointState'])
+        weird = w.register_channel('/weird', 'cdr', schemas['my_pkg/msg/Weird'])
+        first = next(bag_io.read_messages(DATA / 'sphere_grasp.mcap', topics=['/joint_states'],
+                                          decode=False))
+        w.add_message(js, log_time=1, data=first.data, publish_time=1)
+        w.add_message(weird, log_time=2, data=b'\x00\x01\x00\x00junk', publish_time=2)
+        w.finish()
+    with pytest.raises(bag_io.BagError, match='does not parse'):
+        list(bag_io.read_messages(path))
+    from compliance_planner.cli import main
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == 0
+    captured = capsys.readouterr()
+    assert 'messages in:  1' in captured.out
+    assert 'skipped /weird (my_pkg/msg/Weird, 1 messages): not an input of the planner' in (
+        captured.out)
+    assert 'Error processing' not in captured.out + captured.err  # the parser's own print
 
 
 def test_live_without_node_is_a_clear_error(capsys, ros_domain_id):
@@ -379,3 +412,62 @@ def test_live_comparison_reports_a_recorded_output_that_does_not_decode():
                       [LiveResponse(0, '/contacts', 5, {topic: np.zeros(9)})], summary)
     assert summary.mismatches == [f'{topic}: the recorded output for the response to input 0 '
                                   'does not decode']
+
+
+def test_a_rosbag2_directory_is_replayed_as_its_one_mcap_file(tmp_path, capsys):
+    """A bag directory (rosbags' rosbag2 writer, as ros2 bag record -s mcap): its one file."""
+    pytest.importorskip('rosbags.rosbag2')
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / 'rb'
+    msgs = list(bag_io.read_messages(DATA / 'nan_message.mcap', decode=False))
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {}
+        for m in msgs:
+            if m.topic not in conns:
+                conns[m.topic] = w.add_connection(m.topic, m.type_name, typestore=store)
+            w.write(conns[m.topic], m.log_time, m.data)
+    from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_OK, main
+    assert main(['replay', str(bag), '--params', str(PARAMS)]) == EXIT_OK
+    out = capsys.readouterr().out
+    assert 'rejected:     2' in out and 'max deviation 0\n' in out
+    assert bag_io.bag_file(bag) == next(bag.glob('*.mcap'))
+    # not one MCAP file: said, exit 2
+    (bag / 'metadata.yaml').unlink()
+    (bag / 'second.mcap').write_bytes(next(bag.glob('*.mcap')).read_bytes())
+    assert main(['replay', str(bag)]) == EXIT_BAD_INPUT
+    assert 'a split bag of 2 files' in capsys.readouterr().err
+    empty = tmp_path / 'empty_dir'
+    empty.mkdir()
+    assert main(['replay', str(empty)]) == EXIT_BAD_INPUT
+    assert 'a directory without an MCAP file' in capsys.readouterr().err
+    assert main(['replay', str(tmp_path / 'missing')]) == EXIT_BAD_INPUT
+    assert 'no such bag' in capsys.readouterr().err
+
+
+def test_a_bag_without_planner_inputs_says_that_nothing_was_replayed(tmp_path, capsys):
+    """An empty bag, or one whose topics are all unknown: a warning, not a silent 0 0 0."""
+    from compliance_planner.cli import EXIT_OK, main
+    path = tmp_path / 'empty.mcap'
+    with open(path, 'wb') as f, bag_io.BagRecorder(f):
+        pass
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_OK
+    captured = capsys.readouterr()
+    assert 'messages in:  0' in captured.out
+    assert 'no planner input' in captured.err and 'nothing was replayed' in captured.err
+    assert main(['replay', str(DATA / 'nan_message.mcap'), '--params', str(PARAMS)]) == EXIT_OK
+    assert 'nothing was replayed' not in capsys.readouterr().err
+
+
+def test_bag_info_piped_into_a_reader_that_stops_is_not_an_error():
+    """`python -m compliance_planner.bag_io info BAG | head -1`: no BrokenPipeError."""
+    import subprocess
+    import sys
+    proc = subprocess.Popen([sys.executable, '-m', 'compliance_planner.bag_io', 'info',
+                             str(DATA / 'sphere_grasp.mcap')], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=ROOT)
+    proc.stdout.close()  # the reader is gone before the first line
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0, err
+    assert 'Traceback' not in err and 'BrokenPipe' not in err
