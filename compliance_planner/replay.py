@@ -487,26 +487,55 @@ def _values_deviation(va: np.ndarray, vb: np.ndarray) -> float:
     return d if not math.isnan(d) else math.inf
 
 
+def log_times(items: Iterable[tuple[str, int, Any]]) -> dict[str, list[int]]:
+    """Return topic -> the log times (ns) of (topic, log time, message) items, in order."""
+    times: dict[str, list[int]] = {}
+    for topic, t, _ in items:
+        times.setdefault(topic, []).append(int(t))
+    return times
+
+
+def _compare_times(topic: str, ta: list[int], tb: list[int], summary: ReplaySummary) -> None:
+    """Add a mismatch when messages of a topic are published at other times than recorded."""
+    late = [k for k, (a, b) in enumerate(zip(ta, tb)) if a != b]
+    if late:
+        k = late[0]
+        more = f' (and {len(late) - 1} more)' if len(late) > 1 else ''
+        summary.mismatches.append(f'{topic}[{k}]: published at log time {tb[k]} ns, recorded '
+                                  f'at {ta[k]} ns{more}')
+
+
 def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
-                    summary: ReplaySummary, *, topics: Iterable[str] | None = None) -> None:
+                    summary: ReplaySummary, *, topics: Iterable[str] | None = None,
+                    recorded_times: dict[str, list[int]] | None = None,
+                    produced_times: dict[str, list[int]] | None = None) -> None:
     """
     Compare produced outputs with recorded ones, message by message in order, per topic.
 
     Float64MultiArray topics are compared by value (NaN equals NaN) and layout; other topics
     field by field, floats by value and everything else (strings, ints) for equality (both
-    decoded from CDR, so defaults compare alike). Fills
-    ``compared``, ``max_deviation``, ``deviation_by_topic`` and ``mismatches``.
+    decoded from CDR, so defaults compare alike). With both ``recorded_times`` and
+    ``produced_times``, each message's log time too (exactly: a replay on the bag's clock
+    publishes at the recorded times; the Float64MultiArray outputs carry no stamp, so only
+    their log times show when they were published). Fills ``compared``, ``max_deviation``,
+    ``deviation_by_topic`` and ``mismatches``.
 
     :param recorded: topic -> messages decoded from the input bag.
     :param produced: topic -> messages produced by the replay (decoded or PlainMessage).
     :param topics: restrict to these topics (default every recorded output topic).
+    :param recorded_times: topic -> the recorded messages' log times, ns (:func:`log_times`).
+    :param produced_times: topic -> the produced messages' log times, ns.
     """
     names = sorted(recorded) if topics is None else sorted(t for t in topics if t in recorded)
     worst = 0.0
+    timed = recorded_times is not None and produced_times is not None
     for topic in names:
         a, b = recorded.get(topic, []), produced.get(topic, [])
         if len(a) != len(b):
             summary.mismatches.append(f'{topic}: {len(a)} recorded, {len(b)} produced')
+        if timed:
+            _compare_times(topic, recorded_times.get(topic, []), produced_times.get(topic, []),
+                           summary)
         dev = 0.0
         for k, (ra, rb) in enumerate(zip(a, b)):
             summary.compared += 1
@@ -770,7 +799,10 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
         summary.write_time_s = time.perf_counter() - start
     if recorded:
         compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
-                        decoded_outputs(produced, node_name), summary)
+                        decoded_outputs(produced, node_name), summary,
+                        recorded_times={t: [m.log_time for m in ms]
+                                        for t, ms in recorded.items()},
+                        produced_times=log_times(produced))
     return summary
 
 

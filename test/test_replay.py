@@ -135,6 +135,24 @@ def test_a_changed_output_is_detected():
     assert summary.max_deviation > TOLERANCE
 
 
+def test_outputs_published_at_other_times_are_detected(tmp_path, capsys):
+    """The same outputs 1 ns later than recorded: a mismatch naming the times, exit 1."""
+    from compliance_planner.cli import EXIT_INFEASIBLE, main
+    path = tmp_path / 'late.mcap'
+    topic = '/fingers/middle/joint_stiffness'
+    with open(path, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        for m in bag_io.read_messages(DATA / 'box_grasp.mcap', decode=False):
+            rec.write(m.topic, m.data, m.log_time + (m.topic == topic))  # order kept
+    n = sum(1 for _ in bag_io.read_messages(path, topics=[topic], decode=False))
+    summary = replay.replay_offline(path, None, params_file=PARAMS)
+    assert summary.max_deviation <= TOLERANCE  # the values are the recorded ones
+    assert len(summary.mismatches) == 1, summary.mismatches
+    assert summary.mismatches[0].startswith(f'{topic}[0]: published at log time ')
+    assert summary.mismatches[0].endswith(f'(and {n - 1} more)')
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    assert 'published at log time' in capsys.readouterr().out
+
+
 def test_outputs_missing_from_a_recording_exit_1_and_say_why(tmp_path, capsys):
     """A recording with fewer outputs on a topic than the replay makes (a wall-clock one)."""
     from compliance_planner.cli import EXIT_INFEASIBLE, main
