@@ -86,6 +86,46 @@ def first_due(period_ns: int, t_ns: int) -> int:
     return (int(t_ns) // period_ns + 1) * period_ns
 
 
+#: A gap between two inputs longer than this is a jump of the bag's clock, ns: the timers
+#: fire once after it, as rcl fires a timer whose due times a jumping clock passed, not once
+#: for every period of the gap (a recorder's log time 0 before 2026 would be 56 years of
+#: them).
+CLOCK_JUMP_NS = 60 * 10 ** 9
+
+
+def rcl_timer_calls(next_call_ns: int, period_ns: int, now_ns: int) -> tuple[int, int]:
+    """
+    Return how often rcl calls a timer when its clock reads ``now_ns``, and its next due time.
+
+    ``rcl_timer_call`` moves the next call time one period on, and on past ``now`` by whole
+    periods when the timer missed one or more; a next call time that lands on ``now`` is
+    ready at once, so a clock that jumps onto one of the timer's due times calls it twice.
+
+    :param next_call_ns: the timer's next call time.
+    :param period_ns: its period (> 0).
+    :param now_ns: the clock.
+    """
+    calls = 0
+    while next_call_ns <= now_ns:
+        calls += 1
+        next_call_ns += period_ns
+        if next_call_ns < now_ns:
+            next_call_ns += (1 + (now_ns - next_call_ns - 1) // period_ns) * period_ns
+    return calls, next_call_ns
+
+
+def clock_jumps(input_times: Iterable[int]) -> list[tuple[int, int]]:
+    """Return the (from, to) log times, ns, of the gaps over :data:`CLOCK_JUMP_NS`."""
+    jumps = []
+    latest = None
+    for t in input_times:
+        t = int(t)
+        if latest is not None and t - latest > CLOCK_JUMP_NS:
+            jumps.append((latest, t))
+        latest = t if latest is None else max(latest, t)
+    return jumps
+
+
 def timer_due_times(params: dict, input_times: Iterable[int]) -> dict[int, bool]:
     """
     Return the clock ticks of a replay on the bag's clock: time -> whether a timer is due.
@@ -94,7 +134,9 @@ def timer_due_times(params: dict, input_times: Iterable[int]) -> dict[int, bool]
     started before the bag, as rcl times it): every timer fires at the first input's time,
     then at each multiple of its period (rcl counts periods from the timer's creation, at clock
     0, and fires a timer once when the clock passes one or more of its due times). The ticks
-    are the input times and the due times up to the last input.
+    are the input times and the due times up to the last input, except inside a gap between
+    inputs longer than :data:`CLOCK_JUMP_NS`: the clock jumps over it to the next input, whose
+    tick makes every timer due in the gap ready (:func:`rcl_timer_calls`).
 
     :param params: the node's parameters (dotted names, defaults filled in).
     :param input_times: the inputs' log times, ns, in order.
@@ -103,11 +145,25 @@ def timer_due_times(params: dict, input_times: Iterable[int]) -> dict[int, bool]
     if not times:
         return {}
     ticks = dict.fromkeys(times, False)
-    t0, t1 = times[0], times[-1]
-    ticks[t0] = True
+    ticks[times[0]] = True
+    # the stretches the clock runs through, and the jumps between them
+    spans = [[times[0], times[0]]]
+    for t in times[1:]:
+        if t - spans[-1][1] > CLOCK_JUMP_NS:
+            spans.append([t, t])
+        elif t > spans[-1][1]:
+            spans[-1][1] = t
     for period in timer_periods(params):
-        for t in range(first_due(period, t0), t1 + 1, period):
-            ticks[t] = True
+        next_due = first_due(period, times[0])
+        for k, (t0, t1) in enumerate(spans):
+            if k:  # the jump's tick: the timers due in the gap are ready at t0
+                calls, next_due = rcl_timer_calls(next_due, period, t0)
+                if calls:
+                    ticks[t0] = True
+            for t in range(next_due, t1 + 1, period):
+                ticks[t] = True
+            if next_due <= t1:
+                next_due += ((t1 - next_due) // period + 1) * period
     return ticks
 
 
@@ -131,6 +187,8 @@ class ReplaySummary:
     :ivar max_deviation: largest absolute difference of any compared value (NaN when none).
     :ivar deviation_by_topic: topic -> largest absolute difference.
     :ivar mismatches: count mismatches or non-numeric differences, described.
+    :ivar clock_jumps: (from, to) log times, ns, of the gaps between inputs longer than
+        :data:`CLOCK_JUMP_NS`, over which the clock jumped (the timers fired once after each).
     :ivar bag_duration_s: recorded duration of the inputs, s.
     :ivar wall_time_s: time the replay took, s (the replay loop: not reading, writing or
         comparing).
@@ -149,6 +207,7 @@ class ReplaySummary:
     max_deviation: float = math.nan
     deviation_by_topic: dict[str, float] = field(default_factory=dict)
     mismatches: list[str] = field(default_factory=list)
+    clock_jumps: list[tuple[int, int]] = field(default_factory=list)
     bag_duration_s: float = 0.0
     wall_time_s: float = 0.0
     read_time_s: float = 0.0
@@ -176,6 +235,7 @@ class ReplaySummary:
                 'compared': self.compared,
                 'max_deviation': None if math.isnan(self.max_deviation) else self.max_deviation,
                 'deviation_by_topic': self.deviation_by_topic, 'mismatches': self.mismatches,
+                'clock_jumps': [list(j) for j in self.clock_jumps],
                 'bag_duration_s': self.bag_duration_s, 'wall_time_s': self.wall_time_s}
 
     def report(self) -> str:
@@ -193,6 +253,9 @@ class ReplaySummary:
                 lines.append(f'  {topic}: {dev:.3g}')
         for m in self.mismatches[:10]:
             lines.append(f'mismatch: {m}')
+        for a, b in self.clock_jumps[:10]:
+            lines.append(f'clock jump: {(b - a) / 1e9:.9g} s without input, from log time {a} '
+                         f'to {b} ns: the timers fired once after it, not for every period')
         if self.wall_time_s > 0:
             lines.append(f'{self.bag_duration_s:.3f} s of recording in {self.wall_time_s:.3f} s '
                          f'({self.speed:.1f}x real time)')
@@ -292,6 +355,9 @@ class OfflineNode:
         callbacks = (self._on_timer, self._on_diagnostics_timer, self._on_markers)
         self._timers = [list(pc) for pc in zip(timer_periods(params), callbacks)]
         self._next: list[int] | None = None
+        self._clock_ns: int | None = None  # the time advanced to last
+        #: (from, to) log times, ns, of the clock jumps (gaps over CLOCK_JUMP_NS) replayed
+        self.clock_jumps: list[tuple[int, int]] = []
         self._last_output = None
         self._last_status_key = None
         self._markers_dirty = False
@@ -381,6 +447,17 @@ class OfflineNode:
             for _, callback in self._timers:
                 callback(t_ns)
             self._next = [first_due(period, t_ns) for period, _ in self._timers]
+        elif t_ns - self._clock_ns > CLOCK_JUMP_NS:  # a jump: as rcl, not period by period
+            self.clock_jumps.append((self._clock_ns, t_ns))
+            calls = []
+            for i, (period, _) in enumerate(self._timers):
+                n, self._next[i] = rcl_timer_calls(self._next[i], period, t_ns)
+                calls.append(n)
+            for round_ in range(max(calls, default=0)):  # each ready timer once per spin
+                for n, (_, callback) in zip(calls, self._timers):
+                    if n > round_:
+                        callback(t_ns)
+        self._clock_ns = t_ns if self._clock_ns is None else max(self._clock_ns, t_ns)
         while True:
             due = min(self._next)
             if due > t_ns:
@@ -790,6 +867,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     summary.plans = node.core.plan_count
     summary.rejected = node.core.rejected_count
     summary.infeasible = node.core.infeasible_count
+    summary.clock_jumps = list(node.clock_jumps)
     if records:
         summary.bag_duration_s = (records[-1][1] - records[0][1]) / 1e9
     if out is not None:

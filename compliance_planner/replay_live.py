@@ -29,8 +29,9 @@ is what a node without ``~/sync`` still gets, could overtake the input. This tak
 ordering races out (a joint state overtaken by the contacts that follow it) at a round trip
 or two per message. ``wait_for_all_acked`` is not used: with Fast DDS's
 default heartbeat period an acknowledgement takes up to 3 s. ``rate='recorded'``: inputs at
-their recorded offsets, no barrier (responses are then whatever arrived before the next
-input).
+their recorded offsets, no barrier (a gap over ``replay.CLOCK_JUMP_NS`` is not waited for);
+each step's plan outputs (matched per topic in order, :func:`_step_sets`) answer the inputs
+at whose log times the recording holds outputs, in order (:func:`recorded_rate_responses`).
 
 Without ``clock`` the node runs on its own clock, so its receive times are the wall clock,
 not the recorded ones: rate-limited ramps and staleness play out in wall time and the node's
@@ -59,6 +60,7 @@ its final counts; what it publishes then is not recorded.
 See test/test_replay_live.py.
 """
 
+from collections import Counter
 from dataclasses import dataclass, field
 import json
 import os
@@ -66,13 +68,13 @@ from pathlib import Path
 import subprocess
 import tempfile
 import time
-from typing import BinaryIO, Sequence
+from typing import BinaryIO, Iterable, Sequence
 
 import compliance_planner.bag_io as bag_io
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_process import loopback_env, node_command, stop_process
 import compliance_planner.outputs as outputs
-from compliance_planner.replay import read_inputs, ReplaySummary, write_out
+from compliance_planner.replay import CLOCK_JUMP_NS, read_inputs, ReplaySummary, write_out
 import numpy as np
 
 
@@ -110,6 +112,9 @@ class LiveSummary(ReplaySummary):
 
 #: Longest wait for the rest of a plan's outputs once one has arrived, s.
 PLAN_SETTLE_S = 0.5
+
+#: At the recorded rate, the node is done when nothing arrived for this long, s.
+QUIET_S = 0.3
 
 
 def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
@@ -164,9 +169,14 @@ class _Driver:
         self.received: list[tuple[str, int, bytes, int]] = []  # topic, wall ns, CDR, input
         self.current = -1
         self.window: dict[str, bytes] = {}
+        #: recorded rate: (latest input sent, planner status) when each step's achieved
+        #: stiffness arrived
+        self.steps: list[tuple[int, dict | None]] | None = None
         self.planner: dict[str, str] | None = None
         self.diagnostics_seen = 0
-        out_types = {t: Float64MultiArray for t in self.plan_topics}
+        # in the node's publish order, the achieved stiffness last: an executor round takes
+        # the subscriptions with a message in their creation order
+        out_types = {t: Float64MultiArray for t in self.finger_topics + [self.achieved_topic]}
         out_types['/diagnostics'] = DiagnosticArray
         out_types[outputs.resolve_topic(outputs.MARKERS_TOPIC, node_name)] = MarkerArray
         self._diag_type = DiagnosticArray
@@ -186,6 +196,8 @@ class _Driver:
             self.received.append((topic, time.time_ns(), data, self.current, self.clock_ns))
             if topic in self.plan_topics:
                 self.window[topic] = data
+                if self.steps is not None and topic == self.achieved_topic:
+                    self.steps.append((self.current, self.planner))
         if topic == '/diagnostics':
             from rclpy.serialization import deserialize_message
             status = _planner_status(deserialize_message(data, self._diag_type))
@@ -201,6 +213,16 @@ class _Driver:
                 return False
             self.executor.spin_once(timeout_sec=min(left, 0.05))
         return True
+
+    def spin_until_quiet(self, quiet: float, seconds: float) -> bool:
+        """Spin until nothing arrived for ``quiet`` s (at most ``seconds``); True if so."""
+        end = time.monotonic() + seconds
+        while True:
+            n = len(self.received)
+            if self.spin_until(lambda: len(self.received) > n, quiet) is False:
+                return True
+            if time.monotonic() > end:
+                return False
 
     def connect(self, proc: subprocess.Popen | None) -> None:
         def ready():
@@ -322,6 +344,79 @@ def _start_node(params_file, node_args, log) -> subprocess.Popen:
                             stderr=subprocess.STDOUT)
 
 
+def _response(index: int, m, window: dict[str, bytes], planner: dict | None) -> LiveResponse:
+    """Return the response to input ``m`` (its ``index``) from a window of plan outputs."""
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    vals = {t: np.asarray(deserialize_message(d, Float64MultiArray).data, dtype=float)
+            for t, d in window.items()}
+    feasible = None
+    if planner is not None and 'feasible' in planner:
+        feasible = planner['feasible'] == 'True'
+    return LiveResponse(index, m.topic, m.log_time, vals, feasible)
+
+
+def _step_sets(received: list, steps: list, plan_topics: set[str]) -> list:
+    """
+    Return (latest input sent, plan topic -> CDR bytes, planner status) of each node step.
+
+    DDS keeps each topic's order, not the order across topics (a node that fell behind
+    delivers one topic's backlog before another's): the k-th step is the k-th achieved
+    stiffness and, on every plan topic with as many messages (the damping topics miss the
+    steps whose damping is withheld), the k-th message.
+    """
+    by_topic: dict[str, list[bytes]] = {}
+    for topic, _, data, *_ in received:
+        if topic in plan_topics:
+            by_topic.setdefault(topic, []).append(data)
+    aligned = [t for t, msgs in by_topic.items() if len(msgs) == len(steps)]
+    return [(current, {t: by_topic[t][k] for t in aligned}, planner)
+            for k, (current, planner) in enumerate(steps)]
+
+
+def recorded_rate_responses(inputs: list, sets: list, recorded_times: Iterable[int]
+                            ) -> list[LiveResponse]:
+    """
+    Return the responses of a replay at the recorded rate: each set to the input it answers.
+
+    Sent at the recorded timing, an input's outputs arrive after later inputs were sent (a
+    plan takes longer than a joint state's millisecond), and the node's steps come in input
+    order. So the sets are matched in order to the inputs at whose log times the recording
+    holds outputs: each set answers the first such input after the one the previous set
+    answered, if that input was sent before the set arrived; a set that arrives before it is
+    one of the node's own steps in between (a ramp or watchdog step on its wall clock) and is
+    not compared. With no recorded outputs, each set answers the input sent last.
+
+    :param inputs: the replayed inputs (BagMessages), in order.
+    :param sets: (index of the latest input sent, plan topic -> CDR bytes, planner status).
+    :param recorded_times: the log times of the recorded achieved stiffness messages, ns
+        (one per recorded set).
+    """
+    responses = []
+    # n sets recorded at a log time: answers to the last n inputs at that time
+    left = Counter(recorded_times)
+    answered = []
+    for i in range(len(inputs) - 1, -1, -1):
+        t = inputs[i].log_time
+        if left.get(t, 0) > 0:
+            left[t] -= 1
+            answered.append(i)
+    answered.reverse()
+    k = 0  # the next of them to be answered
+    for current, window, planner in sets:
+        if current < 0:
+            continue  # published before the first input (a node that ran before)
+        if not recorded_times:
+            j = current
+        elif k < len(answered) and answered[k] <= current:
+            j = answered[k]
+            k += 1
+        else:
+            continue
+        responses.append(_response(j, inputs[j], window, planner))
+    return responses
+
+
 def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
                       summary: ReplaySummary) -> None:
     """
@@ -396,7 +491,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     """
     import compliance_planner.parameters as prm
     from compliance_planner.replay import (
-        compare_outputs, decoded_outputs, log_times, timer_due_times, timer_period_ns,
+        clock_jumps, compare_outputs, decoded_outputs, log_times, timer_due_times,
+        timer_period_ns,
     )
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
@@ -435,36 +531,39 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 baseline = {k: int(driver.planner.get(k, 0)) for k in baseline}
         start = time.perf_counter()
         wall0 = time.monotonic()
+        wall0_ns = time.time_ns()
         ticks = iter(sorted(due))
         next_tick = next(ticks, None)
+        if rate == 'recorded':
+            driver.steps = []
+        skipped_ns = 0  # recorded rate: the clock jumps, not waited for
+        latest = t_first
         for i, m in enumerate(inputs):
             while next_tick is not None and next_tick <= m.log_time:  # the clock, the timers
                 driver.tick(next_tick, timers=bool(due[next_tick]))
                 next_tick = next(ticks, None)
             if rate == 'recorded':
-                due = wall0 + (m.log_time - t_first) / 1e9
-                wait = max(0.0, due - time.monotonic())
+                if m.log_time - latest > CLOCK_JUMP_NS:
+                    skipped_ns += m.log_time - latest
+                latest = max(latest, m.log_time)
+                at = wall0 + (m.log_time - t_first - skipped_ns) / 1e9
+                wait = max(0.0, at - time.monotonic())
                 driver.spin_until(lambda: False, wait)  # handles outputs while waiting
+                driver.current = i
+                driver.publish(m.topic, m.data)
+                driver.executor.spin_once(timeout_sec=0.0)
+                continue
             driver.window = {}
             driver.current = i
             driver.publish(m.topic, m.data)
-            if rate == 'fast':
-                driver.barrier()
-                if m.topic == '/joint_states' and not driver.use_sync:
-                    driver.barrier()  # no output confirms it: a second round trip
-            else:
-                driver.executor.spin_once(timeout_sec=0.0)
-            window = driver.window
-            if driver.achieved_topic in window:
-                from rclpy.serialization import deserialize_message
-                from std_msgs.msg import Float64MultiArray
-                vals = {t: np.asarray(deserialize_message(d, Float64MultiArray).data,
-                                      dtype=float) for t, d in window.items()}
-                feasible = None
-                if driver.planner is not None and 'feasible' in driver.planner:
-                    feasible = driver.planner['feasible'] == 'True'
-                summary.responses.append(LiveResponse(i, m.topic, m.log_time, vals, feasible))
+            driver.barrier()
+            if m.topic == '/joint_states' and not driver.use_sync:
+                driver.barrier()  # no output confirms it: a second round trip
+            if driver.achieved_topic in driver.window:
+                summary.responses.append(_response(i, m, driver.window, driver.planner))
         driver.barrier(every_input=rate == 'fast')
+        if rate == 'recorded':  # a node that fell behind still publishes: until it is quiet
+            driver.spin_until_quiet(QUIET_S, timeout)
         summary.wall_time_s = time.perf_counter() - start
         if clock and inputs:  # the closing tick: the node's final counts, not recorded
             driver.recording = False
@@ -485,6 +584,10 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         else:  # an older node: the responses after which its status said feasible: False
             summary.infeasible = sum(1 for r in summary.responses if r.feasible is False)
         received = list(driver.received)
+        if rate == 'recorded':
+            summary.responses = recorded_rate_responses(
+                inputs, _step_sets(received, driver.steps, driver.plan_topics),
+                [m.log_time for m in recorded.get(driver.achieved_topic, ())])
     finally:
         if driver is not None:
             driver.close()
@@ -493,17 +596,19 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             log.close()
     summary.messages_in = len(inputs)
     summary.messages_out = len(received)
+    summary.clock_jumps = clock_jumps(m.log_time for m in inputs)
     if inputs:
         summary.bag_duration_s = (inputs[-1].log_time - inputs[0].log_time) / 1e9
     produced = []
-    wall_first = received[0][1] if received else 0
     for topic, wall_ns, data, index, clock_ns in received:
         if clock:
             t = clock_ns  # the node's clock when it published
         elif rate == 'fast':
             t = inputs[index].log_time if index >= 0 else t_first
-        else:
-            t = t_first + (wall_ns - wall_first)
+        else:  # on the recorded timeline: the wall time since the replay started
+            t = t_first + max(wall_ns - wall0_ns, 0)
+            if index >= 0:  # after the input it followed (a clock jump not waited for)
+                t = max(t, inputs[index].log_time)
         produced.append((topic, t, data))
     metadata = {'replay': f'live ({rate}{", clock" if clock else ""})',
                 'params': Path(params_file).name}

@@ -320,6 +320,67 @@ def test_timer_model_fires_at_the_first_input_then_at_multiples_of_the_period():
     assert fired == per_timer  # time order; ties in creation order
 
 
+def test_a_clock_jump_fires_the_timers_once_as_rcl_does():
+    """
+    A gap over CLOCK_JUMP_NS: every timer fires once at the next input, not period by period.
+
+    rcl_timer_call moves a missed timer's next call past the clock by whole periods; landing
+    on the clock itself, it is ready again: a jump onto a multiple of a period calls it twice.
+    """
+    params = _params()
+    periods = replay.timer_periods(params)
+    t0 = 1_750_000_000_003_000_000  # 3 ms past a multiple of every period
+    w = periods[0]
+    off_grid = t0 + 10 ** 14 + 1  # 1e5 s later, on no timer's grid
+    on_grid = (off_grid + 2 * replay.CLOCK_JUMP_NS) // w * w + w  # the watchdog's grid only
+    assert all(off_grid % p for p in periods) and on_grid % w == 0
+    assert all(on_grid % p for p in periods[1:])
+    inputs = [t0, off_grid, off_grid + w // 2, on_grid]
+    node = replay.OfflineNode(PARAMS)
+    fired = []
+    node._timers = [[p, (lambda t, i=i: fired.append((t, i)))]
+                    for i, (p, _) in enumerate(node._timers)]
+    for t in inputs:
+        node.advance(t)
+    assert node.clock_jumps == [(t0, off_grid), (off_grid + w // 2, on_grid)]
+    assert replay.clock_jumps(inputs) == node.clock_jumps
+    # by hand: the start, then after each jump every timer once (creation order), the
+    # watchdog twice on its grid (the second in a second round), and the periods between
+    expected = [(t0, i) for i in range(3)] + [(off_grid, i) for i in range(3)]
+    expected += [(t, 0) for t in range((off_grid // w + 1) * w, off_grid + w // 2 + 1, w)]
+    expected += [(on_grid, 0), (on_grid, 1), (on_grid, 2), (on_grid, 0)]
+    assert fired == expected
+    assert node._next == [on_grid + w] + [(on_grid // p + 1) * p for p in periods[1:]]
+    # the live replay on the bag clock ticks at those times (and at every input)
+    ticks = replay.timer_due_times(params, inputs)
+    assert {t for t, due in ticks.items() if due} == {t for t, _ in fired}
+    assert set(ticks) == {t for t, _ in fired} | set(inputs)
+    # rcl's rule itself: not due, due (no jump), jumped past, jumped onto the grid
+    assert replay.rcl_timer_calls(100, 10, 99) == (0, 100)
+    assert replay.rcl_timer_calls(100, 10, 100) == (1, 110)
+    assert replay.rcl_timer_calls(100, 10, 1005) == (1, 1010)
+    assert replay.rcl_timer_calls(100, 10, 1000) == (2, 1010)
+
+
+def test_a_bag_whose_first_log_time_is_0_replays_without_56_years_of_timers(tmp_path, capsys):
+    """A recorder's log time 0 before the rest: one clock jump, said in the summary."""
+    from compliance_planner.cli import EXIT_OK, main
+    path = tmp_path / 'zero.mcap'
+    msgs = list(bag_io.read_messages(DATA / 'nan_message.mcap', decode=False))
+    inputs = [m for m in msgs if m.topic in bag_io.INPUT_TOPICS]
+    with open(path, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        rec.write(inputs[0].topic, inputs[0].data, 0)
+        for m in inputs:
+            rec.write(m.topic, m.data, m.log_time)
+    summary = replay.replay_offline(path, None, params_file=PARAMS)
+    assert summary.clock_jumps == [(0, inputs[0].log_time)]
+    golden = replay.replay_offline(DATA / 'nan_message.mcap', None, params_file=PARAMS)
+    # the one early input adds its own steps and the timers once after the jump, no more
+    assert golden.messages_out < summary.messages_out < golden.messages_out + 100
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_OK
+    assert 'clock jump: ' in capsys.readouterr().out
+
+
 def test_timer_periods_are_what_rclpy_gives_the_node():
     rclpy = pytest.importorskip('rclpy')
     from rclpy.context import Context

@@ -41,6 +41,7 @@ Compared, for a committed bag's inputs replayed in lockstep (``rate='fast'``):
   to 1e-9.
 """
 
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -181,3 +182,29 @@ def test_clock_mode_needs_a_node_on_simulated_time(node_process, tmp_path):
     with pytest.raises(LiveReplayError, match='use_sim_time'):  # node_process: wall clock
         replay_live(bag, None, params_file=PARAMS, clock=True, timeout=20.0)
     assert node_process.poll() is None
+
+
+def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_path):
+    """
+    ``rate='recorded'``: each of the node's plans is matched to the input that caused it.
+
+    The inputs go out at their recorded timing with no barrier, so a plan's outputs arrive
+    after later inputs, and DDS delivers one topic's backlog before another's. Every plan
+    is still compared (all 25 plan topics), and the topics that do not depend on the joint
+    positions the node happened to take in meanwhile (finger stiffness, achieved
+    stiffness) equal the offline replay's to 1e-9.
+    """
+    from compliance_planner.replay_live import replay_live
+    params = _untimed_params(tmp_path)
+    recorded = tmp_path / 'untimed.mcap'  # the inputs and the untimed node's outputs
+    golden = replay.replay_offline(DATA / 'nan_message.mcap', recorded, params_file=params)
+    live = replay_live(recorded, None, params_file=PARAMS, rate='recorded', timeout=20.0)
+    assert live.plans == golden.plans > 0 and live.rejected == golden.rejected
+    assert len(live.responses) == live.plans, live.report()
+    assert live.compared == 25 * live.plans
+    assert not live.mismatches, live.mismatches
+    q_free = [t for t in live.deviation_by_topic
+              if t.endswith('/stiffness') or t.endswith('achieved_stiffness')]
+    assert len(q_free) == 5
+    assert max(live.deviation_by_topic[t] for t in q_free) <= TOLERANCE, live.report()
+    assert math.isfinite(live.max_deviation)
