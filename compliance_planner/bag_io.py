@@ -74,9 +74,15 @@ FLOAT64_MULTI_ARRAY = cdr.FLOAT64_MULTI_ARRAY
 DIAGNOSTIC_ARRAY = cdr.DIAGNOSTIC_ARRAY
 MARKER_ARRAY = cdr.MARKER_ARRAY
 
-#: Every message type the node reads or writes; each has a schema in ``msg_schemas/``.
+CLOCK = 'rosgraph_msgs/msg/Clock'
+
+#: The message types of the node's topics, which its recording holds.
 RECORDED_TYPES = (JOINT_STATE, POSE_ARRAY, POSE_STAMPED, FLOAT64_MULTI_ARRAY, DIAGNOSTIC_ARRAY,
                   MARKER_ARRAY)
+
+#: Every message type the node reads or writes: its topics' and ``/clock``'s (read by rclpy's
+#: time source with ``use_sim_time``); each has a schema in ``msg_schemas/``.
+SCHEMA_TYPES = RECORDED_TYPES + (CLOCK,)
 
 #: The node's inputs, under the default names of a hand stack, and their types.
 INPUT_TOPICS = {
@@ -225,14 +231,14 @@ def build_schema_text(type_name: str, share_dirs: Sequence[Path] | None = None) 
 def write_schema_files(out_dir: str | Path,
                        share_dirs: Sequence[Path] | None = None) -> list[Path]:
     """
-    Write the schema of every type in :data:`RECORDED_TYPES` to ``out_dir``.
+    Write the schema of every type in :data:`SCHEMA_TYPES` to ``out_dir``.
 
     :return: the files written.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for type_name in RECORDED_TYPES:
+    for type_name in SCHEMA_TYPES:
         path = out_dir / schema_file_name(type_name)
         path.write_text(build_schema_text(type_name, share_dirs))
         written.append(path)

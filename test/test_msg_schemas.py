@@ -38,7 +38,7 @@ def _installed(pkg: str) -> bool:
     return (SHARE[0] / pkg / 'msg').is_dir()
 
 
-@pytest.mark.parametrize('type_name', bag_io.RECORDED_TYPES)
+@pytest.mark.parametrize('type_name', bag_io.SCHEMA_TYPES)
 def test_committed_schema_equals_installed_interfaces(type_name):
     """The committed file is exactly what the installed .msg files concatenate to."""
     if not _installed(type_name.split('/')[0]):
@@ -51,7 +51,7 @@ def test_committed_schema_equals_installed_interfaces(type_name):
         'write-schemas msg_schemas')
 
 
-@pytest.mark.parametrize('type_name', bag_io.RECORDED_TYPES)
+@pytest.mark.parametrize('type_name', bag_io.SCHEMA_TYPES)
 def test_every_section_is_an_installed_msg_file(type_name):
     """Split on the 80 '=' separators; each MSG: section is its .msg file verbatim."""
     if not _installed(type_name.split('/')[0]):
@@ -72,7 +72,7 @@ def test_every_section_is_an_installed_msg_file(type_name):
 
 def test_folder_holds_exactly_the_recorded_types():
     """No stale schema files; a README says how they are made."""
-    expected = {bag_io.schema_file_name(t) for t in bag_io.RECORDED_TYPES}
+    expected = {bag_io.schema_file_name(t) for t in bag_io.SCHEMA_TYPES}
     assert {p.name for p in SCHEMA_DIR.glob('*.msg')} == expected
     assert (SCHEMA_DIR / 'README.md').is_file()
 
@@ -109,6 +109,9 @@ def _sample(type_name):
         msg.pose.position.z = -0.75
         msg.pose.orientation.z = 1.0
         msg.pose.orientation.w = 0.0
+    elif name == 'Clock':
+        msg.clock.sec = 1_750_000_000
+        msg.clock.nanosec = 999_999_999
     elif name == 'Float64MultiArray':
         from std_msgs.msg import MultiArrayDimension
         msg.layout.dim = [MultiArrayDimension(label='rows', size=2, stride=4),
@@ -132,7 +135,7 @@ def _sample(type_name):
     return cls, msg
 
 
-@pytest.mark.parametrize('type_name', bag_io.RECORDED_TYPES)
+@pytest.mark.parametrize('type_name', bag_io.SCHEMA_TYPES)
 def test_schema_round_trips_with_rclpy(type_name):
     """CDR from rclpy decodes with the schema, and CDR from the schema decodes in rclpy."""
     pytest.importorskip('rclpy')
