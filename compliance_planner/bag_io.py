@@ -1263,7 +1263,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(path)
         return 0
     try:
-        topics = list_topics(bag_file(args.bag))
+        topics = list_topics(bag_file(args.bag) if Path(args.bag).is_dir() else args.bag)
     except (BagError, OSError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
         print(f'{parser.prog}: error: {args.bag}: {reason}', file=sys.stderr)

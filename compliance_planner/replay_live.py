@@ -562,9 +562,9 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             if driver.achieved_topic in driver.window:
                 summary.responses.append(_response(i, m, driver.window, driver.planner))
         driver.barrier(every_input=rate == 'fast')
+        summary.wall_time_s = time.perf_counter() - start
         if rate == 'recorded':  # a node that fell behind still publishes: until it is quiet
             driver.spin_until_quiet(QUIET_S, timeout)
-        summary.wall_time_s = time.perf_counter() - start
         if clock and inputs:  # the closing tick: the node's final counts, not recorded
             driver.recording = False
             driver.planner = None
