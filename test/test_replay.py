@@ -293,6 +293,17 @@ def _params():
     return with_defaults(values, parameter_specs(values['hand.fingers']))
 
 
+def _timers_fired(inputs):
+    """Return an OfflineNode advanced to each input time and its (time, timer index) calls."""
+    node = replay.OfflineNode(PARAMS)
+    fired = []
+    node._timers = [[p, (lambda t, i=i: fired.append((t, i)))]
+                    for i, (p, _) in enumerate(node._timers)]
+    for t in inputs:
+        node.advance(t)
+    return node, fired
+
+
 def test_timer_model_fires_at_the_first_input_then_at_multiples_of_the_period():
     params = _params()
     periods = replay.timer_periods(params)  # watchdog, diagnostics, markers
@@ -308,12 +319,7 @@ def test_timer_model_fires_at_the_first_input_then_at_multiples_of_the_period():
     assert {t for t, due in ticks.items() if due} == expected
     assert set(ticks) == expected | set(inputs)
     # the offline node fires its timers at exactly those times, in creation order
-    node = replay.OfflineNode(PARAMS)
-    fired = []
-    node._timers = [[p, (lambda t, i=i: fired.append((t, i)))]
-                    for i, (p, _) in enumerate(node._timers)]
-    for t in inputs:
-        node.advance(t)
+    node, fired = _timers_fired(inputs)
     per_timer = sorted([(t0, i) for i in range(3)] + [
         (t, i) for i, p in enumerate(periods)
         for t in range((t0 // p + 1) * p, inputs[-1] + 1, p)])
@@ -336,12 +342,7 @@ def test_a_clock_jump_fires_the_timers_once_as_rcl_does():
     assert all(off_grid % p for p in periods) and on_grid % w == 0
     assert all(on_grid % p for p in periods[1:])
     inputs = [t0, off_grid, off_grid + w // 2, on_grid]
-    node = replay.OfflineNode(PARAMS)
-    fired = []
-    node._timers = [[p, (lambda t, i=i: fired.append((t, i)))]
-                    for i, (p, _) in enumerate(node._timers)]
-    for t in inputs:
-        node.advance(t)
+    node, fired = _timers_fired(inputs)
     assert node.clock_jumps == [(t0, off_grid), (off_grid + w // 2, on_grid)]
     assert replay.clock_jumps(inputs) == node.clock_jumps
     # by hand: the start, then after each jump every timer once (creation order), the
