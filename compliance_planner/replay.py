@@ -146,13 +146,9 @@ def timer_due_times(params: dict, input_times: Iterable[int]) -> dict[int, bool]
         return {}
     ticks = dict.fromkeys(times, False)
     ticks[times[0]] = True
-    # the stretches the clock runs through, and the jumps between them
-    spans = [[times[0], times[0]]]
-    for t in times[1:]:
-        if t - spans[-1][1] > CLOCK_JUMP_NS:
-            spans.append([t, t])
-        elif t > spans[-1][1]:
-            spans[-1][1] = t
+    # the stretches the clock runs through, between its jumps
+    jumps = clock_jumps(times)
+    spans = list(zip([times[0]] + [b for _, b in jumps], [a for a, _ in jumps] + [max(times)]))
     for period in timer_periods(params):
         next_due = first_due(period, times[0])
         for k, (t0, t1) in enumerate(spans):
