@@ -95,23 +95,21 @@ CLOCK_JUMP_NS = 60 * 10 ** 9
 
 def rcl_timer_calls(next_call_ns: int, period_ns: int, now_ns: int) -> tuple[int, int]:
     """
-    Return how often rcl calls a timer when its clock reads ``now_ns``, and its next due time.
+    Return how often a node's timer is called when its clock reads ``now_ns``, and its next due.
 
-    ``rcl_timer_call`` moves the next call time one period on, and on past ``now`` by whole
-    periods when the timer missed one or more; a next call time that lands on ``now`` is
-    ready at once, so a clock that jumps onto one of the timer's due times calls it twice.
+    Once if it is due (``next_call_ns <= now_ns``), however many of its due times the clock
+    jumped past, and then it counts its periods on from its next due time after ``now_ns``
+    (``rcl_timer_call``: one period on, and more while that is not past the clock). Measured
+    with the node on a ``/clock`` that jumps, onto one of a timer's due times too
+    (test/test_replay_live.py): the timer is not called a second time at that time.
 
     :param next_call_ns: the timer's next call time.
     :param period_ns: its period (> 0).
     :param now_ns: the clock.
     """
-    calls = 0
-    while next_call_ns <= now_ns:
-        calls += 1
-        next_call_ns += period_ns
-        if next_call_ns < now_ns:
-            next_call_ns += (1 + (now_ns - next_call_ns - 1) // period_ns) * period_ns
-    return calls, next_call_ns
+    if next_call_ns > now_ns:
+        return 0, next_call_ns
+    return 1, next_call_ns + ((now_ns - next_call_ns) // period_ns + 1) * period_ns
 
 
 def clock_jumps(input_times: Iterable[int]) -> list[tuple[int, int]]:
@@ -445,14 +443,10 @@ class OfflineNode:
             self._next = [first_due(period, t_ns) for period, _ in self._timers]
         elif t_ns - self._clock_ns > CLOCK_JUMP_NS:  # a jump: as rcl, not period by period
             self.clock_jumps.append((self._clock_ns, t_ns))
-            calls = []
-            for i, (period, _) in enumerate(self._timers):
-                n, self._next[i] = rcl_timer_calls(self._next[i], period, t_ns)
-                calls.append(n)
-            for round_ in range(max(calls, default=0)):  # each ready timer once per spin
-                for n, (_, callback) in zip(calls, self._timers):
-                    if n > round_:
-                        callback(t_ns)
+            for i, (period, callback) in enumerate(self._timers):  # in creation order
+                calls, self._next[i] = rcl_timer_calls(self._next[i], period, t_ns)
+                if calls:
+                    callback(t_ns)
         self._clock_ns = t_ns if self._clock_ns is None else max(self._clock_ns, t_ns)
         while True:
             due = min(self._next)

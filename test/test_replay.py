@@ -330,8 +330,9 @@ def test_a_clock_jump_fires_the_timers_once_as_rcl_does():
     """
     A gap over CLOCK_JUMP_NS: every timer fires once at the next input, not period by period.
 
-    rcl_timer_call moves a missed timer's next call past the clock by whole periods; landing
-    on the clock itself, it is ready again: a jump onto a multiple of a period calls it twice.
+    rcl_timer_call moves a missed timer's next call past the clock by whole periods, and a
+    jump onto one of its due times calls it once too (as the node does on a jumping /clock:
+    test_replay_live.py::test_a_clock_jump_plays_live_as_offline).
     """
     params = _params()
     periods = replay.timer_periods(params)
@@ -345,22 +346,22 @@ def test_a_clock_jump_fires_the_timers_once_as_rcl_does():
     node, fired = _timers_fired(inputs)
     assert node.clock_jumps == [(t0, off_grid), (off_grid + w // 2, on_grid)]
     assert replay.clock_jumps(inputs) == node.clock_jumps
-    # by hand: the start, then after each jump every timer once (creation order), the
-    # watchdog twice on its grid (the second in a second round), and the periods between
+    # by hand: the start, then after each jump every timer once (creation order), on the
+    # watchdog's grid too, and the periods between
     expected = [(t0, i) for i in range(3)] + [(off_grid, i) for i in range(3)]
     expected += [(t, 0) for t in range((off_grid // w + 1) * w, off_grid + w // 2 + 1, w)]
-    expected += [(on_grid, 0), (on_grid, 1), (on_grid, 2), (on_grid, 0)]
+    expected += [(on_grid, 0), (on_grid, 1), (on_grid, 2)]
     assert fired == expected
     assert node._next == [on_grid + w] + [(on_grid // p + 1) * p for p in periods[1:]]
     # the live replay on the bag clock ticks at those times (and at every input)
     ticks = replay.timer_due_times(params, inputs)
     assert {t for t, due in ticks.items() if due} == {t for t, _ in fired}
     assert set(ticks) == {t for t, _ in fired} | set(inputs)
-    # rcl's rule itself: not due, due (no jump), jumped past, jumped onto the grid
+    # the rule itself: not due, due (no jump), jumped past, jumped onto the grid
     assert replay.rcl_timer_calls(100, 10, 99) == (0, 100)
     assert replay.rcl_timer_calls(100, 10, 100) == (1, 110)
     assert replay.rcl_timer_calls(100, 10, 1005) == (1, 1010)
-    assert replay.rcl_timer_calls(100, 10, 1000) == (2, 1010)
+    assert replay.rcl_timer_calls(100, 10, 1000) == (1, 1010)
 
 
 def test_a_bag_whose_first_log_time_is_0_replays_without_56_years_of_timers(tmp_path, capsys):

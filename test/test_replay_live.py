@@ -208,3 +208,35 @@ def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_p
     assert len(q_free) == 5
     assert max(live.deviation_by_topic[t] for t in q_free) <= TOLERANCE, live.report()
     assert math.isfinite(live.max_deviation)
+
+
+@pytest.mark.parametrize('shift_s', [100.0, 99.749])  # off every grid; onto the 1 s grid
+def test_a_clock_jump_plays_live_as_offline(shift_s, ros_domain_id, tmp_path):
+    """
+    A gap of over 60 s: the node on a jumping /clock fires its timers as the offline model.
+
+    The second half of nan_message's inputs is moved by ``shift_s``: the clock jumps from
+    250 ms to just past 100 s, or onto a whole second (a due time of every timer). Live on
+    the bag clock, the node publishes what the offline replay does, message by message and
+    at the same log times.
+    """
+    from compliance_planner.replay_live import replay_live
+    msgs = [m for m in bag_io.read_messages(DATA / 'nan_message.mcap', decode=False)
+            if m.topic in bag_io.INPUT_TOPICS]
+    mid = msgs[len(msgs) // 2].log_time
+    shift = round(shift_s * 1e9)
+    jumped = tmp_path / 'jumped.mcap'
+    with open(jumped, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        for m in msgs:
+            rec.write(m.topic, m.data, m.log_time + (shift if m.log_time >= mid else 0))
+    golden = tmp_path / 'golden.mcap'
+    offline = replay.replay_offline(jumped, golden, params_file=PARAMS)
+    assert len(offline.clock_jumps) == 1
+    landing = offline.clock_jumps[0][1]
+    assert (landing % 10 ** 9 == 0) == (shift_s == 99.749)
+    live = replay_live(golden, None, params_file=PARAMS, clock=True, start_node=True,
+                       timeout=20.0)
+    assert not live.mismatches, live.mismatches
+    assert live.compared == offline.messages_out > 0
+    assert live.max_deviation <= TOLERANCE, live.report()
+    assert live.clock_jumps == offline.clock_jumps
