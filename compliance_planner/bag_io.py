@@ -1024,6 +1024,21 @@ def _iter_chunked(stream: BinaryIO) -> Iterator[tuple] | None:
             for log_time, cid, publish_time, data in messages)
 
 
+def read_metadata(source: str | Path | BinaryIO) -> dict[str, dict[str, str]]:
+    """Return a bag's metadata records, name -> key-value pairs ({} without a summary)."""
+    stream, owned = _open(source)
+    try:
+        if _summary_or_none(stream) is None:
+            return {}
+        stream.seek(0)
+        return {m.name: dict(m.metadata) for m in make_reader(stream).iter_metadata()}
+    except (McapError, EOFError, ValueError, struct.error) as exc:
+        raise BagError(f'damaged MCAP metadata ({type(exc).__name__}: {exc})') from exc
+    finally:
+        if owned:
+            stream.close()
+
+
 def bag_file(path: str | Path) -> Path:
     """
     Return the MCAP file of a bag given as a file or as a rosbag2 directory.

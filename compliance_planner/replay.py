@@ -37,6 +37,7 @@ Both write OUT.mcap (the inputs, then the outputs under the node's topic names) 
 summary; if IN.mcap holds outputs already, the largest deviation from them.
 """
 
+import bisect
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 import gc
@@ -46,7 +47,7 @@ from operator import attrgetter, itemgetter
 from pathlib import Path
 import sys
 import time
-from typing import Any, BinaryIO, Iterable, Iterator
+from typing import Any, BinaryIO, Iterable, Iterator, Sequence
 
 import compliance_planner.bag_io as bag_io
 import compliance_planner.conversions as conv
@@ -181,6 +182,8 @@ class ReplaySummary:
     :ivar max_deviation: largest absolute difference of any compared value (NaN when none).
     :ivar deviation_by_topic: topic -> largest absolute difference.
     :ivar mismatches: count mismatches or non-numeric differences, described.
+    :ivar per_plan: the outputs were compared plan by plan (a node's own recording on its
+        wall clock, :func:`compare_plans`), not message by message.
     :ivar clock_jumps: (from, to) log times, ns, of the gaps between inputs longer than
         :data:`CLOCK_JUMP_NS`, over which the clock jumped (the timers fired once after each).
     :ivar bag_duration_s: recorded duration of the inputs, s.
@@ -201,6 +204,7 @@ class ReplaySummary:
     max_deviation: float = math.nan
     deviation_by_topic: dict[str, float] = field(default_factory=dict)
     mismatches: list[str] = field(default_factory=list)
+    per_plan: bool = False
     clock_jumps: list[tuple[int, int]] = field(default_factory=list)
     bag_duration_s: float = 0.0
     wall_time_s: float = 0.0
@@ -229,7 +233,7 @@ class ReplaySummary:
                 'compared': self.compared,
                 'max_deviation': None if math.isnan(self.max_deviation) else self.max_deviation,
                 'deviation_by_topic': self.deviation_by_topic, 'mismatches': self.mismatches,
-                'clock_jumps': [list(j) for j in self.clock_jumps],
+                'per_plan': self.per_plan, 'clock_jumps': [list(j) for j in self.clock_jumps],
                 'bag_duration_s': self.bag_duration_s, 'wall_time_s': self.wall_time_s}
 
     def report(self) -> str:
@@ -241,7 +245,9 @@ class ReplaySummary:
             lines.append(f'skipped {topic} ({schema or "no schema"}, {count} messages): '
                          + self.skip_reasons.get(topic, NOT_AN_INPUT))
         if self.compared:
-            lines.append(f'compared with the recorded outputs: {self.compared} messages, '
+            how = (" plan by plan (a node's own recording on its wall clock: the steps of its "
+                   'timers are not compared)' if self.per_plan else '')
+            lines.append(f'compared with the recorded outputs{how}: {self.compared} messages, '
                          f'max deviation {self.max_deviation:.3g}')
             for topic, dev in sorted(self.deviation_by_topic.items()):
                 lines.append(f'  {topic}: {dev:.3g}')
@@ -627,6 +633,59 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
         summary.max_deviation = worst
 
 
+def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
+                  produced: list[tuple[str, int, Any]], recorded: dict[str, list],
+                  summary: ReplaySummary, *, node_name: str) -> None:
+    """
+    Compare the replay's plans with the steps a node recorded on its own wall clock.
+
+    The node's timers woke at other times than a replay's on the bag clock, so its ramp and
+    watchdog steps cannot be matched; its plans can. The node records an input before its
+    callback plans, so its steps come in input order: step k of the recording (its k-th
+    achieved stiffness, and the k-th message of every plan topic with as many) answers the
+    next of the replay's plans whose input was recorded before it; a recorded step with no
+    such plan left (a timer's) is not compared. Fills ``compared``, ``max_deviation``,
+    ``deviation_by_topic`` and ``mismatches`` (a plan the recording has no step for), and sets
+    ``per_plan``.
+
+    :param input_times: the replayed inputs' log times, ns, in order.
+    :param steps: the replay's steps (:attr:`OfflineNode.steps`).
+    :param produced: what the replay published, as (topic, log time, message).
+    :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
+    """
+    achieved = outputs.resolve_topic(outputs.ACHIEVED_TOPIC, node_name)
+    node_steps = [m.log_time for m in recorded.get(achieved, ())]
+    topics = [t for t, ms in recorded.items() if len(ms) == len(node_steps)
+              and bag_io.known_topic_type(t, node_name=node_name) == bag_io.FLOAT64_MULTI_ARRAY]
+    ours: dict[str, list] = {}
+    for topic, _, msg in produced:
+        ours.setdefault(topic, []).append(msg)
+    plans = [s for s in steps if s.planned and s.cause is not None]
+    summary.per_plan = True
+    summary.compared, summary.max_deviation = 0, math.nan
+    summary.deviation_by_topic, summary.mismatches = {}, []
+    j = 0  # the next plan to be answered
+    for k, t in enumerate(node_steps):
+        latest = bisect.bisect_right(input_times, t) - 1  # the last input recorded before
+        if j >= len(plans) or plans[j].cause > latest:
+            continue  # a step of the node's timers
+        mine = dict(plans[j].messages)
+        j += 1
+        for topic in topics:
+            if topic not in mine:
+                continue
+            va, vb = _numbers(recorded[topic][k].message), _numbers(ours[topic][mine[topic]])
+            d = math.inf if va is None or vb is None else _values_deviation(va, vb)
+            summary.compared += 1
+            summary.deviation_by_topic[topic] = max(summary.deviation_by_topic.get(topic, 0.0),
+                                                    d)
+    for s in plans[j:]:
+        summary.mismatches.append(f'the plan at log time {s.t_ns} ns (input {s.cause}): no '
+                                  'step of the node after it')
+    if summary.compared:
+        summary.max_deviation = max(summary.deviation_by_topic.values())
+
+
 def _plain(v: Any) -> Any:
     """Return a decoded message as nested dicts and lists (NaN kept as float)."""
     if isinstance(v, dict):
@@ -871,7 +930,19 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
                         recorded_times={t: [m.log_time for m in ms]
                                         for t, ms in recorded.items()},
                         produced_times=log_times(produced))
+        if summary.mismatches and 'node' in _metadata(source).get('compliance_planner', {}):
+            # a node's own recording (record.path) that does not compare message by message:
+            # recorded on the node's wall clock, whose timers a replay does not repeat
+            compare_plans([r[1] for r in records], node.steps, produced, recorded, summary,
+                          node_name=node_name)
     return summary
+
+
+def _metadata(source) -> dict[str, dict[str, str]]:
+    try:
+        return bag_io.read_metadata(source)
+    except bag_io.BagError:
+        return {}
 
 
 # --- the command --------------------------------------------------------------------------

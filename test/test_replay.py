@@ -552,3 +552,63 @@ def test_bag_info_piped_into_a_reader_that_stops_is_not_an_error():
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 0, err
     assert 'Traceback' not in err and 'BrokenPipe' not in err
+
+
+def _as_node_recording(path, drop_timer_steps=True, change=None):
+    """
+    Rewrite sphere_grasp as a node's own recording (metadata ``node``) whose timers differ.
+
+    The outputs of the replay's timer steps are left out (a node on its wall clock has its
+    own); ``change(topic, k, message)`` may return a new k-th message (a dict) of an output.
+    """
+    node = replay.OfflineNode(PARAMS)
+    _, inputs, _ = replay.read_inputs(DATA / 'sphere_grasp.mcap')
+    node.run(inputs)
+    timer = {m for s in node.steps if s.cause is None for m in s.messages}
+    seen = {}
+    with open(path, 'wb') as f, bag_io.BagRecorder(
+            f, metadata={'node': '/compliance_planner'}) as rec:
+        for m in bag_io.read_messages(DATA / 'sphere_grasp.mcap'):
+            k = seen.get(m.topic, 0)
+            seen[m.topic] = k + 1
+            if drop_timer_steps and (m.topic, k) in timer:
+                continue
+            data = m.data
+            if change is not None and m.topic not in bag_io.INPUT_TOPICS:
+                data = change(m.topic, k, m.message) or data
+            rec.write(m.topic, data, m.log_time)
+    return node
+
+
+def test_a_nodes_wall_clock_recording_is_compared_plan_by_plan(tmp_path, capsys):
+    """record.path on the wall clock: the plans are matched to the recording's steps."""
+    from compliance_planner.cli import EXIT_INFEASIBLE, EXIT_OK, main
+    path = tmp_path / 'node.mcap'
+    node = _as_node_recording(path)
+    plans = sum(1 for s in node.steps if s.planned and s.cause is not None)
+    summary = replay.replay_offline(path, None, params_file=PARAMS)
+    assert summary.per_plan and not summary.mismatches, summary.mismatches
+    assert summary.compared == 25 * plans  # 4 fingers x 6 topics + achieved stiffness
+    assert summary.max_deviation <= TOLERANCE
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_OK
+    assert 'plan by plan' in capsys.readouterr().out
+    # a changed plan value is found: the 3rd plan step's index stiffness
+    third = [s for s in node.steps if s.planned and s.cause is not None][2]
+    k3 = dict(third.messages)['/fingers/index/stiffness']
+
+    def change(topic, k, msg):
+        if topic == '/fingers/index/stiffness' and k == k3:
+            data = list(msg.data)
+            data[0] += 1e-3
+            return {'layout': {'dim': [{'label': d.label, 'size': d.size, 'stride': d.stride}
+                                       for d in msg.layout.dim], 'data_offset': 0},
+                    'data': data}
+    changed = tmp_path / 'changed.mcap'
+    _as_node_recording(changed, change=change)
+    summary = replay.replay_offline(changed, None, params_file=PARAMS)
+    assert summary.per_plan
+    assert summary.deviation_by_topic['/fingers/index/stiffness'] == pytest.approx(1e-3)
+    assert main(['replay', str(changed), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    # a recording that is not the node's keeps the message-by-message comparison
+    golden = replay.replay_offline(DATA / 'sphere_grasp.mcap', None, params_file=PARAMS)
+    assert not golden.per_plan and golden.compared == golden.messages_out

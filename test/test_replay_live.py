@@ -240,3 +240,22 @@ def test_a_clock_jump_plays_live_as_offline(shift_s, ros_domain_id, tmp_path):
     assert live.compared == offline.messages_out > 0
     assert live.max_deviation <= TOLERANCE, live.report()
     assert live.clock_jumps == offline.clock_jumps
+
+
+def test_the_nodes_own_recording_replays_plan_by_plan(ros_domain_id, tmp_path):
+    """
+    record.path on the node's wall clock, replayed offline: every plan equals the node's.
+
+    Its timers' steps fall at other times than a replay's on the bag clock, so the recording
+    is compared plan by plan (``ReplaySummary.per_plan``). Without staleness and rate limits
+    (the wall clock's gaps would make inputs stale at other steps) a plan does not depend on
+    those steps: replayed with the node's parameters, every plan equals the node's.
+    """
+    from compliance_planner.replay_live import replay_live
+    rec = tmp_path / 'node.mcap'
+    replay_live(DATA / 'nan_message.mcap', None, params_file=PARAMS, start_node=True,
+                node_args=UNTIMED + ['-p', f'record.path:={rec}'], timeout=20.0)
+    summary = replay.replay_offline(rec, None, params_file=_untimed_params(tmp_path))
+    assert summary.per_plan and not summary.mismatches, summary.mismatches
+    assert summary.plans > 0 and summary.compared == 25 * summary.plans
+    assert summary.max_deviation <= TOLERANCE, summary.report()
