@@ -633,6 +633,27 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
         summary.max_deviation = worst
 
 
+def answers_in_order(sent: Sequence[int], causes: Sequence[int]) -> list[tuple[int, int]]:
+    """
+    Return (k, j) pairs: step k of a node answers cause j, both in order.
+
+    A node handles its inputs in order, so its steps answer the causes in order: each cause
+    the first step after it was sent (``sent[k]``: the index of the latest input sent, or
+    recorded, before step k); a step that comes before its cause was sent is one of the
+    node's own (a timer's) and answers none.
+
+    :param sent: per step, the latest input index before it.
+    :param causes: the input indices that caused a step, ascending.
+    """
+    pairs = []
+    j = 0
+    for k, latest in enumerate(sent):
+        if j < len(causes) and causes[j] <= latest:
+            pairs.append((k, j))
+            j += 1
+    return pairs
+
+
 def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
                   produced: list[tuple[str, int, Any]], recorded: dict[str, list],
                   summary: ReplaySummary, *, node_name: str) -> None:
@@ -664,13 +685,11 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     summary.per_plan = True
     summary.compared, summary.max_deviation = 0, math.nan
     summary.deviation_by_topic, summary.mismatches = {}, []
-    j = 0  # the next plan to be answered
-    for k, t in enumerate(node_steps):
-        latest = bisect.bisect_right(input_times, t) - 1  # the last input recorded before
-        if j >= len(plans) or plans[j].cause > latest:
-            continue  # a step of the node's timers
+    # per recorded step, the last input recorded before it
+    sent = [bisect.bisect_right(input_times, t) - 1 for t in node_steps]
+    pairs = answers_in_order(sent, [s.cause for s in plans])
+    for k, j in pairs:
         mine = dict(plans[j].messages)
-        j += 1
         for topic in topics:
             if topic not in mine:
                 continue
@@ -679,7 +698,7 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
             summary.compared += 1
             summary.deviation_by_topic[topic] = max(summary.deviation_by_topic.get(topic, 0.0),
                                                     d)
-    for s in plans[j:]:
+    for s in plans[len(pairs):]:
         summary.mismatches.append(f'the plan at log time {s.t_ns} ns (input {s.cause}): no '
                                   'step of the node after it')
     if summary.compared:

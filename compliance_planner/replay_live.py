@@ -74,7 +74,9 @@ import compliance_planner.bag_io as bag_io
 from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_process import loopback_env, node_command, stop_process
 import compliance_planner.outputs as outputs
-from compliance_planner.replay import CLOCK_JUMP_NS, read_inputs, ReplaySummary, write_out
+from compliance_planner.replay import (
+    answers_in_order, CLOCK_JUMP_NS, read_inputs, ReplaySummary, write_out,
+)
 import numpy as np
 
 
@@ -392,9 +394,11 @@ def recorded_rate_responses(inputs: list, sets: list, recorded_times: Iterable[i
     :param recorded_times: the log times of the recorded achieved stiffness messages, ns
         (one per recorded set).
     """
-    responses = []
     # n sets recorded at a log time: answers to the last n inputs at that time
     left = Counter(recorded_times)
+    if not left:  # nothing to match: each set answers the input sent last
+        return [_response(current, inputs[current], window, planner)
+                for current, window, planner in sets if current >= 0]
     answered = []
     for i in range(len(inputs) - 1, -1, -1):
         t = inputs[i].log_time
@@ -402,19 +406,9 @@ def recorded_rate_responses(inputs: list, sets: list, recorded_times: Iterable[i
             left[t] -= 1
             answered.append(i)
     answered.reverse()
-    k = 0  # the next of them to be answered
-    for current, window, planner in sets:
-        if current < 0:
-            continue  # published before the first input (a node that ran before)
-        if not recorded_times:
-            j = current
-        elif k < len(answered) and answered[k] <= current:
-            j = answered[k]
-            k += 1
-        else:
-            continue
-        responses.append(_response(j, inputs[j], window, planner))
-    return responses
+    pairs = answers_in_order([current for current, _, _ in sets], answered)
+    return [_response(answered[j], inputs[answered[j]], sets[k][1], sets[k][2])
+            for k, j in pairs]
 
 
 def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],

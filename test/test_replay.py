@@ -612,3 +612,12 @@ def test_a_nodes_wall_clock_recording_is_compared_plan_by_plan(tmp_path, capsys)
     # a recording that is not the node's keeps the message-by-message comparison
     golden = replay.replay_offline(DATA / 'sphere_grasp.mcap', None, params_file=PARAMS)
     assert not golden.per_plan and golden.compared == golden.messages_out
+
+
+def test_steps_answer_their_causes_in_order():
+    """By hand: a step before its cause was sent is the node's own and answers none."""
+    sent = [-1, 0, 0, 3, 3, 5]  # per step, the latest input sent before it
+    assert replay.answers_in_order(sent, [0, 2, 3]) == [(1, 0), (3, 1), (4, 2)]
+    assert replay.answers_in_order(sent, []) == []
+    assert replay.answers_in_order([], [0]) == []
+    assert replay.answers_in_order([4, 4], [0, 1, 2]) == [(0, 0), (1, 1)]
