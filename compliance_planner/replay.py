@@ -157,8 +157,7 @@ def timer_due_times(params: dict, input_times: Iterable[int]) -> dict[int, bool]
                     ticks[t0] = True
             for t in range(next_due, t1 + 1, period):
                 ticks[t] = True
-            if next_due <= t1:
-                next_due += ((t1 - next_due) // period + 1) * period
+            _, next_due = rcl_timer_calls(next_due, period, t1)  # past the stretch
     return ticks
 
 
@@ -633,6 +632,20 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
         summary.max_deviation = worst
 
 
+def compare_recorded(recorded: dict[str, list], produced: list[tuple[str, int, Any]],
+                     summary: ReplaySummary, *, node_name: str) -> None:
+    """
+    Compare a replay on the bag's clock with the recorded outputs: messages and log times.
+
+    :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
+    :param produced: what the replay published, as (topic, log time, message).
+    """
+    compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
+                    decoded_outputs(produced, node_name), summary,
+                    recorded_times={t: [m.log_time for m in ms] for t, ms in recorded.items()},
+                    produced_times=log_times(produced))
+
+
 def answers_in_order(sent: Sequence[int], causes: Sequence[int]) -> list[tuple[int, int]]:
     """
     Return (k, j) pairs: step k of a node answers cause j, both in order.
@@ -944,11 +957,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
                metadata={'replay': 'offline', 'params': Path(params_file).name})
         summary.write_time_s = time.perf_counter() - start
     if recorded:
-        compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
-                        decoded_outputs(produced, node_name), summary,
-                        recorded_times={t: [m.log_time for m in ms]
-                                        for t, ms in recorded.items()},
-                        produced_times=log_times(produced))
+        compare_recorded(recorded, produced, summary, node_name=node_name)
         if summary.mismatches and 'node' in _metadata(source).get('compliance_planner', {}):
             # a node's own recording (record.path) that does not compare message by message:
             # recorded on the node's wall clock, whose timers a replay does not repeat

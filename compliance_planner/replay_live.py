@@ -485,8 +485,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     """
     import compliance_planner.parameters as prm
     from compliance_planner.replay import (
-        clock_jumps, compare_outputs, decoded_outputs, log_times, timer_due_times,
-        timer_period_ns,
+        clock_jumps, compare_recorded, timer_due_times, timer_period_ns,
     )
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
@@ -609,11 +608,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     if out is not None:
         write_out(out, inputs, produced, node_name=node_name, metadata=metadata)
     if clock and recorded:  # everything, message by message, as the offline replay compares
-        compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
-                        decoded_outputs(produced, node_name), summary,
-                        recorded_times={t: [m.log_time for m in ms]
-                                        for t, ms in recorded.items()},
-                        produced_times=log_times(produced))
+        compare_recorded(recorded, produced, summary, node_name=node_name)
         return summary
     plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
     if plan_recorded:
