@@ -1039,21 +1039,23 @@ def read_metadata(source: str | Path | BinaryIO) -> dict[str, dict[str, str]]:
             stream.close()
 
 
-def bag_file(path: str | Path) -> Path:
+def bag_files(path: str | Path) -> list[Path]:
     """
-    Return the MCAP file of a bag given as a file or as a rosbag2 directory.
+    Return the MCAP files of a bag given as a file or as a rosbag2 directory, in order.
 
-    A directory (``ros2 bag record -s mcap`` writes one) names its files in ``metadata.yaml``
-    (``relative_file_paths``); without it, its one ``*.mcap`` file is taken.
+    A directory (``ros2 bag record -s mcap`` writes one, split in several files with
+    ``--max-bag-size`` or ``--max-bag-duration``) names its files in ``metadata.yaml``
+    (``relative_file_paths``, in recording order); without it, its ``*.mcap`` files are taken
+    in the order of the number their names end with (``bag_2`` before ``bag_10``).
 
-    :raises BagError: when the path does not exist, or is a directory that is not one bag in
-        one MCAP file (another storage, no MCAP file, or a split bag of several files).
+    :raises BagError: when the path does not exist, or is a directory of another storage,
+        without an MCAP file, or whose ``metadata.yaml`` names a file that is not there.
     """
     path = Path(path)
     if not path.is_dir():
         if not path.exists():
             raise BagError(f'no such bag: {path}')
-        return path
+        return [path]
     metadata = path / 'metadata.yaml'
     if metadata.is_file():
         from compliance_planner.yaml_file import read_yaml, YamlFileError
@@ -1067,13 +1069,99 @@ def bag_file(path: str | Path) -> Path:
         if storage and storage != 'mcap':
             raise BagError(f'{path}: a rosbag2 bag stored as {storage!r}, not MCAP (convert '
                            'it: ros2 bag convert, or record with -s mcap)')
+        missing = [f for f in files if not (path / f).is_file()]
+        if missing:
+            raise BagError(f'{path}: metadata.yaml names {missing[0]}, which is not there')
     else:
-        files = sorted(f.name for f in path.glob('*.mcap'))
+        files = sorted((f.name for f in path.glob('*.mcap')), key=_file_order)
+    if not files:
+        raise BagError(f'{path}: a directory without an MCAP file')
+    return [path / f for f in files]
+
+
+def _file_order(name: str) -> tuple:
+    """Sort key of a split bag's file names: the number a name ends with, then the name."""
+    match = re.search(r'(\d+)\.mcap$', name)
+    return (name[:match.start()], int(match.group(1)), name) if match else (name, -1, name)
+
+
+def bag_file(path: str | Path) -> Path:
+    """
+    Return the one MCAP file of a bag given as a file or as a rosbag2 directory.
+
+    :raises BagError: as :func:`bag_files`, and for a split bag (several files): read it
+        with :func:`open_bag`.
+    """
+    files = bag_files(path)
     if len(files) != 1:
-        raise BagError(f'{path}: a directory without an MCAP file' if not files else
-                       f'{path}: a split bag of {len(files)} files ({", ".join(files[:3])}'
-                       f'{" ..." if len(files) > 3 else ""}); replay each file')
-    return path / files[0]
+        names = [f.name for f in files]
+        raise BagError(f'{path}: a split bag of {len(files)} files ({", ".join(names[:3])}'
+                       f'{" ..." if len(files) > 3 else ""})')
+    return files[0]
+
+
+def open_bag(path: str | Path) -> Path | BinaryIO:
+    """
+    Return a bag given as a file or a rosbag2 directory as one source for the readers here.
+
+    One file: its path. A split bag: its files joined in memory (:func:`join_bags`).
+
+    :raises BagError: as :func:`bag_files`, and for a file that is not MCAP (bad magic).
+    """
+    files = bag_files(path)
+    for f in files:
+        with open(f, 'rb') as stream:
+            if stream.read(len(_MAGIC)) != _MAGIC:
+                raise BagError(f'{f}: not an MCAP file (bad magic)')
+    if len(files) == 1:
+        return files[0]
+    return BytesIO(join_bags(files))
+
+
+def join_bags(files: Sequence[str | Path], *, chunk_size: int = 1024 * 1024) -> bytes:
+    """
+    Return one MCAP file holding the messages of several (the files of a split bag).
+
+    Schemas and channels are taken verbatim (one of each per distinct name, encoding and
+    text, or topic, encoding and schema) and the messages, with their log and publish times
+    and bytes, in log-time order (files in the given order at equal times). Metadata records
+    are kept, the first of each name.
+
+    :raises BagError: for a file that does not read (named).
+    """
+    out = BytesIO()
+    writer = _McapWriter(out, chunk_size=chunk_size, compression='none')
+    writer.start(profile='ros2', library=LIBRARY)
+    schema_ids: dict[tuple, int] = {}
+    channel_ids: dict[tuple, int] = {}
+    messages: list[tuple[int, int, int, bytes]] = []
+    metadata: dict[str, dict[str, str]] = {}
+    for f in files:
+        for name, values in read_metadata(f).items():
+            metadata.setdefault(name, values)
+        with open(f, 'rb') as stream:
+            for schema, channel, log_time, publish_time, data in _damage_as_bag_error(
+                    _iter_raw(stream, None), f):
+                sid = 0
+                if schema is not None:
+                    key = (schema.name, schema.encoding, bytes(schema.data))
+                    sid = schema_ids.get(key)
+                    if sid is None:
+                        sid = schema_ids[key] = writer.register_schema(*key).id
+                key = (channel.topic, channel.message_encoding, sid)
+                cid = channel_ids.get(key)
+                if cid is None:
+                    cid = channel_ids[key] = writer.register_channel(*key)
+                messages.append((log_time, cid, publish_time, data))
+    messages.sort(key=itemgetter(0))  # stable: file order at equal times
+    sequence: dict[int, int] = {}
+    for log_time, cid, publish_time, data in messages:
+        n = sequence[cid] = sequence.get(cid, -1) + 1
+        writer.add_message(cid, log_time, data, publish_time, n)
+    for name, values in metadata.items():
+        writer.add_metadata(name, values)
+    writer.finish()
+    return out.getvalue()
 
 
 def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
@@ -1278,7 +1366,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(path)
         return 0
     try:
-        topics = list_topics(bag_file(args.bag) if Path(args.bag).is_dir() else args.bag)
+        topics = list_topics(open_bag(args.bag) if Path(args.bag).is_dir() else args.bag)
     except (BagError, OSError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
         print(f'{parser.prog}: error: {args.bag}: {reason}', file=sys.stderr)

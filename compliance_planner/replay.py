@@ -976,8 +976,8 @@ def _metadata(source) -> dict[str, dict[str, str]]:
 # --- the command --------------------------------------------------------------------------
 
 
-def _out_problem(args) -> str | None:
-    """Return why ``--out`` or ``--tolerance`` cannot be used, or None."""
+def _out_problem(args, files: Sequence[Path]) -> str | None:
+    """Return why ``--out`` or ``--tolerance`` cannot be used, or None (``files``: IN's)."""
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0.0):
         return f'--tolerance: expected a finite value >= 0, got {args.tolerance}'
     if args.out is None:
@@ -987,24 +987,20 @@ def _out_problem(args) -> str | None:
         return f'--out {out}: is a directory'
     if not out.parent.is_dir():
         return f'--out {out}: no directory {out.parent}'
-    if out.exists() and out.resolve() == Path(args.bag).resolve():
+    if out.exists() and any(out.resolve() == f.resolve() for f in files):
         return f'--out {out}: is IN.mcap itself; write the outputs elsewhere'
     return None
 
 
 def _cmd_replay(args) -> int:
     from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK
-    try:  # a file, or a rosbag2 directory of one MCAP file
-        args.bag = str(bag_io.bag_file(args.bag))
+    try:  # a file, or a rosbag2 directory (its files joined when it is split)
+        files = bag_io.bag_files(args.bag)
+        source = bag_io.open_bag(args.bag)
     except bag_io.BagError as exc:
         print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    with open(args.bag, 'rb') as f:
-        if f.read(8) != b'\x89MCAP0\r\n':
-            print(f'compliance-planner: error: {args.bag}: not an MCAP file (bad magic)',
-                  file=sys.stderr)
-            return EXIT_BAD_INPUT
-    problem = _out_problem(args)
+    problem = _out_problem(args, files)
     if problem:  # before the replay, not after it
         print(f'compliance-planner: error: {problem}', file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -1023,7 +1019,7 @@ def _cmd_replay(args) -> int:
             return EXIT_BAD_INPUT
         from compliance_planner.replay_live import LiveReplayError
         try:
-            summary = replay_live(args.bag, args.out, params_file=args.params, rate=args.rate,
+            summary = replay_live(source, args.out, params_file=args.params, rate=args.rate,
                                   node_name=args.node_name, timeout=args.timeout,
                                   start_node=args.start_node, node_args=args.node_arg,
                                   clock=args.clock)
@@ -1031,7 +1027,7 @@ def _cmd_replay(args) -> int:
             print(f'compliance-planner: error: {exc}', file=sys.stderr)
             return EXIT_BAD_INPUT
     else:
-        summary = replay_offline(args.bag, args.out, params_file=args.params,
+        summary = replay_offline(source, args.out, params_file=args.params,
                                  node_name=args.node_name)
     if args.json:
         from compliance_planner.cli import print_json
@@ -1078,7 +1074,7 @@ def add_parser(subparsers) -> None:
         description=REPLAY_DESCRIPTION)
     p.add_argument('bag', metavar='IN.mcap',
                    help='recorded inputs (and optionally outputs): an MCAP file, or a rosbag2 '
-                        'directory of one')
+                        'directory (a split bag: its files in order)')
     p.add_argument('--out', metavar='OUT.mcap', default=None,
                    help='write the inputs and the produced outputs here')
     p.add_argument('--params', default=None,

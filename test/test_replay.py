@@ -514,17 +514,92 @@ def test_a_rosbag2_directory_is_replayed_as_its_one_mcap_file(tmp_path, capsys):
     out = capsys.readouterr().out
     assert 'rejected:     2' in out and 'max deviation 0\n' in out
     assert bag_io.bag_file(bag) == next(bag.glob('*.mcap'))
-    # not one MCAP file: said, exit 2
-    (bag / 'metadata.yaml').unlink()
-    (bag / 'second.mcap').write_bytes(next(bag.glob('*.mcap')).read_bytes())
+    (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n'
+                                       '  storage_identifier: sqlite3\n')
     assert main(['replay', str(bag)]) == EXIT_BAD_INPUT
-    assert 'a split bag of 2 files' in capsys.readouterr().err
+    assert "stored as 'sqlite3', not MCAP" in capsys.readouterr().err
     empty = tmp_path / 'empty_dir'
     empty.mkdir()
     assert main(['replay', str(empty)]) == EXIT_BAD_INPUT
     assert 'a directory without an MCAP file' in capsys.readouterr().err
     assert main(['replay', str(tmp_path / 'missing')]) == EXIT_BAD_INPUT
     assert 'no such bag' in capsys.readouterr().err
+
+
+def _rosbag2(path, msgs):
+    """Write BagMessages (``decode=False``) as a rosbag2 bag of one MCAP file (rosbags)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {}
+        for m in msgs:
+            if m.topic not in conns:
+                conns[m.topic] = w.add_connection(m.topic, m.type_name, typestore=store)
+            w.write(conns[m.topic], m.log_time, m.data)
+    return next(Path(path).glob('*.mcap'))
+
+
+def test_a_split_rosbag2_bag_replays_as_the_bag_it_was_split_from(tmp_path, capsys):
+    """
+    A bag split in three files (``ros2 bag record --max-bag-size``) replays as the whole.
+
+    Written by rosbags, the parts are put in one directory whose metadata.yaml names them in
+    recording order; the replay reproduces the committed outputs (inputs and outputs alike
+    split), message by message, and OUT.mcap holds every input once. Without metadata.yaml
+    the files are taken in the order of their numbers (bag_2 before bag_10).
+    """
+    pytest.importorskip('rosbags.rosbag2')
+    from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_OK, main
+    msgs = list(bag_io.read_messages(DATA / 'contact_loss.mcap', decode=False))
+    # cut where the log time changes, as a recorder splits: after a message, before the next
+    cuts = [next(i for i in range(len(msgs) * k // 3, len(msgs))
+                 if msgs[i - 1].log_time < msgs[i].log_time) for k in (1, 2)]
+    cuts = [0, *cuts, len(msgs)]
+    split = tmp_path / 'split'
+    split.mkdir()
+    names = ['split_0.mcap', 'split_2.mcap', 'split_10.mcap']  # recording order
+    for name, a, b in zip(names, cuts, cuts[1:]):
+        _rosbag2(tmp_path / name, msgs[a:b]).rename(split / name)
+    files = ''.join(f'    - {n}\n' for n in names)
+    (split / 'metadata.yaml').write_text(
+        f'rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n'
+        f'  relative_file_paths:\n{files}')
+    assert bag_io.bag_files(split) == [split / n for n in names]
+    out = tmp_path / 'out.mcap'
+    assert main(['replay', str(split), '--out', str(out), '--params', str(PARAMS)]) == EXIT_OK
+    report = capsys.readouterr().out
+    whole = replay.replay_offline(DATA / 'contact_loss.mcap', None, params_file=PARAMS)
+    assert whole.compared > 0 and f'messages in:  {whole.messages_in}\n' in report
+    assert 'max deviation 0\n' in report and f'plans:        {whole.plans}\n' in report
+    inputs = [m for m in msgs if m.topic in bag_io.INPUT_TOPICS]
+    replayed = [m for m in bag_io.read_messages(out, decode=False)
+                if m.topic in bag_io.INPUT_TOPICS]
+    assert [(m.topic, m.log_time, m.data) for m in replayed] == [
+        (m.topic, m.log_time, m.data) for m in inputs]
+    # no metadata.yaml: by the numbers the names end with
+    (split / 'metadata.yaml').unlink()
+    assert bag_io.bag_files(split) == [split / n for n in names]
+    assert bag_io.main(['info', str(split)]) == 0
+    listed = capsys.readouterr().out
+    n = sum(m.topic == '/joint_states' for m in msgs)
+    assert any(line.split()[0] == '/joint_states' and line.split()[-1] == str(n)
+               for line in listed.splitlines())
+    joined = bag_io.open_bag(split)
+    assert [(m.topic, m.log_time, m.data) for m in bag_io.read_messages(joined, decode=False)
+            ] == [(m.topic, m.log_time, m.data) for m in msgs]
+    # a metadata.yaml that names a file which is not there: said, exit 2
+    (split / 'metadata.yaml').write_text(
+        'rosbag2_bagfile_information:\n  storage_identifier: mcap\n'
+        '  relative_file_paths:\n    - split_0.mcap\n    - split_1.mcap\n')
+    assert main(['replay', str(split)]) == EXIT_BAD_INPUT
+    assert 'names split_1.mcap, which is not there' in capsys.readouterr().err
+    with pytest.raises(bag_io.BagError, match='a split bag of 3 files'):
+        (split / 'metadata.yaml').unlink()
+        bag_io.bag_file(split)
+    (split / 'split_2.mcap').write_bytes(b'not a bag')  # one part is not MCAP: named, exit 2
+    assert main(['replay', str(split)]) == EXIT_BAD_INPUT
+    assert 'split_2.mcap: not an MCAP file (bad magic)' in capsys.readouterr().err
 
 
 def test_a_bag_without_planner_inputs_says_that_nothing_was_replayed(tmp_path, capsys):
