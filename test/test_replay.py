@@ -495,20 +495,25 @@ def test_live_comparison_reports_a_recorded_output_that_does_not_decode():
                                   'does not decode']
 
 
-def test_a_rosbag2_directory_is_replayed_as_its_one_mcap_file(tmp_path, capsys):
-    """A bag directory (rosbags' rosbag2 writer, as ros2 bag record -s mcap): its one file."""
-    pytest.importorskip('rosbags.rosbag2')
+def _rosbag2(path, msgs):
+    """Write BagMessages (``decode=False``) as a rosbag2 bag of one MCAP file (rosbags)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
-    bag = tmp_path / 'rb'
-    msgs = list(bag_io.read_messages(DATA / 'nan_message.mcap', decode=False))
-    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {}
         for m in msgs:
             if m.topic not in conns:
                 conns[m.topic] = w.add_connection(m.topic, m.type_name, typestore=store)
             w.write(conns[m.topic], m.log_time, m.data)
+    return next(Path(path).glob('*.mcap'))
+
+
+def test_a_rosbag2_directory_is_replayed_as_its_one_mcap_file(tmp_path, capsys):
+    """A bag directory (rosbags' rosbag2 writer, as ros2 bag record -s mcap): its one file."""
+    pytest.importorskip('rosbags.rosbag2')
+    bag = tmp_path / 'rb'
+    _rosbag2(bag, bag_io.read_messages(DATA / 'nan_message.mcap', decode=False))
     from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_OK, main
     assert main(['replay', str(bag), '--params', str(PARAMS)]) == EXIT_OK
     out = capsys.readouterr().out
@@ -524,20 +529,6 @@ def test_a_rosbag2_directory_is_replayed_as_its_one_mcap_file(tmp_path, capsys):
     assert 'a directory without an MCAP file' in capsys.readouterr().err
     assert main(['replay', str(tmp_path / 'missing')]) == EXIT_BAD_INPUT
     assert 'no such bag' in capsys.readouterr().err
-
-
-def _rosbag2(path, msgs):
-    """Write BagMessages (``decode=False``) as a rosbag2 bag of one MCAP file (rosbags)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import get_typestore, Stores
-    store = get_typestore(Stores.ROS2_JAZZY)
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        conns = {}
-        for m in msgs:
-            if m.topic not in conns:
-                conns[m.topic] = w.add_connection(m.topic, m.type_name, typestore=store)
-            w.write(conns[m.topic], m.log_time, m.data)
-    return next(Path(path).glob('*.mcap'))
 
 
 def test_a_split_rosbag2_bag_replays_as_the_bag_it_was_split_from(tmp_path, capsys):
