@@ -813,6 +813,9 @@ class PlannerCore:
         self._targets: dict[str, _Setpoint] = {}
         self._published: dict[str, _Setpoint] = {}
         self._last_output_time: float | None = None
+        # the latest step's time: the rate limits move a setpoint by rate x the time since
+        # the step before, not since the last output (a pause is not banked for one jump)
+        self._step_time: float | None = None
         self._last_stamp = 0
         self._finger_notes: dict[str, tuple[int, str]] = {}
         # the planner's (level, message); None after an infeasible plan, whose message names
@@ -1575,6 +1578,8 @@ class PlannerCore:
             not ready yet, holding a stale output, or nothing changed.
         """
         cfg = self._config
+        last_step, self._step_time = self._step_time, (
+            now if self._step_time is None else max(self._step_time, now))
         was_stale = bool(self._stale)
         self._stale = self.stale_inputs(now)
         self._refresh_if_due(now)
@@ -1602,7 +1607,12 @@ class PlannerCore:
             reason = 'plan'
         if not self._targets:
             return None
-        dt = 0.0 if self._last_output_time is None else max(0.0, now - self._last_output_time)
+        # the setpoints move by at most rate x dt, dt the time since the step before (the
+        # watchdog steps at publish.watchdog_rate while nothing moves, the inputs step too):
+        # a target after a pause, a stale ramp or a resumed plan start a ramp from the
+        # setpoint in force; the first output is the free-space gains (dt = 0)
+        dt = (0.0 if self._last_output_time is None or last_step is None
+              else max(0.0, now - last_step))
         moved = False
         news, ramps = {}, []
         for f in cfg.fingers:

@@ -422,6 +422,60 @@ def test_stale_inputs(params, action):
         assert not f.in_contact
 
 
+@pytest.mark.parametrize('cause', ['new_target', 'stale', 'fresh_again'])
+def test_a_pause_is_not_banked_for_one_jump(params, cause):
+    """
+    After a pause the setpoints ramp from the ones in force, watchdog tick by tick.
+
+    The watchdog steps the core at 50 Hz while nothing moves; a change after the pause (a
+    new desired stiffness, inputs going stale, inputs fresh again) moves at most rate x the
+    time since the step before, not rate x the pause since the last output.
+    """
+    rate, tick = 1000.0, 0.02
+    core, _, _, grasp = make_core(params, **{'timeouts.on_stale': 'ramp_to_free_space',
+                                             'timeouts.input': 0.0 if cause == 'new_target'
+                                             else 0.5,
+                                             'planner.max_stiffness_rate': rate,
+                                             'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    now = 0.0
+    feed(core, grasp, K, now)
+    core.step(now)
+    while not all(f.target_reached for f in core.step(now, always=True).fingers):
+        now += tick  # inputs fresh: the ramp to the plan ends
+        feed(core, grasp, K, now)
+        assert now < 5.0
+    last = core.step(now, always=True)
+    for _ in range(150):  # 3 s of watchdog ticks: the inputs stop (stale when watched)
+        now += tick
+        out = core.step(now)
+        if out is not None:
+            assert cause != 'new_target'
+            break
+    if cause == 'new_target':
+        feed(core, grasp, 3.0 * K, now + 0.005)
+        out = core.step(now + 0.005)
+        allowed = rate * 0.005
+    else:
+        assert out is not None and out.reason == 'stale'
+        allowed = rate * tick
+        if cause == 'fresh_again':
+            while core.step(now + tick) is not None:  # ramp down to free space
+                now += tick
+            last = core.step(now, always=True)
+            for _ in range(150):
+                now += tick
+                assert core.step(now) is None  # held at free space
+            feed(core, grasp, K, now + 0.005)
+            out = core.step(now + 0.005)
+            allowed = rate * 0.005
+    assert out is not None
+    moved = max(float(np.max(np.abs(b.stiffness - a.stiffness)))
+                for a, b in zip(last.fingers, out.fingers))
+    assert 0.0 < moved <= allowed * (1 + 1e-9)
+    assert not all(f.target_reached for f in out.fingers)  # it ramps on from there
+
+
 def test_runtime_bounds_change_replans(params):
     from compliance_planner.parameters import core_config, parameter_specs, with_defaults
     core, _, _, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
