@@ -29,7 +29,9 @@ per finger of ``hand.fingers``: ``__map_hand.fingers: {joints: ...}`` under ``ha
 (21 or 36 values, a symmetric 6x6; ``["empty"]`` also allows none) and ``same_size_as<>``
 (as many values as the finger's parameter named, e.g. ``joints``; ``"empty"`` also allows
 none, ``"one"`` also allows a single value for every joint), ``fixed_size_or_empty<>``
-(exactly n values or none) and ``nonzero_norm<>`` (a vector of nonzero length).
+(exactly n values or none) and ``nonzero_norm<>`` (a vector of nonzero length). On an
+array, ``gt<>``, ``gt_eq<>``, ``lt<>`` and ``lt_eq<>`` hold for every element (the strict
+lower bound that ``lower_element_bounds<>`` cannot say).
 """
 
 from dataclasses import dataclass

@@ -112,14 +112,14 @@ compliance_planner:
         description: "Per-joint stiffness limit of the finger, joint order, N*m/rad; each > 0."
         validation:
           same_size_as<>: ["joints"]
-          lower_element_bounds<>: [0.0]
+          gt<>: [0.0]
       joint_torque_max:
         type: double_array
         default_value: []
-        description: "Per-joint torque limit of the finger, joint order, N*m; empty = the URDF effort limits."
+        description: "Per-joint torque limit of the finger, joint order, N*m, each > 0; empty = the URDF effort limits."
         validation:
           same_size_as<>: ["joints", "empty"]
-          lower_element_bounds<>: [0.0]
+          gt<>: [0.0]
   gains:
     null_space_stiffness:
       type: double

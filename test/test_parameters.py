@@ -87,7 +87,10 @@ REJECTED = [
     # asymmetric 6x6
     ('planner.weights', list(np.triu(np.ones((6, 6))).reshape(-1)), 'symmetric'),
     ('limits.index.joint_stiffness_max', [1.0, 2.0], '4 values, one per joint'),
-    ('limits.index.joint_stiffness_max', [1.0, -2.0, 1.0, 1.0], '>= 0'),
+    ('limits.index.joint_stiffness_max', [1.0, -2.0, 1.0, 1.0], '> 0'),
+    # a 0 limit leaves the finger no spring: refused at run time as when the hand loads
+    ('limits.index.joint_stiffness_max', [1.0, 2.0, 0.0, 3.0], '> 0'),
+    ('limits.index.joint_torque_max', [0.7, 0.0, 0.7, 0.7], '> 0'),
     ('hand.fingers', ['index', 'index'], 'repeat'),
     ('qos.depth', 0, '[1, 1000]'),
 ]
