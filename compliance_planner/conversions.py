@@ -171,12 +171,12 @@ def joint_state_to_numpy(msg) -> JointStateData:
     Decode the names and positions of a sensor_msgs/JointState.
 
     :param msg: the message.
-    :return: stamp, names and positions.
-    :raises ShapeError: if ``position`` and ``name`` differ in length.
+    :return: stamp, names and positions (none for a message of velocities or efforts only).
+    :raises ShapeError: if ``position`` is neither empty nor as long as ``name``.
     """
     names = tuple(msg.name)  # str in rclpy, mcap-ros2 and cdr messages alike
     positions = np.asarray(msg.position, dtype=float).reshape(-1)
-    if positions.size != len(names):
+    if positions.size and positions.size != len(names):
         raise ShapeError('joint_states.position', f'{len(names)} values (one per name)',
                          f'{positions.size} values')
     return JointStateData(stamp_to_ns(msg.header.stamp), names, positions)

@@ -1053,16 +1053,20 @@ class PlannerCore:
         Take joint positions by name (sensor_msgs/JointState, possibly partial).
 
         Names that are not finger joints are ignored. Does not plan by itself: the Jacobians
-        are refreshed at the next plan.
+        are refreshed at the next plan. A message without positions (velocities or efforts
+        only, which JointState allows) is taken and changes nothing: it does not refresh the
+        joints' receive times either.
 
         :param names: joint names.
-        :param positions: same length, rad (m for prismatic joints).
+        :param positions: same length (or empty), rad (m for prismatic joints).
         :param stamp_ns: ``header.stamp``, ns.
         :param now: receive time, s.
         :return: True if accepted.
         """
         try:
             pos = np.asarray(positions, dtype=float).reshape(-1)
+            if not pos.size:
+                return True  # no configuration in it (velocities or efforts only)
             if pos.size != len(names):
                 raise ShapeError('joint_states.position', f'{len(names)} values (one per '
                                  'name)', f'{pos.size} values')

@@ -50,6 +50,9 @@ def test_joint_state_lists_and_size_check():
     assert_array_equal(d.positions, [0.1, 0.2])
     with pytest.raises(ShapeError, match='joint_states.position'):
         conv.joint_state_to_numpy(NS(header=fake_header(), name=['a', 'b'], position=[0.1]))
+    # efforts only: JointState allows an empty position ("same size, or empty")
+    d = conv.joint_state_to_numpy(NS(header=fake_header(), name=['a', 'b'], position=[]))
+    assert d.names == ('a', 'b') and d.positions.size == 0
 
 
 def test_float64_values_from_list_and_array():

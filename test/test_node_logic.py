@@ -476,6 +476,21 @@ def test_a_pause_is_not_banked_for_one_jump(params, cause):
     assert not all(f.target_reached for f in out.fingers)  # it ramps on from there
 
 
+def test_a_joint_state_of_efforts_only_is_taken_and_changes_nothing(params):
+    """JointState allows an empty position: no ERROR, no replan, no fresher joints."""
+    core, _, _, grasp = make_core(params, **{'timeouts.input': 0.5})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    assert core.step(0.0) is not None
+    plans = core.plan_count
+    assert core.on_joint_states(grasp['joint_names'], [], stamp_ns=2, now=0.4)
+    assert core.diagnostics(0.4)[0].level != ERROR
+    out = core.step(0.4)
+    assert out is None or not out.planned
+    assert core.plan_count == plans
+    assert 'joint_states' in core.stale_inputs(0.6)  # its receive time is not refreshed
+
+
 def test_runtime_bounds_change_replans(params):
     from compliance_planner.parameters import core_config, parameter_specs, with_defaults
     core, _, _, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
