@@ -680,10 +680,15 @@ class HandModel:
 
         :param q: configuration, shape (nq,).
         :raises ShapeError: if q has the wrong size.
+        :raises InputError: if q holds a NaN or inf (named by its index); the model keeps
+            the configuration it had.
         """
         q = np.array(q, dtype=float)
         if q.shape != (self._model.nq,):
             raise ShapeError('q', f'({self._model.nq},)', str(q.shape))
+        if not math.isfinite(float(np.sum(q))) and not np.isfinite(q).all():
+            i = int(np.flatnonzero(~np.isfinite(q))[0])
+            raise InputError(f'q[{i}]', f'non-finite value {q[i]}')
         self._q = q
         pin.computeJointJacobians(self._model, self._data, q)
         pin.updateFramePlacements(self._model, self._data)

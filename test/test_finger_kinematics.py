@@ -143,6 +143,23 @@ def _fd_point_jacobian(hand, finger, offset, q, h=1e-6):
     return np.array(cols).T
 
 
+def test_a_non_finite_configuration_is_refused_and_the_last_one_kept(allegro, rng):
+    q = mid_posture(allegro, rng)
+    allegro.update(q)
+    J = allegro.contact_jacobian('index', allegro.tip_placement('index').position)
+    for bad in (np.nan, np.inf, -np.inf):
+        q_bad = q.copy()
+        q_bad[3] = bad
+        with pytest.raises(InputError, match=r'q\[3\].*non-finite'):
+            allegro.update(q_bad)
+        assert_allclose(allegro.q, q, rtol=0, atol=0)
+        assert_allclose(allegro.contact_jacobian('index', allegro.tip_placement('index').position),
+                        J, rtol=0, atol=0)
+    with np.errstate(over='ignore'):  # finite values whose sum overflows are taken too
+        allegro.update(np.full(q.size, 1e308))
+    allegro.update(q)
+
+
 def test_contact_jacobian_matches_finite_differences(allegro, rng):
     for _ in range(5):
         q = mid_posture(allegro, rng)
