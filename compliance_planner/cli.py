@@ -221,7 +221,10 @@ def desired_not_psd_warning(grasp) -> str | None:
             W is not None and not np.all(np.asarray(W) > 0.0)):
         return None
     K = np.asarray(K, dtype=float)
-    w_min = float(np.linalg.eigvalsh(0.5 * (K + K.T))[0])
+    try:
+        w_min = float(np.linalg.eigvalsh(0.5 * K + 0.5 * K.T)[0])
+    except np.linalg.LinAlgError:  # entries near the largest double: the plan says why
+        return None
     if not w_min < -1e-9 * float(np.abs(K).max(initial=0.0)):
         return None
     return (f'the desired stiffness is not positive semi-definite (smallest eigenvalue '

@@ -1032,6 +1032,12 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         n_nonzero = int(np.count_nonzero(nonzero_rows))
         trace_requested = grasp.space == 'spatial' and bool(np.all(nonzero_rows[_TRACE_ROWS]))
     y = sw * (b_des - b_fixed) if has_fixed else sw * b_des
+    if not math.isfinite(float(np.sum(y))) and not np.isfinite(y).all():
+        if has_fixed and not np.isfinite(sw * b_fixed).all():
+            raise InputError('contacts', 'the planning problem is not finite (the preload '
+                                         'forces or the passive springs overflow)')
+        raise InputError('desired_stiffness', 'the planning problem is not finite (the '
+                                              'weighted targets overflow)')
     # rank of the requested rows that are not forced zero: certified full by a Cholesky
     # factor when possible (the factor then also solves), else counted from singular values
     if W is None:

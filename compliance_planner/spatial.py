@@ -410,7 +410,7 @@ def check_symmetric(field: str, K: FloatArray, *, rtol: float = 1e-9) -> FloatAr
     :param field: name used in the error message.
     :param K: matrix, shape (n, n).
     :param rtol: tolerance relative to the largest magnitude in K.
-    :return: the symmetrized matrix (K + K^T) / 2.
+    :return: the symmetrized matrix K / 2 + K^T / 2 (which does not overflow).
     :raises ShapeError: if K is not square.
     :raises InputError: if K is not finite or not symmetric.
     """
@@ -426,4 +426,4 @@ def check_symmetric(field: str, K: FloatArray, *, rtol: float = 1e-9) -> FloatAr
         i, j = np.unravel_index(int(np.argmax(np.abs(K - K.T))), K.shape)
         raise InputError(field, f'matrix is not symmetric: [{i}][{j}]={K[i, j]:.6g} but '
                                 f'[{j}][{i}]={K[j, i]:.6g}')
-    return 0.5 * (K + K.T)
+    return 0.5 * K + 0.5 * K.T  # (K + K^T) / 2 overflows for entries beyond 9e307

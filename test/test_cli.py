@@ -279,7 +279,7 @@ def test_replay_refuses_bad_out_and_tolerance_before_replaying(
                             'ignore:invalid value:RuntimeWarning')
 @pytest.mark.parametrize('command, change, expected', [
     (['plan'], lambda c: c.update(force=[1e308, 1e308, 1e308]),
-     'contacts: the planning problem is not finite'),
+     'contacts: the planning problem is not finite (the preload forces'),
     (['report', '--out', 'r.png'], lambda c: c.update(position=[1e154, 1e154, 1e154]),
      'report: the grasp is too large to draw'),
 ])
@@ -292,6 +292,32 @@ def test_grasps_too_large_to_plan_or_draw_exit_2(tmp_path, capsys, monkeypatch, 
     monkeypatch.chdir(tmp_path)
     assert cli.main([command[0], str(path), *command[1:]]) == cli.EXIT_BAD_INPUT
     assert expected in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings('ignore:overflow:RuntimeWarning',
+                            'ignore:invalid value:RuntimeWarning')
+@pytest.mark.parametrize('index', [(0, 0), (3, 3), (0, 4)])
+@pytest.mark.parametrize('value', [1e308, -1e308, 1.7976931348623157e308])
+def test_a_desired_stiffness_near_the_largest_double_is_bad_input_named(
+        tmp_path, capsys, index, value):
+    """Entries past 9e307 are finite: loading keeps them so, planning names the target."""
+    K = feasible_target()
+    i, j = index
+    K[i, j] = K[j, i] = value
+    path = write_grasp(tmp_path, K)
+    from compliance_planner.grasp_file import load_grasp
+    assert np.isfinite(load_grasp(path).desired_stiffness).all()
+    for command in ('plan', 'analyze'):
+        status = cli.main([command, path, '--json'])
+        err = capsys.readouterr().err
+        assert 'Traceback' not in err
+        assert 'non-finite value at index' not in err  # the file's value was finite
+        if command == 'plan':  # out of reach (1: infeasible, culprits), or overflowing (2)
+            assert status in (cli.EXIT_INFEASIBLE, cli.EXIT_BAD_INPUT), err
+            if status == cli.EXIT_BAD_INPUT:
+                assert 'desired_stiffness: the planning problem is not finite' in err
+        else:
+            assert status == cli.EXIT_OK, err  # analyze needs no target
 
 
 def test_every_subcommand_documents_its_arguments_and_exit_status():
