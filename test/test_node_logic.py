@@ -477,7 +477,7 @@ def test_a_pause_is_not_banked_for_one_jump(params, cause):
 
 
 def test_a_joint_state_of_efforts_only_is_taken_and_changes_nothing(params):
-    """JointState allows an empty position: no ERROR, no replan, no fresher joints."""
+    """A JointState may have no positions: no ERROR, no replan, no fresher joints."""
     core, _, _, grasp = make_core(params, **{'timeouts.input': 0.5})
     K = desired_a(core, grasp)
     feed(core, grasp, K, 0.0)
