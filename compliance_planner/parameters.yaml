@@ -377,16 +377,16 @@ compliance_planner:
     safety:
       stiffness_rate_max:
         type: double
-        default_value: 0.0
+        default_value: 50.0
         read_only: true
-        description: "Largest change per second of a joint stiffness gain an adapter sends (ramp from the gains in force, never a step), N*m/rad/s; 0 = none."
+        description: "Largest change per second of a joint stiffness gain an adapter sends (ramp from the gains in force, never a step), N*m/rad/s; 0 = none (steps allowed)."
         validation:
           bounds<>: [0.0, 1.0e+9]
       damping_rate_max:
         type: double
-        default_value: 0.0
+        default_value: 5.0
         read_only: true
-        description: "Largest change per second of a joint damping gain an adapter sends, N*m*s/rad/s; 0 = none."
+        description: "Largest change per second of a joint damping gain an adapter sends (ramp from the gains in force), N*m*s/rad/s; 0 = none (steps allowed)."
         validation:
           bounds<>: [0.0, 1.0e+9]
       __map_hand.fingers:
@@ -642,16 +642,16 @@ compliance_planner:
           bounds<>: [0.0, 1.0e+6]
       stiffness_rate_max:
         type: double
-        default_value: 0.0
+        default_value: 5000.0
         read_only: true
-        description: "Largest change per second of a fingertip stiffness element sent, N/m/s; 0 = none."
+        description: "Largest change per second of a fingertip stiffness element sent (ramp from the stiffness in force), N/m/s; 0 = none (steps allowed)."
         validation:
           bounds<>: [0.0, 1.0e+9]
       damping_rate_max:
         type: double
-        default_value: 0.0
+        default_value: 500.0
         read_only: true
-        description: "Largest change per second of a fingertip damping element sent, N*s/m/s; 0 = none."
+        description: "Largest change per second of a fingertip damping element sent (ramp from the damping in force), N*s/m/s; 0 = none (steps allowed)."
         validation:
           bounds<>: [0.0, 1.0e+9]
       initial_stiffness:

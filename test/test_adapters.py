@@ -138,6 +138,30 @@ def test_joint_map_and_names_are_checked():
     assert_allclose(b.stiffness_max, 12.0)  # from limits.thumb.joint_stiffness_max
 
 
+def test_the_default_safety_parameters_ramp_from_the_gains_in_force():
+    """With the schema's defaults, no adapter sends a step on activation or on a new plan."""
+    from compliance_planner.adapters.cartesian import _rate
+    from compliance_planner.gain_safety import GainRamp
+    from compliance_planner.parameters import parameter_specs, with_defaults
+    values = with_defaults(dict(ALLEGRO), parameter_specs(ALLEGRO['hand.fingers']))
+    b = joint_bounds_from_parameters(values, 'index', 4)
+    for rates in (b.stiffness_rate_max, b.damping_rate_max):
+        assert np.all(np.isfinite(rates)) and np.all(rates > 0.0)
+    ramp = GainRamp(b)
+    ramp.activate(np.full(4, 0.5), np.full(4, 0.01), now=0.0)  # the gains in force
+    target_k, target_d = np.asarray(ALLEGRO['limits.index.joint_stiffness_max']), np.full(4, 0.4)
+    prev, now = ramp.current, 0.0
+    for _ in range(3):  # a step target, pushed at 50 Hz: moved by rate x dt each time
+        now += 0.02
+        g = ramp.step(target_k, target_d, now=now)
+        assert np.all(np.abs(g.stiffness - prev[0]) <= b.stiffness_rate_max * 0.02 * (1 + 1e-12))
+        assert np.all(np.abs(g.damping - prev[1]) <= b.damping_rate_max * 0.02 * (1 + 1e-12))
+        assert np.all(g.stiffness < target_k) and np.all(g.damping < target_d)  # not there yet
+        prev = (g.stiffness, g.damping)
+    for name in ('stiffness_rate_max', 'damping_rate_max'):  # the Cartesian adapter's too
+        assert np.isfinite(_rate(values, f'output.cartesian.{name}'))
+
+
 # --- ros2_control -------------------------------------------------------------------------
 
 def test_ros2_control_whole_hand_in_the_controller_order(ros):
