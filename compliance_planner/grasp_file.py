@@ -33,7 +33,9 @@ Format (all matrices in the compliance frame, positions in the grasp's reference
     desired_stiffness: [[...], ...]     # 6x6 (planar 3x3)
     weights: [[...], ...]               # optional, same shape; 0 = don't care
 
-Every error names the field (``contacts[1].orientation``) and the problem.
+Every error names the field (``contacts[1].orientation``) and the problem. A quaternion
+whose norm is within 1e-3 of 1 is renormalized (``spatial.rotation_from_quaternion``, as the
+node takes its messages' quaternions).
 """
 
 from collections.abc import Callable
@@ -43,7 +45,7 @@ from pathlib import Path
 from compliance_planner.errors import CompliancePlannerError, GraspFileError, InputError
 from compliance_planner.grasp import Contact, CONTACT_MODELS, Grasp, planar_pose, spring_axes
 from compliance_planner.spatial import (
-    axes_for, check_symmetric, negative_weight, Pose, quaternion_to_rotation,
+    axes_for, check_symmetric, negative_weight, Pose, rotation_from_quaternion,
     rotation_to_quaternion,
 )
 from compliance_planner.yaml_file import read_yaml, YamlFileError
@@ -137,7 +139,7 @@ def _pose(field: str, data: dict, space: str, *, default_identity: bool = False)
     p = _vector(f'{field}.position', data['position'], 3)
     q = _vector(f'{field}.orientation', data.get('orientation', [0.0, 0.0, 0.0, 1.0]), 4)
     try:
-        R = quaternion_to_rotation(q, field=f'{field}.orientation')
+        R = rotation_from_quaternion(f'{field}.orientation', q)
     except InputError as exc:
         raise GraspFileError(exc.field, exc.problem) from None
     return Pose(p, R)

@@ -52,8 +52,8 @@ from compliance_planner.joint_gains import (
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
-    check_symmetric, elements_to_symmetric, FloatArray, Pose, QUATERNION_NORM_TOLERANCE,
-    quaternion_to_rotation, quaternions_to_rotations,
+    check_symmetric, elements_to_symmetric, FloatArray, Pose, QUATERNION_ACCEPT_TOLERANCE,
+    quaternions_to_rotations, rotation_from_quaternion,
 )
 import numpy as np
 
@@ -64,8 +64,6 @@ LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
 WATCHABLE_INPUTS = ('contacts', 'joint_states', 'desired_stiffness')
 #: What to do when a watched input is stale (``timeouts.on_stale``).
 STALE_ACTIONS = ('hold', 'ramp_to_free_space')
-#: A quaternion whose norm is off by less than this is renormalized, else rejected.
-QUATERNION_ACCEPT_TOLERANCE = 1e-3
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
 _FLOAT_MAX = sys.float_info.max
@@ -350,13 +348,8 @@ def parse_stiffness_values(field_name: str, values: FloatArray, *, n: int = 6) -
     K = v.reshape(n, n)
     if not (K - K.T).any():  # exactly symmetric: check_symmetric would return K itself
         return K.copy()
-    with np.errstate(over='ignore'):
-        S = check_symmetric(field_name, K)
-    if not np.all(np.isfinite(S)):  # (K + K^T) / 2 overflows for values near the float limit
-        i = int(np.argmax(~np.isfinite(S.reshape(-1))))
-        raise InputError(f'{field_name}[{i}]', f'value {v[i]:.6g} overflows when symmetrized '
-                                               '((K + K^T) / 2)')
-    return S
+    with np.errstate(over='ignore'):  # K - K^T of values near the float limit: asymmetric
+        return check_symmetric(field_name, K)  # K / 2 + K^T / 2: finite
 
 
 def _rows(field_name: str, values: FloatArray, width: int) -> FloatArray:
@@ -365,26 +358,6 @@ def _rows(field_name: str, values: FloatArray, width: int) -> FloatArray:
     if v.size % width:
         raise ShapeError(field_name, f'{width} values per pose', f'{v.size} values')
     return v.reshape(-1, width)
-
-
-def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
-    """
-    Return the rotation of a quaternion (x, y, z, w), renormalizing small norm errors.
-
-    :param field_name: message field named in errors.
-    :param q: shape (4,).
-    :raises InputError: for a non-finite or clearly non-unit quaternion.
-    """
-    q = np.asarray(q, dtype=float)
-    if not np.all(np.isfinite(q)):
-        raise InputError(field_name, 'quaternion has a non-finite value')
-    with np.errstate(over='ignore'):  # a norm that overflows is inf: not of unit norm
-        norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > QUATERNION_ACCEPT_TOLERANCE:
-        raise InputError(field_name, f'quaternion is not of unit norm (norm {norm:.6g})')
-    q = q / norm
-    assert abs(float(np.linalg.norm(q)) - 1.0) <= QUATERNION_NORM_TOLERANCE
-    return quaternion_to_rotation(q, field=field_name)
 
 
 def _contact_rotations(P: FloatArray, Q: FloatArray

@@ -48,6 +48,9 @@ PLANAR_AXES = ('x', 'y', 'phi')
 
 #: Relative tolerance on a quaternion's norm before it is rejected as not unit.
 QUATERNION_NORM_TOLERANCE = 1e-6
+#: A quaternion given by a person or a message whose norm is off by less than this is
+#: renormalized (:func:`rotation_from_quaternion`: four decimals, a float32), else rejected.
+QUATERNION_ACCEPT_TOLERANCE = 1e-3
 
 
 def axes_for(space: str) -> tuple[str, ...]:
@@ -224,6 +227,32 @@ def quaternion_to_rotation(q_xyzw: FloatArray, *, field: str = 'orientation') ->
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
     ])
+
+
+def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
+    """
+    Return the rotation of a quaternion (x, y, z, w), renormalizing small norm errors.
+
+    Inputs (messages, grasp files) take quaternions whose norm is within
+    :data:`QUATERNION_ACCEPT_TOLERANCE` of 1, e.g. ``[0, 0.7071, 0, 0.7071]``.
+
+    :param field_name: field named in errors.
+    :param q: shape (4,).
+    :raises ShapeError: if q has not 4 values.
+    :raises InputError: for a non-finite or clearly non-unit quaternion.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.size != 4:
+        raise ShapeError(field_name, '4 values (x, y, z, w)', f'{q.size} values')
+    if not np.all(np.isfinite(q)):
+        raise InputError(field_name, 'quaternion has a non-finite value')
+    with np.errstate(over='ignore'):  # a norm that overflows is inf: not of unit norm
+        norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > QUATERNION_ACCEPT_TOLERANCE:
+        raise InputError(field_name, f'quaternion is not of unit norm (norm {norm:.6g})')
+    q = q / norm
+    assert abs(float(np.linalg.norm(q)) - 1.0) <= QUATERNION_NORM_TOLERANCE
+    return quaternion_to_rotation(q, field=field_name)
 
 
 def _rotation_terms() -> tuple[FloatArray, FloatArray]:

@@ -68,6 +68,8 @@ BAD = [
     (['contacts', 0, 'position'], [0.0, 1.0], 'contacts[0].position', 'expected 3 values'),
     (['contacts', 1, 'orientation'], [0.0, 0.0, 0.0, 2.0], 'contacts[1].orientation',
      'unit norm'),
+    (['contacts', 1, 'orientation'], [0.0, 0.7, 0.0, 0.7], 'contacts[1].orientation',
+     'unit norm (norm 0.989949)'),
     (['contacts', 1, 'name'], 'thumb', 'contacts[1].name', 'duplicate'),
     (['contacts', 0, 'force'], [0.0, math.nan, 1.0], 'contacts[0].force', 'NaN or inf'),
     (['contacts', 0, 'position'], [0.0, math.inf, 1.0], 'contacts[0].position', 'NaN or inf'),
@@ -101,6 +103,19 @@ def test_bad_fields_are_rejected(path, value, field, problem):
     assert info.value.field == field
     assert problem in info.value.problem
     assert str(info.value).startswith(f'{field}: ')
+
+
+def test_a_quaternion_typed_to_four_decimals_is_renormalized_as_the_node_does():
+    """[0, 0.7071, 0, 0.7071] (norm 0.99999): taken, its rotation as the exact one's."""
+    from compliance_planner.spatial import rotation_from_quaternion
+    exact = grasp_from_dict(with_change(['contacts', 1, 'orientation'],
+                                        [0.0, math.sqrt(0.5), 0.0, math.sqrt(0.5)]))
+    typed = grasp_from_dict(with_change(['contacts', 1, 'orientation'],
+                                        [0.0, 0.7071, 0.0, 0.7071]))
+    R = typed.contacts[1].pose.rotation
+    assert np.allclose(R, exact.contacts[1].pose.rotation, atol=1e-12)
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-15)
+    assert np.array_equal(R, rotation_from_quaternion('q', [0.0, 0.7071, 0.0, 0.7071]))
 
 
 def test_good_file_loads_and_round_trips(tmp_path):

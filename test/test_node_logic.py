@@ -1100,14 +1100,36 @@ def test_spring_maps_name_the_clamped_diagonal_gains_as_the_per_finger_path(para
 
 # --- inputs at the edges of floating point (found by an adversarial fuzzing round) ----------
 
-def test_desired_that_overflows_when_symmetrized_is_rejected(params):
+@pytest.mark.filterwarnings('ignore:overflow:RuntimeWarning')
+@pytest.mark.parametrize('i, j', [(0, 1), (3, 3)])
+def test_desired_near_the_float_limit_is_symmetrized_finite_and_planned_or_named(params, i, j):
+    """
+    Entries near the float limit: taken finite; the plan is infeasible or fails, named.
+
+    x_y = 1.7e308 is out of reach (an infeasible plan naming it); rx_rx = 1.7e308 overflows
+    when weighted by the rotational scale (the plan fails naming desired_stiffness, and the
+    last outputs hold). Nothing non-finite is published either way.
+    """
     core, _, _, grasp = make_core(params)
+    feed(core, grasp, desired_a(core, grasp), 0.9)
+    assert core.step(0.9) is not None
     K = np.eye(6)
-    K[0, 1], K[1, 0] = 1.7e308, np.nextafter(1.7e308, 0.0)  # finite, symmetric to 1e-16
+    K[i, j], K[j, i] = 1.7e308, np.nextafter(1.7e308, 0.0)  # finite, symmetric to 1e-16
     assert not np.isfinite(0.5 * (K + K.T)).all()  # what a plain symmetrization gives
-    assert not core.on_desired(K.reshape(-1), stamp_ns=1, now=1.0)
-    text = ' '.join(s.message for s in core.diagnostics(1.0))
-    assert 'overflows when symmetrized' in text and 'desired_stiffness' in text
+    assert core.on_desired(K.reshape(-1), stamp_ns=1, now=1.0)  # K / 2 + K^T / 2: finite
+    out = core.step(1.0)
+    planner = core.diagnostics(1.0)[0]
+    if (i, j) == (0, 1):
+        assert out is not None and out.planned and not out.feasible
+        assert planner.level == WARN and 'x_y' in planner.message
+    else:
+        assert out is None  # the plan fails: nothing new, the last outputs hold
+        assert planner.level == ERROR
+        assert 'desired_stiffness: the planning problem is not finite' in planner.message
+    out = core.step(1.02, always=True)
+    assert out is not None
+    for f in out.fingers:
+        assert np.isfinite(f.stiffness).all() and np.isfinite(f.joint_stiffness).all()
     # an ordinary asymmetric-by-roundoff matrix is still accepted, symmetrized
     K = desired_a(core, grasp)
     K2 = K.copy()
