@@ -28,7 +28,7 @@ Format (all matrices in the compliance frame, positions in the grasp's reference
         orientation: [0.0, 0.0, 0.0, 1.0]  # contact frame, z = inward normal
         model: point_with_friction      # or frictionless, soft_finger
         stiffness: [300.0, 300.0, 800.0]   # optional fixed springs: a passive contact
-        bounds: {min: [0.0, 0.0, 0.0], max: [2000.0, 2000.0, 2000.0]}  # optional
+        bounds: {min: [0.0, 0.0, 0.0], max: [2000.0, 2000.0, .inf]}  # optional; .inf = none
         force: [0.0, 0.0, 5.0]          # optional preload, contact frame, N (eq. 4)
     desired_stiffness: [[...], ...]     # 6x6 (planar 3x3)
     weights: [[...], ...]               # optional, same shape; 0 = don't care
@@ -57,8 +57,12 @@ _CONTACT_KEYS = {'name', 'hand', 'position', 'orientation', 'model', 'stiffness'
 _CENTER_KEYS = {'position', 'orientation'}
 
 
-def _vector(field: str, value, size: int) -> np.ndarray:
-    """Return a finite float vector of the given size, or raise naming the field."""
+def _vector(field: str, value, size: int, *, upper_bound: bool = False) -> np.ndarray:
+    """
+    Return a finite float vector of the given size, or raise naming the field.
+
+    ``upper_bound``: ``.inf`` is taken too (no bound on that spring).
+    """
     if isinstance(value, (str, bytes, dict)) or value is None:
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}')
     try:
@@ -70,8 +74,8 @@ def _vector(field: str, value, size: int) -> np.ndarray:
     if arr.ndim != 1 or arr.size != size:
         got = arr.size if arr.ndim == 1 else arr.shape
         raise GraspFileError(field, f'expected {size} values, got {got}')
-    if not np.all(np.isfinite(arr)):
-        raise GraspFileError(field, 'holds a NaN or inf')
+    if not np.all(np.isfinite(arr) | (upper_bound & (arr == np.inf))):
+        raise GraspFileError(field, 'holds a NaN or -inf' if upper_bound else 'holds a NaN or inf')
     return arr
 
 
@@ -258,7 +262,7 @@ def grasp_from_dict(data, *, source: str = '<memory>',
                 if np.any(lower < 0):
                     raise GraspFileError(f'{field}.bounds.min', 'spring bounds must be >= 0')
             if 'max' in b:
-                upper = _vector(f'{field}.bounds.max', b['max'], len(axes))
+                upper = _vector(f'{field}.bounds.max', b['max'], len(axes), upper_bound=True)
                 lo = np.zeros(len(axes)) if lower is None else lower
                 if np.any(upper < lo):
                     raise GraspFileError(f'{field}.bounds.max', 'max must be >= min')

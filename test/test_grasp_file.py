@@ -82,6 +82,12 @@ BAD = [
     (['contacts', 0, 'bounds', 'max'], [1.0, 1.0, -1.0], 'contacts[0].bounds.max',
      'max must be >= min'),
     (['contacts', 0, 'bounds', 'min'], [-1.0, 0.0, 0.0], 'contacts[0].bounds.min', '>= 0'),
+    (['contacts', 0, 'bounds', 'min'], [math.inf, 0.0, 0.0], 'contacts[0].bounds.min',
+     'NaN or inf'),
+    (['contacts', 0, 'bounds', 'max'], [math.nan, 1.0, 1.0], 'contacts[0].bounds.max',
+     'NaN or -inf'),
+    (['contacts', 0, 'bounds', 'max'], [-math.inf, 1.0, 1.0], 'contacts[0].bounds.max',
+     'NaN or -inf'),
     (['contacts', 0, 'name'], Ellipsis, 'contacts[0].name', 'is required'),
     (['contacts', 0, 'position'], 'up', 'contacts[0].position', 'expected a list'),
     (['space'], 'conformal', 'space', "expected 'spatial' or 'planar'"),
@@ -116,6 +122,23 @@ def test_a_quaternion_typed_to_four_decimals_is_renormalized_as_the_node_does():
     assert np.allclose(R, exact.contacts[1].pose.rotation, atol=1e-12)
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-15)
     assert np.array_equal(R, rotation_from_quaternion('q', [0.0, 0.7071, 0.0, 0.7071]))
+
+
+def test_an_infinite_upper_bound_leaves_that_spring_unbounded(tmp_path):
+    """bounds.max may hold .inf (no bound), as the default upper bound is; it round-trips."""
+    from compliance_planner.planning import plan_grasp
+    data = with_change(['contacts', 0, 'bounds', 'max'], [900.0, 900.0, math.inf])
+    path = tmp_path / 'grasp.yaml'
+    path.write_text(yaml.safe_dump(data))
+    assert '.inf' in path.read_text()
+    grasp = load_grasp(path)
+    assert grasp.contacts[0].upper.tolist() == [900.0, 900.0, math.inf]
+    assert grasp_from_dict(grasp_to_dict(grasp)).contacts[0].upper.tolist() == [
+        900.0, 900.0, math.inf]
+    K = 10.0 * plan_grasp(grasp, np.eye(6)).achieved_stiffness  # beyond what 900 N/m give
+    bounded = plan_grasp(grasp_from_dict(GOOD), K)
+    free = plan_grasp(grasp, K)
+    assert free.springs['thumb.z'] > 900.0 >= bounded.springs['thumb.z']
 
 
 def test_good_file_loads_and_round_trips(tmp_path):
