@@ -184,7 +184,11 @@ def _cmd_forward(args) -> int:
     from compliance_planner.api import forward, load_grasp
     from compliance_planner.stiffness_mapping import preload_moment_imbalance
     g = load_grasp(args.file)
-    r = forward(g)
+    with np.errstate(over='ignore', invalid='ignore'):  # an overflow is said below
+        r = forward(g)
+    if not np.isfinite(r.stiffness).all():
+        raise InputError('contacts', 'K_o overflows (fixed springs, preloads or lever arms '
+                                     'too large for doubles)')
     m = preload_moment_imbalance(g)
     if m is not None:  # eq. 4's preload term is then asymmetric: say why K_o is
         print('compliance-planner: warning: the contact forces are not in moment balance '

@@ -280,6 +280,7 @@ def test_replay_refuses_bad_out_and_tolerance_before_replaying(
 @pytest.mark.parametrize('command, change, expected', [
     (['plan'], lambda c: c.update(force=[1e308, 1e308, 1e308]),
      'contacts: the planning problem is not finite (the preload forces'),
+
     (['report', '--out', 'r.png'], lambda c: c.update(position=[1e154, 1e154, 1e154]),
      'report: the grasp is too large to draw'),
 ])
@@ -318,6 +319,20 @@ def test_a_desired_stiffness_near_the_largest_double_is_bad_input_named(
                 assert 'desired_stiffness: the planning problem is not finite' in err
         else:
             assert status == cli.EXIT_OK, err  # analyze needs no target
+
+
+def test_forward_that_overflows_is_bad_input_not_nulls(tmp_path, capsys):
+    path = Path(write_grasp(tmp_path, None, stiffness=[1e300, 1e300, 1e300]))
+    data = yaml.safe_load(path.read_text())
+    data['contacts'][0]['position'] = [1e10, 0.0, 0.0]  # 1e300 N/m at 1e10 m: 1e320 N*m/rad
+    path.write_text(yaml.safe_dump(data))
+    assert cli.main(['forward', str(path), '--json']) == cli.EXIT_BAD_INPUT
+    captured = capsys.readouterr()
+    assert 'contacts: K_o overflows' in captured.err and 'Warning' not in captured.err
+    assert captured.out == ''
+    data['contacts'][0]['position'] = [1e-2, 0.0, 0.0]
+    path.write_text(yaml.safe_dump(data))
+    assert cli.main(['forward', str(path), '--json']) == cli.EXIT_OK
 
 
 def test_every_subcommand_documents_its_arguments_and_exit_status():
