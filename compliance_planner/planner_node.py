@@ -168,7 +168,9 @@ class CompliancePlannerNode(Node):
         if not fingers:
             raise CompliancePlannerError(
                 'hand.fingers is not set: start the node with a parameter file, '
-                f'e.g. {USAGE}')
+                f'e.g. {USAGE}; the file\'s top-level key must be this node\'s name '
+                f'({self.get_fully_qualified_name()}, or its bare name outside a namespace) '
+                'or /** (a node started with -r __ns:=... or -r __node:=... needs such a key)')
         self._specs = parameter_specs(fingers)
         for spec in self._specs.values():
             if spec.name != 'hand.fingers':

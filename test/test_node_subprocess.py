@@ -260,6 +260,11 @@ def test_help_and_missing_parameter_file(ros_domain_id):
     assert bare.returncode == 1
     assert 'hand.fingers is not set: start the node with a parameter file' in bare.stderr
     assert 'Traceback' not in bare.stderr + bare.stdout
+    # in a namespace the file's key compliance_planner: no longer names the node: said how
+    spaced = subprocess.run([*node_command(), '-r', '__ns:=/hand'], env=env, cwd=str(ROOT),
+                            capture_output=True, text=True, timeout=60)
+    assert spaced.returncode == 1
+    assert '(/hand/compliance_planner, ' in spaced.stderr and 'or /**' in spaced.stderr
     # a value rclpy rejects when the node declares it: the reason, without a traceback
     for override, words in (('timeouts.input:=-5.0', ('timeouts.input', '3600', '-5.0')),
                             ('timeouts.input:=abc', ('timeouts.input', 'DOUBLE'))):
