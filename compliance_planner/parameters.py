@@ -273,6 +273,8 @@ def validate_value(spec: ParameterSpec, value: Any,
         if rule == 'same_size_as<>' and lookup is not None and spec.finger is not None:
             other = f'hand.{spec.finger}.{args[0]}'
             sized = lookup(other)
+            if sized is None:  # not set: its own check says so
+                continue
             n = len(sized) if isinstance(sized, (list, tuple)) else 0  # (its own check rejects)
             allowed_sizes = ({n} | ({0} if 'empty' in args[1:] else set())
                              | ({1} if 'one' in args[1:] else set()))

@@ -108,6 +108,13 @@ def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
     return d
 
 
+def _plain_value(value):
+    """Return a parameter value as the schema's validators take it (lists, not arrays)."""
+    if hasattr(value, 'tolist'):
+        return value.tolist()
+    return list(value) if isinstance(value, tuple) else value
+
+
 class _FingerPublishers:
     """
     Three publishers of one finger and the encoders of their messages.
@@ -168,16 +175,24 @@ class CompliancePlannerNode(Node):
         if not fingers:
             raise CompliancePlannerError(
                 'hand.fingers is not set: start the node with a parameter file, '
-                f'e.g. {USAGE}; the file\'s top-level key must be this node\'s name '
+                f"e.g. {USAGE}; the file's top-level key must be this node's name "
                 f'({self.get_fully_qualified_name()}, or its bare name outside a namespace) '
                 'or /** (a node started with -r __ns:=... or -r __node:=... needs such a key)')
         self._specs = parameter_specs(fingers)
+        # rclpy's overrides (parameter files and -p, by name; no public accessor), checked
+        # all at once before rclpy declares them (it stops at the first value out of range)
+        overrides = getattr(self, '_parameter_overrides', None) or {}
+        given = {name: _plain_value(p.value) for name, p in overrides.items()
+                 if name in self._specs}
+        reasons = [r for r in (validate_value(self._specs[name], v, given.get)
+                               for name, v in given.items()) if r]
+        if reasons:
+            raise CompliancePlannerError('invalid parameter: ' + '; '.join(reasons))
         for spec in self._specs.values():
             if spec.name != 'hand.fingers':
                 self._declare(spec)
-        # rclpy's overrides (parameter files and -p, by name; no public accessor) that no
-        # declaration took: rclpy ignores them, so a misspelt name would keep its default
-        overrides = getattr(self, '_parameter_overrides', None) or {}
+        # the overrides that no declaration took: rclpy ignores them, so a misspelt name
+        # would keep its default
         warning = unknown_parameters_warning(overrides, self._specs)
         if warning:
             self.get_logger().warning(warning)
@@ -262,11 +277,7 @@ class CompliancePlannerNode(Node):
         for name in self._specs:
             p = self.get_parameter_or(name, None)
             v = None if p is None or p.type_ == Parameter.Type.NOT_SET else p.value
-            if v is not None and hasattr(v, 'tolist'):
-                v = v.tolist()
-            elif isinstance(v, tuple):
-                v = list(v)
-            out[name] = v
+            out[name] = _plain_value(v)
         return with_defaults(out, self._specs)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:

@@ -265,11 +265,16 @@ def test_help_and_missing_parameter_file(ros_domain_id):
                             capture_output=True, text=True, timeout=60)
     assert spaced.returncode == 1
     assert '(/hand/compliance_planner, ' in spaced.stderr and 'or /**' in spaced.stderr
-    # a value rclpy rejects when the node declares it: the reason, without a traceback
-    for override, words in (('timeouts.input:=-5.0', ('timeouts.input', '3600', '-5.0')),
-                            ('timeouts.input:=abc', ('timeouts.input', 'DOUBLE'))):
-        bad = subprocess.run([*node_command(), '-p', override], env=env, cwd=str(ROOT),
-                             capture_output=True, text=True, timeout=60)
+    # values out of range or of another type: every reason at once, without a traceback
+    for overrides, words in (
+            (['timeouts.input:=-5.0'], ('timeouts.input', '3600', '-5')),
+            (['timeouts.input:=abc'], ('timeouts.input', 'expected a double', 'abc')),
+            (['planner.spring_max:=-5.0', 'limits.max_deflection:=0.0'],
+             ("'planner.spring_max': must be within [0, 1e+06]; got -5",
+              "'limits.max_deflection': must be > 0; got 0"))):
+        bad = subprocess.run([*node_command(), *(a for o in overrides for a in ('-p', o))],
+                             env=env, cwd=str(ROOT), capture_output=True, text=True,
+                             timeout=60)
         assert bad.returncode == 1, bad.stderr
         assert 'Traceback' not in bad.stderr + bad.stdout, bad.stderr
         assert 'compliance_planner_node: invalid parameter' in bad.stderr
