@@ -180,21 +180,26 @@ def _cmd_analyze(args) -> int:
     return EXIT_OK
 
 
+def _warn_moment_imbalance(grasp, consequence: str) -> None:
+    """Warn when the contact forces are not in moment balance about the compliance centre."""
+    from compliance_planner.stiffness_mapping import preload_moment_imbalance
+    m = preload_moment_imbalance(grasp)
+    if m is not None:  # eq. 4's preload term is then asymmetric: say why
+        print('compliance-planner: warning: the contact forces are not in moment balance '
+              'about the compliance centre (net moment '
+              + ', '.join(f'{v:.6g}' for v in m) + f' N*m, compliance frame): {consequence}',
+              file=sys.stderr)
+
+
 def _cmd_forward(args) -> int:
     from compliance_planner.api import forward, load_grasp
-    from compliance_planner.stiffness_mapping import preload_moment_imbalance
     g = load_grasp(args.file)
     with np.errstate(over='ignore', invalid='ignore'):  # an overflow is said below
         r = forward(g)
     if not np.isfinite(r.stiffness).all():
         raise InputError('contacts', 'K_o overflows (fixed springs, preloads or lever arms '
                                      'too large for doubles)')
-    m = preload_moment_imbalance(g)
-    if m is not None:  # eq. 4's preload term is then asymmetric: say why K_o is
-        print('compliance-planner: warning: the contact forces are not in moment balance '
-              'about the compliance centre (net moment '
-              + ', '.join(f'{v:.6g}' for v in m) + ' N*m, compliance frame): the preload '
-              'term of eq. 4, and K_o, are not symmetric', file=sys.stderr)
+    _warn_moment_imbalance(g, 'the preload term of eq. 4, and K_o, are not symmetric')
     if args.json:
         print_json({'elements': list(r.elements), 'stiffness': r.stiffness.tolist(),
                     'spring_stiffness': r.spring_stiffness.tolist(),
@@ -254,6 +259,8 @@ def _cmd_plan(args) -> int:
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
+    _warn_moment_imbalance(g, 'the preload term of eq. 4 is not symmetric; the plan uses '
+                              'its symmetric part')
     r = plan(g, ranges=args.ranges, upper=upper)
     if args.json:
         print_json(r.to_dict())

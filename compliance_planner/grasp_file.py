@@ -63,7 +63,8 @@ def _vector(field: str, value, size: int, *, upper_bound: bool = False) -> np.nd
 
     ``upper_bound``: ``.inf`` is taken too (no bound on that spring).
     """
-    if isinstance(value, (str, bytes, dict)) or value is None:
+    if isinstance(value, (str, bytes, dict)) or value is None or (
+            isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value)):
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}')
     try:
         arr = np.asarray(value, dtype=float)
@@ -80,7 +81,17 @@ def _vector(field: str, value, size: int, *, upper_bound: bool = False) -> np.nd
 
 
 def _scalar(field: str, value) -> float:
-    """Return a finite float, or raise naming the field."""
+    """
+    Return a finite float, or raise naming the field.
+
+    A string that reads as a float is taken, as in lists: YAML 1.1 reads ``1e-1`` (no dot) as
+    a string.
+    """
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            raise GraspFileError(field, f'expected a number, got {value!r}') from None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise GraspFileError(field, f'expected a number, got {value!r}')
     try:

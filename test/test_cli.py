@@ -381,6 +381,14 @@ def test_forward_warns_when_the_preloads_are_not_in_moment_balance(tmp_path, cap
     assert np.abs(K - K.T).max() > 0.1  # what the warning explains
     assert 'not in moment balance about the compliance centre' in err
     assert 'K_o, are not symmetric' in err
+    # plan says it too: it plans with the symmetric part
+    g['desired_stiffness'] = (0.5 * (K + K.T)).tolist()
+    path.write_text(yaml.safe_dump(g))
+    rc, out, err = run(capsys, ['plan', str(path), '--json'])
+    assert rc in (0, 1) and 'not in moment balance about the compliance centre' in err
+    assert 'the plan uses its symmetric part' in err
+    achieved = np.array(json.loads(out)['achieved_stiffness'])
+    assert np.allclose(achieved, 0.5 * (K + K.T), rtol=1e-9, atol=1e-9)
 
 
 def test_plan_warns_about_a_desired_stiffness_no_springs_can_give(tmp_path, capsys):

@@ -17,6 +17,7 @@
 
 import copy
 import math
+from pathlib import Path
 
 from compliance_planner.errors import GraspFileError
 from compliance_planner.grasp_file import grasp_from_dict, grasp_to_dict, load_grasp
@@ -24,6 +25,8 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
 
 GOOD = {
     'space': 'spatial',
@@ -90,6 +93,8 @@ BAD = [
      'NaN or -inf'),
     (['contacts', 0, 'name'], Ellipsis, 'contacts[0].name', 'is required'),
     (['contacts', 0, 'position'], 'up', 'contacts[0].position', 'expected a list'),
+    (['contacts', 0, 'position'], [True, False, 0.0], 'contacts[0].position',
+     'expected a list of 3 numbers'),
     (['space'], 'conformal', 'space', "expected 'spatial' or 'planar'"),
     (['contacts'], [], 'contacts', 'non-empty list'),
     (['weights'], (-np.ones((6, 6))).tolist(), 'weights', '>= 0'),
@@ -139,6 +144,21 @@ def test_an_infinite_upper_bound_leaves_that_spring_unbounded(tmp_path):
     bounded = plan_grasp(grasp_from_dict(GOOD), K)
     free = plan_grasp(grasp, K)
     assert free.springs['thumb.z'] > 900.0 >= bounded.springs['thumb.z']
+
+
+def test_yaml_1_1_number_strings_read_as_numbers_alone_and_in_lists(tmp_path):
+    """YAML 1.1 reads 1e-1 (no dot) as a string: a number, alone as in lists."""
+    text = (ROOT / 'config' / 'examples' / 'straight_peg_o1.yaml').read_text()
+    path = tmp_path / 'peg.yaml'
+    path.write_text(text.replace('orientation: 0.0\ncontacts', 'orientation: 1e-1\ncontacts', 1)
+                    .replace('position: [-0.01, 0.02]', 'position: [-1e-2, 2e-2]', 1))
+    assert yaml.safe_load(path.read_text())['compliance_center']['orientation'] == '1e-1'
+    grasp = load_grasp(path)
+    assert_allclose(grasp.center.rotation[:2, 0], [math.cos(0.1), math.sin(0.1)], atol=1e-15)
+    assert_allclose(grasp.contacts[0].pose.position[:2], [-0.01, 0.02], atol=0)
+    path.write_text(text.replace('orientation: 0.0\ncontacts', 'orientation: west\ncontacts', 1))
+    with pytest.raises(GraspFileError, match='compliance_center.orientation: expected a number'):
+        load_grasp(path)
 
 
 def test_good_file_loads_and_round_trips(tmp_path):
