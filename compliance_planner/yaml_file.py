@@ -20,6 +20,31 @@ from typing import Any
 import yaml
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a mapping that repeats a key (it keeps the last one)."""
+
+
+def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        if key_node.tag == 'tag:yaml.org,2002:merge':  # << merges may be overridden
+            continue
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            first = seen.setdefault(key, key_node.start_mark.line)
+        except TypeError:  # an unhashable key: the constructor below says so
+            continue
+        if first != key_node.start_mark.line:
+            raise yaml.constructor.ConstructorError(
+                None, None, f'duplicate key {key!r} (first on line {first + 1}; a repeated '
+                            'key would silently replace the first)', key_node.start_mark)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                                 _unique_mapping)
+
+
 class YamlFileError(Exception):
     """A file that is not readable YAML; ``reason`` says why (the caller names the file)."""
 
@@ -34,8 +59,8 @@ def read_yaml(path: str | Path, *, what: str = '') -> Any:
 
     :param path: the file.
     :param what: what the file is, in the 'cannot read' reason (e.g. 'the parameter file').
-    :raises YamlFileError: when it cannot be read, is not UTF-8 text, is not valid YAML or is
-        nested too deeply for the parser.
+    :raises YamlFileError: when it cannot be read, is not UTF-8 text, is not valid YAML,
+        repeats a key in a mapping or is nested too deeply for the parser.
     """
     try:
         text = Path(path).read_text(encoding='utf-8')
@@ -45,7 +70,7 @@ def read_yaml(path: str | Path, *, what: str = '') -> Any:
     except UnicodeDecodeError as exc:
         raise YamlFileError(f'not UTF-8 text ({exc.reason} at byte {exc.start})') from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise YamlFileError(f'not valid YAML: {exc}') from None
     except RecursionError:

@@ -210,3 +210,14 @@ def test_every_yaml_loader_reports_unreadable_files(tmp_path):
     for load in (load_grasp, load_hand_config, load_joint_positions, read_parameter_file):
         with pytest.raises(CompliancePlannerError, match='not UTF-8 text'):
             load(binary)
+    # a repeated key (PyYAML would keep the last one silently), nested or not; merges may
+    # still be overridden
+    repeated = tmp_path / 'repeated.yaml'
+    repeated.write_text('a:\n  b: 1\n  c: 2\n  b: 3\n')
+    for load in (load_grasp, load_hand_config, load_joint_positions, read_parameter_file):
+        with pytest.raises(CompliancePlannerError, match=r"duplicate key 'b' \(first on line 2"):
+            load(repeated)
+    from compliance_planner.yaml_file import read_yaml
+    merged = tmp_path / 'merged.yaml'
+    merged.write_text('base: &b {x: 1, y: 2}\nd:\n  <<: *b\n  x: 5\n')
+    assert read_yaml(merged)['d'] == {'x': 5, 'y': 2}
