@@ -1280,10 +1280,10 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
         cls = classification[e]
         v = b_des_l[i]
         fixed = b_fixed_l[i]
-        if trace_conflict and i in _TRACE_ROW_SET:
-            why = ('trace', (e, trace_asked, v, achieved_l[i]))
-        elif cls == 'zero' and abs(v - fixed) > 0:
+        if cls == 'zero' and abs(v - fixed) > 0:  # (before the trace: its row is zero)
             why = ('zero', (e, v)) if fixed == 0.0 else ('zero_fixed', (e, fixed, v))
+        elif trace_conflict and i in _TRACE_ROW_SET:
+            why = ('trace', (e, trace_asked, v, achieved_l[i]))
         elif cls == 'positive' and v < fixed:
             why = ('positive', (e, v)) if fixed == 0.0 else ('positive_fixed', (e, fixed, v))
         elif cls == 'negative' and v > fixed:

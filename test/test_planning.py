@@ -294,6 +294,21 @@ def test_seven_fingers_miss_no_spring_but_cannot_break_the_trace_identity():
     assert np.abs(B @ x - b_bad).max() > 1e-3 * abs(trace)
 
 
+def test_a_trace_element_whose_row_is_zero_is_named_forced_to_zero():
+    """l_peg_3d's x_rx row of B is zero: asking it is not fixed by the other trace terms."""
+    from pathlib import Path
+    from compliance_planner.grasp_file import load_grasp
+    grasp = load_grasp(Path(__file__).resolve().parent.parent / 'config' / 'examples'
+                       / 'l_peg_3d.yaml')
+    result = plan_grasp(grasp, grasp.desired_stiffness)
+    row = mapping(grasp)[result.elements.index('x_rx')]
+    assert result.classification['x_rx'] == 'zero' and np.abs(row).max() < 1e-16  # roundoff
+    K = grasp.desired_stiffness.copy()
+    K[0, 3] = K[3, 0] = 5.0
+    culprits = {c.element: c.reason for c in plan_grasp(grasp, K).culprits}
+    assert culprits['x_rx'] == 'x_rx is forced to zero with these contacts; 5 was asked'
+
+
 def brute_force_range(B_row, lo, hi, fixed=0.0):
     """Return min and max of B_row . k over the box by linear programming."""
     bounds = [(a, None if math.isinf(b) else b) for a, b in zip(lo, hi)]
