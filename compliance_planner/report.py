@@ -782,9 +782,10 @@ def _draw_grasp(fig, spec, data: ReportData):
                     Patch(color=achieved_color, alpha=0.3, label='achieved K_t (centre, tips)')]
     if planar:
         ax.legend(handles=handles, fontsize=7, loc='upper left', frameon=False)
-    else:
-        ax.legend(handles=handles, fontsize=7, loc='upper center', ncol=2, frameon=False,
-                  bbox_to_anchor=(0.5, -0.1))
+    else:  # below the 3D box, in figure coordinates: inside the canvas whatever the layout
+        box = spec.get_position(fig)
+        fig.legend(handles=handles, fontsize=7, loc='upper center', ncol=2, frameon=False,
+                   bbox_to_anchor=(0.5 * (box.x0 + box.x1), box.y0 + 0.01))
     title = 'Grasp in the reference frame'
     ax.set_title(title, fontsize=10, loc='left')
     return ax

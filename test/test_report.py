@@ -323,3 +323,27 @@ def test_nothing_but_the_renderer_imports_matplotlib():
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == 'False'
+
+
+@pytest.mark.parametrize('name', ['l_peg_3d', 'l_peg_3d without desired_stiffness'])
+def test_the_grasp_legend_is_inside_the_canvas_in_either_layout(tmp_path, monkeypatch, name):
+    """The 3D panel's legend, below it: whole on the canvas, with or without a plan."""
+    from matplotlib.figure import Figure
+    data = yaml.safe_load((ROOT / 'config' / 'examples' / 'l_peg_3d.yaml').read_text())
+    if 'without' in name:
+        del data['desired_stiffness']
+    figures = []
+    save = Figure.savefig
+    monkeypatch.setattr(Figure, 'savefig',
+                        lambda fig, *a, **k: figures.append(fig) or save(fig, *a, **k))
+    assert main(['report', str(_write(tmp_path, 'g.yaml', data)), '--out',
+                 str(tmp_path / 'r.png')]) == EXIT_OK
+    fig = figures[-1]
+    renderer = fig.canvas.get_renderer()
+    legends = [lg for lg in fig.legends + [lg for ax in fig.axes for lg in [ax.get_legend()]
+                                            if lg is not None]
+               if any('compliance centre' in t.get_text() for t in lg.get_texts())]
+    assert len(legends) == 1
+    box, canvas = legends[0].get_window_extent(renderer), fig.bbox
+    assert (box.x0 >= canvas.x0 and box.x1 <= canvas.x1 and box.y0 >= canvas.y0
+            and box.y1 <= canvas.y1), (box, canvas)
