@@ -340,8 +340,8 @@ def test_the_grasp_legend_is_inside_the_canvas_in_either_layout(tmp_path, monkey
                  str(tmp_path / 'r.png')]) == EXIT_OK
     fig = figures[-1]
     renderer = fig.canvas.get_renderer()
-    legends = [lg for lg in fig.legends + [lg for ax in fig.axes for lg in [ax.get_legend()]
-                                            if lg is not None]
+    candidates = fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    legends = [lg for lg in candidates
                if any('compliance centre' in t.get_text() for t in lg.get_texts())]
     assert len(legends) == 1
     box, canvas = legends[0].get_window_extent(renderer), fig.bbox
