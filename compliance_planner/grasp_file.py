@@ -198,9 +198,10 @@ def grasp_from_dict(data, *, source: str = '<memory>',
     Build a grasp from the parsed YAML of a grasp file.
 
     A contact may be given on a finger instead of as a pose: ``{finger, link_offset, normal}``
-    (the contact point and inward normal in the finger's tip-link frame); its name defaults to
-    the finger's. Such contacts need ``contact_resolver(finger, link_offset, normal)`` returning
-    the contact frame in the grasp's reference frame (the hand's base), e.g. from
+    (the contact point and inward normal in the finger's tip-link frame); its name is the
+    finger's (a ``name`` may repeat it, not differ: one contact per finger). Such contacts
+    need ``contact_resolver(finger, link_offset, normal)`` returning the contact frame in the
+    grasp's reference frame (the hand's base), e.g. from
     :meth:`~compliance_planner.finger_kinematics.HandModel.contact_frame_on_link` at given joint
     positions.
 
@@ -241,6 +242,11 @@ def grasp_from_dict(data, *, source: str = '<memory>',
             raise GraspFileError(f'{field}.name', 'is required and must be a non-empty string')
         if name in names:
             raise GraspFileError(f'{field}.name', f'duplicate contact name {name!r}')
+        if on_finger and isinstance(c.get('finger'), str) and name != c['finger']:
+            # the hand's commands find a contact's finger by its name: one contact per finger
+            raise GraspFileError(f'{field}.name', f'a contact given on a finger is named after '
+                                                  f"it: {name!r} for finger {c['finger']!r} "
+                                                  '(leave name out)')
         names.add(name)
         model = c.get('model', 'point_with_friction')
         if model not in CONTACT_MODELS:

@@ -148,6 +148,8 @@ def test_moving_a_joint_moves_the_grasp_map_as_the_jacobians_predict(hand):
     ({'link_offset': [0.0, 0.0]}, 'contacts[0].link_offset'),
     ({'position': [0.0, 0.0, 0.0]}, 'contacts[0].position'),
     ({'finger': 'pinky'}, 'contacts[0].finger'),
+    # named otherwise than its finger: the hand's commands would not find the finger
+    ({'name': 'tip_contact'}, 'contacts[0].name'),
 ])
 def test_bad_finger_contacts_name_the_field(hand, change, field):
     data = on_finger_file()
@@ -155,6 +157,11 @@ def test_bad_finger_contacts_name_the_field(hand, change, field):
     with pytest.raises(GraspFileError) as exc:
         grasp_from_dict(data, contact_resolver=contact_resolver(hand))
     assert exc.value.field == field
+    if field.endswith('.name'):
+        assert 'named after it' in exc.value.problem and 'leave name out' in exc.value.problem
+    data = on_finger_file()
+    data['contacts'][0]['name'] = data['contacts'][0]['finger']  # repeating it is fine
+    grasp_from_dict(data, contact_resolver=contact_resolver(hand))
 
 
 def test_cli_plan_with_a_hand(tmp_path, capsys, hand):
