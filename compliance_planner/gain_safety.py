@@ -36,6 +36,7 @@ fingertip gains: the maths is the same, "joint" then means "axis").
 """
 
 from dataclasses import dataclass
+import math
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.spatial import FloatArray
@@ -181,15 +182,20 @@ class GainRamp:
         out = ramp.step(k_planned, d_planned, now=0.01)  # within 0.2 N*m/rad of them
     """
 
-    def __init__(self, bounds: GainBounds, *, tolerance: float = 1e-12) -> None:
+    def __init__(self, bounds: GainBounds, *, tolerance: float = 1e-12,
+                 max_dt: float = math.inf) -> None:
         """
         Create an inactive ramp.
 
         :param bounds: the finger's bounds and rates.
         :param tolerance: relative difference below which the target counts as reached.
+        :param max_dt: the longest time a step moves for, s: the period of the timer that
+            steps a moving ramp. A step after a pause (a ramp at rest is not stepped) then
+            starts a ramp instead of moving by rate x the pause at once.
         """
         self._bounds = bounds
         self._tolerance = float(tolerance)
+        self._max_dt = float(max_dt)
         self._k: FloatArray | None = None
         self._d: FloatArray | None = None
         self._t = 0.0
@@ -277,6 +283,7 @@ class GainRamp:
             dt = 0.0
         else:
             self._t = float(now)
+            dt = min(dt, self._max_dt)
         self._k = rate_limit(self._k, kb, b.stiffness_rate_max, dt)
         self._d = rate_limit(self._d, db, b.damping_rate_max, dt)
         ramping = not (self._reached(self._k, kb) and self._reached(self._d, db))

@@ -14,6 +14,7 @@
 
 """Each adapter against a stand-in node written here (private rclpy Context per test)."""
 
+import dataclasses
 from pathlib import Path
 import time
 
@@ -203,8 +204,8 @@ def test_ros2_control_per_finger_matrix_ramps_without_step(ros):
     values = {**ALLEGRO, 'output.ros2_control.mode': 'per_finger',
               'output.ros2_control.gains': 'matrix',
               'output.ros2_control.layout': 'stiffness',
-              'output.safety.stiffness_rate_max': 10.0, 'output.ramp_rate': 1000.0}
-    planner = make_node('compliance_planner')
+              'output.safety.stiffness_rate_max': 10.0, 'output.ramp_rate': 10.0}
+    planner = make_node('compliance_planner')  # (pushes every 0.1 s stand in for its timer)
     controller = make_node('stand_in_controller')
     got = _recorder(controller, 'index_gain_controller/commands')
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
@@ -225,6 +226,11 @@ def test_ros2_control_per_finger_matrix_ramps_without_step(ros):
     # k pushes the output is K * min(k / 4, 1)
     for i in range(6):
         assert_allclose(seq[i], K * min(i / 4.0, 1.0), rtol=1e-12, atol=1e-12)
+    # at rest at K; a new target 3 s later ramps from K again: one timer period's move, not
+    # the rate times the 3 s pause
+    adapter.push([dataclasses.replace(cmd, joint_stiffness=2.0 * K)], now=3.5)
+    assert _spin_until(ex, lambda: len(got) >= 7)
+    assert_allclose(np.array(got[6]).reshape(4, 4), K * (1.0 + 10.0 * 0.1 / 4.0), rtol=1e-12)
     adapter.close()
 
 

@@ -167,3 +167,18 @@ def test_inactive_ramp_and_bad_bounds_are_rejected():
     ramp.activate(np.ones(2), np.ones(2), now=0.0)
     ramp.deactivate()
     assert not ramp.active and ramp.current is None
+
+
+def test_a_ramp_after_a_pause_moves_one_timer_period_not_the_pause():
+    """max_dt (the ramp timer's period) bounds the time a step moves for."""
+    ramp = GainRamp(GainBounds.create(2, stiffness_rate_max=1.0, damping_rate_max=1.0),
+                    max_dt=0.02)
+    ramp.activate(np.ones(2), np.ones(2), now=0.0)
+    g = ramp.step(np.full(2, 5.0), np.ones(2), now=3.0)  # first step after 3 s at rest
+    assert_allclose(g.stiffness, 1.02)
+    assert g.ramping
+    g = ramp.step(np.full(2, 5.0), np.ones(2), now=3.01)  # then as the timer ticks
+    assert_allclose(g.stiffness, 1.03)
+    free = GainRamp(GainBounds.create(2, stiffness_rate_max=1.0, damping_rate_max=1.0))
+    free.activate(np.ones(2), np.ones(2), now=0.0)
+    assert_allclose(free.step(np.full(2, 5.0), np.ones(2), now=3.0).stiffness, 4.0)

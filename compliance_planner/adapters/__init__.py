@@ -34,6 +34,7 @@ rclpy gives them) and exposes ``push(commands, now)`` (call after each plan; nev
 """
 
 from dataclasses import dataclass
+import math
 import re
 from typing import Mapping, Protocol, Sequence
 
@@ -249,13 +250,15 @@ class FingerRamps:
     the planner publishes only on input.
     """
 
-    def __init__(self, bounds: Mapping[str, GainBounds]) -> None:
+    def __init__(self, bounds: Mapping[str, GainBounds], *, max_dt: float = math.inf) -> None:
         """
         Create inactive ramps.
 
         :param bounds: finger -> its bounds (in the adapter's gain space, SI).
+        :param max_dt: the period of the adapter's ramp timer, s (``GainRamp``'s ``max_dt``):
+            a target after a pause starts a ramp, not a step.
         """
-        self._ramps = {f: GainRamp(b) for f, b in bounds.items()}
+        self._ramps = {f: GainRamp(b, max_dt=max_dt) for f, b in bounds.items()}
         self._targets: dict[str, tuple[FloatArray, FloatArray]] = {}
         self._last: dict[str, SafeGains] = {}
 

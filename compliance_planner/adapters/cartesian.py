@@ -119,7 +119,9 @@ class CartesianAdapter:
             damping_max=float(values.get(pre + 'damping_max') or np.inf),
             stiffness_rate_max=_rate(values, pre + 'stiffness_rate_max'),
             damping_rate_max=_rate(values, pre + 'damping_rate_max'))
-        self._ramps = FingerRamps({f: bounds for f in fingers})
+        # the ramp timer's period: a target after a pause ramps from there, never a step
+        ramp_period = timer_period_s(float(values.get('output.ramp_rate') or 50.0))
+        self._ramps = FingerRamps({f: bounds for f in fingers}, max_dt=ramp_period)
         k_topic = str(values.get(pre + 'stiffness_topic')
                       or '{finger}_cartesian_impedance/stiffness')
         d_topic = values.get(pre + 'damping_topic')
@@ -143,8 +145,7 @@ class CartesianAdapter:
             self._pubs[f] = pubs
         self._diagonal_error: dict[str, float] = {}
         self._published = 0
-        rate = float(values.get('output.ramp_rate') or 50.0)
-        self._timer = node.create_timer(timer_period_s(rate), self._on_timer)
+        self._timer = node.create_timer(ramp_period, self._on_timer)
 
     @property
     def frame(self) -> str:

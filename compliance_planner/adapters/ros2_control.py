@@ -131,7 +131,9 @@ class Ros2ControlAdapter:
         self._fingers = {f: tuple(js) for f, js in fingers.items() if f in used}
         bounds = {f: joint_bounds_from_parameters(values, f, len(js))
                   for f, js in self._fingers.items()}
-        self._ramps = FingerRamps(bounds)
+        # the ramp timer's period: a target after a pause ramps from there, never a step
+        ramp_period = timer_period_s(float(values.get('output.ramp_rate') or 50.0))
+        self._ramps = FingerRamps(bounds, max_dt=ramp_period)
         k0 = float(values.get(pre + 'initial_stiffness') or 0.0)
         d0 = float(values.get(pre + 'initial_damping') or 0.0)
         self._initial = (k0, d0)
@@ -153,8 +155,7 @@ class Ros2ControlAdapter:
             self._pubs[key] = (node.create_publisher(Float64MultiArray, name, 10), msg, slots)
         self._published = 0
         self._error = ''
-        rate = float(values.get('output.ramp_rate') or 50.0)
-        self._timer = node.create_timer(timer_period_s(rate), self._on_timer)
+        self._timer = node.create_timer(ramp_period, self._on_timer)
 
     def _pack(self, slots, gains) -> np.ndarray:
         m = len(slots)
