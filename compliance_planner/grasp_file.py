@@ -23,7 +23,7 @@ Format (all matrices in the compliance frame, positions in the grasp's reference
       orientation: [0.0, 0.0, 0.0, 1.0] # x, y, z, w (planar: angle in rad)
     contacts:
       - name: thumb                     # unique
-        hand: right                     # optional
+        hand: right                     # optional; contacts are taken hand by hand
         position: [0.02, 0.01, 0.03]    # contact point, m
         orientation: [0.0, 0.0, 0.0, 1.0]  # contact frame, z = inward normal
         model: point_with_friction      # or frictionless, soft_finger
@@ -296,6 +296,10 @@ def grasp_from_dict(data, *, source: str = '<memory>',
         weights = _matrix('weights', data['weights'], n)
         if np.any(weights < 0):
             raise GraspFileError('weights', negative_weight(weights, space))
+    # contacts of several hands: hand by hand (in the order the hands first appear, each
+    # hand's contacts in file order), so that B = [B_1 B_2 ...] (eq. 20)
+    hands = list(dict.fromkeys(c.hand for c in contacts))
+    contacts.sort(key=lambda c: hands.index(c.hand))
     return Grasp(space=space, center=center, contacts=tuple(contacts),
                  desired_stiffness=desired, weights=weights, source=source)
 

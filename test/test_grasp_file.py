@@ -221,3 +221,20 @@ def test_every_yaml_loader_reports_unreadable_files(tmp_path):
     merged = tmp_path / 'merged.yaml'
     merged.write_text('base: &b {x: 1, y: 2}\nd:\n  <<: *b\n  x: 5\n')
     assert read_yaml(merged)['d'] == {'x': 5, 'y': 2}
+
+
+def test_contacts_of_several_hands_are_taken_hand_by_hand():
+    """B = [B_1 B_2 ...] (eq. 20) also when the file interleaves the hands' contacts."""
+    from compliance_planner.planning import analyze_grasp
+    data = copy.deepcopy(GOOD)
+    hands = ['left', 'right', 'left']
+    for c, h in zip(data['contacts'], hands):
+        c['hand'] = h
+    grasp = grasp_from_dict(data)
+    assert [c.hand for c in grasp.contacts] == ['left', 'left', 'right']
+    names = [c['name'] for c in data['contacts']]
+    assert [c.name for c in grasp.contacts] == [names[0], names[2], names[1]]
+    grouped = copy.deepcopy(data)
+    grouped['contacts'] = [data['contacts'][i] for i in (0, 2, 1)]
+    a, b = analyze_grasp(grasp), analyze_grasp(grasp_from_dict(grouped))
+    assert a.columns == b.columns and np.array_equal(a.B, b.B)
