@@ -749,7 +749,7 @@ def _draw_grasp(fig, spec, data: ReportData):
             ax.quiver(*c0, *d, color=AXIS_COLORS[a], lw=0.8, linestyle='--',
                       arrow_length_ratio=0.15)
         ax.scatter(*c0, marker='*', color='black', s=120, depthshade=False)
-        ax.text(*(c0 - 0.08 * L), 'O', fontsize=9, fontweight='bold')
+        ax.text(*c0, '   O', fontsize=9, fontweight='bold', ha='left', va='top')
         if data.center_achieved is not None:
             s = data.ellipsoid_scale
             X = _ellipsoid_points(data.center_desired, s, R_c, c0, False)
