@@ -25,19 +25,20 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
-    seen: dict[Any, int] = {}
+    seen: dict[Any, Any] = {}
     for key_node, _ in node.value:
         if key_node.tag == 'tag:yaml.org,2002:merge':  # << merges may be overridden
             continue
         key = loader.construct_object(key_node, deep=True)
         try:
-            first = seen.setdefault(key, key_node.start_mark.line)
+            first = seen.setdefault(key, key_node)
         except TypeError:  # an unhashable key: the constructor below says so
             continue
-        if first != key_node.start_mark.line:
+        if first is not key_node:
             raise yaml.constructor.ConstructorError(
-                None, None, f'duplicate key {key!r} (first on line {first + 1}; a repeated '
-                            'key would silently replace the first)', key_node.start_mark)
+                None, None, f'duplicate key {key!r} (first on line {first.start_mark.line + 1}; '
+                            'a repeated key would silently replace the first)',
+                key_node.start_mark)
     return loader.construct_mapping(node, deep=deep)
 
 

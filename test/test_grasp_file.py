@@ -217,7 +217,10 @@ def test_every_yaml_loader_reports_unreadable_files(tmp_path):
     for load in (load_grasp, load_hand_config, load_joint_positions, read_parameter_file):
         with pytest.raises(CompliancePlannerError, match=r"duplicate key 'b' \(first on line 2"):
             load(repeated)
-    from compliance_planner.yaml_file import read_yaml
+    from compliance_planner.yaml_file import read_yaml, YamlFileError
+    repeated.write_text('a: {b: 1, b: 2}\n')  # on one line too
+    with pytest.raises(YamlFileError, match=r"duplicate key 'b' \(first on line 1"):
+        read_yaml(repeated)
     merged = tmp_path / 'merged.yaml'
     merged.write_text('base: &b {x: 1, y: 2}\nd:\n  <<: *b\n  x: 5\n')
     assert read_yaml(merged)['d'] == {'x': 5, 'y': 2}
