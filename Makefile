@@ -18,7 +18,9 @@ export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/config/fastdds_loopback.xml
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export ROS_PYTHON_CHECK_FIELDS := 1
 export AMENT_PREFIX_PATH := $(VENV)
-ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 80 + 20 )))
+# its own domain whatever the shell exports (a hand stack's ROS_DOMAIN_ID=0 is not joined);
+# choose one on the command line: make demo ROS_DOMAIN_ID=42
+override ROS_DOMAIN_ID := $(if $(filter command line,$(origin ROS_DOMAIN_ID)),$(ROS_DOMAIN_ID),$(shell echo $$(( $$$$ % 80 + 20 ))))
 export ROS_DOMAIN_ID
 
 .PHONY: all venv demo test test-fast bench fuzz-long soak clean

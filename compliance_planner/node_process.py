@@ -46,7 +46,9 @@ def loopback_env(domain_id: int | None = None, *, env: dict | None = None,
     """
     Return an environment with DDS confined to loopback and a domain of its own.
 
-    :param domain_id: ROS_DOMAIN_ID (default: the environment's, else one from the pid).
+    :param domain_id: ROS_DOMAIN_ID (default: with ``keep_existing`` the environment's, else
+        one of its own from the pid, whatever the environment has: the demo and benchmarks do
+        not join a hand stack's domain).
     :param env: the environment to change in place (default: a copy of os.environ).
     :param keep_existing: keep DDS settings the environment already has (a tool that talks to
         a node the user started) instead of overriding them (the demo, tests, benchmarks).
@@ -66,7 +68,7 @@ def loopback_env(domain_id: int | None = None, *, env: dict | None = None,
         env['ROS_DOMAIN_ID'] = str(domain_id)
     elif not keep_existing:
         # 1-100: ROS's advice for Linux (higher domains reach the ephemeral port range)
-        env['ROS_DOMAIN_ID'] = str(env.get('ROS_DOMAIN_ID') or (os.getpid() % 100 + 1))
+        env['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
     return env
 
 

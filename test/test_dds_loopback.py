@@ -163,3 +163,34 @@ def test_no_dds_packet_leaves_loopback(tmp_path):
         received = int(listener.communicate(timeout=60)[0].strip() or 0)
     assert talker.returncode == 0
     check(received > 0)
+
+
+def test_the_demo_and_benchmarks_take_a_domain_of_their_own_not_the_shells():
+    """loopback_env (the demo, bench_node) does not join an exported ROS_DOMAIN_ID=0."""
+    from compliance_planner.node_process import fastdds_profile, loopback_env
+    shell = {'ROS_DOMAIN_ID': '0', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    env = loopback_env(env=dict(shell))
+    assert env['ROS_DOMAIN_ID'] == str(os.getpid() % 100 + 1) != '0'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['FASTDDS_DEFAULT_PROFILES_FILE'] == str(fastdds_profile())
+    assert loopback_env(7, env=dict(shell))['ROS_DOMAIN_ID'] == '7'  # --domain-id
+    # a tool that talks to a node the user started keeps the user's settings
+    kept = loopback_env(env=dict(shell), keep_existing=True)
+    assert kept['ROS_DOMAIN_ID'] == '0' and kept['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+
+
+def test_make_gives_the_demo_and_tests_a_domain_of_their_own():
+    """The Makefile overrides an exported ROS_DOMAIN_ID; a command-line one is taken."""
+    root = Path(__file__).resolve().parent.parent
+    make = shutil.which('make')
+    if make is None:
+        pytest.skip('make is not installed')
+
+    def domain(*args, **env):
+        out = subprocess.run([make, '-s', '-p', '-n', '-C', str(root), 'clean', *args],
+                             env={**os.environ, **env}, capture_output=True, text=True,
+                             timeout=60).stdout
+        return next(line.split(':=')[1].strip() for line in out.splitlines()
+                    if line.startswith('ROS_DOMAIN_ID :='))
+    assert domain(ROS_DOMAIN_ID='0') != '0'
+    assert domain('ROS_DOMAIN_ID=42', ROS_DOMAIN_ID='0') == '42'
