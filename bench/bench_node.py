@@ -71,6 +71,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from provenance import code_version  # noqa: E402  (bench/)
 
 CONFIG = ROOT / 'config' / 'allegro_right.yaml'
 NODE_OVERRIDES = ['-p', 'planner.max_stiffness_rate:=0.0', '-p',
@@ -560,6 +561,7 @@ def main() -> int:
         'config': str(CONFIG.relative_to(ROOT)),
         'publication_mode': os.environ.get('RMW_FASTRTPS_PUBLICATION_MODE', 'rmw default'),
         'machine': f'{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end',
+        'code': code_version(),
     }
     if args.compare not in ('none', args.executor):
         other = argparse.Namespace(**{**vars(args), 'executor': args.compare})

@@ -49,6 +49,7 @@ sys.path.insert(0, str(ROOT))
 import compliance_planner.bag_io as bag_io  # noqa: E402
 import compliance_planner.replay as replay  # noqa: E402
 import compliance_planner.scenarios as scenarios  # noqa: E402
+from provenance import code_version  # noqa: E402  (bench/)
 
 PARAMS = ROOT / 'config' / 'allegro_right.yaml'
 GOAL = 20.0
@@ -147,6 +148,7 @@ def main() -> int:
         'message_building_s': in_messages[0],
         'loop_other_s': loop - in_step[0] - in_damping[0] - in_messages[0],
         'python': platform.python_version(), 'machine': platform.machine(),
+        'code': code_version(),
     }
     text = json.dumps(result, indent=2) + '\n'
     if output is not None:

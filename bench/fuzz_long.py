@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT / 'test'))
 
 from hypothesis import given, HealthCheck, seed, settings, strategies as st  # noqa: E402
 import numpy as np  # noqa: E402
+from provenance import code_version  # noqa: E402  (bench/)
 import test_fuzz_core as core_fuzz  # noqa: E402
 
 
@@ -129,6 +130,7 @@ def main(argv=None) -> int:
         suites.append(('PlannerCore input sequences (test_fuzz_node_logic)', prop, strategy,
                        args.node_examples))
     report = {'command': 'python bench/fuzz_long.py ' + ' '.join(argv or sys.argv[1:]),
+              'code': code_version(),
               'machine': f'{platform.machine()} {os.cpu_count()} CPUs, Python '
                          f'{platform.python_version()}',
               'started': time.strftime('%Y-%m-%dT%H:%M:%S%z'), 'suites': []}

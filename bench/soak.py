@@ -55,6 +55,7 @@ sys.path.insert(0, str(ROOT / 'test'))
 import conftest  # noqa: E402,F401 - sets the loopback DDS environment
 from conftest import ros_env  # noqa: E402
 import numpy as np  # noqa: E402
+from provenance import code_version  # noqa: E402  (bench/)
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -233,6 +234,7 @@ def main(argv=None) -> int:
         stderr = node.stderr.read()[-2000:]
     result = {
         'command': 'python bench/soak.py ' + ' '.join(argv or sys.argv[1:]),
+        'code': code_version(),
         'machine': f'{platform.machine()} {os.cpu_count()} CPUs',
         'started': time.strftime('%Y-%m-%dT%H:%M:%S%z', time.localtime(time.time() - elapsed)),
         'duration_s': round(elapsed, 1), 'rate_hz': args.rate,
