@@ -324,6 +324,10 @@ MESSAGE_FAULTS = {
     'compliance_frame:nan_position': 'compliance_frame.pose.position: non-finite value',
     'compliance_frame:zero_quaternion': 'quaternion is not of unit norm (norm 0)',
     'compliance_frame:foreign_frame': "unknown frame 'odom'",
+    # taken, with a WARN naming the problem (WARNED below)
+    'contacts:old_stamp': 'is older than the previous message',
+    'contacts:future_stamp': 's ahead of the receive',
+    'joint_states:unknown_names_only': 'joint_states names no finger joint',
     # accepted inputs that must still plan safely
     'contacts:finger_out_of_contact': None,
     'contacts:all_out_of_contact': 'no finger in contact',
@@ -334,6 +338,11 @@ MESSAGE_FAULTS = {
     'desired_stiffness:huge_1e300': None,
     'desired_stiffness:negative_definite': None,
 }
+
+
+#: faults whose message is taken with a WARN (not rejected with an ERROR)
+WARNED = ('contacts:old_stamp', 'contacts:future_stamp', 'joint_states:unknown_names_only',
+          'contacts:all_out_of_contact')
 
 
 @pytest.mark.ros
@@ -352,10 +361,13 @@ def test_node_survives_fault(harness, fault):
             f'no diagnostic names the problem ({expected!r}); got '
             f'{[d[3] for d in h.diagnostics_since(t0)][-3:]}')
         planner = [d for d in h.diagnostics_since(t0) if expected in d[3]][-1]
-        if 'no finger in contact' not in expected:
-            assert planner[1] == 2, planner  # ERROR
+        assert planner[1] == (1 if fault in WARNED else 2), planner  # WARN or ERROR
     else:
         time.sleep(0.1)
+    if expected is None or fault in WARNED:  # taken: no callback raised (the node's guard
+        # would turn an exception into a rejection of the message)
+        rejected = [d[3] for d in h.diagnostics_since(t0) if 'rejected' in d[3]]
+        assert not rejected, rejected
     h.assert_up_and_safe()
     h.recover()
 
