@@ -1090,7 +1090,7 @@ def bag_file(path: str | Path) -> Path:
     Return the one MCAP file of a bag given as a file or as a rosbag2 directory.
 
     :raises BagError: as :func:`bag_files`, and for a split bag (several files): read it
-        with :func:`open_bag`.
+        with :func:`open_bag` of its files.
     """
     files = bag_files(path)
     if len(files) != 1:
@@ -1100,15 +1100,14 @@ def bag_file(path: str | Path) -> Path:
     return files[0]
 
 
-def open_bag(path: str | Path) -> Path | BinaryIO:
+def open_bag(files: Sequence[Path]) -> Path | BinaryIO:
     """
-    Return a bag given as a file or a rosbag2 directory as one source for the readers here.
+    Return the files of a bag (:func:`bag_files`) as one source for the readers here.
 
     One file: its path. A split bag: its files joined in memory (:func:`join_bags`).
 
-    :raises BagError: as :func:`bag_files`, and for a file that is not MCAP (bad magic).
+    :raises BagError: for a file that is not MCAP (bad magic).
     """
-    files = bag_files(path)
     for f in files:
         with open(f, 'rb') as stream:
             if stream.read(len(_MAGIC)) != _MAGIC:
@@ -1366,7 +1365,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(path)
         return 0
     try:
-        topics = list_topics(open_bag(args.bag) if Path(args.bag).is_dir() else args.bag)
+        topics = list_topics(open_bag(bag_files(args.bag)) if Path(args.bag).is_dir()
+                             else args.bag)
     except (BagError, OSError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
         print(f'{parser.prog}: error: {args.bag}: {reason}', file=sys.stderr)

@@ -996,7 +996,7 @@ def _cmd_replay(args) -> int:
     from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK
     try:  # a file, or a rosbag2 directory (its files joined when it is split)
         files = bag_io.bag_files(args.bag)
-        source = bag_io.open_bag(args.bag)
+        source = bag_io.open_bag(files)
     except bag_io.BagError as exc:
         print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -576,7 +576,7 @@ def test_a_split_rosbag2_bag_replays_as_the_bag_it_was_split_from(tmp_path, caps
     n = sum(m.topic == '/joint_states' for m in msgs)
     assert any(line.split()[0] == '/joint_states' and line.split()[-1] == str(n)
                for line in listed.splitlines())
-    joined = bag_io.open_bag(split)
+    joined = bag_io.open_bag(bag_io.bag_files(split))
     assert [(m.topic, m.log_time, m.data) for m in bag_io.read_messages(joined, decode=False)
             ] == [(m.topic, m.log_time, m.data) for m in msgs]
     # a metadata.yaml that names a file which is not there: said, exit 2
