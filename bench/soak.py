@@ -27,7 +27,9 @@ and records
 - every output checked finite, symmetric and PSD (as the node tests do);
 - whether the node is still running at the end.
 
-Start and end figures are the first and last ``--window`` seconds (after ``--warmup``).
+Start and end figures are the first and last ``--window`` seconds (after ``--warmup``); a run
+shorter than two windows compares its first and last thirds instead (``window_s`` in the
+result).
 
 Usage::
 
@@ -217,8 +219,12 @@ def main(argv=None) -> int:
         lat = list(state['latencies'])
         outputs, unsafe = state['outputs'], list(state['unsafe'])
     t_lo = start + args.warmup
-    first = [d for t, d in lat if t_lo <= t < t_lo + args.window]
-    last = [d for t, d in lat if t >= start + elapsed - args.window]
+    # windows that do not overlap: a run shorter than two of them compares its first and
+    # last thirds
+    window = min(args.window, max(elapsed - args.warmup, 0.0) / 3.0) if (
+        elapsed - args.warmup < 2.0 * args.window) else args.window
+    first = [d for t, d in lat if t_lo <= t < t_lo + window]
+    last = [d for t, d in lat if t >= start + elapsed - window]
     mem_start = [m for t, m in memory if t >= args.warmup]
     executor.shutdown(timeout_sec=1.0)
     client.destroy_node()
@@ -245,7 +251,8 @@ def main(argv=None) -> int:
                        'end': memory[-1][1], 'max': max(m for _, m in memory),
                        'samples': memory},
         'latency_input_to_output': {'start': percentiles(first), 'end': percentiles(last),
-                                    'all': percentiles([d for _, d in lat])},
+                                    'all': percentiles([d for _, d in lat]),
+                                    'window_s': round(window, 1)},
     }
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {}
