@@ -221,8 +221,8 @@ def main(argv=None) -> int:
     t_lo = start + args.warmup
     # windows that do not overlap: a run shorter than two of them compares its first and
     # last thirds
-    window = min(args.window, max(elapsed - args.warmup, 0.0) / 3.0) if (
-        elapsed - args.warmup < 2.0 * args.window) else args.window
+    span = max(elapsed - args.warmup, 0.0)
+    window = args.window if span >= 2.0 * args.window else span / 3.0
     first = [d for t, d in lat if t_lo <= t < t_lo + window]
     last = [d for t, d in lat if t >= start + elapsed - window]
     mem_start = [m for t, m in memory if t >= args.warmup]
