@@ -1,8 +1,8 @@
 # compliance_planner: set-up, demo and tests on a fresh machine.
 #   make demo   the main job on the bundled default
 #   make test   every test, linters included
-# Both create or reuse .venv/ with the pinned dependencies (requirements.txt) and this package
-# installed (a plain, non-editable install, so that data_files such as config/ and the ament index
+# Both create or reuse .venv/ with the pinned dependencies (requirements.txt, held to the locked
+# set of constraints.txt) and this package installed (a plain, non-editable install, so that data_files such as config/ and the ament index
 # marker land in .venv/share/: an editable install misses them). Sources changed? make
 # reinstalls.
 
@@ -23,16 +23,16 @@ export AMENT_PREFIX_PATH := $(VENV)
 override ROS_DOMAIN_ID := $(if $(filter command line,$(origin ROS_DOMAIN_ID)),$(ROS_DOMAIN_ID),$(shell echo $$(( $$$$ % 80 + 20 ))))
 export ROS_DOMAIN_ID
 
-.PHONY: all venv demo test test-fast bench fuzz-long soak clean
+.PHONY: all venv demo test test-fast bench fuzz-long soak lock clean
 
 all: test
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-$(VENV)/.deps-stamp: requirements.txt | $(BIN)/python
-	$(BIN)/python -m pip install --quiet --upgrade 'pip>=24'
-	$(BIN)/python -m pip install --quiet -r requirements.txt
+$(VENV)/.deps-stamp: requirements.txt constraints.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --upgrade 'pip>=24' -c constraints.txt
+	$(BIN)/python -m pip install --quiet -r requirements.txt -c constraints.txt
 	touch $@
 
 $(VENV)/.pkg-stamp: $(VENV)/.deps-stamp $(PKG_SOURCES)
@@ -63,6 +63,16 @@ fuzz-long: venv
 
 soak: venv
 	$(BIN)/python bench/soak.py
+
+# after a change of requirements.txt: install it without the old lock, then write the new lock
+# (constraints.txt keeps its comment lines)
+lock: | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -r requirements.txt
+	{ grep '^#' constraints.txt; \
+	  $(BIN)/python -m pip freeze --all --exclude compliance_planner | LC_ALL=C sort -f; \
+	} > constraints.txt.new
+	mv constraints.txt.new constraints.txt
+	touch $(VENV)/.deps-stamp
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache
