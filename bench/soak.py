@@ -31,6 +31,13 @@ Start and end figures are the first and last ``--window`` seconds (after ``--war
 shorter than two windows compares its first and last thirds instead (``window_s`` in the
 result).
 
+The exit status is the verdict (``verdict`` in the result, each failed check named on stderr):
+1 when the node died, sent an unsafe output, or drifted: its memory grew by more than
+``--max-memory-growth`` percent over the run after the warm-up (a least-squares line through the
+samples, so one sample does not decide), or its end window's p50 or p99 latency is more than
+``--max-latency-ratio`` times its start window's (ratios within the run: the machine's speed
+cancels). A flood is too short for drift: only the first two checks.
+
 Usage::
 
     .venv/bin/python bench/soak.py --duration 600 --rate 1000     # the 10 min soak
@@ -94,6 +101,65 @@ def percentiles(values) -> dict:
             'max_us': round(float(a.max()), 1)}
 
 
+def drift(memory, warmup: float, latency: dict) -> dict:
+    """
+    Return the drift figures of a run: memory growth over it and the end/start latency ratios.
+
+    :param memory: (t_s, rss_kib) samples; those before ``warmup`` are left out.
+    :param warmup: the warm-up, s.
+    :param latency: the result's ``latency_input_to_output`` (``start``, ``end`` percentiles).
+    """
+    samples = np.array([(t, m) for t, m in memory if t >= warmup and m > 0], dtype=float)
+    growth = slope = None
+    if samples.shape[0] >= 2 and np.ptp(samples[:, 0]) > 0:
+        slope, intercept = np.polyfit(samples[:, 0], samples[:, 1], 1)
+        t0, t1 = samples[0, 0], samples[-1, 0]
+        start = slope * t0 + intercept
+        growth = 100.0 * slope * (t1 - t0) / start
+        slope *= 60.0
+    out = {'memory_growth_pct': None if growth is None else round(float(growth), 3),
+           'memory_slope_kib_per_min': None if slope is None else round(float(slope), 2)}
+    for q in ('p50', 'p99'):
+        a, b = latency['start'].get(f'{q}_us'), latency['end'].get(f'{q}_us')
+        out[f'latency_{q}_end_over_start'] = round(b / a, 3) if a and b is not None else None
+    return out
+
+
+def verdict(result: dict, max_memory_growth: float | None,
+            max_latency_ratio: float | None) -> dict:
+    """
+    Return the run's verdict: the checks that failed (each with its reason) and ``passed``.
+
+    :param result: the run's result (``node_alive_at_end``, ``unsafe_outputs``, ``drift``).
+    :param max_memory_growth: the memory check's limit, percent; None for no drift checks.
+    :param max_latency_ratio: the latency checks' limit (end window / start window).
+    """
+    failed = []
+    if not result['node_alive_at_end']:
+        failed.append('the node was not running at the end')
+    if result['unsafe_outputs']:
+        failed.append(f'{len(result["unsafe_outputs"])} unsafe outputs (first: '
+                      f'{result["unsafe_outputs"][0]})')
+    d = result['drift']
+    if max_memory_growth is not None:
+        g = d['memory_growth_pct']
+        if g is None:
+            failed.append('memory growth: too few memory samples after the warm-up')
+        elif g > max_memory_growth:
+            failed.append(f'memory grew {g:.3g} % over the run (limit {max_memory_growth:g} %)')
+    if max_latency_ratio is not None:
+        for q in ('p50', 'p99'):
+            r = d[f'latency_{q}_end_over_start']
+            if r is None:
+                failed.append(f'latency {q}: no latency in the start or the end window')
+            elif r > max_latency_ratio:
+                failed.append(f'latency {q} of the end window is {r:.3g}x that of the start '
+                              f'window (limit {max_latency_ratio:g}x)')
+    return {'failed': failed, 'passed': not failed,
+            'limits': {'max_memory_growth_pct': max_memory_growth,
+                       'max_latency_ratio': max_latency_ratio}}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--duration', type=float, default=600.0)
@@ -103,6 +169,11 @@ def main(argv=None) -> int:
     parser.add_argument('--window', type=float, default=60.0)
     parser.add_argument('--sample', type=float, default=5.0)
     parser.add_argument('--flood', action='store_true', help='10 kHz for 10 s')
+    parser.add_argument('--max-memory-growth', type=float, default=2.0,
+                        help='percent over the run after the warm-up (default 2)')
+    parser.add_argument('--max-latency-ratio', type=float, default=2.0,
+                        help='limit of p50 and p99 of the end window over the start window '
+                             '(default 2)')
     parser.add_argument('--name', default=None)
     parser.add_argument('--out', default=str(ROOT / 'bench' / 'results' / 'soak.json'))
     args = parser.parse_args(argv)
@@ -254,6 +325,10 @@ def main(argv=None) -> int:
                                     'all': percentiles([d for _, d in lat]),
                                     'window_s': round(window, 1)},
     }
+    result['drift'] = drift(memory, args.warmup, result['latency_input_to_output'])
+    judged = not args.flood
+    result['verdict'] = verdict(result, args.max_memory_growth if judged else None,
+                                args.max_latency_ratio if judged else None)
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {}
     data[name] = result
@@ -262,7 +337,9 @@ def main(argv=None) -> int:
     summary = {k: v for k, v in result.items() if k not in ('memory_kib',)}
     summary['memory_kib'] = {k: v for k, v in result['memory_kib'].items() if k != 'samples'}
     print(json.dumps(summary, indent=2))
-    return 0 if alive and not unsafe else 1
+    for reason in result['verdict']['failed']:
+        print(f'soak: FAILED: {reason}', file=sys.stderr)
+    return 0 if result['verdict']['passed'] else 1
 
 
 if __name__ == '__main__':
