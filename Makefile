@@ -25,7 +25,8 @@ export ROS_DOMAIN_ID
 
 .PHONY: all venv demo test test-fast bench fuzz-long soak lock clean
 
-all: test
+# plain make: the set-up alone (.venv, the package reinstalled when a source changed)
+all: venv
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -43,7 +44,7 @@ $(VENV)/.pkg-stamp: $(VENV)/.deps-stamp $(PKG_SOURCES)
 venv: $(VENV)/.pkg-stamp
 
 demo: venv
-	$(BIN)/python -m compliance_planner.demo
+	$(BIN)/python -m compliance_planner.demo --domain-id $(ROS_DOMAIN_ID)
 
 test: venv
 	$(BIN)/python -m pytest -q

@@ -118,27 +118,33 @@ def _fmt(v) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo; return the exit code."""
+    config = Path(args.config)
+    from compliance_planner.errors import CompliancePlannerError
+    from compliance_planner.parameters import build_core, read_parameter_file
+    try:  # the same planning code, for the comparison; a bad file stops before the node starts
+        core, hand, _ = build_core(read_parameter_file(config))
+    except CompliancePlannerError as exc:
+        print(f'compliance_planner demo: error: {exc}', file=sys.stderr)
+        return 2
     env = loopback_env(args.domain_id)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
                                            'FASTDDS_DEFAULT_PROFILES_FILE',
                                            'FASTRTPS_DEFAULT_PROFILES_FILE',
                                            'RMW_IMPLEMENTATION')})
-    config = Path(args.config)
     print(f'compliance_planner demo: config {config}, ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, '
           'DDS on loopback + shared memory', flush=True)
     in_repo = (ROOT / 'compliance_planner').is_dir()
     child = subprocess.Popen(node_command(config), env=env, cwd=str(ROOT) if in_repo else None)
     try:
-        return _drive(args, config, child)
+        return _drive(args, core, hand, child)
     finally:
         stop_process(child, timeout=5.0)
 
 
-def _drive(args, config: Path, child: subprocess.Popen) -> int:
+def _drive(args, core, hand, child: subprocess.Popen) -> int:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    from compliance_planner.parameters import build_core, read_parameter_file
     from compliance_planner.node_logic import ERROR, WARN
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Pose as PoseMsg, PoseArray
@@ -146,8 +152,6 @@ def _drive(args, config: Path, child: subprocess.Popen) -> int:
     from std_msgs.msg import Float64MultiArray
     import compliance_planner.conversions as conv
 
-    values = read_parameter_file(config)
-    core, hand, _ = build_core(values)  # the same planning code, for the comparison
     grasp = scenario_grasp(hand)
     fingers = grasp['fingers']
     center = core.config.default_center
@@ -296,7 +300,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--config', default=str(default_config()),
                         help='parameter file (default: config/allegro_right.yaml)')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help="ROS_DOMAIN_ID (default: the environment's, else from the pid)")
+                        help='ROS_DOMAIN_ID (default: one of its own from the pid, whatever '
+                        "the environment exports: the demo does not join a hand stack's "
+                        "domain; make demo passes the Makefile's)")
     parser.add_argument('--phase-seconds', type=float, default=2.0,
                         help='duration of each of the three phases, s')
     parser.add_argument('--startup-timeout', type=float, default=15.0,

@@ -194,3 +194,12 @@ def test_make_gives_the_demo_and_tests_a_domain_of_their_own():
                     if line.startswith('ROS_DOMAIN_ID :='))
     assert domain(ROS_DOMAIN_ID='0') != '0'
     assert domain('ROS_DOMAIN_ID=42', ROS_DOMAIN_ID='0') == '42'
+
+    def commands(*args):
+        return subprocess.run([make, '-n', '-C', str(root), *args], capture_output=True,
+                              text=True, timeout=60, env={**os.environ, 'ROS_DOMAIN_ID': '0'}
+                              ).stdout
+    # the demo is given the Makefile's domain (it picks its own from the pid otherwise)
+    assert 'compliance_planner.demo --domain-id 42' in commands('demo', 'ROS_DOMAIN_ID=42')
+    # plain make is the set-up, not the tests
+    assert 'pytest' not in commands() and 'pytest' in commands('test')
