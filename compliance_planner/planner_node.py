@@ -45,6 +45,7 @@ from compliance_planner.parameters import (
     build_core, core_config, cross_check, descriptor_fields, NODE_NAME, parameter_specs,
     ParameterSpec, timer_period_s, unknown_parameters_warning, validate_value, with_defaults,
 )
+from compliance_planner.yaml_file import read_yaml, YamlFileError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 import numpy as np
@@ -668,7 +669,12 @@ def spin(executor, context=None, *, period: float = 0.1) -> None:
 
 
 def _params_file_problem(argv: Sequence[str]) -> str | None:
-    """Return why a ``--params-file`` of the command line cannot be read, or None."""
+    """
+    Return why a ``--params-file`` of the command line cannot be read, or None.
+
+    The file is read as the project's other YAML files are: rcl's own parser keeps the last of
+    a repeated key without a word, and quotes its C parser in a traceback for invalid YAML.
+    """
     for flag, path in zip(argv, list(argv[1:]) + [None]):
         if flag == '--params-file':
             if path is None:
@@ -677,7 +683,16 @@ def _params_file_problem(argv: Sequence[str]) -> str | None:
                 return f'cannot read the parameter file {path}: no such file'
             if not os.access(path, os.R_OK):
                 return f'cannot read the parameter file {path}: permission denied'
+            try:
+                read_yaml(path, what='the parameter file')
+            except YamlFileError as exc:
+                return f'parameter file {path}: {exc.reason}'
     return None
+
+
+def _stray_arguments(argv: Sequence[str]) -> list[str]:
+    """Return the arguments that are not ROS arguments (after argv[0]), help flags aside."""
+    return [a for a in remove_ros_args(list(argv))[1:] if a not in ('-h', '--help')]
 
 
 def main(args: list[str] | None = None) -> int:
@@ -698,6 +713,12 @@ def main(args: list[str] | None = None) -> int:
     if any(a in ('-h', '--help') for a in remove_ros_args(list(argv))[1:]):
         print(f'usage: {USAGE}\n\n{HELP}')
         return 0
+    stray = _stray_arguments(argv)
+    if stray:  # rclpy would ignore them, and a --params-file before --ros-args with them
+        print(f'compliance_planner_node: unrecognized arguments: {" ".join(stray)} (ROS '
+              f'arguments, --params-file and -p among them, go after --ros-args); usage: '
+              f'{USAGE}', file=sys.stderr)
+        return 1
     rclpy.init(args=args)
     node = None
     code = 0
@@ -714,6 +735,11 @@ def main(args: list[str] | None = None) -> int:
     except ParameterException as exc:  # a -p or file value rclpy rejects at declaration
         print(f'compliance_planner_node: invalid parameter: {exc}', file=sys.stderr)
         code = 1
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C during start-up: rclpy's signal handler shut the context down under the
+        # constructor, whose next rcl call fails (RCLError: the context is invalid)
     finally:
         if node is not None:
             node.destroy_node()
