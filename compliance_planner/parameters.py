@@ -427,12 +427,17 @@ def descriptor_fields(spec: ParameterSpec) -> dict[str, Any]:
 
 def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
     """
-    Read a ``ros__parameters`` file into flat dotted names (``/**`` is accepted too).
+    Read a ``ros__parameters`` file into flat dotted names.
+
+    The node's keys are ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, read in that
+    order (a later one's values win); without any of them, the one key of a namespaced node,
+    ``/<namespace>/<node>``, as a node started in that namespace reads it.
 
     :param path: the YAML file.
     :param node_name: the node key.
     :return: name -> value.
-    :raises InputError: when the file cannot be read or is not YAML.
+    :raises InputError: when the file cannot be read, is not YAML, has no key for the node
+        (naming the keys it has) or has one without a ``ros__parameters`` mapping.
     """
     try:
         data = read_yaml(path, what='the parameter file') or {}
@@ -440,14 +445,30 @@ def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict
         raise InputError(str(path), exc.reason) from None
     if not isinstance(data, Mapping):
         raise InputError(str(path), 'a parameter file must be a mapping')
+    keys = [k for k in ('/**', '/**/' + node_name, node_name, '/' + node_name) if k in data]
+    if not keys:
+        keys = [k for k in data if isinstance(k, str) and k.startswith('/')
+                and k.rsplit('/', 1)[-1] == node_name]
+        if len(keys) > 1:
+            raise InputError(str(path), f'{len(keys)} namespaced keys for {node_name} '
+                                        f'({", ".join(map(repr, keys))}): keep one')
+    if not keys:
+        found = ', '.join(repr(k) for k in list(data)[:10]) or 'none'
+        raise InputError(str(path), f'no parameters for the node {node_name}: its top-level '
+                                    f'key must be {node_name}: or /**: with ros__parameters: '
+                                    f'under it; the file has {found}')
     out: dict[str, Any] = {}
-    for key in ('/**', node_name, '/' + node_name):
-        node = data.get(key)
-        if isinstance(node, Mapping) and isinstance(node.get('ros__parameters'), Mapping):
-            try:
-                _flatten(node['ros__parameters'], '', out)
-            except InputError as exc:
-                raise InputError(str(path), str(exc)) from None
+    for key in keys:
+        node = data[key]
+        if not (isinstance(node, Mapping) and isinstance(node.get('ros__parameters'), Mapping)):
+            under = (', '.join(repr(k) for k in list(node)[:10]) or 'nothing'
+                     if isinstance(node, Mapping) else f'a {type(node).__name__}')
+            raise InputError(str(path), f'{key!r} needs a ros__parameters: mapping under it; '
+                                        f'it has {under}')
+        try:
+            _flatten(node['ros__parameters'], '', out)
+        except InputError as exc:
+            raise InputError(str(path), str(exc)) from None
     return out
 
 

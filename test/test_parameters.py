@@ -145,6 +145,44 @@ def test_parameter_files_with_keys_that_are_not_names(tmp_path, text, expected):
     assert str(path) in str(info.value)
 
 
+@pytest.mark.parametrize('top, expected', [
+    ('compliance_planer', 'no parameters for the node compliance_planner: its top-level key '
+                          'must be compliance_planner: or /\\*\\*: .*the file has '
+                          "'compliance_planer'"),
+    ('/a/compliance_planner\n/b/compliance_planner', '2 namespaced keys for compliance_planner '
+                                                     "\\('/a/compliance_planner', "
+                                                     "'/b/compliance_planner'\\): keep one"),
+])
+def test_a_file_without_the_nodes_key_names_the_keys_it_has(tmp_path, top, expected):
+    """A misspelt node key (or two namespaces) is named, not reported as missing values."""
+    from compliance_planner.errors import InputError
+    body = CONFIG.read_text().split('\ncompliance_planner:\n', 1)[1]  # ros__parameters: ...
+    path = tmp_path / 'p.yaml'
+    path.write_text(''.join(f'{key}:\n{body}' for key in top.split('\n')))
+    with pytest.raises(InputError, match=expected) as info:
+        read_parameter_file(path)
+    assert str(path) in str(info.value)
+
+
+def test_a_node_key_without_ros__parameters_is_named(tmp_path):
+    """``ros_parameters:`` for ``ros__parameters:``: the key and what is under it."""
+    from compliance_planner.errors import InputError
+    path = tmp_path / 'p.yaml'
+    path.write_text(CONFIG.read_text().replace('ros__parameters:', 'ros_parameters:', 1))
+    with pytest.raises(InputError, match="'compliance_planner' needs a ros__parameters: "
+                                         "mapping under it; it has 'ros_parameters'"):
+        read_parameter_file(path)
+
+
+def test_a_namespaced_key_is_read_as_the_node_in_that_namespace_reads_it(tmp_path):
+    """``/hand/compliance_planner:`` alone gives the same values as the bare key."""
+    path = tmp_path / 'p.yaml'
+    text = CONFIG.read_text()
+    assert '\ncompliance_planner:\n' in text
+    path.write_text(text.replace('\ncompliance_planner:\n', '\n/hand/compliance_planner:\n'))
+    assert read_parameter_file(path) == read_parameter_file(CONFIG)
+
+
 def test_parameters_of_the_wrong_kind_are_reasons_not_exceptions():
     from compliance_planner.errors import InputError
     for fingers in (5, 'index', [1, 2], True):
