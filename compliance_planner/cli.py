@@ -33,6 +33,8 @@ EXIT_INFEASIBLE = 1
 EXIT_BAD_INPUT = 2
 #: Exit status when stdout's reader went away (``| head``), as 128 + SIGPIPE in a shell.
 EXIT_PIPE_CLOSED = 141
+#: Exit status after a Ctrl-C, as 128 + SIGINT in a shell.
+EXIT_INTERRUPTED = 130
 #: Most points ``scan --line`` evaluates (each is a plan).
 MAX_SCAN_STEPS = 100_000
 
@@ -168,9 +170,39 @@ def format_plan(result) -> str:
     return '\n'.join(lines)
 
 
+def add_hand_options(p: argparse.ArgumentParser, *, bounds: bool = False) -> None:
+    """
+    Add ``--hand`` and ``--joint-positions`` (contacts given on the fingers) to a subcommand.
+
+    :param p: the subcommand's parser.
+    :param bounds: the hand's limits also bound the springs (``plan``).
+    """
+    p.add_argument('--hand', help='hand configuration (ros__parameters YAML): contacts may be '
+                                  'given as {finger, link_offset, normal}'
+                                  + ('; its limits bound the springs' if bounds else ''))
+    p.add_argument('--joint-positions', metavar='Q_FILE',
+                   help='YAML or JSON mapping joint name to radians (with --hand)')
+
+
+def load_grasp_args(args):
+    """
+    Return (grasp, hand or None) of a subcommand with :func:`add_hand_options`.
+
+    :raises CompliancePlannerError: when only one of the two options is given.
+    """
+    if (args.hand is None) != (args.joint_positions is None):
+        raise CompliancePlannerError('--hand and --joint-positions go together')
+    if args.hand is None:
+        from compliance_planner.api import load_grasp
+        return load_grasp(args.file), None
+    from compliance_planner.gains_command import load_hand_grasp
+    g, hand, _ = load_hand_grasp(args.file, args.hand, args.joint_positions)
+    return g, hand
+
+
 def _cmd_analyze(args) -> int:
-    from compliance_planner.api import analyze, load_grasp
-    a = analyze(load_grasp(args.file))
+    from compliance_planner.api import analyze
+    a = analyze(load_grasp_args(args)[0])
     if args.json:
         print_json(a.to_dict())
     else:
@@ -192,8 +224,8 @@ def _warn_moment_imbalance(grasp, consequence: str) -> None:
 
 
 def _cmd_forward(args) -> int:
-    from compliance_planner.api import forward, load_grasp
-    g = load_grasp(args.file)
+    from compliance_planner.api import forward
+    g = load_grasp_args(args)[0]
     with np.errstate(over='ignore', invalid='ignore'):  # an overflow is said below
         r = forward(g)
     if not np.isfinite(r.stiffness).all():
@@ -242,20 +274,13 @@ def desired_not_psd_warning(grasp) -> str | None:
 
 
 def _cmd_plan(args) -> int:
-    from compliance_planner.api import load_grasp, plan
+    from compliance_planner.api import plan
     upper = None
-    if (args.hand is None) != (args.joint_positions is None):
-        print('compliance-planner: error: --hand and --joint-positions go together',
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.hand is not None:
-        # contacts may sit on the fingers; the hand's limits bound the springs
-        from compliance_planner.gains_command import load_hand_grasp, spring_bounds
-        g, hand, _ = load_hand_grasp(args.file, args.hand, args.joint_positions)
+    g, hand = load_grasp_args(args)
+    if hand is not None:  # the hand's limits bound the springs
+        from compliance_planner.gains_command import spring_bounds
         bounds = spring_bounds(g, hand)
         upper = np.array([bounds[s] for s in g.spring_names(passive=False)])
-    else:
-        g = load_grasp(args.file)
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
@@ -272,8 +297,8 @@ def _cmd_plan(args) -> int:
 
 
 def _cmd_scan(args) -> int:
-    from compliance_planner.api import load_grasp, scan_centers
-    g = load_grasp(args.file)
+    from compliance_planner.api import scan_centers
+    g = load_grasp_args(args)[0]
     dim = 2 if g.space == 'planar' else 3
     if args.line:
         if len(args.line) != 2 * dim:
@@ -322,6 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
                     f'negative, zero). Exit status: {EXIT_OK} ok, {bad}')
     p.add_argument('file', help=grasp_help)
     p.add_argument('--json', action='store_true', help=json_help)
+    add_hand_options(p)
     p.set_defaults(func=_cmd_analyze)
     p = sub.add_parser(
         'forward', help="K_o from the contacts' springs and forces",
@@ -330,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
                     f'{EXIT_OK} ok, {bad}')
     p.add_argument('file', help=grasp_help + ', every contact with its stiffness')
     p.add_argument('--json', action='store_true', help=json_help)
+    add_hand_options(p)
     p.set_defaults(func=_cmd_forward)
     p = sub.add_parser(
         'plan', help='springs for the desired stiffness',
@@ -340,11 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('file', help=grasp_help + ', with desired_stiffness')
     p.add_argument('--json', action='store_true', help=json_help)
     p.add_argument('--ranges', action='store_true', help="each element's achievable range")
-    p.add_argument('--hand', help='hand configuration (ros__parameters YAML): contacts may be '
-                                  'given as {finger, link_offset, normal}; its limits bound '
-                                  'the springs')
-    p.add_argument('--joint-positions', metavar='Q_FILE',
-                   help='YAML or JSON mapping joint name to radians (with --hand)')
+    add_hand_options(p, bounds=True)
     p.set_defaults(func=_cmd_plan)
     p = sub.add_parser(
         'scan', help='which compliance centres make the desired K_o plannable',
@@ -359,6 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help='candidate positions, 3 values each (planar 2)')
     p.add_argument('--steps', type=int, default=11, help='points along --line')
     p.add_argument('--json', action='store_true', help=json_help)
+    add_hand_options(p)
     p.set_defaults(func=_cmd_scan)
     _add_extensions(sub)
     return parser
@@ -386,6 +410,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CompliancePlannerError as exc:
         print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # Ctrl-C: the command stops, without a traceback
+        print('compliance-planner: interrupted', file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # e.g. `| head`: the reader is gone, nothing to report to it
         # Python would complain again when it flushes stdout at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -42,7 +42,7 @@ import struct
 import textwrap
 from typing import Mapping
 
-from compliance_planner.cli import EXIT_OK
+from compliance_planner.cli import add_hand_options, EXIT_OK, load_grasp_args
 from compliance_planner.errors import InputError
 from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.planning import (
@@ -893,9 +893,8 @@ def write_report(grasp: Grasp, path: str | Path, *, dpi: int = DEFAULT_DPI,
 
 def _cmd_report(args) -> int:
     """Run ``compliance-planner report``."""
-    from compliance_planner.grasp_file import load_grasp
     out = Path(args.out)
-    grasp = load_grasp(args.file)
+    grasp = load_grasp_args(args)[0]
     width, height = write_report(grasp, out, dpi=args.dpi, palette=args.palette)
     print(f'wrote {out} ({width} x {height} px)')
     return EXIT_OK
@@ -920,4 +919,5 @@ def add_parser(subparsers) -> None:
                         f'{int(FIGSIZE[1] * DEFAULT_DPI)} px)')
     p.add_argument('--palette', action='store_true',
                    help='256-colour PNG, about 3 times smaller (used for the README images)')
+    add_hand_options(p)
     p.set_defaults(func=_cmd_report)

@@ -183,3 +183,46 @@ def test_cli_plan_with_a_hand(tmp_path, capsys, hand):
     assert main(['plan', str(grasp_file)]) == EXIT_BAD_INPUT
     assert 'need a hand model' in capsys.readouterr().err
     assert main(['plan', str(grasp_file), '--hand', HAND]) == EXIT_BAD_INPUT
+
+
+def test_every_grasp_subcommand_takes_a_hand(tmp_path, capsys, hand):
+    """analyze, forward, scan and report read finger contacts as plan does: same as poses."""
+    q_file = tmp_path / 'q.json'
+    q_file.write_text(json.dumps(hand.q_by_name))
+    on_finger, as_poses = on_finger_file(), on_finger_file()
+    as_poses['contacts'] = []
+    for c in on_finger['contacts']:
+        c['stiffness'] = [200.0, 300.0, 500.0]  # for forward
+        p, R = independent_pose(hand, c['finger'])
+        as_poses['contacts'].append({'name': c['finger'], 'position': p.tolist(),
+                                     'orientation': rotation_to_quaternion(R).tolist(),
+                                     'stiffness': c['stiffness']})
+    finger_file, pose_file = tmp_path / 'finger.yaml', tmp_path / 'poses.yaml'
+    finger_file.write_text(yaml.safe_dump(on_finger))
+    pose_file.write_text(yaml.safe_dump(as_poses))
+    with_hand = ['--hand', HAND, '--joint-positions', str(q_file)]
+
+    def run(*args):
+        rc = main(list(args))
+        return rc, capsys.readouterr()
+    for extra in (['analyze', '--json'], ['forward', '--json'],
+                  ['scan', '--json', '--point', '0.04', '0.0', '0.09', '0.05', '0.0', '0.08']):
+        rc, got = run(extra[0], str(finger_file), *extra[1:], *with_hand)
+        rc_poses, want = run(extra[0], str(pose_file), *extra[1:])
+        assert rc == rc_poses, got.err
+        a, b = json.loads(got.out), json.loads(want.out)
+        assert a.keys() == b.keys()
+        for key in a:
+            if isinstance(a[key], list) and a[key] and isinstance(a[key][0], list):
+                assert_allclose(a[key], b[key], rtol=1e-6, atol=1e-6, err_msg=key)
+        if extra[0] == 'scan':
+            assert [c['feasible'] for c in a['candidates']] == [
+                c['feasible'] for c in b['candidates']]
+        # without the hand the same file is bad input, naming the options
+        rc, got = run(extra[0], str(finger_file), *extra[1:])
+        assert rc == EXIT_BAD_INPUT and '--hand and --joint-positions' in got.err
+        rc, got = run(extra[0], str(finger_file), *extra[1:], '--hand', HAND)
+        assert rc == EXIT_BAD_INPUT and 'go together' in got.err
+    png = tmp_path / 'r.png'
+    rc, got = run('report', str(finger_file), '--out', str(png), *with_hand)
+    assert rc == 0 and png.stat().st_size > 0, got.err
