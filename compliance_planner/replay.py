@@ -1000,7 +1000,7 @@ def _cmd_replay(args) -> int:
     except bag_io.BagError as exc:
         print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    problem = _out_problem(args, files)
+    problem = _out_problem(args, files) or _live_only_problem(args)
     if problem:  # before the replay, not after it
         print(f'compliance-planner: error: {problem}', file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -1019,8 +1019,9 @@ def _cmd_replay(args) -> int:
             return EXIT_BAD_INPUT
         from compliance_planner.replay_live import LiveReplayError
         try:
-            summary = replay_live(source, args.out, params_file=args.params, rate=args.rate,
-                                  node_name=args.node_name, timeout=args.timeout,
+            summary = replay_live(source, args.out, params_file=args.params,
+                                  rate=args.rate or 'fast', node_name=args.node_name,
+                                  timeout=10.0 if args.timeout is None else args.timeout,
                                   start_node=args.start_node, node_args=args.node_arg,
                                   clock=args.clock)
         except (LiveReplayError, ValueError) as exc:
@@ -1049,8 +1050,31 @@ def _cmd_replay(args) -> int:
                   'coalescing are not repeated by a replay on the bag clock; such outputs '
                   'compare message by message when recorded on the bag clock (replay --live '
                   '--clock, or the offline replay itself)', file=sys.stderr)
+        if args.live and not args.clock:
+            print('compliance-planner: the node ran on its wall clock (no --clock), so its '
+                  "ramps, staleness and timers are not the recording's; --live --clock "
+                  '--start-node runs it on the bag clock, where its outputs reproduce the '
+                  'recorded ones message by message', file=sys.stderr)
         return EXIT_INFEASIBLE
     return EXIT_OK
+
+
+def _live_only_problem(args) -> str | None:
+    """Return why live-only options are given to an offline replay, or None."""
+    if args.live:
+        if args.node_arg and not args.start_node:
+            return '--node-arg goes with --start-node (the node it starts)'
+        return None
+    given = [flag for flag, value in (('--rate', args.rate is not None),
+                                      ('--clock', args.clock),
+                                      ('--start-node', args.start_node),
+                                      ('--node-arg', bool(args.node_arg)),
+                                      ('--timeout', args.timeout is not None)) if value]
+    if not given:
+        return None
+    return (f'{", ".join(given)} go{"es" if len(given) == 1 else ""} with --live (a replay '
+            'through a node over DDS); without --live the replay is offline, through the '
+            "node's planning code in this process")
 
 
 #: ``compliance-planner replay --help``: plain text (the module docstring is Sphinx markup).
@@ -1082,7 +1106,7 @@ def add_parser(subparsers) -> None:
                         'config/allegro_right.yaml)')
     p.add_argument('--live', action='store_true',
                    help='publish the inputs to a running node over loopback DDS instead')
-    p.add_argument('--rate', choices=('fast', 'recorded'), default='fast',
+    p.add_argument('--rate', choices=('fast', 'recorded'), default=None,
                    help='with --live: fast = lockstep, each input once the node has handled '
                         'the previous one (default); recorded = at the recorded timing')
     p.add_argument('--clock', action='store_true',
@@ -1095,8 +1119,9 @@ def add_parser(subparsers) -> None:
     p.add_argument('--node-arg', action='append', default=[], metavar='ARG',
                    help='with --start-node: one more argument after --ros-args (repeat), e.g. '
                         '--node-arg=-p --node-arg=planner.max_stiffness_rate:=0.0')
-    p.add_argument('--timeout', type=float, default=10.0,
-                   help='with --live: seconds to wait for the node, and for each reply')
+    p.add_argument('--timeout', type=float, default=None,
+                   help='with --live: seconds to wait for the node, and for each reply '
+                        '(default 10)')
     p.add_argument('--node-name', default=bag_io.NODE_NAME,
                    help='name of the node (its private topics are /<name>/...)')
     p.add_argument('--tolerance', type=float, default=1e-9,

@@ -285,6 +285,24 @@ def test_replay_bad_inputs_exit_2(tmp_path, capsys, monkeypatch):
                  str(tmp_path / 'out.mcap')]) == EXIT_OK
 
 
+@pytest.mark.parametrize('extra, named', [
+    (['--clock'], '--clock goes with --live'),
+    (['--start-node', '--rate', 'recorded'], '--rate, --start-node go with --live'),
+    (['--timeout', '0'], '--timeout goes with --live'),
+    (['--node-arg=-p', '--node-arg=planner.spring_max:=1.0'], '--node-arg goes with --live'),
+    (['--live', '--node-arg=-p'], '--node-arg goes with --start-node'),
+])
+def test_live_only_options_without_live_are_bad_input(tmp_path, capsys, extra, named):
+    """An offline replay given --clock, --start-node, ...: exit 2 before replaying anything."""
+    from compliance_planner.cli import EXIT_BAD_INPUT, main
+    out = tmp_path / 'out.mcap'
+    assert main(['replay', str(DATA / 'nan_message.mcap'), '--out', str(out),
+                 *extra]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith(f'compliance-planner: error: {named}'), err
+    assert not out.exists()
+
+
 def _params():
     from compliance_planner.parameters import (
         parameter_specs, read_parameter_file, with_defaults,
