@@ -16,7 +16,7 @@
 The console script in its own process, with the parameter file, driven by a test node.
 
 Runs ``compliance_planner_node`` when it is installed in the venv, else its entry point
-(``compliance_planner.planner_node:main``, read from setup.py) with the same python, and checks
+(read from setup.py) with the same python, and checks
 that the outputs equal the planning core's for the same inputs.
 """
 
@@ -294,6 +294,47 @@ def test_help_and_missing_parameter_file(ros_domain_id):
             in crossed.stderr), crossed.stderr
 
 
+def test_arguments_outside_ros_args_and_repeated_keys_are_refused(ros_domain_id, tmp_path):
+    """A --params-file before --ros-args, a stray argument, a repeated key: a clear error."""
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    command = node_command()[:-3]  # without --ros-args --params-file CONFIG
+    for stray in (['--params-file', str(CONFIG)], ['--foo', *node_command()[-3:]]):
+        run = subprocess.run([*command, *stray], env=env, cwd=str(ROOT), capture_output=True,
+                             text=True, timeout=60)
+        assert run.returncode == 1, run.stderr
+        assert 'Traceback' not in run.stderr + run.stdout, run.stderr
+        assert f'unrecognized arguments: {stray[0]}' in run.stderr, run.stderr
+        assert 'go after --ros-args' in run.stderr
+    # rcl's parser would keep the second base_frame silently
+    text = CONFIG.read_text()
+    line = next(x for x in text.splitlines() if x.strip().startswith('base_frame:'))
+    twice = tmp_path / 'twice.yaml'
+    twice.write_text(text.replace(line + '\n', line + '\n' + line + '\n', 1))
+    run = subprocess.run([*command, '--ros-args', '--params-file', str(twice)], env=env,
+                         cwd=str(ROOT), capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1, run.stderr
+    assert f'parameter file {twice}: ' in run.stderr and "duplicate key 'base_frame'" in (
+        run.stderr), run.stderr
+
+
+@pytest.mark.parametrize('delay', [0.05, 0.3, 0.8, 1.5])
+def test_ctrl_c_during_start_up_ends_quietly(ros_domain_id, delay):
+    """SIGINT while the node imports, initializes or builds: exit 0 without a traceback."""
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    proc = subprocess.Popen(node_command(), env=env, cwd=str(ROOT), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=60)[0]
+    finally:
+        stop_process(proc)
+    assert 'Traceback' not in out and 'Error' not in out, out
+    assert proc.returncode == 0, out
+
+
 def test_misspelt_parameter_is_warned_about_at_start(ros_domain_id):
     """A misspelt name is ignored by rclpy (undeclared): the node warns about it."""
     env = ros_env(ros_domain_id)
@@ -318,3 +359,19 @@ def test_misspelt_parameter_is_warned_about_at_start(ros_domain_id):
     assert ('[WARN]' in text and 'unknown parameters, ignored (their defaults are used): '
             "'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)"
             in text), text
+
+
+def test_demo_with_a_bad_config_stops_before_starting_the_node(tmp_path, monkeypatch, capsys):
+    """``demo --config`` of a missing or invalid file: a one-line error, exit 2, no node."""
+    from compliance_planner import demo
+
+    def no_node(*args, **kwargs):
+        raise AssertionError('the demo started the node')
+    monkeypatch.setattr(demo.subprocess, 'Popen', no_node)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('compliance_planner:\n  ros__parameters:\n    hand:\n      fingers: [index]\n')
+    for config in (tmp_path / 'nope.yaml', bad):
+        assert demo.main(['--config', str(config), '--domain-id', '9']) == 2
+        err = capsys.readouterr().err
+        assert err.startswith('compliance_planner demo: error: ') and err.count('\n') == 1, err
+        assert str(config) in err or 'parameter' in err, err
