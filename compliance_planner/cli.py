@@ -276,11 +276,13 @@ def desired_not_psd_warning(grasp) -> str | None:
 def _cmd_plan(args) -> int:
     from compliance_planner.api import plan
     upper = None
+    rigid = {}
     g, hand = load_grasp_args(args)
     if hand is not None:  # the hand's limits bound the springs
-        from compliance_planner.gains_command import spring_bounds
+        from compliance_planner.gains_command import rigid_fingers, spring_bounds
         bounds = spring_bounds(g, hand)
         upper = np.array([bounds[s] for s in g.spring_names(passive=False)])
+        rigid = rigid_fingers(g, hand)
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
@@ -288,12 +290,21 @@ def _cmd_plan(args) -> int:
                               'its symmetric part')
     r = plan(g, ranges=args.ranges, upper=upper)
     if args.json:
-        print_json(r.to_dict())
+        out = r.to_dict()
+        if hand is not None:  # what the hand's fingers can be: rigid where they cannot move
+            out['realizable'] = not rigid
+            out['rigid_directions'] = {f: d.tolist() for f, d in rigid.items()}
+        print_json(out)
     else:
         print(format_sign_table(r.analysis))
         print()
         print(format_plan(r))
-    return EXIT_OK if r.feasible else EXIT_INFEASIBLE
+    if rigid:
+        from compliance_planner.gains_command import rigid_message
+        for f, dirs in rigid.items():
+            n = len(hand.finger(f).joints)
+            print(f'compliance-planner: {rigid_message(f, dirs, n)}', file=sys.stderr)
+    return EXIT_OK if r.feasible and not rigid else EXIT_INFEASIBLE
 
 
 def _cmd_scan(args) -> int:

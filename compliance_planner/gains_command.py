@@ -35,7 +35,7 @@ from compliance_planner.errors import InputError, KinematicsModelError
 from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.joint_gains import (
     finger_gains, FingerGains, fingertip_stiffness_base, force_stiffness, null_space_basis,
-    spring_directions, spring_upper_bounds,
+    rigid_directions, spring_directions, spring_upper_bounds,
 )
 from compliance_planner.planning import plan_grasp, PlanResult
 from compliance_planner.spatial import FloatArray
@@ -46,7 +46,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from compliance_planner.finger_kinematics import HandModel
 
 __all__ = ['add_parser', 'compute_hand_gains', 'HandGains', 'load_joint_positions',
-           'spring_bounds']
+           'rigid_fingers', 'rigid_message', 'spring_bounds', 'spring_torque']
 
 #: Relative slack when checking that a gain is within its limit.
 LIMIT_RTOL = 1e-9
@@ -60,7 +60,15 @@ class HandGains:
     :ivar fingers: finger in contact -> its :class:`~compliance_planner.joint_gains.FingerGains`.
     :ivar free_fingers: finger without contact -> its diagonal gains (free_space_joint_stiffness).
     :ivar spring_upper_bounds: planned-or-fixed spring name -> upper bound from the limits, N/m.
-    :ivar within_limits: finger -> True when diag(K_theta) <= joint_stiffness_max.
+    :ivar within_limits: finger -> True when within both limits below.
+    :ivar within_stiffness_limits: finger -> True when diag(K_theta) <= joint_stiffness_max.
+    :ivar within_torque_limits: finger -> True when the springs' joint torques stay within
+        joint_torque_max for every fingertip deflection of at most ``limits.max_deflection``
+        along each spring (the bound rule's box; a plan keeps it by its bounds, fixed springs
+        need not).
+    :ivar rigid_directions: finger -> :func:`~compliance_planner.joint_gains.rigid_directions`
+        (rows, base frame): where the finger cannot move at all and its contact pushes, so the
+        grasp is stiffer than planned.
     :ivar plan: the plan when the grasp had a desired stiffness, else None.
     """
 
@@ -68,7 +76,15 @@ class HandGains:
     free_fingers: Mapping[str, Mapping[str, object]]
     spring_upper_bounds: Mapping[str, float]
     within_limits: Mapping[str, bool]
+    within_stiffness_limits: Mapping[str, bool]
+    within_torque_limits: Mapping[str, bool]
+    rigid_directions: Mapping[str, FloatArray]
     plan: PlanResult | None = None
+
+    @property
+    def realizable(self) -> bool:
+        """Return True when no finger is rigid along a direction its contact pushes."""
+        return not any(r.shape[0] for r in self.rigid_directions.values())
 
     def to_dict(self) -> dict:
         """Return the JSON fields of ``compliance-planner gains`` (plan fields at top level)."""
@@ -77,11 +93,15 @@ class HandGains:
         for name, g in self.fingers.items():
             entry = g.to_dict()
             entry['within_limits'] = self.within_limits[name]
+            entry['within_stiffness_limits'] = self.within_stiffness_limits[name]
+            entry['within_torque_limits'] = self.within_torque_limits[name]
+            entry['rigid_directions'] = self.rigid_directions[name].tolist()
             entry['spring_upper_bounds'] = {
                 k.split('.', 1)[1]: v for k, v in self.spring_upper_bounds.items()
                 if k.split('.', 1)[0] == name}
             fingers[name] = entry
         out['fingers'] = fingers
+        out['realizable'] = self.realizable
         out['free_fingers'] = {k: dict(v) for k, v in self.free_fingers.items()}
         out['springs_source'] = 'plan' if self.plan is not None else 'contacts'
         return out
@@ -174,7 +194,9 @@ def compute_hand_gains(grasp: Grasp, hand: 'HandModel', q: FloatArray) -> HandGa
         plan = plan_grasp(grasp, upper=upper)
     cfg = hand.config
     fingers: dict[str, FingerGains] = {}
-    within: dict[str, bool] = {}
+    stiffness_ok: dict[str, bool] = {}
+    torque_ok: dict[str, bool] = {}
+    rigid: dict[str, FloatArray] = {}
     for i, (c, ck) in enumerate(zip(grasp.contacts, kin)):
         if c.stiffness is not None:
             k = np.asarray(c.stiffness, dtype=float)
@@ -191,8 +213,12 @@ def compute_hand_gains(grasp: Grasp, hand: 'HandModel', q: FloatArray) -> HandGa
             joint_stiffness_max=finger.joint_stiffness_max,
             singular_value_min=cfg.singular_value_min)
         fingers[c.name] = g
-        within[c.name] = bool(np.all(np.diag(g.joint_stiffness)
-                                     <= finger.joint_stiffness_max * (1.0 + LIMIT_RTOL)))
+        stiffness_ok[c.name] = bool(np.all(np.diag(g.joint_stiffness)
+                                           <= finger.joint_stiffness_max * (1.0 + LIMIT_RTOL)))
+        torque_ok[c.name] = bool(np.all(
+            spring_torque(ck, k, cfg.max_deflection)
+            <= np.asarray(hand.joint_torque_max(c.name), dtype=float) * (1.0 + LIMIT_RTOL)))
+        rigid[c.name] = rigid_directions(ck.J, ck.D)
     free = {}
     for name in hand.finger_names:
         if name not in fingers:
@@ -202,7 +228,58 @@ def compute_hand_gains(grasp: Grasp, hand: 'HandModel', q: FloatArray) -> HandGa
                 'joint_stiffness_diagonal': [cfg.free_space_joint_stiffness] * len(f.joints)})
     return HandGains(fingers=MappingProxyType(fingers), free_fingers=MappingProxyType(free),
                      spring_upper_bounds=MappingProxyType(bounds),
-                     within_limits=MappingProxyType(within), plan=plan)
+                     within_limits=MappingProxyType({f: stiffness_ok[f] and torque_ok[f]
+                                                     for f in fingers}),
+                     within_stiffness_limits=MappingProxyType(stiffness_ok),
+                     within_torque_limits=MappingProxyType(torque_ok),
+                     rigid_directions=MappingProxyType(rigid), plan=plan)
+
+
+def spring_torque(ck: _ContactKinematics, springs: FloatArray, max_deflection: float
+                  ) -> FloatArray:
+    """
+    Return each joint's largest torque from a contact's springs and force, N*m.
+
+    Over fingertip deflections of at most ``max_deflection`` along each spring direction (the
+    box of the bound rule, docs/hands.md): ``sum_a k_a |j_a| delta + |J^T f|`` with
+    ``j_a = J^T d_a``; springs within the rule's bounds keep it within joint_torque_max.
+
+    :param ck: the contact's kinematics.
+    :param springs: its spring stiffnesses along ``ck.axes``, N/m (a ``tz`` entry is left out).
+    :param max_deflection: delta, m.
+    """
+    k = np.array([v for a, v in zip(ck.axes, np.asarray(springs, dtype=float)) if a != 'tz'])
+    j = ck.J.T @ ck.D  # (n, m): joint torques per newton along each spring
+    tau = np.abs(j) @ k * float(max_deflection)
+    if ck.force_base is not None:
+        tau = tau + np.abs(ck.J.T @ ck.force_base)
+    return tau
+
+
+def rigid_fingers(grasp: Grasp, hand: 'HandModel') -> dict[str, FloatArray]:
+    """
+    Return finger -> the directions it is rigid along and its contact pushes, when any.
+
+    :func:`~compliance_planner.joint_gains.rigid_directions` of every contact (the hand
+    updated to the grasp's joint positions); fingers without such directions are left out.
+    """
+    out = {}
+    for ck in _contact_kinematics(grasp, hand):
+        dirs = rigid_directions(ck.J, ck.D)
+        if dirs.shape[0]:
+            out[ck.name] = dirs
+    return out
+
+
+def rigid_message(finger: str, directions: FloatArray, n_joints: int) -> str:
+    """Return the sentence that says a finger is rigid along directions its contact pushes."""
+    dirs = '; '.join('[' + ', '.join(f'{v:.3f}' for v in u) + ']' for u in directions)
+    why = (f'it has {n_joints} joint{"s" if n_joints != 1 else ""}' if n_joints < 3
+           else 'its Jacobian is singular here')
+    return (f'{finger} cannot move its contact point along {dirs} (base frame) at all ({why}), '
+            'so it is rigid there whatever its gains: the grasp is stiffer than planned along '
+            'it, and the plan is not realizable by this hand (a contact that transmits no '
+            'force along it, e.g. frictionless, or another posture)')
 
 
 def load_joint_positions(path: str | Path) -> dict[str, float]:
@@ -239,10 +316,15 @@ def _format_gains(result: HandGains) -> str:
         if g.redundant:
             flags.append(f'redundant (null space {g.null_space_dimension}, '
                          f'{g.null_space_stiffness:g} N*m/rad)')
-        if g.near_singular:
-            flags.append('near singular')
-        if not result.within_limits[name]:
+        if result.rigid_directions[name].shape[0]:
+            flags.append('rigid along a direction its contact pushes (not realizable)')
+        elif g.near_singular:
+            flags.append('near singular' if len(g.joints) >= 3 and np.all(g.singular_values > 0)
+                         else f'moves in {int(np.sum(g.singular_values > 0))} directions only')
+        if not result.within_stiffness_limits[name]:
             flags.append('exceeds joint stiffness limits')
+        if not result.within_torque_limits[name]:
+            flags.append('exceeds joint torque limits')
         lines.append(f'{name}: ' + (', '.join(flags) if flags else 'ok'))
         lines.append('  joints:        ' + ' '.join(f'{j:>11}' for j in g.joints))
         lines.append('  diagonal gain: ' + ' '.join(f'{v:11.4g}' for v in
@@ -345,10 +427,21 @@ def _cmd_gains(args) -> int:
         print(_format_gains(result))
     beyond = [f for f, ok in result.within_limits.items() if not ok]
     for f in beyond:  # fixed springs: a plan keeps within the limits by its spring bounds
-        print(f'compliance-planner: the joint stiffness of {f} exceeds '
-              f'limits.{f}.joint_stiffness_max (its diagonal gains are clipped to it)',
-              file=sys.stderr)
-    if beyond or (result.plan is not None and not result.plan.feasible):
+        if not result.within_stiffness_limits[f]:
+            print(f'compliance-planner: the joint stiffness of {f} exceeds '
+                  f'limits.{f}.joint_stiffness_max (its diagonal gains are clipped to it)',
+                  file=sys.stderr)
+        if not result.within_torque_limits[f]:
+            print(f'compliance-planner: the springs of {f} need more joint torque than '
+                  f'limits.{f}.joint_torque_max over a fingertip deflection of '
+                  f'limits.max_deflection ({hand.config.max_deflection:g} m) along each',
+                  file=sys.stderr)
+    for f, dirs in result.rigid_directions.items():
+        if dirs.shape[0]:
+            print(f'compliance-planner: {rigid_message(f, dirs, len(result.fingers[f].joints))}',
+                  file=sys.stderr)
+    if beyond or not result.realizable or (result.plan is not None
+                                           and not result.plan.feasible):
         return EXIT_INFEASIBLE
     return EXIT_OK
 

@@ -274,6 +274,44 @@ def controlled_directions(J: FloatArray, singular_value_min: float
     return s.copy(), U[:, keep].copy(), U[:, ~keep].copy()
 
 
+#: Singular values of J at or below this times the largest are exactly lost directions (a
+#: finger of fewer than 3 joints, or an exact singularity such as a fully stretched finger).
+RIGID_RTOL = 1e-9
+
+
+def rigid_directions(J: FloatArray, directions: FloatArray, *, rtol: float = RIGID_RTOL
+                     ) -> FloatArray:
+    """
+    Return the fingertip directions a finger cannot move at all and its contact pushes along.
+
+    No joint motion moves the contact point along a direction J has lost (singular value 0:
+    fewer than 3 joints, or an exact singularity), so the finger is rigid there whatever its
+    gains: K_theta = J^T K_f J does not see a spring along it, and the grasp is stiffer than
+    the plan along it. Only what the contact transmits matters: the part of the lost
+    directions in the span of its spring directions (a frictionless contact pushes along its
+    normal only).
+
+    :param J: contact Jacobian, base frame, shape (3, n), m/rad.
+    :param directions: the contact's translational spring directions, base frame, shape (3, m),
+        orthonormal columns (:func:`spring_directions`).
+    :param rtol: singular values at or below ``rtol`` times the largest count as 0.
+    :return: unit directions, base frame, shape (k, 3) (rows; k = 0 when there are none).
+    """
+    J = _jacobian(J)
+    D = np.asarray(directions, dtype=float).reshape(3, -1)
+    U, s, _ = np.linalg.svd(J, full_matrices=True)
+    s_full = np.zeros(3)
+    s_full[:s.size] = s
+    dead = s_full <= rtol * float(np.max(s_full, initial=0.0))
+    if not dead.any() or D.shape[1] == 0:
+        return np.zeros((0, 3))
+    U_dead = U[:, dead]
+    # the lost directions the contact transmits force along: U_dead's part that D sees
+    _, t, Vt = np.linalg.svd(D.T @ U_dead, full_matrices=False)
+    keep = t > 1e-6
+    return (U_dead @ Vt[keep].T).T.copy()
+
+
 def fingertip_stiffness_from_joint(J: FloatArray, K_theta: FloatArray, *,
                                    singular_value_min: float = 0.0) -> FloatArray:
     """
@@ -419,5 +457,5 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
 
 __all__ = ['controlled_directions', 'diagonal_approximation', 'finger_gains', 'FingerGains',
            'fingertip_stiffness_base', 'fingertip_stiffness_from_joint', 'force_stiffness',
-           'joint_stiffness', 'null_space_basis', 'spring_directions', 'spring_upper_bounds',
-           'upper_bounds_kernel']
+           'joint_stiffness', 'null_space_basis', 'rigid_directions', 'RIGID_RTOL',
+           'spring_directions', 'spring_upper_bounds', 'upper_bounds_kernel']

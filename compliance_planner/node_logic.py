@@ -47,7 +47,7 @@ from typing import Callable, Mapping, Protocol, Sequence
 from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
-    controlled_directions, joint_stiffness, null_space_basis, spring_directions,
+    controlled_directions, joint_stiffness, null_space_basis, RIGID_RTOL, spring_directions,
     spring_upper_bounds, upper_bounds_kernel,
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
@@ -1992,8 +1992,18 @@ class HandGains:
         notes = ()
         if U_lost.shape[1] > 0:
             lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
-            notes = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
-                     + f' m/rad, lost fingertip directions (base frame) {lost}',)
+            note = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
+                    + f' m/rad, lost fingertip directions (base frame) {lost}')
+            s_full = np.zeros(3)
+            s_full[:min(s.size, 3)] = s[:3]
+            if np.any(s_full <= RIGID_RTOL * float(np.max(s_full, initial=0.0))):
+                # no joint motion moves the point there (fewer than 3 joints, or an exact
+                # singularity): rigid, not merely stiff (joint_gains.rigid_directions)
+                note += ('; it cannot move along some of them at all (' + (
+                    f'{n} joints' if n < 3 else 'an exact singularity') + '): where its '
+                    'contact pushes along them the finger is rigid, and the grasp is stiffer '
+                    'than planned')
+            notes = (note,)
         if k_max is None:
             k_max = np.asarray(self._limits.joint_stiffness_max[finger],
                                dtype=float).reshape(-1)

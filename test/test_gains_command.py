@@ -309,3 +309,81 @@ def test_joint_positions_in_degrees_are_warned_about(tmp_path, capsys, hand):
     assert (f'compliance-planner: warning: {q_file}: joint_15.0 = 40 rad is outside its URDF '
             'range') in err
     assert err.count('outside its URDF range') == 1  # the other joints are in range
+
+
+def test_fixed_springs_beyond_the_torque_limits_exit_1_naming_the_finger(
+        tmp_path, capsys, hand):
+    """Within the joint stiffness limits but not the torque limits (audit): exit 1, said."""
+    hand_file = _hand_file(tmp_path, lambda p: p['limits'].update(
+        {'index': {**p['limits']['index'], 'joint_torque_max': [0.02] * 4}}))
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[100.0, 100.0, 100.0])
+    rc, out, err = run(capsys, grasp_file, '--hand', hand_file, '--joint-positions', q_file,
+                       '--json')
+    data = json.loads(out)
+    index = data['fingers']['index']
+    assert index['within_stiffness_limits'] and not index['within_torque_limits']
+    assert not index['within_limits'] and data['fingers']['thumb']['within_limits']
+    assert rc == 1
+    assert 'springs of index need more joint torque than limits.index.joint_torque_max' in err
+
+
+def test_spring_torque_is_the_largest_over_the_deflection_box(tmp_path, hand):
+    """sum_a k_a |J^T d_a| delta is the largest |J^T K_f dx| over the box's corners."""
+    from compliance_planner.gains_command import _contact_kinematics, spring_torque
+    from compliance_planner.grasp_file import grasp_from_dict
+    import itertools
+    g = grasp_from_dict(write_case(tmp_path, hand)[2])
+    rng = np.random.default_rng(8)
+    for ck in _contact_kinematics(g, hand):
+        k = rng.uniform(10.0, 500.0, size=3)
+        K_f = ck.D @ np.diag(k) @ ck.D.T
+        corners = [0.01 * (ck.D @ np.array(signs))
+                   for signs in itertools.product((-1.0, 1.0), repeat=3)]
+        brute = np.max([np.abs(ck.J.T @ K_f @ dx) for dx in corners], axis=0)
+        assert_allclose(spring_torque(ck, k, 0.01), brute, rtol=1e-12)
+
+
+def test_planned_springs_keep_the_torque_limits(tmp_path, capsys, hand):
+    """A plan within the spring bounds is within the torque limits too (the rule's promise)."""
+    grasp_file, q_file, _ = write_case(tmp_path, hand, desired=(np.eye(6) * 5000.0).tolist())
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    data = json.loads(out)
+    assert all(f['within_torque_limits'] and f['within_stiffness_limits']
+               for f in data['fingers'].values()), data['fingers']
+    assert data['realizable'] and not any(f['rigid_directions'] for f in data['fingers'].values())
+
+
+def test_a_two_joint_finger_makes_the_plan_not_realizable(tmp_path, capsys):
+    """Springs on a finger that cannot move across its plane (audit): exit 1, named."""
+    from test_finger_kinematics import FINGER3_URDF
+    urdf = tmp_path / 'finger.urdf'
+    urdf.write_text(FINGER3_URDF)
+    # the two pitch joints only: the tip moves in the plane normal to their common axis
+    params = {'hand': {'urdf_path': str(urdf), 'base_frame': 'l0', 'fingers': ['f'],
+                       'f': {'joints': ['pitch1', 'pitch2'], 'tip_link': 'tip'}},
+              'limits': {'f': {'joint_stiffness_max': [5.0, 5.0]}}}
+    hand_file = tmp_path / 'hand.yaml'
+    hand_file.write_text(yaml.safe_dump({'compliance_planner': {'ros__parameters': params}}))
+    q_file = tmp_path / 'q.json'
+    q_file.write_text(json.dumps({'pitch1': 0.4, 'pitch2': 0.7}))
+    grasp = {'compliance_center': {'position': [0.0, 0.0, 0.05]},
+             'contacts': [{'finger': 'f', 'link_offset': [0.0, 0.0, 0.0],
+                           'normal': [-1.0, 0.0, 0.0]}],
+             'desired_stiffness': (np.eye(6) * 10.0).tolist(),
+             'weights': np.diag([1.0, 0, 1.0, 0, 0, 0]).tolist()}
+    grasp_file = tmp_path / 'grasp.yaml'
+    grasp_file.write_text(yaml.safe_dump(grasp))
+    args = [str(grasp_file), '--hand', str(hand_file), '--joint-positions', str(q_file)]
+    for command in ('gains', 'plan'):
+        rc = main([command, *args, '--json'])
+        out = capsys.readouterr()
+        data = json.loads(out.out)
+        assert rc == 1, out.err
+        assert data['realizable'] is False
+        dirs = (data['fingers']['f']['rigid_directions'] if command == 'gains'
+                else data['rigid_directions']['f'])
+        assert len(dirs) == 1
+        # the pitch axis (y of l0, the base frame here)
+        assert_allclose(np.abs(dirs[0]), [0.0, 1.0, 0.0], atol=1e-9)
+        assert 'f cannot move its contact point along' in out.err
+        assert 'it has 2 joints' in out.err and 'not realizable' in out.err

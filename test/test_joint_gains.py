@@ -23,7 +23,7 @@ from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.joint_gains import (
     controlled_directions, diagonal_approximation, finger_gains, fingertip_stiffness_base,
     fingertip_stiffness_from_joint, force_stiffness, joint_stiffness, null_space_basis,
-    spring_directions, spring_upper_bounds,
+    rigid_directions, spring_directions, spring_upper_bounds,
 )
 from compliance_planner.spatial import rotation_exp
 import numpy as np
@@ -288,3 +288,42 @@ def test_bad_shapes_raise():
     with pytest.raises(InputError):
         finger_gains(finger='f', joints=('a', 'b', 'c'), J=np.eye(3), K_f=np.eye(3),
                      directions=np.eye(3), force_base=np.ones(3))
+
+
+def _same_line(u, v):
+    """Assert that two unit vectors span the same line (either sign)."""
+    assert abs(abs(float(np.dot(u, v))) - 1.0) < 1e-9, (u, v)
+
+
+def test_a_two_joint_finger_is_rigid_across_its_plane():
+    """Two joints: the contact point cannot move along the normal of the plane of J's columns."""
+    rng = np.random.default_rng(4)
+    J = rng.normal(size=(3, 2)) * 0.05
+    normal = np.cross(J[:, 0], J[:, 1])
+    normal /= np.linalg.norm(normal)
+    dirs = rigid_directions(J, np.eye(3))  # point contact with friction: pushes every way
+    assert dirs.shape == (1, 3)
+    _same_line(dirs[0], normal)
+    # a frictionless contact pushes along its normal only: rigid only when that normal is
+    # not in the plane the finger can move in
+    in_plane = J[:, 0] / np.linalg.norm(J[:, 0])
+    assert rigid_directions(J, in_plane[:, None]).shape == (0, 3)
+    tilted = (in_plane + normal) / np.sqrt(2.0)
+    dirs = rigid_directions(J, tilted[:, None])
+    assert dirs.shape == (1, 3)
+    _same_line(dirs[0], normal)  # the part of the lost direction the contact sees
+
+
+def test_full_rank_and_near_singular_fingers_are_not_rigid():
+    """Three independent columns, however small one is, move the point every way."""
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(3, 4)) * 0.05
+    assert rigid_directions(J, np.eye(3)).shape == (0, 3)
+    U, _, Vt = np.linalg.svd(J, full_matrices=False)
+    near = U @ np.diag([0.05, 0.03, 1e-6]) @ Vt  # near singular: stiff, not rigid
+    assert rigid_directions(near, np.eye(3)).shape == (0, 3)
+    exact = U @ np.diag([0.05, 0.03, 0.0]) @ Vt  # a fully stretched finger
+    dirs = rigid_directions(exact, np.eye(3))
+    assert dirs.shape == (1, 3)
+    _same_line(dirs[0], U[:, 2])
+    assert rigid_directions(np.zeros((3, 2)), np.eye(3)).shape == (3, 3)  # no lever at all

@@ -861,6 +861,11 @@ def test_gain_terms_prepared_together_equal_one_finger_at_a_time():
             a = together._prepared(f, J, R)  # from the cache filled by prepare
             b = alone._prepared(f, J, R)  # computed by the checked functions
             assert a['notes'] == b['notes'] and a['singular'] == b['singular']
+            # two joints cannot move the point across their plane: rigid there, said; a
+            # near-singular finger of 3 or 4 joints is only stiff there
+            rigid = any('cannot move along some of them at all (2 joints)' in t
+                        for t in a['notes'])
+            assert rigid == (n == 2), a['notes']
             assert_allclose(a['upper'], b['upper'], rtol=1e-12, atol=0)
             assert_allclose(a['K_null'], b['K_null'], rtol=0, atol=1e-15)
             assert_allclose(a['k_max'], b['k_max'], rtol=0, atol=0)
