@@ -357,11 +357,20 @@ def resolve_urdf_path(path: str, *, base_dir: str | None = None) -> Path:
     """
     if path.startswith(EXAMPLE_ROBOT_DATA_PREFIX):
         path = 'package://example-robot-data/' + path[len(EXAMPLE_ROBOT_DATA_PREFIX):].lstrip('/')
+    if path.startswith('file://'):  # a file URI (robot_state_publisher takes them too)
+        path = path[len('file://'):]
     tried: list[Path] = []
     if path.startswith('package://'):
         package, _, rel = path[len('package://'):].partition('/')
         for share in _share_directories(package):
             tried.append(share / rel)
+        if not tried:
+            raise KinematicsModelError(
+                f'URDF {path!r}: package {package!r} not found: not in the ament index, no '
+                'installed Python distribution of that name, and AMENT_PREFIX_PATH, '
+                'CMAKE_PREFIX_PATH and ROS_PACKAGE_PATH name no directory for it (set one, '
+                f'e.g. AMENT_PREFIX_PATH=<prefix> with <prefix>/share/{package}, or give a '
+                'file path)')
     else:
         p = Path(os.path.expanduser(path))
         if p.is_absolute():
@@ -374,8 +383,20 @@ def resolve_urdf_path(path: str, *, base_dir: str | None = None) -> Path:
         if candidate.is_file():
             return candidate
     looked = dict.fromkeys(str(t) for t in tried)  # each place once, in the order tried
+    hint = ''
+    if not path.startswith('package://') and not Path(os.path.expanduser(path)).is_absolute():
+        hint = (" (a relative path is taken from the configuration file's directory when a "
+                'command reads the file, --hand; from the working directory, '
+                f'{Path.cwd()}, for the node and for flat parameters: give an absolute path '
+                'or package:// to have one meaning)')
     raise KinematicsModelError(f'URDF {path!r} not found; looked in: '
-                               + (', '.join(looked) or 'nowhere'))
+                               + (', '.join(looked) or 'nowhere') + hint)
+
+
+def _is_prismatic(joint) -> bool:
+    """Return True for a Pinocchio prismatic joint (``JointModelPX/PY/PZ``, unaligned)."""
+    name = joint.shortname()
+    return name in ('JointModelPX', 'JointModelPY', 'JointModelPZ') or 'Prismatic' in name
 
 
 @dataclass(frozen=True)
@@ -431,11 +452,17 @@ class HandModel:
         self._jacobians = {}
         owner: dict[str, str] = {}
         fingers = {}
+        self._unlisted: dict[str, tuple[str, ...]] = {}
         base_support = self._support(model.frames[self._base_id].parentJoint)
         for f in config.fingers:
             ids = []
             for j in f.joints:
                 if not model.existJointName(j):
+                    if model.existFrame(j) and (model.frames[model.getFrameId(j)].type
+                                                == pin.FrameType.FIXED_JOINT):
+                        raise KinematicsModelError(
+                            f'finger {f.name!r}: joint {j!r} is a fixed joint in the URDF: '
+                            'list only the moving joints (a fixed joint moves nothing)')
                     raise KinematicsModelError(f'finger {f.name!r}: unknown joint {j!r} '
                                                'in the URDF')
                 if j in owner:
@@ -463,6 +490,10 @@ class HandModel:
                 raise KinematicsModelError(
                     f'finger {f.name!r}: the chain does not end at tip link {f.tip_link!r}: '
                     f'its last joint is {f.joints[-1]!r} but the tip link moves with {below}')
+            # joints that move the tip relative to the base frame and are in no finger's list
+            unlisted = sorted(self._support(tip_joint) - base_support - set(ids))
+            if unlisted:
+                self._unlisted[f.name] = tuple(model.names[j] for j in unlisted)
             effort = np.array([model.effortLimit[model.joints[j].idx_v] for j in ids])
             fingers[f.name] = _Finger(f, tuple(ids),
                                       np.array([model.joints[j].idx_v for j in ids]),
@@ -636,6 +667,29 @@ class HandModel:
                                                     f'{", ".join(missing)}')
         return q
 
+    def joint_units(self, finger: str) -> tuple[str, ...]:
+        """Return each joint's unit of a finger, ``rad`` (revolute) or ``m`` (prismatic)."""
+        f = self._fingers[self.finger(finger).name]
+        return tuple('m' if _is_prismatic(self._model.joints[j]) else 'rad'
+                     for j in f.joint_ids)
+
+    def configuration_warnings(self) -> list[str]:
+        """
+        Return what the configuration leaves out that moves a fingertip, as sentences.
+
+        A joint between the base frame and a finger's tip that no finger lists (its proximal
+        joint left out, say) stays where q puts it: the Jacobian and the gains ignore it, so
+        the fingertip is rigid along what that joint would move. Nothing here is an error: a
+        locked or passive joint may be meant.
+        """
+        return [f'finger {f!r}: joint{"s" if len(js) > 1 else ""} {", ".join(map(repr, js))} '
+                f'move{"" if len(js) > 1 else "s"} its tip relative to the base frame '
+                f'{self._config.base_frame!r} but {"are" if len(js) > 1 else "is"} not in '
+                'hand.' + f + '.joints: the Jacobian and the gains leave '
+                + ('them' if len(js) > 1 else 'it') + ' out (held where the joint positions '
+                'put ' + ('them' if len(js) > 1 else 'it') + ')'
+                for f, js in self._unlisted.items()]
+
     def joint_limit_violations(self, q: FloatArray | None = None) -> list[str]:
         """
         Return the finger joints of q outside their URDF position range, as sentences.
@@ -661,7 +715,7 @@ class HandModel:
                     hi = float(model.upperPositionLimit[joint.idx_q])
                     if joint.nq != 1 or not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
                         continue
-                    unit = 'm' if 'Prismatic' in joint.shortname() else 'rad'
+                    unit = 'm' if _is_prismatic(joint) else 'rad'
                     checks.append((j, joint.idx_q, lo, hi, JOINT_LIMIT_MARGIN * (hi - lo), unit))
             self._limit_checks = checks
         q = self._q if q is None else np.asarray(q, dtype=float)

@@ -397,3 +397,86 @@ def test_joint_limit_violations_skip_joints_without_a_range():
     assert hand.joint_limit_violations(q) == []
     q = hand.configuration({'yaw': 2.5, 'pitch1': 9.0, 'pitch2': 0.5})
     assert [v.split(' = ')[0] for v in hand.joint_limit_violations(q)] == ['pitch1']
+
+
+def _prismatic_finger3():
+    """Return FINGER3's parameters with pitch2 made a prismatic joint along z, [0, 0.02] m."""
+    params = finger3_parameters()
+    params['hand.robot_description'] = FINGER3_URDF.replace(
+        '<joint name="pitch2" type="revolute"><parent link="l1"/><child link="l2"/>\n'
+        '    <origin xyz="0 0 0.05"/><axis xyz="0 1 0"/>\n'
+        '    <limit effort="0.5" lower="-1" upper="2" velocity="1"/>',
+        '<joint name="pitch2" type="prismatic"><parent link="l1"/><child link="l2"/>\n'
+        '    <origin xyz="0 0 0.05"/><axis xyz="0 0 1"/>\n'
+        '    <limit effort="0.5" lower="0" upper="0.02" velocity="1"/>')
+    assert 'type="prismatic"' in params['hand.robot_description']
+    return params
+
+
+def test_a_prismatic_joint_is_in_metres():
+    """Pinocchio names it JointModelPZ: its unit is m, and its range check says metres."""
+    hand = fk_mod.load_hand(_prismatic_finger3())
+    assert hand.joint_units('f') == ('rad', 'rad', 'm')
+    q = hand.configuration({'yaw': 0.0, 'pitch1': 0.0, 'pitch2': 0.1})
+    assert hand.joint_limit_violations(q) == [
+        'pitch2 = 0.1 m is outside its URDF range [0, 0.02] m (metres expected)']
+    # the Jacobian's prismatic column is the joint axis (m/m): z of l1 in the palm frame
+    hand.update(hand.configuration({'yaw': 0.3, 'pitch1': 0.2, 'pitch2': 0.01}))
+    J = hand.contact_jacobian('f', hand.tip_position('f'))
+    axis = hand.frame_placement('l2').rotation[:, 2]
+    assert_allclose(J[:, 2], axis, atol=1e-12)
+
+
+def test_configuration_mistakes_are_named():
+    """A fixed joint listed, and a joint that moves a tip but is in no finger (audit)."""
+    params = finger3_parameters()
+    params['hand.f.joints'] = ['yaw', 'pitch1', 'pitch2', 'tip_fixed']
+    params['limits.f.joint_stiffness_max'] = [2.0] * 4
+    with pytest.raises(KinematicsModelError, match="'tip_fixed' is a fixed joint in the URDF: "
+                                                   'list only the moving joints'):
+        fk_mod.load_hand(params)
+    assert fk_mod.load_hand(finger3_parameters()).configuration_warnings() == []
+    params = finger3_parameters()
+    params['hand.f.joints'] = ['pitch1', 'pitch2']
+    params['limits.f.joint_stiffness_max'] = [2.0, 2.0]
+    warnings = fk_mod.load_hand(params).configuration_warnings()
+    assert len(warnings) == 1 and "finger 'f': joint 'yaw' moves its tip" in warnings[0]
+    assert 'not in hand.f.joints' in warnings[0]
+    params['hand.base_frame'] = 'l0'  # yaw now moves the base frame: nothing left out
+    assert fk_mod.load_hand(params).configuration_warnings() == []
+
+
+def test_urdf_locations_that_are_not_found_say_what_to_do(tmp_path, monkeypatch):
+    """A package nowhere to be found, and a relative path, are explained; file:// is taken."""
+    for var in ('AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'ROS_PACKAGE_PATH'):
+        monkeypatch.delenv(var, raising=False)
+    with pytest.raises(KinematicsModelError,
+                       match="package 'no_such_hand_pkg' not found: not in the ament index"):
+        fk_mod.resolve_urdf_path('package://no_such_hand_pkg/urdf/hand.urdf')
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(KinematicsModelError, match='relative path is taken from the '
+                                                   "configuration file's directory"):
+        fk_mod.resolve_urdf_path('hand.urdf')
+    urdf = tmp_path / 'hand.urdf'
+    urdf.write_text(FINGER3_URDF)
+    assert fk_mod.resolve_urdf_path(f'file://{urdf}') == urdf
+
+
+def test_a_massless_finger_is_warned_about_for_the_modal_damping():
+    """FINGER3's links have no <inertial>: its modal damping cannot be made, said at start."""
+    from compliance_planner.damping_outputs import damping_settings, inertia_warnings
+    params = finger3_parameters()
+    hand = fk_mod.load_hand(params)
+    settings = damping_settings(params)
+    warnings = inertia_warnings(hand, settings)
+    assert len(warnings) == 1 and warnings[0].startswith("finger 'f': its joint inertia")
+    assert 'damping.f.armature' in warnings[0] and 'unit_mass' in warnings[0]
+    # an armature gives the joints inertia; unit_mass needs none
+    assert inertia_warnings(hand, damping_settings({**params, 'damping.f.armature':
+                                                    [1e-4] * 3})) == []
+    assert inertia_warnings(hand, damping_settings({**params, 'damping.method':
+                                                    'unit_mass'})) == []
+    allegro = fk_mod.load_hand(ALLEGRO_YAML)
+    flat = {'hand.fingers': list(allegro.finger_names),
+            **{f'hand.{f}.joints': list(allegro.finger(f).joints) for f in allegro.finger_names}}
+    assert inertia_warnings(allegro, damping_settings(flat)) == []
