@@ -775,6 +775,35 @@ class DampingOutputs:
                 ('diagonal_damping_ratio_min', lo), ('diagonal_damping_ratio_max', hi))
 
 
+def inertia_warnings(hand, settings: DampingSettings) -> list[str]:
+    """
+    Return, for the modal method, the fingers whose joint inertia is singular where the hand is.
+
+    Links without ``<inertial>`` give a finger no mass: the modal damping cannot be
+    synthesized for it, and every step would withhold its damping. Said once at start, with
+    what to do, instead of as a step error only.
+
+    :param hand: the hand model (at its current configuration, the neutral one at start).
+    :param settings: the damping settings.
+    :return: one sentence per such finger (empty for ``unit_mass``).
+    """
+    if settings.method != 'modal':
+        return []
+    out = []
+    for f in hand.finger_names:
+        M = np.asarray(hand.joint_inertia(f), dtype=float)
+        M = M + np.diag(np.broadcast_to(np.asarray(settings.armature.get(f, 0.0), float),
+                                        (M.shape[0],)))
+        w = np.linalg.eigvalsh(0.5 * (M + M.T)) if M.size else np.zeros(1)
+        if not w[0] > 1e-12 * max(float(w[-1]), 1e-300):
+            out.append(f'finger {f!r}: its joint inertia (URDF link inertias plus '
+                       f'damping.{f}.armature) is singular (smallest eigenvalue {w[0]:.3g}): '
+                       'links without <inertial>? The modal damping of this finger cannot be '
+                       'computed and will be withheld; add <inertial> to its links, set '
+                       f'damping.{f}.armature, or use damping.method: unit_mass')
+    return out
+
+
 #: The finger status value of a node that does not compute the damping (``damping.compute:
 #: on_demand`` and nothing consumes it).
 DAMPING_IDLE = ('damping', 'not computed: no subscriber to fingers/<finger>/damping, '
@@ -830,4 +859,4 @@ def damping_status_key(damping: DampingOutputs, *, active: bool = True) -> tuple
 
 
 __all__ = ['DAMPING_IDLE', 'damping_settings', 'damping_status_key', 'damping_statuses',
-           'DampingOutputs', 'DampingSettings', 'FingerDampingOutput']
+           'DampingOutputs', 'DampingSettings', 'FingerDampingOutput', 'inertia_warnings']

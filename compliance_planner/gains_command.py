@@ -309,9 +309,14 @@ def load_joint_positions(path: str | Path) -> dict[str, float]:
     return out
 
 
-def _format_gains(result: HandGains) -> str:
+def _format_gains(result: HandGains, units: Mapping[str, tuple[str, ...]] | None = None
+                  ) -> str:
     lines = []
     for name, g in result.fingers.items():
+        unit = (units or {}).get(name) or ('rad',) * len(g.joints)
+        prismatic = [j for j, u in zip(g.joints, unit) if u == 'm']
+        gain_unit = 'N*m/rad' + (f' (N/m for the prismatic {", ".join(prismatic)})'
+                                 if prismatic else '')
         flags = []
         if g.redundant:
             flags.append(f'redundant (null space {g.null_space_dimension}, '
@@ -329,11 +334,12 @@ def _format_gains(result: HandGains) -> str:
         lines.append('  joints:        ' + ' '.join(f'{j:>11}' for j in g.joints))
         lines.append('  diagonal gain: ' + ' '.join(f'{v:11.4g}' for v in
                                                     g.joint_stiffness_diagonal)
-                     + '  N*m/rad')
+                     + '  ' + gain_unit)
         lines.append(f'  fingertip stiffness error of the diagonal gains: '
                      f'{100.0 * g.fingertip_stiffness_error:.1f} %')
         values = ' '.join(f'{s:.4g}' for s in g.singular_values)
-        lines.append(f'  singular values of J: {values} m/rad')
+        lines.append(f'  singular values of J: {values} m/rad'
+                     + (' (m/m along a prismatic joint)' if prismatic else ''))
     for name, f in result.free_fingers.items():
         lines.append(f'{name}: no contact, diagonal gain '
                      f'{f["joint_stiffness_diagonal"][0]:g} N*m/rad')
@@ -399,9 +405,14 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
         if str(hand_path) in str(exc):
             raise
         raise KinematicsModelError(f'{hand_path}: {exc}') from None
+    for problem in hand.configuration_warnings():
+        print(f'compliance-planner: warning: {hand_path}: {problem}', file=sys.stderr)
     positions = load_joint_positions(q_path)
+    unknown = unknown_joints_warning(positions, hand.joint_names)
+    if unknown:  # as the node ignores them in a JointState (a whole robot's dump, say)
+        print(f'compliance-planner: warning: {q_path}: {unknown}', file=sys.stderr)
     try:
-        q = hand.configuration(positions)
+        q = hand.configuration(positions, ignore_unknown=True)
     except InputError as exc:
         raise InputError(f'{q_path}: {exc.field}', exc.problem) from None
     for problem in hand.joint_limit_violations(q):  # e.g. degrees: planned all the same
@@ -409,6 +420,27 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
     hand.update(q)
     grasp = load_grasp(grasp_path, contact_resolver=contact_resolver(hand))
     return grasp, hand, q
+
+
+def unknown_joints_warning(names, known) -> str | None:
+    """
+    Return a warning naming the joint names that are not the model's, or None.
+
+    Each with the closest joint name when one is close (a trailing space, a typo).
+
+    :param names: the names given.
+    :param known: the model's joint names.
+    """
+    import difflib
+    known = list(known)
+    unknown = [n for n in names if n not in known]
+    if not unknown:
+        return None
+    parts = []
+    for n in unknown:
+        close = difflib.get_close_matches(n, known, n=1, cutoff=0.75)
+        parts.append(f'{n!r}' + (f' (did you mean {close[0]!r}?)' if close else ''))
+    return 'not joints of the hand, ignored: ' + ', '.join(parts)
 
 
 def _cmd_gains(args) -> int:
@@ -424,7 +456,7 @@ def _cmd_gains(args) -> int:
             from compliance_planner.cli import format_plan
             print(format_plan(result.plan))
             print()
-        print(_format_gains(result))
+        print(_format_gains(result, {f: hand.joint_units(f) for f in result.fingers}))
     beyond = [f for f, ok in result.within_limits.items() if not ok]
     for f in beyond:  # fixed springs: a plan keeps within the limits by its spring bounds
         if not result.within_stiffness_limits[f]:

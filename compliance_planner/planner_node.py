@@ -32,7 +32,7 @@ from compliance_planner.adapters import FingerCommand, make_adapters
 import compliance_planner.cdr as cdr
 import compliance_planner.conversions as conv
 from compliance_planner.damping_outputs import (
-    damping_settings, damping_status_key, damping_statuses, DampingOutputs,
+    damping_settings, damping_status_key, damping_statuses, DampingOutputs, inertia_warnings,
 )
 from compliance_planner.errors import CompliancePlannerError, undecodable
 from compliance_planner.node_logic import (
@@ -525,6 +525,9 @@ class CompliancePlannerNode(Node):
     def _setup_outputs(self, values: dict, qos_out: QoSProfile) -> None:
         """Create the damping publishers, the adapters and, last, the recording."""
         self._damping = DampingOutputs(self._hand, damping_settings(values))
+        for problem in (self._hand.configuration_warnings()
+                        + inertia_warnings(self._hand, self._damping.settings)):
+            self.get_logger().warning(problem)
         self._damping_always = values['damping.compute'] == 'always'
         self._damping_active = True  # until a step finds nothing consuming the damping
         joints = {f: tuple(values[f'hand.{f}.joints']) for f in self._fingers}

@@ -387,3 +387,18 @@ def test_a_two_joint_finger_makes_the_plan_not_realizable(tmp_path, capsys):
         assert_allclose(np.abs(dirs[0]), [0.0, 1.0, 0.0], atol=1e-9)
         assert 'f cannot move its contact point along' in out.err
         assert 'it has 2 joints' in out.err and 'not realizable' in out.err
+
+
+def test_joint_positions_of_other_joints_are_ignored_with_a_warning(tmp_path, capsys, hand):
+    """A Q file dumped from a whole robot: extra names are ignored, as the node ignores them."""
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[50.0, 50.0, 50.0])
+    q = json.loads(Path(q_file).read_text())
+    rc_clean, out_clean, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file,
+                                 '--json')
+    Path(q_file).write_text(json.dumps({**q, 'wrist_x': 0.2, 'joint_1.0 ': 0.3}))
+    rc, out, err = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file,
+                       '--json')
+    assert rc == rc_clean == EXIT_OK
+    assert json.loads(out) == json.loads(out_clean)  # the same gains
+    assert ("not joints of the hand, ignored: 'wrist_x', 'joint_1.0 ' (did you mean "
+            "'joint_1.0'?)") in err
