@@ -307,7 +307,11 @@ def load_hand_config(path: str | Path, *, node_name: str = NODE_NAME) -> HandCon
         raise KinematicsModelError(f'{path}: {exc.reason}') from None
     if not isinstance(data, dict):
         raise KinematicsModelError(f'{path}: expected a mapping')
-    node = data.get(node_name, data.get('/**'))
+    node = data.get(node_name, data.get('/' + node_name, data.get('/**')))
+    if node is None:  # the one key of a node in a namespace (as read_parameter_file reads it)
+        spaced = [k for k in data if isinstance(k, str) and k.startswith('/')
+                  and k.rsplit('/', 1)[-1] == node_name]
+        node = data[spaced[0]] if len(spaced) == 1 else None
     if not isinstance(node, dict) or not isinstance(node.get('ros__parameters'), dict):
         raise KinematicsModelError(f'{path}: expected {node_name}: {{ros__parameters: ...}}')
     return hand_config_from_parameters(node['ros__parameters'], source=str(path),

@@ -346,6 +346,11 @@ def unknown_parameters(names: Iterable[str], specs: Mapping[str, ParameterSpec])
     for name in sorted(set(names)):
         if name in specs or name in RCLPY_PARAMETERS or name.startswith('qos_overrides.'):
             continue
+        members = sorted(s for s in specs if s.startswith(name + '.'))
+        if members:  # `limits.thumb:` with nothing under it: a group, not a typo
+            out.append(f'{name!r} (a group with no parameters under it: give them, e.g. '
+                       f'{members[0]!r})')
+            continue
         close = difflib.get_close_matches(name, list(specs), n=1, cutoff=0.75)
         out.append(f'{name!r}' + (f' (did you mean {close[0]!r}?)' if close else ''))
     return out

@@ -402,3 +402,17 @@ def test_joint_positions_of_other_joints_are_ignored_with_a_warning(tmp_path, ca
     assert json.loads(out) == json.loads(out_clean)  # the same gains
     assert ("not joints of the hand, ignored: 'wrist_x', 'joint_1.0 ' (did you mean "
             "'joint_1.0'?)") in err
+
+
+def test_a_hand_file_keyed_for_a_namespaced_node_is_read(tmp_path, capsys, hand):
+    """/right_hand/compliance_planner: as the node in that namespace reads it: the same gains."""
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[50.0, 50.0, 50.0])
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    spaced = tmp_path / 'spaced.yaml'
+    text = Path(HAND).read_text().replace('\ncompliance_planner:\n',
+                                          '\n/right_hand/compliance_planner:\n')
+    spaced.write_text(text)
+    rc2, out2, err = run(capsys, grasp_file, '--hand', str(spaced), '--joint-positions', q_file,
+                         '--json')
+    assert rc2 == rc == EXIT_OK, err
+    assert json.loads(out2) == json.loads(out)

@@ -230,3 +230,7 @@ def test_unknown_parameters_are_named_with_the_closest_known_name(specs, tmp_pat
         'unknown parameters, ignored (their defaults are used): '
         "'gains.null_space_stifness' (did you mean 'gains.null_space_stiffness'?)")
     assert parameter_file_warning(tmp_path / 'missing.yaml') is None  # the reader says why
+    # a group left empty (its one line deleted) is named as a group, not as a typo
+    assert unknown_parameters(['limits.thumb'], specs) == [
+        "'limits.thumb' (a group with no parameters under it: give them, e.g. "
+        "'limits.thumb.joint_stiffness_max')"]
