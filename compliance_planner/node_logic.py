@@ -39,6 +39,7 @@ of symmetric PSD matrices is symmetric PSD, so rate limiting never breaks the ou
 """
 
 from dataclasses import dataclass, field
+import difflib
 import functools
 import math
 import sys
@@ -774,6 +775,7 @@ class PlannerCore:
         self._joint_positions: dict[str, float] = {}
         self._joint_received: dict[str, float] = {}
         self._joint_index: dict[tuple, tuple] = {}
+        self._stray_joint_names: tuple[str, ...] = ()
         self._joints_dirty = True
         self._dirty = False
         self._input_errors: dict[str, str] = {}
@@ -1051,6 +1053,11 @@ class PlannerCore:
                 if len(self._joint_index) > 64:
                     self._joint_index.clear()
                 self._joint_index[names] = index
+                # names that are no joint of the hand, for the waiting reason's hint (a
+                # trailing space, a prefix): the latest name list that had any
+                stray = tuple(n for n in names if n not in known)[:16]
+                if stray:
+                    self._stray_joint_names = stray
             values = pos.tolist()
             # every value finite when their sum is (NaN or inf make it NaN or inf); else (or
             # when a large sum overflows) the finger joints' values are checked one by one
@@ -1136,7 +1143,14 @@ class PlannerCore:
             return 'waiting for contacts'
         missing = [j for j in self._needed_joints() if j not in self._joint_positions]
         if missing:
-            return 'waiting for joint_states of ' + ', '.join(missing)
+            hints = []
+            for j in missing if self._stray_joint_names else ():
+                close = difflib.get_close_matches(j, self._stray_joint_names, n=1, cutoff=0.75)
+                if close:
+                    hints.append(f'{close[0]!r} for {j!r}?')
+            return ('waiting for joint_states of ' + ', '.join(missing)
+                    + (' (joint_states has names that are no joint of the hand: '
+                       + ' '.join(hints) + ')' if hints else ''))
         return None
 
     def _update_kinematics(self) -> None:

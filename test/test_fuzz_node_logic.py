@@ -456,6 +456,31 @@ def test_missing_finger_joint_states_are_named(baseline):
     assert all(j in message for j in missing), message
 
 
+def test_a_misspelt_joint_name_is_suggested_in_the_waiting_reason(baseline):
+    """'joint_3.0 ' (a trailing space) for joint_3.0: the reason names the likely typo."""
+    core = baseline.core()
+    names = list(baseline.joint_names)
+    k = names.index('joint_3.0')
+    names[k] = 'joint_3.0 '
+    core.on_joint_states(names, baseline.joint_positions, stamp_ns=baseline.stamp_ns, now=1.0)
+    core.on_contacts(baseline.positions, baseline.quaternions, frame_id=baseline.frame,
+                     stamp_ns=baseline.stamp_ns, now=1.0)
+    core.on_desired(baseline.desired, stamp_ns=baseline.stamp_ns, now=1.0)
+    assert core.step(1.0) is None
+    message = core.diagnostics(1.0)[0].message
+    assert message == ('waiting for joint_states of joint_3.0 (joint_states has names that are '
+                       "no joint of the hand: 'joint_3.0 ' for 'joint_3.0'?)"), message
+    # names far from every joint (an arm's) give no hint
+    core = baseline.core()
+    core.on_joint_states([*names[:k], 'elbow', *names[k + 1:]], baseline.joint_positions,
+                         stamp_ns=baseline.stamp_ns, now=1.0)
+    core.on_contacts(baseline.positions, baseline.quaternions, frame_id=baseline.frame,
+                     stamp_ns=baseline.stamp_ns, now=1.0)
+    core.on_desired(baseline.desired, stamp_ns=baseline.stamp_ns, now=1.0)
+    assert core.step(1.0) is None
+    assert core.diagnostics(1.0)[0].message == 'waiting for joint_states of joint_3.0'
+
+
 def test_contacts_without_joint_states_wait_and_say_so(baseline):
     core = baseline.core()
     core.on_contacts(baseline.positions, baseline.quaternions, frame_id=baseline.frame,
