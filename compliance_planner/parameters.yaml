@@ -474,18 +474,18 @@ compliance_planner:
           lt_eq<>: [1.0e+9]
       initial_stiffness:
         type: double
-        default_value: 0.0
+        default_value: -1.0
         read_only: true
-        description: "The controller's joint stiffness before the first command (its configured default; the ramp starts there, a topic cannot be read back), N*m/rad."
+        description: "The controller's joint stiffness before the first command (its configured default; the ramp starts there, a topic cannot be read back), N*m/rad; -1 = not set, which the ros2_control adapter refuses (no default is safe: a wrong one is a step on activation)."
         validation:
-          bounds<>: [0.0, 1.0e+6]
+          bounds<>: [-1.0, 1.0e+6]
       initial_damping:
         type: double
-        default_value: 0.0
+        default_value: -1.0
         read_only: true
-        description: "The controller's joint damping before the first command, N*m*s/rad."
+        description: "The controller's joint damping before the first command, N*m*s/rad; -1 = not set, which the ros2_control adapter refuses."
         validation:
-          bounds<>: [0.0, 1.0e+6]
+          bounds<>: [-1.0, 1.0e+6]
     allegro_ros2:
       node:
         type: string
@@ -656,18 +656,18 @@ compliance_planner:
           bounds<>: [0.0, 1.0e+9]
       initial_stiffness:
         type: double
-        default_value: 0.0
+        default_value: -1.0
         read_only: true
-        description: "The Cartesian controller's stiffness before the first command, isotropic (the ramp starts there), N/m."
+        description: "The Cartesian controller's stiffness before the first command, isotropic (the ramp starts there), N/m; -1 = not set, which the cartesian adapter refuses (no default is safe: a wrong one is a step on activation)."
         validation:
-          bounds<>: [0.0, 1.0e+6]
+          bounds<>: [-1.0, 1.0e+6]
       initial_damping:
         type: double
-        default_value: 0.0
+        default_value: -1.0
         read_only: true
-        description: "The Cartesian controller's damping before the first command, isotropic, N*s/m."
+        description: "The Cartesian controller's damping before the first command, isotropic, N*s/m; -1 = not set, which the cartesian adapter refuses."
         validation:
-          bounds<>: [0.0, 1.0e+6]
+          bounds<>: [-1.0, 1.0e+6]
       rotational_stiffness:
         type: double
         default_value: 0.0

@@ -47,6 +47,11 @@ ALLEGRO = _params(ROOT / 'config' / 'allegro_right.yaml')
 FINGERS = {f: tuple(ALLEGRO[f'hand.{f}.joints']) for f in ALLEGRO['hand.fingers']}
 
 
+#: The gains in force before the first command, which the topic adapters require.
+INITIAL_GAINS = {f'output.{a}.initial_{g}': 0.0 for a in ('ros2_control', 'cartesian')
+                 for g in ('stiffness', 'damping')}
+
+
 def _command(finger, k_diag, d_diag, *, K_f=None, D_f=None):
     n = len(FINGERS[finger])
     k = np.broadcast_to(np.asarray(k_diag, float), (n,)).copy()
@@ -204,6 +209,8 @@ def test_ros2_control_per_finger_matrix_ramps_without_step(ros):
     values = {**ALLEGRO, 'output.ros2_control.mode': 'per_finger',
               'output.ros2_control.gains': 'matrix',
               'output.ros2_control.layout': 'stiffness',
+              'output.ros2_control.initial_stiffness': 0.0,
+              'output.ros2_control.initial_damping': 0.0,
               'output.safety.stiffness_rate_max': 10.0, 'output.ramp_rate': 10.0}
     planner = make_node('compliance_planner')  # (pushes every 0.1 s stand in for its timer)
     controller = make_node('stand_in_controller')
@@ -422,7 +429,7 @@ def test_cartesian_rotates_into_the_controller_frame(ros, fmt):
     _, ex, make_node = ros
     values = {**ALLEGRO, 'output.cartesian.format': fmt,
               'output.cartesian.frame': 'link_3.0_tip',
-              'output.cartesian.rotational_stiffness': 0.3}
+              'output.cartesian.rotational_stiffness': 0.3, **INITIAL_GAINS}
     planner = make_node('compliance_planner')
     ctrl = make_node('stand_in_cartesian')
     got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
@@ -460,8 +467,31 @@ def test_cartesian_needs_the_rotation_of_a_frame_other_than_the_base(ros):
     _, _, make_node = ros
     planner = make_node('compliance_planner')
     with pytest.raises(InputError, match='frame_rotation'):
-        CartesianAdapter(planner, {**ALLEGRO, 'output.cartesian.frame': 'link_3.0_tip'},
-                         FINGERS)
+        CartesianAdapter(planner, {**ALLEGRO, 'output.cartesian.frame': 'link_3.0_tip',
+                                   **INITIAL_GAINS}, FINGERS)
+
+
+@pytest.mark.parametrize('adapter', ['ros2_control', 'cartesian'])
+def test_topic_adapters_refuse_to_start_without_the_gains_in_force(ros, adapter):
+    """initial_* not set (-1, the default): refused, naming both (a 0 default sent K = 0)."""
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    from compliance_planner.parameters import parameter_specs, with_defaults
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    make = Ros2ControlAdapter if adapter == 'ros2_control' else CartesianAdapter
+    defaults = with_defaults(dict(ALLEGRO), parameter_specs(ALLEGRO['hand.fingers']))
+    assert defaults[f'output.{adapter}.initial_stiffness'] == -1.0
+    for values in (defaults, {k: v for k, v in defaults.items() if 'initial' not in k},
+                   {**defaults, f'output.{adapter}.initial_stiffness': 0.5}):
+        with pytest.raises(InputError, match=f'required with the {adapter} adapter') as info:
+            make(planner, values, FINGERS)
+        named = [n for n in ('initial_stiffness', 'initial_damping') if n in str(info.value)]
+        assert named == (['initial_damping'] if values.get(
+            f'output.{adapter}.initial_stiffness') == 0.5 else ['initial_stiffness',
+                                                                 'initial_damping'])
+    make(planner, {**defaults, f'output.{adapter}.initial_stiffness': 0.5,
+                   f'output.{adapter}.initial_damping': 0.0}, FINGERS).close()
 
 
 def test_make_adapters_builds_several_at_once(ros):
@@ -469,7 +499,8 @@ def test_make_adapters_builds_several_at_once(ros):
     _, _, make_node = ros
     planner = make_node('compliance_planner')
     values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
-              'output.adapter': ['ros2_control', 'allegro_ros2', 'leap', 'cartesian']}
+              'output.adapter': ['ros2_control', 'allegro_ros2', 'leap', 'cartesian'],
+              **INITIAL_GAINS}
     adapters = make_adapters(planner, values, FINGERS)
     assert [a.name for a in adapters] == ['ros2_control', 'allegro_ros2', 'leap', 'cartesian']
     for a in adapters:

@@ -442,6 +442,7 @@ def test_gain_ramp_on_activation_and_replan(make):
     h = make(**NO_RAMP, **{'timeouts.input': 0.0, 'output.adapter': ['ros2_control', 'leap'],
                            'output.ros2_control.layout': 'stiffness',
                            'output.ros2_control.initial_stiffness': 0.2,
+                           'output.ros2_control.initial_damping': 0.0,
                            'output.safety.stiffness_rate_max': rate,
                            'output.ramp_rate': 50.0})
     got = _stamped_recorder(h.driver, 'joint_gain_controller/commands')

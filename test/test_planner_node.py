@@ -482,7 +482,8 @@ def test_timer_mode_and_ramp_timers_get_the_longest_period_too(harness_factory):
     from compliance_planner.parameters import MAX_TIMER_PERIOD_S, timer_period_s
     h = harness_factory(**QUIET, **{
         'publish.mode': 'timer', 'publish.rate': 1e-300, 'output.ramp_rate': 1e-300,
-        'output.adapter': ['ros2_control']})
+        'output.adapter': ['ros2_control'], 'output.ros2_control.initial_stiffness': 0.0,
+        'output.ros2_control.initial_damping': 0.0})
     periods = [t.timer_period_ns for t in h.node.timers]
     # the publish timer and ros2_control's ramp timer
     assert periods.count(int(MAX_TIMER_PERIOD_S * 1e9)) == 2

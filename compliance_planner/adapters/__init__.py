@@ -212,6 +212,37 @@ def _param(values: Mapping[str, object], name: str, default):
     return default if value is None else value
 
 
+def initial_gains(values: Mapping[str, object], prefix: str, adapter: str
+                  ) -> tuple[float, float]:
+    """
+    Return an adapter's (initial_stiffness, initial_damping): the gains in force before it.
+
+    A controller fed by a topic cannot be read back, so its gains before the first command
+    (its configured defaults) must be given: the ramp starts there. No default is safe (0
+    would make the hand limp for the ramp's first steps, any other value a step), so a value
+    not set (-1, the schema's default, or absent) is refused.
+
+    :param values: node parameters.
+    :param prefix: the adapter's parameter prefix, e.g. ``output.ros2_control.``.
+    :param adapter: the adapter's name, for the message.
+    :raises InputError: naming the parameters not set.
+    """
+    out, missing = [], []
+    for name in ('initial_stiffness', 'initial_damping'):
+        v = values.get(prefix + name)
+        v = -1.0 if v is None else float(v)
+        if not v >= 0.0:
+            missing.append(prefix + name)
+        out.append(v)
+    if missing:
+        raise InputError(', '.join(missing),
+                         f"required with the {adapter} adapter: the controller's gains before "
+                         'the first command (its configured defaults), where the ramp starts; '
+                         'a topic cannot be read back, and a wrong value is a step on '
+                         'activation (0 only for a controller that starts with zero gains)')
+    return out[0], out[1]
+
+
 def joint_bounds_from_parameters(values: Mapping[str, object], finger: str, n: int
                                  ) -> GainBounds:
     """

@@ -42,7 +42,7 @@ Parameters (``output.cartesian.*``):
 from typing import Callable, Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, FingerCommand, FingerRamps, now_seconds, WAITING,
+    AdapterStatus, FingerCommand, FingerRamps, initial_gains, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.gain_safety import GainBounds
@@ -112,8 +112,7 @@ class CartesianAdapter:
         self._d_scale = float(values.get(pre + 'damping_scale') or 1.0)
         self._k_rot = float(values.get(pre + 'rotational_stiffness') or 0.0)
         self._d_rot = float(values.get(pre + 'rotational_damping') or 0.0)
-        self._initial = (float(values.get(pre + 'initial_stiffness') or 0.0),
-                         float(values.get(pre + 'initial_damping') or 0.0))
+        self._initial = initial_gains(values, pre, 'cartesian')
         bounds = GainBounds.create(
             3, stiffness_max=float(values.get(pre + 'stiffness_max') or np.inf),
             damping_max=float(values.get(pre + 'damping_max') or np.inf),

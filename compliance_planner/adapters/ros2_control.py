@@ -33,13 +33,14 @@ Parameters (``output.ros2_control.*``):
 - ``stiffness_scale``, ``damping_scale``: controller units per SI unit (see ``UNITS``).
 - ``initial_stiffness``, ``initial_damping``: the controller's gains before our first command
   (its configured defaults), SI; the ramp starts there (a topic cannot be read back).
+  Required: not set (-1), the adapter refuses to start (:func:`initial_gains`).
 """
 
 from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, FingerCommand, FingerRamps, joint_bounds_from_parameters, JointMap,
-    now_seconds, WAITING,
+    AdapterStatus, FingerCommand, FingerRamps, initial_gains, joint_bounds_from_parameters,
+    JointMap, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -134,9 +135,7 @@ class Ros2ControlAdapter:
         # the ramp timer's period: a target after a pause ramps from there, never a step
         ramp_period = timer_period_s(float(values.get('output.ramp_rate') or 50.0))
         self._ramps = FingerRamps(bounds, max_dt=ramp_period)
-        k0 = float(values.get(pre + 'initial_stiffness') or 0.0)
-        d0 = float(values.get(pre + 'initial_damping') or 0.0)
-        self._initial = (k0, d0)
+        self._initial = initial_gains(values, pre, 'ros2_control')
         default_topic = ('joint_gain_controller/commands' if self._mode == 'whole_hand'
                          else '{finger}_gain_controller/commands')
         topic = str(values.get(pre + 'topic') or default_topic)
