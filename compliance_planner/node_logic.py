@@ -875,6 +875,18 @@ class PlannerCore:
         self._input_errors.pop(topic, None)
         self._input_warnings.pop(topic, None)
 
+    def on_link_warning(self, topic: str, warning: str) -> None:
+        """
+        Note a problem of an input's connection (a publisher whose QoS does not match), WARN.
+
+        Kept in the status until a message of that input is accepted (a publisher that does
+        match then works).
+
+        :param topic: the input's name (``joint_states``).
+        :param warning: the sentence, naming the input.
+        """
+        self._input_warnings[topic] = warning
+
     def _check_stamp(self, topic: str, stamp_ns: int, now: float) -> str | None:
         """
         Return a WARN for a stamp older than the previous one, or running ahead of the clock.

@@ -55,10 +55,11 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, qos_policy_name_from_kind, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
@@ -385,8 +386,18 @@ class CompliancePlannerNode(Node):
                 counts[resolved[0]] += 1
 
         decode_then_handle.__name__ = callback.__name__
-        sub = self.create_subscription(msg_type, topic, self._guard(decode_then_handle, topic),
-                                       qos, raw=True)
+
+        def incompatible(info):  # rclpy's default only logs it: a status says it too
+            policy = qos_policy_name_from_kind(info.last_policy_kind)
+            hint = _QOS_HINTS.get(policy, '')
+            warning = (f'{topic}: a publisher offers a QoS this subscription cannot take '
+                       f'({policy}): its messages are not received{hint}')
+            self.get_logger().warning(warning)
+            self._core.on_link_warning(topic, warning)
+        sub = self.create_subscription(
+            msg_type, topic, self._guard(decode_then_handle, topic), qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(
+                incompatible_qos=self._guard(incompatible)))
         resolved.append(sub.topic_name)
         counts[sub.topic_name] = 0
 
@@ -669,6 +680,17 @@ def spin(executor, context=None, *, period: float = 0.1) -> None:
             # e.g. RCLError 'failed to initialize wait set: the given context is not valid'
             # when SIGTERM lands between ok() and the wait: that is a shutdown, not an error
             break
+
+
+#: What to do about a QoS policy a publisher offers and the node's inputs cannot take.
+_QOS_HINTS = {
+    'RELIABILITY': ' (the inputs are subscribed reliable, qos.reliability: a best-effort '
+                   'publisher, e.g. with the sensor-data QoS, needs qos.reliability: '
+                   'best_effort)',
+    'DURABILITY': ' (the inputs are subscribed volatile: a publisher must offer volatile or '
+                  'transient local; a latched message published before the node started is '
+                  'not received, publish it again)',
+}
 
 
 def _params_file_problem(argv: Sequence[str]) -> str | None:

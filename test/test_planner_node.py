@@ -490,3 +490,22 @@ def test_timer_mode_and_ramp_timers_get_the_longest_period_too(harness_factory):
     for bad in (0.0, -1.0, float('nan')):
         with pytest.raises(ValueError):
             timer_period_s(bad)
+
+
+def test_a_publisher_with_an_incompatible_qos_is_named_in_the_diagnostics(harness_factory):
+    """joint_states at the sensor-data QoS (best effort) to reliable inputs: WARN, what to do."""
+    from rclpy.qos import qos_profile_sensor_data
+    h = harness_factory()
+    best_effort = h.driver.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
+
+    def warned():
+        d = h.latest('/diagnostics')
+        return d is not None and any(
+            'joint_states: a publisher offers a QoS this subscription cannot take '
+            '(RELIABILITY)' in s.message and 'qos.reliability: best_effort' in s.message
+            and s.level == DiagnosticStatus.WARN for s in d.status)
+    assert h.spin(10.0, warned), h.latest('/diagnostics')
+    # a message from a publisher that matches clears it
+    h.js.publish(JointState(name=h.grasp['joint_names'], position=h.grasp['joint_positions']))
+    assert h.spin(10.0, lambda: not warned())
+    h.driver.destroy_publisher(best_effort)
