@@ -54,8 +54,8 @@ from rcl_interfaces.msg import (
 )
 import rclpy
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter

@@ -487,9 +487,9 @@ def test_topic_adapters_refuse_to_start_without_the_gains_in_force(ros, adapter)
         with pytest.raises(InputError, match=f'required with the {adapter} adapter') as info:
             make(planner, values, FINGERS)
         named = [n for n in ('initial_stiffness', 'initial_damping') if n in str(info.value)]
-        assert named == (['initial_damping'] if values.get(
-            f'output.{adapter}.initial_stiffness') == 0.5 else ['initial_stiffness',
-                                                                 'initial_damping'])
+        given = values.get(f'output.{adapter}.initial_stiffness') == 0.5
+        assert named == (['initial_damping'] if given else
+                         ['initial_stiffness', 'initial_damping'])
     make(planner, {**defaults, f'output.{adapter}.initial_stiffness': 0.5,
                    f'output.{adapter}.initial_damping': 0.0}, FINGERS).close()
 
