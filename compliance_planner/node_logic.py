@@ -1138,6 +1138,24 @@ class PlannerCore:
                 out.append('joint_states')
         return tuple(out)
 
+    def _stale_joints_detail(self, now: float) -> str:
+        """
+        Return which joints' positions are old when joint_states still brings the others.
+
+        A driver that drops a finger's joints makes joint_states stale for the plan while its
+        messages keep arriving: say which joints (and fingers) are missing, not only the topic.
+        """
+        timeout = self._config.input_timeout
+        got = self._joint_received
+        needed = [j for j in self._needed_joints() if j in got]
+        old = [j for j in needed if abs(now - got[j]) > timeout]
+        if not old or len(old) == len(needed):
+            return ''
+        fingers = [f for f in self._config.fingers
+                   if any(j in old for j in self._config.joints[f])]
+        return (f' (no position of {", ".join(old)} ({", ".join(fingers)}) for '
+                f'{timeout:g} s, while the other joints arrive)')
+
     def _needed_joints(self) -> list[str]:
         if self._contacts is None:
             fingers = self._config.fingers
@@ -1822,6 +1840,8 @@ class PlannerCore:
                       else 'ramping to free-space gains')
             message = (f'stale input: {", ".join(stale)} older than {cfg.input_timeout:g} s; '
                        f'{action}')
+            if 'joint_states' in stale:
+                message += self._stale_joints_detail(now)
         if self._result is not None:
             values.append(('feasible', str(bool(self._result.feasible))))
             for c in self._result.culprits:

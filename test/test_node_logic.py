@@ -872,6 +872,28 @@ def test_gain_terms_prepared_together_equal_one_finger_at_a_time():
         assert any(together._prepared(f, J, R)['singular'] for f, J, R in items)
 
 
+def test_a_finger_dropped_from_joint_states_is_named_in_the_stale_reason(params):
+    """The thumb's joints stop coming while the others arrive: the reason says which."""
+    core, hand, gains, grasp = make_core(params, **{'timeouts.input': 0.5,
+                                                    'timeouts.watched_inputs': ['joint_states']})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    assert core.step(0.0) is not None
+    names, q = grasp['joint_names'], np.asarray(grasp['joint_positions'])
+    keep = [i for i, n in enumerate(names) if n not in hand.finger('thumb').joints]
+    for k in range(1, 11):  # 1 s of joint states without the thumb
+        core.on_joint_states([names[i] for i in keep], q[keep], stamp_ns=1, now=0.1 * k)
+    core.step(1.0)
+    message = core.diagnostics(1.0)[0].message
+    thumb = ', '.join(hand.finger('thumb').joints)
+    assert message.startswith('stale input: joint_states older than 0.5 s'), message
+    assert f'(no position of {thumb} (thumb) for 0.5 s, while the other joints arrive)' in (
+        message), message
+    # all joints old: the topic itself is stale, said as before
+    core.step(3.0)
+    assert 'while the other joints arrive' not in core.diagnostics(3.0)[0].message
+
+
 def test_reason_key_ignores_numbers_but_not_the_kind_of_reason():
     a = 'infeasible target, nearest plan published; x_x: 300 was asked, 475.26 is the nearest'
     b = 'infeasible target, nearest plan published; x_x: 300 was asked, 475.271 is the nearest'
