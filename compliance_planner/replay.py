@@ -39,7 +39,7 @@ summary; if IN.mcap holds outputs already, the largest deviation from them.
 
 import bisect
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import gc
 import io
 import math
@@ -185,6 +185,8 @@ class ReplaySummary:
         wall clock, :func:`compare_plans`), not message by message.
     :ivar clock_jumps: (from, to) log times, ns, of the gaps between inputs longer than
         :data:`CLOCK_JUMP_NS`, over which the clock jumped (the timers fired once after each).
+    :ivar namespace: the namespace of the node whose own recording IN is ('' at the root): its
+        topics were read without it (:func:`recording_namespace`).
     :ivar bag_duration_s: recorded duration of the inputs, s.
     :ivar wall_time_s: time the replay took, s (the replay loop: not reading, writing or
         comparing).
@@ -205,6 +207,7 @@ class ReplaySummary:
     mismatches: list[str] = field(default_factory=list)
     per_plan: bool = False
     clock_jumps: list[tuple[int, int]] = field(default_factory=list)
+    namespace: str = ''
     bag_duration_s: float = 0.0
     wall_time_s: float = 0.0
     read_time_s: float = 0.0
@@ -233,6 +236,7 @@ class ReplaySummary:
                 'max_deviation': None if math.isnan(self.max_deviation) else self.max_deviation,
                 'deviation_by_topic': self.deviation_by_topic, 'mismatches': self.mismatches,
                 'per_plan': self.per_plan, 'clock_jumps': [list(j) for j in self.clock_jumps],
+                'namespace': self.namespace,
                 'bag_duration_s': self.bag_duration_s, 'wall_time_s': self.wall_time_s}
 
     def report(self) -> str:
@@ -240,6 +244,9 @@ class ReplaySummary:
         lines = [f'messages in:  {self.messages_in}', f'messages out: {self.messages_out}',
                  f'plans:        {self.plans}', f'infeasible:   {self.infeasible}',
                  f'rejected:     {self.rejected}']
+        if self.namespace:
+            lines.append(f'recorded by the node in namespace {self.namespace}: its topics are '
+                         'read without it')
         for topic, (schema, count) in sorted(self.skipped.items()):
             lines.append(f'skipped {topic} ({schema or "no schema"}, {count} messages): '
                          + self.skip_reasons.get(topic, NOT_AN_INPUT))
@@ -844,11 +851,32 @@ def _skip_reason(topic: str, type_name: str, node_name: str,
             else f'{role} of the planner, but not readable')
 
 
+def recording_namespace(source) -> str:
+    """
+    Return the namespace of the node whose own recording a bag is, or '' (root, or no node).
+
+    The node's recorder (``record.path``) writes its full name (``/right_hand/compliance_planner``)
+    in the bag's ``compliance_planner`` metadata; its topics are then under the namespace.
+    """
+    node = _metadata(source).get('compliance_planner', {}).get('node', '')
+    namespace = node.rsplit('/', 1)[0] if node.startswith('/') else ''
+    return namespace if namespace not in ('', '/') else ''
+
+
 def _split(source, summary: ReplaySummary, node_name: str):
     inputs = []
     recorded = {}
     types = {info.topic: info for info in bag_io.list_topics(source)}
+    # a namespaced node's own recording: its topics read without the namespace, as the
+    # replay's node (at the root) names them
+    namespace = recording_namespace(source)
+    if namespace:
+        summary.namespace = namespace
+        cut = len(namespace)
+        types = {(t[cut:] if t.startswith(namespace + '/') else t): i for t, i in types.items()}
     for m in bag_io.read_messages(source, fast=True, undecodable='keep'):
+        if namespace and m.topic.startswith(namespace + '/'):
+            m = replace(m, topic=m.topic[len(namespace):])
         expected = bag_io.known_topic_type(m.topic, node_name=node_name)
         if expected is None or expected != m.type_name:
             name, count = summary.skipped.get(m.topic, (m.schema_name, 0))

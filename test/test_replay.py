@@ -22,6 +22,7 @@ planning code that alters outputs fails here until the goldens are regenerated o
 """
 
 import io
+import json
 import math
 from pathlib import Path
 
@@ -705,3 +706,27 @@ def test_steps_answer_their_causes_in_order():
     assert replay.answers_in_order(sent, []) == []
     assert replay.answers_in_order([], [0]) == []
     assert replay.answers_in_order([4, 4], [0, 1, 2]) == [(0, 0), (1, 1)]
+
+
+def test_a_namespaced_nodes_own_recording_is_read_without_its_namespace(tmp_path, capsys):
+    """/hand/joint_states ... with metadata node /hand/compliance_planner: replayed as at root."""
+    from compliance_planner.cli import EXIT_OK, main
+    source = DATA / 'nan_message.mcap'
+    spaced = tmp_path / 'spaced.mcap'
+    with bag_io.BagRecorder(spaced, metadata={'node': '/hand/compliance_planner'},
+                            topic_types={'/hand' + m.topic: m.type_name
+                                         for m in bag_io.read_messages(source, decode=False)}
+                            ) as rec:
+        for m in bag_io.read_messages(source, decode=False):
+            rec.write('/hand' + m.topic, m.data, m.log_time, publish_time=m.publish_time)
+    assert replay.recording_namespace(spaced) == '/hand'
+    assert replay.recording_namespace(source) == ''
+    assert main(['replay', str(source), '--params', str(PARAMS), '--json']) == EXIT_OK
+    plain = json.loads(capsys.readouterr().out)
+    assert main(['replay', str(spaced), '--params', str(PARAMS), '--json']) == EXIT_OK
+    got = json.loads(capsys.readouterr().out)
+    assert got['namespace'] == '/hand' and not got['skipped']
+    for key in ('messages_in', 'messages_out', 'plans', 'rejected', 'compared'):
+        assert got[key] == plain[key], key
+    assert plain['messages_in'] > 0 and plain['compared'] > 0
+    assert got['max_deviation'] == 0.0
