@@ -41,7 +41,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import compliance_planner.cdr as cdr
 import compliance_planner.conversions as conv
 from compliance_planner.node_logic import (
-    ERROR, FingerOutput, OK, STALE, Status, StepOutput, stiffness_ellipsoid, WARN,
+    ERROR, FingerOutput, OK, STALE, Status, STATUS_PREFIX, StepOutput, stiffness_ellipsoid,
+    WARN,
 )
 from compliance_planner.spatial import rotation_to_quaternion
 import numpy as np
@@ -561,8 +562,19 @@ def diagnostics_stamp_ns(last_output: StepOutput | None, now_ns: int) -> int:
     return int(stamp if stamp > 0 else now_ns)
 
 
+def status_label(node_name: str) -> str:
+    """
+    Return the label of a node's status names: its full name without the leading slash.
+
+    ``/compliance_planner`` gives ``compliance_planner`` (the core's own prefix, unchanged);
+    a node in a namespace or renamed, ``right_hand/compliance_planner``: two hands' statuses
+    stay apart on ``/diagnostics`` and in an aggregator.
+    """
+    return node_name.lstrip('/') or STATUS_PREFIX
+
+
 def diagnostics_message(kit: MessageKit, statuses: Iterable[Status], stamp_ns: int, *,
-                        hardware_id: str) -> Any:
+                        hardware_id: str, label: str = STATUS_PREFIX) -> Any:
     """
     Return the ``/diagnostics`` DiagnosticArray of the core's statuses.
 
@@ -570,14 +582,18 @@ def diagnostics_message(kit: MessageKit, statuses: Iterable[Status], stamp_ns: i
     :param statuses: :meth:`PlannerCore.diagnostics`.
     :param stamp_ns: header stamp (:func:`diagnostics_stamp_ns`).
     :param hardware_id: the hand's base frame.
+    :param label: what the status names start with (:func:`status_label` of the node), in
+        place of the core's ``compliance_planner``.
     """
     msg = kit.diagnostic_array()
     conv.set_stamp(msg.header.stamp, stamp_ns)
     out = []
+    prefix = STATUS_PREFIX + ':'
     for s in statuses:
         st = kit.diagnostic_status()
         st.level = kit.levels[LEVELS[s.level]]
-        st.name = s.name
+        st.name = (label + s.name[len(STATUS_PREFIX):] if label != STATUS_PREFIX
+                   and s.name.startswith(prefix) else s.name)
         st.message = s.message
         st.hardware_id = hardware_id
         st.values = [kit.key_value(key=k, value=v) for k, v in s.values]

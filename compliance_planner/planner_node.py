@@ -506,7 +506,8 @@ class CompliancePlannerNode(Node):
         ns, now = self._now()
         msg = outputs.diagnostics_message(
             outputs.rclpy_kit(), self._output_statuses(self._core.diagnostics(now)),
-            outputs.diagnostics_stamp_ns(self._last_output, ns), hardware_id=self._base_frame)
+            outputs.diagnostics_stamp_ns(self._last_output, ns), hardware_id=self._base_frame,
+            label=outputs.status_label(self.get_fully_qualified_name()))
         self._diag_pub.publish(msg)
         self._last_status_key = self._status_key(now)
 

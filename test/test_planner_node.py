@@ -509,3 +509,47 @@ def test_a_publisher_with_an_incompatible_qos_is_named_in_the_diagnostics(harnes
     h.js.publish(JointState(name=h.grasp['joint_names'], position=h.grasp['joint_positions']))
     assert h.spin(10.0, lambda: not warned())
     h.driver.destroy_publisher(best_effort)
+
+
+def test_status_names_carry_the_nodes_name_so_two_hands_stay_apart():
+    """The core's 'compliance_planner: ...' names take the node's full name (audit)."""
+    from compliance_planner import outputs
+    from compliance_planner.node_logic import Status
+    statuses = [Status(0, 'compliance_planner: planner', 'ok', ()),
+                Status(0, 'compliance_planner: finger index', 'ok', ()),
+                Status(0, 'other: thing', 'ok', ())]
+    for node, label in (('/compliance_planner', 'compliance_planner'),
+                        ('/right_hand/compliance_planner', 'right_hand/compliance_planner'),
+                        ('/left_planner', 'left_planner')):
+        msg = outputs.diagnostics_message(outputs.rclpy_kit(), statuses, 1,
+                                          hardware_id='palm_link',
+                                          label=outputs.status_label(node))
+        assert [s.name for s in msg.status] == [
+            f'{label}: planner', f'{label}: finger index', 'other: thing']
+
+
+def test_a_namespaced_node_names_its_statuses_with_its_namespace(ros_domain_id):
+    """Started in /right_hand: its /diagnostics say right_hand/compliance_planner: planner."""
+    from compliance_planner.planner_node import CompliancePlannerNode
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '-r', '__ns:=/right_hand'])
+    try:
+        params = [Parameter(k, value=v) for k, v in read_parameter_file(CONFIG).items()]
+        node = CompliancePlannerNode(context=ctx, parameter_overrides=params)
+        driver = rclpy.create_node('driver', context=ctx, use_global_arguments=False)
+        got = []
+        driver.create_subscription(DiagnosticArray, '/diagnostics', got.append, 10)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(driver)
+        end = time.monotonic() + 10.0
+        while not got and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        assert got, 'no /diagnostics'
+        names = [s.name for s in got[-1].status]
+        assert 'right_hand/compliance_planner: planner' in names, names
+        ex.shutdown()
+        node.destroy_node()
+        driver.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
