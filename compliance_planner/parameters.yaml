@@ -434,7 +434,12 @@ compliance_planner:
         type: string
         default_value: ""
         read_only: true
-        description: "Gain command topic ({finger} in it for per_finger); empty = joint_gain_controller/commands (whole_hand) or {finger}_gain_controller/commands (per_finger)."
+        description: "Gain command topic ({finger} in it for per_finger); empty = joint_gain_controller/commands (whole_hand) or {finger}_gain_controller/commands (per_finger); with layout separate, the stiffness topic: empty = joint_stiffness_controller/commands or {finger}_stiffness_controller/commands."
+      damping_topic:
+        type: string
+        default_value: ""
+        read_only: true
+        description: "Layout separate: the damping topic ({finger} in it for per_finger); empty = joint_damping_controller/commands (whole_hand) or {finger}_damping_controller/commands (per_finger)."
       joints:
         type: string_array
         default_value: []
@@ -446,9 +451,9 @@ compliance_planner:
         type: string
         default_value: "stiffness_damping"
         read_only: true
-        description: "Message layout: stiffness, damping, stiffness_damping (all P then all D) or interleaved (P0, D0, P1, D1, ...)."
+        description: "Message layout: stiffness, damping, stiffness_damping (all P then all D), interleaved (P0, D0, P1, D1, ...) or separate (stiffness on topic, damping on damping_topic: two stock forward command controllers, one per command interface)."
         validation:
-          one_of<>: [["stiffness", "damping", "stiffness_damping", "interleaved"]]
+          one_of<>: [["stiffness", "damping", "stiffness_damping", "interleaved", "separate"]]
       gains:
         type: string
         default_value: "diagonal"

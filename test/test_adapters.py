@@ -203,6 +203,38 @@ def test_ros2_control_whole_hand_in_the_controller_order(ros):
     adapter.close()
 
 
+@pytest.mark.parametrize('mode', ['whole_hand', 'per_finger'])
+def test_ros2_control_separate_feeds_two_forward_command_controllers(ros, mode):
+    """Layout separate: the stiffness and the damping each on its own topic, n values each."""
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **INITIAL_GAINS, 'output.ros2_control.layout': 'separate',
+              'output.ros2_control.mode': mode,
+              'output.safety.stiffness_rate_max': 0.0, 'output.safety.damping_rate_max': 0.0}
+    planner = make_node('compliance_planner')
+    controller = make_node('stand_in_controllers')
+    prefix = 'joint' if mode == 'whole_hand' else 'index'
+    got_k = _recorder(controller, f'{prefix}_stiffness_controller/commands')
+    got_d = _recorder(controller, f'{prefix}_damping_controller/commands')
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    assert _spin_until(ex, lambda: planner.count_subscribers(
+        f'{prefix}_damping_controller/commands'))
+    gains = {'index': 3.0, 'middle': 4.0, 'ring': 5.0, 'thumb': 6.0}
+    cmds = [_command(f, k, 0.01 * k) for f, k in gains.items()]
+    adapter.push(cmds, now=0.0)  # activation: the gains in force (0 here)
+    adapter.push(cmds, now=1.0)
+    assert _spin_until(ex, lambda: len(got_k) >= 2 and len(got_d) >= 2)
+    assert_allclose(got_k[0], 0.0)
+    assert_allclose(got_d[0], 0.0)
+    if mode == 'whole_hand':  # the joint map's order: index, middle, ring, thumb
+        want = np.repeat([3.0, 4.0, 5.0, 6.0], 4)
+    else:
+        want = np.full(4, 3.0)
+    assert_allclose(got_k[-1], want)
+    assert_allclose(got_d[-1], 0.01 * want)
+    adapter.close()
+
+
 def test_ros2_control_per_finger_matrix_ramps_without_step(ros):
     from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
     _, ex, make_node = ros

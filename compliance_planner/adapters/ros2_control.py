@@ -27,7 +27,11 @@ Parameters (``output.ros2_control.*``):
 - ``joints``: the controller's joint order, driver names (``output.joint_map.driver``; the
   planner's names when there is no map); empty = the map's order.
 - ``layout``: ``stiffness``, ``damping``, ``stiffness_damping`` (all P then all D, the default)
-  or ``interleaved`` (P0, D0, P1, D1, ...).
+  or ``interleaved`` (P0, D0, P1, D1, ...), for a controller whose gain topic takes both; or
+  ``separate``: the stiffness on ``topic`` and the damping on ``damping_topic``, for two stock
+  ``forward_command_controller/ForwardCommandController`` (one command interface per joint
+  each: it drops a message of any other size). Defaults ``joint_stiffness_controller/
+  commands`` and ``joint_damping_controller/commands`` (per finger ``{finger}_...``).
 - ``gains``: ``diagonal`` (one value per joint, default) or ``matrix`` (the m x m row-major
   K_theta, then D_theta, over the message's joints; zero between fingers).
 - ``stiffness_scale``, ``damping_scale``: controller units per SI unit (see ``UNITS``).
@@ -53,7 +57,7 @@ UNITS = {
     'damping': 'output.ros2_control.damping_scale * N*m*s/rad (default 1.0: N*m*s/rad)',
 }
 
-LAYOUTS = ('stiffness', 'damping', 'stiffness_damping', 'interleaved')
+LAYOUTS = ('stiffness', 'damping', 'stiffness_damping', 'interleaved', 'separate')
 MODES = ('whole_hand', 'per_finger')
 GAIN_FORMS = ('diagonal', 'matrix')
 
@@ -136,27 +140,34 @@ class Ros2ControlAdapter:
         ramp_period = timer_period_s(float(values.get('output.ramp_rate') or 50.0))
         self._ramps = FingerRamps(bounds, max_dt=ramp_period)
         self._initial = initial_gains(values, pre, 'ros2_control')
-        default_topic = ('joint_gain_controller/commands' if self._mode == 'whole_hand'
-                         else '{finger}_gain_controller/commands')
-        topic = str(values.get(pre + 'topic') or default_topic)
-        if self._mode == 'per_finger' and '{finger}' not in topic:
-            raise InputError(pre + 'topic', f"per_finger needs '{{finger}}' in it, got {topic!r}")
+        prefix = 'joint' if self._mode == 'whole_hand' else '{finger}'
+        # (parameter, layout of its messages, default topic) of each topic the adapter feeds
+        kinds = ([('topic', 'stiffness', f'{prefix}_stiffness_controller/commands'),
+                  ('damping_topic', 'damping', f'{prefix}_damping_controller/commands')]
+                 if self._layout == 'separate' else
+                 [('topic', self._layout, f'{prefix}_gain_controller/commands')])
         groups = ({'': list(self._slots)} if self._mode == 'whole_hand' else
                   {f: [s for s in self._slots if s[1] == f] for f in self._fingers})
         self._pubs = {}
-        for key, slots in groups.items():
-            name = topic if self._mode == 'whole_hand' else topic.format(finger=key)
-            msg = Float64MultiArray()
-            labels = ','.join(s[0] for s in slots)
-            msg.layout.dim = [MultiArrayDimension(label=f'{self._layout}:{labels}',
-                                                  size=len(self._pack(slots, {}).tolist()),
-                                                  stride=len(self._pack(slots, {}).tolist()))]
-            self._pubs[key] = (node.create_publisher(Float64MultiArray, name, 10), msg, slots)
+        for param, layout, default_topic in kinds:
+            topic = str(values.get(pre + param) or default_topic)
+            if self._mode == 'per_finger' and '{finger}' not in topic:
+                raise InputError(pre + param,
+                                 f"per_finger needs '{{finger}}' in it, got {topic!r}")
+            for key, slots in groups.items():
+                name = topic if self._mode == 'whole_hand' else topic.format(finger=key)
+                msg = Float64MultiArray()
+                labels = ','.join(s[0] for s in slots)
+                size = len(self._pack(slots, {}, layout).tolist())
+                msg.layout.dim = [MultiArrayDimension(label=f'{layout}:{labels}', size=size,
+                                                      stride=size)]
+                self._pubs[(key, layout)] = (
+                    node.create_publisher(Float64MultiArray, name, 10), msg, slots, layout)
         self._published = 0
         self._error = ''
         self._timer = node.create_timer(ramp_period, self._on_timer)
 
-    def _pack(self, slots, gains) -> np.ndarray:
+    def _pack(self, slots, gains, layout: str) -> np.ndarray:
         m = len(slots)
         if self._form == 'diagonal':
             k = np.zeros(m)
@@ -173,7 +184,7 @@ class Ros2ControlAdapter:
                     if fa == fb and fa in gains:
                         k[a, b] = gains[fa].stiffness[ia, ib]
                         d[a, b] = gains[fa].damping[ia, ib]
-        return pack(self._k_scale * k, self._d_scale * d, self._layout)
+        return pack(self._k_scale * k, self._d_scale * d, layout)
 
     def push(self, commands: Sequence[FingerCommand], now: float) -> None:
         """
@@ -203,10 +214,10 @@ class Ros2ControlAdapter:
         gains = self._ramps.advance(now)
         if not gains:
             return
-        for _, (pub, msg, slots) in self._pubs.items():
+        for pub, msg, slots, layout in self._pubs.values():
             if not any(f in gains for _, f, _ in slots):
                 continue
-            data = self._pack(slots, gains)
+            data = self._pack(slots, gains, layout)
             if not np.all(np.isfinite(data)):
                 self._error = 'non-finite gains were not published'
                 continue
@@ -234,7 +245,7 @@ class Ros2ControlAdapter:
     def close(self) -> None:
         """Destroy the publishers and the timer."""
         self._node.destroy_timer(self._timer)
-        for pub, _, _ in self._pubs.values():
+        for pub, _, _, _ in self._pubs.values():
             self._node.destroy_publisher(pub)
 
 
