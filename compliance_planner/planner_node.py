@@ -43,7 +43,8 @@ from compliance_planner.node_process import loopback_env
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import (
     build_core, core_config, cross_check, descriptor_fields, NODE_NAME, parameter_specs,
-    ParameterSpec, timer_period_s, unknown_parameters_warning, validate_value, with_defaults,
+    ParameterSpec, timer_period_s, unknown_parameters, unknown_parameters_warning, validate_value,
+    with_defaults,
 )
 from compliance_planner.yaml_file import read_yaml, YamlFileError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -281,6 +282,21 @@ class CompliancePlannerNode(Node):
             v = None if p is None or p.type_ == Parameter.Type.NOT_SET else p.value
             out[name] = _plain_value(v)
         return with_defaults(out, self._specs)
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """
+        Set parameters all at once, or none; an unknown name is refused with the closest name.
+
+        rclpy's parameter services call this; for a name the node does not declare rclpy
+        raises, and the services answer ``Invalid access to undeclared parameter(s): []``
+        (no name). Here the answer names them, as the start-up check does.
+        """
+        unknown = [p.name for p in parameter_list if not self.has_parameter(p.name)]
+        if unknown:
+            return SetParametersResult(
+                successful=False, reason='unknown parameters, not set: '
+                + ', '.join(unknown_parameters(unknown, self._specs)))
+        return super().set_parameters_atomically(parameter_list)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a parameter change (apply happens in the post-set callback)."""

@@ -448,7 +448,7 @@ def test_gain_ramp_on_activation_and_replan(make):
     got = _stamped_recorder(h.driver, 'joint_gain_controller/commands')
     leap = _stamped_recorder(h.driver, 'leap/recommended_gains',
                              QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    pub = h.node.adapters[0]._pubs[''][0]
+    pub = next(iter(h.node.adapters[0]._pubs.values()))[0]  # the one (whole hand) topic
     assert h.spin(10.0, lambda: pub.get_subscription_count() > 0)
     # the node-clock time of each command (the ramp's advance that sent it): the limit is per
     # node-clock second, so a ramp timer firing late on a loaded machine takes a larger step

@@ -553,3 +553,24 @@ def test_a_namespaced_node_names_its_statuses_with_its_namespace(ros_domain_id):
         driver.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_an_unknown_parameter_set_at_run_time_is_named(harness_factory):
+    """An unknown name gets its name and the closest one (rclpy's answer had no name)."""
+    from rcl_interfaces.srv import SetParameters
+    h = harness_factory()
+    result = h.node.set_parameters_atomically([Parameter('planner.spring_maxx', value=3.0)])
+    assert not result.successful
+    assert result.reason == ("unknown parameters, not set: 'planner.spring_maxx' (did you mean "
+                             "'planner.spring_max'?)")
+    # through the parameter service, as a hand stack's tool would set it
+    client = h.driver.create_client(SetParameters, '/compliance_planner/set_parameters')
+    assert client.wait_for_service(timeout_sec=10.0)
+    request = SetParameters.Request()
+    request.parameters = [Parameter('planner.spring_maxx', value=3.0).to_parameter_msg(),
+                          Parameter('planner.spring_max', value=1500.0).to_parameter_msg()]
+    future = client.call_async(request)
+    assert h.spin(10.0, future.done)
+    bad, good = future.result().results
+    assert not bad.successful and "'planner.spring_maxx' (did you mean" in bad.reason
+    assert good.successful and h.node.get_parameter('planner.spring_max').value == 1500.0
