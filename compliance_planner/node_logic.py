@@ -1849,6 +1849,9 @@ class PlannerCore:
         statuses = [Status(level, f'{STATUS_PREFIX}: planner', message, tuple(values))]
         for f in cfg.fingers:
             lvl, msg = self._finger_notes.get(f, (OK, 'no plan yet'))
+            if stale and f in self._finger_notes and cfg.on_stale != 'hold':
+                # the plan's note is no longer what the finger gets
+                msg = f'{msg}; inputs stale: ramping to free-space gains'
             if f in self._guard_errors:
                 lvl, msg = ERROR, self._guard_errors[f]
             vals = []

@@ -889,6 +889,10 @@ def test_a_finger_dropped_from_joint_states_is_named_in_the_stale_reason(params)
     assert message.startswith('stale input: joint_states older than 0.5 s'), message
     assert f'(no position of {thumb} (thumb) for 0.5 s, while the other joints arrive)' in (
         message), message
+    # the fingers' statuses say what they get now, not only the plan's note
+    fingers = core.diagnostics(1.0)[1:]
+    assert all(s.message.endswith('; inputs stale: ramping to free-space gains')
+               for s in fingers), [s.message for s in fingers]
     # all joints old: the topic itself is stale, said as before
     core.step(3.0)
     assert 'while the other joints arrive' not in core.diagnostics(3.0)[0].message
