@@ -799,6 +799,7 @@ class PlannerCore:
         # that plan's culprits, their key (by element and kind of reason, whatever their
         # ranking) and its message once written
         self._infeasible: tuple[tuple, tuple, str | None] | None = None
+        self._singular_fingers: tuple[str, ...] = ()  # of the latest plan
         self._achieved_map: tuple | None = None  # (points, centre) key, object_stiffness_map
         self._last_achieved = np.zeros((6, 6))  # the last finite K_o of _achieved
         self._guard_errors: dict[str, str] = {}
@@ -1397,6 +1398,8 @@ class PlannerCore:
                                            np.asarray(g.diagonal, dtype=float)),
                               tuple(g.notes), bool(g.singular)))
         pending = []
+        # for the planner's infeasible message: a singular finger limits what springs give
+        self._singular_fingers = tuple(f for f, _, _, singular in gains if singular)
         for f, setpoint, gain_notes, singular in gains:
             level = WARN if singular or gain_notes else OK
             msg = '; '.join(gain_notes) if gain_notes else (
@@ -1787,6 +1790,11 @@ class PlannerCore:
             reasons = [c.reason for c in culprits[:3]]
             more = f' (+{len(culprits) - 3} more)' if len(culprits) > 3 else ''
             message = 'infeasible target, nearest plan published; ' + ' | '.join(reasons) + more
+            singular = self._singular_fingers
+            if singular:  # the reasons speak of springs; name what limits them
+                message += (f'; singular finger{"s" if len(singular) > 1 else ""} '
+                            f'{", ".join(singular)}: along lost directions the joint gains '
+                            'cannot set what the springs plan (see the finger status)')
             self._infeasible = (culprits, key, message)
         return WARN, message
 

@@ -1309,3 +1309,32 @@ def test_joint_positions_outside_the_urdf_range_warn_in_the_diagnostics(params):
     assert core.on_desired(K.reshape(-1), stamp_ns=3, now=0.2)
     assert core.step(0.2) is not None
     assert 'URDF range' not in core.diagnostics(0.2)[0].message  # cleared once in range
+
+
+def test_an_infeasible_plan_with_a_singular_finger_names_the_finger(params):
+    """The culprits' reasons speak of springs; the planner status names the singular finger."""
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    names = list(grasp['joint_names'])
+    q = np.array(grasp['joint_positions'], dtype=float)
+    for j in hand.finger('index').joints:  # the index finger straight: a singular Jacobian
+        q[names.index(j)] = 0.0
+    K = 50.0 * np.asarray(desired_a(core, grasp))  # beyond what the springs can give
+    hand.update(hand.configuration(dict(zip(names, q))))
+    P = np.array(grasp['positions'], dtype=float)
+    P[list(hand.finger_names).index('index')] = hand.tip_position('index')  # its tip now
+    feed(core, grasp, K, 0.0, positions=P)
+    core.on_joint_states(names, q, stamp_ns=1, now=0.0)
+    out = core.step(0.0)
+    assert out is not None and not out.feasible
+    planner, index = core.diagnostics(0.0)[0], core.diagnostics(0.0)[1]
+    assert index.name.endswith('finger index') and 'singular finger' in index.message
+    assert planner.message.startswith('infeasible target, nearest plan published; ')
+    assert planner.message.endswith('; singular finger index: along lost directions the joint '
+                                    'gains cannot set what the springs plan (see the finger '
+                                    'status)'), planner.message
+    # the same target with the finger bent: no such sentence
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    feed(core, grasp, K, 0.0)
+    out = core.step(0.0)
+    assert out is not None and not out.feasible
+    assert 'singular finger' not in core.diagnostics(0.0)[0].message
