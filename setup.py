@@ -44,7 +44,7 @@ setup(
     entry_points={
         'console_scripts': [
             'compliance-planner = compliance_planner.cli:main',
-            'compliance_planner_node = compliance_planner.node_process:node_console_main',
+            'compliance_planner_node = compliance_planner.node_entry:main',
         ],
     },
 )

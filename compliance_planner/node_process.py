@@ -72,21 +72,6 @@ def loopback_env(domain_id: int | None = None, *, env: dict | None = None,
     return env
 
 
-def node_console_main() -> int:
-    """
-    Run the ``compliance_planner_node`` console script.
-
-    :func:`compliance_planner.planner_node.main`, imported here so that a Ctrl-C while the
-    node's modules (rclpy, Pinocchio, numpy) are still being imported ends the process quietly
-    too, exit code 0 as for a Ctrl-C once the node runs, instead of with a traceback.
-    """
-    try:
-        from compliance_planner.planner_node import main
-        return main()
-    except KeyboardInterrupt:
-        return 0
-
-
 def node_command(params_file: str | Path, node_args: Sequence[str] = ()) -> list[str]:
     """
     Return the command that starts the node with a parameter file, with this python.
