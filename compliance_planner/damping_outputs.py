@@ -742,6 +742,33 @@ class DampingOutputs:
                 (d_safe[k], None) if diag_passes[k]
                 else guard_diagonal(f'fingers/{f}/joint_damping_diagonal', d[k]))
 
+    def inertia_warnings(self) -> list[str]:
+        """
+        Return, for the modal method, the fingers whose joint inertia is singular.
+
+        At the hand's current configuration (the neutral one at start). Links without
+        ``<inertial>`` give a finger no mass: its modal damping cannot be synthesized, and
+        every step would withhold it. Said once at start, with what to do, instead of as a
+        step error only.
+
+        :return: one sentence per such finger (empty for ``unit_mass``).
+        """
+        if self._settings.method != 'modal':
+            return []
+        out = []
+        for f in self._hand.finger_names:
+            M = np.asarray(self._hand.joint_inertia(f), dtype=float)
+            M = M + np.diag(self._armature(f, M.shape[0]))
+            w = np.linalg.eigvalsh(0.5 * (M + M.T)) if M.size else np.zeros(1)
+            if not w[0] > 1e-12 * max(float(w[-1]), 1e-300):
+                out.append(f'finger {f!r}: its joint inertia (URDF link inertias plus '
+                           f'damping.{f}.armature) is singular (smallest eigenvalue '
+                           f'{w[0]:.3g}): links without <inertial>? The modal damping of this '
+                           'finger cannot be computed and will be withheld; add <inertial> to '
+                           f'its links, set damping.{f}.armature, or use damping.method: '
+                           'unit_mass')
+        return out
+
     def errors(self) -> dict[str, str]:
         """Return finger -> why its latest damping was withheld (fingers with an error)."""
         return dict(self._errors)
@@ -773,35 +800,6 @@ class DampingOutputs:
                                                     for v in d.joint_damping_diagonal)),
                 ('fingertip_damping_error', f'{report.fingertip_damping_error:.6g}'),
                 ('diagonal_damping_ratio_min', lo), ('diagonal_damping_ratio_max', hi))
-
-
-def inertia_warnings(hand, settings: DampingSettings) -> list[str]:
-    """
-    Return, for the modal method, the fingers whose joint inertia is singular where the hand is.
-
-    Links without ``<inertial>`` give a finger no mass: the modal damping cannot be
-    synthesized for it, and every step would withhold its damping. Said once at start, with
-    what to do, instead of as a step error only.
-
-    :param hand: the hand model (at its current configuration, the neutral one at start).
-    :param settings: the damping settings.
-    :return: one sentence per such finger (empty for ``unit_mass``).
-    """
-    if settings.method != 'modal':
-        return []
-    out = []
-    for f in hand.finger_names:
-        M = np.asarray(hand.joint_inertia(f), dtype=float)
-        M = M + np.diag(np.broadcast_to(np.asarray(settings.armature.get(f, 0.0), float),
-                                        (M.shape[0],)))
-        w = np.linalg.eigvalsh(0.5 * (M + M.T)) if M.size else np.zeros(1)
-        if not w[0] > 1e-12 * max(float(w[-1]), 1e-300):
-            out.append(f'finger {f!r}: its joint inertia (URDF link inertias plus '
-                       f'damping.{f}.armature) is singular (smallest eigenvalue {w[0]:.3g}): '
-                       'links without <inertial>? The modal damping of this finger cannot be '
-                       'computed and will be withheld; add <inertial> to its links, set '
-                       f'damping.{f}.armature, or use damping.method: unit_mass')
-    return out
 
 
 #: The finger status value of a node that does not compute the damping (``damping.compute:
@@ -859,4 +857,4 @@ def damping_status_key(damping: DampingOutputs, *, active: bool = True) -> tuple
 
 
 __all__ = ['DAMPING_IDLE', 'damping_settings', 'damping_status_key', 'damping_statuses',
-           'DampingOutputs', 'DampingSettings', 'FingerDampingOutput', 'inertia_warnings']
+           'DampingOutputs', 'DampingSettings', 'FingerDampingOutput']

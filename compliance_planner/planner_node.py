@@ -32,7 +32,7 @@ from compliance_planner.adapters import FingerCommand, make_adapters
 import compliance_planner.cdr as cdr
 import compliance_planner.conversions as conv
 from compliance_planner.damping_outputs import (
-    damping_settings, damping_status_key, damping_statuses, DampingOutputs, inertia_warnings,
+    damping_settings, damping_status_key, damping_statuses, DampingOutputs,
 )
 from compliance_planner.errors import CompliancePlannerError, undecodable
 from compliance_planner.node_logic import (
@@ -554,7 +554,7 @@ class CompliancePlannerNode(Node):
         """Create the damping publishers, the adapters and, last, the recording."""
         self._damping = DampingOutputs(self._hand, damping_settings(values))
         for problem in (self._hand.configuration_warnings()
-                        + inertia_warnings(self._hand, self._damping.settings)):
+                        + self._damping.inertia_warnings()):
             self.get_logger().warning(problem)
         self._damping_always = values['damping.compute'] == 'always'
         self._damping_active = True  # until a step finds nothing consuming the damping

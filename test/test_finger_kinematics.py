@@ -464,7 +464,10 @@ def test_urdf_locations_that_are_not_found_say_what_to_do(tmp_path, monkeypatch)
 
 def test_a_massless_finger_is_warned_about_for_the_modal_damping():
     """FINGER3's links have no <inertial>: its modal damping cannot be made, said at start."""
-    from compliance_planner.damping_outputs import damping_settings, inertia_warnings
+    from compliance_planner.damping_outputs import damping_settings, DampingOutputs
+
+    def inertia_warnings(hand, settings):
+        return DampingOutputs(hand, settings).inertia_warnings()
     params = finger3_parameters()
     hand = fk_mod.load_hand(params)
     settings = damping_settings(params)
