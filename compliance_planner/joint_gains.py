@@ -279,6 +279,20 @@ def controlled_directions(J: FloatArray, singular_value_min: float
 RIGID_RTOL = 1e-9
 
 
+def exactly_lost(singular_values: FloatArray, *, rtol: float = RIGID_RTOL) -> FloatArray:
+    """
+    Return which of the 3 fingertip directions J has lost exactly (padded: fewer than 3 joints).
+
+    :param singular_values: J's singular values, descending, at most 3 (``np.linalg.svd``).
+    :param rtol: singular values at or below ``rtol`` times the largest count as 0.
+    :return: shape (3,), bool, in the order of the left singular vectors.
+    """
+    s = np.asarray(singular_values, dtype=float).reshape(-1)[:3]
+    s_full = np.zeros(3)
+    s_full[:s.size] = s
+    return s_full <= rtol * float(np.max(s_full, initial=0.0))
+
+
 def rigid_directions(J: FloatArray, directions: FloatArray, *, rtol: float = RIGID_RTOL
                      ) -> FloatArray:
     """
@@ -300,9 +314,7 @@ def rigid_directions(J: FloatArray, directions: FloatArray, *, rtol: float = RIG
     J = _jacobian(J)
     D = np.asarray(directions, dtype=float).reshape(3, -1)
     U, s, _ = np.linalg.svd(J, full_matrices=True)
-    s_full = np.zeros(3)
-    s_full[:s.size] = s
-    dead = s_full <= rtol * float(np.max(s_full, initial=0.0))
+    dead = exactly_lost(s, rtol=rtol)
     if not dead.any() or D.shape[1] == 0:
         return np.zeros((0, 3))
     U_dead = U[:, dead]
@@ -455,7 +467,7 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         null_space_stiffness=float(null_space_stiffness) if V0.shape[1] else 0.0)
 
 
-__all__ = ['controlled_directions', 'diagonal_approximation', 'finger_gains', 'FingerGains',
-           'fingertip_stiffness_base', 'fingertip_stiffness_from_joint', 'force_stiffness',
-           'joint_stiffness', 'null_space_basis', 'rigid_directions', 'RIGID_RTOL',
-           'spring_directions', 'spring_upper_bounds', 'upper_bounds_kernel']
+__all__ = ['controlled_directions', 'diagonal_approximation', 'exactly_lost', 'finger_gains',
+           'FingerGains', 'fingertip_stiffness_base', 'fingertip_stiffness_from_joint',
+           'force_stiffness', 'joint_stiffness', 'null_space_basis', 'rigid_directions',
+           'RIGID_RTOL', 'spring_directions', 'spring_upper_bounds', 'upper_bounds_kernel']

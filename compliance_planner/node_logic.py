@@ -48,7 +48,7 @@ from typing import Callable, Mapping, Protocol, Sequence
 from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
-    controlled_directions, joint_stiffness, null_space_basis, RIGID_RTOL, spring_directions,
+    controlled_directions, exactly_lost, joint_stiffness, null_space_basis, spring_directions,
     spring_upper_bounds, upper_bounds_kernel,
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
@@ -2051,9 +2051,7 @@ class HandGains:
             lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
             note = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
                     + f' m/rad, lost fingertip directions (base frame) {lost}')
-            s_full = np.zeros(3)
-            s_full[:min(s.size, 3)] = s[:3]
-            if np.any(s_full <= RIGID_RTOL * float(np.max(s_full, initial=0.0))):
+            if exactly_lost(s).any():
                 # no joint motion moves the point there (fewer than 3 joints, or an exact
                 # singularity): rigid, not merely stiff (joint_gains.rigid_directions)
                 note += ('; it cannot move along some of them at all (' + (
