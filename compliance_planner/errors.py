@@ -50,6 +50,19 @@ def undecodable(topic: str, error: object) -> InputError:
     return InputError(topic, f'message does not decode: {error}')
 
 
+def closest_name(name: str, known) -> str | None:
+    """Return the known name closest to a misspelt one (a typo, a trailing space), or None."""
+    import difflib
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.75)
+    return close[0] if close else None
+
+
+def named_with_closest(name: str, known) -> str:
+    """Return ``'name'``, with `` (did you mean 'x'?)`` when a known name is close."""
+    close = closest_name(name, known)
+    return f'{name!r}' + (f' (did you mean {close!r}?)' if close else '')
+
+
 class GraspFileError(InputError):
     """Raised when a grasp file cannot be read or one of its fields is invalid."""
 

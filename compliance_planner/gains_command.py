@@ -31,7 +31,7 @@ from typing import Mapping, TYPE_CHECKING
 from compliance_planner.cli import (
     desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json,
 )
-from compliance_planner.errors import InputError, KinematicsModelError
+from compliance_planner.errors import InputError, KinematicsModelError, named_with_closest
 from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.joint_gains import (
     finger_gains, FingerGains, fingertip_stiffness_base, force_stiffness, null_space_basis,
@@ -431,16 +431,12 @@ def unknown_joints_warning(names, known) -> str | None:
     :param names: the names given.
     :param known: the model's joint names.
     """
-    import difflib
-    known = list(known)
+    known = set(known)
     unknown = [n for n in names if n not in known]
     if not unknown:
         return None
-    parts = []
-    for n in unknown:
-        close = difflib.get_close_matches(n, known, n=1, cutoff=0.75)
-        parts.append(f'{n!r}' + (f' (did you mean {close[0]!r}?)' if close else ''))
-    return 'not joints of the hand, ignored: ' + ', '.join(parts)
+    return 'not joints of the hand, ignored: ' + ', '.join(
+        named_with_closest(n, sorted(known)) for n in unknown)
 
 
 def _cmd_gains(args) -> int:

@@ -39,13 +39,14 @@ of symmetric PSD matrices is symmetric PSD, so rate limiting never breaks the ou
 """
 
 from dataclasses import dataclass, field
-import difflib
 import functools
 import math
 import sys
 from typing import Callable, Mapping, Protocol, Sequence
 
-from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
+from compliance_planner.errors import (
+    closest_name, CompliancePlannerError, InputError, ShapeError,
+)
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
     controlled_directions, exactly_lost, joint_stiffness, null_space_basis, spring_directions,
@@ -1176,9 +1177,9 @@ class PlannerCore:
         if missing:
             hints = []
             for j in missing if self._stray_joint_names else ():
-                close = difflib.get_close_matches(j, self._stray_joint_names, n=1, cutoff=0.75)
+                close = closest_name(j, self._stray_joint_names)
                 if close:
-                    hints.append(f'{close[0]!r} for {j!r}?')
+                    hints.append(f'{close!r} for {j!r}?')
             return ('waiting for joint_states of ' + ', '.join(missing)
                     + (' (joint_states has names that are no joint of the hand: '
                        + ' '.join(hints) + ')' if hints else ''))

@@ -35,12 +35,11 @@ lower bound that ``lower_element_bounds<>`` cannot say).
 """
 
 from dataclasses import dataclass
-import difflib
 import math
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from compliance_planner.errors import InputError
+from compliance_planner.errors import InputError, named_with_closest
 from compliance_planner.node_logic import CoreConfig, STALE_ACTIONS, WATCHABLE_INPUTS
 from compliance_planner.spatial import elements_to_symmetric, Pose, quaternion_to_rotation
 from compliance_planner.yaml_file import read_yaml, YamlFileError
@@ -351,8 +350,7 @@ def unknown_parameters(names: Iterable[str], specs: Mapping[str, ParameterSpec])
             out.append(f'{name!r} (a group with no parameters under it: give them, e.g. '
                        f'{members[0]!r})')
             continue
-        close = difflib.get_close_matches(name, list(specs), n=1, cutoff=0.75)
-        out.append(f'{name!r}' + (f' (did you mean {close[0]!r}?)' if close else ''))
+        out.append(named_with_closest(name, specs))
     return out
 
 
