@@ -56,7 +56,7 @@ from typing import Mapping
 
 from compliance_planner.errors import InputError, KinematicsModelError, ShapeError
 from compliance_planner.spatial import FloatArray, Pose
-from compliance_planner.yaml_file import read_yaml, YamlFileError
+from compliance_planner.yaml_file import node_parameters, read_yaml, YamlFileError
 import numpy as np
 import pinocchio as pin
 
@@ -292,8 +292,10 @@ def load_hand_config(path: str | Path, *, node_name: str = NODE_NAME) -> HandCon
     """
     Read a hand configuration from a ``ros__parameters`` YAML file.
 
-    The file is ``<node_name>: {ros__parameters: {hand: ..., limits: ..., gains: ...}}``
-    (``/**`` is accepted as the node key too); other parameter groups are ignored.
+    The file is ``<node_name>: {ros__parameters: {hand: ..., limits: ..., gains: ...}}``,
+    its node keys read as the node reads them (:func:`~compliance_planner.yaml_file.node_keys`:
+    ``/**`` and ``<node_name>`` merged, or the one key of a namespaced node); other parameter
+    groups are ignored.
 
     :param path: the YAML file.
     :param node_name: the node key to read.
@@ -302,19 +304,10 @@ def load_hand_config(path: str | Path, *, node_name: str = NODE_NAME) -> HandCon
     """
     path = Path(path)
     try:
-        data = read_yaml(path)
+        params = node_parameters(read_yaml(path) or {}, node_name)
     except YamlFileError as exc:
         raise KinematicsModelError(f'{path}: {exc.reason}') from None
-    if not isinstance(data, dict):
-        raise KinematicsModelError(f'{path}: expected a mapping')
-    node = data.get(node_name, data.get('/' + node_name, data.get('/**')))
-    if node is None:  # the one key of a node in a namespace (as read_parameter_file reads it)
-        spaced = [k for k in data if isinstance(k, str) and k.startswith('/')
-                  and k.rsplit('/', 1)[-1] == node_name]
-        node = data[spaced[0]] if len(spaced) == 1 else None
-    if not isinstance(node, dict) or not isinstance(node.get('ros__parameters'), dict):
-        raise KinematicsModelError(f'{path}: expected {node_name}: {{ros__parameters: ...}}')
-    return hand_config_from_parameters(node['ros__parameters'], source=str(path),
+    return hand_config_from_parameters(params, source=str(path),
                                        base_dir=str(path.resolve().parent))
 
 

@@ -42,7 +42,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from compliance_planner.errors import InputError, named_with_closest
 from compliance_planner.node_logic import CoreConfig, STALE_ACTIONS, WATCHABLE_INPUTS
 from compliance_planner.spatial import elements_to_symmetric, Pose, quaternion_to_rotation
-from compliance_planner.yaml_file import read_yaml, YamlFileError
+from compliance_planner.yaml_file import node_parameters, read_yaml, YamlFileError
 import numpy as np
 import yaml
 
@@ -443,47 +443,9 @@ def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict
         (naming the keys it has) or has one without a ``ros__parameters`` mapping.
     """
     try:
-        data = read_yaml(path, what='the parameter file') or {}
+        return node_parameters(read_yaml(path, what='the parameter file') or {}, node_name)
     except YamlFileError as exc:
         raise InputError(str(path), exc.reason) from None
-    if not isinstance(data, Mapping):
-        raise InputError(str(path), 'a parameter file must be a mapping')
-    keys = [k for k in ('/**', '/**/' + node_name, node_name, '/' + node_name) if k in data]
-    if not keys:
-        keys = [k for k in data if isinstance(k, str) and k.startswith('/')
-                and k.rsplit('/', 1)[-1] == node_name]
-        if len(keys) > 1:
-            raise InputError(str(path), f'{len(keys)} namespaced keys for {node_name} '
-                                        f'({", ".join(map(repr, keys))}): keep one')
-    if not keys:
-        found = ', '.join(repr(k) for k in list(data)[:10]) or 'none'
-        raise InputError(str(path), f'no parameters for the node {node_name}: its top-level '
-                                    f'key must be {node_name}: or /**: with ros__parameters: '
-                                    f'under it; the file has {found}')
-    out: dict[str, Any] = {}
-    for key in keys:
-        node = data[key]
-        if not (isinstance(node, Mapping) and isinstance(node.get('ros__parameters'), Mapping)):
-            under = (', '.join(repr(k) for k in list(node)[:10]) or 'nothing'
-                     if isinstance(node, Mapping) else f'a {type(node).__name__}')
-            raise InputError(str(path), f'{key!r} needs a ros__parameters: mapping under it; '
-                                        f'it has {under}')
-        try:
-            _flatten(node['ros__parameters'], '', out)
-        except InputError as exc:
-            raise InputError(str(path), str(exc)) from None
-    return out
-
-
-def _flatten(tree: Mapping, prefix: str, out: dict) -> None:
-    for k, v in tree.items():
-        if not isinstance(k, str):
-            raise InputError(f'{prefix}{k!r}', 'a parameter name must be a string '
-                                               f'(a YAML key, got {type(k).__name__})')
-        if isinstance(v, Mapping):
-            _flatten(v, f'{prefix}{k}.', out)
-        else:
-            out[prefix + k] = v
 
 
 def weights_matrix(values: Sequence[float]) -> np.ndarray | None:

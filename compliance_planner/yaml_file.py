@@ -76,3 +76,69 @@ def read_yaml(path: str | Path, *, what: str = '') -> Any:
         raise YamlFileError(f'not valid YAML: {exc}') from None
     except RecursionError:
         raise YamlFileError('not valid YAML: nested too deeply') from None
+
+
+def node_keys(data: Any, node_name: str) -> list[str]:
+    """
+    Return the keys of a ``ros__parameters`` document that a node named ``node_name`` reads.
+
+    ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, in that order (rcl reads them all,
+    a later one's values winning); without any of them, the one key of a namespaced node,
+    ``/<namespace>/<node>``, as a node started in that namespace reads it.
+
+    :param data: the parsed file.
+    :param node_name: the node key.
+    :raises YamlFileError: when the document is not a mapping, has no key for the node
+        (naming the keys it has) or has several namespaced ones.
+    """
+    if not isinstance(data, dict):
+        raise YamlFileError('a parameter file must be a mapping')
+    keys = [k for k in ('/**', '/**/' + node_name, node_name, '/' + node_name) if k in data]
+    if not keys:
+        keys = [k for k in data if isinstance(k, str) and k.startswith('/')
+                and k.rsplit('/', 1)[-1] == node_name]
+        if len(keys) > 1:
+            raise YamlFileError(f'{len(keys)} namespaced keys for {node_name} '
+                                f'({", ".join(map(repr, keys))}): keep one')
+    if not keys:
+        found = ', '.join(repr(k) for k in list(data)[:10]) or 'none'
+        raise YamlFileError(f'no parameters for the node {node_name}: its top-level key must '
+                            f'be {node_name}: or /**: with ros__parameters: under it; the file '
+                            f'has {found}')
+    return keys
+
+
+def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
+    """
+    Return the parameters a node named ``node_name`` reads from a ``ros__parameters`` document.
+
+    Every key of :func:`node_keys`, merged in its order, flattened into dotted names as rclpy
+    gives them (``{'hand': {'fingers': [...]}}`` is ``'hand.fingers'``).
+
+    :param data: the parsed file.
+    :param node_name: the node key.
+    :return: name -> value.
+    :raises YamlFileError: as :func:`node_keys` does, and for a key without a
+        ``ros__parameters`` mapping or a parameter name that is not a string.
+    """
+    out: dict[str, Any] = {}
+    for key in node_keys(data, node_name):
+        node = data[key]
+        if not (isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict)):
+            under = (', '.join(repr(k) for k in list(node)[:10]) or 'nothing'
+                     if isinstance(node, dict) else f'a {type(node).__name__}')
+            raise YamlFileError(f'{key!r} needs a ros__parameters: mapping under it; it has '
+                                f'{under}')
+        _flatten(node['ros__parameters'], '', out)
+    return out
+
+
+def _flatten(tree: dict, prefix: str, out: dict) -> None:
+    for k, v in tree.items():
+        if not isinstance(k, str):
+            raise YamlFileError(f'{prefix}{k!r}: a parameter name must be a string (a YAML '
+                                f'key, got {type(k).__name__})')
+        if isinstance(v, dict):
+            _flatten(v, f'{prefix}{k}.', out)
+        else:
+            out[prefix + k] = v

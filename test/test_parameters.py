@@ -234,3 +234,28 @@ def test_unknown_parameters_are_named_with_the_closest_known_name(specs, tmp_pat
     assert unknown_parameters(['limits.thumb'], specs) == [
         "'limits.thumb' (a group with no parameters under it: give them, e.g. "
         "'limits.thumb.joint_stiffness_max')"]
+
+
+def test_the_hand_loader_reads_the_node_keys_as_the_node_does(tmp_path):
+    """
+    ``/**`` and the node's key are merged for the hand too, a later key's values winning.
+
+    The hand group under ``/**`` and the rest under ``compliance_planner``: rcl gives the node
+    both, and so do the command line's readers (the hand loader took one key before).
+    """
+    import dataclasses
+
+    from compliance_planner.finger_kinematics import load_hand_config
+    import yaml
+    tree = yaml.safe_load(CONFIG.read_text())['compliance_planner']['ros__parameters']
+    shared = {'hand': tree.pop('hand'), 'limits': dict(tree['limits'])}
+    shared['limits']['fingertip_stiffness_max'] = 2.0 * float(
+        tree['limits']['fingertip_stiffness_max'])  # the node key's value wins
+    path = tmp_path / 'split.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': shared},
+                                    'compliance_planner': {'ros__parameters': tree}}))
+    assert read_parameter_file(path) == read_parameter_file(CONFIG)
+    ours, theirs = (dataclasses.asdict(load_hand_config(p)) for p in (path, CONFIG))
+    for fields in (ours, theirs):  # where each file is: its own folder
+        fields.pop('source'), fields.pop('base_dir')
+    assert repr(ours) == repr(theirs)
