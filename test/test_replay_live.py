@@ -65,9 +65,11 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / 'test' / 'data'
 PARAMS = ROOT / 'config' / 'allegro_right.yaml'
 TOLERANCE = 1e-9
-#: Overrides that make the node's plan outputs independent of wall-clock timing.
+#: Overrides that make the node's plan outputs independent of wall-clock timing (a queue of
+#: inputs deep enough that a node that a loaded machine stalls for a while still takes every
+#: input, as the offline replay does: with the default depth 1 it plans with the latest).
 UNTIMED = ['-p', 'planner.max_stiffness_rate:=0.0', '-p', 'planner.max_joint_stiffness_rate:=0.0',
-           '-p', 'timeouts.input:=0.0']
+           '-p', 'timeouts.input:=0.0', '-p', 'qos.depth:=100']
 
 
 @pytest.fixture
