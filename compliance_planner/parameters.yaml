@@ -294,6 +294,13 @@ compliance_planner:
       description: "Reliability of the input subscriptions: reliable or best_effort (outputs are always reliable)."
       validation:
         one_of<>: [["reliable", "best_effort"]]
+    durability:
+      type: string
+      default_value: "volatile"
+      read_only: true
+      description: "Durability of the setpoint inputs desired_stiffness, desired_stiffness_weights and compliance_frame: volatile, or transient_local to receive a latched setpoint published before the node started (every publisher of those topics must then offer transient_local). contacts and joint_states are always volatile."
+      validation:
+        one_of<>: [["volatile", "transient_local"]]
     output_depth:
       type: int
       default_value: 1

@@ -60,7 +60,9 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, qos_policy_name_from_kind, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, qos_policy_name_from_kind, QoSProfile, ReliabilityPolicy,
+)
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
@@ -216,6 +218,12 @@ class CompliancePlannerNode(Node):
                        else ReliabilityPolicy.RELIABLE)
         qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(values['qos.depth']),
                             reliability=reliability)
+        # the setpoints may be latched (transient local) by a hand stack: qos.durability
+        durability = (DurabilityPolicy.TRANSIENT_LOCAL
+                      if values['qos.durability'] == 'transient_local'
+                      else DurabilityPolicy.VOLATILE)
+        qos_setpoint = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(values['qos.depth']),
+                                  reliability=reliability, durability=durability)
         qos_js = QoSProfile(history=HistoryPolicy.KEEP_LAST,
                             depth=int(values['qos.joint_states_depth']), reliability=reliability)
         qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST,
@@ -235,10 +243,12 @@ class CompliancePlannerNode(Node):
         self._handled: dict[str, int] = {}  # resolved input topic -> callbacks run (~/sync)
         if values['contacts.source'] == 'topic':  # fingertips: contacts from the kinematics
             self._subscribe(PoseArray, 'contacts', self._on_contacts, qos_in)
-        self._subscribe(Float64MultiArray, 'desired_stiffness', self._on_desired, qos_in)
+        self._subscribe(Float64MultiArray, 'desired_stiffness', self._on_desired,
+                        qos_setpoint)
         self._subscribe(Float64MultiArray, 'desired_stiffness_weights', self._on_weights,
-                        qos_in)
-        self._subscribe(PoseStamped, 'compliance_frame', self._on_compliance_frame, qos_in)
+                        qos_setpoint)
+        self._subscribe(PoseStamped, 'compliance_frame', self._on_compliance_frame,
+                        qos_setpoint)
         self._subscribe(JointState, 'joint_states', self._on_joint_states, qos_js)
         self.create_service(Trigger, '~/sync', self._on_sync)
 
@@ -406,6 +416,8 @@ class CompliancePlannerNode(Node):
         def incompatible(info):  # rclpy's default only logs it: a status says it too
             policy = qos_policy_name_from_kind(info.last_policy_kind)
             hint = _QOS_HINTS.get(policy, '')
+            if policy == 'DURABILITY' and qos.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+                hint = _TRANSIENT_LOCAL_HINT
             warning = (f'{topic}: a publisher offers a QoS this subscription cannot take '
                        f'({policy}): its messages are not received{hint}')
             self.get_logger().warning(warning)
@@ -706,8 +718,11 @@ _QOS_HINTS = {
                    'best_effort)',
     'DURABILITY': ' (the inputs are subscribed volatile: a publisher must offer volatile or '
                   'transient local; a latched message published before the node started is '
-                  'not received, publish it again)',
+                  'not received, publish it again or set qos.durability: transient_local)',
 }
+_TRANSIENT_LOCAL_HINT = (' (qos.durability: transient_local subscribes the setpoints transient '
+                         'local: every publisher of them must offer transient local, or set '
+                         'qos.durability: volatile)')
 
 
 def _params_file_problem(argv: Sequence[str]) -> str | None:

@@ -98,4 +98,5 @@ compliance_planner:
       depth: 1
       joint_states_depth: 10
       reliability: "reliable"
+      durability: "volatile"
       output_depth: 1

@@ -35,6 +35,7 @@ from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
@@ -51,7 +52,7 @@ QUIET = {**NO_RAMP, 'timeouts.input': 0.0}
 class Harness:
     """The node under test and a driver node in one private context."""
 
-    def __init__(self, ctx, overrides):
+    def __init__(self, ctx, overrides, desired_qos=10):
         from compliance_planner.planner_node import CompliancePlannerNode
         self.values = read_parameter_file(CONFIG)
         self.values.update(overrides)
@@ -68,7 +69,8 @@ class Harness:
         self.fingers = self.grasp['fingers']
         self.js = self.driver.create_publisher(JointState, 'joint_states', 10)
         self.contacts = self.driver.create_publisher(PoseArray, 'contacts', 10)
-        self.desired = self.driver.create_publisher(Float64MultiArray, 'desired_stiffness', 10)
+        self.desired = self.driver.create_publisher(Float64MultiArray, 'desired_stiffness',
+                                                    desired_qos)
         self.received: dict[str, list] = {}
         for f in self.fingers:
             for name in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'):
@@ -151,11 +153,14 @@ def harness_factory(ros_domain_id):
     ctx = Context()
     rclpy.init(context=ctx)
 
-    def make(**overrides):
-        h = Harness(ctx, overrides)
+    def make(desired_qos=10, connect=True, **overrides):
+        h = Harness(ctx, overrides, desired_qos)
         made.append(h)
-        h.wait_connected()
+        if connect:
+            h.wait_connected()
         return h
+
+    make.context = ctx
 
     yield make
     for h in made:
@@ -509,6 +514,50 @@ def test_a_publisher_with_an_incompatible_qos_is_named_in_the_diagnostics(harnes
     h.js.publish(JointState(name=h.grasp['joint_names'], position=h.grasp['joint_positions']))
     assert h.spin(10.0, lambda: not warned())
     h.driver.destroy_publisher(best_effort)
+
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def test_a_latched_desired_stiffness_from_before_the_start_is_planned_with(harness_factory):
+    """
+    qos.durability: transient_local: a setpoint latched before the node started is received.
+
+    The hand stack publishes the desired stiffness once, latched, and the node starts later:
+    with the default (volatile) it would wait for a desired stiffness forever.
+    """
+    K = np.diag([300.0, 300.0, 300.0, 3.0, 3.0, 3.0])
+    stack = rclpy.create_node('hand_stack', context=harness_factory.context,
+                              use_global_arguments=False)
+    latched = stack.create_publisher(Float64MultiArray, 'desired_stiffness', LATCHED)
+    latched.publish(Float64MultiArray(data=conv.to_double_array(K)))
+    try:
+        h = harness_factory(desired_qos=LATCHED, **QUIET, **{'qos.durability': 'transient_local'})
+        h.js.publish(JointState(name=h.grasp['joint_names'],
+                                position=h.grasp['joint_positions']))
+        h.spin(0.05)
+        h.contacts.publish(h.contacts_msg())
+        assert h.spin(10.0, lambda: all_fingers_received(h)), statuses(h)[-4:]
+        expected = h.expected(K)
+        for out in expected.fingers:
+            np.testing.assert_allclose(finger_values(h, out.finger)[0],
+                                       np.asarray(out.stiffness).reshape(-1), atol=1e-9)
+    finally:
+        stack.destroy_node()
+
+
+def test_a_volatile_publisher_of_latched_setpoints_is_named_with_what_to_do(harness_factory):
+    """qos.durability: transient_local and a volatile publisher: WARN naming the parameter."""
+    h = harness_factory(connect=False, **{'qos.durability': 'transient_local'})
+
+    def warned():
+        d = h.latest('/diagnostics')
+        return d is not None and any(
+            'desired_stiffness: a publisher offers a QoS this subscription cannot take '
+            '(DURABILITY)' in s.message and 'qos.durability: volatile' in s.message
+            and s.level == DiagnosticStatus.WARN for s in d.status)
+    assert h.spin(10.0, warned), h.latest('/diagnostics')
 
 
 def test_status_names_carry_the_nodes_name_so_two_hands_stay_apart():
