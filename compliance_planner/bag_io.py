@@ -855,6 +855,29 @@ def _summary_or_none(stream: BinaryIO):
         return None  # before the start of a file shorter than a footer
 
 
+def closed_properly(source: str | Path | BinaryIO) -> bool:
+    """
+    Return whether a bag ends as a finished MCAP file does: its footer and end magic.
+
+    A recorder that was killed, or a partial copy, leaves a file that the readers here read
+    up to its last complete record (:func:`read_messages`), but whose end is missing.
+    """
+    stream, owned = _open(source)
+    try:
+        size = stream.seek(0, 2)
+        if size < 2 * len(_MAGIC):
+            return False
+        stream.seek(size - len(_MAGIC))
+        return stream.read(len(_MAGIC)) == _MAGIC
+    except OSError:
+        return False
+    finally:
+        if owned:
+            stream.close()
+        else:
+            stream.seek(0)
+
+
 def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
     """
     Yield (schema, channel, log time, publish time, data) of each message.
@@ -883,9 +906,9 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
             raise BagError(f'a record before byte {at} of {size} does not parse '
                            f'({type(exc).__name__}: {exc})') from exc
         if n == 0 and topics is None:
-            raise BagError('the bag ends before its first complete message (cut short? a '
-                           'recorder writes its chunks whole: '
-                           f'{type(exc).__name__}: {exc})') from exc
+            why = f'{type(exc).__name__}: {exc}' if str(exc) else type(exc).__name__
+            raise BagError(f'the bag ends before its first complete message, at byte {size} '
+                           f'(cut short? a recorder writes its chunks whole; {why})') from exc
         return
 
 

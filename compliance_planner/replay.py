@@ -38,6 +38,7 @@ summary; if IN.mcap holds outputs already, the largest deviation from them.
 """
 
 import bisect
+from collections import Counter
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 import gc
@@ -192,6 +193,8 @@ class ReplaySummary:
         comparing).
     :ivar read_time_s: time reading IN took, s (offline replay; not in :meth:`to_dict`).
     :ivar write_time_s: time writing OUT took, s (offline replay; not in :meth:`to_dict`).
+    :ivar notes: what the reader of the summary must know to judge it (a bag cut short, inputs
+        a live node did not take), one sentence each.
     """
 
     messages_in: int = 0
@@ -212,6 +215,7 @@ class ReplaySummary:
     wall_time_s: float = 0.0
     read_time_s: float = 0.0
     write_time_s: float = 0.0
+    notes: list[str] = field(default_factory=list)
 
     @property
     def speed(self) -> float:
@@ -236,7 +240,7 @@ class ReplaySummary:
                 'max_deviation': None if math.isnan(self.max_deviation) else self.max_deviation,
                 'deviation_by_topic': self.deviation_by_topic, 'mismatches': self.mismatches,
                 'per_plan': self.per_plan, 'clock_jumps': [list(j) for j in self.clock_jumps],
-                'namespace': self.namespace,
+                'namespace': self.namespace, 'notes': self.notes,
                 'bag_duration_s': self.bag_duration_s, 'wall_time_s': self.wall_time_s}
 
     def report(self) -> str:
@@ -244,6 +248,7 @@ class ReplaySummary:
         lines = [f'messages in:  {self.messages_in}', f'messages out: {self.messages_out}',
                  f'plans:        {self.plans}', f'infeasible:   {self.infeasible}',
                  f'rejected:     {self.rejected}']
+        lines.extend(f'note: {n}' for n in self.notes)
         if self.namespace:
             lines.append(f'recorded by the node in namespace {self.namespace}: its topics are '
                          'read without it')
@@ -653,6 +658,35 @@ def compare_recorded(recorded: dict[str, list], produced: list[tuple[str, int, A
                     produced_times=log_times(produced))
 
 
+def within_cut(recorded: dict[str, list], produced: list[tuple[str, int, Any]]
+               ) -> list[tuple[str, int, Any]]:
+    """
+    Return the outputs of a replay that a bag cut short could hold (:data:`CUT_SHORT`).
+
+    The file ends at its last complete record, the outputs in log-time order: what was
+    produced after the last recorded output's log time, and at that time more messages of a
+    topic than were recorded then, was cut off, not left out by the node.
+
+    :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
+    :param produced: what the replay published, as (topic, log time, message), in order.
+    """
+    t_cut = max((ms[-1].log_time for ms in recorded.values() if ms), default=None)
+    if t_cut is None:
+        return produced
+    room = Counter(t for t, ms in recorded.items() for m in ms if m.log_time == t_cut)
+    kept = []
+    for item in produced:
+        topic, t = item[0], item[1]
+        if t > t_cut:
+            continue
+        if t == t_cut:
+            if room[topic] <= 0:
+                continue
+            room[topic] -= 1
+        kept.append(item)
+    return kept
+
+
 def answers_in_order(sent: Sequence[int], causes: Sequence[int]) -> list[tuple[int, int]]:
     """
     Return (k, j) pairs: step k of a node answers cause j, both in order.
@@ -892,6 +926,8 @@ def _split(source, summary: ReplaySummary, node_name: str):
         if topic not in summary.skipped and not info.readable:
             summary.skipped[topic] = (info.schema_name, info.message_count)
             summary.skip_reasons[topic] = _skip_reason(topic, info.type_name, node_name, info)
+    if not bag_io.closed_properly(source):
+        summary.notes.append(CUT_SHORT)
     last = max(inputs, key=attrgetter('log_time'), default=None)
     if last is not None and last.log_time > MAX_STAMP_NS:
         raise bag_io.BagError(f'{last.topic}: log time {last.log_time} ns is past what the '
@@ -899,6 +935,11 @@ def _split(source, summary: ReplaySummary, node_name: str):
                               'hold')
     return inputs, recorded
 
+
+#: The note of a bag that does not end as an MCAP file does.
+CUT_SHORT = ('the bag ends without its summary and end magic: it was cut short (a recorder '
+             'that was killed, a partial copy), and only its messages up to the last complete '
+             'record were read; outputs recorded for the last inputs may be missing from it')
 
 #: The latest time a builtin_interfaces/Time stamp holds (int32 seconds), ns.
 MAX_STAMP_NS = (2 ** 31 - 1) * 10 ** 9 + 999_999_999
@@ -985,6 +1026,8 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
                metadata={'replay': 'offline', 'params': Path(params_file).name})
         summary.write_time_s = time.perf_counter() - start
     if recorded:
+        if CUT_SHORT in summary.notes:  # what the recording ends before is not a deviation
+            produced = within_cut(recorded, produced)
         compare_recorded(recorded, produced, summary, node_name=node_name)
         if summary.mismatches and 'node' in _metadata(source).get('compliance_planner', {}):
             # a node's own recording (record.path) that does not compare message by message:
@@ -1070,7 +1113,10 @@ def _cmd_replay(args) -> int:
     if summary.compared and (summary.mismatches or not summary.max_deviation <= args.tolerance):
         print(f'compliance-planner: outputs deviate from the recorded ones by more than '
               f'{args.tolerance:g}', file=sys.stderr)
-        if any(m.endswith(' produced') for m in summary.mismatches):
+        if CUT_SHORT in summary.notes:
+            print('compliance-planner: the bag was cut short (see the note above): the outputs '
+                  'of its last inputs may not have been recorded', file=sys.stderr)
+        elif any(m.endswith(' produced') for m in summary.mismatches):
             print('compliance-planner: some topics have more or fewer outputs than recorded: '
                   'either the bag was recorded with other parameters than --params (rates, '
                   "timeouts, publish mode: replay with the recording's own), or a node "

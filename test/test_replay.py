@@ -25,6 +25,8 @@ import io
 import json
 import math
 from pathlib import Path
+import subprocess
+import sys
 
 import compliance_planner.bag_io as bag_io
 import compliance_planner.replay as replay
@@ -465,6 +467,34 @@ def test_damaged_bags_give_a_bag_error_not_a_traceback():
             replay.replay_bytes(bytes(damaged), params_file=PARAMS)
         except CompliancePlannerError as exc:
             assert isinstance(exc, bag_io.BagError), exc
+
+
+@pytest.mark.parametrize('name', ['sphere_grasp', 'contact_loss'])
+def test_a_bag_cut_short_is_said_and_its_missing_end_is_not_a_deviation(name, tmp_path):
+    """
+    A golden cut after some chunks: a note says so, and it still compares equal (exit 0).
+
+    The replay produces the outputs of the last inputs read, which the cut took from the
+    recording: before, they were mismatches ("107 recorded, 108 produced", exit 1) that
+    blamed the parameters or the wall clock.
+    """
+    whole = (DATA / f'{name}.mcap').read_bytes()
+    assert bag_io.closed_properly(DATA / f'{name}.mcap')
+    full, _ = replay.replay_bytes(whole, params_file=PARAMS)
+    assert replay.CUT_SHORT not in full.notes
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(whole[:3 * len(whole) // 4 + 5])
+    assert not bag_io.closed_properly(cut)
+    summary = replay.replay_offline(cut, None, params_file=PARAMS)
+    assert 0 < summary.messages_in < full.messages_in
+    assert summary.notes == [replay.CUT_SHORT]
+    assert summary.compared > 0 and not summary.mismatches, summary.mismatches
+    assert summary.max_deviation <= 1e-9
+    run = subprocess.run([sys.executable, '-m', 'compliance_planner.cli', 'replay', str(cut),
+                          '--params', str(PARAMS)], capture_output=True, text=True,
+                         cwd=str(ROOT))
+    assert run.returncode == 0, run.stderr
+    assert 'note: the bag ends without its summary and end magic: it was cut short' in run.stdout
 
 
 def test_log_times_past_int32_seconds_are_a_bag_error():
