@@ -105,11 +105,24 @@ class LiveResponse:
 
 @dataclass
 class LiveSummary(ReplaySummary):
-    """A live replay's summary; :attr:`responses` per input that produced plan outputs."""
+    """
+    A live replay's summary; :attr:`responses` per input that produced plan outputs.
+
+    :attr:`dropped`: input topic -> the messages sent that the node never handled (at the
+    recorded rate a node that falls behind keeps only the latest of its input queues), from
+    its ``~/sync`` counts.
+    """
 
     responses: list[LiveResponse] = field(default_factory=list)
     rate: str = 'fast'
     clock: bool = False
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Return the JSON form: the offline replay's, and the inputs the node did not take."""
+        out = super().to_dict()
+        out['dropped'] = dict(self.dropped)
+        return out
 
 
 #: Longest wait for the rest of a plan's outputs once one has arrived, s.
@@ -517,6 +530,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 raise LiveReplayError('--clock needs the node started with use_sim_time:=true '
                                       '(--start-node does that)')
             driver.use_clock()
+        handled0 = driver._node_state()[1] if driver.use_sync else {}
         baseline = {'plans': 0, 'infeasible_plans': 0, 'rejected_messages': 0}
         if not start_node and not clock:  # counters of a node that ran before
             driver.spin_until(lambda: driver.planner is not None, diag_period + 0.5)
@@ -558,6 +572,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         summary.wall_time_s = time.perf_counter() - start
         if rate == 'recorded':  # a node that fell behind still publishes: until it is quiet
             driver.spin_until_quiet(QUIET_S, timeout)
+            if driver.use_sync:
+                summary.dropped = _dropped(driver.sent, handled0, driver._node_state()[1])
         if clock and inputs:  # the closing tick: the node's final counts, not recorded
             driver.recording = False
             driver.planner = None
@@ -611,9 +627,38 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         compare_recorded(recorded, produced, summary, node_name=node_name)
         return summary
     plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
+    if summary.dropped:
+        summary.notes.append(_dropped_note(summary.dropped, driver.sent, bool(plan_recorded)))
+        if any(t != '/joint_states' for t in summary.dropped):
+            return summary  # which input each plan answers is not known: not compared
     if plan_recorded:
         compare_responses(plan_recorded, summary.responses, summary)
     return summary
+
+
+def _dropped(sent: dict[str, int], before: dict[str, int], after: dict[str, int]
+             ) -> dict[str, int]:
+    """Return topic -> messages sent that the node did not handle (its ``~/sync`` counts)."""
+    out = {}
+    for topic, n in sent.items():
+        taken = int(after.get(topic, 0)) - int(before.get(topic, 0))
+        if taken < n:
+            out[topic] = n - max(taken, 0)
+    return out
+
+
+def _dropped_note(dropped: dict[str, int], sent: dict[str, int], compared: bool) -> str:
+    """Return the summary's note on the inputs a node at the recorded rate did not take."""
+    what = ', '.join(f'{t} {sent[t] - n} of {sent[t]}' for t, n in sorted(dropped.items()))
+    note = (f'the node did not take every input sent at the recorded rate (it took {what}): '
+            'it fell behind, and its input queues keep only the latest (qos.depth, '
+            'qos.joint_states_depth)')
+    if not compared:
+        return note
+    if any(t != '/joint_states' for t in dropped):
+        return (note + '; its plans are not compared with the recorded ones, as which input '
+                'each answers is not known: --rate fast takes every input in lockstep')
+    return note + '; its joint-space outputs used other joint positions than recorded'
 
 
 __all__ = ['compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',

@@ -65,18 +65,18 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / 'test' / 'data'
 PARAMS = ROOT / 'config' / 'allegro_right.yaml'
 TOLERANCE = 1e-9
-#: Overrides that make the node's plan outputs independent of wall-clock timing (a queue of
-#: inputs deep enough that a node that a loaded machine stalls for a while still takes every
-#: input, as the offline replay does: with the default depth 1 it plans with the latest).
+#: Overrides that make the node's plan outputs independent of wall-clock timing.
 UNTIMED = ['-p', 'planner.max_stiffness_rate:=0.0', '-p', 'planner.max_joint_stiffness_rate:=0.0',
-           '-p', 'timeouts.input:=0.0', '-p', 'qos.depth:=100']
+           '-p', 'timeouts.input:=0.0']
+#: ... and input queues deep enough that a node a loaded machine stalls takes every input.
+DEEP = UNTIMED + ['-p', 'qos.depth:=100', '-p', 'qos.joint_states_depth:=1000']
 
 
 @pytest.fixture
 def node_process(ros_domain_id):
     env = ros_env(ros_domain_id)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    proc = subprocess.Popen(node_command(PARAMS, UNTIMED), env=env, cwd=str(ROOT),
+    proc = subprocess.Popen(node_command(PARAMS, DEEP), env=env, cwd=str(ROOT),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     yield proc
     stop_process(proc)
@@ -201,6 +201,7 @@ def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_p
     recorded = tmp_path / 'untimed.mcap'  # the inputs and the untimed node's outputs
     golden = replay.replay_offline(DATA / 'nan_message.mcap', recorded, params_file=params)
     live = replay_live(recorded, None, params_file=PARAMS, rate='recorded', timeout=20.0)
+    assert not live.dropped and not live.notes, live.notes  # a deep queue takes every input
     assert live.plans == golden.plans > 0 and live.rejected == golden.rejected
     assert len(live.responses) == live.plans, live.report()
     assert live.compared == 25 * live.plans
@@ -210,6 +211,41 @@ def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_p
     assert len(q_free) == 5
     assert max(live.deviation_by_topic[t] for t in q_free) <= TOLERANCE, live.report()
     assert math.isfinite(live.max_deviation)
+
+
+def test_inputs_a_node_at_the_recorded_rate_drops_are_counted_and_not_compared(
+        ros_domain_id, tmp_path):
+    """
+    A burst of contacts at one log time, to a node with the default queue (depth 1).
+
+    The node plans with the latest and drops the rest: its ``~/sync`` counts say how many it
+    took, the summary says so, and its plans are not paired with recorded inputs they may not
+    answer (before, they were compared in order and deviated by hundreds of N/m).
+    """
+    from compliance_planner.replay_live import replay_live
+    msgs = list(bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False))
+    inputs = [m for m in msgs if m.topic in bag_io.INPUT_TOPICS]
+    t_cut = inputs[0].log_time + 30_000_000  # the grasp planned, then the burst
+    contacts = [m for m in inputs if m.topic == '/contacts' and m.log_time <= t_cut][-1]
+    burst = tmp_path / 'burst.mcap'
+    with open(burst, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        for m in inputs:
+            if m.log_time <= t_cut:
+                rec.write(m.topic, m.data, m.log_time)
+        for _ in range(300):
+            rec.write('/contacts', contacts.data, t_cut + 1_000_000)
+    golden = tmp_path / 'golden.mcap'
+    offline = replay.replay_offline(burst, golden, params_file=PARAMS)
+    live = replay_live(golden, None, params_file=PARAMS, rate='recorded', start_node=True,
+                       node_args=UNTIMED, timeout=20.0)  # qos.depth: the default, 1
+    assert offline.messages_in == live.messages_in
+    taken = live.messages_in - sum(live.dropped.values())
+    assert 0 < live.dropped.get('/contacts', 0) < 300, live.dropped
+    assert live.plans < offline.plans and live.plans <= taken, (live.plans, taken)
+    assert len(live.notes) == 1 and 'did not take every input' in live.notes[0], live.notes
+    assert '--rate fast' in live.notes[0]
+    assert live.compared == 0 and not live.mismatches
+    assert live.to_dict()['dropped'] == live.dropped
 
 
 @pytest.mark.parametrize('shift_s', [100.0, 99.749])  # off every grid; onto the 1 s grid
