@@ -75,14 +75,18 @@ DIAGNOSTIC_ARRAY = cdr.DIAGNOSTIC_ARRAY
 MARKER_ARRAY = cdr.MARKER_ARRAY
 
 CLOCK = 'rosgraph_msgs/msg/Clock'
+PARAMETER_EVENT = 'rcl_interfaces/msg/ParameterEvent'
+LOG = 'rcl_interfaces/msg/Log'
 
 #: The message types of the node's topics, which its recording holds.
 RECORDED_TYPES = (JOINT_STATE, POSE_ARRAY, POSE_STAMPED, FLOAT64_MULTI_ARRAY, DIAGNOSTIC_ARRAY,
                   MARKER_ARRAY)
 
-#: Every message type the node reads or writes: its topics' and ``/clock``'s (read by rclpy's
-#: time source with ``use_sim_time``); each has a schema in ``msg_schemas/``.
-SCHEMA_TYPES = RECORDED_TYPES + (CLOCK,)
+#: Every message type the node reads or writes: its topics', ``/clock``'s (read by rclpy's
+#: time source with ``use_sim_time``) and those of the topics every rclpy node publishes,
+#: ``/parameter_events`` and ``/rosout`` (not recorded by the node); each has a schema in
+#: ``msg_schemas/``.
+SCHEMA_TYPES = RECORDED_TYPES + (CLOCK, PARAMETER_EVENT, LOG)
 
 #: The node's inputs, under the default names of a hand stack, and their types.
 INPUT_TOPICS = {

@@ -122,6 +122,22 @@ def _sample(type_name):
         msg.status = [DiagnosticStatus(level=DiagnosticStatus.WARN, name='planner',
                                        message='stale', hardware_id='allegro',
                                        values=[KeyValue(key='age', value='0.2')])]
+    elif name == 'ParameterEvent':
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        msg.stamp.sec = 7
+        msg.node = '/compliance_planner'
+        msg.changed_parameters = [Parameter(name='damping.ratio', value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=0.7))]
+        msg.new_parameters = [Parameter(name='fingers', value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING_ARRAY, string_array_value=['index', 'thumb']))]
+    elif name == 'Log':
+        msg.stamp.sec = 9
+        msg.level = 30
+        msg.name = 'compliance_planner'
+        msg.msg = 'stale inputs'
+        msg.file = 'planner_node.py'
+        msg.function = 'step'
+        msg.line = 123
     elif name == 'MarkerArray':
         from geometry_msgs.msg import Point
         from visualization_msgs.msg import Marker
