@@ -421,6 +421,82 @@ def test_allegro_ros2_reports_missing_parameters_and_waits_for_the_driver(ros):
     adapter.close()
 
 
+def test_allegro_ros2_moves_one_call_period_of_ramp_after_a_long_pause(ros):
+    """
+    A first set long after the gains in force were read moves them by rate x call period.
+
+    The ramp advances on the node clock: without a cap on the step, the call sent 8 s after
+    the read jumped from the driver's 3.0 to the planned 0.5 N*m/rad at once (1.0/s at 5 Hz
+    allows 0.2 per call).
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+              'output.allegro_ros2.rate': 5.0, 'output.safety.stiffness_rate_max': 1.0}
+    driver_node = make_node('dev_ah_v4')
+    driver = StandInAllegroDriver(driver_node, _allegro_names(), 3.0, 0.1)
+    planner = make_node('compliance_planner')
+    adapter = AllegroRos2Adapter(planner, values, FINGERS)
+    cmds = [_command(f, 0.5, 0.1) for f in FINGERS]
+    t0 = planner.get_clock().now().nanoseconds * 1e-9
+    adapter.push(cmds, now=t0)  # reads the gains in force
+    assert _spin_until(ex, lambda: adapter.status().message != 'reading the gains in force')
+    assert not driver.received
+    adapter.push(cmds, now=t0 + 8.0)
+    assert _spin_until(ex, lambda: driver.received)
+    first = dict(driver.received)
+    steps = [3.0 - v for n, v in first.items() if n.startswith('p_gain')]
+    assert len(steps) == 16 and max(steps) <= 1.0 * 0.2 * (1 + 1e-9), steps
+    adapter.close()
+
+
+def test_allegro_ros2_gains_in_force_that_are_not_finite_are_an_error_not_a_crash(ros):
+    """
+    A driver holding a NaN gain: the adapter says so (ERROR, the name) and sends nothing.
+
+    Before, the ramp's own check raised inside the GetParameters future's callback, which
+    the EventsExecutor turns into a segmentation fault of the node.
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    from rclpy.parameter import Parameter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **_params(PRESETS / 'allegro_ros2_naming.yaml'),
+              'output.allegro_ros2.rate': 20.0}
+    driver_node = make_node('dev_ah_v4')
+    driver = StandInAllegroDriver(driver_node, _allegro_names(), 1.0, 0.1)
+    driver_node.set_parameters([Parameter('p_gain/Index/ah_joint12', value=float('nan'))])
+    driver.received.clear()
+    planner = make_node('compliance_planner')
+    adapter = AllegroRos2Adapter(planner, values, FINGERS)
+    cmds = [_command(f, 2.0, 0.2) for f in FINGERS]
+
+    def pushed_and_failed():
+        adapter.push(cmds, now=planner.get_clock().now().nanoseconds * 1e-9)
+        return adapter.status().level == 2
+
+    assert _spin_until(ex, pushed_and_failed)
+    msg = adapter.status().message
+    assert 'not finite' in msg and 'p_gain/Index/ah_joint12 = nan' in msg, msg
+    assert not driver.received
+    # the driver's gain mended: the adapter reads again and ramps from it
+    driver_node.set_parameters([Parameter('p_gain/Index/ah_joint12', value=1.0)])
+    driver.received.clear()
+    assert _spin_until(ex, lambda: pushed_and_failed() is False and driver.received), \
+        adapter.status()
+    adapter.close()
+
+
+def test_an_exception_in_an_adapter_callback_is_its_error_status():
+    """``contained``: the callback's exception becomes the reason, nothing escapes."""
+    from compliance_planner.adapters import contained
+    reasons = []
+
+    def boom(x):
+        raise ValueError(f'bad {x}')
+    contained(boom, reasons.append)(3)
+    assert reasons == ['ValueError: bad 3']
+
+
 # --- leap ---------------------------------------------------------------------------------
 
 def test_leap_publishes_the_closest_scalar_gains(ros):

@@ -36,7 +36,7 @@ rclpy gives them) and exposes ``push(commands, now)`` (call after each plan; nev
 from dataclasses import dataclass
 import math
 import re
-from typing import Mapping, Protocol, Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.gain_safety import GainBounds, GainRamp, SafeGains
@@ -334,6 +334,27 @@ class FingerRamps:
         return dict(self._last)
 
 
+def contained(callback: Callable[..., None], fail: Callable[[str], None]
+              ) -> Callable[..., None]:
+    """
+    Return ``callback`` with any exception it raises given to ``fail`` as a reason.
+
+    For an adapter's own timers and service-future callbacks, which the node's guard does not
+    wrap: an exception out of a future's done callback ends the process under the
+    EventsExecutor (a segmentation fault), and the planner must keep running whatever a
+    driver answers.
+
+    :param callback: the timer or done callback.
+    :param fail: the adapter's failure report (its status then says ERROR with the reason).
+    """
+    def run(*args) -> None:
+        try:
+            callback(*args)
+        except Exception as exc:  # noqa: B902 - whatever it is, the node keeps running
+            fail(f'{type(exc).__name__}: {exc}')
+    return run
+
+
 def now_seconds(node) -> float:
     """Return the node clock's time, s."""
     return node.get_clock().now().nanoseconds * 1e-9
@@ -385,5 +406,5 @@ def make_adapters(node, values: Mapping[str, object], fingers: Mapping[str, Sequ
 
 
 __all__ = ['ADAPTER_NAMES', 'Adapter', 'adapter_names', 'AdapterStatus', 'allegro_digits',
-           'FingerCommand', 'FingerRamps', 'joint_bounds_from_parameters', 'JointMap',
+           'contained', 'FingerCommand', 'FingerRamps', 'joint_bounds_from_parameters', 'JointMap',
            'make_adapters', 'now_seconds', 'WAITING']

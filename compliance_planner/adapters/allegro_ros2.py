@@ -38,8 +38,8 @@ Parameters (``output.allegro_ros2.*``; the joint names come from ``output.joint_
 from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, allegro_digits, FingerCommand, FingerRamps, joint_bounds_from_parameters,
-    JointMap, now_seconds, WAITING,
+    AdapterStatus, allegro_digits, contained, FingerCommand, FingerRamps,
+    joint_bounds_from_parameters, JointMap, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -111,8 +111,10 @@ class AllegroRos2Adapter:
                 except (KeyError, IndexError, ValueError) as exc:
                     raise InputError(pre + 'p_gain_name', f'bad template: {exc}') from None
             self._names[f] = names
+        # one call moves the gains by at most the rate limits times the call period, however
+        # long ago the last call (or the read of the gains in force) was
         self._ramps = FingerRamps({f: joint_bounds_from_parameters(values, f, len(js))
-                                   for f, js in fingers.items()})
+                                   for f, js in fingers.items()}, max_dt=self._period)
         self._get = node.create_client(GetParameters, f'{target}/get_parameters')
         self._set = node.create_client(SetParameters, f'{target}/set_parameters')
         self._future = None
@@ -125,7 +127,10 @@ class AllegroRos2Adapter:
         self._state = 'waiting for the driver'
         # at least once per timeout, so that an unanswered call is reported even when the
         # rate is lower than that and no plan pushes
-        self._timer = node.create_timer(min(self._period, self._timeout), self._on_timer)
+        self._timer = node.create_timer(min(self._period, self._timeout),
+                                        contained(self._on_timer, self._fail))
+        self._on_get = contained(self._on_get_done, self._fail)
+        self._on_set = contained(self._on_set_done, self._fail)
 
     # --- names ------------------------------------------------------------------------
 
@@ -180,7 +185,7 @@ class AllegroRos2Adapter:
         req = SetParameters.Request()
         req.parameters = [Parameter(name=n, value=ParameterValue(
             type=ParameterType.PARAMETER_DOUBLE, double_value=v)) for n, v in changed]
-        self._send(self._set, req, changed, self._on_set_done, now)
+        self._send(self._set, req, changed, self._on_set, now)
 
     def _read_gains_in_force(self, now: float) -> None:
         if not self._get.service_is_ready():
@@ -190,7 +195,7 @@ class AllegroRos2Adapter:
         req = GetParameters.Request()
         req.names = names
         self._state = 'reading the gains in force'
-        self._send(self._get, req, [(n, 0.0) for n in names], self._on_get_done, now)
+        self._send(self._get, req, [(n, 0.0) for n in names], self._on_get, now)
 
     def _send(self, client, req, names, done, now: float) -> None:
         self._future_names = names
@@ -228,6 +233,12 @@ class AllegroRos2Adapter:
                            'check output.allegro_ros2.p_gain_name and the joint map')
                 return
             by_name[n] = v.double_value
+        bad = [f'{n} = {v:g}' for n, v in by_name.items() if not (np.isfinite(v) and v >= 0.0)]
+        if bad:  # no ramp can start from them: read again at the rate until they are usable
+            self._fail(f'{self._target}: gains in force that are not finite and >= 0 ('
+                       + ', '.join(bad[:4]) + (', ...' if len(bad) > 4 else '')
+                       + '): nothing is sent until the driver holds usable gains')
+            return
         now = now_seconds(self._node)
         for f in self._ramps.fingers:
             k = np.array([by_name[p] for p, _ in self._names[f]]) / self._k_scale

@@ -42,7 +42,7 @@ Parameters (``output.cartesian.*``):
 from typing import Callable, Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, FingerCommand, FingerRamps, initial_gains, now_seconds, WAITING,
+    AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.gain_safety import GainBounds
@@ -144,7 +144,8 @@ class CartesianAdapter:
             self._pubs[f] = pubs
         self._diagonal_error: dict[str, float] = {}
         self._published = 0
-        self._timer = node.create_timer(ramp_period, self._on_timer)
+        self._error = ''
+        self._timer = node.create_timer(ramp_period, contained(self._on_timer, self._fail))
 
     @property
     def frame(self) -> str:
@@ -193,12 +194,17 @@ class CartesianAdapter:
         if self._ramps.ramping:
             self._send(now_seconds(self._node))
 
+    def _fail(self, reason: str) -> None:
+        self._error = f'ramp timer failed: {reason}'
+
     def status(self) -> AdapterStatus:
         """Return the adapter's state (with the diagonal format's dropped coupling)."""
         values = [('frame', self._frame), ('format', self._format),
                   ('messages published', str(self._published))]
         values += [(f'diagonal error {f}', f'{100 * e:.1f} %')
                    for f, e in self._diagonal_error.items()]
+        if self._error:
+            return AdapterStatus(self.name, 2, self._error, tuple(values))
         msg = ('ramping towards the planned gains' if self._ramps.ramping
                else 'gains published' if self._published else WAITING)
         return AdapterStatus(self.name, 0, msg, tuple(values))

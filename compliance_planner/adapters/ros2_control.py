@@ -43,8 +43,8 @@ Parameters (``output.ros2_control.*``):
 from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, FingerCommand, FingerRamps, initial_gains, joint_bounds_from_parameters,
-    JointMap, now_seconds, WAITING,
+    AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains,
+    joint_bounds_from_parameters, JointMap, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -165,7 +165,7 @@ class Ros2ControlAdapter:
                     node.create_publisher(Float64MultiArray, name, 10), msg, slots, layout)
         self._published = 0
         self._error = ''
-        self._timer = node.create_timer(ramp_period, self._on_timer)
+        self._timer = node.create_timer(ramp_period, contained(self._on_timer, self._fail))
 
     def _pack(self, slots, gains, layout: str) -> np.ndarray:
         m = len(slots)
@@ -228,6 +228,9 @@ class Ros2ControlAdapter:
     def _on_timer(self) -> None:
         if self._ramps.ramping:
             self._send(now_seconds(self._node))
+
+    def _fail(self, reason: str) -> None:
+        self._error = f'ramp timer failed: {reason}'
 
     def status(self) -> AdapterStatus:
         """Return the adapter's state."""
