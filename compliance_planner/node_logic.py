@@ -830,16 +830,40 @@ class PlannerCore:
             raise InputError('config', 'fingers and base frame are read-only')
         self._config = config
         self._config_version = getattr(self, '_config_version', 0) + 1
-        self._free = {}
-        for f in config.fingers:
-            n = len(config.joints[f])
-            k_j = np.full(n, float(config.free_space_joint_stiffness))
-            self._free[f] = _Setpoint(np.eye(3) * float(config.free_space_stiffness),
-                                      np.diag(k_j), k_j)
+        self._free_cache = None
         if hasattr(self, '_dirty'):
             self._dirty = True
             self._grasp_key = None
             self._configure_kinematic_contacts()
+
+    @property
+    def _free(self) -> dict[str, '_Setpoint']:
+        """
+        Return the free-space setpoint of every finger, within the gain limits in force.
+
+        ``gains.free_space_joint_stiffness`` on every joint and ``planner.free_space_stiffness``
+        isotropic, each clipped to the finger's ``limits.<finger>.joint_stiffness_max`` and to
+        ``limits.fingertip_stiffness_max`` (the limits bound every gain published, these too);
+        the same objects while the parameters and the limits are.
+        """
+        limits = getattr(self._gains, 'limits', None)
+        cached = self._free_cache
+        if cached is not None and cached[0] == self._config_version and cached[1] is limits:
+            return cached[2]
+        cfg = self._config
+        free = {}
+        k_tip = float(cfg.free_space_stiffness)
+        if limits is not None:
+            k_tip = min(k_tip, float(limits.fingertip_stiffness_max))
+        for f in cfg.fingers:
+            n = len(cfg.joints[f])
+            k_j = np.full(n, float(cfg.free_space_joint_stiffness))
+            k_max = None if limits is None else limits.joint_stiffness_max.get(f)
+            if k_max is not None and np.shape(k_max) == (n,):
+                k_j = np.fmin(k_j, np.asarray(k_max, dtype=float))  # a NaN limit: no clip
+            free[f] = _Setpoint(np.eye(3) * k_tip, np.diag(k_j), k_j)
+        self._free_cache = (self._config_version, limits, free)
+        return free
 
     @property
     def config(self) -> CoreConfig:

@@ -130,7 +130,7 @@ compliance_planner:
     free_space_joint_stiffness:
       type: double
       default_value: 0.5
-      description: "Joint stiffness of every joint of a finger out of contact, N*m/rad (joint_stiffness = this times identity)."
+      description: "Joint stiffness of every joint of a finger out of contact, N*m/rad (joint_stiffness = this times identity), clipped to limits.<finger>.joint_stiffness_max."
       validation:
         bounds<>: [0.0, 1000.0]
     singular_value_min:
@@ -184,7 +184,7 @@ compliance_planner:
     free_space_stiffness:
       type: double
       default_value: 50.0
-      description: "Cartesian fingertip stiffness of a finger out of contact, isotropic, base frame, N/m."
+      description: "Cartesian fingertip stiffness of a finger out of contact, isotropic, base frame, N/m, clipped to limits.fingertip_stiffness_max."
       validation:
         bounds<>: [0.0, 1.0e+5]
     max_stiffness_rate:

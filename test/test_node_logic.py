@@ -169,6 +169,41 @@ def test_released_finger_gets_free_space_gains(params):
         assert result.culprits[0].element in planner.message
 
 
+def test_free_space_gains_stay_within_the_limits_in_force(params):
+    """
+    ``gains.free_space_joint_stiffness`` above a finger's joint limit is clipped to it.
+
+    At the first output (every finger starts at free space), for a released finger and after
+    a run-time change of the limits: every published diagonal within
+    ``limits.<finger>.joint_stiffness_max`` and every fingertip stiffness within
+    ``limits.fingertip_stiffness_max`` (before, the free-space 0.5 N*m/rad went out above a
+    0.2 limit with an OK status).
+    """
+    import dataclasses
+    ring_max = [0.2, 0.3, 0.6, 0.1]
+    core, _, gains, grasp = make_core(params, **{
+        'planner.max_stiffness_rate': 0.0, 'planner.max_joint_stiffness_rate': 0.0,
+        'limits.ring.joint_stiffness_max': ring_max, 'limits.fingertip_stiffness_max': 40.0})
+    K = desired_a(core, grasp)
+    P = grasp['positions'].copy()
+    P[2] = np.nan  # ring out of contact
+    feed(core, grasp, K, 0.0, positions=P)
+    out = core.step(0.0)
+    ring = out.fingers[2]
+    assert ring.finger == 'ring' and not ring.in_contact
+    assert_allclose(ring.joint_stiffness_diagonal, np.minimum(0.5, ring_max))
+    assert_allclose(ring.joint_stiffness, np.diag(np.minimum(0.5, ring_max)))
+    assert_allclose(ring.stiffness, 40.0 * np.eye(3))  # 50 N/m asked, 40 the limit
+    for f in out.fingers:
+        k_max = gains.limits.joint_stiffness_max[f.finger]
+        assert np.all(np.asarray(f.joint_stiffness_diagonal) <= k_max + 1e-12), f.finger
+    lower = {**gains.limits.joint_stiffness_max, 'ring': np.full(4, 0.05)}
+    gains.set_limits(dataclasses.replace(gains.limits, joint_stiffness_max=lower))
+    feed(core, grasp, 1.01 * K, 1.0, positions=P)
+    out = core.step(1.0)
+    assert_allclose(out.fingers[2].joint_stiffness_diagonal, np.full(4, 0.05))
+
+
 def test_infeasible_target_warns_naming_culprits(params):
     core, _, _, grasp = make_core(params)
     K = np.diag([300.0, 300.0, 300.0, 1.0, 1.0, 1.0])  # 21 elements, 12 springs
