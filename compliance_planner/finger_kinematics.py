@@ -888,6 +888,22 @@ class HandModel:
         self._jacobians[key] = J
         return J
 
+    def angular_jacobian(self, finger: str) -> FloatArray:
+        """
+        Return the angular Jacobian of a finger's tip link, in the base frame.
+
+        ``omega_base = J_ang qdot``: the same for every point of the link (a torsion spring
+        about a contact normal n turns the joints by ``n^T J_ang``).
+
+        :param finger: finger name.
+        :return: J_ang, shape (3, n), columns in the finger's joint order, 1 (rad/s per rad/s).
+        """
+        f = self._finger(finger)
+        J6 = pin.getFrameJacobian(self._model, self._data, f.tip_frame_id,
+                                  pin.LOCAL_WORLD_ALIGNED)[:, f.idx_v]
+        J_ang = np.array(J6[3:])
+        return J_ang if self._base_identity else self._R_w_b.T @ J_ang
+
     def contact_jacobians(self, points_base: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
         """
         Return :meth:`contact_jacobian` for several fingers.

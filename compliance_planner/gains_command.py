@@ -144,7 +144,8 @@ def spring_bounds(grasp: Grasp, hand: 'HandModel', *, kinematics=None) -> dict[s
     Return the upper bound of every spring of the grasp from the hand's limits (eq. 5).
 
     The hand must already be updated to the grasp's joint positions. A torsion spring ``tz``
-    is not limited here (inf): K_theta is built from the translational springs only.
+    is not limited here (inf); its joint stiffness (``finger_gains``' ``torsion``) is added to
+    K_theta and checked against the joint limits afterwards, as every gain is.
 
     :param grasp: a spatial grasp whose contacts are named after the fingers.
     :param hand: the hand model, updated.
@@ -206,12 +207,16 @@ def compute_hand_gains(grasp: Grasp, hand: 'HandModel', q: FloatArray) -> HandGa
             raise InputError(f'contacts[{i}].stiffness',
                              'needed when the grasp file has no desired_stiffness')
         finger = hand.finger(c.name)
+        torsion = None
+        if 'tz' in ck.axes:  # a soft finger: its torsion spring about the contact normal
+            k_tz = float(k[list(ck.axes).index('tz')])
+            torsion = (k_tz, hand.angular_jacobian(c.name).T @ ck.R[:, 2])
         g = finger_gains(
             finger=c.name, joints=finger.joints, J=ck.J,
             K_f=fingertip_stiffness_base(k, ck.R, ck.axes), directions=ck.D,
             null_space_stiffness=cfg.null_space_stiffness, H=ck.H, force_base=ck.force_base,
             joint_stiffness_max=finger.joint_stiffness_max,
-            singular_value_min=cfg.singular_value_min)
+            singular_value_min=cfg.singular_value_min, torsion=torsion)
         fingers[c.name] = g
         stiffness_ok[c.name] = bool(np.all(np.diag(g.joint_stiffness)
                                            <= finger.joint_stiffness_max * (1.0 + LIMIT_RTOL)))

@@ -419,7 +419,8 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
                  directions: FloatArray, null_space_stiffness: float = 0.0,
                  H: FloatArray | None = None, force_base: FloatArray | None = None,
                  joint_stiffness_max: FloatArray | None = None,
-                 singular_value_min: float = 0.0) -> FingerGains:
+                 singular_value_min: float = 0.0,
+                 torsion: tuple[float, FloatArray] | None = None) -> FingerGains:
     """
     Compute a finger's joint stiffness, its diagonal approximation and what that achieves.
 
@@ -434,6 +435,11 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
     :param force_base: force the finger applies on the object, base frame, shape (3,), N.
     :param joint_stiffness_max: K_max for the diagonal gains, shape (n,), N*m/rad.
     :param singular_value_min: threshold on the singular values of J, m/rad.
+    :param torsion: a soft finger's torsion spring, ``(k_tz, w)``: its stiffness about the
+        contact normal n, N*m/rad, and ``w = J_ang^T n``, shape (n,) (J_ang the tip link's
+        angular Jacobian, base frame): it adds ``k_tz w w^T`` to K_theta, the joint stiffness
+        of a spring that resists the tip's rotation about n. The fingertip comparison
+        (``fingertip_stiffness_from_diagonal``) stays translational.
     :return: the finger's gains.
     """
     J = _jacobian(J)
@@ -450,6 +456,14 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
             raise InputError('H', 'a fingertip force needs the Jacobian derivative H')
         K_force = force_stiffness(H, force_base)
     K_theta = K_spring + K_null + K_force
+    if torsion is not None and float(torsion[0]) != 0.0:
+        k_tz = float(torsion[0])
+        w = np.asarray(torsion[1], dtype=float).reshape(-1)
+        if w.shape != (n,):
+            raise ShapeError('torsion', f'({n},) joint weights', f'{w.shape}')
+        if not (np.isfinite(k_tz) and k_tz >= 0.0 and np.all(np.isfinite(w))):
+            raise InputError('torsion', f'k_tz must be finite and >= 0, got {k_tz}')
+        K_theta = K_theta + k_tz * np.outer(w, w)
     d = diagonal_approximation(K_theta, joint_stiffness_max=joint_stiffness_max)
     s, U_r, U_lost = controlled_directions(J, singular_value_min)
     # the force term was added on top of the springs: take it out again to compare with K_f

@@ -119,6 +119,50 @@ def test_fixed_springs_json_contract(tmp_path, capsys, hand):
     assert data['springs_source'] == 'contacts'
 
 
+def test_a_soft_fingers_torsion_spring_reaches_the_joint_gains(tmp_path, capsys, hand):
+    """
+    soft_finger with k_tz: K_theta gains k_tz w w^T, w = dphi_n/dtheta (finite differences).
+
+    w is the rotation of the tip link about the contact normal per radian of each joint,
+    taken from Pinocchio's forward kinematics alone (no Jacobian). Before, the torsion spring
+    was planned and dropped: K_theta was that of the translational springs only.
+    """
+    from scipy.spatial.transform import Rotation
+    k = [150.0, 150.0, 300.0]
+    k_tz = 0.04
+    grasp_file, q_file, g = write_case(tmp_path, hand, stiffness=k)
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    assert rc == EXIT_OK
+    point = json.loads(out)['fingers']
+    for c in g['contacts']:
+        c['model'] = 'soft_finger'
+        c['stiffness'] = k + [k_tz]
+    soft_file = tmp_path / 'soft.yaml'
+    soft_file.write_text(yaml.safe_dump(g))
+    rc, out, err = run(capsys, str(soft_file), '--hand', HAND, '--joint-positions', q_file,
+                       '--json')
+    assert rc == EXIT_OK, err
+    soft = json.loads(out)['fingers']
+    q = grasp_posture(hand)
+    h = 1e-6
+    for c in g['contacts']:
+        f = c['name']
+        finger = hand.finger(f)
+        n = quaternion_to_rotation(c['orientation'])[:, 2]
+        hand.update(hand.configuration(q))
+        R0 = hand.frame_placement(finger.tip_link).rotation
+        w = []
+        for j in finger.joints:
+            hand.update(hand.configuration({**q, j: q[j] + h}))
+            R1 = hand.frame_placement(finger.tip_link).rotation
+            w.append(n @ Rotation.from_matrix(R1 @ R0.T).as_rotvec() / h)
+        w = np.array(w)
+        assert np.linalg.norm(w) > 0.5  # the tip turns about its normal: a real term
+        extra = np.array(soft[f]['joint_stiffness']) - np.array(point[f]['joint_stiffness'])
+        assert_allclose(extra, k_tz * np.outer(w, w), atol=1e-7)
+    hand.update(hand.configuration(q))
+
+
 def test_planned_springs_respect_the_hand_limits(tmp_path, capsys, hand):
     # ask for far more than the joints allow: the plan is infeasible but stays within limits
     desired = np.zeros((6, 6))
