@@ -187,8 +187,12 @@ class CompliancePlannerNode(Node):
         # rclpy's overrides (parameter files and -p, by name; no public accessor), checked
         # all at once before rclpy declares them (it stops at the first value out of range)
         overrides = getattr(self, '_parameter_overrides', None) or {}
+        # an empty list in a parameter file or -p (name:=[]) reaches rclpy as "not set" (its
+        # type cannot be inferred): for an array whose default is empty, that is the default
         given = {name: _plain_value(p.value) for name, p in overrides.items()
-                 if name in self._specs}
+                 if name in self._specs and not (
+                     p.type_ == Parameter.Type.NOT_SET and self._specs[name].default == []
+                     and self._specs[name].param_type.endswith('_array'))}
         reasons = [r for r in (validate_value(self._specs[name], v, given.get)
                                for name, v in given.items()) if r]
         if reasons:

@@ -560,6 +560,40 @@ def test_a_volatile_publisher_of_latched_setpoints_is_named_with_what_to_do(harn
     assert h.spin(10.0, warned), h.latest('/diagnostics')
 
 
+@pytest.mark.parametrize('how', ['-p', 'file'])
+def test_an_empty_compliance_centre_is_the_documented_default_not_an_error(how, tmp_path,
+                                                                          ros_domain_id):
+    """
+    ``planner.compliance_frame.position: []`` (the centroid of the active contacts) is taken.
+
+    rcl hands an empty list over as "not set" (it cannot tell its type): the node refused
+    it at start-up, "expected a list of double values, got None".
+    """
+    import yaml
+    from compliance_planner.planner_node import CompliancePlannerNode
+    args = ['--ros-args', '--params-file', str(CONFIG)]
+    if how == '-p':
+        args += ['-p', 'planner.compliance_frame.position:=[]']
+    else:
+        data = yaml.safe_load(CONFIG.read_text())
+        data['compliance_planner']['ros__parameters']['planner']['compliance_frame'][
+            'position'] = []
+        path = tmp_path / 'centroid.yaml'
+        path.write_text(yaml.safe_dump(data))
+        args = ['--ros-args', '--params-file', str(path)]
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = CompliancePlannerNode(context=ctx, cli_args=args, use_global_arguments=False)
+        try:
+            assert node._values()['planner.compliance_frame.position'] == []
+            assert node._core.config.default_center is None  # the contacts' centroid
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
 def test_status_names_carry_the_nodes_name_so_two_hands_stay_apart():
     """The core's 'compliance_planner: ...' names take the node's full name (audit)."""
     from compliance_planner import outputs
