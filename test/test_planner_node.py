@@ -561,8 +561,8 @@ def test_a_volatile_publisher_of_latched_setpoints_is_named_with_what_to_do(harn
 
 
 @pytest.mark.parametrize('how', ['-p', 'file'])
-def test_an_empty_compliance_centre_is_the_documented_default_not_an_error(how, tmp_path,
-                                                                          ros_domain_id):
+def test_an_empty_compliance_centre_is_the_documented_default_not_an_error(
+        how, tmp_path, ros_domain_id):
     """
     ``planner.compliance_frame.position: []`` (the centroid of the active contacts) is taken.
 
