@@ -376,8 +376,15 @@ class CompliancePlannerNode(Node):
             try:
                 return callback(*args)
             except Exception as exc:  # noqa: B902 - a callback must never stop the node
-                self.get_logger().error(f'{callback.__name__} failed: {exc!r}',
-                                        throttle_duration_sec=5.0)
+                if not self.context.ok():
+                    # a shutdown (Ctrl-C, SIGTERM) that landed mid-callback: a publish on the
+                    # invalid context raises, and so would the log; nothing to report
+                    return None
+                try:
+                    self.get_logger().error(f'{callback.__name__} failed: {exc!r}',
+                                            throttle_duration_sec=5.0)
+                except Exception:  # noqa: B902 - the log itself failed: keep the node up
+                    pass
                 if topic is not None:
                     try:
                         self._rejected(topic, exc, self._now()[1])

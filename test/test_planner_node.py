@@ -594,6 +594,41 @@ def test_an_empty_compliance_centre_is_the_documented_default_not_an_error(
         rclpy.shutdown(context=ctx)
 
 
+def test_a_callback_that_fails_as_the_node_shuts_down_raises_nothing(ros_domain_id):
+    """
+    Ctrl-C mid-callback: the publish fails on the invalid context, and so does the log.
+
+    The guard's own log raised ("Failed to publish log message to rosout: publisher's
+    context is invalid"), out of the callback: a [FATAL] traceback at every such shutdown.
+    Now a failure after shutdown is not logged, and a log that fails is let go.
+    """
+    from compliance_planner.planner_node import CompliancePlannerNode
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = CompliancePlannerNode(context=ctx, cli_args=['--ros-args', '--params-file',
+                                                        str(CONFIG)],
+                                 use_global_arguments=False)
+    logged = []
+
+    class FailingLogger:
+        def error(self, message, **kwargs):
+            logged.append(message)
+            raise RuntimeError('Failed to publish log message to rosout')
+
+    def publish():
+        raise RuntimeError("publisher's context is invalid")
+    try:
+        node.get_logger = FailingLogger
+        guarded = node._guard(publish)
+        assert guarded() is None  # the log failed: nothing escapes
+        assert len(logged) == 1
+        rclpy.shutdown(context=ctx)
+        assert guarded() is None and len(logged) == 1  # after shutdown: not even logged
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_status_names_carry_the_nodes_name_so_two_hands_stay_apart():
     """The core's 'compliance_planner: ...' names take the node's full name (audit)."""
     from compliance_planner import outputs
