@@ -1765,8 +1765,14 @@ class PlannerCore:
                             s.joint_stiffness, s.diagonal, position, reached)
 
     def _achieved(self, outputs: Sequence[FingerOutput]) -> FloatArray:
-        """Return K_o of the outputs (:func:`object_stiffness`, its map kept per geometry)."""
-        on = [o for o in outputs if o.in_contact and o.position is not None]
+        """
+        Return K_o of the outputs (:func:`object_stiffness`, its map kept per geometry).
+
+        Every finger with a contact point: one in contact, and one whose inputs went stale
+        while in contact (``in_contact`` False while it ramps to free space, its last contact
+        point kept), whose ramping springs still hold the object there.
+        """
+        on = [o for o in outputs if o.position is not None]
         if not on:
             self._last_achieved = np.zeros((6, 6))
             return self._last_achieved.copy()

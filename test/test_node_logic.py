@@ -455,6 +455,19 @@ def test_stale_inputs(params, action):
     for f in last.fingers:
         assert_allclose(f.stiffness, 50.0 * np.eye(3), atol=1e-9)
         assert not f.in_contact
+    # the achieved K_o is that of the springs on the wire at the last contact points (eq. 5,
+    # G_i = [I, -[r_i]x] of each point about the centre): not zero while they still hold it
+    c = core.config.default_center.position if core.config.default_center else None
+    c = np.mean(grasp['positions'], axis=0) if c is None else c
+    K_o = np.zeros((6, 6))
+    for f, p in zip(last.fingers, grasp['positions']):
+        assert_allclose(f.position, p)
+        r = np.asarray(p) - c
+        S = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        G = np.hstack([np.eye(3), -S])
+        K_o += G.T @ f.stiffness @ G
+    assert_allclose(last.achieved_stiffness, K_o, atol=1e-9)
+    assert np.abs(last.achieved_stiffness).max() > 1.0
 
 
 @pytest.mark.parametrize('cause', ['new_target', 'stale', 'fresh_again'])
