@@ -61,7 +61,9 @@ from test_fuzz_node_logic import (
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS = ROOT / 'config' / 'allegro_right.yaml'
 NODE = 'compliance_planner'
-OUTPUT_KINDS = ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal')
+#: Every gain topic of a finger, the damping ones too (subscribed: the node computes them).
+OUTPUT_KINDS = ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal', 'damping',
+                'joint_damping', 'joint_damping_diagonal')
 
 
 # --- messages from the numpy baseline ----------------------------------------------------------
@@ -159,7 +161,7 @@ class Harness:
             for kind in OUTPUT_KINDS:
                 topic = f'fingers/{f}/{kind}'
                 c.create_subscription(Float64MultiArray, f'/{topic}',
-                                      self._output_cb(topic, kind != 'joint_stiffness_diagonal'),
+                                      self._output_cb(topic, not kind.endswith('_diagonal')),
                                       10)
         c.create_subscription(Float64MultiArray, f'/{NODE}/achieved_stiffness',
                               self._output_cb('achieved_stiffness', True), 10)
@@ -435,6 +437,10 @@ def test_parameter_changes_while_planning(harness):
         assert not bad[0].successful and 'spring_min' in bad[0].reason, bad[0].reason
         bad = h.node.set_parameters([Parameter('planner.spring_max', value=float('nan'))])
         assert not bad[0].successful, 'NaN spring_max accepted'
+        # a finger the hand does not have: refused, named (as the parameter services do)
+        bad = h.node.set_parameters_atomically([Parameter('contacts.pinky.in_contact',
+                                                          value=True)])
+        assert not bad.successful and 'contacts.pinky.in_contact' in bad.reason, bad.reason
         assert h.outputs() > before
     finally:
         stop.set()
@@ -566,13 +572,13 @@ def flood(h: Harness, seconds: float, rate_hz: float, *, invalid_every: int = 10
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_flood_10khz_for_2s(harness):
-    """10 kHz of mixed valid and invalid inputs for 2 s (10 s: bench/soak.py --flood)."""
+def test_flood_10khz_for_10s(harness):
+    """10 kHz of mixed valid and invalid inputs asked for 10 s (issue 6's flood)."""
     h = harness
     h.recover()
     before = h.outputs()
-    stats = flood(h, 2.0, 10_000.0, at_least=5_000)
-    assert stats['sent'] >= 5_000, stats  # the client could not keep up at all otherwise
+    stats = flood(h, 10.0, 10_000.0, at_least=25_000)
+    assert stats['sent'] >= 25_000, stats  # the client could not keep up at all otherwise
     h.assert_up_and_safe()
     assert h.outputs() > before
     h.recover()
