@@ -1095,7 +1095,12 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     if with_ranges:
         ranges = MappingProxyType(element_ranges(grasp, analysis=an, lower=lower, upper=upper))
     # the per-element residual mapping is built on first access (the residual array is
-    # private to this result; the springs mapping is not, since spring_vector is exposed)
+    # private to this result; the springs mapping is not, since spring_vector is exposed).
+    # The result's own arrays are read-only: spring_vector is the buffer its fingertip
+    # stiffness is computed from on first access, which a write would change
+    achieved_matrix = achieved.take(symmetric_gather_index(n)).reshape(n, n)
+    k.flags.writeable = False
+    achieved_matrix.flags.writeable = False
     return _construct(
         PlanResult,
         analysis=an, feasible=feasible, springs=MappingProxyType(dict(zip(an.columns,
@@ -1105,7 +1110,7 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
             fingertip_stiffness, grasp, all_springs, R_all=prep.R_all,
             structure=prep.structure)),
         desired_stiffness=K_des, weights=_ones(n).copy() if W is None else W,
-        achieved_stiffness=achieved.take(symmetric_gather_index(n)).reshape(n, n),
+        achieved_stiffness=achieved_matrix,
         fixed_stiffness=K_fixed,
         residual=_LazyMapping(functools.partial(_named_values, an.elements, residual)),
         culprits=culprits, requested_rank=requested_rank, missing_springs=missing,

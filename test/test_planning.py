@@ -940,3 +940,25 @@ def test_reason_kinds_tell_the_sentences_apart_not_their_numbers():
     texts = {t for _, t in pairs}
     assert len(pairs) == len(kinds) == len(texts)  # one to one
     assert {kind for _, kind in kinds} == set(_REASONS)  # every sentence was met
+
+
+def test_a_plan_result_owns_read_only_arrays():
+    """
+    Writing into a result's springs is refused, so its fingertip stiffness cannot change.
+
+    The fingertip stiffness is computed on first access from the buffer that spring_vector
+    is: before, zeroing spring_vector gave zero fingertip stiffnesses afterwards.
+    """
+    from pathlib import Path
+    import compliance_planner as cp
+    grasp = cp.load_grasp(Path(__file__).resolve().parent.parent / 'config' / 'examples'
+                          / 'l_peg_3d.yaml')
+    result = cp.plan(grasp)
+    springs = result.spring_vector.copy()
+    for array in (result.spring_vector, result.achieved_stiffness):
+        with pytest.raises(ValueError, match='read-only'):
+            array[...] = 0.0
+    assert_allclose(result.spring_vector, springs)
+    K_f = result.fingertip_stiffness['f1']['contact_frame']
+    axes = spring_axes(grasp.space, grasp.contacts[0].model)
+    assert_allclose(np.diag(K_f), [result.springs[f'f1.{a}'] for a in axes])
