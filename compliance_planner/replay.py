@@ -48,7 +48,7 @@ from operator import attrgetter, itemgetter
 from pathlib import Path
 import sys
 import time
-from typing import Any, BinaryIO, Iterable, Iterator, Sequence
+from typing import Any, BinaryIO, Iterable, Iterator, Mapping, Sequence
 
 import compliance_planner.bag_io as bag_io
 import compliance_planner.conversions as conv
@@ -861,10 +861,11 @@ def _gc_paused() -> Iterator[None]:
         gc.enable()
 
 
-def _split_inputs(source, summary: ReplaySummary, node_name: str):
+def _split_inputs(source, summary: ReplaySummary, node_name: str,
+                  remap: Mapping[str, str] | None = None):
     """Return (inputs in order, recorded outputs by topic) and note skipped topics."""
     with _gc_paused():
-        return _split(source, summary, node_name)
+        return _split(source, summary, node_name, remap or {})
 
 
 #: Why a topic the planner does not know is skipped.
@@ -897,10 +898,17 @@ def recording_namespace(source) -> str:
     return namespace if namespace not in ('', '/') else ''
 
 
-def _split(source, summary: ReplaySummary, node_name: str):
+def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, str]):
     inputs = []
     recorded = {}
     types = {info.topic: info for info in bag_io.list_topics(source)}
+    if remap:  # a hand stack's names for the node's topics (--remap FROM:=TO)
+        summary.notes.extend(f'read {a} as {b}' for a, b in remap.items() if a in types)
+        missing = [a for a in remap if a not in types]
+        if missing:
+            summary.notes.append('--remap names topics the bag does not have: '
+                                 + ', '.join(missing))
+        types = {remap.get(t, t): i for t, i in types.items()}
     # a namespaced node's own recording: its topics read without the namespace, as the
     # replay's node (at the root) names them
     namespace = recording_namespace(source)
@@ -911,6 +919,8 @@ def _split(source, summary: ReplaySummary, node_name: str):
     for m in bag_io.read_messages(source, fast=True, undecodable='keep'):
         if namespace and m.topic.startswith(namespace + '/'):
             m = replace(m, topic=m.topic[len(namespace):])
+        elif m.topic in remap:
+            m = replace(m, topic=remap[m.topic])
         expected = bag_io.known_topic_type(m.topic, node_name=node_name)
         if expected is None or expected != m.type_name:
             name, count = summary.skipped.get(m.topic, (m.schema_name, 0))
@@ -945,7 +955,8 @@ CUT_SHORT = ('the bag ends without its summary and end magic: it was cut short (
 MAX_STAMP_NS = (2 ** 31 - 1) * 10 ** 9 + 999_999_999
 
 
-def read_inputs(source: str | Path | BinaryIO, *, node_name: str = bag_io.NODE_NAME):
+def read_inputs(source: str | Path | BinaryIO, *, node_name: str = bag_io.NODE_NAME,
+                remap: Mapping[str, str] | None = None):
     """
     Return a bag's planner inputs in log-time order and its recorded outputs by topic.
 
@@ -953,7 +964,7 @@ def read_inputs(source: str | Path | BinaryIO, *, node_name: str = bag_io.NODE_N
         BagMessages).
     """
     summary = ReplaySummary()
-    inputs, recorded = _split_inputs(source, summary, node_name)
+    inputs, recorded = _split_inputs(source, summary, node_name, remap)
     return summary, inputs, recorded
 
 
@@ -988,7 +999,8 @@ def _write(out: str | Path | BinaryIO, inputs: list[tuple[str, int, bytes]],
 
 def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,
                    params_file: str | Path, node_name: str = bag_io.NODE_NAME,
-                   copy_inputs: bool = True, node: OfflineNode | None = None) -> ReplaySummary:
+                   copy_inputs: bool = True, node: OfflineNode | None = None,
+                   remap: Mapping[str, str] | None = None) -> ReplaySummary:
     """
     Replay a bag's inputs through the node's callbacks and timers offline; write and compare.
 
@@ -999,10 +1011,12 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     :param copy_inputs: also write the inputs to OUT (as the node's recorder does).
     :param node: the OfflineNode to run (default a new one; pass one to read its
         :attr:`~OfflineNode.steps` afterwards).
+    :param remap: a bag's topic -> the node's topic it is read as (``--remap FROM:=TO``:
+        a hand stack's names for the inputs, ``/right_hand/joint_states`` say).
     :return: the summary.
     """
     start = time.perf_counter()
-    summary, inputs, recorded = read_inputs(source, node_name=node_name)
+    summary, inputs, recorded = read_inputs(source, node_name=node_name, remap=remap)
     summary.read_time_s = time.perf_counter() - start
     node = node or OfflineNode(params_file, node_name=node_name)
     # what OUT.mcap needs of the inputs; each decoded input is let go once fed (the garbage
@@ -1071,7 +1085,8 @@ def _cmd_replay(args) -> int:
     except bag_io.BagError as exc:
         print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    problem = _out_problem(args, files) or _live_only_problem(args)
+    remap, problem = parse_remaps(args.remap, node_name=args.node_name)
+    problem = problem or _out_problem(args, files) or _live_only_problem(args)
     if problem:  # before the replay, not after it
         print(f'compliance-planner: error: {problem}', file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -1090,7 +1105,7 @@ def _cmd_replay(args) -> int:
             return EXIT_BAD_INPUT
         from compliance_planner.replay_live import LiveReplayError
         try:
-            summary = replay_live(source, args.out, params_file=args.params,
+            summary = replay_live(source, args.out, params_file=args.params, remap=remap,
                                   rate=args.rate or 'fast', node_name=args.node_name,
                                   timeout=10.0 if args.timeout is None else args.timeout,
                                   start_node=args.start_node, node_args=args.node_arg,
@@ -1100,7 +1115,7 @@ def _cmd_replay(args) -> int:
             return EXIT_BAD_INPUT
     else:
         summary = replay_offline(source, args.out, params_file=args.params,
-                                 node_name=args.node_name)
+                                 node_name=args.node_name, remap=remap)
     if args.json:
         from compliance_planner.cli import print_json
         print_json(summary.to_dict())
@@ -1131,6 +1146,27 @@ def _cmd_replay(args) -> int:
                   'recorded ones message by message', file=sys.stderr)
         return EXIT_INFEASIBLE
     return EXIT_OK
+
+
+def parse_remaps(rules: Sequence[str], *, node_name: str = bag_io.NODE_NAME
+                 ) -> tuple[dict[str, str], str | None]:
+    """
+    Return (bag topic -> node topic, None) of ``--remap FROM:=TO`` rules, or ({}, the problem).
+
+    Both names absolute; TO one of the node's topics (an input, or an output to compare).
+    """
+    out: dict[str, str] = {}
+    for rule in rules:
+        a, sep, b = rule.partition(':=')
+        if not sep or not a.startswith('/') or not b.startswith('/'):
+            return {}, f'--remap {rule!r}: expected /FROM:=/TO, two absolute topic names'
+        if bag_io.known_topic_type(b, node_name=node_name) is None:
+            return {}, (f'--remap {rule!r}: {b} is not a topic of the node; its inputs are '
+                        + ', '.join(bag_io.INPUT_TOPICS))
+        if a in out:
+            return {}, f'--remap names {a} twice'
+        out[a] = b
+    return out, None
 
 
 def _live_only_problem(args) -> str | None:
@@ -1198,6 +1234,9 @@ def add_parser(subparsers) -> None:
                         '(default 10)')
     p.add_argument('--node-name', default=bag_io.NODE_NAME,
                    help='name of the node (its private topics are /<name>/...)')
+    p.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                   help="read the bag's topic FROM as the node's topic TO, e.g. "
+                        '/right_hand/joint_states:=/joint_states (repeat for each topic)')
     p.add_argument('--tolerance', type=float, default=1e-9,
                    help='largest deviation from recorded outputs accepted (exit 1 beyond)')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')

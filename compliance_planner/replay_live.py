@@ -473,7 +473,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 params_file: str | Path, rate: str = 'fast',
                 node_name: str = bag_io.NODE_NAME, timeout: float = 10.0,
                 start_node: bool = False, node_args: Sequence[str] = (),
-                final_diagnostics: bool = True, clock: bool = False) -> LiveSummary:
+                final_diagnostics: bool = True, clock: bool = False,
+                remap: dict[str, str] | None = None) -> LiveSummary:
     """
     Publish a bag's inputs to the node over loopback DDS, record and compare its outputs.
 
@@ -492,6 +493,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         (clock mode: after the closing tick).
     :param clock: run the node on the bag's clock (see the module docstring); needs
         ``rate='fast'`` and a node with ``use_sim_time`` (``start_node`` starts one so).
+    :param remap: a bag's topic -> the node's topic it is published to (``--remap``).
     :return: the summary (plans and rejections from the node's planner status, relative to
         the first status seen when connecting to a node already running).
     :raises LiveReplayError: when the node does not appear or stops answering.
@@ -508,9 +510,9 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     if start_node and 'ROS_DOMAIN_ID' not in os.environ:
         # the node we start and this driver get a domain of their own, not the shared 0
         loopback_env(env=os.environ, keep_existing=True, domain_id=os.getpid() % 100 + 1)
-    base, inputs, recorded = read_inputs(source, node_name=node_name)
+    base, inputs, recorded = read_inputs(source, node_name=node_name, remap=remap)
     summary = LiveSummary(skipped=base.skipped, skip_reasons=base.skip_reasons,
-                          rate=rate, clock=bool(clock))
+                          rate=rate, clock=bool(clock), notes=list(base.notes))
     values = prm.read_parameter_file(params_file, node_name=node_name)
     values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
     # the wait for a diagnostics array: one period of it, but no longer than the timeout

@@ -497,6 +497,47 @@ def test_a_bag_cut_short_is_said_and_its_missing_end_is_not_a_deviation(name, tm
     assert 'note: the bag ends without its summary and end magic: it was cut short' in run.stdout
 
 
+def test_a_hand_stacks_topic_names_are_remapped_onto_the_nodes(tmp_path, capsys):
+    """
+    --remap /right_hand/joint_states:=/joint_states ...: a bag with other names replays.
+
+    Before, each of its inputs was skipped as "not an input of the planner" (exit 0, nothing
+    replayed) and there was no way to say which topic is which.
+    """
+    from compliance_planner.cli import main
+    src = DATA / 'sphere_grasp.mcap'
+    renamed = tmp_path / 'right_hand.mcap'
+    with open(renamed, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        for m in bag_io.read_messages(src, decode=False):
+            if m.topic in bag_io.INPUT_TOPICS:
+                rec.register('/right_hand' + m.topic, m.type_name)
+                rec.write('/right_hand' + m.topic, m.data, m.log_time)
+            else:  # the node's outputs, under its own names: compared
+                rec.write(m.topic, m.data, m.log_time)
+    base = replay.replay_offline(src, None, params_file=PARAMS)
+    topics = ('/joint_states', '/contacts', '/compliance_frame', '/desired_stiffness')
+    remap = {f'/right_hand{t}': t for t in topics}
+    bare = replay.replay_offline(renamed, None, params_file=PARAMS)
+    assert bare.messages_in == 0 and '/right_hand/joint_states' in bare.skipped
+    out = tmp_path / 'out.mcap'
+    summary = replay.replay_offline(renamed, out, params_file=PARAMS, remap=remap)
+    assert (summary.messages_in, summary.plans, summary.rejected) == (
+        base.messages_in, base.plans, base.rejected)
+    assert 'read /right_hand/joint_states as /joint_states' in summary.notes
+    assert not summary.skipped
+    # the outputs are the golden's, message by message
+    assert summary.compared > 0 and summary.max_deviation == 0.0 and not summary.mismatches
+    assert bare.mismatches  # without the inputs: none of the recorded outputs produced
+    rules = [f'{a}:={b}' for a, b in remap.items()]
+    args = ['replay', str(renamed), '--params', str(PARAMS)]
+    assert main(args + [x for r in rules for x in ('--remap', r)]) == 0
+    assert 'note: read /right_hand/contacts as /contacts' in capsys.readouterr().out
+    for bad, why in (('/a/joint_states=/joint_states', 'expected /FROM:=/TO'),
+                     ('/a/joint_states:=/joints', '/joints is not a topic of the node')):
+        assert main(args + ['--remap', bad]) == 2
+        assert why in capsys.readouterr().err
+
+
 def test_log_times_past_int32_seconds_are_a_bag_error():
     src = DATA / 'sphere_grasp.mcap'
     items = [(m.topic, m.log_time + 2 ** 62, bytes(m.data))
