@@ -880,7 +880,8 @@ def _skip_reason(topic: str, type_name: str, node_name: str,
         return NOT_AN_INPUT
     role = 'an input' if topic in bag_io.INPUT_TOPICS else 'an output'
     if expected != type_name:
-        return f'{role} of the planner, but of type {expected}'
+        verb = 'takes' if topic in bag_io.INPUT_TOPICS else 'publishes'
+        return f'{role} of the planner, which {verb} {expected}, not this type'
     return (f'{role} of the planner, but {info.message_encoding or "no"} messages with '
             f'{info.schema_encoding or "no"} schema, not CDR with ros2msg' if info is not None
             else f'{role} of the planner, but not readable')

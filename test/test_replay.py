@@ -214,7 +214,7 @@ def test_replay_skips_unknown_topics_and_accepts_short_type_names(tmp_path, caps
     assert ('skipped /tf_like (std_msgs/Float64MultiArray, 1 messages): not an input of the '
             'planner') in text
     assert ('skipped /contacts (std_msgs/Float64MultiArray, 1 messages): an input of the '
-            'planner, but of type geometry_msgs/msg/PoseArray') in text
+            'planner, which takes geometry_msgs/msg/PoseArray, not this type') in text
 
 
 def test_replay_skips_an_unknown_topic_whose_schema_does_not_parse(tmp_path, capsys):
