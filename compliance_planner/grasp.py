@@ -373,22 +373,25 @@ def check_grasp_finite(grasp: Grasp) -> None:
     """
     values = [('compliance_center.position', grasp.center.position),
               ('compliance_center.rotation', grasp.center.rotation)]
-    for c in grasp.contacts:
-        values += [(f'contacts[{c.name}].position', c.pose.position),
-                   (f'contacts[{c.name}].rotation', c.pose.rotation),
-                   (f'contacts[{c.name}].stiffness', c.stiffness),
-                   (f'contacts[{c.name}].force', c.force),
-                   (f'contacts[{c.name}].lower', c.lower)]
-    for name, value in values:
+    owners = [''] * len(values)
+    for i, c in enumerate(grasp.contacts):
+        values += [(f'contacts[{i}].position', c.pose.position),
+                   (f'contacts[{i}].rotation', c.pose.rotation),
+                   (f'contacts[{i}].stiffness', c.stiffness),
+                   (f'contacts[{i}].force', c.force),
+                   (f'contacts[{i}].lower', c.lower)]
+        owners += [f' (contact {c.name!r})'] * 5
+    for (name, value), owner in zip(values, owners):
         if value is None:
             continue
         arr = np.asarray(value, dtype=float)
         if not np.isfinite(arr).all():
             bad = np.argwhere(~np.isfinite(arr))[0].tolist()
-            raise InputError(name, f'non-finite value {arr[tuple(bad)]} at index {bad}')
-    for c in grasp.contacts:
+            raise InputError(name, f'non-finite value {arr[tuple(bad)]} at index {bad}{owner}')
+    for i, c in enumerate(grasp.contacts):
         if c.upper is not None and np.isnan(np.asarray(c.upper, dtype=float)).any():
-            raise InputError(f'contacts[{c.name}].upper', 'NaN bound (use inf for none)')
+            raise InputError(f'contacts[{i}].upper',
+                             f'NaN bound (use inf for none) (contact {c.name!r})')
 
 
 def grasp_length(grasp: Grasp, r_all: FloatArray | None = None) -> float:

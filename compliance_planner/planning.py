@@ -447,14 +447,14 @@ def _bounds(grasp: Grasp, lower: FloatArray | None = None, upper: FloatArray | N
             return lo_v, hi_v
     else:
         lo, hi = [], []
-        for c in grasp.contacts:
+        for i, c in enumerate(grasp.contacts):
             if c.passive:
                 continue
             n = len(spring_axes(grasp.space, c.model))
             lo.append(np.zeros(n) if c.lower is None else _bound_array(
-                f'contacts[{c.name}].lower', c.lower, n))
+                f'contacts[{i}].lower', c.lower, n))
             hi.append(np.full(n, np.inf) if c.upper is None else _bound_array(
-                f'contacts[{c.name}].upper', c.upper, n))
+                f'contacts[{i}].upper', c.upper, n))
         lo_v = np.concatenate(lo) if lo else np.zeros(0)
         hi_v = np.concatenate(hi) if hi else np.zeros(0)
     if lower is not None:

@@ -243,10 +243,12 @@ def forward_stiffness(grasp: Grasp, K_f: FloatArray | list | None = None, *,
     :raises InputError: when K_f is omitted and a contact has no stiffness.
     """
     if K_f is None:
-        missing = [c.name for c in grasp.contacts if c.stiffness is None]
+        missing = [(i, c.name) for i, c in enumerate(grasp.contacts) if c.stiffness is None]
         if missing:
-            raise InputError(f'contacts[{missing[0]}].stiffness',
-                             'forward needs a fixed stiffness on every contact')
+            i, name = missing[0]
+            raise InputError(f'contacts[{i}].stiffness',
+                             f'contact {name!r} has none: forward needs a fixed stiffness on '
+                             'every contact')
         K_f = np.concatenate([c.stiffness for c in grasp.contacts]) if grasp.contacts else []
     K = spring_matrix(grasp, K_f)
     K_o = spring_stiffness(grasp_map(grasp), K)

@@ -425,3 +425,13 @@ def test_scan_text_names_the_largest_misses_and_counts_the_rest(capsys):
         assert len(names) > 5  # the case this checks
         assert line.endswith(f'not plannable: {len(names)} elements missed: '
                              + ', '.join(names[:5]) + f' and {len(names) - 5} more')
+
+
+def test_every_grasp_error_names_the_contact_by_its_index(tmp_path, capsys):
+    """contacts[0].stiffness, as the grasp file's own errors say it (forward said contacts[f1])."""
+    from compliance_planner.cli import main
+    rc = main(['forward', str(Path(__file__).resolve().parent.parent / 'config' / 'examples'
+                              / 'l_peg_left.yaml')])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "contacts[0].stiffness: contact 'f1' has none: forward needs a fixed stiffness" in err

@@ -463,7 +463,7 @@ def test_bounds_of_the_wrong_length_raise_shape_error(kwarg):
     from compliance_planner.errors import ShapeError
     with pytest.raises(ShapeError, match=kwarg):
         plan_grasp(three_fingers(), K_300, **{kwarg: np.ones(4)})
-    with pytest.raises(ShapeError, match=f'contacts\\[c0\\].{kwarg}'):
+    with pytest.raises(ShapeError, match=f'contacts\\[0\\].{kwarg}'):
         plan_grasp(three_fingers(**{kwarg: np.ones(2)}), K_300)
     # a scalar applies to every spring
     result = plan_grasp(three_fingers(), K_300, **{kwarg: 100.0})
@@ -505,10 +505,10 @@ def test_grasp_with_only_passive_contacts_achieves_the_fixed_part():
 
 
 @pytest.mark.parametrize('bad, field', [
-    ('position_nan', 'contacts[c0].position'), ('position_inf', 'contacts[c0].position'),
-    ('rotation_nan', 'contacts[c0].rotation'), ('force_nan', 'contacts[c0].force'),
-    ('passive_stiffness_nan', 'contacts[c0].stiffness'),
-    ('passive_position_nan', 'contacts[c0].position'),
+    ('position_nan', 'contacts[0].position'), ('position_inf', 'contacts[0].position'),
+    ('rotation_nan', 'contacts[0].rotation'), ('force_nan', 'contacts[0].force'),
+    ('passive_stiffness_nan', 'contacts[0].stiffness'),
+    ('passive_position_nan', 'contacts[0].position'),
     ('center_nan', 'compliance_center.position')])
 def test_non_finite_grasp_raises_input_error_naming_the_field(bad, field):
     from compliance_planner.errors import InputError
@@ -533,6 +533,8 @@ def test_non_finite_grasp_raises_input_error_naming_the_field(bad, field):
     with np.errstate(all='ignore'), pytest.raises(InputError) as info:
         plan_grasp(grasp, K_300)
     assert info.value.field == field
+    if field.startswith('contacts'):
+        assert "(contact 'c0')" in str(info.value)  # and the contact's name in the reason
 
 
 @pytest.mark.parametrize('value', [math.inf, -math.inf, math.nan])
