@@ -1647,7 +1647,11 @@ class PlannerCore:
                 self._planner_note = (OK, why)
                 return None
             try:
-                self._plan()
+                # a target or geometry near the range of a double overflows on the way and is
+                # judged by the plan itself (the planner status, the guard): numpy's and
+                # scipy's RuntimeWarnings would only reach the node's stderr, beside its log
+                with np.errstate(all='ignore'):
+                    self._plan()
             except CompliancePlannerError as exc:
                 self._planner_note = (ERROR, f'planning failed: {exc}')
                 self._dirty = False

@@ -1386,3 +1386,16 @@ def test_an_infeasible_plan_with_a_singular_finger_names_the_finger(params):
     out = core.step(0.0)
     assert out is not None and not out.feasible
     assert 'singular finger' not in core.diagnostics(0.0)[0].message
+
+
+def test_a_target_near_the_range_of_a_double_plans_without_runtime_warnings(params):
+    """1e300 * I: infeasible and said so, with no numpy or scipy warning on stderr."""
+    import warnings
+    core, _, _, grasp = make_core(params)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')  # a RuntimeWarning fails the test
+        feed(core, grasp, np.eye(6) * 1e300, 0.0)
+        out = core.step(0.0)
+    assert out is not None and not out.feasible
+    assert_safe(out)
+    assert 'infeasible target' in core.diagnostics(0.0)[0].message
