@@ -295,6 +295,16 @@ class StandInAllegroDriver:
         return SetParametersResult(successful=True)
 
 
+def _pusher(adapter, planner):
+    """Return a condition that pushes a plan (2 and 0.2 per joint) and says if it failed."""
+    cmds = [_command(f, 2.0, 0.2) for f in FINGERS]
+
+    def pushed_and_failed():
+        adapter.push(cmds, now=planner.get_clock().now().nanoseconds * 1e-9)
+        return adapter.status().level == 2
+    return pushed_and_failed
+
+
 def _allegro_names():
     out = []
     for f, label in enumerate(('Thumb', 'Index', 'Middle', 'Ring')):
@@ -391,11 +401,7 @@ def test_allegro_ros2_reports_a_rejected_parameter(ros):
                          reject={'p_gain/Middle/ah_joint21'})
     planner = make_node('compliance_planner')
     adapter = AllegroRos2Adapter(planner, values, FINGERS)
-    cmds = [_command(f, 2.0, 0.2) for f in FINGERS]
-
-    def pushed_and_failed():
-        adapter.push(cmds, now=planner.get_clock().now().nanoseconds * 1e-9)
-        return adapter.status().level == 2
+    pushed_and_failed = _pusher(adapter, planner)
 
     assert _spin_until(ex, pushed_and_failed)
     st = adapter.status()
@@ -468,11 +474,7 @@ def test_allegro_ros2_gains_in_force_that_are_not_finite_are_an_error_not_a_cras
     driver.received.clear()
     planner = make_node('compliance_planner')
     adapter = AllegroRos2Adapter(planner, values, FINGERS)
-    cmds = [_command(f, 2.0, 0.2) for f in FINGERS]
-
-    def pushed_and_failed():
-        adapter.push(cmds, now=planner.get_clock().now().nanoseconds * 1e-9)
-        return adapter.status().level == 2
+    pushed_and_failed = _pusher(adapter, planner)
 
     assert _spin_until(ex, pushed_and_failed)
     msg = adapter.status().message
