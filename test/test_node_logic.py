@@ -146,9 +146,11 @@ def test_plan_matches_core_and_joint_gains(params):
     assert all(s.level == OK for s in core.diagnostics(0.0))
 
 
-def test_released_finger_gets_free_space_gains(params):
+def ring_released(params, **overrides):
+    """Plan the Allegro grasp with the ring finger out of contact, no rate limits."""
     core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
-                                                    'planner.max_joint_stiffness_rate': 0.0})
+                                                    'planner.max_joint_stiffness_rate': 0.0,
+                                                    **overrides})
     K = desired_a(core, grasp)
     P = grasp['positions'].copy()
     P[2] = np.nan  # ring out of contact
@@ -156,6 +158,12 @@ def test_released_finger_gets_free_space_gains(params):
     out = core.step(0.0)
     ring = out.fingers[2]
     assert ring.finger == 'ring' and not ring.in_contact
+    return core, hand, gains, grasp, K, P, out
+
+
+def test_released_finger_gets_free_space_gains(params):
+    core, hand, gains, grasp, K, P, out = ring_released(params)
+    ring = out.fingers[2]
     assert_allclose(ring.stiffness, 50.0 * np.eye(3))
     assert_allclose(ring.joint_stiffness, 0.5 * np.eye(4))
     assert_allclose(ring.joint_stiffness_diagonal, np.full(4, 0.5))
@@ -181,16 +189,9 @@ def test_free_space_gains_stay_within_the_limits_in_force(params):
     """
     import dataclasses
     ring_max = [0.2, 0.3, 0.6, 0.1]
-    core, _, gains, grasp = make_core(params, **{
-        'planner.max_stiffness_rate': 0.0, 'planner.max_joint_stiffness_rate': 0.0,
+    core, _, gains, grasp, K, P, out = ring_released(params, **{
         'limits.ring.joint_stiffness_max': ring_max, 'limits.fingertip_stiffness_max': 40.0})
-    K = desired_a(core, grasp)
-    P = grasp['positions'].copy()
-    P[2] = np.nan  # ring out of contact
-    feed(core, grasp, K, 0.0, positions=P)
-    out = core.step(0.0)
     ring = out.fingers[2]
-    assert ring.finger == 'ring' and not ring.in_contact
     assert_allclose(ring.joint_stiffness_diagonal, np.minimum(0.5, ring_max))
     assert_allclose(ring.joint_stiffness, np.diag(np.minimum(0.5, ring_max)))
     assert_allclose(ring.stiffness, 40.0 * np.eye(3))  # 50 N/m asked, 40 the limit
