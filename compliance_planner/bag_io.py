@@ -52,6 +52,7 @@ import zlib
 
 import compliance_planner.cdr as cdr
 from compliance_planner.errors import CompliancePlannerError, InputError
+from compliance_planner.share import share_directories
 from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.exceptions import McapError, UnsupportedCompressionError
 from mcap.opcode import Opcode
@@ -116,9 +117,13 @@ _PRIMITIVES = frozenset((
     'uint32', 'int64', 'uint64', 'string'))
 _SEPARATOR = '=' * 80
 
-#: Where the committed schemas live: beside the package in a source tree, else in share/.
-_SCHEMA_DIRS = (Path(__file__).resolve().parent.parent / 'msg_schemas',
-                Path(sys.prefix) / 'share' / 'compliance_planner' / 'msg_schemas')
+#: Where the committed schemas live in a source tree (``write-schemas``' default).
+_SOURCE_SCHEMA_DIR = Path(__file__).resolve().parent.parent / 'msg_schemas'
+
+
+def _schema_dirs() -> list[Path]:
+    """Return the folders of the committed schemas: the source tree's, else installed."""
+    return [d / 'msg_schemas' for d in share_directories()] or [_SOURCE_SCHEMA_DIR]
 
 
 class BagError(CompliancePlannerError):
@@ -260,13 +265,14 @@ def load_schema_text(type_name: str) -> str:
     """
     type_name = normalize_type_name(type_name)
     if type_name not in _schema_cache:
-        for folder in _SCHEMA_DIRS:
+        folders = _schema_dirs()
+        for folder in folders:
             path = folder / schema_file_name(type_name)
             if path.is_file():
                 _schema_cache[type_name] = path.read_text()
                 break
         else:
-            raise BagError(f'no schema for {type_name} in ' + ', '.join(map(str, _SCHEMA_DIRS)))
+            raise BagError(f'no schema for {type_name} in ' + ', '.join(map(str, folders)))
     return _schema_cache[type_name]
 
 
@@ -1383,7 +1389,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=__doc__.split('\n\n')[0].strip())
     sub = parser.add_subparsers(dest='command', required=True)
     p = sub.add_parser('write-schemas', help='rebuild msg_schemas/ from the installed .msg files')
-    p.add_argument('out_dir', nargs='?', default=str(_SCHEMA_DIRS[0]))
+    p.add_argument('out_dir', nargs='?', default=str(_SOURCE_SCHEMA_DIR))
     p = sub.add_parser('info', help="list a bag's topics, types and message counts")
     p.add_argument('bag')
     args = parser.parse_args(argv)

@@ -55,10 +55,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def default_config() -> Path:
     """Return the Allegro parameter file (the repo's, else the installed share copy)."""
-    here = ROOT / 'config' / 'allegro_right.yaml'
-    if here.is_file():
-        return here
-    return Path(sys.prefix) / 'share' / 'compliance_planner' / 'config' / 'allegro_right.yaml'
+    from compliance_planner.share import installed_share_directory, share_file
+    found = share_file('config/allegro_right.yaml')
+    return found if found is not None else (
+        installed_share_directory() / 'config' / 'allegro_right.yaml')
 
 
 def contact_frame(point: np.ndarray, center: np.ndarray) -> np.ndarray:

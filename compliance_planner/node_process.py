@@ -28,17 +28,14 @@ import subprocess
 import sys
 from typing import Sequence
 
-_PROFILE = 'fastdds_loopback.xml'
-_PROFILE_DIRS = (Path(__file__).resolve().parent.parent / 'config',
-                 Path(sys.prefix) / 'share' / 'compliance_planner' / 'config')
+_PROFILE = 'config/fastdds_loopback.xml'
 
 
 def fastdds_profile() -> Path:
     """Return the loopback plus shared-memory Fast DDS profile (the repo's, else installed)."""
-    for folder in _PROFILE_DIRS:
-        if (folder / _PROFILE).is_file():
-            return folder / _PROFILE
-    return _PROFILE_DIRS[-1] / _PROFILE
+    from compliance_planner.share import installed_share_directory, share_file
+    found = share_file(_PROFILE)
+    return found if found is not None else installed_share_directory() / _PROFILE
 
 
 def loopback_env(domain_id: int | None = None, *, env: dict | None = None,

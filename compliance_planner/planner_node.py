@@ -79,8 +79,15 @@ _TYPES = {
 _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
            ERROR: DiagnosticStatus.ERROR, STALE: DiagnosticStatus.STALE}
 #: How to start the node (there is no launch wheel: the console script with --ros-args).
-USAGE = ('compliance_planner_node --ros-args --params-file config/allegro_right.yaml '
-         '[-p NAME:=VALUE ...]')
+USAGE = ('compliance_planner_node --ros-args --params-file PARAMS.yaml [-p NAME:=VALUE ...]')
+
+
+def _usage() -> str:
+    """Return USAGE with the bundled Allegro file as the example (the repo's or installed)."""
+    from compliance_planner.demo import default_config
+    return f'{USAGE}\n  e.g. PARAMS.yaml = {default_config()} (the bundled Allegro hand)'
+
+
 HELP = """Plan per-finger stiffness setpoints and joint gains for a desired object stiffness.
 
 Subscribes to contacts, desired_stiffness, desired_stiffness_weights, compliance_frame and
@@ -180,7 +187,7 @@ class CompliancePlannerNode(Node):
         if not fingers:
             raise CompliancePlannerError(
                 'hand.fingers is not set: start the node with a parameter file, '
-                f"e.g. {USAGE}; the file's top-level key must be this node's name "
+                f"{_usage()}; the file's top-level key must be this node's name "
                 f'({self.get_fully_qualified_name()}, or its bare name outside a namespace) '
                 'or /** (a node started with -r __ns:=... or -r __node:=... needs such a key)')
         self._specs = parameter_specs(fingers)
@@ -779,7 +786,7 @@ def main(args: list[str] | None = None) -> int:
         print(f'compliance_planner_node: {problem}', file=sys.stderr)
         return 1
     if any(a in ('-h', '--help') for a in remove_ros_args(list(argv))[1:]):
-        print(f'usage: {USAGE}\n\n{HELP}')
+        print(f'usage: {_usage()}\n\n{HELP}')
         return 0
     stray = _stray_arguments(argv)
     if stray:  # rclpy would ignore them, and a --params-file before --ros-args with them
