@@ -29,7 +29,9 @@ export ROS_DOMAIN_ID
 all: venv
 
 $(BIN)/python:
-	$(PYTHON) -m venv $(VENV)
+	@$(PYTHON) -m venv $(VENV) || { rm -rf $(VENV); echo 'make: $(PYTHON) -m venv failed: on' \
+	  'Debian and Ubuntu it needs the python3-venv package (sudo apt install python3-venv)' >&2; \
+	  exit 1; }
 
 $(VENV)/.deps-stamp: requirements.txt constraints.txt | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --upgrade 'pip>=24' -c constraints.txt
@@ -67,13 +69,20 @@ soak: venv
 
 # after a change of requirements.txt: install it without the old lock, then write the new lock
 # (constraints.txt keeps its comment lines)
-lock: | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -r requirements.txt
+# resolved afresh in a venv of its own (a package dropped from requirements.txt leaves the
+# lock, and what the pins pull in moves to what the registry holds now), then .venv rebuilt
+LOCK_VENV := $(CURDIR)/.venv-lock
+lock:
+	rm -rf $(LOCK_VENV)
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --quiet --upgrade 'pip>=24'
+	$(LOCK_VENV)/bin/python -m pip install --quiet -r requirements.txt
 	{ grep '^#' constraints.txt; \
-	  $(BIN)/python -m pip freeze --all --exclude compliance_planner | LC_ALL=C sort -f; \
+	  $(LOCK_VENV)/bin/python -m pip freeze --all | LC_ALL=C sort -f; \
 	} > constraints.txt.new
 	mv constraints.txt.new constraints.txt
-	touch $(VENV)/.deps-stamp
+	rm -rf $(LOCK_VENV) $(VENV)
+	$(MAKE) venv
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

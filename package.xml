@@ -29,12 +29,19 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- mcap and mcap-ros2-support (bags) and daqp (optional solver) have no rosdep keys:
-       they come from PyPI, pinned in requirements.txt -->
+  <!-- the report's PNG metadata; the bags' chunk compressions -->
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
+  <!-- mcap and mcap-ros2-support (bags), daqp (optional solver) and, for the tests, rosbags
+       (an independent bag reader) have no rosdep keys: they come from PyPI, pinned in
+       requirements.txt -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>ament_xmllint</test_depend>
+  <!-- test_xmllint runs the xmllint binary -->
+  <test_depend>libxml2-utils</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 

@@ -36,7 +36,7 @@ setup(
     ],
     package_data={package_name: ['py.typed', '*.yaml']},
     install_requires=['setuptools'],
-    zip_safe=True,
+    zip_safe=False,  # parameters.yaml is read from beside the modules
     maintainer='compliance_planner maintainers',
     maintainer_email='maintainers@users.noreply.complianceplanner.example',
     description='Compliance planning for multi-fingered hands: fingertip springs and joint gains.',
