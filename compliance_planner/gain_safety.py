@@ -255,7 +255,8 @@ class GainRamp:
 
         :param stiffness_target: shape of the gains in force, N*m/rad.
         :param damping_target: same shape, N*m*s/rad.
-        :param now: time, s; a time before the last step holds the gains.
+        :param now: time, s; a time before the last step holds the gains for that step, and
+            the ramp counts from it on.
         :return: the gains to send.
         :raises InputError: when not active.
         """
@@ -279,7 +280,10 @@ class GainRamp:
             notes.append('target gains bounded to the per-joint limits')
         dt = float(now) - self._t
         if dt < 0.0:
-            notes.append('time went backwards: holding the gains')
+            # a sim-time reset: hold for this step and count from here (counting from the
+            # latest time would hold the gains until the clock is back there)
+            notes.append('time went backwards: holding the gains for this step')
+            self._t = float(now)
             dt = 0.0
         else:
             self._t = float(now)

@@ -175,6 +175,10 @@ class CoreConfig:
     on_stale: str = 'hold'
     max_stiffness_rate: float = 0.0
     max_joint_stiffness_rate: float = 0.0
+    # the longest time one step's rate limits count, s: two periods of the timer that steps
+    # (publish.rate in timer mode, else publish.watchdog_rate); a clock that jumps ahead
+    # (sim time) or a long pause then starts a ramp, not a step
+    max_step_dt: float = math.inf
     # contacts from the finger kinematics (``contacts.*``; see _contacts_in_base)
     contact_frame: str = 'base'
     contact_source: str = 'topic'
@@ -792,6 +796,7 @@ class PlannerCore:
         # the latest step's time: the rate limits move a setpoint by rate x the time since
         # the step before, not since the last output (a pause is not banked for one jump)
         self._step_time: float | None = None
+        self._limits_seen = getattr(gains, 'limits', None)  # see _beyond_new_limits
         self._last_stamp = 0
         self._finger_notes: dict[str, tuple[int, str]] = {}
         # the planner's (level, message); None after an infeasible plan, whose message names
@@ -1627,8 +1632,12 @@ class PlannerCore:
             not ready yet, holding a stale output, or nothing changed.
         """
         cfg = self._config
-        last_step, self._step_time = self._step_time, (
-            now if self._step_time is None else max(self._step_time, now))
+        last_step = self._step_time
+        if last_step is not None and now < last_step:
+            # the clock went back (a sim-time reset, use_sim_time switched): the ramps count
+            # from here, not from a time the clock will only reach again later
+            last_step = now
+        self._step_time = now
         was_stale = bool(self._stale)
         self._stale = self.stale_inputs(now)
         self._refresh_if_due(now)
@@ -1665,14 +1674,18 @@ class PlannerCore:
         # a target after a pause, a stale ramp or a resumed plan start a ramp from the
         # setpoint in force; the first output is the free-space gains (dt = 0)
         dt = (0.0 if self._last_output_time is None or last_step is None
-              else max(0.0, now - last_step))
+              else min(max(0.0, now - last_step), cfg.max_step_dt))
         moved = False
         news, ramps = {}, []
+        beyond = self._beyond_new_limits()
         for f in cfg.fingers:
             target = self._targets[f]  # already guarded
             prev = self._published.get(f)
             if prev is None:
                 prev = self._free[f]
+                moved = True
+            elif f in beyond:  # limits lowered at run time: they hold from now, no ramp down
+                prev = target
                 moved = True
             if prev is target:
                 news[f] = (target, True)
@@ -1756,6 +1769,32 @@ class PlannerCore:
             else:
                 self._guard_errors.pop(f, None)
                 out.append((f, _Setpoint(a, b, c)))
+        return out
+
+    def _beyond_new_limits(self) -> set[str]:
+        """
+        Return the fingers whose setpoint in force is beyond limits set since the last step.
+
+        ``limits.<finger>.joint_stiffness_max`` (the diagonal and K_theta's diagonal) and
+        ``limits.fingertip_stiffness_max`` (K_f's largest eigenvalue) bound every gain
+        published: a setpoint above limits lowered at run time goes to its target (planned
+        within them) at once, not by the rate limits. Checked once per new limits object.
+        """
+        limits = getattr(self._gains, 'limits', None)
+        if limits is None or limits is self._limits_seen:
+            return set()
+        self._limits_seen = limits
+        out = set()
+        tol = 1.0 + 1e-9
+        for f, sp in self._published.items():
+            k_max = np.asarray(limits.joint_stiffness_max.get(f, np.inf), dtype=float)
+            with np.errstate(invalid='ignore'):
+                joint = (np.any(np.asarray(sp.diagonal) > k_max * tol)
+                         or np.any(np.diag(sp.joint_stiffness) > k_max * tol))
+            tip = float(np.linalg.eigvalsh(sp.stiffness)[-1]) > (
+                float(limits.fingertip_stiffness_max) * tol)
+            if joint or tip:
+                out.add(f)
         return out
 
     def _finger_output(self, i: int, f: str, s: _Setpoint, reached: bool,

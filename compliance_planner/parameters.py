@@ -494,6 +494,11 @@ def core_config(values: Mapping[str, Any]) -> CoreConfig:
         on_stale=str(values['timeouts.on_stale']),
         max_stiffness_rate=float(values['planner.max_stiffness_rate']),
         max_joint_stiffness_rate=float(values['planner.max_joint_stiffness_rate']),
+        # two periods of the timer that steps: the clock's roundoff (1.75e9 s holds
+        # 2.4e-7 s) and a late timer are not cut, a jump of the clock is
+        max_step_dt=2.0 * timer_period_s(values['publish.rate']
+                                         if values['publish.mode'] == 'timer'
+                                         else values['publish.watchdog_rate']),
         **contact_settings(values))
 
 

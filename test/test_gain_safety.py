@@ -146,8 +146,10 @@ def test_non_finite_target_and_time_going_back_hold_the_gains():
     g = ramp.step(np.full(2, 5.0), np.ones(2), now=0.5)  # clock jumped back
     assert_allclose(g.stiffness, 1.0)
     assert any('backwards' in n for n in g.notes)
-    g = ramp.step(np.full(2, 5.0), np.ones(2), now=1.2)
-    assert_allclose(g.stiffness, 1.1)  # 0.1 s after the last good time
+    # and counts from there: 0.1 s later it moves 0.1, not frozen until the clock is back
+    # at 1.1 s (a sim-time reset froze the adapters' commands for as long as the jump)
+    g = ramp.step(np.full(2, 5.0), np.ones(2), now=0.6)
+    assert_allclose(g.stiffness, 1.1)
 
 
 def test_inactive_ramp_and_bad_bounds_are_rejected():

@@ -1400,3 +1400,78 @@ def test_a_target_near_the_range_of_a_double_plans_without_runtime_warnings(para
     assert out is not None and not out.feasible
     assert_safe(out)
     assert 'infeasible target' in core.diagnostics(0.0)[0].message
+
+
+def _settle(core, grasp, K, t0, *, steps=60, dt=0.01):
+    """Feed the grasp and K at every step from t0; return (the last output, its time)."""
+    out, t = None, t0
+    for k in range(steps):
+        t = t0 + k * dt
+        feed(core, grasp, K, t)
+        out = core.step(t) or out
+    return out, t
+
+
+def test_a_clock_that_goes_back_keeps_the_setpoints_following_the_plan(params):
+    """
+    A sim-time reset (the clock 100 s back): the next target is followed from there.
+
+    Before, the ramps counted from the latest time ever seen: every setpoint stayed frozen
+    until the clock reached it again, while the statuses said OK.
+    """
+    core, _, _, grasp = make_core(params, **{'planner.max_stiffness_rate': 1000.0,
+                                             'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    first, t = _settle(core, grasp, K, 100.0)
+    assert all(f.target_reached for f in first.fingers)
+    out, _ = _settle(core, grasp, 1.5 * K, 0.0, steps=200)  # 2 s from t = 0
+    assert all(f.target_reached for f in out.fingers)
+    assert not np.allclose(out.fingers[0].stiffness, first.fingers[0].stiffness)
+
+
+def test_a_clock_that_jumps_ahead_starts_a_ramp_not_a_step(params):
+    """
+    The clock 5 s ahead between two steps: one step moves by the rate over two watchdog periods.
+
+    Before, the whole 5 s counted: the node's own outputs stepped to the target at once.
+    """
+    rate = 1000.0
+    core, _, _, grasp = make_core(params, **{'planner.max_stiffness_rate': rate,
+                                             'planner.max_joint_stiffness_rate': 0.0,
+                                             'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    before, t = _settle(core, grasp, K, 0.0)
+    feed(core, grasp, 3.0 * K, t + 5.0)
+    after = core.step(t + 5.0)
+    cap = rate * core.config.max_step_dt
+    assert core.config.max_step_dt == pytest.approx(2.0 / 50.0)  # publish.watchdog_rate
+    for a, b in zip(before.fingers, after.fingers):
+        assert np.max(np.abs(b.stiffness - a.stiffness)) <= cap * (1 + 1e-9)
+    assert not all(f.target_reached for f in after.fingers)
+
+
+def test_limits_lowered_at_run_time_hold_at_once(params):
+    """
+    ``limits.*`` lowered while a plan is in force: the next output is within them.
+
+    Before, the setpoints ramped down by the rate limits, above the new limits meanwhile
+    (for 0.3 s at the default rates, 1.8 s at slow ones).
+    """
+    import dataclasses
+    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
+                                                 'planner.max_joint_stiffness_rate': 1.0,
+                                                 'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    out, t = _settle(core, grasp, K, 0.0, steps=400)
+    assert all(f.target_reached for f in out.fingers)
+    k_tip = min(float(np.linalg.eigvalsh(f.stiffness)[-1]) for f in out.fingers) / 2.0
+    k_joint = {f.finger: np.asarray(f.joint_stiffness_diagonal) / 2.0 for f in out.fingers}
+    gains.set_limits(dataclasses.replace(gains.limits, fingertip_stiffness_max=k_tip,
+                                         joint_stiffness_max=k_joint))
+    core.configure(core.config)  # as the node does after a parameter change: replan
+    feed(core, grasp, K, t + 0.01)
+    out = core.step(t + 0.01)
+    for f in out.fingers:
+        assert float(np.linalg.eigvalsh(f.stiffness)[-1]) <= k_tip * (1 + 1e-9), f.finger
+        assert np.all(np.asarray(f.joint_stiffness_diagonal)
+                      <= k_joint[f.finger] * (1 + 1e-9)), f.finger
