@@ -781,7 +781,10 @@ class PlannerCore:
         self._joint_received: dict[str, float] = {}
         self._joint_index: dict[tuple, tuple] = {}
         self._stray_joint_names: tuple[str, ...] = ()
-        self._joints_dirty = True
+        self._joints_dirty = True  # the kinematics are behind the joint positions
+        # the joints moved since the last plan (timer mode replans then): not cleared by an
+        # update of the kinematics for something else (the markers' tip positions)
+        self._joints_moved = True
         self._dirty = False
         self._input_errors: dict[str, str] = {}
         self._input_warnings: dict[str, str] = {}
@@ -1123,6 +1126,7 @@ class PlannerCore:
         # (the values are finite: a float equals itself, and 0.0 and -0.0 are the same)
         if not update.items() <= old.items():
             self._joints_dirty = True  # unchanged positions keep the Jacobians
+            self._joints_moved = True  # timer mode: replan (kept apart from the kinematics)
             self._note_kinematic_change(stamp_ns, now)
         old.update(update)
         self._joint_received.update(dict.fromkeys(update, float(now)))
@@ -1650,7 +1654,7 @@ class PlannerCore:
                 return None
             self._targets = dict(self._free)
             reason = 'stale'
-        elif self._dirty or (self._joints_dirty and always and not self._kinematic_contacts):
+        elif self._dirty or (self._joints_moved and always and not self._kinematic_contacts):
             why = self._ready()
             if why is not None:
                 self._planner_note = (OK, why)
@@ -1660,6 +1664,7 @@ class PlannerCore:
                 # judged by the plan itself (the planner status, the guard): numpy's and
                 # scipy's RuntimeWarnings would only reach the node's stderr, beside its log
                 with np.errstate(all='ignore'):
+                    self._joints_moved = False
                     self._plan()
             except CompliancePlannerError as exc:
                 self._planner_note = (ERROR, f'planning failed: {exc}')

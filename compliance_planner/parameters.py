@@ -253,7 +253,7 @@ def validate_value(spec: ParameterSpec, value: Any,
             return _reject(spec, 'must not repeat a value', value)
         if rule == 'fixed_size_or_empty<>' and len(values) not in (0, args[0]):
             return _reject(spec, f'must have exactly {args[0]} values (or none)', value)
-        if rule == 'nonzero_norm<>' and not math.sqrt(sum(v * v for v in values)) > 1e-12:
+        if rule == 'nonzero_norm<>' and not math.hypot(*values) > 1e-12:
             return _reject(spec, 'must be a nonzero vector', value)
         if rule == 'unit_quaternion<>':
             norm = math.sqrt(sum(v * v for v in values))
@@ -517,7 +517,9 @@ def contact_settings(values: Mapping[str, Any]) -> dict[str, Any]:
         offset = np.asarray(values.get(f'contacts.{f}.link_offset', [0.0, 0.0, 0.0]),
                             dtype=float)
         normal = np.asarray(values.get(f'contacts.{f}.normal', [0.0, 0.0, 1.0]), dtype=float)
-        tip_contacts[f] = (offset, normal / np.linalg.norm(normal))
+        peak = float(np.max(np.abs(normal)))  # its direction, however long (1e200 squared
+        unit = normal / peak                   # overflows: the norm would be inf)
+        tip_contacts[f] = (offset, unit / np.linalg.norm(unit))
         in_contact[f] = bool(values.get(f'contacts.{f}.in_contact', True))
         tip_links[f] = str(values.get(f'hand.{f}.tip_link', ''))
     return {'contact_frame': str(values.get('contacts.frame', 'base')),

@@ -382,6 +382,12 @@ class CompliancePlannerNode(Node):
         def guarded(*args):
             try:
                 return callback(*args)
+            except KeyboardInterrupt:
+                # Ctrl-C landed inside the callback: rclpy's handler shuts the context down and
+                # the spin loop ends on it; out of a callback the executor logs a FATAL
+                if self.context.ok():
+                    raise
+                return None
             except Exception as exc:  # noqa: B902 - a callback must never stop the node
                 if not self.context.ok():
                     # a shutdown (Ctrl-C, SIGTERM) that landed mid-callback: a publish on the

@@ -1475,3 +1475,25 @@ def test_limits_lowered_at_run_time_hold_at_once(params):
         assert float(np.linalg.eigvalsh(f.stiffness)[-1]) <= k_tip * (1 + 1e-9), f.finger
         assert np.all(np.asarray(f.joint_stiffness_diagonal)
                       <= k_joint[f.finger] * (1 + 1e-9)), f.finger
+
+
+def test_timer_mode_replans_after_a_joint_moves_even_when_the_markers_ran_between(params):
+    """
+    The markers' tip positions update the kinematics; the next timer step still replans.
+
+    Before, tip_positions() cleared the flag that is timer mode's only trigger for a replan
+    after joint motion: K_theta stayed that of the old posture (17 of 28 moves at 5 Hz).
+    """
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    assert core.step(0.0, always=True) is not None
+    q = np.array(grasp['joint_positions'], dtype=float)
+    for k in range(1, 4):
+        q[1] += 0.01  # one joint of the index finger
+        assert core.on_joint_states(grasp['joint_names'], q.tolist(), stamp_ns=1 + k,
+                                    now=0.1 * k)
+        plans = core.plan_count
+        core.tip_positions()  # the markers timer, between the joint state and the step
+        out = core.step(0.1 * k, always=True)
+        assert core.plan_count == plans + 1 and out.reason == 'plan', k

@@ -259,3 +259,19 @@ def test_the_hand_loader_reads_the_node_keys_as_the_node_does(tmp_path):
     for fields in (ours, theirs):  # where each file is: its own folder
         fields.pop('source'), fields.pop('base_dir')
     assert repr(ours) == repr(theirs)
+
+
+def test_a_long_contact_normal_is_its_direction(specs):
+    """contacts.<finger>.normal [1e200, 1e200, 0]: accepted and the unit normal is its direction.
+
+    Its squared norm overflows: the check passed it (inf > 0) and the division by the norm
+    (inf) gave a zero normal, which stopped planning at the next step.
+    """
+    from compliance_planner.parameters import contact_settings
+    values = with_defaults(read_parameter_file(CONFIG), specs)
+    values['contacts.source'] = 'fingertips'
+    values['contacts.index.normal'] = [1e200, 1e200, 0.0]
+    assert validate_value(specs['contacts.index.normal'], [1e200, 1e200, 0.0]) is None
+    assert validate_value(specs['contacts.index.normal'], [0.0, 0.0, 0.0]) is not None
+    _, normal = contact_settings(values)['tip_contacts']['index']
+    assert np.allclose(normal, [2 ** -0.5, 2 ** -0.5, 0.0])

@@ -624,6 +624,10 @@ def test_a_callback_that_fails_as_the_node_shuts_down_raises_nothing(ros_domain_
         assert len(logged) == 1
         rclpy.shutdown(context=ctx)
         assert guarded() is None and len(logged) == 1  # after shutdown: not even logged
+
+        def interrupted():
+            raise KeyboardInterrupt
+        assert node._guard(interrupted)() is None  # Ctrl-C mid-callback, at shutdown
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
