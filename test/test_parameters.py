@@ -262,7 +262,8 @@ def test_the_hand_loader_reads_the_node_keys_as_the_node_does(tmp_path):
 
 
 def test_a_long_contact_normal_is_its_direction(specs):
-    """contacts.<finger>.normal [1e200, 1e200, 0]: accepted and the unit normal is its direction.
+    """
+    contacts.<finger>.normal [1e200, 1e200, 0]: accepted, and the unit normal is its direction.
 
     Its squared norm overflows: the check passed it (inf > 0) and the division by the norm
     (inf) gave a zero normal, which stopped planning at the next step.
