@@ -29,8 +29,10 @@ lives in its own module, has one job, and declares its unit conversion in ``UNIT
 
 Every adapter takes the planner's rclpy Node and its parameters (flat ``output.*`` names, as
 rclpy gives them) and exposes ``push(commands, now)`` (call after each plan; never blocks),
-``status()`` (a diagnostic-ready :class:`AdapterStatus`) and ``close()``. Each keeps one
+``status()`` (a diagnostic-ready :class:`AdapterStatus`) and ``close()``. Each commanding
+adapter (ros2_control, allegro_ros2, cartesian) keeps one
 :class:`~compliance_planner.gain_safety.GainRamp` per finger: the gains it sends never step.
+leap publishes a recommendation (for its launch file), not a command: it is not ramped.
 """
 
 from dataclasses import dataclass
