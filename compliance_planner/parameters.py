@@ -311,8 +311,8 @@ def cross_check(values: Mapping[str, Any]) -> list[str]:
     """
     Return why valid parameter values do not go together (rules between parameters).
 
-    ``planner.spring_min <= planner.spring_max``: checked at start, by the offline tools and
-    by the node's on-set callback alike.
+    ``planner.spring_min <= planner.spring_max`` and ``<= limits.fingertip_stiffness_max``:
+    checked at start, by the offline tools and by the node's on-set callback alike.
 
     :param values: name -> value, each valid on its own (defaults filled in).
     """
@@ -320,6 +320,10 @@ def cross_check(values: Mapping[str, Any]) -> list[str]:
     if isinstance(lo, float) and isinstance(hi, float) and lo > hi:
         return [f"parameter 'planner.spring_min' must be <= planner.spring_max ({hi:g}); "
                 f'got {lo:g}']
+    cap = values.get('limits.fingertip_stiffness_max')
+    if isinstance(lo, float) and isinstance(cap, float) and lo > cap:
+        return [f"parameter 'planner.spring_min' must be <= limits.fingertip_stiffness_max "
+                f'({cap:g}), the cap on every spring; got {lo:g}']
     return []
 
 

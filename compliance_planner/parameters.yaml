@@ -109,17 +109,19 @@ compliance_planner:
     __map_hand.fingers:
       joint_stiffness_max:
         type: double_array
-        description: "Per-joint stiffness limit of the finger, joint order, N*m/rad; each > 0."
+        description: "Per-joint stiffness limit of the finger, joint order, N*m/rad; each > 0 and <= 1e6."
         validation:
           same_size_as<>: ["joints"]
           gt<>: [0.0]
+          element_bounds<>: [0.0, 1.0e+6]
       joint_torque_max:
         type: double_array
         default_value: []
-        description: "Per-joint torque limit of the finger, joint order, N*m, each > 0; empty = the URDF effort limits."
+        description: "Per-joint torque limit of the finger, joint order, N*m, each > 0 and <= 1e6; empty = the URDF effort limits."
         validation:
           same_size_as<>: ["joints", "empty"]
           gt<>: [0.0]
+          element_bounds<>: [0.0, 1.0e+6]
   gains:
     null_space_stiffness:
       type: double
@@ -338,17 +340,17 @@ compliance_planner:
       armature:
         type: double_array
         default_value: []
-        description: "Rotor and gearbox inertia reflected to each joint of the finger, added to the diagonal of the URDF joint inertia, kg*m^2, joint order; empty = 0."
+        description: "Rotor and gearbox inertia reflected to each joint of the finger, added to the diagonal of the URDF joint inertia, kg*m^2, joint order, each in [0, 1000]; empty = 0."
         validation:
           same_size_as<>: ["joints", "empty"]
-          lower_element_bounds<>: [0.0]
+          element_bounds<>: [0.0, 1000.0]
       joint_damping_max:
         type: double_array
         default_value: []
-        description: "Upper limit of each diagonal D gain (joint_damping_diagonal) of the finger, N*m*s/rad, joint order; empty = none."
+        description: "Upper limit of each diagonal D gain (joint_damping_diagonal) of the finger, N*m*s/rad, joint order, each in [0, 1e6]; empty = none."
         validation:
           same_size_as<>: ["joints", "empty"]
-          lower_element_bounds<>: [0.0]
+          element_bounds<>: [0.0, 1.0e+6]
   output:
     adapter:
       type: string_array

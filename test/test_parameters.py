@@ -276,3 +276,17 @@ def test_a_long_contact_normal_is_its_direction(specs):
     assert validate_value(specs['contacts.index.normal'], [0.0, 0.0, 0.0]) is not None
     _, normal = contact_settings(values)['tip_contacts']['index']
     assert np.allclose(normal, [2 ** -0.5, 2 ** -0.5, 0.0])
+
+
+def test_absurd_limits_and_inertias_are_refused(specs):
+    """1e300 as an armature (damping 1.8e150 went out with an OK status) or a limit: refused."""
+    from compliance_planner.parameters import cross_check
+    for name in ('damping.index.armature', 'limits.index.joint_stiffness_max',
+                 'limits.index.joint_torque_max', 'damping.index.joint_damping_max'):
+        reason = validate_value(specs[name], [1e300] * 4)
+        assert reason is not None and name in reason and 'within' in reason, (name, reason)
+        assert validate_value(specs[name], [1.0] * 4) is None, name
+    values = with_defaults(read_parameter_file(CONFIG), specs)
+    values.update({'planner.spring_min': 3000.0, 'planner.spring_max': 4000.0})
+    reasons = cross_check(values)  # above the cap on every spring (2000 N/m): no plan
+    assert reasons and 'limits.fingertip_stiffness_max (2000)' in reasons[0], reasons
