@@ -244,17 +244,22 @@ def _drive(args, core, hand, child: subprocess.Popen) -> int:
         P = np.array(grasp['positions'])
         if release:
             P[released] = np.nan
+        # (stepped at the watchdog's period until every ramp has ended: a step counts at
+        # most two periods of the timer that steps, so a long gap is no jump to the target)
         t_core += 100.0
-        for dt in (0.0, 10.0, 20.0):
+        for k in range(20_000):
+            now = t_core + 0.02 * k
             core.on_joint_states(grasp['joint_names'], grasp['joint_positions'], stamp_ns=1,
-                                 now=t_core + dt)
+                                 now=now)
             core.on_contacts(P, grasp['quaternions'], frame_id=core.config.base_frame,
-                             stamp_ns=1, now=t_core + dt)
-            core.on_desired(K.reshape(-1), stamp_ns=1, now=t_core + dt)
-            out = core.step(t_core + dt)
+                             stamp_ns=1, now=now)
+            core.on_desired(K.reshape(-1), stamp_ns=1, now=now)
+            out = core.step(now)
             if out is not None:
                 expected = out
-        t_core += 20.0
+                if all(f.target_reached for f in out.fingers):
+                    break
+        t_core = now
         result = core.last_result
         feas = 'feasible' if result is not None and result.feasible else 'INFEASIBLE (nearest)'
         print(f'plan: {feas}', flush=True)

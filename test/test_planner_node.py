@@ -130,14 +130,19 @@ class Harness:
         c = self.core
         out = None
         self.t_core = getattr(self, 't_core', 0.0) + 100.0
-        for dt in (0.0, 10.0, 20.0):  # long enough for any ramp to end
-            now = self.t_core + dt
+        # at the watchdog's period until every ramp has ended (a step counts at most two
+        # periods of the timer that steps: a long gap is not one jump to the target)
+        for k in range(20_000):
+            now = self.t_core + 0.02 * k
             c.on_joint_states(self.grasp['joint_names'], self.grasp['joint_positions'],
                               stamp_ns=1, now=now)
             c.on_contacts(P, self.grasp['quaternions'], frame_id='palm_link', stamp_ns=1,
                           now=now)
             c.on_desired(np.asarray(K).reshape(-1), stamp_ns=1, now=now)
             out = c.step(now) or out
+            if out is not None and all(f.target_reached for f in out.fingers):
+                break
+        self.t_core = now
         assert all(f.target_reached for f in out.fingers)
         return out
 
