@@ -53,6 +53,32 @@ RELEASED_FINGER = 'ring'
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def settled_outputs(core, grasp: dict, positions, K, t0: float, *, period: float = 0.02,
+                    steps: int = 20_000):
+    """
+    Return (the core's outputs once every ramp has ended, the time then) for fixed inputs.
+
+    The grasp's joint states, the contacts at ``positions`` and K are fed at every step from
+    t0, ``period`` apart (the watchdog's): a step counts at most two periods of the timer
+    that steps, so a long gap is no jump to the target. The reference the node's outputs
+    are compared with, here and in the tests.
+
+    :return: (the last outputs, or None when the core published none; the last step's time).
+    """
+    out, now = None, t0
+    for k in range(steps):
+        now = t0 + period * k
+        core.on_joint_states(grasp['joint_names'], grasp['joint_positions'], stamp_ns=1,
+                             now=now)
+        core.on_contacts(positions, grasp['quaternions'], frame_id=core.config.base_frame,
+                         stamp_ns=1, now=now)
+        core.on_desired(np.asarray(K).reshape(-1), stamp_ns=1, now=now)
+        out = core.step(now) or out
+        if out is not None and all(f.target_reached for f in out.fingers):
+            break
+    return out, now
+
+
 def default_config() -> Path:
     """Return the Allegro parameter file (the repo's, else the installed share copy)."""
     from compliance_planner.share import installed_share_directory, share_file
@@ -244,22 +270,7 @@ def _drive(args, core, hand, child: subprocess.Popen) -> int:
         P = np.array(grasp['positions'])
         if release:
             P[released] = np.nan
-        # (stepped at the watchdog's period until every ramp has ended: a step counts at
-        # most two periods of the timer that steps, so a long gap is no jump to the target)
-        t_core += 100.0
-        for k in range(20_000):
-            now = t_core + 0.02 * k
-            core.on_joint_states(grasp['joint_names'], grasp['joint_positions'], stamp_ns=1,
-                                 now=now)
-            core.on_contacts(P, grasp['quaternions'], frame_id=core.config.base_frame,
-                             stamp_ns=1, now=now)
-            core.on_desired(K.reshape(-1), stamp_ns=1, now=now)
-            out = core.step(now)
-            if out is not None:
-                expected = out
-                if all(f.target_reached for f in out.fingers):
-                    break
-        t_core = now
+        expected, t_core = settled_outputs(core, grasp, P, K, t_core + 100.0)
         result = core.last_result
         feas = 'feasible' if result is not None and result.feasible else 'INFEASIBLE (nearest)'
         print(f'plan: {feas}', flush=True)

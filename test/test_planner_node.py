@@ -27,7 +27,7 @@ pytest.importorskip('pinocchio')
 import compliance_planner.cdr as cdr  # noqa: E402, I100, I202
 import compliance_planner.conversions as conv  # noqa: E402
 from compliance_planner.demo import (  # noqa: E402
-    PHASE_SPRINGS, realisable_stiffness, scenario_grasp,
+    PHASE_SPRINGS, realisable_stiffness, scenario_grasp, settled_outputs,
 )
 from compliance_planner.parameters import build_core, read_parameter_file  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
@@ -127,22 +127,8 @@ class Harness:
         P = np.array(self.grasp['positions'])
         if release is not None:
             P[release] = np.nan
-        c = self.core
-        out = None
-        self.t_core = getattr(self, 't_core', 0.0) + 100.0
-        # at the watchdog's period until every ramp has ended (a step counts at most two
-        # periods of the timer that steps: a long gap is not one jump to the target)
-        for k in range(20_000):
-            now = self.t_core + 0.02 * k
-            c.on_joint_states(self.grasp['joint_names'], self.grasp['joint_positions'],
-                              stamp_ns=1, now=now)
-            c.on_contacts(P, self.grasp['quaternions'], frame_id='palm_link', stamp_ns=1,
-                          now=now)
-            c.on_desired(np.asarray(K).reshape(-1), stamp_ns=1, now=now)
-            out = c.step(now) or out
-            if out is not None and all(f.target_reached for f in out.fingers):
-                break
-        self.t_core = now
+        out, self.t_core = settled_outputs(self.core, self.grasp, P, K,
+                                           getattr(self, 't_core', 0.0) + 100.0)
         assert all(f.target_reached for f in out.fingers)
         return out
 
