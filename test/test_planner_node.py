@@ -488,6 +488,15 @@ def test_timer_mode_and_ramp_timers_get_the_longest_period_too(harness_factory):
             timer_period_s(bad)
 
 
+def qos_warned(h, topic, policy, hint):
+    """Return whether the latest diagnostics WARN of a QoS the input cannot take, with hint."""
+    d = h.latest('/diagnostics')
+    return d is not None and any(
+        f'{topic}: a publisher offers a QoS this subscription cannot take ({policy})'
+        in s.message and hint in s.message and s.level == DiagnosticStatus.WARN
+        for s in d.status)
+
+
 def test_a_publisher_with_an_incompatible_qos_is_named_in_the_diagnostics(harness_factory):
     """joint_states at the sensor-data QoS (best effort) to reliable inputs: WARN, what to do."""
     from rclpy.qos import qos_profile_sensor_data
@@ -495,11 +504,7 @@ def test_a_publisher_with_an_incompatible_qos_is_named_in_the_diagnostics(harnes
     best_effort = h.driver.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
 
     def warned():
-        d = h.latest('/diagnostics')
-        return d is not None and any(
-            'joint_states: a publisher offers a QoS this subscription cannot take '
-            '(RELIABILITY)' in s.message and 'qos.reliability: best_effort' in s.message
-            and s.level == DiagnosticStatus.WARN for s in d.status)
+        return qos_warned(h, 'joint_states', 'RELIABILITY', 'qos.reliability: best_effort')
     assert h.spin(10.0, warned), h.latest('/diagnostics')
     # a message from a publisher that matches clears it
     h.js.publish(JointState(name=h.grasp['joint_names'], position=h.grasp['joint_positions']))
@@ -542,13 +547,8 @@ def test_a_volatile_publisher_of_latched_setpoints_is_named_with_what_to_do(harn
     """qos.durability: transient_local and a volatile publisher: WARN naming the parameter."""
     h = harness_factory(connect=False, **{'qos.durability': 'transient_local'})
 
-    def warned():
-        d = h.latest('/diagnostics')
-        return d is not None and any(
-            'desired_stiffness: a publisher offers a QoS this subscription cannot take '
-            '(DURABILITY)' in s.message and 'qos.durability: volatile' in s.message
-            and s.level == DiagnosticStatus.WARN for s in d.status)
-    assert h.spin(10.0, warned), h.latest('/diagnostics')
+    assert h.spin(10.0, lambda: qos_warned(h, 'desired_stiffness', 'DURABILITY',
+                                           'qos.durability: volatile')), h.latest('/diagnostics')
 
 
 @pytest.mark.parametrize('how', ['-p', 'file'])
