@@ -903,25 +903,27 @@ def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, s
     inputs = []
     recorded = {}
     types = {info.topic: info for info in bag_io.list_topics(source)}
-    if remap:  # a hand stack's names for the node's topics (--remap FROM:=TO)
+    # the node's name of each of the bag's topics: a hand stack's names given with --remap
+    # FROM:=TO, and a namespaced node's own recording read without its namespace, as the
+    # replay's node (at the root) names its topics
+    if remap:
         summary.notes.extend(f'read {a} as {b}' for a, b in remap.items() if a in types)
         missing = [a for a in remap if a not in types]
         if missing:
             summary.notes.append('--remap names topics the bag does not have: '
                                  + ', '.join(missing))
-        types = {remap.get(t, t): i for t, i in types.items()}
-    # a namespaced node's own recording: its topics read without the namespace, as the
-    # replay's node (at the root) names them
     namespace = recording_namespace(source)
-    if namespace:
-        summary.namespace = namespace
-        cut = len(namespace)
-        types = {(t[cut:] if t.startswith(namespace + '/') else t): i for t, i in types.items()}
+    summary.namespace = namespace
+    names = {}
+    for t in types:
+        if t in remap:
+            names[t] = remap[t]
+        elif namespace and t.startswith(namespace + '/'):
+            names[t] = t[len(namespace):]
+    types = {names.get(t, t): i for t, i in types.items()}
     for m in bag_io.read_messages(source, fast=True, undecodable='keep'):
-        if namespace and m.topic.startswith(namespace + '/'):
-            m = replace(m, topic=m.topic[len(namespace):])
-        elif m.topic in remap:
-            m = replace(m, topic=remap[m.topic])
+        if m.topic in names:
+            m = replace(m, topic=names[m.topic])
         expected = bag_io.known_topic_type(m.topic, node_name=node_name)
         if expected is None or expected != m.type_name:
             name, count = summary.skipped.get(m.topic, (m.schema_name, 0))
