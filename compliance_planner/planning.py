@@ -36,8 +36,12 @@ Feasibility tolerance: a plan is feasible when ``||W^1/2 S r|| <= 1e-8 * max(||W
 units; with weights also ``|| |A| K_ff ||`` (the springs' contributions before they cancel,
 which the diagonals bound when every weight is 1). It never uses a norm of A: one large column
 (a soft finger's torsion, scaled by 1/L^2 in a small grasp) would inflate it. An infeasible
-plan names its culprits in order of weighted residual, at least enough of them for the rest to
-be within the tolerance (never none).
+plan names its culprits in order of weighted residual (to 1e-9 of the largest; ties in element
+order), at least enough of them for the rest to be within the tolerance (never none).
+
+Rounding at the bounds: a spring that the solver leaves within rounding of a bound (its
+contribution within :data:`SNAP_RTOL` of the largest spring's) is put at that bound, so that
+springs the plan puts at a bound are exactly there on any machine's BLAS.
 
 Box solves: springs fixed by their bounds (lo == hi) are substituted out; daqp solves in units
 of each column's norm, with one step of iterative refinement (it works on the normal
@@ -108,6 +112,11 @@ CLASSIFICATION_RTOL = 1e-9
 FEASIBILITY_RTOL = 1e-8
 #: Relative size of the proximal term that selects the most even springs.
 PROXIMAL_RTOL = 1e-4
+#: A spring whose contribution (its column norm times its distance to a bound) is below this
+#: times the largest spring's contribution is put at that bound: the rounding that nnls and
+#: daqp leave on springs at a bound (1e-14 of the largest), which would otherwise differ from
+#: one machine's BLAS to another's and reach the damping through a square root (1e-7 of it).
+SNAP_RTOL = 1e-12
 
 
 @lru_cache(maxsize=None)
@@ -692,6 +701,34 @@ def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArra
     raise _lower_bounds_overflow()
 
 
+def _snap_to_bounds(A: FloatArray, k: FloatArray, lo: FloatArray, hi: FloatArray
+                    ) -> FloatArray:
+    """
+    Return k with the springs that rounding keeps off their bounds put at them.
+
+    A spring moves to its lower (else upper) bound when its column norm in A times its
+    distance to that bound is at most :data:`SNAP_RTOL` times the largest ``|A_j| |k_j|``:
+    the residual changes by no more than that (far below :data:`FEASIBILITY_RTOL`). A spring
+    that A does not see (a zero column: it acts on don't-care elements only) is left as it is.
+    """
+    col = _column_norms(A)
+    with np.errstate(over='ignore', invalid='ignore'):
+        contribution = col * np.abs(k)
+        scale = float(np.max(contribution, initial=0.0))
+        if not (np.isfinite(scale) and scale > 0.0):
+            return k
+        tol = SNAP_RTOL * scale
+        seen = col > 0.0
+        low = seen & (col * (k - lo) <= tol) & (k != lo)
+        high = seen & ~low & np.isfinite(hi) & (col * (hi - k) <= tol) & (k != hi)
+    if not (low.any() or high.any()):
+        return k
+    k = k.copy()
+    k[low] = lo[low]
+    k[high] = hi[high]
+    return k
+
+
 def _lower_bounds_overflow() -> InputError:
     """Return the error of lower bounds (the call's or the contacts') that overflow K_o."""
     return InputError('lower', 'the lower bounds of the springs (of the call or of the '
@@ -1062,6 +1099,7 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         k = _interior_lsq(A, y, lo, hi, cert.R, default_box=default_box)
     if k is None:
         k = solve_springs(A, y, lo, hi, full_column_rank=unique)
+    k = _snap_to_bounds(A, k, lo, hi)
     achieved = an.B @ k
     if not np.isfinite(achieved).all():  # (a warning of overflow in that rare case)
         k, achieved = _springs_in_range(an.B, A, y, lo, hi, unique)
@@ -1258,11 +1296,16 @@ def _culprits(an: Analysis, b_des, achieved, residual, sw, tol, lo, hi, b_fixed,
     weighted = np.abs(sw * residual)
     peak = float(np.max(weighted, initial=0.0))
     threshold = max(tol, 1e-6 * peak)
-    order = np.argsort(-weighted)
+    unit = peak if 0.0 < peak < math.inf else 1.0
+    # ranked by the weighted residual to 1e-9 of the largest, ties in element order: residuals
+    # equal but for rounding (y_ry and z_rz mirror each other when x_rx is met) then rank
+    # alike whatever the BLAS (a sort on the raw values let its last bits decide)
+    with np.errstate(over='ignore', invalid='ignore'):
+        key = np.round(weighted / unit, 9)
+    order = np.lexsort((np.arange(weighted.size), -key))
     # rest[j] = norm of the residual without the j largest elements, in units of the largest
     # (whose squares neither underflow nor overflow, as the residual's norm, _norm); an inf
     # or NaN residual keeps its own units (inf is as far above tol as the true value)
-    unit = peak if 0.0 < peak < math.inf else 1.0
     with np.errstate(over='ignore', invalid='ignore'):
         tail = np.cumsum(((weighted[order] / unit) ** 2)[::-1])[::-1]
     rest = unit * np.sqrt(np.append(tail, 0.0))

@@ -46,6 +46,7 @@ import io
 import math
 from operator import attrgetter, itemgetter
 from pathlib import Path
+import re
 import sys
 import time
 from typing import Any, BinaryIO, Iterable, Iterator, Mapping, Sequence
@@ -792,8 +793,55 @@ def _canonical(msg: Any) -> Any:
     return d
 
 
+#: A number written in a diagnostic's text (``%g`` and friends: 0.00131131, -5.04693e-34,
+#: inf, nan).
+_NUMBER = re.compile(r'[-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?'
+                     r'|(?<![A-Za-z_])(?:inf|nan)(?![A-Za-z_]))')
+
+
+def _same_number_text(a: str, b: str) -> bool:
+    """
+    Return True when two numbers written in text agree to what the text can hold.
+
+    Integers (counts, indices: no point or exponent on either side) must be equal. Otherwise
+    within 1e-9 (a value that is rounding of zero, 5e-34 on one BLAS and 2e-33 on another) or
+    within one unit of the 6th significant digit (``%g``: the last digit of a value computed
+    to 1e-15 may round either way); a changed value beyond that shows in the numeric topics.
+    """
+    if a == b:
+        return True
+    if a.lstrip('+-').isdigit() and b.lstrip('+-').isdigit():
+        return False
+    x, y = float(a), float(b)
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return False
+    return abs(x - y) <= max(1e-9, 1e-5 * max(abs(x), abs(y)))
+
+
+def _text_deviation(a: str, b: str) -> float:
+    """
+    Return 0 when two texts are equal but for the rounding of the numbers in them, else inf.
+
+    The words between the numbers must be equal; the numbers, :func:`_same_number_text`.
+    """
+    if a == b:
+        return 0.0
+    if _NUMBER.split(a) != _NUMBER.split(b):
+        return math.inf
+    na, nb = _NUMBER.findall(a), _NUMBER.findall(b)
+    if len(na) == len(nb) and all(map(_same_number_text, na, nb)):
+        return 0.0
+    return math.inf
+
+
 def _struct_deviation(a: Any, b: Any) -> float:
-    """Return the largest difference of two messages' floats; inf if anything else differs."""
+    """
+    Return the largest difference of two messages' floats; inf if anything else differs.
+
+    Strings compare by :func:`_text_deviation` (a diagnostic's values are text).
+    """
+    if isinstance(a, str) and isinstance(b, str):
+        return _text_deviation(a, b)
     if isinstance(a, float) and isinstance(b, float):
         if math.isnan(a) or math.isnan(b):
             return 0.0 if math.isnan(a) and math.isnan(b) else math.inf

@@ -202,8 +202,8 @@ def test_sign_fixed_element_asked_with_the_wrong_sign():
     assert plan_grasp(grasp, ok).feasible
 
 
-def test_zero_class_element_asked_nonzero():
-    # frictionless contacts whose normals pass through the centre: no moment at all
+def _central_frictionless_grasp():
+    """Return six frictionless contacts whose normals pass through the centre (no moment)."""
     contacts = []
     for i, n in enumerate(np.eye(3).tolist() + (-np.eye(3)).tolist()):
         n = np.array(n)
@@ -212,7 +212,11 @@ def test_zero_class_element_asked_nonzero():
         x /= np.linalg.norm(x)
         contacts.append(Contact(f'f{i}', Pose(0.05 * n, np.column_stack([x, np.cross(z, x), z])),
                                 'frictionless'))
-    grasp = Grasp('spatial', Pose.identity(), tuple(contacts))
+    return Grasp('spatial', Pose.identity(), tuple(contacts))
+
+
+def test_zero_class_element_asked_nonzero():
+    grasp = _central_frictionless_grasp()
     an = analyze_grasp(grasp)
     assert all(an.classification[e] == 'zero' for e in element_names('spatial') if 'r' in e)
     K = np.diag([500.0, 500.0, 500.0, 4.0, 0.0, 0.0])
@@ -594,6 +598,51 @@ def test_feasibility_tolerance_ignores_a_large_unused_column():
     other = plan_grasp(grasp, far, lower=lower, upper=upper)
     assert not other.feasible
     assert other.culprits[0].element == 'y_y'
+
+
+@pytest.mark.parametrize('delta', [1e-14, -1e-14, 0.0])
+def test_culprits_whose_residuals_differ_by_rounding_rank_in_element_order(delta):
+    """
+    Residuals equal to 1e-9 of the largest rank as equal: in element order, whatever the BLAS.
+
+    Before, a sort on the raw residuals let their last bits decide, and the order of two
+    mirrored culprits (y_ry and z_rz, when x_rx is met) changed from one machine to another.
+    """
+    grasp = _central_frictionless_grasp()
+    K = np.diag([500.0, 500.0, 500.0, 4.0, 4.0 * (1 + delta), 4.0 * (1 - delta)])
+    result = plan_grasp(grasp, K)
+    assert [c.element for c in result.culprits] == ['rx_rx', 'ry_ry', 'rz_rz']
+    # a residual larger beyond rounding still ranks first
+    K[5, 5] = 4.0 * (1 + 1e-6)
+    assert [c.element for c in plan_grasp(grasp, K).culprits] == ['rz_rz', 'rx_rx', 'ry_ry']
+
+
+@pytest.mark.parametrize('seed', range(10))
+def test_springs_at_a_bound_are_exactly_there(seed):
+    """
+    A spring the exact plan puts at its bound comes out at the bound, not 1e-14 beside it.
+
+    K_o = B k with three of the springs 0 (B from the grasp map, independently): the plan
+    reproduces k, and the zero springs are exactly 0.0 (the solvers' rounding left 1e-15 to
+    1e-13 of the largest spring there, which differed from one BLAS to another and reached the
+    damping through a square root). The other springs keep their values to 1e-9.
+    """
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, 4)
+    B = mapping(grasp)
+    k = rng.uniform(50, 500, B.shape[1])
+    zero = rng.choice(B.shape[1], 3, replace=False)
+    k[zero] = 0.0
+    result = plan_grasp(grasp, elements_to_symmetric(B @ k, 6))
+    assert result.feasible
+    assert np.all(result.spring_vector[zero] == 0.0), result.spring_vector[zero]
+    assert_allclose(result.spring_vector, k, rtol=0, atol=1e-9 * k.max())
+    # the largest spring capped at its value and 1.5 times the target (daqp's box path): the
+    # nearest plan wants it at the cap, and it is exactly there (1e-16 below it before)
+    top = int(np.argmax(k))
+    upper = np.where(np.arange(k.size) == top, k, np.inf)
+    boxed = plan_grasp(grasp, elements_to_symmetric(B @ k, 6) * 1.5, upper=upper)
+    assert boxed.spring_vector[top] == k[top]
 
 
 def test_infeasible_plan_always_names_a_culprit():

@@ -24,6 +24,7 @@ planning code that alters outputs fails here until the goldens are regenerated o
 import io
 import json
 import math
+import os
 from pathlib import Path
 import subprocess
 import sys
@@ -41,11 +42,100 @@ TOLERANCE = 1e-9
 
 @pytest.mark.parametrize('name', scenarios.COMMITTED)
 def test_offline_replay_reproduces_the_goldens(name):
-    """Every output topic, message by message, within 1e-9 (text-equal for diagnostics)."""
+    """Every output topic, message by message, within 1e-9 (diagnostics' text to its digits)."""
     summary = replay.replay_offline(DATA / f'{name}.mcap', None, params_file=PARAMS)
     assert summary.compared == summary.messages_out > 0
     assert not summary.mismatches, summary.mismatches
     assert summary.max_deviation <= TOLERANCE, summary.report()
+
+
+_GOLDENS_ON_ANOTHER_KERNEL = """
+import json, sys
+import compliance_planner.replay as replay
+import compliance_planner.scenarios as scenarios
+out = {}
+for name in scenarios.COMMITTED:
+    s = replay.replay_offline(f'test/data/{name}.mcap', None,
+                              params_file='config/allegro_right.yaml')
+    out[name] = (s.compared, s.max_deviation, s.mismatches)
+json.dump(out, sys.stdout)
+"""
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        text = Path('/proc/cpuinfo').read_text()
+    except OSError:
+        return set()
+    for line in text.splitlines():
+        if line.startswith('flags'):
+            return set(line.split(':', 1)[1].split())
+    return set()
+
+
+def _openblas_core(env: dict) -> str:
+    """Return the OpenBLAS core type that numpy and scipy load under ``env`` (its report)."""
+    run = subprocess.run([sys.executable, '-c', 'import numpy, scipy.linalg'], cwd=str(ROOT),
+                         env=dict(env, OPENBLAS_VERBOSE='2'), capture_output=True, text=True,
+                         timeout=120)
+    return ' '.join(line for line in run.stderr.splitlines() if line.startswith('Core:'))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('kernel,flag', [('Prescott', 'pni'), ('Nehalem', 'sse4_2'),
+                                         ('Sandybridge', 'avx')])
+def test_the_goldens_reproduce_on_another_blas_kernel(kernel, flag):
+    """
+    Replayed with OpenBLAS's kernels of another CPU, the goldens still hold to 1e-9.
+
+    The goldens are made on one machine and checked on others, whose BLAS kernels round
+    differently (a clean clone on another CPU once failed: 6.5e-7 in a damping). The
+    causes were the solvers' rounding on springs at a bound (1e-14 of the largest), which
+    reached the damping through a square root, culprits of equal residual ranked by their
+    last bits, and diagnostics' text compared to its last digit; the planner now puts such
+    springs at their bound, ranks ties in element order, and the comparison reads a
+    diagnostic's numbers to its digits. OPENBLAS_CORETYPE picks the kernels of an older CPU
+    (one whose instructions this CPU has); a kernel that is this machine's own is skipped,
+    as it would test nothing.
+    """
+    import platform
+    if platform.machine() not in ('x86_64', 'AMD64'):
+        pytest.skip('the OpenBLAS core types named here are x86-64 kernels')
+    if flag not in _cpu_flags():
+        pytest.skip(f'this CPU has no {flag}')
+    env = {k: v for k, v in os.environ.items() if not k.startswith('OPENBLAS_')}
+    forced = dict(env, OPENBLAS_CORETYPE=kernel)
+    own, other = _openblas_core(env), _openblas_core(forced)
+    if not other or other == own:
+        pytest.skip(f'OpenBLAS loads the same kernels ({own!r}) with {kernel}')
+    run = subprocess.run([sys.executable, '-c', _GOLDENS_ON_ANOTHER_KERNEL], cwd=str(ROOT),
+                         env=forced, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    results = json.loads(run.stdout)
+    assert sorted(results) == sorted(scenarios.COMMITTED)
+    for name, (compared, deviation, mismatches) in results.items():
+        assert compared > 0 and not mismatches, (name, mismatches)
+        assert deviation <= TOLERANCE, (name, deviation)
+
+
+def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
+    """Words exactly; integers exactly; other numbers to 1e-9 or their 6th digit."""
+    same, differs = 0.0, math.inf
+    cases = [
+        ('5.04693e-34 0.00131131', '2.01877e-33 0.00131131', same),  # rounding of zero
+        ('1.00000 was asked', '0.999999 was asked', same),  # the last digit rounds either way
+        ('0.439261 is the nearest', '-0.439261 is the nearest', differs),
+        ('0.43926', '0.43928', differs),  # beyond the digits written
+        ('20 requested elements', '21 requested elements', differs),
+        ('100000 springs', '100001 springs', differs),  # counts are integers: exact
+        ('culprit y_ry', 'culprit z_rz', differs),
+        ('infeasible inf', 'infeasible inf', same),
+        ('nan', 'inf', differs),
+        ('stiffness 1 2', 'stiffness 1 2 3', differs),
+    ]
+    for a, b, expected in cases:
+        assert replay._text_deviation(a, b) == expected, (a, b)
+        assert replay._text_deviation(b, a) == expected, (b, a)
 
 
 def _fields(plain, path=''):
