@@ -69,7 +69,8 @@ def test_a_prefix_install_reads_its_own_share_folder(tmp_path):
     assert Path(found['config']).resolve() == share / 'config' / 'allegro_right.yaml'
     assert Path(found['profile']).resolve() == share / 'config' / 'fastdds_loopback.xml'
     assert found['schema'] > 0
-    assert found['compared'] > 0 and found['deviation'] == 0.0
+    # the goldens' tolerance: 0 on the machine that made them, to rounding on another CPU
+    assert found['compared'] > 0 and found['deviation'] <= 1e-9, found
 
 
 if __name__ == '__main__':

@@ -26,6 +26,7 @@ import json
 import math
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -119,7 +120,7 @@ def test_the_goldens_reproduce_on_another_blas_kernel(kernel, flag):
 
 
 def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
-    """Words exactly; integers exactly; other numbers to 1e-9 or their 6th digit."""
+    """Words exactly; integers of five digits exactly; other numbers to 1e-9 or 6 digits."""
     same, differs = 0.0, math.inf
     cases = [
         ('5.04693e-34 0.00131131', '2.01877e-33 0.00131131', same),  # rounding of zero
@@ -127,7 +128,9 @@ def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
         ('0.439261 is the nearest', '-0.439261 is the nearest', differs),
         ('0.43926', '0.43928', differs),  # beyond the digits written
         ('20 requested elements', '21 requested elements', differs),
-        ('100000 springs', '100001 springs', differs),  # counts are integers: exact
+        ('99999 springs', '99998 springs', differs),  # counts are integers: exact
+        ('k 123457 N/m', 'k 123456 N/m', same),  # %g: 123456.5 (1 +- 1e-15), no point
+        ('k 123457 N/m', 'k 123459 N/m', differs),
         ('culprit y_ry', 'culprit z_rz', differs),
         ('infeasible inf', 'infeasible inf', same),
         ('nan', 'inf', differs),
@@ -136,6 +139,13 @@ def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
     for a, b, expected in cases:
         assert replay._text_deviation(a, b) == expected, (a, b)
         assert replay._text_deviation(b, a) == expected, (b, a)
+
+
+def _report_deviation(text: str) -> float:
+    """Return the largest deviation a replay's printed summary gives (0 on the goldens' CPU)."""
+    found = re.findall(r'max deviation (\S+)', text)
+    assert len(found) == 1, text
+    return float(found[0])
 
 
 def _fields(plain, path=''):
@@ -274,7 +284,7 @@ def test_replay_command(tmp_path, capsys):
                '--params', str(PARAMS)])
     text = capsys.readouterr().out
     assert rc == EXIT_OK, text
-    assert 'rejected:     2' in text and 'max deviation 0' in text
+    assert 'rejected:     2' in text and _report_deviation(text) <= TOLERANCE
     topics = {i.topic for i in bag_io.list_topics(out)}
     assert '/joint_states' in topics and '/fingers/thumb/joint_stiffness' in topics
     # OUT is itself a golden: replaying it reproduces its outputs
@@ -615,8 +625,9 @@ def test_a_hand_stacks_topic_names_are_remapped_onto_the_nodes(tmp_path, capsys)
         base.messages_in, base.plans, base.rejected)
     assert 'read /right_hand/joint_states as /joint_states' in summary.notes
     assert not summary.skipped
-    # the outputs are the golden's, message by message
-    assert summary.compared > 0 and summary.max_deviation == 0.0 and not summary.mismatches
+    # the outputs are the golden's, message by message, as those of the bag under its names
+    assert summary.compared > 0 and summary.max_deviation <= 1e-9 and not summary.mismatches
+    assert summary.deviation_by_topic == base.deviation_by_topic
     assert bare.mismatches  # without the inputs: none of the recorded outputs produced
     rules = [f'{a}:={b}' for a, b in remap.items()]
     args = ['replay', str(renamed), '--params', str(PARAMS)]
@@ -697,7 +708,7 @@ def test_a_rosbag2_directory_is_replayed_as_its_one_mcap_file(tmp_path, capsys):
     from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_OK, main
     assert main(['replay', str(bag), '--params', str(PARAMS)]) == EXIT_OK
     out = capsys.readouterr().out
-    assert 'rejected:     2' in out and 'max deviation 0\n' in out
+    assert 'rejected:     2' in out and _report_deviation(out) <= TOLERANCE
     assert bag_io.bag_file(bag) == next(bag.glob('*.mcap'))
     (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n'
                                        '  storage_identifier: sqlite3\n')
@@ -742,7 +753,7 @@ def test_a_split_rosbag2_bag_replays_as_the_bag_it_was_split_from(tmp_path, caps
     report = capsys.readouterr().out
     whole = replay.replay_offline(DATA / 'contact_loss.mcap', None, params_file=PARAMS)
     assert whole.compared > 0 and f'messages in:  {whole.messages_in}\n' in report
-    assert 'max deviation 0\n' in report and f'plans:        {whole.plans}\n' in report
+    assert _report_deviation(report) <= TOLERANCE and f'plans:        {whole.plans}\n' in report
     inputs = [m for m in msgs if m.topic in bag_io.INPUT_TOPICS]
     replayed = [m for m in bag_io.read_messages(out, decode=False)
                 if m.topic in bag_io.INPUT_TOPICS]
@@ -890,4 +901,4 @@ def test_a_namespaced_nodes_own_recording_is_read_without_its_namespace(tmp_path
     for key in ('messages_in', 'messages_out', 'plans', 'rejected', 'compared'):
         assert got[key] == plain[key], key
     assert plain['messages_in'] > 0 and plain['compared'] > 0
-    assert got['max_deviation'] == 0.0
+    assert got['max_deviation'] == plain['max_deviation'] <= TOLERANCE
