@@ -740,6 +740,22 @@ def guard_diagonals(field_names: Sequence[str], ds: Sequence[FloatArray]
     return out
 
 
+def _beyond_limits(sp: _Setpoint, finger: str, limits) -> bool:
+    """
+    Return True when a setpoint exceeds the gain limits (to 1e-9 of them).
+
+    ``limits.<finger>.joint_stiffness_max`` bounds the diagonal and K_theta's diagonal,
+    ``limits.fingertip_stiffness_max`` K_f's largest eigenvalue.
+    """
+    tol = 1.0 + 1e-9
+    k_max = np.asarray(limits.joint_stiffness_max.get(finger, np.inf), dtype=float)
+    with np.errstate(invalid='ignore'):
+        joint = (np.any(np.asarray(sp.diagonal) > k_max * tol)
+                 or np.any(np.diag(sp.joint_stiffness) > k_max * tol))
+    return bool(joint) or float(np.linalg.eigvalsh(sp.stiffness)[-1]) > (
+        float(limits.fingertip_stiffness_max) * tol)
+
+
 class PlannerCore:
     """
     The planner node without ROS: latest-only inputs, planning, staleness, rate limits.
@@ -1783,24 +1799,19 @@ class PlannerCore:
         ``limits.<finger>.joint_stiffness_max`` (the diagonal and K_theta's diagonal) and
         ``limits.fingertip_stiffness_max`` (K_f's largest eigenvalue) bound every gain
         published: a setpoint above limits lowered at run time goes to its target (planned
-        within them) at once, not by the rate limits. Checked once per new limits object.
+        within them) at once, not by the rate limits. A target beyond them was planned under
+        the limits before (the plan since failed, or was not due): it is replaced by the
+        finger's free-space setpoint, which is within them, so that neither the jump nor a
+        ramp goes above the new limits. Checked once per new limits object.
         """
         limits = getattr(self._gains, 'limits', None)
         if limits is None or limits is self._limits_seen:
             return set()
         self._limits_seen = limits
-        out = set()
-        tol = 1.0 + 1e-9
-        for f, sp in self._published.items():
-            k_max = np.asarray(limits.joint_stiffness_max.get(f, np.inf), dtype=float)
-            with np.errstate(invalid='ignore'):
-                joint = (np.any(np.asarray(sp.diagonal) > k_max * tol)
-                         or np.any(np.diag(sp.joint_stiffness) > k_max * tol))
-            tip = float(np.linalg.eigvalsh(sp.stiffness)[-1]) > (
-                float(limits.fingertip_stiffness_max) * tol)
-            if joint or tip:
-                out.add(f)
-        return out
+        for f, sp in self._targets.items():
+            if _beyond_limits(sp, f, limits):
+                self._targets[f] = self._free[f]
+        return {f for f, sp in self._published.items() if _beyond_limits(sp, f, limits)}
 
     def _finger_output(self, i: int, f: str, s: _Setpoint, reached: bool,
                        contacts: _Contacts | None) -> FingerOutput:

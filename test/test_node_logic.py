@@ -1477,6 +1477,51 @@ def test_limits_lowered_at_run_time_hold_at_once(params):
                       <= k_joint[f.finger] * (1 + 1e-9)), f.finger
 
 
+@pytest.mark.parametrize('where', ['below the ramp', 'between the ramp and the targets'])
+def test_limits_lowered_then_a_failed_plan_keep_every_output_within_them(params, where):
+    """
+    ``limits.*`` lowered mid-ramp and the replan fails: no output above the new limits.
+
+    Before, the step after the failure took the target in force as the setpoint at once (the
+    jump meant for a target planned within the new limits), and that target was the plan
+    under the old limits: 120 N/m went out in one step against a limit of 55 N/m.
+    """
+    import dataclasses
+    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
+                                                 'planner.max_joint_stiffness_rate': 1.0,
+                                                 'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    out, t = core.step(0.0), 0.0
+    for _ in range(5):  # mid-ramp toward the plan
+        t += 0.02
+        out = core.step(t) or out
+    top = {f: float(np.linalg.eigvalsh(sp.stiffness)[-1]) for f, sp in core._targets.items()}
+    now = {f.finger: float(np.linalg.eigvalsh(f.stiffness)[-1]) for f in out.fingers}
+    if where == 'below the ramp':  # the setpoints in force are beyond the new limits
+        k_tip = 0.9 * min(now.values())
+    else:  # only the targets are: a ramp would go on above the limits
+        k_tip = 0.5 * (max(now.values()) + min(top.values()))
+    assert min(top.values()) > k_tip
+    gains.set_limits(dataclasses.replace(gains.limits, fingertip_stiffness_max=k_tip))
+    core.configure(core.config)
+    bad = np.array(grasp['positions'], dtype=float)
+    bad[0] = [1e200, 0.0, 0.0]  # the grasp map overflows: the plan raises
+    core.on_contacts(bad, grasp['quaternions'], frame_id='palm_link', stamp_ns=3, now=t)
+    t += 0.02
+    assert core.step(t) is None
+    assert 'planning failed' in core.diagnostics(t)[0].message
+    free = float(np.linalg.eigvalsh(core._free[core.config.fingers[0]].stiffness)[-1])
+    for _ in range(100):
+        t += 0.02
+        step = core.step(t)
+        if step is None:
+            continue
+        for f in step.fingers:
+            assert float(np.linalg.eigvalsh(f.stiffness)[-1]) <= k_tip * (1 + 1e-9), f.finger
+    assert free <= k_tip
+
+
 def test_timer_mode_replans_after_a_joint_moves_even_when_the_markers_ran_between(params):
     """
     The markers' tip positions update the kinematics; the next timer step still replans.
