@@ -456,6 +456,114 @@ def test_allegro_ros2_moves_one_call_period_of_ramp_after_a_long_pause(ros):
     adapter.close()
 
 
+class _FakeAllegroNode:
+    """A node stand-in for allegro_ros2 with no ROS graph: its clock is set by the test."""
+
+    def __init__(self):
+        self.t, self.sets = 100.0, []
+        node = self
+
+        class Clock:
+            def now(self):
+                return type('Time', (), {'nanoseconds': int(node.t * 1e9)})()
+
+        self._clock = Clock()
+
+    def get_clock(self):
+        return self._clock
+
+    def create_timer(self, period, callback):
+        return None  # the test calls push; no timer runs on the real clock beside it
+
+    def create_client(self, srv, name):
+        from rcl_interfaces.msg import ParameterType, ParameterValue, SetParametersResult
+        node, kind = self, 'get' if 'get_' in name else 'set'
+
+        class Future:
+            def __init__(self, result):
+                self._result = result
+
+            def done(self):
+                return True
+
+            def cancelled(self):
+                return False
+
+            def exception(self):
+                return None
+
+            def result(self):
+                return self._result
+
+            def cancel(self):
+                pass
+
+            def add_done_callback(self, callback):
+                callback(self)  # answered at once
+
+        class Client:
+            def service_is_ready(self):
+                return True
+
+            def call_async(self, req):
+                if kind == 'get':
+                    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                           double_value=1.0)
+                    return Future(type('R', (), {'values': [value for _ in req.names]})())
+                node.sets.append((node.t, len(req.parameters)))
+                ok = [SetParametersResult(successful=True) for _ in req.parameters]
+                return Future(type('R', (), {'results': ok})())
+
+        return Client()
+
+    def destroy_client(self, client):
+        pass
+
+    def destroy_timer(self, timer):
+        pass
+
+
+def test_allegro_ros2_keeps_sending_after_the_clock_goes_back():
+    """
+    A sim-time reset (the node clock 100 s back) does not stop the calls, nor does jitter.
+
+    Before, a call waited until the clock passed the time of the last call before the reset
+    again, and the status said OK meanwhile (0 calls in 10 s of new plans).
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    node = _FakeAllegroNode()
+    joints = {'index': ['joint00', 'joint01', 'joint02', 'joint03']}
+    values = {'limits.index.joint_stiffness_max': [10.0] * 4, 'output.allegro_ros2.rate': 5.0}
+    adapter = AllegroRos2Adapter(node, values, joints)
+
+    def push(k):
+        adapter.push([FingerCommand('index', tuple(joints['index']), np.diag(np.full(4, k)),
+                                    np.diag(np.full(4, 0.1)), np.full(4, k), np.full(4, 0.1),
+                                    np.eye(3), np.eye(3))], node.t)
+    push(2.0)  # reads the gains in force
+    for _ in range(10):
+        node.t += 0.2
+        push(2.0)
+    assert node.sets
+    before = len(node.sets)
+    node.t = 0.0  # the reset
+    for i in range(50):
+        node.t += 0.2
+        push(3.0 + 0.01 * i)
+    after = [t for t, _ in node.sets[before:]]
+    assert len(after) >= 48, after  # one call per period (0.2 s) of the reset clock
+    assert max(after) < 100.0
+    assert adapter.status().level == 0, adapter.status().message
+    # ticks of the call period that jitter by up to 10 % of it: every one calls (about half
+    # were skipped when each had to be a whole period after the one before)
+    rng = np.random.default_rng(0)
+    start, before = node.t, len(node.sets)
+    for k in range(1, 51):
+        node.t = start + 0.2 * k + rng.uniform(0.0, 0.02)
+        push(4.0 + 0.01 * k)
+    assert len(node.sets) - before == 50
+
+
 def test_allegro_ros2_gains_in_force_that_are_not_finite_are_an_error_not_a_crash(ros):
     """
     A driver holding a NaN gain: the adapter says so (ERROR, the name) and sends nothing.

@@ -19,8 +19,9 @@ The driver's hardware node declares ``p_gain/<Finger>/<joint>`` and ``d_gain/<Fi
 (doubles), joints ``ah_joint<F><J>`` with F = 0 thumb, 1 index, 2 middle, 3 ring and J = 0..3
 from base to tip, and applies a change from its on-set callback. One job: read the gains in
 force (GetParameters), then send the ramped diagonal gains (SetParameters), asynchronously
-(``call_async``; never blocks the node), at most ``rate`` calls per second and one call in
-flight, and check each ``SetParametersResult.successful``.
+(``call_async``; never blocks the node), at most ``rate`` calls per second on average (on a
+schedule of one call per period, so that a tick a little early does not skip a period) and
+one call in flight, and check each ``SetParametersResult.successful``.
 
 Parameters (``output.allegro_ros2.*``; the joint names come from ``output.joint_map``):
 
@@ -120,6 +121,9 @@ class AllegroRos2Adapter:
         self._future = None
         self._future_names: list[tuple[str, float]] = []
         self._sent_at = -np.inf
+        # when the next call may go: one period after the one before on schedule, so that a
+        # timer tick a little early (jitter) does not skip a whole period
+        self._due = -np.inf
         self._last_sent: dict[str, float] = {}
         self._failures: list[str] = []
         self._calls = 0
@@ -157,6 +161,11 @@ class AllegroRos2Adapter:
         self._tick(now_seconds(self._node))
 
     def _tick(self, now: float) -> None:
+        if now < self._sent_at:
+            # the clock went back (a sim-time reset): count the period and the answer's
+            # timeout from now, or nothing would be sent, nor time out, until it is back there
+            self._sent_at = now - self._period
+            self._due = now
         if self._future is not None:
             if not self._future.done() and now - self._sent_at > self._timeout:
                 self._future.cancel()
@@ -164,7 +173,7 @@ class AllegroRos2Adapter:
                 self._future = None
             else:
                 return
-        if now - self._sent_at < self._period:
+        if now < self._due - 0.25 * self._period:  # (a tick may come a little early)
             return
         if not self._ramps.fingers or not all(self._ramps.ramp(f).active
                                               for f in self._ramps.fingers):
@@ -200,6 +209,11 @@ class AllegroRos2Adapter:
     def _send(self, client, req, names, done, now: float) -> None:
         self._future_names = names
         self._sent_at = now
+        # on schedule (within a period of the due time): the next one period after it, which
+        # keeps rate calls per second on average however the ticks jitter; late by more (no
+        # call was wanted meanwhile): a period from now
+        due = self._due + self._period
+        self._due = due if now < due else now + self._period
         self._calls += 1
         self._future = client.call_async(req)
         self._future.add_done_callback(done)
