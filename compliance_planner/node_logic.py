@@ -1606,7 +1606,9 @@ class PlannerCore:
             return
         rate = self._config.refresh_rate
         last = self._last_refresh
-        if rate > 0.0 and last is not None and now - last < 1.0 / rate:
+        # (a clock behind the last refresh went back, a sim-time reset: due now, or the grasp
+        # would stop following the joints until the clock is back there)
+        if rate > 0.0 and last is not None and 0.0 <= now - last < 1.0 / rate:
             return  # the watchdog (or the next joint states) picks it up when due
         self._kin_pending = False
         self._last_refresh = float(now)

@@ -250,6 +250,13 @@ def test_tip_frame_contacts_follow_the_joint_states_at_the_refresh_rate(params, 
     assert out.planned and core.plan_count == 3 and out.stamp_ns == 13
     assert_allclose(out.fingers[0].position,
                     placement(latest, tip_link(values, 'index')).act(offset), atol=1e-12)
+    # a sim-time reset (the clock 100 s back): the refresh is due at once, not when the
+    # clock is back at the last one (the grasp stopped following the joints until then)
+    back = dict(POSTURE, **{'joint_2.0': 0.7})
+    feed_joints(core, back, stamp=20, now=0.2 - 100.0)
+    assert core.plan_pending
+    out = core.step(0.2 - 100.0)
+    assert out.planned and core.plan_count == 4 and out.stamp_ns == 20
     # base-frame contacts (the default): joint states do not replan by themselves
     base, _, _ = make_core(params)
     feed_joints(base, POSTURE, stamp=1, now=0.0)
