@@ -205,6 +205,22 @@ class GainRamp:
         """Return the bounds."""
         return self._bounds
 
+    def set_bounds(self, bounds: GainBounds) -> None:
+        """
+        Take new bounds (limits changed at run time); a stiffness above the new maximum drops.
+
+        The gains let out hold the new ``stiffness_max`` from the next step on, at once, not
+        by the rate limit (as the planner's own setpoints do); the other bounds apply to the
+        targets from then on.
+
+        :raises ShapeError: for bounds of another joint count.
+        """
+        if bounds.size != self._bounds.size:
+            raise ShapeError('bounds', f'{self._bounds.size} joints', f'{bounds.size}')
+        self._bounds = bounds
+        if self._k is not None:
+            self._k = clamp_gains(self._k, np.full(bounds.size, -np.inf), bounds.stiffness_max)
+
     @property
     def active(self) -> bool:
         """Return True after :meth:`activate`."""

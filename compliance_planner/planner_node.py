@@ -352,6 +352,10 @@ class CompliancePlannerNode(Node):
         values = self._values()
         self._core.configure(core_config(values))
         self._gains.set_limits(gain_limits(values, self._hand.joint_torque_max))
+        for adapter in getattr(self, '_adapters', ()):  # bounds default to limits.<finger>.*
+            update = getattr(adapter, 'update_limits', None)
+            if update is not None:
+                update(values)
         self._marker_scale = float(values['publish.marker_scale'])
         self._damping.configure(damping_settings(values))
         if self._mode == 'on_input':

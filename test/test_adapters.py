@@ -460,7 +460,7 @@ class _FakeAllegroNode:
     """A node stand-in for allegro_ros2 with no ROS graph: its clock is set by the test."""
 
     def __init__(self):
-        self.t, self.sets = 100.0, []
+        self.t, self.sets, self.values = 100.0, [], {}
         node = self
 
         class Clock:
@@ -511,6 +511,7 @@ class _FakeAllegroNode:
                                            double_value=1.0)
                     return Future(type('R', (), {'values': [value for _ in req.names]})())
                 node.sets.append((node.t, len(req.parameters)))
+                node.values.update((p.name, p.value.double_value) for p in req.parameters)
                 ok = [SetParametersResult(successful=True) for _ in req.parameters]
                 return Future(type('R', (), {'results': ok})())
 
@@ -562,6 +563,38 @@ def test_allegro_ros2_keeps_sending_after_the_clock_goes_back():
         node.t = start + 0.2 * k + rng.uniform(0.0, 0.02)
         push(4.0 + 0.01 * k)
     assert len(node.sets) - before == 50
+
+
+def test_allegro_ros2_follows_limits_set_at_run_time():
+    """
+    limits.<finger>.joint_stiffness_max changed at run time bounds the next calls.
+
+    Before, the adapter kept the bounds it was made with: a raised limit went on clipping the
+    plan (10 sent for 15) and a lowered one was not applied by the adapter.
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    node = _FakeAllegroNode()
+    joints = {'index': ['joint00', 'joint01', 'joint02', 'joint03']}
+    values = {'limits.index.joint_stiffness_max': [10.0] * 4, 'output.allegro_ros2.rate': 5.0}
+    adapter = AllegroRos2Adapter(node, values, joints)
+
+    def push(k):
+        node.t += 0.2
+        adapter.push([FingerCommand('index', tuple(joints['index']), np.diag(np.full(4, k)),
+                                    np.diag(np.full(4, 0.1)), np.full(4, k), np.full(4, 0.1),
+                                    np.eye(3), np.eye(3))], node.t)
+
+    def p_gains():
+        return sorted(v for n, v in node.values.items() if n.startswith('p_gain'))
+    push(15.0)  # reads the gains in force (1.0)
+    push(15.0)
+    assert p_gains() == [10.0] * 4  # clipped to the limit
+    adapter.update_limits(dict(values, **{'limits.index.joint_stiffness_max': [20.0] * 4}))
+    push(15.0)
+    assert p_gains() == [15.0] * 4
+    adapter.update_limits(dict(values, **{'limits.index.joint_stiffness_max': [5.0] * 4}))
+    push(15.0)
+    assert p_gains() == [5.0] * 4
 
 
 def test_allegro_ros2_gains_in_force_that_are_not_finite_are_an_error_not_a_crash(ros):

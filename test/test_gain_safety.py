@@ -184,3 +184,34 @@ def test_a_ramp_after_a_pause_moves_one_timer_period_not_the_pause():
     free = GainRamp(GainBounds.create(2, stiffness_rate_max=1.0, damping_rate_max=1.0))
     free.activate(np.ones(2), np.ones(2), now=0.0)
     assert_allclose(free.step(np.full(2, 5.0), np.ones(2), now=3.0).stiffness, 4.0)
+
+
+@pytest.mark.parametrize('matrix', [False, True])
+def test_bounds_lowered_at_run_time_hold_at_once_and_raised_ones_ramp(matrix):
+    """
+    set_bounds: a stiffness above a lowered maximum drops to it at once; a raised one ramps.
+
+    The node's own setpoints hold limits lowered at run time at once; the adapters' ramps kept
+    the bounds they were made with (a raised limit went on clipping, a lowered one was ramped
+    down to by the rate).
+    """
+    n = 4
+    rate = 1.0
+    ramp = GainRamp(GainBounds.create(n, stiffness_max=10.0, stiffness_rate_max=rate))
+    k = np.full(n, 8.0)
+    d = np.full(n, 0.1)
+    if matrix:
+        k, d = np.diag(k) + 0.5, np.diag(d)
+    ramp.activate(k, d, now=0.0)
+    ramp.set_bounds(GainBounds.create(n, stiffness_max=5.0, stiffness_rate_max=rate))
+    out = ramp.step(k, d, now=0.01)
+    diag = np.diag(out.stiffness) if matrix else out.stiffness
+    assert np.all(diag <= 5.0 * (1 + 1e-12)), diag
+    if matrix:  # scaled, not clipped: still symmetric PSD
+        assert np.linalg.eigvalsh(out.stiffness)[0] >= 0.0
+    ramp.set_bounds(GainBounds.create(n, stiffness_max=20.0, stiffness_rate_max=rate))
+    up = ramp.step(2.0 * k, d, now=0.02)  # toward 16: by the rate, 0.01 per 0.01 s
+    up_diag = np.diag(up.stiffness) if matrix else up.stiffness
+    assert np.all(up_diag - diag <= rate * 0.01 * (1 + 1e-9)) and up.ramping
+    with pytest.raises(ShapeError):
+        ramp.set_bounds(GainBounds.create(n + 1, stiffness_max=5.0))

@@ -488,6 +488,23 @@ def test_timer_mode_and_ramp_timers_get_the_longest_period_too(harness_factory):
             timer_period_s(bad)
 
 
+def test_limits_set_at_run_time_reach_the_adapters_bounds(harness_factory):
+    """limits.<finger>.joint_stiffness_max set on the node bounds its adapter's ramps too."""
+    h = harness_factory(**QUIET, **{
+        'output.adapter': ['ros2_control'], 'output.ros2_control.initial_stiffness': 0.0,
+        'output.ros2_control.initial_damping': 0.0})
+    (adapter,) = h.node.adapters
+    ramps = adapter._ramps
+    before = ramps.ramp('index').bounds.stiffness_max.copy()
+    ring = ramps.ramp('ring').bounds.stiffness_max.copy()
+    r = h.node.set_parameters([Parameter('limits.index.joint_stiffness_max',
+                                         value=[0.25, 0.5, 0.75, 1.0])])[0]
+    assert r.successful, r.reason
+    assert_allclose(ramps.ramp('index').bounds.stiffness_max, [0.25, 0.5, 0.75, 1.0])
+    assert not np.allclose(before, [0.25, 0.5, 0.75, 1.0])
+    assert_allclose(ramps.ramp('ring').bounds.stiffness_max, ring)  # the others keep theirs
+
+
 def qos_warned(h, topic, policy, hint):
     """Return whether the latest diagnostics WARN of a QoS the input cannot take, with hint."""
     d = h.latest('/diagnostics')

@@ -116,7 +116,12 @@ class AdapterStatus:
 
 
 class Adapter(Protocol):
-    """What the node calls on every adapter."""
+    """
+    What the node calls on every adapter.
+
+    An adapter whose bounds come from ``limits.*`` (allegro_ros2, ros2_control) also has
+    ``update_limits(values)``, which the node calls after a parameter change.
+    """
 
     name: str
 
@@ -303,6 +308,12 @@ class FingerRamps:
     def ramp(self, finger: str) -> GainRamp:
         """Return a finger's ramp."""
         return self._ramps[finger]
+
+    def set_bounds(self, bounds: Mapping[str, GainBounds]) -> None:
+        """Take new bounds for the fingers named (:meth:`GainRamp.set_bounds`)."""
+        for f, b in bounds.items():
+            if f in self._ramps:
+                self._ramps[f].set_bounds(b)
 
     def activate(self, finger: str, stiffness: FloatArray, damping: FloatArray, now: float
                  ) -> None:

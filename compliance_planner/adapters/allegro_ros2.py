@@ -114,6 +114,7 @@ class AllegroRos2Adapter:
             self._names[f] = names
         # one call moves the gains by at most the rate limits times the call period, however
         # long ago the last call (or the read of the gains in force) was
+        self._fingers = dict(fingers)
         self._ramps = FingerRamps({f: joint_bounds_from_parameters(values, f, len(js))
                                    for f, js in fingers.items()}, max_dt=self._period)
         self._get = node.create_client(GetParameters, f'{target}/get_parameters')
@@ -304,6 +305,16 @@ class AllegroRos2Adapter:
         if not self._accepted:
             return AdapterStatus(self.name, 0, WAITING, values)
         return AdapterStatus(self.name, 0, 'gains set', values)
+
+    def update_limits(self, values: Mapping[str, object]) -> None:
+        """
+        Take the limits set at run time: ``limits.<finger>.joint_stiffness_max``.
+
+        It bounds the gains sent unless ``output.safety.<finger>.stiffness_max`` is set; a
+        gain in force above a lowered limit drops to it with the next call, not by the rate.
+        """
+        self._ramps.set_bounds({f: joint_bounds_from_parameters(values, f, len(js))
+                                for f, js in self._fingers.items()})
 
     def close(self) -> None:
         """Destroy the clients and the timer."""

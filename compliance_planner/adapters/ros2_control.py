@@ -245,6 +245,16 @@ class Ros2ControlAdapter:
             return AdapterStatus(self.name, 0, WAITING, values)
         return AdapterStatus(self.name, 0, 'gains published', values)
 
+    def update_limits(self, values: Mapping[str, object]) -> None:
+        """
+        Take the limits set at run time: ``limits.<finger>.joint_stiffness_max``.
+
+        It bounds the gains sent unless ``output.safety.<finger>.stiffness_max`` is set; a
+        gain in force above a lowered limit drops to it with the next call, not by the rate.
+        """
+        self._ramps.set_bounds({f: joint_bounds_from_parameters(values, f, len(js))
+                                for f, js in self._fingers.items()})
+
     def close(self) -> None:
         """Destroy the publishers and the timer."""
         self._node.destroy_timer(self._timer)
