@@ -176,6 +176,24 @@ def test_live_replay_on_the_bag_clock_reproduces_the_goldens(name, ros_domain_id
     assert all(t[0] <= x <= t[-1] for x in recorded['/fingers/ring/stiffness'])
 
 
+def test_a_bag_cut_short_replays_live_on_its_clock_without_deviation(ros_domain_id, tmp_path):
+    """
+    A golden cut after some chunks, live on the bag clock: a note, and no mismatch.
+
+    The offline replay already left out what the cut took from the recording; the live one
+    compared it and exited 1 ("107 recorded, 108 produced").
+    """
+    from compliance_planner.replay_live import replay_live
+    whole = (DATA / 'sphere_grasp.mcap').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(whole[:3 * len(whole) // 4 + 5])
+    live = replay_live(cut, None, params_file=PARAMS, clock=True, start_node=True,
+                       timeout=20.0)
+    assert replay.CUT_SHORT in live.notes
+    assert live.compared > 0 and not live.mismatches, live.mismatches
+    assert live.max_deviation <= TOLERANCE
+
+
 def test_clock_mode_needs_a_node_on_simulated_time(node_process, tmp_path):
     from compliance_planner.replay_live import LiveReplayError, replay_live
     bag = DATA / 'nan_message.mcap'
