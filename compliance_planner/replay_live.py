@@ -205,6 +205,7 @@ class _Driver:
         self._sync_request = Trigger.Request()
         self.use_sync = False  # set by connect() when the node offers ~/sync
         self.sent: dict[str, int] = {}  # input topic -> messages published
+        self.sent0: dict[str, int] = {}  # of which: what the node had handled at connect
 
     def _on(self, topic: str, data: bytes) -> None:
         if self.recording:
@@ -253,7 +254,14 @@ class _Driver:
         # across topics; without it (an older node) the parameter service round trip is used
         self.use_sync = self.spin_until(self._sync.service_is_ready, 1.0)
         if self.use_sync:
+            # the node's counts: a node that ran before has handled messages already
             self.sent = dict(self._node_state()[1])
+            self.sent0 = dict(self.sent)
+
+    @property
+    def published(self) -> dict[str, int]:
+        """Return input topic -> messages this replay published."""
+        return {t: n - self.sent0.get(t, 0) for t, n in self.sent.items()}
 
     def publish(self, topic: str, data: bytes) -> None:
         """Publish an input's CDR bytes, counted for :meth:`barrier`."""
@@ -575,7 +583,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         if rate == 'recorded':  # a node that fell behind still publishes: until it is quiet
             driver.spin_until_quiet(QUIET_S, timeout)
             if driver.use_sync:
-                summary.dropped = _dropped(driver.sent, handled0, driver._node_state()[1])
+                summary.dropped = _dropped(driver.published, handled0,
+                                           driver._node_state()[1])
         if clock and inputs:  # the closing tick: the node's final counts, not recorded
             driver.recording = False
             driver.planner = None
@@ -632,7 +641,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         return summary
     plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
     if summary.dropped:
-        summary.notes.append(_dropped_note(summary.dropped, driver.sent, bool(plan_recorded)))
+        summary.notes.append(_dropped_note(summary.dropped, driver.published,
+                                           bool(plan_recorded)))
         if any(t != '/joint_states' for t in summary.dropped):
             return summary  # which input each plan answers is not known: not compared
     if plan_recorded:
@@ -642,7 +652,13 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
 
 def _dropped(sent: dict[str, int], before: dict[str, int], after: dict[str, int]
              ) -> dict[str, int]:
-    """Return topic -> messages sent that the node did not handle (its ``~/sync`` counts)."""
+    """
+    Return topic -> messages sent that the node did not handle (its ``~/sync`` counts).
+
+    :param sent: topic -> messages this replay published.
+    :param before: topic -> messages the node had handled before the first of them.
+    :param after: topic -> messages the node had handled after the last.
+    """
     out = {}
     for topic, n in sent.items():
         taken = int(after.get(topic, 0)) - int(before.get(topic, 0))

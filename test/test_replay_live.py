@@ -229,6 +229,11 @@ def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_p
     assert len(q_free) == 5
     assert max(live.deviation_by_topic[t] for t in q_free) <= TOLERANCE, live.report()
     assert math.isfinite(live.max_deviation)
+    # again, to the node that has now handled all that: nothing dropped, every plan compared
+    # (the node's counts from the run before were taken as inputs sent and not handled)
+    again = replay_live(recorded, None, params_file=PARAMS, rate='recorded', timeout=20.0)
+    assert not again.dropped and not again.notes, again.notes
+    assert again.compared == 25 * golden.plans  # (the node's state from before plans twice more)
 
 
 def test_inputs_a_node_at_the_recorded_rate_drops_are_counted_and_not_compared(
