@@ -1179,7 +1179,10 @@ def _cmd_replay(args) -> int:
         print(f'compliance-planner: warning: {args.bag}: no planner input (' + ', '.join(
             bag_io.INPUT_TOPICS) + ' under these names and types): nothing was replayed',
             file=sys.stderr)
-    if summary.compared and (summary.mismatches or not summary.max_deviation <= args.tolerance):
+    # (a topic recorded and never produced is a mismatch with nothing compared: exit 1 too;
+    # a bag with no planner input replayed nothing, which the warning above says)
+    if summary.messages_in and (summary.mismatches or (
+            summary.compared and not summary.max_deviation <= args.tolerance)):
         print(f'compliance-planner: outputs deviate from the recorded ones by more than '
               f'{args.tolerance:g}', file=sys.stderr)
         if CUT_SHORT in summary.notes:

@@ -33,6 +33,7 @@ import sys
 import compliance_planner.bag_io as bag_io
 import compliance_planner.replay as replay
 import compliance_planner.scenarios as scenarios
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -782,6 +783,25 @@ def test_a_split_rosbag2_bag_replays_as_the_bag_it_was_split_from(tmp_path, caps
     (split / 'split_2.mcap').write_bytes(b'not a bag')  # one part is not MCAP: named, exit 2
     assert main(['replay', str(split)]) == EXIT_BAD_INPUT
     assert 'split_2.mcap: not an MCAP file (bad magic)' in capsys.readouterr().err
+
+
+def test_outputs_recorded_and_never_produced_exit_1(tmp_path, capsys):
+    """
+    A topic recorded and not produced at all is a mismatch with nothing compared: exit 1.
+
+    Before, the exit status looked at the deviation only when some message was compared, so
+    "5 recorded, 0 produced" printed its mismatch and exited 0.
+    """
+    from compliance_planner.cli import EXIT_INFEASIBLE, main
+    path = tmp_path / 'outputs_only.mcap'
+    with bag_io.BagRecorder(path) as rec:  # a desired stiffness and no contacts: no plan
+        rec.write('/desired_stiffness', bag_io.float64_multi_array(np.eye(6) * 100.0, rows=6),
+                  1_000_000_000)
+        for k in range(5):
+            rec.write('/compliance_planner/achieved_stiffness', np.zeros(36), 1_000_000_000 + k)
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    captured = capsys.readouterr()
+    assert '5 recorded, 0 produced' in captured.out and 'deviate' in captured.err
 
 
 def test_a_bag_without_planner_inputs_says_that_nothing_was_replayed(tmp_path, capsys):
