@@ -803,18 +803,18 @@ def _same_number_text(a: str, b: str) -> bool:
     """
     Return True when two numbers written in text agree to what the text can hold.
 
-    Integers of up to five digits (counts, indices: no point or exponent on either side) must
-    be equal; ``%g`` writes a value of six digits before the point without one (123457), so
-    those compare as the rest. The rest: within 1e-9 (a value that is rounding of zero, 5e-34
-    on one BLAS and 2e-33 on another) or within one unit of the 6th significant digit (the last
-    digit of a value computed to 1e-15 may round either way); a changed value beyond that
-    shows in the numeric topics.
+    Integers (counts, indices: no point or exponent on either side) of which one has up to
+    five digits must be equal in value (-0 is 0); ``%g`` writes a value of six digits before
+    the point without one (123457), so two such compare as the rest. The rest: within 1e-9
+    (a value that is rounding of zero, 5e-34 on one BLAS and 2e-33 on another) or within one
+    unit of the 6th significant digit (the last digit of a value computed to 1e-15 may round
+    either way); a changed value beyond that shows in the numeric topics.
     """
     if a == b:
         return True
     da, db = a.lstrip('+-'), b.lstrip('+-')
-    if da.isdigit() and db.isdigit() and len(da) < 6 and len(db) < 6:
-        return False
+    if da.isdigit() and db.isdigit() and min(len(da), len(db)) < 6:
+        return int(a) == int(b)  # (-0 and 0: %g of -0.0 and 0.0)
     x, y = float(a), float(b)
     if not (math.isfinite(x) and math.isfinite(y)):
         return False

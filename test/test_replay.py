@@ -130,6 +130,9 @@ def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
         ('0.43926', '0.43928', differs),  # beyond the digits written
         ('20 requested elements', '21 requested elements', differs),
         ('99999 springs', '99998 springs', differs),  # counts are integers: exact
+        ('99999 plans', '100000 plans', differs),
+        ('-0 N/m', '0 N/m', same),  # %g of -0.0 and 0.0
+        ('-0 N/m', '1e-40 N/m', same),
         ('k 123457 N/m', 'k 123456 N/m', same),  # %g: 123456.5 (1 +- 1e-15), no point
         ('k 123457 N/m', 'k 123459 N/m', differs),
         ('culprit y_ry', 'culprit z_rz', differs),
