@@ -61,6 +61,7 @@ from mcap.records import (
     Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, McapRecord, Metadata, MetadataIndex,
     Schema, Statistics, SummaryOffset,
 )
+from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import LIBRARY_IDENTIFIER as MCAP_LIBRARY_IDENTIFIER
 import mcap_ros2
@@ -870,8 +871,11 @@ def closed_properly(source: str | Path | BinaryIO) -> bool:
     Return whether a bag ends as a finished MCAP file does: its footer and end magic.
 
     A recorder that was killed, or a partial copy, leaves a file that the readers here read
-    up to its last complete record (:func:`read_messages`), but whose end is missing.
+    up to its last complete record (:func:`read_messages`), but whose end is missing. A split
+    bag opened by :func:`open_bag` is closed properly when each of its files is.
     """
+    if isinstance(source, _JoinedBag):
+        return not source.cut_short
     stream, owned = _open(source)
     try:
         size = stream.seek(0, 2)
@@ -1057,12 +1061,31 @@ def _iter_chunked(stream: BinaryIO) -> Iterator[tuple] | None:
             for log_time, cid, publish_time, data in messages)
 
 
+def _metadata_front_to_back(stream: BinaryIO) -> dict[str, dict[str, str]]:
+    """Return the metadata records of a bag read front to back, up to its last whole record."""
+    out: dict[str, dict[str, str]] = {}
+    stream.seek(0)
+    try:
+        for record in StreamReader(stream, emit_chunks=True).records:  # chunks not opened
+            if isinstance(record, Metadata):
+                out.setdefault(record.name, dict(record.metadata))
+    except (McapError, EOFError, ValueError, struct.error):
+        pass  # a record cut short: the end of what the recorder wrote
+    return out
+
+
 def read_metadata(source: str | Path | BinaryIO) -> dict[str, dict[str, str]]:
-    """Return a bag's metadata records, name -> key-value pairs ({} without a summary)."""
+    """
+    Return a bag's metadata records, name -> key-value pairs.
+
+    A bag cut short (no summary) is read front to back up to its last complete record: a
+    recorder writes its metadata first (:class:`BagRecorder`), so a killed node's recording
+    still names its node and namespace.
+    """
     stream, owned = _open(source)
     try:
         if _summary_or_none(stream) is None:
-            return {}
+            return _metadata_front_to_back(stream)
         stream.seek(0)
         return {m.name: dict(m.metadata) for m in make_reader(stream).iter_metadata()}
     except (McapError, EOFError, ValueError, struct.error) as exc:
@@ -1147,7 +1170,20 @@ def open_bag(files: Sequence[Path]) -> Path | BinaryIO:
                 raise BagError(f'{f}: not an MCAP file (bad magic)')
     if len(files) == 1:
         return files[0]
-    return BytesIO(join_bags(files))
+    joined = _JoinedBag(join_bags(files))
+    joined.cut_short = tuple(str(f) for f in files if not closed_properly(f))
+    return joined
+
+
+class _JoinedBag(BytesIO):
+    """
+    A split bag's files joined (:func:`open_bag`), which remembers the parts cut short.
+
+    The joined file is a finished MCAP file, so :func:`closed_properly` asks this instead:
+    a killed recorder leaves the last part of a split bag without its end.
+    """
+
+    cut_short: tuple[str, ...] = ()
 
 
 def join_bags(files: Sequence[str | Path], *, chunk_size: int = 1024 * 1024) -> bytes:

@@ -726,6 +726,60 @@ def test_a_rosbag2_directory_is_replayed_as_its_one_mcap_file(tmp_path, capsys):
     assert 'no such bag' in capsys.readouterr().err
 
 
+def test_a_split_bag_whose_last_file_was_cut_short_is_said_and_compares(tmp_path, capsys):
+    """
+    The last file of a split bag cut short (its recorder killed): the note, and exit 0.
+
+    The files are joined into one finished MCAP file in memory; before, that file's proper
+    end hid the cut, and the outputs the cut took were mismatches (exit 1, blaming --params).
+    """
+    from compliance_planner.cli import EXIT_OK, main
+    msgs = list(bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False))
+    t_mid = msgs[len(msgs) // 2].log_time
+    split = tmp_path / 'split'
+    split.mkdir()
+    for name, keep in (('bag_0.mcap', lambda t: t < t_mid), ('bag_1.mcap', lambda t: t >= t_mid)):
+        with bag_io.BagRecorder(split / name, chunk_size=8192) as rec:
+            for m in msgs:
+                if keep(m.log_time):
+                    rec.write(m.topic, m.data, m.log_time)
+    last = split / 'bag_1.mcap'
+    data = last.read_bytes()
+    last.write_bytes(data[:len(data) // 2])
+    assert main(['replay', str(split), '--params', str(PARAMS), '--json']) == EXIT_OK
+    got = json.loads(capsys.readouterr().out)
+    assert replay.CUT_SHORT in got['notes'] and not got['mismatches']
+    assert got['compared'] > 0 and got['max_deviation'] <= TOLERANCE
+    assert bag_io.closed_properly(bag_io.open_bag(bag_io.bag_files(split))) is False
+    last.write_bytes(data)  # whole again: no note
+    assert bag_io.closed_properly(bag_io.open_bag(bag_io.bag_files(split))) is True
+
+
+def test_a_cut_recording_keeps_its_metadata(tmp_path):
+    """
+    A node's recording cut short still names its node, so its namespace is read off.
+
+    The recorder writes its metadata first; before, a bag without a summary had none
+    (read_metadata returned {}), and a namespaced node's cut recording skipped every input.
+    """
+    source = DATA / 'sphere_grasp.mcap'
+    spaced = tmp_path / 'spaced.mcap'
+    msgs = list(bag_io.read_messages(source, decode=False))
+    with bag_io.BagRecorder(spaced, metadata={'node': '/hand/compliance_planner'},
+                            topic_types={'/hand' + m.topic: m.type_name for m in msgs},
+                            chunk_size=8192) as rec:
+        for m in msgs:
+            rec.write('/hand' + m.topic, m.data, m.log_time, publish_time=m.publish_time)
+    data = spaced.read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:len(data) // 2])
+    assert bag_io.read_metadata(cut) == bag_io.read_metadata(spaced) != {}
+    assert replay.recording_namespace(cut) == '/hand'
+    summary = replay.replay_offline(cut, None, params_file=PARAMS)
+    assert summary.messages_in > 0 and not summary.skipped
+    assert replay.CUT_SHORT in summary.notes
+
+
 def test_a_split_rosbag2_bag_replays_as_the_bag_it_was_split_from(tmp_path, capsys):
     """
     A bag split in three files (``ros2 bag record --max-bag-size``) replays as the whole.
