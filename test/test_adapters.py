@@ -563,6 +563,14 @@ def test_allegro_ros2_keeps_sending_after_the_clock_goes_back():
         node.t = start + 0.2 * k + rng.uniform(0.0, 0.02)
         push(4.0 + 0.01 * k)
     assert len(node.sets) - before == 50
+    # after a pause of under a period past the schedule: one call, not two in a row (the
+    # next was due one period after the missed one, 0.05 s after this)
+    node.t += 0.35
+    push(5.0)
+    node.t += 0.06
+    push(5.1)
+    calls = [t for t, _ in node.sets[before:]]  # (since the reset: the clock runs on)
+    assert min(b - a for a, b in zip(calls, calls[1:])) >= 0.5 * 0.2 - 1e-9
 
 
 def test_allegro_ros2_follows_limits_set_at_run_time():

@@ -210,11 +210,11 @@ class AllegroRos2Adapter:
     def _send(self, client, req, names, done, now: float) -> None:
         self._future_names = names
         self._sent_at = now
-        # on schedule (within a period of the due time): the next one period after it, which
-        # keeps rate calls per second on average however the ticks jitter; late by more (no
-        # call was wanted meanwhile): a period from now
-        due = self._due + self._period
-        self._due = due if now < due else now + self._period
+        # the next one period after this one's due time, which keeps rate calls per second
+        # on average however the ticks jitter (a tick may come a quarter period early), and
+        # at least three quarters of a period from now: after a pause no second call follows
+        # at once, and calls are never closer than half a period
+        self._due = max(self._due + self._period, now + 0.75 * self._period)
         self._calls += 1
         self._future = client.call_async(req)
         self._future.add_done_callback(done)
