@@ -930,8 +930,10 @@ def _skip_reason(topic: str, type_name: str, node_name: str,
     if expected is None:
         return NOT_AN_INPUT
     role = 'an input' if topic in bag_io.INPUT_TOPICS else 'an output'
+    verb = 'takes' if topic in bag_io.INPUT_TOPICS else 'publishes'
+    if not type_name:  # a channel without a schema (schema id 0)
+        return f'{role} of the planner, which {verb} {expected}, but its channel has no schema'
     if expected != type_name:
-        verb = 'takes' if topic in bag_io.INPUT_TOPICS else 'publishes'
         return f'{role} of the planner, which {verb} {expected}, not this type'
     return (f'{role} of the planner, but {info.message_encoding or "no"} messages with '
             f'{info.schema_encoding or "no"} schema, not CDR with ros2msg' if info is not None

@@ -319,6 +319,10 @@ def test_replay_skips_unknown_topics_and_accepts_short_type_names(tmp_path, caps
             'planner') in text
     assert ('skipped /contacts (std_msgs/Float64MultiArray, 1 messages): an input of the '
             'planner, which takes geometry_msgs/msg/PoseArray, not this type') in text
+    # a channel without a schema (schema id 0) is said to be one, not to be of another type
+    assert replay._skip_reason('/contacts', '', bag_io.NODE_NAME) == (
+        'an input of the planner, which takes geometry_msgs/msg/PoseArray, but its channel '
+        'has no schema')
 
 
 def test_replay_skips_an_unknown_topic_whose_schema_does_not_parse(tmp_path, capsys):
