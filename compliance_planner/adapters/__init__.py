@@ -279,6 +279,33 @@ def joint_bounds_from_parameters(values: Mapping[str, object], finger: str, n: i
         stiffness_rate_max=rate('stiffness_rate_max'), damping_rate_max=rate('damping_rate_max'))
 
 
+def joint_bounds(values: Mapping[str, object], fingers: Mapping[str, Sequence[str]]
+                 ) -> dict[str, GainBounds]:
+    """Return finger -> :func:`joint_bounds_from_parameters` for fingers -> their joints."""
+    return {f: joint_bounds_from_parameters(values, f, len(js)) for f, js in fingers.items()}
+
+
+class FollowsJointLimits:
+    """
+    What the adapters whose bounds default to ``limits.*`` share: ``update_limits``.
+
+    The adapter keeps its :class:`FingerRamps` as ``_ramps`` and its fingers' joints as
+    ``_fingers``.
+    """
+
+    _ramps: 'FingerRamps'
+    _fingers: Mapping[str, Sequence[str]]
+
+    def update_limits(self, values: Mapping[str, object]) -> None:
+        """
+        Take the limits set at run time: ``limits.<finger>.joint_stiffness_max``.
+
+        It bounds the gains sent unless ``output.safety.<finger>.stiffness_max`` is set; a
+        gain in force above a lowered limit drops to it with the next call, not by the rate.
+        """
+        self._ramps.set_bounds(joint_bounds(values, self._fingers))
+
+
 class FingerRamps:
     """
     One :class:`~compliance_planner.gain_safety.GainRamp` per finger, with its latest target.
@@ -419,5 +446,6 @@ def make_adapters(node, values: Mapping[str, object], fingers: Mapping[str, Sequ
 
 
 __all__ = ['ADAPTER_NAMES', 'Adapter', 'adapter_names', 'AdapterStatus', 'allegro_digits',
-           'contained', 'FingerCommand', 'FingerRamps', 'joint_bounds_from_parameters', 'JointMap',
+           'contained', 'FingerCommand', 'FingerRamps', 'FollowsJointLimits', 'joint_bounds',
+           'joint_bounds_from_parameters', 'JointMap',
            'make_adapters', 'now_seconds', 'WAITING']

@@ -39,8 +39,8 @@ Parameters (``output.allegro_ros2.*``; the joint names come from ``output.joint_
 from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, allegro_digits, contained, FingerCommand, FingerRamps,
-    joint_bounds_from_parameters, JointMap, now_seconds, WAITING,
+    AdapterStatus, allegro_digits, contained, FingerCommand, FingerRamps, FollowsJointLimits,
+    joint_bounds, JointMap, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -66,7 +66,7 @@ def _positive(values: Mapping[str, object], name: str, default: float) -> float:
     return value
 
 
-class AllegroRos2Adapter:
+class AllegroRos2Adapter(FollowsJointLimits):
     """Set the Allegro ROS 2 driver's p_gain/d_gain parameters from the planned gains."""
 
     name = 'allegro_ros2'
@@ -115,8 +115,7 @@ class AllegroRos2Adapter:
         # one call moves the gains by at most the rate limits times the call period, however
         # long ago the last call (or the read of the gains in force) was
         self._fingers = dict(fingers)
-        self._ramps = FingerRamps({f: joint_bounds_from_parameters(values, f, len(js))
-                                   for f, js in fingers.items()}, max_dt=self._period)
+        self._ramps = FingerRamps(joint_bounds(values, fingers), max_dt=self._period)
         self._get = node.create_client(GetParameters, f'{target}/get_parameters')
         self._set = node.create_client(SetParameters, f'{target}/set_parameters')
         self._future = None
@@ -305,16 +304,6 @@ class AllegroRos2Adapter:
         if not self._accepted:
             return AdapterStatus(self.name, 0, WAITING, values)
         return AdapterStatus(self.name, 0, 'gains set', values)
-
-    def update_limits(self, values: Mapping[str, object]) -> None:
-        """
-        Take the limits set at run time: ``limits.<finger>.joint_stiffness_max``.
-
-        It bounds the gains sent unless ``output.safety.<finger>.stiffness_max`` is set; a
-        gain in force above a lowered limit drops to it with the next call, not by the rate.
-        """
-        self._ramps.set_bounds({f: joint_bounds_from_parameters(values, f, len(js))
-                                for f, js in self._fingers.items()})
 
     def close(self) -> None:
         """Destroy the clients and the timer."""

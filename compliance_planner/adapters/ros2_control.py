@@ -43,8 +43,8 @@ Parameters (``output.ros2_control.*``):
 from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains,
-    joint_bounds_from_parameters, JointMap, now_seconds, WAITING,
+    AdapterStatus, contained, FingerCommand, FingerRamps, FollowsJointLimits, initial_gains,
+    joint_bounds, JointMap, now_seconds, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -97,7 +97,7 @@ def pack(k: np.ndarray, d: np.ndarray, layout: str) -> np.ndarray:
     return np.stack([k, d], axis=1).reshape(-1)
 
 
-class Ros2ControlAdapter:
+class Ros2ControlAdapter(FollowsJointLimits):
     """Publish ramped joint gains in a ros2_control controller's joint order."""
 
     name = 'ros2_control'
@@ -134,11 +134,9 @@ class Ros2ControlAdapter:
             self._slots.append((dj, owner[pj], list(fingers[owner[pj]]).index(pj)))
         used = {f for _, f, _ in self._slots}
         self._fingers = {f: tuple(js) for f, js in fingers.items() if f in used}
-        bounds = {f: joint_bounds_from_parameters(values, f, len(js))
-                  for f, js in self._fingers.items()}
         # the ramp timer's period: a target after a pause ramps from there, never a step
         ramp_period = timer_period_s(float(values.get('output.ramp_rate') or 50.0))
-        self._ramps = FingerRamps(bounds, max_dt=ramp_period)
+        self._ramps = FingerRamps(joint_bounds(values, self._fingers), max_dt=ramp_period)
         self._initial = initial_gains(values, pre, 'ros2_control')
         prefix = 'joint' if self._mode == 'whole_hand' else '{finger}'
         # (parameter, layout of its messages, default topic) of each topic the adapter feeds
@@ -244,16 +242,6 @@ class Ros2ControlAdapter:
         if not self._published:
             return AdapterStatus(self.name, 0, WAITING, values)
         return AdapterStatus(self.name, 0, 'gains published', values)
-
-    def update_limits(self, values: Mapping[str, object]) -> None:
-        """
-        Take the limits set at run time: ``limits.<finger>.joint_stiffness_max``.
-
-        It bounds the gains sent unless ``output.safety.<finger>.stiffness_max`` is set; a
-        gain in force above a lowered limit drops to it with the next call, not by the rate.
-        """
-        self._ramps.set_bounds({f: joint_bounds_from_parameters(values, f, len(js))
-                                for f, js in self._fingers.items()})
 
     def close(self) -> None:
         """Destroy the publishers and the timer."""
