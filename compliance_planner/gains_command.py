@@ -155,7 +155,8 @@ def spring_bounds(grasp: Grasp, hand: 'HandModel', *, kinematics=None) -> dict[s
     out = {}
     for ck in kinematics if kinematics is not None else _contact_kinematics(grasp, hand):
         finger = hand.finger(ck.name)
-        V0 = null_space_basis(ck.J, ck.D)
+        w = (hand.angular_jacobian(ck.name).T @ ck.R[:, 2]) if 'tz' in ck.axes else None
+        V0 = null_space_basis(ck.J, ck.D, torsion_weights=w)
         reserved = cfg.null_space_stiffness * np.sum(V0 ** 2, axis=1)
         tau_res = None
         if ck.force_base is not None:

@@ -149,20 +149,26 @@ def force_stiffness(H: FloatArray, force_base: FloatArray) -> FloatArray:
     return np.einsum('a,aji->ji', f, H)
 
 
-def null_space_basis(J: FloatArray, directions: FloatArray) -> FloatArray:
+def null_space_basis(J: FloatArray, directions: FloatArray, *,
+                     torsion_weights: FloatArray | None = None) -> FloatArray:
     """
     Return an orthonormal basis of the joint motions that leave the constrained directions.
 
     These are the right singular vectors of ``D^T J`` beyond its m rows (eq. 3): n - m of them
-    for a finger with more joints than springs, none otherwise.
+    for a finger with more joints than springs, none otherwise. A soft finger also constrains
+    the tip's rotation about the contact normal: with ``torsion_weights`` w (``J_ang^T n``)
+    the rows are ``[D^T J; w^T]``, so a stiffness on V_0 does not stiffen that rotation.
 
     :param J: contact Jacobian, shape (3, n).
     :param directions: D, the spring directions, shape (3, m).
-    :return: V_0, shape (n, max(n - m, 0)).
+    :param torsion_weights: w, shape (n,), for a soft finger.
+    :return: V_0, shape (n, max(n - m, 0)) (m counts w).
     """
     J = _jacobian(J)
     D = np.asarray(directions, dtype=float).reshape(3, -1)
     A = D.T @ J
+    if torsion_weights is not None:
+        A = np.vstack([A, np.asarray(torsion_weights, dtype=float).reshape(1, -1)])
     n = J.shape[1]
     m = A.shape[0]
     if n <= m:
@@ -448,7 +454,11 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         raise ShapeError('joints', f'{n} names', f'{len(joints)} names')
     K_f = _matrix('K_f', K_f, (3, 3))
     K_spring = joint_stiffness(J, K_f)
-    V0 = null_space_basis(J, directions)
+    w = None if torsion is None else np.asarray(torsion[1], dtype=float).reshape(-1)
+    if w is not None and w.shape != (n,):
+        raise ShapeError('torsion', f'({n},) joint weights', f'{w.shape}')
+    # (a soft finger constrains the rotation about its normal too, whatever its k_tz)
+    V0 = null_space_basis(J, directions, torsion_weights=w)
     K_null = null_space_stiffness * (V0 @ V0.T)
     K_force = np.zeros((n, n))
     if force_base is not None and np.any(np.asarray(force_base) != 0.0):
@@ -458,9 +468,6 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
     K_theta = K_spring + K_null + K_force
     if torsion is not None and float(torsion[0]) != 0.0:
         k_tz = float(torsion[0])
-        w = np.asarray(torsion[1], dtype=float).reshape(-1)
-        if w.shape != (n,):
-            raise ShapeError('torsion', f'({n},) joint weights', f'{w.shape}')
         if not (np.isfinite(k_tz) and k_tz >= 0.0 and np.all(np.isfinite(w))):
             raise InputError('torsion', f'k_tz must be finite and >= 0, got {k_tz}')
         K_theta = K_theta + k_tz * np.outer(w, w)

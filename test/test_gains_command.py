@@ -121,11 +121,15 @@ def test_fixed_springs_json_contract(tmp_path, capsys, hand):
 
 def test_a_soft_fingers_torsion_spring_reaches_the_joint_gains(tmp_path, capsys, hand):
     """
-    soft_finger with k_tz: K_theta gains k_tz w w^T, w = dphi_n/dtheta (finite differences).
+    soft_finger with k_tz: K_theta realises K_f and k_tz, w = dphi_n/dtheta (finite differences).
 
     w is the rotation of the tip link about the contact normal per radian of each joint,
-    taken from Pinocchio's forward kinematics alone (no Jacobian). Before, the torsion spring
-    was planned and dropped: K_theta was that of the translational springs only.
+    taken from Pinocchio's forward kinematics alone (no Jacobian). In the task coordinates
+    ``[J; w^T]`` (the tip's displacement and its rotation about n) K_theta is exactly
+    ``blockdiag(K_f, k_tz)``: a soft finger on four joints has no null space left. Before,
+    the torsion spring was planned and dropped; then the null-space term of the point
+    contact's V_0 (which turns the tip about n) stayed and stiffened the finger: 299, 421
+    and 132 N/m for 100 planned, and 0.62 N*m/rad of torsion for 0.002.
     """
     from scipy.spatial.transform import Rotation
     k = [150.0, 150.0, 300.0]
@@ -158,8 +162,18 @@ def test_a_soft_fingers_torsion_spring_reaches_the_joint_gains(tmp_path, capsys,
             w.append(n @ Rotation.from_matrix(R1 @ R0.T).as_rotvec() / h)
         w = np.array(w)
         assert np.linalg.norm(w) > 0.5  # the tip turns about its normal: a real term
-        extra = np.array(soft[f]['joint_stiffness']) - np.array(point[f]['joint_stiffness'])
-        assert_allclose(extra, k_tz * np.outer(w, w), atol=1e-7)
+        hand.update(hand.configuration(q))
+        J = hand.contact_jacobian(f, np.array(c['position']))
+        task = np.vstack([J, w[None, :]])  # (4, 4): the finger's four constrained motions
+        K = np.array(soft[f]['joint_stiffness'])
+        T = np.linalg.inv(task)
+        K_task = T.T @ K @ T
+        K_f = np.array(soft[f]['fingertip_stiffness'])
+        expected = np.zeros((4, 4))
+        expected[:3, :3], expected[3, 3] = K_f, k_tz
+        assert_allclose(K_task, expected, atol=1e-5 * np.abs(K_f).max())
+        assert not soft[f]['redundant'] and soft[f]['null_space_dimension'] == 0
+        assert point[f]['redundant'] and point[f]['null_space_dimension'] == 1
     hand.update(hand.configuration(q))
 
 
