@@ -417,7 +417,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        # numpy's overflow warnings name internal lines on stderr; each command judges what
+        # overflowed itself (an infeasible plan, an error naming the field)
+        with np.errstate(all='ignore'):
+            return args.func(args)
     except CompliancePlannerError as exc:
         print(f'compliance-planner: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT

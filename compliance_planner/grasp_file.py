@@ -117,6 +117,8 @@ def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
     if not isinstance(value, list) or len(value) != n or not all(
             isinstance(r, list) and len(r) == n for r in value):
         raise GraspFileError(field, f'expected {n} rows of {n} numbers, got {_shape_of(value)}')
+    if any(isinstance(v, bool) for r in value for v in r):  # (YAML true would be read as 1.0)
+        raise GraspFileError(field, 'holds a value that is not a number (a boolean)')
     try:
         arr = np.asarray(value, dtype=float)
     except OverflowError:  # an integer beyond a double

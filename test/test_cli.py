@@ -275,8 +275,7 @@ def test_replay_refuses_bad_out_and_tolerance_before_replaying(
     assert bag.read_bytes() == before
 
 
-@pytest.mark.filterwarnings('ignore:overflow:RuntimeWarning',
-                            'ignore:invalid value:RuntimeWarning')
+@pytest.mark.filterwarnings('error::RuntimeWarning')  # numpy's are not the user's to read
 @pytest.mark.parametrize('command, change, expected', [
     (['plan'], lambda c: c.update(force=[1e308, 1e308, 1e308]),
      'contacts: the planning problem is not finite (the preload forces'),
@@ -295,8 +294,7 @@ def test_grasps_too_large_to_plan_or_draw_exit_2(tmp_path, capsys, monkeypatch, 
     assert expected in capsys.readouterr().err
 
 
-@pytest.mark.filterwarnings('ignore:overflow:RuntimeWarning',
-                            'ignore:invalid value:RuntimeWarning')
+@pytest.mark.filterwarnings('error::RuntimeWarning')  # numpy's are not the user's to read
 @pytest.mark.parametrize('index', [(0, 0), (3, 3), (0, 4)])
 @pytest.mark.parametrize('value', [1e308, -1e308, 1.7976931348623157e308])
 def test_a_desired_stiffness_near_the_largest_double_is_bad_input_named(

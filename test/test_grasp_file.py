@@ -95,6 +95,9 @@ BAD = [
     (['contacts', 0, 'position'], 'up', 'contacts[0].position', 'expected a list'),
     (['contacts', 0, 'position'], [True, False, 0.0], 'contacts[0].position',
      'expected a list of 3 numbers'),
+    (['desired_stiffness'], [[True] + [0.0] * 5] + [[0.0] * 6] * 5, 'desired_stiffness',
+     'a boolean'),  # (read as 1.0 before)
+    (['weights'], [[1.0] * 5 + [False]] + [[1.0] * 6] * 5, 'weights', 'a boolean'),
     (['space'], 'conformal', 'space', "expected 'spatial' or 'planar'"),
     (['contacts'], [], 'contacts', 'non-empty list'),
     (['weights'], (-np.ones((6, 6))).tolist(), 'weights', '>= 0'),
