@@ -68,6 +68,9 @@ WATCHABLE_INPUTS = ('contacts', 'joint_states', 'desired_stiffness')
 STALE_ACTIONS = ('hold', 'ramp_to_free_space')
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
+#: The farthest a compliance centre may be from the base frame in any axis, m: the bound of
+#: ``planner.compliance_frame.position``, which a ``compliance_frame`` message keeps too.
+COMPLIANCE_CENTRE_MAX_M = 10.0
 _FLOAT_MAX = sys.float_info.max
 _AXIS_INDEX = {'x': 0, 'y': 1, 'z': 2}
 #: Status name prefix (``<node>: planner``, ``<node>: finger <name>``).
@@ -804,7 +807,8 @@ class PlannerCore:
         self._dirty = False
         self._input_errors: dict[str, str] = {}
         self._input_warnings: dict[str, str] = {}
-        self._stamps: dict[str, tuple[int, float]] = {}
+        # topic -> (the latest stamp, and the latest in order with its receive time)
+        self._stamps: dict[str, tuple[int, int, float]] = {}
         self._grasp: Grasp | None = None
         self._grasp_key: tuple | None = None
         self._analysis = None
@@ -944,7 +948,8 @@ class PlannerCore:
         The message is still used (latest received wins). Stamps and receive times may come
         from different clocks, so only their progressions are compared: a stamp that
         advanced more than 1 s beyond the receive time is flagged. Stamp 0 (unset) is not
-        checked.
+        checked. The progression is measured from the latest stamp in order: after a message
+        out of order, the next one's is the sender's clock going on, not a jump ahead.
         """
         stamp_ns = int(stamp_ns)
         prev = self._stamps.get(topic)
@@ -955,15 +960,20 @@ class PlannerCore:
                     f'message ({prev[0] * 1e-9:.9f} s): out of order')
         warning = None
         if prev is not None:
-            ahead = (stamp_ns - prev[0]) * 1e-9 - (now - prev[1])
+            ahead = (stamp_ns - prev[1]) * 1e-9 - (now - prev[2])
             if ahead > 1.0:
                 warning = (f'{topic}.header.stamp ran {ahead:.3g} s ahead of the receive '
                            'clock (stamp from the future?)')
         return warning
 
     def _note_stamp(self, topic: str, stamp_ns: int, now: float, warning: str | None) -> None:
-        if int(stamp_ns) > 0:
-            self._stamps[topic] = (int(stamp_ns), float(now))
+        stamp_ns = int(stamp_ns)
+        if stamp_ns > 0:
+            prev = self._stamps.get(topic)
+            if prev is not None and stamp_ns < prev[0]:  # out of order: the reference stays
+                self._stamps[topic] = (stamp_ns, prev[1], prev[2])
+            else:
+                self._stamps[topic] = (stamp_ns, stamp_ns, float(now))
         if warning:
             self._input_warnings[topic] = warning
 
@@ -1072,6 +1082,12 @@ class PlannerCore:
                 raise ShapeError('compliance_frame.pose.position', '3 values', f'{p.size}')
             if not np.all(np.isfinite(p)):
                 raise InputError('compliance_frame.pose.position', 'non-finite value')
+            if np.max(np.abs(p)) > COMPLIANCE_CENTRE_MAX_M:
+                # (as planner.compliance_frame.position: a centre 1e155 m away overflowed the
+                # grasp map, and the plan's error blamed the contacts)
+                raise InputError('compliance_frame.pose.position',
+                                 f'{np.max(np.abs(p)):g} m from the base frame in some axis, '
+                                 f'beyond {COMPLIANCE_CENTRE_MAX_M:g} m')
             R = rotation_from_quaternion('compliance_frame.pose.orientation', quaternion)
             stamp_warning = self._check_stamp('compliance_frame', stamp_ns, now)
         except CompliancePlannerError as exc:

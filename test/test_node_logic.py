@@ -339,6 +339,12 @@ BAD_INPUTS = [
     ('on_compliance_frame', lambda g: {'position': np.array([np.nan, 0.0, 0.0]),
                                        'quaternion': np.array([0.0, 0.0, 0.0, 1.0]),
                                        'frame_id': 'palm_link'}, 'compliance_frame.pose'),
+    # as planner.compliance_frame.position: within 10 m (1e155 overflowed the grasp map, and
+    # the plan's error blamed the contacts)
+    ('on_compliance_frame', lambda g: {'position': np.array([0.0, 1e155, 0.0]),
+                                       'quaternion': np.array([0.0, 0.0, 0.0, 1.0]),
+                                       'frame_id': 'palm_link'},
+     'compliance_frame.pose.position: 1e+155 m from the base frame'),
 ]
 
 
@@ -644,6 +650,18 @@ def test_out_of_order_and_future_stamps_warn(params):
     assert core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
                             stamp_ns=103_010_000_000, now=10.03)
     assert core.diagnostics(10.03)[0].level == OK
+    # ten stamps stepping back 0.1 s each, then the sender's clock again: out of order, and
+    # then nothing (the next was said to run 1.08 s ahead, measured from the last one back)
+    t, stamp = 10.03, 103_010_000_000
+    for k in range(1, 11):
+        t += 0.01
+        assert core.on_contacts(grasp['positions'], grasp['quaternions'],
+                                frame_id='palm_link', stamp_ns=stamp - k * 100_000_000, now=t)
+        assert 'out of order' in core.diagnostics(t)[0].message
+    t += 0.01
+    assert core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                            stamp_ns=stamp + int((t - 10.03) * 1e9), now=t)
+    assert core.diagnostics(t)[0].level == OK, core.diagnostics(t)[0].message
 
 
 def test_joint_states_without_finger_joints_warn(params):
@@ -1222,9 +1240,10 @@ def test_achieved_stays_finite_when_the_lever_arms_overflow(params):
     feed(core, grasp, desired_a(core, grasp), 10.0)
     first = core.step(10.0)
     assert first is not None and np.isfinite(first.achieved_stiffness).all()
-    far = core.config.default_center.position + 1e160
-    assert core.on_compliance_frame(far, [0.0, 0.0, 0.0, 1.0], frame_id='palm_link',
-                                    stamp_ns=2, now=10.01)
+    P = np.asarray(grasp['positions'], dtype=float)
+    far = P + 1e160  # (a compliance_frame that far is refused on arrival: beyond 10 m)
+    assert core.on_contacts(far, grasp['quaternions'], frame_id='palm_link', stamp_ns=2,
+                            now=10.01)
     core.step(10.01)
     assert core.diagnostics(10.01)[0].level == nl.ERROR  # planning failed for that geometry
     out = core.step(10.02, always=True)  # a timer step still publishes the fingers' gains
@@ -1232,14 +1251,13 @@ def test_achieved_stays_finite_when_the_lever_arms_overflow(params):
     assert np.array_equal(out.achieved_stiffness, first.achieved_stiffness)  # the last finite
     for f in out.fingers:
         assert np.isfinite(f.stiffness).all() and np.isfinite(f.joint_stiffness).all()
-    # every finger released (K_o = 0 published), then back in contact about the far centre:
-    # the last K_o published is 0, not the earlier grasp's
-    P = np.asarray(grasp['positions'], dtype=float)
+    # every finger released (K_o = 0 published), then back in contact as far away: the last
+    # K_o published is 0, not the earlier grasp's
     assert core.on_contacts(np.full_like(P, np.nan), grasp['quaternions'],
                             frame_id='palm_link', stamp_ns=3, now=10.03)
     released = core.step(10.03, always=True)
     assert released is not None and not released.achieved_stiffness.any()
-    assert core.on_contacts(P, grasp['quaternions'], frame_id='palm_link', stamp_ns=4,
+    assert core.on_contacts(far, grasp['quaternions'], frame_id='palm_link', stamp_ns=4,
                             now=10.04)
     core.step(10.04)
     again = core.step(10.05, always=True)
