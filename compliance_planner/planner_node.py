@@ -22,6 +22,7 @@ logic (validation, latest-only inputs, staleness, rate limits, the output guard)
 what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
 """
 
+import copy
 import json
 import os
 import sys
@@ -284,9 +285,21 @@ class CompliancePlannerNode(Node):
     def _declare(self, spec: ParameterSpec) -> None:
         descriptor = descriptor_for(spec)
         typed = _TYPES[spec.param_type]
-        if spec.required or (isinstance(spec.default, list) and not spec.default):
-            # no default, or an empty list (whose type rclpy cannot infer): declare by type
+        if spec.required:
             self.declare_parameter(spec.name, typed, descriptor)
+        elif isinstance(spec.default, list) and not spec.default:
+            # an empty list, whose type rclpy cannot infer: declared by type, then (left not
+            # set by the overrides) given the empty list of that type, before the callbacks
+            # exist and the descriptor makes it read-only. A parameter left not set makes
+            # rclpy's get_parameters answer nothing at all for a request that names it, so
+            # `ros2 param dump` read no value.
+            writable = copy.copy(descriptor)
+            writable.read_only = False
+            self.declare_parameter(spec.name, typed, writable)
+            if self.get_parameter_or(spec.name).type_ == Parameter.Type.NOT_SET:
+                self.set_parameters([Parameter(spec.name, typed, [])])
+            if descriptor.read_only:
+                self.set_descriptor(spec.name, descriptor)
         else:
             default = spec.default
             if spec.param_type == 'double':

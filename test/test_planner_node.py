@@ -488,6 +488,31 @@ def test_timer_mode_and_ramp_timers_get_the_longest_period_too(harness_factory):
             timer_period_s(bad)
 
 
+def test_every_parameter_reads_over_get_parameters(harness_factory):
+    """
+    Every declared name reads over GetParameters at once; the empty arrays read as [].
+
+    Arrays whose default is empty were left not set, and rclpy's service then answers
+    nothing at all for a request that names one: `ros2 param dump` got no value.
+    """
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter_client import AsyncParameterClient
+    h = harness_factory(**QUIET)
+    names = sorted(h.node._specs)
+    client = AsyncParameterClient(h.driver, h.node.get_fully_qualified_name())
+    assert h.spin(10.0, lambda: client.services_are_ready())
+    future = client.get_parameters(names)
+    assert h.spin(10.0, future.done)
+    values = future.result().values
+    assert len(values) == len(names)
+    by_name = dict(zip(names, values))
+    weights = by_name['planner.weights']
+    assert weights.type == ParameterType.PARAMETER_DOUBLE_ARRAY
+    assert list(weights.double_array_value) == []
+    assert all(v.type != ParameterType.PARAMETER_NOT_SET for v in values), [
+        n for n, v in by_name.items() if v.type == ParameterType.PARAMETER_NOT_SET]
+
+
 def test_limits_set_at_run_time_reach_the_adapters_bounds(harness_factory):
     """limits.<finger>.joint_stiffness_max set on the node bounds its adapter's ramps too."""
     h = harness_factory(**QUIET, **{
