@@ -200,9 +200,30 @@ def load_grasp_args(args):
     return g, hand
 
 
+#: Below this grasp length (m) a soft finger's torsion column, O(1) in the rotational rows
+#: whatever the size, outweighs the translational ones once rows are scaled by 1/L^2:
+#: plans of such grasps were measured wrong from about 0.3 mm down.
+SMALL_SOFT_GRASP_M = 1e-3
+
+
+def _warn_small_soft_grasp(grasp) -> None:
+    """Warn when planned torsion springs meet a grasp too small for the row scaling."""
+    from compliance_planner.grasp import grasp_length
+    soft = any(c.model == 'soft_finger' and not c.passive for c in grasp.contacts)
+    if grasp.space == 'spatial' and soft and grasp_length(grasp) < SMALL_SOFT_GRASP_M:
+        print(f'compliance-planner: warning: soft-finger torsion springs in a grasp of '
+              f'{grasp_length(grasp):.3g} m (below {SMALL_SOFT_GRASP_M:g} m): the planner '
+              'scales the rows of B by the grasp length, and at this size the torsion '
+              'columns outweigh the others, so its classification and plan may be wrong '
+              '(give the contacts in a larger unit, or model them as point_with_friction)',
+              file=sys.stderr)
+
+
 def _cmd_analyze(args) -> int:
     from compliance_planner.api import analyze
-    a = analyze(load_grasp_args(args)[0])
+    g = load_grasp_args(args)[0]
+    _warn_small_soft_grasp(g)
+    a = analyze(g)
     if args.json:
         print_json(a.to_dict())
     else:
@@ -286,6 +307,7 @@ def _cmd_plan(args) -> int:
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
+    _warn_small_soft_grasp(g)
     _warn_moment_imbalance(g, 'the preload term of eq. 4 is not symmetric; the plan uses '
                               'its symmetric part')
     r = plan(g, ranges=args.ranges, upper=upper)

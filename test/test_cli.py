@@ -433,3 +433,27 @@ def test_every_grasp_error_names_the_contact_by_its_index(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2
     assert "contacts[0].stiffness: contact 'f1' has none: forward needs a fixed stiffness" in err
+
+
+@pytest.mark.parametrize('distance, warned', [(1e-6, True), (0.02, False)])
+def test_a_soft_finger_grasp_too_small_for_the_row_scaling_is_warned(
+        tmp_path, capsys, distance, warned):
+    """
+    Soft fingers in a grasp under 1 mm: plan and analyze warn that the result may be wrong.
+
+    A torsion column is O(1) in the rotational rows whatever the grasp's size, so rows
+    scaled by 1/L^2 let it outweigh the others: one soft contact 1 um from the centre
+    classed x_x as forced to zero and planned x_y = 50 N/m as feasible with 0 achieved.
+    """
+    desired = np.diag([100.0, 100.0, 100.0, 0.0, 0.0, 0.01])
+    desired[0, 1] = desired[1, 0] = 50.0
+    data = {'space': 'spatial', 'compliance_center': {'position': [0.0, 0.0, 0.0]},
+            'contacts': [{'name': 'tip', 'position': [distance, 0.0, 0.0],
+                          'model': 'soft_finger'}],
+            'desired_stiffness': desired.tolist()}
+    path = tmp_path / 'soft.yaml'
+    path.write_text(yaml.safe_dump(data))
+    for command in ('plan', 'analyze'):
+        cli.main([command, str(path)])
+        err = capsys.readouterr().err
+        assert ('soft-finger torsion springs in a grasp of' in err) == warned, err
