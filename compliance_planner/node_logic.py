@@ -1150,6 +1150,11 @@ class PlannerCore:
         except CompliancePlannerError as exc:
             return self._reject('joint_states', exc)
         self._accept('joint_states')
+        if len(update) < len(index):  # a finger joint named twice: its last value is taken
+            listed = [name for _, name in index]
+            twice = next(n for k, n in enumerate(listed) if n in listed[:k])
+            self._input_warnings['joint_states'] = (
+                f'joint_states.name names {twice!r} more than once: its last position is used')
         if names and not update:
             unknown = ', '.join(list(names)[:5]) + (' ...' if len(names) > 5 else '')
             self._input_warnings['joint_states'] = (

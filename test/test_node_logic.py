@@ -289,6 +289,9 @@ def test_joint_states_with_a_name_twice_take_its_last_value(params):
     j = names[0]
     assert core.on_joint_states(names + [j], q + [q[0] + 0.1], stamp_ns=1, now=0.0)
     assert core._joint_positions[j] == q[0] + 0.1  # the last of the two
+    # and said (it was taken without a word)
+    assert (f'joint_states.name names {j!r} more than once: its last position is used'
+            in ' '.join(s.message for s in core.diagnostics(0.0)))
     assert all(core._joint_positions[n] == v for n, v in zip(names[1:], q[1:]))
     version = core._kin_version
     core._update_kinematics()
