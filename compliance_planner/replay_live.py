@@ -130,6 +130,8 @@ PLAN_SETTLE_S = 0.5
 
 #: At the recorded rate, the node is done when nothing arrived for this long, s.
 QUIET_S = 0.3
+#: s without an answer after which a ``~/sync`` request is sent again (it only reads).
+SYNC_RETRY_S = 2.0
 
 
 def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
@@ -269,11 +271,23 @@ class _Driver:
         self.sent[topic] = self.sent.get(topic, 0) + 1
 
     def _node_state(self) -> tuple[int, dict[str, int]]:
-        """Return the node's clock (ns) and the messages it has handled per input topic."""
-        future = self._sync.call_async(self._sync_request)
-        if not self.spin_until(future.done, self.timeout):
-            raise LiveReplayError(f'the node did not answer on {self._sync.srv_name} within '
-                                  f'{self.timeout:g} s')
+        """
+        Return the node's clock (ns) and the messages it has handled per input topic.
+
+        The request is sent again after each :data:`SYNC_RETRY_S` without an answer (it only
+        reads): a service's first request or response can be lost while DDS is still
+        matching the client's endpoints (one clean-clone run waited its 20 s for an answer).
+        """
+        deadline = time.monotonic() + self.timeout
+        while True:
+            future = self._sync.call_async(self._sync_request)
+            left = deadline - time.monotonic()
+            if self.spin_until(future.done, max(0.0, min(SYNC_RETRY_S, left))):
+                break
+            self._sync.remove_pending_request(future)
+            if time.monotonic() >= deadline:
+                raise LiveReplayError(f'the node did not answer on {self._sync.srv_name} '
+                                      f'within {self.timeout:g} s')
         state = json.loads(future.result().message)
         return int(state['clock_ns']), state['handled']
 

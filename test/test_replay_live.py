@@ -320,3 +320,57 @@ def test_the_nodes_own_recording_replays_plan_by_plan(ros_domain_id, tmp_path):
     assert summary.per_plan and not summary.mismatches, summary.mismatches
     assert summary.plans > 0 and summary.compared == 25 * summary.plans
     assert summary.max_deviation <= TOLERANCE, summary.report()
+
+
+def test_a_sync_request_without_answer_is_sent_again(monkeypatch):
+    """
+    ~/sync asked again after SYNC_RETRY_S without an answer, until the replay's timeout.
+
+    A service's first request or response can be lost while DDS still matches the client's
+    endpoints: a clean-clone run once waited its whole 20 s for the answer to one request.
+    """
+    import json
+    import compliance_planner.replay_live as rl
+
+    class Future:
+        def __init__(self, answered):
+            self.answered = answered
+
+        def done(self):
+            return self.answered
+
+        def result(self):
+            return type('R', (), {'message': json.dumps({'clock_ns': 7, 'handled': {'/c': 3}})})
+
+    class Sync:
+        srv_name = '/compliance_planner/sync'
+
+        def __init__(self, lost):
+            self.lost, self.calls, self.removed = lost, 0, 0
+
+        def call_async(self, request):
+            self.calls += 1
+            return Future(self.calls > self.lost)
+
+        def remove_pending_request(self, future):
+            self.removed += 1
+
+    clock = [0.0]
+
+    def spin_until(done, seconds):  # a fake clock: waiting costs the whole wait if unanswered
+        if done():
+            return True
+        clock[0] += seconds
+        return False
+
+    driver = type('D', (), {})()
+    driver._sync_request, driver.timeout, driver.spin_until = None, 20.0, spin_until
+    monkeypatch.setattr(rl.time, 'monotonic', lambda: clock[0])
+    driver._sync = Sync(lost=2)
+    assert rl._Driver._node_state(driver) == (7, {'/c': 3})
+    assert driver._sync.calls == 3 and driver._sync.removed == 2
+    assert clock[0] == pytest.approx(2 * rl.SYNC_RETRY_S)
+    driver._sync, clock[0] = Sync(lost=10 ** 6), 0.0
+    with pytest.raises(rl.LiveReplayError, match='did not answer'):
+        rl._Driver._node_state(driver)
+    assert clock[0] == pytest.approx(20.0)
