@@ -210,9 +210,12 @@ def _warn_small_soft_grasp(grasp) -> None:
     """Warn when planned torsion springs meet a grasp too small for the row scaling."""
     from compliance_planner.grasp import grasp_length
     soft = any(c.model == 'soft_finger' and not c.passive for c in grasp.contacts)
-    if grasp.space == 'spatial' and soft and grasp_length(grasp) < SMALL_SOFT_GRASP_M:
+    if grasp.space != 'spatial' or not soft:
+        return
+    length = grasp_length(grasp)
+    if length < SMALL_SOFT_GRASP_M:
         print(f'compliance-planner: warning: soft-finger torsion springs in a grasp of '
-              f'{grasp_length(grasp):.3g} m (below {SMALL_SOFT_GRASP_M:g} m): the planner '
+              f'{length:.3g} m (below {SMALL_SOFT_GRASP_M:g} m): the planner '
               'scales the rows of B by the grasp length, and at this size the torsion '
               'columns outweigh the others, so its classification and plan may be wrong '
               '(give the contacts in a larger unit, or model them as point_with_friction)',
