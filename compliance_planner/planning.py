@@ -706,27 +706,30 @@ def _snap_to_bounds(A: FloatArray, k: FloatArray, lo: FloatArray, hi: FloatArray
     """
     Return k with the springs that rounding keeps off their bounds put at them.
 
-    A spring moves to its lower (else upper) bound when its column norm in A times its
-    distance to that bound is at most :data:`SNAP_RTOL` times the largest ``|A_j| |k_j|``:
-    the residual changes by no more than that (far below :data:`FEASIBILITY_RTOL`). A spring
-    that A does not see (a zero column: it acts on don't-care elements only) is left as it is.
+    A spring moves to its nearer bound when its column norm in A times its distance to that
+    bound is at most :data:`SNAP_RTOL` times the largest ``|A_j| |k_j|``: the residual
+    changes by no more than that (far below :data:`FEASIBILITY_RTOL`). A spring that A does
+    not see (a zero column, or one whose squares underflow: it acts on don't-care elements
+    only) is left as it is, and so is every spring when a contribution overflows. On the hot
+    path (the node plans at up to 1 kHz), so on Python floats: a plan has a few dozen springs,
+    where numpy's per-call cost would dominate.
     """
-    col = _column_norms(A)
-    with np.errstate(over='ignore', invalid='ignore'):
-        contribution = col * np.abs(k)
-        scale = float(np.max(contribution, initial=0.0))
-        if not (np.isfinite(scale) and scale > 0.0):
-            return k
-        tol = SNAP_RTOL * scale
-        seen = col > 0.0
-        low = seen & (col * (k - lo) <= tol) & (k != lo)
-        high = seen & ~low & np.isfinite(hi) & (col * (hi - k) <= tol) & (k != hi)
-    if not (low.any() or high.any()):
+    with np.errstate(over='ignore'):
+        squares = np.einsum('ij,ij->j', A, A).tolist()
+    cols = [math.sqrt(c) for c in squares]  # (an overflow is inf, and so is its product)
+    ks = k.tolist()
+    scale = max((c * abs(x) for c, x in zip(cols, ks)), default=0.0)
+    if not 0.0 < scale < math.inf:
         return k
-    k = k.copy()
-    k[low] = lo[low]
-    k[high] = hi[high]
-    return k
+    tol = SNAP_RTOL * scale
+    moved = None
+    for j, (c, x, a, b) in enumerate(zip(cols, ks, lo.tolist(), hi.tolist())):
+        d = min(x - a, b - x)  # the distance to the nearer bound (b may be inf)
+        if d > 0.0 and c > 0.0 and c * d <= tol:
+            if moved is None:
+                moved = k.copy()
+            moved[j] = a if x - a <= b - x else b
+    return k if moved is None else moved
 
 
 def _lower_bounds_overflow() -> InputError:
