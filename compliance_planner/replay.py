@@ -45,6 +45,7 @@ import gc
 import io
 import math
 from operator import attrgetter, itemgetter
+import os
 from pathlib import Path
 import re
 import sys
@@ -1128,7 +1129,9 @@ def _out_problem(args, files: Sequence[Path]) -> str | None:
         return f'--out {out}: is a directory'
     if not out.parent.is_dir():
         return f'--out {out}: no directory {out.parent}'
-    if out.exists() and any(out.resolve() == f.resolve() for f in files):
+    # (samefile: also a hard link to IN, which resolve() does not see through)
+    if out.exists() and any(out.resolve() == f.resolve() or os.path.samefile(out, f)
+                            for f in files):
         return f'--out {out}: is IN.mcap itself; write the outputs elsewhere'
     return None
 

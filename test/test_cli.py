@@ -16,6 +16,7 @@
 """The compliance-planner command: exit status and JSON fields, on grasp files in tmp_path."""
 
 import json
+import os
 from pathlib import Path
 import subprocess
 import sys
@@ -258,6 +259,7 @@ def test_numbers_beyond_a_double_in_a_grasp_file_exit_2(tmp_path, capsys):
     ('missing_dir/o.mcap', '1e-9', 'no directory'),
     ('.', '1e-9', 'is a directory'),
     ('IN', '1e-9', 'is IN.mcap itself'),
+    ('HARDLINK', '1e-9', 'is IN.mcap itself'),  # (resolve() does not see a hard link)
     ('o.mcap', '-1', '--tolerance: expected a finite value >= 0'),
     ('o.mcap', 'nan', '--tolerance: expected a finite value >= 0'),
 ])
@@ -269,6 +271,9 @@ def test_replay_refuses_bad_out_and_tolerance_before_replaying(
     before = bag.read_bytes()
     monkeypatch.chdir(tmp_path)
     target = str(bag) if out == 'IN' else out
+    if out == 'HARDLINK':
+        target = str(tmp_path / 'link.mcap')
+        os.link(bag, target)
     assert cli.main(['replay', str(bag), '--out', target, '--tolerance', tolerance]) == (
         cli.EXIT_BAD_INPUT)
     assert expected in capsys.readouterr().err
