@@ -25,6 +25,7 @@ Example::
 
 from dataclasses import dataclass
 
+from compliance_planner.errors import InputError
 from compliance_planner.grasp import Grasp
 from compliance_planner.grasp_file import grasp_from_dict, load_grasp
 from compliance_planner.planning import (
@@ -97,6 +98,19 @@ def plan(grasp: Grasp, desired=None, weights=None, *, ranges: bool = False, lowe
     :param lower: extra per-spring lower bounds.
     :param upper: extra per-spring upper bounds (e.g. from joint limits).
     """
-    d = None if desired is None else np.asarray(desired, dtype=float)
-    w = None if weights is None else np.asarray(weights, dtype=float)
-    return plan_grasp(grasp, d, w, lower=lower, upper=upper, with_ranges=ranges)
+    return plan_grasp(grasp, _floats('desired', desired), _floats('weights', weights),
+                      lower=lower, upper=upper, with_ranges=ranges)
+
+
+def _floats(name: str, value):
+    """Return value as a float array (None stays None), or raise InputError naming it."""
+    if value is None:
+        return None
+    try:
+        complex_ = np.iscomplexobj(value)
+        arr = None if complex_ else np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:  # strings, None, ragged rows
+        raise InputError(name, f'holds a value that is not a number ({exc})') from None
+    if complex_:
+        raise InputError(name, 'holds complex numbers')
+    return arr

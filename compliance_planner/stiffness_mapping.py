@@ -85,7 +85,10 @@ def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None 
             out[start:start + size, start:start + size] = block
             start += size
         return out
-    K = np.asarray(K_f, dtype=float)
+    try:
+        K = np.asarray(K_f, dtype=float)
+    except (TypeError, ValueError) as exc:  # strings, None, ragged rows
+        raise InputError('K_f', f'holds a value that is not a number ({exc})') from None
     if K.ndim == 1:
         if K.size != n_s:
             raise ShapeError('K_f', f'({n_s},) per-spring diagonal', str(K.shape))

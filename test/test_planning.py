@@ -1013,3 +1013,18 @@ def test_a_plan_result_owns_read_only_arrays():
     K_f = result.fingertip_stiffness['f1']['contact_frame']
     axes = spring_axes(grasp.space, grasp.contacts[0].model)
     assert_allclose(np.diag(K_f), [result.springs[f'f1.{a}'] for a in axes])
+
+
+def test_the_api_names_a_target_that_is_not_numbers():
+    """api.plan and api.forward: InputError naming the argument, not numpy's bare ValueError."""
+    from compliance_planner.api import forward, plan
+    from compliance_planner.errors import InputError
+    grasp = _central_frictionless_grasp()
+    with pytest.raises(InputError, match='desired: holds a value that is not a number'):
+        plan(grasp, desired=[['a'] * 6] * 6)
+    with pytest.raises(InputError, match='weights: holds a value that is not a number'):
+        plan(grasp, desired=np.eye(6), weights=[[1.0] * 6] * 5 + [[1.0] * 5])  # ragged
+    with pytest.raises(InputError, match='^desired: holds complex numbers$'):
+        plan(grasp, desired=np.eye(6) * (1 + 1j))
+    with pytest.raises(InputError, match='K_f: holds a value that is not a number'):
+        forward(grasp, 'abc')
