@@ -651,9 +651,14 @@ def compare_recorded(recorded: dict[str, list], produced: list[tuple[str, int, A
     """
     Compare a replay on the bag's clock with the recorded outputs: messages and log times.
 
+    A bag cut short (:data:`CUT_SHORT` in the summary's notes) is compared without what its
+    cut took from the recording (:func:`within_cut`), offline and live alike.
+
     :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
     :param produced: what the replay published, as (topic, log time, message).
     """
+    if CUT_SHORT in summary.notes:  # what the recording ends before is not a deviation
+        produced = within_cut(recorded, produced)
     compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
                     decoded_outputs(produced, node_name), summary,
                     recorded_times={t: [m.log_time for m in ms] for t, ms in recorded.items()},
@@ -1097,8 +1102,6 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
                metadata={'replay': 'offline', 'params': Path(params_file).name})
         summary.write_time_s = time.perf_counter() - start
     if recorded:
-        if CUT_SHORT in summary.notes:  # what the recording ends before is not a deviation
-            produced = within_cut(recorded, produced)
         compare_recorded(recorded, produced, summary, node_name=node_name)
         if summary.mismatches and 'node' in _metadata(source).get('compliance_planner', {}):
             # a node's own recording (record.path) that does not compare message by message:
@@ -1129,9 +1132,8 @@ def _out_problem(args, files: Sequence[Path]) -> str | None:
         return f'--out {out}: is a directory'
     if not out.parent.is_dir():
         return f'--out {out}: no directory {out.parent}'
-    # (samefile: also a hard link to IN, which resolve() does not see through)
-    if out.exists() and any(out.resolve() == f.resolve() or os.path.samefile(out, f)
-                            for f in files):
+    # (samefile: the same path, a symlink, or a hard link to IN, which resolve() misses)
+    if out.exists() and any(os.path.samefile(out, f) for f in files):
         return f'--out {out}: is IN.mcap itself; write the outputs elsewhere'
     return None
 

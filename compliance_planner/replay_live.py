@@ -522,7 +522,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     """
     import compliance_planner.parameters as prm
     from compliance_planner.replay import (
-        clock_jumps, compare_recorded, CUT_SHORT, timer_due_times, timer_period_ns, within_cut,
+        clock_jumps, compare_recorded, timer_due_times, timer_period_ns,
     )
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
@@ -649,8 +649,6 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     if out is not None:
         write_out(out, inputs, produced, node_name=node_name, metadata=metadata)
     if clock and recorded:  # everything, message by message, as the offline replay compares
-        if CUT_SHORT in summary.notes:  # what the recording ends before is not a deviation
-            produced = within_cut(recorded, produced)
         compare_recorded(recorded, produced, summary, node_name=node_name)
         return summary
     plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
