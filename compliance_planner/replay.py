@@ -1081,6 +1081,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     summary, inputs, recorded = read_inputs(source, node_name=node_name, remap=remap)
     summary.read_time_s = time.perf_counter() - start
     node = node or OfflineNode(params_file, node_name=node_name)
+    inputs = _without_unsubscribed(inputs, node, summary)
     # what OUT.mcap needs of the inputs; each decoded input is let go once fed (the garbage
     # collector, which runs in the loop, need not traverse the fed ones)
     records = [(m.topic, m.log_time, m.data) for m in inputs]
@@ -1109,6 +1110,30 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
             compare_plans([r[1] for r in records], node.steps, produced, recorded, summary,
                           node_name=node_name)
     return summary
+
+
+#: Why a bag's /contacts is skipped when the parameters take the contacts from the fingertips.
+CONTACTS_FROM_FINGERTIPS = ('an input of the planner, but contacts.source is fingertips: the '
+                            'node does not subscribe to it (the contacts come from the '
+                            'contacts.<finger>.* parameters)')
+
+
+def _without_unsubscribed(inputs: list, node: OfflineNode, summary: ReplaySummary) -> list:
+    """
+    Return the inputs without those of a topic the node, so configured, does not subscribe to.
+
+    With ``contacts.source: fingertips`` the node has no ``contacts`` subscription, so a
+    bag's /contacts messages never reach it: they are skipped, saying why, rather than fed
+    and rejected one by one.
+    """
+    if node.core.config.contact_source != 'fingertips':
+        return inputs
+    skipped = [m for m in inputs if m.topic == '/contacts']
+    if not skipped:
+        return inputs
+    summary.skipped['/contacts'] = (skipped[0].schema_name, len(skipped))
+    summary.skip_reasons['/contacts'] = CONTACTS_FROM_FINGERTIPS
+    return [m for m in inputs if m.topic != '/contacts']
 
 
 def _metadata(source) -> dict[str, dict[str, str]]:

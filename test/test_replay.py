@@ -983,3 +983,38 @@ def test_a_namespaced_nodes_own_recording_is_read_without_its_namespace(tmp_path
         assert got[key] == plain[key], key
     assert plain['messages_in'] > 0 and plain['compared'] > 0
     assert got['max_deviation'] == plain['max_deviation'] <= TOLERANCE
+
+
+def test_contacts_from_the_fingertips_skip_a_bags_contacts_as_the_node_does(tmp_path):
+    """
+    With ``contacts.source: fingertips`` the node has no contacts subscription.
+
+    The offline replay skips a bag's /contacts, saying why, and gives what the same bag without
+    them gives (before, each was fed, rejected and counted, with an ERROR diagnostic).
+    """
+    text = PARAMS.read_text()
+    assert text.count('source: "topic"') == 1
+    params = tmp_path / 'fingertips.yaml'
+    params.write_text(text.replace('source: "topic"', 'source: "fingertips"'))
+    source = DATA / 'sphere_grasp.mcap'
+
+    def bag(keep):
+        buf = io.BytesIO()
+        with bag_io.BagRecorder(buf, compression='none') as rec:
+            rec.write_many([(m.topic, m.log_time, bytes(m.data))
+                            for m in bag_io.read_messages(source, decode=False)
+                            if m.topic in bag_io.INPUT_TOPICS and keep(m.topic)])
+        return buf.getvalue()
+
+    n_contacts = sum(1 for m in bag_io.read_messages(source, decode=False)
+                     if m.topic == '/contacts')
+    assert n_contacts > 10
+    with_contacts, out = replay.replay_bytes(bag(lambda t: True), params_file=params)
+    without, out_without = replay.replay_bytes(bag(lambda t: t != '/contacts'),
+                                               params_file=params)
+    assert with_contacts.skipped['/contacts'][1] == n_contacts
+    assert 'contacts.source is fingertips' in with_contacts.skip_reasons['/contacts']
+    assert 'contacts.source is fingertips' in with_contacts.report()
+    assert with_contacts.plans > 0
+    assert (with_contacts.rejected, with_contacts.plans) == (without.rejected, without.plans)
+    assert out == out_without
