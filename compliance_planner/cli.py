@@ -222,10 +222,25 @@ def _warn_small_soft_grasp(grasp) -> None:
               file=sys.stderr)
 
 
+def _warn_passive_bounds(grasp) -> None:
+    """Warn about bounds on passive contacts: their springs are fixed, so bounds do nothing."""
+    for i, c in enumerate(grasp.contacts):
+        if c.passive and (c.lower is not None or c.upper is not None):
+            print(f'compliance-planner: warning: contacts[{i}] ({c.name!r}) has bounds and a '
+                  'fixed stiffness: its springs are passive (not planned), so the bounds are '
+                  'not used', file=sys.stderr)
+
+
+def _warn_grasp(grasp) -> None:
+    """Print the warnings about a grasp that plans, but maybe not as its author meant."""
+    _warn_small_soft_grasp(grasp)
+    _warn_passive_bounds(grasp)
+
+
 def _cmd_analyze(args) -> int:
     from compliance_planner.api import analyze
     g = load_grasp_args(args)[0]
-    _warn_small_soft_grasp(g)
+    _warn_grasp(g)
     a = analyze(g)
     if args.json:
         print_json(a.to_dict())
@@ -310,7 +325,7 @@ def _cmd_plan(args) -> int:
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
-    _warn_small_soft_grasp(g)
+    _warn_grasp(g)
     _warn_moment_imbalance(g, 'the preload term of eq. 4 is not symmetric; the plan uses '
                               'its symmetric part')
     r = plan(g, ranges=args.ranges, upper=upper)

@@ -273,9 +273,6 @@ def grasp_from_dict(data, *, source: str = '<memory>',
         lower = upper = None
         if c.get('bounds') is not None:
             b = c['bounds']
-            if stiffness is not None:  # (they were ignored without a word)
-                raise GraspFileError(f'{field}.bounds', 'bound planned springs; this contact '
-                                     'has a fixed stiffness (passive), which is not planned')
             if not isinstance(b, dict):
                 raise GraspFileError(f'{field}.bounds', 'expected {min: [...], max: [...]}')
             _unknown(f'{field}.bounds', b, {'min', 'max'})

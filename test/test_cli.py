@@ -462,3 +462,43 @@ def test_a_soft_finger_grasp_too_small_for_the_row_scaling_is_warned(
         cli.main([command, str(path)])
         err = capsys.readouterr().err
         assert ('soft-finger torsion springs in a grasp of' in err) == warned, err
+
+
+#: The grasp file of the planning core's issue, as written there: its one contact has both a
+#: fixed stiffness and bounds (every optional field shown at once), plus a desired stiffness.
+ISSUE_EXAMPLE = """\
+space: spatial                      # or planar
+compliance_center:
+  position: [0.0, 0.0, 0.0]         # m (planar: [x, y])
+  orientation: [0.0, 0.0, 0.0, 1.0] # x, y, z, w (planar: angle in rad)
+contacts:
+  - name: thumb                     # unique
+    hand: right                     # optional
+    position: [0.02, 0.01, 0.03]    # contact point, m
+    orientation: [0.0, 0.0, 0.0, 1.0]  # contact frame, z = inward normal
+    model: point_with_friction      # or frictionless, soft_finger
+    stiffness: [300.0, 300.0, 800.0]   # optional: fixed springs: passive
+    bounds: {min: [0.0, 0.0, 0.0], max: [2000.0, 2000.0, 2000.0]}  # optional, per spring
+    force: [0.0, 0.0, 5.0]          # optional preload in the contact frame, N (eq. 4 term)
+desired_stiffness: [[100, 0, 0, 0, 0, 0], [0, 100, 0, 0, 0, 0], [0, 0, 100, 0, 0, 0],
+                    [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]]
+"""
+
+
+def test_the_issue_grasp_file_example_loads_and_its_unused_bounds_are_warned(tmp_path, capsys):
+    """
+    The documented example (fixed stiffness and bounds on one contact) is accepted.
+
+    Its contact is passive, so nothing is planned and the bounds are not used: analyze and plan
+    say so on stderr; forward (which never reads bounds) computes K_o of the fixed springs.
+    """
+    path = tmp_path / 'example.yaml'
+    path.write_text(ISSUE_EXAMPLE)
+    for command in ('analyze', 'plan', 'forward'):
+        code = cli.main([command, str(path), '--json'])
+        captured = capsys.readouterr()
+        assert code in (0, 1), (command, code, captured.err)  # plan: 1 = infeasible
+        json.loads(captured.out)
+        warned = "contacts[0] ('thumb') has bounds and a fixed stiffness" in captured.err
+        assert warned == (command != 'forward'), (command, captured.err)
+

@@ -98,8 +98,6 @@ BAD = [
     (['desired_stiffness'], [[True] + [0.0] * 5] + [[0.0] * 6] * 5, 'desired_stiffness',
      'a boolean'),  # (read as 1.0 before)
     (['weights'], [[1.0] * 5 + [False]] + [[1.0] * 6] * 5, 'weights', 'a boolean'),
-    (['contacts', 2, 'bounds'], {'min': [5000.0]}, 'contacts[2].bounds',
-     'this contact has a fixed stiffness (passive)'),  # (ignored before)
     (['space'], 'conformal', 'space', "expected 'spatial' or 'planar'"),
     (['contacts'], [], 'contacts', 'non-empty list'),
     (['weights'], (-np.ones((6, 6))).tolist(), 'weights', '>= 0'),
