@@ -25,16 +25,14 @@ Example::
 
 from dataclasses import dataclass
 
-from compliance_planner.errors import InputError
 from compliance_planner.grasp import Grasp
 from compliance_planner.grasp_file import grasp_from_dict, load_grasp
 from compliance_planner.planning import (
     Analysis, analyze_grasp, CenterCandidate, Culprit, element_ranges, plan_grasp, PlanResult,
     scan_centers,
 )
-from compliance_planner.spatial import element_names, FloatArray
+from compliance_planner.spatial import element_names, float_array, FloatArray
 from compliance_planner.stiffness_mapping import forward_stiffness, preload_stiffness
-import numpy as np
 
 __all__ = ['analyze', 'Analysis', 'CenterCandidate', 'Culprit', 'element_ranges', 'forward',
            'ForwardResult', 'Grasp', 'grasp_from_dict', 'load_grasp', 'plan', 'PlanResult',
@@ -104,13 +102,4 @@ def plan(grasp: Grasp, desired=None, weights=None, *, ranges: bool = False, lowe
 
 def _floats(name: str, value):
     """Return value as a float array (None stays None), or raise InputError naming it."""
-    if value is None:
-        return None
-    try:
-        complex_ = np.iscomplexobj(value)
-        arr = None if complex_ else np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:  # strings, None, ragged rows
-        raise InputError(name, f'holds a value that is not a number ({exc})') from None
-    if complex_:
-        raise InputError(name, 'holds complex numbers')
-    return arr
+    return None if value is None else float_array(name, value)

@@ -416,6 +416,27 @@ def stiffness_frame_change(K_old: FloatArray, T_old_new: Pose) -> FloatArray:
     return A @ np.asarray(K_old, dtype=float) @ A.T
 
 
+def float_array(field: str, value) -> FloatArray:
+    """
+    Return value as a float64 array, or raise InputError naming it when it is not numbers.
+
+    Strings, None and ragged rows are refused, and so are complex numbers (numpy would drop
+    their imaginary parts with a warning); NaN and inf are kept (see :func:`check_finite`).
+
+    :param field: name used in the error message.
+    :param value: any array-like.
+    :raises InputError: for a value that is not a real number.
+    """
+    try:
+        complex_ = bool(np.iscomplexobj(value))
+        arr = None if complex_ else np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:  # strings, None, ragged rows
+        raise InputError(field, f'holds a value that is not a number ({exc})') from None
+    if complex_:
+        raise InputError(field, 'holds complex numbers')
+    return arr
+
+
 def check_finite(field: str, value: FloatArray) -> FloatArray:
     """
     Return value as a float array, or raise if it holds a NaN or an inf.

@@ -31,7 +31,7 @@ from compliance_planner.grasp import (
     spring_axes,
 )
 from compliance_planner.spatial import (
-    FloatArray, Pose, rotation_exp, skew, upper_triangle_indices,
+    float_array, FloatArray, Pose, rotation_exp, skew, upper_triangle_indices,
 )
 import numpy as np
 import numpy.typing as npt
@@ -79,16 +79,13 @@ def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None 
         out = np.zeros((n_s, n_s))
         start = 0
         for c, size, block in zip(contacts, sizes, K_f):
-            block = np.asarray(block, dtype=float)
+            block = float_array(f'K_f block of {c.name}', block)
             if block.shape != (size, size):
                 raise ShapeError(f'K_f block of {c.name}', f'({size}, {size})', str(block.shape))
             out[start:start + size, start:start + size] = block
             start += size
         return out
-    try:
-        K = np.asarray(K_f, dtype=float)
-    except (TypeError, ValueError) as exc:  # strings, None, ragged rows
-        raise InputError('K_f', f'holds a value that is not a number ({exc})') from None
+    K = float_array('K_f', K_f)
     if K.ndim == 1:
         if K.size != n_s:
             raise ShapeError('K_f', f'({n_s},) per-spring diagonal', str(K.shape))

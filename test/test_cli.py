@@ -501,4 +501,3 @@ def test_the_issue_grasp_file_example_loads_and_its_unused_bounds_are_warned(tmp
         json.loads(captured.out)
         warned = "contacts[0] ('thumb') has bounds and a fixed stiffness" in captured.err
         assert warned == (command != 'forward'), (command, captured.err)
-

@@ -1028,3 +1028,11 @@ def test_the_api_names_a_target_that_is_not_numbers():
         plan(grasp, desired=np.eye(6) * (1 + 1j))
     with pytest.raises(InputError, match='K_f: holds a value that is not a number'):
         forward(grasp, 'abc')
+    # complex K_f, as an array, a list and per-contact blocks: refused, not cast with a warning
+    n_s = len(grasp.spring_names())
+    for K_f in (np.full(n_s, 100 + 5j), [100 + 5j] * n_s):
+        with pytest.raises(InputError, match='^K_f: holds complex numbers$'):
+            forward(grasp, K_f)
+    blocks = [np.eye(len(spring_axes(grasp.space, c.model))) * (1 + 1j) for c in grasp.contacts]
+    with pytest.raises(InputError, match='holds complex numbers$'):
+        forward(grasp, blocks)
