@@ -279,7 +279,8 @@ class _Certificate(NamedTuple):
 
     R: FloatArray
     cond_bound: float
-    frobenius: float
+    #: the squared column norms of M (the diagonal of H), as Python floats
+    column_squares: list[float]
 
 
 def _certify(M: FloatArray) -> _Certificate | None:
@@ -294,13 +295,12 @@ def _certify(M: FloatArray) -> _Certificate | None:
     R_inv, info = dtrtri(R, lower=0)
     if info != 0:
         return None
-    frobenius_sq = float(H.trace())  # = ||M||_F^2 = ||R||_F^2
-    frobenius = math.sqrt(frobenius_sq)
+    squares = H.diagonal().tolist()  # the squared column norms, which sum to ||M||_F^2
     r_inv = R_inv.ravel(order='K')  # a view (LAPACK returns Fortran order)
-    cond_bound = math.sqrt(frobenius_sq * float(r_inv @ r_inv))
+    cond_bound = math.sqrt(sum(squares) * float(r_inv @ r_inv))
     if not cond_bound <= _CERTIFIED_COND:
         return None
-    return _Certificate(R, cond_bound, frobenius)
+    return _Certificate(R, cond_bound, squares)
 
 
 @dataclass(frozen=True)
@@ -701,7 +701,8 @@ def _springs_in_range(B: FloatArray, A: FloatArray, y: FloatArray, lo: FloatArra
     raise _lower_bounds_overflow()
 
 
-def _snap_to_bounds(A: FloatArray, k: FloatArray, lo: FloatArray, hi: FloatArray
+def _snap_to_bounds(A: FloatArray, k: FloatArray, lo: FloatArray, hi: FloatArray, *,
+                    squares: list[float] | None = None, default_box: bool = False
                     ) -> FloatArray:
     """
     Return k with the springs that rounding keeps off their bounds put at them.
@@ -712,16 +713,25 @@ def _snap_to_bounds(A: FloatArray, k: FloatArray, lo: FloatArray, hi: FloatArray
     not see (a zero column, or one whose squares underflow: it acts on don't-care elements
     only) is left as it is, and so is every spring when a contribution overflows. On the hot
     path (the node plans at up to 1 kHz), so on Python floats: a plan has a few dozen springs,
-    where numpy's per-call cost would dominate.
+    where numpy's per-call cost would dominate. ``squares``: the squared column norms of A
+    when the caller has them (a certificate's, :attr:`_Certificate.column_squares`);
+    ``default_box``: the bounds are [0, inf), where no spring moves when the smallest
+    contribution is above the tolerance (one test instead of the loop).
     """
-    with np.errstate(over='ignore'):
-        squares = np.einsum('ij,ij->j', A, A).tolist()
-    cols = [math.sqrt(c) for c in squares]  # (an overflow is inf, and so is its product)
+    if squares is None:
+        with np.errstate(over='ignore'):
+            squares = np.einsum('ij,ij->j', A, A).tolist()
+    sqrt = math.sqrt
     ks = k.tolist()
-    scale = max((c * abs(x) for c, x in zip(cols, ks)), default=0.0)
+    # |A_j| |k_j| (a column norm that overflowed is inf, and so is its product)
+    contributions = [sqrt(c) * abs(x) for c, x in zip(squares, ks)]
+    scale = max(contributions, default=0.0)
     if not 0.0 < scale < math.inf:
         return k
     tol = SNAP_RTOL * scale
+    if default_box and min(contributions) > tol:
+        return k  # on [0, inf) a spring's distance to its bound is |k_j| or less: none moves
+    cols = [sqrt(c) for c in squares]
     moved = None
     for j, (c, x, a, b) in enumerate(zip(cols, ks, lo.tolist(), hi.tolist())):
         d = min(x - a, b - x)  # the distance to the nearer bound (b may be inf)
@@ -1072,7 +1082,7 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         n_nonzero = int(np.count_nonzero(nonzero_rows))
         trace_requested = grasp.space == 'spatial' and bool(np.all(nonzero_rows[_TRACE_ROWS]))
     y = sw * (b_des - b_fixed) if has_fixed else sw * b_des
-    if not math.isfinite(float(np.sum(y))) and not np.isfinite(y).all():
+    if not math.isfinite(float(y.sum())) and not np.isfinite(y).all():
         if has_fixed and not np.isfinite(sw * b_fixed).all():
             raise InputError('contacts', 'the planning problem is not finite (the preload '
                                          'forces or the passive springs overflow)')
@@ -1102,7 +1112,10 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
         k = _interior_lsq(A, y, lo, hi, cert.R, default_box=default_box)
     if k is None:
         k = solve_springs(A, y, lo, hi, full_column_rank=unique)
-    k = _snap_to_bounds(A, k, lo, hi)
+    # (the certificate of A itself has A's column norms: without weights, or with weights
+    # when the zero rows are negligible)
+    squares = cert.column_squares if cert is not None and negligible else None
+    k = _snap_to_bounds(A, k, lo, hi, squares=squares, default_box=default_box)
     achieved = an.B @ k
     if not np.isfinite(achieved).all():  # (a warning of overflow in that rare case)
         k, achieved = _springs_in_range(an.B, A, y, lo, hi, unique)
