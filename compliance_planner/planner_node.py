@@ -356,6 +356,8 @@ class CompliancePlannerNode(Node):
         except (CompliancePlannerError, ValueError, KeyError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         reasons = cross_check(proposed)
+        reasons += [r for r in (getattr(a, 'limits_problem', lambda _: None)(proposed)
+                                for a in getattr(self, '_adapters', ())) if r]
         if reasons:
             return SetParametersResult(successful=False, reason='; '.join(reasons))
         return SetParametersResult(successful=True)

@@ -605,6 +605,28 @@ def test_allegro_ros2_follows_limits_set_at_run_time():
     assert p_gains() == [5.0] * 4
 
 
+def test_limits_that_give_an_adapter_no_valid_bounds_are_named_before_they_are_set():
+    """
+    limits_problem: a joint_stiffness_max below output.safety.<finger>.stiffness_min.
+
+    update_limits raises for these values (it cannot make the bounds), so the node asks
+    limits_problem in its on-set callback and refuses them with its reason.
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    from compliance_planner.errors import InputError
+    joints = {'index': ['joint00', 'joint01', 'joint02', 'joint03']}
+    values = {'limits.index.joint_stiffness_max': [10.0] * 4, 'output.allegro_ros2.rate': 5.0,
+              'output.safety.index.stiffness_min': [1.0]}
+    adapter = AllegroRos2Adapter(_FakeAllegroNode(), values, joints)
+    assert adapter.limits_problem(values) is None
+    lowered = dict(values, **{'limits.index.joint_stiffness_max': [0.5] * 4})
+    problem = adapter.limits_problem(lowered)
+    assert problem is not None and problem.startswith('adapter allegro_ros2, finger index: ')
+    assert 'limits.index.joint_stiffness_max' in problem
+    with pytest.raises(InputError):
+        adapter.update_limits(lowered)  # what the node no longer gets to call
+
+
 def test_allegro_ros2_gains_in_force_that_are_not_finite_are_an_error_not_a_crash(ros):
     """
     A driver holding a NaN gain: the adapter says so (ERROR, the name) and sends nothing.

@@ -517,7 +517,8 @@ def test_limits_set_at_run_time_reach_the_adapters_bounds(harness_factory):
     """limits.<finger>.joint_stiffness_max set on the node bounds its adapter's ramps too."""
     h = harness_factory(**QUIET, **{
         'output.adapter': ['ros2_control'], 'output.ros2_control.initial_stiffness': 0.0,
-        'output.ros2_control.initial_damping': 0.0})
+        'output.ros2_control.initial_damping': 0.0,
+        'output.safety.index.stiffness_min': [0.2]})  # (read-only)
     (adapter,) = h.node.adapters
     ramps = adapter._ramps
     before = ramps.ramp('index').bounds.stiffness_max.copy()
@@ -528,6 +529,17 @@ def test_limits_set_at_run_time_reach_the_adapters_bounds(harness_factory):
     assert_allclose(ramps.ramp('index').bounds.stiffness_max, [0.25, 0.5, 0.75, 1.0])
     assert not np.allclose(before, [0.25, 0.5, 0.75, 1.0])
     assert_allclose(ramps.ramp('ring').bounds.stiffness_max, ring)  # the others keep theirs
+    # a limit below output.safety.index.stiffness_min gives the adapter no bounds: refused
+    # (before: accepted, then update_limits raised in the post-set callback, which skipped
+    # the rest of it on this and every later change: the marker scale, damping, the replan)
+    r = h.node.set_parameters([Parameter('limits.index.joint_stiffness_max',
+                                         value=[0.1] * 4)])[0]
+    assert not r.successful
+    assert 'adapter ros2_control, finger index: ' in r.reason, r.reason
+    assert_allclose(ramps.ramp('index').bounds.stiffness_max, [0.25, 0.5, 0.75, 1.0])
+    r = h.node.set_parameters([Parameter('publish.marker_scale', value=3e-4)])[0]
+    assert r.successful, r.reason
+    assert h.node._marker_scale == 3e-4
 
 
 def qos_warned(h, topic, policy, hint):

@@ -40,7 +40,7 @@ import math
 import re
 from typing import Callable, Mapping, Protocol, Sequence
 
-from compliance_planner.errors import InputError, ShapeError
+from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
 from compliance_planner.gain_safety import GainBounds, GainRamp, SafeGains
 from compliance_planner.spatial import FloatArray
 import numpy as np
@@ -120,7 +120,8 @@ class Adapter(Protocol):
     What the node calls on every adapter.
 
     An adapter whose bounds come from ``limits.*`` (allegro_ros2, ros2_control) also has
-    ``update_limits(values)``, which the node calls after a parameter change.
+    ``update_limits(values)``, which the node calls after a parameter change, and
+    ``limits_problem(values)``, which its on-set callback asks first.
     """
 
     name: str
@@ -287,12 +288,15 @@ def joint_bounds(values: Mapping[str, object], fingers: Mapping[str, Sequence[st
 
 class FollowsJointLimits:
     """
-    What the adapters whose bounds default to ``limits.*`` share: ``update_limits``.
+    What the adapters whose bounds default to ``limits.*`` share: following the limits.
+
+    ``update_limits`` takes them; ``limits_problem`` checks parameters before they are set.
 
     The adapter keeps its :class:`FingerRamps` as ``_ramps`` and its fingers' joints as
     ``_fingers``.
     """
 
+    name: str
     _ramps: 'FingerRamps'
     _fingers: Mapping[str, Sequence[str]]
 
@@ -304,6 +308,23 @@ class FollowsJointLimits:
         gain in force above a lowered limit drops to it with the next call, not by the rate.
         """
         self._ramps.set_bounds(joint_bounds(values, self._fingers))
+
+    def limits_problem(self, values: Mapping[str, object]) -> str | None:
+        """
+        Return why these parameters give this adapter no valid bounds, or None.
+
+        The node's on-set callback refuses such a change (a ``limits.<finger>.
+        joint_stiffness_max`` lowered below ``output.safety.<finger>.stiffness_min``, say)
+        instead of accepting it and failing in :meth:`update_limits`.
+        """
+        for finger, joints in self._fingers.items():
+            try:
+                joint_bounds_from_parameters(values, finger, len(joints))
+            except CompliancePlannerError as exc:
+                return (f'adapter {self.name}, finger {finger}: {exc} (its joint gains are '
+                        f'bounded by output.safety.{finger}.*, whose stiffness_max defaults '
+                        f'to limits.{finger}.joint_stiffness_max)')
+        return None
 
 
 class FingerRamps:
