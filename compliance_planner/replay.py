@@ -809,22 +809,40 @@ def _same_number_text(a: str, b: str) -> bool:
     """
     Return True when two numbers written in text agree to what the text can hold.
 
-    Integers (counts, indices: no point or exponent on either side) of which one has up to
-    five digits must be equal in value (-0 is 0); ``%g`` writes a value of six digits before
-    the point without one (123457), so two such compare as the rest. The rest: within 1e-9
-    (a value that is rounding of zero, 5e-34 on one BLAS and 2e-33 on another) or within one
-    unit of the 6th significant digit (the last digit of a value computed to 1e-15 may round
-    either way); a changed value beyond that shows in the numeric topics.
+    Integers (counts, indices, digits in a name: no point or exponent on either side) must be
+    written alike (-0 is 0), but for two of six digits: ``%g`` writes a value of six digits
+    before the point without one (123457), so those compare as the rest. The rest: within
+    1e-9 (a value that is rounding of zero, 5e-34 on one BLAS and 2e-33 on another) or within
+    one unit of the last digit (:func:`_last_digit_unit`, the coarser of the two: the 6th
+    significant digit of ``%g``, the 9th decimal of a stamp), as the last digit of a value
+    computed to 1e-15 may round either way; a changed value beyond that shows in the numeric
+    topics.
     """
     if a == b:
         return True
     da, db = a.lstrip('+-'), b.lstrip('+-')
-    if da.isdigit() and db.isdigit() and min(len(da), len(db)) < 6:
-        return int(a) == int(b)  # (-0 and 0: %g of -0.0 and 0.0)
+    if da.isdigit() and db.isdigit() and not len(da) == len(db) == 6:
+        return da == db and int(a) == int(b)  # (-0 and 0: %g of -0.0 and 0.0)
     x, y = float(a), float(b)
     if not (math.isfinite(x) and math.isfinite(y)):
         return False
-    return abs(x - y) <= max(1e-9, 1e-5 * max(abs(x), abs(y)))
+    unit = max(_last_digit_unit(da, x), _last_digit_unit(db, y))
+    return abs(x - y) <= max(1e-9, 1.5 * unit)  # (1.5: the unit, to the floats' rounding)
+
+
+def _last_digit_unit(text: str, value: float) -> float:
+    """
+    Return the value of one unit of a number's last digit (``1.25e-3``: 1e-5).
+
+    At most the unit of its 6th significant digit: ``%g`` leaves out trailing zeros, so
+    ``1e+06`` holds 1.00000e+06 (a unit of 10), and ``0.5`` 0.500000.
+    """
+    mantissa, _, exponent = text.lower().partition('e')
+    decimals = len(mantissa.partition('.')[2])
+    written = 10.0 ** ((int(exponent) if exponent else 0) - decimals)
+    if value == 0.0:
+        return written
+    return min(written, 10.0 ** (math.floor(math.log10(abs(value))) - 5))
 
 
 def _text_deviation(a: str, b: str) -> float:

@@ -121,7 +121,7 @@ def test_the_goldens_reproduce_on_another_blas_kernel(kernel, flag):
 
 
 def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
-    """Words exactly; integers of five digits exactly; other numbers to 1e-9 or 6 digits."""
+    """Words exactly; integers exactly; other numbers to 1e-9 or their last written digit."""
     same, differs = 0.0, math.inf
     cases = [
         ('5.04693e-34 0.00131131', '2.01877e-33 0.00131131', same),  # rounding of zero
@@ -139,6 +139,14 @@ def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
         ('infeasible inf', 'infeasible inf', same),
         ('nan', 'inf', differs),
         ('stiffness 1 2', 'stiffness 1 2 3', differs),
+        # a stamp (%.9f) to its last digit, not to 6 significant ones; long integers exactly
+        ('stamp 1750000000.700000000 s', 'stamp 1750000010.700000000 s', differs),
+        ('stamp 1750000000.700000000 s', 'stamp 1750000000.700000001 s', same),
+        ('t 1750000000700000000 ns', 't 1750000000800000000 ns', differs),
+        ('1234567 messages', '1234570 messages', differs),
+        ('contact tip_01', 'contact tip_1', differs),  # digits of a name are words
+        ('1e+06 N/m', '1.00001e+06 N/m', same),
+        ('1e+06 N/m', '1.00003e+06 N/m', differs),
     ]
     for a, b, expected in cases:
         assert replay._text_deviation(a, b) == expected, (a, b)
