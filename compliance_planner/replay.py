@@ -727,8 +727,9 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     achieved stiffness, and the k-th message of every plan topic with as many) answers the
     next of the replay's plans whose input was recorded before it; a recorded step with no
     such plan left (a timer's) is not compared. Fills ``compared``, ``max_deviation``,
-    ``deviation_by_topic`` and ``mismatches`` (a plan the recording has no step for), and sets
-    ``per_plan``.
+    ``deviation_by_topic`` and ``mismatches`` (a plan the recording has no step for, but in a
+    bag cut short (:data:`CUT_SHORT`) one whose input came from its last recorded step on),
+    and sets ``per_plan``.
 
     :param input_times: the replayed inputs' log times, ns, in order.
     :param steps: the replay's steps (:attr:`OfflineNode.steps`).
@@ -759,7 +760,12 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
             summary.compared += 1
             summary.deviation_by_topic[topic] = max(summary.deviation_by_topic.get(topic, 0.0),
                                                     d)
-    for s in plans[len(pairs):]:
+    unpaired = plans[len(pairs):]
+    if CUT_SHORT in summary.notes and node_steps:
+        # a plan whose input came from the last recorded step on: the cut took its answer
+        # (or the part of it that closes a step, the achieved stiffness)
+        unpaired = [s for s in unpaired if s.t_ns < node_steps[-1]]
+    for s in unpaired:
         summary.mismatches.append(f'the plan at log time {s.t_ns} ns (input {s.cause}): no '
                                   'step of the node after it')
     if summary.compared:

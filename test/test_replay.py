@@ -613,6 +613,37 @@ def test_a_bag_cut_short_is_said_and_its_missing_end_is_not_a_deviation(name, tm
     assert 'note: the bag ends without its summary and end magic: it was cut short' in run.stdout
 
 
+def test_a_nodes_own_recording_cut_short_compares_plan_by_plan_without_what_the_cut_took(
+        tmp_path):
+    """
+    A node's recording (its metadata) on a wall clock, cut: the plans after the cut are excused.
+
+    Outputs 1 us after their inputs fail the message-by-message comparison, so the plans are
+    compared with the recorded steps (compare_plans). The cut took the answers of the last
+    plans: before, each was a mismatch ("no step of the node after it", exit 1).
+    """
+    msgs = list(bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False))
+
+    def late(m):
+        return m.log_time + (0 if m.topic in bag_io.INPUT_TOPICS else 1000)
+    full = tmp_path / 'full.mcap'
+    with bag_io.BagRecorder(full, metadata={'node': '/compliance_planner'}, chunk_size=8192,
+                            topic_types={m.topic: m.type_name for m in msgs}) as rec:
+        for m in sorted(msgs, key=late):
+            rec.write(m.topic, m.data, late(m), publish_time=late(m))
+    data = full.read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:6 * len(data) // 10])
+    whole = replay.replay_offline(full, None, params_file=PARAMS)
+    summary = replay.replay_offline(cut, None, params_file=PARAMS)
+    assert whole.per_plan and not whole.mismatches, whole.mismatches
+    assert summary.notes == [replay.CUT_SHORT] and summary.per_plan
+    assert 0 < summary.compared < whole.compared
+    assert not summary.mismatches, summary.mismatches
+    # (the plans' ramps answer the timers of the bag's clock: the whole compares no closer)
+    assert summary.max_deviation <= whole.max_deviation
+
+
 def test_a_hand_stacks_topic_names_are_remapped_onto_the_nodes(tmp_path, capsys):
     """
     --remap /right_hand/joint_states:=/joint_states ...: a bag with other names replays.
