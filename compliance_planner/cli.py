@@ -231,7 +231,7 @@ def _warn_passive_bounds(grasp) -> None:
                   'not used', file=sys.stderr)
 
 
-def _warn_grasp(grasp) -> None:
+def warn_grasp(grasp) -> None:
     """Print the warnings about a grasp that plans, but maybe not as its author meant."""
     _warn_small_soft_grasp(grasp)
     _warn_passive_bounds(grasp)
@@ -240,7 +240,7 @@ def _warn_grasp(grasp) -> None:
 def _cmd_analyze(args) -> int:
     from compliance_planner.api import analyze
     g = load_grasp_args(args)[0]
-    _warn_grasp(g)
+    warn_grasp(g)
     a = analyze(g)
     if args.json:
         print_json(a.to_dict())
@@ -325,7 +325,7 @@ def _cmd_plan(args) -> int:
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
-    _warn_grasp(g)
+    warn_grasp(g)
     _warn_moment_imbalance(g, 'the preload term of eq. 4 is not symmetric; the plan uses '
                               'its symmetric part')
     r = plan(g, ranges=args.ranges, upper=upper)
@@ -350,6 +350,7 @@ def _cmd_plan(args) -> int:
 def _cmd_scan(args) -> int:
     from compliance_planner.api import scan_centers
     g = load_grasp_args(args)[0]
+    warn_grasp(g)
     dim = 2 if g.space == 'planar' else 3
     if args.line:
         if len(args.line) != 2 * dim:

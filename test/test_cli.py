@@ -458,10 +458,12 @@ def test_a_soft_finger_grasp_too_small_for_the_row_scaling_is_warned(
             'desired_stiffness': desired.tolist()}
     path = tmp_path / 'soft.yaml'
     path.write_text(yaml.safe_dump(data))
-    for command in ('plan', 'analyze'):
-        cli.main([command, str(path)])
+    extra = {'scan': ['--line', '0', '0', '0', '0', '0', '0.001'],
+             'report': ['--out', str(tmp_path / 'report.png')]}
+    for command in ('plan', 'analyze', 'scan', 'report'):
+        cli.main([command, str(path)] + extra.get(command, []))
         err = capsys.readouterr().err
-        assert ('soft-finger torsion springs in a grasp of' in err) == warned, err
+        assert ('soft-finger torsion springs in a grasp of' in err) == warned, (command, err)
 
 
 #: The grasp file of the planning core's issue, as written there: its one contact has both a
