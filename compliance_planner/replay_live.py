@@ -75,7 +75,7 @@ from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_process import loopback_env, node_command, stop_process
 import compliance_planner.outputs as outputs
 from compliance_planner.replay import (
-    answers_in_order, CLOCK_JUMP_NS, read_inputs, ReplaySummary, write_out,
+    answers_in_order, CLOCK_JUMP_NS, CUT_SHORT, read_inputs, ReplaySummary, write_out,
 )
 import numpy as np
 
@@ -447,12 +447,15 @@ def recorded_rate_responses(inputs: list, sets: list, recorded_times: Iterable[i
 
 
 def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
-                      summary: ReplaySummary) -> None:
+                      summary: ReplaySummary, *, cut_ns: int | None = None) -> None:
     """
     Compare each plan response with the recorded outputs at its input's log time.
 
     :param recorded: topic -> recorded BagMessages (log-time order).
     :param responses: the live responses, input order.
+    :param cut_ns: for a bag cut short (:data:`~compliance_planner.replay.CUT_SHORT`), the
+        log time of its last recorded output: a response from then on that has no recorded
+        output was cut off the recording, not left out by the node (not compared).
     """
     from compliance_planner.replay import _values_deviation
     at: dict[tuple[str, int], list] = {}
@@ -469,6 +472,8 @@ def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
             for topic, values in r.values.items():
                 msgs = at.get((topic, t), [])
                 if len(msgs) < back:
+                    if cut_ns is not None and t >= cut_ns:
+                        continue  # the cut took it
                     summary.mismatches.append(f'{topic}: no recorded output for the response '
                                               f'to input {r.index} ({r.topic}, t={t})')
                     continue
@@ -658,7 +663,9 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         if any(t != '/joint_states' for t in summary.dropped):
             return summary  # which input each plan answers is not known: not compared
     if plan_recorded:
-        compare_responses(plan_recorded, summary.responses, summary)
+        cut_ns = (max((ms[-1].log_time for ms in recorded.values() if ms), default=None)
+                  if CUT_SHORT in summary.notes else None)
+        compare_responses(plan_recorded, summary.responses, summary, cut_ns=cut_ns)
     return summary
 
 

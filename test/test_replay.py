@@ -733,6 +733,28 @@ def test_live_comparison_reports_a_recorded_output_that_does_not_decode():
                                   'does not decode']
 
 
+def test_live_comparison_excuses_the_responses_a_cut_took_from_the_recording():
+    """
+    A cut bag's live comparison: responses the cut took from the recording are not mismatches.
+
+    compare_responses with cut_ns: a response from the bag's last recorded output on, with no
+    recorded output, is not compared; one before it still is a mismatch.
+    """
+    import numpy as np
+    from compliance_planner.replay_live import compare_responses, LiveResponse
+    topic = '/fingers/index/stiffness'
+    recorded = bag_io.BagMessage(topic, bag_io.FLOAT64_MULTI_ARRAY,
+                                 'std_msgs/msg/Float64MultiArray', 10, 10, b'', None)
+    responses = [LiveResponse(0, '/contacts', 5, {topic: np.zeros(9)}),
+                 LiveResponse(1, '/contacts', 20, {topic: np.zeros(9)})]
+    for cut_ns, missed in ((None, [0, 1]), (10, [0])):
+        summary = replay.ReplaySummary()
+        compare_responses({topic: [recorded]}, responses, summary, cut_ns=cut_ns)
+        assert summary.mismatches == [f'{topic}: no recorded output for the response to input '
+                                      f'{i} (/contacts, t={responses[i].log_time})'
+                                      for i in missed]
+
+
 def _rosbag2(path, msgs):
     """Write BagMessages (``decode=False``) as a rosbag2 bag of one MCAP file (rosbags)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
