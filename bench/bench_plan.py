@@ -48,6 +48,7 @@ from compliance_planner.spatial import (  # noqa: E402
     elements_to_symmetric, Pose, rotation_exp, upper_triangle_indices,
 )
 import numpy as np  # noqa: E402
+from provenance import code_version  # noqa: E402  (bench/)
 import scipy  # noqa: E402
 from scipy.optimize import least_squares, linprog  # noqa: E402
 
@@ -154,7 +155,7 @@ def main() -> int:
                     'scipy': scipy.__version__, 'cpus': os.cpu_count(),
                     'load_average': list(os.getloadavg())},
         'method': 'median of 5 interleaved rounds, each the median of its repetitions',
-        'repeat': repeat, 'cases': cases, 'goals': goals,
+        'repeat': repeat, 'cases': cases, 'goals': goals, 'code': code_version(),
     }
     path = ROOT / 'bench' / 'results' / 'plan.json'
     path.write_text(json.dumps(out, indent=2) + '\n')
