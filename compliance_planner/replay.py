@@ -41,6 +41,7 @@ import bisect
 from collections import Counter
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from decimal import Decimal
 import gc
 import io
 import math
@@ -728,8 +729,8 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     next of the replay's plans whose input was recorded before it; a recorded step with no
     such plan left (a timer's) is not compared. Fills ``compared``, ``max_deviation``,
     ``deviation_by_topic`` and ``mismatches`` (a plan the recording has no step for, but in a
-    bag cut short (:data:`CUT_SHORT`) one whose input came from its last recorded step on),
-    and sets ``per_plan``.
+    bag cut short (:data:`CUT_SHORT`) one whose answer, as late as the slowest recorded, would
+    have come after the bag's last record), and sets ``per_plan``.
 
     :param input_times: the replayed inputs' log times, ns, in order.
     :param steps: the replay's steps (:attr:`OfflineNode.steps`).
@@ -738,7 +739,11 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     """
     achieved = outputs.resolve_topic(outputs.ACHIEVED_TOPIC, node_name)
     node_steps = [m.log_time for m in recorded.get(achieved, ())]
-    topics = [t for t, ms in recorded.items() if len(ms) == len(node_steps)
+    cut = CUT_SHORT in summary.notes
+    # a plan topic has one message per step; in a bag cut short the last step may be partly
+    # recorded, one message more or less than the achieved stiffness (the first steps compare)
+    topics = [t for t, ms in recorded.items()
+              if (len(ms) == len(node_steps) or cut and abs(len(ms) - len(node_steps)) == 1)
               and bag_io.known_topic_type(t, node_name=node_name) == bag_io.FLOAT64_MULTI_ARRAY]
     ours: dict[str, list] = {}
     for topic, _, msg in produced:
@@ -753,7 +758,7 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     for k, j in pairs:
         mine = dict(plans[j].messages)
         for topic in topics:
-            if topic not in mine:
+            if topic not in mine or k >= len(recorded[topic]):
                 continue
             va, vb = _numbers(recorded[topic][k].message), _numbers(ours[topic][mine[topic]])
             d = math.inf if va is None or vb is None else _values_deviation(va, vb)
@@ -761,10 +766,17 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
             summary.deviation_by_topic[topic] = max(summary.deviation_by_topic.get(topic, 0.0),
                                                     d)
     unpaired = plans[len(pairs):]
-    if CUT_SHORT in summary.notes and node_steps:
-        # a plan whose input came from the last recorded step on: the cut took its answer
-        # (or the part of it that closes a step, the achieved stiffness)
-        unpaired = [s for s in unpaired if s.t_ns < node_steps[-1]]
+    if cut and unpaired:
+        # the cut took the answers that would have come after the bag's last record: of a
+        # plan as late as the slowest answer recorded (every plan when none was: the cut came
+        # before the first step closed), and of the first plan left when its answer is there
+        # in part (a plan topic with a message more than the steps)
+        t_end = max([ms[-1].log_time for ms in recorded.values() if ms]
+                    + list(input_times[-1:]))
+        late = max((node_steps[k] - plans[j].t_ns for k, j in pairs), default=math.inf)
+        in_part = any(len(recorded[t]) > len(node_steps) for t in topics)
+        unpaired = [s for i, s in enumerate(unpaired)
+                    if s.t_ns + late < t_end and not (i == 0 and in_part)]
     for s in unpaired:
         summary.mismatches.append(f'the plan at log time {s.t_ns} ns (input {s.cause}): no '
                                   'step of the node after it')
@@ -811,6 +823,10 @@ _NUMBER = re.compile(r'[-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?'
                      r'|(?<![A-Za-z_])(?:inf|nan)(?![A-Za-z_]))')
 
 
+#: Numbers in a diagnostic's text within this of each other are alike (rounding of zero).
+_ROUNDING_OF_ZERO = Decimal('1e-9')
+
+
 def _same_number_text(a: str, b: str) -> bool:
     """
     Return True when two numbers written in text agree to what the text can hold.
@@ -829,26 +845,28 @@ def _same_number_text(a: str, b: str) -> bool:
     da, db = a.lstrip('+-'), b.lstrip('+-')
     if da.isdigit() and db.isdigit() and not len(da) == len(db) == 6:
         return da == db and int(a) == int(b)  # (-0 and 0: %g of -0.0 and 0.0)
-    x, y = float(a), float(b)
-    if not (math.isfinite(x) and math.isfinite(y)):
+    try:  # in decimal: a stamp's 19 digits are more than a float holds
+        x, y = Decimal(a), Decimal(b)
+        if not (x.is_finite() and y.is_finite()):
+            return False
+        unit = max(_last_digit_unit(x), _last_digit_unit(y))
+        # (1.5: the unit, and not two: the last digits of two roundings differ by one)
+        return abs(x - y) <= max(_ROUNDING_OF_ZERO, Decimal('1.5') * unit)
+    except ArithmeticError:  # an exponent beyond what decimal holds: not alike
         return False
-    unit = max(_last_digit_unit(da, x), _last_digit_unit(db, y))
-    return abs(x - y) <= max(1e-9, 1.5 * unit)  # (1.5: the unit, to the floats' rounding)
 
 
-def _last_digit_unit(text: str, value: float) -> float:
+def _last_digit_unit(value: Decimal) -> Decimal:
     """
-    Return the value of one unit of a number's last digit (``1.25e-3``: 1e-5).
+    Return one unit of a written number's last digit, at most of its 6th significant one.
 
-    At most the unit of its 6th significant digit: ``%g`` leaves out trailing zeros, so
-    ``1e+06`` holds 1.00000e+06 (a unit of 10), and ``0.5`` 0.500000.
+    ``%g`` leaves out trailing zeros, so ``1e+06`` holds 1.00000e+06 (a unit of 10) and
+    ``0.00125`` holds 0.00125000 (1e-8); a stamp's ``1750000000.700000000``, 1e-9.
     """
-    mantissa, _, exponent = text.lower().partition('e')
-    decimals = len(mantissa.partition('.')[2])
-    written = 10.0 ** ((int(exponent) if exponent else 0) - decimals)
-    if value == 0.0:
+    written = Decimal((0, (1,), value.as_tuple().exponent))
+    if not value:
         return written
-    return min(written, 10.0 ** (math.floor(math.log10(abs(value))) - 5))
+    return min(written, Decimal((0, (1,), value.adjusted() - 5)))
 
 
 def _text_deviation(a: str, b: str) -> float:

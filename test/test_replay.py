@@ -21,6 +21,7 @@ planning code that alters outputs fails here until the goldens are regenerated o
 (see test/data/README.md).
 """
 
+from collections import Counter
 import io
 import json
 import math
@@ -142,6 +143,10 @@ def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
         # a stamp (%.9f) to its last digit, not to 6 significant ones; long integers exactly
         ('stamp 1750000000.700000000 s', 'stamp 1750000010.700000000 s', differs),
         ('stamp 1750000000.700000000 s', 'stamp 1750000000.700000001 s', same),
+        ('stamp 1750000000.700000166 s', 'stamp 1750000000.700000167 s', same),  # (floats:
+        ('stamp 1750000000.700000000 s', 'stamp 1750000000.700000110 s', differs),  # 2e-7)
+        ('x 0e+400', 'x 0e+401', same),
+        ('x 1e+999999999', 'x 2e+999999999', differs),  # (beyond decimal's range: no crash)
         ('t 1750000000700000000 ns', 't 1750000000800000000 ns', differs),
         ('1234567 messages', '1234570 messages', differs),
         ('contact tip_01', 'contact tip_1', differs),  # digits of a name are words
@@ -626,22 +631,59 @@ def test_a_nodes_own_recording_cut_short_compares_plan_by_plan_without_what_the_
 
     def late(m):
         return m.log_time + (0 if m.topic in bag_io.INPUT_TOPICS else 1000)
+
+    def record(path, msgs):
+        with bag_io.BagRecorder(path, metadata={'node': '/compliance_planner'},
+                                chunk_size=8192,
+                                topic_types={m.topic: m.type_name for m in msgs}) as rec:
+            for m in sorted(msgs, key=late):
+                rec.write(m.topic, m.data, late(m), publish_time=late(m))
     full = tmp_path / 'full.mcap'
-    with bag_io.BagRecorder(full, metadata={'node': '/compliance_planner'}, chunk_size=8192,
-                            topic_types={m.topic: m.type_name for m in msgs}) as rec:
-        for m in sorted(msgs, key=late):
-            rec.write(m.topic, m.data, late(m), publish_time=late(m))
+    record(full, msgs)
     data = full.read_bytes()
-    cut = tmp_path / 'cut.mcap'
-    cut.write_bytes(data[:6 * len(data) // 10])
     whole = replay.replay_offline(full, None, params_file=PARAMS)
-    summary = replay.replay_offline(cut, None, params_file=PARAMS)
     assert whole.per_plan and not whole.mismatches, whole.mismatches
-    assert summary.notes == [replay.CUT_SHORT] and summary.per_plan
-    assert 0 < summary.compared < whole.compared
-    assert not summary.mismatches, summary.mismatches
-    # (the plans' ramps answer the timers of the bag's clock: the whole compares no closer)
-    assert summary.max_deviation <= whole.max_deviation
+    achieved = '/compliance_planner/achieved_stiffness'
+    partial = early = 0
+    cut = tmp_path / 'cut.mcap'
+    for n in range(len(data) // 10, len(data), len(data) // 10):
+        cut.write_bytes(data[:n])
+        counts = Counter(m.topic for m in bag_io.read_messages(cut, decode=False))
+        summary = replay.replay_offline(cut, None, params_file=PARAMS)
+        assert summary.notes == [replay.CUT_SHORT] and summary.per_plan, n
+        assert not summary.mismatches, (n, summary.mismatches)
+        if not counts[achieved]:  # cut before the first step closed: nothing to compare
+            early += 1
+            continue
+        partial += len({counts[t] for t in whole.deviation_by_topic}) > 1
+        # every plan topic still compares (before: those with one message more than the
+        # achieved stiffness, the last step's, were left out without a word)
+        assert summary.deviation_by_topic.keys() == whole.deviation_by_topic.keys(), n
+        assert 0 < summary.compared <= whole.compared
+        # (the plans' ramps answer the timers of the bag's clock: the whole compares no closer)
+        assert summary.max_deviation <= whole.max_deviation
+    assert partial  # some cut in the middle of a step
+    for n in range(1000, len(data) // 10, 512):  # and one before the first step closes
+        cut.write_bytes(data[:n])
+        try:
+            counts = Counter(m.topic for m in bag_io.read_messages(cut, decode=False))
+        except bag_io.BagError:
+            continue
+        if not counts[achieved] and any(counts[t] for t in whole.deviation_by_topic):
+            summary = replay.replay_offline(cut, None, params_file=PARAMS)
+            assert not summary.mismatches, (n, summary.mismatches)
+            early += 1
+            break
+    assert early
+    # a node that stopped answering long before the cut: those plans are still mismatches
+    t_stop = msgs[0].log_time + (msgs[-1].log_time - msgs[0].log_time) * 3 // 10
+    stopped = tmp_path / 'stopped.mcap'
+    record(stopped, [m for m in msgs if m.topic in bag_io.INPUT_TOPICS or m.log_time < t_stop])
+    stopped_data = stopped.read_bytes()
+    cut.write_bytes(stopped_data[:9 * len(stopped_data) // 10])
+    summary = replay.replay_offline(cut, None, params_file=PARAMS)
+    assert summary.notes == [replay.CUT_SHORT]
+    assert len(summary.mismatches) > 10, summary.mismatches
 
 
 def test_a_hand_stacks_topic_names_are_remapped_onto_the_nodes(tmp_path, capsys):
