@@ -1123,7 +1123,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     summary, inputs, recorded = read_inputs(source, node_name=node_name, remap=remap)
     summary.read_time_s = time.perf_counter() - start
     node = node or OfflineNode(params_file, node_name=node_name)
-    inputs = _without_unsubscribed(inputs, node, summary)
+    inputs = skip_unsubscribed(inputs, node.core.config.contact_source, summary)
     # what OUT.mcap needs of the inputs; each decoded input is let go once fed (the garbage
     # collector, which runs in the loop, need not traverse the fed ones)
     records = [(m.topic, m.log_time, m.data) for m in inputs]
@@ -1160,22 +1160,34 @@ CONTACTS_FROM_FINGERTIPS = ('an input of the planner, but contacts.source is fin
                             'contacts.<finger>.* parameters)')
 
 
-def _without_unsubscribed(inputs: list, node: OfflineNode, summary: ReplaySummary) -> list:
+def unsubscribed_topics(contact_source: str) -> dict[str, str]:
     """
-    Return the inputs without those of a topic the node, so configured, does not subscribe to.
+    Return the input topics that a node so configured does not subscribe to, with why.
 
-    With ``contacts.source: fingertips`` the node has no ``contacts`` subscription, so a
-    bag's /contacts messages never reach it: they are skipped, saying why, rather than fed
-    and rejected one by one.
+    With ``contacts.source: fingertips`` the node has no ``contacts`` subscription.
     """
-    if node.core.config.contact_source != 'fingertips':
+    return {'/contacts': CONTACTS_FROM_FINGERTIPS} if contact_source == 'fingertips' else {}
+
+
+def skip_unsubscribed(inputs: list, contact_source: str, summary: ReplaySummary) -> list:
+    """
+    Return the inputs without those the node would never receive (:func:`unsubscribed_topics`).
+
+    They are skipped, saying why, as topics it does not know are: fed (or published live)
+    they were each rejected and counted, or waited for a subscription that never comes.
+    """
+    unsubscribed = unsubscribed_topics(contact_source)
+    if not unsubscribed:
         return inputs
-    skipped = [m for m in inputs if m.topic == '/contacts']
-    if not skipped:
-        return inputs
-    summary.skipped['/contacts'] = (skipped[0].schema_name, len(skipped))
-    summary.skip_reasons['/contacts'] = CONTACTS_FROM_FINGERTIPS
-    return [m for m in inputs if m.topic != '/contacts']
+    kept = []
+    for m in inputs:
+        if m.topic in unsubscribed:
+            name, count = summary.skipped.get(m.topic, (m.schema_name, 0))
+            summary.skipped[m.topic] = (name, count + 1)
+            summary.skip_reasons[m.topic] = unsubscribed[m.topic]
+        else:
+            kept.append(m)
+    return kept
 
 
 def _metadata(source) -> dict[str, dict[str, str]]:
@@ -1384,4 +1396,5 @@ def replay_bytes(data: bytes, *, params_file: str | Path, **kwargs: Any
 
 __all__ = ['add_parser', 'build_core', 'compare_outputs', 'decoded_outputs', 'first_due',
            'OfflineNode', 'read_inputs', 'replay_bytes', 'replay_offline', 'ReplaySummary',
-           'StepRecord', 'timer_due_times', 'timer_period_ns', 'timer_periods', 'write_out']
+           'skip_unsubscribed', 'StepRecord', 'timer_due_times', 'timer_period_ns',
+           'timer_periods', 'unsubscribed_topics', 'write_out']

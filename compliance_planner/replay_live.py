@@ -75,7 +75,8 @@ from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_process import loopback_env, node_command, stop_process
 import compliance_planner.outputs as outputs
 from compliance_planner.replay import (
-    answers_in_order, CLOCK_JUMP_NS, CUT_SHORT, read_inputs, ReplaySummary, write_out,
+    answers_in_order, CLOCK_JUMP_NS, CUT_SHORT, read_inputs, ReplaySummary,
+    skip_unsubscribed, unsubscribed_topics, write_out,
 )
 import numpy as np
 
@@ -176,8 +177,10 @@ class _Driver:
                          reliability=ReliabilityPolicy.RELIABLE)
         types = {bag_io.JOINT_STATE: JointState, bag_io.POSE_ARRAY: PoseArray,
                  bag_io.POSE_STAMPED: PoseStamped, bag_io.FLOAT64_MULTI_ARRAY: Float64MultiArray}
+        # (not those the node does not subscribe to: it would never match them)
+        unsubscribed = unsubscribed_topics(str(values.get('contacts.source')))
         self.publishers = {t: self.node.create_publisher(types[k], t, qos)
-                           for t, k in bag_io.INPUT_TOPICS.items()}
+                           for t, k in bag_io.INPUT_TOPICS.items() if t not in unsubscribed}
         self.clock_ns = 0  # the last clock tick (clock mode)
         self.recording = True
         self._clock_pub = None
@@ -542,6 +545,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                           rate=rate, clock=bool(clock), notes=list(base.notes))
     values = prm.read_parameter_file(params_file, node_name=node_name)
     values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
+    inputs = skip_unsubscribed(inputs, str(values.get('contacts.source')), summary)
     # the wait for a diagnostics array: one period of it, but no longer than the timeout
     diag_period = min(prm.timer_period_s(values['publish.diagnostics_rate']), timeout)
     log = tempfile.TemporaryFile() if start_node else None

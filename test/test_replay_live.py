@@ -194,6 +194,34 @@ def test_a_bag_cut_short_replays_live_on_its_clock_without_deviation(ros_domain_
     assert live.max_deviation <= TOLERANCE
 
 
+def test_contacts_from_the_fingertips_replay_live_without_the_bags_contacts(ros_domain_id,
+                                                                              tmp_path):
+    """
+    contacts.source fingertips: the node never subscribes to contacts, so --live skips them.
+
+    Before, the driver waited for a contacts subscription that never came and failed ("no
+    node answered ... with subscriptions to every input"), whether the bag had contacts or not.
+    """
+    from compliance_planner.replay_live import replay_live
+    text = PARAMS.read_text()
+    assert text.count('source: "topic"') == 1
+    params = tmp_path / 'fingertips.yaml'
+    params.write_text(text.replace('source: "topic"', 'source: "fingertips"'))
+    inputs = tmp_path / 'inputs.mcap'  # sphere_grasp's inputs, contacts included
+    with bag_io.BagRecorder(inputs) as rec:
+        rec.write_many([(m.topic, m.log_time, bytes(m.data))
+                        for m in bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False)
+                        if m.topic in bag_io.INPUT_TOPICS])
+    offline = replay.replay_offline(inputs, None, params_file=params)
+    live = replay_live(inputs, None, params_file=params, clock=True, start_node=True,
+                       timeout=20.0)
+    assert live.skipped['/contacts'] == offline.skipped['/contacts']
+    assert 'contacts.source is fingertips' in live.skip_reasons['/contacts']
+    assert (live.plans, live.rejected, live.infeasible) == (
+        offline.plans, offline.rejected, offline.infeasible)
+    assert live.plans > 0
+
+
 def test_clock_mode_needs_a_node_on_simulated_time(node_process, tmp_path):
     from compliance_planner.replay_live import LiveReplayError, replay_live
     bag = DATA / 'nan_message.mcap'
