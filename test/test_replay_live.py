@@ -194,8 +194,8 @@ def test_a_bag_cut_short_replays_live_on_its_clock_without_deviation(ros_domain_
     assert live.max_deviation <= TOLERANCE
 
 
-def test_contacts_from_the_fingertips_replay_live_without_the_bags_contacts(ros_domain_id,
-                                                                              tmp_path):
+def test_contacts_from_the_fingertips_replay_live_without_the_bags_contacts(
+        ros_domain_id, tmp_path):
     """
     contacts.source fingertips: the node never subscribes to contacts, so --live skips them.
 
