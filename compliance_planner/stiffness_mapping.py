@@ -75,7 +75,7 @@ def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None 
     sizes = [len(spring_axes(grasp.space, c.model)) for c in contacts]
     n_s = sum(sizes)
     if isinstance(K_f, (list, tuple)) and len(K_f) == len(contacts) and all(
-            np.ndim(b) == 2 for b in K_f):
+            _is_matrix(b) for b in K_f):
         out = np.zeros((n_s, n_s))
         start = 0
         for c, size, block in zip(contacts, sizes, K_f):
@@ -93,6 +93,14 @@ def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None 
     if K.shape != (n_s, n_s):
         raise ShapeError('K_f', f'({n_s}, {n_s})', str(K.shape))
     return K
+
+
+def _is_matrix(value) -> bool:
+    """Return True for a 2-D array-like (a per-contact block), False for anything else."""
+    try:
+        return np.ndim(value) == 2
+    except (TypeError, ValueError):  # ragged rows: float_array names K_f for them
+        return False
 
 
 def spring_stiffness(G: FloatArray, K_f: FloatArray) -> FloatArray:

@@ -622,7 +622,7 @@ def test_limits_that_give_an_adapter_no_valid_bounds_are_named_before_they_are_s
     lowered = dict(values, **{'limits.index.joint_stiffness_max': [0.5] * 4})
     problem = adapter.limits_problem(lowered)
     assert problem is not None and problem.startswith('adapter allegro_ros2, finger index: ')
-    assert 'limits.index.joint_stiffness_max' in problem
+    assert 'stiffness_min: must be <= stiffness_max' in problem  # the bounds' own reason
     with pytest.raises(InputError):
         adapter.update_limits(lowered)  # what the node no longer gets to call
 

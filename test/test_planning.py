@@ -1036,3 +1036,5 @@ def test_the_api_names_a_target_that_is_not_numbers():
     blocks = [np.eye(len(spring_axes(grasp.space, c.model))) * (1 + 1j) for c in grasp.contacts]
     with pytest.raises(InputError, match='holds complex numbers$'):
         forward(grasp, blocks)
+    with pytest.raises(InputError, match='^K_f: holds a value that is not a number'):
+        forward(grasp, [[[1.0, 0.0], [0.0]]] * len(grasp.contacts))  # ragged blocks
