@@ -818,8 +818,8 @@ def _canonical(msg: Any) -> Any:
 
 
 #: A number written in a diagnostic's text (``%g`` and friends: 0.00131131, -5.04693e-34,
-#: inf, nan).
-_NUMBER = re.compile(r'[-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?'
+#: inf, nan); digits that go on a name (``tip_01``, ``joint12``, ``f1.x``) are its words.
+_NUMBER = re.compile(r'(?<![A-Za-z_\d.])[-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?'
                      r'|(?<![A-Za-z_])(?:inf|nan)(?![A-Za-z_]))')
 
 
@@ -831,8 +831,8 @@ def _same_number_text(a: str, b: str) -> bool:
     """
     Return True when two numbers written in text agree to what the text can hold.
 
-    Integers (counts, indices, digits in a name: no point or exponent on either side) must be
-    written alike (-0 is 0), but for two of six digits: ``%g`` writes a value of six digits
+    Integers (counts, indices: no point or exponent on either side) must be written alike
+    (-0 is 0), but for two of six digits: ``%g`` writes a value of six digits
     before the point without one (123457), so those compare as the rest. The rest: within
     1e-9 (a value that is rounding of zero, 5e-34 on one BLAS and 2e-33 on another) or within
     one unit of the last digit (:func:`_last_digit_unit`, the coarser of the two: the 6th

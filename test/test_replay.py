@@ -150,6 +150,8 @@ def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
         ('t 1750000000700000000 ns', 't 1750000000800000000 ns', differs),
         ('1234567 messages', '1234570 messages', differs),
         ('contact tip_01', 'contact tip_1', differs),  # digits of a name are words
+        ('run_123456 done', 'run_123457 done', differs),  # (not a %g value of six digits)
+        ('ah_joint12 at 0.5', 'ah_joint13 at 0.5', differs),
         ('1e+06 N/m', '1.00001e+06 N/m', same),
         ('1e+06 N/m', '1.00003e+06 N/m', differs),
     ]
