@@ -741,9 +741,10 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     node_steps = [m.log_time for m in recorded.get(achieved, ())]
     cut = CUT_SHORT in summary.notes
     # a plan topic has one message per step; in a bag cut short the last step may be partly
-    # recorded, one message more or less than the achieved stiffness (the first steps compare)
+    # recorded, one message more than the achieved stiffness, which closes a step (the first
+    # steps compare; a topic with fewer skipped a step, and would compare shifted)
     topics = [t for t, ms in recorded.items()
-              if (len(ms) == len(node_steps) or cut and abs(len(ms) - len(node_steps)) == 1)
+              if (len(ms) == len(node_steps) or cut and len(ms) == len(node_steps) + 1)
               and bag_io.known_topic_type(t, node_name=node_name) == bag_io.FLOAT64_MULTI_ARRAY]
     ours: dict[str, list] = {}
     for topic, _, msg in produced:
@@ -768,12 +769,16 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     unpaired = plans[len(pairs):]
     if cut and unpaired:
         # the cut took the answers that would have come after the bag's last record: of a
-        # plan as late as the slowest answer recorded (every plan when none was: the cut came
-        # before the first step closed), and of the first plan left when its answer is there
-        # in part (a plan topic with a message more than the steps)
+        # plan as late as the slowest answer recorded (with none, every plan when nothing the
+        # node published was recorded after the first: the cut came before its answer), and
+        # of the first plan left when its answer is there in part (a plan topic with a
+        # message more than the steps)
         t_end = max([ms[-1].log_time for ms in recorded.values() if ms]
                     + list(input_times[-1:]))
-        late = max((node_steps[k] - plans[j].t_ns for k, j in pairs), default=math.inf)
+        after_first = any(ms and ms[-1].log_time > unpaired[0].t_ns
+                          for t, ms in recorded.items() if t not in topics)
+        late = max((node_steps[k] - plans[j].t_ns for k, j in pairs),
+                   default=0 if after_first else math.inf)
         in_part = any(len(recorded[t]) > len(node_steps) for t in topics)
         unpaired = [s for i, s in enumerate(unpaired)
                     if s.t_ns + late < t_end and not (i == 0 and in_part)]
@@ -833,7 +838,8 @@ def _same_number_text(a: str, b: str) -> bool:
 
     Integers (counts, indices: no point or exponent on either side) must be written alike
     (-0 is 0), but for two of six digits: ``%g`` writes a value of six digits
-    before the point without one (123457), so those compare as the rest. The rest: within
+    before the point without one (123457), so those compare as the rest (a count of six
+    digits, to one). The rest: within
     1e-9 (a value that is rounding of zero, 5e-34 on one BLAS and 2e-33 on another) or within
     one unit of the last digit (:func:`_last_digit_unit`, the coarser of the two: the 6th
     significant digit of ``%g``, the 9th decimal of a stamp), as the last digit of a value
@@ -863,9 +869,9 @@ def _last_digit_unit(value: Decimal) -> Decimal:
     ``%g`` leaves out trailing zeros, so ``1e+06`` holds 1.00000e+06 (a unit of 10) and
     ``0.00125`` holds 0.00125000 (1e-8); a stamp's ``1750000000.700000000``, 1e-9.
     """
+    if not value:  # a zero holds no digit: only rounding of zero is alike (0 and 1.4 differ)
+        return _ROUNDING_OF_ZERO
     written = Decimal((0, (1,), value.as_tuple().exponent))
-    if not value:
-        return written
     return min(written, Decimal((0, (1,), value.adjusted() - 5)))
 
 

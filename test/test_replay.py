@@ -146,6 +146,9 @@ def test_a_diagnostics_text_compares_its_numbers_to_its_digits():
         ('stamp 1750000000.700000166 s', 'stamp 1750000000.700000167 s', same),  # (floats:
         ('stamp 1750000000.700000000 s', 'stamp 1750000000.700000110 s', differs),  # 2e-7)
         ('x 0e+400', 'x 0e+401', same),
+        ('diagonal 0 0 250', 'diagonal 1.4 0 250', differs),  # a zero holds no digit
+        ('0.0 N/m', '0.14 N/m', differs),
+        ('0 N/m', '-5e-34 N/m', same),
         ('x 1e+999999999', 'x 2e+999999999', differs),  # (beyond decimal's range: no crash)
         ('t 1750000000700000000 ns', 't 1750000000800000000 ns', differs),
         ('1234567 messages', '1234570 messages', differs),
@@ -686,6 +689,23 @@ def test_a_nodes_own_recording_cut_short_compares_plan_by_plan_without_what_the_
     summary = replay.replay_offline(cut, None, params_file=PARAMS)
     assert summary.notes == [replay.CUT_SHORT]
     assert len(summary.mismatches) > 10, summary.mismatches
+    # ... and one that never answered a plan, its diagnostics recorded: still mismatches
+    plan_topics = set(whole.deviation_by_topic)
+    record(stopped, [m for m in msgs if m.topic not in plan_topics])
+    stopped_data = stopped.read_bytes()
+    cut.write_bytes(stopped_data[:9 * len(stopped_data) // 10])
+    summary = replay.replay_offline(cut, None, params_file=PARAMS)
+    assert summary.notes == [replay.CUT_SHORT] and summary.compared == 0
+    assert len(summary.mismatches) > 10, summary.mismatches
+    # a topic that skipped a step (one message fewer) is not compared shifted by a step
+    gap = '/fingers/index/damping'
+    first = next(i for i, m in enumerate(msgs) if m.topic == gap)
+    record(stopped, msgs[:first] + msgs[first + 1:])
+    stopped_data = stopped.read_bytes()
+    cut.write_bytes(stopped_data[:len(stopped_data) // 2])
+    summary = replay.replay_offline(cut, None, params_file=PARAMS)
+    assert gap not in summary.deviation_by_topic
+    assert summary.max_deviation <= whole.max_deviation
 
 
 def test_a_hand_stacks_topic_names_are_remapped_onto_the_nodes(tmp_path, capsys):
