@@ -902,15 +902,15 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
     stream.seek(0)
     if _summary_or_none(stream) is not None:
         stream.seek(0)
-        for schema, channel, m in make_reader(stream).iter_messages(topics=topics,
-                                                                    log_time_order=True):
+        for schema, channel, m in make_reader(stream, validate_crcs=True).iter_messages(
+                topics=topics, log_time_order=True):
             yield schema, channel, m.log_time, m.publish_time, m.data
         return
     size = stream.seek(0, 2)
     stream.seek(0)
     n = 0
     try:
-        for schema, channel, m in NonSeekingReader(stream).iter_messages(
+        for schema, channel, m in NonSeekingReader(stream, validate_crcs=True).iter_messages(
                 topics=topics, log_time_order=False):
             n += 1
             yield schema, channel, m.log_time, m.publish_time, m.data
@@ -959,7 +959,7 @@ def _chunk_records(stream: BinaryIO, index: ChunkIndex) -> bytes:
     head = stream.read(_CHUNK_HEAD.size)
     if len(head) != _CHUNK_HEAD.size:
         raise _NotPlain
-    _, _, uncompressed_size, _, name_length = _CHUNK_HEAD.unpack(head)
+    _, _, uncompressed_size, crc, name_length = _CHUNK_HEAD.unpack(head)
     name = stream.read(name_length)
     size = stream.read(8)
     if len(name) != name_length or len(size) != 8:
@@ -971,11 +971,20 @@ def _chunk_records(stream: BinaryIO, index: ChunkIndex) -> bytes:
     if len(data) != data_length:
         raise _NotPlain
     try:
-        return _decompress(name.decode('utf-8'), data, uncompressed_size)
+        records = _decompress(name.decode('utf-8'), data, uncompressed_size)
     except _NotPlain:
         raise
     except Exception as exc:  # a damaged chunk: mcap's reader raises its own error
         raise _NotPlain from exc
+    if crc and zlib.crc32(records) != crc:  # (0: the writer computed none)
+        raise chunk_crc_error(index.chunk_start_offset)
+    return records
+
+
+def chunk_crc_error(offset: int) -> BagError:
+    """Return the error of a chunk whose records do not match its CRC."""
+    return BagError(f'damaged MCAP data: the chunk at byte {offset} does not match its CRC '
+                    '(its bytes changed after it was written)')
 
 
 def _check_record(records: bytes, start: int, end: int, kind: type) -> None:

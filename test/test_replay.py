@@ -595,6 +595,26 @@ def test_damaged_bags_give_a_bag_error_not_a_traceback():
             assert isinstance(exc, bag_io.BagError), exc
 
 
+def test_bytes_changed_inside_a_chunk_fail_its_crc_and_are_not_replayed():
+    """
+    A chunk whose bytes changed (a bad disk, a broken copy) is damage, exit 2, not data.
+
+    Eight bytes overwritten inside the zstd chunk of a golden still decompressed, and the
+    replay planned from the garbage (max deviation 5e+274, or 0.58: a plausible-looking
+    error); a bag without recorded outputs would have exited 0. The chunk's CRC says so.
+    """
+    whole = (DATA / 'sphere_grasp.mcap').read_bytes()
+    plain = _inputs_rewritten(DATA / 'sphere_grasp.mcap', lambda i, t, d: d)  # uncompressed
+    crc = r'does not match its CRC|crc validation failed in Chunk'
+    for data in (whole, plain, whole[:3 * len(whole) // 4]):  # the last: no summary
+        for at in (300, len(data) // 3):
+            damaged = bytearray(data)
+            damaged[at:at + 8] = bytes(b ^ 0xFF for b in damaged[at:at + 8])
+            with pytest.raises(bag_io.BagError, match=crc):
+                replay.replay_bytes(bytes(damaged), params_file=PARAMS)
+    assert replay.replay_bytes(plain, params_file=PARAMS)[0].messages_in > 0
+
+
 @pytest.mark.parametrize('name', ['sphere_grasp', 'contact_loss'])
 def test_a_bag_cut_short_is_said_and_its_missing_end_is_not_a_deviation(name, tmp_path):
     """
