@@ -375,6 +375,14 @@ class _Driver:
             self._rclpy.try_shutdown(context=self.ctx)
 
 
+def _tail(log, lines: int = 12) -> str:
+    """Return the last lines a node we started wrote (its log file), indented."""
+    log.flush()
+    log.seek(0)
+    text = log.read().decode('utf-8', 'replace').rstrip().splitlines()[-lines:]
+    return '\n'.join('  ' + line for line in text) if text else '  (nothing)'
+
+
 def _start_node(params_file, node_args, log) -> subprocess.Popen:
     # loopback-only DDS unless the user's environment says otherwise (they may run the node)
     env = loopback_env(keep_existing=True)
@@ -631,6 +639,10 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             summary.responses = recorded_rate_responses(
                 inputs, _step_sets(received, driver.steps, driver.plan_topics),
                 [m.log_time for m in recorded.get(driver.achieved_topic, ())])
+    except LiveReplayError as exc:
+        if proc is not None and proc.poll() is not None:  # the node we started: say why
+            raise LiveReplayError(f'{exc}; its output ended with:\n{_tail(log)}') from exc
+        raise
     finally:
         if driver is not None:
             driver.close()

@@ -44,6 +44,7 @@ Compared, for a committed bag's inputs replayed in lockstep (``rate='fast'``):
 import math
 import os
 from pathlib import Path
+import re
 import subprocess
 
 from conftest import ros_env
@@ -220,6 +221,20 @@ def test_contacts_from_the_fingertips_replay_live_without_the_bags_contacts(
     assert (live.plans, live.rejected, live.infeasible) == (
         offline.plans, offline.rejected, offline.infeasible)
     assert live.plans > 0
+
+
+def test_a_started_node_that_exits_is_a_clear_error_with_its_reason(ros_domain_id, tmp_path):
+    """--start-node with a parameter the node refuses: its own reason, not only its code."""
+    from compliance_planner.replay_live import LiveReplayError, replay_live
+    text = PARAMS.read_text()
+    params = tmp_path / 'bad.yaml'
+    params.write_text(re.sub(r'max_deflection: [^\n#]*', 'max_deflection: -5.0', text, count=1))
+    assert params.read_text() != text
+    with pytest.raises(LiveReplayError) as info:
+        replay_live(DATA / 'box_grasp.mcap', None, params_file=params, start_node=True,
+                    timeout=20.0)
+    assert 'the node exited with code 1; its output ended with:' in str(info.value)
+    assert "parameter 'limits.max_deflection': must be > 0; got -5" in str(info.value)
 
 
 def test_clock_mode_needs_a_node_on_simulated_time(node_process, tmp_path):
