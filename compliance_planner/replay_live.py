@@ -252,9 +252,14 @@ class _Driver:
             return self.client.service_is_ready() and all(
                 p.get_subscription_count() > 0 for p in self.publishers.values())
         if not self.spin_until(ready, self.timeout):
+            missing = [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
+            hint = ('the node started here did not subscribe to them: a remap or namespace '
+                    'in --node-arg, or a slow start (--timeout)' if proc is not None
+                    else 'start one, or use --start-node')
             raise LiveReplayError(
                 f'no node answered on {self.client.srv_name} with subscriptions to every '
-                f'input within {self.timeout:g} s (start one, or use --start-node)')
+                f'input within {self.timeout:g} s (without a subscriber: '
+                f'{", ".join(missing) or "none"}; {hint})')
         # ~/sync (this version of the node): a lockstep that does not rely on DDS ordering
         # across topics; without it (an older node) the parameter service round trip is used
         self.use_sync = self.spin_until(self._sync.service_is_ready, 1.0)

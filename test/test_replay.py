@@ -380,7 +380,9 @@ def test_live_without_node_is_a_clear_error(capsys, ros_domain_id):
     rc = main(['replay', str(DATA / 'nan_message.mcap'), '--live', '--timeout', '1',
                '--params', str(PARAMS)])
     assert rc == EXIT_BAD_INPUT
-    assert 'no node answered' in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert 'no node answered' in err and 'start one, or use --start-node' in err
+    assert 'without a subscriber: ' in err and '/joint_states' in err
 
 
 def test_outputs_module_builds_the_node_layouts():
