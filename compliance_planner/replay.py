@@ -267,9 +267,14 @@ class ReplaySummary:
                 lines.append(f'  {topic}: {dev:.3g}')
         for m in self.mismatches[:10]:
             lines.append(f'mismatch: {m}')
+        if len(self.mismatches) > 10:
+            lines.append(f'(and {len(self.mismatches) - 10} more mismatches: --json lists all)')
         for a, b in self.clock_jumps[:10]:
             lines.append(f'clock jump: {(b - a) / 1e9:.9g} s without input, from log time {a} '
                          f'to {b} ns: the timers fired once after it, not for every period')
+        if len(self.clock_jumps) > 10:
+            lines.append(f'(and {len(self.clock_jumps) - 10} more clock jumps: --json lists '
+                         'all)')
         if self.wall_time_s > 0:
             lines.append(f'{self.bag_duration_s:.3f} s of recording in {self.wall_time_s:.3f} s '
                          f'({self.speed:.1f}x real time)')
@@ -1267,17 +1272,24 @@ def _cmd_replay(args) -> int:
         print_json(summary.to_dict())
     else:
         print(summary.report())
+    remaps = remap_hint(summary)
     if not summary.messages_in:
         print(f'compliance-planner: warning: {args.bag}: no planner input (' + ', '.join(
-            bag_io.INPUT_TOPICS) + ' under these names and types): nothing was replayed',
-            file=sys.stderr)
-    # (a topic recorded and never produced is a mismatch with nothing compared: exit 1 too;
-    # a bag with no planner input replayed nothing, which the warning above says)
-    if summary.messages_in and (summary.mismatches or (
-            summary.compared and not summary.max_deviation <= args.tolerance)):
+            bag_io.INPUT_TOPICS) + ' under these names and types): nothing was replayed'
+            + (f'; the bag has them under other names: replay with {remaps}' if remaps
+               else ''), file=sys.stderr)
+    # (a topic recorded and never produced is a mismatch with nothing compared: exit 1 too,
+    # also when nothing was replayed: a bag of outputs whose inputs it did not find)
+    if summary.mismatches or (
+            summary.compared and not summary.max_deviation <= args.tolerance):
         print(f'compliance-planner: outputs deviate from the recorded ones by more than '
               f'{args.tolerance:g}', file=sys.stderr)
-        if CUT_SHORT in summary.notes:
+        if remaps and summary.messages_in:
+            print(f'compliance-planner: inputs of the planner were skipped under other names: '
+                  f'replay with {remaps}', file=sys.stderr)
+        elif not summary.messages_in:
+            pass  # the warning above says why
+        elif CUT_SHORT in summary.notes:
             print('compliance-planner: the bag was cut short (see the note above): the outputs '
                   'of its last inputs may not have been recorded', file=sys.stderr)
         elif any(m.endswith(' produced') for m in summary.mismatches):
@@ -1295,6 +1307,28 @@ def _cmd_replay(args) -> int:
                   'recorded ones message by message', file=sys.stderr)
         return EXIT_INFEASIBLE
     return EXIT_OK
+
+
+def remap_hint(summary: ReplaySummary) -> str:
+    """
+    Return the ``--remap`` options for skipped topics that look like the node's inputs, or ''.
+
+    A skipped topic is taken for an input under another name when it ends with the input's
+    own name (``/right_hand/joint_states`` for ``/joint_states``), has its type and the input
+    itself is not in the bag.
+    """
+    hints = []
+    for topic, (schema_name, _) in summary.skipped.items():
+        try:
+            type_name = bag_io.normalize_type_name(schema_name or '')
+        except CompliancePlannerError:
+            continue
+        for name, input_type in bag_io.INPUT_TOPICS.items():
+            if (topic.endswith(name) and topic != name and name not in summary.skipped
+                    and input_type == type_name
+                    and summary.skip_reasons.get(topic) == NOT_AN_INPUT):
+                hints.append(f'--remap {topic}:={name}')
+    return ' '.join(hints)
 
 
 def parse_remaps(rules: Sequence[str], *, node_name: str = bag_io.NODE_NAME

@@ -1026,6 +1026,43 @@ def test_a_bag_without_planner_inputs_says_that_nothing_was_replayed(tmp_path, c
     assert 'nothing was replayed' not in capsys.readouterr().err
 
 
+def test_inputs_under_other_names_are_a_mismatch_with_the_remap_to_give(tmp_path, capsys):
+    """
+    A golden with its inputs under /right_hand: exit 1 and the --remap options that replay it.
+
+    Before: every output a mismatch, yet exit 0 (nothing was replayed), and no word of the
+    inputs that were there under other names; with only some of them renamed, the hint
+    blamed the parameters or the wall clock.
+    """
+    from compliance_planner.cli import EXIT_INFEASIBLE, EXIT_OK, main
+    msgs = list(bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False))
+
+    def renamed(path, topics):
+        def name(t):
+            return '/right_hand' + t if t in topics else t
+        with bag_io.BagRecorder(path, topic_types={name(m.topic): m.type_name
+                                                   for m in msgs}) as rec:
+            for m in msgs:
+                rec.write(name(m.topic), m.data, m.log_time)
+        return path
+    every = renamed(tmp_path / 'all.mcap', set(bag_io.INPUT_TOPICS))
+    assert main(['replay', str(every), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    captured = capsys.readouterr()
+    assert 'nothing was replayed; the bag has them under other names: replay with' in captured.err
+    remaps = re.findall(r'--remap (\S+)', captured.err)
+    assert sorted(remaps) == sorted(f'/right_hand{t}:={t}' for t in (
+        '/joint_states', '/contacts', '/compliance_frame', '/desired_stiffness'))
+    assert '(and ' in captured.out and 'more mismatches: --json lists all)' in captured.out
+    args = [a for r in remaps for a in ('--remap', r)]
+    assert main(['replay', str(every), '--params', str(PARAMS)] + args) == EXIT_OK
+    one = renamed(tmp_path / 'one.mcap', {'/joint_states'})
+    assert main(['replay', str(one), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    err = capsys.readouterr().err
+    assert ('inputs of the planner were skipped under other names: replay with --remap '
+            '/right_hand/joint_states:=/joint_states') in err
+    assert 'other parameters than --params' not in err
+
+
 def test_bag_info_piped_into_a_reader_that_stops_is_not_an_error():
     """`python -m compliance_planner.bag_io info BAG | head -1`: no BrokenPipeError."""
     import subprocess
