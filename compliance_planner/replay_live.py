@@ -575,6 +575,17 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             if driver.node_parameter('use_sim_time') is not True:
                 raise LiveReplayError('--clock needs the node started with use_sim_time:=true '
                                       '(--start-node does that)')
+            executor = driver.node_parameter('publish.executor')
+            if executor not in (None, 'single_threaded'):
+                raise LiveReplayError(
+                    f'--clock needs the node started with publish.executor:=single_threaded '
+                    f'(it has {executor!r}: with it, timers on the bag clock do not fire in '
+                    'lockstep with the ticks; --start-node does that)')
+            if any(driver.sent0.values()):
+                summary.notes.append(
+                    f'the node had handled {sum(driver.sent0.values())} inputs before this '
+                    'replay: its counts and timers include them (on the bag clock, start it '
+                    'fresh: --start-node)')
             driver.use_clock()
         handled0 = driver._node_state()[1] if driver.use_sync else {}
         baseline = {'plans': 0, 'infeasible_plans': 0, 'rejected_messages': 0}

@@ -249,6 +249,35 @@ def test_a_started_node_that_exits_is_a_clear_error_with_its_reason(ros_domain_i
     assert "parameter 'limits.max_deflection': must be > 0; got -5" in str(info.value)
 
 
+def test_clock_mode_needs_the_single_threaded_executor_and_says_a_node_was_not_fresh(
+        ros_domain_id):
+    """
+    --clock against a running node: its executor is checked, and a node that ran is noted.
+
+    With the default executor the first diagnostics went out before the driver's first tick
+    ("6 recorded, 5 produced"); a second replay on the same node counted both replays' plans.
+    """
+    from compliance_planner.replay_live import CLOCK_NODE_ARGS, LiveReplayError, replay_live
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    bag = DATA / 'nan_message.mcap'
+    for args, fresh in ((['-p', 'use_sim_time:=true'], None), (list(CLOCK_NODE_ARGS), True)):
+        proc = subprocess.Popen(node_command(PARAMS, args), env=env, cwd=str(ROOT),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            if fresh is None:
+                with pytest.raises(LiveReplayError, match='publish.executor:=single_threaded'):
+                    replay_live(bag, None, params_file=PARAMS, clock=True, timeout=20.0)
+                continue
+            first = replay_live(bag, None, params_file=PARAMS, clock=True, timeout=20.0)
+            assert not any('had handled' in n for n in first.notes), first.notes
+            second = replay_live(bag, None, params_file=PARAMS, clock=True, timeout=20.0)
+            assert any('the node had handled' in n and 'start it fresh' in n
+                       for n in second.notes), second.notes
+        finally:
+            stop_process(proc)
+
+
 def test_clock_mode_needs_a_node_on_simulated_time(node_process, tmp_path):
     from compliance_planner.replay_live import LiveReplayError, replay_live
     bag = DATA / 'nan_message.mcap'
