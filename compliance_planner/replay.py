@@ -198,6 +198,7 @@ class ReplaySummary:
     :ivar write_time_s: time writing OUT took, s (offline replay; not in :meth:`to_dict`).
     :ivar notes: what the reader of the summary must know to judge it (a bag cut short, inputs
         a live node did not take), one sentence each.
+    :ivar input_topics: the node's input topics that were replayed (not in :meth:`to_dict`).
     """
 
     messages_in: int = 0
@@ -219,6 +220,7 @@ class ReplaySummary:
     read_time_s: float = 0.0
     write_time_s: float = 0.0
     notes: list[str] = field(default_factory=list)
+    input_topics: frozenset[str] = frozenset()
 
     @property
     def speed(self) -> float:
@@ -1143,6 +1145,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
         produced = node.run(inputs, release=True)
     summary.wall_time_s = time.perf_counter() - start
     summary.messages_in = len(records)
+    summary.input_topics = frozenset(r[0] for r in records)
     summary.messages_out = len(produced)
     summary.plans = node.core.plan_count
     summary.rejected = node.core.rejected_count
@@ -1280,15 +1283,17 @@ def _cmd_replay(args) -> int:
                else ''), file=sys.stderr)
     # (a topic recorded and never produced is a mismatch with nothing compared: exit 1 too,
     # also when nothing was replayed: a bag of outputs whose inputs it did not find)
+    if not summary.messages_in and summary.mismatches:
+        print('compliance-planner: the bag holds outputs of the planner but none of its '
+              'inputs: nothing reproduced them', file=sys.stderr)
+        return EXIT_INFEASIBLE
     if summary.mismatches or (
             summary.compared and not summary.max_deviation <= args.tolerance):
         print(f'compliance-planner: outputs deviate from the recorded ones by more than '
               f'{args.tolerance:g}', file=sys.stderr)
-        if remaps and summary.messages_in:
+        if remaps:
             print(f'compliance-planner: inputs of the planner were skipped under other names: '
                   f'replay with {remaps}', file=sys.stderr)
-        elif not summary.messages_in:
-            pass  # the warning above says why
         elif CUT_SHORT in summary.notes:
             print('compliance-planner: the bag was cut short (see the note above): the outputs '
                   'of its last inputs may not have been recorded', file=sys.stderr)
@@ -1315,19 +1320,26 @@ def remap_hint(summary: ReplaySummary) -> str:
 
     A skipped topic is taken for an input under another name when it ends with the input's
     own name (``/right_hand/joint_states`` for ``/joint_states``), has its type and the input
-    itself is not in the bag.
+    itself was not replayed. An input that several skipped topics could be (two hands) gets
+    its candidates named, for the user to choose one.
     """
-    hints = []
+    candidates: dict[str, list[str]] = {}
     for topic, (schema_name, _) in summary.skipped.items():
         try:
             type_name = bag_io.normalize_type_name(schema_name or '')
         except CompliancePlannerError:
             continue
         for name, input_type in bag_io.INPUT_TOPICS.items():
-            if (topic.endswith(name) and topic != name and name not in summary.skipped
-                    and input_type == type_name
+            if (topic.endswith(name) and topic != name and name not in summary.input_topics
+                    and name not in summary.skipped and input_type == type_name
                     and summary.skip_reasons.get(topic) == NOT_AN_INPUT):
-                hints.append(f'--remap {topic}:={name}')
+                candidates.setdefault(name, []).append(topic)
+    hints = []
+    for name, topics in candidates.items():
+        if len(topics) == 1:
+            hints.append(f'--remap {topics[0]}:={name}')
+        else:
+            hints.append('one of ' + ', '.join(f'--remap {t}:={name}' for t in sorted(topics)))
     return ' '.join(hints)
 
 
@@ -1348,6 +1360,9 @@ def parse_remaps(rules: Sequence[str], *, node_name: str = bag_io.NODE_NAME
                         + ', '.join(bag_io.INPUT_TOPICS))
         if a in out:
             return {}, f'--remap names {a} twice'
+        if b in out.values():  # two streams into one input: two hands interleaved
+            return {}, (f'--remap maps two topics onto {b}: '
+                        + ', '.join(k for k, v in out.items() if v == b) + f' and {a}')
         out[a] = b
     return out, None
 

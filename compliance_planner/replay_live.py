@@ -253,13 +253,18 @@ class _Driver:
                 p.get_subscription_count() > 0 for p in self.publishers.values())
         if not self.spin_until(ready, self.timeout):
             missing = [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
-            hint = ('the node started here did not subscribe to them: a remap or namespace '
-                    'in --node-arg, or a slow start (--timeout)' if proc is not None
-                    else 'start one, or use --start-node')
+            started = 'the node started here' if proc is not None else 'a running node'
+            if not self.client.service_is_ready():
+                hint = (f'{started} is not there under that name: --node-name, or a remap or '
+                        'namespace in --node-arg' if proc is not None
+                        else 'start one, or use --start-node; or give its --node-name')
+                raise LiveReplayError(f'no node answered on {self.client.srv_name} within '
+                                      f'{self.timeout:g} s ({hint})')
             raise LiveReplayError(
-                f'no node answered on {self.client.srv_name} with subscriptions to every '
-                f'input within {self.timeout:g} s (without a subscriber: '
-                f'{", ".join(missing) or "none"}; {hint})')
+                f'{started} answers on {self.client.srv_name} but does not subscribe to '
+                f'{", ".join(missing)} within {self.timeout:g} s (other remaps or '
+                'parameters than --params and --node-arg give, e.g. contacts.source, or a '
+                'slow start: --timeout)')
         # ~/sync (this version of the node): a lockstep that does not rely on DDS ordering
         # across topics; without it (an older node) the parameter service round trip is used
         self.use_sync = self.spin_until(self._sync.service_is_ready, 1.0)
@@ -666,6 +671,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             stop_process(proc)
             log.close()
     summary.messages_in = len(inputs)
+    summary.input_topics = frozenset(m.topic for m in inputs)
     summary.messages_out = len(received)
     summary.clock_jumps = clock_jumps(m.log_time for m in inputs)
     if inputs:

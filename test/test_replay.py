@@ -381,8 +381,8 @@ def test_live_without_node_is_a_clear_error(capsys, ros_domain_id):
                '--params', str(PARAMS)])
     assert rc == EXIT_BAD_INPUT
     err = capsys.readouterr().err
-    assert 'no node answered' in err and 'start one, or use --start-node' in err
-    assert 'without a subscriber: ' in err and '/joint_states' in err
+    assert 'no node answered on /compliance_planner/get_parameters' in err
+    assert 'start one, or use --start-node; or give its --node-name' in err
 
 
 def test_outputs_module_builds_the_node_layouts():
@@ -1061,6 +1061,32 @@ def test_inputs_under_other_names_are_a_mismatch_with_the_remap_to_give(tmp_path
     assert ('inputs of the planner were skipped under other names: replay with --remap '
             '/right_hand/joint_states:=/joint_states') in err
     assert 'other parameters than --params' not in err
+    # a copy of an input that was replayed is no input under another name
+    summary = replay.ReplaySummary(skipped={'/left_hand/joint_states': (
+        'sensor_msgs/msg/JointState', 5)}, skip_reasons={
+        '/left_hand/joint_states': replay.NOT_AN_INPUT}, input_topics=frozenset(
+        {'/joint_states'}))
+    assert replay.remap_hint(summary) == ''
+    # two hands: both candidates named, for one to be chosen; both given: refused
+    summary = replay.ReplaySummary(
+        skipped={f'/{h}/joint_states': ('sensor_msgs/JointState', 5) for h in ('l', 'r')},
+        skip_reasons={f'/{h}/joint_states': replay.NOT_AN_INPUT for h in ('l', 'r')})
+    assert replay.remap_hint(summary) == ('one of --remap /l/joint_states:=/joint_states, '
+                                          '--remap /r/joint_states:=/joint_states')
+    remaps, problem = replay.parse_remaps(['/l/joint_states:=/joint_states',
+                                           '/r/joint_states:=/joint_states'])
+    assert problem == ('--remap maps two topics onto /joint_states: /l/joint_states and '
+                       '/r/joint_states')
+    # outputs alone: said as such, exit 1 (not "deviate by more than 1e-09" with none compared)
+    outputs_only = tmp_path / 'outputs.mcap'
+    with bag_io.BagRecorder(outputs_only, topic_types={m.topic: m.type_name for m in msgs}) as rec:
+        for m in msgs:
+            if m.topic not in bag_io.INPUT_TOPICS:
+                rec.write(m.topic, m.data, m.log_time)
+    assert main(['replay', str(outputs_only), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    err = capsys.readouterr().err
+    assert 'holds outputs of the planner but none of its inputs' in err
+    assert 'deviate' not in err
 
 
 def test_bag_info_piped_into_a_reader_that_stops_is_not_an_error():

@@ -224,14 +224,14 @@ def test_contacts_from_the_fingertips_replay_live_without_the_bags_contacts(
 
 
 def test_a_started_node_that_does_not_subscribe_is_named_with_the_topics(ros_domain_id):
-    """--start-node with a remap: the inputs without a subscriber, and not 'use --start-node'."""
+    """--start-node with a remap: the inputs it does not take, and not 'use --start-node'."""
     from compliance_planner.replay_live import LiveReplayError, replay_live
     with pytest.raises(LiveReplayError) as info:
         replay_live(DATA / 'box_grasp.mcap', None, params_file=PARAMS, start_node=True,
                     timeout=5.0, node_args=['-r', 'joint_states:=/hand/joint_states'])
     text = str(info.value)
-    assert 'without a subscriber: /joint_states;' in text, text
-    assert 'the node started here did not subscribe to them' in text
+    assert ('the node started here answers on /compliance_planner/get_parameters but does '
+            'not subscribe to /joint_states within 5 s') in text, text
     assert 'use --start-node' not in text
 
 
