@@ -673,6 +673,11 @@ def compare_recorded(recorded: dict[str, list], produced: list[tuple[str, int, A
                     produced_times=log_times(produced))
 
 
+def last_recorded_ns(recorded: dict[str, list]) -> int | None:
+    """Return the log time of the last recorded output, ns (where a bag cut short ends)."""
+    return max((ms[-1].log_time for ms in recorded.values() if ms), default=None)
+
+
 def within_cut(recorded: dict[str, list], produced: list[tuple[str, int, Any]]
                ) -> list[tuple[str, int, Any]]:
     """
@@ -685,7 +690,7 @@ def within_cut(recorded: dict[str, list], produced: list[tuple[str, int, Any]]
     :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
     :param produced: what the replay published, as (topic, log time, message), in order.
     """
-    t_cut = max((ms[-1].log_time for ms in recorded.values() if ms), default=None)
+    t_cut = last_recorded_ns(recorded)
     if t_cut is None:
         return produced
     room = Counter(t for t, ms in recorded.items() for m in ms if m.log_time == t_cut)
@@ -780,8 +785,8 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
         # node published was recorded after the first: the cut came before its answer), and
         # of the first plan left when its answer is there in part (a plan topic with a
         # message more than the steps)
-        t_end = max([ms[-1].log_time for ms in recorded.values() if ms]
-                    + list(input_times[-1:]))
+        t_end = max(x for x in (last_recorded_ns(recorded), *input_times[-1:])
+                    if x is not None)
         after_first = any(ms and ms[-1].log_time > unpaired[0].t_ns
                           for t, ms in recorded.items() if t not in topics)
         late = max((node_steps[k] - plans[j].t_ns for k, j in pairs),

@@ -75,7 +75,7 @@ from compliance_planner.errors import CompliancePlannerError
 from compliance_planner.node_process import loopback_env, node_command, stop_process
 import compliance_planner.outputs as outputs
 from compliance_planner.replay import (
-    answers_in_order, CLOCK_JUMP_NS, CUT_SHORT, read_inputs, ReplaySummary,
+    answers_in_order, CLOCK_JUMP_NS, CUT_SHORT, last_recorded_ns, read_inputs, ReplaySummary,
     skip_unsubscribed, unsubscribed_topics, write_out,
 )
 import numpy as np
@@ -701,8 +701,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         if any(t != '/joint_states' for t in summary.dropped):
             return summary  # which input each plan answers is not known: not compared
     if plan_recorded:
-        cut_ns = (max((ms[-1].log_time for ms in recorded.values() if ms), default=None)
-                  if CUT_SHORT in summary.notes else None)
+        cut_ns = last_recorded_ns(recorded) if CUT_SHORT in summary.notes else None
         compare_responses(plan_recorded, summary.responses, summary, cut_ns=cut_ns)
     return summary
 
