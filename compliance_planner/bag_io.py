@@ -977,14 +977,9 @@ def _chunk_records(stream: BinaryIO, index: ChunkIndex) -> bytes:
     except Exception as exc:  # a damaged chunk: mcap's reader raises its own error
         raise _NotPlain from exc
     if crc and zlib.crc32(records) != crc:  # (0: the writer computed none)
-        raise chunk_crc_error(index.chunk_start_offset)
+        raise BagError(f'damaged MCAP data: the chunk at byte {index.chunk_start_offset} does '
+                       'not match its CRC (its bytes changed after it was written)')
     return records
-
-
-def chunk_crc_error(offset: int) -> BagError:
-    """Return the error of a chunk whose records do not match its CRC."""
-    return BagError(f'damaged MCAP data: the chunk at byte {offset} does not match its CRC '
-                    '(its bytes changed after it was written)')
 
 
 def _check_record(records: bytes, start: int, end: int, kind: type) -> None:
