@@ -177,10 +177,10 @@ class _Driver:
                          reliability=ReliabilityPolicy.RELIABLE)
         types = {bag_io.JOINT_STATE: JointState, bag_io.POSE_ARRAY: PoseArray,
                  bag_io.POSE_STAMPED: PoseStamped, bag_io.FLOAT64_MULTI_ARRAY: Float64MultiArray}
-        # (not those the node does not subscribe to: it would never match them)
-        unsubscribed = unsubscribed_topics(str(values.get('contacts.source')))
         self.publishers = {t: self.node.create_publisher(types[k], t, qos)
-                           for t, k in bag_io.INPUT_TOPICS.items() if t not in unsubscribed}
+                           for t, k in bag_io.INPUT_TOPICS.items()}
+        #: the node's contacts.source (from the node once connected; the file's before)
+        self.contact_source = str(values.get('contacts.source'))
         self.clock_ns = 0  # the last clock tick (clock mode)
         self.recording = True
         self._clock_pub = None
@@ -246,13 +246,33 @@ class _Driver:
                 return False
 
     def connect(self, proc: subprocess.Popen | None) -> None:
-        def ready():
+        """
+        Wait for the node's parameter service and its subscriptions to the inputs.
+
+        The topics that a node may not subscribe to (:func:`unsubscribed_topics`: contacts
+        with ``contacts.source`` ``fingertips``) are waited for once the node's own
+        ``contacts.source`` is known (a ``-p`` in ``--node-arg`` or a running node's can
+        differ from the parameter file's); those it does not take are not published.
+        """
+        deadline = time.monotonic() + self.timeout
+        optional = set(unsubscribed_topics('fingertips'))
+
+        def ready(topics):
             if proc is not None and proc.poll() is not None:
                 raise LiveReplayError(f'the node exited with code {proc.returncode}')
             return self.client.service_is_ready() and all(
-                p.get_subscription_count() > 0 for p in self.publishers.values())
-        if not self.spin_until(ready, self.timeout):
-            missing = [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
+                self.publishers[t].get_subscription_count() > 0 for t in topics)
+        required = [t for t in self.publishers if t not in optional]
+        if self.spin_until(lambda: ready(required), self.timeout):
+            source = self.node_parameter('contacts.source')  # None: an older node
+            if source is not None:
+                self.contact_source = str(source)
+            for topic in unsubscribed_topics(self.contact_source):
+                self.node.destroy_publisher(self.publishers.pop(topic))
+            required = list(self.publishers)
+        if not self.spin_until(lambda: ready(required),
+                               max(0.0, deadline - time.monotonic())):
+            missing = [t for t in required if self.publishers[t].get_subscription_count() == 0]
             started = 'the node started here' if proc is not None else 'a running node'
             if not self.client.service_is_ready():
                 hint = (f'{started} is not there under that name: --node-name, or a remap or '
@@ -262,9 +282,8 @@ class _Driver:
                                       f'{self.timeout:g} s ({hint})')
             raise LiveReplayError(
                 f'{started} answers on {self.client.srv_name} but does not subscribe to '
-                f'{", ".join(missing)} within {self.timeout:g} s (other remaps or '
-                'parameters than --params and --node-arg give, e.g. contacts.source, or a '
-                'slow start: --timeout)')
+                f'{", ".join(missing)} within {self.timeout:g} s (a remap or '
+                'namespace on its inputs, or a slow start: --timeout)')
         # ~/sync (this version of the node): a lockstep that does not rely on DDS ordering
         # across topics; without it (an older node) the parameter service round trip is used
         self.use_sync = self.spin_until(self._sync.service_is_ready, 1.0)
@@ -563,7 +582,6 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                           rate=rate, clock=bool(clock), notes=list(base.notes))
     values = prm.read_parameter_file(params_file, node_name=node_name)
     values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
-    inputs = skip_unsubscribed(inputs, str(values.get('contacts.source')), summary)
     # the wait for a diagnostics array: one period of it, but no longer than the timeout
     diag_period = min(prm.timer_period_s(values['publish.diagnostics_rate']), timeout)
     log = tempfile.TemporaryFile() if start_node else None
@@ -571,11 +589,13 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         node_args = list(node_args) + list(CLOCK_NODE_ARGS)
     proc = _start_node(params_file, node_args, log) if start_node else None
     driver = None
-    t_first = inputs[0].log_time if inputs else 0
-    due = timer_due_times(values, [m.log_time for m in inputs]) if clock else {}
     try:
         driver = _Driver(node_name, values, timeout)
         driver.connect(proc)
+        # the inputs the node takes, by its own contacts.source
+        inputs = skip_unsubscribed(inputs, driver.contact_source, summary)
+        t_first = inputs[0].log_time if inputs else 0
+        due = timer_due_times(values, [m.log_time for m in inputs]) if clock else {}
         if clock:
             if driver.node_parameter('use_sim_time') is not True:
                 raise LiveReplayError('--clock needs the node started with use_sim_time:=true '

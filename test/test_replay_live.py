@@ -223,6 +223,30 @@ def test_contacts_from_the_fingertips_replay_live_without_the_bags_contacts(
     assert live.plans > 0
 
 
+def test_the_started_nodes_own_contacts_source_decides_what_is_published(
+        ros_domain_id, tmp_path):
+    """
+    ``-p contacts.source:=fingertips`` in --node-arg: the node's value, not the file's, counts.
+
+    Before, the driver took contacts.source from the parameter file alone and waited for a
+    contacts subscription that the node started so never makes.
+    """
+    from compliance_planner.replay_live import replay_live
+    text = PARAMS.read_text()
+    params = tmp_path / 'fingertips.yaml'
+    params.write_text(text.replace('source: "topic"', 'source: "fingertips"'))
+    offline = replay.replay_offline(DATA / 'sphere_grasp.mcap', None, params_file=params)
+    live = replay_live(DATA / 'sphere_grasp.mcap', None, params_file=PARAMS, clock=True,
+                       start_node=True, timeout=20.0,
+                       node_args=['-p', 'contacts.source:=fingertips'])
+    assert live.skipped['/contacts'] == offline.skipped['/contacts']
+    assert offline.skipped['/contacts'][1] > 0
+    assert 'contacts.source is fingertips' in live.skip_reasons['/contacts']
+    assert (live.plans, live.rejected, live.infeasible) == (
+        offline.plans, offline.rejected, offline.infeasible)
+    assert live.plans > 0
+
+
 def test_a_started_node_that_does_not_subscribe_is_named_with_the_topics(ros_domain_id):
     """--start-node with a remap: the inputs it does not take, and not 'use --start-node'."""
     from compliance_planner.replay_live import LiveReplayError, replay_live
