@@ -199,6 +199,8 @@ class ReplaySummary:
     :ivar notes: what the reader of the summary must know to judge it (a bag cut short, inputs
         a live node did not take), one sentence each.
     :ivar input_topics: the node's input topics that were replayed (not in :meth:`to_dict`).
+    :ivar not_compared: why the outputs IN holds were not compared ('' when they were, or
+        when it holds none): a live node at the recorded rate that did not take every input.
     """
 
     messages_in: int = 0
@@ -221,6 +223,7 @@ class ReplaySummary:
     write_time_s: float = 0.0
     notes: list[str] = field(default_factory=list)
     input_topics: frozenset[str] = frozenset()
+    not_compared: str = ''
 
     @property
     def speed(self) -> float:
@@ -246,7 +249,8 @@ class ReplaySummary:
                 'deviation_by_topic': self.deviation_by_topic, 'mismatches': self.mismatches,
                 'per_plan': self.per_plan, 'clock_jumps': [list(j) for j in self.clock_jumps],
                 'namespace': self.namespace, 'notes': self.notes,
-                'bag_duration_s': self.bag_duration_s, 'wall_time_s': self.wall_time_s}
+                'bag_duration_s': self.bag_duration_s, 'wall_time_s': self.wall_time_s,
+                'not_compared': self.not_compared}
 
     def report(self) -> str:
         """Return the multi-line summary printed by the command."""
@@ -267,6 +271,8 @@ class ReplaySummary:
                          f'max deviation {self.max_deviation:.3g}')
             for topic, dev in sorted(self.deviation_by_topic.items()):
                 lines.append(f'  {topic}: {dev:.3g}')
+        if self.not_compared:
+            lines.append(f'not compared with the recorded outputs: {self.not_compared}')
         for m in self.mismatches[:10]:
             lines.append(f'mismatch: {m}')
         if len(self.mismatches) > 10:
@@ -1291,6 +1297,10 @@ def _cmd_replay(args) -> int:
     if not summary.messages_in and summary.mismatches:
         print('compliance-planner: the bag holds outputs of the planner but none of its '
               'inputs: nothing reproduced them', file=sys.stderr)
+        return EXIT_INFEASIBLE
+    if summary.not_compared:  # outputs to reproduce, and no deviation from them measured
+        print(f'compliance-planner: the recorded outputs were not compared: '
+              f'{summary.not_compared}', file=sys.stderr)
         return EXIT_INFEASIBLE
     if summary.mismatches or (
             summary.compared and not summary.max_deviation <= args.tolerance):

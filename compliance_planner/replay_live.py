@@ -719,7 +719,10 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         summary.notes.append(_dropped_note(summary.dropped, driver.published,
                                            bool(plan_recorded)))
         if any(t != '/joint_states' for t in summary.dropped):
-            return summary  # which input each plan answers is not known: not compared
+            if plan_recorded:  # which input each plan answers is not known: not compared
+                summary.not_compared = ('the node did not take every input sent at the '
+                                        'recorded rate (see the note)')
+            return summary
     if plan_recorded:
         cut_ns = last_recorded_ns(recorded) if CUT_SHORT in summary.notes else None
         compare_responses(plan_recorded, summary.responses, summary, cut_ns=cut_ns)

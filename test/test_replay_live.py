@@ -345,7 +345,7 @@ def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_p
 
 
 def test_inputs_a_node_at_the_recorded_rate_drops_are_counted_and_not_compared(
-        ros_domain_id, tmp_path):
+        ros_domain_id, tmp_path, capsys):
     """
     A burst of contacts at one log time, to a node with the default queue (depth 1).
 
@@ -377,6 +377,15 @@ def test_inputs_a_node_at_the_recorded_rate_drops_are_counted_and_not_compared(
     assert '--rate fast' in live.notes[0]
     assert live.compared == 0 and not live.mismatches
     assert live.to_dict()['dropped'] == live.dropped
+    # in place of the deviation the contract asks for, why there is none; and not exit 0
+    assert 'did not take every input' in live.not_compared
+    assert live.to_dict()['not_compared'] == live.not_compared
+    assert f'not compared with the recorded outputs: {live.not_compared}' in live.report()
+    from compliance_planner.cli import EXIT_INFEASIBLE, main
+    rc = main(['replay', str(golden), '--params', str(PARAMS), '--live', '--rate', 'recorded',
+               '--start-node', '--timeout', '20'] + [f'--node-arg={a}' for a in UNTIMED])
+    assert rc == EXIT_INFEASIBLE
+    assert 'the recorded outputs were not compared' in capsys.readouterr().err
 
 
 @pytest.mark.parametrize('shift_s', [100.0, 99.749])  # off every grid; onto the 1 s grid
