@@ -55,7 +55,7 @@ from compliance_planner.joint_gains import (
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
     check_symmetric, elements_to_symmetric, FloatArray, Pose, QUATERNION_ACCEPT_TOLERANCE,
-    quaternions_to_rotations, rotation_from_quaternion,
+    quaternions_to_rotations, rotation_from_quaternion, symmetric_eigh,
 )
 import numpy as np
 
@@ -426,7 +426,7 @@ def stiffness_ellipsoid(K: FloatArray) -> tuple[FloatArray, FloatArray]:
     :return: (eigenvalues (3,) >= 0, rotation (3, 3) whose columns are the principal axes,
         right-handed).
     """
-    w, V = np.linalg.eigh(0.5 * (K + K.T))
+    w, V = symmetric_eigh(K)
     if np.linalg.det(V) < 0:
         V[:, 2] = -V[:, 2]
     return np.maximum(w, 0.0), V

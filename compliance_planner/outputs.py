@@ -643,7 +643,10 @@ def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_s
     for ns, mid, K, p, color in items:
         if not (np.all(np.isfinite(K)) and np.all(np.isfinite(p))):
             continue  # e.g. a desired stiffness near the float limit, rotated: nothing to draw
-        w, V = stiffness_ellipsoid(K)
+        try:
+            w, V = stiffness_ellipsoid(K)
+        except np.linalg.LinAlgError:  # (not seen since symmetric_eigh scales): not drawn
+            continue
         radii = np.maximum(marker_scale * w, MIN_MARKER_RADIUS)
         if not np.all(np.isfinite(radii)):
             continue

@@ -48,7 +48,7 @@ from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.planning import (
     Analysis, analyze_grasp, CLASSIFICATION_RTOL, element_ranges, plan_grasp, PlanResult,
 )
-from compliance_planner.spatial import FloatArray, symmetric_to_elements
+from compliance_planner.spatial import FloatArray, symmetric_eigh, symmetric_to_elements
 import numpy as np
 
 #: Figure size in inches; the PNG is ``FIGSIZE * dpi`` pixels.
@@ -112,9 +112,8 @@ def stiffness_ellipsoid(K_t: FloatArray) -> Ellipsoid:
     :return: the ellipsoid; ``axes @ diag(radii) @ axes.T == K_t``.
     """
     K_t = np.asarray(K_t, dtype=float)
-    K_t = 0.5 * (K_t + K_t.T)
-    radii, axes = np.linalg.eigh(K_t)
-    return Ellipsoid(K_t, radii, axes)
+    radii, axes = symmetric_eigh(K_t)
+    return Ellipsoid(0.5 * K_t + 0.5 * K_t.T, radii, axes)
 
 
 def translational_block(space: str, K: FloatArray) -> FloatArray:

@@ -416,6 +416,31 @@ def stiffness_frame_change(K_old: FloatArray, T_old_new: Pose) -> FloatArray:
     return A @ np.asarray(K_old, dtype=float) @ A.T
 
 
+#: Above this largest entry, :func:`symmetric_eigh` scales the matrix first.
+_EIGH_SCALE_ABOVE = 1e150
+
+
+def symmetric_eigh(K: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """
+    Return ``np.linalg.eigh`` of the symmetric part of a finite square matrix.
+
+    Entries near the float limit would overflow ``K + K.T`` (and LAPACK's own sums: "did not
+    converge"): such a matrix is divided by its largest entry first, and its eigenvalues may
+    then be inf. Below :data:`_EIGH_SCALE_ABOVE` it is ``eigh(0.5 * (K + K.T))``, bit for bit.
+
+    :param K: shape (n, n), finite.
+    :return: (eigenvalues ascending (n,), eigenvectors as columns (n, n)).
+    """
+    K = np.asarray(K, dtype=float)
+    scale = float(np.max(np.abs(K), initial=0.0))
+    if not scale > _EIGH_SCALE_ABOVE:
+        return np.linalg.eigh(0.5 * (K + K.T))
+    S = K / scale
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    with np.errstate(over='ignore'):
+        return w * scale, V
+
+
 def float_array(field: str, value) -> FloatArray:
     """
     Return value as a float64 array, or raise InputError naming it when it is not numbers.

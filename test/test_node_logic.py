@@ -1344,13 +1344,52 @@ def test_markers_leave_out_ellipsoids_that_overflow(params):
     turned = Pose(out.center.position, quaternion_to_rotation([s, 0.0, 0.0, s]))
     huge = dataclasses.replace(out, desired_stiffness=1e308 * np.eye(6), center=turned)
 
+    def markers(step):  # radii of 10 m per N/m: 1e308 N/m overflows (the others do not)
+        return outputs.markers_message(outputs.plain_kit(), step, frame_id='palm_link',
+                                       marker_scale=10.0, tip_positions=core.tip_positions)
+    kept = markers(huge).markers
+    assert [m.ns for m in kept] == [m.ns for m in markers(out).markers if m.ns != 'desired']
+    for m in kept:
+        assert np.isfinite([m.scale.x, m.scale.y, m.scale.z, m.pose.orientation.w]).all()
+
+
+@pytest.mark.parametrize('block', ['all', 'translational'])
+def test_markers_of_a_finite_stiffness_whose_sums_overflow_are_left_out(params, block):
+    """
+    Entries of 1e308 (finite, symmetric: a desired stiffness the node accepts) overflow K + K.T.
+
+    Before, eigh raised LinAlgError in the markers timer (the offline replay died with a
+    traceback, the node's timer callback raised). Now that ellipsoid is not drawn.
+    """
+    import compliance_planner.outputs as outputs
+    core, _, _, grasp = make_core(params)
+    feed(core, grasp, desired_a(core, grasp), 1.0)
+    out = core.step(1.0)
+    K = np.full((6, 6), 1e308) if block == 'all' else np.diag([3.0] * 6)
+    K[:3, :3] = 9e307
+    huge = dataclasses.replace(out, desired_stiffness=K)
+
     def markers(step):
         return outputs.markers_message(outputs.plain_kit(), step, frame_id='palm_link',
                                        marker_scale=2e-5, tip_positions=core.tip_positions)
     kept = markers(huge).markers
     assert [m.ns for m in kept] == [m.ns for m in markers(out).markers if m.ns != 'desired']
-    for m in kept:
-        assert np.isfinite([m.scale.x, m.scale.y, m.scale.z, m.pose.orientation.w]).all()
+
+
+def test_markers_leave_out_an_ellipsoid_whose_eigen_decomposition_fails(params, monkeypatch):
+    import compliance_planner.outputs as outputs
+    core, _, _, grasp = make_core(params)
+    feed(core, grasp, desired_a(core, grasp), 1.0)
+    out = core.step(1.0)
+    before = outputs.markers_message(outputs.plain_kit(), out, frame_id='palm_link',
+                                     marker_scale=2e-5, tip_positions=core.tip_positions)
+
+    def fails(K):
+        raise np.linalg.LinAlgError('Eigenvalues did not converge')
+    monkeypatch.setattr(outputs, 'stiffness_ellipsoid', fails)
+    after = outputs.markers_message(outputs.plain_kit(), out, frame_id='palm_link',
+                                    marker_scale=2e-5, tip_positions=core.tip_positions)
+    assert before.markers and not after.markers
 
 
 def test_joint_positions_outside_the_urdf_range_warn_in_the_diagnostics(params):

@@ -22,7 +22,7 @@ from compliance_planner.spatial import (
     check_symmetric, displacement_transform, element_names, elements_to_symmetric, Pose,
     quaternion_to_rotation, quaternions_to_rotations, rotation_about_z, rotation_exp,
     rotation_to_quaternion, skew,
-    symmetric_to_elements, upper_triangle_indices,
+    symmetric_eigh, symmetric_to_elements, upper_triangle_indices,
 )
 import numpy as np
 from numpy.testing import assert_allclose
@@ -186,3 +186,21 @@ def test_check_symmetric():
         check_symmetric('K', np.zeros((2, 3)))
     with pytest.raises(InputError, match='non-finite'):
         check_symmetric('K', [[1.0, math.inf], [math.inf, 1.0]])
+
+
+def test_symmetric_eigh_is_eigh_of_the_symmetric_part_and_scales_near_the_float_limit():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        A = rng.normal(size=(3, 3))
+        w, V = symmetric_eigh(A)
+        w0, V0 = np.linalg.eigh(0.5 * (A + A.T))
+        assert np.array_equal(w, w0) and np.array_equal(V, V0)  # bit for bit below 1e150
+        for scale in (1e200, 1e307):  # sums of such entries overflow; their ratios do not
+            with np.errstate(over='ignore'):
+                w, V = symmetric_eigh(scale * A)
+            assert np.all(np.isfinite(V))
+            assert_allclose(V @ np.diag(w / scale) @ V.T, 0.5 * (A + A.T), atol=1e-12)
+    ones = np.full((3, 3), 1e308)  # eigenvalues 0, 0, 3e308: the largest is inf
+    w, V = symmetric_eigh(ones)
+    assert w[-1] == np.inf and np.all(np.abs(w[:2]) < 1e300)
+    assert_allclose(np.abs(V[:, -1]), np.full(3, 1 / math.sqrt(3)), rtol=1e-12)
