@@ -859,11 +859,41 @@ def _open(source: str | Path | BinaryIO):
 
 
 def _summary_or_none(stream: BinaryIO):
-    """Return a bag's summary, or None if it has none or ends early (a killed recorder)."""
+    """
+    Return a bag's summary, or None if it has none or ends early (a killed recorder).
+
+    :raises BagError: if the summary does not match the footer's CRC of it (the readers
+        take the schemas and channels from it, and mcap's do not check it).
+    """
     try:
-        return make_reader(stream).get_summary()
+        summary = make_reader(stream).get_summary()
     except (McapError, EOFError, ValueError, struct.error, OSError):  # OSError: a seek
         return None  # before the start of a file shorter than a footer
+    if summary is not None:
+        _check_summary_crc(stream)
+    return summary
+
+
+_FOOTER = struct.Struct('<BQQQI')  # opcode, length, summary start, offsets start, CRC
+
+
+def _check_summary_crc(stream: BinaryIO) -> None:
+    """Raise BagError if the summary section does not match its CRC (0: none, not checked)."""
+    at = stream.tell()
+    try:
+        size = stream.seek(0, 2)
+        footer_at = size - len(_MAGIC) - _FOOTER.size
+        stream.seek(footer_at)
+        opcode, _, start, _, crc = _FOOTER.unpack(stream.read(_FOOTER.size))
+        if opcode != Opcode.FOOTER or crc == 0 or not 0 < start <= footer_at:
+            return
+        stream.seek(start)
+        # from the summary's start up to and including the footer's summary offset start
+        if zlib.crc32(stream.read(footer_at + _FOOTER.size - 4 - start)) != crc:
+            raise BagError(f'the summary section at byte {start} does not match its CRC '
+                           '(damaged MCAP data)')
+    finally:
+        stream.seek(at)
 
 
 def closed_properly(source: str | Path | BinaryIO) -> bool:
@@ -896,8 +926,8 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
     """
     Yield (schema, channel, log time, publish time, data) of each message.
 
-    In log-time order, or in file order without a summary: a bag without a summary (the
-    recorder did not close it) is read front to back up to its last complete record.
+    In log-time order (ties in file order). A bag without a summary (the recorder did not
+    close it, or wrote none) is read front to back up to its last complete record, then sorted.
     """
     stream.seek(0)
     if _summary_or_none(stream) is not None:
@@ -908,22 +938,22 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
         return
     size = stream.seek(0, 2)
     stream.seek(0)
-    n = 0
+    rows = []  # all of them, then in log-time order (ties in file order) as with a summary
     try:
         for schema, channel, m in NonSeekingReader(stream, validate_crcs=True).iter_messages(
                 topics=topics, log_time_order=False):
-            n += 1
-            yield schema, channel, m.log_time, m.publish_time, m.data
+            rows.append((schema, channel, m.log_time, m.publish_time, m.data))
     except (McapError, EOFError, struct.error) as exc:  # a record cut short: the end
         at = stream.tell()
         if at < size:  # bytes follow the record that does not parse: damage, not a cut
             raise BagError(f'a record before byte {at} of {size} does not parse '
                            f'({type(exc).__name__}: {exc})') from exc
-        if n == 0 and topics is None:
+        if not rows and topics is None:
             why = f'{type(exc).__name__}: {exc}' if str(exc) else type(exc).__name__
             raise BagError(f'the bag ends before its first complete message, at byte {size} '
                            f'(cut short? a recorder writes its chunks whole; {why})') from exc
-        return
+    rows.sort(key=itemgetter(2))  # stable
+    yield from rows
 
 
 _CHUNK_HEAD = struct.Struct('<QQQII')  # start and end time, uncompressed size, CRC, name length
@@ -977,6 +1007,11 @@ def _chunk_records(stream: BinaryIO, index: ChunkIndex) -> bytes:
     except Exception as exc:  # a damaged chunk: mcap's reader raises its own error
         raise _NotPlain from exc
     if crc and zlib.crc32(records) != crc:  # (0: the writer computed none)
+        kind = name.decode('utf-8', 'replace')
+        if kind not in ('', 'zstd', 'lz4'):  # read as uncompressed, as mcap's reader does
+            raise BagError(f'damaged MCAP data: the chunk at byte {index.chunk_start_offset} '
+                           f'is compressed with {kind!r}, which MCAP does not define (zstd, '
+                           'lz4 or none), and as uncompressed does not match its CRC')
         raise BagError(f'damaged MCAP data: the chunk at byte {index.chunk_start_offset} does '
                        'not match its CRC (its bytes changed after it was written)')
     return records
@@ -1122,7 +1157,10 @@ def bag_files(path: str | Path) -> list[Path]:
         try:
             info = (read_yaml(metadata) or {}).get('rosbag2_bagfile_information') or {}
             storage = str(info.get('storage_identifier') or '')
-            files = [str(f) for f in info.get('relative_file_paths') or ()]
+            files = info.get('relative_file_paths') or []
+            if not isinstance(files, list):
+                raise TypeError(f'relative_file_paths is a {type(files).__name__}, not a list')
+            files = [str(f) for f in files]
         except (YamlFileError, AttributeError, TypeError) as exc:
             raise BagError(f'{metadata}: not a rosbag2 metadata file '
                            f'({getattr(exc, "reason", exc)})') from None
@@ -1306,8 +1344,8 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     """
     Yield the messages of a bag in log-time order (ties in file order).
 
-    A bag without a summary (its recorder was killed) is read in file order, up to its last
-    complete chunk.
+    A bag without a summary (its recorder was killed) is read up to its last complete record,
+    in log-time order too.
 
     Channels that are not CDR with a ``ros2msg`` schema are skipped; use :func:`list_topics`
     to see them.

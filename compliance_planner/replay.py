@@ -528,35 +528,40 @@ class OfflineNode:
             name = topic.lstrip('/')
             self._rejected(name, undecodable(name, msg.error), t_ns)
             return self._take()
-        if topic == '/joint_states':
-            try:
+        name = topic.lstrip('/')
+        try:
+            if topic == '/joint_states':
                 d = conv.joint_state_to_numpy(msg)
-            except (CompliancePlannerError, ValueError) as exc:
-                self._rejected('joint_states', exc, t_ns)
-                return self._take()
+            elif topic == '/contacts':
+                d = conv.pose_array_to_numpy(msg)
+            elif topic == '/compliance_frame':
+                d = conv.pose_stamped_to_numpy(msg)
+            else:  # the Float64MultiArray inputs
+                d = conv.float64_array_values(msg)
+        except (CompliancePlannerError, ValueError) as exc:
+            self._rejected(name, exc, t_ns)
+            return self._take()
+        except (AttributeError, TypeError) as exc:  # decoded by a recorded schema not the type's
+            what = f'no field {exc.name!r}' if getattr(exc, 'name', None) else str(exc)
+            self._rejected(name, undecodable(name, f'the recorded schema gives it {what}'),
+                           t_ns)
+            return self._take()
+        if topic == '/joint_states':
             if not core.on_joint_states(d.names, d.positions, stamp_ns=d.stamp_ns, now=now):
                 self._publish_diagnostics(t_ns)
             elif self.mode == 'on_input' and core.plan_pending:
                 self._step(t_ns)
         elif topic == '/contacts':
-            try:
-                d = conv.pose_array_to_numpy(msg)
-            except (CompliancePlannerError, ValueError) as exc:
-                self._rejected('contacts', exc, t_ns)
-                return self._take()
             self._after_input(core.on_contacts(d.positions, d.quaternions, frame_id=d.frame_id,
                                                stamp_ns=d.stamp_ns, now=now), t_ns)
         elif topic == '/compliance_frame':
-            d = conv.pose_stamped_to_numpy(msg)
             self._after_input(core.on_compliance_frame(
                 d.position, d.quaternion, frame_id=d.frame_id, stamp_ns=d.stamp_ns, now=now),
                 t_ns)
         elif topic == '/desired_stiffness':
-            self._after_input(core.on_desired(conv.float64_array_values(msg), stamp_ns=t_ns,
-                                              now=now), t_ns)
+            self._after_input(core.on_desired(d, stamp_ns=t_ns, now=now), t_ns)
         elif topic == '/desired_stiffness_weights':
-            self._after_input(core.on_weights(conv.float64_array_values(msg), stamp_ns=t_ns,
-                                              now=now), t_ns)
+            self._after_input(core.on_weights(d, stamp_ns=t_ns, now=now), t_ns)
         return self._take()
 
 
@@ -1027,7 +1032,8 @@ def recording_namespace(source) -> str:
 def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, str]):
     inputs = []
     recorded = {}
-    types = {info.topic: info for info in bag_io.list_topics(source)}
+    channels = bag_io.list_topics(source)  # a topic can have several channels
+    types = {info.topic: info for info in channels}
     # the node's name of each of the bag's topics: a hand stack's names given with --remap
     # FROM:=TO, and a namespaced node's own recording read without its namespace, as the
     # replay's node (at the root) names its topics
@@ -1045,7 +1051,6 @@ def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, s
             names[t] = remap[t]
         elif namespace and t.startswith(namespace + '/'):
             names[t] = t[len(namespace):]
-    types = {names.get(t, t): i for t, i in types.items()}
     for m in bag_io.read_messages(source, fast=True, undecodable='keep'):
         if m.topic in names:
             m = replace(m, topic=names[m.topic])
@@ -1060,7 +1065,8 @@ def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, s
             inputs.append(m)
         else:
             recorded.setdefault(m.topic, []).append(m)
-    for topic, info in types.items():  # channels mcap-ros2 cannot decode at all
+    for info in channels:  # channels mcap-ros2 cannot decode at all
+        topic = names.get(info.topic, info.topic)
         if topic not in summary.skipped and not info.readable:
             summary.skipped[topic] = (info.schema_name, info.message_count)
             summary.skip_reasons[topic] = _skip_reason(topic, info.type_name, node_name, info)

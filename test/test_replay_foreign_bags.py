@@ -1,0 +1,206 @@
+# Copyright 2026 compliance_planner maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Bags as other recorders (or damage) leave them: the offline replay reads them as it should.
+
+Each bag is the committed ``sphere_grasp`` inputs rewritten with mcap's own Writer: in
+another file order, without a summary, with a schema that lacks its fields, with a second
+channel of one topic, or with bytes of its summary changed. The replay of a bag the node's
+own recorder would have written is the reference.
+"""
+
+import io
+from pathlib import Path
+
+import compliance_planner.bag_io as bag_io
+from compliance_planner.cli import EXIT_BAD_INPUT, main
+import compliance_planner.replay as replay
+from mcap.reader import make_reader
+from mcap.writer import IndexType, Writer
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / 'test' / 'data'
+PARAMS = ROOT / 'config' / 'allegro_right.yaml'
+
+
+def _inputs():
+    """Return (schema name -> text, [(topic, schema name, log time, publish time, CDR)])."""
+    schemas, rows = {}, []
+    with open(DATA / 'sphere_grasp.mcap', 'rb') as f:
+        for schema, channel, m in make_reader(f).iter_messages(log_time_order=True):
+            if channel.topic in bag_io.INPUT_TOPICS:
+                schemas[schema.name] = schema.data
+                rows.append((channel.topic, schema.name, m.log_time, m.publish_time, m.data))
+    return schemas, rows
+
+
+def _write(path, rows, schemas, *, summary=True, before=None, after=None):
+    """Write rows with mcap's Writer; ``before(writer)`` and ``after(writer)`` add more."""
+    with open(path, 'wb') as f:
+        w = Writer(f, chunk_size=4096,  # many chunks: a cut keeps most of them
+                   index_types=IndexType.ALL if summary else IndexType.NONE,
+                   use_statistics=summary, use_summary_offsets=summary,
+                   repeat_channels=summary, repeat_schemas=summary)
+        w.start(profile='ros2', library='test')
+        if before is not None:
+            before(w)
+        ids, channels = {}, {}
+        for topic, name, log_time, publish_time, data in rows:
+            if topic not in channels:
+                if name not in ids:
+                    ids[name] = w.register_schema(name, 'ros2msg', schemas[name])
+                channels[topic] = w.register_channel(topic, 'cdr', ids[name])
+            w.add_message(channels[topic], log_time=log_time, data=data,
+                          publish_time=publish_time)
+        if after is not None:
+            after(w)
+        w.finish()
+    return path
+
+
+def _replay(path):
+    """Return the summary and OUT's messages, (topic, log time, CDR) in order."""
+    summary, out = replay.replay_bytes(Path(path).read_bytes(), params_file=PARAMS)
+    return summary, [(m.topic, m.log_time, bytes(m.data))
+                     for m in bag_io.read_messages(io.BytesIO(out), decode=False)]
+
+
+@pytest.mark.parametrize('summary', [True, False], ids=['summary', 'no_summary'])
+def test_a_bag_written_topic_by_topic_replays_in_log_time_order(tmp_path, summary):
+    """
+    MCAP does not require time order in the file: the replay feeds log-time order.
+
+    Before, a bag without a summary (a recorder that wrote none, a partial copy) was fed in
+    file order: every joint state, then every contact, ... gave 0 plans instead of 61.
+    """
+    schemas, rows = _inputs()
+    by_topic = sorted(rows, key=lambda r: sorted(bag_io.INPUT_TOPICS).index(r[0]))
+    assert by_topic != rows
+    in_order = sorted(by_topic, key=lambda r: r[2])  # (stable: its ties in its file order)
+    reference, out_reference = _replay(_write(tmp_path / 'ref.mcap', in_order, schemas))
+    path = _write(tmp_path / 'by_topic.mcap', by_topic, schemas, summary=summary)
+    assert bag_io.closed_properly(path)
+    got, out = _replay(path)
+    assert reference.plans > 0
+    assert (got.plans, got.messages_out, got.rejected) == (
+        reference.plans, reference.messages_out, reference.rejected)
+    assert out == out_reference
+    cut = tmp_path / 'cut.mcap'  # a partial copy of it: the summary is gone
+    cut.write_bytes(path.read_bytes()[:len(path.read_bytes()) * 95 // 100])
+    partial, _ = _replay(cut)
+    assert replay.CUT_SHORT in partial.notes
+    assert partial.plans > 0
+
+
+def test_an_input_schema_without_the_types_fields_rejects_its_messages(tmp_path, capsys):
+    """
+    A ros2msg schema that parses but is empty: its messages decode to nothing.
+
+    They are rejected as undecodable, naming the field; before, the replay died with
+    ``AttributeError: 'Float64MultiArray' object has no attribute 'data'``.
+    """
+    schemas, rows = _inputs()
+    schemas = dict(schemas)
+    schemas[bag_io.FLOAT64_MULTI_ARRAY] = b''
+    path = _write(tmp_path / 'empty_schema.mcap', rows, schemas)
+    desired = sum(1 for r in rows if r[0] == '/desired_stiffness')
+    summary, _ = _replay(path)
+    assert summary.rejected == desired > 0
+    assert summary.plans == 0
+    assert main(['replay', str(path), '--params', str(PARAMS), '--out',
+                 str(tmp_path / 'out.mcap')]) == 0
+    text = capsys.readouterr().out
+    assert f'rejected:     {desired}' in text
+    diagnostics = [m.message for m in bag_io.read_messages(tmp_path / 'out.mcap')
+                   if m.topic == '/diagnostics']
+    messages = [s.message for d in diagnostics for s in d.status]
+    assert any("the recorded schema gives it no field 'data'" in m for m in messages), messages
+
+
+def test_a_damaged_summary_is_a_clear_error(tmp_path, capsys):
+    """
+    The schemas and channels are read from the summary, which mcap's readers do not check.
+
+    One bit of a schema text in the summary changed: exit 2 naming the summary (before, a
+    traceback: that schema no longer gave its messages a ``data`` field).
+    """
+    data = bytearray((DATA / 'sphere_grasp.mcap').read_bytes())
+    at = data.rindex(b'=' * 80)  # a schema's separator, in the summary (its last copy)
+    data[at + 40] ^= 0x20
+    path = tmp_path / 'damaged.mcap'
+    path.write_bytes(bytes(data))
+    with pytest.raises(bag_io.BagError, match='the summary section at byte .* does not '
+                                              'match its CRC'):
+        list(bag_io.read_messages(path))
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_BAD_INPUT
+    assert 'does not match its CRC' in capsys.readouterr().err
+    # the undamaged bag reads, and so does one whose writer computed no summary CRC (0)
+    assert list(bag_io.read_messages(DATA / 'sphere_grasp.mcap'))
+
+
+@pytest.mark.parametrize('first', [True, False], ids=['json_first', 'json_last'])
+def test_an_unreadable_second_channel_of_an_input_is_said_to_be_skipped(tmp_path, first):
+    """
+    /desired_stiffness on a CDR channel and on a JSON one: the JSON message is skipped, said.
+
+    Before, the skip was said only when the JSON channel came last (the channels were kept
+    by topic, the last one winning).
+    """
+    schemas, rows = _inputs()
+    last = rows[-1][2]
+    channel = []
+
+    def register(w):
+        schema = w.register_schema(bag_io.FLOAT64_MULTI_ARRAY, 'jsonschema', b'{}')
+        channel.append(w.register_channel('/desired_stiffness', 'json', schema))
+
+    def add(w):
+        if not channel:
+            register(w)
+        w.add_message(channel[0], log_time=last, data=b'{"data": [1]}', publish_time=last)
+    path = _write(tmp_path / 'mixed.mcap', rows, schemas,
+                  before=register if first else None, after=add)
+    with open(path, 'rb') as f:  # the channel order asked for
+        kinds = [c.message_encoding for c in make_reader(f).get_summary().channels.values()
+                 if c.topic == '/desired_stiffness']
+    assert kinds == (['json', 'cdr'] if first else ['cdr', 'json'])
+    summary, _ = _replay(path)
+    assert summary.skipped.get('/desired_stiffness') == (bag_io.FLOAT64_MULTI_ARRAY, 1)
+    assert 'json messages with jsonschema schema' in summary.skip_reasons['/desired_stiffness']
+    assert summary.plans > 0
+
+
+def test_an_unknown_chunk_compression_is_named(tmp_path, capsys):
+    """A chunk compressed by a name MCAP does not define: said so, not 'does not match'."""
+    data = bytearray((DATA / 'sphere_grasp.mcap').read_bytes())
+    at = data.index(b'zstd')
+    data[at:at + 4] = b'zstX'
+    path = tmp_path / 'zstx.mcap'
+    path.write_bytes(bytes(data))
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "is compressed with 'zstX', which MCAP does not define" in err, err
+
+
+def test_a_rosbag2_metadata_whose_file_list_is_not_a_list_is_said_so(tmp_path):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'bag_0.mcap').write_bytes((DATA / 'sphere_grasp.mcap').read_bytes())
+    (bag / 'metadata.yaml').write_text(
+        'rosbag2_bagfile_information:\n  storage_identifier: mcap\n'
+        '  relative_file_paths: bag_0.mcap\n')
+    with pytest.raises(bag_io.BagError, match='relative_file_paths is a str, not a list'):
+        bag_io.bag_files(bag)
