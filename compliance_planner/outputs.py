@@ -647,8 +647,10 @@ def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_s
             w, V = stiffness_ellipsoid(K)
         except np.linalg.LinAlgError:  # (not seen since symmetric_eigh scales): not drawn
             continue
-        radii = np.maximum(marker_scale * w, MIN_MARKER_RADIUS)
-        if not np.all(np.isfinite(radii)):
+        with np.errstate(over='ignore'):
+            radii = np.maximum(marker_scale * w, MIN_MARKER_RADIUS)
+            diameters = 2.0 * radii
+        if not np.all(np.isfinite(diameters)):  # the scale published: overflows, not drawn
             continue
         m = kit.marker()
         m.header.frame_id = frame_id
@@ -657,7 +659,7 @@ def markers_message(kit: MessageKit, out: StepOutput, *, frame_id: str, marker_s
         m.type, m.action = kit.sphere, kit.add
         conv.fill_point(m.pose.position, p)
         conv.fill_quaternion(m.pose.orientation, rotation_to_quaternion(V))
-        conv.fill_point(m.scale, 2.0 * radii)
+        conv.fill_point(m.scale, diameters)
         m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in color)
         markers.append(m)
     arr.markers = markers

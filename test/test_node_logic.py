@@ -1344,9 +1344,9 @@ def test_markers_leave_out_ellipsoids_that_overflow(params):
     turned = Pose(out.center.position, quaternion_to_rotation([s, 0.0, 0.0, s]))
     huge = dataclasses.replace(out, desired_stiffness=1e308 * np.eye(6), center=turned)
 
-    def markers(step):  # radii of 10 m per N/m: 1e308 N/m overflows (the others do not)
+    def markers(step):  # 1 m per N/m, the largest scale allowed: 2e308 m across overflows
         return outputs.markers_message(outputs.plain_kit(), step, frame_id='palm_link',
-                                       marker_scale=10.0, tip_positions=core.tip_positions)
+                                       marker_scale=1.0, tip_positions=core.tip_positions)
     kept = markers(huge).markers
     assert [m.ns for m in kept] == [m.ns for m in markers(out).markers if m.ns != 'desired']
     for m in kept:
