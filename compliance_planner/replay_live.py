@@ -350,12 +350,24 @@ class _Driver:
             Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
 
     def node_parameter(self, name: str):
-        """Return a parameter value of the node (None when it has no such parameter)."""
+        """
+        Return a parameter value of the node (None when it has no such parameter).
+
+        Asked again after each :data:`SYNC_RETRY_S` without an answer, as ``~/sync`` is: a
+        first request can be lost while DDS matches the client's endpoints.
+        """
         from rclpy.parameter import parameter_value_to_python
         from rcl_interfaces.srv import GetParameters
-        future = self.client.call_async(GetParameters.Request(names=[name]))
-        if not self.spin_until(future.done, self.timeout):
-            raise LiveReplayError(f'the node did not answer within {self.timeout:g} s')
+        deadline = time.monotonic() + self.timeout
+        while True:
+            future = self.client.call_async(GetParameters.Request(names=[name]))
+            left = deadline - time.monotonic()
+            if self.spin_until(future.done, max(0.0, min(SYNC_RETRY_S, left))):
+                break
+            self.client.remove_pending_request(future)
+            if time.monotonic() >= deadline:
+                raise LiveReplayError(f'the node did not answer on {self.client.srv_name} '
+                                      f'within {self.timeout:g} s')
         values = future.result().values
         return parameter_value_to_python(values[0]) if values else None
 
