@@ -926,8 +926,9 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
     """
     Yield (schema, channel, log time, publish time, data) of each message.
 
-    In log-time order (ties in file order). A bag without a summary (the recorder did not
-    close it, or wrote none) is read front to back up to its last complete record, then sorted.
+    In log-time order, or in file order without a summary: a bag without a summary (the
+    recorder did not close it) is read front to back up to its last complete record (streamed:
+    the replay sorts what it keeps, :func:`compliance_planner.replay.read_inputs`).
     """
     stream.seek(0)
     if _summary_or_none(stream) is not None:
@@ -938,22 +939,22 @@ def _iter_raw(stream: BinaryIO, topics: list[str] | None) -> Iterator[tuple]:
         return
     size = stream.seek(0, 2)
     stream.seek(0)
-    rows = []  # all of them, then in log-time order (ties in file order) as with a summary
+    n = 0
     try:
         for schema, channel, m in NonSeekingReader(stream, validate_crcs=True).iter_messages(
                 topics=topics, log_time_order=False):
-            rows.append((schema, channel, m.log_time, m.publish_time, m.data))
+            n += 1
+            yield schema, channel, m.log_time, m.publish_time, m.data
     except (McapError, EOFError, struct.error) as exc:  # a record cut short: the end
         at = stream.tell()
         if at < size:  # bytes follow the record that does not parse: damage, not a cut
             raise BagError(f'a record before byte {at} of {size} does not parse '
                            f'({type(exc).__name__}: {exc})') from exc
-        if not rows and topics is None:
+        if n == 0 and topics is None:
             why = f'{type(exc).__name__}: {exc}' if str(exc) else type(exc).__name__
             raise BagError(f'the bag ends before its first complete message, at byte {size} '
                            f'(cut short? a recorder writes its chunks whole; {why})') from exc
-    rows.sort(key=itemgetter(2))  # stable
-    yield from rows
+        return
 
 
 _CHUNK_HEAD = struct.Struct('<QQQII')  # start and end time, uncompressed size, CRC, name length
@@ -1247,7 +1248,11 @@ def join_bags(files: Sequence[str | Path], *, chunk_size: int = 1024 * 1024) -> 
     messages: list[tuple[int, int, int, bytes]] = []
     metadata: dict[str, dict[str, str]] = {}
     for f in files:
-        for name, values in read_metadata(f).items():
+        try:
+            file_metadata = read_metadata(f)
+        except BagError as exc:
+            raise BagError(f'{f}: {exc}') from exc
+        for name, values in file_metadata.items():
             metadata.setdefault(name, values)
         with open(f, 'rb') as stream:
             for schema, channel, log_time, publish_time, data in _damage_as_bag_error(
@@ -1306,25 +1311,18 @@ def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
             stream.close()
 
 
-def _schema_lines(text: str) -> list[str]:
-    """Return a ``ros2msg`` schema's lines without comments, blank lines and extra spaces."""
-    lines = (line.split('#', 1)[0].split() for line in text.splitlines())
-    return [' '.join(words) for words in lines if words]
-
-
 def _fast_type(channel, schema) -> str | None:
-    """Return the type a channel holds if :func:`cdr.decode` reads it, else None."""
+    """
+    Return the type a channel holds if :func:`cdr.decode` reads it, else None.
+
+    By the schema's name, whatever its text: the node decodes the bytes it receives by its
+    own definition of the type, and so does the replay (a recorder's schema text can be
+    empty, or lack the dependencies, and the bytes still be the type's).
+    """
     if channel.message_encoding != MessageEncoding.CDR or schema.encoding != SchemaEncoding.ROS2:
         return None
     type_name = _normalized_or_raw(schema.name)
-    if type_name not in cdr.DECODERS:
-        return None
-    try:
-        committed = load_schema_text(type_name)
-        text = bytes(schema.data).decode('utf-8')
-    except (BagError, UnicodeDecodeError):
-        return None
-    return type_name if _schema_lines(text) == _schema_lines(committed) else None
+    return type_name if type_name in cdr.DECODERS else None
 
 
 @dataclass(frozen=True)
@@ -1344,8 +1342,8 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     """
     Yield the messages of a bag in log-time order (ties in file order).
 
-    A bag without a summary (its recorder was killed) is read up to its last complete record,
-    in log-time order too.
+    A bag without a summary (its recorder was killed) is read in file order, up to its last
+    complete record.
 
     Channels that are not CDR with a ``ros2msg`` schema are skipped; use :func:`list_topics`
     to see them.
@@ -1354,9 +1352,10 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     :param topics: only these topics (default all).
     :param decode: decode each message with mcap-ros2-support (else ``message`` is None).
     :param fast: decode the types of :data:`compliance_planner.cdr.DECODERS` with that fast
-        decoder when the channel's schema is the committed one (comments and blank lines
-        aside): the same values, as :class:`~compliance_planner.cdr.CdrMessage` objects;
-        anything it cannot read goes to mcap-ros2-support as before. Without ``topics``, the
+        decoder, by the schema's name whatever its text, as the node decodes what it receives
+        by its own definitions: the same values as mcap-ros2-support for the committed schema,
+        as :class:`~compliance_planner.cdr.CdrMessage` objects; anything it cannot read goes
+        to mcap-ros2-support with the recorded schema. Without ``topics``, the
         chunks are also read here rather than by mcap's reader (:func:`_chunked_messages`,
         the same messages in the same order), the whole bag before the first message.
     :param undecodable: a message whose CDR neither decoder reads, or whose channel's schema
@@ -1414,30 +1413,32 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
             if decode:
                 plan = plans.get(channel.id, False)
                 if plan is False:
+                    fast_type = _fast_type(channel, schema) if fast else None
                     try:
                         # the vendored rosidl parser prints what it cannot read, then raises
                         with contextlib.redirect_stderr(StringIO()):
                             decoder = factory.decoder_for(channel.message_encoding, schema)
                     except Exception as exc:  # the vendored rosidl parser raises many kinds
                         reason = f'schema {schema.name!r} does not parse: {exc}'
-                        if not keep_undecodable:
+                        if not keep_undecodable and fast_type is None:
                             raise BagError(f'{channel.topic}: {reason}') from exc
                         decoder = UndecodableMessage(reason)  # every message of the channel
-                    plan = plans[channel.id] = None if decoder is None else (
-                        decoder, _fast_type(channel, schema) if fast else None)
+                    plan = plans[channel.id] = None if decoder is None else (decoder, fast_type)
                 if plan is None:
                     continue
                 decoder, fast_type = plan
                 first = None  # the checked decoder's reason, the one the node gives
                 try:
-                    if isinstance(decoder, UndecodableMessage):
-                        message = decoder
-                    elif fast_type is not None:
+                    if fast_type is not None:
                         try:
                             message = cdr.decode(fast_type, data)
                         except cdr.CdrError as exc:
                             first = exc
+                            if isinstance(decoder, UndecodableMessage):
+                                raise
                             message = decoder(data)
+                    elif isinstance(decoder, UndecodableMessage):
+                        message = decoder
                     else:
                         message = decoder(data)
                 except Exception as exc:  # noqa: B902 - mcap-ros2's decoder raises many kinds

@@ -1072,7 +1072,13 @@ def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, s
             summary.skip_reasons[topic] = _skip_reason(topic, info.type_name, node_name, info)
     if not bag_io.closed_properly(source):
         summary.notes.append(CUT_SHORT)
-    last = max(inputs, key=attrgetter('log_time'), default=None)
+    # in log-time order, ties in file order: MCAP does not require time order in a file, and
+    # a bag without a summary is read in file order (with one, this changes nothing)
+    by_time = attrgetter('log_time')
+    inputs.sort(key=by_time)
+    for messages in recorded.values():
+        messages.sort(key=by_time)
+    last = inputs[-1] if inputs else None
     if last is not None and last.log_time > MAX_STAMP_NS:
         raise bag_io.BagError(f'{last.topic}: log time {last.log_time} ns is past what the '
                               'stamps of the outputs (builtin_interfaces/Time, int32 seconds) '

@@ -105,29 +105,65 @@ def test_a_bag_written_topic_by_topic_replays_in_log_time_order(tmp_path, summar
     assert partial.plans > 0
 
 
-def test_an_input_schema_without_the_types_fields_rejects_its_messages(tmp_path, capsys):
+@pytest.mark.parametrize('text', [b'', b'float64[ data\n', b'int8 data\n'],
+                         ids=['empty', 'does_not_parse', 'other_fields'])
+def test_an_input_is_decoded_by_the_nodes_definition_whatever_the_schema_text(tmp_path, text):
     """
-    A ros2msg schema that parses but is empty: its messages decode to nothing.
+    The node decodes the bytes it receives by its own type; so does the offline replay.
 
-    They are rejected as undecodable, naming the field; before, the replay died with
-    ``AttributeError: 'Float64MultiArray' object has no attribute 'data'``.
+    Before, an empty schema decoded every message to an object without fields (the replay
+    died with ``AttributeError: 'Float64MultiArray' object has no attribute 'data'``), one
+    that does not parse had its messages rejected, and the live node planned from them all.
     """
+    schemas, rows = _inputs()
+    reference, out_reference = _replay(_write(tmp_path / 'ref.mcap', rows, schemas))
+    schemas = dict(schemas)
+    schemas[bag_io.FLOAT64_MULTI_ARRAY] = text
+    got, out = _replay(_write(tmp_path / 'schema.mcap', rows, schemas))
+    assert reference.plans > 0
+    assert (got.plans, got.rejected, got.skipped) == (reference.plans, reference.rejected, {})
+    assert out == out_reference
+
+
+def test_bytes_only_a_fieldless_recorded_schema_reads_are_rejected_naming_the_field(
+        tmp_path, capsys):
+    """Not the type's bytes, and a schema under which anything reads: rejected, not a crash."""
     schemas, rows = _inputs()
     schemas = dict(schemas)
     schemas[bag_io.FLOAT64_MULTI_ARRAY] = b''
-    path = _write(tmp_path / 'empty_schema.mcap', rows, schemas)
+    rows = [r if r[0] != '/desired_stiffness' else r[:4] + (b'\x00\x01\x00\x00\xff',)
+            for r in rows]
     desired = sum(1 for r in rows if r[0] == '/desired_stiffness')
-    summary, _ = _replay(path)
-    assert summary.rejected == desired > 0
-    assert summary.plans == 0
+    path = _write(tmp_path / 'empty_schema.mcap', rows, schemas)
     assert main(['replay', str(path), '--params', str(PARAMS), '--out',
                  str(tmp_path / 'out.mcap')]) == 0
-    text = capsys.readouterr().out
-    assert f'rejected:     {desired}' in text
-    diagnostics = [m.message for m in bag_io.read_messages(tmp_path / 'out.mcap')
-                   if m.topic == '/diagnostics']
+    assert f'rejected:     {desired}' in capsys.readouterr().out
+    diagnostics = [m.message for m in bag_io.read_messages(tmp_path / 'out.mcap',
+                                                           topics=['/diagnostics'])]
     messages = [s.message for d in diagnostics for s in d.status]
     assert any("the recorded schema gives it no field 'data'" in m for m in messages), messages
+
+
+def test_a_bag_whose_writer_computed_no_crcs_reads(tmp_path):
+    """A summary CRC of 0 means none (mcap's Writer with enable_crcs=False, rosbags)."""
+    schemas, rows = _inputs()
+    path = tmp_path / 'no_crcs.mcap'
+    with open(path, 'wb') as f:
+        w = Writer(f, enable_crcs=False)
+        w.start(profile='ros2', library='test')
+        ids, channels = {}, {}
+        for topic, name, log_time, publish_time, data in rows:
+            if topic not in channels:
+                ids.setdefault(name, w.register_schema(name, 'ros2msg', schemas[name]))
+                channels[topic] = w.register_channel(topic, 'cdr', ids[name])
+            w.add_message(channels[topic], log_time=log_time, data=data,
+                          publish_time=publish_time)
+        w.finish()
+    data = path.read_bytes()
+    assert data[-8 - 4:-8] == b'\x00' * 4  # the footer's summary CRC: none
+    reference, out_reference = _replay(_write(tmp_path / 'ref.mcap', rows, schemas))
+    got, out = _replay(path)
+    assert (got.plans, out) == (reference.plans, out_reference)
 
 
 def test_a_damaged_summary_is_a_clear_error(tmp_path, capsys):
@@ -204,3 +240,15 @@ def test_a_rosbag2_metadata_whose_file_list_is_not_a_list_is_said_so(tmp_path):
         '  relative_file_paths: bag_0.mcap\n')
     with pytest.raises(bag_io.BagError, match='relative_file_paths is a str, not a list'):
         bag_io.bag_files(bag)
+
+
+def test_a_damaged_summary_in_a_split_bag_names_its_file(tmp_path, capsys):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    data = bytearray((DATA / 'sphere_grasp.mcap').read_bytes())
+    (bag / 'bag_0.mcap').write_bytes(bytes(data))
+    data[data.rindex(b'=' * 80) + 40] ^= 0x20
+    (bag / 'bag_1.mcap').write_bytes(bytes(data))
+    assert main(['replay', str(bag), '--params', str(PARAMS)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert f'{bag / "bag_1.mcap"}: the summary section at byte' in err, err
