@@ -1351,13 +1351,14 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     :param source: path or seekable binary stream.
     :param topics: only these topics (default all).
     :param decode: decode each message with mcap-ros2-support (else ``message`` is None).
-    :param fast: decode the types of :data:`compliance_planner.cdr.DECODERS` with that fast
-        decoder, by the schema's name whatever its text, as the node decodes what it receives
-        by its own definitions: the same values as mcap-ros2-support for the committed schema,
-        as :class:`~compliance_planner.cdr.CdrMessage` objects; anything it cannot read goes
-        to mcap-ros2-support with the recorded schema. Without ``topics``, the
-        chunks are also read here rather than by mcap's reader (:func:`_chunked_messages`,
-        the same messages in the same order), the whole bag before the first message.
+    :param fast: decode the types of :data:`compliance_planner.cdr.DECODERS` by the node's
+        own definitions, whatever schema text the bag gives them, as the node decodes what it
+        receives: with that fast decoder (the same values as mcap-ros2-support, as
+        :class:`~compliance_planner.cdr.CdrMessage` objects), and what it cannot read with
+        mcap-ros2-support and the committed schema (the node: rclpy with its own type).
+        Without ``topics``, the chunks are also read here rather than by mcap's reader
+        (:func:`_chunked_messages`, the same messages in the same order), the whole bag
+        before the first message.
     :param undecodable: a message whose CDR neither decoder reads, or whose channel's schema
         does not parse: ``'raise'`` a BagError, or ``'keep'`` it, its ``message`` an
         :class:`UndecodableMessage` (the replay rejects it as the node rejects bytes it
@@ -1414,13 +1415,16 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                 plan = plans.get(channel.id, False)
                 if plan is False:
                     fast_type = _fast_type(channel, schema) if fast else None
+                    definition = schema if fast_type is None else Schema(  # the node's own
+                        id=schema.id, name=fast_type, encoding=SchemaEncoding.ROS2,
+                        data=load_schema_text(fast_type).encode())  # (rclpy's fallback)
                     try:
                         # the vendored rosidl parser prints what it cannot read, then raises
                         with contextlib.redirect_stderr(StringIO()):
-                            decoder = factory.decoder_for(channel.message_encoding, schema)
+                            decoder = factory.decoder_for(channel.message_encoding, definition)
                     except Exception as exc:  # the vendored rosidl parser raises many kinds
                         reason = f'schema {schema.name!r} does not parse: {exc}'
-                        if not keep_undecodable and fast_type is None:
+                        if not keep_undecodable:
                             raise BagError(f'{channel.topic}: {reason}') from exc
                         decoder = UndecodableMessage(reason)  # every message of the channel
                     plan = plans[channel.id] = None if decoder is None else (decoder, fast_type)
@@ -1429,16 +1433,14 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                 decoder, fast_type = plan
                 first = None  # the checked decoder's reason, the one the node gives
                 try:
-                    if fast_type is not None:
+                    if isinstance(decoder, UndecodableMessage):
+                        message = decoder
+                    elif fast_type is not None:
                         try:
                             message = cdr.decode(fast_type, data)
                         except cdr.CdrError as exc:
                             first = exc
-                            if isinstance(decoder, UndecodableMessage):
-                                raise
                             message = decoder(data)
-                    elif isinstance(decoder, UndecodableMessage):
-                        message = decoder
                     else:
                         message = decoder(data)
                 except Exception as exc:  # noqa: B902 - mcap-ros2's decoder raises many kinds

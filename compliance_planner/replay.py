@@ -521,48 +521,42 @@ class OfflineNode:
         :param t_ns: receive time (the log time), ns.
         :param index: the input's index, kept in :attr:`steps` as the cause.
         """
-        core = self.core
         now = t_ns * 1e-9  # as the node: clock ns * 1e-9
         self._cause = index
         if isinstance(msg, bag_io.UndecodableMessage):  # as the node: bytes it cannot decode
             name = topic.lstrip('/')
             self._rejected(name, undecodable(name, msg.error), t_ns)
             return self._take()
-        name = topic.lstrip('/')
         try:
-            if topic == '/joint_states':
-                d = conv.joint_state_to_numpy(msg)
-            elif topic == '/contacts':
-                d = conv.pose_array_to_numpy(msg)
-            elif topic == '/compliance_frame':
-                d = conv.pose_stamped_to_numpy(msg)
-            else:  # the Float64MultiArray inputs
-                d = conv.float64_array_values(msg)
-        except (CompliancePlannerError, ValueError) as exc:
-            self._rejected(name, exc, t_ns)
-            return self._take()
-        except (AttributeError, TypeError) as exc:  # decoded by a recorded schema not the type's
-            what = f'no field {exc.name!r}' if getattr(exc, 'name', None) else str(exc)
-            self._rejected(name, undecodable(name, f'the recorded schema gives it {what}'),
-                           t_ns)
-            return self._take()
+            self._callback(topic, msg, t_ns, now)
+        except Exception as exc:  # noqa: B902 - as the node's guard: that input is rejected
+            self._rejected(topic.lstrip('/'), exc, t_ns)
+        return self._take()
+
+    def _callback(self, topic: str, msg: Any, t_ns: int, now: float) -> None:
+        """Run the node's ``_on_*`` callback of an input: its message converted, then the core."""
+        core = self.core
         if topic == '/joint_states':
+            d = conv.joint_state_to_numpy(msg)
             if not core.on_joint_states(d.names, d.positions, stamp_ns=d.stamp_ns, now=now):
                 self._publish_diagnostics(t_ns)
             elif self.mode == 'on_input' and core.plan_pending:
                 self._step(t_ns)
         elif topic == '/contacts':
+            d = conv.pose_array_to_numpy(msg)
             self._after_input(core.on_contacts(d.positions, d.quaternions, frame_id=d.frame_id,
                                                stamp_ns=d.stamp_ns, now=now), t_ns)
         elif topic == '/compliance_frame':
+            d = conv.pose_stamped_to_numpy(msg)
             self._after_input(core.on_compliance_frame(
                 d.position, d.quaternion, frame_id=d.frame_id, stamp_ns=d.stamp_ns, now=now),
                 t_ns)
         elif topic == '/desired_stiffness':
-            self._after_input(core.on_desired(d, stamp_ns=t_ns, now=now), t_ns)
+            self._after_input(core.on_desired(conv.float64_array_values(msg), stamp_ns=t_ns,
+                                              now=now), t_ns)
         elif topic == '/desired_stiffness_weights':
-            self._after_input(core.on_weights(d, stamp_ns=t_ns, now=now), t_ns)
-        return self._take()
+            self._after_input(core.on_weights(conv.float64_array_values(msg), stamp_ns=t_ns,
+                                              now=now), t_ns)
 
 
 # --- comparing with recorded outputs ------------------------------------------------------

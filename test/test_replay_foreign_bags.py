@@ -125,9 +125,14 @@ def test_an_input_is_decoded_by_the_nodes_definition_whatever_the_schema_text(tm
     assert out == out_reference
 
 
-def test_bytes_only_a_fieldless_recorded_schema_reads_are_rejected_naming_the_field(
+def test_bytes_that_are_not_the_types_are_rejected_whatever_the_recorded_schema_reads(
         tmp_path, capsys):
-    """Not the type's bytes, and a schema under which anything reads: rejected, not a crash."""
+    """
+    Not the type's bytes, under a schema that reads anything: rejected as the node does.
+
+    The node's reason (``message does not decode``), not an object without fields: before,
+    the replay died with ``AttributeError``.
+    """
     schemas, rows = _inputs()
     schemas = dict(schemas)
     schemas[bag_io.FLOAT64_MULTI_ARRAY] = b''
@@ -141,7 +146,25 @@ def test_bytes_only_a_fieldless_recorded_schema_reads_are_rejected_naming_the_fi
     diagnostics = [m.message for m in bag_io.read_messages(tmp_path / 'out.mcap',
                                                            topics=['/diagnostics'])]
     messages = [s.message for d in diagnostics for s in d.status]
-    assert any("the recorded schema gives it no field 'data'" in m for m in messages), messages
+    assert any('desired_stiffness: message does not decode' in m for m in messages), messages
+
+
+def test_an_input_whose_callback_raises_is_rejected_as_the_nodes_guard_does(monkeypatch):
+    """An unexpected error in the core: that input is rejected, the replay goes on."""
+    import compliance_planner.node_logic as node_logic
+    schemas, rows = _inputs()
+
+    def fails(self, *args, **kwargs):
+        raise RuntimeError('unexpected')
+    monkeypatch.setattr(node_logic.PlannerCore, 'on_compliance_frame', fails, raising=True)
+    summary, out = _replay(DATA / 'sphere_grasp.mcap')
+    frames = sum(1 for r in rows if r[0] == '/compliance_frame')
+    assert frames > 0 and summary.rejected == frames
+    from rclpy.serialization import deserialize_message
+    from diagnostic_msgs.msg import DiagnosticArray
+    texts = [s.message for topic, _, data in out if topic == '/diagnostics'
+             for s in deserialize_message(data, DiagnosticArray).status]
+    assert any('compliance_frame' in t and 'unexpected' in t for t in texts), texts
 
 
 def test_a_bag_whose_writer_computed_no_crcs_reads(tmp_path):
