@@ -379,8 +379,12 @@ class OfflineNode:
             self._kit, {f: tuple(self.core.config.joints[f]) for f in self.fingers})
         self._topic = {}  # relative -> resolved names
         # [period ns, callback]: the node's timers in creation order
-        callbacks = (self._on_timer, self._on_diagnostics_timer, self._on_markers)
+        callbacks = tuple(self._guard(c) for c in (
+            self._on_timer, self._on_diagnostics_timer, self._on_markers))
         self._timers = [list(pc) for pc in zip(timer_periods(params), callbacks)]
+        #: (log time ns, callback, error) of each timer callback that raised: the node's
+        #: guard logs it and the node goes on (so does the replay, saying so in a note)
+        self.timer_errors: list[tuple[int, str, str]] = []
         self._next: list[int] | None = None
         self._clock_ns: int | None = None  # the time advanced to last
         #: (from, to) log times, ns, of the clock jumps (gaps over CLOCK_JUMP_NS) replayed
@@ -466,6 +470,15 @@ class OfflineNode:
     def _take(self) -> list[tuple[str, int, Any]]:
         out, self._out = self._out, []
         return out
+
+    def _guard(self, callback):
+        """Return a timer callback whose exceptions are kept, as the node's guard logs them."""
+        def guarded(t_ns: int) -> None:
+            try:
+                callback(t_ns)
+            except Exception as exc:  # noqa: B902 - a callback must never stop the node
+                self.timer_errors.append((int(t_ns), callback.__name__, repr(exc)))
+        return guarded
 
     def advance(self, t_ns: int) -> list[tuple[str, int, Any]]:
         """Run the timers due at or before ``t_ns``; return what they published."""
@@ -1168,6 +1181,11 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     summary.rejected = node.core.rejected_count
     summary.infeasible = node.core.infeasible_count
     summary.clock_jumps = list(node.clock_jumps)
+    if node.timer_errors:
+        t, name, error = node.timer_errors[0]
+        summary.notes.append(f'a timer callback of the node raised {len(node.timer_errors)} '
+                             f'times (the node logs each and goes on); the first, {name} at '
+                             f'log time {t} ns: {error}')
     if records:
         summary.bag_duration_s = (records[-1][1] - records[0][1]) / 1e9
     if out is not None:

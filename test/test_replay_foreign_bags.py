@@ -275,3 +275,20 @@ def test_a_damaged_summary_in_a_split_bag_names_its_file(tmp_path, capsys):
     assert main(['replay', str(bag), '--params', str(PARAMS)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert f'{bag / "bag_1.mcap"}: the summary section at byte' in err, err
+
+
+def test_a_timer_callback_that_raises_is_noted_and_the_replay_goes_on(monkeypatch):
+    """As the node's guard: logged (here: a note), and the other timers and inputs go on."""
+    import compliance_planner.outputs as outputs
+    reference, out_reference = _replay(DATA / 'sphere_grasp.mcap')
+    assert any(topic.endswith('/markers') for topic, _, _ in out_reference)
+
+    def fails(*args, **kwargs):
+        raise RuntimeError('markers broke')
+    monkeypatch.setattr(outputs, 'markers_message', fails)
+    summary, out = _replay(DATA / 'sphere_grasp.mcap')
+    assert (summary.plans, summary.rejected) == (reference.plans, reference.rejected)
+    notes = [n for n in summary.notes if 'a timer callback of the node raised' in n]
+    assert len(notes) == 1 and '_on_markers at log time' in notes[0], summary.notes
+    assert "RuntimeError('markers broke')" in notes[0]
+    assert not any(topic.endswith('/markers') for topic, _, _ in out)
