@@ -101,14 +101,24 @@ def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+#: The times a builtin_interfaces/Time holds (int32 seconds, nanosec below 1e9), ns.
+STAMP_MIN_NS = -2 ** 31 * 10 ** 9
+STAMP_MAX_NS = (2 ** 31 - 1) * 10 ** 9 + 999_999_999
+
+
 def set_stamp(stamp, ns: int) -> None:
     """
     Write integer nanoseconds into a builtin_interfaces/Time in place.
 
+    A time the message cannot hold is written as the nearest it holds: an input stamp can
+    be past it (``nanosec`` is a uint32 on the wire, up to 4.29 s), and an output stamped
+    with it would not serialize, or would wrap to 1901.
+
     :param stamp: the message's ``header.stamp`` (has ``sec`` and ``nanosec``).
-    :param ns: time in ns, >= 0.
+    :param ns: time in ns.
     """
-    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    ns = min(max(int(ns), STAMP_MIN_NS), STAMP_MAX_NS)
+    sec, nanosec = divmod(ns, 1_000_000_000)
     stamp.sec = int(sec)
     stamp.nanosec = int(nanosec)
 

@@ -1099,7 +1099,7 @@ CUT_SHORT = ('the bag ends without its summary and end magic: it was cut short (
              'record were read; outputs recorded for the last inputs may be missing from it')
 
 #: The latest time a builtin_interfaces/Time stamp holds (int32 seconds), ns.
-MAX_STAMP_NS = (2 ** 31 - 1) * 10 ** 9 + 999_999_999
+MAX_STAMP_NS = conv.STAMP_MAX_NS
 
 
 def read_inputs(source: str | Path | BinaryIO, *, node_name: str = bag_io.NODE_NAME,

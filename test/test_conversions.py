@@ -137,3 +137,16 @@ def test_fill_poses_writes_each_contact_and_nan_for_a_released_finger():
     assert_array_equal(d.positions[[0, 2]], positions[[0, 2]])
     assert np.isnan(d.positions[1]).all()
     assert_array_equal(d.quaternions, quaternions)
+
+
+def test_set_stamp_writes_a_time_it_cannot_hold_as_the_nearest_it_holds():
+    from compliance_planner.conversions import set_stamp, STAMP_MAX_NS, STAMP_MIN_NS
+    from types import SimpleNamespace
+    for ns, expected in ((1_750_000_000_123_456_789, (1_750_000_000, 123_456_789)),
+                         (-1, (-1, 999_999_999)),
+                         ((2 ** 31 - 1) * 10 ** 9 + 2 ** 32 - 1, (2 ** 31 - 1, 999_999_999)),
+                         (STAMP_MAX_NS + 1, (2 ** 31 - 1, 999_999_999)),
+                         (STAMP_MIN_NS - 5, (-2 ** 31, 0))):
+        stamp = SimpleNamespace(sec=0, nanosec=0)
+        set_stamp(stamp, ns)
+        assert (stamp.sec, stamp.nanosec) == expected, ns

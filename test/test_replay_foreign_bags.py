@@ -292,3 +292,33 @@ def test_a_timer_callback_that_raises_is_noted_and_the_replay_goes_on(monkeypatc
     assert len(notes) == 1 and '_on_markers at log time' in notes[0], summary.notes
     assert "RuntimeError('markers broke')" in notes[0]
     assert not any(topic.endswith('/markers') for topic, _, _ in out)
+
+
+def test_an_input_stamp_past_what_a_time_holds_stamps_the_outputs_at_its_end():
+    """
+    ``nanosec`` is a uint32 on the wire: sec 2**31 - 1 with nanosec 2**32 - 1 is legal bytes.
+
+    The outputs stamped with it are stamped with the latest time a Time holds. Before, their
+    sec was 2147483651: the replay died writing OUT (struct.error), and the node's rclpy
+    messages would not serialize (field checks) or wrapped to 1901.
+    """
+    from compliance_planner import scenarios
+    from compliance_planner.conversions import STAMP_MAX_NS
+    sc = scenarios.build_scenario('sphere_grasp', PARAMS, duration_ms=40)
+    msgs, changed = [], 0
+    for topic, t, m in sc.messages:
+        if topic == '/contacts' and t > scenarios.T0_NS and not changed:
+            m = dict(m, header={'stamp': {'sec': 2 ** 31 - 1, 'nanosec': 2 ** 32 - 1},
+                                'frame_id': m['header']['frame_id']})
+            changed += 1
+        msgs.append((topic, t, m))
+    assert changed == 1
+    buf = io.BytesIO()
+    scenarios.write_scenario(scenarios.Scenario('x', 'x', tuple(msgs)), buf)
+    summary, out = replay.replay_bytes(buf.getvalue(), params_file=PARAMS)
+    assert summary.plans > 0
+    stamps = [m.message.header.stamp for m in bag_io.read_messages(
+        io.BytesIO(out), topics=['/diagnostics'])]
+    latest = max(s.sec * 10 ** 9 + s.nanosec for s in stamps)
+    assert latest == STAMP_MAX_NS
+    assert all(0 <= s.nanosec < 10 ** 9 and s.sec < 2 ** 31 for s in stamps)
