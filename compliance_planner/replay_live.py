@@ -302,25 +302,28 @@ class _Driver:
         self.publishers[topic].publish(data)
         self.sent[topic] = self.sent.get(topic, 0) + 1
 
-    def _node_state(self) -> tuple[int, dict[str, int]]:
+    def _call(self, client, request):
         """
-        Return the node's clock (ns) and the messages it has handled per input topic.
+        Return a service's response to a request that only reads.
 
-        The request is sent again after each :data:`SYNC_RETRY_S` without an answer (it only
-        reads): a service's first request or response can be lost while DDS is still
-        matching the client's endpoints (one clean-clone run waited its 20 s for an answer).
+        The request is sent again after each :data:`SYNC_RETRY_S` without an answer: a
+        service's first request or response can be lost while DDS is still matching the
+        client's endpoints (one clean-clone run waited its 20 s for an answer).
         """
         deadline = time.monotonic() + self.timeout
         while True:
-            future = self._sync.call_async(self._sync_request)
+            future = client.call_async(request)
             left = deadline - time.monotonic()
             if self.spin_until(future.done, max(0.0, min(SYNC_RETRY_S, left))):
-                break
-            self._sync.remove_pending_request(future)
+                return future.result()
+            client.remove_pending_request(future)
             if time.monotonic() >= deadline:
-                raise LiveReplayError(f'the node did not answer on {self._sync.srv_name} '
+                raise LiveReplayError(f'the node did not answer on {client.srv_name} '
                                       f'within {self.timeout:g} s')
-        state = json.loads(future.result().message)
+
+    def _node_state(self) -> tuple[int, dict[str, int]]:
+        """Return the node's clock (ns) and the messages it has handled per input topic."""
+        state = json.loads(self._call(self._sync, self._sync_request).message)
         return int(state['clock_ns']), state['handled']
 
     def _wait_handled(self, clock_ns: int | None = None) -> None:
@@ -350,25 +353,10 @@ class _Driver:
             Clock, '/clock', QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
 
     def node_parameter(self, name: str):
-        """
-        Return a parameter value of the node (None when it has no such parameter).
-
-        Asked again after each :data:`SYNC_RETRY_S` without an answer, as ``~/sync`` is: a
-        first request can be lost while DDS matches the client's endpoints.
-        """
+        """Return a parameter value of the node (None when it has no such parameter)."""
         from rclpy.parameter import parameter_value_to_python
         from rcl_interfaces.srv import GetParameters
-        deadline = time.monotonic() + self.timeout
-        while True:
-            future = self.client.call_async(GetParameters.Request(names=[name]))
-            left = deadline - time.monotonic()
-            if self.spin_until(future.done, max(0.0, min(SYNC_RETRY_S, left))):
-                break
-            self.client.remove_pending_request(future)
-            if time.monotonic() >= deadline:
-                raise LiveReplayError(f'the node did not answer on {self.client.srv_name} '
-                                      f'within {self.timeout:g} s')
-        values = future.result().values
+        values = self._call(self.client, GetParameters.Request(names=[name])).values
         return parameter_value_to_python(values[0]) if values else None
 
     def tick(self, t_ns: int, *, timers: bool) -> None:
