@@ -457,7 +457,8 @@ def test_a_sync_request_without_answer_is_sent_again(monkeypatch):
             return self.answered
 
         def result(self):
-            return type('R', (), {'message': json.dumps({'clock_ns': 7, 'handled': {'/c': 3}})})
+            return type('R', (), {'message': json.dumps({'clock_ns': 7, 'handled': {'/c': 3}}),
+                                  'values': []})
 
     class Sync:
         srv_name = '/compliance_planner/sync'
@@ -482,6 +483,7 @@ def test_a_sync_request_without_answer_is_sent_again(monkeypatch):
 
     driver = type('D', (), {})()
     driver._sync_request, driver.timeout, driver.spin_until = None, 20.0, spin_until
+    driver._call = lambda client, request: rl._Driver._call(driver, client, request)
     monkeypatch.setattr(rl.time, 'monotonic', lambda: clock[0])
     driver._sync = Sync(lost=2)
     assert rl._Driver._node_state(driver) == (7, {'/c': 3})
@@ -491,3 +493,7 @@ def test_a_sync_request_without_answer_is_sent_again(monkeypatch):
     with pytest.raises(rl.LiveReplayError, match='did not answer'):
         rl._Driver._node_state(driver)
     assert clock[0] == pytest.approx(20.0)
+    # the node's parameters are asked the same way (a parameter it lacks: None)
+    driver.client, clock[0] = Sync(lost=1), 0.0
+    assert rl._Driver.node_parameter(driver, 'contacts.source') is None
+    assert driver.client.calls == 2 and driver.client.removed == 1
