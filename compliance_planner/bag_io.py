@@ -1325,6 +1325,23 @@ def _fast_type(channel, schema) -> str | None:
     return type_name if type_name in cdr.DECODERS else None
 
 
+def _own_type(channel, schema) -> str | None:
+    """Return the type a channel holds if it is one the node reads or writes, else None."""
+    if channel.message_encoding != MessageEncoding.CDR or schema.encoding != SchemaEncoding.ROS2:
+        return None
+    type_name = _normalized_or_raw(schema.name)
+    if not _NORMALIZED_TYPE_NAME.fullmatch(type_name):  # (not a path into msg_schemas/)
+        return None
+    try:
+        load_schema_text(type_name)
+    except BagError:
+        return None
+    return type_name
+
+
+_NORMALIZED_TYPE_NAME = re.compile(r'[A-Za-z0-9_]+/msg/[A-Za-z0-9_]+')
+
+
 @dataclass(frozen=True)
 class UndecodableMessage:
     """
@@ -1343,7 +1360,7 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     Yield the messages of a bag in log-time order (ties in file order).
 
     A bag without a summary (its recorder was killed) is read in file order, up to its last
-    complete record.
+    complete record (the replay sorts what it keeps).
 
     Channels that are not CDR with a ``ros2msg`` schema are skipped; use :func:`list_topics`
     to see them.
@@ -1351,11 +1368,12 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     :param source: path or seekable binary stream.
     :param topics: only these topics (default all).
     :param decode: decode each message with mcap-ros2-support (else ``message`` is None).
-    :param fast: decode the types of :data:`compliance_planner.cdr.DECODERS` by the node's
-        own definitions, whatever schema text the bag gives them, as the node decodes what it
-        receives: with that fast decoder (the same values as mcap-ros2-support, as
-        :class:`~compliance_planner.cdr.CdrMessage` objects), and what it cannot read with
-        mcap-ros2-support and the committed schema (the node: rclpy with its own type).
+    :param fast: decode the node's types (those of ``msg_schemas/``) by the node's own
+        definitions, whatever schema text the bag gives them, as the node decodes what it
+        receives: those of :data:`compliance_planner.cdr.DECODERS` with that fast decoder
+        (the same values as mcap-ros2-support, as :class:`~compliance_planner.cdr.CdrMessage`
+        objects), and the others, or what it cannot read, with mcap-ros2-support and the
+        committed schema (the node: rclpy with its own type).
         Without ``topics``, the chunks are also read here rather than by mcap's reader
         (:func:`_chunked_messages`, the same messages in the same order), the whole bag
         before the first message.
@@ -1415,9 +1433,10 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                 plan = plans.get(channel.id, False)
                 if plan is False:
                     fast_type = _fast_type(channel, schema) if fast else None
-                    definition = schema if fast_type is None else Schema(  # the node's own
-                        id=schema.id, name=fast_type, encoding=SchemaEncoding.ROS2,
-                        data=load_schema_text(fast_type).encode())  # (rclpy's fallback)
+                    own = _own_type(channel, schema) if fast else None
+                    definition = schema if own is None else Schema(  # the node's own
+                        id=schema.id, name=own, encoding=SchemaEncoding.ROS2,
+                        data=load_schema_text(own).encode())  # (rclpy's, in the node)
                     try:
                         # the vendored rosidl parser prints what it cannot read, then raises
                         with contextlib.redirect_stderr(StringIO()):

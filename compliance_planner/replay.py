@@ -1183,9 +1183,10 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     summary.clock_jumps = list(node.clock_jumps)
     if node.timer_errors:
         t, name, error = node.timer_errors[0]
-        summary.notes.append(f'a timer callback of the node raised {len(node.timer_errors)} '
-                             f'times (the node logs each and goes on); the first, {name} at '
-                             f'log time {t} ns: {error}')
+        n = len(node.timer_errors)
+        summary.notes.append(f'a timer callback of the node raised ({n} time'
+                             f'{"s" if n > 1 else ""}; the node logs each and goes on); the '
+                             f'first, {name} at log time {t} ns: {error}')
     if records:
         summary.bag_duration_s = (records[-1][1] - records[0][1]) / 1e9
     if out is not None:

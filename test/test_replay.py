@@ -50,6 +50,7 @@ def test_offline_replay_reproduces_the_goldens(name):
     assert summary.compared == summary.messages_out > 0
     assert not summary.mismatches, summary.mismatches
     assert summary.max_deviation <= TOLERANCE, summary.report()
+    assert not summary.notes, summary.notes  # e.g. a timer callback that raised, kept going
 
 
 _GOLDENS_ON_ANOTHER_KERNEL = """

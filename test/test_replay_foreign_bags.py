@@ -36,12 +36,12 @@ DATA = ROOT / 'test' / 'data'
 PARAMS = ROOT / 'config' / 'allegro_right.yaml'
 
 
-def _inputs():
+def _inputs(*, outputs=False):
     """Return (schema name -> text, [(topic, schema name, log time, publish time, CDR)])."""
     schemas, rows = {}, []
     with open(DATA / 'sphere_grasp.mcap', 'rb') as f:
         for schema, channel, m in make_reader(f).iter_messages(log_time_order=True):
-            if channel.topic in bag_io.INPUT_TOPICS:
+            if outputs or channel.topic in bag_io.INPUT_TOPICS:
                 schemas[schema.name] = schema.data
                 rows.append((channel.topic, schema.name, m.log_time, m.publish_time, m.data))
     return schemas, rows
@@ -147,6 +147,18 @@ def test_bytes_that_are_not_the_types_are_rejected_whatever_the_recorded_schema_
                                                            topics=['/diagnostics'])]
     messages = [s.message for d in diagnostics for s in d.status]
     assert any('desired_stiffness: message does not decode' in m for m in messages), messages
+    assert not any('recorded schema' in m for m in messages), messages  # the node's reason
+
+
+@pytest.mark.parametrize('text', [b'', b'int8 data\n'], ids=['empty', 'other_fields'])
+def test_recorded_outputs_are_decoded_by_the_nodes_definitions_too(tmp_path, text):
+    """The node's diagnostics under a schema text of another recorder still compare."""
+    schemas, rows = _inputs(outputs=True)
+    schemas = dict(schemas)
+    schemas[bag_io.DIAGNOSTIC_ARRAY] = text
+    summary, _ = _replay(_write(tmp_path / 'outputs.mcap', rows, schemas))
+    assert summary.compared > 0 and not summary.mismatches, summary.mismatches
+    assert summary.max_deviation <= 1e-9
 
 
 def test_an_input_whose_callback_raises_is_rejected_as_the_nodes_guard_does(monkeypatch):
