@@ -1311,22 +1311,14 @@ def list_topics(source: str | Path | BinaryIO) -> list[TopicInfo]:
             stream.close()
 
 
-def _fast_type(channel, schema) -> str | None:
+def _own_type(channel, schema) -> str | None:
     """
-    Return the type a channel holds if :func:`cdr.decode` reads it, else None.
+    Return the type a channel holds if it is one the node reads or writes, else None.
 
     By the schema's name, whatever its text: the node decodes the bytes it receives by its
     own definition of the type, and so does the replay (a recorder's schema text can be
     empty, or lack the dependencies, and the bytes still be the type's).
     """
-    if channel.message_encoding != MessageEncoding.CDR or schema.encoding != SchemaEncoding.ROS2:
-        return None
-    type_name = _normalized_or_raw(schema.name)
-    return type_name if type_name in cdr.DECODERS else None
-
-
-def _own_type(channel, schema) -> str | None:
-    """Return the type a channel holds if it is one the node reads or writes, else None."""
     if channel.message_encoding != MessageEncoding.CDR or schema.encoding != SchemaEncoding.ROS2:
         return None
     type_name = _normalized_or_raw(schema.name)
@@ -1432,8 +1424,8 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
             if decode:
                 plan = plans.get(channel.id, False)
                 if plan is False:
-                    fast_type = _fast_type(channel, schema) if fast else None
                     own = _own_type(channel, schema) if fast else None
+                    fast_type = own if own in cdr.DECODERS else None
                     definition = schema if own is None else Schema(  # the node's own
                         id=schema.id, name=own, encoding=SchemaEncoding.ROS2,
                         data=load_schema_text(own).encode())  # (rclpy's, in the node)
