@@ -712,13 +712,23 @@ class CompliancePlannerNode(Node):
         return self._core
 
 
+def _stderr_has_fd() -> bool:
+    """Return True when ``sys.stderr`` has a file descriptor (``faulthandler`` needs one)."""
+    try:
+        return sys.stderr is not None and sys.stderr.fileno() >= 0
+    except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation is both
+        return False
+
+
 def make_executor(kind: str = 'events', *, context=None):
     """
     Return the executor of ``publish.executor``: EventsExecutor or SingleThreadedExecutor.
 
     ``rclpy.experimental.EventsExecutor`` dispatches a message in 10-22 us against 135-210 us
     (docs/node.md). Its ``spin()`` does not return on SIGINT or SIGTERM in rclpy 7.1.6:
-    :func:`spin` drives it by ``spin_once`` with a timeout instead, which does.
+    :func:`spin` drives it by ``spin_once`` with a timeout instead, which does. It calls
+    ``faulthandler.enable()``, which raises when ``sys.stderr`` has no file descriptor (a
+    Jupyter kernel, pytest's ``capsys``): there ``events`` gives the SingleThreadedExecutor.
 
     :param kind: ``events`` or ``single_threaded``; the environment variable
         ``COMPLIANCE_PLANNER_EXECUTOR`` overrides it (same values).
@@ -726,6 +736,8 @@ def make_executor(kind: str = 'events', *, context=None):
     """
     kind = os.environ.get('COMPLIANCE_PLANNER_EXECUTOR', '') or kind
     if kind == 'events':
+        if not _stderr_has_fd():
+            return SingleThreadedExecutor(context=context)
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
     if kind != 'single_threaded':

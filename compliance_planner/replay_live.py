@@ -156,7 +156,6 @@ class _Driver:
     def __init__(self, node_name: str, values: dict, timeout: float) -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rcl_interfaces.srv import GetParameters
         from diagnostic_msgs.msg import DiagnosticArray
@@ -171,7 +170,12 @@ class _Driver:
         self.node = rclpy.create_node('compliance_planner_replay', context=self.ctx,
                                       use_global_arguments=False,
                                       start_parameter_services=False)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+        # the node's default executor: a round trip of the lockstep (input, ~/sync, outputs)
+        # costs the driver's dispatch several times; with the SingleThreadedExecutor's
+        # 135-210 us per callback a 1 s, 1 kHz bag took 3.2 s here, with this one 1.1-1.5 s
+        # (COMPLIANCE_PLANNER_EXECUTOR=single_threaded selects that one, as for the node)
+        from compliance_planner.planner_node import make_executor
+        self.executor = make_executor('events', context=self.ctx)
         self.executor.add_node(self.node)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE)
@@ -194,8 +198,9 @@ class _Driver:
         self.steps: list[tuple[int, dict | None]] | None = None
         self.planner: dict[str, str] | None = None
         self.diagnostics_seen = 0
-        # in the node's publish order, the achieved stiffness last: an executor round takes
-        # the subscriptions with a message in their creation order
+        # in the node's publish order, the achieved stiffness last (the order needs not hold
+        # on arrival: DDS orders nothing across topics; a plan's outputs are complete when
+        # every plan topic has arrived, see barrier)
         out_types = {t: Float64MultiArray for t in self.finger_topics + [self.achieved_topic]}
         out_types['/diagnostics'] = DiagnosticArray
         out_types[outputs.resolve_topic(outputs.MARKERS_TOPIC, node_name)] = MarkerArray

@@ -741,3 +741,33 @@ def test_an_unknown_parameter_set_at_run_time_is_named(harness_factory):
     bad, good = future.result().results
     assert not bad.successful and "'planner.spring_maxx' (did you mean" in bad.reason
     assert good.successful and h.node.get_parameter('planner.spring_max').value == 1500.0
+
+
+def test_the_events_executor_falls_back_where_stderr_has_no_descriptor(
+        monkeypatch, ros_domain_id):
+    """
+    ``make_executor('events')`` where ``sys.stderr`` is not a file: the single-threaded one.
+
+    rclpy's EventsExecutor calls ``faulthandler.enable()``, which raises
+    ``io.UnsupportedOperation`` for a stderr without a file descriptor (pytest's ``capsys``,
+    a Jupyter kernel): the replay driver, which takes it, failed there before.
+    """
+    import io
+    import sys
+    from compliance_planner.planner_node import make_executor
+    monkeypatch.delenv('COMPLIANCE_PLANNER_EXECUTOR', raising=False)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        events = make_executor('events', context=ctx)
+        assert not isinstance(events, SingleThreadedExecutor)  # a real stderr: events
+        events.shutdown()
+        monkeypatch.setattr(sys, 'stderr', io.StringIO())
+        fallback = make_executor('events', context=ctx)
+        assert isinstance(fallback, SingleThreadedExecutor)
+        fallback.shutdown()
+        with pytest.raises(Exception, match='events.*single_threaded'):
+            make_executor('threads', context=ctx)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
