@@ -752,6 +752,32 @@ def test_cartesian_needs_the_rotation_of_a_frame_other_than_the_base(ros):
                                    **INITIAL_GAINS}, FINGERS)
 
 
+def test_cartesian_refuses_a_frame_the_hand_does_not_have(ros):
+    """
+    An ``output.cartesian.frame`` that is not a frame of the hand: refused at start, named.
+
+    The frame is read-only. Before, the adapter started, every push raised (the node only
+    logged it) and its status stayed "waiting for the first plan".
+    """
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+
+    def frame_rotation(frame):  # as HandModel.frame_placement(frame).rotation
+        if frame != 'link_3.0_tip':
+            raise InputError('frame', f'unknown frame {frame!r}')
+        return np.eye(3)
+
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    values = {**ALLEGRO, 'output.cartesian.frame': 'no_such_link', **INITIAL_GAINS}
+    with pytest.raises(InputError, match="output.cartesian.frame: 'no_such_link' is not a "
+                                         'frame of the hand model'):
+        CartesianAdapter(planner, values, FINGERS, frame_rotation=frame_rotation)
+    with pytest.raises(InputError, match=r'output.cartesian.frame: .*shape \(2, 2\)'):
+        CartesianAdapter(planner, values, FINGERS, frame_rotation=lambda f: np.eye(2))
+    CartesianAdapter(planner, {**values, 'output.cartesian.frame': 'link_3.0_tip'}, FINGERS,
+                     frame_rotation=frame_rotation).close()
+
+
 @pytest.mark.parametrize('adapter', ['ros2_control', 'cartesian'])
 def test_topic_adapters_refuse_to_start_without_the_gains_in_force(ros, adapter):
     """initial_* not set (-1, the default): refused, naming both (a 0 default sent K = 0)."""

@@ -44,7 +44,7 @@ from typing import Callable, Mapping, Sequence
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains, now_seconds, WAITING,
 )
-from compliance_planner.errors import InputError
+from compliance_planner.errors import CompliancePlannerError, InputError
 from compliance_planner.gain_safety import GainBounds
 from compliance_planner.parameters import timer_period_s
 from compliance_planner.spatial import FloatArray
@@ -108,6 +108,15 @@ class CartesianAdapter:
             raise InputError(pre + 'frame', f'frame {self._frame!r} is not the base frame: '
                                             'the adapter needs frame_rotation')
         self._rotation = (None if not self._frame or self._frame == base else frame_rotation)
+        if self._rotation is not None:  # read-only: a frame the hand lacks fails here, once
+            try:
+                R = np.asarray(self._rotation(self._frame), dtype=float)
+            except (CompliancePlannerError, KeyError, ValueError) as exc:
+                raise InputError(pre + 'frame', f'{self._frame!r} is not a frame of the hand '
+                                                f'model ({exc})') from exc
+            if R.shape != (3, 3):
+                raise InputError(pre + 'frame', f'the rotation of {self._frame!r} has shape '
+                                                f'{R.shape}, expected (3, 3)')
         self._k_scale = float(values.get(pre + 'stiffness_scale') or 1.0)
         self._d_scale = float(values.get(pre + 'damping_scale') or 1.0)
         self._k_rot = float(values.get(pre + 'rotational_stiffness') or 0.0)
