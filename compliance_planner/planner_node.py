@@ -621,6 +621,9 @@ class CompliancePlannerNode(Node):
         self._adapters = make_adapters(
             self, values, joints,
             frame_rotation=lambda frame: hand.frame_placement(frame).rotation)
+        #: adapter name -> why its last push raised (its gains did not go out); cleared by
+        #: the next push that does not
+        self._adapter_errors: dict[str, str] = {}
         self._recorder = None
         path = str(values.get('record.path') or '')
         if path:  # after every publisher and subscription exists: it hooks them all
@@ -665,23 +668,35 @@ class CompliancePlannerNode(Node):
             try:
                 a.push(cmds, now)
             except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
+                self._adapter_errors[a.name] = f'push failed, these gains were not sent: {exc}'
                 self.get_logger().error(f'adapter {a.name}: {exc}', throttle_duration_sec=5.0)
+            else:
+                self._adapter_errors.pop(a.name, None)
+
+    def _adapter_statuses(self) -> list[Status]:
+        """Return each adapter's status; ERROR with the reason while its pushes raise."""
+        out = []
+        for a in self._adapters:
+            st = a.status()
+            level, message = min(int(st.level), ERROR), st.message
+            error = self._adapter_errors.get(st.name)
+            if error is not None:
+                level, message = ERROR, error
+            out.append(Status(level, f'{STATUS_PREFIX}: adapter {st.name}', message,
+                              tuple(st.values)))
+        return out
 
     def _output_statuses(self, statuses) -> list[Status]:
         """Add the damping values (and guard errors) to the finger statuses, then adapters."""
-        out = damping_statuses(statuses, self._damping,  # as the offline replay
-                               active=self._damping_active)
-        for a in self._adapters:
-            st = a.status()
-            out.append(Status(min(int(st.level), ERROR), f'{STATUS_PREFIX}: adapter {st.name}',
-                              st.message, tuple(st.values)))
-        return out
+        return (damping_statuses(statuses, self._damping,  # as the offline replay
+                                 active=self._damping_active)
+                + self._adapter_statuses())
 
     def _status_key(self, now: float) -> tuple:
         """Return the core's status key with the damping errors and adapter states."""
         return (self._core.status_key(now),
                 damping_status_key(self._damping, active=self._damping_active),
-                tuple((st.level, st.message) for st in (a.status() for a in self._adapters)))
+                tuple((st.level, st.message) for st in self._adapter_statuses()))
 
     @property
     def adapters(self) -> tuple:

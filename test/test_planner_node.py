@@ -771,3 +771,41 @@ def test_the_events_executor_falls_back_where_stderr_has_no_descriptor(
     finally:
         rclpy.try_shutdown(context=ctx)
 
+
+def test_an_adapter_whose_push_raises_is_an_error_in_the_diagnostics(harness_factory):
+    """
+    While an adapter's push raises, its status is ERROR with the reason, until one works.
+
+    Before, the node only logged the exception (throttled): ``/diagnostics`` kept the
+    adapter's own "waiting for the first plan" at OK while no gain reached the controller.
+    """
+    from compliance_planner.errors import InputError
+    h = harness_factory(**QUIET, **{
+        'output.adapter': ['ros2_control'], 'output.ros2_control.initial_stiffness': 0.0,
+        'output.ros2_control.initial_damping': 0.0})
+    (adapter,) = h.node.adapters
+    push = adapter.push
+
+    def broken(commands, now):
+        raise InputError('frame', "unknown frame 'no_such_link'")
+
+    def adapter_status():
+        for msg in reversed(h.received['/diagnostics']):
+            for st in msg.status:
+                if st.name == 'compliance_planner: adapter ros2_control':
+                    return st
+        return None
+
+    adapter.push = broken
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: (st := adapter_status()) is not None
+                  and st.level == DiagnosticStatus.ERROR), adapter_status()
+    st = adapter_status()
+    assert st.message == ('push failed, these gains were not sent: frame: unknown frame '
+                          "'no_such_link'"), st.message
+    adapter.push = push  # the next plan's push goes out: the error is gone
+    h.send_grasp(2.0 * K, stamp_ns=2)
+    assert h.spin(5.0, lambda: (st := adapter_status()) is not None
+                  and st.level != DiagnosticStatus.ERROR), adapter_status()
+    assert 'push failed' not in adapter_status().message
