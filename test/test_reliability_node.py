@@ -28,8 +28,8 @@ it to a planning state with valid inputs, injects one fault, then checks that
   joint_stiffness_diagonal}`` and ``~/achieved_stiffness`` since the node started is finite,
   the matrices exactly symmetric and PSD, the diagonal gains >= 0.
 
-Also here: a publisher process killed mid-stream (SIGKILL), the 10 kHz flood (2 s in CI,
-``slow``; 10 s with ``bench/soak.py --flood``), parameter changes while planning, and the
+Also here: a publisher process killed mid-stream (SIGKILL), the 10 kHz flood (10 s in CI,
+``slow``, as with ``bench/soak.py --flood``), parameter changes while planning, and the
 loopback proof with the node (tcpdump on every non-loopback interface while the node process
 and a client exchange messages).
 """
