@@ -253,6 +253,8 @@ class CompliancePlannerNode(Node):
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
 
         self._handled: dict[str, int] = {}  # resolved input topic -> callbacks run (~/sync)
+        #: the executor that spins this node (set by main; None when another spins it)
+        self.executor_kind: str | None = None
         if values['contacts.source'] == 'topic':  # fingertips: contacts from the kinematics
             self._subscribe(PoseArray, 'contacts', self._on_contacts, qos_in)
         self._subscribe(Float64MultiArray, 'desired_stiffness', self._on_desired,
@@ -480,11 +482,15 @@ class CompliancePlannerNode(Node):
         ``message`` is JSON, ``{"clock_ns": <node clock, ns>, "handled": {<resolved input
         topic>: <messages whose callback has run>}}``: the lockstep of ``compliance-planner
         replay --live`` waits on it (DDS orders nothing across topics, so a reply on another
-        topic is no proof that an input, or a /clock tick, was handled).
+        topic is no proof that an input, or a /clock tick, was handled). Started by
+        :func:`main`, also ``"executor"``: the one that spins the node, ``events`` or
+        ``single_threaded`` (``COMPLIANCE_PLANNER_EXECUTOR`` can differ from the parameter).
         """
         response.success = True
-        response.message = json.dumps({'clock_ns': self.get_clock().now().nanoseconds,
-                                       'handled': self._handled})
+        state = {'clock_ns': self.get_clock().now().nanoseconds, 'handled': self._handled}
+        if self.executor_kind is not None:
+            state['executor'] = self.executor_kind
+        response.message = json.dumps(state)
         return response
 
     def _on_contacts(self, msg: PoseArray) -> None:
@@ -735,7 +741,7 @@ def _stderr_has_fd() -> bool:
         return False
 
 
-def make_executor(kind: str = 'events', *, context=None):
+def make_executor(kind: str = 'events', *, context=None, environ: bool = True):
     """
     Return the executor of ``publish.executor``: EventsExecutor or SingleThreadedExecutor.
 
@@ -746,10 +752,13 @@ def make_executor(kind: str = 'events', *, context=None):
     Jupyter kernel, pytest's ``capsys``): there ``events`` gives the SingleThreadedExecutor.
 
     :param kind: ``events`` or ``single_threaded``; the environment variable
-        ``COMPLIANCE_PLANNER_EXECUTOR`` overrides it (same values).
+        ``COMPLIANCE_PLANNER_EXECUTOR`` overrides it (same values) when ``environ`` is True.
     :param context: the rclpy Context (default: the global one).
+    :param environ: let ``COMPLIANCE_PLANNER_EXECUTOR`` choose (the node's choice; the replay
+        driver, whose environment a node it starts inherits, takes ``kind`` as it is).
     """
-    kind = os.environ.get('COMPLIANCE_PLANNER_EXECUTOR', '') or kind
+    if environ:
+        kind = os.environ.get('COMPLIANCE_PLANNER_EXECUTOR', '') or kind
     if kind == 'events':
         if not _stderr_has_fd():
             return SingleThreadedExecutor(context=context)
@@ -759,6 +768,11 @@ def make_executor(kind: str = 'events', *, context=None):
         raise CompliancePlannerError(
             f"executor must be 'events' or 'single_threaded', got {kind!r}")
     return SingleThreadedExecutor(context=context)
+
+
+def executor_kind(executor) -> str:
+    """Return ``single_threaded`` or ``events``: what :func:`make_executor` made."""
+    return 'single_threaded' if isinstance(executor, SingleThreadedExecutor) else 'events'
 
 
 def spin(executor, context=None, *, period: float = 0.1) -> None:
@@ -852,6 +866,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = CompliancePlannerNode()
         executor = make_executor(node.get_parameter('publish.executor').value)
+        node.executor_kind = executor_kind(executor)  # ~/sync says which one spins it
         executor.add_node(node)
         spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):

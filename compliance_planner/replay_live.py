@@ -171,11 +171,11 @@ class _Driver:
                                       use_global_arguments=False,
                                       start_parameter_services=False)
         # the node's default executor: a round trip of the lockstep (input, ~/sync, outputs)
-        # costs the driver's dispatch several times; with the SingleThreadedExecutor's
-        # 135-210 us per callback a 1 s, 1 kHz bag took 3.2 s here, with this one 1.1-1.5 s
-        # (COMPLIANCE_PLANNER_EXECUTOR=single_threaded selects that one, as for the node)
+        # costs the driver's dispatch several times, 135-210 us each with the
+        # SingleThreadedExecutor (docs/bags.md); not COMPLIANCE_PLANNER_EXECUTOR's choice,
+        # which is the node's (a node started here inherits this environment)
         from compliance_planner.planner_node import make_executor
-        self.executor = make_executor('events', context=self.ctx)
+        self.executor = make_executor('events', context=self.ctx, environ=False)
         self.executor.add_node(self.node)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE)
@@ -214,6 +214,8 @@ class _Driver:
         self._sync = self.node.create_client(Trigger, f'/{node_name}/sync')
         self._sync_request = Trigger.Request()
         self.use_sync = False  # set by connect() when the node offers ~/sync
+        #: the executor spinning the node, from ~/sync (None: not said, e.g. an older node)
+        self.node_executor: str | None = None
         self.sent: dict[str, int] = {}  # input topic -> messages published
         self.sent0: dict[str, int] = {}  # of which: what the node had handled at connect
 
@@ -329,6 +331,7 @@ class _Driver:
     def _node_state(self) -> tuple[int, dict[str, int]]:
         """Return the node's clock (ns) and the messages it has handled per input topic."""
         state = json.loads(self._call(self._sync, self._sync_request).message)
+        self.node_executor = state.get('executor')
         return int(state['clock_ns']), state['handled']
 
     def _wait_handled(self, clock_ns: int | None = None) -> None:
@@ -417,9 +420,11 @@ def _tail(log, lines: int = 12) -> str:
     return '\n'.join('  ' + line for line in text) if text else '  (nothing)'
 
 
-def _start_node(params_file, node_args, log) -> subprocess.Popen:
+def _start_node(params_file, node_args, log, *, clock: bool = False) -> subprocess.Popen:
     # loopback-only DDS unless the user's environment says otherwise (they may run the node)
     env = loopback_env(keep_existing=True)
+    if clock:  # the executor is CLOCK_NODE_ARGS's: the variable would override the parameter
+        env.pop('COMPLIANCE_PLANNER_EXECUTOR', None)
     root = str(Path(__file__).resolve().parent.parent)
     env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
     return subprocess.Popen(node_command(params_file, node_args), env=env, stdout=log,
@@ -592,7 +597,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     log = tempfile.TemporaryFile() if start_node else None
     if clock and start_node:
         node_args = list(node_args) + list(CLOCK_NODE_ARGS)
-    proc = _start_node(params_file, node_args, log) if start_node else None
+    proc = _start_node(params_file, node_args, log, clock=clock) if start_node else None
     driver = None
     try:
         driver = _Driver(node_name, values, timeout)
@@ -611,6 +616,12 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                     f'--clock needs the node started with publish.executor:=single_threaded '
                     f'(it has {executor!r}: with it, timers on the bag clock do not fire in '
                     'lockstep with the ticks; --start-node does that)')
+            if driver.node_executor not in (None, 'single_threaded'):
+                raise LiveReplayError(
+                    f'--clock needs the node spun by the single-threaded executor (its '
+                    f'~/sync says {driver.node_executor!r}, though publish.executor is '
+                    f'{executor!r}: COMPLIANCE_PLANNER_EXECUTOR in its environment overrides '
+                    'the parameter; --start-node clears it)')
             if any(driver.sent0.values()):
                 summary.notes.append(
                     f'the node had handled {sum(driver.sent0.values())} inputs before this '

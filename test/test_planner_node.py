@@ -754,14 +754,25 @@ def test_the_events_executor_falls_back_where_stderr_has_no_descriptor(
     """
     import io
     import sys
-    from compliance_planner.planner_node import make_executor
+    import tempfile
+    from compliance_planner.planner_node import executor_kind, make_executor
     monkeypatch.delenv('COMPLIANCE_PLANNER_EXECUTOR', raising=False)
     ctx = Context()
     rclpy.init(context=ctx)
     try:
-        events = make_executor('events', context=ctx)
-        assert not isinstance(events, SingleThreadedExecutor)  # a real stderr: events
-        events.shutdown()
+        with tempfile.TemporaryFile('w') as real:  # a stderr with a descriptor, whatever
+            monkeypatch.setattr(sys, 'stderr', real)  # pytest's --capture mode
+            events = make_executor('events', context=ctx)
+            assert executor_kind(events) == 'events'
+            events.shutdown()
+            monkeypatch.setenv('COMPLIANCE_PLANNER_EXECUTOR', 'single_threaded')
+            chosen = make_executor('events', context=ctx)
+            assert executor_kind(chosen) == 'single_threaded'  # the node's override
+            chosen.shutdown()
+            driver = make_executor('events', context=ctx, environ=False)  # the driver's
+            assert executor_kind(driver) == 'events'
+            driver.shutdown()
+            monkeypatch.delenv('COMPLIANCE_PLANNER_EXECUTOR')
         monkeypatch.setattr(sys, 'stderr', io.StringIO())
         fallback = make_executor('events', context=ctx)
         assert isinstance(fallback, SingleThreadedExecutor)

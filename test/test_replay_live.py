@@ -280,17 +280,24 @@ def test_clock_mode_needs_the_single_threaded_executor_and_says_a_node_was_not_f
 
     With the default executor the first diagnostics went out before the driver's first tick
     ("6 recorded, 5 produced"); a second replay on the same node counted both replays' plans.
+    The executor the node's ``~/sync`` names is checked too: ``COMPLIANCE_PLANNER_EXECUTOR``
+    overrides the parameter (the check passed such a node, which failed as above).
     """
     from compliance_planner.replay_live import CLOCK_NODE_ARGS, LiveReplayError, replay_live
     env = ros_env(ros_domain_id)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
     bag = DATA / 'nan_message.mcap'
-    for args, fresh in ((['-p', 'use_sim_time:=true'], None), (list(CLOCK_NODE_ARGS), True)):
-        proc = subprocess.Popen(node_command(PARAMS, args), env=env, cwd=str(ROOT),
+    for args, fresh, overridden in ((['-p', 'use_sim_time:=true'], None, False),
+                                    (list(CLOCK_NODE_ARGS), None, True),
+                                    (list(CLOCK_NODE_ARGS), True, False)):
+        node_env = dict(env, COMPLIANCE_PLANNER_EXECUTOR='events') if overridden else env
+        proc = subprocess.Popen(node_command(PARAMS, args), env=node_env, cwd=str(ROOT),
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             if fresh is None:
-                with pytest.raises(LiveReplayError, match='publish.executor:=single_threaded'):
+                match = ("~/sync says 'events', though publish.executor is 'single_threaded'"
+                         if overridden else 'publish.executor:=single_threaded')
+                with pytest.raises(LiveReplayError, match=match):
                     replay_live(bag, None, params_file=PARAMS, clock=True, timeout=20.0)
                 continue
             first = replay_live(bag, None, params_file=PARAMS, clock=True, timeout=20.0)
@@ -300,6 +307,26 @@ def test_clock_mode_needs_the_single_threaded_executor_and_says_a_node_was_not_f
                        for n in second.notes), second.notes
         finally:
             stop_process(proc)
+
+
+def test_a_node_started_for_the_bag_clock_does_not_inherit_the_executor_variable(
+        monkeypatch, tmp_path):
+    """
+    ``--start-node --clock``: COMPLIANCE_PLANNER_EXECUTOR is not passed to the node.
+
+    It would override CLOCK_NODE_ARGS' ``publish.executor:=single_threaded`` (8 of 9 such
+    replays of sphere_grasp deviated); without --clock the node gets it, as set.
+    """
+    import compliance_planner.replay_live as replay_live_module
+    seen = []
+    monkeypatch.setattr(replay_live_module.subprocess, 'Popen',
+                        lambda command, env, **kwargs: seen.append(env))
+    monkeypatch.setenv('COMPLIANCE_PLANNER_EXECUTOR', 'events')
+    with open(tmp_path / 'log', 'w+') as log:
+        replay_live_module._start_node(PARAMS, [], log, clock=True)
+        replay_live_module._start_node(PARAMS, [], log)
+    assert 'COMPLIANCE_PLANNER_EXECUTOR' not in seen[0]
+    assert seen[1]['COMPLIANCE_PLANNER_EXECUTOR'] == 'events'
 
 
 def test_clock_mode_needs_a_node_on_simulated_time(node_process, tmp_path):
