@@ -137,11 +137,15 @@ class _FingerPublishers:
     """
 
     def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile,
-                 names: tuple[str, str, str]):
+                 names: tuple[str, str, str], published: dict[str, int]):
         self.publishers = tuple(
             node.create_publisher(Float64MultiArray, outputs.finger_topic(finger, n), qos)
             for n in names)
         self._encoders = outputs.FingerEncoders(outputs.rclpy_kit(), joints, serialize_message)
+        self._published = published  # resolved topic -> messages published (~/sync)
+        self._topics = tuple(pub.topic_name for pub in self.publishers)
+        for topic in self._topics:
+            published.setdefault(topic, 0)
 
     def publish(self, cartesian, joint, diagonal, *, every: bool = False) -> None:
         """
@@ -152,10 +156,12 @@ class _FingerPublishers:
         recording hooks the publishers and records what they publish).
         """
         enc = self._encoders
-        for pub, encoder, value in zip(self.publishers, (enc.cartesian, enc.joint, enc.diagonal),
-                                       (cartesian, joint, diagonal)):
+        for pub, topic, encoder, value in zip(self.publishers, self._topics,
+                                              (enc.cartesian, enc.joint, enc.diagonal),
+                                              (cartesian, joint, diagonal)):
             if every or pub.handle.get_subscription_count():
                 pub.publish(encoder.encode(value))
+                self._published[topic] += 1
 
 
 class CompliancePlannerNode(Node):
@@ -241,16 +247,24 @@ class CompliancePlannerNode(Node):
         qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST,
                              depth=int(values['qos.output_depth']),
                              reliability=ReliabilityPolicy.RELIABLE)
+        #: resolved topic -> messages published, of every finger topic, the achieved
+        #: stiffness, /diagnostics and ~/markers (~/sync: the live replay waits for these)
+        self._published: dict[str, int] = {}
         self._finger_pubs = {
             f: _FingerPublishers(self, f, tuple(values[f'hand.{f}.joints']), qos_out,
-                                 outputs.FINGER_OUTPUTS)
+                                 outputs.FINGER_OUTPUTS, self._published)
             for f in fingers}
         self._achieved_pub = self.create_publisher(Float64MultiArray, outputs.ACHIEVED_TOPIC,
                                                    qos_out)
+        self._achieved_topic = self._achieved_pub.topic_name
+        self._published[self._achieved_topic] = 0
         self._achieved_encoder = outputs.Float64ArrayEncoder(
             outputs.achieved_message(outputs.rclpy_kit()), 36, serialize_message)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._markers_pub = self.create_publisher(MarkerArray, '~/markers', qos_out)
+        self._diag_topic, self._markers_topic = (self._diag_pub.topic_name,
+                                                 self._markers_pub.topic_name)
+        self._published.update({self._diag_topic: 0, self._markers_topic: 0})
 
         self._handled: dict[str, int] = {}  # resolved input topic -> callbacks run (~/sync)
         #: the executor that spins this node (set by main; None when another spins it)
@@ -480,14 +494,17 @@ class CompliancePlannerNode(Node):
         Answer ``~/sync``: the node clock and the messages handled per input topic.
 
         ``message`` is JSON, ``{"clock_ns": <node clock, ns>, "handled": {<resolved input
-        topic>: <messages whose callback has run>}}``: the lockstep of ``compliance-planner
-        replay --live`` waits on it (DDS orders nothing across topics, so a reply on another
-        topic is no proof that an input, or a /clock tick, was handled). Started by
-        :func:`main`, also ``"executor"``: the one that spins the node, ``events`` or
-        ``single_threaded`` (``COMPLIANCE_PLANNER_EXECUTOR`` can differ from the parameter).
+        topic>: <messages whose callback has run>}, "published": {<resolved finger, achieved
+        stiffness, diagnostics or markers topic>: <messages published>}}``: the lockstep of
+        ``compliance-planner replay --live`` waits on it (DDS orders nothing across topics, so
+        a reply on another topic is no proof that an input, or a /clock tick, was handled, or
+        that a step's outputs are all there). Started by :func:`main`, also ``"executor"``:
+        the one that spins the node, ``events`` or ``single_threaded``
+        (``COMPLIANCE_PLANNER_EXECUTOR`` can differ from the parameter).
         """
         response.success = True
-        state = {'clock_ns': self.get_clock().now().nanoseconds, 'handled': self._handled}
+        state = {'clock_ns': self.get_clock().now().nanoseconds, 'handled': self._handled,
+                 'published': self._published}
         if self.executor_kind is not None:
             state['executor'] = self.executor_kind
         response.message = json.dumps(state)
@@ -575,6 +592,7 @@ class CompliancePlannerNode(Node):
         dampings = self._publish_damping(out, every=every)
         if every or self._achieved_pub.handle.get_subscription_count():
             self._achieved_pub.publish(self._achieved_encoder.encode(out.achieved_stiffness))
+            self._published[self._achieved_topic] += 1
         self._last_output = out
         self._markers_dirty = True
         self._push_adapters(out, dampings)
@@ -586,6 +604,7 @@ class CompliancePlannerNode(Node):
             outputs.diagnostics_stamp_ns(self._last_output, ns), hardware_id=self._base_frame,
             label=outputs.status_label(self.get_fully_qualified_name()))
         self._diag_pub.publish(msg)
+        self._published[self._diag_topic] += 1
         self._last_status_key = self._status_key(now)
 
     def _on_markers(self) -> None:
@@ -594,6 +613,7 @@ class CompliancePlannerNode(Node):
         if self._recorder is None and not self._markers_pub.handle.get_subscription_count():
             return  # nobody would receive them; built once a subscriber (or recording) appears
         self._markers_pub.publish(self.markers(self._last_output))
+        self._published[self._markers_topic] += 1
         self._markers_dirty = False
 
     def markers(self, out: StepOutput) -> MarkerArray:
@@ -621,7 +641,8 @@ class CompliancePlannerNode(Node):
         self._damping_active = True  # until a step finds nothing consuming the damping
         joints = {f: tuple(values[f'hand.{f}.joints']) for f in self._fingers}
         self._damping_pubs = {
-            f: _FingerPublishers(self, f, joints[f], qos_out, outputs.DAMPING_OUTPUTS)
+            f: _FingerPublishers(self, f, joints[f], qos_out, outputs.DAMPING_OUTPUTS,
+                                 self._published)
             for f in self._fingers}
         hand = self._hand
         self._adapters = make_adapters(

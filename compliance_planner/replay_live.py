@@ -205,6 +205,7 @@ class _Driver:
         out_types['/diagnostics'] = DiagnosticArray
         out_types[outputs.resolve_topic(outputs.MARKERS_TOPIC, node_name)] = MarkerArray
         self._diag_type = DiagnosticArray
+        self.output_topics = frozenset(out_types)
         for topic, kind in out_types.items():
             self.node.create_subscription(kind, topic, lambda data, t=topic: self._on(t, data),
                                           qos, raw=True)
@@ -216,10 +217,16 @@ class _Driver:
         self.use_sync = False  # set by connect() when the node offers ~/sync
         #: the executor spinning the node, from ~/sync (None: not said, e.g. an older node)
         self.node_executor: str | None = None
+        #: the node's messages published per output topic (finger, achieved stiffness,
+        #: diagnostics, markers), from the latest ~/sync (None: not said), and at connect
+        self.node_published: dict[str, int] | None = None
+        self.published0: dict[str, int] = {}
+        self.arrived: dict[str, int] = {}  # output topic -> messages received
         self.sent: dict[str, int] = {}  # input topic -> messages published
         self.sent0: dict[str, int] = {}  # of which: what the node had handled at connect
 
     def _on(self, topic: str, data: bytes) -> None:
+        self.arrived[topic] = self.arrived.get(topic, 0) + 1
         if self.recording:
             self.received.append((topic, time.time_ns(), data, self.current, self.clock_ns))
             if topic in self.plan_topics:
@@ -298,6 +305,8 @@ class _Driver:
             # the node's counts: a node that ran before has handled messages already
             self.sent = dict(self._node_state()[1])
             self.sent0 = dict(self.sent)
+            self.published0 = dict(self.node_published or {})
+            self.arrived = {}
 
     @property
     def published(self) -> dict[str, int]:
@@ -332,6 +341,7 @@ class _Driver:
         """Return the node's clock (ns) and the messages it has handled per input topic."""
         state = json.loads(self._call(self._sync, self._sync_request).message)
         self.node_executor = state.get('executor')
+        self.node_published = state.get('published')
         return int(state['clock_ns']), state['handled']
 
     def _wait_handled(self, clock_ns: int | None = None) -> None:
@@ -395,11 +405,25 @@ class _Driver:
             future = self.client.call_async(self._request)
             if not self.spin_until(future.done, self.timeout):
                 raise LiveReplayError(f'the node did not answer within {self.timeout:g} s')
+        # DDS orders nothing across topics: the reply can overtake some of a plan's outputs.
+        deadline = time.monotonic() + PLAN_SETTLE_S
+        if self.use_sync and every_input and self.node_published is not None:
+            # the node said how many it published: wait for those (at most PLAN_SETTLE_S: a
+            # depth-1 output queue may have let one go), not for topics it did not publish
+            # now (a wall-clock timer step that began before the input had some of its
+            # outputs in the window before: 0.5 s lost waiting for the rest)
+            published = {t: n for t, n in self.node_published.items() if t in self.output_topics}
+            while (any(self.arrived.get(t, 0) < n - self.published0.get(t, 0)
+                       for t, n in published.items()) and time.monotonic() < deadline):
+                self.executor.spin_once(timeout_sec=0.005)
+            # what did not come by then is not waited for again (nor what came from before
+            # the count started, or from another publisher): the counts agree from here
+            for t, n in published.items():
+                self.published0[t] = n - self.arrived.get(t, 0)
+            return
         for _ in range(3):  # outputs published before the reply, still in our queues
             self.executor.spin_once(timeout_sec=0.0)
-        # DDS orders nothing across topics: the reply can overtake some of a plan's outputs.
         # Once one of them is here, wait (at most PLAN_SETTLE_S) until all of them are.
-        deadline = time.monotonic() + PLAN_SETTLE_S
         while (self.window and not self.plan_topics <= self.window.keys()
                and time.monotonic() < deadline):
             self.executor.spin_once(timeout_sec=0.005)

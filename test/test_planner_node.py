@@ -455,6 +455,25 @@ def test_sync_reports_the_clock_and_the_inputs_handled(harness_factory):
     assert h.spin(5.0, lambda: state()['handled']['/joint_states'] == 1
                   and state()['handled']['/desired_stiffness'] == 1)
     assert state()['handled']['/contacts'] == 0
+    assert 'executor' not in first  # the harness spins it, not main()
+    # the outputs published, per topic: what the harness's subscriptions receive (the live
+    # replay's lockstep waits for exactly these)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h)
+                  and h.latest('compliance_planner/achieved_stiffness') is not None)
+    h.spin(0.3)
+    published = state()['published']
+    kept = {'/' + t if not t.startswith('/') else t: msgs for t, msgs in h.received.items()}
+    assert set(kept) <= set(published), (set(kept) - set(published))
+    for f in h.fingers:
+        for name in ('damping', 'joint_damping', 'joint_damping_diagonal'):
+            assert f'/fingers/{f}/{name}' in published
+    # /diagnostics goes out from the start, before the harness's subscription may match
+    diagnostics = len(kept.pop('/diagnostics'))
+    assert published['/diagnostics'] >= diagnostics > 0
+    assert {t: published[t] for t in kept} == {t: len(m) for t, m in kept.items()}
+    assert published['/compliance_planner/achieved_stiffness'] >= 1
 
 
 def test_rates_too_low_for_rcl_get_the_longest_timer_period(harness_factory):

@@ -524,3 +524,66 @@ def test_a_sync_request_without_answer_is_sent_again(monkeypatch):
     driver.client, clock[0] = Sync(lost=1), 0.0
     assert rl._Driver.node_parameter(driver, 'contacts.source') is None
     assert driver.client.calls == 2 and driver.client.removed == 1
+
+
+def test_the_lockstep_waits_for_what_the_node_published(monkeypatch):
+    """
+    After each input the driver waits for the outputs ``~/sync`` counts, no more, no less.
+
+    A stand-in driver on a fake clock. Before, it waited for every plan topic once one had
+    arrived: a wall-clock timer step that began before an input had some outputs in the
+    window already, and the lockstep lost PLAN_SETTLE_S (0.5 s) waiting for the rest, once
+    or twice per 1 s bag. A message that never comes (a depth-1 output queue may let one go)
+    costs PLAN_SETTLE_S once, not at every barrier after it.
+    """
+    import compliance_planner.replay_live as rl
+    clock = [0.0]
+    monkeypatch.setattr(rl.time, 'monotonic', lambda: clock[0])
+    topics = ('/fingers/index/stiffness', '/fingers/index/joint_stiffness',
+              '/compliance_planner/achieved_stiffness')
+    inbox = []  # (arrival time, topic)
+
+    class Executor:
+        def spin_once(self, timeout_sec=None):
+            due = [m for m in inbox if m[0] <= clock[0]]
+            if due:
+                inbox.remove(due[0])
+                driver._on(due[0][1], b'')
+            else:
+                clock[0] += timeout_sec or 0.0
+
+    driver = object.__new__(rl._Driver)
+    driver.executor, driver.use_sync, driver.recording = Executor(), True, True
+    driver.plan_topics, driver.output_topics = set(topics), frozenset(topics)
+    driver.achieved_topic, driver.steps, driver.received = topics[2], None, []
+    driver.current, driver.clock_ns, driver.window, driver.arrived = 0, 0, {}, {}
+    driver._wait_handled = lambda clock_ns=None: None
+    driver.node_published = dict.fromkeys(topics, 5)  # counted before the replay
+    driver.published0 = dict(driver.node_published)
+
+    def step(arrivals, published):
+        driver.window = {}  # as the replay loop before it sends an input
+        inbox.extend(arrivals)
+        driver.node_published = {t: n + published.get(t, 0)
+                                 for t, n in driver.node_published.items()}
+        start = clock[0]
+        driver.barrier()
+        return clock[0] - start
+
+    # a timer step: its first output came before the input was sent, the rest after
+    driver._on(topics[0], b'')
+    assert step([(clock[0], topics[1]), (clock[0], topics[2])], dict.fromkeys(topics, 1)) == 0.0
+    # an output on its way: waited for, until it is here
+    later = clock[0] + 0.2
+    assert step([(later, topics[2])], {topics[2]: 1}) == pytest.approx(0.2, abs=0.01)
+    # an output that never comes: PLAN_SETTLE_S, once
+    assert step([], {topics[1]: 1}) == pytest.approx(rl.PLAN_SETTLE_S, abs=0.01)
+    assert step([], {}) == 0.0
+    assert step([(clock[0], topics[0])], {topics[0]: 1}) == 0.0
+    assert driver.arrived == {topics[0]: 2, topics[1]: 1, topics[2]: 2}
+    # a node whose ~/sync says nothing of it: the window as before
+    driver.node_published, driver.window = None, {}
+    inbox.append((clock[0], topics[0]))
+    start = clock[0]
+    driver.barrier()
+    assert clock[0] - start == pytest.approx(rl.PLAN_SETTLE_S, abs=0.01)
