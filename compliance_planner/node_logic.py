@@ -807,8 +807,9 @@ class PlannerCore:
         self._dirty = False
         self._input_errors: dict[str, str] = {}
         self._input_warnings: dict[str, str] = {}
-        # topic -> (the latest stamp, and the latest in order with its receive time)
-        self._stamps: dict[str, tuple[int, int, float]] = {}
+        #: topic (or, for joint states, ('joint_states', names)) -> (latest stamp, the stamp
+        #: and receive time the progression is measured from), ns, ns, s
+        self._stamps: dict[str | tuple, tuple[int, int, float]] = {}
         self._grasp: Grasp | None = None
         self._grasp_key: tuple | None = None
         self._analysis = None
@@ -941,7 +942,7 @@ class PlannerCore:
         """
         self._input_warnings[topic] = warning
 
-    def _check_stamp(self, topic: str, stamp_ns: int, now: float) -> str | None:
+    def _check_stamp(self, topic: str, stamp_ns: int, now: float, key=None) -> str | None:
         """
         Return a WARN for a stamp older than the previous one, or running ahead of the clock.
 
@@ -950,9 +951,11 @@ class PlannerCore:
         advanced more than 1 s beyond the receive time is flagged. Stamp 0 (unset) is not
         checked. The progression is measured from the latest stamp in order: after a message
         out of order, the next one's is the sender's clock going on, not a jump ahead.
+        ``key``: whose stamps are compared (default the topic; joint states: per name list,
+        as several publishers may split the joints, each with its own clock).
         """
         stamp_ns = int(stamp_ns)
-        prev = self._stamps.get(topic)
+        prev = self._stamps.get(topic if key is None else key)
         if stamp_ns <= 0:
             return None
         if prev is not None and stamp_ns < prev[0]:
@@ -966,14 +969,19 @@ class PlannerCore:
                            'clock (stamp from the future?)')
         return warning
 
-    def _note_stamp(self, topic: str, stamp_ns: int, now: float, warning: str | None) -> None:
+    def _note_stamp(self, topic: str, stamp_ns: int, now: float, warning: str | None,
+                    key=None) -> None:
         stamp_ns = int(stamp_ns)
         if stamp_ns > 0:
-            prev = self._stamps.get(topic)
+            key = topic if key is None else key
+            prev = self._stamps.get(key)
             if prev is not None and stamp_ns < prev[0]:  # out of order: the reference stays
-                self._stamps[topic] = (stamp_ns, prev[1], prev[2])
+                self._stamps[key] = (stamp_ns, prev[1], prev[2])
             else:
-                self._stamps[topic] = (stamp_ns, stamp_ns, float(now))
+                if prev is None and len(self._stamps) > 80:  # name lists without end
+                    for k in [k for k in self._stamps if isinstance(k, tuple)]:
+                        del self._stamps[k]
+                self._stamps[key] = (stamp_ns, stamp_ns, float(now))
         if warning:
             self._input_warnings[topic] = warning
 
@@ -1147,9 +1155,12 @@ class PlannerCore:
                     raise InputError(f'joint_states.position[{i}] ({name})',
                                      f'non-finite value {v}')
                 update[name] = v
+            stamp_key = ('joint_states', names)
+            stamp_warning = self._check_stamp('joint_states', stamp_ns, now, stamp_key)
         except CompliancePlannerError as exc:
             return self._reject('joint_states', exc)
         self._accept('joint_states')
+        self._note_stamp('joint_states', stamp_ns, now, stamp_warning, stamp_key)
         if len(update) < len(index):  # a finger joint named twice: its last value is taken
             listed = [name for _, name in index]
             twice = next(n for k, n in enumerate(listed) if n in listed[:k])

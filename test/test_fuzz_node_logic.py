@@ -513,6 +513,36 @@ def test_bug_stamps_out_of_order_or_from_the_future_are_diagnosed(baseline, faul
     assert 'stamp' in text, text
 
 
+@pytest.mark.parametrize('fault', ['old_stamp', 'future_stamp'])
+def test_joint_state_stamps_out_of_order_or_from_the_future_are_diagnosed(baseline, fault):
+    """
+    Joint states stamped 1000 s before the previous ones, or 1e6 s ahead: a WARN naming it.
+
+    Before, only contacts and compliance frames were checked (docs/reliability.md, bug 9,
+    named joint states too). The stamps are compared per name list: two publishers that
+    split the joints, each on its own clock, are not out of order.
+    """
+    core = baseline.core()
+    baseline.feed_valid(core, 10.0)
+    core.step(10.0)
+    names, q = list(baseline.joint_names), list(baseline.joint_positions)
+    half = len(names) // 2
+    # split across two publishers whose clocks are 0.3 s apart, interleaved: no warning
+    for k in range(4):
+        t = 10.001 + 0.001 * k
+        for part, offset in ((slice(0, half), 0), (slice(half, None), -300_000_000)):
+            assert core.on_joint_states(names[part], q[part], now=t,
+                                        stamp_ns=baseline.stamp_ns + 1_000_000 * (k + 1)
+                                        + offset)
+            assert 'stamp' not in ' '.join(s.message for s in core.diagnostics(t)), k
+    shift = -1000 * 10 ** 9 if fault == 'old_stamp' else 10 ** 15
+    assert core.on_joint_states(names, q, stamp_ns=baseline.stamp_ns + shift, now=10.01)
+    core.step(10.01)
+    text = ' '.join(s.message for s in core.diagnostics(10.01))
+    word = 'out of order' if fault == 'old_stamp' else 'ahead of the receive clock'
+    assert 'joint_states.header.stamp' in text and word in text, text
+
+
 def test_bug_unknown_joint_names_are_named(baseline):
     core = baseline.core()
     core.on_joint_states(['bogus_joint'], [0.1], stamp_ns=0, now=1.0)
