@@ -25,6 +25,7 @@ what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
 import copy
 import json
 import os
+import signal
 import sys
 import time
 from typing import Sequence
@@ -881,33 +882,58 @@ def main(args: list[str] | None = None) -> int:
               f'arguments, --params-file and -p among them, go after --ros-args); usage: '
               f'{USAGE}', file=sys.stderr)
         return 1
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = CompliancePlannerNode()
-        executor = make_executor(node.get_parameter('publish.executor').value)
-        node.executor_kind = executor_kind(executor)  # ~/sync says which one spins it
-        executor.add_node(node)
-        spin(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except CompliancePlannerError as exc:
-        print(f'compliance_planner_node: {exc}', file=sys.stderr)
-        code = 1
-    except ParameterException as exc:  # a -p or file value rclpy rejects at declaration
-        print(f'compliance_planner_node: invalid parameter: {exc}', file=sys.stderr)
-        code = 1
-    except Exception:
-        if rclpy.ok():
-            raise
-        # Ctrl-C during start-up: rclpy's signal handler shut the context down under the
-        # constructor, whose next rcl call fails (RCLError: the context is invalid)
-    finally:
-        if node is not None:
-            node.destroy_node()
+    interrupted = []
+
+    def on_sigint(signum, frame) -> None:
+        # rclpy's handler shuts the context down, then calls this one: the spin loop ends.
+        # Python's default raised KeyboardInterrupt wherever the signal landed, inside a
+        # callback too, which the executor logged as a FATAL with a traceback.
+        interrupted.append(signum)
         rclpy.try_shutdown()
+
+    previous = _set_sigint(on_sigint)
+    try:
+        rclpy.init(args=args)
+        if interrupted:  # before rclpy's handler was there
+            rclpy.try_shutdown()
+        node = None
+        code = 0
+        try:
+            node = CompliancePlannerNode()
+            executor = make_executor(node.get_parameter('publish.executor').value)
+            node.executor_kind = executor_kind(executor)  # ~/sync says which one spins it
+            executor.add_node(node)
+            spin(executor)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except CompliancePlannerError as exc:
+            print(f'compliance_planner_node: {exc}', file=sys.stderr)
+            code = 1
+        except ParameterException as exc:  # a -p or file value rclpy rejects at declaration
+            print(f'compliance_planner_node: invalid parameter: {exc}', file=sys.stderr)
+            code = 1
+        except Exception:
+            if rclpy.ok():
+                raise
+            # Ctrl-C during start-up: rclpy's signal handler shut the context down under the
+            # constructor, whose next rcl call fails (RCLError: the context is invalid)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    finally:
+        _set_sigint(previous)
     return code
+
+
+def _set_sigint(handler):
+    """Install a SIGINT handler; return the one before (None: not set, not the main thread)."""
+    if handler is None:
+        return None
+    try:
+        return signal.signal(signal.SIGINT, handler)
+    except ValueError:  # main() called from another thread: signals are the main thread's
+        return None
 
 
 if __name__ == '__main__':

@@ -155,6 +155,37 @@ def test_subprocess_outputs_equal_core(node_process):
     assert node_process.wait(timeout=10) == 0
 
 
+def test_ctrl_c_shuts_the_node_down_without_a_keyboard_interrupt(monkeypatch):
+    """
+    While the node runs, SIGINT shuts rclpy down; it raises no KeyboardInterrupt.
+
+    Python's default handler raised it wherever the signal landed: inside a callback (even
+    on its first line, outside any try) rclpy's executor logged it as a FATAL with a
+    traceback, in 2 of 6 Ctrl-C of a busy node. main() puts the handler back when it ends.
+    """
+    import compliance_planner.planner_node as pn
+    seen, shutdowns = [], []
+
+    class Stop(Exception):
+        pass
+
+    def init(args=None):
+        seen.append(signal.getsignal(signal.SIGINT))
+        raise Stop  # the handler main() runs the node with, then out
+
+    monkeypatch.setattr(pn.rclpy, 'init', init)
+    monkeypatch.setattr(pn.rclpy, 'try_shutdown', lambda *a, **k: shutdowns.append(1))
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(Stop):
+        pn.main(['compliance_planner_node', '--ros-args', '--params-file',
+                 str(ROOT / 'config' / 'allegro_right.yaml')])
+    handler = seen[0]
+    assert handler is not signal.default_int_handler and callable(handler)
+    handler(signal.SIGINT, None)  # no KeyboardInterrupt
+    assert shutdowns
+    assert signal.getsignal(signal.SIGINT) is before
+
+
 @pytest.mark.parametrize('executor', ['events', 'single_threaded'])
 def test_node_stops_on_sigterm_with_either_executor(ros_domain_id, executor):
     env = ros_env(ros_domain_id)
