@@ -66,6 +66,9 @@ from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, qos_policy_name_from_kind, QoSProfile, ReliabilityPolicy,
 )
 from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.signals import (
+    get_current_signal_handlers_options, SignalHandlerOptions, uninstall_signal_handlers,
+)
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -887,11 +890,17 @@ def main(args: list[str] | None = None) -> int:
     def on_sigint(signum, frame) -> None:
         # rclpy's handler shuts the context down, then calls this one: the spin loop ends.
         # Python's default raised KeyboardInterrupt wherever the signal landed, inside a
-        # callback too, which the executor logged as a FATAL with a traceback.
+        # callback too, which the executor logged as a FATAL with a traceback. A second
+        # Ctrl-C does raise it: a callback that does not return is interrupted.
+        if interrupted:
+            raise KeyboardInterrupt
         interrupted.append(signum)
         rclpy.try_shutdown()
 
-    previous = _set_sigint(on_sigint)
+    # only where rclpy's handlers are not installed yet (the console script): they are
+    # installed by the init below, on top of this one, and taken off again at the end
+    own = get_current_signal_handlers_options() == SignalHandlerOptions.NO
+    previous = _set_sigint(on_sigint) if own else None
     try:
         rclpy.init(args=args)
         if interrupted:  # before rclpy's handler was there
@@ -922,7 +931,9 @@ def main(args: list[str] | None = None) -> int:
                 node.destroy_node()
             rclpy.try_shutdown()
     finally:
-        _set_sigint(previous)
+        if previous is not None:  # rclpy's first (they would keep ours), then the one before
+            uninstall_signal_handlers()
+            _set_sigint(previous)
     return code
 
 

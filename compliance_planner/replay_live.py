@@ -416,10 +416,10 @@ class _Driver:
             while (any(self.arrived.get(t, 0) < n - self.published0.get(t, 0)
                        for t, n in published.items()) and time.monotonic() < deadline):
                 self.executor.spin_once(timeout_sec=0.005)
-            # what did not come by then is not waited for again (nor what came from before
-            # the count started, or from another publisher): the counts agree from here
+            # what did not come by then is not waited for again; what came beyond the count
+            # (published after the reply) the next count includes
             for t, n in published.items():
-                self.published0[t] = n - self.arrived.get(t, 0)
+                self.published0[t] = max(self.published0.get(t, 0), n - self.arrived.get(t, 0))
             return
         for _ in range(3):  # outputs published before the reply, still in our queues
             self.executor.spin_once(timeout_sec=0.0)

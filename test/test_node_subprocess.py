@@ -164,7 +164,7 @@ def test_ctrl_c_shuts_the_node_down_without_a_keyboard_interrupt(monkeypatch):
     traceback, in 2 of 6 Ctrl-C of a busy node. main() puts the handler back when it ends.
     """
     import compliance_planner.planner_node as pn
-    seen, shutdowns = [], []
+    seen, shutdowns, uninstalled = [], [], []
 
     class Stop(Exception):
         pass
@@ -175,15 +175,25 @@ def test_ctrl_c_shuts_the_node_down_without_a_keyboard_interrupt(monkeypatch):
 
     monkeypatch.setattr(pn.rclpy, 'init', init)
     monkeypatch.setattr(pn.rclpy, 'try_shutdown', lambda *a, **k: shutdowns.append(1))
+    monkeypatch.setattr(pn, 'uninstall_signal_handlers', lambda: uninstalled.append(1))
+    command = ['compliance_planner_node', '--ros-args', '--params-file',
+               str(ROOT / 'config' / 'allegro_right.yaml')]
     before = signal.getsignal(signal.SIGINT)
-    with pytest.raises(Stop):
-        pn.main(['compliance_planner_node', '--ros-args', '--params-file',
-                 str(ROOT / 'config' / 'allegro_right.yaml')])
-    handler = seen[0]
-    assert handler is not signal.default_int_handler and callable(handler)
-    handler(signal.SIGINT, None)  # no KeyboardInterrupt
+    for installed in (pn.SignalHandlerOptions.NO, pn.SignalHandlerOptions.ALL):
+        monkeypatch.setattr(pn, 'get_current_signal_handlers_options', lambda: installed)
+        with pytest.raises(Stop):
+            pn.main(command)
+        assert signal.getsignal(signal.SIGINT) is before
+    ours, theirs = seen
+    assert ours is not signal.default_int_handler and callable(ours)
+    ours(signal.SIGINT, None)  # no KeyboardInterrupt
     assert shutdowns
-    assert signal.getsignal(signal.SIGINT) is before
+    with pytest.raises(KeyboardInterrupt):  # a second Ctrl-C: out of a stuck callback
+        ours(signal.SIGINT, None)
+    # rclpy's handlers, installed by main()'s init on top of ours, are taken off after it
+    # (else they kept ours: Ctrl-C reached no later rclpy in the process); where rclpy's
+    # handlers were there before main(), it leaves signals alone
+    assert uninstalled == [1] and theirs is before
 
 
 @pytest.mark.parametrize('executor', ['events', 'single_threaded'])

@@ -581,6 +581,11 @@ def test_the_lockstep_waits_for_what_the_node_published(monkeypatch):
     assert step([], {}) == 0.0
     assert step([(clock[0], topics[0])], {topics[0]: 1}) == 0.0
     assert driver.arrived == {topics[0]: 2, topics[1]: 1, topics[2]: 2}
+    # an output published just after the count arrives while the barrier waits for a late
+    # one: the next count includes it, and it is not waited for again (it was, 0.5 s)
+    assert step([(clock[0] + 0.01, topics[1]), (clock[0] + 0.005, topics[2])],
+                {topics[1]: 1}) == pytest.approx(0.01, abs=0.006)
+    assert step([], {topics[2]: 1}) == 0.0
     # a node whose ~/sync says nothing of it: the window as before
     driver.node_published, driver.window = None, {}
     inbox.append((clock[0], topics[0]))
