@@ -198,9 +198,9 @@ class _Driver:
         self.steps: list[tuple[int, dict | None]] | None = None
         self.planner: dict[str, str] | None = None
         self.diagnostics_seen = 0
-        # in the node's publish order, the achieved stiffness last (the order needs not hold
-        # on arrival: DDS orders nothing across topics; a plan's outputs are complete when
-        # every plan topic has arrived, see barrier)
+        # in the node's publish order, the achieved stiffness last (the order need not hold
+        # on arrival: DDS orders nothing across topics; the barrier waits for the outputs
+        # the node's ~/sync counts)
         out_types = {t: Float64MultiArray for t in self.finger_topics + [self.achieved_topic]}
         out_types['/diagnostics'] = DiagnosticArray
         out_types[outputs.resolve_topic(outputs.MARKERS_TOPIC, node_name)] = MarkerArray
