@@ -673,22 +673,50 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
 
 
 def compare_recorded(recorded: dict[str, list], produced: list[tuple[str, int, Any]],
-                     summary: ReplaySummary, *, node_name: str) -> None:
+                     summary: ReplaySummary, *, node_name: str,
+                     end_ns: int | None = None) -> None:
     """
     Compare a replay on the bag's clock with the recorded outputs: messages and log times.
 
     A bag cut short (:data:`CUT_SHORT` in the summary's notes) is compared without what its
-    cut took from the recording (:func:`within_cut`), offline and live alike.
+    cut took from the recording (:func:`within_cut`), offline and live alike. The replay ends
+    at its last input (``end_ns``, given for a node's own recording, :func:`node_recording`):
+    what the node recorded after it is not compared (:func:`after_the_last_input`), and a
+    note says so when the rest compares.
 
     :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
     :param produced: what the replay published, as (topic, log time, message).
+    :param end_ns: the log time of the last input replayed, ns (None: compare everything).
     """
+    recorded, after = after_the_last_input(recorded, end_ns)
     if CUT_SHORT in summary.notes:  # what the recording ends before is not a deviation
         produced = within_cut(recorded, produced)
     compare_outputs({t: [m.message for m in ms] for t, ms in recorded.items()},
                     decoded_outputs(produced, node_name), summary,
                     recorded_times={t: [m.log_time for m in ms] for t, ms in recorded.items()},
                     produced_times=log_times(produced))
+    if after and not summary.mismatches:
+        summary.notes.append(f'{after} recorded output{"s" if after > 1 else ""} after the '
+                             f'last input (log time {end_ns} ns) not compared: the replay '
+                             'ends there')
+
+
+def after_the_last_input(recorded: dict[str, list], end_ns: int | None
+                         ) -> tuple[dict[str, list], int]:
+    """
+    Return the recorded outputs up to the last input's log time, and how many were after it.
+
+    A replay publishes nothing after its last input; a node that recorded itself went on
+    until it stopped (its timers' steps, the closing tick of ``--live --clock``), which is
+    not the replay's to reproduce.
+
+    :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
+    :param end_ns: the log time of the last input replayed, ns (None: keep everything).
+    """
+    if end_ns is None:
+        return recorded, 0
+    kept = {t: [m for m in ms if m.log_time <= end_ns] for t, ms in recorded.items()}
+    return kept, sum(len(ms) for ms in recorded.values()) - sum(len(ms) for ms in kept.values())
 
 
 def last_recorded_ns(recorded: dict[str, list]) -> int | None:
@@ -1195,8 +1223,10 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
                metadata={'replay': 'offline', 'params': Path(params_file).name})
         summary.write_time_s = time.perf_counter() - start
     if recorded:
-        compare_recorded(recorded, produced, summary, node_name=node_name)
-        if summary.mismatches and 'node' in _metadata(source).get('compliance_planner', {}):
+        own = node_recording(source)
+        compare_recorded(recorded, produced, summary, node_name=node_name,
+                         end_ns=records[-1][1] if own and records else None)
+        if summary.mismatches and own:
             # a node's own recording (record.path) that does not compare message by message:
             # recorded on the node's wall clock, whose timers a replay does not repeat
             compare_plans([r[1] for r in records], node.steps, produced, recorded, summary,
@@ -1238,6 +1268,11 @@ def skip_unsubscribed(inputs: list, contact_source: str, summary: ReplaySummary)
         else:
             kept.append(m)
     return kept
+
+
+def node_recording(source) -> bool:
+    """Return whether a bag is a node's own recording (``record.path``: metadata ``node``)."""
+    return 'node' in _metadata(source).get('compliance_planner', {})
 
 
 def _metadata(source) -> dict[str, dict[str, str]]:

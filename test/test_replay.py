@@ -1013,6 +1013,39 @@ def test_outputs_recorded_and_never_produced_exit_1(tmp_path, capsys):
     assert '5 recorded, 0 produced' in captured.out and 'deviate' in captured.err
 
 
+def test_outputs_a_node_recorded_after_the_last_input_are_left_out_with_a_note(
+        tmp_path, capsys):
+    """
+    A node's recording on the bag clock goes on after the last input: not a mismatch.
+
+    A node run by ``replay --live --clock`` with ``record.path`` also records what it
+    publishes at the driver's closing tick; the replay ends at the last input. Before, those
+    outputs made "112 recorded, 111 produced", then a plan-by-plan comparison whose steps
+    tie with the inputs' log times, off by 195 N/m, exit 1. Here: the golden with the last
+    step's outputs once more, 1 s after the last input.
+    """
+    from compliance_planner.cli import EXIT_OK, main
+    path = tmp_path / 'longer.mcap'
+    messages = list(bag_io.read_messages(DATA / 'box_grasp.mcap', decode=False))
+    t_last = max(m.log_time for m in messages if m.topic in bag_io.INPUT_TOPICS)
+    last = {m.topic: m for m in messages if m.topic not in bag_io.INPUT_TOPICS}
+    with open(path, 'wb') as f, bag_io.BagRecorder(
+            f, metadata={'node': '/compliance_planner'}) as rec:
+        for m in messages:
+            rec.write(m.topic, m.data, m.log_time)
+        for m in last.values():
+            rec.write(m.topic, m.data, t_last + 10 ** 9)
+    summary = replay.replay_offline(path, None, params_file=PARAMS)
+    assert not summary.mismatches and not summary.per_plan, summary.mismatches
+    assert summary.max_deviation <= TOLERANCE
+    golden = replay.replay_offline(DATA / 'box_grasp.mcap', None, params_file=PARAMS)
+    assert summary.compared == golden.compared
+    note = f'{len(last)} recorded outputs after the last input (log time {t_last} ns)'
+    assert any(n.startswith(note) for n in summary.notes), summary.notes
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_OK
+    assert note in capsys.readouterr().out
+
+
 def test_a_bag_without_planner_inputs_says_that_nothing_was_replayed(tmp_path, capsys):
     """An empty bag, or one whose topics are all unknown: a warning, not a silent 0 0 0."""
     from compliance_planner.cli import EXIT_OK, main

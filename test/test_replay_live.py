@@ -466,6 +466,29 @@ def test_the_nodes_own_recording_replays_plan_by_plan(ros_domain_id, tmp_path):
     assert summary.max_deviation <= TOLERANCE, summary.report()
 
 
+def test_the_nodes_own_recording_on_the_bag_clock_replays_message_by_message(
+        ros_domain_id, tmp_path):
+    """
+    record.path on the bag clock (--live --clock): everything compares, up to the last input.
+
+    The node also records what it publishes at the driver's closing tick, after the last
+    input, which the replay does not reach. Before, those outputs failed the comparison
+    message by message, and the plan-by-plan one that followed paired the plans with
+    timer steps at the same log times: off by 195 N/m, exit 1.
+    """
+    from compliance_planner.replay_live import replay_live
+    rec = tmp_path / 'node.mcap'
+    live = replay_live(DATA / 'contact_loss.mcap', None, params_file=PARAMS, clock=True,
+                       start_node=True, node_args=['-p', f'record.path:={rec}'], timeout=20.0)
+    assert not live.mismatches and live.max_deviation <= TOLERANCE, live.mismatches
+    summary = replay.replay_offline(rec, None, params_file=PARAMS)
+    assert not summary.per_plan and not summary.mismatches, summary.mismatches
+    golden = replay.replay_offline(DATA / 'contact_loss.mcap', None, params_file=PARAMS)
+    assert summary.compared == golden.compared
+    assert summary.max_deviation <= TOLERANCE, summary.report()
+    assert any('after the last input' in n for n in summary.notes), summary.notes
+
+
 def test_a_sync_request_without_answer_is_sent_again(monkeypatch):
     """
     ~/sync asked again after SYNC_RETRY_S without an answer, until the replay's timeout.
