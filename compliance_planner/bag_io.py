@@ -1345,6 +1345,19 @@ class UndecodableMessage:
     error: str
 
 
+def as_received(data: bytes) -> bytes:
+    """
+    Return serialized data as a subscriber in another process receives it over Fast DDS.
+
+    rmw_fastrtps sends a serialized message padded to a multiple of 4 bytes (the RTPS
+    payload's alignment), so a node decodes a CDR cut to 30 bytes as 32: the padding is
+    zeros here (Fast DDS leaves it as the payload buffer was; zeros on a fresh one). A
+    whole message is decoded alike, the padding beyond its end.
+    """
+    pad = -len(data) % 4
+    return data + bytes(pad) if pad else data
+
+
 def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None = None,
                   decode: bool = True, fast: bool = False,
                   undecodable: str = 'raise') -> Iterator[BagMessage]:
@@ -1362,10 +1375,11 @@ def read_messages(source: str | Path | BinaryIO, *, topics: Iterable[str] | None
     :param decode: decode each message with mcap-ros2-support (else ``message`` is None).
     :param fast: decode the node's types (those of ``msg_schemas/``) by the node's own
         definitions, whatever schema text the bag gives them, as the node decodes what it
-        receives: those of :data:`compliance_planner.cdr.DECODERS` with that fast decoder
-        (the same values as mcap-ros2-support, as :class:`~compliance_planner.cdr.CdrMessage`
-        objects), and the others, or what it cannot read, with mcap-ros2-support and the
-        committed schema (the node: rclpy with its own type).
+        receives (:func:`as_received`): those of :data:`compliance_planner.cdr.DECODERS`
+        with that fast decoder (the same values as mcap-ros2-support, as
+        :class:`~compliance_planner.cdr.CdrMessage` objects), and the others, or what it
+        cannot read, with mcap-ros2-support and the committed schema (the node: rclpy with
+        its own type).
         Without ``topics``, the chunks are also read here rather than by mcap's reader
         (:func:`_chunked_messages`, the same messages in the same order), the whole bag
         before the first message.
@@ -1443,17 +1457,18 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                     continue
                 decoder, fast_type = plan
                 first = None  # the checked decoder's reason, the one the node gives
+                received = as_received(data) if fast else data  # what the node would decode
                 try:
                     if isinstance(decoder, UndecodableMessage):
                         message = decoder
                     elif fast_type is not None:
                         try:
-                            message = cdr.decode(fast_type, data)
+                            message = cdr.decode(fast_type, received)
                         except cdr.CdrError as exc:
                             first = exc
-                            message = decoder(data)
+                            message = decoder(received)
                     else:
-                        message = decoder(data)
+                        message = decoder(received)
                 except Exception as exc:  # noqa: B902 - mcap-ros2's decoder raises many kinds
                     if keep_undecodable:
                         message = UndecodableMessage(

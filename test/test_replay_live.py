@@ -489,6 +489,32 @@ def test_the_nodes_own_recording_on_the_bag_clock_replays_message_by_message(
     assert any('after the last input' in n for n in summary.notes), summary.notes
 
 
+def test_an_input_cut_inside_a_word_is_rejected_live_as_offline(ros_domain_id, tmp_path):
+    """
+    A /contacts message cut to 30 bytes: the node's /diagnostics say what the replay's do.
+
+    rmw_fastrtps pads a serialized message to 4 bytes, so the node decodes 32 bytes and
+    gave another reason ("pose sequence runs past the end of the data") than the offline
+    replay's decoder on 30 ("unpack_from requires a buffer of at least 32 bytes"):
+    "/diagnostics[5]: message differs", exit 1.
+    """
+    from compliance_planner.replay_live import replay_live
+    cut, out = tmp_path / 'cut.mcap', tmp_path / 'out.mcap'
+    n = 0
+    with bag_io.BagRecorder(cut) as rec:
+        for m in bag_io.read_messages(DATA / 'box_grasp.mcap', topics=bag_io.INPUT_TOPICS,
+                                      decode=False):
+            n += m.topic == '/contacts'
+            rec.write(m.topic, m.data[:30] if m.topic == '/contacts' and n == 10 else m.data,
+                      m.log_time)
+    offline = replay.replay_offline(cut, out, params_file=PARAMS)
+    assert offline.rejected == 1
+    live = replay_live(out, None, params_file=PARAMS, clock=True, start_node=True,
+                       timeout=20.0)
+    assert live.rejected == 1 and not live.mismatches, live.mismatches
+    assert live.compared == offline.messages_out and live.max_deviation <= TOLERANCE
+
+
 def test_a_sync_request_without_answer_is_sent_again(monkeypatch):
     """
     ~/sync asked again after SYNC_RETRY_S without an answer, until the replay's timeout.
