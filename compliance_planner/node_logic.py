@@ -234,6 +234,49 @@ class Status:
     values: tuple[tuple[str, str], ...] = ()
 
 
+class StatusLog:
+    """
+    Which statuses a node logs to its console: each change of level or reason kind.
+
+    ``/diagnostics`` says everything; a node started by hand without ros2cli shows only its
+    console, where a rejected input, an infeasible target or a stale input were silent. A
+    status is logged when it becomes WARN or ERROR, when its reason changes kind while it is
+    (:func:`reason_key`: not when only its numbers move), and when it is OK again; at most
+    once a second per status, the change held back meanwhile logged at a later call (the
+    node's diagnostics timer makes one at least every ``publish.diagnostics_rate``).
+    """
+
+    #: s between two lines of one status.
+    MIN_INTERVAL_S = 1.0
+
+    def __init__(self) -> None:
+        self._logged: dict[str, tuple[int, str]] = {}  # name -> (level, reason key) logged
+        self._time: dict[str, float] = {}  # name -> when it was logged, s
+
+    def changes(self, now: float, statuses: Sequence[Status]) -> list[tuple[int, str]]:
+        """
+        Return (level, line) for each status to log now, and remember them as logged.
+
+        :param now: s (the node's clock; a clock that went back logs at once).
+        :param statuses: the statuses the node publishes.
+        """
+        lines = []
+        for st in statuses:
+            key = (st.level, reason_key(st.message))
+            before = self._logged.get(st.name, (OK, ''))
+            if key == before:
+                continue
+            if st.level == OK and before[0] == OK:  # an OK note changing: nothing to tell
+                self._logged[st.name] = key
+                continue
+            t = self._time.get(st.name)
+            if t is not None and 0.0 <= now - t < self.MIN_INTERVAL_S:
+                continue  # told at a later call, if it still holds then
+            self._logged[st.name], self._time[st.name] = key, now
+            lines.append((st.level, f'{st.name}: {st.message}'))
+        return lines
+
+
 @dataclass(frozen=True)
 class StepOutput:
     """

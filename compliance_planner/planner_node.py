@@ -38,7 +38,7 @@ from compliance_planner.damping_outputs import (
 )
 from compliance_planner.errors import CompliancePlannerError, undecodable
 from compliance_planner.node_logic import (
-    ERROR, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StepOutput,
+    ERROR, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StatusLog, StepOutput,
     WARN,
 )
 from compliance_planner.node_process import loopback_env
@@ -232,6 +232,7 @@ class CompliancePlannerNode(Node):
         self._base_frame = values['hand.base_frame']
         self._last_output: StepOutput | None = None
         self._last_status_key = None
+        self._status_log = StatusLog()  # what of the statuses the console shows
         self._markers_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._guard(self._post_set_parameters))
@@ -603,13 +604,18 @@ class CompliancePlannerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         ns, now = self._now()
+        statuses = self._output_statuses(self._core.diagnostics(now))
         msg = outputs.diagnostics_message(
-            outputs.rclpy_kit(), self._output_statuses(self._core.diagnostics(now)),
+            outputs.rclpy_kit(), statuses,
             outputs.diagnostics_stamp_ns(self._last_output, ns), hardware_id=self._base_frame,
             label=outputs.status_label(self.get_fully_qualified_name()))
         self._diag_pub.publish(msg)
         self._published[self._diag_topic] += 1
         self._last_status_key = self._status_key(now)
+        logger = self.get_logger()
+        for level, line in self._status_log.changes(now, statuses):
+            (logger.error if level == ERROR else logger.info if level == OK
+             else logger.warning)(line)
 
     def _on_markers(self) -> None:
         if self._last_output is None or not self._markers_dirty:

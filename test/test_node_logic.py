@@ -1602,3 +1602,50 @@ def test_timer_mode_replans_after_a_joint_moves_even_when_the_markers_ran_betwee
         core.tip_positions()  # the markers timer, between the joint state and the step
         out = core.step(0.1 * k, always=True)
         assert core.plan_count == plans + 1 and out.reason == 'plan', k
+
+
+def test_the_console_log_tells_each_change_of_a_status_once():
+    """
+    StatusLog: a status that turns WARN or ERROR, changes kind, or is OK again is logged.
+
+    Not when only its numbers move (an infeasible target's nearest values at every plan),
+    nor an OK note that changes; a status that flaps is told at most once a second, and what
+    it was held back for is told at a later call.
+    """
+    log = nl.StatusLog()
+    planner, finger = 'compliance_planner: planner', 'compliance_planner: finger index'
+
+    def at(now, *statuses):
+        return log.changes(now, [nl.Status(level, name, message)
+                                 for level, name, message in statuses])
+
+    assert at(0.0, (nl.OK, planner, 'no plan yet'), (nl.OK, finger, 'no plan yet')) == []
+    assert at(0.1, (nl.OK, planner, 'planned')) == []  # an OK note changing
+    bad = "contacts.header.frame_id: unknown frame 'base_link'; expected 'palm_link'"
+    assert at(0.2, (nl.ERROR, planner, bad)) == [(nl.ERROR, f'{planner}: {bad}')]
+    assert at(0.3, (nl.ERROR, planner, bad)) == []  # the same reason again
+    far = 'infeasible: x_y is -3 (nearest 0.5)'
+    assert at(1.3, (nl.WARN, planner, far)) == [(nl.WARN, f'{planner}: {far}')]
+    # only the numbers move: the same kind of reason, not logged again
+    assert at(2.5, (nl.WARN, planner, 'infeasible: x_y is -4 (nearest 0.25)')) == []
+    assert at(2.6, (nl.WARN, finger, 'target not reached')) == [
+        (nl.WARN, f'{finger}: target not reached')]  # each status on its own
+    # OK again within the second after a line: held back, then told at a later call
+    assert at(2.7, (nl.OK, planner, 'planned'), (nl.OK, finger, 'planned')) == [
+        (nl.OK, f'{planner}: planned')]
+    assert at(3.7, (nl.OK, finger, 'planned')) == [(nl.OK, f'{finger}: planned')]
+    # a clock that went back (a sim-time reset) does not hold a change back
+    assert at(0.0, (nl.STALE, finger, 'stale')) == [(nl.STALE, f'{finger}: stale')]
+
+
+def test_the_demo_shortens_a_long_status_at_a_word():
+    """The demo's summary cut a WARN mid-word (``...holds for any sprin...``)."""
+    from compliance_planner.demo import shortened
+    text = ('compliance_planner: planner: infeasible target, nearest plan published; rz_rz '
+            'cannot be set independently (x_rx + y_ry + z_rz = 0 holds for any springs)')
+    assert shortened(text, len(text)) == text
+    for width in range(30, len(text)):  # (a first word longer than width is cut)
+        short = shortened(text, width)
+        assert len(short) <= width and short.endswith(' ...'), (width, short)
+        kept = short[:-4]
+        assert text.startswith(kept) and text[len(kept)] in ' ;,|', (width, short)

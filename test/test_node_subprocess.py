@@ -421,3 +421,49 @@ def test_demo_with_a_bad_config_stops_before_starting_the_node(tmp_path, monkeyp
         err = capsys.readouterr().err
         assert err.startswith('compliance_planner demo: error: ') and err.count('\n') == 1, err
         assert str(config) in err or 'parameter' in err, err
+
+
+def test_the_console_shows_a_rejected_input(ros_domain_id):
+    """
+    A contacts message in an unknown frame: an ERROR line on the node's console, once.
+
+    It was on /diagnostics only, which a node started by hand without ros2cli does not show.
+    """
+    from geometry_msgs.msg import Pose, PoseArray
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    proc = subprocess.Popen(node_command(), env=env, cwd=str(ROOT), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        for line in proc.stdout:  # up: it logs its fingers once spinning is next
+            if 'planning for fingers' in line:
+                break
+        node = rclpy.create_node('console_driver', context=ctx, use_global_arguments=False)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        pub = node.create_publisher(PoseArray, 'contacts', 1)
+        end = time.monotonic() + 20.0
+        while pub.get_subscription_count() == 0 and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        msg = PoseArray()
+        msg.header.frame_id = 'base_link'
+        msg.poses = [Pose() for _ in range(4)]
+        for _ in range(5):
+            pub.publish(msg)
+            ex.spin_once(timeout_sec=0.1)
+        time.sleep(0.5)
+        node.destroy_node()
+        ex.shutdown()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=10)[0]
+        stop_process(proc)
+    errors = [ln for ln in out.splitlines() if "unknown frame 'base_link'" in ln]
+    assert len(errors) == 1, out
+    assert '[ERROR]' in errors[0] and 'compliance_planner: planner: ' in errors[0], errors
