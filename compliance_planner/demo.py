@@ -138,6 +138,14 @@ def realisable_stiffness(grasp: dict, springs: tuple[float, float, float],
     return object_stiffness(center_pose, list(grasp['positions']), K_fs)
 
 
+def shortened(text: str, width: int) -> str:
+    """Return ``text`` cut to ``width`` characters at a word, ``...`` saying so."""
+    if len(text) <= width:
+        return text
+    cut = text.rfind(' ', 0, width - 4)
+    return text[:cut if cut > 0 else width - 4].rstrip(' ;,|') + ' ...'
+
+
 def _fmt(v) -> str:
     return '[' + ' '.join(f'{x:8.3f}' for x in np.asarray(v).reshape(-1)) + ']'
 
@@ -180,6 +188,7 @@ def _drive(args, core, hand, child: subprocess.Popen) -> int:
 
     grasp = scenario_grasp(hand)
     fingers = grasp['fingers']
+    base = core.config.base_frame
     center = core.config.default_center
     desired = [realisable_stiffness(grasp, k, center) for k in PHASE_SPRINGS]
     released = list(fingers).index(RELEASED_FINGER)
@@ -278,7 +287,7 @@ def _drive(args, core, hand, child: subprocess.Popen) -> int:
             got_k = latest.get(f'{fo.finger}/stiffness')
             got_d = latest.get(f'{fo.finger}/joint_stiffness_diagonal')
             got_t = latest.get(f'{fo.finger}/joint_stiffness')
-            state = 'contact' if fo.in_contact else 'free   '
+            state = 'in contact' if fo.in_contact else 'free      '
             if got_k is None or got_d is None or got_t is None:
                 print(f'  {fo.finger:7s} {state} no output received', flush=True)
                 worst = np.inf
@@ -287,19 +296,20 @@ def _drive(args, core, hand, child: subprocess.Popen) -> int:
                       float(np.max(np.abs(got_t - fo.joint_stiffness.reshape(-1)))),
                       float(np.max(np.abs(got_d - fo.joint_stiffness_diagonal))))
             worst = max(worst, err)
-            print(f'  {fo.finger:7s} {state} K_f diag (N/m) {_fmt(np.diag(got_k.reshape(3, 3)))}'
-                  f'  joint gains (N*m/rad) {_fmt(got_d)}  |node-core| {err:.1e}', flush=True)
+            print(f'  {fo.finger:7s} {state} K_f diag (N/m, {base}) '
+                  f'{_fmt(np.diag(got_k.reshape(3, 3)))}  joint gains (N*m/rad) {_fmt(got_d)}'
+                  f'  |node-core| {err:.1e}', flush=True)
         got_a = latest.get('achieved')
         if got_a is not None:
             A = got_a.reshape(6, 6)
-            print(f'  achieved K_o diag {_fmt(np.diag(A))}  desired {_fmt(np.diag(K))}',
-                  flush=True)
+            print(f'  K_o diag (x y z N/m, rx ry rz N*m/rad, compliance frame): achieved '
+                  f'{_fmt(np.diag(A))}  desired {_fmt(np.diag(K))}', flush=True)
     print('\n== summary', flush=True)
     total = sum(v for k, v in counts.items() if k != 'diagnostics')
     print(f'messages received: {total} setpoint messages, {counts.get("diagnostics", 0)} '
           'diagnostics arrays', flush=True)
     for w in warnings[:8]:
-        print('  ' + (w if len(w) < 240 else w[:237] + '...'), flush=True)
+        print('  ' + shortened(w, 240), flush=True)
     ok = np.isfinite(worst) and worst < 1e-6
     print(f'largest |node - core| over all setpoints: {worst:.2e} -> '
           f'{"OK" if ok else "MISMATCH"}', flush=True)
