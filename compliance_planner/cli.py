@@ -193,11 +193,20 @@ def load_grasp_args(args):
     if (args.hand is None) != (args.joint_positions is None):
         raise CompliancePlannerError('--hand and --joint-positions go together')
     if args.hand is None:
-        from compliance_planner.api import load_grasp
-        return load_grasp(args.file), None
+        from compliance_planner.grasp_file import load_grasp
+        notes = []
+        g = load_grasp(args.file, notes=notes)
+        warn_frame_defaults(args.file, notes)
+        return g, None
     from compliance_planner.gains_command import load_hand_grasp
     g, hand, _ = load_hand_grasp(args.file, args.hand, args.joint_positions)
     return g, hand
+
+
+def warn_frame_defaults(path, notes) -> None:
+    """Warn about the frames a grasp file left to their defaults (:func:`frame_defaults`)."""
+    for note in notes:
+        print(f'compliance-planner: warning: {path}: {note}', file=sys.stderr)
 
 
 #: Below this grasp length (m) a soft finger's torsion column, O(1) in the rotational rows

@@ -29,7 +29,8 @@ from types import MappingProxyType
 from typing import Mapping, TYPE_CHECKING
 
 from compliance_planner.cli import (
-    desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json, warn_grasp,
+    desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json,
+    warn_frame_defaults, warn_grasp,
 )
 from compliance_planner.errors import InputError, KinematicsModelError, named_with_closest
 from compliance_planner.grasp import Grasp, spring_axes
@@ -424,7 +425,9 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
     for problem in hand.joint_limit_violations(q):  # e.g. degrees: planned all the same
         print(f'compliance-planner: warning: {q_path}: {problem}', file=sys.stderr)
     hand.update(q)
-    grasp = load_grasp(grasp_path, contact_resolver=contact_resolver(hand))
+    notes = []
+    grasp = load_grasp(grasp_path, contact_resolver=contact_resolver(hand), notes=notes)
+    warn_frame_defaults(grasp_path, notes)
     return grasp, hand, q
 
 

@@ -154,12 +154,30 @@ def _pose(field: str, data: dict, space: str, *, default_identity: bool = False)
     if 'position' not in data:
         raise GraspFileError(f'{field}.position', 'is required')
     p = _vector(f'{field}.position', data['position'], 3)
-    q = _vector(f'{field}.orientation', data.get('orientation', [0.0, 0.0, 0.0, 1.0]), 4)
+    q = data.get('orientation', [0.0, 0.0, 0.0, 1.0])
+    if isinstance(q, (list, tuple)) and len(q) != 4:
+        raise GraspFileError(f'{field}.orientation', f'expected a quaternion x, y, z, w (4 '
+                                                     f'values), got {len(q)} values')
+    q = _vector(f'{field}.orientation', q, 4)
     try:
         R = rotation_from_quaternion(f'{field}.orientation', q)
     except InputError as exc:
         raise GraspFileError(exc.field, exc.problem) from None
     return Pose(p, R)
+
+
+def _check_spatial_positions(data: dict) -> None:
+    """Raise, naming ``space``, when a grasp file without it gives planar positions."""
+    center = data.get('compliance_center')
+    items = [('compliance_center', center)] + [
+        (f'contacts[{i}]', c) for i, c in enumerate(data.get('contacts') or ())
+        if isinstance(data.get('contacts'), list)]
+    for field, item in items:
+        p = item.get('position') if isinstance(item, dict) else None
+        if isinstance(p, (list, tuple)) and len(p) == 2:
+            raise GraspFileError(f'{field}.position', 'expected 3 values, got 2 (space is '
+                                                      'not given, so the grasp is spatial: a '
+                                                      'planar grasp says space: planar)')
 
 
 ContactResolver = Callable[[str, np.ndarray, np.ndarray], Pose]
@@ -195,7 +213,8 @@ def _finger_contact_pose(field: str, c: dict, space: str,
 
 
 def grasp_from_dict(data, *, source: str = '<memory>',
-                    contact_resolver: ContactResolver | None = None) -> Grasp:
+                    contact_resolver: ContactResolver | None = None,
+                    notes: list[str] | None = None) -> Grasp:
     """
     Build a grasp from the parsed YAML of a grasp file.
 
@@ -210,13 +229,19 @@ def grasp_from_dict(data, *, source: str = '<memory>',
     :param data: the mapping of a grasp file.
     :param source: a name for error messages.
     :param contact_resolver: places contacts given on a finger (see above).
+    :param notes: a list to append the frames the file leaves to their defaults to
+        (:func:`frame_defaults`; the command line warns about them).
     :return: the grasp.
     :raises GraspFileError: naming the field and the problem.
     """
+    if notes is not None and isinstance(data, dict):
+        notes.extend(frame_defaults(data))
     if not isinstance(data, dict):
         raise GraspFileError('<top level>', 'a grasp file must be a mapping')
     _unknown('', data, _TOP_KEYS)
     space = data.get('space', 'spatial')
+    if 'space' not in data:
+        _check_spatial_positions(data)
     try:
         axes_for(space)
     except InputError:
@@ -306,12 +331,41 @@ def grasp_from_dict(data, *, source: str = '<memory>',
                  desired_stiffness=desired, weights=weights, source=source)
 
 
-def load_grasp(path: str | Path, *, contact_resolver: ContactResolver | None = None) -> Grasp:
+def frame_defaults(data: dict) -> list[str]:
+    """
+    Return a sentence for each frame a grasp file's mapping leaves to its default.
+
+    A contact without ``orientation`` gets the reference frame's axes (spatial: its inward
+    normal z along the reference z; planar: angle 0, x along the reference x), and a grasp
+    without ``compliance_center`` is planned about the reference frame's origin: both are
+    legal, and both change the plan when the author forgot them.
+    """
+    planar = data.get('space') == 'planar'
+    out = []
+    if 'compliance_center' not in data:
+        out.append('compliance_center is not given: K_o is about the origin of the '
+                   'reference frame of the grasp, with its axes')
+    contacts = data.get('contacts')
+    for i, c in enumerate(contacts if isinstance(contacts, list) else ()):
+        if not isinstance(c, dict) or 'orientation' in c or 'finger' in c or 'normal' in c:
+            continue
+        name = c.get('name')
+        which = f' (contact {name!r})' if isinstance(name, str) else ''
+        axes = ('angle 0: inward normal x along the reference x' if planar
+                else 'inward normal z along the reference z')
+        out.append(f'contacts[{i}].orientation{which} is not given: the contact frame has the '
+                   f'axes of the reference frame ({axes})')
+    return out
+
+
+def load_grasp(path: str | Path, *, contact_resolver: ContactResolver | None = None,
+               notes: list[str] | None = None) -> Grasp:
     """
     Read a grasp file.
 
     :param path: path of a YAML grasp file.
     :param contact_resolver: places contacts given on a finger (see :func:`grasp_from_dict`).
+    :param notes: a list to append the frames the file leaves to their defaults to.
     :return: the grasp.
     :raises GraspFileError: when the file cannot be read or a field is invalid.
     """
@@ -320,7 +374,8 @@ def load_grasp(path: str | Path, *, contact_resolver: ContactResolver | None = N
         data = read_yaml(path)
     except YamlFileError as exc:
         raise GraspFileError(str(path), exc.reason) from None
-    return grasp_from_dict(data, source=str(path), contact_resolver=contact_resolver)
+    return grasp_from_dict(data, source=str(path), contact_resolver=contact_resolver,
+                           notes=notes)
 
 
 def grasp_to_dict(grasp: Grasp) -> dict:

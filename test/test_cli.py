@@ -39,7 +39,8 @@ def write_grasp(tmp_path, desired, *, name='grasp.yaml', stiffness=None, **extra
         if stiffness is not None:
             c['stiffness'] = stiffness
         contacts.append(c)
-    data = {'space': 'spatial', 'contacts': contacts, **extra}
+    data = {'space': 'spatial', 'compliance_center': {'position': [0.0, 0.0, 0.0]},
+            'contacts': contacts, **extra}
     if desired is not None:
         data['desired_stiffness'] = np.asarray(desired, dtype=float).tolist()
     path = tmp_path / name

@@ -106,6 +106,8 @@ BAD = [
      'weights', 'weights must be >= 0; rx_ry is -2'),
     # a planar grasp reads the spatial centre position as a wrong length
     (['space'], 'planar', 'compliance_center.position', 'expected 2 values'),
+    (['contacts', 1, 'orientation'], [0.0, 0.0, 1.0], 'contacts[1].orientation',
+     'expected a quaternion x, y, z, w (4 values), got 3 values'),
 ]
 
 
@@ -244,3 +246,63 @@ def test_contacts_of_several_hands_are_taken_hand_by_hand():
     grouped['contacts'] = [data['contacts'][i] for i in (0, 2, 1)]
     a, b = analyze_grasp(grasp), analyze_grasp(grasp_from_dict(grouped))
     assert a.columns == b.columns and np.array_equal(a.B, b.B)
+
+
+def test_a_planar_grasp_without_space_is_told_to_say_it():
+    """``compliance_center.position: expected 3 values, got 2`` named no ``space``."""
+    data = with_change(['space'], 'planar')
+    data['compliance_center'] = {'position': [0.0, 0.0], 'orientation': 0.0}
+    for c in data['contacts']:
+        c['position'], c['orientation'] = c['position'][:2], 0.0
+        c.pop('force', None), c.pop('bounds', None)
+    data['contacts'][1]['model'] = 'point_with_friction'
+    data['desired_stiffness'] = np.eye(3).tolist()
+    grasp_from_dict(data)  # planar, as written
+    del data['space']
+    with pytest.raises(GraspFileError) as info:
+        grasp_from_dict(data)
+    assert info.value.field == 'compliance_center.position'
+    assert info.value.problem == ('expected 3 values, got 2 (space is not given, so the grasp '
+                                  'is spatial: a planar grasp says space: planar)')
+    del data['compliance_center']
+    with pytest.raises(GraspFileError, match=r'contacts\[0\]\.position: expected 3 values, '
+                                             r'got 2 \(space is not given'):
+        grasp_from_dict(data)
+
+
+def test_frames_left_to_their_defaults_are_noted_and_warned(tmp_path, capsys):
+    """
+    A contact without orientation, a grasp without compliance_center: legal, and noted.
+
+    Leaving a contact's orientation out turned its frame to the reference axes and changed
+    the plan without a word; the commands now warn, naming the field.
+    """
+    from compliance_planner.cli import main
+    notes = []
+    grasp_from_dict(GOOD, notes=notes)  # the saddle has no orientation
+    assert notes == ["contacts[2].orientation (contact 'saddle') is not given: the contact "
+                     'frame has the axes of the reference frame (inward normal z along the '
+                     'reference z)']
+    data = copy.deepcopy(GOOD)
+    data['contacts'][2]['orientation'] = [0.0, 0.0, 0.0, 1.0]
+    notes = []
+    grasp_from_dict(data, notes=notes)
+    assert notes == []
+    del data['compliance_center']
+    grasp_from_dict(data, notes=notes)
+    assert len(notes) == 1 and notes[0].startswith('compliance_center is not given')
+    path = tmp_path / 'g.yaml'
+    path.write_text(yaml.safe_dump(GOOD))
+    for command in ('analyze', 'plan', 'forward'):
+        main([command, str(path)])
+        err = capsys.readouterr().err
+        assert f"warning: {path}: contacts[2].orientation (contact 'saddle') is not given" in err
+    planar = yaml.safe_load((ROOT / 'config' / 'examples' / 'straight_peg_o1.yaml').read_text())
+    notes = []
+    grasp_from_dict(planar, notes=notes)
+    assert notes == []
+    del planar['contacts'][1]['orientation']
+    grasp_from_dict(planar, notes=notes)
+    assert notes == ["contacts[1].orientation (contact 'f2') is not given: the contact frame "
+                     'has the axes of the reference frame (angle 0: inward normal x along the '
+                     'reference x)']
