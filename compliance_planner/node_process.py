@@ -69,18 +69,21 @@ def loopback_env(domain_id: int | None = None, *, env: dict | None = None,
     return env
 
 
-def node_command(params_file: str | Path, node_args: Sequence[str] = ()) -> list[str]:
+def node_command(params_file: str | Path | Sequence[str | Path],
+                 node_args: Sequence[str] = ()) -> list[str]:
     """
     Return the command that starts the node with a parameter file, with this python.
 
     The same interpreter matters: the ROS wheels' bootstrapper re-executes python with its
     library path, and a child of another venv would skip that set-up.
 
-    :param params_file: a ``ros__parameters`` YAML file.
+    :param params_file: a ``ros__parameters`` YAML file, or files layered in order (one
+        ``--params-file`` each).
     :param node_args: more ``--ros-args`` arguments, e.g. ``['-p', 'name:=value']``.
     """
+    files = [params_file] if isinstance(params_file, (str, Path)) else list(params_file)
     return [sys.executable, '-m', 'compliance_planner.planner_node', '--ros-args',
-            '--params-file', str(params_file), *node_args]
+            *(a for f in files for a in ('--params-file', str(f))), *node_args]
 
 
 def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:

@@ -367,18 +367,19 @@ def unknown_parameters_warning(names: Iterable[str], specs: Mapping[str, Paramet
     return ('unknown parameters, ignored (their defaults are used): ' + ', '.join(unknown))
 
 
-def parameter_file_warning(path: str | Path, *, node_name: str = NODE_NAME) -> str | None:
+def parameter_file_warning(path: str | Path | Sequence[str | Path], *,
+                           node_name: str = NODE_NAME) -> str | None:
     """
-    Return :func:`unknown_parameters_warning` of a parameter file, or None.
+    Return :func:`unknown_parameters_warning` of a parameter file (or files), or None.
 
     None as well when the file cannot be read or names no valid finger list: the tool that
     reads it then says why.
 
-    :param path: the ``ros__parameters`` YAML file.
+    :param path: the ``ros__parameters`` YAML file, or files layered in order.
     :param node_name: the node key.
     """
     try:
-        values = read_parameter_file(path, node_name=node_name)
+        values = read_parameter_files(path, node_name=node_name)
         specs = parameter_specs(values.get('hand.fingers') or ())
     except InputError:
         return None
@@ -450,6 +451,31 @@ def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict
         return node_parameters(read_yaml(path, what='the parameter file') or {}, node_name)
     except YamlFileError as exc:
         raise InputError(str(path), exc.reason) from None
+
+
+def parameter_files(params: str | Path | Sequence[str | Path]) -> tuple[Path, ...]:
+    """Return the parameter files of one path or a sequence of them, in order."""
+    if isinstance(params, (str, Path)):
+        return (Path(params),)
+    return tuple(Path(p) for p in params)
+
+
+def read_parameter_files(params: str | Path | Sequence[str | Path], *,
+                         node_name: str = NODE_NAME) -> dict[str, Any]:
+    """
+    Read one or several ``ros__parameters`` files, as the node reads several --params-file.
+
+    A later file's value of a parameter wins (an array whole): a preset of
+    ``config/presets/`` after the hand file.
+
+    :param params: a file, or files in order.
+    :param node_name: the node key.
+    :raises InputError: as :func:`read_parameter_file`.
+    """
+    values: dict[str, Any] = {}
+    for path in parameter_files(params):
+        values.update(read_parameter_file(path, node_name=node_name))
+    return values
 
 
 def weights_matrix(values: Sequence[float]) -> np.ndarray | None:

@@ -298,20 +298,27 @@ class ReplaySummary:
 _STEP_ERRORS = (CompliancePlannerError, ValueError, np.linalg.LinAlgError)
 
 
-def _build(params_file: str | Path, node_name: str):
+def _build(params_file, node_name: str):
     """Return (core, hand, flat parameters with defaults) as the node builds them."""
     import compliance_planner.parameters as prm
-    values = prm.read_parameter_file(params_file, node_name=node_name)
+    values = prm.read_parameter_files(params_file, node_name=node_name)
+    label = params_label(params_file)
     try:
         specs = prm.parameter_specs(values.get('hand.fingers') or ())
     except InputError as exc:
-        raise InputError('params', f'{params_file}: {exc}') from exc
+        raise InputError('params', f'{label}: {exc}') from exc
     values = prm.with_defaults(values, specs)
     try:
         core, hand, _ = prm.build_core(values)
     except InputError as exc:
-        raise InputError('params', f'{params_file}: {exc}') from exc
+        raise InputError('params', f'{label}: {exc}') from exc
     return core, hand, values
+
+
+def params_label(params_file, *, names: bool = False) -> str:
+    """Return a parameter file, or the files layered, as messages and metadata name them."""
+    from compliance_planner.parameters import parameter_files
+    return ', '.join(p.name if names else str(p) for p in parameter_files(params_file))
 
 
 def build_core(params_file: str | Path, *, node_name: str = bag_io.NODE_NAME):
@@ -365,7 +372,8 @@ class OfflineNode:
     offline) and ``~/markers`` as :class:`~compliance_planner.outputs.PlainMessage` objects.
     """
 
-    def __init__(self, params_file: str | Path, *, node_name: str = bag_io.NODE_NAME) -> None:
+    def __init__(self, params_file: str | Path | Sequence[str | Path], *,
+                 node_name: str = bag_io.NODE_NAME) -> None:
         """Build the planner core and the damping outputs from the node's parameter file."""
         self.core, self.hand, params = _build(params_file, node_name)
         self.damping = DampingOutputs(self.hand, damping_settings(params))
@@ -1173,7 +1181,8 @@ def _write(out: str | Path | BinaryIO, inputs: list[tuple[str, int, bytes]],
 
 
 def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,
-                   params_file: str | Path, node_name: str = bag_io.NODE_NAME,
+                   params_file: str | Path | Sequence[str | Path],
+                   node_name: str = bag_io.NODE_NAME,
                    copy_inputs: bool = True, node: OfflineNode | None = None,
                    remap: Mapping[str, str] | None = None) -> ReplaySummary:
     """
@@ -1181,7 +1190,8 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
 
     :param source: IN.mcap (path or stream).
     :param out: OUT.mcap (path or stream), or None to write nothing.
-    :param params_file: the node's parameter file.
+    :param params_file: the node's parameter file, or files layered in order (as the node's
+        several ``--params-file``: a later file's values win).
     :param node_name: the node's name (its private topics are ``/<node_name>/...``).
     :param copy_inputs: also write the inputs to OUT (as the node's recorder does).
     :param node: the OfflineNode to run (default a new one; pass one to read its
@@ -1220,7 +1230,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     if out is not None:
         start = time.perf_counter()
         _write(out, records if copy_inputs else [], produced, node_name=node_name,
-               metadata={'replay': 'offline', 'params': Path(params_file).name})
+               metadata={'replay': 'offline', 'params': params_label(params_file, names=True)})
         summary.write_time_s = time.perf_counter() - start
     if recorded:
         own = node_recording(source)
@@ -1317,11 +1327,12 @@ def _cmd_replay(args) -> int:
         return EXIT_BAD_INPUT
     if args.params is None:
         from compliance_planner.demo import default_config
-        args.params = str(default_config())
+        args.params = [str(default_config())]
     from compliance_planner.parameters import parameter_file_warning
     warning = parameter_file_warning(args.params, node_name=args.node_name)
     if warning:
-        print(f'compliance-planner: warning: {args.params}: {warning}', file=sys.stderr)
+        print(f'compliance-planner: warning: {params_label(args.params)}: {warning}',
+              file=sys.stderr)
     if args.live:
         try:
             from compliance_planner.replay_live import replay_live
@@ -1484,9 +1495,11 @@ def add_parser(subparsers) -> None:
                         'directory (a split bag: its files in order)')
     p.add_argument('--out', metavar='OUT.mcap', default=None,
                    help='write the inputs and the produced outputs here')
-    p.add_argument('--params', default=None,
+    p.add_argument('--params', action='append', default=None, metavar='PARAMS.yaml',
                    help="the node's parameter file (ros__parameters YAML; default the bundled "
-                        'config/allegro_right.yaml)')
+                        'config/allegro_right.yaml); given again, the files are layered in '
+                        "order as the node's --params-file are, a later file's values winning "
+                        '(a preset of config/presets/ after the hand file)')
     p.add_argument('--live', action='store_true',
                    help='publish the inputs to a running node over loopback DDS instead')
     p.add_argument('--rate', choices=('fast', 'recorded'), default=None,

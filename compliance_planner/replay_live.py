@@ -571,7 +571,7 @@ CLOCK_NODE_ARGS = ('-p', 'use_sim_time:=true', '-p', 'publish.executor:=single_t
 
 
 def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None, *,
-                params_file: str | Path, rate: str = 'fast',
+                params_file: str | Path | Sequence[str | Path], rate: str = 'fast',
                 node_name: str = bag_io.NODE_NAME, timeout: float = 10.0,
                 start_node: bool = False, node_args: Sequence[str] = (),
                 final_diagnostics: bool = True, clock: bool = False,
@@ -601,7 +601,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     """
     import compliance_planner.parameters as prm
     from compliance_planner.replay import (
-        clock_jumps, compare_recorded, node_recording, timer_due_times, timer_period_ns,
+        clock_jumps, compare_recorded, node_recording, params_label, timer_due_times,
+        timer_period_ns,
     )
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
@@ -614,7 +615,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     base, inputs, recorded = read_inputs(source, node_name=node_name, remap=remap)
     summary = LiveSummary(skipped=base.skipped, skip_reasons=base.skip_reasons,
                           rate=rate, clock=bool(clock), notes=list(base.notes))
-    values = prm.read_parameter_file(params_file, node_name=node_name)
+    values = prm.read_parameter_files(params_file, node_name=node_name)
     values = prm.with_defaults(values, prm.parameter_specs(values.get('hand.fingers') or ()))
     # the wait for a diagnostics array: one period of it, but no longer than the timeout
     diag_period = min(prm.timer_period_s(values['publish.diagnostics_rate']), timeout)
@@ -748,7 +749,7 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 t = max(t, inputs[index].log_time)
         produced.append((topic, t, data))
     metadata = {'replay': f'live ({rate}{", clock" if clock else ""})',
-                'params': Path(params_file).name}
+                'params': params_label(params_file, names=True)}
     if out is not None:
         write_out(out, inputs, produced, node_name=node_name, metadata=metadata)
     if clock and recorded:  # everything, message by message, as the offline replay compares

@@ -36,6 +36,7 @@ import compliance_planner.replay as replay
 import compliance_planner.scenarios as scenarios
 import numpy as np
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / 'test' / 'data'
@@ -313,6 +314,42 @@ def test_replay_command(tmp_path, capsys):
     # OUT is itself a golden: replaying it reproduces its outputs
     again = replay.replay_offline(out, None, params_file=PARAMS)
     assert again.max_deviation <= TOLERANCE and not again.mismatches
+
+
+def test_parameter_files_are_layered_as_the_nodes_params_files(tmp_path, capsys):
+    """
+    ``--params A --params B``: B's values over A's, as the node's two --params-file.
+
+    The first file was dropped silently: a preset replayed alone, "parameter
+    'hand.base_frame' is required". The layered replay equals one of a merged file, and a
+    started node gets the files in the same order.
+    """
+    from compliance_planner.cli import EXIT_INFEASIBLE, main
+    from compliance_planner.node_process import node_command
+    preset = tmp_path / 'no_ramps.yaml'
+    preset.write_text(yaml.safe_dump({'compliance_planner': {'ros__parameters': {
+        'planner': {'max_stiffness_rate': 0.0, 'max_joint_stiffness_rate': 0.0}}}}))
+    merged = yaml.safe_load(PARAMS.read_text())
+    merged['compliance_planner']['ros__parameters']['planner'].update(
+        max_stiffness_rate=0.0, max_joint_stiffness_rate=0.0)
+    merged_path = tmp_path / 'merged.yaml'
+    merged_path.write_text(yaml.safe_dump(merged))
+    bag = DATA / 'sphere_grasp.mcap'
+    out_layered, out_merged = tmp_path / 'layered.mcap', tmp_path / 'merged.mcap'
+    layered = replay.replay_offline(bag, out_layered, params_file=[PARAMS, preset])
+    one = replay.replay_offline(bag, out_merged, params_file=merged_path)
+    assert layered.mismatches and layered.max_deviation > 1.0  # no ramps: not the goldens
+    again = replay.replay_offline(out_layered, None, params_file=merged_path)
+    assert not again.mismatches and again.max_deviation <= TOLERANCE
+    assert (layered.plans, layered.messages_out) == (one.plans, one.messages_out)
+    assert bag_io.read_metadata(out_layered)['compliance_planner']['params'] == (
+        f'{PARAMS.name}, {preset.name}')
+    rc = main(['replay', str(bag), '--params', str(PARAMS), '--params', str(preset)])
+    text = capsys.readouterr().out
+    assert rc == EXIT_INFEASIBLE and _report_deviation(text) == layered.max_deviation
+    command = node_command([PARAMS, preset], ['-p', 'x:=1'])
+    assert command[command.index('--ros-args'):] == [
+        '--ros-args', '--params-file', str(PARAMS), '--params-file', str(preset), '-p', 'x:=1']
 
 
 def test_replay_skips_unknown_topics_and_accepts_short_type_names(tmp_path, capsys):
