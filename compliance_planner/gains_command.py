@@ -428,7 +428,44 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
     notes = []
     grasp = load_grasp(grasp_path, contact_resolver=contact_resolver(hand), notes=notes)
     warn_frame_defaults(grasp_path, notes)
+    for problem in contacts_off_their_fingers(grasp, hand):
+        print(f'compliance-planner: warning: {grasp_path}: {problem}', file=sys.stderr)
     return grasp, hand, q
+
+
+#: m beyond a finger's last link (last joint to tip-link origin) that a contact on that link
+#: may lie from the tip-link origin: the link's own thickness and a fingertip's radius.
+CONTACT_REACH_MARGIN_M = 0.02
+
+
+def contacts_off_their_fingers(grasp: Grasp, hand: 'HandModel') -> list[str]:
+    """
+    Return a sentence for each contact farther from its finger than that finger's last link.
+
+    The gains are those of a point fixed on the tip link where the contact is; a contact
+    0.1 m away from the fingertip at the given joint positions is not on that finger (a grasp
+    for another posture, or positions in another frame), and its gains mean nothing.
+
+    :param grasp: the grasp, positions in the hand's base frame.
+    :param hand: the hand model, updated to the joint positions.
+    """
+    out = []
+    for i, c in enumerate(grasp.contacts):
+        if c.name not in hand.finger_names:
+            continue  # named by the gains' own check
+        f = hand.finger(c.name)
+        tip = hand.tip_position(c.name)
+        reach = (float(np.linalg.norm(hand.frame_placement(f.joints[-1]).position - tip))
+                 + CONTACT_REACH_MARGIN_M)
+        distance = float(np.linalg.norm(np.asarray(c.pose.position) - tip))
+        if distance > reach:
+            out.append(f'contacts[{i}] ({c.name!r}) is {distance:.3g} m from the tip link '
+                       f'{f.tip_link} at these joint positions, farther than its last link '
+                       f'reaches ({reach:.3g} m): not on finger {c.name!r} (a grasp for '
+                       'another posture, or positions in another frame than the base '
+                       f'{hand.base_frame}?); its gains are those of a point fixed on the tip '
+                       'link there')
+    return out
 
 
 def unknown_joints_warning(names, known) -> str | None:

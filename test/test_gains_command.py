@@ -474,3 +474,29 @@ def test_a_hand_file_keyed_for_a_namespaced_node_is_read(tmp_path, capsys, hand)
                          '--json')
     assert rc2 == rc == EXIT_OK, err
     assert json.loads(out2) == json.loads(out)
+
+
+def test_contacts_away_from_their_fingers_are_warned(tmp_path, capsys):
+    """
+    The tip grasp at an open posture: each contact 0.1-0.17 m from its fingertip, warned.
+
+    gains printed joint gains for it without a word, as if the contacts were on the fingers.
+    """
+    grasp = ROOT / 'config' / 'examples' / 'allegro' / 'tip_grasp.yaml'
+    posture = ROOT / 'config' / 'examples' / 'allegro' / 'tip_grasp_q.yaml'
+    assert main(['gains', str(grasp), '--hand', HAND, '--joint-positions', str(posture)]) == 0
+    assert 'not on finger' not in capsys.readouterr().err
+    names = load_hand(HAND).joint_names
+    open_q = tmp_path / 'open.yaml'
+    open_q.write_text(yaml.safe_dump(dict.fromkeys(names, 0.0)))
+    main(['gains', str(grasp), '--hand', HAND, '--joint-positions', str(open_q)])
+    err = capsys.readouterr().err
+    model = load_hand(HAND)
+    model.update(model.configuration(dict.fromkeys(names, 0.0)))
+    contacts = yaml.safe_load(grasp.read_text())['contacts']
+    for i, c in enumerate(contacts):
+        d = np.linalg.norm(np.asarray(c['position']) - model.tip_position(c['name']))
+        assert d > 0.09
+        assert (f"contacts[{i}] ({c['name']!r}) is {d:.3g} m from the tip link "
+                f"{model.finger(c['name']).tip_link} at these joint positions") in err, err
+    assert err.count('not on finger') == len(contacts)
