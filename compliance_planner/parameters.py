@@ -192,12 +192,18 @@ def check_type(spec: ParameterSpec, value: Any) -> str | None:
     def ok(v):
         return isinstance(v, ok_types) and (base == 'bool' or not isinstance(v, bool))
 
+    def integer(v):
+        return base == 'double' and isinstance(v, int) and not isinstance(v, bool)
+
     if t.endswith('_array'):
         if not isinstance(value, (list, tuple)) or not all(ok(v) for v in value):
+            hint = (' (integers: write 1.0, not 1)' if isinstance(value, (list, tuple))
+                    and any(integer(v) for v in value) else '')
             return (f'parameter {spec.name!r}: expected a list of {base} values, got '
-                    f'{_fmt(value)}')
+                    f'{_fmt(value)}{hint}')
     elif not ok(value):
-        return f'parameter {spec.name!r}: expected a {t}, got {_fmt(value)}'
+        hint = f' (an integer: write {value}.0)' if integer(value) else ''
+        return f'parameter {spec.name!r}: expected a {t}, got {_fmt(value)}{hint}'
     return None
 
 
@@ -236,9 +242,16 @@ def validate_value(spec: ParameterSpec, value: Any,
             return _reject(spec, f'must be <= {_fmt(args[0])}', value)
         if rule in ('bounds<>', 'element_bounds<>') and not all(
                 args[0] <= v <= args[1] for v in values):
-            return _reject(spec, f'must be within [{_fmt(args[0])}, {_fmt(args[1])}]', value)
+            which = ''
+            if isinstance(value, (list, tuple)):
+                k = next(i for i, v in enumerate(values) if not args[0] <= v <= args[1])
+                which = f' (element {k} is {_fmt(values[k])})'
+            return _reject(spec, f'must be within [{_fmt(args[0])}, {_fmt(args[1])}]{which}',
+                           value)
         if rule == 'lower_element_bounds<>' and not all(v >= args[0] for v in values):
-            return _reject(spec, f'every element must be >= {_fmt(args[0])}', value)
+            k = next(i for i, v in enumerate(values) if not v >= args[0])
+            return _reject(spec, f'every element must be >= {_fmt(args[0])} (element {k} is '
+                                 f'{_fmt(values[k])})', value)
         if rule == 'one_of<>' and value not in args[0]:
             return _reject(spec, f'must be one of {_fmt(list(args[0]))}', value)
         if rule == 'subset_of<>' and not all(v in args[0] for v in values):

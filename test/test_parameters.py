@@ -76,6 +76,12 @@ REJECTED = [
     ('planner.spring_max', -1.0, '[0, 1e+06]'),
     ('planner.spring_max', float('nan'), 'finite'),
     ('planner.spring_max', 100, 'expected a double'),  # an int is not a double (rclpy too)
+    ('planner.spring_max', 100, 'got 100 (an integer: write 100.0)'),
+    ('limits.fingertip_stiffness_max', 1, 'write 1.0'),
+    ('planner.weights', [1] * 21, 'got [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, '
+                                  '1, 1, 1] (integers: write 1.0, not 1)'),
+    ('planner.weights', [1.0] * 4 + [-1.0] + [1.0] * 16, '>= 0 (element 4 is -1)'),
+    ('planner.compliance_frame.position', [0.0, 20.0, 0.0], '[-10, 10] (element 1 is 20)'),
     ('limits.max_deflection', 0.0, '> 0'),
     ('publish.rate', 5000.0, '<= 2000'),
     ('timeouts.on_stale', 'explode', "one of ['hold', 'ramp_to_free_space']"),
