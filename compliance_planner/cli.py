@@ -114,10 +114,13 @@ def format_matrix_pattern(analysis) -> str:
     return '\n'.join(lines)
 
 
-def _format_matrix(M: np.ndarray, axes) -> str:
+def _format_matrix(M: np.ndarray, axes, dont_care: np.ndarray | None = None) -> str:
+    """Return a matrix as rows of 12-wide columns; ``dont_care`` elements printed as ``-``."""
     lines = ['       ' + ''.join(a.rjust(12) for a in axes)]
-    for a, row in zip(axes, M):
-        lines.append(a.ljust(7) + ''.join(f'{v:12.5g}' for v in row))
+    for i, (a, row) in enumerate(zip(axes, M)):
+        lines.append(a.ljust(7) + ''.join(
+            '-'.rjust(12) if dont_care is not None and dont_care[i, j] else f'{v:12.5g}'
+            for j, v in enumerate(row)))
     return '\n'.join(lines)
 
 
@@ -155,9 +158,12 @@ def format_plan(result) -> str:
              'springs (N/m; tz N*m/rad):']
     for name, v in result.springs.items():
         lines.append(f'  {name:<24} {v:12.6g}')
-    lines += ['', 'desired stiffness:', _format_matrix(result.desired_stiffness, result.axes),
-              '', 'achieved stiffness:',
-              _format_matrix(result.achieved_stiffness, result.axes)]
+    dont_care = np.asarray(result.weights) == 0.0
+    lines += ['', 'desired stiffness (N/m, N/rad, N*m/rad; compliance frame'
+              + ('; - = weight 0, not planned' if dont_care.any() else '') + '):',
+              _format_matrix(result.desired_stiffness, result.axes,
+                             dont_care if dont_care.any() else None),
+              '', 'achieved stiffness:', _format_matrix(result.achieved_stiffness, result.axes)]
     if result.culprits:
         lines += ['', 'culprits:'] + _culprit_lines(result.culprits)
     if result.missing_springs:
@@ -165,6 +171,7 @@ def format_plan(result) -> str:
                      'springs to be set freely')
     if result.ranges is not None:
         lines += ['', 'achievable ranges:']
+        lines[-1] = 'achievable ranges (N/m, N/rad, N*m/rad):'
         for e, (lo, hi) in result.ranges.items():
             lines.append(f'  {e:<8} [{lo:.6g}, {hi:.6g}]')
     return '\n'.join(lines)

@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 import yaml
 
+EXAMPLES = Path(__file__).resolve().parent.parent / 'config' / 'examples'
 ABOVE = [[0.05, 0.0, 0.02], [-0.03, 0.04, 0.03], [-0.02, -0.05, 0.01]]
 
 
@@ -504,3 +505,17 @@ def test_the_issue_grasp_file_example_loads_and_its_unused_bounds_are_warned(tmp
         json.loads(captured.out)
         warned = "contacts[0] ('thumb') has bounds and a fixed stiffness" in captured.err
         assert warned == (command != 'forward'), (command, captured.err)
+
+
+def test_plan_text_marks_the_elements_of_weight_0_as_not_planned(tmp_path, capsys):
+    """The tip grasp's rotational block has weight 0: it printed as a desired 0."""
+    rc, out, _ = run(capsys, ['plan', str(EXAMPLES / 'allegro' / 'tip_grasp.yaml')])
+    assert rc == 0
+    lines = out.split('desired stiffness')[1].split('achieved stiffness')[0].splitlines()
+    assert lines[0] == (' (N/m, N/rad, N*m/rad; compliance frame; - = weight 0, not '
+                        'planned):')
+    rows = {ln.split()[0]: ln.split()[1:] for ln in lines[2:8]}
+    assert rows['x'] == ['300', '0', '0', '-', '-', '-']
+    assert rows['rz'] == ['-'] * 6
+    rc, out, _ = run(capsys, ['plan', write_grasp(tmp_path, feasible_target())])
+    assert '- = weight 0' not in out and ' - ' not in out.split('desired stiffness')[1]
