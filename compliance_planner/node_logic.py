@@ -243,7 +243,9 @@ class StatusLog:
     status is logged when it becomes WARN or ERROR, when its reason changes kind while it is
     (:func:`reason_key`: not when only its numbers move), and when it is OK again; at most
     once a second per status, the change held back meanwhile logged at a later call (the
-    node's diagnostics timer makes one at least every ``publish.diagnostics_rate``).
+    node's diagnostics timer makes one at least every ``publish.diagnostics_rate``). The
+    second is the console's, a monotonic clock: a paused simulated clock must not hold the
+    changes back for good.
     """
 
     #: s between two lines of one status.
@@ -253,11 +255,11 @@ class StatusLog:
         self._logged: dict[str, tuple[int, str]] = {}  # name -> (level, reason key) logged
         self._time: dict[str, float] = {}  # name -> when it was logged, s
 
-    def changes(self, now: float, statuses: Sequence[Status]) -> list[tuple[int, str]]:
+    def changes(self, now: float, statuses: Sequence[Status]) -> list[Status]:
         """
-        Return (level, line) for each status to log now, and remember them as logged.
+        Return the statuses to log now, and remember them as logged.
 
-        :param now: s (the node's clock; a clock that went back logs at once).
+        :param now: s, a monotonic clock (one that went back logs at once).
         :param statuses: the statuses the node publishes.
         """
         lines = []
@@ -273,7 +275,7 @@ class StatusLog:
             if t is not None and 0.0 <= now - t < self.MIN_INTERVAL_S:
                 continue  # told at a later call, if it still holds then
             self._logged[st.name], self._time[st.name] = key, now
-            lines.append((st.level, f'{st.name}: {st.message}'))
+            lines.append(st)
         return lines
 
 

@@ -573,6 +573,13 @@ def status_label(node_name: str) -> str:
     return node_name.lstrip('/') or STATUS_PREFIX
 
 
+def status_name(name: str, label: str) -> str:
+    """Return a core status's name as the node publishes it (:func:`status_label`)."""
+    if label != STATUS_PREFIX and name.startswith(STATUS_PREFIX + ':'):
+        return label + name[len(STATUS_PREFIX):]
+    return name
+
+
 def diagnostics_message(kit: MessageKit, statuses: Iterable[Status], stamp_ns: int, *,
                         hardware_id: str, label: str = STATUS_PREFIX) -> Any:
     """
@@ -588,12 +595,10 @@ def diagnostics_message(kit: MessageKit, statuses: Iterable[Status], stamp_ns: i
     msg = kit.diagnostic_array()
     conv.set_stamp(msg.header.stamp, stamp_ns)
     out = []
-    prefix = STATUS_PREFIX + ':'
     for s in statuses:
         st = kit.diagnostic_status()
         st.level = kit.levels[LEVELS[s.level]]
-        st.name = (label + s.name[len(STATUS_PREFIX):] if label != STATUS_PREFIX
-                   and s.name.startswith(prefix) else s.name)
+        st.name = status_name(s.name, label)
         st.message = s.message
         st.hardware_id = hardware_id
         st.values = [kit.key_value(key=k, value=v) for k, v in s.values]

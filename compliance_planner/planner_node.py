@@ -613,9 +613,16 @@ class CompliancePlannerNode(Node):
         self._published[self._diag_topic] += 1
         self._last_status_key = self._status_key(now)
         logger = self.get_logger()
-        for level, line in self._status_log.changes(now, statuses):
-            (logger.error if level == ERROR else logger.info if level == OK
-             else logger.warning)(line)
+        label = outputs.status_label(self.get_fully_qualified_name())
+        for st in self._status_log.changes(time.monotonic(), statuses):
+            line = f'{outputs.status_name(st.name, label)}: {st.message}'
+            # one call site per severity: rclpy's logger raises when a site's severity changes
+            if st.level == ERROR:
+                logger.error(line)
+            elif st.level == OK:
+                logger.info(line)
+            else:
+                logger.warning(line)
 
     def _on_markers(self) -> None:
         if self._last_output is None or not self._markers_dirty:

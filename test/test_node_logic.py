@@ -1616,8 +1616,8 @@ def test_the_console_log_tells_each_change_of_a_status_once():
     planner, finger = 'compliance_planner: planner', 'compliance_planner: finger index'
 
     def at(now, *statuses):
-        return log.changes(now, [nl.Status(level, name, message)
-                                 for level, name, message in statuses])
+        return [(st.level, f'{st.name}: {st.message}') for st in log.changes(
+            now, [nl.Status(level, name, message) for level, name, message in statuses])]
 
     assert at(0.0, (nl.OK, planner, 'no plan yet'), (nl.OK, finger, 'no plan yet')) == []
     assert at(0.1, (nl.OK, planner, 'planned')) == []  # an OK note changing

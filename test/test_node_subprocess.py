@@ -423,11 +423,17 @@ def test_demo_with_a_bad_config_stops_before_starting_the_node(tmp_path, monkeyp
         assert str(config) in err or 'parameter' in err, err
 
 
-def test_the_console_shows_a_rejected_input(ros_domain_id):
+@pytest.mark.parametrize('sim_time', [False, True])
+def test_the_console_shows_a_rejected_input(ros_domain_id, sim_time):
     """
     A contacts message in an unknown frame: an ERROR line on the node's console, once.
 
     It was on /diagnostics only, which a node started by hand without ros2cli does not show.
+    Then good contacts: the planner's status changes level, logged too (from one call site
+    for all levels, rclpy's logger raised at the second line, and the node rejected the
+    good message: "Logger severity cannot be changed between calls"). On a simulated clock
+    that does not run (no /clock), too: the second counts on the console's clock (on the
+    node's, the first line held every later change back).
     """
     from geometry_msgs.msg import Pose, PoseArray
     from rclpy.context import Context
@@ -435,7 +441,8 @@ def test_the_console_shows_a_rejected_input(ros_domain_id):
 
     env = ros_env(ros_domain_id)
     env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
-    proc = subprocess.Popen(node_command(), env=env, cwd=str(ROOT), stdout=subprocess.PIPE,
+    proc = subprocess.Popen(node_command() + ['-p', f'use_sim_time:={str(sim_time).lower()}'],
+                            env=env, cwd=str(ROOT), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     ctx = Context()
     rclpy.init(context=ctx)
@@ -456,6 +463,13 @@ def test_the_console_shows_a_rejected_input(ros_domain_id):
         for _ in range(5):
             pub.publish(msg)
             ex.spin_once(timeout_sec=0.1)
+        time.sleep(1.2)  # a status logs at most once a second
+        msg.header.frame_id = 'palm_link'
+        for p in msg.poses:
+            p.position.x = 0.05
+        for _ in range(3):
+            pub.publish(msg)
+            ex.spin_once(timeout_sec=0.1)
         time.sleep(0.5)
         node.destroy_node()
         ex.shutdown()
@@ -464,6 +478,11 @@ def test_the_console_shows_a_rejected_input(ros_domain_id):
         proc.send_signal(signal.SIGINT)
         out = proc.communicate(timeout=10)[0]
         stop_process(proc)
-    errors = [ln for ln in out.splitlines() if "unknown frame 'base_link'" in ln]
+    lines = out.splitlines()
+    errors = [ln for ln in lines if "unknown frame 'base_link'" in ln]
     assert len(errors) == 1, out
     assert '[ERROR]' in errors[0] and 'compliance_planner: planner: ' in errors[0], errors
+    assert 'Logger severity' not in out and 'failed' not in out, out
+    after = lines[lines.index(errors[0]) + 1:]
+    assert any('compliance_planner: planner: ' in ln and '[ERROR]' not in ln
+               for ln in after), out
