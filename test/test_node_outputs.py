@@ -509,3 +509,23 @@ def test_gain_ramp_on_activation_and_replan(make):
     assert names.count('compliance_planner: adapter ros2_control') == 1
     assert names.count('compliance_planner: adapter leap') == 1
     assert len([s for s in statuses(h) if s.name.startswith('compliance_planner: adapter')]) >= 2
+
+
+def _table_rows(path: Path) -> dict[str, str]:
+    """Return first cell -> row of a markdown file's tables whose rows start with code."""
+    return {line.split('|')[1].strip(): line.replace('](docs/node.md#', '](#')
+            for line in path.read_text().splitlines() if line.startswith('| `')}
+
+
+def test_the_readmes_topic_tables_are_docs_node_mds():
+    """
+    The README repeats the node's topic tables of docs/node.md: row for row, the same text.
+
+    They had drifted: the compliance_frame's 10 m limit, a joint named twice, the achieved
+    stiffness at its last contacts were each in one of the two only.
+    """
+    root = Path(__file__).resolve().parent.parent
+    readme, node = _table_rows(root / 'README.md'), _table_rows(root / 'docs' / 'node.md')
+    assert '`contacts`' in readme and '`/diagnostics`' in readme and len(readme) >= 10
+    for first, row in readme.items():
+        assert row == node.get(first), first
