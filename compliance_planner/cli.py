@@ -448,7 +448,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help='start and end position (2 x 3 values; planar 2 x 2)')
     group.add_argument('--point', nargs='+', type=float, metavar='V', action='extend',
                        help='candidate positions, 3 values each (planar 2)')
-    p.add_argument('--steps', type=int, default=11, help='points along --line')
+    p.add_argument('--steps', type=int, default=11,
+                   help='points along --line, its ends included (default 11; 1: the start '
+                        'point only)')
     p.add_argument('--json', action='store_true', help=json_help)
     add_hand_options(p)
     p.set_defaults(func=_cmd_scan)
