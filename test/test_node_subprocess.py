@@ -486,3 +486,47 @@ def test_the_console_shows_a_rejected_input(ros_domain_id, sim_time):
     after = lines[lines.index(errors[0]) + 1:]
     assert any('compliance_planner: planner: ' in ln and '[ERROR]' not in ln
                for ln in after), out
+
+
+#: A planner_node whose import is hit by a Ctrl-C, which the import turns into an ImportError
+#: (as numpy's C import of datetime does).
+_INTERRUPTED_IMPORT = '''
+import importlib.abc, importlib.util, sys
+SOURCE = """
+import os, signal
+try:
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(100000):
+        pass
+except KeyboardInterrupt as exc:
+    raise ImportError('PyCapsule_Import could not import module "datetime"') from exc
+def main():
+    return 5
+"""
+class Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    def find_spec(self, name, path, target=None):
+        if name == 'compliance_planner.planner_node':
+            return importlib.util.spec_from_loader(name, self)
+    def create_module(self, spec):
+        return None
+    def exec_module(self, module):
+        exec(SOURCE, module.__dict__)
+sys.meta_path.insert(0, Finder())
+from compliance_planner.node_entry import main
+sys.exit(main())
+'''
+
+
+def test_ctrl_c_inside_an_extensions_import_ends_quietly():
+    """
+    A Ctrl-C that a C extension's import turns into an ImportError: exit 0, no traceback.
+
+    make test once saw it at 0.05 s: numpy's import of datetime, interrupted, raised
+    "PyCapsule_Import could not import module datetime", which the entry point did not take
+    for a Ctrl-C. It now holds the Ctrl-C back until the imports are done.
+    """
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    run = subprocess.run([sys.executable, '-c', _INTERRUPTED_IMPORT], env=env, cwd=str(ROOT),
+                         capture_output=True, text=True, timeout=60)
+    assert 'Traceback' not in run.stderr, run.stderr
+    assert run.returncode == 0, run.stderr
