@@ -485,10 +485,46 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     :param node_name: the node key.
     :raises InputError: as :func:`read_parameter_file`.
     """
+    from compliance_planner.yaml_file import entry_name, namespaced_key, node_keys
+    files = parameter_files(params)
+    if len(files) == 1:
+        return read_parameter_file(files[0], node_name=node_name)
+    # rcl's order: one entry per node key, in the order the keys first appear across the
+    # files, a later file's values replacing an entry's; then the entries, in that order
+    entries: dict[str, dict[str, Any]] = {}
+    namespaced = []
+    for path in files:
+        try:
+            data = read_yaml(path, what='the parameter file') or {}
+            keys = node_keys(data, node_name)
+        except YamlFileError as exc:
+            raise InputError(str(path), exc.reason) from None
+        if any(namespaced_key(k, node_name) for k in keys):
+            namespaced.append((path, keys[0]))
+        for key in keys:
+            entries.setdefault(entry_name(key), {}).update(
+                read_parameter_file_entry(path, data, key, node_name))
+    if namespaced and len(namespaced) < len(files):
+        path, key = namespaced[0]
+        raise InputError(str(path), f'has only {key!r}, the key of a namespaced node, and the '
+                                    'other files are for the node at the root: a node reads one '
+                                    'or the other, not both')
+    if len({k for _, k in namespaced}) > 1:
+        raise InputError(str(namespaced[1][0]), f'{namespaced[1][1]!r} is another namespace '
+                                                f'than {namespaced[0][1]!r}')
     values: dict[str, Any] = {}
-    for path in parameter_files(params):
-        values.update(read_parameter_file(path, node_name=node_name))
+    for entry in entries.values():
+        values.update(entry)
     return values
+
+
+def read_parameter_file_entry(path: Path, data: dict, key: str, node_name: str
+                              ) -> dict[str, Any]:
+    """Return one node key's parameters of a parsed parameter file, flattened."""
+    try:
+        return node_parameters({key: data[key]}, node_name)
+    except YamlFileError as exc:
+        raise InputError(str(path), exc.reason) from None
 
 
 def weights_matrix(values: Sequence[float]) -> np.ndarray | None:

@@ -82,9 +82,10 @@ def node_keys(data: Any, node_name: str) -> list[str]:
     """
     Return the keys of a ``ros__parameters`` document that a node named ``node_name`` reads.
 
-    ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, in that order (rcl reads them all,
-    a later one's values winning); without any of them, the one key of a namespaced node,
-    ``/<namespace>/<node>``, as a node started in that namespace reads it.
+    ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, in the file's order (rcl reads them
+    all, a later one's values winning: ``/**`` after ``<node>`` overrides it); without any of
+    them, the one key of a namespaced node, ``/<namespace>/<node>``, as a node started in that
+    namespace reads it (:func:`namespaced_key` tells them apart).
 
     :param data: the parsed file.
     :param node_name: the node key.
@@ -93,7 +94,8 @@ def node_keys(data: Any, node_name: str) -> list[str]:
     """
     if not isinstance(data, dict):
         raise YamlFileError('a parameter file must be a mapping')
-    keys = [k for k in ('/**', '/**/' + node_name, node_name, '/' + node_name) if k in data]
+    own = ('/**', '/**/' + node_name, node_name, '/' + node_name)
+    keys = [k for k in data if k in own]
     if not keys:
         keys = [k for k in data if isinstance(k, str) and k.startswith('/')
                 and k.rsplit('/', 1)[-1] == node_name]
@@ -108,12 +110,24 @@ def node_keys(data: Any, node_name: str) -> list[str]:
     return keys
 
 
+def namespaced_key(key: str, node_name: str) -> bool:
+    """Return whether a key of :func:`node_keys` is a namespaced node's (the fallback)."""
+    return key not in ('/**', '/**/' + node_name, node_name, '/' + node_name)
+
+
+def entry_name(key: str) -> str:
+    """Return the node entry a top-level key is, as rcl names it (a leading ``/`` added)."""
+    return key if key.startswith('/') else '/' + key
+
+
 def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
     """
     Return the parameters a node named ``node_name`` reads from a ``ros__parameters`` document.
 
-    Every key of :func:`node_keys`, merged in its order, flattened into dotted names as rclpy
-    gives them (``{'hand': {'fingers': [...]}}`` is ``'hand.fingers'``).
+    Every key of :func:`node_keys`, flattened into dotted names as rclpy gives them
+    (``{'hand': {'fingers': [...]}}`` is ``'hand.fingers'``) and merged as rcl merges them:
+    one entry per node (``<node>`` and ``/<node>`` are one, :func:`entry_name`), the entries in
+    the order they first appear, a later one's values winning.
 
     :param data: the parsed file.
     :param node_name: the node key.
@@ -121,7 +135,7 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
     :raises YamlFileError: as :func:`node_keys` does, and for a key without a
         ``ros__parameters`` mapping or a parameter name that is not a string.
     """
-    out: dict[str, Any] = {}
+    entries: dict[str, dict[str, Any]] = {}  # rcl's: ``<node>`` and ``/<node>`` are one
     for key in node_keys(data, node_name):
         node = data[key]
         if not (isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict)):
@@ -129,7 +143,10 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
                      if isinstance(node, dict) else f'a {type(node).__name__}')
             raise YamlFileError(f'{key!r} needs a ros__parameters: mapping under it; it has '
                                 f'{under}')
-        _flatten(node['ros__parameters'], '', out)
+        _flatten(node['ros__parameters'], '', entries.setdefault(entry_name(key), {}))
+    out: dict[str, Any] = {}
+    for entry in entries.values():
+        out.update(entry)
     return out
 
 

@@ -23,6 +23,7 @@ from compliance_planner.parameters import (
 )
 import numpy as np
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / 'config' / 'allegro_right.yaml'
@@ -296,3 +297,67 @@ def test_absurd_limits_and_inertias_are_refused(specs):
     values.update({'planner.spring_min': 3000.0, 'planner.spring_max': 4000.0})
     reasons = cross_check(values)  # above the cap on every spring (2000 N/m): no plan
     assert reasons and 'limits.fingertip_stiffness_max (2000)' in reasons[0], reasons
+
+
+#: Parameter files whose node keys overlap, in several orders (name -> top-level mapping).
+_LAYERS = {
+    'wild_then_node': {'/**': {'x': 1}, 'compliance_planner': {'x': 10, 'y': 10}},
+    'wild': {'/**': {'x': 2, 'y': 2}},
+    'node_then_wild': {'compliance_planner': {'x': 10}, '/**': {'x': 1}},
+    'both_spellings': {'compliance_planner': {'x': 3}, '/compliance_planner': {'z': 4},
+                       '/**': {'x': 5, 'z': 6}},
+    'wild_z': {'/**': {'z': 7}, 'compliance_planner': {'x': 8}},
+}
+
+
+@pytest.mark.parametrize('names', [
+    ['wild_then_node', 'wild'], ['wild', 'wild_then_node'], ['node_then_wild'],
+    ['both_spellings'], ['wild_then_node', 'node_then_wild'], ['wild_z', 'both_spellings'],
+    ['both_spellings', 'wild_z']])
+def test_parameter_files_merge_as_rclpy_merges_them(names, tmp_path, ros_domain_id):
+    """
+    Several --params-file, node keys in any order: the values rclpy gives the node.
+
+    rcl keeps one entry per node key, in the order the keys first appear across the files;
+    the tools had merged file by file, each file's keys in a fixed order (``/**`` first):
+    ``compliance_planner: {x: 10}`` then ``/**: {x: 1}`` gave 10, where the node has 1.
+    """
+    rclpy = pytest.importorskip('rclpy')
+    from compliance_planner.parameters import read_parameter_files
+    from rclpy.context import Context
+    paths = []
+    for name in names:
+        path = tmp_path / f'{name}.yaml'
+        path.write_text(yaml.safe_dump({k: {'ros__parameters': v}
+                                        for k, v in _LAYERS[name].items()}, sort_keys=False))
+        paths.append(path)
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', *(a for p in paths
+                                                  for a in ('--params-file', str(p)))])
+    try:
+        node = rclpy.create_node('compliance_planner', context=ctx,
+                                 automatically_declare_parameters_from_overrides=True)
+        theirs = {n: node.get_parameter(n).value for n in ('x', 'y', 'z')
+                  if node.has_parameter(n)}
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert read_parameter_files(paths) == theirs
+
+
+def test_a_namespaced_nodes_file_among_root_ones_is_refused(tmp_path):
+    """The node at the root ignores a ``/right_hand/compliance_planner:`` file: not merged."""
+    from compliance_planner.errors import InputError
+    from compliance_planner.parameters import read_parameter_files
+    root, spaced, other = tmp_path / 'root.yaml', tmp_path / 'ns.yaml', tmp_path / 'ns2.yaml'
+    root.write_text(yaml.safe_dump({'compliance_planner': {'ros__parameters': {'x': 10}}}))
+    spaced.write_text(yaml.safe_dump({'/right_hand/compliance_planner': {
+        'ros__parameters': {'x': 2}}}))
+    other.write_text(yaml.safe_dump({'/left_hand/compliance_planner': {
+        'ros__parameters': {'y': 2}}}))
+    with pytest.raises(InputError, match='the key of a namespaced node') as info:
+        read_parameter_files([root, spaced])
+    assert info.value.field == str(spaced)
+    assert read_parameter_files([spaced]) == {'x': 2}  # alone: as that node reads it
+    with pytest.raises(InputError, match='another namespace'):
+        read_parameter_files([spaced, other])
