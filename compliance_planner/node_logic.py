@@ -243,9 +243,9 @@ class StatusLog:
     status is logged when it becomes WARN or ERROR, when its reason changes kind while it is
     (:func:`reason_key`: not when only its numbers move), and when it is OK again; at most
     once a second per status, the change held back meanwhile logged at a later call (the
-    node's diagnostics timer makes one at least every ``publish.diagnostics_rate``). The
-    second is the console's, a monotonic clock: a paused simulated clock must not hold the
-    changes back for good.
+    node's diagnostics timer makes one at least every ``publish.diagnostics_rate``, and a
+    steady-clock timer while :attr:`pending`). The second is the console's, a monotonic
+    clock: a paused simulated clock must not hold the changes back for good.
     """
 
     #: s between two lines of one status.
@@ -254,6 +254,8 @@ class StatusLog:
     def __init__(self) -> None:
         self._logged: dict[str, tuple[int, str]] = {}  # name -> (level, reason key) logged
         self._time: dict[str, float] = {}  # name -> when it was logged, s
+        #: names of the statuses whose change was held back, to log at a later call
+        self.pending: set[str] = set()
 
     def changes(self, now: float, statuses: Sequence[Status]) -> list[Status]:
         """
@@ -267,14 +269,18 @@ class StatusLog:
             key = (st.level, reason_key(st.message))
             before = self._logged.get(st.name, (OK, ''))
             if key == before:
+                self.pending.discard(st.name)
                 continue
             if st.level == OK and before[0] == OK:  # an OK note changing: nothing to tell
                 self._logged[st.name] = key
+                self.pending.discard(st.name)
                 continue
             t = self._time.get(st.name)
             if t is not None and 0.0 <= now - t < self.MIN_INTERVAL_S:
-                continue  # told at a later call, if it still holds then
+                self.pending.add(st.name)  # told at a later call, if it still holds then
+                continue
             self._logged[st.name], self._time[st.name] = key, now
+            self.pending.discard(st.name)
             lines.append(st)
         return lines
 

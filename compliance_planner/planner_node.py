@@ -56,6 +56,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult,
 )
 import rclpy
+from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
@@ -293,6 +294,9 @@ class CompliancePlannerNode(Node):
                               self._guard(self._on_watchdog))
         self.create_timer(timer_period_s(values['publish.diagnostics_rate']),
                           self._guard(self._publish_diagnostics))
+        # the console's (StatusLog): on a steady clock, which runs when a sim clock does not
+        self.create_timer(StatusLog.MIN_INTERVAL_S, self._guard(self._flush_status_log),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         if float(values['publish.markers_rate']) > 0.0:
             self.create_timer(timer_period_s(values['publish.markers_rate']),
                               self._guard(self._on_markers))
@@ -612,6 +616,15 @@ class CompliancePlannerNode(Node):
         self._diag_pub.publish(msg)
         self._published[self._diag_topic] += 1
         self._last_status_key = self._status_key(now)
+        self._log_status_changes(statuses)
+
+    def _flush_status_log(self) -> None:
+        """Log the status changes held back (a steady timer: a sim clock may be paused)."""
+        if self._status_log.pending:
+            self._log_status_changes(self._output_statuses(self._core.diagnostics(
+                self._now()[1])))
+
+    def _log_status_changes(self, statuses) -> None:
         logger = self.get_logger()
         label = outputs.status_label(self.get_fully_qualified_name())
         for st in self._status_log.changes(time.monotonic(), statuses):

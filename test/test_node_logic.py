@@ -1633,7 +1633,11 @@ def test_the_console_log_tells_each_change_of_a_status_once():
     # OK again within the second after a line: held back, then told at a later call
     assert at(2.7, (nl.OK, planner, 'planned'), (nl.OK, finger, 'planned')) == [
         (nl.OK, f'{planner}: planned')]
+    assert log.pending == {finger}  # the node's steady timer calls again while one is
     assert at(3.7, (nl.OK, finger, 'planned')) == [(nl.OK, f'{finger}: planned')]
+    assert log.pending == set()
+    assert at(3.8, (nl.WARN, finger, 'stale')) == [] and log.pending == {finger}
+    assert at(3.9, (nl.OK, finger, 'planned')) == [] and log.pending == set()  # back: moot
     # a clock that went back (a sim-time reset) does not hold a change back
     assert at(0.0, (nl.STALE, finger, 'stale')) == [(nl.STALE, f'{finger}: stale')]
 

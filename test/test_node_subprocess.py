@@ -433,7 +433,8 @@ def test_the_console_shows_a_rejected_input(ros_domain_id, sim_time):
     for all levels, rclpy's logger raised at the second line, and the node rejected the
     good message: "Logger severity cannot be changed between calls"). On a simulated clock
     that does not run (no /clock), too: the second counts on the console's clock (on the
-    node's, the first line held every later change back).
+    node's, the first line held every later change back), and a change held back is logged
+    by a steady-clock timer (the diagnostics timer does not run on a paused clock).
     """
     from geometry_msgs.msg import Pose, PoseArray
     from rclpy.context import Context
@@ -463,14 +464,14 @@ def test_the_console_shows_a_rejected_input(ros_domain_id, sim_time):
         for _ in range(5):
             pub.publish(msg)
             ex.spin_once(timeout_sec=0.1)
-        time.sleep(1.2)  # a status logs at most once a second
+        time.sleep(0.3)  # within the second: held back, then logged by the steady timer
         msg.header.frame_id = 'palm_link'
         for p in msg.poses:
             p.position.x = 0.05
         for _ in range(3):
             pub.publish(msg)
             ex.spin_once(timeout_sec=0.1)
-        time.sleep(0.5)
+        time.sleep(2.5)
         node.destroy_node()
         ex.shutdown()
     finally:
