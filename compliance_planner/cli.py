@@ -163,7 +163,8 @@ def format_plan(result) -> str:
               + ('; - = weight 0, not planned' if dont_care.any() else '') + '):',
               _format_matrix(result.desired_stiffness, result.axes,
                              dont_care if dont_care.any() else None),
-              '', 'achieved stiffness:', _format_matrix(result.achieved_stiffness, result.axes)]
+              '', 'achieved stiffness (compliance frame):',
+              _format_matrix(result.achieved_stiffness, result.axes)]
     if result.culprits:
         lines += ['', 'culprits:'] + _culprit_lines(result.culprits)
     if result.missing_springs:
@@ -171,7 +172,7 @@ def format_plan(result) -> str:
                      'springs to be set freely')
     if result.ranges is not None:
         lines += ['', 'achievable ranges:']
-        lines[-1] = 'achievable ranges (N/m, N/rad, N*m/rad):'
+        lines[-1] = 'achievable ranges (N/m, N/rad, N*m/rad; compliance frame):'
         for e, (lo, hi) in result.ranges.items():
             lines.append(f'  {e:<8} [{lo:.6g}, {hi:.6g}]')
     return '\n'.join(lines)

@@ -450,6 +450,8 @@ def contacts_off_their_fingers(grasp: Grasp, hand: 'HandModel') -> list[str]:
     :param hand: the hand model, updated to the joint positions.
     """
     out = []
+    if grasp.space != 'spatial':
+        return out  # refused by the gains' own check, with its reason
     for i, c in enumerate(grasp.contacts):
         if c.name not in hand.finger_names:
             continue  # named by the gains' own check
@@ -462,9 +464,9 @@ def contacts_off_their_fingers(grasp: Grasp, hand: 'HandModel') -> list[str]:
             out.append(f'contacts[{i}] ({c.name!r}) is {distance:.3g} m from the tip link '
                        f'{f.tip_link} at these joint positions, farther than its last link '
                        f'reaches ({reach:.3g} m): not on finger {c.name!r} (a grasp for '
-                       'another posture, or positions in another frame than the base '
-                       f'{hand.base_frame}?); its gains are those of a point fixed on the tip '
-                       'link there')
+                       'another posture, positions in another frame than the base '
+                       f'{hand.base_frame}, or a link_offset off the link?); its gains are '
+                       'those of a point fixed on the tip link there')
     return out
 
 

@@ -197,14 +197,31 @@ def check_type(spec: ParameterSpec, value: Any) -> str | None:
 
     if t.endswith('_array'):
         if not isinstance(value, (list, tuple)) or not all(ok(v) for v in value):
-            hint = (' (integers: write 1.0, not 1)' if isinstance(value, (list, tuple))
-                    and any(integer(v) for v in value) else '')
+            hint = ''
+            if isinstance(value, (list, tuple)):
+                k = next(i for i, v in enumerate(value) if not ok(v))
+                hint = (f' (element {k} is an integer: write {value[k]}.0)' if integer(value[k])
+                        else f' (element {k} is {value[k]!r})')
             return (f'parameter {spec.name!r}: expected a list of {base} values, got '
                     f'{_fmt(value)}{hint}')
     elif not ok(value):
         hint = f' (an integer: write {value}.0)' if integer(value) else ''
         return f'parameter {spec.name!r}: expected a {t}, got {_fmt(value)}{hint}'
     return None
+
+
+#: rule -> (its arguments -> (the test of one value, the rule in words)).
+_COMPARISONS: dict[str, Callable[..., tuple[Callable[[Any], bool], str]]] = {
+    'gt<>': lambda a: (lambda v: v > a, f'must be > {_fmt(a)}'),
+    'gt_eq<>': lambda a: (lambda v: v >= a, f'must be >= {_fmt(a)}'),
+    'lt<>': lambda a: (lambda v: v < a, f'must be < {_fmt(a)}'),
+    'lt_eq<>': lambda a: (lambda v: v <= a, f'must be <= {_fmt(a)}'),
+    'bounds<>': lambda lo, hi: (lambda v: lo <= v <= hi,
+                                f'must be within [{_fmt(lo)}, {_fmt(hi)}]'),
+    'element_bounds<>': lambda lo, hi: (lambda v: lo <= v <= hi,
+                                        f'must be within [{_fmt(lo)}, {_fmt(hi)}]'),
+    'lower_element_bounds<>': lambda a: (lambda v: v >= a, f'every element must be >= {_fmt(a)}'),
+}
 
 
 def _reject(spec: ParameterSpec, rule: str, value: Any) -> str:
@@ -232,26 +249,14 @@ def validate_value(spec: ParameterSpec, value: Any,
         return _reject(spec, 'must be finite (and fit a double)', value)
     for rule, args in spec.validation.items():
         args = [] if args is None else list(args) if isinstance(args, (list, tuple)) else [args]
-        if rule == 'gt<>' and not all(v > args[0] for v in values):
-            return _reject(spec, f'must be > {_fmt(args[0])}', value)
-        if rule == 'gt_eq<>' and not all(v >= args[0] for v in values):
-            return _reject(spec, f'must be >= {_fmt(args[0])}', value)
-        if rule == 'lt<>' and not all(v < args[0] for v in values):
-            return _reject(spec, f'must be < {_fmt(args[0])}', value)
-        if rule == 'lt_eq<>' and not all(v <= args[0] for v in values):
-            return _reject(spec, f'must be <= {_fmt(args[0])}', value)
-        if rule in ('bounds<>', 'element_bounds<>') and not all(
-                args[0] <= v <= args[1] for v in values):
-            which = ''
-            if isinstance(value, (list, tuple)):
-                k = next(i for i, v in enumerate(values) if not args[0] <= v <= args[1])
-                which = f' (element {k} is {_fmt(values[k])})'
-            return _reject(spec, f'must be within [{_fmt(args[0])}, {_fmt(args[1])}]{which}',
-                           value)
-        if rule == 'lower_element_bounds<>' and not all(v >= args[0] for v in values):
-            k = next(i for i, v in enumerate(values) if not v >= args[0])
-            return _reject(spec, f'every element must be >= {_fmt(args[0])} (element {k} is '
-                                 f'{_fmt(values[k])})', value)
+        comparison = _COMPARISONS.get(rule)
+        if comparison is not None:
+            good, text = comparison(*args)
+            if not all(good(v) for v in values):
+                if isinstance(value, (list, tuple)):  # the first element that breaks it
+                    k = next(i for i, v in enumerate(values) if not good(v))
+                    text += f' (element {k} is {_fmt(values[k])})'
+                return _reject(spec, text, value)
         if rule == 'one_of<>' and value not in args[0]:
             return _reject(spec, f'must be one of {_fmt(list(args[0]))}', value)
         if rule == 'subset_of<>' and not all(v in args[0] for v in values):

@@ -1511,7 +1511,8 @@ def add_parser(subparsers) -> None:
                         '--start-node starts): the outputs then reproduce the offline replay')
     p.add_argument('--start-node', action='store_true',
                    help='with --live: start the node (python -m compliance_planner.planner_node '
-                        '--ros-args --params-file PARAMS) instead of connecting to a running one')
+                        '--ros-args --params-file PARAMS, one per --params) instead of '
+                        'connecting to a running one')
     p.add_argument('--node-arg', action='append', default=[], metavar='ARG',
                    help='with --start-node: one more argument after --ros-args (repeat), e.g. '
                         '--node-arg=-p --node-arg=planner.max_stiffness_rate:=0.0')

@@ -500,3 +500,17 @@ def test_contacts_away_from_their_fingers_are_warned(tmp_path, capsys):
         assert (f"contacts[{i}] ({c['name']!r}) is {d:.3g} m from the tip link "
                 f"{model.finger(c['name']).tip_link} at these joint positions") in err, err
     assert err.count('not on finger') == len(contacts)
+
+
+def test_a_planar_grasp_with_a_hand_gets_its_error_and_no_reach_warning(tmp_path, capsys):
+    """The reach check measured a planar contact at z = 0 before the real error."""
+    path = tmp_path / 'planar.yaml'
+    path.write_text(yaml.safe_dump({
+        'space': 'planar', 'compliance_center': {'position': [0.0, 0.0]},
+        'contacts': [{'name': 'index', 'position': [0.08, 0.05], 'orientation': 0.0,
+                      'stiffness': [100.0, 100.0]}]}))
+    posture = ROOT / 'config' / 'examples' / 'allegro' / 'tip_grasp_q.yaml'
+    assert main(['gains', str(path), '--hand', HAND, '--joint-positions', str(posture)]) == (
+        EXIT_BAD_INPUT)
+    err = capsys.readouterr().err
+    assert 'joint gains need a spatial grasp' in err and 'not on finger' not in err, err

@@ -529,3 +529,6 @@ def test_the_readmes_topic_tables_are_docs_node_mds():
     assert '`contacts`' in readme and '`/diagnostics`' in readme and len(readme) >= 10
     for first, row in readme.items():
         assert row == node.get(first), first
+    # and every topic of node.md's tables is in the README's (parameters have dotted names)
+    topics = [first for first in node if '.' not in first.split('`')[1]]
+    assert len(topics) >= 14 and set(topics) <= set(readme), set(topics) - set(readme)

@@ -80,7 +80,9 @@ REJECTED = [
     ('planner.spring_max', 100, 'got 100 (an integer: write 100.0)'),
     ('limits.fingertip_stiffness_max', 1, 'write 1.0'),
     ('planner.weights', [1] * 21, 'got [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, '
-                                  '1, 1, 1] (integers: write 1.0, not 1)'),
+                                  '1, 1, 1] (element 0 is an integer: write 1.0)'),
+    ('planner.weights', [1.0, 2], '(element 1 is an integer: write 2.0)'),  # 1.0 prints 1
+    ('limits.index.joint_stiffness_max', [1.0, 2.0, -1.0, 3.0], '> 0 (element 2 is -1)'),
     ('planner.weights', [1.0] * 4 + [-1.0] + [1.0] * 16, '>= 0 (element 4 is -1)'),
     ('planner.compliance_frame.position', [0.0, 20.0, 0.0], '[-10, 10] (element 1 is 20)'),
     ('limits.max_deflection', 0.0, '> 0'),
