@@ -483,8 +483,10 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     """
     Read one or several ``ros__parameters`` files, as the node reads several --params-file.
 
-    A later file's value of a parameter wins (an array whole): a preset of
-    ``config/presets/`` after the hand file.
+    rcl's rule: one entry per node key (``/**``, ``compliance_planner``, ...), in the order
+    the keys first appear across the files, a later file's values replacing an entry's (an
+    array whole); then the entries in that order. A preset of ``config/presets/`` after the
+    hand file, both under ``compliance_planner:``, overrides it.
 
     :param params: a file, or files in order.
     :param node_name: the node key.

@@ -1191,7 +1191,7 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     :param source: IN.mcap (path or stream).
     :param out: OUT.mcap (path or stream), or None to write nothing.
     :param params_file: the node's parameter file, or files layered in order (as the node's
-        several ``--params-file``: a later file's values win).
+        several ``--params-file``: :func:`~compliance_planner.parameters.read_parameter_files`).
     :param node_name: the node's name (its private topics are ``/<node_name>/...``).
     :param copy_inputs: also write the inputs to OUT (as the node's recorder does).
     :param node: the OfflineNode to run (default a new one; pass one to read its
@@ -1497,9 +1497,10 @@ def add_parser(subparsers) -> None:
                    help='write the inputs and the produced outputs here')
     p.add_argument('--params', action='append', default=None, metavar='PARAMS.yaml',
                    help="the node's parameter file (ros__parameters YAML; default the bundled "
-                        'config/allegro_right.yaml); given again, the files are layered in '
-                        "order as the node's --params-file are, a later file's values winning "
-                        '(a preset of config/presets/ after the hand file)')
+                        'config/allegro_right.yaml); given again, the files are layered as '
+                        "the node's --params-file are (a preset of config/presets/ after the "
+                        "hand file; rcl's rule: per node key, a later file's values win, the "
+                        'keys in the order they first appear)')
     p.add_argument('--live', action='store_true',
                    help='publish the inputs to a running node over loopback DDS instead')
     p.add_argument('--rate', choices=('fast', 'recorded'), default=None,
