@@ -407,6 +407,10 @@ class _Finger:
     effort_limit: FloatArray
 
 
+#: m beyond a finger's last link (last joint to tip-link origin) that a contact on that link
+#: may lie from the tip-link origin (:meth:`HandModel.contact_reach`).
+CONTACT_REACH_MARGIN_M = 0.02
+
 #: How far outside its URDF range (a fraction of the range) a joint position is named by
 #: :meth:`HandModel.joint_limit_violations`: encoders read a little beyond the limits.
 JOINT_LIMIT_MARGIN = 0.05
@@ -447,6 +451,7 @@ class HandModel:
         self._hessians_ready = False
         self._inertia = None
         self._jacobians = {}
+        self._reach: dict[str, float] = {}  # finger -> contact_reach's reach, m
         owner: dict[str, str] = {}
         fingers = {}
         self._unlisted: dict[str, tuple[str, ...]] = {}
@@ -845,6 +850,31 @@ class HandModel:
         """Return the finger's default contact point (tip link + contact_offset), base frame, m."""
         f = self._finger(finger).config
         return self.point_in_base(f.tip_link, f.contact_offset)
+
+    def contact_reach(self, finger: str, point_base: FloatArray) -> tuple[float, float]:
+        """
+        Return (distance, reach): of a contact point from the finger's tip-link origin, m.
+
+        ``reach`` is as far as a point on the finger's last link can be from that origin: the
+        last joint's distance to it (a rigid link: any configuration), plus
+        :data:`CONTACT_REACH_MARGIN_M` (the link's thickness, a fingertip's radius). A
+        contact farther than that is not on the finger at the current joint positions (a
+        grasp of another posture, positions in another frame), and the Jacobian there is
+        that of a point fixed far off the tip link.
+
+        :param finger: finger name.
+        :param point_base: the contact point, base frame, m; after :meth:`update`.
+        """
+        f = self._finger(finger)
+        reach = self._reach.get(finger)
+        if reach is None:  # (the kinematics computed once: any configuration)
+            joint = self.frame_placement(f.config.joints[-1]).position
+            reach = self._reach[finger] = (float(np.linalg.norm(
+                joint - self.tip_placement(finger).position)) + CONTACT_REACH_MARGIN_M)
+        p = np.asarray(point_base, dtype=float)  # (the planner's: checked on arrival)
+        p_w = p if self._base_identity else self._p_w_b + self._R_w_b @ p
+        v = p_w - self._data.oMf[f.tip_frame_id].translation
+        return math.sqrt(float(v @ v)), reach
 
     # --- Jacobians ----------------------------------------------------------------------
 

@@ -433,11 +433,6 @@ def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str |
     return grasp, hand, q
 
 
-#: m beyond a finger's last link (last joint to tip-link origin) that a contact on that link
-#: may lie from the tip-link origin: the link's own thickness and a fingertip's radius.
-CONTACT_REACH_MARGIN_M = 0.02
-
-
 def contacts_off_their_fingers(grasp: Grasp, hand: 'HandModel') -> list[str]:
     """
     Return a sentence for each contact farther from its finger than that finger's last link.
@@ -455,16 +450,12 @@ def contacts_off_their_fingers(grasp: Grasp, hand: 'HandModel') -> list[str]:
     for i, c in enumerate(grasp.contacts):
         if c.name not in hand.finger_names:
             continue  # named by the gains' own check
-        f = hand.finger(c.name)
-        tip = hand.tip_position(c.name)
-        reach = (float(np.linalg.norm(hand.frame_placement(f.joints[-1]).position - tip))
-                 + CONTACT_REACH_MARGIN_M)
-        distance = float(np.linalg.norm(np.asarray(c.pose.position) - tip))
+        distance, reach = hand.contact_reach(c.name, c.pose.position)
         if distance > reach:
             out.append(f'contacts[{i}] ({c.name!r}) is {distance:.3g} m from the tip link '
-                       f'{f.tip_link} at these joint positions, farther than its last link '
-                       f'reaches ({reach:.3g} m): not on finger {c.name!r} (a grasp for '
-                       'another posture, positions in another frame than the base '
+                       f'{hand.finger(c.name).tip_link} at these joint positions, farther than '
+                       f'its last link reaches ({reach:.3g} m): not on finger {c.name!r} (a '
+                       'grasp for another posture, positions in another frame than the base '
                        f'{hand.base_frame}, or a link_offset off the link?); its gains are '
                        'those of a point fixed on the tip link there')
     return out

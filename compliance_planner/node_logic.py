@@ -1376,6 +1376,7 @@ class PlannerCore:
                 self._jac_cache[f] = (self._kin_version, p.copy(), J)
             jac[f] = J
         active = [(i, f) for i, f in enumerate(cfg.fingers) if f in jac]
+        far = self._contacts_off_fingers(contacts, active)
         prepare = getattr(self._gains, 'prepare', None)  # all fingers at once, if it can
         if prepare is not None:
             prepare([(f, jac[f], contacts.rotations[i]) for i, f in active])
@@ -1401,6 +1402,8 @@ class PlannerCore:
                     notes[f] = (WARN, 'joint limits cap springs below planner.spring_min: '
                                 + ', '.join(f'{f}.{a} <= {v:.6g} N/m'
                                             for a, v in zip(axes, hi) if v < cfg.spring_min))
+        for f, text in far.items():  # planned all the same: said first
+            notes[f] = (WARN, text if f not in notes else f'{text}; {notes[f][1]}')
         grasp_key = key[2:]
         if grasp_contacts and grasp_key != self._grasp_key:
             self._grasp = Grasp('spatial', self._center, tuple(grasp_contacts))
@@ -1415,6 +1418,29 @@ class PlannerCore:
         geo.maps = self._stiffness_maps(geo, contacts)
         self._geometry = geo
         return geo
+
+    def _contacts_off_fingers(self, contacts: _Contacts, active) -> dict[str, str]:
+        """
+        Return finger -> a WARN for each contact farther from its fingertip than it reaches.
+
+        Contacts from the topic only (from the kinematics they are on the tip link): a pose
+        array in another frame than the base (with the base's frame_id), or joint states of
+        another posture, put them 0.1 m off the fingers, and their gains are those of a
+        point fixed far off the tip link (``HandModel.contact_reach``).
+        """
+        reach = None if self._kinematic_contacts else getattr(self._hand, 'contact_reach', None)
+        out: dict[str, str] = {}
+        if reach is None:
+            return out
+        for i, f in active:
+            d, r = reach(f, contacts.positions[i])
+            if d > r:
+                out[f] = (f'contact {d:.3g} m from the tip link {self._tip_link(f)}, farther '
+                          f'than the last link of the finger reaches ({r:.3g} m) at the '
+                          f'current joint states: contacts in another frame than '
+                          f'{self._config.base_frame}, or joint states of another posture? '
+                          '(planned as a point fixed on the tip link there)')
+        return out
 
     def _stiffness_maps(self, geo: _PlanGeometry, contacts: _Contacts
                         ) -> list[_StiffnessMap] | None:

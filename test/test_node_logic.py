@@ -1653,3 +1653,39 @@ def test_the_demo_shortens_a_long_status_at_a_word():
         assert len(short) <= width and short.endswith(' ...'), (width, short)
         kept = short[:-4]
         assert text.startswith(kept) and text[len(kept)] in ' ;,|', (width, short)
+
+
+def test_contacts_off_their_fingers_are_warned_on_the_finger_status(params):
+    """
+    The demo grasp moved 0.1 m along the base x: each finger says how far off it is.
+
+    Contacts in another frame than the base (with the base's frame_id) were planned as
+    points fixed 0.1 m off the tip links without a word. The distance is checked against
+    one computed from Pinocchio's tip-link placement here; the grasp as it is gets no note.
+    """
+    import pinocchio as pin
+    from compliance_planner.finger_kinematics import resolve_urdf_path
+    core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                                    'planner.max_joint_stiffness_rate': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    assert core.step(0.0) is not None
+    assert not any('from the tip link' in s.message for s in core.diagnostics(0.0))
+    shifted = np.asarray(grasp['positions']) + [0.1, 0.0, 0.0]
+    feed(core, grasp, K, 0.1, positions=shifted, stamp=2)
+    assert core.step(0.1) is not None  # planned all the same
+    model = pin.buildModelFromUrdf(str(resolve_urdf_path(params['hand.urdf_path'])))
+    data = model.createData()
+    q = pin.neutral(model)
+    for name, v in zip(grasp['joint_names'], grasp['joint_positions']):
+        q[model.joints[model.getJointId(name)].idx_q] = v
+    pin.framesForwardKinematics(model, data, q)
+    base = data.oMf[model.getFrameId(params['hand.base_frame'])]
+    statuses = {s.name.rsplit(' ', 1)[-1]: s for s in core.diagnostics(0.1)}
+    for i, f in enumerate(core.config.fingers):
+        tip = base.actInv(data.oMf[model.getFrameId(params[f'hand.{f}.tip_link'])]).translation
+        d = np.linalg.norm(shifted[i] - tip)
+        assert statuses[f].level == WARN, statuses[f]
+        assert statuses[f].message.startswith(
+            f"contact {d:.3g} m from the tip link {params[f'hand.{f}.tip_link']}, farther "
+            'than the last link of the finger reaches'), statuses[f].message
