@@ -489,21 +489,9 @@ def test_the_console_shows_a_rejected_input(ros_domain_id, sim_time):
                for ln in after), out
 
 
-#: A planner_node whose import is hit by a Ctrl-C, which the import turns into an ImportError
-#: (as numpy's C import of datetime does).
-_INTERRUPTED_IMPORT = '''
+#: A fake planner_node (SOURCE), imported by the entry point's main().
+_FAKE_IMPORT = """
 import importlib.abc, importlib.util, sys
-SOURCE = """
-import os, signal
-try:
-    os.kill(os.getpid(), signal.SIGINT)
-    for _ in range(100000):
-        pass
-except KeyboardInterrupt as exc:
-    raise ImportError('PyCapsule_Import could not import module "datetime"') from exc
-def main():
-    return 5
-"""
 class Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def find_spec(self, name, path, target=None):
         if name == 'compliance_planner.planner_node':
@@ -515,7 +503,26 @@ class Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
 sys.meta_path.insert(0, Finder())
 from compliance_planner.node_entry import main
 sys.exit(main())
-'''
+"""
+
+#: A planner_node whose import is hit by a Ctrl-C, which the import turns into an ImportError
+#: (as numpy's C import of datetime does).
+_INTERRUPTED_IMPORT = """
+import os, signal
+try:
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(100000):
+        pass
+except KeyboardInterrupt as exc:
+    raise ImportError('PyCapsule_Import could not import module "datetime"') from exc
+def main():
+    return 5
+"""
+
+
+def _fake_entry(source: str) -> list[str]:
+    """Return the command running node_entry.main() over a planner_node of ``source``."""
+    return [sys.executable, '-c', f'SOURCE = {source!r}\n' + _FAKE_IMPORT]
 
 
 def test_ctrl_c_inside_an_extensions_import_ends_quietly():
@@ -527,7 +534,47 @@ def test_ctrl_c_inside_an_extensions_import_ends_quietly():
     for a Ctrl-C. It now holds the Ctrl-C back until the imports are done.
     """
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    run = subprocess.run([sys.executable, '-c', _INTERRUPTED_IMPORT], env=env, cwd=str(ROOT),
+    run = subprocess.run(_fake_entry(_INTERRUPTED_IMPORT), env=env, cwd=str(ROOT),
                          capture_output=True, text=True, timeout=60)
     assert 'Traceback' not in run.stderr, run.stderr
     assert run.returncode == 0, run.stderr
+
+
+def test_a_second_ctrl_c_gets_through_an_import_that_hangs():
+    """The first Ctrl-C in the imports is held back; a second ends the process (quietly)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    proc = subprocess.Popen(_fake_entry('import time\ntime.sleep(60)\n'), env=env,
+                            cwd=str(ROOT), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        time.sleep(1.5)
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.5)
+        assert proc.poll() is None  # held back
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+        assert time.monotonic() - t0 < 10.0
+        assert proc.returncode == 0 and 'Traceback' not in err, err
+    finally:
+        stop_process(proc)
+
+
+def test_the_entry_point_off_the_main_thread_or_after_rclpy_leaves_signals_alone(
+        monkeypatch):
+    """In a thread, signal.signal raises; where rclpy is imported, its handlers may be in."""
+    import threading
+    import compliance_planner.node_entry as entry
+    import compliance_planner.planner_node as planner_node
+    monkeypatch.setattr(planner_node, 'main', lambda: 7)
+    results = []
+    with monkeypatch.context() as m:  # as the console script: rclpy not imported yet
+        m.delitem(sys.modules, 'rclpy')
+        thread = threading.Thread(target=lambda: results.append(entry.main()))
+        thread.start()
+        thread.join(10)
+    assert results == [7]  # (signal.signal raised ValueError there)
+    before = signal.getsignal(signal.SIGINT)
+    calls = []
+    monkeypatch.setattr(signal, 'signal', lambda *a: calls.append(a))
+    assert entry.main() == 7 and calls == [] and signal.getsignal(signal.SIGINT) is before
