@@ -407,8 +407,8 @@ class _Finger:
     effort_limit: FloatArray
 
 
-#: m beyond a finger's last link (last joint to tip-link origin) that a contact on that link
-#: may lie from the tip-link origin (:meth:`HandModel.contact_reach`).
+#: m beyond the length of a finger's last link that a contact on that link may lie from its
+#: last joint (:meth:`HandModel.contact_reach`).
 CONTACT_REACH_MARGIN_M = 0.02
 
 #: How far outside its URDF range (a fraction of the range) a joint position is named by
@@ -451,7 +451,7 @@ class HandModel:
         self._hessians_ready = False
         self._inertia = None
         self._jacobians = {}
-        self._reach: dict[str, float] = {}  # finger -> contact_reach's reach, m
+        self._reach: dict[str, tuple[int, float]] = {}  # contact_reach: (joint frame, reach)
         owner: dict[str, str] = {}
         fingers = {}
         self._unlisted: dict[str, tuple[str, ...]] = {}
@@ -853,27 +853,34 @@ class HandModel:
 
     def contact_reach(self, finger: str, point_base: FloatArray) -> tuple[float, float]:
         """
-        Return (distance, reach): of a contact point from the finger's tip-link origin, m.
+        Return (distance, reach): of a contact point from the finger's last joint, m.
 
-        ``reach`` is as far as a point on the finger's last link can be from that origin: the
-        last joint's distance to it (a rigid link: any configuration), plus
-        :data:`CONTACT_REACH_MARGIN_M` (the link's thickness, a fingertip's radius). A
-        contact farther than that is not on the finger at the current joint positions (a
-        grasp of another posture, positions in another frame), and the Jacobian there is
-        that of a point fixed far off the tip link.
+        ``reach`` is as far as a point on the finger's last link can be from that joint: the
+        longest of the joint's distances to the tip-link origin and to the default contact
+        point (``contact_offset``) and of the link before it (joint to joint: a tip link that
+        is the distal link itself has its origin at the joint), plus
+        :data:`CONTACT_REACH_MARGIN_M` (the link's thickness, a fingertip's radius); rigid
+        links, so any configuration. A contact farther than that is not on the finger at the
+        current joint positions (a grasp of another posture, positions in another frame), and
+        the Jacobian there is that of a point fixed far off the tip link.
 
         :param finger: finger name.
         :param point_base: the contact point, base frame, m; after :meth:`update`.
         """
-        f = self._finger(finger)
-        reach = self._reach.get(finger)
-        if reach is None:  # (the kinematics computed once: any configuration)
-            joint = self.frame_placement(f.config.joints[-1]).position
-            reach = self._reach[finger] = (float(np.linalg.norm(
-                joint - self.tip_placement(finger).position)) + CONTACT_REACH_MARGIN_M)
+        cached = self._reach.get(finger)
+        if cached is None:  # (the kinematics computed once: any configuration)
+            joints = self._finger(finger).config.joints
+            joint = self.frame_placement(joints[-1]).position
+            lengths = [np.linalg.norm(joint - self.tip_placement(finger).position),
+                       np.linalg.norm(joint - self.tip_position(finger))]
+            if len(joints) > 1:
+                lengths.append(np.linalg.norm(joint - self.frame_placement(joints[-2]).position))
+            cached = self._reach[finger] = (self._model.getFrameId(joints[-1]),
+                                            float(max(lengths)) + CONTACT_REACH_MARGIN_M)
+        frame_id, reach = cached
         p = np.asarray(point_base, dtype=float)  # (the planner's: checked on arrival)
-        p_w = p if self._base_identity else self._p_w_b + self._R_w_b @ p
-        v = p_w - self._data.oMf[f.tip_frame_id].translation
+        v = (p if self._base_identity else self._p_w_b + self._R_w_b @ p) - (
+            self._data.oMf[frame_id].translation)
         return math.sqrt(float(v @ v)), reach
 
     # --- Jacobians ----------------------------------------------------------------------

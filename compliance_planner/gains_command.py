@@ -452,12 +452,12 @@ def contacts_off_their_fingers(grasp: Grasp, hand: 'HandModel') -> list[str]:
             continue  # named by the gains' own check
         distance, reach = hand.contact_reach(c.name, c.pose.position)
         if distance > reach:
-            out.append(f'contacts[{i}] ({c.name!r}) is {distance:.3g} m from the tip link '
-                       f'{hand.finger(c.name).tip_link} at these joint positions, farther than '
-                       f'its last link reaches ({reach:.3g} m): not on finger {c.name!r} (a '
-                       'grasp for another posture, positions in another frame than the base '
-                       f'{hand.base_frame}, or a link_offset off the link?); its gains are '
-                       'those of a point fixed on the tip link there')
+            out.append(f'contacts[{i}] ({c.name!r}) is {distance:.3g} m from the last joint '
+                       f'of finger {c.name!r} at these joint positions, farther than its last '
+                       f'link reaches ({reach:.3g} m): not on the finger (a grasp for another '
+                       f'posture, positions in another frame than the base {hand.base_frame}, '
+                       'or a link_offset off the link?); its gains are those of a point fixed '
+                       f'on the tip link {hand.finger(c.name).tip_link} there')
     return out
 
 

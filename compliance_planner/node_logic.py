@@ -1435,11 +1435,11 @@ class PlannerCore:
         for i, f in active:
             d, r = reach(f, contacts.positions[i])
             if d > r:
-                out[f] = (f'contact {d:.3g} m from the tip link {self._tip_link(f)}, farther '
-                          f'than the last link of the finger reaches ({r:.3g} m) at the '
-                          f'current joint states: contacts in another frame than '
-                          f'{self._config.base_frame}, or joint states of another posture? '
-                          '(planned as a point fixed on the tip link there)')
+                out[f] = (f'contact {d:.3g} m from the last joint of the finger, farther '
+                          f'than its last link reaches ({r:.3g} m) at the current joint '
+                          f'states: contacts in another frame than {self._config.base_frame}, '
+                          'or joint states of another posture? (planned as a point fixed on '
+                          f'the tip link {self._tip_link(f)} there)')
         return out
 
     def _stiffness_maps(self, geo: _PlanGeometry, contacts: _Contacts

@@ -485,7 +485,7 @@ def test_contacts_away_from_their_fingers_are_warned(tmp_path, capsys):
     grasp = ROOT / 'config' / 'examples' / 'allegro' / 'tip_grasp.yaml'
     posture = ROOT / 'config' / 'examples' / 'allegro' / 'tip_grasp_q.yaml'
     assert main(['gains', str(grasp), '--hand', HAND, '--joint-positions', str(posture)]) == 0
-    assert 'not on finger' not in capsys.readouterr().err
+    assert 'not on the finger' not in capsys.readouterr().err
     names = load_hand(HAND).joint_names
     open_q = tmp_path / 'open.yaml'
     open_q.write_text(yaml.safe_dump(dict.fromkeys(names, 0.0)))
@@ -495,11 +495,12 @@ def test_contacts_away_from_their_fingers_are_warned(tmp_path, capsys):
     model.update(model.configuration(dict.fromkeys(names, 0.0)))
     contacts = yaml.safe_load(grasp.read_text())['contacts']
     for i, c in enumerate(contacts):
-        d = np.linalg.norm(np.asarray(c['position']) - model.tip_position(c['name']))
-        assert d > 0.09
-        assert (f"contacts[{i}] ({c['name']!r}) is {d:.3g} m from the tip link "
-                f"{model.finger(c['name']).tip_link} at these joint positions") in err, err
-    assert err.count('not on finger') == len(contacts)
+        last = model.frame_placement(model.finger(c['name']).joints[-1]).position
+        d = np.linalg.norm(np.asarray(c['position']) - last)
+        assert d > 0.07
+        assert (f"contacts[{i}] ({c['name']!r}) is {d:.3g} m from the last joint of finger "
+                f"{c['name']!r} at these joint positions") in err, err
+    assert err.count('not on the finger') == len(contacts)
 
 
 def test_a_planar_grasp_with_a_hand_gets_its_error_and_no_reach_warning(tmp_path, capsys):
@@ -513,4 +514,4 @@ def test_a_planar_grasp_with_a_hand_gets_its_error_and_no_reach_warning(tmp_path
     assert main(['gains', str(path), '--hand', HAND, '--joint-positions', str(posture)]) == (
         EXIT_BAD_INPUT)
     err = capsys.readouterr().err
-    assert 'joint gains need a spatial grasp' in err and 'not on finger' not in err, err
+    assert 'joint gains need a spatial grasp' in err and 'not on the finger' not in err, err

@@ -1661,7 +1661,9 @@ def test_contacts_off_their_fingers_are_warned_on_the_finger_status(params):
 
     Contacts in another frame than the base (with the base's frame_id) were planned as
     points fixed 0.1 m off the tip links without a word. The distance is checked against
-    one computed from Pinocchio's tip-link placement here; the grasp as it is gets no note.
+    one computed from Pinocchio's joint placement here; the grasp as it is gets no note,
+    nor does it with a tip link that is the distal link itself (its origin at the last joint,
+    which a reach measured from the tip-link origin took for a 2 cm link).
     """
     import pinocchio as pin
     from compliance_planner.finger_kinematics import resolve_urdf_path
@@ -1683,9 +1685,13 @@ def test_contacts_off_their_fingers_are_warned_on_the_finger_status(params):
     base = data.oMf[model.getFrameId(params['hand.base_frame'])]
     statuses = {s.name.rsplit(' ', 1)[-1]: s for s in core.diagnostics(0.1)}
     for i, f in enumerate(core.config.fingers):
-        tip = base.actInv(data.oMf[model.getFrameId(params[f'hand.{f}.tip_link'])]).translation
-        d = np.linalg.norm(shifted[i] - tip)
+        last = model.getJointId(params[f'hand.{f}.joints'][-1])
+        d = np.linalg.norm(shifted[i] - base.actInv(data.oMi[last]).translation)
         assert statuses[f].level == WARN, statuses[f]
         assert statuses[f].message.startswith(
-            f"contact {d:.3g} m from the tip link {params[f'hand.{f}.tip_link']}, farther "
-            'than the last link of the finger reaches'), statuses[f].message
+            f'contact {d:.3g} m from the last joint of the finger, farther than its last '
+            'link reaches'), statuses[f].message
+    core, hand, gains, grasp = make_core(params, **{'hand.index.tip_link': 'link_3.0'})
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    assert core.step(0.0) is not None
+    assert not any('last joint' in s.message for s in core.diagnostics(0.0))
