@@ -455,9 +455,10 @@ def read_parameter_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict
     """
     Read a ``ros__parameters`` file into flat dotted names.
 
-    The node's keys are ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, read in that
-    order (a later one's values win); without any of them, the one key of a namespaced node,
-    ``/<namespace>/<node>``, as a node started in that namespace reads it.
+    The node's keys are ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, merged as rcl
+    merges them (:func:`~compliance_planner.yaml_file.node_parameters`: in the order they
+    appear); without ``<node>`` and ``/<node>``, the one key of a namespaced node,
+    ``/<namespace>/<node>``, too, as a node started in that namespace reads it.
 
     :param path: the YAML file.
     :param node_name: the node key.
@@ -492,29 +493,32 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     :param node_name: the node key.
     :raises InputError: as :func:`read_parameter_file`.
     """
-    from compliance_planner.yaml_file import entry_name, namespaced_key, node_keys
+    from compliance_planner.yaml_file import entry_name, namespaced_key, node_keys, root_key
     files = parameter_files(params)
     if len(files) == 1:
         return read_parameter_file(files[0], node_name=node_name)
     # rcl's order: one entry per node key, in the order the keys first appear across the
     # files, a later file's values replacing an entry's; then the entries, in that order
     entries: dict[str, dict[str, Any]] = {}
-    namespaced = []
+    namespaced, root = [], []  # (files with /** only are for both)
     for path in files:
         try:
             data = read_yaml(path, what='the parameter file') or {}
             keys = node_keys(data, node_name)
         except YamlFileError as exc:
             raise InputError(str(path), exc.reason) from None
-        if any(namespaced_key(k, node_name) for k in keys):
-            namespaced.append((path, keys[0]))
+        spaced = [k for k in keys if namespaced_key(k, node_name)]
+        if spaced:
+            namespaced.append((path, spaced[0]))
+        if any(root_key(k, node_name) for k in keys):
+            root.append(path)
         for key in keys:
             entries.setdefault(entry_name(key), {}).update(
                 read_parameter_file_entry(path, data, key, node_name))
-    if namespaced and len(namespaced) < len(files):
+    if namespaced and root:
         path, key = namespaced[0]
-        raise InputError(str(path), f'has only {key!r}, the key of a namespaced node, and the '
-                                    'other files are for the node at the root: a node reads one '
+        raise InputError(str(path), f'has only {key!r}, the key of a namespaced node, and '
+                                    f'{root[0]} is for the node at the root: a node reads one '
                                     'or the other, not both')
     if len({k for _, k in namespaced}) > 1:
         raise InputError(str(namespaced[1][0]), f'{namespaced[1][1]!r} is another namespace '

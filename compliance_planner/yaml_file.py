@@ -83,9 +83,10 @@ def node_keys(data: Any, node_name: str) -> list[str]:
     Return the keys of a ``ros__parameters`` document that a node named ``node_name`` reads.
 
     ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, in the file's order (rcl reads them
-    all, a later one's values winning: ``/**`` after ``<node>`` overrides it); without any of
-    them, the one key of a namespaced node, ``/<namespace>/<node>``, as a node started in that
-    namespace reads it (:func:`namespaced_key` tells them apart).
+    all, a later one's values winning: ``/**`` after ``<node>`` overrides it); without
+    ``<node>`` and ``/<node>``, the one key of a namespaced node, ``/<namespace>/<node>``, as
+    well, as a node started in that namespace reads it (:func:`namespaced_key` tells them
+    apart).
 
     :param data: the parsed file.
     :param node_name: the node key.
@@ -94,14 +95,16 @@ def node_keys(data: Any, node_name: str) -> list[str]:
     """
     if not isinstance(data, dict):
         raise YamlFileError('a parameter file must be a mapping')
-    own = ('/**', '/**/' + node_name, node_name, '/' + node_name)
-    keys = [k for k in data if k in own]
-    if not keys:
-        keys = [k for k in data if isinstance(k, str) and k.startswith('/')
-                and k.rsplit('/', 1)[-1] == node_name]
-        if len(keys) > 1:
-            raise YamlFileError(f'{len(keys)} namespaced keys for {node_name} '
-                                f'({", ".join(map(repr, keys))}): keep one')
+    plain = (node_name, '/' + node_name)
+    own = ('/**', '/**/' + node_name, *plain)
+    spaced = []
+    if not any(k in plain for k in data):
+        spaced = [k for k in data if isinstance(k, str) and k.startswith('/')
+                  and k not in own and k.rsplit('/', 1)[-1] == node_name]
+        if len(spaced) > 1:
+            raise YamlFileError(f'{len(spaced)} namespaced keys for {node_name} '
+                                f'({", ".join(map(repr, spaced))}): keep one')
+    keys = [k for k in data if k in own or k in spaced]
     if not keys:
         found = ', '.join(repr(k) for k in list(data)[:10]) or 'none'
         raise YamlFileError(f'no parameters for the node {node_name}: its top-level key must '
@@ -113,6 +116,11 @@ def node_keys(data: Any, node_name: str) -> list[str]:
 def namespaced_key(key: str, node_name: str) -> bool:
     """Return whether a key of :func:`node_keys` is a namespaced node's (the fallback)."""
     return key not in ('/**', '/**/' + node_name, node_name, '/' + node_name)
+
+
+def root_key(key: str, node_name: str) -> bool:
+    """Return whether a key names the node at the root (``<node>``, ``/<node>``)."""
+    return key in (node_name, '/' + node_name)
 
 
 def entry_name(key: str) -> str:

@@ -309,20 +309,26 @@ _LAYERS = {
     'both_spellings': {'compliance_planner': {'x': 3}, '/compliance_planner': {'z': 4},
                        '/**': {'x': 5, 'z': 6}},
     'wild_z': {'/**': {'z': 7}, 'compliance_planner': {'x': 8}},
+    'spaced': {'/right_hand/compliance_planner': {'x': 20, 'z': 20}},
+    'wild_then_spaced': {'/**': {'y': 9, 'z': 9}, '/right_hand/compliance_planner': {'x': 21}},
 }
 
 
 @pytest.mark.parametrize('names', [
     ['wild_then_node', 'wild'], ['wild', 'wild_then_node'], ['node_then_wild'],
     ['both_spellings'], ['wild_then_node', 'node_then_wild'], ['wild_z', 'both_spellings'],
-    ['both_spellings', 'wild_z']])
+    ['both_spellings', 'wild_z'],
+    # a namespaced node's files (the node is then started in /right_hand), /** beside them
+    ['spaced', 'wild'], ['wild', 'spaced'], ['wild_then_spaced'], ['wild_then_spaced', 'wild']])
 def test_parameter_files_merge_as_rclpy_merges_them(names, tmp_path, ros_domain_id):
     """
     Several --params-file, node keys in any order: the values rclpy gives the node.
 
     rcl keeps one entry per node key, in the order the keys first appear across the files;
     the tools had merged file by file, each file's keys in a fixed order (``/**`` first):
-    ``compliance_planner: {x: 10}`` then ``/**: {x: 1}`` gave 10, where the node has 1.
+    ``compliance_planner: {x: 10}`` then ``/**: {x: 1}`` gave 10, where the node has 1. A
+    namespaced node's file with ``/**`` in it, or beside a ``/**`` file, was refused or lost
+    its namespaced key.
     """
     rclpy = pytest.importorskip('rclpy')
     from compliance_planner.parameters import read_parameter_files
@@ -337,7 +343,9 @@ def test_parameter_files_merge_as_rclpy_merges_them(names, tmp_path, ros_domain_
     rclpy.init(context=ctx, args=['--ros-args', *(a for p in paths
                                                   for a in ('--params-file', str(p)))])
     try:
+        spaced = any(k.startswith('/right_hand/') for n in names for k in _LAYERS[n])
         node = rclpy.create_node('compliance_planner', context=ctx,
+                                 namespace='/right_hand' if spaced else None,
                                  automatically_declare_parameters_from_overrides=True)
         theirs = {n: node.get_parameter(n).value for n in ('x', 'y', 'z')
                   if node.has_parameter(n)}
