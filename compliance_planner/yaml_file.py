@@ -124,8 +124,13 @@ def root_key(key: str, node_name: str) -> bool:
 
 
 def entry_name(key: str) -> str:
-    """Return the node entry a top-level key is, as rcl names it (a leading ``/`` added)."""
-    return key if key.startswith('/') else '/' + key
+    """
+    Return the node entry a top-level key is, as rcl keeps it: the key itself.
+
+    ``<node>`` and ``/<node>`` are two entries, each in the order it first appears (checked
+    against rclpy: a ``/**`` between them comes after the first and before the second).
+    """
+    return key
 
 
 def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
@@ -134,8 +139,8 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
 
     Every key of :func:`node_keys`, flattened into dotted names as rclpy gives them
     (``{'hand': {'fingers': [...]}}`` is ``'hand.fingers'``) and merged as rcl merges them:
-    one entry per node (``<node>`` and ``/<node>`` are one, :func:`entry_name`), the entries in
-    the order they first appear, a later one's values winning.
+    one entry per key (:func:`entry_name`), the entries in the order they first appear, a
+    later one's values winning.
 
     :param data: the parsed file.
     :param node_name: the node key.
@@ -143,7 +148,7 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
     :raises YamlFileError: as :func:`node_keys` does, and for a key without a
         ``ros__parameters`` mapping or a parameter name that is not a string.
     """
-    entries: dict[str, dict[str, Any]] = {}  # rcl's: ``<node>`` and ``/<node>`` are one
+    entries: dict[str, dict[str, Any]] = {}  # rcl's, in the order they first appear
     for key in node_keys(data, node_name):
         node = data[key]
         if not (isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict)):

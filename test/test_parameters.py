@@ -309,6 +309,10 @@ _LAYERS = {
     'both_spellings': {'compliance_planner': {'x': 3}, '/compliance_planner': {'z': 4},
                        '/**': {'x': 5, 'z': 6}},
     'wild_z': {'/**': {'z': 7}, 'compliance_planner': {'x': 8}},
+    'spellings_apart': {'compliance_planner': {'x': 1}, '/**': {'x': 2},
+                        '/compliance_planner': {'x': 3}},
+    'slash_then_wild': {'/compliance_planner': {'x': 2}, '/**': {'x': 5}},
+    'node': {'compliance_planner': {'x': 6}},
     'spaced': {'/right_hand/compliance_planner': {'x': 20, 'z': 20}},
     'wild_then_spaced': {'/**': {'y': 9, 'z': 9}, '/right_hand/compliance_planner': {'x': 21}},
 }
@@ -317,7 +321,7 @@ _LAYERS = {
 @pytest.mark.parametrize('names', [
     ['wild_then_node', 'wild'], ['wild', 'wild_then_node'], ['node_then_wild'],
     ['both_spellings'], ['wild_then_node', 'node_then_wild'], ['wild_z', 'both_spellings'],
-    ['both_spellings', 'wild_z'],
+    ['both_spellings', 'wild_z'], ['spellings_apart'], ['slash_then_wild', 'node'],
     # a namespaced node's files (the node is then started in /right_hand), /** beside them
     ['spaced', 'wild'], ['wild', 'spaced'], ['wild_then_spaced'], ['wild_then_spaced', 'wild']])
 def test_parameter_files_merge_as_rclpy_merges_them(names, tmp_path, ros_domain_id):
