@@ -493,7 +493,7 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     :param node_name: the node key.
     :raises InputError: as :func:`read_parameter_file`.
     """
-    from compliance_planner.yaml_file import entry_name, namespaced_key, node_keys, root_key
+    from compliance_planner.yaml_file import namespaced_key, node_keys, root_key
     files = parameter_files(params)
     if len(files) == 1:
         return read_parameter_file(files[0], node_name=node_name)
@@ -513,8 +513,7 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
         if any(root_key(k, node_name) for k in keys):
             root.append(path)
         for key in keys:
-            entries.setdefault(entry_name(key), {}).update(
-                read_parameter_file_entry(path, data, key, node_name))
+            entries.setdefault(key, {}).update(_entry_parameters(path, data, key, node_name))
     if namespaced and root:
         path, key = namespaced[0]
         raise InputError(str(path), f'has only {key!r}, the key of a namespaced node, and '
@@ -529,8 +528,7 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     return values
 
 
-def read_parameter_file_entry(path: Path, data: dict, key: str, node_name: str
-                              ) -> dict[str, Any]:
+def _entry_parameters(path: Path, data: dict, key: str, node_name: str) -> dict[str, Any]:
     """Return one node key's parameters of a parsed parameter file, flattened."""
     try:
         return node_parameters({key: data[key]}, node_name)

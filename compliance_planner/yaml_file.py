@@ -123,24 +123,14 @@ def root_key(key: str, node_name: str) -> bool:
     return key in (node_name, '/' + node_name)
 
 
-def entry_name(key: str) -> str:
-    """
-    Return the node entry a top-level key is, as rcl keeps it: the key itself.
-
-    ``<node>`` and ``/<node>`` are two entries, each in the order it first appears (checked
-    against rclpy: a ``/**`` between them comes after the first and before the second).
-    """
-    return key
-
-
 def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
     """
     Return the parameters a node named ``node_name`` reads from a ``ros__parameters`` document.
 
     Every key of :func:`node_keys`, flattened into dotted names as rclpy gives them
     (``{'hand': {'fingers': [...]}}`` is ``'hand.fingers'``) and merged as rcl merges them:
-    one entry per key (:func:`entry_name`), the entries in the order they first appear, a
-    later one's values winning.
+    one entry per key (``<node>`` and ``/<node>`` are two: checked against rclpy), the
+    entries in the order they first appear, a later one's values winning.
 
     :param data: the parsed file.
     :param node_name: the node key.
@@ -156,7 +146,7 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
                      if isinstance(node, dict) else f'a {type(node).__name__}')
             raise YamlFileError(f'{key!r} needs a ros__parameters: mapping under it; it has '
                                 f'{under}')
-        _flatten(node['ros__parameters'], '', entries.setdefault(entry_name(key), {}))
+        _flatten(node['ros__parameters'], '', entries.setdefault(key, {}))
     out: dict[str, Any] = {}
     for entry in entries.values():
         out.update(entry)
