@@ -493,27 +493,20 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     :param node_name: the node key.
     :raises InputError: as :func:`read_parameter_file`.
     """
-    from compliance_planner.yaml_file import namespaced_key, node_keys, root_key
-    files = parameter_files(params)
-    if len(files) == 1:
-        return read_parameter_file(files[0], node_name=node_name)
-    # rcl's order: one entry per node key, in the order the keys first appear across the
-    # files, a later file's values replacing an entry's; then the entries, in that order
-    entries: dict[str, dict[str, Any]] = {}
+    from compliance_planner.yaml_file import merge_entries, namespaced_key, node_entries, root_key
+    entries = []
     namespaced, root = [], []  # (files with /** only are for both)
-    for path in files:
+    for path in parameter_files(params):
         try:
-            data = read_yaml(path, what='the parameter file') or {}
-            keys = node_keys(data, node_name)
+            found = node_entries(read_yaml(path, what='the parameter file') or {}, node_name)
         except YamlFileError as exc:
             raise InputError(str(path), exc.reason) from None
-        spaced = [k for k in keys if namespaced_key(k, node_name)]
+        spaced = [k for k, _ in found if namespaced_key(k, node_name)]
         if spaced:
             namespaced.append((path, spaced[0]))
-        if any(root_key(k, node_name) for k in keys):
+        if any(root_key(k, node_name) for k, _ in found):
             root.append(path)
-        for key in keys:
-            entries.setdefault(key, {}).update(_entry_parameters(path, data, key, node_name))
+        entries += found
     if namespaced and root:
         path, key = namespaced[0]
         raise InputError(str(path), f'has only {key!r}, the key of a namespaced node, and '
@@ -522,18 +515,7 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     if len({k for _, k in namespaced}) > 1:
         raise InputError(str(namespaced[1][0]), f'{namespaced[1][1]!r} is another namespace '
                                                 f'than {namespaced[0][1]!r}')
-    values: dict[str, Any] = {}
-    for entry in entries.values():
-        values.update(entry)
-    return values
-
-
-def _entry_parameters(path: Path, data: dict, key: str, node_name: str) -> dict[str, Any]:
-    """Return one node key's parameters of a parsed parameter file, flattened."""
-    try:
-        return node_parameters({key: data[key]}, node_name)
-    except YamlFileError as exc:
-        raise InputError(str(path), exc.reason) from None
+    return merge_entries(entries)
 
 
 def weights_matrix(values: Sequence[float]) -> np.ndarray | None:

@@ -15,7 +15,7 @@
 """Reading the YAML files the tools take (grasps, hands, joint positions, parameters), once."""
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import yaml
 
@@ -128,17 +128,27 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
     Return the parameters a node named ``node_name`` reads from a ``ros__parameters`` document.
 
     Every key of :func:`node_keys`, flattened into dotted names as rclpy gives them
-    (``{'hand': {'fingers': [...]}}`` is ``'hand.fingers'``) and merged as rcl merges them:
-    one entry per key (``<node>`` and ``/<node>`` are two: checked against rclpy), the
-    entries in the order they first appear, a later one's values winning.
+    (``{'hand': {'fingers': [...]}}`` is ``'hand.fingers'``) and merged as rcl merges them
+    (:func:`merge_entries`).
 
     :param data: the parsed file.
     :param node_name: the node key.
     :return: name -> value.
+    :raises YamlFileError: as :func:`node_entries` does.
+    """
+    return merge_entries(node_entries(data, node_name))
+
+
+def node_entries(data: Any, node_name: str) -> list[tuple[str, dict[str, Any]]]:
+    """
+    Return (key, its parameters flattened) for each key of :func:`node_keys`, in file order.
+
+    :param data: the parsed file.
+    :param node_name: the node key.
     :raises YamlFileError: as :func:`node_keys` does, and for a key without a
         ``ros__parameters`` mapping or a parameter name that is not a string.
     """
-    entries: dict[str, dict[str, Any]] = {}  # rcl's, in the order they first appear
+    out = []
     for key in node_keys(data, node_name):
         node = data[key]
         if not (isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict)):
@@ -146,10 +156,26 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
                      if isinstance(node, dict) else f'a {type(node).__name__}')
             raise YamlFileError(f'{key!r} needs a ros__parameters: mapping under it; it has '
                                 f'{under}')
-        _flatten(node['ros__parameters'], '', entries.setdefault(key, {}))
+        flat: dict[str, Any] = {}
+        _flatten(node['ros__parameters'], '', flat)
+        out.append((key, flat))
+    return out
+
+
+def merge_entries(entries: Iterable[tuple[str, dict[str, Any]]]) -> dict[str, Any]:
+    """
+    Merge (key, parameters) entries of one or several files as rcl merges them.
+
+    One entry per key (``<node>`` and ``/<node>`` are two: checked against rclpy), in the
+    order the keys first appear, a later file's values replacing an entry's (an array
+    whole); then the entries in that order, a later one's values winning.
+    """
+    merged: dict[str, dict[str, Any]] = {}
+    for key, values in entries:
+        merged.setdefault(key, {}).update(values)
     out: dict[str, Any] = {}
-    for entry in entries.values():
-        out.update(entry)
+    for values in merged.values():
+        out.update(values)
     return out
 
 
