@@ -802,13 +802,24 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
     best = min(residuals)
     # the rounding of A k: the springs' contributions before they cancel (not sigma max|k|,
     # which one huge spring of a tiny column inflates until any candidate passes)
-    scale = _norm(y) + _norm(np.abs(A) @ np.abs(k_reg))
-    if residuals[0] <= best + 1e-12 * max(scale, 1e-300):
-        return candidates[0]
-    # the polish left the bounds and the proximal term costs residual: take the exact optimum
+    rounding = 1e-12 * max(_norm(y) + _norm(np.abs(A) @ np.abs(k_reg)), 1e-300)
+    if residuals[0] <= best + rounding and residuals[0] <= rounding:
+        return candidates[0]  # the target reached: the most even springs that reach it
+    # The target is not reached, or the polish left the bounds and the proximal term costs
+    # residual. The polish never frees a spring it fixed at a bound, so its residual may be
+    # above the optimum (reachable targets were planned infeasible when springs span many
+    # decades): the exact optimum decides, and its polish, the most even springs of that
+    # residual.
     k_exact = _box_lsq(A, y, lo, hi, None)
-    return k_exact if _norm(A @ k_exact - y) < best else candidates[int(
-        np.argmin(residuals))]
+    r_exact = _norm(A @ k_exact - y)
+    if r_exact < best - rounding:
+        k_even = _polish(A, y, lo, hi, k_exact, col, k_scale)
+        if k_even is not None and _norm(A @ k_even - y) <= r_exact + rounding:
+            return k_even
+        return k_exact
+    if residuals[0] <= best + rounding:
+        return candidates[0]
+    return k_exact if r_exact < best else candidates[int(np.argmin(residuals))]
 
 
 def _polish(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, k0: FloatArray,

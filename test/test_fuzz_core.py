@@ -36,7 +36,7 @@ Properties checked on every example (:func:`check_plan_case`):
    independent grasp map; the reported residual equals achieved - desired.
 5. A plan reported feasible reproduces the target on every weighted element (to 1e-6 of the
    magnitudes summed in that element); a target built from springs inside the bounds is
-   reported feasible when B is well conditioned.
+   reported feasible when B is well conditioned on its range.
 
 Inputs that hit a known bug (``KNOWN_BUGS``) are kept out of these properties and pinned by a
 strict xfail test (remove the xfail and the exclusion when fixed). The ``test_bug_*`` tests
@@ -254,7 +254,10 @@ def plan_cases(draw, *, allow_forces: bool = True) -> dict:
     if kind == 'reachable' and bound_kind not in INVALID_BOUNDS:
         lo, hi = combined_bounds(grasp, lower, upper)
         if np.all(lo <= hi):
-            x = rng.uniform(0.0, 1.0, n_k) * magnitude
+            # springs of one size, or spread over many decades (bug 19)
+            spread = draw(st.sampled_from([0.0, 0.0, 6.0, 10.0]))
+            x = (10.0 ** rng.uniform(-spread, 0.0, n_k) if spread
+                 else rng.uniform(0.0, 1.0, n_k)) * magnitude
             x[rng.random(n_k) < 0.2] = 0.0
             x = np.clip(x, lo, hi)
             K_spring = (G.T * x) @ G
@@ -310,16 +313,24 @@ def plan_cases(draw, *, allow_forces: bool = True) -> dict:
 
 
 def _condition_scaled(grasp: Grasp, weights) -> float:
-    """Return cond of the row-scaled, weighted B of the planned springs (inf when singular)."""
+    """
+    Return cond of the row-scaled, weighted B of the planned springs on its range.
+
+    Singular values below 1e-12 of the largest are B's null space (more springs than
+    independent elements, or the trace x_rx + y_ry + z_rz that no spring breaks): a target
+    made from springs has nothing measurable along them, so they do not count (bug 19 was
+    on such grasps); inf when B is empty or zero.
+    """
     an = analyze_grasp(grasp)
     A = an.B * an.row_scale[:, None]
     if weights is not None:
         A = A * np.sqrt(symmetric_to_elements(weights))[:, None]
     A = A[np.abs(A).max(axis=1) > 0] if A.size else A
-    if A.shape[0] < A.shape[1] or A.size == 0:
+    if A.size == 0:
         return math.inf
     s = np.linalg.svd(A, compute_uv=False)
-    return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    s = s[s > 1e-12 * s[0]]
+    return float(s[0] / s[-1]) if s.size else math.inf
 
 
 #: Known bugs (each pinned by a strict xfail test below): name -> test on (case, failure).

@@ -111,6 +111,23 @@ def test_round_trip_rank_deficient(seed):
     assert (result.spring_vector >= 0).all()
 
 
+@pytest.mark.parametrize('seed', range(12))
+def test_round_trip_rank_deficient_springs_over_many_decades(seed):
+    # 7 to 9 fingers, springs from 1e-3 to 1e7 N/m (some 0): reachable, and planned so. The
+    # polish of the proximal solution never frees a spring it fixed at 0, and stopped 1e-7
+    # from the target; such plans were called infeasible (36 % of these) with false culprits
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, int(rng.integers(7, 10)))
+    B = mapping(grasp)
+    x = 10.0 ** rng.uniform(-3, 7, B.shape[1])
+    x[rng.random(x.size) < 0.2] = 0.0
+    K_des = elements_to_symmetric(B @ x, 6)
+    result = plan_grasp(grasp, K_des)
+    assert result.rank < B.shape[1]  # the proximal + polish path
+    assert_reproduces(result, K_des)
+    assert (result.spring_vector >= 0).all()
+
+
 def test_coupling_trace_is_zero_for_every_spring():
     rng = np.random.default_rng(7)
     B = mapping(random_grasp(rng, 6, models=MODELS))
