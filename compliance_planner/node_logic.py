@@ -2037,20 +2037,24 @@ class PlannerCore:
                   ('infeasible_plans', str(self.infeasible_count)),
                   ('rejected_messages', str(self.rejected_count))]
         values.extend(self._contact_diagnostics())
+        # the inputs' errors, then their warnings, come first; the planner's note follows,
+        # unless an error replaces it, or staleness (what the fingers get is not the plan)
+        head: list[str] = []
+        note = [message]
         if self._input_errors:
             level = ERROR
-            message = '; '.join(self._input_errors.values())
+            head, note = list(self._input_errors.values()), []
         elif self._input_warnings:
             level = max(level, WARN)
-            message = '; '.join(self._input_warnings.values()) + '; ' + message
-        elif stale:
+            head = list(self._input_warnings.values())
+        if stale:
             level = max(level, WARN)
             action = ('holding the last output' if cfg.on_stale == 'hold'
                       else 'ramping to free-space gains')
-            message = (f'stale input: {", ".join(stale)} older than {cfg.input_timeout:g} s; '
-                       f'{action}')
-            if 'joint_states' in stale:
-                message += self._stale_joints_detail(now)
+            note = [f'stale input: {", ".join(stale)} older than {cfg.input_timeout:g} s; '
+                    f'{action}' + (self._stale_joints_detail(now) if 'joint_states' in stale
+                                   else '')]
+        message = '; '.join(head + note)
         if self._result is not None:
             values.append(('feasible', str(bool(self._result.feasible))))
             for c in self._result.culprits:

@@ -1695,3 +1695,33 @@ def test_contacts_off_their_fingers_are_warned_on_the_finger_status(params):
     feed(core, grasp, desired_a(core, grasp), 0.0)
     assert core.step(0.0) is not None
     assert not any('last joint' in s.message for s in core.diagnostics(0.0))
+
+
+@pytest.mark.parametrize('standing', ['warning', 'error'])
+def test_a_standing_input_warning_or_error_does_not_hide_stale_inputs(params, standing):
+    # joint positions in degrees (a WARN) or a rejected message (an ERROR) stay in the planner
+    # status; the contacts going stale was left out of it, though the fingers ramped away
+    core, _, _, grasp = make_core(params, **{**NO_RAMP_CORE, 'timeouts.input': 0.5,
+                                             'timeouts.on_stale': 'ramp_to_free_space'})
+    K = desired_a(core, grasp)
+    names = grasp['joint_names']
+    q = list(np.degrees(grasp['joint_positions'])) if standing == 'warning' else None
+    feed(core, grasp, K, 0.0)
+    if q is not None:
+        assert core.on_joint_states(names, q, stamp_ns=2, now=0.0)
+    else:
+        core.reject_message('compliance_frame', ValueError('unknown frame'))
+    assert core.step(0.0) is not None
+    head = core.diagnostics(0.0)[0].message
+    assert 'stale' not in head
+    # joint states and the desired stiffness keep coming; the contacts stop
+    assert core.on_joint_states(names, q or grasp['joint_positions'], stamp_ns=3, now=1.0)
+    assert core.on_desired(K.reshape(-1), stamp_ns=3, now=1.0)
+    out = core.step(1.0)
+    assert out is not None and out.reason == 'stale'
+    planner = core.diagnostics(1.0)[0]
+    assert planner.level == (WARN if standing == 'warning' else ERROR)
+    stale = 'stale input: contacts older than 0.5 s; ramping to free-space gains'
+    first = head.split('; ')[0]
+    assert planner.message.startswith(first + '; '), planner.message
+    assert planner.message.endswith(stale), planner.message
