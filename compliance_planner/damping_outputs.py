@@ -136,6 +136,12 @@ class FingerDampingOutput:
     joint_names: tuple[str, ...]
     inputs: Mapping[str, object]
 
+    def __post_init__(self) -> None:
+        """Make the arrays read-only: a damping is cached and handed out again."""
+        self.joint_damping.flags.writeable = False
+        self.joint_damping_diagonal.flags.writeable = False
+        self.fingertip_damping.flags.writeable = False
+
     @cached_property
     def report(self) -> FingerDamping:
         """

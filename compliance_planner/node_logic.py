@@ -550,9 +550,22 @@ class _Contacts:
 
 @dataclass
 class _Setpoint:
+    """
+    A finger's gains; read-only arrays (the outputs hand them out, and they are cached).
+
+    A caller that wrote into a published output's stiffness changed what the core kept, and
+    the next step published it unguarded (a negative gain).
+    """
+
     stiffness: FloatArray
     joint_stiffness: FloatArray
     diagonal: FloatArray
+
+    def __post_init__(self) -> None:
+        """Make the arrays read-only."""
+        self.stiffness.flags.writeable = False
+        self.joint_stiffness.flags.writeable = False
+        self.diagonal.flags.writeable = False
 
 
 @dataclass
@@ -1089,6 +1102,7 @@ class PlannerCore:
         except CompliancePlannerError as exc:
             return self._reject('desired_stiffness', exc)
         self._accept('desired_stiffness')
+        K.flags.writeable = False  # the outputs hand it out (desired_stiffness)
         self._desired = K
         self._desired_stamp = int(stamp_ns)
         self._desired_received = float(now)
@@ -1960,6 +1974,7 @@ class PlannerCore:
             # lever arms so long (a centre or contact ~1e154 m away) that K_o overflows: the
             # planner is in ERROR for that geometry; keep the last finite K_o published
             return self._last_achieved.copy()
+        K_o.flags.writeable = False  # kept: the output's achieved_stiffness
         self._last_achieved = K_o
         return K_o
 

@@ -465,3 +465,21 @@ def test_uncertain_dampings_get_guard_gains_own_decision(rng, allegro, monkeypat
                 if not np.any(K):
                     assert published.tobytes() == np.zeros_like(K).tobytes()
     assert clipped > 0 and zeros > 0  # the roundoff clip and the zero case ran
+
+
+def test_a_cached_damping_cannot_be_changed_by_its_caller(rng, allegro):
+    """A damping is cached and handed out again: a caller that scaled it in place changed it."""
+    hand = allegro
+    hand.update(hand.configuration({j: 0.4 for f in hand.config.fingers for j in f.joints}))
+    fingers = {f: len(hand.finger(f).joints) for f in hand.finger_names}
+    outs = DampingOutputs(hand, _settings(fingers,
+                                          singular_value_min=hand.config.singular_value_min))
+    step = _random_step(rng, hand, fingers)
+    first = outs.compute_step(step)
+    for d in first.values():
+        for a in (d.joint_damping, d.joint_damping_diagonal, d.fingertip_damping):
+            with pytest.raises(ValueError, match='read-only'):
+                a *= -1.0
+    again = outs.compute_step(step)  # the cache: the same objects, unchanged
+    for f, d in again.items():
+        assert d is first[f] and (d.joint_damping_diagonal >= 0.0).all()

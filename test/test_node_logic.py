@@ -1725,3 +1725,22 @@ def test_a_standing_input_warning_or_error_does_not_hide_stale_inputs(params, st
     first = head.split('; ')[0]
     assert planner.message.startswith(first + '; '), planner.message
     assert planner.message.endswith(stale), planner.message
+
+
+def test_outputs_cannot_change_what_the_core_keeps(params):
+    # the outputs hand out the core's own arrays (its setpoints, the free-space cache, the
+    # desired stiffness): a caller that scaled one in place had the next step publish it
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    out = core.step(0.0)
+    arrays = [out.desired_stiffness, out.achieved_stiffness]
+    for f in out.fingers:
+        arrays += [f.stiffness, f.joint_stiffness, f.joint_stiffness_diagonal]
+    for a in arrays:
+        with pytest.raises(ValueError, match='read-only'):
+            a *= -1.0
+    again = core.step(0.1, always=True)
+    assert_allclose(again.desired_stiffness, K)
+    for f, g in zip(out.fingers, again.fingers):
+        assert (np.diag(g.stiffness) >= 0.0).all() and (g.joint_stiffness_diagonal >= 0).all()
