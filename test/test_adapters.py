@@ -15,6 +15,7 @@
 """Each adapter against a stand-in node written here (private rclpy Context per test)."""
 
 import dataclasses
+import math
 from pathlib import Path
 import time
 
@@ -814,3 +815,22 @@ def test_make_adapters_builds_several_at_once(ros):
         a.push([_command(f, 1.0, 0.01) for f in FINGERS], now=0.0)
         assert a.status().name == a.name
         a.close()
+
+
+@pytest.mark.parametrize('adapter', ['leap', 'cartesian', 'ros2_control', 'allegro_ros2'])
+@pytest.mark.parametrize('scale', [0.0, -2.0, math.nan])
+def test_every_adapter_refuses_a_unit_scale_that_is_not_positive(ros, adapter, scale):
+    """The schema refuses them; an adapter built in code did too, except leap and cartesian."""
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    from compliance_planner.adapters.leap import LeapAdapter
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    make = {'leap': LeapAdapter, 'cartesian': CartesianAdapter,
+            'ros2_control': Ros2ControlAdapter, 'allegro_ros2': AllegroRos2Adapter}[adapter]
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    for which in ('stiffness_scale', 'damping_scale'):
+        values = {**ALLEGRO, **INITIAL_GAINS, f'output.{adapter}.{which}': scale}
+        with pytest.raises(InputError, match=rf'output\.{adapter}\.{which}: must be finite '
+                                             r'and > 0'):
+            make(planner, values, FINGERS)

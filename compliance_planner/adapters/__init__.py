@@ -220,6 +220,19 @@ def _param(values: Mapping[str, object], name: str, default):
     return default if value is None else value
 
 
+def positive_parameter(values: Mapping[str, object], name: str, default: float) -> float:
+    """
+    Return a scale, rate or timeout parameter: finite and > 0 (``default`` when unset).
+
+    :raises InputError: naming the parameter, for 0, a negative or a non-finite value.
+    """
+    value = values.get(name)
+    value = default if value is None else float(value)
+    if not math.isfinite(value) or value <= 0.0:
+        raise InputError(name, f'must be finite and > 0, got {value}')
+    return value
+
+
 def initial_gains(values: Mapping[str, object], prefix: str, adapter: str
                   ) -> tuple[float, float]:
     """

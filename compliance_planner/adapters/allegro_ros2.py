@@ -40,7 +40,7 @@ from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, allegro_digits, contained, FingerCommand, FingerRamps, FollowsJointLimits,
-    joint_bounds, JointMap, now_seconds, WAITING,
+    joint_bounds, JointMap, now_seconds, positive_parameter, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -56,14 +56,6 @@ UNITS = {
 }
 
 DEFAULT_FINGER_LABELS = ('Thumb', 'Index', 'Middle', 'Ring')
-
-
-def _positive(values: Mapping[str, object], name: str, default: float) -> float:
-    value = values.get(name)
-    value = default if value is None else float(value)
-    if not np.isfinite(value) or value <= 0.0:
-        raise InputError(name, f'must be finite and > 0, got {value}')
-    return value
 
 
 class AllegroRos2Adapter(FollowsJointLimits):
@@ -89,10 +81,10 @@ class AllegroRos2Adapter(FollowsJointLimits):
         labels = tuple(values.get(pre + 'finger_labels') or DEFAULT_FINGER_LABELS)
         p_tmpl = str(values.get(pre + 'p_gain_name') or 'p_gain/{finger}/{joint}')
         d_tmpl = str(values.get(pre + 'd_gain_name') or 'd_gain/{finger}/{joint}')
-        self._k_scale = _positive(values, pre + 'stiffness_scale', 1.0)
-        self._d_scale = _positive(values, pre + 'damping_scale', 1.0)
-        self._period = timer_period_s(_positive(values, pre + 'rate', 5.0))
-        self._timeout = _positive(values, pre + 'timeout', 2.0)
+        self._k_scale = positive_parameter(values, pre + 'stiffness_scale', 1.0)
+        self._d_scale = positive_parameter(values, pre + 'damping_scale', 1.0)
+        self._period = timer_period_s(positive_parameter(values, pre + 'rate', 5.0))
+        self._timeout = positive_parameter(values, pre + 'timeout', 2.0)
         target = str(values.get(pre + 'node') or '/dev_ah_v4').rstrip('/')
         self._target = target
         # per finger: the (p name, d name) of each of its joints, in the finger's order

@@ -42,7 +42,8 @@ Parameters (``output.cartesian.*``):
 from typing import Callable, Mapping, Sequence
 
 from compliance_planner.adapters import (
-    AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains, now_seconds, WAITING,
+    AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains, now_seconds,
+    positive_parameter, WAITING,
 )
 from compliance_planner.errors import CompliancePlannerError, InputError
 from compliance_planner.gain_safety import GainBounds
@@ -117,8 +118,8 @@ class CartesianAdapter:
             if R.shape != (3, 3):
                 raise InputError(pre + 'frame', f'the rotation of {self._frame!r} has shape '
                                                 f'{R.shape}, expected (3, 3)')
-        self._k_scale = float(values.get(pre + 'stiffness_scale') or 1.0)
-        self._d_scale = float(values.get(pre + 'damping_scale') or 1.0)
+        self._k_scale = positive_parameter(values, pre + 'stiffness_scale', 1.0)
+        self._d_scale = positive_parameter(values, pre + 'damping_scale', 1.0)
         self._k_rot = float(values.get(pre + 'rotational_stiffness') or 0.0)
         self._d_rot = float(values.get(pre + 'rotational_damping') or 0.0)
         self._initial = initial_gains(values, pre, 'cartesian')

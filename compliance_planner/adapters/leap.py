@@ -39,7 +39,7 @@ and 1 elsewhere), ``stiffness_scale``, ``damping_scale`` (driver units per SI un
 
 from typing import Mapping, Sequence
 
-from compliance_planner.adapters import AdapterStatus, FingerCommand
+from compliance_planner.adapters import AdapterStatus, FingerCommand, positive_parameter
 from compliance_planner.errors import InputError, ShapeError
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -104,8 +104,8 @@ class LeapAdapter:
                              f'{self._factors.size} values')
         if np.any(self._factors < 0.0) or not np.any(self._factors > 0.0):
             raise InputError(pre + 'joint_factors', 'must be >= 0 and not all 0')
-        self._k_scale = float(values.get(pre + 'stiffness_scale') or 1.0)
-        self._d_scale = float(values.get(pre + 'damping_scale') or 1.0)
+        self._k_scale = positive_parameter(values, pre + 'stiffness_scale', 1.0)
+        self._d_scale = positive_parameter(values, pre + 'damping_scale', 1.0)
         self._k = dict.fromkeys(self._joints, np.nan)
         self._d = dict.fromkeys(self._joints, np.nan)
         qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -44,7 +44,7 @@ from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, FollowsJointLimits, initial_gains,
-    joint_bounds, JointMap, now_seconds, WAITING,
+    joint_bounds, JointMap, now_seconds, positive_parameter, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -67,14 +67,6 @@ def _choice(values: Mapping[str, object], name: str, default: str, options) -> s
     if value not in options:
         raise InputError(name, f"expected one of {', '.join(options)}, got {value!r}")
     return str(value)
-
-
-def _scale(values: Mapping[str, object], name: str) -> float:
-    value = values.get(name)
-    value = 1.0 if value is None else float(value)
-    if not np.isfinite(value) or value <= 0.0:
-        raise InputError(name, f'must be finite and > 0, got {value}')
-    return value
 
 
 def pack(k: np.ndarray, d: np.ndarray, layout: str) -> np.ndarray:
@@ -119,8 +111,8 @@ class Ros2ControlAdapter(FollowsJointLimits):
         self._mode = _choice(values, pre + 'mode', 'whole_hand', MODES)
         self._layout = _choice(values, pre + 'layout', 'stiffness_damping', LAYOUTS)
         self._form = _choice(values, pre + 'gains', 'diagonal', GAIN_FORMS)
-        self._k_scale = _scale(values, pre + 'stiffness_scale')
-        self._d_scale = _scale(values, pre + 'damping_scale')
+        self._k_scale = positive_parameter(values, pre + 'stiffness_scale', 1.0)
+        self._d_scale = positive_parameter(values, pre + 'damping_scale', 1.0)
         order = tuple(values.get(pre + 'joints') or self._map.driver)
         unknown = [j for j in order if j not in self._map.driver]
         if unknown:
