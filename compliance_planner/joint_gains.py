@@ -258,7 +258,13 @@ def diagonal_approximation(K_theta: FloatArray, *, joint_stiffness_max: FloatArr
         raise ShapeError('K_theta', '(n, n)', str(K.shape))
     d = np.maximum(np.diag(K).copy(), 0.0)
     if joint_stiffness_max is not None:
-        d = np.minimum(d, np.asarray(joint_stiffness_max, dtype=float).reshape(-1))
+        k_max = np.asarray(joint_stiffness_max, dtype=float).reshape(-1)
+        if k_max.shape != d.shape:
+            raise ShapeError('joint_stiffness_max', f'({d.size},)', str(k_max.shape))
+        if not np.all(k_max >= 0.0):  # (NaN fails it too)
+            raise InputError('joint_stiffness_max', f'must be >= 0 (inf: no limit), got '
+                                                    f'{k_max.tolist()}')
+        d = np.minimum(d, k_max)
     return d
 
 
@@ -453,6 +459,9 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
     if len(joints) != n:
         raise ShapeError('joints', f'{n} names', f'{len(joints)} names')
     K_f = _matrix('K_f', K_f, (3, 3))
+    if not (math.isfinite(null_space_stiffness) and null_space_stiffness >= 0.0):
+        raise InputError('null_space_stiffness', f'must be finite and >= 0, got '
+                                                 f'{null_space_stiffness}')
     K_spring = joint_stiffness(J, K_f)
     w = None if torsion is None else np.asarray(torsion[1], dtype=float).reshape(-1)
     if w is not None and w.shape != (n,):

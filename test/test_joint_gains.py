@@ -327,3 +327,27 @@ def test_full_rank_and_near_singular_fingers_are_not_rigid():
     assert dirs.shape == (1, 3)
     _same_line(dirs[0], U[:, 2])
     assert rigid_directions(np.zeros((3, 2)), np.eye(3)).shape == (3, 3)  # no lever at all
+
+
+def test_limits_and_null_space_stiffness_are_checked_and_named(rng):
+    # a NaN or negative limit gave a NaN or negative gain (the docstring promises [0, K_max]),
+    # a limit of the wrong size numpy's broadcast error, a negative null-space stiffness a
+    # K_theta with an eigenvalue of -10
+    K = np.diag([1.0, 2.0, 3.0, 4.0])
+    for bad in ([np.nan, 5.0, 5.0, 5.0], [-1.0, 5.0, 5.0, 5.0]):
+        with pytest.raises(InputError, match='joint_stiffness_max: must be >= 0'):
+            diagonal_approximation(K, joint_stiffness_max=bad)
+    with pytest.raises(ShapeError, match=r'joint_stiffness_max: expected \(4,\), got \(2,\)'):
+        diagonal_approximation(K, joint_stiffness_max=[5.0, 5.0])
+    assert_allclose(diagonal_approximation(K, joint_stiffness_max=[np.inf, 1.5, 0.0, 9.0]),
+                    [1.0, 1.5, 0.0, 4.0])
+    J, _ = analytic_jacobian(THETA4)
+    R = random_rotation(rng)
+    args = {'finger': 'f', 'joints': ('a', 'b', 'c', 'd'), 'J': J,
+            'directions': spring_directions(R),
+            'K_f': fingertip_stiffness_base([150.0, 250.0, 400.0], R)}
+    for bad in (-10.0, np.nan, np.inf):
+        with pytest.raises(InputError, match='null_space_stiffness: must be finite and >= 0'):
+            finger_gains(**args, null_space_stiffness=bad)
+    with pytest.raises(InputError, match='joint_stiffness_max'):
+        finger_gains(**args, joint_stiffness_max=np.full(4, np.nan))
