@@ -41,7 +41,9 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from compliance_planner.errors import InputError, named_with_closest
 from compliance_planner.node_logic import CoreConfig, STALE_ACTIONS, WATCHABLE_INPUTS
-from compliance_planner.spatial import elements_to_symmetric, Pose, quaternion_to_rotation
+from compliance_planner.spatial import (
+    check_symmetric, elements_to_symmetric, Pose, quaternion_to_rotation,
+)
 from compliance_planner.yaml_file import node_parameters, read_yaml, YamlFileError
 import numpy as np
 import yaml
@@ -284,9 +286,11 @@ def validate_value(spec: ParameterSpec, value: Any,
                 return _reject(spec, 'must have ' + ' or '.join(str(a) for a in allowed)
                                + ' values (6x6 row-major, or its upper triangle)', value)
             if len(values) == 36:
-                K = np.asarray(values, dtype=float).reshape(6, 6)
-                if not np.allclose(K, K.T, rtol=1e-9, atol=0.0):
-                    return _reject(spec, 'must be a symmetric 6x6', value)
+                # the topic's test (desired_stiffness_weights): relative to the largest entry
+                try:
+                    check_symmetric(spec.name, np.asarray(values, dtype=float).reshape(6, 6))
+                except InputError as exc:
+                    return _reject(spec, f'must be a symmetric 6x6 ({exc.problem})', value)
         if rule == 'same_size_as<>' and lookup is not None and spec.finger is not None:
             other = f'hand.{spec.finger}.{args[0]}'
             sized = lookup(other)

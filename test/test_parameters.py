@@ -94,7 +94,8 @@ REJECTED = [
     ('planner.weights', [1.0] * 10, '21 or 36'),
     ('planner.weights', [-1.0] * 21, '>= 0'),
     # asymmetric 6x6
-    ('planner.weights', list(np.triu(np.ones((6, 6))).reshape(-1)), 'symmetric'),
+    ('planner.weights', list(np.triu(np.ones((6, 6))).reshape(-1)),
+     'symmetric 6x6 (matrix is not symmetric: [0][1]=1 but [1][0]=0)'),
     ('limits.index.joint_stiffness_max', [1.0, 2.0], '4 values, one per joint'),
     ('limits.index.joint_stiffness_max', [1.0, -2.0, 1.0, 1.0], '> 0'),
     # a 0 limit leaves the finger no spring: refused at run time as when the hand loads
@@ -375,3 +376,20 @@ def test_a_namespaced_nodes_file_among_root_ones_is_refused(tmp_path):
     assert read_parameter_files([spaced]) == {'x': 2}  # alone: as that node reads it
     with pytest.raises(InputError, match='another namespace'):
         read_parameter_files([spaced, other])
+
+
+@pytest.mark.parametrize('asymmetry', [1e-12, 1e-6])
+def test_weights_are_symmetric_by_the_topics_test(specs, values, asymmetry):
+    # relative to the largest entry, as desired_stiffness_weights: W[0][1] = 1e-12, W[1][0] = 0
+    # was refused as a parameter (numpy's allclose, entry by entry) and taken on the topic
+    from compliance_planner.node_logic import parse_stiffness_values
+    W = np.ones((6, 6))
+    W[0, 1], W[1, 0] = asymmetry, 0.0
+    reason = validate_value(specs['planner.weights'], list(W.reshape(-1)), values.get)
+    try:
+        parse_stiffness_values('desired_stiffness_weights.data', W.reshape(-1))
+    except ValueError:
+        assert reason is not None and 'not symmetric' in reason
+    else:
+        assert reason is None
+    assert (reason is None) == (asymmetry < 1e-9)
