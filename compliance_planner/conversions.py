@@ -123,14 +123,14 @@ def set_stamp(stamp, ns: int) -> None:
     stamp.nanosec = int(nanosec)
 
 
-def float64_array_values(msg, *, field: str = 'data') -> FloatArray:
+def float64_array_values(msg) -> FloatArray:
     """
     Return the ``data`` of a std_msgs/Float64MultiArray as a float array (no copy if possible).
 
-    ``layout`` is ignored: the inputs are defined by their size (36 or 21).
+    ``layout`` is ignored: the inputs are defined by their size (36 or 21). Checked by the
+    caller (:func:`~compliance_planner.node_logic.parse_stiffness_values`).
 
     :param msg: the message (``data`` a sequence of doubles).
-    :param field: field name used in error messages.
     :return: shape (len(data),).
     """
     return np.asarray(msg.data, dtype=float).reshape(-1)

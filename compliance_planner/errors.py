@@ -67,17 +67,5 @@ class GraspFileError(InputError):
     """Raised when a grasp file cannot be read or one of its fields is invalid."""
 
 
-class InfeasibleStiffnessError(CompliancePlannerError):
-    """Raised when a stiffness is required exactly but the grasp cannot realize it."""
-
-
-class SolverDidNotConvergeError(CompliancePlannerError):
-    """Raised when a numerical solver fails to return a usable solution."""
-
-    def __init__(self, solver: str, detail: str) -> None:
-        super().__init__(f'{solver} did not converge: {detail}')
-        self.solver = solver
-
-
 class KinematicsModelError(CompliancePlannerError):
     """Raised when a hand model or hand configuration is invalid."""

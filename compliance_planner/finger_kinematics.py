@@ -941,15 +941,6 @@ class HandModel:
         J_ang = np.array(J6[3:])
         return J_ang if self._base_identity else self._R_w_b.T @ J_ang
 
-    def contact_jacobians(self, points_base: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
-        """
-        Return :meth:`contact_jacobian` for several fingers.
-
-        :param points_base: finger -> contact point, base frame, shape (3,), m.
-        :return: finger -> J, shape (3, n).
-        """
-        return {name: self.contact_jacobian(name, p) for name, p in points_base.items()}
-
     def contact_jacobian_derivative(self, finger: str, point_base: FloatArray | None = None
                                     ) -> FloatArray:
         """

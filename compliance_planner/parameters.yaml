@@ -270,7 +270,7 @@ compliance_planner:
     marker_scale:
       type: double
       default_value: 2.0e-5
-      description: "Ellipsoid semi-axis per unit of principal stiffness, m/(N/m) (rotational block: m/(N*m/rad))."
+      description: "Ellipsoid semi-axis per unit of principal stiffness of the translational block, m/(N/m)."
       validation:
         gt<>: [0.0]
         lt_eq<>: [1.0]

@@ -192,17 +192,6 @@ def skew(v: FloatArray) -> FloatArray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def cross2(a: FloatArray, b: FloatArray) -> float:
-    """
-    Return the planar cross product a_x b_y - a_y b_x.
-
-    :param a: vector, shape (2,).
-    :param b: vector, shape (2,).
-    :return: the z component of the 3D cross product.
-    """
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
 def quaternion_to_rotation(q_xyzw: FloatArray, *, field: str = 'orientation') -> FloatArray:
     """
     Convert a unit quaternion (x, y, z, w) to a rotation matrix.

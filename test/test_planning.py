@@ -19,7 +19,7 @@ import math
 
 from compliance_planner.grasp import Contact, Grasp, grasp_map, planar_pose, spring_axes
 from compliance_planner.planning import (
-    analyze_grasp, element_ranges, plan_grasp, scan_centers, solve_springs,
+    analyze_grasp, classify_rows, element_ranges, plan_grasp, scan_centers, solve_springs,
 )
 from compliance_planner.spatial import (
     element_names, elements_to_symmetric, Pose, rotation_exp, symmetric_to_elements,
@@ -1055,3 +1055,20 @@ def test_the_api_names_a_target_that_is_not_numbers():
         forward(grasp, blocks)
     with pytest.raises(InputError, match='^K_f: holds a value that is not a number'):
         forward(grasp, [[[1.0, 0.0], [0.0]]] * len(grasp.contacts))  # ragged blocks
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_classify_rows_is_the_analysis_classification(seed):
+    # the public function (docs/paper_cases.md) and the planner's cached classes agree
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, int(rng.integers(1, 5)), models=MODELS)
+    an = analyze_grasp(grasp)
+    classes = classify_rows(an.B * an.row_scale[:, None])
+    assert classes == list(an.classification.values())
+    # and follow the signs of an independent B's rows
+    B = mapping(grasp) * an.row_scale[:, None]
+    tol = 1e-9 * np.abs(B).max()
+    for row, c in zip(B, classes):
+        pos, neg = bool((row > tol).any()), bool((row < -tol).any())
+        assert c == {(False, False): 'zero', (True, False): 'positive',
+                     (False, True): 'negative', (True, True): 'free'}[(pos, neg)]
