@@ -374,8 +374,11 @@ def load_grasp(path: str | Path, *, contact_resolver: ContactResolver | None = N
         data = read_yaml(path)
     except YamlFileError as exc:
         raise GraspFileError(str(path), exc.reason) from None
-    return grasp_from_dict(data, source=str(path), contact_resolver=contact_resolver,
-                           notes=notes)
+    try:
+        return grasp_from_dict(data, source=str(path), contact_resolver=contact_resolver,
+                               notes=notes)
+    except InputError as exc:  # a field: named with the file (a command reads several)
+        raise GraspFileError(f'{path}: {exc.field}', exc.problem) from None
 
 
 def grasp_to_dict(grasp: Grasp) -> dict:

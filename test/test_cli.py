@@ -172,6 +172,7 @@ def test_bad_file_exits_2(tmp_path, capsys, command):
     assert rc == 2
     assert out == ''
     assert 'contacts[0].position' in err and 'expected 3 values' in err
+    assert f'error: {path}: contacts[0].position' in err  # which file (README: file, field)
 
 
 def test_plan_without_desired_stiffness_exits_2(tmp_path, capsys):
