@@ -21,6 +21,7 @@ calls and the same numpy arithmetic inline. Target: facade / bare <= 1.5. Writes
 bench/results/gains.json. Run: ``.venv/bin/python bench/bench_gains.py``.
 """
 
+import argparse
 import json
 from pathlib import Path
 import platform
@@ -43,8 +44,13 @@ def skew(v):
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def main() -> int:
+def main(argv=None) -> int:
     """Run the benchmark; return 0 when the ratio meets the target."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--output', type=Path,
+                        default=ROOT / 'bench' / 'results' / 'gains.json',
+                        help='where to write the results (default: %(default)s)')
+    args = parser.parse_args(argv)
     hand = load_hand(ROOT / 'config' / 'allegro_right.yaml')
     model = hand._model
     data = model.createData()
@@ -99,7 +105,7 @@ def main() -> int:
         'numpy': np.__version__,
         'machine': platform.machine(),
     }
-    out = ROOT / 'bench' / 'results' / 'gains.json'
+    out = args.output
     out.write_text(json.dumps(result, indent=2) + '\n')
     print(json.dumps(result, indent=2))
     return 0 if ratio <= TARGET else 1

@@ -32,6 +32,7 @@ Medians over many repetitions; results and the goals go to bench/results/plan.js
 Run: ``.venv/bin/python bench/bench_plan.py``.
 """
 
+import argparse
 import json
 import os
 from pathlib import Path
@@ -129,8 +130,12 @@ def case(rng, n, repeat):
                        'naive_eq5_over_plan': medians['naive_eq5'] / medians['plan']}}
 
 
-def main() -> int:
+def main(argv=None) -> int:
     """Run the benchmark, print a table and write bench/results/plan.json."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--output', type=Path, default=ROOT / 'bench' / 'results' / 'plan.json',
+                        help='where to write the results (default: %(default)s)')
+    args = parser.parse_args(argv)
     rng = np.random.default_rng(20261213)
     repeat = int(os.environ.get('BENCH_REPEAT', '2000'))
     cases = [case(rng, n, repeat) for n in FINGERS]
@@ -157,7 +162,7 @@ def main() -> int:
         'method': 'median of 5 interleaved rounds, each the median of its repetitions',
         'repeat': repeat, 'cases': cases, 'goals': goals, 'code': code_version(),
     }
-    path = ROOT / 'bench' / 'results' / 'plan.json'
+    path = args.output
     path.write_text(json.dumps(out, indent=2) + '\n')
     print(f'wrote {path}')
     return 0
