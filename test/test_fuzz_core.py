@@ -250,7 +250,7 @@ def plan_cases(draw, *, allow_forces: bool = True) -> dict:
         lower = np.full(n_k, 10.0)
         upper = np.full(n_k, 1e3)
         upper[rng.integers(n_k)] = 1.0
-    reachable = False
+    reachable, springs = False, None
     if kind == 'reachable' and bound_kind not in INVALID_BOUNDS:
         lo, hi = combined_bounds(grasp, lower, upper)
         if np.all(lo <= hi):
@@ -267,7 +267,7 @@ def plan_cases(draw, *, allow_forces: bool = True) -> dict:
                                  [np.zeros(0)])
             desired = K_spring + (K_p.T * k_p) @ K_p + 0.5 * (K_geo + K_geo.T)
             desired = 0.5 * (desired + desired.T)
-            reachable = True
+            reachable, springs = True, x
         else:
             desired = np.eye(n) * magnitude
     elif kind in ('reachable', 'random_symmetric'):
@@ -309,28 +309,41 @@ def plan_cases(draw, *, allow_forces: bool = True) -> dict:
         lo, hi = combined_bounds(grasp, lower, upper)
         invalid = invalid or bool(np.any(lo > hi))
     return {'grasp': grasp, 'desired': desired, 'weights': weights, 'lower': lower,
-            'upper': upper, 'invalid': invalid, 'reachable': reachable, 'kind': kind}
+            'upper': upper, 'invalid': invalid, 'reachable': reachable, 'kind': kind,
+            'springs': springs}
 
 
-def _condition_scaled(grasp: Grasp, weights) -> float:
+def _condition_scaled(grasp: Grasp, weights, springs=None) -> float:
     """
-    Return cond of the row-scaled, weighted B of the planned springs on its range.
+    Return cond of the row-scaled, weighted B of the planned springs (inf when singular).
 
-    Singular values below 1e-12 of the largest are B's null space (more springs than
-    independent elements, or the trace x_rx + y_ry + z_rz that no spring breaks): a target
-    made from springs has nothing measurable along them, so they do not count (bug 19 was
-    on such grasps); inf when B is empty or zero.
+    With ``springs`` (those the target was made from), cond on B's range instead: singular
+    values below 1e-12 of the largest are B's null space (more springs than independent
+    elements, or the trace x_rx + y_ry + z_rz that no spring breaks) when the target
+    ``B springs`` has nothing beyond 1e-10 of its norm along them; else inf (springs spread
+    over many decades can put a target there, bug 19 was on grasps of such a null space).
     """
     an = analyze_grasp(grasp)
     A = an.B * an.row_scale[:, None]
     if weights is not None:
         A = A * np.sqrt(symmetric_to_elements(weights))[:, None]
-    A = A[np.abs(A).max(axis=1) > 0] if A.size else A
+    keep = np.abs(A).max(axis=1) > 0 if A.size else np.zeros(A.shape[0], dtype=bool)
+    A = A[keep]
     if A.size == 0:
         return math.inf
-    s = np.linalg.svd(A, compute_uv=False)
-    s = s[s > 1e-12 * s[0]]
-    return float(s[0] / s[-1]) if s.size else math.inf
+    if springs is None:
+        if A.shape[0] < A.shape[1]:
+            return math.inf
+        s = np.linalg.svd(A, compute_uv=False)
+        return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    U, s, _ = np.linalg.svd(A, full_matrices=False)
+    ranged = s > 1e-12 * s[0]
+    y = A @ np.asarray(springs, dtype=float)
+    U_r = U[:, ranged]
+    outside = float(np.linalg.norm(y - U_r @ (U_r.T @ y)))
+    if not ranged.any() or not outside <= 1e-10 * float(np.linalg.norm(y)):
+        return math.inf
+    return float(s[0] / s[ranged][-1])
 
 
 #: Known bugs (each pinned by a strict xfail test below): name -> test on (case, failure).
@@ -445,7 +458,7 @@ def _check_plan_case(case: dict) -> str:
         _require(result.culprits == (), 'feasible with culprits')
         return 'feasible'
     _require(len(result.culprits) > 0, 'infeasible without a culprit')
-    if (case['reachable'] and _condition_scaled(grasp, weights) < 1e6
+    if (case['reachable'] and _condition_scaled(grasp, weights, case.get('springs')) < 1e6
             and not _asks_rounding_of_a_zero_row(result, G, s, w, b_des)):
         raise PropertyFailure('a target made from springs within the bounds was reported '
                               f'infeasible: {[c.reason for c in result.culprits]}')
