@@ -805,6 +805,9 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
     rounding = 1e-12 * max(_norm(y) + _norm(np.abs(A) @ np.abs(k_reg)), 1e-300)
     if residuals[0] <= best + rounding and residuals[0] <= rounding:
         return candidates[0]  # the target reached: the most even springs that reach it
+    if residuals[0] <= best + rounding and _clearly_optimal(A, y, lo, hi, candidates[0], col,
+                                                            residuals[0]):
+        return candidates[0]  # far from the target, and no spring would bring it nearer
     # The target is not reached, or the polish left the bounds and the proximal term costs
     # residual. The polish never frees a spring it fixed at a bound, so its residual may be
     # above the optimum (reachable targets were planned infeasible when springs span many
@@ -820,6 +823,32 @@ def solve_springs(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, 
     if residuals[0] <= best + rounding:
         return candidates[0]
     return k_exact if r_exact < best else candidates[int(np.argmin(residuals))]
+
+
+def _clearly_optimal(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
+                     k: FloatArray, col: FloatArray, residual: float) -> bool:
+    """
+    Return True when k, far from the target, minimizes ||A k - y|| over the box (KKT).
+
+    The gradient ``g = A^T (A k - y)``, per unit of each column's contribution, must vanish on
+    the springs inside the bounds and point out of the box at those on a bound (to 1e-12 of
+    the largest spring: solvers stop a rounding short of a bound), to ``tol`` =
+    1e-14 of the problem's size. A k within ``tol`` of that can still be off the optimum:
+    by convexity ``||r||^2 - ||r*||^2 <= 2 tol sum_j |A_j| |k*_j - k_j|``, about 1e-12 of
+    the size squared for springs of the problem's size, a residual of 1e-6 of the size above
+    a reachable target. So the test is taken only for a residual above 1e-5 of the size (an
+    infeasible plan, whose verdict it cannot change); nearer ones get the exact optimum.
+    """
+    size = max(_norm(y), _norm(np.abs(A) @ np.abs(k)), 1e-300)
+    if not residual > 1e-5 * size:
+        return False
+    g = (A.T @ (A @ k - y)) / col
+    tol = 1e-14 * size
+    near = 1e-12 * float(np.max(np.abs(k)))  # a solver's spring at a bound, to rounding
+    at_lo, at_hi = k - lo <= near, hi - k <= near
+    inside = ~(at_lo | at_hi)
+    return bool(np.all(np.abs(g[inside]) <= tol) and np.all(g[at_lo & ~at_hi] >= -tol)
+                and np.all(g[at_hi & ~at_lo] <= tol))
 
 
 def _polish(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, k0: FloatArray,

@@ -1072,3 +1072,36 @@ def test_classify_rows_is_the_analysis_classification(seed):
         pos, neg = bool((row > tol).any()), bool((row < -tol).any())
         assert c == {(False, False): 'zero', (True, False): 'positive',
                      (False, True): 'negative', (True, True): 'free'}[(pos, neg)]
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_an_infeasible_plan_is_solved_once_when_its_springs_are_optimal(seed, monkeypatch):
+    # the bug 19 fix solved every infeasible plan of a grasp of rank below its spring count
+    # a second time, exactly (2-4x slower; a node plans at up to 1 kHz); far from the target,
+    # springs that meet the optimality conditions are kept, and they are the optimum
+    import compliance_planner.planning as planning
+    rng = np.random.default_rng(100 + seed)
+    grasp = random_grasp(rng, 4)
+    W = np.zeros((6, 6))
+    W[:3, :3] = 1.0  # 6 elements for 12 springs
+    upper = rng.uniform(100.0, 2000.0, 12)
+    M = rng.normal(size=(6, 6))
+    K = M @ M.T * 1e4
+    exact = []
+    box_lsq = planning._box_lsq
+
+    def counting(A, y, lo, hi, reg):
+        exact.append(reg is None)
+        return box_lsq(A, y, lo, hi, reg)
+    monkeypatch.setattr(planning, '_box_lsq', counting)
+    result = plan_grasp(grasp, K, W, upper=upper)
+    assert not result.feasible and not any(exact)
+    # the bounded least-squares optimum of the same problem, by scipy's BVLS
+    from scipy.optimize import lsq_linear
+    an = analyze_grasp(grasp)
+    rows = symmetric_to_elements(W) > 0
+    A = (an.B * an.row_scale[:, None])[rows]
+    y = (symmetric_to_elements(K) * an.row_scale)[rows]
+    best = lsq_linear(A, y, bounds=(np.zeros(12), upper), method='bvls', tol=1e-14)
+    r_plan = np.linalg.norm(A @ result.spring_vector - y)
+    assert r_plan <= np.linalg.norm(A @ best.x - y) * (1 + 1e-9) + 1e-12 * np.linalg.norm(y)
