@@ -58,11 +58,12 @@ from compliance_planner.grasp_file import grasp_from_dict
 from compliance_planner.planning import analyze_grasp, plan_grasp
 from compliance_planner.spatial import (
     element_names, elements_to_symmetric, Pose, quaternion_to_rotation, rotation_about_z,
-    symmetric_to_elements,
+    rotation_exp, symmetric_to_elements,
 )
 from compliance_planner.stiffness_mapping import preload_stiffness
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
+from numpy.testing import assert_allclose
 import pytest
 
 #: Examples per property in ``make test``: bounded and derandomized (reproducible CI).
@@ -939,20 +940,41 @@ def test_bug_lower_bounds_that_overflow_k_o_raise_input_error(upper):
 def test_rounding_asked_of_a_forced_zero_element_is_not_held_reachable():
     # one frictionless contact at the centre turned by pi - 1e-16 (normal along -x to
     # rounding: x_y of B is -5.7e-16, forced to zero), x_x don't-care, x_y and y_y weighted:
-    # the target made from k = 100 asks x_y = -5.7e-14, which the planner names as forced to
-    # zero (found by a fuzz search); the property must not call that reachable-infeasible
+    # the target made from k = 100 asks x_y = -5.7e-14, which the planner named as forced to
+    # zero (found by a fuzz search); the property must not call that reachable-infeasible.
+    # Since the weighted target (all of it below 1e-13) is solved in its own units, the
+    # planner reaches it: the spring gives that rounding too
     grasp = Grasp('planar', Pose(np.array([0.025, -0.023142783352274356, 0.0]), np.eye(3)), (
         _planar_contact('c0', (0.025, -0.023142783352274356), 3.1415926535897927,
                         'frictionless', lower=[100.0], upper=[1100.0]),))
     weights = np.array([[0.0, 0.5, 1e6], [0.5, 0.5, 1.0], [1e6, 1.0, 2.0]])
     desired = _made_from(grasp, [100.0])
     result = plan_grasp(grasp, desired, weights)
-    assert [(c.element, c.classification) for c in result.culprits] == [('x_y', 'zero')]
+    assert result.feasible and result.classification['x_y'] == 'zero'
+    assert_allclose(result.spring_vector, [100.0], rtol=1e-9)
     case = {'grasp': grasp, 'desired': desired, 'weights': weights, 'lower': None,
             'upper': None, 'invalid': False, 'reachable': True, 'kind': 'reachable'}
-    assert _check_plan_case(case) == 'infeasible'
+    assert _check_plan_case(case) == 'feasible'
     # the same target asked 1e-6 of its size off zero there is a real miss
     far = desired.copy()
     far[0, 1] = far[1, 0] = -1e-4
     with pytest.raises(PropertyFailure, match='reported infeasible'):
         _check_plan_case({**case, 'desired': far})
+
+
+@pytest.mark.parametrize('scale', [1e-7, 1e-4, 1.0])
+@pytest.mark.parametrize('seed', range(4))
+def test_bug_tiny_target_with_an_upper_bound_reported_infeasible(scale, seed):
+    # bug 20 (the long run after fix 19): three point contacts at the centre, one spring
+    # bounded above (daqp's path), a target made from springs of 1e-12 to 3e-7: daqp's
+    # absolute tolerances stopped 2e-6 (relative) short of it; a target below 1e-3 is now
+    # solved in its own units. The same grasp at springs of 1 must plan alike
+    rng = np.random.default_rng(seed)
+    grasp = Grasp('spatial', Pose(np.zeros(3), np.eye(3)), tuple(
+        Contact(f'c{i}', Pose(np.zeros(3), rotation_exp(rng.normal(size=3))),
+                upper=np.array([0.0, 0.0, 10.0]) if i == 0 else None) for i in range(3)))
+    k = np.concatenate([[0.0, 0.0, 0.0], 10.0 ** rng.uniform(-5.0, 0.0, 6)]) * scale
+    result = plan_grasp(grasp, _made_from(grasp, k))
+    if not result.feasible:
+        raise PropertyFailure('a target made from springs within the bounds was reported '
+                              f'infeasible; springs {result.spring_vector}, made from {k}')
