@@ -2053,22 +2053,23 @@ class PlannerCore:
                   ('rejected_messages', str(self.rejected_count))]
         values.extend(self._contact_diagnostics())
         # the inputs' errors, then their warnings, come first; the planner's note follows,
-        # unless an error replaces it, or staleness (what the fingers get is not the plan)
-        head: list[str] = []
-        note = [message]
+        # unless an input error replaces it; staleness replaces an OK or WARN note (what the
+        # fingers get is not the plan) and follows an ERROR note (planning failed)
+        head = [*self._input_errors.values(), *self._input_warnings.values()]
+        note_level = level
+        note = [] if self._input_errors else [message]
         if self._input_errors:
             level = ERROR
-            head, note = list(self._input_errors.values()), []
         elif self._input_warnings:
             level = max(level, WARN)
-            head = list(self._input_warnings.values())
         if stale:
             level = max(level, WARN)
             action = ('holding the last output' if cfg.on_stale == 'hold'
                       else 'ramping to free-space gains')
-            note = [f'stale input: {", ".join(stale)} older than {cfg.input_timeout:g} s; '
-                    f'{action}' + (self._stale_joints_detail(now) if 'joint_states' in stale
-                                   else '')]
+            note = (note if note_level == ERROR else []) + [
+                f'stale input: {", ".join(stale)} older than {cfg.input_timeout:g} s; '
+                f'{action}' + (self._stale_joints_detail(now) if 'joint_states' in stale
+                               else '')]
         message = '; '.join(head + note)
         if self._result is not None:
             values.append(('feasible', str(bool(self._result.feasible))))

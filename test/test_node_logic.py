@@ -1697,19 +1697,20 @@ def test_contacts_off_their_fingers_are_warned_on_the_finger_status(params):
     assert not any('last joint' in s.message for s in core.diagnostics(0.0))
 
 
-@pytest.mark.parametrize('standing', ['warning', 'error'])
+@pytest.mark.parametrize('standing', ['warning', 'error', 'both'])
 def test_a_standing_input_warning_or_error_does_not_hide_stale_inputs(params, standing):
-    # joint positions in degrees (a WARN) or a rejected message (an ERROR) stay in the planner
-    # status; the contacts going stale was left out of it, though the fingers ramped away
+    # joint positions in degrees (a WARN) and a rejected message (an ERROR) stay in the
+    # planner status, in that order after the error; the contacts going stale was left out
+    # of it, though the fingers ramped away, and an error hid the warning
     core, _, _, grasp = make_core(params, **{**NO_RAMP_CORE, 'timeouts.input': 0.5,
                                              'timeouts.on_stale': 'ramp_to_free_space'})
     K = desired_a(core, grasp)
     names = grasp['joint_names']
-    q = list(np.degrees(grasp['joint_positions'])) if standing == 'warning' else None
+    q = list(np.degrees(grasp['joint_positions'])) if standing != 'error' else None
     feed(core, grasp, K, 0.0)
     if q is not None:
         assert core.on_joint_states(names, q, stamp_ns=2, now=0.0)
-    else:
+    if standing != 'warning':
         core.reject_message('compliance_frame', ValueError('unknown frame'))
     assert core.step(0.0) is not None
     head = core.diagnostics(0.0)[0].message
@@ -1722,9 +1723,13 @@ def test_a_standing_input_warning_or_error_does_not_hide_stale_inputs(params, st
     planner = core.diagnostics(1.0)[0]
     assert planner.level == (WARN if standing == 'warning' else ERROR)
     stale = 'stale input: contacts older than 0.5 s; ramping to free-space gains'
-    first = head.split('; ')[0]
-    assert planner.message.startswith(first + '; '), planner.message
+    rejected = 'rejected compliance_frame message: unknown frame'
+    degrees = 'rad is outside its URDF range'
     assert planner.message.endswith(stale), planner.message
+    assert (rejected in planner.message) == (standing != 'warning')
+    assert (degrees in planner.message) == (standing != 'error')
+    if standing == 'both':
+        assert planner.message.startswith(rejected + '; joint_states: '), planner.message
 
 
 def test_outputs_cannot_change_what_the_core_keeps(params):
