@@ -834,3 +834,17 @@ def test_every_adapter_refuses_a_unit_scale_that_is_not_positive(ros, adapter, s
         with pytest.raises(InputError, match=rf'output\.{adapter}\.{which}: must be finite '
                                              r'and > 0'):
             make(planner, values, FINGERS)
+
+
+@pytest.mark.parametrize('name', ['rotational_stiffness', 'rotational_damping'])
+def test_cartesian_refuses_a_negative_rotational_gain(ros, name):
+    """The schema bounds them to [0, 1e6]; an adapter built in code published -5."""
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    with pytest.raises(InputError, match=rf'output\.cartesian\.{name}: must be finite and '
+                                         r'>= 0, got -5'):
+        CartesianAdapter(planner, {**ALLEGRO, **INITIAL_GAINS, f'output.cartesian.{name}': -5.0},
+                         FINGERS)
+    CartesianAdapter(planner, {**ALLEGRO, **INITIAL_GAINS, f'output.cartesian.{name}': 0.0},
+                     FINGERS).close()

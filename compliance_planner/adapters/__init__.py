@@ -220,16 +220,18 @@ def _param(values: Mapping[str, object], name: str, default):
     return default if value is None else value
 
 
-def positive_parameter(values: Mapping[str, object], name: str, default: float) -> float:
+def positive_parameter(values: Mapping[str, object], name: str, default: float, *,
+                       zero: bool = False) -> float:
     """
-    Return a scale, rate or timeout parameter: finite and > 0 (``default`` when unset).
+    Return a scale, rate, timeout or gain parameter: finite and > 0 (``default`` when unset).
 
-    :raises InputError: naming the parameter, for 0, a negative or a non-finite value.
+    :param zero: 0 is allowed too (a gain).
+    :raises InputError: naming the parameter, for a negative or a non-finite value, or 0.
     """
     value = values.get(name)
     value = default if value is None else float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise InputError(name, f'must be finite and > 0, got {value}')
+    if not math.isfinite(value) or value < 0.0 or (value == 0.0 and not zero):
+        raise InputError(name, f'must be finite and {">=" if zero else ">"} 0, got {value}')
     return value
 
 

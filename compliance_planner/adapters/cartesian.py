@@ -120,8 +120,8 @@ class CartesianAdapter:
                                                 f'{R.shape}, expected (3, 3)')
         self._k_scale = positive_parameter(values, pre + 'stiffness_scale', 1.0)
         self._d_scale = positive_parameter(values, pre + 'damping_scale', 1.0)
-        self._k_rot = float(values.get(pre + 'rotational_stiffness') or 0.0)
-        self._d_rot = float(values.get(pre + 'rotational_damping') or 0.0)
+        self._k_rot = positive_parameter(values, pre + 'rotational_stiffness', 0.0, zero=True)
+        self._d_rot = positive_parameter(values, pre + 'rotational_damping', 0.0, zero=True)
         self._initial = initial_gains(values, pre, 'cartesian')
         bounds = GainBounds.create(
             3, stiffness_max=float(values.get(pre + 'stiffness_max') or np.inf),
