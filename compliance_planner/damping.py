@@ -581,7 +581,8 @@ def finger_damping(*, finger: str, joints: tuple[str, ...], J: FloatArray, M: Fl
     M = _check_inertia(M, n) + np.diag(arm)
     joint = damping_for(K_theta, M, zeta=zeta, method=method,
                         zero_mode_damping=zero_mode_damping)
-    d = diagonal_approximation(joint.damping, joint_stiffness_max=joint_damping_max)
+    d = diagonal_approximation(joint.damping, joint_stiffness_max=joint_damping_max,
+                               limit_name='joint_damping_max')
     D_f, Lam = fingertip_damping(K_f, J, M, zeta=zeta, method=method,
                                  zero_mode_damping=zero_mode_damping,
                                  singular_value_min=singular_value_min)

@@ -107,6 +107,9 @@ def damping_settings(values: Mapping[str, object]) -> DampingSettings:
         armature[f] = np.asarray(a, dtype=float) if a else np.zeros(n)
         m = list(values.get(f'damping.{f}.joint_damping_max') or [])
         d_max[f] = np.asarray(m, dtype=float) if m else None
+        for a in (armature[f], d_max[f]):  # handed out in a damping's inputs
+            if a is not None:
+                a.flags.writeable = False
     return DampingSettings(
         zeta=float(values.get('damping.ratio', 1.0)),
         method=str(values.get('damping.method', 'modal')),
@@ -319,7 +322,8 @@ def _published_terms(out: FingerOutput, J: FloatArray, M: FloatArray, arm: Float
     M_a = M + np.diag(arm)
     opts = {'zeta': s.zeta, 'method': s.method, 'zero_mode_damping': s.zero_mode_damping}
     D_joint = damping_for(out.joint_stiffness, M_a, **opts).damping
-    d = diagonal_approximation(D_joint, joint_stiffness_max=s.joint_damping_max.get(out.finger))
+    d = diagonal_approximation(D_joint, joint_stiffness_max=s.joint_damping_max.get(out.finger),
+                               limit_name=f'damping.{out.finger}.joint_damping_max')
     D_tip, _ = fingertip_damping(out.stiffness, J, M_a,
                                  singular_value_min=s.singular_value_min, **opts)
     return D_joint, d, D_tip
@@ -391,7 +395,8 @@ class DampingOutputs:
         entry = self._inertia.get(finger)
         if entry is not None and entry[0] == q_key:
             return entry[1]
-        M = np.asarray(self._hand.joint_inertia(finger), dtype=float)
+        M = np.array(self._hand.joint_inertia(finger), dtype=float)
+        M.flags.writeable = False  # cached, and handed out in a damping's inputs
         self._inertia[finger] = (q_key, M)
         return M
 
@@ -455,7 +460,8 @@ class DampingOutputs:
         entry = self._jacobian.get(finger)
         if entry is not None and entry[0] == (q_key, p_key):
             return entry[1]
-        J = np.asarray(self._hand.contact_jacobian(finger, position), dtype=float)
+        J = np.array(self._hand.contact_jacobian(finger, position), dtype=float)
+        J.flags.writeable = False  # cached, and handed out in a damping's inputs
         self._jacobian[finger] = ((q_key, p_key), J)
         return J
 

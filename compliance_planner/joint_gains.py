@@ -240,8 +240,8 @@ def upper_bounds_kernel(DJ: FloatArray, k_avail: FloatArray, tau_avail: FloatArr
     return np.minimum(u, float(fingertip_stiffness_max))
 
 
-def diagonal_approximation(K_theta: FloatArray, *, joint_stiffness_max: FloatArray | None = None
-                           ) -> FloatArray:
+def diagonal_approximation(K_theta: FloatArray, *, joint_stiffness_max: FloatArray | None = None,
+                           limit_name: str = 'joint_stiffness_max') -> FloatArray:
     """
     Return the diagonal gains nearest to K_theta in the Frobenius norm, within [0, K_max].
 
@@ -251,6 +251,7 @@ def diagonal_approximation(K_theta: FloatArray, *, joint_stiffness_max: FloatArr
 
     :param K_theta: joint stiffness, shape (n, n), N*m/rad.
     :param joint_stiffness_max: K_max, shape (n,), or None for no upper limit.
+    :param limit_name: the limit's name in errors (a damping's is ``joint_damping_max``).
     :return: one P gain per joint, shape (n,), N*m/rad.
     """
     K = np.asarray(K_theta, dtype=float)
@@ -260,10 +261,9 @@ def diagonal_approximation(K_theta: FloatArray, *, joint_stiffness_max: FloatArr
     if joint_stiffness_max is not None:
         k_max = np.asarray(joint_stiffness_max, dtype=float).reshape(-1)
         if k_max.shape != d.shape:
-            raise ShapeError('joint_stiffness_max', f'({d.size},)', str(k_max.shape))
+            raise ShapeError(limit_name, f'({d.size},)', str(k_max.shape))
         if not np.all(k_max >= 0.0):  # (NaN fails it too)
-            raise InputError('joint_stiffness_max', f'must be >= 0 (inf: no limit), got '
-                                                    f'{k_max.tolist()}')
+            raise InputError(limit_name, f'must be >= 0 (inf: no limit), got {k_max.tolist()}')
         d = np.minimum(d, k_max)
     return d
 

@@ -182,6 +182,10 @@ def test_finger_damping_report(rng):
     fa = dm.finger_damping(finger='index', joints=('a', 'b', 'c', 'd'), J=J, M=M, K_theta=K,
                            K_f=K_f, armature=1e-3)
     assert_allclose(fa.joint_inertia, M + 1e-3 * np.eye(4))
+    # a negative limit is refused, by its own name (it was published as a negative gain)
+    with pytest.raises(InputError, match='joint_damping_max: must be >= 0'):
+        dm.finger_damping(finger='index', joints=('a', 'b', 'c', 'd'), J=J, M=M, K_theta=K,
+                          K_f=K_f, joint_damping_max=np.full(4, -1.0))
 
 
 # --- with the hand model (Pinocchio) ------------------------------------------------------

@@ -480,6 +480,9 @@ def test_a_cached_damping_cannot_be_changed_by_its_caller(rng, allegro):
         for a in (d.joint_damping, d.joint_damping_diagonal, d.fingertip_damping):
             with pytest.raises(ValueError, match='read-only'):
                 a *= -1.0
+        for name in ('J', 'M'):  # the cache's own arrays too
+            with pytest.raises(ValueError, match='read-only'):
+                d.inputs[name] *= -1.0
     again = outs.compute_step(step)  # the cache: the same objects, unchanged
     for f, d in again.items():
         assert d is first[f] and (d.joint_damping_diagonal >= 0.0).all()
