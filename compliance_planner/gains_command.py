@@ -519,9 +519,9 @@ def add_parser(subparsers) -> None:
     Register ``gains`` on the ``compliance-planner`` subparsers.
 
     Exit status: 0 ok, 1 plan infeasible (gains of the nearest plan are printed), a finger's
-    joint stiffness or torque beyond its limits (fixed springs), or a plan the hand cannot
-    realize (a spring along a rigid direction), 2 bad input (``EXIT_BAD_INPUT``, from the
-    command's error handler).
+    joint stiffness or torque beyond its limits (fixed springs), or springs, planned or fixed,
+    along a direction the finger cannot move (rigid), 2 bad input (``EXIT_BAD_INPUT``, from
+    the command's error handler).
 
     :param subparsers: the object returned by ``ArgumentParser.add_subparsers``.
     """
@@ -529,8 +529,8 @@ def add_parser(subparsers) -> None:
         'gains', help='joint stiffness K_theta = J^T K_f J per finger, and diagonal gains',
         description='Joint gains per finger from the planned (or fixed) fingertip springs. '
                     f'Exit status: {EXIT_OK} ok, {EXIT_INFEASIBLE} infeasible plan, joint '
-                    'stiffness or torque beyond the limits (fixed springs), or a plan the '
-                    'hand cannot realize (a spring along a rigid direction), '
+                    'stiffness or torque beyond the limits (fixed springs), or springs, '
+                    'planned or fixed, along a direction the finger cannot move (rigid), '
                     f'{EXIT_BAD_INPUT} bad input.')
     p.add_argument('file', help="grasp file (YAML), positions in the hand's base frame")
     p.add_argument('--hand', required=True,
