@@ -559,11 +559,14 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
         # a target below about 1e-3 of A's units: nnls', daqp's and the refinement's
         # tolerances are absolute, and daqp stopped 2e-6 short of a reachable target of
         # 1e-7; the springs are solved in units of 2^e of it (exact: the same springs, the
-        # bounds scaled alike; the proximal term scales with the residual; the springs come
-        # back smaller, so they do not overflow)
+        # bounds scaled alike; the proximal term scales with the residual). Kept when they
+        # are finite in those units: a column of 1e-300 of the others (bug 15) can need a
+        # spring beyond the float range there, and then the target's own units are used
         lo_e, hi_e = np.ldexp(lo, 1 - e), np.ldexp(hi, 1 - e)
         if np.isfinite(lo_e).all() and np.array_equal(np.isfinite(hi_e), np.isfinite(hi)):
-            return np.ldexp(_box_lsq(A, np.ldexp(y, 1 - e), lo_e, hi_e, reg), e - 1)
+            k = _box_lsq(A, np.ldexp(y, 1 - e), lo_e, hi_e, reg)
+            if np.isfinite(k).all():
+                return np.ldexp(k, e - 1)
     if not np.any(np.isfinite(hi)):
         if reg is not None:
             A = np.vstack([A, np.diag(reg)])

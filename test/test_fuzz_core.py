@@ -978,3 +978,14 @@ def test_bug_tiny_target_with_an_upper_bound_reported_infeasible(scale, seed):
     if not result.feasible:
         raise PropertyFailure('a target made from springs within the bounds was reported '
                               f'infeasible; springs {result.spring_vector}, made from {k}')
+
+
+def test_bug_tiny_target_in_its_own_units_keeps_a_subnormal_column_finite():
+    # the review of fix 20: a target of 1e-10 solved in its own units needs 1e-10 / 1e-310
+    # times 2^34 from a subnormal column, beyond the float range (nnls gave inf, then NaN);
+    # such a solve is now dropped for the one in A's units, where the spring is 1e300
+    import compliance_planner.planning as planning
+    A = np.array([[1.0, 0.0], [0.0, 1e-310]])
+    k = planning._box_lsq(A, np.array([1e-10, 1e-10]), np.zeros(2), np.full(2, np.inf), None)
+    assert np.isfinite(k).all()
+    assert_allclose(k, [1e-10, 1e300], rtol=1e-9)
