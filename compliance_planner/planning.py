@@ -561,7 +561,7 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
         # 1e-7; the springs are solved in units of 2^e of it (exact: the same springs, the
         # bounds scaled alike; the proximal term scales with the residual). Kept when they
         # are finite in those units: a column of 1e-300 of the others (bug 15) can need a
-        # spring beyond the float range there, and then the target's own units are used
+        # spring beyond the float range there, and it is then solved in A's units below
         lo_e, hi_e = np.ldexp(lo, 1 - e), np.ldexp(hi, 1 - e)
         if np.isfinite(lo_e).all() and np.array_equal(np.isfinite(hi_e), np.isfinite(hi)):
             k = _box_lsq(A, np.ldexp(y, 1 - e), lo_e, hi_e, reg)
