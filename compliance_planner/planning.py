@@ -565,7 +565,12 @@ def _box_lsq(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray,
         lo_e, hi_e = np.ldexp(lo, 1 - e), np.ldexp(hi, 1 - e)
         if np.isfinite(lo_e).all() and np.array_equal(np.isfinite(hi_e), np.isfinite(hi)):
             k = _box_lsq(A, np.ldexp(y, 1 - e), lo_e, hi_e, reg)
-            if np.isfinite(k).all():
+            # (daqp caps an unbounded spring at 1e300, and its contribution at 1e30, in the
+            # units it solves in: a capped spring is not the same spring scaled)
+            unbounded = ~np.isfinite(hi)
+            with np.errstate(over='ignore', invalid='ignore'):
+                capped = unbounded & ((k >= 0.5 * _SPRING_MAX) | (_column_norms(A) * k >= 1e29))
+            if np.isfinite(k).all() and not capped.any():
                 return np.ldexp(k, e - 1)
     if not np.any(np.isfinite(hi)):
         if reg is not None:

@@ -989,3 +989,14 @@ def test_bug_tiny_target_in_its_own_units_keeps_a_subnormal_column_finite():
     k = planning._box_lsq(A, np.array([1e-10, 1e-10]), np.zeros(2), np.full(2, np.inf), None)
     assert np.isfinite(k).all()
     assert_allclose(k, [1e-10, 1e300], rtol=1e-9)
+
+
+def test_bug_tiny_target_in_its_own_units_keeps_a_capped_spring_out():
+    # the review of fix 20: daqp caps an unbounded spring at 1e300 in the units it solves
+    # in, so the scaled solve of a subnormal column (one spring bounded above: daqp) gave a
+    # finite but capped spring, 0.71 of the target short; such a solve is dropped too
+    import compliance_planner.planning as planning
+    A = np.array([[1.0, 0.0], [0.0, 1e-310]])
+    y = np.array([1e-10, 1e-10])
+    k = planning._box_lsq(A, y, np.zeros(2), np.array([10.0, np.inf]), None)
+    assert np.linalg.norm(A @ k - y) <= 1e-12 * np.linalg.norm(y)
