@@ -849,24 +849,33 @@ def _clearly_optimal(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArra
     Return True when k, far from the target, minimizes ||A k - y|| over the box (KKT).
 
     The gradient ``g = A^T (A k - y)``, per unit of each column's contribution, must vanish on
-    the springs inside the bounds and point out of the box at those on a bound (to 1e-12 of
-    the largest spring: solvers stop a rounding short of a bound), to ``tol`` =
-    1e-14 of the problem's size. A k within ``tol`` of that can still be off the optimum:
-    by convexity ``||r||^2 - ||r*||^2 <= 2 tol sum_j |A_j| |k*_j - k_j|``, about 1e-12 of
-    the size squared for springs of the problem's size, a residual of 1e-6 of the size above
-    a reachable target. So the test is taken only for a residual above 1e-5 of the size (an
-    infeasible plan, whose verdict it cannot change); nearer ones get the exact optimum.
+    the springs inside the bounds and point out of the box at those on a bound (a spring whose
+    contribution is within 1e-12 of the problem's size of its bound is on it: solvers stop a
+    rounding short), to ``tol`` = 1e-14 of the size. A k within ``tol`` of that can still be
+    off the optimum: by convexity ``||r||^2 - ||r*||^2 <= 2 tol sum_j |A_j| |k*_j - k_j|``.
+    That is about 1e-12 of the size squared, a residual of 1e-6 of the size above a
+    reachable target, only while the optimum's contributions are of the problem's size: not
+    when A, in units of its columns, barely sees a direction (a singular value between 1e-15
+    and 1e-4 of the largest), which only large cancelling springs reach (a target 1e-4 off
+    such a direction was kept 7e-5 short). So the test is taken only for a residual above
+    1e-5 of the size (an infeasible plan, whose verdict it cannot change) and such a
+    spectrum; the others get the exact optimum.
     """
     size = max(_norm(y), _norm(np.abs(A) @ np.abs(k)), 1e-300)
     if not residual > 1e-5 * size:
         return False
     g = (A.T @ (A @ k - y)) / col
     tol = 1e-14 * size
-    near = 1e-12 * float(np.max(np.abs(k)))  # a solver's spring at a bound, to rounding
-    at_lo, at_hi = k - lo <= near, hi - k <= near
+    with np.errstate(invalid='ignore'):  # (inf - inf for a spring bounded by inf: not on it)
+        at_lo = col * (k - lo) <= 1e-12 * size
+        at_hi = col * (hi - k) <= 1e-12 * size
     inside = ~(at_lo | at_hi)
-    return bool(np.all(np.abs(g[inside]) <= tol) and np.all(g[at_lo & ~at_hi] >= -tol)
-                and np.all(g[at_hi & ~at_lo] <= tol))
+    if not (np.all(np.abs(g[inside]) <= tol) and np.all(g[at_lo & ~at_hi] >= -tol)
+            and np.all(g[at_hi & ~at_lo] <= tol)):
+        return False
+    s = np.linalg.svd(A / col, compute_uv=False)
+    s = s / max(float(s[0]), 1e-300)
+    return not bool(np.any((s > 1e-15) & (s < 1e-4)))
 
 
 def _polish(A: FloatArray, y: FloatArray, lo: FloatArray, hi: FloatArray, k0: FloatArray,

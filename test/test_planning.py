@@ -1105,3 +1105,32 @@ def test_an_infeasible_plan_is_solved_once_when_its_springs_are_optimal(seed, mo
     best = lsq_linear(A, y, bounds=(np.zeros(12), upper), method='bvls', tol=1e-14)
     r_plan = np.linalg.norm(A @ result.spring_vector - y)
     assert r_plan <= np.linalg.norm(A @ best.x - y) * (1 + 1e-9) + 1e-12 * np.linalg.norm(y)
+
+
+@pytest.mark.parametrize('s, t', [(1e-10, 1e-4), (1e-10, 1.5e-5), (1e-13, 1e-4)])
+@pytest.mark.parametrize('bounded', [False, True])
+def test_a_target_reached_only_by_cancelling_springs_is_not_kept_short(s, t, bounded):
+    # the review of the optimality gate: a direction A barely sees (a singular value of s)
+    # is reached only by large springs that cancel; the gradient along it is s |r|, under
+    # the gate's tolerance, and the plan was kept 7e-5 short of a target BVLS reaches
+    from scipy.optimize import lsq_linear
+    A = np.array([[1.0, -1.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, 1.0]])
+    y = np.array([1.0, t, 1.0])
+    lo, hi = np.zeros(3), np.array([np.inf, np.inf, 5.0 if bounded else np.inf])
+    k = solve_springs(A, y, lo, hi)
+    best = lsq_linear(A, y, bounds=(lo, hi), method='bvls').x
+    assert np.linalg.norm(A @ k - y) <= max(np.linalg.norm(A @ best - y), 1e-9)
+
+
+def test_the_optimality_gate_measures_a_bound_in_contributions():
+    # a spring 1e-13 above its bound with a column of 1e12 contributes 0.1: not on its bound
+    import compliance_planner.planning as planning
+    A = np.array([[1.0, 0.0], [0.0, 1e12]])
+    y = np.array([1.0, -1.0])
+    k = np.array([1.0, 1e-13])
+    col = np.array([1.0, 1e12])
+    assert not planning._clearly_optimal(A, y, np.zeros(2), np.full(2, np.inf), k, col,
+                                         float(np.linalg.norm(A @ k - y)))
+    k = np.array([1.0, 0.0])  # on it: the optimum
+    assert planning._clearly_optimal(A, y, np.zeros(2), np.full(2, np.inf), k, col,
+                                     float(np.linalg.norm(A @ k - y)))
