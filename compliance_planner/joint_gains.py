@@ -233,10 +233,11 @@ def upper_bounds_kernel(DJ: FloatArray, k_avail: FloatArray, tau_avail: FloatArr
     """
     m = DJ.shape[-2]
     jt = np.abs(DJ)  # |j_a[i]|
+    moves = jt > 0.0
     with np.errstate(divide='ignore', invalid='ignore'):
-        by_k = np.where(jt > 0.0, k_avail / (m * jt ** 2), np.inf)
-        by_tau = np.where(jt > 0.0, tau_avail / (m * max_deflection * jt), np.inf)
-    u = np.minimum(np.min(by_k, axis=-1), np.min(by_tau, axis=-1))
+        by_k = np.where(moves, k_avail / (m * jt ** 2), np.inf)
+        by_tau = np.where(moves, tau_avail / (m * max_deflection * jt), np.inf)
+    u = np.minimum(by_k.min(axis=-1), by_tau.min(axis=-1))
     return np.minimum(u, float(fingertip_stiffness_max))
 
 

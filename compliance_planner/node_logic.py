@@ -688,11 +688,9 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     if n < 1 or any(s.stiffness.shape != (3, 3) or s.joint_stiffness.shape != (n, n)
                     or s.diagonal.shape != (n,) for s in setpoints):
         return None
-    F = len(setpoints)
-    M = np.zeros((F, 3 + n, 3 + n))
-    for i, s in enumerate(setpoints):
-        M[i, :3, :3] = s.stiffness
-        M[i, 3:, 3:] = s.joint_stiffness
+    M = np.zeros((len(setpoints), 3 + n, 3 + n))
+    M[:, :3, :3] = [s.stiffness for s in setpoints]
+    M[:, 3:, 3:] = [s.joint_stiffness for s in setpoints]
     d = np.array([s.diagonal for s in setpoints], dtype=float)
     A = np.abs(M)
     s_f, s_t = A[:, :3, :3].max(axis=(1, 2)), A[:, 3:, 3:].max(axis=(1, 2))
@@ -710,7 +708,7 @@ def _clearly_safe(setpoints: Sequence[_Setpoint]) -> list[_Setpoint] | None:
     if safe is None:
         return None
     K_f, K_t, d = safe
-    return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(F)]
+    return [_Setpoint(K_f[i], K_t[i], d[i]) for i in range(len(setpoints))]
 
 
 def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray, *,
@@ -732,8 +730,10 @@ def _safe_blocks(B: FloatArray, s_f: FloatArray, s_t: FloatArray, d: FloatArray,
     if certify and _certainly_positive(B, s_f, s_t):  # no zero block either
         return B[:, :3, :3], B[:, 3:, 3:], np.maximum(d, 0.0)
     K_f, K_t = B[:, :3, :3].copy(), B[:, 3:, 3:].copy()
-    K_f[s_f == 0.0] = 0.0  # guard_gain's zeros (no -0.0)
-    K_t[s_t == 0.0] = 0.0
+    if not s_f.all():
+        K_f[s_f == 0.0] = 0.0  # guard_gain's zeros (no -0.0)
+    if not s_t.all():
+        K_t[s_t == 0.0] = 0.0
     try:
         if not (psd_by_eigh(K_f, s_f).all() and psd_by_eigh(K_t, s_t).all()):
             return None  # rejected (or NaN): guard_gains names it
@@ -787,6 +787,10 @@ def _certainly_positive(B: FloatArray, s_f: FloatArray, s_t: FloatArray) -> bool
     diag = C.reshape(F, N * N)[:, ::N + 1]  # a view of each matrix's diagonal
     diag[:, :3] -= PD_MARGIN * s_f[:, None]
     diag[:, 3:] -= PD_MARGIN * s_t[:, None]
+    # a pivot is its diagonal entry less squares (>= 0): one diagonal entry <= 0 (a zero
+    # block: a finger with every spring at 0) fails the factorization, which is not tried
+    if not (diag > 0.0).all():
+        return False
     try:
         np.linalg.cholesky(C)
     except np.linalg.LinAlgError:
@@ -1822,7 +1826,7 @@ class PlannerCore:
         dt = (0.0 if self._last_output_time is None or last_step is None
               else min(max(0.0, now - last_step), cfg.max_step_dt))
         moved = False
-        news, ramps = {}, []
+        news, ramps, limited = {}, [], []
         beyond = self._beyond_new_limits()
         for f in cfg.fingers:
             target = self._targets[f]  # already guarded
@@ -1836,11 +1840,13 @@ class PlannerCore:
             if prev is target:
                 news[f] = (target, True)
             else:
-                new, reached = self._rate_limit(prev, target, dt)
-                news[f] = (new, reached)
-                if new is not target:  # an intermediate setpoint: guard it too
-                    ramps.append((f, new, prev))
+                limited.append((f, prev, target))
                 moved = True
+        for (f, prev, target), (new, reached) in zip(
+                limited, self._rate_limits([(p, t) for _, p, t in limited], dt)):
+            news[f] = (new, reached)
+            if new is not target:  # an intermediate setpoint: guard it too
+                ramps.append((f, new, prev))
         if ramps:
             guarded = self._guard_all([(f, new) for f, new, _ in ramps])
             for (f, _, prev), (_, safe) in zip(ramps, guarded):
@@ -1883,6 +1889,52 @@ class PlannerCore:
                          prev.joint_stiffness + alpha * (target.joint_stiffness
                                                          - prev.joint_stiffness),
                          prev.diagonal + alpha * (target.diagonal - prev.diagonal)), False
+
+    def _rate_limits(self, pairs: Sequence[tuple[_Setpoint, _Setpoint]], dt: float
+                     ) -> list[tuple[_Setpoint, bool]]:
+        """
+        Return :meth:`_rate_limit` of each (prev, target) pair, the fingers stacked.
+
+        Setpoints of one joint count (n >= 1) are limited together: each finger's largest
+        change per array, its own alpha and ``prev + alpha (target - prev)``, the same
+        element-wise operations on the same values as the finger alone. Others (shapes that
+        differ) are limited one by one.
+        """
+        cfg = self._config
+        rates = (cfg.max_stiffness_rate, cfg.max_joint_stiffness_rate,
+                 cfg.max_joint_stiffness_rate)
+        if len(pairs) < 2 or (rates[0] <= 0.0 and rates[1] <= 0.0):
+            return [self._rate_limit(prev, target, dt) for prev, target in pairs]
+        n = pairs[0][1].diagonal.shape
+        shapes = ((3, 3), n * 2, n)
+        if len(n) != 1 or n[0] < 1 or any(
+                (s.stiffness.shape, s.joint_stiffness.shape, s.diagonal.shape) != shapes
+                for pair in pairs for s in pair):
+            return [self._rate_limit(prev, target, dt) for prev, target in pairs]
+        F = len(pairs)
+        prevs = [np.array([p.stiffness for p, _ in pairs]),
+                 np.array([p.joint_stiffness for p, _ in pairs]),
+                 np.array([p.diagonal for p, _ in pairs])]
+        deltas = [np.array([t.stiffness for _, t in pairs]) - prevs[0],
+                  np.array([t.joint_stiffness for _, t in pairs]) - prevs[1],
+                  np.array([t.diagonal for _, t in pairs]) - prevs[2]]
+        alpha = [1.0] * F
+        for delta, rate in zip(deltas, rates):
+            if rate > 0.0:
+                limit = rate * dt
+                # each finger's largest change (NaN when one is NaN, as np.max gives)
+                for i, change in enumerate(np.abs(delta).reshape(F, -1).max(axis=1).tolist()):
+                    if change > limit:
+                        alpha[i] = min(alpha[i], limit / change)
+        rows = [i for i in range(F) if alpha[i] < 1.0]
+        out = [(target, True) for _, target in pairs]
+        if rows:
+            a = np.array([alpha[i] for i in rows])
+            new = [p[rows] + a.reshape((-1,) + (1,) * (p.ndim - 1)) * dp[rows]
+                   for p, dp in zip(prevs, deltas)]
+            for j, i in enumerate(rows):
+                out[i] = (_Setpoint(new[0][j], new[1][j], new[2][j]), False)
+        return out
 
     def _guard_all(self, items: Sequence[tuple[str, _Setpoint]]
                    ) -> list[tuple[str, _Setpoint | None]]:

@@ -1749,3 +1749,93 @@ def test_outputs_cannot_change_what_the_core_keeps(params):
     assert_allclose(again.desired_stiffness, K)
     for f, g in zip(out.fingers, again.fingers):
         assert (np.diag(g.stiffness) >= 0.0).all() and (g.joint_stiffness_diagonal >= 0).all()
+
+
+def _cholesky_certifies(B, s_f, s_t):
+    """Return :func:`nl._certainly_positive` as it was: the Cholesky factorization decides."""
+    F, N = B.shape[:2]
+    C = B.copy()
+    diag = C.reshape(F, N * N)[:, ::N + 1]
+    diag[:, :3] -= nl.PD_MARGIN * s_f[:, None]
+    diag[:, 3:] -= nl.PD_MARGIN * s_t[:, None]
+    try:
+        np.linalg.cholesky(C)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_certificate_skips_only_factorizations_that_fail(seed):
+    # a diagonal entry <= 0 (a zero block: a finger with every spring at 0) decides without
+    # the factorization; the decision is the factorization's in every case
+    rng = np.random.default_rng(seed)
+    kinds = ['ok', 'ok', 'rank_deficient', 'roundoff', 'zero', 'indefinite',
+             'slightly_negative']
+    decided = set()
+    for _ in range(300):
+        n = int(rng.choice([3, 4]))
+        B = np.zeros((4, 3 + n, 3 + n))
+        unusual = rng.random() < 0.5  # else every block positive definite
+        for i in range(4):
+            B[i, :3, :3] = _random_gain(rng, 3, str(rng.choice(kinds)) if unusual else 'ok')
+            B[i, 3:, 3:] = _random_gain(rng, n, str(rng.choice(kinds)) if unusual else 'ok')
+            if unusual and rng.random() < 0.1:  # a diagonal entry at 0 or below, block nonzero
+                j = int(rng.integers(3 + n))
+                B[i, j, j] = -float(rng.choice([0.0, 1e-300, 1.0]))
+        B = 0.5 * (B + B.transpose(0, 2, 1))
+        A = np.abs(B)
+        s_f, s_t = A[:, :3, :3].max(axis=(1, 2)), A[:, 3:, 3:].max(axis=(1, 2))
+        got = nl._certainly_positive(B, s_f, s_t)
+        assert got is _cholesky_certifies(B, s_f, s_t)
+        decided.add(got)
+    assert decided == {True, False}
+
+
+def _setpoint(rng, n, kind):
+    """Return a random guarded-looking setpoint of n joints (kind: how it is unusual)."""
+    A = rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-1, 2)
+    sp = [A @ A.T, _random_gain(rng, n, 'ok'), np.abs(rng.normal(size=n))]
+    if kind == 'nan':
+        sp[int(rng.integers(3))].flat[0] = np.nan
+    elif kind == 'inf':
+        sp[int(rng.integers(3))].flat[-1] = np.inf
+    elif kind == 'zero':
+        sp = [np.zeros_like(a) for a in sp]
+    elif kind == 'wrong_shape':
+        sp[1], sp[2] = _random_gain(rng, n + 1, 'ok'), np.ones(n + 1)
+    return nl._Setpoint(*sp)
+
+
+@pytest.mark.parametrize('rates', [(5000.0, 50.0), (5000.0, 0.0), (0.0, 50.0), (0.0, 0.0),
+                                   (1e-300, 1e9)])
+def test_stacked_rate_limits_are_each_fingers_rate_limit(params, rates):
+    # PlannerCore._rate_limits limits the fingers together: bit for bit what _rate_limit
+    # gives each alone (NaN, inf, a zero setpoint, shapes that differ, no time at all)
+    core, _, _, _ = make_core(params, **{'planner.max_stiffness_rate': rates[0],
+                                         'planner.max_joint_stiffness_rate': rates[1]})
+    rng = np.random.default_rng(7)
+    kinds = ['ok'] * 6 + ['nan', 'inf', 'zero', 'wrong_shape']
+    ramped = 0
+    for _ in range(300):
+        n = int(rng.choice([3, 4]))
+        F = int(rng.integers(1, 5))
+        pairs = []
+        for _ in range(F):
+            prev = _setpoint(rng, n, str(rng.choice(kinds)))
+            target = prev if rng.random() < 0.1 else _setpoint(rng, n, str(rng.choice(kinds)))
+            pairs.append((prev, target))
+        dt = float(rng.choice([0.0, 1e-3, 1e-2, 10.0]))
+        with np.errstate(all='ignore'):
+            got = core._rate_limits(pairs, dt)
+            want = [core._rate_limit(prev, target, dt) for prev, target in pairs]
+        assert len(got) == len(want)
+        for (g, g_reached), (w, w_reached), (_, target) in zip(got, want, pairs):
+            assert g_reached is w_reached
+            assert (g is target) is (w is target)
+            ramped += g is not target
+            for a, b in ((g.stiffness, w.stiffness), (g.joint_stiffness, w.joint_stiffness),
+                         (g.diagonal, w.diagonal)):
+                assert a.shape == b.shape and a.tobytes() == b.tobytes()
+                assert not a.flags.writeable
+    assert ramped > 0 or rates == (0.0, 0.0)
