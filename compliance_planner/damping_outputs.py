@@ -240,6 +240,22 @@ def _geometry(J: FloatArray, M: FloatArray, arm: FloatArray, singular_value_min:
     return _Geometry(M_a, U_r, Lam, G, B, cond)
 
 
+def _exact_symmetric_parts(K: FloatArray, abs_sum: float) -> bool:
+    """
+    Return True when :func:`_symmetric_parts` of a stack K is K itself, every matrix accepted.
+
+    K bitwise symmetric, with its sum of magnitudes ``abs_sum`` finite and at most
+    ``_FLOAT_MAX / 2``: every element is then finite and at most that (a floating-point sum
+    of magnitudes is at least each of them), so ``K + K^T`` is ``2 K`` exactly (no overflow;
+    the two are the same bits, -0.0 included) and ``0.5 * (2 K)`` is K; the asymmetry is 0,
+    which _symmetric_parts accepts. A False is no decision: the caller uses it.
+    """
+    if not abs_sum <= _FLOAT_MAX / 2.0:
+        return False
+    bits = K.view(np.int64)  # NaN aside (excluded above), equal bits: equal values and signs
+    return bool((bits == bits.transpose(0, 2, 1)).all())
+
+
 def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
                 singular_value_min: float) -> list[_Geometry | None]:
     """
@@ -249,6 +265,12 @@ def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
     for all fingers; their results agree with the one-finger calls to roundoff). A finger
     with a lost fingertip direction, or any stack a check rejects, is passed to
     :func:`_geometry`, which decides and gives the same result as before.
+
+    The checks skip work only where its result is known (the same bits as doing it): a
+    symmetric part of a matrix that is exactly symmetric (:func:`_exact_symmetric_parts`),
+    the selection of the rows of a full stack, a finiteness test element by element when
+    the sum of the elements is finite. test/test_damping_fast_paths.py compares the result
+    with the previous code's, bit for bit.
 
     :param items: (J (3, n), M (n, n), armature (n,)) per finger, the same n.
     :param singular_value_min: ``damping.singular_value_min``, m/rad.
@@ -265,12 +287,15 @@ def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
     M_a = np.array([it[1] for it in items], dtype=float)
     diag = np.arange(n)
     M_a[:, diag, diag] += np.array([it[2] for it in items], dtype=float)
-    if not (math.isfinite(float(_sum(np.abs(J), axis=None)))
-            and math.isfinite(float(_sum(np.abs(M_a), axis=None)))):
+    abs_sum = float(_sum(np.abs(M_a), axis=None))
+    if not (math.isfinite(float(_sum(np.abs(J), axis=None))) and math.isfinite(abs_sum)):
         return each(range(F))
-    M_a, accepted = _symmetric_parts(M_a)
-    w_M = np.linalg.eigvalsh(M_a) if accepted.all() else None
-    if w_M is None or not float(w_M[:, 0].min()) > 0.0:
+    if not _exact_symmetric_parts(M_a, abs_sum):  # (the joint inertia of a HandModel is)
+        M_a, accepted = _symmetric_parts(M_a)
+        if not accepted.all():
+            return each(range(F))
+    w_M = np.linalg.eigvalsh(M_a)
+    if not float(w_M[:, 0].min()) > 0.0:
         return each(range(F))
     try:
         L = np.linalg.cholesky(M_a)
@@ -278,38 +303,54 @@ def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
         return each(range(F))
     Linv = np.linalg.inv(L)
     U, sv, _ = np.linalg.svd(J, full_matrices=True)
-    s_full = np.zeros((F, 3))
-    s_full[:, :sv.shape[1]] = sv
-    full = (s_full >= singular_value_min).all(axis=1)  # r = 3: the stacked fingertip terms
+    if sv.shape[1] < 3:  # n < 3: the missing singular values are 0
+        sv = np.concatenate((sv, np.zeros((F, 3 - sv.shape[1]))), axis=1)
+    full = (sv >= singular_value_min).all(axis=1)  # r = 3: the stacked fingertip terms
     out: list[_Geometry | None] = [None] * F
     rows = np.flatnonzero(full)
     if rows.size:
-        JU = U[rows].transpose(0, 2, 1) @ J[rows]  # U_r^T J, (b, 3, n)
+        if rows.size < F:  # (all rows: the stacks themselves, as their copies would be)
+            U, J, M_a, L, Linv, w_M = U[rows], J[rows], M_a[rows], L[rows], Linv[rows], w_M[rows]
+        U_T = U.transpose(0, 2, 1)
+        JU = U_T @ J  # U_r^T J, (b, 3, n)
         try:
-            C = JU @ np.linalg.solve(M_a[rows], JU.transpose(0, 2, 1))
+            C = JU @ np.linalg.solve(M_a, JU.transpose(0, 2, 1))
             Lam = np.linalg.inv(0.5 * (C + C.transpose(0, 2, 1)))
-            Lam, ok = _symmetric_parts(0.5 * (Lam + Lam.transpose(0, 2, 1)))
-            w_Lam = np.linalg.eigvalsh(np.where(ok[:, None, None], Lam, np.eye(3)))
+            Lam = 0.5 * (Lam + Lam.transpose(0, 2, 1))  # bitwise symmetric (a + b = b + a)
+            lam_sum = float(_sum(np.abs(Lam), axis=None))
+            if _exact_symmetric_parts(Lam, lam_sum):
+                ok = np.ones(rows.size, dtype=bool)
+            else:
+                Lam, ok = _symmetric_parts(Lam)
+            # (np.where of rows that are all kept is the same stack: LAPACK reads a copy)
+            w_Lam = np.linalg.eigvalsh(
+                Lam if ok.all() else np.where(ok[:, None, None], Lam, np.eye(3)))
             ok &= w_Lam[:, 0] > 0.0
-            L_r = np.linalg.cholesky(np.where(ok[:, None, None], Lam, np.eye(3)))
+            L_r = np.linalg.cholesky(
+                Lam if ok.all() else np.where(ok[:, None, None], Lam, np.eye(3)))
             L_r_inv = np.linalg.inv(L_r)
         except np.linalg.LinAlgError:
             return each(range(F))
         m = max(n, 3)
         G, B = np.zeros((rows.size, 2, m, m)), np.zeros((rows.size, 2, m, m))
-        B[:, 0, :n, :n], G[:, 0, :n, :n] = L[rows], Linv[rows]
-        G[:, 1, :3, :3] = L_r_inv @ U[rows].transpose(0, 2, 1)
-        B[:, 1, :3, :3] = U[rows] @ L_r
+        B[:, 0, :n, :n], G[:, 0, :n, :n] = L, Linv
+        G[:, 1, :3, :3] = L_r_inv @ U_T
+        B[:, 1, :3, :3] = U @ L_r
         # cond(B B^T): B B^T is M_a for the joints and U_r Lambda_r U_r^T (U_r orthogonal)
         # at the fingertip, so the eigenvalues above give it without another SVD
-        w_J, w_T = w_M[rows], w_Lam
-        finite = (np.isfinite(L[rows]).all(axis=(1, 2)) & np.isfinite(Linv[rows]).all(axis=(1, 2))
-                  & np.isfinite(L_r).all(axis=(1, 2)) & np.isfinite(L_r_inv).all(axis=(1, 2)))
-        for k, i in enumerate(rows):
-            if not (ok[k] and finite[k]):
-                continue  # decided by _geometry below
-            cond = np.array([w_J[k, -1] / w_J[k, 0], w_T[k, -1] / w_T[k, 0]])
-            out[i] = _Geometry(M_a[i].copy(), U[i].copy(), Lam[k].copy(), G[k], B[k], cond)
+        cond = np.stack((w_M[:, -1] / w_M[:, 0], w_Lam[:, -1] / w_Lam[:, 0]), axis=1)
+        # a finite sum: every element finite; one that is not (an element, or an overflow of
+        # the sum) gets the test element by element
+        if math.isfinite(float(_sum(L, axis=None) + _sum(Linv, axis=None) + _sum(L_r, axis=None)
+                               + _sum(L_r_inv, axis=None))):
+            finite = ok
+        else:
+            finite = ok & (np.isfinite(L).all(axis=(1, 2)) & np.isfinite(Linv).all(axis=(1, 2))
+                           & np.isfinite(L_r).all(axis=(1, 2))
+                           & np.isfinite(L_r_inv).all(axis=(1, 2)))
+        for k, i in enumerate(rows.tolist()):
+            if finite[k]:  # else decided by _geometry below
+                out[i] = _Geometry(M_a[k], U[k], Lam[k], G[k], B[k], cond[k])
     rest = [i for i in range(F) if out[i] is None]
     for i, g in zip(rest, each(rest)):
         out[i] = g
@@ -338,6 +379,59 @@ def _output(job: '_Job', joint: tuple, tip: tuple, diag: tuple
     out = job.out
     return FingerDampingOutput(out.finger, joint[0], diag[0], tip[0], tuple(out.joint_names),
                                job.inputs), None
+
+
+def _guard_uncertified(D: FloatArray, modal: FloatArray, certified: FloatArray,
+                       D_joint: FloatArray, D_tip: FloatArray
+                       ) -> tuple[FloatArray, FloatArray] | None:
+    """
+    Return :meth:`DampingOutputs._guard_batch`'s matrices when it passes every one, else None.
+
+    For a finite D whose diagonal gains pass its checks, as :meth:`DampingOutputs._batch`
+    calls it. The matrices the certificate leaves uncertain (a finger whose K_theta has a
+    zero mode: every 4-joint finger with point springs, rank J^T K_f J <= 3) need
+    :func:`~compliance_planner.node_logic.psd_by_eigh`; this is _guard_batch's path for
+    them without its bookkeeping for the matrices it sends to the guard, which it takes only
+    when it would send none:
+
+    * every job is done in _guard_batch (its modal dampings are finite: checked);
+    * every matrix is at most ``_FLOAT_MAX / 4`` (checked on the same ``scale``); so a
+      zero one is one of its zero matrices (zeros), and any other passes its scale test: a
+      certified one is kept as it is;
+    * the uncertified nonzero ones of each kind get the same ``psd_by_eigh`` on the same
+      stack (the same rows, in order, of the same D: the same bits), and all are accepted
+      (checked); a matrix it would reject, or an eigh that fails, returns None:
+      _guard_batch decides;
+    * the diagonal gains pass (the caller's check), as ``d_safe``.
+
+    :return: (D_theta stack, D_f stack) with the uncertified matrices guarded, or None.
+    """
+    if not np.isfinite(modal).all():
+        return None
+    scale = _max(np.abs(D).reshape(D.shape[0], -1), axis=1)
+    if not bool((scale <= _FLOAT_MAX / 4.0).all()):
+        return None
+    nonzero = scale > 0.0
+    guarded = []
+    for parity, stack in ((0, D_joint), (1, D_tip)):
+        rows = np.flatnonzero(~certified[parity::2] & nonzero[parity::2])
+        zero = np.flatnonzero(~nonzero[parity::2])
+        if rows.size:
+            sub = stack[rows]  # a copy: D itself, or its roundoff clipped
+            try:
+                if not psd_by_eigh(sub, scale[2 * rows + parity]).all():
+                    return None
+            except np.linalg.LinAlgError:
+                return None
+        if rows.size == stack.shape[0]:
+            stack = sub  # every matrix uncertified and nonzero
+        elif rows.size or zero.size:
+            stack = stack.copy()
+            if rows.size:
+                stack[rows] = sub
+            stack[zero] = 0.0
+        guarded.append(stack)
+    return guarded[0], guarded[1]
 
 
 class _Job:
@@ -591,8 +685,8 @@ class DampingOutputs:
         """
         Return the stacks of a group of n joints, kept while its geometries are unchanged.
 
-        G, B (2b, m, m), the certificate margins (2b,), the index of each problem's first mode
-        that is not padding, joint_damping_max (b, n) or None, and a zero padded stiffness
+        G, B (2b, m, m), the certificate margins (2b,), the modes of each problem that are not
+        padding (2b, m) bool, joint_damping_max (b, n) or None, and a zero padded stiffness
         buffer (b, 2, m, m).
         """
         geometries = tuple(job.geometry for job in jobs)
@@ -611,8 +705,8 @@ class DampingOutputs:
         if any(v is not None for v in limits):
             d_max = np.array([np.full(n, np.inf) if v is None else np.asarray(v, dtype=float)
                               for v in limits])
-        stacks = (G, B, margin, (np.arange(first.size), first), d_max,
-                  np.zeros((len(jobs), 2, m, m)))
+        real = np.arange(m)[None, :] >= first[:, None]
+        stacks = (G, B, margin, real, d_max, np.zeros((len(jobs), 2, m, m)))
         self._stacks[n] = (geometries, stacks)
         return stacks
 
@@ -634,12 +728,14 @@ class DampingOutputs:
         least ``_CERTIFICATE_RTOL`` times the largest times cond(B B^T): its smallest
         eigenvalue is then at least that fraction of its norm, some 1e6 times what the
         roundoff of D and of ``eigvalsh`` can reach, so ``eigvalsh`` would find it >= 0. The
-        other matrices get one ``eigvalsh`` on the stack (zero padding only adds zero
-        eigenvalues: the same test); any that fails a test goes to the guard itself.
+        other matrices (a zero mode with no floor: every 4-joint finger with point springs)
+        get guard_gain's decision, one ``eigh`` per kind on the stack: by
+        :func:`_guard_uncertified` when the guard passes them all, else by
+        :meth:`_guard_batch`, which sends any that fails a test to the guard itself.
         """
         s = self._settings
         b, m = len(jobs), max(n, 3)
-        G, B, margin, first, d_max, P = self._factors(n, jobs)
+        G, B, margin, real, d_max, P = self._factors(n, jobs)
         if n == m:
             P[:, 0] = [job.K for job in jobs]
         else:
@@ -656,7 +752,7 @@ class DampingOutputs:
                     return
                 rows = np.stack((2 * idx, 2 * idx + 1), axis=1).reshape(-1)
                 jobs, K, G, B = [jobs[i] for i in idx], K[rows], G[rows], B[rows]
-                margin, first = margin[rows], (first[0][:rows.size], first[1][rows])
+                margin, real = margin[rows], real[rows]
                 d_max = None if d_max is None else d_max[idx]
                 b = len(jobs)
         floor = float(s.zero_mode_damping)
@@ -667,7 +763,6 @@ class DampingOutputs:
         # the certificate: the smallest modal damping that reaches D (over the modes that are
         # not padding, which come first; with a floor > 0 the zero modes' floor need not be
         # the smallest) and the largest
-        real = np.arange(modal.shape[1])[None, :] >= first[1][:, None]
         lo = np.where(real, modal, np.inf).min(axis=1)
         hi = modal[:, -1] if floor == 0.0 else np.maximum(_max(modal, axis=1), floor)
         certified = lo * margin > hi  # False for NaN; margin 0 when B B^T is singular
@@ -678,8 +773,16 @@ class DampingOutputs:
             d = np.minimum(d, d_max)
         D_joint = D[0::2] if n == m else np.ascontiguousarray(D[0::2, :n, :n])
         D_tip = D[1::2] if m == 3 else np.ascontiguousarray(D[1::2, :3, :3])
-        if (certified.all() and math.isfinite(float(_sum(D, axis=None)))
-                and (d_max is None or bool(((d >= 0.0) & (d <= _FLOAT_MAX)).all()))):
+        common = (math.isfinite(float(_sum(D, axis=None)))
+                  and (d_max is None or bool(((d >= 0.0) & (d <= _FLOAT_MAX)).all())))
+        if common and not certified.all():
+            guarded = _guard_uncertified(D, modal, certified, D_joint, D_tip)
+            if guarded is None:  # a matrix the guard withholds, or too large: one by one
+                self._guard_batch(jobs, D, modal, certified, d, D_joint, D_tip)
+                return
+            D_joint, D_tip = guarded
+            d = np.maximum(d, 0.0)  # _guard_batch's d_safe (the same bits as d but for -0.0)
+        if common:
             # the guard's common case for every matrix
             for k, job in enumerate(jobs):
                 out = job.out
@@ -693,7 +796,7 @@ class DampingOutputs:
                      certified: FloatArray, d: FloatArray, D_joint: FloatArray,
                      D_tip: FloatArray) -> None:
         """
-        Guard the results of :meth:`_batch` one by one, when its common case does not hold.
+        Guard the results of :meth:`_batch` one by one, when its common cases do not hold.
 
         The matrices the certificate leaves uncertain get :func:`guard_gain`'s own decision,
         stacked: D is exactly symmetric (so guard_gain's symmetric part is D itself), and

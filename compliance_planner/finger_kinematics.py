@@ -405,6 +405,7 @@ class _Finger:
     idx_v: FloatArray
     tip_frame_id: int
     effort_limit: FloatArray
+    block: tuple  # np.ix_(idx_v, idx_v): the finger's block of a (nv, nv) matrix
 
 
 #: m beyond the length of a finger's last link that a contact on that link may lie from its
@@ -497,9 +498,9 @@ class HandModel:
             if unlisted:
                 self._unlisted[f.name] = tuple(model.names[j] for j in unlisted)
             effort = np.array([model.effortLimit[model.joints[j].idx_v] for j in ids])
-            fingers[f.name] = _Finger(f, tuple(ids),
-                                      np.array([model.joints[j].idx_v for j in ids]),
-                                      tip_id, effort)
+            idx_v = np.array([model.joints[j].idx_v for j in ids])
+            fingers[f.name] = _Finger(f, tuple(ids), idx_v, tip_id, effort,
+                                      np.ix_(idx_v, idx_v))
         self._fingers = MappingProxyType(fingers)
         # a base frame on no joint (the usual palm) does not move: place it once
         self._base_fixed = False
@@ -1001,7 +1002,7 @@ class HandModel:
         if M is None:  # one CRBA per configuration, shared by the fingers
             upper = np.triu(np.asarray(pin.crba(self._model, self._data, self._q)))
             M = self._inertia = upper + np.triu(upper, 1).T
-        return M[np.ix_(f.idx_v, f.idx_v)].copy()
+        return M[f.block]  # a copy (advanced indexing)
 
 
 def _vector3(what: str, value) -> FloatArray:
