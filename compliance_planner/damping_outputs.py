@@ -395,6 +395,8 @@ def _guard_uncertified(D: FloatArray, modal: FloatArray, certified: FloatArray,
     when it would send none:
 
     * every job is done in _guard_batch (its modal dampings are finite: checked);
+    * every matrix's sum of magnitudes is finite (checked on their total: _guard_batch sends
+      one whose sum overflows to the guard, certified or not, which withholds it);
     * every matrix is at most ``_FLOAT_MAX / 4`` (checked on the same ``scale``); so a
       zero one is one of its zero matrices (zeros), and any other passes its scale test: a
       certified one is kept as it is;
@@ -408,7 +410,10 @@ def _guard_uncertified(D: FloatArray, modal: FloatArray, certified: FloatArray,
     """
     if not np.isfinite(modal).all():
         return None
-    scale = _max(np.abs(D).reshape(D.shape[0], -1), axis=1)
+    A = np.abs(D).reshape(D.shape[0], -1)
+    if not math.isfinite(float(_sum(A, axis=None))):
+        return None  # a matrix whose sum of magnitudes overflows: _guard_batch withholds it
+    scale = _max(A, axis=1)
     if not bool((scale <= _FLOAT_MAX / 4.0).all()):
         return None
     nonzero = scale > 0.0

@@ -792,10 +792,13 @@ def _certainly_positive(B: FloatArray, s_f: FloatArray, s_t: FloatArray) -> bool
     if not (diag > 0.0).all():
         return False
     try:
-        np.linalg.cholesky(C)
+        L = np.linalg.cholesky(C)
     except np.linalg.LinAlgError:
         return False
-    return True
+    # OpenBLAS's factorization fails a pivot only when it is <= 0: a NaN pivot (inf - inf
+    # inside the factorization of a matrix near the float limit, which may be indefinite)
+    # goes through, and its factor is not finite
+    return math.isfinite(float(np.add.reduce(L, axis=None)))
 
 
 def guard_diagonals(field_names: Sequence[str], ds: Sequence[FloatArray]
@@ -1915,23 +1918,24 @@ class PlannerCore:
         prevs = [np.array([p.stiffness for p, _ in pairs]),
                  np.array([p.joint_stiffness for p, _ in pairs]),
                  np.array([p.diagonal for p, _ in pairs])]
-        deltas = [np.array([t.stiffness for _, t in pairs]) - prevs[0],
-                  np.array([t.joint_stiffness for _, t in pairs]) - prevs[1],
-                  np.array([t.diagonal for _, t in pairs]) - prevs[2]]
+        targets = [np.array([t.stiffness for _, t in pairs]),
+                   np.array([t.joint_stiffness for _, t in pairs]),
+                   np.array([t.diagonal for _, t in pairs])]
         alpha = [1.0] * F
-        for delta, rate in zip(deltas, rates):
-            if rate > 0.0:
+        for prev, target, rate in zip(prevs, targets, rates):
+            if rate > 0.0:  # (a change is computed only where _rate_limit computes it)
                 limit = rate * dt
                 # each finger's largest change (NaN when one is NaN, as np.max gives)
-                for i, change in enumerate(np.abs(delta).reshape(F, -1).max(axis=1).tolist()):
-                    if change > limit:
-                        alpha[i] = min(alpha[i], limit / change)
+                change = np.abs(target - prev).reshape(F, -1).max(axis=1)
+                for i, c in enumerate(change.tolist()):
+                    if c > limit:
+                        alpha[i] = min(alpha[i], limit / c)
         rows = [i for i in range(F) if alpha[i] < 1.0]
         out = [(target, True) for _, target in pairs]
         if rows:
             a = np.array([alpha[i] for i in rows])
-            new = [p[rows] + a.reshape((-1,) + (1,) * (p.ndim - 1)) * dp[rows]
-                   for p, dp in zip(prevs, deltas)]
+            new = [p[rows] + a.reshape((-1,) + (1,) * (p.ndim - 1)) * (t[rows] - p[rows])
+                   for p, t in zip(prevs, targets)]
             for j, i in enumerate(rows):
                 out[i] = (_Setpoint(new[0][j], new[1][j], new[2][j]), False)
         return out

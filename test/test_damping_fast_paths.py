@@ -306,7 +306,8 @@ def test_guard_fast_path_equals_guard_batch_bit_for_bit(rng, allegro, monkeypatc
         assert (both.taken > 0) == (floor == 0.0)
 
 
-@pytest.mark.parametrize('bad', ['not_psd', 'nan', 'huge', 'nan_modal', 'zero'])
+@pytest.mark.parametrize('bad', ['not_psd', 'nan', 'huge', 'abs_sum_overflow', 'nan_modal',
+                                 'zero'])
 def test_guard_fast_path_falls_back_for_what_the_guard_decides(rng, monkeypatch, bad):
     """A matrix the guard withholds or that is too large: _guard_batch's decision and reason."""
     fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
@@ -325,6 +326,11 @@ def test_guard_fast_path_falls_back_for_what_the_guard_decides(rng, monkeypatch,
             D[3, 0, 0] = np.nan
         elif bad == 'huge':  # beyond _FLOAT_MAX / 4, the sum of D finite
             D[2, 0, 0], D[2, 1, 1] = 1.5e308, -1.5e308
+        elif bad == 'abs_sum_overflow':  # each entry below _FLOAT_MAX / 4, their sum of
+            # magnitudes beyond the float range, their sum finite (v v^T, v = (1, -1, 1, -1))
+            v = np.array([1.0, -1.0, 1.0, -1.0])
+            D[2] = 4e307 * np.outer(v, v)
+            assert math.isfinite(float(np.sum(D))) and not math.isfinite(np.abs(D[2]).sum())
         elif bad == 'nan_modal':  # (cannot be with a finite D: forced)
             modal[3, 0] = np.nan
         else:
@@ -342,3 +348,5 @@ def test_guard_fast_path_falls_back_for_what_the_guard_decides(rng, monkeypatch,
     if bad == 'not_psd':
         assert 'fingers/middle/joint_damping: not positive semi-definite' in (
             both.fast.errors()['middle'])
+    if bad == 'abs_sum_overflow':  # guard_gain's reason, as before the fast path
+        assert 'fingers/middle/joint_damping: non-finite value' in both.fast.errors()['middle']

@@ -16,6 +16,7 @@
 
 import dataclasses
 from pathlib import Path
+import warnings
 
 from compliance_planner.grasp import Contact, Grasp
 from compliance_planner.joint_gains import finger_gains, spring_directions
@@ -1839,3 +1840,44 @@ def test_stacked_rate_limits_are_each_fingers_rate_limit(params, rates):
                 assert a.shape == b.shape and a.tobytes() == b.tobytes()
                 assert not a.flags.writeable
     assert ramped > 0 or rates == (0.0, 0.0)
+
+
+def test_certificate_refuses_a_factor_that_is_not_finite():
+    # OpenBLAS's Cholesky fails a pivot only when it is <= 0: a NaN pivot (inf - inf inside
+    # the factorization of a matrix near the float limit) went through, and this clearly
+    # indefinite K_theta was certified, published as it is (found by a review)
+    S = 1e300
+    m = nl.PD_MARGIN * S  # what the certificate takes off the diagonal
+    K = np.zeros((4, 4))
+    K[0, 0] = K[1, 1] = m + 4.0 * (np.nextafter(m, np.inf) - m)  # just above the margin
+    K[2, 2] = S
+    K[2, 0] = K[0, 2] = K[2, 1] = K[1, 2] = 1e285
+    K[3, 0] = K[0, 3] = S
+    K[3, 1] = K[1, 3] = -S
+    K[3, 3] = 4.0 * m  # every diagonal entry above the margin
+    assert np.linalg.eigvalsh(K)[0] < -1e299
+    B = np.zeros((1, 7, 7))
+    B[0, :3, :3], B[0, 3:, 3:] = np.eye(3), K
+    assert not nl._certainly_positive(B, np.array([1.0]), np.array([S]))
+    assert nl._clearly_safe([nl._Setpoint(np.eye(3), K, np.zeros(4))]) is None
+    assert 'not positive semi-definite' in nl.guard_gain('K', K)[1]
+
+
+def test_stacked_rate_limits_compute_only_the_changes_each_finger_does(params):
+    # with no stiffness rate, _rate_limit never subtracts the K_f: two guarded K_f whose
+    # difference overflows gave a RuntimeWarning the finger alone does not (found by a review)
+    core, _, _, _ = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                         'planner.max_joint_stiffness_rate': 10.0})
+    c = 1e308
+
+    def K_f(sign):
+        return np.array([[c, sign * c, 0.0], [sign * c, c, 0.0], [0.0, 0.0, 1.0]])
+
+    pairs = [(nl._Setpoint(K_f(-1.0), np.eye(4), np.ones(4)),
+              nl._Setpoint(K_f(1.0), np.eye(4), np.ones(4)))] * 2
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        got = core._rate_limits(pairs, 0.1)
+        want = [core._rate_limit(prev, target, 0.1) for prev, target in pairs]
+    for (new, reached), (w, w_reached), (_, target) in zip(got, want, pairs):
+        assert new is target and w is target and reached and w_reached
