@@ -34,6 +34,7 @@ from compliance_planner.node_logic import FingerOutput
 from compliance_planner.spatial import FloatArray
 import numpy as np
 import pytest
+from test_damping_batch import _Hand, _psd, _spd  # a hand stand-in, random (P)SD matrices
 
 ROOT = Path(__file__).resolve().parent.parent
 ALLEGRO = ROOT / 'config' / 'allegro_right.yaml'
@@ -131,17 +132,6 @@ def _assert_same_geometries(got, want):
                 assert _same(np.asarray(getattr(g, field)), np.asarray(getattr(w, field))), field
 
 
-def _spd(rng, n, scale=1.0):
-    A = rng.normal(size=(n, n))
-    return scale * (A @ A.T + n * np.eye(n))
-
-
-def _psd(rng, n, rank, scale=1.0):
-    A = rng.normal(size=(n, rank))
-    K = scale * (A @ A.T)
-    return 0.5 * (K + K.T)
-
-
 def _lost_direction(J):
     U, s, Vt = np.linalg.svd(J)
     s[-1] = 1e-6
@@ -210,20 +200,6 @@ def test_exact_symmetric_parts_is_the_symmetric_part():
             assert _same(S, K) and accepted.all()
     K[1, 0, 1] = np.nextafter(K[1, 1, 0], np.inf)
     assert not do._exact_symmetric_parts(K, 1.0)
-
-
-class _Hand:
-    """A hand model stand-in: per finger a fixed J (3, n) and M (n, n)."""
-
-    def __init__(self, fingers):
-        self.fingers = dict(fingers)  # name -> (J, M)
-        self.q = np.zeros(1)
-
-    def joint_inertia(self, finger):
-        return self.fingers[finger][1]
-
-    def contact_jacobian(self, finger, point=None):
-        return self.fingers[finger][0]
 
 
 def _settings(fingers, *, floor=0.0, d_max=None, singular_value_min=0.0):
