@@ -204,6 +204,47 @@ def test_ros2_control_whole_hand_in_the_controller_order(ros):
     adapter.close()
 
 
+@pytest.mark.parametrize('form', ['diagonal', 'matrix'])
+def test_ros2_control_whole_hand_keeps_the_gains_in_force_of_a_finger_not_commanded(ros, form):
+    # a finger with no command yet (its damping withheld since the start: modal damping of
+    # links without <inertial>) was sent K = D = 0 in the whole-hand message, a step to a limp
+    # finger on activation, for as long as it got none (found by a review)
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, 'output.ros2_control.gains': form,
+              'output.ros2_control.initial_stiffness': 3.0,
+              'output.ros2_control.initial_damping': 0.1,
+              'output.safety.stiffness_rate_max': 1000.0,
+              'output.safety.damping_rate_max': 1000.0}
+    planner = make_node('compliance_planner')
+    controller = make_node('stand_in_controller')
+    got = _recorder(controller, 'joint_gain_controller/commands')
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    assert _spin_until(ex, lambda: planner.count_subscribers('joint_gain_controller/commands'))
+    cmds = [_command(f, 5.0, 0.2) for f in ('index', 'middle', 'ring')]  # no thumb
+    adapter.push(cmds, now=0.0)
+    adapter.push(cmds, now=1.0)
+    assert _spin_until(ex, lambda: len(got) >= 2)
+    thumb = [i for i, (_, f, _) in enumerate(adapter._slots) if f == 'thumb']
+    n = len(adapter._slots)
+    for msg in got:
+        data = np.array(msg)  # stiffness_damping: K then D
+        if form == 'diagonal':
+            K, D = data[:n], data[n:]
+        else:
+            K, D = data[:n * n].reshape(n, n), data[n * n:].reshape(n, n)
+            assert_allclose(K[np.ix_(thumb, thumb)], 3.0 * np.eye(len(thumb)))
+            assert_allclose(D[np.ix_(thumb, thumb)], 0.1 * np.eye(len(thumb)))
+            K, D = np.diag(K), np.diag(D)
+        assert_allclose(K[thumb], 3.0)
+        assert_allclose(D[thumb], 0.1)
+    others = [i for i in range(n) if i not in thumb]
+    last = np.array(got[-1])
+    assert_allclose((last[:n] if form == 'diagonal' else np.diag(
+        last[:n * n].reshape(n, n)))[others], 5.0)
+    adapter.close()
+
+
 @pytest.mark.parametrize('mode', ['whole_hand', 'per_finger'])
 def test_ros2_control_separate_feeds_two_forward_command_controllers(ros, mode):
     """Layout separate: the stiffness and the damping each on its own topic, n values each."""

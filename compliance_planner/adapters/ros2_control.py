@@ -158,17 +158,25 @@ class Ros2ControlAdapter(FollowsJointLimits):
         self._timer = node.create_timer(ramp_period, contained(self._on_timer, self._fail))
 
     def _pack(self, slots, gains, layout: str) -> np.ndarray:
+        """
+        Return a message's values: the ramped gains of each finger in ``gains``.
+
+        A finger of a whole-hand message that has no ramp yet (no command came for it: its
+        damping withheld since the start, say) keeps the gains in force
+        (``initial_stiffness`` / ``initial_damping``, as a ramp starts from), not 0.
+        """
         m = len(slots)
+        k0, d0 = self._initial
         if self._form == 'diagonal':
-            k = np.zeros(m)
-            d = np.zeros(m)
+            k = np.full(m, k0)
+            d = np.full(m, d0)
             for a, (_, f, i) in enumerate(slots):
                 if f in gains:
                     k[a] = gains[f].stiffness[i]
                     d[a] = gains[f].damping[i]
         else:
-            k = np.zeros((m, m))
-            d = np.zeros((m, m))
+            k = np.diag(np.full(m, k0))
+            d = np.diag(np.full(m, d0))
             for a, (_, fa, ia) in enumerate(slots):
                 for b, (_, fb, ib) in enumerate(slots):
                     if fa == fb and fa in gains:
