@@ -503,6 +503,7 @@ class _FakeAllegroNode:
 
     def __init__(self):
         self.t, self.sets, self.values = 100.0, [], {}
+        self.ready, self.accept = True, True  # the driver is there, and takes what it gets
         node = self
 
         class Clock:
@@ -545,16 +546,18 @@ class _FakeAllegroNode:
 
         class Client:
             def service_is_ready(self):
-                return True
+                return node.ready
 
             def call_async(self, req):
-                if kind == 'get':
-                    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                           double_value=1.0)
-                    return Future(type('R', (), {'values': [value for _ in req.names]})())
+                if kind == 'get':  # the gains it holds (1.0 before any set)
+                    values = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                             double_value=node.values.get(n, 1.0))
+                              for n in req.names]
+                    return Future(type('R', (), {'values': values})())
                 node.sets.append((node.t, len(req.parameters)))
-                node.values.update((p.name, p.value.double_value) for p in req.parameters)
-                ok = [SetParametersResult(successful=True) for _ in req.parameters]
+                if node.accept:
+                    node.values.update((p.name, p.value.double_value) for p in req.parameters)
+                ok = [SetParametersResult(successful=node.accept) for _ in req.parameters]
                 return Future(type('R', (), {'results': ok})())
 
         return Client()
@@ -613,6 +616,56 @@ def test_allegro_ros2_keeps_sending_after_the_clock_goes_back():
     push(5.1)
     calls = [t for t, _ in node.sets[before:]]  # (since the reset: the clock runs on)
     assert min(b - a for a, b in zip(calls, calls[1:])) >= 0.5 * 0.2 - 1e-9
+
+
+@pytest.mark.parametrize('outage', ['gone', 'rejects', 'restarted'])
+def test_allegro_ros2_ramps_from_the_drivers_gains_after_calls_that_did_not_get_through(outage):
+    """
+    The ramp starts again from the gains the driver holds, read again, after an outage.
+
+    Before, the ramp went on while the driver was gone or rejected the calls: the first call
+    that got through sent the ramp's whole way so far (1.4 -> 5.8 N*m/rad at 0.4 per call),
+    and a driver restarted with its own gains after the plan was reached got no call at all
+    (only changes are sent). Found by a review.
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    node = _FakeAllegroNode()
+    joints = {'index': ['joint00', 'joint01', 'joint02', 'joint03']}
+    values = {'limits.index.joint_stiffness_max': [10.0] * 4, 'output.allegro_ros2.rate': 5.0,
+              'output.safety.stiffness_rate_max': 2.0}  # 0.4 per call
+    adapter = AllegroRos2Adapter(node, values, joints)
+    p_name = adapter.parameter_names['index'][0][0]
+
+    def push(k=9.0, steps=1):
+        for _ in range(steps):
+            node.t += 0.2
+            adapter.push([FingerCommand('index', tuple(joints['index']),
+                                        np.diag(np.full(4, k)), np.diag(np.full(4, 0.1)),
+                                        np.full(4, k), np.full(4, 0.1), np.eye(3),
+                                        np.eye(3))], node.t)
+
+    push(steps=3 if outage != 'restarted' else 40)  # read 1.0, then 1.4, 1.8 (or at 9.0)
+    held = node.values[p_name]
+    if outage == 'restarted':
+        assert held == 9.0
+    if outage == 'rejects':
+        node.accept = False
+    else:
+        node.ready = False
+    push(steps=10)
+    if outage == 'restarted':
+        node.values.clear()  # back with its own gains (1.0)
+        held = 1.0
+    node.ready, node.accept = True, True
+    sent = len(node.sets)
+    for _ in range(5):  # a read of the gains in force, then a set
+        push()
+        if len(node.sets) > sent:
+            break
+    assert len(node.sets) > sent, 'no call after the outage'
+    assert abs(node.values[p_name] - held) <= 0.4 + 1e-9, (held, node.values[p_name])
+    push(steps=40)
+    assert node.values[p_name] == 9.0 and adapter.status().level == 0
 
 
 def test_allegro_ros2_follows_limits_set_at_run_time():

@@ -383,6 +383,12 @@ class FingerRamps:
         """Start a finger's ramp from the gains in force."""
         self._last[finger] = self._ramps[finger].activate(stiffness, damping, now)
 
+    def deactivate(self) -> None:
+        """Forget the gains in force of every finger: each must :meth:`activate` again."""
+        for g in self._ramps.values():
+            g.deactivate()
+        self._last.clear()
+
     def set_target(self, finger: str, stiffness: FloatArray, damping: FloatArray) -> None:
         """Set a finger's target (SI); it is followed on the next :meth:`advance`."""
         if finger in self._ramps:

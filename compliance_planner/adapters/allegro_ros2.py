@@ -163,6 +163,7 @@ class AllegroRos2Adapter(FollowsJointLimits):
                 self._future.cancel()
                 self._fail(f'{self._target}: no answer within {self._timeout:g} s')
                 self._future = None
+                self._lost()
             else:
                 return
         if now < self._due - 0.25 * self._period:  # (a tick may come a little early)
@@ -170,6 +171,9 @@ class AllegroRos2Adapter(FollowsJointLimits):
         if not self._ramps.fingers or not all(self._ramps.ramp(f).active
                                               for f in self._ramps.fingers):
             self._read_gains_in_force(now)
+            return
+        if not self._set.service_is_ready():  # gone (a restart?): its gains are unknown
+            self._lost('waiting for the driver')
             return
         gains = self._ramps.advance(now)
         params = []
@@ -179,9 +183,6 @@ class AllegroRos2Adapter(FollowsJointLimits):
                 params.append((d_name, float(self._d_scale * d)))
         changed = [(n, v) for n, v in params if self._last_sent.get(n) != v]
         if not changed:
-            return
-        if not self._set.service_is_ready():
-            self._state = 'waiting for the driver'
             return
         req = SetParameters.Request()
         req.parameters = [Parameter(name=n, value=ParameterValue(
@@ -253,9 +254,24 @@ class AllegroRos2Adapter(FollowsJointLimits):
         self._last_sent.update(by_name)
         self._state = 'active'
 
+    def _lost(self, state: str | None = None) -> None:
+        """
+        Forget the gains in force: the next call reads them again, and the ramp starts there.
+
+        After a set that did not get through (no driver, no answer, a rejection), the driver
+        holds other gains than the ramp's: a ramp that went on would send them a step once it
+        is back (the ramp's whole way so far), and one that a restarted driver's factory
+        gains replaced would never be sent again (only changes are sent).
+        """
+        self._ramps.deactivate()
+        self._last_sent.clear()
+        if state is not None:
+            self._state = state
+
     def _on_set_done(self, future) -> None:
         res = self._result(future)
         if res is None:
+            self._lost()
             return
         sent = self._future_names
         if len(res.results) != len(sent):
@@ -271,6 +287,7 @@ class AllegroRos2Adapter(FollowsJointLimits):
                 bad.append(f'{n} = {v:g}' + (f' ({r.reason})' if r.reason else ''))
         if bad:
             self._fail(f'{self._target} rejected {len(bad)} of {len(sent)}: ' + '; '.join(bad))
+            self._lost()
         else:
             self._failures.clear()
             self._state = 'active'
