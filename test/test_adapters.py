@@ -98,6 +98,16 @@ def _spin_until(ex, cond, timeout=5.0):
     return False
 
 
+def _wait_matched(ex, node, *topics):
+    """Spin until node's publishers of these topics are matched to a subscription each."""
+    names = {'/' + t.lstrip('/') for t in topics}
+
+    def matched():
+        pubs = [p for p in node.publishers if p.topic_name in names]
+        return len(pubs) >= len(names) and all(p.get_subscription_count() for p in pubs)
+    assert _spin_until(ex, matched), topics
+
+
 def _recorder(node, topic, qos=10):
     from std_msgs.msg import Float64MultiArray
     got = []
@@ -185,7 +195,7 @@ def test_ros2_control_whole_hand_in_the_controller_order(ros):
     got = _recorder(controller, 'joint_gain_controller/commands')
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
     assert adapter.status().message == WAITING  # nothing published yet: not 'gains published'
-    assert _spin_until(ex, lambda: planner.count_subscribers('joint_gain_controller/commands'))
+    _wait_matched(ex, planner, 'joint_gain_controller/commands')
     gains = {'index': 3.0, 'middle': 4.0, 'ring': 5.0, 'thumb': 6.0}
     cmds = [_command(f, k, 0.02) for f, k in gains.items()]
     adapter.push(cmds, now=0.0)   # activation: the gains in force
@@ -220,7 +230,7 @@ def test_ros2_control_whole_hand_keeps_the_gains_in_force_of_a_finger_not_comman
     controller = make_node('stand_in_controller')
     got = _recorder(controller, 'joint_gain_controller/commands')
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
-    assert _spin_until(ex, lambda: planner.count_subscribers('joint_gain_controller/commands'))
+    _wait_matched(ex, planner, 'joint_gain_controller/commands')
     cmds = [_command(f, 5.0, 0.2) for f in ('index', 'middle', 'ring')]  # no thumb
     adapter.push(cmds, now=0.0)
     adapter.push(cmds, now=1.0)
@@ -245,6 +255,45 @@ def test_ros2_control_whole_hand_keeps_the_gains_in_force_of_a_finger_not_comman
     adapter.close()
 
 
+def test_ros2_control_ramp_starts_when_a_controller_subscribes(ros):
+    # a controller spawned after the planner (the usual bring-up order) got the ramp's end
+    # as its first message, 8.0 against the 0.5 in force, and one that restarted got the
+    # current gains in one step (found by a review); now its first message is the gains in
+    # force and the ramp starts then
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
+              'output.ros2_control.initial_stiffness': 0.5,
+              'output.ros2_control.initial_damping': 0.0,
+              'output.safety.stiffness_rate_max': 1.0}  # at most 1.0 per s
+    planner = make_node('compliance_planner')
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    topic = 'joint_gain_controller/commands'
+    cmds = [_command(f, 8.0, 0.0) for f in FINGERS]
+    for i in range(20):  # 2 s of plans, no controller
+        adapter.push(cmds, now=0.1 * i)
+    st = adapter.status()
+    assert st.level == 1 and topic in st.message, st
+    for attempt in range(2):  # a controller that comes late, then one that restarts
+        controller = make_node(f'stand_in_controller_{attempt}')
+        got = _recorder(controller, topic)
+        _wait_matched(ex, planner, topic)
+        t0 = 2.0 + 10.0 * attempt
+        for i in range(5):
+            adapter.push(cmds, now=t0 + 0.1 * i)
+        assert _spin_until(ex, lambda: len(got) >= 5)
+        assert_allclose(got[0], 0.5)  # the gains in force
+        steps = np.abs(np.diff(np.array(got), axis=0))
+        assert steps.max() <= 1.0 * 0.1 * (1 + 1e-9), steps.max()
+        assert adapter.status().level == 0
+        ex.remove_node(controller)
+        controller.destroy_node()
+        assert _spin_until(ex, lambda: not planner.count_subscribers(topic))
+        adapter.push(cmds, now=t0 + 1.0)  # gone: its ramp is forgotten
+        assert adapter.status().level == 1
+    adapter.close()
+
+
 @pytest.mark.parametrize('mode', ['whole_hand', 'per_finger'])
 def test_ros2_control_separate_feeds_two_forward_command_controllers(ros, mode):
     """Layout separate: the stiffness and the damping each on its own topic, n values each."""
@@ -259,8 +308,8 @@ def test_ros2_control_separate_feeds_two_forward_command_controllers(ros, mode):
     got_k = _recorder(controller, f'{prefix}_stiffness_controller/commands')
     got_d = _recorder(controller, f'{prefix}_damping_controller/commands')
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
-    assert _spin_until(ex, lambda: planner.count_subscribers(
-        f'{prefix}_damping_controller/commands'))
+    _wait_matched(ex, planner, f'{prefix}_stiffness_controller/commands',
+                  f'{prefix}_damping_controller/commands')
     gains = {'index': 3.0, 'middle': 4.0, 'ring': 5.0, 'thumb': 6.0}
     cmds = [_command(f, k, 0.01 * k) for f, k in gains.items()]
     adapter.push(cmds, now=0.0)  # activation: the gains in force (0 here)
@@ -290,7 +339,7 @@ def test_ros2_control_per_finger_matrix_ramps_without_step(ros):
     controller = make_node('stand_in_controller')
     got = _recorder(controller, 'index_gain_controller/commands')
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
-    assert _spin_until(ex, lambda: planner.count_subscribers('index_gain_controller/commands'))
+    _wait_matched(ex, planner, 'index_gain_controller/commands')
     K = np.array([[4.0, 1.0, 0.0, 0.0], [1.0, 3.0, 0.5, 0.0],
                   [0.0, 0.5, 2.0, 0.2], [0.0, 0.0, 0.2, 1.0]])
     cmd = FingerCommand('index', FINGERS['index'], K, 0.01 * K, np.diag(K).copy(),
@@ -814,8 +863,8 @@ def test_cartesian_rotates_into_the_controller_frame(ros, fmt):
     adapter = CartesianAdapter(planner, values, FINGERS, frame_rotation=lambda f: Rz)
     assert adapter.frame == 'link_3.0_tip'
     assert adapter.status().message == WAITING
-    assert _spin_until(ex, lambda: planner.count_subscribers(
-        'index_cartesian_impedance/damping'))
+    _wait_matched(ex, planner, 'index_cartesian_impedance/stiffness',
+                  'index_cartesian_impedance/damping')
     K_f = np.diag([100.0, 200.0, 300.0])
     K_f[0, 1] = K_f[1, 0] = 10.0
     D_f = np.diag([1.0, 2.0, 3.0])
@@ -835,6 +884,35 @@ def test_cartesian_rotates_into_the_controller_frame(ros, fmt):
         assert any(k.startswith('diagonal error') for k, _ in adapter.status().values)
     assert adapter.status().message == 'gains published'
     assert_allclose(got_k[0][:1], 0.0)  # first message: the initial (in force) gains
+    adapter.close()
+
+
+def test_cartesian_ramp_starts_when_a_controller_subscribes(ros):
+    # as for ros2_control: a controller that comes after the planner gets the gains in
+    # force first, then the ramp (before: the ramp's end at once)
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, 'output.cartesian.format': 'matrix',
+              'output.cartesian.initial_stiffness': 50.0,
+              'output.cartesian.initial_damping': 0.5,
+              'output.cartesian.stiffness_rate_max': 100.0}  # 10 N/m per 0.1 s
+    planner = make_node('compliance_planner')
+    adapter = CartesianAdapter(planner, values, FINGERS)
+    cmd = _command('index', 1.0, 0.01, K_f=np.eye(3) * 400.0, D_f=np.eye(3) * 0.5)
+    for i in range(20):
+        adapter.push([cmd], now=0.1 * i)
+    st = adapter.status()
+    assert st.level == 1 and 'index_cartesian_impedance/stiffness' in st.message, st
+    ctrl = make_node('stand_in_cartesian')
+    got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
+    _recorder(ctrl, 'index_cartesian_impedance/damping')
+    _wait_matched(ex, planner, 'index_cartesian_impedance/stiffness',
+                  'index_cartesian_impedance/damping')
+    for i in range(5):
+        adapter.push([cmd], now=2.0 + 0.1 * i)
+    assert _spin_until(ex, lambda: len(got_k) >= 5)
+    assert_allclose(np.reshape(got_k[0], (3, 3)), 50.0 * np.eye(3))
+    assert np.abs(np.diff(np.array(got_k), axis=0)).max() <= 10.0 * (1 + 1e-9)
     adapter.close()
 
 

@@ -38,7 +38,7 @@ leap publishes a recommendation (for its launch file), not a command: it is not 
 from dataclasses import dataclass
 import math
 import re
-from typing import Callable, Mapping, Protocol, Sequence
+from typing import Callable, Iterable, Mapping, Protocol, Sequence
 
 from compliance_planner.errors import CompliancePlannerError, InputError, ShapeError
 from compliance_planner.gain_safety import GainBounds, GainRamp, SafeGains
@@ -383,11 +383,11 @@ class FingerRamps:
         """Start a finger's ramp from the gains in force."""
         self._last[finger] = self._ramps[finger].activate(stiffness, damping, now)
 
-    def deactivate(self) -> None:
-        """Forget the gains in force of every finger: each must :meth:`activate` again."""
-        for g in self._ramps.values():
-            g.deactivate()
-        self._last.clear()
+    def deactivate(self, *fingers: str) -> None:
+        """Forget the gains in force of these fingers (none named: all); they activate again."""
+        for f in fingers or tuple(self._ramps):
+            self._ramps[f].deactivate()
+            self._last.pop(f, None)
 
     def set_target(self, finger: str, stiffness: FloatArray, damping: FloatArray) -> None:
         """Set a finger's target (SI); it is followed on the next :meth:`advance`."""
@@ -414,6 +414,16 @@ class FingerRamps:
     def last(self) -> dict[str, SafeGains]:
         """Return the last gains let out, per finger."""
         return dict(self._last)
+
+
+#: The status of a topic adapter whose controller does not listen yet (topics appended).
+UNHEARD = ('no controller subscribes yet (its ramp starts from initial_stiffness / '
+           'initial_damping when one does): ')
+
+
+def unheard(publishers: Iterable) -> list[str]:
+    """Return the topics of these publishers that no subscription is matched to."""
+    return [pub.topic_name for pub in publishers if not pub.get_subscription_count()]
 
 
 def contained(callback: Callable[..., None], fail: Callable[[str], None]
@@ -490,4 +500,4 @@ def make_adapters(node, values: Mapping[str, object], fingers: Mapping[str, Sequ
 __all__ = ['ADAPTER_NAMES', 'Adapter', 'adapter_names', 'AdapterStatus', 'allegro_digits',
            'contained', 'FingerCommand', 'FingerRamps', 'FollowsJointLimits', 'joint_bounds',
            'joint_bounds_from_parameters', 'JointMap',
-           'make_adapters', 'now_seconds', 'WAITING']
+           'make_adapters', 'now_seconds', 'unheard', 'UNHEARD', 'WAITING']

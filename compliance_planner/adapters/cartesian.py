@@ -43,7 +43,7 @@ from typing import Callable, Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains, now_seconds,
-    positive_parameter, WAITING,
+    positive_parameter, UNHEARD, unheard, WAITING,
 )
 from compliance_planner.errors import CompliancePlannerError, InputError
 from compliance_planner.gain_safety import GainBounds
@@ -153,6 +153,7 @@ class CartesianAdapter:
                                                          t.format(finger=f), 10), msg))
             self._pubs[f] = pubs
         self._diagonal_error: dict[str, float] = {}
+        self._unheard: list[str] = []
         self._published = 0
         self._error = ''
         self._timer = node.create_timer(ramp_period, contained(self._on_timer, self._fail))
@@ -170,6 +171,7 @@ class CartesianAdapter:
         :param now: node clock, s.
         """
         R = None if self._rotation is None else np.asarray(self._rotation(self._frame), float)
+        unheard_now = set()
         for c in commands:
             if c.finger not in self._pubs:
                 continue
@@ -180,11 +182,16 @@ class CartesianAdapter:
                 off = float(np.linalg.norm(K - np.diag(np.diag(K))))
                 self._diagonal_error[c.finger] = off / norm if norm > 0.0 else 0.0
                 K, D = np.diag(K).copy(), np.diag(D).copy()
-            if not self._ramps.ramp(c.finger).active:
+            topics = unheard(pub for _, pub, _ in self._pubs[c.finger])
+            if topics:  # no controller listens: the ramp starts when one does (ros2_control)
+                unheard_now.update(topics)
+                self._ramps.deactivate(c.finger)
+            elif not self._ramps.ramp(c.finger).active:
                 k0, d0 = self._initial
                 one = np.ones(3) if self._format == 'diagonal' else np.eye(3)
                 self._ramps.activate(c.finger, k0 * one, d0 * one, now)
             self._ramps.set_target(c.finger, K, D)
+        self._unheard = sorted(unheard_now)
         self._send(now)
 
     def _send(self, now: float) -> None:
@@ -215,6 +222,9 @@ class CartesianAdapter:
                    for f, e in self._diagonal_error.items()]
         if self._error:
             return AdapterStatus(self.name, 2, self._error, tuple(values))
+        if self._unheard:
+            return AdapterStatus(self.name, 1, UNHEARD + ', '.join(self._unheard),
+                                 tuple(values))
         msg = ('ramping towards the planned gains' if self._ramps.ramping
                else 'gains published' if self._published else WAITING)
         return AdapterStatus(self.name, 0, msg, tuple(values))

@@ -44,7 +44,7 @@ from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, FollowsJointLimits, initial_gains,
-    joint_bounds, JointMap, now_seconds, positive_parameter, WAITING,
+    joint_bounds, JointMap, now_seconds, positive_parameter, UNHEARD, unheard, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -153,6 +153,10 @@ class Ros2ControlAdapter(FollowsJointLimits):
                                                       stride=size)]
                 self._pubs[(key, layout)] = (
                     node.create_publisher(Float64MultiArray, name, 10), msg, slots, layout)
+        # each finger's publishers: its ramp starts once every one has a controller
+        self._finger_pubs = {f: [pub for pub, _, slots, _ in self._pubs.values()
+                                 if any(s[1] == f for s in slots)] for f in self._fingers}
+        self._unheard: list[str] = []
         self._published = 0
         self._error = ''
         self._timer = node.create_timer(ramp_period, contained(self._on_timer, self._fail))
@@ -191,11 +195,19 @@ class Ros2ControlAdapter(FollowsJointLimits):
         :param commands: per-finger commands (SI, planner joint order).
         :param now: node clock, s.
         """
+        unheard_now = set()
         for c in commands:
             if c.finger not in self._fingers:
                 continue
             n = len(c.joints)
-            if not self._ramps.ramp(c.finger).active:
+            topics = unheard(self._finger_pubs[c.finger])
+            if topics:
+                # no controller listens (not started yet, or gone): its gains in force are
+                # the configured ones when it comes, so the ramp starts there then; a ramp
+                # that went on would reach it as a step (a topic keeps no message)
+                unheard_now.update(topics)
+                self._ramps.deactivate(c.finger)
+            elif not self._ramps.ramp(c.finger).active:
                 k0, d0 = self._initial
                 shape = (n,) if self._form == 'diagonal' else (n, n)
                 eye = np.ones(n) if self._form == 'diagonal' else np.eye(n)
@@ -206,6 +218,7 @@ class Ros2ControlAdapter(FollowsJointLimits):
                                        c.joint_damping_diagonal)
             else:
                 self._ramps.set_target(c.finger, c.joint_stiffness, c.joint_damping)
+        self._unheard = sorted(unheard_now)
         self._send(now)
 
     def _send(self, now: float) -> None:
@@ -237,6 +250,8 @@ class Ros2ControlAdapter(FollowsJointLimits):
                   ('units', f'stiffness x{self._k_scale:g}, damping x{self._d_scale:g}'))
         if self._error:
             return AdapterStatus(self.name, 2, self._error, values)
+        if self._unheard:
+            return AdapterStatus(self.name, 1, UNHEARD + ', '.join(self._unheard), values)
         if self._ramps.ramping:
             return AdapterStatus(self.name, 0, 'ramping towards the planned gains', values)
         if not self._published:
