@@ -257,9 +257,9 @@ def test_ros2_control_whole_hand_keeps_the_gains_in_force_of_a_finger_not_comman
 
 def test_ros2_control_ramp_starts_when_a_controller_subscribes(ros):
     # a controller spawned after the planner (the usual bring-up order) got the ramp's end
-    # as its first message, 8.0 against the 0.5 in force, and one that restarted got the
-    # current gains in one step (found by a review); now its first message is the gains in
-    # force and the ramp starts then
+    # as its first message, 8.0 against the 0.5 in force (found by a review); now its first
+    # message is the gains in force, sent by the ramp timer as soon as it listens, and the
+    # ramp starts then
     from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
     _, ex, make_node = ros
     values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
@@ -270,27 +270,28 @@ def test_ros2_control_ramp_starts_when_a_controller_subscribes(ros):
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
     topic = 'joint_gain_controller/commands'
     cmds = [_command(f, 8.0, 0.0) for f in FINGERS]
-    for i in range(20):  # 2 s of plans, no controller
-        adapter.push(cmds, now=0.1 * i)
+
+    def now():
+        return planner.get_clock().now().nanoseconds * 1e-9
+
+    for _ in range(20):  # plans, no controller
+        adapter.push(cmds, now=now())
+        ex.spin_once(timeout_sec=0.01)
     st = adapter.status()
     assert st.level == 1 and topic in st.message, st
-    for attempt in range(2):  # a controller that comes late, then one that restarts
-        controller = make_node(f'stand_in_controller_{attempt}')
-        got = _recorder(controller, topic)
-        _wait_matched(ex, planner, topic)
-        t0 = 2.0 + 10.0 * attempt
-        for i in range(5):
-            adapter.push(cmds, now=t0 + 0.1 * i)
-        assert _spin_until(ex, lambda: len(got) >= 5)
-        assert_allclose(got[0], 0.5)  # the gains in force
-        steps = np.abs(np.diff(np.array(got), axis=0))
-        assert steps.max() <= 1.0 * 0.1 * (1 + 1e-9), steps.max()
-        assert adapter.status().level == 0
-        ex.remove_node(controller)
-        controller.destroy_node()
-        assert _spin_until(ex, lambda: not planner.count_subscribers(topic))
-        adapter.push(cmds, now=t0 + 1.0)  # gone: its ramp is forgotten
-        assert adapter.status().level == 1
+    controller = make_node('stand_in_controller')
+    got = _recorder(controller, topic)
+    _wait_matched(ex, planner, topic)
+    assert _spin_until(ex, lambda: got)  # the timer, no new plan
+    assert_allclose(got[0], 0.5)  # the gains in force
+    assert adapter.status().level == 0
+    for _ in range(10):
+        adapter.push(cmds, now=now())
+        ex.spin_once(timeout_sec=0.01)
+    assert _spin_until(ex, lambda: len(got) >= 5)
+    steps = np.abs(np.diff(np.array(got), axis=0))
+    assert steps.max() <= 1.0 * 0.02 * (1 + 1e-6), steps.max()  # rate x ramp timer period
+    assert np.array(got)[-1].min() > 0.5
     adapter.close()
 
 
@@ -553,6 +554,7 @@ class _FakeAllegroNode:
     def __init__(self):
         self.t, self.sets, self.values = 100.0, [], {}
         self.ready, self.accept = True, True  # the driver is there, and takes what it gets
+        self.short = False  # True: it answers a set with one result too few, taking nothing
         node = self
 
         class Clock:
@@ -604,9 +606,10 @@ class _FakeAllegroNode:
                               for n in req.names]
                     return Future(type('R', (), {'values': values})())
                 node.sets.append((node.t, len(req.parameters)))
-                if node.accept:
+                if node.accept and not node.short:
                     node.values.update((p.name, p.value.double_value) for p in req.parameters)
                 ok = [SetParametersResult(successful=node.accept) for _ in req.parameters]
+                ok = ok[:-1] if node.short else ok
                 return Future(type('R', (), {'results': ok})())
 
         return Client()
@@ -667,7 +670,7 @@ def test_allegro_ros2_keeps_sending_after_the_clock_goes_back():
     assert min(b - a for a, b in zip(calls, calls[1:])) >= 0.5 * 0.2 - 1e-9
 
 
-@pytest.mark.parametrize('outage', ['gone', 'rejects', 'restarted'])
+@pytest.mark.parametrize('outage', ['gone', 'rejects', 'malformed', 'restarted'])
 def test_allegro_ros2_ramps_from_the_drivers_gains_after_calls_that_did_not_get_through(outage):
     """
     The ramp starts again from the gains the driver holds, read again, after an outage.
@@ -699,13 +702,15 @@ def test_allegro_ros2_ramps_from_the_drivers_gains_after_calls_that_did_not_get_
         assert held == 9.0
     if outage == 'rejects':
         node.accept = False
+    elif outage == 'malformed':  # an answer that does not match the request
+        node.short = True
     else:
         node.ready = False
     push(steps=10)
     if outage == 'restarted':
         node.values.clear()  # back with its own gains (1.0)
         held = 1.0
-    node.ready, node.accept = True, True
+    node.ready, node.accept, node.short = True, True, False
     sent = len(node.sets)
     for _ in range(5):  # a read of the gains in force, then a set
         push()

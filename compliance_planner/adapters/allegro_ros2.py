@@ -258,7 +258,8 @@ class AllegroRos2Adapter(FollowsJointLimits):
         """
         Forget the gains in force: the next call reads them again, and the ramp starts there.
 
-        After a set that did not get through (no driver, no answer, a rejection), the driver
+        After a set that did not get through (no driver, no answer, a rejection, an answer
+        that does not match the request), the driver
         holds other gains than the ramp's: a ramp that went on would send them a step once it
         is back (the ramp's whole way so far), and one that a restarted driver's factory
         gains replaced would never be sent again (only changes are sent).
@@ -277,6 +278,7 @@ class AllegroRos2Adapter(FollowsJointLimits):
         if len(res.results) != len(sent):
             self._fail(f'{self._target}: sent {len(sent)} parameters, got '
                        f'{len(res.results)} results')
+            self._lost()
             return
         bad = []
         for (n, v), r in zip(sent, res.results):

@@ -153,6 +153,7 @@ class CartesianAdapter:
                                                          t.format(finger=f), 10), msg))
             self._pubs[f] = pubs
         self._diagonal_error: dict[str, float] = {}
+        self._commanded: set[str] = set()
         self._unheard: list[str] = []
         self._published = 0
         self._error = ''
@@ -171,7 +172,6 @@ class CartesianAdapter:
         :param now: node clock, s.
         """
         R = None if self._rotation is None else np.asarray(self._rotation(self._frame), float)
-        unheard_now = set()
         for c in commands:
             if c.finger not in self._pubs:
                 continue
@@ -182,17 +182,27 @@ class CartesianAdapter:
                 off = float(np.linalg.norm(K - np.diag(np.diag(K))))
                 self._diagonal_error[c.finger] = off / norm if norm > 0.0 else 0.0
                 K, D = np.diag(K).copy(), np.diag(D).copy()
-            topics = unheard(pub for _, pub, _ in self._pubs[c.finger])
-            if topics:  # no controller listens: the ramp starts when one does (ros2_control)
-                unheard_now.update(topics)
-                self._ramps.deactivate(c.finger)
-            elif not self._ramps.ramp(c.finger).active:
-                k0, d0 = self._initial
-                one = np.ones(3) if self._format == 'diagonal' else np.eye(3)
-                self._ramps.activate(c.finger, k0 * one, d0 * one, now)
+            self._commanded.add(c.finger)
             self._ramps.set_target(c.finger, K, D)
-        self._unheard = sorted(unheard_now)
+        self._activate_heard(now)
         self._send(now)
+
+    def _activate_heard(self, now: float) -> bool:
+        """Start each commanded finger's ramp once its topics have subscribers (ros2_control)."""
+        started, waiting = False, set()
+        k0, d0 = self._initial
+        one = np.ones(3) if self._format == 'diagonal' else np.eye(3)
+        for f in self._commanded:
+            if self._ramps.ramp(f).active:
+                continue
+            topics = unheard(pub for _, pub, _ in self._pubs[f])
+            if topics:
+                waiting.update(topics)
+                continue
+            self._ramps.activate(f, k0 * one, d0 * one, now)
+            started = True
+        self._unheard = sorted(waiting)
+        return started
 
     def _send(self, now: float) -> None:
         for f, g in self._ramps.advance(now).items():
@@ -208,8 +218,9 @@ class CartesianAdapter:
                 self._published += 1
 
     def _on_timer(self) -> None:
-        if self._ramps.ramping:
-            self._send(now_seconds(self._node))
+        now = now_seconds(self._node)
+        if (self._unheard and self._activate_heard(now)) or self._ramps.ramping:
+            self._send(now)
 
     def _fail(self, reason: str) -> None:
         self._error = f'ramp timer failed: {reason}'

@@ -156,6 +156,7 @@ class Ros2ControlAdapter(FollowsJointLimits):
         # each finger's publishers: its ramp starts once every one has a controller
         self._finger_pubs = {f: [pub for pub, _, slots, _ in self._pubs.values()
                                  if any(s[1] == f for s in slots)] for f in self._fingers}
+        self._commanded: set[str] = set()
         self._unheard: list[str] = []
         self._published = 0
         self._error = ''
@@ -195,31 +196,43 @@ class Ros2ControlAdapter(FollowsJointLimits):
         :param commands: per-finger commands (SI, planner joint order).
         :param now: node clock, s.
         """
-        unheard_now = set()
         for c in commands:
             if c.finger not in self._fingers:
                 continue
-            n = len(c.joints)
-            topics = unheard(self._finger_pubs[c.finger])
-            if topics:
-                # no controller listens (not started yet, or gone): its gains in force are
-                # the configured ones when it comes, so the ramp starts there then; a ramp
-                # that went on would reach it as a step (a topic keeps no message)
-                unheard_now.update(topics)
-                self._ramps.deactivate(c.finger)
-            elif not self._ramps.ramp(c.finger).active:
-                k0, d0 = self._initial
-                shape = (n,) if self._form == 'diagonal' else (n, n)
-                eye = np.ones(n) if self._form == 'diagonal' else np.eye(n)
-                self._ramps.activate(c.finger, np.broadcast_to(k0 * eye, shape),
-                                     np.broadcast_to(d0 * eye, shape), now)
+            self._commanded.add(c.finger)
             if self._form == 'diagonal':
                 self._ramps.set_target(c.finger, c.joint_stiffness_diagonal,
                                        c.joint_damping_diagonal)
             else:
                 self._ramps.set_target(c.finger, c.joint_stiffness, c.joint_damping)
-        self._unheard = sorted(unheard_now)
+        self._activate_heard(now)
         self._send(now)
+
+    def _activate_heard(self, now: float) -> bool:
+        """
+        Start the ramp of each commanded finger whose every topic has a subscriber.
+
+        A topic keeps no message: a ramp started before its controller listens would reach
+        it as a step (its first message the ramp's end). Until then its topics are named in
+        the status. Once started, a ramp goes on (a controller that restarts is not seen).
+
+        :return: True if a ramp started.
+        """
+        started, waiting = False, set()
+        k0, d0 = self._initial
+        for f in self._commanded:
+            if self._ramps.ramp(f).active:
+                continue
+            topics = unheard(self._finger_pubs[f])
+            if topics:
+                waiting.update(topics)
+                continue
+            n = len(self._fingers[f])
+            one = np.ones(n) if self._form == 'diagonal' else np.eye(n)
+            self._ramps.activate(f, k0 * one, d0 * one, now)
+            started = True
+        self._unheard = sorted(waiting)
+        return started
 
     def _send(self, now: float) -> None:
         gains = self._ramps.advance(now)
@@ -237,8 +250,9 @@ class Ros2ControlAdapter(FollowsJointLimits):
             self._published += 1
 
     def _on_timer(self) -> None:
-        if self._ramps.ramping:
-            self._send(now_seconds(self._node))
+        now = now_seconds(self._node)
+        if (self._unheard and self._activate_heard(now)) or self._ramps.ramping:
+            self._send(now)
 
     def _fail(self, reason: str) -> None:
         self._error = f'ramp timer failed: {reason}'
