@@ -389,6 +389,34 @@ class FingerRamps:
             self._ramps[f].deactivate()
             self._last.pop(f, None)
 
+    def activate_heard(self, publishers: Mapping[str, Sequence], unit: Mapping[str, FloatArray],
+                       initial: tuple[float, float], now: float) -> tuple[bool, list[str]]:
+        """
+        Start the ramp of each finger with a target once every topic it is sent on is heard.
+
+        For the topic adapters: a topic keeps no message, so a ramp started before its
+        controller listens would reach it as a step (its first message the ramp's end). A
+        started ramp goes on (a controller that restarts is not seen).
+
+        :param publishers: finger -> the publishers it is sent on.
+        :param unit: finger -> the gains' shape of ones (a diagonal) or identity (a matrix).
+        :param initial: (initial_stiffness, initial_damping): the gains in force.
+        :param now: time, s.
+        :return: (whether a ramp started, the topics no subscription listens to yet).
+        """
+        started, waiting = False, set()
+        k0, d0 = initial
+        for f in self._targets:
+            if self._ramps[f].active:
+                continue
+            topics = unheard(publishers[f])
+            if topics:
+                waiting.update(topics)
+                continue
+            self.activate(f, k0 * unit[f], d0 * unit[f], now)
+            started = True
+        return started, sorted(waiting)
+
     def set_target(self, finger: str, stiffness: FloatArray, damping: FloatArray) -> None:
         """Set a finger's target (SI); it is followed on the next :meth:`advance`."""
         if finger in self._ramps:

@@ -43,7 +43,7 @@ from typing import Callable, Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains, now_seconds,
-    positive_parameter, UNHEARD, unheard, WAITING,
+    positive_parameter, UNHEARD, WAITING,
 )
 from compliance_planner.errors import CompliancePlannerError, InputError
 from compliance_planner.gain_safety import GainBounds
@@ -153,7 +153,9 @@ class CartesianAdapter:
                                                          t.format(finger=f), 10), msg))
             self._pubs[f] = pubs
         self._diagonal_error: dict[str, float] = {}
-        self._commanded: set[str] = set()
+        self._finger_pubs = {f: [pub for _, pub, _ in pubs] for f, pubs in self._pubs.items()}
+        one = np.ones(3) if self._format == 'diagonal' else np.eye(3)
+        self._unit = dict.fromkeys(self._pubs, one)
         self._unheard: list[str] = []
         self._published = 0
         self._error = ''
@@ -182,26 +184,14 @@ class CartesianAdapter:
                 off = float(np.linalg.norm(K - np.diag(np.diag(K))))
                 self._diagonal_error[c.finger] = off / norm if norm > 0.0 else 0.0
                 K, D = np.diag(K).copy(), np.diag(D).copy()
-            self._commanded.add(c.finger)
             self._ramps.set_target(c.finger, K, D)
         self._activate_heard(now)
         self._send(now)
 
     def _activate_heard(self, now: float) -> bool:
-        """Start each commanded finger's ramp once its topics have subscribers (ros2_control)."""
-        started, waiting = False, set()
-        k0, d0 = self._initial
-        one = np.ones(3) if self._format == 'diagonal' else np.eye(3)
-        for f in self._commanded:
-            if self._ramps.ramp(f).active:
-                continue
-            topics = unheard(pub for _, pub, _ in self._pubs[f])
-            if topics:
-                waiting.update(topics)
-                continue
-            self._ramps.activate(f, k0 * one, d0 * one, now)
-            started = True
-        self._unheard = sorted(waiting)
+        """Start the ramps whose controllers listen (:meth:`FingerRamps.activate_heard`)."""
+        started, self._unheard = self._ramps.activate_heard(
+            self._finger_pubs, self._unit, self._initial, now)
         return started
 
     def _send(self, now: float) -> None:

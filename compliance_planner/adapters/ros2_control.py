@@ -44,7 +44,7 @@ from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, FollowsJointLimits, initial_gains,
-    joint_bounds, JointMap, now_seconds, positive_parameter, UNHEARD, unheard, WAITING,
+    joint_bounds, JointMap, now_seconds, positive_parameter, UNHEARD, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -156,7 +156,8 @@ class Ros2ControlAdapter(FollowsJointLimits):
         # each finger's publishers: its ramp starts once every one has a controller
         self._finger_pubs = {f: [pub for pub, _, slots, _ in self._pubs.values()
                                  if any(s[1] == f for s in slots)] for f in self._fingers}
-        self._commanded: set[str] = set()
+        self._unit = {f: np.ones(len(js)) if self._form == 'diagonal' else np.eye(len(js))
+                      for f, js in self._fingers.items()}
         self._unheard: list[str] = []
         self._published = 0
         self._error = ''
@@ -199,7 +200,6 @@ class Ros2ControlAdapter(FollowsJointLimits):
         for c in commands:
             if c.finger not in self._fingers:
                 continue
-            self._commanded.add(c.finger)
             if self._form == 'diagonal':
                 self._ramps.set_target(c.finger, c.joint_stiffness_diagonal,
                                        c.joint_damping_diagonal)
@@ -209,29 +209,9 @@ class Ros2ControlAdapter(FollowsJointLimits):
         self._send(now)
 
     def _activate_heard(self, now: float) -> bool:
-        """
-        Start the ramp of each commanded finger whose every topic has a subscriber.
-
-        A topic keeps no message: a ramp started before its controller listens would reach
-        it as a step (its first message the ramp's end). Until then its topics are named in
-        the status. Once started, a ramp goes on (a controller that restarts is not seen).
-
-        :return: True if a ramp started.
-        """
-        started, waiting = False, set()
-        k0, d0 = self._initial
-        for f in self._commanded:
-            if self._ramps.ramp(f).active:
-                continue
-            topics = unheard(self._finger_pubs[f])
-            if topics:
-                waiting.update(topics)
-                continue
-            n = len(self._fingers[f])
-            one = np.ones(n) if self._form == 'diagonal' else np.eye(n)
-            self._ramps.activate(f, k0 * one, d0 * one, now)
-            started = True
-        self._unheard = sorted(waiting)
+        """Start the ramps whose controllers listen (:meth:`FingerRamps.activate_heard`)."""
+        started, self._unheard = self._ramps.activate_heard(
+            self._finger_pubs, self._unit, self._initial, now)
         return started
 
     def _send(self, now: float) -> None:
