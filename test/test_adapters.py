@@ -851,6 +851,48 @@ def test_leap_publishes_the_closest_scalar_gains(ros):
     adapter.close()
 
 
+def test_leap_refuses_a_command_it_must_not_fit(ros):
+    """A NaN, negative or wrongly sized diagonal from the API keeps the last recommendation."""
+    from compliance_planner.adapters.leap import LeapAdapter
+    _, ex, make_node = ros
+    planner = make_node('compliance_planner')
+    adapter = LeapAdapter(planner, dict(ALLEGRO), FINGERS)
+
+    def cmds(k, d=0.1):
+        return [FingerCommand(f, js, np.eye(4), np.eye(4), np.full(4, k), np.full(4, d),
+                              np.eye(3), np.eye(3)) for f, js in FINGERS.items()]
+    adapter.push(cmds(-1.0), now=0.0)
+    assert adapter.recommendation is None
+    status = adapter.status()
+    assert status.level == 1 and 'negative gain (-1)' in status.message, status
+    adapter.push(cmds(2.0), now=0.0)
+    good = adapter.recommendation
+    assert good is not None and good[0] > 0.0 and adapter.status().level == 0
+    bad = cmds(2.0)
+    bad[1] = FingerCommand(bad[1].finger, bad[1].joints, np.eye(4), np.eye(4),
+                           np.array([3.0, -5.0, 3.0, 3.0]), np.full(4, 0.1),
+                           np.eye(3), np.eye(3))
+    bad[2] = FingerCommand(bad[2].finger, bad[2].joints, np.eye(4), np.eye(4),
+                           np.full(4, 2.0), np.array([0.1, np.nan, 0.1, 0.1]),
+                           np.eye(3), np.eye(3))
+    bad[3] = FingerCommand(bad[3].finger, bad[3].joints, np.eye(4), np.eye(4),
+                           np.full(3, 9.0), np.full(4, 0.1), np.eye(3), np.eye(3))
+    adapter.push(bad, now=0.0)
+    assert adapter.recommendation == good  # fingers 1-3 keep their gains, finger 0 unchanged
+    status = adapter.status()
+    assert status.level == 1, status
+    for text in ('negative gain (-5)', 'joint_damping_diagonal is not finite',
+                 'has shape (3,), expected (4,)'):
+        assert text in status.message, status.message
+    # gains whose fit overflows: not published
+    adapter.push(cmds(1.7e308), now=0.0)
+    assert adapter.recommendation == good
+    assert 'overflows' in adapter.status().message
+    adapter.push(cmds(2.0), now=0.0)
+    assert adapter.recommendation == good and adapter.status().level == 0
+    adapter.close()
+
+
 # --- cartesian ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize('fmt', ['matrix', 'diagonal'])

@@ -37,6 +37,7 @@ default: the hand's joints in order), ``joint_factors`` (c per motor, default 0.
 and 1 elsewhere), ``stiffness_scale``, ``damping_scale`` (driver units per SI unit).
 """
 
+import math
 from typing import Mapping, Sequence
 
 from compliance_planner.adapters import AdapterStatus, FingerCommand, positive_parameter
@@ -70,6 +71,24 @@ def closest_scalar(gains: np.ndarray, factors: np.ndarray) -> tuple[float, float
     s = float(c @ k / (c @ c))
     norm = float(np.linalg.norm(k))
     return s, float(np.linalg.norm(c * s - k)) / norm if norm > 0.0 else 0.0
+
+
+def _command_problem(command: FingerCommand) -> str | None:
+    """Return why a finger's diagonal gains cannot be fitted (None: they can)."""
+    n = len(command.joints)
+    for name, values in (('joint_stiffness_diagonal', command.joint_stiffness_diagonal),
+                         ('joint_damping_diagonal', command.joint_damping_diagonal)):
+        try:
+            v = np.asarray(values, dtype=float)
+        except (TypeError, ValueError):
+            return f'{name} is not numbers'
+        if v.shape != (n,):
+            return f'{name} has shape {v.shape}, expected ({n},)'
+        if not np.all(np.isfinite(v)):
+            return f'{name} is not finite'
+        if np.any(v < 0.0):
+            return f'{name} has a negative gain ({float(v.min()):g})'
+    return None
 
 
 class LeapAdapter:
@@ -115,6 +134,7 @@ class LeapAdapter:
         self._msg.layout.dim = [MultiArrayDimension(
             label='kP,kD,fit_error_P,fit_error_D', size=4, stride=4)]
         self._last: tuple[float, ...] | None = None
+        self._refused: dict[str, str] = {}  # finger (or 'fit') -> why its command was refused
 
     def push(self, commands: Sequence[FingerCommand], now: float) -> None:
         """
@@ -124,6 +144,11 @@ class LeapAdapter:
         :param now: node clock, s (unused: nothing is sent to the hand).
         """
         for c in commands:
+            problem = _command_problem(c)
+            if problem:  # the finger keeps the gains it had: never a fit to them
+                self._refused[c.finger] = problem
+                continue
+            self._refused.pop(c.finger, None)
             for j, k, d in zip(c.joints, c.joint_stiffness_diagonal, c.joint_damping_diagonal):
                 if j in self._k:
                     self._k[j] = float(k)
@@ -132,9 +157,14 @@ class LeapAdapter:
         d = np.array([self._d[j] for j in self._joints])
         if not (np.all(np.isfinite(k)) and np.all(np.isfinite(d))):
             return  # not every joint planned yet
-        s_k, e_k = closest_scalar(k, self._factors)
-        s_d, e_d = closest_scalar(d, self._factors)
-        out = (self._k_scale * s_k, self._d_scale * s_d, e_k, e_d)
+        with np.errstate(over='ignore', invalid='ignore'):
+            s_k, e_k = closest_scalar(k, self._factors)
+            s_d, e_d = closest_scalar(d, self._factors)
+            out = (self._k_scale * s_k, self._d_scale * s_d, e_k, e_d)
+        if not all(math.isfinite(x) for x in out):
+            self._refused['fit'] = f'the fit overflows (kP = {out[0]:g}, kD = {out[1]:g})'
+            return
+        self._refused.pop('fit', None)
         if out != self._last:
             self._msg.data = [float(x) for x in out]
             self._pub.publish(self._msg)
@@ -147,11 +177,18 @@ class LeapAdapter:
 
     def status(self) -> AdapterStatus:
         """Return the recommendation and how well one scalar fits the plan."""
+        refused = '; '.join(f'{k}: {v}' for k, v in self._refused.items())
         if self._last is None:
+            if refused:
+                return AdapterStatus(self.name, 1, 'commands refused, nothing published: '
+                                                   + refused)
             return AdapterStatus(self.name, 0, 'waiting for gains of every joint')
         kp, kd, ek, ed = self._last
         values = (('kP', f'{kp:.6g}'), ('kD', f'{kd:.6g}'),
                   ('fit error P', f'{100 * ek:.1f} %'), ('fit error D', f'{100 * ed:.1f} %'))
+        if refused:
+            return AdapterStatus(self.name, 1, 'commands refused, the last recommendation kept: '
+                                               + refused, values)
         return AdapterStatus(self.name, 0, 'recommended kP/kD published (set them at the LEAP '
                                            'node start-up)', values)
 
