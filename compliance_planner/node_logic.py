@@ -68,6 +68,9 @@ WATCHABLE_INPUTS = ('contacts', 'joint_states', 'desired_stiffness')
 STALE_ACTIONS = ('hold', 'ramp_to_free_space')
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
+#: The output guard's least roundoff allowance below zero for an eigenvalue: 1024 units of
+#: the smallest subnormal, where ``1e-6 * scale`` of a subnormal matrix underflows to 0.
+PSD_FLOOR = 1024 * float(np.finfo(float).smallest_subnormal)
 #: The farthest a compliance centre may be from the base frame in any axis, m: the bound of
 #: ``planner.compliance_frame.position``, which a ``compliance_frame`` message keeps too.
 COMPLIANCE_CENTRE_MAX_M = 10.0
@@ -317,8 +320,8 @@ def guard_gain(field_name: str, K: FloatArray) -> tuple[FloatArray | None, str |
 
     Rejects non-finite values, asymmetry beyond roundoff and eigenvalues clearly below zero;
     roundoff (asymmetry within ``GUARD_RTOL``, eigenvalues down to -1e-6 of the largest
-    magnitude) is removed: the result is exactly symmetric and PSD, with a non-negative
-    diagonal.
+    magnitude, or to ``-PSD_FLOOR`` for a subnormal matrix) is removed: the result is exactly
+    symmetric and PSD, with a non-negative diagonal.
 
     :param field_name: named in the reason.
     :param K: the matrix, shape (n, n).
@@ -337,7 +340,7 @@ def guard_gain(field_name: str, K: FloatArray) -> tuple[FloatArray | None, str |
     S = 0.5 * (K + K.T)
     w, V = np.linalg.eigh(S)  # one decomposition decides and, for roundoff, clips
     w_min = float(w[0])
-    if w_min < -1e-6 * scale:
+    if w_min < -max(1e-6 * scale, PSD_FLOOR):
         return None, f'{field_name}: not positive semi-definite (eigenvalue {w_min:.6g})'
     if w_min < 0.0:
         S = (V * np.maximum(w, 0.0)) @ V.T
@@ -608,7 +611,8 @@ def psd_by_eigh(S: FloatArray, scale: FloatArray) -> np.ndarray:
     Make :func:`guard_gain`'s decision for a stack of exactly symmetric matrices, in place.
 
     One eigh for all: a matrix whose smallest eigenvalue is >= 0 is kept as it is, one whose
-    smallest is down to ``-1e-6 * scale`` (roundoff) becomes ``V max(w, 0) V^T``, symmetrized;
+    smallest is down to ``-max(1e-6 * scale, PSD_FLOOR)`` (roundoff) becomes
+    ``V max(w, 0) V^T``, symmetrized;
     any other (clearly not PSD, or NaN) is left as it is and rejected.
 
     :param S: shape (b, n, n), each exactly symmetric (guard_gain's symmetric part); changed.
@@ -618,7 +622,7 @@ def psd_by_eigh(S: FloatArray, scale: FloatArray) -> np.ndarray:
     """
     w, V = np.linalg.eigh(S)
     w_min = w[:, 0]
-    accepted = w_min >= -1e-6 * scale
+    accepted = w_min >= -np.maximum(1e-6 * scale, PSD_FLOOR)
     clip = accepted & (w_min < 0.0)
     if clip.any():  # roundoff below zero: V max(w, 0) V^T, symmetrized
         Vc = V[clip]

@@ -614,6 +614,28 @@ def test_guard_gain(K, ok):
         assert np.linalg.eigvalsh(safe)[0] >= 0.0 or abs(np.linalg.eigvalsh(safe)[0]) < 1e-15
 
 
+def test_guard_takes_a_subnormal_matrix_rounded_below_zero(params):
+    """1e-6 * scale of a subnormal matrix underflows: PSD_FLOOR is the roundoff allowance."""
+    tiny = float(np.finfo(float).smallest_subnormal)
+    for M in (np.array([[4 * tiny, 5 * tiny], [5 * tiny, 4 * tiny]]),
+              np.array([[tiny, 2 * tiny], [2 * tiny, tiny]])):
+        assert np.linalg.eigvalsh(M)[0] < 0.0  # a few units of the last place below zero
+        safe, reason = guard_gain('K', M)
+        assert reason is None and safe is not None
+        assert np.linalg.eigvalsh(safe)[0] >= 0.0
+        assert nl.guard_gains(['K'], [M])[0][1] is None
+    # a matrix clearly not PSD at the subnormal scale is still refused
+    assert guard_gain('K', np.array([[tiny, 2048 * tiny], [2048 * tiny, tiny]]))[0] is None
+    # through the core: a valid rank-1 target of 5e-324 everywhere plans without an ERROR
+    core, hand, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                                    'planner.max_joint_stiffness_rate': 0.0})
+    feed(core, grasp, np.full((6, 6), tiny), 0.0)
+    out = core.step(0.0)
+    assert out is not None
+    assert_safe(out)
+    assert not [st.message for st in core.diagnostics(0.0) if st.level == ERROR]
+
+
 def test_guard_diagonal():
     assert guard_diagonal('d', np.array([1.0, -1.0]))[0] is None
     assert guard_diagonal('d', np.array([1.0, np.inf]))[0] is None
