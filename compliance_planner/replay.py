@@ -201,6 +201,8 @@ class ReplaySummary:
     :ivar input_topics: the node's input topics that were replayed (not in :meth:`to_dict`).
     :ivar not_compared: why the outputs IN holds were not compared ('' when they were, or
         when it holds none): a live node at the recorded rate that did not take every input.
+    :ivar mismatched_topics: the topics of ``mismatches`` compared message by message (not in
+        :meth:`to_dict`).
     """
 
     messages_in: int = 0
@@ -224,6 +226,7 @@ class ReplaySummary:
     notes: list[str] = field(default_factory=list)
     input_topics: frozenset[str] = frozenset()
     not_compared: str = ''
+    mismatched_topics: set[str] = field(default_factory=set)
 
     @property
     def speed(self) -> float:
@@ -379,6 +382,7 @@ class OfflineNode:
         self.damping = DampingOutputs(self.hand, damping_settings(params))
         self.fingers = self.core.config.fingers
         self.node_name = node_name
+        self._label = outputs.status_label('/' + node_name)  # as the node, at the root
         self.mode = str(params.get('publish.mode', 'on_input'))
         self.base_frame = str(params['hand.base_frame'])
         self.marker_scale = float(params.get('publish.marker_scale', 2.0e-5))
@@ -433,7 +437,8 @@ class OfflineNode:
         now = t_ns * 1e-9  # as the node: clock ns * 1e-9
         msg = outputs.diagnostics_message(
             self._kit, damping_statuses(self.core.diagnostics(now), self.damping),
-            outputs.diagnostics_stamp_ns(self._last_output, t_ns), hardware_id=self.base_frame)
+            outputs.diagnostics_stamp_ns(self._last_output, t_ns), hardware_id=self.base_frame,
+            label=self._label)
         self._emit(outputs.DIAGNOSTICS_TOPIC, t_ns, msg)
         self._last_status_key = self._status_key(now)
 
@@ -623,6 +628,7 @@ def _compare_times(topic: str, ta: list[int], tb: list[int], summary: ReplaySumm
         more = f' (and {len(late) - 1} more)' if len(late) > 1 else ''
         summary.mismatches.append(f'{topic}[{k}]: published at log time {tb[k]} ns, recorded '
                                   f'at {ta[k]} ns{more}')
+        summary.mismatched_topics.add(topic)
 
 
 def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
@@ -651,11 +657,16 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
     timed = recorded_times is not None and produced_times is not None
     for topic in names:
         a, b = recorded.get(topic, []), produced.get(topic, [])
+        before = len(summary.mismatches)
         if len(a) != len(b):
             summary.mismatches.append(f'{topic}: {len(a)} recorded, {len(b)} produced')
         if timed:
             _compare_times(topic, recorded_times.get(topic, []), produced_times.get(topic, []),
                            summary)
+        if not (a and b):  # nothing to compare: no deviation to show for it
+            if len(summary.mismatches) > before:
+                summary.mismatched_topics.add(topic)
+            continue
         dev = 0.0
         for k, (ra, rb) in enumerate(zip(a, b)):
             summary.compared += 1
@@ -676,13 +687,61 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
             dev = max(dev, d)
         summary.deviation_by_topic[topic] = dev
         worst = max(worst, dev)
+        if len(summary.mismatches) > before:
+            summary.mismatched_topics.add(topic)
     if summary.compared:
         summary.max_deviation = worst
 
 
+def planner_diagnostics(messages: Sequence, recorded_label: str, label: str, *,
+                        adapters: bool) -> tuple[list, str | None, list[str]]:
+    """
+    Return the planner's own recorded ``/diagnostics``, named as the replay names them.
+
+    A bag's ``/diagnostics`` may hold other nodes' statuses (a hand driver's, the other
+    hand's planner): only those named ``<recorded_label>: ...`` (:func:`outputs.status_label`
+    of the node that recorded) are the planner's; they are renamed ``<label>: ...``, and a
+    message with none of them is left out. Statuses of the node's adapters
+    (``<recorded_label>: adapter <name>``) come with ``/diagnostics`` messages of their own
+    when they change: a replay that runs no adapter (``adapters`` False, offline) cannot
+    compare ``/diagnostics`` then.
+
+    :param messages: the recorded ``/diagnostics`` (BagMessages, log-time order).
+    :param recorded_label: the recording node's status label.
+    :param label: the replay's status label.
+    :param adapters: whether the replay runs the node's adapters.
+    :return: (the planner's messages, with plain dicts as messages; why ``/diagnostics``
+        cannot be compared, or None; the other nodes' status labels seen, sorted).
+    """
+    prefix = recorded_label + ': '
+    kept, others, adapter_names = [], set(), set()
+    for m in messages:
+        d = _plain(m.message)
+        mine = []
+        for st in d.get('status', []):
+            name = str(st.get('name', ''))
+            if not name.startswith(prefix):
+                others.add(name.split(': ', 1)[0])
+                continue
+            if name.startswith(prefix + 'adapter '):
+                adapter_names.add(name[len(prefix) + len('adapter '):])
+            mine.append(dict(st, name=label + name[len(recorded_label):]))
+        if mine:
+            kept.append(replace(m, message=dict(d, status=mine)))
+    if adapter_names and not adapters:
+        return [], (f'the node ran adapters ({", ".join(sorted(adapter_names))}), whose '
+                    'statuses the offline replay does not have and whose changes publish '
+                    '/diagnostics of their own'), sorted(others)
+    if messages and not kept:
+        return [], (f'it holds no status of {recorded_label} (only of: '
+                    f'{", ".join(sorted(others))})'), sorted(others)
+    return kept, None, sorted(others)
+
+
 def compare_recorded(recorded: dict[str, list], produced: list[tuple[str, int, Any]],
                      summary: ReplaySummary, *, node_name: str,
-                     end_ns: int | None = None) -> None:
+                     end_ns: int | None = None, recorded_label: str | None = None,
+                     adapters: bool = False) -> None:
     """
     Compare a replay on the bag's clock with the recorded outputs: messages and log times.
 
@@ -690,12 +749,31 @@ def compare_recorded(recorded: dict[str, list], produced: list[tuple[str, int, A
     cut took from the recording (:func:`within_cut`), offline and live alike. The replay ends
     at its last input (``end_ns``, given for a node's own recording, :func:`node_recording`):
     what the node recorded after it is not compared (:func:`after_the_last_input`), and a
-    note says so when the rest compares.
+    note says so when the rest compares. ``/diagnostics``: the planner's statuses only
+    (:func:`planner_diagnostics`), a note naming what is left out.
 
     :param recorded: topic -> the recorded outputs (BagMessages, log-time order).
     :param produced: what the replay published, as (topic, log time, message).
     :param end_ns: the log time of the last input replayed, ns (None: compare everything).
+    :param recorded_label: the status label of the node that recorded (default the replay's,
+        :func:`outputs.status_label` of ``/<node_name>``).
+    :param adapters: whether the replay runs the node's adapters (live) or not (offline).
     """
+    label = outputs.status_label('/' + node_name)
+    diagnostics = recorded.get(outputs.DIAGNOSTICS_TOPIC)
+    if diagnostics:
+        recorded = dict(recorded)
+        kept, why, others = planner_diagnostics(diagnostics, recorded_label or label, label,
+                                                adapters=adapters)
+        if why:
+            del recorded[outputs.DIAGNOSTICS_TOPIC]
+            summary.notes.append(f'{outputs.DIAGNOSTICS_TOPIC} not compared: {why}')
+        else:
+            recorded[outputs.DIAGNOSTICS_TOPIC] = kept
+            if others:
+                summary.notes.append(f'{outputs.DIAGNOSTICS_TOPIC}: the statuses of '
+                                     f'{", ".join(others)} are not the planner\'s: not '
+                                     'compared')
     recorded, after = after_the_last_input(recorded, end_ns)
     if CUT_SHORT in summary.notes:  # what the recording ends before is not a deviation
         produced = within_cut(recorded, produced)
@@ -819,6 +897,7 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
     summary.per_plan = True
     summary.compared, summary.max_deviation = 0, math.nan
     summary.deviation_by_topic, summary.mismatches = {}, []
+    summary.mismatched_topics = set()
     # per recorded step, the last input recorded before it
     sent = [bisect.bisect_right(input_times, t) - 1 for t in node_steps]
     pairs = answers_in_order(sent, [s.cause for s in plans])
@@ -1235,10 +1314,12 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     if recorded:
         own = node_recording(source)
         compare_recorded(recorded, produced, summary, node_name=node_name,
-                         end_ns=records[-1][1] if own and records else None)
-        if summary.mismatches and own:
-            # a node's own recording (record.path) that does not compare message by message:
-            # recorded on the node's wall clock, whose timers a replay does not repeat
+                         end_ns=records[-1][1] if own and records else None,
+                         recorded_label=recording_label(source, node_name))
+        if own and summary.mismatched_topics - _NOT_STEPS:
+            # a node's own recording (record.path) whose steps do not compare message by
+            # message: recorded on the node's wall clock, whose timers a replay does not
+            # repeat (on the bag's clock they do: a mismatch of /diagnostics alone stays)
             compare_plans([r[1] for r in records], node.steps, produced, recorded, summary,
                           node_name=node_name)
     return summary
@@ -1280,6 +1361,22 @@ def skip_unsubscribed(inputs: list, contact_source: str, summary: ReplaySummary)
     return kept
 
 
+#: Output topics that are not a step's: their mismatches alone do not tell a recording made
+#: on the node's wall clock (its steps' topics then differ too).
+_NOT_STEPS = frozenset({outputs.DIAGNOSTICS_TOPIC})
+
+
+def recording_label(source, node_name: str) -> str:
+    """
+    Return the status label of the node that recorded a bag (:func:`outputs.status_label`).
+
+    A node's own recording names it (metadata ``node``: ``right_hand/compliance_planner``);
+    another recorder's bag is taken as the replay's node's (``node_name`` at the root).
+    """
+    node = _metadata(source).get('compliance_planner', {}).get('node', '')
+    return outputs.status_label(node if node.startswith('/') else '/' + node_name)
+
+
 def node_recording(source) -> bool:
     """Return whether a bag is a node's own recording (``record.path``: metadata ``node``)."""
     return 'node' in _metadata(source).get('compliance_planner', {})
@@ -1309,6 +1406,16 @@ def _out_problem(args, files: Sequence[Path]) -> str | None:
     # (samefile: the same path, a symlink, or a hard link to IN, which resolve() misses)
     if out.exists() and any(os.path.samefile(out, f) for f in files):
         return f'--out {out}: is IN.mcap itself; write the outputs elsewhere'
+    # found before the replay, not after it: a file that cannot be created or written (it is
+    # opened without truncating it; one created for the test is removed)
+    existed = out.exists()
+    try:
+        with open(out, 'ab'):
+            pass
+    except OSError as exc:
+        return f'--out {out}: cannot write: {exc.strerror or exc}'
+    if not existed:
+        out.unlink(missing_ok=True)
     return None
 
 

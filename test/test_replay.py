@@ -1242,17 +1242,139 @@ def test_steps_answer_their_causes_in_order():
     assert replay.answers_in_order([4, 4], [0, 1, 2]) == [(0, 0), (1, 1)]
 
 
+def _rewrite(source, dest, *, metadata=None, topic=lambda t: t, label=None, statuses=None,
+             extra=()):
+    """
+    Copy a bag as another node would have recorded it.
+
+    ``topic`` renames topics; ``label`` renames the planner's statuses
+    (``compliance_planner: ...`` -> ``<label>: ...``); ``statuses(list of dicts)`` returns a
+    /diagnostics message's statuses; ``extra``: (log time, DiagnosticArray dict) to add.
+    """
+    msgs = list(bag_io.read_messages(source))
+    items = []
+    for m in msgs:
+        data = m.data
+        if m.topic == '/diagnostics' and (label or statuses):
+            d = replay._plain(m.message)
+            sts = d['status']
+            if label:
+                sts = [dict(st, name=label + st['name'][len('compliance_planner'):])
+                       for st in sts]
+            if statuses:
+                sts = statuses(sts)
+            data = dict(d, status=sts)
+        items.append((topic(m.topic), m.log_time, data))
+    items += [('/diagnostics', t, d) for t, d in extra]
+    items.sort(key=lambda item: item[1])
+    types = {topic(m.topic): m.type_name for m in msgs}
+    with bag_io.BagRecorder(dest, metadata=metadata or {}, topic_types=types) as rec:
+        for t, log_time, data in items:
+            rec.write(t, data, log_time)
+
+
+def _status(name, message='ok'):
+    return {'level': 0, 'name': name, 'message': message, 'hardware_id': 'hw',
+            'values': []}
+
+
+def _replay_json(capsys, *args, params=PARAMS):
+    from compliance_planner.cli import main
+    code = main(['replay', *map(str, args), '--params', str(params), '--json'])
+    return code, json.loads(capsys.readouterr().out)
+
+
+def test_a_renamed_nodes_own_recording_compares_message_by_message(tmp_path, capsys):
+    """Its statuses are named hand_a: ...; replayed with --node-name hand_a, they compare."""
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    own = tmp_path / 'own.mcap'
+    _rewrite(source, own, metadata={'node': '/compliance_planner'})
+    code, plain = _replay_json(capsys, own)
+    assert code == EXIT_OK and not plain['per_plan'] and plain['compared'] > 0
+    renamed = tmp_path / 'hand_a.mcap'
+    _rewrite(source, renamed, metadata={'node': '/hand_a'}, label='hand_a',
+             topic=lambda t: t.replace('/compliance_planner/', '/hand_a/'))
+    params = tmp_path / 'any_node.yaml'  # the bundled file, for any node name
+    text = PARAMS.read_text()
+    assert text.count('\ncompliance_planner:\n') == 1
+    params.write_text(text.replace('\ncompliance_planner:\n', '\n/**:\n'))
+    code, got = _replay_json(capsys, renamed, '--node-name', 'hand_a', params=params)
+    assert code == EXIT_OK, got['mismatches']
+    assert not got['per_plan'] and not got['mismatches']
+    assert got['compared'] == plain['compared']
+    assert got['max_deviation'] == plain['max_deviation'] <= TOLERANCE
+    out = tmp_path / 'out.mcap'
+    code, _ = _replay_json(capsys, renamed, '--node-name', 'hand_a', '--out', out,
+                           params=params)
+    names = {st.name for m in bag_io.read_messages(out) if m.topic == '/diagnostics'
+             for st in m.message.status}
+    assert names and all(n.startswith('hand_a: ') for n in names), names
+
+
+def test_other_nodes_statuses_on_diagnostics_are_not_the_planners(tmp_path, capsys):
+    """A driver's DiagnosticArrays, and its statuses beside the planner's, are left out."""
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    plain_code, plain = _replay_json(capsys, source)
+    times = [m.log_time for m in bag_io.read_messages(source, decode=False)]
+    driver = [(t, {'header': {'stamp': {'sec': 0, 'nanosec': 0}, 'frame_id': ''},
+                   'status': [_status('allegro_driver: hardware')]}) for t in times[::50]]
+    mixed = tmp_path / 'mixed.mcap'
+    _rewrite(source, mixed, extra=driver,
+             statuses=lambda sts: sts + [_status('left_hand/compliance_planner: planner')])
+    code, got = _replay_json(capsys, mixed)
+    assert code == plain_code == EXIT_OK, got['mismatches']
+    assert not got['mismatches'] and got['compared'] == plain['compared']
+    assert any('allegro_driver, left_hand/compliance_planner' in n for n in got['notes'])
+
+
+def test_a_recording_with_adapter_statuses_leaves_diagnostics_out_offline(tmp_path, capsys):
+    """
+    The node's adapters publish /diagnostics of their own: offline, it is not compared.
+
+    The rest compares message by message (before: a node's own recording fell back to the
+    comparison plan by plan, as if recorded on the wall clock, with a false deviation).
+    """
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'stiffness_sweep.mcap'
+    plain_code, plain = _replay_json(capsys, source)
+    own = tmp_path / 'adapters.mcap'
+    _rewrite(source, own, metadata={'node': '/compliance_planner'},
+             statuses=lambda sts: sts + [_status('compliance_planner: adapter ros2_control')])
+    code, got = _replay_json(capsys, own)
+    assert code == plain_code == EXIT_OK, got['mismatches']
+    assert not got['per_plan'] and not got['mismatches']
+    n_diagnostics = sum(1 for m in bag_io.read_messages(source, decode=False)
+                        if m.topic == '/diagnostics')
+    assert got['compared'] == plain['compared'] - n_diagnostics > 0
+    assert '/diagnostics' not in got['deviation_by_topic']
+    assert any('/diagnostics not compared' in n and 'ros2_control' in n for n in got['notes'])
+    assert got['max_deviation'] <= TOLERANCE
+
+
+def test_a_diagnostics_mismatch_of_an_own_bag_clock_recording_is_reported(tmp_path, capsys):
+    """Every step compares: the recording is on the bag's clock; the mismatch stays."""
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    own = tmp_path / 'own.mcap'
+
+    def change_first(sts):
+        return [dict(sts[0], message=sts[0]['message'] + ' (changed)')] + sts[1:]
+    _rewrite(source, own, metadata={'node': '/compliance_planner'}, statuses=change_first)
+    code, got = _replay_json(capsys, own)
+    assert code != EXIT_OK and not got['per_plan']
+    assert got['mismatches'] and all(m.startswith('/diagnostics[') for m in got['mismatches'])
+
+
 def test_a_namespaced_nodes_own_recording_is_read_without_its_namespace(tmp_path, capsys):
     """/hand/joint_states ... with metadata node /hand/compliance_planner: replayed as at root."""
     from compliance_planner.cli import EXIT_OK, main
     source = DATA / 'nan_message.mcap'
     spaced = tmp_path / 'spaced.mcap'
-    with bag_io.BagRecorder(spaced, metadata={'node': '/hand/compliance_planner'},
-                            topic_types={'/hand' + m.topic: m.type_name
-                                         for m in bag_io.read_messages(source, decode=False)}
-                            ) as rec:
-        for m in bag_io.read_messages(source, decode=False):
-            rec.write('/hand' + m.topic, m.data, m.log_time, publish_time=m.publish_time)
+    # as the node in /hand records: its topics and its status names ('hand/compliance_planner:')
+    _rewrite(source, spaced, metadata={'node': '/hand/compliance_planner'},
+             topic=lambda t: '/hand' + t, label='hand/compliance_planner')
     assert replay.recording_namespace(spaced) == '/hand'
     assert replay.recording_namespace(source) == ''
     assert main(['replay', str(source), '--params', str(PARAMS), '--json']) == EXIT_OK
