@@ -274,6 +274,11 @@ def controlled_directions(J: FloatArray, singular_value_min: float
     """
     Split the fingertip directions into those the finger controls and those it has lost.
 
+    A direction J has lost exactly (:func:`exactly_lost`: a singular value at or below
+    :data:`RIGID_RTOL` of the largest, e.g. a finger of fewer than 3 joints or a fully
+    stretched one) is lost whatever the threshold, 0 included: no joint motion moves the
+    fingertip along it, and the fingertip terms would invert a singular matrix.
+
     :param J: contact Jacobian, shape (3, n), m/rad.
     :param singular_value_min: singular values below this are lost directions, m/rad.
     :return: (singular values, shape (min(3, n),); U_r, shape (3, r), controlled;
@@ -283,7 +288,7 @@ def controlled_directions(J: FloatArray, singular_value_min: float
     U, s, _ = np.linalg.svd(J, full_matrices=True)
     s_full = np.zeros(3)
     s_full[:s.size] = s
-    keep = s_full >= singular_value_min
+    keep = (s_full >= singular_value_min) & ~exactly_lost(s)
     return s.copy(), U[:, keep].copy(), U[:, ~keep].copy()
 
 

@@ -164,6 +164,35 @@ def test_fingertip_damping_of_a_singular_finger_stays_on_the_controlled_directio
     assert np.all(np.isfinite(D_f))
 
 
+def test_an_exactly_lost_direction_gets_no_damping_even_with_a_threshold_of_zero(rng):
+    """
+    A 2-joint or fully stretched finger loses a direction exactly: lost whatever the threshold.
+
+    With the default ``singular_value_min = 0`` the fingertip inertia inverted a singular
+    matrix (numpy's LinAlgError); the node withheld the damping of such a finger. The rule:
+    the result of any positive threshold below the finger's nonzero singular values.
+    """
+    U, _, Vt = np.linalg.svd(rng.normal(size=(3, 4)), full_matrices=False)
+    stretched = U @ np.diag([0.1, 0.0, 0.0]) @ Vt
+    for J in (rng.normal(size=(3, 2)) * 0.05, stretched):
+        n = J.shape[1]
+        M = _spd(rng, n, 1e-4)
+        K_f = np.diag([150.0, 100.0, 50.0])
+        want = dm.fingertip_damping(K_f, J, M, singular_value_min=1e-6)
+        got = dm.fingertip_damping(K_f, J, M)
+        for a, b in zip(got, want):
+            assert np.all(np.isfinite(a))
+            assert_allclose(a, b, rtol=1e-12, atol=0.0)
+        K = J.T @ K_f @ J + 0.05 * np.eye(n)
+        args = {'finger': 'f', 'joints': tuple('abcd'[:n]), 'J': J, 'M': M, 'K_theta': K,
+                'K_f': K_f}
+        fd0 = dm.finger_damping(**args)
+        fd = dm.finger_damping(**args, singular_value_min=1e-6)
+        assert_allclose(fd0.fingertip_damping, fd.fingertip_damping, rtol=1e-12, atol=0.0)
+        assert_allclose(fd0.fingertip_damping_from_diagonal, fd.fingertip_damping_from_diagonal,
+                        rtol=1e-12, atol=0.0)
+
+
 def test_finger_damping_report(rng):
     J = rng.normal(size=(3, 4)) * 0.05
     M = _spd(rng, 4, 1e-4)

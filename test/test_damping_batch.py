@@ -427,6 +427,28 @@ def test_stacked_geometries_reject_what_the_checks_reject():
         assert [g is None for g in got] == [w is None for w in want]
 
 
+def test_an_exactly_lost_direction_is_not_stacked_and_is_lost_at_threshold_zero():
+    """
+    gains.singular_value_min = 0 (the schema allows it) with a stretched finger (s = 0).
+
+    The node withheld that finger's damping ('damping synthesis failed: Singular matrix'):
+    the fingertip inertia inverted a singular matrix. The rule (controlled_directions): an
+    exactly lost direction is lost whatever the threshold, as with a small positive one.
+    """
+    from compliance_planner.damping_outputs import _geometries, _geometry
+    rng = np.random.default_rng(7)
+    U, _, Vt = np.linalg.svd(rng.normal(size=(3, 4)), full_matrices=False)
+    stretched = U @ np.diag([0.1, 0.0, 0.0]) @ Vt
+    items = [(rng.normal(size=(3, 4)) * 0.05, _spd(rng, 4, 1e-4), np.zeros(4)),
+             (stretched, _spd(rng, 4, 1e-4), np.zeros(4))]
+    for got, want in zip(_geometries(items, 0.0), _geometries(items, 1e-6)):
+        assert got is not None and want is not None
+        assert got.U_r.shape == want.U_r.shape
+        assert_allclose(got.Lam, want.Lam, rtol=1e-12, atol=0.0)
+    assert _geometries(items, 0.0)[1].U_r.shape == (3, 1)
+    assert _geometry(*items[1], 0.0).U_r.shape == (3, 1)
+
+
 def test_uncertain_dampings_get_guard_gains_own_decision(rng, allegro, monkeypatch):
     """Zero-damping modes (no certificate): each published D is guard_gain of the kernel's D."""
     import compliance_planner.damping_outputs as do

@@ -515,3 +515,32 @@ def test_a_planar_grasp_with_a_hand_gets_its_error_and_no_reach_warning(tmp_path
         EXIT_BAD_INPUT)
     err = capsys.readouterr().err
     assert 'joint gains need a spatial grasp' in err and 'not on the finger' not in err, err
+
+
+def test_a_stretched_finger_with_a_threshold_of_zero_is_reported_not_a_traceback(
+        tmp_path, capsys, hand):
+    """
+    gains.singular_value_min = 0 (the schema allows [0, 1]) and the index straight (s = 0).
+
+    This printed numpy's LinAlgError traceback: the exactly lost directions were inverted.
+    They are lost whatever the threshold, so the answer is the default threshold's: rigid
+    along them, not realizable (exit 1, said on stderr).
+    """
+    grasp_file = tmp_path / 'grasp.yaml'
+    grasp_file.write_text(yaml.safe_dump({
+        'compliance_center': {'position': [0.08, 0.0, 0.1]},
+        'contacts': [{'finger': 'index', 'link_offset': [0.0, 0.0, 0.0267],
+                      'normal': [1.0, 0.0, 0.0], 'stiffness': [100.0, 100.0, 100.0]}]}))
+    q_file = tmp_path / 'q.json'
+    q_file.write_text(json.dumps({j: 0.0 for f in hand.config.fingers for j in f.joints}))
+    answers = []
+    for svmin in (0.0, 0.005):
+        hand_file = _hand_file(tmp_path, lambda p: p['gains'].update(singular_value_min=svmin))
+        rc, out, err = run(capsys, str(grasp_file), '--hand', hand_file, '--joint-positions',
+                           str(q_file), '--json')
+        assert rc == 1, err
+        assert 'index cannot move its contact point' in err
+        answers.append(json.loads(out)['fingers']['index'])
+    assert answers[0]['lost_directions'] == answers[1]['lost_directions']
+    assert_allclose(answers[0]['fingertip_stiffness_from_diagonal'],
+                    answers[1]['fingertip_stiffness_from_diagonal'], rtol=1e-12, atol=0.0)

@@ -351,3 +351,41 @@ def test_limits_and_null_space_stiffness_are_checked_and_named(rng):
             finger_gains(**args, null_space_stiffness=bad)
     with pytest.raises(InputError, match='joint_stiffness_max'):
         finger_gains(**args, joint_stiffness_max=np.full(4, np.nan))
+
+
+def test_an_exactly_lost_direction_is_lost_even_with_a_threshold_of_zero():
+    """
+    A singular value of exactly 0 (stretched finger, fewer than 3 joints) is always lost.
+
+    With ``singular_value_min = 0`` (the default, and allowed by the node's schema) the
+    fingertip terms inverted a singular matrix: numpy's LinAlgError. The rule: such a finger
+    gives the result of any positive threshold below its nonzero singular values.
+    """
+    straight = np.zeros(4)  # the Allegro finger straight: singular values (s, 0, 0)
+    J, _ = analytic_jacobian(straight)
+    s = np.linalg.svd(J, compute_uv=False)
+    assert s[1] <= 1e-12 * s[0]
+    two_joints = np.random.default_rng(6).normal(size=(3, 2)) * 0.05
+    for J in (J, two_joints, analytic_jacobian(np.array([0.0, 0.8, 0.0, 0.0]))[0]):
+        n = J.shape[1]
+        joints = tuple('abcd'[:n])
+        positive = 1e-6  # below every nonzero singular value of these fingers
+        K_theta = np.diag(np.arange(1.0, n + 1.0))
+        want = fingertip_stiffness_from_joint(J, K_theta, singular_value_min=positive)
+        got = fingertip_stiffness_from_joint(J, K_theta, singular_value_min=0.0)
+        assert np.all(np.isfinite(got))
+        assert_allclose(got, want, rtol=1e-12, atol=0.0)
+        _, U_r0, U_lost0 = controlled_directions(J, 0.0)
+        _, U_r, U_lost = controlled_directions(J, positive)
+        assert U_lost0.shape == U_lost.shape and U_lost.shape[1] >= 1
+        args = {'finger': 'f', 'joints': joints, 'J': J, 'K_f': np.diag([100.0, 200.0, 300.0]),
+                'directions': np.eye(3), 'null_space_stiffness': 0.05}
+        g0 = finger_gains(**args)  # default threshold 0
+        g = finger_gains(**args, singular_value_min=positive)
+        assert g0.near_singular and g.near_singular
+        assert_allclose(g0.fingertip_stiffness_from_diagonal,
+                        g.fingertip_stiffness_from_diagonal, rtol=1e-12, atol=0.0)
+        assert g0.fingertip_stiffness_error == pytest.approx(g.fingertip_stiffness_error,
+                                                             rel=1e-12)
+    # no motion at all: every direction lost, no fingertip stiffness
+    assert_allclose(fingertip_stiffness_from_joint(np.zeros((3, 2)), np.eye(2)), 0.0)
