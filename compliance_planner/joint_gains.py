@@ -69,6 +69,28 @@ def _matrix(what: str, value, shape: tuple) -> FloatArray:
     return a
 
 
+def _directions(directions) -> FloatArray:
+    D = np.asarray(directions, dtype=float)
+    if D.ndim == 1 and D.size == 3:
+        D = D.reshape(3, 1)
+    if D.ndim != 2 or D.shape[0] != 3:
+        raise ShapeError('directions', '(3, m)', str(D.shape))
+    if not np.all(np.isfinite(D)):
+        raise InputError('directions', 'has a non-finite value')
+    return D
+
+
+def _symmetric_psd(what: str, K: FloatArray, rtol: float = 1e-9) -> None:
+    """Raise unless the finite K is symmetric and positive semi-definite to ``rtol``."""
+    scale = float(np.max(np.abs(K), initial=0.0))
+    if float(np.max(np.abs(K - K.T), initial=0.0)) > rtol * max(scale, 1e-300):
+        raise InputError(what, 'matrix is not symmetric')
+    low = float(np.linalg.eigvalsh(0.5 * K + 0.5 * K.T)[0]) if K.size else 0.0
+    if low < -rtol * scale:
+        raise InputError(what, f'must be positive semi-definite (springs >= 0), got an '
+                               f'eigenvalue of {low:.6g}')
+
+
 def _jacobian(J) -> FloatArray:
     J = np.asarray(J, dtype=float)
     if J.ndim != 2 or J.shape[0] != 3 or J.shape[1] == 0:
@@ -103,10 +125,15 @@ def fingertip_stiffness_base(springs: FloatArray, R_base_contact: FloatArray,
     :param axes: the spring axes of the contact model.
     :return: K_f, shape (3, 3), base frame, N/m.
     :raises ShapeError: if springs and axes differ in length.
+    :raises InputError: for a spring that is negative or not finite.
     """
     k = np.asarray(springs, dtype=float).reshape(-1)
     if k.size != len(axes):
         raise ShapeError('springs', f'({len(axes)},)', f'({k.size},)')
+    if not np.all(np.isfinite(k)):
+        raise InputError('springs', f'has a non-finite value: {k.tolist()}')
+    if np.any(k < 0.0):
+        raise InputError('springs', f'a stiffness must be >= 0, got {k.tolist()}')
     keep = [i for i, a in enumerate(axes) if a != 'tz']
     D = spring_directions(R_base_contact, axes)
     return (D * k[keep]) @ D.T
@@ -119,6 +146,7 @@ def joint_stiffness(J: FloatArray, K_f: FloatArray) -> FloatArray:
     :param J: contact Jacobian, base frame, shape (3, n), m/rad.
     :param K_f: fingertip stiffness, base frame, shape (3, 3), N/m.
     :return: shape (n, n), N*m/rad.
+    :raises InputError: for a non-finite J or K_f, or a product that overflows.
     """
     J = np.asarray(J, dtype=float)
     K_f = np.asarray(K_f, dtype=float)
@@ -129,6 +157,9 @@ def joint_stiffness(J: FloatArray, K_f: FloatArray) -> FloatArray:
     if not math.isfinite(K.sum()):  # a NaN or inf anywhere in J or K_f shows up here
         _jacobian(J)
         _matrix('K_f', K_f, (3, 3))
+        if not np.all(np.isfinite(K)):  # finite inputs: the product overflowed
+            raise InputError('K_theta', 'J^T K_f J is not finite (it overflows: J or K_f '
+                                        'too large)')
     return K
 
 
@@ -145,8 +176,14 @@ def force_stiffness(H: FloatArray, force_base: FloatArray) -> FloatArray:
     H = np.asarray(H, dtype=float)
     if H.ndim != 3 or H.shape[0] != 3 or H.shape[1] != H.shape[2]:
         raise ShapeError('H', '(3, n, n)', str(H.shape))
+    if not np.all(np.isfinite(H)):
+        raise InputError('H', 'has a non-finite value')
     f = _matrix('force_base', np.asarray(force_base, dtype=float).reshape(-1), (3,))
-    return np.einsum('a,aji->ji', f, H)
+    with np.errstate(over='ignore', invalid='ignore'):
+        K = np.einsum('a,aji->ji', f, H)
+    if not np.all(np.isfinite(K)):
+        raise InputError('K_force', 'is not finite (it overflows: H or force_base too large)')
+    return K
 
 
 def null_space_basis(J: FloatArray, directions: FloatArray, *,
@@ -165,11 +202,16 @@ def null_space_basis(J: FloatArray, directions: FloatArray, *,
     :return: V_0, shape (n, max(n - m, 0)) (m counts w).
     """
     J = _jacobian(J)
-    D = np.asarray(directions, dtype=float).reshape(3, -1)
+    D = _directions(directions)
     A = D.T @ J
-    if torsion_weights is not None:
-        A = np.vstack([A, np.asarray(torsion_weights, dtype=float).reshape(1, -1)])
     n = J.shape[1]
+    if torsion_weights is not None:
+        w = np.asarray(torsion_weights, dtype=float).reshape(-1)
+        if w.shape != (n,):
+            raise ShapeError('torsion_weights', f'({n},)', str(w.shape))
+        if not np.all(np.isfinite(w)):
+            raise InputError('torsion_weights', 'has a non-finite value')
+        A = np.vstack([A, w.reshape(1, -1)])
     m = A.shape[0]
     if n <= m:
         return np.zeros((n, 0))
@@ -197,16 +239,20 @@ def spring_upper_bounds(J: FloatArray, directions: FloatArray, *,
     """
     J = _jacobian(J)
     n = J.shape[1]
-    D = np.asarray(directions, dtype=float).reshape(3, -1)
+    D = _directions(directions)
     m = D.shape[1]
     k_max = _matrix('joint_stiffness_max', np.asarray(joint_stiffness_max, float).reshape(-1),
                     (n,))
     tau_max = _matrix('joint_torque_max', np.asarray(joint_torque_max, float).reshape(-1), (n,))
-    if max_deflection <= 0.0:
+    if not max_deflection > 0.0:  # (NaN fails it too)
         raise InputError('max_deflection', f'must be > 0, got {max_deflection}')
-    k_res = np.zeros(n) if reserved_stiffness is None else np.asarray(reserved_stiffness, float)
-    tau_res = np.zeros(n) if reserved_torque is None else np.abs(np.asarray(reserved_torque,
-                                                                            float))
+    if not float(fingertip_stiffness_max) >= 0.0:
+        raise InputError('fingertip_stiffness_max',
+                         f'must be >= 0 (inf: no cap), got {fingertip_stiffness_max}')
+    k_res = np.zeros(n) if reserved_stiffness is None else _matrix(
+        'reserved_stiffness', np.asarray(reserved_stiffness, float).reshape(-1), (n,))
+    tau_res = np.zeros(n) if reserved_torque is None else np.abs(_matrix(
+        'reserved_torque', np.asarray(reserved_torque, float).reshape(-1), (n,)))
     k_avail = np.maximum(k_max - k_res, 0.0)
     tau_avail = np.maximum(tau_max - tau_res, 0.0)
     if m == 0:
@@ -259,6 +305,8 @@ def diagonal_approximation(K_theta: FloatArray, *, joint_stiffness_max: FloatArr
     if K.ndim != 2 or K.shape[0] != K.shape[1]:
         raise ShapeError('K_theta', '(n, n)', str(K.shape))
     d = np.maximum(np.diag(K).copy(), 0.0)
+    if not np.all(np.isfinite(d)):
+        raise InputError('K_theta', f'has a non-finite diagonal: {np.diag(K).tolist()}')
     if joint_stiffness_max is not None:
         k_max = np.asarray(joint_stiffness_max, dtype=float).reshape(-1)
         if k_max.shape != d.shape:
@@ -465,6 +513,7 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
     if len(joints) != n:
         raise ShapeError('joints', f'{n} names', f'{len(joints)} names')
     K_f = _matrix('K_f', K_f, (3, 3))
+    _symmetric_psd('K_f', K_f)
     if not (math.isfinite(null_space_stiffness) and null_space_stiffness >= 0.0):
         raise InputError('null_space_stiffness', f'must be finite and >= 0, got '
                                                  f'{null_space_stiffness}')
@@ -479,6 +528,8 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
     if force_base is not None and np.any(np.asarray(force_base) != 0.0):
         if H is None:
             raise InputError('H', 'a fingertip force needs the Jacobian derivative H')
+        if np.shape(H) != (3, n, n):
+            raise ShapeError('H', f'(3, {n}, {n})', str(np.shape(H)))
         K_force = force_stiffness(H, force_base)
     K_theta = K_spring + K_null + K_force
     if torsion is not None and float(torsion[0]) != 0.0:
@@ -486,6 +537,8 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         if not (np.isfinite(k_tz) and k_tz >= 0.0 and np.all(np.isfinite(w))):
             raise InputError('torsion', f'k_tz must be finite and >= 0, got {k_tz}')
         K_theta = K_theta + k_tz * np.outer(w, w)
+    if not np.all(np.isfinite(K_theta)):  # finite terms whose sum overflows
+        raise InputError('K_theta', 'is not finite (its terms overflow)')
     d = diagonal_approximation(K_theta, joint_stiffness_max=joint_stiffness_max)
     s, U_r, U_lost = controlled_directions(J, singular_value_min)
     # the force term was added on top of the springs: take it out again to compare with K_f

@@ -389,3 +389,54 @@ def test_an_exactly_lost_direction_is_lost_even_with_a_threshold_of_zero():
                                                              rel=1e-12)
     # no motion at all: every direction lost, no fingertip stiffness
     assert_allclose(fingertip_stiffness_from_joint(np.zeros((3, 2)), np.eye(2)), 0.0)
+
+
+def test_non_finite_and_negative_gains_are_refused_by_name(rng):
+    """
+    Bad input is normal: a named error, never a non-finite or negative gain returned.
+
+    Each of these returned inf, NaN or a negative-definite K_theta without an error (or,
+    for the directions and H, numpy's LinAlgError and broadcast ValueError).
+    """
+    J, _ = analytic_jacobian(THETA4)
+    joints = ('a', 'b', 'c', 'd')
+    args = {'finger': 'f', 'joints': joints, 'J': J, 'directions': np.eye(3)}
+    with pytest.raises(InputError, match='K_theta: J\\^T K_f J is not finite'):
+        with np.errstate(over='ignore', invalid='ignore'):  # (the hot path sets none)
+            joint_stiffness(J * 1e200, np.eye(3))
+    with pytest.raises(InputError, match='K_theta: has a non-finite diagonal'):
+        diagonal_approximation(np.diag([np.nan, 1.0]))
+    with pytest.raises(InputError, match='K_theta: has a non-finite diagonal'):
+        diagonal_approximation(np.diag([np.inf, 1.0]), joint_stiffness_max=[1.0, 1.0])
+    for K_f in (-100.0 * np.eye(3), np.diag([100.0, 100.0, -1.0])):
+        with pytest.raises(InputError, match='K_f: must be positive semi-definite'):
+            finger_gains(**args, K_f=K_f)
+    asym = np.eye(3) * 100.0
+    asym[0, 1] = 50.0
+    with pytest.raises(InputError, match='K_f: matrix is not symmetric'):
+        finger_gains(**args, K_f=asym)
+    for springs in ([-1.0, 1.0, 1.0], [1.0, np.nan, 1.0], [1.0, 1.0, np.inf]):
+        with pytest.raises(InputError, match='springs: '):
+            fingertip_stiffness_base(springs, np.eye(3))
+    with pytest.raises(InputError, match='directions: has a non-finite value'):
+        finger_gains(**{**args, 'directions': np.full((3, 3), np.nan)}, K_f=np.eye(3))
+    with pytest.raises(ShapeError, match='directions'):
+        null_space_basis(J, np.eye(4))
+    with pytest.raises(ShapeError, match=r'H: expected \(3, 4, 4\)'):
+        finger_gains(**args, K_f=np.eye(3), H=np.zeros((3, 3, 3)), force_base=[1.0, 0.0, 0.0])
+    with pytest.raises(InputError, match='H: has a non-finite value'):
+        force_stiffness(np.full((3, 4, 4), np.nan), [1.0, 0.0, 0.0])
+    with pytest.raises(InputError, match='K_force: is not finite'):
+        force_stiffness(np.full((3, 4, 4), 1e308), [1e10, 0.0, 0.0])
+    limits = {'joint_stiffness_max': [1.0] * 4, 'joint_torque_max': [1.0] * 4}
+    for field, kw in (('max_deflection', {'max_deflection': np.nan}),
+                      ('fingertip_stiffness_max', {'fingertip_stiffness_max': np.nan}),
+                      ('fingertip_stiffness_max', {'fingertip_stiffness_max': -1.0}),
+                      ('reserved_stiffness', {'reserved_stiffness': [np.nan] * 4}),
+                      ('reserved_torque', {'reserved_torque': [0.0, np.inf, 0.0, 0.0]})):
+        kw = {'max_deflection': 0.01, **kw}
+        with pytest.raises(InputError, match=f'^{field}: '):
+            spring_upper_bounds(J, np.eye(3), **limits, **kw)
+    # valid limits: finite bounds >= 0, as before
+    u = spring_upper_bounds(J, np.eye(3), **limits, max_deflection=0.01)
+    assert np.all(np.isfinite(u)) and np.all(u >= 0.0)
