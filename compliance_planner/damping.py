@@ -277,9 +277,21 @@ def _fingertip_inertia_kernel(J: FloatArray, M: FloatArray, singular_value_min: 
     if U_r.shape[1] == 0:
         return np.zeros((0, 0)), U_r
     JU = U_r.T @ J  # (r, n)
-    C = JU @ np.linalg.solve(M, JU.T)
-    Lam = np.linalg.inv(0.5 * (C + C.T))
+    try:
+        C = JU @ np.linalg.solve(M, JU.T)
+        Lam = np.linalg.inv(0.5 * (C + C.T))
+    except np.linalg.LinAlgError:
+        raise InputError('J', 'the fingertip inertia (J M^-1 J^T)^-1 is singular on the '
+                              'controlled directions (a singular value of J too small for '
+                              'singular_value_min, or M too large)') from None
     return 0.5 * (Lam + Lam.T), U_r
+
+
+def _finite_damping(D: FloatArray) -> FloatArray:
+    """Return D, or raise InputError when it is not finite (an overflow of finite inputs)."""
+    if not np.all(np.isfinite(D)):
+        raise InputError('damping', 'is not finite (it overflows: zeta, K or M too large)')
+    return D
 
 
 def modal_damping(K: FloatArray, M: FloatArray, *, zeta: float = 1.0,
@@ -299,7 +311,8 @@ def modal_damping(K: FloatArray, M: FloatArray, *, zeta: float = 1.0,
     :return: the damping and its modes.
     :raises ShapeError: if K and M do not conform.
     :raises InputError: for a non-finite or asymmetric K, an M not positive definite, a
-        negative zeta or floor.
+        negative zeta or floor, K and M whose eigenproblem does not solve (entries near the
+        limits of a double), or a damping that overflows.
     """
     zeta = _check_zeta(zeta)
     K = check_symmetric('K', K, rtol=1e-6)
@@ -309,8 +322,13 @@ def modal_damping(K: FloatArray, M: FloatArray, *, zeta: float = 1.0,
         raise InputError('zero_mode_damping', f'must be finite and >= 0, got {zero_mode_damping}')
     if n == 0:
         return ModalDamping(np.zeros((0, 0)), np.zeros(0), 0, 0, 'modal', zeta)
-    D, w, zeros, negatives = _modal_kernel(K, M, zeta, float(zero_mode_damping), rtol)
-    return ModalDamping(D, w, zeros, negatives, 'modal', zeta)
+    try:
+        D, w, zeros, negatives = _modal_kernel(K, M, zeta, float(zero_mode_damping), rtol)
+    except np.linalg.LinAlgError as exc:
+        raise InputError('K', f'the eigenproblem K v = w^2 M v does not solve ({exc}): K or M '
+                              'has entries too large or too small (near the limits of a '
+                              'double)') from None
+    return ModalDamping(_finite_damping(D), w, zeros, negatives, 'modal', zeta)
 
 
 def unit_mass_damping(K: FloatArray, *, zeta: float = 1.0) -> ModalDamping:
@@ -333,7 +351,8 @@ def unit_mass_damping(K: FloatArray, *, zeta: float = 1.0) -> ModalDamping:
     scale = max(float(np.max(np.abs(lam))), 1e-300)
     zero = lam <= ZERO_MODE_RTOL * scale
     D = (U * (2.0 * zeta * np.sqrt(np.maximum(lam, 0.0)))) @ U.T
-    return ModalDamping(0.5 * (D + D.T), np.zeros(n), int(np.count_nonzero(zero)),
+    return ModalDamping(_finite_damping(0.5 * (D + D.T)), np.zeros(n),
+                        int(np.count_nonzero(zero)),
                         int(np.count_nonzero(lam < -ZERO_MODE_RTOL * scale)), 'unit_mass', zeta)
 
 
@@ -597,6 +616,8 @@ def finger_damping(*, finger: str, joints: tuple[str, ...], J: FloatArray, M: Fl
          else np.asarray(joint_stiffness_diagonal, dtype=float).reshape(-1))
     if k.shape != (n,):
         raise ShapeError('joint_stiffness_diagonal', f'({n},)', str(k.shape))
+    if not (np.all(np.isfinite(k)) and np.all(k >= 0.0)):
+        raise InputError('joint_stiffness_diagonal', f'must be finite and >= 0, got {k.tolist()}')
     ratios = modal_damping_ratios(M, np.diag(d), np.diag(k))
     return FingerDamping(
         finger=finger, joints=tuple(joints), method=joint.method, zeta=joint.zeta,

@@ -193,6 +193,30 @@ def test_an_exactly_lost_direction_gets_no_damping_even_with_a_threshold_of_zero
                         rtol=1e-12, atol=0.0)
 
 
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')  # the overflows themselves
+def test_inputs_at_the_limits_of_a_double_get_a_named_error_not_a_non_finite_damping(rng):
+    """
+    Finite, valid-looking K, M or zeta whose damping cannot be computed, or overflows.
+
+    K ~ 1e307 and a subnormal M gave scipy's raw LinAlgError; zeta = 1e308 returned an inf
+    or NaN damping without an error.
+    """
+    M = np.diag([1e-4, 2e-4, 3e-4])
+    K = np.diag([1.0, 2.0, 3.0])
+    for K_, M_ in ((K * 1e307, M), (K, np.eye(3) * 1e-320)):
+        with pytest.raises(InputError, match='^K: the eigenproblem'):
+            dm.modal_damping(K_, M_)
+    for method in dm.DAMPING_METHODS:
+        with pytest.raises(InputError, match='^damping: is not finite'):
+            dm.damping_for(K, M, zeta=1e308, method=method)
+        # the same inputs with a usual zeta: a finite damping, as before
+        assert np.all(np.isfinite(dm.damping_for(K, M, zeta=0.7, method=method).damping))
+    J = rng.normal(size=(3, 3)) * 0.05
+    with pytest.raises(InputError, match='joint_stiffness_diagonal: must be finite'):
+        dm.finger_damping(finger='f', joints=('a', 'b', 'c'), J=J, M=M, K_theta=K,
+                          K_f=np.eye(3), joint_stiffness_diagonal=[1.0, np.nan, 1.0])
+
+
 def test_finger_damping_report(rng):
     J = rng.normal(size=(3, 4)) * 0.05
     M = _spd(rng, 4, 1e-4)
