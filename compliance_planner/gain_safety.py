@@ -32,19 +32,20 @@ fingertip gains: the maths is the same, "joint" then means "axis").
   the controller's configured defaults) and the first output equals them; every later output
   is within the rate of the previous one, whatever the target does (re-planning only changes
   the target). Gains in force outside the bounds are ramped into them, not jumped.
-- A non-finite target is not followed: the ramp holds and says so.
+- A non-finite target is not followed: the ramp holds and says so; so does a NaN or infinite
+  time (the ramp counts on from its last finite time), and a step that would overflow.
 """
 
 from dataclasses import dataclass
 import math
 
 from compliance_planner.errors import InputError, ShapeError
-from compliance_planner.spatial import FloatArray
+from compliance_planner.spatial import float_array, FloatArray
 import numpy as np
 
 
 def _per_joint(name: str, value, n: int, *, allow_inf: bool = True) -> FloatArray:
-    v = np.asarray(value, dtype=float).reshape(-1)
+    v = float_array(name, value).reshape(-1)
     if v.size == 1:
         v = np.full(n, float(v[0]))
     if v.shape != (n,):
@@ -116,11 +117,14 @@ def clamp_gains(G: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
     :param lo: per-joint minimum, shape (n,).
     :param hi: per-joint maximum, shape (n,) (inf allowed).
     :return: bounded gains, same shape as G; for a matrix ``lo_i <= G_ii <= hi_i``.
+    :raises InputError: for gains that are not finite.
     """
-    G = np.asarray(G, dtype=float)
+    G = float_array('gains', G)
+    if not math.isfinite(float(np.max(np.abs(G), initial=0.0))):  # (a sum may overflow)
+        raise InputError('gains', f'must be finite, got {G.tolist()}')
     if G.ndim == 1:
         return np.clip(G, lo, hi)
-    G = 0.5 * (G + G.T)
+    G = 0.5 * G + 0.5 * G.T  # (G + G^T) / 2 overflows for entries beyond 9e307
     diag = np.diag(G)
     with np.errstate(divide='ignore', invalid='ignore'):
         s = np.where(diag > hi, np.sqrt(hi / np.where(diag > 0.0, diag, 1.0)), 1.0)
@@ -169,6 +173,17 @@ class SafeGains:
     bounded: bool
     ramping: bool
     notes: tuple[str, ...] = ()
+
+
+def _time(now, *, finite: bool = True) -> float:
+    """Return now as a float, or raise InputError naming it when it is not a (finite) number."""
+    try:
+        t = float(now)
+    except (TypeError, ValueError):
+        raise InputError('now', f'must be a time in s, got {now!r}') from None
+    if finite and not math.isfinite(t):
+        raise InputError('now', f'must be a finite time in s, got {t}')
+    return t
 
 
 class GainRamp:
@@ -234,7 +249,7 @@ class GainRamp:
         return self._k.copy(), self._d.copy()
 
     def _check(self, what: str, G: FloatArray) -> FloatArray:
-        G = np.asarray(G, dtype=float)
+        G = float_array(what, G)
         n = self._bounds.size
         if G.shape not in ((n,), (n, n)):
             raise ShapeError(what, f'({n},) or ({n}, {n})', str(G.shape))
@@ -247,17 +262,18 @@ class GainRamp:
 
         :param stiffness_in_force: shape (n,) or (n, n), N*m/rad.
         :param damping_in_force: same shape, N*m*s/rad.
-        :param now: time, s.
+        :param now: time, s, finite.
         :return: the gains in force.
-        :raises InputError: for non-finite gains in force, or shapes that differ.
+        :raises InputError: for non-finite gains in force or time, or shapes that differ.
         """
+        now = _time(now)
         k = self._check('stiffness_in_force', stiffness_in_force)
         d = self._check('damping_in_force', damping_in_force)
         if k.shape != d.shape:
             raise ShapeError('damping_in_force', str(k.shape), str(d.shape))
         if not (np.all(np.isfinite(k)) and np.all(np.isfinite(d))):
             raise InputError('gains in force', 'are not finite')
-        self._k, self._d, self._t = k.copy(), d.copy(), float(now)
+        self._k, self._d, self._t = k.copy(), d.copy(), now
         return SafeGains(k.copy(), d.copy(), False, False, ('activated from the gains in force',))
 
     def deactivate(self) -> None:
@@ -272,18 +288,24 @@ class GainRamp:
         :param stiffness_target: shape of the gains in force, N*m/rad.
         :param damping_target: same shape, N*m*s/rad.
         :param now: time, s; a time before the last step holds the gains for that step, and
-            the ramp counts from it on.
+            the ramp counts from it on. A NaN or infinite time holds the gains too, as a
+            clock that goes back does, but the ramp keeps counting from its last finite time
+            (counting from NaN or inf would hold the gains for good).
         :return: the gains to send.
-        :raises InputError: when not active.
+        :raises InputError: when not active, or for a ``now`` that is not a number.
         """
         if self._k is None:
             raise InputError('gain ramp', 'not active: activate() it with the gains in force')
+        now = _time(now, finite=False)
         b = self._bounds
         kt = self._check('stiffness_target', stiffness_target)
         dt_ = self._check('damping_target', damping_target)
         notes: list[str] = []
         if kt.shape != self._k.shape or dt_.shape != self._d.shape:
             raise ShapeError('gain target', str(self._k.shape), f'{kt.shape} and {dt_.shape}')
+        if not math.isfinite(now):
+            return SafeGains(self._k.copy(), self._d.copy(), False, True,
+                             (f'time is not finite ({now}): holding the gains for this step',))
         if not (np.all(np.isfinite(kt)) and np.all(np.isfinite(dt_))):
             self._t = max(self._t, float(now))
             return SafeGains(self._k.copy(), self._d.copy(), False, True,
@@ -294,18 +316,24 @@ class GainRamp:
                        and np.allclose(db, dt_, rtol=1e-12, atol=0.0))
         if bounded:
             notes.append('target gains bounded to the per-joint limits')
-        dt = float(now) - self._t
+        dt = now - self._t
         if dt < 0.0:
             # a sim-time reset: hold for this step and count from here (counting from the
             # latest time would hold the gains until the clock is back there)
             notes.append('time went backwards: holding the gains for this step')
-            self._t = float(now)
+            self._t = now
             dt = 0.0
         else:
-            self._t = float(now)
+            self._t = now
             dt = min(dt, self._max_dt)
-        self._k = rate_limit(self._k, kb, b.stiffness_rate_max, dt)
-        self._d = rate_limit(self._d, db, b.damping_rate_max, dt)
+        k = rate_limit(self._k, kb, b.stiffness_rate_max, dt)
+        d = rate_limit(self._d, db, b.damping_rate_max, dt)
+        if not (math.isfinite(float(np.max(np.abs(k), initial=0.0)))
+                and math.isfinite(float(np.max(np.abs(d), initial=0.0)))):
+            # (a step between entries near the largest double overflows): not let out
+            return SafeGains(self._k.copy(), self._d.copy(), bounded, True,
+                             tuple(notes) + ('the step overflows: holding the gains',))
+        self._k, self._d = k, d
         ramping = not (self._reached(self._k, kb) and self._reached(self._d, db))
         if ramping:
             notes.append('ramping towards the target gains')

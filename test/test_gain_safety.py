@@ -152,6 +152,69 @@ def test_non_finite_target_and_time_going_back_hold_the_gains():
     assert_allclose(g.stiffness, 1.1)
 
 
+@pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
+def test_a_nan_or_infinite_time_holds_the_gains_and_does_not_stop_the_ramp(bad):
+    """
+    A NaN ``now`` set the ramp's time to NaN: every later step moved by min(NaN, max_dt).
+
+    That is NaN gains for good; with a zero rate, now = inf gave 0 * inf = NaN. The rule, as
+    for a clock that goes back: hold for this step, then ramp by rate * dt again.
+    """
+    for rate in (10.0, 0.0):
+        ramp = GainRamp(GainBounds.create(2, stiffness_rate_max=rate), max_dt=0.02)
+        ramp.activate(np.ones(2), np.ones(2), 0.0)
+        g = ramp.step(np.full(2, 5.0), np.ones(2), bad)
+        assert_allclose(g.stiffness, 1.0, rtol=0, atol=0)
+        assert_allclose(g.damping, 1.0, rtol=0, atol=0)
+        assert any('time is not finite' in n for n in g.notes)
+        g = ramp.step(np.full(2, 5.0), np.ones(2), 0.01)  # counts from 0.0, its last time
+        assert np.all(np.isfinite(g.stiffness))
+        assert_allclose(g.stiffness, 1.0 + rate * 0.01, rtol=1e-12)
+    with pytest.raises(InputError, match='^now: must be a finite time'):
+        GainRamp(GainBounds.create(2)).activate(np.ones(2), np.ones(2), bad)
+
+
+def test_gains_near_the_largest_double_are_never_let_out_non_finite():
+    """(G + G^T) / 2 overflowed for entries beyond 9e307: clamp_gains returned inf or NaN."""
+    big = np.full((2, 2), 1e308)
+    out = clamp_gains(big, np.zeros(2), np.full(2, np.inf))
+    assert np.all(np.isfinite(out))
+    assert_allclose(out, big, rtol=1e-15)  # symmetric and within the bounds: unchanged
+    out = clamp_gains(big, np.zeros(2), np.full(2, 10.0))
+    assert np.all(np.isfinite(out)) and np.all(np.diag(out) <= 10.0 * (1 + 1e-12))
+    ramp = GainRamp(GainBounds.create(2, stiffness_max=10.0))
+    ramp.activate(np.eye(2), np.eye(2), 0.0)
+    g = ramp.step(big, np.eye(2), 0.1)
+    assert np.all(np.isfinite(g.stiffness)) and np.all(np.diag(g.stiffness) <= 10.0 + 1e-9)
+    ramp = GainRamp(GainBounds.create(2))
+    ramp.activate(-big, np.eye(2), 0.0)
+    ramp.set_bounds(GainBounds.create(2, stiffness_max=1.0))
+    assert np.all(np.isfinite(ramp.current[0]))
+    # a step whose difference overflows (from -1e308 to 1e308) is held, not let out
+    g = ramp.step(big, np.eye(2), 0.1)
+    assert np.all(np.isfinite(g.stiffness)) and np.all(np.isfinite(g.damping))
+    with pytest.raises(InputError, match='^gains: must be finite'):
+        clamp_gains([np.nan, 1.0], np.zeros(2), np.ones(2))
+
+
+def test_values_that_are_not_numbers_are_refused_by_name():
+    """A string gave numpy's bare ValueError (could not convert string to float)."""
+    with pytest.raises(InputError, match='^stiffness_max: holds a value that is not a number'):
+        GainBounds.create(2, stiffness_max='a')
+    ramp = GainRamp(GainBounds.create(2))
+    with pytest.raises(InputError, match='^stiffness_in_force: '):
+        ramp.activate('a', np.ones(2), 0.0)
+    ramp.activate(np.ones(2), np.ones(2), 0.0)
+    with pytest.raises(InputError, match='^stiffness_target: holds a value that is not a'):
+        ramp.step('a', np.ones(2), 0.1)
+    with pytest.raises(InputError, match='^damping_target: '):
+        ramp.step(np.ones(2), ['x', 1.0], 0.1)
+    for now in ('a', None):
+        with pytest.raises(InputError, match='^now: must be a time'):
+            ramp.step(np.ones(2), np.ones(2), now)
+    assert_allclose(ramp.step(np.ones(2), np.ones(2), 0.1).stiffness, 1.0)
+
+
 def test_inactive_ramp_and_bad_bounds_are_rejected():
     ramp = GainRamp(GainBounds.create(2))
     with pytest.raises(InputError, match='not active'):
