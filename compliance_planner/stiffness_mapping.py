@@ -31,7 +31,8 @@ from compliance_planner.grasp import (
     spring_axes,
 )
 from compliance_planner.spatial import (
-    float_array, FloatArray, Pose, rotation_exp, skew, upper_triangle_indices,
+    check_finite, check_symmetric, float_array, FloatArray, Pose, rotation_exp, skew,
+    upper_triangle_indices,
 )
 import numpy as np
 import numpy.typing as npt
@@ -70,6 +71,8 @@ def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None 
     :param passive: which springs (None all, True passive, False planned).
     :return: K_f, shape (n_s, n_s).
     :raises ShapeError: when the size does not match the springs.
+    :raises InputError: for a non-finite value, a negative spring, or a matrix (block or full)
+        that is not symmetric positive semi-definite: springs, as a grasp file's, are >= 0.
     """
     contacts = [c for c in grasp.contacts if passive is None or c.passive == passive]
     sizes = [len(spring_axes(grasp.space, c.model)) for c in contacts]
@@ -82,6 +85,7 @@ def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None 
             block = float_array(f'K_f block of {c.name}', block)
             if block.shape != (size, size):
                 raise ShapeError(f'K_f block of {c.name}', f'({size}, {size})', str(block.shape))
+            _check_springs(f'K_f block of {c.name}', block)
             out[start:start + size, start:start + size] = block
             start += size
         return out
@@ -89,10 +93,25 @@ def spring_matrix(grasp: Grasp, K_f: FloatArray | list, *, passive: bool | None 
     if K.ndim == 1:
         if K.size != n_s:
             raise ShapeError('K_f', f'({n_s},) per-spring diagonal', str(K.shape))
+        check_finite('K_f', K)
+        if np.any(K < 0.0):
+            raise InputError('K_f', f'a fixed stiffness must be >= 0, got {K.tolist()}')
         return np.diag(K)
     if K.shape != (n_s, n_s):
         raise ShapeError('K_f', f'({n_s}, {n_s})', str(K.shape))
+    _check_springs('K_f', K)
     return K
+
+
+def _check_springs(field: str, K: FloatArray) -> None:
+    """Raise InputError unless the square K is finite, symmetric and PSD (to 1e-9 relative)."""
+    S = check_symmetric(field, K)  # (as a grasp file's matrices: finite, symmetric)
+    if not S.size:
+        return
+    low = float(np.linalg.eigvalsh(S)[0])
+    if low < -1e-9 * float(np.abs(S).max()):
+        raise InputError(field, f'a fixed stiffness must be >= 0 (positive semi-definite), '
+                                f'got an eigenvalue of {low:.6g}')
 
 
 def _is_matrix(value) -> bool:

@@ -15,6 +15,8 @@
 
 """Forward stiffness (eq. 4/5), frame changes, the preload term and the mapping matrix B."""
 
+from compliance_planner.api import forward
+from compliance_planner.errors import InputError
 from compliance_planner.grasp import Contact, Grasp, grasp_map, planar_pose, spring_axes
 from compliance_planner.spatial import (
     element_names, Pose, rotation_about_z, rotation_exp, stiffness_frame_change,
@@ -112,12 +114,32 @@ def test_spring_matrix_forms_and_shape_errors(rng):
         spring_matrix(grasp, [np.eye(3), np.eye(3)])
 
 
-def test_forward_stiffness_is_not_psd_for_an_indefinite_k_f(rng):
-    # the PSD check above can fail: a negative spring makes K_o indefinite
+def test_k_f_that_is_not_springs_is_refused_naming_k_f(rng):
+    """
+    A negative spring, a NaN or an asymmetric full K_f gave an indefinite, NaN or asymmetric K_o.
+
+    The rule: K_f holds springs, >= 0 like a grasp file's fixed stiffness (same wording), and
+    a matrix form (blocks, full) is symmetric positive semi-definite.
+    """
     grasp = random_grasp(rng, 3, models=('point_with_friction',))
     k = np.full(9, 100.0)
     k[4] = -1000.0
-    assert np.linalg.eigvalsh(forward_stiffness(grasp, k)).min() < 0
+    with pytest.raises(InputError, match='^K_f: a fixed stiffness must be >= 0'):
+        forward_stiffness(grasp, k)
+    with pytest.raises(InputError, match='^K_f: non-finite value'):
+        forward_stiffness(grasp, [np.nan] + [1.0] * 8)
+    asym = np.eye(9) * 100.0
+    asym[0, 1] = 100.0
+    with pytest.raises(InputError, match='^K_f: matrix is not symmetric'):
+        forward_stiffness(grasp, asym)
+    with pytest.raises(InputError, match='^K_f: a fixed stiffness must be >= 0'):
+        forward_stiffness(grasp, np.diag(k))  # full form: an eigenvalue of -1000
+    with pytest.raises(InputError, match='^K_f block of c1: a fixed stiffness must be >= 0'):
+        forward_stiffness(grasp, [np.eye(3), -np.eye(3), np.eye(3)])
+    coupled = np.full((9, 9), 50.0) + 100.0 * np.eye(9)  # PSD with coupling: accepted
+    assert np.linalg.eigvalsh(forward_stiffness(grasp, coupled)).min() >= -1e-9 * 1e4
+    with pytest.raises(InputError, match='^K_f: '):
+        forward(grasp, k)
 
 
 @pytest.mark.parametrize('seed', range(5))
