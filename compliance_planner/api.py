@@ -97,7 +97,8 @@ def plan(grasp: Grasp, desired=None, weights=None, *, ranges: bool = False, lowe
     :param upper: extra per-spring upper bounds (e.g. from joint limits).
     """
     return plan_grasp(grasp, _floats('desired', desired), _floats('weights', weights),
-                      lower=lower, upper=upper, with_ranges=ranges)
+                      lower=_floats('lower', lower), upper=_floats('upper', upper),
+                      with_ranges=ranges)
 
 
 def _floats(name: str, value):

@@ -92,7 +92,7 @@ from compliance_planner.grasp import (
     grasp_structure, GraspStructure, spring_axes,
 )
 from compliance_planner.spatial import (
-    check_finite, check_symmetric, element_names, FloatArray, negative_weight, Pose,
+    check_finite, check_symmetric, element_names, float_array, FloatArray, negative_weight, Pose,
     symmetric_gather_index, symmetric_to_elements, upper_triangle_flat_index,
 )
 from compliance_planner.stiffness_mapping import (
@@ -1635,8 +1635,13 @@ def scan_centers(grasp: Grasp, positions: FloatArray, desired: FloatArray | None
     :param desired: desired K_o (default the grasp's).
     :param weights: element weights (default the grasp's).
     :return: one entry per candidate, in order.
+    :raises ShapeError: for positions that are not rows of 3 (planar: 2) coordinates.
     """
-    P = np.atleast_2d(np.asarray(positions, dtype=float))
+    P = np.atleast_2d(float_array('positions', positions))
+    width = 3 if grasp.space == 'spatial' else 2
+    if P.ndim != 2 or P.shape[1] != width:
+        raise ShapeError('positions', f'(n_candidates, {width}) for a {grasp.space} grasp',
+                         str(P.shape))
     out = []
     for p in P:
         pos = np.zeros(3)

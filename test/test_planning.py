@@ -17,6 +17,8 @@
 
 import math
 
+from compliance_planner.api import plan
+from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.grasp import Contact, Grasp, grasp_map, planar_pose, spring_axes
 from compliance_planner.planning import (
     analyze_grasp, classify_rows, element_ranges, plan_grasp, scan_centers, solve_springs,
@@ -383,6 +385,34 @@ def planar_lp_feasible(grasp, K):
     res = linprog(np.zeros(B.shape[1]), A_eq=B, b_eq=symmetric_to_elements(K),
                   bounds=[(0, None)] * B.shape[1], method='highs')
     return res.status == 0
+
+
+def test_scan_centers_refuses_positions_of_the_wrong_width():
+    """Width 4 gave numpy's broadcast error; width 2 in a spatial grasp planned about z = 0."""
+    rng = np.random.default_rng(3)
+    grasp = random_grasp(rng, 3)
+    for width in (2, 4):
+        with pytest.raises(ShapeError, match=r'^positions: expected \(n_candidates, 3\)'):
+            scan_centers(grasp, np.zeros((1, width)))
+    with pytest.raises(ShapeError, match='^positions: '):
+        scan_centers(grasp, np.zeros((1, 1, 3)))
+    planar = Grasp('planar', planar_pose([0.0, 0.0], 0.0),
+                   tuple(Contact(f'f{i}', planar_pose(p, 0.0))
+                         for i, p in enumerate([(0.1, 0.05), (-0.1, 0.05), (0.0, -0.05)])))
+    with pytest.raises(ShapeError, match=r'^positions: expected \(n_candidates, 2\)'):
+        scan_centers(planar, np.zeros((1, 3)), np.eye(3))
+    assert len(scan_centers(grasp, np.zeros(3), np.eye(6))) == 1  # one centre, as before
+
+
+def test_call_bounds_that_are_not_numbers_are_refused_by_name():
+    """api.plan(g, lower='a') gave numpy's bare ValueError (could not convert string)."""
+    grasp = random_grasp(np.random.default_rng(4), 3)
+    for field in ('lower', 'upper'):
+        with pytest.raises(InputError, match=f'^{field}: holds a value that is not a number'):
+            plan(grasp, np.eye(6), **{field: 'a'})
+    K = np.eye(6) * 100.0
+    assert_allclose(plan(grasp, K, lower=[0.0] * 9).spring_vector,
+                    plan_grasp(grasp, K, lower=[0.0] * 9).spring_vector, rtol=0, atol=0)
 
 
 def test_scan_centers_finds_the_plannable_centres():
