@@ -37,7 +37,7 @@ import math
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.spatial import (
-    axes_for, FloatArray, Pose, rotation_about_z,
+    axes_for, FloatArray, Pose, QUATERNION_ACCEPT_TOLERANCE, rotation_about_z,
 )
 import numpy as np
 import numpy.typing as npt
@@ -241,7 +241,11 @@ def grasp_structure(grasp: Grasp) -> GraspStructure:
         last[:] = grasp.space, grasp.contacts, st
         return st
     names, contact, axis, torsion, planned, sizes = [], [], [], [], [], []
+    seen = set()
     for i, c in enumerate(grasp.contacts):
+        if c.name in seen:  # (a grasp file refuses it too) its springs' names would collide
+            raise InputError(f'contacts[{i}].name', f'duplicate contact name {c.name!r}')
+        seen.add(c.name)
         axes = spring_axes(grasp.space, c.model)
         sizes.append(len(axes))
         for a in axes:
@@ -282,15 +286,80 @@ def contact_geometry(grasp: Grasp) -> tuple[FloatArray, FloatArray]:
     :param grasp: the grasp.
     :return: (R_c_contact, shape (n_contacts, 3, 3), columns the contact axes in the compliance
         frame; r_c, shape (n_contacts, 3), contact points from the compliance centre, m).
+    :raises ShapeError: for a position that is not 3 values or a rotation that is not 3x3.
+    :raises InputError: for a rotation that is not orthonormal (:func:`check_rotations`).
     """
     contacts = grasp.contacts
     if not contacts:
         return np.zeros((0, 3, 3)), np.zeros((0, 3))
     R_ref_c = grasp.center.rotation
-    R_all = R_ref_c.T @ np.array([c.pose.rotation for c in contacts], dtype=float)
-    r_all = (np.array([c.pose.position for c in contacts], dtype=float)
-             - grasp.center.position) @ R_ref_c
+    try:
+        R_c = np.array([c.pose.rotation for c in contacts], dtype=float)
+        p_c = np.array([c.pose.position for c in contacts], dtype=float)
+    except (TypeError, ValueError):  # ragged: a contact's pose of another shape
+        R_c = p_c = None
+    if (R_c is None or R_c.shape[1:] != (3, 3) or p_c.shape[1:] != (3,)
+            or np.shape(R_ref_c) != (3, 3) or np.shape(grasp.center.position) != (3,)):
+        _check_pose_shapes(grasp)
+    check_rotations(grasp, R_c)
+    R_all = R_ref_c.T @ R_c
+    r_all = (p_c - grasp.center.position) @ R_ref_c
     return R_all, r_all
+
+
+#: A rotation R of a grasp is orthonormal when ``max |R^T R - I| <=`` this: its columns'
+#: norms within about 1e-3 of 1, as grasp files and messages accept a quaternion's
+#: (:data:`~compliance_planner.spatial.QUATERNION_ACCEPT_TOLERANCE`; the rotations they
+#: build are orthonormal to roundoff).
+ROTATION_TOLERANCE = 2.0 * QUATERNION_ACCEPT_TOLERANCE
+
+
+def _check_pose_shapes(grasp: Grasp) -> None:
+    """Raise ShapeError naming the first pose of the grasp whose position or rotation is off."""
+    poses = [('compliance_center', grasp.center)]
+    poses += [(f'contacts[{i}]', c.pose) for i, c in enumerate(grasp.contacts)]
+    for name, pose in poses:
+        for what, value, shape in (('position', pose.position, (3,)),
+                                   ('rotation', pose.rotation, (3, 3))):
+            try:
+                got = np.asarray(value, dtype=float).shape
+            except (TypeError, ValueError):
+                got = 'not an array of numbers'
+            if got != shape:
+                raise ShapeError(f'{name}.{what}', str(shape), str(got))
+
+
+def check_rotations(grasp: Grasp, R_contacts: FloatArray | None = None) -> None:
+    """
+    Raise InputError naming the first rotation of the grasp that is not a proper rotation.
+
+    A grasp built in code is not read from quaternions: a rotation whose ``R^T R`` differs from
+    I by more than :data:`ROTATION_TOLERANCE` (``2 R``, a shear), or a reflection
+    (``det R < 0``), would silently scale or mirror its springs. Non-finite rotations are left
+    to :func:`check_grasp_finite`.
+
+    :param grasp: the grasp.
+    :param R_contacts: its contacts' rotations, stacked (n_contacts, 3, 3), if already built.
+    """
+    R_c = (np.array([c.pose.rotation for c in grasp.contacts], dtype=float).reshape(-1, 3, 3)
+           if R_contacts is None else R_contacts)
+    R = np.concatenate((np.asarray(grasp.center.rotation, dtype=float)[None], R_c))
+    with np.errstate(invalid='ignore', over='ignore'):
+        err = np.abs(R.transpose(0, 2, 1) @ R - np.eye(3)).max(axis=(1, 2))
+    bad = err > ROTATION_TOLERANCE  # (NaN: not finite, check_grasp_finite names it)
+    if not bad.any():
+        with np.errstate(invalid='ignore', over='ignore'):
+            bad = np.linalg.det(R) < 0.0
+        if not bad.any():
+            return
+        problem = 'is a reflection (det < 0), not a rotation'
+    else:
+        problem = None
+    i = int(np.argmax(bad))
+    name = 'compliance_center.rotation' if i == 0 else (
+        f'contacts[{i - 1}].rotation (contact {grasp.contacts[i - 1].name!r})')
+    raise InputError(name, problem or f'is not orthonormal: max |R^T R - I| = {err[i]:.3g} > '
+                                      f'{ROTATION_TOLERANCE:g}')
 
 
 def grasp_map_from_geometry(space: str, st: GraspStructure, R_all: FloatArray,

@@ -168,3 +168,46 @@ def test_grasp_length():
     assert grasp_length(grasp) == pytest.approx(0.05)
     at_center = Grasp('spatial', Pose.identity(), (Contact('a', Pose.identity()),))
     assert grasp_length(at_center) == 1.0  # all contacts at the centre: 1 m
+
+
+def test_a_grasp_built_in_code_is_checked_like_a_grasp_file():
+    """
+    Duplicate names, shears and reflections, and poses of the wrong shape are refused by name.
+
+    A duplicate name dropped springs from PlanResult.springs, ``2 R`` planned a quarter of
+    the springs (the grasp map scales with R), and a 2-value position gave numpy's bare
+    "inhomogeneous shape" ValueError. Every bundled example still plans.
+    """
+    from pathlib import Path
+    import dataclasses
+    from compliance_planner.api import analyze, load_grasp, plan
+    from compliance_planner.errors import ShapeError
+    examples = sorted((Path(__file__).resolve().parent.parent / 'config' / 'examples')
+                      .rglob('*.yaml'))
+    g0 = load_grasp(examples[0])
+    for path in examples:
+        try:
+            g = load_grasp(path)
+        except Exception:  # (not a grasp file: e.g. a hand's)
+            continue
+        analyze(g)  # passes the checks
+    cs = list(g0.contacts)
+    dup = dataclasses.replace(cs[1], name=cs[0].name)
+    with pytest.raises(InputError, match=r'^contacts\[1\]\.name: duplicate contact name'):
+        plan(dataclasses.replace(g0, contacts=(cs[0], dup) + tuple(cs[2:])))
+    c = cs[0]
+    for R, problem in ((2.0 * c.pose.rotation, 'is not orthonormal'),
+                       (c.pose.rotation @ np.diag([1.0, 1.0, -1.0]), 'is a reflection')):
+        bad = dataclasses.replace(c, pose=Pose(c.pose.position, R))
+        with pytest.raises(InputError, match=r'^contacts\[0\]\.rotation .*' + problem):
+            plan(dataclasses.replace(g0, contacts=(bad,) + tuple(cs[1:])))
+    with pytest.raises(InputError, match=r'^compliance_center\.rotation: is not orthonormal'):
+        plan(g0.with_center(Pose(g0.center.position, 1.01 * g0.center.rotation)))
+    # within the tolerance of a quaternion a grasp file accepts: planned as given
+    near = dataclasses.replace(c, pose=Pose(c.pose.position, (1 + 5e-4) * c.pose.rotation))
+    plan(dataclasses.replace(g0, contacts=(near,) + tuple(cs[1:])))
+    for pose, field in ((Pose(np.zeros(2), np.eye(3)), 'position'),
+                        (Pose(np.zeros(3), np.eye(2)), 'rotation')):
+        bad = dataclasses.replace(c, pose=pose)
+        with pytest.raises(ShapeError, match=rf'^contacts\[0\]\.{field}: expected'):
+            plan(dataclasses.replace(g0, contacts=(bad,) + tuple(cs[1:])))
