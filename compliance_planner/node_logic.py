@@ -49,8 +49,8 @@ from compliance_planner.errors import (
 )
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
-    controlled_directions, exactly_lost, joint_stiffness, null_space_basis, spring_directions,
-    spring_upper_bounds, upper_bounds_kernel,
+    controlled_directions, exactly_lost, joint_stiffness, null_space_basis, RIGID_RTOL,
+    spring_directions, spring_upper_bounds, upper_bounds_kernel,
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
@@ -2289,6 +2289,8 @@ class HandGains:
             s_full = np.zeros((len(group), 3))
             s_full[:, :sv.shape[1]] = sv
             lost = ~(s_full >= lim.singular_value_min)  # (F, 3); True for NaN
+            # exactly lost whatever the threshold, 0 included (joint_gains.exactly_lost)
+            lost |= s_full <= RIGID_RTOL * s_full.max(axis=1, keepdims=True)
             any_lost = lost.any(axis=1).tolist()
             for i, (f, J, R, key) in enumerate(group):
                 U_lost = U[i][:, lost[i]] if any_lost[i] else U[i][:, :0]

@@ -1443,9 +1443,16 @@ def test_joint_positions_outside_the_urdf_range_warn_in_the_diagnostics(params):
     assert 'URDF range' not in core.diagnostics(0.2)[0].message  # cleared once in range
 
 
-def test_an_infeasible_plan_with_a_singular_finger_names_the_finger(params):
-    """The culprits' reasons speak of springs; the planner status names the singular finger."""
-    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+@pytest.mark.parametrize('threshold', [None, 0.0])
+def test_an_infeasible_plan_with_a_singular_finger_names_the_finger(params, threshold):
+    """
+    The culprits' reasons speak of springs; the planner status names the singular finger.
+
+    With ``gains.singular_value_min`` 0 too: a direction the straight finger has lost exactly
+    is lost whatever the threshold (before, the stacked path left its note out).
+    """
+    extra = {} if threshold is None else {'gains.singular_value_min': threshold}
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE, **extra)
     names = list(grasp['joint_names'])
     q = np.array(grasp['joint_positions'], dtype=float)
     for j in hand.finger('index').joints:  # the index finger straight: a singular Jacobian
