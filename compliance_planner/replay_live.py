@@ -143,11 +143,33 @@ def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
     return finger_topics, outputs.resolve_topic(outputs.ACHIEVED_TOPIC, node_name)
 
 
-def _planner_status(msg) -> dict[str, str] | None:
+def _planner_status(msg, label: str) -> dict[str, str] | None:
+    """Return the values of the planner status of the node labelled ``label``, or None."""
     for st in msg.status:
-        if st.name.endswith(': planner'):
+        if st.name == f'{label}: planner':
             return {kv.key: kv.value for kv in st.values}
     return None
+
+
+def _own_statuses(msg, label: str) -> bool | None:
+    """
+    Keep in a DiagnosticArray only the statuses of the node labelled ``label``.
+
+    A node's status names start with its label (:func:`outputs.status_label` of its full
+    name) and ``': '``; ``/diagnostics`` also carries other nodes' (another hand's planner,
+    a driver's).
+
+    :return: True if every status is the node's (``msg`` unchanged), False if some are (the
+        others removed from ``msg``), None if none is.
+    """
+    prefix = f'{label}: '
+    own = [st for st in msg.status if st.name.startswith(prefix)]
+    if not own:
+        return None
+    if len(own) == len(msg.status):
+        return True
+    msg.status = own
+    return False
 
 
 class _Driver:
@@ -189,6 +211,9 @@ class _Driver:
         self.recording = True
         self._clock_pub = None
         self.finger_topics, self.achieved_topic = _plan_topics(values, node_name)
+        #: what the node's status names start with: its full name is /<node_name>, the name
+        #: its services answer under (a namespace in node_name: right_hand/compliance_planner)
+        self.status_label = outputs.status_label(f'/{node_name}')
         self.plan_topics = set(self.finger_topics) | {self.achieved_topic}
         self.received: list[tuple[str, int, bytes, int]] = []  # topic, wall ns, CDR, input
         self.current = -1
@@ -226,6 +251,16 @@ class _Driver:
         self.sent0: dict[str, int] = {}  # of which: what the node had handled at connect
 
     def _on(self, topic: str, data: bytes) -> None:
+        status = None
+        if topic == '/diagnostics':  # the node's statuses only: not another node's
+            from rclpy.serialization import deserialize_message, serialize_message
+            msg = deserialize_message(data, self._diag_type)
+            whole = _own_statuses(msg, self.status_label)
+            if whole is None:
+                return  # another node's array: not counted, not recorded
+            if whole is False:
+                data = serialize_message(msg)
+            status = _planner_status(msg, self.status_label)
         self.arrived[topic] = self.arrived.get(topic, 0) + 1
         if self.recording:
             self.received.append((topic, time.time_ns(), data, self.current, self.clock_ns))
@@ -233,12 +268,9 @@ class _Driver:
                 self.window[topic] = data
                 if self.steps is not None and topic == self.achieved_topic:
                     self.steps.append((self.current, self.planner))
-        if topic == '/diagnostics':
-            from rclpy.serialization import deserialize_message
-            status = _planner_status(deserialize_message(data, self._diag_type))
-            if status is not None:
-                self.planner = status
-                self.diagnostics_seen += 1
+        if status is not None:
+            self.planner = status
+            self.diagnostics_seen += 1
 
     def spin_until(self, cond, seconds: float) -> bool:
         end = time.monotonic() + seconds

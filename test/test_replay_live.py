@@ -641,3 +641,103 @@ def test_the_lockstep_waits_for_what_the_node_published(monkeypatch):
     start = clock[0]
     driver.barrier()
     assert clock[0] - start == pytest.approx(rl.PLAN_SETTLE_S, abs=0.01)
+
+
+def _diagnostic_array(*names_plans):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    return DiagnosticArray(status=[DiagnosticStatus(name=name, values=[
+        KeyValue(key='plans', value=str(plans))]) for name, plans in names_plans])
+
+
+def test_only_the_target_nodes_statuses_are_counted_and_recorded():
+    """
+    /diagnostics from another node (another hand's planner): not counted, not recorded.
+
+    Before, any status named ``...: planner`` was taken as the node's (a second hand's
+    0 plans became the summary's), and every array on /diagnostics was recorded into OUT.
+    """
+    from rclpy.serialization import deserialize_message, serialize_message
+    import compliance_planner.replay_live as rl
+    from diagnostic_msgs.msg import DiagnosticArray
+    driver = object.__new__(rl._Driver)
+    driver._diag_type, driver.recording, driver.received, driver.arrived = (
+        DiagnosticArray, True, [], {})
+    driver.current, driver.clock_ns, driver.plan_topics, driver.steps = 3, 0, set(), None
+    driver.planner, driver.diagnostics_seen = None, 0
+    driver.status_label = 'right/compliance_planner'
+    mine = serialize_message(_diagnostic_array(('right/compliance_planner: planner', 61),
+                                               ('right/compliance_planner: finger index', 0)))
+    driver._on('/diagnostics', mine)
+    for other in (('left/compliance_planner: planner', 0), ('compliance_planner: planner', 5),
+                  ('right/compliance_planner_2: planner', 7)):
+        driver._on('/diagnostics', serialize_message(_diagnostic_array(other)))
+    assert driver.planner == {'plans': '61'} and driver.diagnostics_seen == 1
+    assert [data for *_, data, _, _ in driver.received] == [mine]
+    assert driver.arrived == {'/diagnostics': 1}
+    # an array with others' statuses too: the node's alone are kept
+    driver._on('/diagnostics', serialize_message(_diagnostic_array(
+        ('left/compliance_planner: planner', 0), ('right/compliance_planner: planner', 62))))
+    kept = deserialize_message(driver.received[-1][2], DiagnosticArray)
+    assert [st.name for st in kept.status] == ['right/compliance_planner: planner']
+    assert driver.planner == {'plans': '62'} and driver.diagnostics_seen == 2
+
+
+def test_another_hand_in_the_domain_does_not_change_the_live_replay(ros_domain_id, tmp_path):
+    """
+    A second planner (namespace /left_hand) on the same /diagnostics, --live --clock.
+
+    Before: ``plans: 0`` (the left hand's status), its arrays recorded into OUT at log
+    time 0, and a mismatch of /diagnostics (exit 1).
+    """
+    from compliance_planner.replay_live import replay_live
+    text = PARAMS.read_text()
+    assert text.count('\ncompliance_planner:\n') == 1
+    params = tmp_path / 'any_node.yaml'
+    params.write_text(text.replace('\ncompliance_planner:\n', '\n/**:\n'))
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    left = subprocess.Popen(node_command(params, ['-r', '__ns:=/left_hand']), env=env,
+                            cwd=str(ROOT), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        _wait_for_status('left_hand/compliance_planner: planner', left)
+        out = tmp_path / 'live.mcap'
+        live = replay_live(DATA / 'box_grasp.mcap', out, params_file=PARAMS, clock=True,
+                           start_node=True, timeout=20.0)
+        assert left.poll() is None
+    finally:
+        stop_process(left)
+    golden = replay.replay_offline(DATA / 'box_grasp.mcap', None, params_file=PARAMS)
+    assert not live.mismatches, live.mismatches
+    assert (live.plans, live.rejected, live.infeasible) == (
+        golden.plans, golden.rejected, golden.infeasible)
+    assert live.plans > 0 and live.compared == golden.compared
+    names = {st.name.split(': ')[0] for m in bag_io.read_messages(out, topics={'/diagnostics'})
+             for st in m.message.status}
+    assert names == {'compliance_planner'}
+
+
+def _wait_for_status(name: str, proc, seconds: float = 20.0) -> None:
+    """Return once a status named ``name`` was heard on /diagnostics."""
+    import time
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from diagnostic_msgs.msg import DiagnosticArray
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    heard = []
+    try:
+        node = rclpy.create_node('status_listener', context=ctx, use_global_arguments=False,
+                                 start_parameter_services=False)
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: heard.extend(
+            st.name for st in m.status), 10)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        end = time.monotonic() + seconds
+        while name not in heard and time.monotonic() < end and proc.poll() is None:
+            executor.spin_once(timeout_sec=0.1)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert name in heard, f'no {name!r} on /diagnostics within {seconds:g} s'
