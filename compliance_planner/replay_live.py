@@ -178,7 +178,8 @@ class _Driver:
     def __init__(self, node_name: str, values: dict, timeout: float) -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.event_handler import PublisherEventCallbacks
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rcl_interfaces.srv import GetParameters
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray, PoseStamped
@@ -203,8 +204,19 @@ class _Driver:
                          reliability=ReliabilityPolicy.RELIABLE)
         types = {bag_io.JOINT_STATE: JointState, bag_io.POSE_ARRAY: PoseArray,
                  bag_io.POSE_STAMPED: PoseStamped, bag_io.FLOAT64_MULTI_ARRAY: Float64MultiArray}
-        self.publishers = {t: self.node.create_publisher(types[k], t, qos)
-                           for t, k in bag_io.INPUT_TOPICS.items()}
+        # the inputs transient local: what a volatile subscription takes and what a node with
+        # qos.durability: transient_local requests for its setpoints. It changes nothing for a
+        # volatile one (no history is sent to it), and a transient local one gets no history
+        # either: connect() waits for every subscription before the first input goes out.
+        qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        #: input topic -> the QoS policy a subscription requested and the driver does not offer
+        self.incompatible: dict[str, str] = {}
+        self.publishers = {t: self.node.create_publisher(
+            types[k], t, qos_in, event_callbacks=PublisherEventCallbacks(
+                incompatible_qos=lambda info, t=t: self._incompatible_qos(t, info)))
+            for t, k in bag_io.INPUT_TOPICS.items()}
         #: the node's contacts.source (from the node once connected; the file's before)
         self.contact_source = str(values.get('contacts.source'))
         self.clock_ns = 0  # the last clock tick (clock mode)
@@ -272,6 +284,11 @@ class _Driver:
             self.planner = status
             self.diagnostics_seen += 1
 
+    def _incompatible_qos(self, topic: str, info) -> None:
+        """Note a subscription to an input that requests a QoS its publisher does not offer."""
+        from rclpy.qos import qos_policy_name_from_kind
+        self.incompatible[topic] = qos_policy_name_from_kind(info.last_policy_kind)
+
     def spin_until(self, cond, seconds: float) -> bool:
         end = time.monotonic() + seconds
         while not cond():
@@ -326,10 +343,18 @@ class _Driver:
                         else 'start one, or use --start-node; or give its --node-name')
                 raise LiveReplayError(f'no node answered on {self.client.srv_name} within '
                                       f'{self.timeout:g} s ({hint})')
+            qos = [f'{t} ({self.incompatible[t]})' for t in missing if t in self.incompatible]
+            if qos:
+                why = ('a subscription requests a QoS that the replay publishers '
+                       '(reliable, transient local, depth 1000) do not offer: '
+                       + ', '.join(qos))
+            else:
+                why = ('a remap or namespace on its inputs, a QoS its subscriptions request '
+                       'that the replay publishers (reliable, transient local, depth 1000) '
+                       'do not offer, or a slow start: --timeout')
             raise LiveReplayError(
                 f'{started} answers on {self.client.srv_name} but does not subscribe to '
-                f'{", ".join(missing)} within {self.timeout:g} s (a remap or '
-                'namespace on its inputs, or a slow start: --timeout)')
+                f'{", ".join(missing)} within {self.timeout:g} s ({why})')
         # ~/sync (this version of the node): a lockstep that does not rely on DDS ordering
         # across topics; without it (an older node) the parameter service round trip is used
         self.use_sync = self.spin_until(self._sync.service_is_ready, 1.0)

@@ -741,3 +741,70 @@ def _wait_for_status(name: str, proc, seconds: float = 20.0) -> None:
     finally:
         rclpy.try_shutdown(context=ctx)
     assert name in heard, f'no {name!r} on /diagnostics within {seconds:g} s'
+
+
+def test_a_node_with_transient_local_setpoints_is_driven(ros_domain_id):
+    """
+    ``-p qos.durability:=transient_local``: the driver's inputs match the node's setpoints.
+
+    Before, the inputs were published volatile: the node's transient local subscriptions did
+    not match (incompatible QoS warnings) and the replay failed blaming a remap (exit 2).
+    """
+    from compliance_planner.replay_live import replay_live
+    bag = DATA / 'nan_message.mcap'
+    live = replay_live(bag, None, params_file=PARAMS, clock=True, start_node=True,
+                       timeout=20.0, node_args=['-p', 'qos.durability:=transient_local'])
+    golden = replay.replay_offline(bag, None, params_file=PARAMS)
+    assert not live.mismatches and live.max_deviation <= TOLERANCE, live.mismatches
+    assert live.compared == golden.compared > 0
+    assert (live.plans, live.rejected, live.infeasible) == (
+        golden.plans, golden.rejected, golden.infeasible)
+
+
+def test_a_subscription_with_an_incompatible_qos_is_named_in_the_error(ros_domain_id):
+    """
+    A node whose /joint_states subscription requests a deadline: the error says QoS.
+
+    The driver's publishers offer no deadline, so that subscription never matches; before,
+    the error named only a remap, a namespace or a slow start as causes.
+    """
+    import threading
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from compliance_planner.replay_live import LiveReplayError, replay_live
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    node = rclpy.create_node('compliance_planner', context=ctx, use_global_arguments=False)
+    types = {bag_io.JOINT_STATE: JointState, bag_io.POSE_ARRAY: PoseArray,
+             bag_io.POSE_STAMPED: PoseStamped, bag_io.FLOAT64_MULTI_ARRAY: Float64MultiArray}
+    for topic, kind in bag_io.INPUT_TOPICS.items():
+        qos = QoSProfile(depth=10)
+        if topic == '/joint_states':
+            qos.deadline = Duration(seconds=1)
+        node.create_subscription(types[kind], topic, lambda msg: None, qos)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    spinning = threading.Thread(target=spin, daemon=True)
+    spinning.start()
+    try:
+        with pytest.raises(LiveReplayError) as info:
+            replay_live(DATA / 'nan_message.mcap', None, params_file=PARAMS, timeout=5.0)
+    finally:
+        stop.set()
+        spinning.join(5.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    text = str(info.value)
+    assert 'does not subscribe to /joint_states within 5 s' in text, text
+    assert 'requests a QoS' in text and '/joint_states (DEADLINE)' in text, text
