@@ -235,6 +235,11 @@ class _Driver:
         self.steps: list[tuple[int, dict | None]] | None = None
         self.planner: dict[str, str] | None = None
         self.diagnostics_seen = 0
+        #: lockstep rounds (an input or a clock tick each, :meth:`publish`, :meth:`tick`): the
+        #: round of each achieved stiffness (one per node step) and of the latest planner status
+        self.round = 0
+        self.step_rounds: list[int] = []
+        self.planner_round = -1
         # in the node's publish order, the achieved stiffness last (the order need not hold
         # on arrival: DDS orders nothing across topics; the barrier waits for the outputs
         # the node's ~/sync counts)
@@ -274,6 +279,8 @@ class _Driver:
                 data = serialize_message(msg)
             status = _planner_status(msg, self.status_label)
         self.arrived[topic] = self.arrived.get(topic, 0) + 1
+        if topic == self.achieved_topic:
+            self.step_rounds.append(self.round)
         if self.recording:
             self.received.append((topic, time.time_ns(), data, self.current, self.clock_ns))
             if topic in self.plan_topics:
@@ -282,6 +289,7 @@ class _Driver:
                     self.steps.append((self.current, self.planner))
         if status is not None:
             self.planner = status
+            self.planner_round = self.round
             self.diagnostics_seen += 1
 
     def _incompatible_qos(self, topic: str, info) -> None:
@@ -372,6 +380,7 @@ class _Driver:
 
     def publish(self, topic: str, data: bytes) -> None:
         """Publish an input's CDR bytes, counted for :meth:`barrier`."""
+        self.round += 1
         self.publishers[topic].publish(data)
         self.sent[topic] = self.sent.get(topic, 0) + 1
 
@@ -436,6 +445,7 @@ class _Driver:
 
     def tick(self, t_ns: int, *, timers: bool) -> None:
         """Set the node's clock to ``t_ns``; return once it (and any timer due) has run."""
+        self.round += 1
         self.clock_ns = int(t_ns)
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(int(t_ns), 10 ** 9)
         self.window = {}
@@ -623,6 +633,51 @@ def compare_responses(recorded: dict[str, list], responses: list[LiveResponse],
         summary.max_deviation = worst
 
 
+def closing_counts(before: dict | None, steps_after: int, closing: dict | None,
+                   closing_steps: int) -> tuple[dict | None, str | None]:
+    """
+    Return the planner status with the node's counts as of its last input, and a note or None.
+
+    The closing tick (clock mode) goes to the next diagnostics time after the last input,
+    for a status with the final counts. The node's timers due by then fire too, before its
+    diagnostics timer (created after them): a step of the publish timer (``publish.mode:
+    timer``) or the watchdog may plan what the last inputs left pending, a plan the offline
+    replay, which ends at the last input, does not make (counted: 30 plans for its 29). So
+    when the closing tick stepped, the counts are those of the last status before it if the
+    node made no step since (a plan publishes a step's outputs), or if its plan count did not
+    change; if every step since then planned, the closing tick's one included, that plan is
+    taken off (infeasible by the status's ``feasible``, the last plan's). Otherwise which of
+    the steps planned is not known: the closing tick's counts, and a note.
+
+    :param before: the last planner status before the closing tick (None: none came).
+    :param steps_after: the node's steps (achieved stiffness messages) after that status,
+        up to the last input.
+    :param closing: the planner status published at the closing tick (None: none came).
+    :param closing_steps: the node's steps at the closing tick.
+    """
+    if closing is None:
+        return before, None
+    if closing_steps == 0:
+        return closing, None
+    if before is not None:
+        def plans(status):
+            return int(status.get('plans', 0))
+        if steps_after == 0 or plans(closing) == plans(before):
+            out = dict(closing)
+            out.update({k: before[k] for k in ('plans', 'infeasible_plans') if k in before})
+            return out, None
+        if closing_steps == 1 and plans(closing) - plans(before) == steps_after + 1 and (
+                'feasible' in closing or 'infeasible_plans' not in closing):
+            out = dict(closing, plans=str(plans(closing) - 1))
+            if 'infeasible_plans' in closing:
+                out['infeasible_plans'] = str(int(closing['infeasible_plans'])
+                                              - (closing['feasible'] == 'False'))
+            return out, None
+    return closing, (f'the counts may include plans of the {closing_steps} step(s) the node '
+                     'made at the closing tick after the last input (its timers due by the '
+                     'next diagnostics time), which the offline replay does not make')
+
+
 #: Node arguments added in clock mode when the node is started here.
 CLOCK_NODE_ARGS = ('-p', 'use_sim_time:=true', '-p', 'publish.executor:=single_threaded')
 
@@ -757,12 +812,21 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                                            driver._node_state()[1])
         if clock and inputs:  # the closing tick: the node's final counts, not recorded
             driver.recording = False
+            before = driver.planner
+            steps_after = sum(1 for r in driver.step_rounds if r > driver.planner_round)
             driver.planner = None
             period = timer_period_ns(float(values['publish.diagnostics_rate']))
             driver.tick((inputs[-1].log_time // period + 1) * period, timers=True)
+            closing_round = driver.round
         if final_diagnostics:
             seen = driver.diagnostics_seen
             driver.spin_until(lambda: driver.diagnostics_seen > seen, diag_period + 0.5)
+        if clock and inputs:  # the counts at the last input, not after the closing tick's steps
+            driver.planner, note = closing_counts(
+                before, steps_after, driver.planner,
+                sum(1 for r in driver.step_rounds if r >= closing_round))
+            if note is not None:
+                summary.notes.append(note)
         if driver.planner is not None:
             summary.plans = int(driver.planner.get('plans', 0)) - baseline['plans']
             summary.rejected = (int(driver.planner.get('rejected_messages', 0))
@@ -860,5 +924,5 @@ def _dropped_note(dropped: dict[str, int], sent: dict[str, int], compared: bool)
     return note + '; its joint-space outputs used other joint positions than recorded'
 
 
-__all__ = ['compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',
+__all__ = ['closing_counts', 'compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',
            'replay_live']

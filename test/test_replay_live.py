@@ -606,6 +606,7 @@ def test_the_lockstep_waits_for_what_the_node_published(monkeypatch):
     driver.plan_topics, driver.output_topics = set(topics), frozenset(topics)
     driver.achieved_topic, driver.steps, driver.received = topics[2], None, []
     driver.current, driver.clock_ns, driver.window, driver.arrived = 0, 0, {}, {}
+    driver.round, driver.step_rounds = 0, []
     driver._wait_handled = lambda clock_ns=None: None
     driver.node_published = dict.fromkeys(topics, 5)  # counted before the replay
     driver.published0 = dict(driver.node_published)
@@ -664,6 +665,7 @@ def test_only_the_target_nodes_statuses_are_counted_and_recorded():
         DiagnosticArray, True, [], {})
     driver.current, driver.clock_ns, driver.plan_topics, driver.steps = 3, 0, set(), None
     driver.planner, driver.diagnostics_seen = None, 0
+    driver.round, driver.step_rounds, driver.achieved_topic = 0, [], '/a'
     driver.status_label = 'right/compliance_planner'
     mine = serialize_message(_diagnostic_array(('right/compliance_planner: planner', 61),
                                                ('right/compliance_planner: finger index', 0)))
@@ -808,3 +810,58 @@ def test_a_subscription_with_an_incompatible_qos_is_named_in_the_error(ros_domai
     text = str(info.value)
     assert 'does not subscribe to /joint_states within 5 s' in text, text
     assert 'requests a QoS' in text and '/joint_states (DEADLINE)' in text, text
+
+
+#: publish.mode timer: the publish timer steps between the diagnostics
+TIMER_MODE = {'compliance_planner': {'ros__parameters': {
+    'publish': {'mode': 'timer', 'rate': 30.0, 'diagnostics_rate': 7.0, 'markers_rate': 3.0},
+    'timeouts': {'on_stale': 'hold'}}}}
+
+
+def test_the_closing_tick_adds_no_plan_to_the_live_counts(ros_domain_id, tmp_path):
+    """
+    publish.mode timer, --live --clock: the counts are the node's at its last input.
+
+    The closing tick (the next diagnostics time) also fires the publish timer, which plans
+    what the last input left pending. Before, that plan was counted: 30 plans, 30 infeasible,
+    against the offline replay's (and OUT's last /diagnostics') 29.
+    """
+    from compliance_planner.replay_live import replay_live
+    timer = tmp_path / 'timer.yaml'
+    timer.write_text(yaml.safe_dump(TIMER_MODE))
+    params = [PARAMS, timer]
+    golden = tmp_path / 'golden.mcap'
+    offline = replay.replay_offline(DATA / 'stale_gap.mcap', golden, params_file=params)
+    live = replay_live(golden, None, params_file=params, clock=True, start_node=True,
+                       timeout=20.0)
+    assert not live.mismatches and live.max_deviation <= TOLERANCE, live.mismatches
+    assert live.compared == offline.messages_out > 0
+    assert (live.plans, live.rejected, live.infeasible) == (
+        offline.plans, offline.rejected, offline.infeasible)
+    assert offline.plans > 0 and not live.notes, live.notes
+
+
+def test_closing_counts_leave_out_the_closing_ticks_plans():
+    """Which counts of the statuses before and at the closing tick are the node's at the end."""
+    from compliance_planner.replay_live import closing_counts
+
+    def status(plans, infeasible, feasible='False', rejected=2):
+        return {'plans': str(plans), 'infeasible_plans': str(infeasible),
+                'rejected_messages': str(rejected), 'feasible': feasible}
+    before, closing = status(29, 29, rejected=1), status(30, 30)
+    assert closing_counts(before, 0, closing, 0) == (closing, None)  # no step: as published
+    assert closing_counts(None, 3, None, 1) == (None, None)
+    assert closing_counts(before, 0, None, 1) == (before, None)
+    # no step since the last status: its counts (the rejections: the closing status's)
+    assert closing_counts(before, 0, closing, 1) == (status(29, 29), None)
+    # steps since, none of which planned
+    assert closing_counts(status(30, 30), 4, closing, 1) == (closing, None)
+    # every step planned, the closing tick's too: its plan (infeasible or not) taken off
+    assert closing_counts(status(26, 26), 3, closing, 1) == (status(29, 29), None)
+    assert closing_counts(status(26, 25), 3, status(30, 29, 'True'), 1) == (
+        status(29, 29, 'True'), None)
+    # some did: not known which, the closing counts and a note
+    counts, note = closing_counts(status(27, 27), 3, closing, 1)
+    assert counts == closing and 'closing tick' in note
+    counts, note = closing_counts(None, 3, closing, 1)
+    assert counts == closing and 'closing tick' in note
