@@ -678,6 +678,25 @@ def closing_counts(before: dict | None, steps_after: int, closing: dict | None,
                      'next diagnostics time), which the offline replay does not make')
 
 
+def node_overrides(node_args: Sequence[str]) -> list[str]:
+    """
+    Return the parameters a started node's arguments set, as ros2 writes them.
+
+    ``-p NAME:=VALUE`` (or ``--param``) each, and a ``--params-file`` by its file name, in
+    order: OUT's metadata ``params`` names them after the ``--params`` files.
+    """
+    out = []
+    args = list(node_args)
+    for flag, value in zip(args, args[1:] + [None]):
+        if value is None:
+            continue
+        if flag in ('-p', '--param'):
+            out.append(f'-p {value}')
+        elif flag == '--params-file':
+            out.append(Path(value).name)
+    return out
+
+
 #: Node arguments added in clock mode when the node is started here.
 CLOCK_NODE_ARGS = ('-p', 'use_sim_time:=true', '-p', 'publish.executor:=single_threaded')
 
@@ -870,7 +889,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
                 t = max(t, inputs[index].log_time)
         produced.append((topic, t, data))
     metadata = {'replay': f'live ({rate}{", clock" if clock else ""})',
-                'params': params_label(params_file, names=True)}
+                'params': ', '.join([params_label(params_file, names=True)]
+                                    + (node_overrides(node_args) if start_node else []))}
     if out is not None:
         write_out(out, inputs, produced, node_name=node_name, metadata=metadata)
     if clock and recorded:  # everything, message by message, as the offline replay compares
@@ -925,4 +945,4 @@ def _dropped_note(dropped: dict[str, int], sent: dict[str, int], compared: bool)
 
 
 __all__ = ['closing_counts', 'compare_responses', 'LiveReplayError', 'LiveResponse', 'LiveSummary',
-           'replay_live']
+           'node_overrides', 'replay_live']

@@ -745,7 +745,7 @@ def _wait_for_status(name: str, proc, seconds: float = 20.0) -> None:
     assert name in heard, f'no {name!r} on /diagnostics within {seconds:g} s'
 
 
-def test_a_node_with_transient_local_setpoints_is_driven(ros_domain_id):
+def test_a_node_with_transient_local_setpoints_is_driven(ros_domain_id, tmp_path):
     """
     ``-p qos.durability:=transient_local``: the driver's inputs match the node's setpoints.
 
@@ -753,14 +753,27 @@ def test_a_node_with_transient_local_setpoints_is_driven(ros_domain_id):
     not match (incompatible QoS warnings) and the replay failed blaming a remap (exit 2).
     """
     from compliance_planner.replay_live import replay_live
-    bag = DATA / 'nan_message.mcap'
-    live = replay_live(bag, None, params_file=PARAMS, clock=True, start_node=True,
+    bag, out = DATA / 'nan_message.mcap', tmp_path / 'live.mcap'
+    live = replay_live(bag, out, params_file=PARAMS, clock=True, start_node=True,
                        timeout=20.0, node_args=['-p', 'qos.durability:=transient_local'])
     golden = replay.replay_offline(bag, None, params_file=PARAMS)
     assert not live.mismatches and live.max_deviation <= TOLERANCE, live.mismatches
     assert live.compared == golden.compared > 0
     assert (live.plans, live.rejected, live.infeasible) == (
         golden.plans, golden.rejected, golden.infeasible)
+    # OUT's metadata: the parameter file and the overrides the node ran with (D)
+    assert bag_io.read_metadata(out)['compliance_planner']['params'] == (
+        f'{PARAMS.name}, -p qos.durability:=transient_local, -p use_sim_time:=true, '
+        '-p publish.executor:=single_threaded')
+
+
+def test_the_overrides_of_a_started_node_are_named_as_ros2_writes_them():
+    """-p and --param NAME:=VALUE, a --params-file by its name; remaps are no parameters."""
+    from compliance_planner.replay_live import node_overrides
+    assert node_overrides(['-p', 'a.b:=1', '-r', 'x:=/y', '--param', 'c:=[1, 2]',
+                           '--params-file', '/tmp/more.yaml', '-p']) == [
+        '-p a.b:=1', '-p c:=[1, 2]', 'more.yaml']
+    assert node_overrides([]) == []
 
 
 def test_a_subscription_with_an_incompatible_qos_is_named_in_the_error(ros_domain_id):
