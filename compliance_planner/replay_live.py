@@ -732,8 +732,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     """
     import compliance_planner.parameters as prm
     from compliance_planner.replay import (
-        clock_jumps, compare_recorded, node_recording, params_label, timer_due_times,
-        timer_period_ns,
+        clock_jumps, compare_recorded, node_recording, params_label, recording_label,
+        timer_due_times, timer_period_ns,
     )
     if rate not in ('fast', 'recorded'):
         raise ValueError(f"rate must be 'fast' or 'recorded', got {rate!r}")
@@ -894,9 +894,11 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
     if out is not None:
         write_out(out, inputs, produced, node_name=node_name, metadata=metadata)
     if clock and recorded:  # everything, message by message, as the offline replay compares
+        # a live node runs its adapters: their statuses compare too
         compare_recorded(recorded, produced, summary, node_name=node_name,
                          end_ns=inputs[-1].log_time if inputs and node_recording(source)
-                         else None)
+                         else None, recorded_label=recording_label(source, node_name),
+                         adapters=True)
         return summary
     plan_recorded = {t: ms for t, ms in recorded.items() if t in driver.plan_topics}
     if summary.dropped:
