@@ -26,6 +26,7 @@ import sys
 from typing import Sequence
 
 from compliance_planner.errors import CompliancePlannerError, InputError
+from compliance_planner.spatial import PSD_FLOOR
 import numpy as np
 
 EXIT_OK = 0
@@ -322,7 +323,7 @@ def desired_not_psd_warning(grasp) -> str | None:
         w_min = float(np.linalg.eigvalsh(0.5 * K + 0.5 * K.T)[0])
     except np.linalg.LinAlgError:  # entries near the largest double: the plan says why
         return None
-    if not w_min < -1e-9 * float(np.abs(K).max(initial=0.0)):
+    if not w_min < -max(1e-9 * float(np.abs(K).max(initial=0.0)), PSD_FLOOR):
         return None
     return (f'the desired stiffness is not positive semi-definite (smallest eigenvalue '
             f'{w_min:.6g}): springs >= 0 without preloads give only PSD stiffnesses, so it '

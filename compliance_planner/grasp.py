@@ -344,12 +344,13 @@ def check_rotations(grasp: Grasp, R_contacts: FloatArray | None = None) -> None:
     R_c = (np.array([c.pose.rotation for c in grasp.contacts], dtype=float).reshape(-1, 3, 3)
            if R_contacts is None else R_contacts)
     R = np.concatenate((np.asarray(grasp.center.rotation, dtype=float)[None], R_c))
+    finite = np.isfinite(R).all(axis=(1, 2))  # the others: check_grasp_finite names them
     with np.errstate(invalid='ignore', over='ignore'):
         err = np.abs(R.transpose(0, 2, 1) @ R - np.eye(3)).max(axis=(1, 2))
-    bad = err > ROTATION_TOLERANCE  # (NaN: not finite, check_grasp_finite names it)
+    bad = (err > ROTATION_TOLERANCE) & finite
     if not bad.any():
         with np.errstate(invalid='ignore', over='ignore'):
-            bad = np.linalg.det(R) < 0.0
+            bad = (np.linalg.det(R) < 0.0) & finite
         if not bad.any():
             return
         problem = 'is a reflection (det < 0), not a rotation'
@@ -358,7 +359,7 @@ def check_rotations(grasp: Grasp, R_contacts: FloatArray | None = None) -> None:
     i = int(np.argmax(bad))
     name = 'compliance_center.rotation' if i == 0 else (
         f'contacts[{i - 1}].rotation (contact {grasp.contacts[i - 1].name!r})')
-    raise InputError(name, problem or f'is not orthonormal: max |R^T R - I| = {err[i]:.3g} > '
+    raise InputError(name, problem or f'is not orthonormal: max |R^T R - I| = {err[i]:.6g} > '
                                       f'{ROTATION_TOLERANCE:g}')
 
 

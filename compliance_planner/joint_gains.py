@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import math
 
 from compliance_planner.errors import InputError, ShapeError
-from compliance_planner.spatial import FloatArray
+from compliance_planner.spatial import FloatArray, PSD_FLOOR
 import numpy as np
 
 _AXES = 'xyz'
@@ -86,7 +86,7 @@ def _symmetric_psd(what: str, K: FloatArray, rtol: float = 1e-9) -> None:
     if float(np.max(np.abs(K - K.T), initial=0.0)) > rtol * max(scale, 1e-300):
         raise InputError(what, 'matrix is not symmetric')
     low = float(np.linalg.eigvalsh(0.5 * K + 0.5 * K.T)[0]) if K.size else 0.0
-    if low < -rtol * scale:
+    if low < -max(rtol * scale, PSD_FLOOR):
         raise InputError(what, f'must be positive semi-definite (springs >= 0), got an '
                                f'eigenvalue of {low:.6g}')
 

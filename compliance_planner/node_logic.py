@@ -54,8 +54,9 @@ from compliance_planner.joint_gains import (
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
-    check_symmetric, elements_to_symmetric, FloatArray, Pose, QUATERNION_ACCEPT_TOLERANCE,
-    quaternions_to_rotations, rotation_from_quaternion, symmetric_eigh,
+    check_symmetric, elements_to_symmetric, FloatArray, Pose, PSD_FLOOR,
+    QUATERNION_ACCEPT_TOLERANCE, quaternions_to_rotations, rotation_from_quaternion,
+    symmetric_eigh,
 )
 import numpy as np
 
@@ -68,9 +69,6 @@ WATCHABLE_INPUTS = ('contacts', 'joint_states', 'desired_stiffness')
 STALE_ACTIONS = ('hold', 'ramp_to_free_space')
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
-#: The output guard's least roundoff allowance below zero for an eigenvalue: 1024 units of
-#: the smallest subnormal, where ``1e-6 * scale`` of a subnormal matrix underflows to 0.
-PSD_FLOOR = 1024 * float(np.finfo(float).smallest_subnormal)
 #: The farthest a compliance centre may be from the base frame in any axis, m: the bound of
 #: ``planner.compliance_frame.position``, which a ``compliance_frame`` message keeps too.
 COMPLIANCE_CENTRE_MAX_M = 10.0

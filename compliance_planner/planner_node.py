@@ -504,7 +504,9 @@ class CompliancePlannerNode(Node):
 
         ``message`` is JSON, ``{"clock_ns": <node clock, ns>, "handled": {<resolved input
         topic>: <messages whose callback has run>}, "published": {<resolved finger, achieved
-        stiffness, diagnostics or markers topic>: <messages published>}}``: the lockstep of
+        stiffness, diagnostics or markers topic>: <messages published>}, "counts": {"plans",
+        "infeasible_plans", "rejected_messages": the planner status's counts, now}}``: the
+        lockstep of
         ``compliance-planner replay --live`` waits on it (DDS orders nothing across topics, so
         a reply on another topic is no proof that an input, or a /clock tick, was handled, or
         that a step's outputs are all there). Started by :func:`main`, also ``"executor"``:
@@ -512,8 +514,11 @@ class CompliancePlannerNode(Node):
         (``COMPLIANCE_PLANNER_EXECUTOR`` can differ from the parameter).
         """
         response.success = True
+        core = self._core
         state = {'clock_ns': self.get_clock().now().nanoseconds, 'handled': self._handled,
-                 'published': self._published}
+                 'published': self._published,
+                 'counts': {'plans': core.plan_count, 'infeasible_plans': core.infeasible_count,
+                            'rejected_messages': core.rejected_count}}
         if self.executor_kind is not None:
             state['executor'] = self.executor_kind
         response.message = json.dumps(state)

@@ -1630,18 +1630,22 @@ def scan_centers(grasp: Grasp, positions: FloatArray, desired: FloatArray | None
     compliance-frame orientation; only the position moves.
 
     :param grasp: the grasp.
-    :param positions: candidate centres, shape (n_candidates, 3) (planar: (n, 2)), m, in the
-        grasp's reference frame (a line or grid the user gives).
+    :param positions: candidate centres, shape (n_candidates, 3) (planar: (n, 2), or
+        (n, 3) such as ``Pose.position``), m, in the grasp's reference frame (a line or grid
+        the user gives); none: an empty list.
     :param desired: desired K_o (default the grasp's).
     :param weights: element weights (default the grasp's).
     :return: one entry per candidate, in order.
-    :raises ShapeError: for positions that are not rows of 3 (planar: 2) coordinates.
+    :raises ShapeError: for positions that are not rows of 3 (planar: 2 or 3) coordinates.
     """
-    P = np.atleast_2d(float_array('positions', positions))
-    width = 3 if grasp.space == 'spatial' else 2
-    if P.ndim != 2 or P.shape[1] != width:
-        raise ShapeError('positions', f'(n_candidates, {width}) for a {grasp.space} grasp',
-                         str(P.shape))
+    P = float_array('positions', positions)
+    if P.size == 0:  # no candidate
+        return []
+    P = np.atleast_2d(P)
+    widths = (3,) if grasp.space == 'spatial' else (2, 3)  # planar: x, y (z as given)
+    if P.ndim != 2 or P.shape[1] not in widths:
+        raise ShapeError('positions', ' or '.join(f'(n_candidates, {w})' for w in widths)
+                         + f' for a {grasp.space} grasp', str(P.shape))
     out = []
     for p in P:
         pos = np.zeros(3)

@@ -49,6 +49,7 @@ from operator import attrgetter, itemgetter
 import os
 from pathlib import Path
 import re
+import stat
 import sys
 import time
 from typing import Any, BinaryIO, Iterable, Iterator, Mapping, Sequence
@@ -1406,16 +1407,21 @@ def _out_problem(args, files: Sequence[Path]) -> str | None:
     # (samefile: the same path, a symlink, or a hard link to IN, which resolve() misses)
     if out.exists() and any(os.path.samefile(out, f) for f in files):
         return f'--out {out}: is IN.mcap itself; write the outputs elsewhere'
-    # found before the replay, not after it: a file that cannot be created or written (it is
-    # opened without truncating it; one created for the test is removed)
-    existed = out.exists()
+    # found before the replay, not after it: a file that cannot be created or written (the
+    # file a symlink names, opened without truncating it; one created for the test is removed)
+    target = Path(os.path.realpath(out))
+    if target.exists() and not target.is_file():
+        if stat.S_ISFIFO(target.stat().st_mode) or stat.S_ISSOCK(target.stat().st_mode):
+            return f'--out {out}: is a pipe or socket; OUT.mcap must be a file (its writer seeks)'
+        return None  # a device (/dev/null): written as it is
+    existed = target.exists()
     try:
-        with open(out, 'ab'):
+        with open(target, 'ab'):
             pass
     except OSError as exc:
         return f'--out {out}: cannot write: {exc.strerror or exc}'
     if not existed:
-        out.unlink(missing_ok=True)
+        target.unlink(missing_ok=True)
     return None
 
 

@@ -262,6 +262,9 @@ class _Driver:
         #: the node's messages published per output topic (finger, achieved stiffness,
         #: diagnostics, markers), from the latest ~/sync (None: not said), and at connect
         self.node_published: dict[str, int] | None = None
+        #: the planner's counts (plans, infeasible_plans, rejected_messages) from the latest
+        #: ~/sync (None: not said, an older node)
+        self.node_counts: dict[str, int] | None = None
         self.published0: dict[str, int] = {}
         self.arrived: dict[str, int] = {}  # output topic -> messages received
         self.sent: dict[str, int] = {}  # input topic -> messages published
@@ -408,6 +411,7 @@ class _Driver:
         state = json.loads(self._call(self._sync, self._sync_request).message)
         self.node_executor = state.get('executor')
         self.node_published = state.get('published')
+        self.node_counts = state.get('counts')
         return int(state['clock_ns']), state['handled']
 
     def _wait_handled(self, clock_ns: int | None = None) -> None:
@@ -638,11 +642,13 @@ def closing_counts(before: dict | None, steps_after: int, closing: dict | None,
     """
     Return the planner status with the node's counts as of its last input, and a note or None.
 
-    The closing tick (clock mode) goes to the next diagnostics time after the last input,
-    for a status with the final counts. The node's timers due by then fire too, before its
-    diagnostics timer (created after them): a step of the publish timer (``publish.mode:
-    timer``) or the watchdog may plan what the last inputs left pending, a plan the offline
-    replay, which ends at the last input, does not make (counted: 30 plans for its 29). So
+    For a node whose ``~/sync`` does not give its counts (an older node; this one's does,
+    exactly, after the last input). The closing tick (clock mode) goes to the next
+    diagnostics time after the last input, for a status with the final counts. The node's
+    timers due by then fire too, before its diagnostics timer (created after them): a step of
+    the publish timer (``publish.mode: timer``) or the watchdog may plan what the last inputs
+    left pending, a plan the offline replay, which ends at the last input, does not make
+    (counted: 30 plans for its 29). So
     when the closing tick stepped, the counts are those of the last status before it if the
     node made no step since (a plan publishes a step's outputs), or if its plan count did not
     change; if every step since then planned, the closing tick's one included, that plan is
@@ -829,6 +835,8 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
             if driver.use_sync:
                 summary.dropped = _dropped(driver.published, handled0,
                                            driver._node_state()[1])
+        # the counts as of the last input, as the node's ~/sync gave them after it (exact)
+        counts = driver.node_counts if driver.use_sync else None
         if clock and inputs:  # the closing tick: the node's final counts, not recorded
             driver.recording = False
             before = driver.planner
@@ -840,7 +848,10 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         if final_diagnostics:
             seen = driver.diagnostics_seen
             driver.spin_until(lambda: driver.diagnostics_seen > seen, diag_period + 0.5)
-        if clock and inputs:  # the counts at the last input, not after the closing tick's steps
+        if clock and inputs and counts is not None and driver.planner is not None:
+            # the counts at the last input, not after the closing tick's steps
+            driver.planner = dict(driver.planner, **{k: str(v) for k, v in counts.items()})
+        elif clock and inputs:  # an older node: the counts worked out from its statuses
             driver.planner, note = closing_counts(
                 before, steps_after, driver.planner,
                 sum(1 for r in driver.step_rounds if r >= closing_round))

@@ -51,6 +51,10 @@ QUATERNION_NORM_TOLERANCE = 1e-6
 #: A quaternion given by a person or a message whose norm is off by less than this is
 #: renormalized (:func:`rotation_from_quaternion`: four decimals, a float32), else rejected.
 QUATERNION_ACCEPT_TOLERANCE = 1e-3
+#: The least roundoff allowance below zero for an eigenvalue of a matrix checked to be PSD:
+#: 1024 units of the smallest subnormal, where a relative one (``1e-6 * scale``) of a
+#: subnormal matrix underflows to 0.
+PSD_FLOOR = 1024 * float(np.finfo(float).smallest_subnormal)
 
 
 def axes_for(space: str) -> tuple[str, ...]:

@@ -31,8 +31,8 @@ from compliance_planner.grasp import (
     spring_axes,
 )
 from compliance_planner.spatial import (
-    check_finite, check_symmetric, float_array, FloatArray, Pose, rotation_exp, skew,
-    upper_triangle_indices,
+    check_finite, check_symmetric, float_array, FloatArray, Pose, PSD_FLOOR, rotation_exp,
+    skew, upper_triangle_indices,
 )
 import numpy as np
 import numpy.typing as npt
@@ -109,7 +109,7 @@ def _check_springs(field: str, K: FloatArray) -> None:
     if not S.size:
         return
     low = float(np.linalg.eigvalsh(S)[0])
-    if low < -1e-9 * float(np.abs(S).max()):
+    if low < -max(1e-9 * float(np.abs(S).max()), PSD_FLOOR):
         raise InputError(field, f'a fixed stiffness must be >= 0 (positive semi-definite), '
                                 f'got an eigenvalue of {low:.6g}')
 

@@ -263,6 +263,8 @@ def test_numbers_beyond_a_double_in_a_grasp_file_exit_2(tmp_path, capsys):
     ('.', '1e-9', 'is a directory'),
     ('IN', '1e-9', 'is IN.mcap itself'),
     ('HARDLINK', '1e-9', 'is IN.mcap itself'),  # (resolve() does not see a hard link)
+    ('FIFO', '1e-9', 'is a pipe or socket'),  # (its writer seeks; opening it would block)
+    ('READONLY/o.mcap', '1e-9', 'cannot write'),
     ('o.mcap', '-1', '--tolerance: expected a finite value >= 0'),
     ('o.mcap', 'nan', '--tolerance: expected a finite value >= 0'),
 ])
@@ -277,10 +279,31 @@ def test_replay_refuses_bad_out_and_tolerance_before_replaying(
     if out == 'HARDLINK':
         target = str(tmp_path / 'link.mcap')
         os.link(bag, target)
+    if out == 'FIFO':
+        target = str(tmp_path / 'fifo')
+        os.mkfifo(target)
+    if out.startswith('READONLY'):  # a file the directory cannot take (root may write any)
+        import compliance_planner.replay as replay_module
+
+        def refuse(path, mode='r', *args, **kwargs):
+            if 'READONLY' in str(path):
+                raise PermissionError(13, 'Permission denied')
+            return open(path, mode, *args, **kwargs)
+        (tmp_path / 'READONLY').mkdir()
+        monkeypatch.setattr(replay_module, 'open', refuse, raising=False)
     assert cli.main(['replay', str(bag), '--out', target, '--tolerance', tolerance]) == (
         cli.EXIT_BAD_INPUT)
     assert expected in capsys.readouterr().err
     assert bag.read_bytes() == before
+
+
+def test_replay_writes_through_a_dangling_symlink_out_and_keeps_the_link(tmp_path):
+    """The up-front check of --out creates and removes the file the link names, not the link."""
+    link, target = tmp_path / 'link.mcap', tmp_path / 'target.mcap'
+    link.symlink_to(target)
+    bag = Path(__file__).resolve().parent / 'data' / 'nan_message.mcap'
+    assert cli.main(['replay', str(bag), '--out', str(link)]) == cli.EXIT_OK
+    assert link.is_symlink() and target.is_file() and target.stat().st_size > 0
 
 
 @pytest.mark.filterwarnings('error::RuntimeWarning')  # numpy's are not the user's to read

@@ -203,6 +203,12 @@ def test_a_grasp_built_in_code_is_checked_like_a_grasp_file():
             plan(dataclasses.replace(g0, contacts=(bad,) + tuple(cs[1:])))
     with pytest.raises(InputError, match=r'^compliance_center\.rotation: is not orthonormal'):
         plan(g0.with_center(Pose(g0.center.position, 1.01 * g0.center.rotation)))
+    # a rotation with an inf entry is not finite (det -inf read as a reflection before)
+    R = c.pose.rotation.copy()
+    R[0, 0] = np.inf
+    bad = dataclasses.replace(c, pose=Pose(c.pose.position, R))
+    with pytest.raises(InputError, match=r'^contacts\[0\]\.rotation: non-finite value inf'):
+        analyze(dataclasses.replace(g0, contacts=(bad,) + tuple(cs[1:])))
     # within the tolerance of a quaternion a grasp file accepts: planned as given
     near = dataclasses.replace(c, pose=Pose(c.pose.position, (1 + 5e-4) * c.pose.rotation))
     plan(dataclasses.replace(g0, contacts=(near,) + tuple(cs[1:])))

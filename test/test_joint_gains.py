@@ -391,6 +391,18 @@ def test_an_exactly_lost_direction_is_lost_even_with_a_threshold_of_zero():
     assert_allclose(fingertip_stiffness_from_joint(np.zeros((3, 2)), np.eye(2)), 0.0)
 
 
+def test_a_subnormal_fingertip_stiffness_is_accepted():
+    """PSD to roundoff at 1e-320 (eigvalsh below zero by a unit): not a negative spring."""
+    from test_stiffness_mapping import _subnormal_psd_below_zero
+    K = _subnormal_psd_below_zero()
+    J = np.array([[0.05, 0.0, 0.01], [0.0, 0.04, 0.0], [0.0, 0.01, 0.03]])
+    fg = finger_gains(finger='f', joints=('a', 'b', 'c'), J=J, K_f=K, directions=np.eye(3))
+    assert np.all(np.isfinite(fg.joint_stiffness))
+    with pytest.raises(InputError, match='^K_f: must be positive semi-definite'):
+        finger_gains(finger='f', joints=('a', 'b', 'c'), J=J,
+                     K_f=K - 2048 * 5e-324 * np.eye(3), directions=np.eye(3))
+
+
 def test_non_finite_and_negative_gains_are_refused_by_name(rng):
     """
     Bad input is normal: a named error, never a non-finite or negative gain returned.

@@ -399,9 +399,16 @@ def test_scan_centers_refuses_positions_of_the_wrong_width():
     planar = Grasp('planar', planar_pose([0.0, 0.0], 0.0),
                    tuple(Contact(f'f{i}', planar_pose(p, 0.0))
                          for i, p in enumerate([(0.1, 0.05), (-0.1, 0.05), (0.0, -0.05)])))
-    with pytest.raises(ShapeError, match=r'^positions: expected \(n_candidates, 2\)'):
-        scan_centers(planar, np.zeros((1, 3)), np.eye(3))
+    with pytest.raises(ShapeError, match=r'^positions: expected \(n_candidates, 2\) or '
+                                         r'\(n_candidates, 3\)'):
+        scan_centers(planar, np.zeros((1, 4)), np.eye(3))
+    # a planar grasp takes rows of 3 too (Pose.position: its contacts' points, its centre),
+    # the same plans as their x, y
+    points = [c.pose.position for c in planar.contacts] + [planar.center.position]
+    three, two = (scan_centers(planar, P, np.eye(3)) for P in (points, np.array(points)[:, :2]))
+    assert [c.feasible for c in three] == [c.feasible for c in two]
     assert len(scan_centers(grasp, np.zeros(3), np.eye(6))) == 1  # one centre, as before
+    assert scan_centers(grasp, [], np.eye(6)) == []  # no candidate
 
 
 def test_call_bounds_that_are_not_numbers_are_refused_by_name():

@@ -831,20 +831,25 @@ TIMER_MODE = {'compliance_planner': {'ros__parameters': {
     'timeouts': {'on_stale': 'hold'}}}}
 
 
-def test_the_closing_tick_adds_no_plan_to_the_live_counts(ros_domain_id, tmp_path):
+@pytest.mark.parametrize('mode, bag', [('timer', 'stale_gap'), ('on_input', 'sphere_grasp')])
+def test_the_closing_tick_adds_no_plan_to_the_live_counts(ros_domain_id, tmp_path, mode, bag):
     """
-    publish.mode timer, --live --clock: the counts are the node's at its last input.
+    --live --clock: the counts are the node's at its last input (its ~/sync gives them).
 
-    The closing tick (the next diagnostics time) also fires the publish timer, which plans
-    what the last input left pending. Before, that plan was counted: 30 plans, 30 infeasible,
-    against the offline replay's (and OUT's last /diagnostics') 29.
+    publish.mode timer: the closing tick (the next diagnostics time) also fires the publish
+    timer, which plans what the last input left pending. Before, that plan was counted: 30
+    plans, 30 infeasible, against the offline replay's (and OUT's last /diagnostics') 29.
+    on_input (sphere_grasp): the counts worked out from the statuses could not tell which
+    steps planned, and a note said the counts might include the closing tick's.
     """
     from compliance_planner.replay_live import replay_live
-    timer = tmp_path / 'timer.yaml'
-    timer.write_text(yaml.safe_dump(TIMER_MODE))
-    params = [PARAMS, timer]
+    params = [PARAMS]
+    if mode == 'timer':
+        timer = tmp_path / 'timer.yaml'
+        timer.write_text(yaml.safe_dump(TIMER_MODE))
+        params.append(timer)
     golden = tmp_path / 'golden.mcap'
-    offline = replay.replay_offline(DATA / 'stale_gap.mcap', golden, params_file=params)
+    offline = replay.replay_offline(DATA / f'{bag}.mcap', golden, params_file=params)
     live = replay_live(golden, None, params_file=params, clock=True, start_node=True,
                        timeout=20.0)
     assert not live.mismatches and live.max_deviation <= TOLERANCE, live.mismatches

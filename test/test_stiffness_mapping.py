@@ -142,6 +142,27 @@ def test_k_f_that_is_not_springs_is_refused_naming_k_f(rng):
         forward(grasp, k)
 
 
+def _subnormal_psd_below_zero():
+    """Return a PSD 3x3 of entries near 1e-320 whose eigvalsh rounds below zero."""
+    for seed in range(100):
+        R = rotation_exp(np.random.default_rng(seed).normal(size=3))
+        K = (R * np.array([1.0, 0.5, 0.0])) @ R.T * 1e-320
+        K = 0.5 * K + 0.5 * K.T
+        if np.linalg.eigvalsh(K)[0] < 0.0:
+            return K
+    raise AssertionError('no such matrix')
+
+
+def test_k_f_of_subnormal_springs_is_accepted():
+    """Its smallest eigenvalue rounds to -4.9e-324: roundoff (PSD_FLOOR), not a negative spring."""
+    grasp = random_grasp(np.random.default_rng(7), 3, models=('point_with_friction',))
+    K = _subnormal_psd_below_zero()
+    K_o = forward_stiffness(grasp, [K, K, K])
+    assert np.all(np.isfinite(K_o))
+    with pytest.raises(InputError, match='^K_f block of c1: a fixed stiffness must be >= 0'):
+        forward_stiffness(grasp, [K, K - 2048 * 5e-324 * np.eye(3), K])
+
+
 @pytest.mark.parametrize('seed', range(5))
 def test_frame_change_matches_recomputing_about_the_moved_centre(seed):
     rng = np.random.default_rng(seed)
