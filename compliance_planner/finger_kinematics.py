@@ -498,6 +498,14 @@ class HandModel:
             if unlisted:
                 self._unlisted[f.name] = tuple(model.names[j] for j in unlisted)
             effort = np.array([model.effortLimit[model.joints[j].idx_v] for j in ids])
+            if f.joint_torque_max is None:  # the URDF's are the limits: each must be one
+                unusable = [f'{j} ({e:g})' for j, e in zip(f.joints, effort)
+                            if not (math.isfinite(e) and e > 0.0)]
+                if unusable:
+                    raise KinematicsModelError(
+                        f'finger {f.name!r}: no usable effort limit in the URDF for '
+                        f'{", ".join(unusable)} (a joint without <limit effort=...>, or effort '
+                        f'0); set limits.{f.name}.joint_torque_max, N*m, one per joint')
             idx_v = np.array([model.joints[j].idx_v for j in ids])
             fingers[f.name] = _Finger(f, tuple(ids), idx_v, tip_id, effort,
                                       np.ix_(idx_v, idx_v))

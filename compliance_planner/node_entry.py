@@ -60,3 +60,7 @@ def main() -> int:
         return node_main()
     except KeyboardInterrupt:
         return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

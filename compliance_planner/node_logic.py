@@ -67,6 +67,8 @@ LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
 WATCHABLE_INPUTS = ('contacts', 'joint_states', 'desired_stiffness')
 #: What to do when a watched input is stale (``timeouts.on_stale``).
 STALE_ACTIONS = ('hold', 'ramp_to_free_space')
+#: The planner's note while finger joints are missing from joint_states (names follow).
+_WAITING_FOR_JOINTS = 'waiting for joint_states of '
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
 #: The farthest a compliance centre may be from the base frame in any axis, m: the bound of
@@ -871,6 +873,7 @@ class PlannerCore:
         self._center = config.default_center
         self._joint_positions: dict[str, float] = {}
         self._joint_received: dict[str, float] = {}
+        self._joints_since: float | None = None  # the first joint states' receive time
         self._joint_index: dict[tuple, tuple] = {}
         self._stray_joint_names: tuple[str, ...] = ()
         self._joints_dirty = True  # the kinematics are behind the joint positions
@@ -1252,6 +1255,8 @@ class PlannerCore:
             self._note_kinematic_change(stamp_ns, now)
         old.update(update)
         self._joint_received.update(dict.fromkeys(update, float(now)))
+        if self._joints_since is None:
+            self._joints_since = float(now)
         return True
 
     @property
@@ -1335,10 +1340,26 @@ class PlannerCore:
                 close = closest_name(j, self._stray_joint_names)
                 if close:
                     hints.append(f'{close!r} for {j!r}?')
-            return ('waiting for joint_states of ' + ', '.join(missing)
+            return (_WAITING_FOR_JOINTS + ', '.join(missing)
                     + (' (joint_states has names that are no joint of the hand: '
                        + ' '.join(hints) + ')' if hints else ''))
         return None
+
+    def _waiting_note(self, why: str, now: float) -> tuple[int, str]:
+        """
+        Return the planner's note while it waits: OK, or WARN for joints that never come.
+
+        Joint states that have come for longer than ``timeouts.input`` (1 s when 0) without
+        a finger joint are not a start-up's wait: a name the hand's driver does not publish
+        (a typo, a mimic joint), or a driver of some fingers only.
+        """
+        if not why.startswith(_WAITING_FOR_JOINTS) or self._joints_since is None:
+            return OK, why
+        timeout = self._config.input_timeout or 1.0
+        if not now - self._joints_since > timeout:  # (a clock that went back: still waiting)
+            return OK, why
+        return WARN, (f'{why}: joint_states have come for longer than {timeout:g} s without '
+                      'them (names the driver does not publish? a mimic joint?)')
 
     def _update_kinematics(self) -> None:
         if not self._joints_dirty:
@@ -1807,7 +1828,7 @@ class PlannerCore:
         elif self._dirty or (self._joints_moved and always and not self._kinematic_contacts):
             why = self._ready()
             if why is not None:
-                self._planner_note = (OK, why)
+                self._planner_note = self._waiting_note(why, now)
                 return None
             try:
                 # a target or geometry near the range of a double overflows on the way and is

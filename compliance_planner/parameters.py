@@ -29,7 +29,8 @@ per finger of ``hand.fingers``: ``__map_hand.fingers: {joints: ...}`` under ``ha
 (21 or 36 values, a symmetric 6x6; ``["empty"]`` also allows none) and ``same_size_as<>``
 (as many values as the finger's parameter named, e.g. ``joints``; ``"empty"`` also allows
 none, ``"one"`` also allows a single value for every joint), ``fixed_size_or_empty<>``
-(exactly n values or none) and ``nonzero_norm<>`` (a vector of nonzero length). On an
+(exactly n values or none), ``nonzero_norm<>`` (a vector of nonzero length) and
+``name_tokens<>`` (strings that are ROS name tokens: a finger name is in its topics). On an
 array, ``gt<>``, ``gt_eq<>``, ``lt<>`` and ``lt_eq<>`` hold for every element (the strict
 lower bound that ``lower_element_bounds<>`` cannot say).
 """
@@ -37,6 +38,7 @@ lower bound that ``lower_element_bounds<>`` cannot say).
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import re
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from compliance_planner.errors import InputError, named_with_closest
@@ -161,6 +163,10 @@ def parameter_specs(fingers: Sequence[str] = (), schema: Mapping | None = None
     return out
 
 
+#: A ROS name token: what a finger name must be (``fingers/<finger>/stiffness``).
+_NAME_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
 def _finite(v: Any) -> bool:
     """Return whether a number is finite as a double (an int too large for one is not)."""
     try:
@@ -273,6 +279,12 @@ def validate_value(spec: ParameterSpec, value: Any,
             return _reject(spec, 'must not repeat a value', value)
         if rule == 'fixed_size_or_empty<>' and len(values) not in (0, args[0]):
             return _reject(spec, f'must have exactly {args[0]} values (or none)', value)
+        if rule == 'name_tokens<>':
+            bad = [v for v in values if not _NAME_TOKEN.fullmatch(v)]
+            if bad:
+                return _reject(spec, 'every element must be a ROS name token (letters, digits '
+                               f'and _, not first a digit: it names topics); not {bad[0]!r}',
+                               value)
         if rule == 'nonzero_norm<>' and not math.hypot(*values) > 1e-12:
             return _reject(spec, 'must be a nonzero vector', value)
         if rule == 'unit_quaternion<>':

@@ -26,10 +26,11 @@ compliance_planner:
     fingers:
       type: string_array
       read_only: true
-      description: "Finger names; contacts carries one pose per finger in this order."
+      description: "Finger names (ROS name tokens: they name the finger's topics); contacts carries one pose per finger in this order."
       validation:
         not_empty<>: null
         unique<>: null
+        name_tokens<>: null
     __map_hand.fingers:
       joints:
         type: string_array

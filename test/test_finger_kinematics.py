@@ -21,6 +21,7 @@ Every derivative is checked against central differences of the forward kinematic
 
 import copy
 from pathlib import Path
+import re
 
 from compliance_planner.errors import InputError, KinematicsModelError, ShapeError
 from compliance_planner.joint_gains import (
@@ -397,6 +398,32 @@ def test_joint_limit_violations_skip_joints_without_a_range():
     assert hand.joint_limit_violations(q) == []
     q = hand.configuration({'yaw': 2.5, 'pitch1': 9.0, 'pitch2': 0.5})
     assert [v.split(' = ')[0] for v in hand.joint_limit_violations(q)] == ['pitch1']
+
+
+@pytest.mark.parametrize('change, shown', [
+    # a continuous joint without <limit> (valid URDF): Pinocchio's effort limit is inf
+    (lambda u: u.replace('<joint name="yaw" type="revolute">', '<joint name="yaw" '
+                         'type="continuous">').replace(
+        '<limit effort="1.0" lower="-1" upper="1" velocity="1"/>', ''), 'yaw (inf)'),
+    (lambda u: u.replace('<limit effort="0.5"', '<limit effort="0"'), 'pitch2 (0)'),
+])
+def test_a_urdf_without_a_usable_effort_limit_needs_joint_torque_max(change, shown):
+    """
+    Refused when built, naming the finger, the joint and the parameter to set.
+
+    Before: the node started, and every plan failed ("joint_torque_max: has a non-finite
+    value"); an effort of 0 gave the finger zero gains in contact, status OK.
+    """
+    params = finger3_parameters()
+    params['hand.robot_description'] = change(FINGER3_URDF)
+    assert params['hand.robot_description'] != FINGER3_URDF
+    with pytest.raises(KinematicsModelError,
+                       match="finger 'f': no usable effort limit in the URDF for "
+                             + re.escape(shown) + r'.*set limits\.f\.joint_torque_max'):
+        fk_mod.load_hand(params)
+    params['limits.f.joint_torque_max'] = [1.0, 1.0, 0.5]  # given: the URDF's is not used
+    hand = fk_mod.load_hand(params)
+    assert_allclose(hand.joint_torque_max('f'), [1.0, 1.0, 0.5])
 
 
 def _prismatic_finger3():

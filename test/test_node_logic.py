@@ -1910,3 +1910,39 @@ def test_stacked_rate_limits_compute_only_the_changes_each_finger_does(params):
         want = [core._rate_limit(prev, target, 0.1) for prev, target in pairs]
     for (new, reached), (w, w_reached), (_, target) in zip(got, want, pairs):
         assert new is target and w is target and reached and w_reached
+
+
+def test_joints_that_never_come_in_joint_states_are_a_warning(params):
+    """
+    Waiting for a finger joint is OK at start-up, a WARN once joint states have come without it.
+
+    Before, the planner said OK "waiting for joint_states of ..." for ever (a name the
+    driver does not publish: a typo, a mimic joint), and nothing reached the console.
+    """
+    core, hand, gains, grasp = make_core(params)
+    names = list(grasp['joint_names'])
+    q = list(grasp['joint_positions'])
+    missing = names.pop(5)
+    q.pop(5)
+    K = desired_a(core, grasp)
+    timeout = core.config.input_timeout
+    assert timeout > 0.0
+    for now in (0.0, 0.5 * timeout, 2.0 * timeout):
+        assert core.on_joint_states(names, q, stamp_ns=int(now * 1e9) + 1, now=now)
+        assert core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                                stamp_ns=int(now * 1e9) + 1, now=now)
+        assert core.on_desired(np.asarray(K).reshape(-1), stamp_ns=int(now * 1e9) + 1, now=now)
+        assert core.step(now) is None
+        planner = core.diagnostics(now)[0]
+        assert f'waiting for joint_states of {missing}' in planner.message
+        if now <= timeout:
+            assert planner.level == OK, planner
+        else:
+            assert planner.level == nl.WARN, planner
+            assert f'joint_states have come for longer than {timeout:g} s' in planner.message
+    names.append(missing)
+    q.append(grasp['joint_positions'][5])
+    now = 3.0 * timeout
+    assert core.on_joint_states(names, q, stamp_ns=int(now * 1e9) + 1, now=now)
+    assert core.step(now) is not None
+    assert core.diagnostics(now)[0].level == OK

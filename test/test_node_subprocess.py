@@ -296,11 +296,13 @@ def test_help_and_missing_parameter_file(ros_domain_id):
     assert shown.returncode == 0, shown.stderr
     assert shown.stdout.startswith('usage: compliance_planner_node --ros-args --params-file')
     assert 'docs/node.md' in shown.stdout and not shown.stderr
-    bare = subprocess.run(command, env=env, cwd=str(ROOT), capture_output=True, text=True,
-                          timeout=60)
-    assert bare.returncode == 1
-    assert 'hand.fingers is not set: start the node with a parameter file' in bare.stderr
-    assert 'Traceback' not in bare.stderr + bare.stdout
+    for bare_command in (command, [sys.executable, '-m', 'compliance_planner.node_entry']):
+        # (python -m of the entry point module runs it too; it did nothing, exit 0)
+        bare = subprocess.run(bare_command, env=env, cwd=str(ROOT), capture_output=True,
+                              text=True, timeout=60)
+        assert bare.returncode == 1, bare_command
+        assert 'hand.fingers is not set: start the node with a parameter file' in bare.stderr
+        assert 'Traceback' not in bare.stderr + bare.stdout
     # in a namespace the file's key compliance_planner: no longer names the node: said how
     spaced = subprocess.run([*node_command(), '-r', '__ns:=/hand'], env=env, cwd=str(ROOT),
                             capture_output=True, text=True, timeout=60)

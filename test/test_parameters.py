@@ -102,6 +102,12 @@ REJECTED = [
     ('limits.index.joint_stiffness_max', [1.0, 2.0, 0.0, 3.0], '> 0'),
     ('limits.index.joint_torque_max', [0.7, 0.0, 0.7, 0.7], '> 0'),
     ('hand.fingers', ['index', 'index'], 'repeat'),
+    # a finger name names its topics (fingers/<finger>/stiffness): the node's publishers raised
+    ('hand.fingers', ['index', 'thumb-1'], 'ROS name token (letters, digits and _, not first '
+                                           "a digit: it names topics); not 'thumb-1'"),
+    ('hand.fingers', ['my thumb'], "not 'my thumb'"),
+    ('hand.fingers', ['1', '2'], "not '1'"),
+    ('hand.fingers', ['index', ''], "not ''"),  # (rclpy takes fingers//stiffness)
     ('qos.depth', 0, '[1, 1000]'),
 ]
 
@@ -121,6 +127,7 @@ def test_bad_values_are_rejected_with_reason(specs, values, name, value, expecte
     ('planner.spring_max', 0.0),
     ('limits.index.joint_torque_max', []),  # empty = URDF effort limits
     ('timeouts.watched_inputs', ['desired_stiffness']),
+    ('hand.fingers', ['index', '_aux', 'f1', 'Thumb_2']),
 ])
 def test_good_values_are_accepted(specs, values, name, value):
     assert validate_value(specs[name], value, values.get) is None
@@ -393,3 +400,18 @@ def test_weights_are_symmetric_by_the_topics_test(specs, values, asymmetry):
     else:
         assert reason is None
     assert (reason is None) == (asymmetry < 1e-9)
+
+
+@pytest.mark.parametrize('finger', ['index', '_aux', 'f1', 'Thumb_2', 'a__b', 'thumb-1',
+                                    'my thumb', '1', '2f', 'a.b', 'ü'])
+def test_finger_names_are_refused_where_rclpy_refuses_their_topics(specs, values, finger):
+    """The name_tokens<> rule agrees with rclpy's own check of fingers/<finger>/stiffness."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+    try:
+        validate_topic_name(f'fingers/{finger}/stiffness')
+        rclpy_ok = True
+    except InvalidTopicNameException:
+        rclpy_ok = False
+    reason = validate_value(specs['hand.fingers'], [finger], values.get)
+    assert (reason is None) == rclpy_ok, reason
