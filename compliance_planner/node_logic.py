@@ -2245,6 +2245,7 @@ class HandGains:
         V0 = null_space_basis(J, D)
         K_null = lim.null_space_stiffness * (V0 @ V0.T)
         s, _, U_lost = controlled_directions(J, lim.singular_value_min)
+        U_lost = _pushed_along(U_lost, D)
         upper = spring_upper_bounds(
             J, D, joint_stiffness_max=lim.joint_stiffness_max[finger],
             joint_torque_max=lim.joint_torque_max[finger], max_deflection=lim.max_deflection,
@@ -2312,7 +2313,7 @@ class HandGains:
             lost |= s_full <= RIGID_RTOL * s_full.max(axis=1, keepdims=True)
             any_lost = lost.any(axis=1).tolist()
             for i, (f, J, R, key) in enumerate(group):
-                U_lost = U[i][:, lost[i]] if any_lost[i] else U[i][:, :0]
+                U_lost = _pushed_along(U[i][:, lost[i]], D[i]) if any_lost[i] else U[i][:, :0]
                 self._cache[f] = (key, self._prepared_entry(f, K_null[i].copy(), upper[i],
                                                             sv[i].copy(), U_lost, n, k_max[i]))
 
@@ -2423,6 +2424,25 @@ class HandGains:
             notes = self.clamp_notes(finger, raw, d)
         notes.extend(prepared['notes'])
         return FingerJointGains(K_theta, d, prepared['singular'], tuple(notes))
+
+
+#: A lost fingertip direction u is one a spring pushes along when ``|d . u|`` exceeds this
+#: for one of the contact's spring directions d (unit vectors).
+PUSHED_ALONG_TOL = 1e-6
+
+
+def _pushed_along(U_lost: FloatArray, D: FloatArray) -> FloatArray:
+    """
+    Return the lost directions (columns of U_lost) that some spring of the contact acts along.
+
+    A frictionless contact has one spring, along its normal: a direction across it that the
+    finger has lost (a 2-joint finger) is one no planned stiffness reaches, so the finger is
+    not singular for its plan (K_f = D diag(k) D^T has nothing along it).
+    """
+    if not U_lost.shape[1]:
+        return U_lost
+    keep = np.abs(D.T @ U_lost).max(axis=0, initial=0.0) > PUSHED_ALONG_TOL
+    return U_lost if keep.all() else U_lost[:, keep]
 
 
 def gain_limits(values: Mapping[str, object], effort_limits: Callable[[str], FloatArray]

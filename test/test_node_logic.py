@@ -1946,3 +1946,41 @@ def test_joints_that_never_come_in_joint_states_are_a_warning(params):
     assert core.on_joint_states(names, q, stamp_ns=int(now * 1e9) + 1, now=now)
     assert core.step(now) is not None
     assert core.diagnostics(now)[0].level == OK
+
+
+@pytest.mark.parametrize('normal_along, singular', [(0, False), (1, True)])
+def test_a_lost_direction_no_spring_pushes_along_is_not_a_singular_finger(params, normal_along,
+                                                                          singular):
+    """
+    Frictionless contacts: the one spring is along the normal.
+
+    The straight index finger (rank 1) loses two fingertip directions exactly. With its
+    normal along the direction it keeps, no planned stiffness reaches the lost ones: no
+    singular-finger note (before, a WARN said it was rigid where its contact pushes). With
+    the normal along a lost direction, the note stays.
+    """
+    from compliance_planner.spatial import rotation_to_quaternion
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE,
+                                         **{'planner.contact_model': 'frictionless'})
+    names = list(grasp['joint_names'])
+    q = np.array(grasp['joint_positions'], dtype=float)
+    for j in hand.finger('index').joints:  # straight: a singular Jacobian
+        q[names.index(j)] = 0.0
+    hand.update(hand.configuration(dict(zip(names, q))))
+    i = list(hand.finger_names).index('index')
+    P = np.array(grasp['positions'], dtype=float)
+    P[i] = hand.tip_position('index')
+    U, s, _ = np.linalg.svd(hand.contact_jacobian('index', P[i]))
+    assert s[1] <= 1e-9 * s[0]  # two directions lost exactly
+    n = U[:, normal_along]
+    R = np.column_stack([U[:, (normal_along + 1) % 3], U[:, (normal_along + 2) % 3], n])
+    R[:, 0] *= np.sign(np.linalg.det(R))  # a proper rotation, z along the normal
+    Q = np.array(grasp['quaternions'], dtype=float)
+    Q[i] = rotation_to_quaternion(R)
+    assert core.on_joint_states(names, q, stamp_ns=1, now=0.0)
+    assert core.on_contacts(P, Q, frame_id='palm_link', stamp_ns=1, now=0.0)
+    assert core.on_desired(np.asarray(desired_a(core, grasp)).reshape(-1), stamp_ns=1, now=0.0)
+    assert core.step(0.0) is not None
+    index = core.diagnostics(0.0)[1 + i]
+    assert index.name.endswith('finger index')
+    assert ('singular finger' in index.message) == singular, index.message
