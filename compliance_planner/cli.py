@@ -25,7 +25,9 @@ import os
 import sys
 from typing import Sequence
 
-from compliance_planner.errors import CompliancePlannerError, InputError
+from compliance_planner.errors import (
+    CompliancePlannerError, GraspFileError, InputError, ShapeError,
+)
 from compliance_planner.spatial import PSD_FLOOR
 import numpy as np
 
@@ -52,21 +54,26 @@ def _json_default(o):
 
 
 def _clean(o):
-    """Replace non-finite floats by None so that the output is strict JSON."""
+    """Return o with numpy values as Python's and non-finite floats as None (strict JSON)."""
     if isinstance(o, float):
         return o if math.isfinite(o) else None
     if isinstance(o, dict):
         return {k: _clean(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
         return [_clean(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _clean(o.tolist())
+    if isinstance(o, (np.floating, np.integer)):
+        return _clean(o.item())
     return o
 
 
 def print_json(data: dict, out=None) -> None:
     """Print one JSON object."""
     out = out or sys.stdout
-    out.write(json.dumps(_clean(json.loads(json.dumps(data, default=_json_default))),
-                         indent=2, allow_nan=False) + '\n')
+    # one pass over the data (a 100,000-point scan is hundreds of MB of JSON)
+    out.write(json.dumps(_clean(data), indent=2, allow_nan=False, default=_json_default)
+              + '\n')
 
 
 def format_sign_table(analysis) -> str:
@@ -343,6 +350,10 @@ def _cmd_plan(args) -> int:
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
+    if g.weights is not None and not np.any(np.asarray(g.weights) != 0.0):
+        print(f'compliance-planner: warning: {args.file}: weights: every weight is 0: no '
+              'element of K_o is asked for, so any springs meet it (the plan is the least '
+              'ones)', file=sys.stderr)
     warn_grasp(g)
     _warn_moment_imbalance(g, 'the preload term of eq. 4 is not symmetric; the plan uses '
                               'its symmetric part')
@@ -451,8 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument('--point', nargs='+', type=float, metavar='V', action='extend',
                        help='candidate positions, 3 values each (planar 2)')
     p.add_argument('--steps', type=int, default=11,
-                   help='points along --line, its ends included (default 11; 1: the start '
-                        'point only)')
+                   help='points along --line, its ends included (default 11, at most '
+                        f'{MAX_SCAN_STEPS:,}; 1: the start point only)')
     p.add_argument('--json', action='store_true', help=json_help)
     add_hand_options(p)
     p.set_defaults(func=_cmd_scan)
@@ -473,6 +484,22 @@ def _add_extensions(sub) -> None:
         module.add_parser(sub)
 
 
+def _naming_the_file(exc: CompliancePlannerError, args) -> str:
+    """
+    Return an error's text, naming the command's grasp file when the error does not.
+
+    Reading a file names it (``GraspFileError``); a check after it (planning, forward, the
+    hand) raises an ``InputError`` or ``ShapeError`` naming the field alone.
+    """
+    text = str(exc)
+    file = getattr(args, 'file', None)
+    if (isinstance(file, str) and file and isinstance(exc, (InputError, ShapeError))
+            and not isinstance(exc, GraspFileError) and not text.startswith('-')  # an option
+            and not os.path.exists(text.split(': ', 1)[0])):  # (one naming a file already)
+        return f'{file}: {text}'
+    return text
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; return the exit status."""
     parser = build_parser()
@@ -483,7 +510,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with np.errstate(all='ignore'):
             return args.func(args)
     except CompliancePlannerError as exc:
-        print(f'compliance-planner: error: {exc}', file=sys.stderr)
+        print(f'compliance-planner: error: {_naming_the_file(exc, args)}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:  # Ctrl-C: the command stops, without a traceback
         print('compliance-planner: interrupted', file=sys.stderr)

@@ -74,7 +74,8 @@ def _vector(field: str, value, size: int, *, upper_bound: bool = False) -> np.nd
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}') from None
     if arr.ndim != 1 or arr.size != size:
         got = arr.size if arr.ndim == 1 else arr.shape
-        raise GraspFileError(field, f'expected {size} values, got {got}')
+        raise GraspFileError(field, f'expected {size} value{"s" if size != 1 else ""}, got '
+                                    f'{got}')
     if not np.all(np.isfinite(arr) | (upper_bound & (arr == np.inf))):
         raise GraspFileError(field, 'holds a NaN or -inf' if upper_bound else 'holds a NaN or inf')
     return arr
@@ -265,8 +266,14 @@ def grasp_from_dict(data, *, source: str = '<memory>',
         _unknown(field, c, _CONTACT_KEYS)
         on_finger = 'finger' in c or 'link_offset' in c or 'normal' in c
         name = c.get('name', c.get('finger') if on_finger else None)
+        if isinstance(name, (int, float)) and not isinstance(name, bool):
+            raise GraspFileError(f'{field}.name', f'must be a string, got the number {name!r}: '
+                                                  'quote it')
         if not isinstance(name, str) or not name:
             raise GraspFileError(f'{field}.name', 'is required and must be a non-empty string')
+        if '.' in name:  # springs are named <contact>.<axis>: a.b.x would be ambiguous
+            raise GraspFileError(f'{field}.name', f"must not contain '.' (the springs are "
+                                                  f'named <contact>.<axis>), got {name!r}')
         if name in names:
             raise GraspFileError(f'{field}.name', f'duplicate contact name {name!r}')
         if on_finger and isinstance(c.get('finger'), str) and name != c['finger']:

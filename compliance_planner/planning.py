@@ -1105,7 +1105,8 @@ def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
     if desired is None:
         desired = grasp.desired_stiffness
     if desired is None:
-        raise InputError('desired_stiffness', 'plan needs a desired stiffness')
+        raise InputError('desired_stiffness', 'planning needs a desired stiffness (none given, '
+                                              'and the grasp has none)')
     K_des = _check_matrix('desired_stiffness', desired, n)
     if weights is None:
         weights = grasp.weights

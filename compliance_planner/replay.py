@@ -1634,12 +1634,14 @@ def add_parser(subparsers) -> None:
                    help='with --live: seconds to wait for the node, and for each reply '
                         '(default 10)')
     p.add_argument('--node-name', default=bag_io.NODE_NAME,
-                   help='name of the node (its private topics are /<name>/...)')
+                   help='name of the node (its private topics are /<name>/...; default '
+                        f'{bag_io.NODE_NAME})')
     p.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
                    help="read the bag's topic FROM as the node's topic TO, e.g. "
                         '/right_hand/joint_states:=/joint_states (repeat for each topic)')
     p.add_argument('--tolerance', type=float, default=1e-9,
-                   help='largest deviation from recorded outputs accepted (exit 1 beyond)')
+                   help='largest deviation from recorded outputs accepted (exit 1 beyond; '
+                        'default 1e-9)')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     p.set_defaults(func=_cmd_replay)
 

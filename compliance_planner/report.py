@@ -915,8 +915,8 @@ def add_parser(subparsers) -> None:
     p.add_argument('file', help='grasp file (YAML)')
     p.add_argument('--out', required=True, help='PNG file to write')
     p.add_argument('--dpi', type=int, default=DEFAULT_DPI,
-                   help=f'resolution (default {DEFAULT_DPI}: {int(FIGSIZE[0] * DEFAULT_DPI)} x '
-                        f'{int(FIGSIZE[1] * DEFAULT_DPI)} px)')
+                   help=f'resolution, 10 to 600 (default {DEFAULT_DPI}: '
+                        f'{int(FIGSIZE[0] * DEFAULT_DPI)} x {int(FIGSIZE[1] * DEFAULT_DPI)} px)')
     p.add_argument('--palette', action='store_true',
                    help='256-colour PNG, about 3 times smaller (used for the README images)')
     add_hand_options(p)

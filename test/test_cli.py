@@ -543,3 +543,32 @@ def test_plan_text_marks_the_elements_of_weight_0_as_not_planned(tmp_path, capsy
     assert rows['rz'] == ['-'] * 6
     rc, out, _ = run(capsys, ['plan', write_grasp(tmp_path, feasible_target())])
     assert '- = weight 0' not in out and ' - ' not in out.split('desired stiffness')[1]
+
+
+def test_errors_found_after_reading_the_file_name_it(tmp_path, capsys):
+    """A check after the file is read (planning, forward) named the field alone."""
+    path = Path(write_grasp(tmp_path, np.diag([100.0, 100.0, 100.0, 1.0, 1.0, 1.0])))
+    data = yaml.safe_load(path.read_text())
+    del data['desired_stiffness']
+    path.write_text(yaml.safe_dump(data))
+    assert cli.main(['plan', str(path)]) == cli.EXIT_BAD_INPUT
+    assert capsys.readouterr().err.startswith(
+        f'compliance-planner: error: {path}: desired_stiffness: planning needs a desired '
+        'stiffness')
+    assert cli.main(['forward', str(path)]) == cli.EXIT_BAD_INPUT
+    assert capsys.readouterr().err.startswith(
+        f'compliance-planner: error: {path}: contacts[0].stiffness: ')
+    # an option's error is the option's, not the file's
+    assert cli.main(['scan', str(path), '--line', '0', '0']) == cli.EXIT_BAD_INPUT
+    assert capsys.readouterr().err.startswith('compliance-planner: error: --line: ')
+
+
+def test_weights_that_are_all_zero_are_a_warning(tmp_path, capsys):
+    """No element asked for: any springs meet it; it said feasible and nothing else."""
+    path = Path(write_grasp(tmp_path, np.diag([100.0, 100.0, 100.0, 1.0, 1.0, 1.0])))
+    data = yaml.safe_load(path.read_text())
+    data['weights'] = np.zeros((6, 6)).tolist()
+    path.write_text(yaml.safe_dump(data))
+    assert cli.main(['plan', str(path)]) == cli.EXIT_OK
+    assert (f'compliance-planner: warning: {path}: weights: every weight is 0'
+            in capsys.readouterr().err)
