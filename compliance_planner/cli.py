@@ -493,9 +493,13 @@ def _naming_the_file(exc: CompliancePlannerError, args) -> str:
     """
     text = str(exc)
     file = getattr(args, 'file', None)
+    head = text.split(': ', 1)[0]
+    given = {os.path.abspath(str(v)) for v in vars(args).values()
+             if isinstance(v, (str, os.PathLike)) and str(v)}
     if (isinstance(file, str) and file and isinstance(exc, (InputError, ShapeError))
             and not isinstance(exc, GraspFileError) and not text.startswith('-')  # an option
-            and not os.path.exists(text.split(': ', 1)[0])):  # (one naming a file already)
+            # (one naming a file already: the hand's, the joint positions', any on disk)
+            and os.path.abspath(head) not in given and not os.path.exists(head)):
         return f'{file}: {text}'
     return text
 

@@ -498,14 +498,6 @@ class HandModel:
             if unlisted:
                 self._unlisted[f.name] = tuple(model.names[j] for j in unlisted)
             effort = np.array([model.effortLimit[model.joints[j].idx_v] for j in ids])
-            if f.joint_torque_max is None:  # the URDF's are the limits: each must be one
-                unusable = [f'{j} ({e:g})' for j, e in zip(f.joints, effort)
-                            if not (math.isfinite(e) and e > 0.0)]
-                if unusable:
-                    raise KinematicsModelError(
-                        f'finger {f.name!r}: no usable effort limit in the URDF for '
-                        f'{", ".join(unusable)} (a joint without <limit effort=...>, or effort '
-                        f'0); set limits.{f.name}.joint_torque_max, N*m, one per joint')
             idx_v = np.array([model.joints[j].idx_v for j in ids])
             fingers[f.name] = _Finger(f, tuple(ids), idx_v, tip_id, effort,
                                       np.ix_(idx_v, idx_v))
@@ -622,10 +614,21 @@ class HandModel:
 
         :param finger: finger name.
         :return: shape (n,), N*m.
+        :raises KinematicsModelError: for URDF effort limits that are no limits (a joint
+            without ``<limit effort=...>``: inf; or 0) where the configuration gives none.
         """
         f = self._finger(finger)
         tau = f.config.joint_torque_max
-        return (f.effort_limit if tau is None else tau).copy()
+        if tau is not None:
+            return tau.copy()
+        unusable = [f'{j} ({e:g})' for j, e in zip(f.config.joints, f.effort_limit)
+                    if not (math.isfinite(e) and e > 0.0)]
+        if unusable:
+            raise KinematicsModelError(
+                f'finger {finger!r}: no usable effort limit in the URDF for '
+                f'{", ".join(unusable)} (a joint without <limit effort=...>, or effort 0); set '
+                f'limits.{finger}.joint_torque_max, N*m, one per joint')
+        return f.effort_limit.copy()
 
     # --- configuration ------------------------------------------------------------------
 

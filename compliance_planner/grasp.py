@@ -335,8 +335,8 @@ def check_rotations(grasp: Grasp, R_contacts: FloatArray | None = None) -> None:
 
     A grasp built in code is not read from quaternions: a rotation whose ``R^T R`` differs from
     I by more than :data:`ROTATION_TOLERANCE` (``2 R``, a shear), or a reflection
-    (``det R < 0``), would silently scale or mirror its springs. Non-finite rotations are left
-    to :func:`check_grasp_finite`.
+    (``det R < 0``), would silently scale or mirror its springs. A rotation that is not finite
+    is named by :func:`check_grasp_finite`.
 
     :param grasp: the grasp.
     :param R_contacts: its contacts' rotations, stacked (n_contacts, 3, 3), if already built.
@@ -344,7 +344,9 @@ def check_rotations(grasp: Grasp, R_contacts: FloatArray | None = None) -> None:
     R_c = (np.array([c.pose.rotation for c in grasp.contacts], dtype=float).reshape(-1, 3, 3)
            if R_contacts is None else R_contacts)
     R = np.concatenate((np.asarray(grasp.center.rotation, dtype=float)[None], R_c))
-    finite = np.isfinite(R).all(axis=(1, 2))  # the others: check_grasp_finite names them
+    finite = np.isfinite(R).all(axis=(1, 2))
+    if not finite.all():  # named as not finite (a passive contact's never reaches B's check)
+        check_grasp_finite(grasp)
     with np.errstate(invalid='ignore', over='ignore'):
         err = np.abs(R.transpose(0, 2, 1) @ R - np.eye(3)).max(axis=(1, 2))
     bad = (err > ROTATION_TOLERANCE) & finite

@@ -69,6 +69,9 @@ WATCHABLE_INPUTS = ('contacts', 'joint_states', 'desired_stiffness')
 STALE_ACTIONS = ('hold', 'ramp_to_free_space')
 #: The planner's note while finger joints are missing from joint_states (names follow).
 _WAITING_FOR_JOINTS = 'waiting for joint_states of '
+#: How long finger joints may be missing from joint_states after the first of the hand's
+#: came before the planner's wait for them is a WARN, s (timeouts.input if longer).
+JOINTS_MISSING_S = 5.0
 #: Relative tolerance of the output guard (symmetry, PSD) against the matrix's magnitude.
 GUARD_RTOL = 1e-9
 #: The farthest a compliance centre may be from the base frame in any axis, m: the bound of
@@ -1255,7 +1258,7 @@ class PlannerCore:
             self._note_kinematic_change(stamp_ns, now)
         old.update(update)
         self._joint_received.update(dict.fromkeys(update, float(now)))
-        if self._joints_since is None:
+        if self._joints_since is None and update:  # (one with no hand joint: its own WARN)
             self._joints_since = float(now)
         return True
 
@@ -1349,13 +1352,14 @@ class PlannerCore:
         """
         Return the planner's note while it waits: OK, or WARN for joints that never come.
 
-        Joint states that have come for longer than ``timeouts.input`` (1 s when 0) without
-        a finger joint are not a start-up's wait: a name the hand's driver does not publish
-        (a typo, a mimic joint), or a driver of some fingers only.
+        Joint states of the hand that have come for longer than :data:`JOINTS_MISSING_S` (or
+        ``timeouts.input``, if longer) without a finger joint are not a start-up's wait (the
+        drivers of several fingers coming up one after the other): a name the hand's driver
+        does not publish (a typo, a mimic joint), or a driver that is not running.
         """
         if not why.startswith(_WAITING_FOR_JOINTS) or self._joints_since is None:
             return OK, why
-        timeout = self._config.input_timeout or 1.0
+        timeout = max(self._config.input_timeout, JOINTS_MISSING_S)
         if not now - self._joints_since > timeout:  # (a clock that went back: still waiting)
             return OK, why
         return WARN, (f'{why}: joint_states have come for longer than {timeout:g} s without '
@@ -2245,13 +2249,18 @@ class HandGains:
         V0 = null_space_basis(J, D)
         K_null = lim.null_space_stiffness * (V0 @ V0.T)
         s, _, U_lost = controlled_directions(J, lim.singular_value_min)
-        U_lost = _pushed_along(U_lost, D)
+        s_full = np.zeros(3)
+        s_full[:s.size] = s
+        lost = ~((s_full >= lim.singular_value_min) & ~exactly_lost(s))  # U_lost's columns
+        keep = _pushed_along(U_lost, D)
+        U_lost, rigid = U_lost[:, keep], bool(exactly_lost(s)[lost][keep].any())
         upper = spring_upper_bounds(
             J, D, joint_stiffness_max=lim.joint_stiffness_max[finger],
             joint_torque_max=lim.joint_torque_max[finger], max_deflection=lim.max_deflection,
             fingertip_stiffness_max=lim.fingertip_stiffness_max,
             reserved_stiffness=np.diag(K_null).copy())
-        prepared = self._prepared_entry(finger, K_null, upper, s, U_lost, J.shape[1])
+        prepared = self._prepared_entry(finger, K_null, upper, s, U_lost, J.shape[1],
+                                        rigid=rigid)
         self._cache[finger] = (key, prepared)
         return prepared
 
@@ -2313,9 +2322,14 @@ class HandGains:
             lost |= s_full <= RIGID_RTOL * s_full.max(axis=1, keepdims=True)
             any_lost = lost.any(axis=1).tolist()
             for i, (f, J, R, key) in enumerate(group):
-                U_lost = _pushed_along(U[i][:, lost[i]], D[i]) if any_lost[i] else U[i][:, :0]
+                U_lost, rigid = U[i][:, :0], False
+                if any_lost[i]:
+                    keep = _pushed_along(U[i][:, lost[i]], D[i])
+                    U_lost = U[i][:, lost[i]][:, keep]
+                    rigid = bool(exactly_lost(sv[i])[lost[i]][keep].any())
                 self._cache[f] = (key, self._prepared_entry(f, K_null[i].copy(), upper[i],
-                                                            sv[i].copy(), U_lost, n, k_max[i]))
+                                                            sv[i].copy(), U_lost, n, k_max[i],
+                                                            rigid=rigid))
 
     def _limit_stacks(self, n: int, fingers: tuple[str, ...]
                       ) -> tuple[FloatArray, FloatArray] | None:
@@ -2342,19 +2356,21 @@ class HandGains:
 
     def _prepared_entry(self, finger: str, K_null: FloatArray, upper: FloatArray,
                         s: FloatArray, U_lost: FloatArray, n: int,
-                        k_max: FloatArray | None = None) -> dict:
+                        k_max: FloatArray | None = None, *, rigid: bool = False) -> dict:
         """
         Return the cache entry of a finger from its terms (notes, clamp limits).
 
+        :param U_lost: the lost fingertip directions a spring acts along (:func:`_pushed_along`).
         :param k_max: the finger's joint_stiffness_max when already read and checked (n,)
             (:meth:`_limit_stacks`); default read from the limits here.
+        :param rigid: one of U_lost is lost exactly (no joint motion moves the point there).
         """
         notes = ()
         if U_lost.shape[1] > 0:
             lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
             note = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
                     + f' m/rad, lost fingertip directions (base frame) {lost}')
-            if exactly_lost(s).any():
+            if rigid:
                 # no joint motion moves the point there (fewer than 3 joints, or an exact
                 # singularity): rigid, not merely stiff (joint_gains.rigid_directions)
                 note += ('; it cannot move along some of them at all (' + (
@@ -2431,18 +2447,15 @@ class HandGains:
 PUSHED_ALONG_TOL = 1e-6
 
 
-def _pushed_along(U_lost: FloatArray, D: FloatArray) -> FloatArray:
+def _pushed_along(U_lost: FloatArray, D: FloatArray) -> np.ndarray:
     """
-    Return the lost directions (columns of U_lost) that some spring of the contact acts along.
+    Return which lost directions (columns of U_lost) some spring of the contact acts along.
 
     A frictionless contact has one spring, along its normal: a direction across it that the
     finger has lost (a 2-joint finger) is one no planned stiffness reaches, so the finger is
     not singular for its plan (K_f = D diag(k) D^T has nothing along it).
     """
-    if not U_lost.shape[1]:
-        return U_lost
-    keep = np.abs(D.T @ U_lost).max(axis=0, initial=0.0) > PUSHED_ALONG_TOL
-    return U_lost if keep.all() else U_lost[:, keep]
+    return np.abs(D.T @ U_lost).max(axis=0, initial=0.0) > PUSHED_ALONG_TOL
 
 
 def gain_limits(values: Mapping[str, object], effort_limits: Callable[[str], FloatArray]

@@ -118,7 +118,7 @@ compliance_planner:
       joint_torque_max:
         type: double_array
         default_value: []
-        description: "Per-joint torque limit of the finger, joint order, N*m, each > 0 and <= 1e6; empty = the URDF effort limits."
+        description: "Per-joint torque limit of the finger, joint order, N*m, each > 0 and <= 1e6; empty = the URDF effort limits (each must be finite and > 0)."
         validation:
           same_size_as<>: ["joints", "empty"]
           gt<>: [0.0]

@@ -1409,11 +1409,17 @@ def _out_problem(args, files: Sequence[Path]) -> str | None:
         return f'--out {out}: is IN.mcap itself; write the outputs elsewhere'
     # found before the replay, not after it: a file that cannot be created or written (the
     # file a symlink names, opened without truncating it; one created for the test is removed)
-    target = Path(os.path.realpath(out))
-    if target.exists() and not target.is_file():
-        if stat.S_ISFIFO(target.stat().st_mode) or stat.S_ISSOCK(target.stat().st_mode):
+    try:
+        mode = os.stat(out).st_mode  # (through links: /dev/stdout to a pipe is the pipe)
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:  # a loop of links, a component that is no directory
+        return f'--out {out}: cannot write: {exc.strerror or exc}'
+    if mode is not None and not stat.S_ISREG(mode):
+        if stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode):
             return f'--out {out}: is a pipe or socket; OUT.mcap must be a file (its writer seeks)'
         return None  # a device (/dev/null): written as it is
+    target = Path(os.path.realpath(out))
     existed = target.exists()
     try:
         with open(target, 'ab'):

@@ -848,9 +848,11 @@ def replay_live(source: str | Path | BinaryIO, out: str | Path | BinaryIO | None
         if final_diagnostics:
             seen = driver.diagnostics_seen
             driver.spin_until(lambda: driver.diagnostics_seen > seen, diag_period + 0.5)
-        if clock and inputs and counts is not None and driver.planner is not None:
-            # the counts at the last input, not after the closing tick's steps
-            driver.planner = dict(driver.planner, **{k: str(v) for k, v in counts.items()})
+        if clock and inputs and counts is not None:
+            # the counts at the last input, not after the closing tick's steps (with the
+            # closing status, or the last before it if that one did not come)
+            status = driver.planner if driver.planner is not None else before
+            driver.planner = dict(status or {}, **{k: str(v) for k, v in counts.items()})
         elif clock and inputs:  # an older node: the counts worked out from its statuses
             driver.planner, note = closing_counts(
                 before, steps_after, driver.planner,

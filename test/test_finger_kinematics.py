@@ -409,18 +409,23 @@ def test_joint_limit_violations_skip_joints_without_a_range():
 ])
 def test_a_urdf_without_a_usable_effort_limit_needs_joint_torque_max(change, shown):
     """
-    Refused when built, naming the finger, the joint and the parameter to set.
+    Its torque limits are refused, naming the finger, the joint and the parameter to set.
 
     Before: the node started, and every plan failed ("joint_torque_max: has a non-finite
-    value"); an effort of 0 gave the finger zero gains in contact, status OK.
+    value"); an effort of 0 gave the finger zero gains in contact, status OK. The kinematics
+    alone (analyze, report with --hand) need no torque limit: the hand loads.
     """
     params = finger3_parameters()
     params['hand.robot_description'] = change(FINGER3_URDF)
     assert params['hand.robot_description'] != FINGER3_URDF
+    hand = fk_mod.load_hand(params)
     with pytest.raises(KinematicsModelError,
                        match="finger 'f': no usable effort limit in the URDF for "
                              + re.escape(shown) + r'.*set limits\.f\.joint_torque_max'):
-        fk_mod.load_hand(params)
+        hand.joint_torque_max('f')
+    from compliance_planner.parameters import build_core
+    with pytest.raises(KinematicsModelError, match='no usable effort limit'):
+        build_core(params)  # the node's: refused at start-up
     params['limits.f.joint_torque_max'] = [1.0, 1.0, 0.5]  # given: the URDF's is not used
     hand = fk_mod.load_hand(params)
     assert_allclose(hand.joint_torque_max('f'), [1.0, 1.0, 0.5])

@@ -209,6 +209,14 @@ def test_a_grasp_built_in_code_is_checked_like_a_grasp_file():
     bad = dataclasses.replace(c, pose=Pose(c.pose.position, R))
     with pytest.raises(InputError, match=r'^contacts\[0\]\.rotation: non-finite value inf'):
         analyze(dataclasses.replace(g0, contacts=(bad,) + tuple(cs[1:])))
+    # ... on a passive contact too, whose rotation never enters B: forward gave inf
+    from compliance_planner.api import forward
+    springs = load_grasp(Path(__file__).resolve().parent.parent / 'config' / 'examples'
+                         / 'forward' / 'l_peg_3d_springs.yaml')
+    c = springs.contacts[0]
+    bad = dataclasses.replace(c, pose=Pose(c.pose.position, R))
+    with pytest.raises(InputError, match=r'^contacts\[0\]\.rotation: non-finite value inf'):
+        forward(dataclasses.replace(springs, contacts=(bad,) + tuple(springs.contacts[1:])))
     # within the tolerance of a quaternion a grasp file accepts: planned as given
     near = dataclasses.replace(c, pose=Pose(c.pose.position, (1 + 5e-4) * c.pose.rotation))
     plan(dataclasses.replace(g0, contacts=(near,) + tuple(cs[1:])))

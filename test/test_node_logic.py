@@ -1925,9 +1925,8 @@ def test_joints_that_never_come_in_joint_states_are_a_warning(params):
     missing = names.pop(5)
     q.pop(5)
     K = desired_a(core, grasp)
-    timeout = core.config.input_timeout
-    assert timeout > 0.0
-    for now in (0.0, 0.5 * timeout, 2.0 * timeout):
+    timeout = max(core.config.input_timeout, nl.JOINTS_MISSING_S)
+    for now in (0.0, 0.5 * timeout, 0.9 * timeout, timeout + 0.5):
         assert core.on_joint_states(names, q, stamp_ns=int(now * 1e9) + 1, now=now)
         assert core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
                                 stamp_ns=int(now * 1e9) + 1, now=now)
@@ -1942,7 +1941,7 @@ def test_joints_that_never_come_in_joint_states_are_a_warning(params):
             assert f'joint_states have come for longer than {timeout:g} s' in planner.message
     names.append(missing)
     q.append(grasp['joint_positions'][5])
-    now = 3.0 * timeout
+    now = timeout + 0.6
     assert core.on_joint_states(names, q, stamp_ns=int(now * 1e9) + 1, now=now)
     assert core.step(now) is not None
     assert core.diagnostics(now)[0].level == OK
