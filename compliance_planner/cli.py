@@ -247,6 +247,14 @@ def _warn_small_soft_grasp(grasp) -> None:
               file=sys.stderr)
 
 
+def _warn_zero_weights(grasp, path: str) -> None:
+    """Warn when every weight is 0: no element is asked for, and any springs meet it."""
+    if grasp.weights is not None and not np.any(np.asarray(grasp.weights) != 0.0):
+        print(f'compliance-planner: warning: {path}: weights: every weight is 0: no element of '
+              'K_o is asked for, so any springs meet it (the plan is the least ones)',
+              file=sys.stderr)
+
+
 def _warn_passive_bounds(grasp) -> None:
     """Warn about bounds on passive contacts: their springs are fixed, so bounds do nothing."""
     for i, c in enumerate(grasp.contacts):
@@ -350,10 +358,7 @@ def _cmd_plan(args) -> int:
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
-    if g.weights is not None and not np.any(np.asarray(g.weights) != 0.0):
-        print(f'compliance-planner: warning: {args.file}: weights: every weight is 0: no '
-              'element of K_o is asked for, so any springs meet it (the plan is the least '
-              'ones)', file=sys.stderr)
+    _warn_zero_weights(g, args.file)
     warn_grasp(g)
     _warn_moment_imbalance(g, 'the preload term of eq. 4 is not symmetric; the plan uses '
                               'its symmetric part')
@@ -379,6 +384,7 @@ def _cmd_plan(args) -> int:
 def _cmd_scan(args) -> int:
     from compliance_planner.api import scan_centers
     g = load_grasp_args(args)[0]
+    _warn_zero_weights(g, args.file)
     warn_grasp(g)
     dim = 2 if g.space == 'planar' else 3
     if args.line:

@@ -245,6 +245,9 @@ def grasp_structure(grasp: Grasp) -> GraspStructure:
     for i, c in enumerate(grasp.contacts):
         if c.name in seen:  # (a grasp file refuses it too) its springs' names would collide
             raise InputError(f'contacts[{i}].name', f'duplicate contact name {c.name!r}')
+        if not isinstance(c.name, str) or not c.name or '.' in c.name:  # (as a grasp file)
+            raise InputError(f'contacts[{i}].name', "must be a non-empty string without '.' "
+                             f'(the springs are named <contact>.<axis>), got {c.name!r}')
         seen.add(c.name)
         axes = spring_axes(grasp.space, c.model)
         sizes.append(len(axes))

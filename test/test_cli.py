@@ -569,6 +569,8 @@ def test_weights_that_are_all_zero_are_a_warning(tmp_path, capsys):
     data = yaml.safe_load(path.read_text())
     data['weights'] = np.zeros((6, 6)).tolist()
     path.write_text(yaml.safe_dump(data))
-    assert cli.main(['plan', str(path)]) == cli.EXIT_OK
-    assert (f'compliance-planner: warning: {path}: weights: every weight is 0'
-            in capsys.readouterr().err)
+    for command in (['plan'], ['scan']):
+        extra = ['--line', '0', '0', '0', '0', '0', '0.01'] if command == ['scan'] else []
+        assert cli.main([*command, str(path), *extra]) == cli.EXIT_OK
+        assert (f'compliance-planner: warning: {path}: weights: every weight is 0'
+                in capsys.readouterr().err), command

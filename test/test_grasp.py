@@ -195,6 +195,11 @@ def test_a_grasp_built_in_code_is_checked_like_a_grasp_file():
     dup = dataclasses.replace(cs[1], name=cs[0].name)
     with pytest.raises(InputError, match=r'^contacts\[1\]\.name: duplicate contact name'):
         plan(dataclasses.replace(g0, contacts=(cs[0], dup) + tuple(cs[2:])))
+    for name in ('f.1', '', 7):  # a.b.x would name a spring ambiguously; a grasp file refuses
+        odd = dataclasses.replace(cs[1], name=name)
+        with pytest.raises(InputError, match=r'^contacts\[1\]\.name: must be a non-empty '
+                                             r"string without '\.'"):
+            plan(dataclasses.replace(g0, contacts=(cs[0], odd) + tuple(cs[2:])))
     c = cs[0]
     for R, problem in ((2.0 * c.pose.rotation, 'is not orthonormal'),
                        (c.pose.rotation @ np.diag([1.0, 1.0, -1.0]), 'is a reflection')):
