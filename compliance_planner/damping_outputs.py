@@ -57,7 +57,7 @@ from compliance_planner.damping import (
     damping_for, finger_damping, FingerDamping, fingertip_damping, ZERO_MODE_RTOL,
 )
 from compliance_planner.errors import CompliancePlannerError
-from compliance_planner.joint_gains import diagonal_approximation, exactly_lost, RIGID_RTOL
+from compliance_planner.joint_gains import controlled_mask, diagonal_approximation
 from compliance_planner.node_logic import (
     ERROR, FingerOutput, guard_diagonal, guard_diagonals, guard_gains, psd_by_eigh, reason_key,
     Status, STATUS_PREFIX,
@@ -214,9 +214,7 @@ def _geometry(J: FloatArray, M: FloatArray, arm: FloatArray, singular_value_min:
     B[0, :n, :n], G[0, :n, :n] = factors
     cond = np.array([_condition(factors[0]), math.inf])
     U, sv, _ = np.linalg.svd(J, full_matrices=True)
-    s_full = np.zeros(3)
-    s_full[:sv.size] = sv
-    U_r = U[:, (s_full >= singular_value_min) & ~exactly_lost(sv)].copy()
+    U_r = U[:, controlled_mask(sv, singular_value_min)].copy()
     r = U_r.shape[1]
     if r == 0:  # no fingertip damping: B maps every mode to zero
         return _Geometry(M_a, U_r, np.zeros((0, 0)), G, B, cond)
@@ -305,8 +303,8 @@ def _geometries(items: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
     U, sv, _ = np.linalg.svd(J, full_matrices=True)
     if sv.shape[1] < 3:  # n < 3: the missing singular values are 0
         sv = np.concatenate((sv, np.zeros((F, 3 - sv.shape[1]))), axis=1)
-    # r = 3: the stacked fingertip terms (none exactly lost: controlled_directions)
-    full = (sv >= singular_value_min).all(axis=1) & (sv[:, 2] > RIGID_RTOL * sv[:, 0])
+    # r = 3: the stacked fingertip terms (every direction controlled: controlled_directions)
+    full = controlled_mask(sv, singular_value_min).all(axis=1)
     out: list[_Geometry | None] = [None] * F
     rows = np.flatnonzero(full)
     if rows.size:

@@ -334,10 +334,27 @@ def controlled_directions(J: FloatArray, singular_value_min: float
     """
     J = _jacobian(J)
     U, s, _ = np.linalg.svd(J, full_matrices=True)
-    s_full = np.zeros(3)
-    s_full[:s.size] = s
-    keep = (s_full >= singular_value_min) & ~exactly_lost(s)
+    keep = controlled_mask(s, singular_value_min)
     return s.copy(), U[:, keep].copy(), U[:, ~keep].copy()
+
+
+def controlled_mask(singular_values: FloatArray, singular_value_min: float) -> np.ndarray:
+    """
+    Return which of the 3 fingertip directions J controls (:func:`controlled_directions`).
+
+    At or above the threshold and not lost exactly (:func:`exactly_lost`, 0 included); a NaN
+    singular value is lost.
+
+    :param singular_values: J's singular values, descending, at most 3 per row, shape
+        (..., k) (a stack of fingers too); fewer than 3: the others are 0.
+    :param singular_value_min: m/rad.
+    :return: shape (..., 3), bool, in the order of the left singular vectors.
+    """
+    s = np.asarray(singular_values, dtype=float)
+    s_full = np.zeros(s.shape[:-1] + (3,))
+    s_full[..., :min(s.shape[-1], 3)] = s[..., :3]
+    largest = np.max(s_full, axis=-1, keepdims=True, initial=0.0)
+    return (s_full >= singular_value_min) & ~(s_full <= RIGID_RTOL * largest)
 
 
 #: Singular values of J at or below this times the largest are exactly lost directions (a
@@ -556,7 +573,8 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         null_space_stiffness=float(null_space_stiffness) if V0.shape[1] else 0.0)
 
 
-__all__ = ['controlled_directions', 'diagonal_approximation', 'exactly_lost', 'finger_gains',
-           'FingerGains', 'fingertip_stiffness_base', 'fingertip_stiffness_from_joint',
-           'force_stiffness', 'joint_stiffness', 'null_space_basis', 'rigid_directions',
-           'RIGID_RTOL', 'spring_directions', 'spring_upper_bounds', 'upper_bounds_kernel']
+__all__ = ['controlled_directions', 'controlled_mask', 'diagonal_approximation', 'exactly_lost',
+           'finger_gains', 'FingerGains', 'fingertip_stiffness_base',
+           'fingertip_stiffness_from_joint', 'force_stiffness', 'joint_stiffness',
+           'null_space_basis', 'rigid_directions', 'RIGID_RTOL', 'spring_directions',
+           'spring_upper_bounds', 'upper_bounds_kernel']

@@ -49,7 +49,7 @@ from compliance_planner.errors import (
 )
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
-    controlled_directions, exactly_lost, joint_stiffness, null_space_basis, RIGID_RTOL,
+    controlled_directions, controlled_mask, exactly_lost, joint_stiffness, null_space_basis,
     spring_directions, spring_upper_bounds, upper_bounds_kernel,
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
@@ -2249,9 +2249,7 @@ class HandGains:
         V0 = null_space_basis(J, D)
         K_null = lim.null_space_stiffness * (V0 @ V0.T)
         s, _, U_lost = controlled_directions(J, lim.singular_value_min)
-        s_full = np.zeros(3)
-        s_full[:s.size] = s
-        lost = ~((s_full >= lim.singular_value_min) & ~exactly_lost(s))  # U_lost's columns
+        lost = ~controlled_mask(s, lim.singular_value_min)  # U_lost's columns
         keep = _pushed_along(U_lost, D)
         U_lost, rigid = U_lost[:, keep], bool(exactly_lost(s)[lost][keep].any())
         upper = spring_upper_bounds(
@@ -2315,11 +2313,7 @@ class HandGains:
             tau_avail = np.maximum(tau_max - np.zeros(n), 0.0)[:, None, :]
             upper = upper_bounds_kernel(A, k_avail, tau_avail, lim.max_deflection,
                                         lim.fingertip_stiffness_max)
-            s_full = np.zeros((len(group), 3))
-            s_full[:, :sv.shape[1]] = sv
-            lost = ~(s_full >= lim.singular_value_min)  # (F, 3); True for NaN
-            # exactly lost whatever the threshold, 0 included (joint_gains.exactly_lost)
-            lost |= s_full <= RIGID_RTOL * s_full.max(axis=1, keepdims=True)
+            lost = ~controlled_mask(sv, lim.singular_value_min)  # (F, 3); True for NaN
             any_lost = lost.any(axis=1).tolist()
             for i, (f, J, R, key) in enumerate(group):
                 U_lost, rigid = U[i][:, :0], False
