@@ -247,7 +247,7 @@ def _warn_small_soft_grasp(grasp) -> None:
               file=sys.stderr)
 
 
-def _warn_zero_weights(grasp, path: str) -> None:
+def warn_zero_weights(grasp, path: str) -> None:
     """Warn when every weight is 0: no element is asked for, and any springs meet it."""
     if grasp.weights is not None and not np.any(np.asarray(grasp.weights) != 0.0):
         print(f'compliance-planner: warning: {path}: weights: every weight is 0: no element of '
@@ -358,7 +358,7 @@ def _cmd_plan(args) -> int:
     warning = desired_not_psd_warning(g)
     if warning:
         print(f'compliance-planner: warning: {warning}', file=sys.stderr)
-    _warn_zero_weights(g, args.file)
+    warn_zero_weights(g, args.file)
     warn_grasp(g)
     _warn_moment_imbalance(g, 'the preload term of eq. 4 is not symmetric; the plan uses '
                               'its symmetric part')
@@ -384,7 +384,7 @@ def _cmd_plan(args) -> int:
 def _cmd_scan(args) -> int:
     from compliance_planner.api import scan_centers
     g = load_grasp_args(args)[0]
-    _warn_zero_weights(g, args.file)
+    warn_zero_weights(g, args.file)
     warn_grasp(g)
     dim = 2 if g.space == 'planar' else 3
     if args.line:

@@ -30,7 +30,7 @@ from typing import Mapping, TYPE_CHECKING
 
 from compliance_planner.cli import (
     desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json,
-    warn_frame_defaults, warn_grasp,
+    warn_frame_defaults, warn_grasp, warn_zero_weights,
 )
 from compliance_planner.errors import InputError, KinematicsModelError, named_with_closest
 from compliance_planner.grasp import Grasp, spring_axes
@@ -480,6 +480,7 @@ def unknown_joints_warning(names, known) -> str | None:
 
 def _cmd_gains(args) -> int:
     grasp, hand, q = load_hand_grasp(args.file, args.hand, args.joint_positions)
+    warn_zero_weights(grasp, args.file)
     warn_grasp(grasp)
     warning = desired_not_psd_warning(grasp)
     if warning:

@@ -42,7 +42,8 @@ import struct
 import textwrap
 from typing import Mapping
 
-from compliance_planner.cli import add_hand_options, EXIT_OK, load_grasp_args, warn_grasp
+from compliance_planner.cli import (
+    add_hand_options, EXIT_OK, load_grasp_args, warn_grasp, warn_zero_weights)
 from compliance_planner.errors import InputError
 from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.planning import (
@@ -894,6 +895,7 @@ def _cmd_report(args) -> int:
     """Run ``compliance-planner report``."""
     out = Path(args.out)
     grasp = load_grasp_args(args)[0]
+    warn_zero_weights(grasp, args.file)
     warn_grasp(grasp)
     width, height = write_report(grasp, out, dpi=args.dpi, palette=args.palette)
     print(f'wrote {out} ({width} x {height} px)')

@@ -569,8 +569,10 @@ def test_weights_that_are_all_zero_are_a_warning(tmp_path, capsys):
     data = yaml.safe_load(path.read_text())
     data['weights'] = np.zeros((6, 6)).tolist()
     path.write_text(yaml.safe_dump(data))
-    for command in (['plan'], ['scan']):
-        extra = ['--line', '0', '0', '0', '0', '0', '0.01'] if command == ['scan'] else []
+    extras = {'plan': [], 'scan': ['--line', '0', '0', '0', '0', '0', '0.01'],
+              'report': ['--out', str(tmp_path / 'report.png')]}
+    for command, extra in extras.items():
+        command = [command]
         assert cli.main([*command, str(path), *extra]) == cli.EXIT_OK
         assert (f'compliance-planner: warning: {path}: weights: every weight is 0'
                 in capsys.readouterr().err), command

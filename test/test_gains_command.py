@@ -209,6 +209,15 @@ def test_plan_within_reach_is_feasible(tmp_path, capsys, hand):
     assert_allclose(np.array(data['achieved_stiffness'])[:3, :3], desired[:3, :3], atol=1e-4)
 
 
+def test_weights_that_are_all_zero_are_a_warning(tmp_path, capsys, hand):
+    """As plan says it: no element is asked for, so any springs meet it."""
+    grasp_file, q_file, g = write_case(tmp_path, hand, desired=np.eye(6).tolist())
+    g['weights'] = np.zeros((6, 6)).tolist()
+    Path(grasp_file).write_text(yaml.safe_dump(g))
+    _, _, err = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file)
+    assert f'compliance-planner: warning: {grasp_file}: weights: every weight is 0' in err
+
+
 def test_text_output(tmp_path, capsys, hand):
     grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0],
                                        force=[0.0, 0.0, 1.0])
