@@ -27,8 +27,10 @@ Symbols, for a finger of n joints whose contact has m springs (docs/hands.md):
 - ``K_f = R diag(k) R^T = D diag(k) D^T``: fingertip stiffness, base frame, (3, 3), N/m (eq. 1).
 - ``K_theta = J^T K_f J + K_null + K_force``: joint stiffness, (n, n), N*m/rad (eq. 2), with
   ``K_null = k_null V_0 V_0^T`` on the null space V_0 of ``D^T J`` (redundant fingers: more
-  joints than constrained directions; eq. 3) and ``K_force[j, i] = sum_a f_a H[a, j, i]
-  = d(J^T f)_j / dtheta_i`` for a fingertip force f (base frame, N; eq. 4).
+  joints than constrained directions; eq. 3) and ``K_force[j, i] = -sum_a f_a H[a, j, i]
+  = -d(J^T f)_j / dtheta_i`` for the force f the finger applies on the object (base frame,
+  N): the joint-space twin of eq. 4's ``-(T_f o H)``. The finger holds ``tau = J^T F`` with
+  ``F = f - K_f dx``, so ``-dtau/dtheta = J^T K_f J - d(J^T f)/dtheta``.
 - ``j_a = J^T d_a``: the joint torques per unit force along spring a, shape (n,), m.
 
 Spring upper bounds from the hand's limits (eq. 5; docs/hands.md): with per-joint stiffness
@@ -165,9 +167,12 @@ def joint_stiffness(J: FloatArray, K_f: FloatArray) -> FloatArray:
 
 def force_stiffness(H: FloatArray, force_base: FloatArray) -> FloatArray:
     """
-    Return K_force = d(J^T f)/dtheta for a constant fingertip force f (eq. 4).
+    Return K_force = -d(J^T f)/dtheta for a constant fingertip force f (eq. 4).
 
-    ``K_force[j, i] = sum_a f_a H[a, j, i]``; it is symmetric only in special cases.
+    ``K_force[j, i] = -sum_a f_a H[a, j, i]``; it is symmetric only in special cases. It is
+    the term the joint stiffness needs so that the fingertip, pushing on the object with f,
+    keeps the fingertip stiffness K_f: the finger's torques are ``tau = J(theta)^T F`` with
+    ``F = f - K_f dx``, so ``K_theta = -dtau/dtheta = J^T K_f J - d(J^T f)/dtheta``.
 
     :param H: Jacobian derivative, shape (3, n, n), ``H[a, j, i] = dJ[a, j]/dtheta_i``.
     :param force_base: force the finger applies on the object, base frame, shape (3,), N.
@@ -180,7 +185,7 @@ def force_stiffness(H: FloatArray, force_base: FloatArray) -> FloatArray:
         raise InputError('H', 'has a non-finite value')
     f = _matrix('force_base', np.asarray(force_base, dtype=float).reshape(-1), (3,))
     with np.errstate(over='ignore', invalid='ignore'):
-        K = np.einsum('a,aji->ji', f, H)
+        K = -np.einsum('a,aji->ji', f, H)
     if not np.all(np.isfinite(K)):
         raise InputError('K_force', 'is not finite (it overflows: H or force_base too large)')
     return K

@@ -223,7 +223,7 @@ def test_contact_jacobian_derivative_matches_finite_differences(allegro, rng):
 
 
 def test_force_term_matches_finite_differences_of_torque(allegro, rng):
-    # K_force = d(J(theta)^T f)/dtheta for a constant force at a point fixed on the tip link
+    # K_force = -d(J(theta)^T f)/dtheta for a constant force at a point fixed on the tip link
     f = np.array([0.5, -1.0, 2.0])
     q = mid_posture(allegro, rng)
     allegro.update(q)
@@ -244,7 +244,7 @@ def test_force_term_matches_finite_differences_of_torque(allegro, rng):
             taus.append(allegro.contact_jacobian('thumb',
                                                  allegro.point_in_base(tip, offset)).T @ f)
         fd[:, k] = (taus[0] - taus[1]) / (2 * h)
-    assert_allclose(K, fd, atol=1e-7)
+    assert_allclose(K, -fd, atol=1e-7)
     assert np.max(np.abs(K)) > 1e-3
 
 

@@ -139,7 +139,7 @@ def test_non_redundant_finger_recovers_fingertip_stiffness(rng):
 
 
 def test_force_term_matches_finite_differences_of_joint_torque():
-    # K_force = d(J(theta)^T f)/dtheta, independently by differences of the FD Jacobian
+    # K_force = -d(J(theta)^T f)/dtheta, independently by differences of the FD Jacobian
     f = np.array([0.3, -1.2, 2.0])
     for theta in (THETA3, THETA4):
         _, H = analytic_jacobian(theta)
@@ -152,8 +152,48 @@ def test_force_term_matches_finite_differences_of_joint_torque():
             tau_p = analytic_jacobian(theta + e)[0].T @ f
             tau_m = analytic_jacobian(theta - e)[0].T @ f
             fd[:, i] = (tau_p - tau_m) / (2 * h)
-        assert_allclose(K, fd, atol=1e-8)
+        assert_allclose(K, -fd, atol=1e-8)
         assert np.max(np.abs(K)) > 1e-3  # not trivially zero
+
+
+def _pinned_tip_force(theta0, K_theta, f, dx):
+    """
+    Return the force on the object of a finger whose tip is held at fk(theta0) + dx.
+
+    The joint controller holds ``tau = J(theta0)^T f - K_theta (theta - theta0)``; the
+    finger is in static balance, ``tau = J(theta)^T F``, F the force it applies on the object.
+    theta is found by Newton's method on the forward kinematics (3 joints: J is square).
+    """
+    target = fk(theta0) + dx
+    theta = theta0.copy()
+    for _ in range(50):
+        step = np.linalg.solve(fd_jacobian(theta, h=1e-7), target - fk(theta))
+        theta = theta + step
+        if np.max(np.abs(step)) < 1e-15:
+            break
+    tau = analytic_jacobian(theta0)[0].T @ f - K_theta @ (theta - theta0)
+    return np.linalg.solve(analytic_jacobian(theta)[0].T, tau)
+
+
+@pytest.mark.parametrize('f', [(0.0, 0.0, 3.0), (1.5, -2.0, 0.5)])
+def test_gains_with_a_force_keep_the_fingertip_stiffness_in_static_balance(rng, f):
+    # The physics, not the formula: hold the tip a little off and read the force on the
+    # object; -dF/dx must be K_f. With the force term's sign flipped it is off by 2 K_force.
+    f = np.array(f)
+    J, H = analytic_jacobian(THETA3)
+    K_f = fingertip_stiffness_base([150.0, 300.0, 600.0], random_rotation(rng))
+    gains = finger_gains(finger='f', joints=('j0', 'j1', 'j2'), J=J, K_f=K_f,
+                         directions=spring_directions(np.eye(3)), H=H, force_base=f)
+    J_inv = np.linalg.inv(J)  # the force term matters here: it is worth > 10 N/m at the tip
+    assert np.max(np.abs(J_inv.T @ gains.force_stiffness @ J_inv)) > 10.0
+    d = 1e-5
+    K_eff = np.column_stack([
+        -(_pinned_tip_force(THETA3, gains.joint_stiffness, f, d * e)
+          - _pinned_tip_force(THETA3, gains.joint_stiffness, f, -d * e)) / (2 * d)
+        for e in np.eye(3)])
+    assert_allclose(_pinned_tip_force(THETA3, gains.joint_stiffness, f, np.zeros(3)), f,
+                    atol=1e-9)
+    assert_allclose(K_eff, K_f, rtol=1e-4, atol=1e-3)
 
 
 def test_redundant_finger_null_space_stiffness(rng):
