@@ -837,6 +837,32 @@ def _beyond_limits(sp: _Setpoint, finger: str, limits) -> bool:
         float(limits.fingertip_stiffness_max) * tol)
 
 
+def _scaled_within_limits(sp: _Setpoint, finger: str, limits) -> _Setpoint:
+    """
+    Return a setpoint scaled down to within the gain limits: every gain by one factor <= 1.
+
+    The largest factor that brings the diagonal, K_theta's diagonal and K_f's largest
+    eigenvalue within :func:`_beyond_limits`'s bounds. One factor for all keeps the gains
+    symmetric PSD and consistent with each other, and no gain goes up: a setpoint above limits
+    lowered at run time drops to this at once, and then ramps to its target.
+    """
+    k_max = np.asarray(limits.joint_stiffness_max.get(finger, np.inf), dtype=float)
+    factor = 1.0
+    with np.errstate(divide='ignore', invalid='ignore'):
+        for v in (np.asarray(sp.diagonal, dtype=float), np.diag(sp.joint_stiffness)):
+            cap = np.broadcast_to(k_max, v.shape)
+            over = v > cap
+            if over.any():
+                factor = min(factor, float(np.min(cap[over] / v[over])))
+        top = float(np.linalg.eigvalsh(sp.stiffness)[-1])
+        cap = float(limits.fingertip_stiffness_max)
+        if top > cap:
+            factor = min(factor, cap / top)
+    if not factor < 1.0:
+        return sp
+    return _Setpoint(sp.stiffness * factor, sp.joint_stiffness * factor, sp.diagonal * factor)
+
+
 class PlannerCore:
     """
     The planner node without ROS: latest-only inputs, planning, staleness, rate limits.
@@ -1865,7 +1891,8 @@ class PlannerCore:
                 prev = self._free[f]
                 moved = True
             elif f in beyond:  # limits lowered at run time: they hold from now, no ramp down
-                prev = target
+                # (scaled down at once; raising what is below them still ramps to the target)
+                prev = _scaled_within_limits(prev, f, self._gains.limits)
                 moved = True
             if prev is target:
                 news[f] = (target, True)
@@ -2006,11 +2033,13 @@ class PlannerCore:
 
         ``limits.<finger>.joint_stiffness_max`` (the diagonal and K_theta's diagonal) and
         ``limits.fingertip_stiffness_max`` (K_f's largest eigenvalue) bound every gain
-        published: a setpoint above limits lowered at run time goes to its target (planned
-        within them) at once, not by the rate limits. A target beyond them was planned under
-        the limits before (the plan since failed, or was not due): it is replaced by the
-        finger's free-space setpoint, which is within them, so that neither the jump nor a
-        ramp goes above the new limits. Checked once per new limits object.
+        published: a setpoint above limits lowered at run time drops at once, not by the rate
+        limits, to itself scaled within them (:func:`_scaled_within_limits`: no gain goes up),
+        and ramps from there to its target (planned within them). A target beyond them was
+        planned under the limits before (the plan since failed, or was not due): it is replaced
+        by the finger's free-space setpoint, which is within them, so that neither the drop nor
+        a ramp goes above the new limits (a ramp is a convex step between two setpoints within
+        them). Checked once per new limits object.
         """
         limits = getattr(self._gains, 'limits', None)
         if limits is None or limits is self._limits_seen:

@@ -1567,6 +1567,50 @@ def test_limits_lowered_at_run_time_hold_at_once(params):
                       <= k_joint[f.finger] * (1 + 1e-9)), f.finger
 
 
+def test_limits_lowered_mid_ramp_drop_what_is_above_them_and_raise_nothing_at_once(params):
+    """
+    One joint's limit lowered below a ramping setpoint: that finger drops, nothing steps up.
+
+    Before, the finger's setpoint jumped to its target (planned within the new limits), so
+    its other gains, still ramping up from free space, stepped up with it: +1.5 N*m/rad on
+    one joint in one output where the rate allows 0.01, and K_f's largest eigenvalue from 97
+    to 290 N/m (found by an audit of the node in a hand stack).
+    """
+    import dataclasses
+    rate = 0.5
+    core, _, gains, grasp = make_core(params, **{'planner.max_joint_stiffness_rate': rate,
+                                                 'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    feed(core, grasp, K, 0.0)
+    out, t = core.step(0.0), 0.0
+    for _ in range(5):  # into the ramp up from the free-space gains
+        t += 0.02
+        out = core.step(t) or out
+    index = next(f for f in out.fingers if f.finger == 'index')
+    target = core._targets['index']
+    assert not index.target_reached
+    before = np.asarray(index.joint_stiffness_diagonal)
+    limit = np.full(4, 10.0)
+    limit[3] = 0.8 * before[3]  # below the setpoint in force, on one joint
+    assert np.any(np.asarray(target.diagonal)[:3] > before[:3] + 0.1)  # the rest goes up
+    gains.set_limits(dataclasses.replace(
+        gains.limits, joint_stiffness_max={**gains.limits.joint_stiffness_max,
+                                           'index': limit}))
+    core.configure(core.config)  # as the node does after a parameter change: replan
+    t += 0.02
+    feed(core, grasp, K, t)
+    after = next(f for f in core.step(t).fingers if f.finger == 'index')
+    step = rate * 0.02 * (1 + 1e-9)
+    for a, b in ((index.joint_stiffness_diagonal, after.joint_stiffness_diagonal),
+                 (index.joint_stiffness, after.joint_stiffness)):
+        assert np.all(np.asarray(b) - np.asarray(a) <= step), (a, b)
+    assert np.all(np.asarray(after.joint_stiffness_diagonal) <= limit * (1 + 1e-9))
+    assert np.all(np.diag(after.joint_stiffness) <= limit * (1 + 1e-9))
+    top = (float(np.linalg.eigvalsh(index.stiffness)[-1]),
+           float(np.linalg.eigvalsh(after.stiffness)[-1]))
+    assert top[1] <= top[0] * (1 + 1e-9)
+
+
 @pytest.mark.parametrize('where', ['below the ramp', 'between the ramp and the targets'])
 def test_limits_lowered_then_a_failed_plan_keep_every_output_within_them(params, where):
     """
