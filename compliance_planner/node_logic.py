@@ -1219,7 +1219,9 @@ class PlannerCore:
         """
         Take joint positions by name (sensor_msgs/JointState, possibly partial).
 
-        Names that are not finger joints are ignored. Does not plan by itself: the Jacobians
+        Names that are not finger joints are ignored; a message with none of them is a WARN
+        until the hand's joint states have come, then it is taken without a word (a topic the
+        hand shares with an arm). Does not plan by itself: the Jacobians
         are refreshed at the next plan. A message without positions (velocities or efforts
         only, which JointState allows) is taken and changes nothing: it does not refresh the
         joints' receive times either.
@@ -1250,6 +1252,11 @@ class PlannerCore:
                 stray = tuple(n for n in names if n not in known)[:16]
                 if stray:
                     self._stray_joint_names = stray
+            if not index and names and self._joints_since is not None:
+                # another device's joints on a shared topic (an arm's driver) while the
+                # hand's come: nothing of the hand in it, and nothing to say (a WARN per
+                # message flipped the status at the input rate)
+                return True
             values = pos.tolist()
             # every value finite when their sum is (NaN or inf make it NaN or inf); else (or
             # when a large sum overflows) the finger joints' values are checked one by one

@@ -1502,6 +1502,36 @@ def _settle(core, grasp, K, t0, *, steps=60, dt=0.01):
     return out, t
 
 
+def test_an_arm_sharing_joint_states_leaves_the_status_alone(params):
+    """
+    Another device's joints on the hand's joint_states: a WARN only until the hand's came.
+
+    Before, every arm message set a WARN ("names no finger joint") and the hand's next message
+    cleared it: the status flipped at the input rate, and so did /diagnostics (110 arrays/s
+    with two 100 Hz drivers; found by an audit of the node in a hand stack).
+    """
+    arm = [f'ur5e_joint_{i}' for i in range(6)]
+    core, _, _, grasp = make_core(params)
+    assert core.on_joint_states(arm, np.zeros(6), stamp_ns=1, now=0.0)
+    assert core.diagnostics(0.0)[0].level == WARN  # nothing of the hand yet: a wrong topic?
+    assert 'names no finger joint' in core.diagnostics(0.0)[0].message
+    out, t = _settle(core, grasp, desired_a(core, grasp), 0.0, steps=5)
+    assert core.diagnostics(t)[0].level == OK
+    keys = set()
+    for k in range(20):
+        t += 0.005
+        if k % 2:
+            assert core.on_joint_states(arm, np.full(6, np.nan if k == 5 else 0.1 * k),
+                                        stamp_ns=10 + k, now=t)
+        else:
+            feed(core, grasp, desired_a(core, grasp), t, stamp=10 + k)
+        core.step(t)
+        keys.add(core.status_key(t))
+        assert core.diagnostics(t)[0].level == OK, core.diagnostics(t)[0].message
+    assert len(keys) == 1
+    assert core.rejected_count == 0
+
+
 def test_a_clock_that_goes_back_keeps_the_setpoints_following_the_plan(params):
     """
     A sim-time reset (the clock 100 s back): the next target is followed from there.

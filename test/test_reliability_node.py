@@ -329,7 +329,8 @@ MESSAGE_FAULTS = {
     # taken, with a WARN naming the problem (WARNED below)
     'contacts:old_stamp': 'is older than the previous message',
     'contacts:future_stamp': 's ahead of the receive',
-    'joint_states:unknown_names_only': 'joint_states names no finger joint',
+    # (taken without a word once the hand's joint states came: an arm on a shared topic)
+    'joint_states:unknown_names_only': None,
     # accepted inputs that must still plan safely
     'contacts:finger_out_of_contact': None,
     'contacts:all_out_of_contact': 'no finger in contact',
@@ -343,8 +344,7 @@ MESSAGE_FAULTS = {
 
 
 #: faults whose message is taken with a WARN (not rejected with an ERROR)
-WARNED = ('contacts:old_stamp', 'contacts:future_stamp', 'joint_states:unknown_names_only',
-          'contacts:all_out_of_contact')
+WARNED = ('contacts:old_stamp', 'contacts:future_stamp', 'contacts:all_out_of_contact')
 
 
 @pytest.mark.ros
