@@ -330,9 +330,9 @@ def main(argv: list[str] | None = None) -> int:
                         "the environment exports: the demo does not join a hand stack's "
                         "domain; make demo passes the Makefile's)")
     parser.add_argument('--phase-seconds', type=float, default=2.0,
-                        help='duration of each of the three phases, s')
+                        help='duration of each of the three phases, s (default 2)')
     parser.add_argument('--startup-timeout', type=float, default=15.0,
-                        help='how long to wait for the node, s')
+                        help='how long to wait for the node, s (default 15)')
     return run(parser.parse_args(argv))
 
 
