@@ -1601,7 +1601,8 @@ REPLAY_DESCRIPTION = (
     'inputs to a running node over loopback DDS and records what it publishes. Both print a '
     'summary, and the largest deviation from the outputs IN.mcap already holds. Exit status: '
     '0 ok, 1 outputs that deviate from the recorded ones by more than --tolerance (or more or '
-    'fewer of them), 2 bad input.')
+    'fewer of them) or that could not be compared with them (--live at the recorded rate, '
+    'the node dropped an input that plans), 2 bad input.')
 
 
 def add_parser(subparsers) -> None:
