@@ -240,6 +240,58 @@ class Status:
     values: tuple[tuple[str, str], ...] = ()
 
 
+class DiagnosticsPace:
+    """
+    When a node publishes ``/diagnostics`` for an event: at once, at most every MIN_INTERVAL_S.
+
+    A status that changed is published at once unless the last ``/diagnostics`` went out less
+    than :data:`MIN_INTERVAL_S` ago on the node clock; then it is :attr:`pending` and goes out
+    with the first step after that (an input, the watchdog or publish timer) or with the
+    periodic one, whichever comes first. A rejected message is published at once unless one of
+    the same input was, less than that ago: so each input's ERROR is seen, even when another
+    input's came just before and a valid message clears it at once. A stream of bad messages
+    or a status flipping at the input rate (two drivers of one joint, a contact flickering
+    NaN) therefore makes about 10 arrays a second beside the periodic ones, not one per
+    message. The node clock, not a steady one, so that the offline replay, on the bag clock,
+    publishes exactly what the node did; a clock that went back publishes at once.
+    """
+
+    #: s, node clock, between two event-driven ``/diagnostics`` (of one input's rejections).
+    MIN_INTERVAL_S = 0.1
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+        self._rejected: dict[str, float] = {}  # input -> when its rejection was published
+        #: an event's ``/diagnostics`` is held back, to publish at the next step or the timer
+        self.pending = False
+
+    def _recent(self, last: float | None, now: float) -> bool:
+        return last is not None and 0.0 <= now - last < self.MIN_INTERVAL_S
+
+    def event(self, now: float, rejected: str | None = None) -> bool:
+        """
+        Return True when an event's ``/diagnostics`` is to go out now; else hold it back.
+
+        :param now: node clock, s.
+        :param rejected: the input whose message was rejected, for a rejection.
+        """
+        if rejected is not None:
+            if self._recent(self._rejected.get(rejected), now):
+                self.pending = True
+                return False
+            self._rejected[rejected] = now
+            return True
+        if self._recent(self._last, now):
+            self.pending = True
+            return False
+        return True
+
+    def published(self, now: float) -> None:
+        """Note a ``/diagnostics`` published now (event-driven or periodic)."""
+        self._last = now
+        self.pending = False
+
+
 class StatusLog:
     """
     Which statuses a node logs to its console: each change of level or reason kind.

@@ -38,8 +38,8 @@ from compliance_planner.damping_outputs import (
 )
 from compliance_planner.errors import CompliancePlannerError, undecodable
 from compliance_planner.node_logic import (
-    ERROR, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX, StatusLog, StepOutput,
-    WARN,
+    DiagnosticsPace, ERROR, gain_limits, OK, PlannerCore, STALE, Status, STATUS_PREFIX,
+    StatusLog, StepOutput, WARN,
 )
 from compliance_planner.node_process import loopback_env
 import compliance_planner.outputs as outputs
@@ -131,6 +131,12 @@ def _plain_value(value):
     if hasattr(value, 'tolist'):
         return value.tolist()
     return list(value) if isinstance(value, tuple) else value
+
+
+#: s of steady time after which a /diagnostics held back by DiagnosticsPace goes out even
+#: if the node clock stood still (a paused or missing /clock); on a running clock it goes out
+#: within 0.1 s of it, with the next step.
+PACE_BACKSTOP_S = 1.0
 
 
 class _FingerPublishers:
@@ -233,6 +239,11 @@ class CompliancePlannerNode(Node):
         self._base_frame = values['hand.base_frame']
         self._last_output: StepOutput | None = None
         self._last_status_key = None
+        self._pace = DiagnosticsPace()
+        #: steady time since when an event's /diagnostics is held back (None: none is): on a
+        #: node clock that stands still (a paused or missing /clock) the steady timer
+        #: publishes it after PACE_BACKSTOP_S, as no step after 0.1 s of that clock comes
+        self._held_since: float | None = None
         self._status_log = StatusLog()  # what of the statuses the console shows
         self._markers_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -533,24 +544,24 @@ class CompliancePlannerNode(Node):
             return
         ok = self._core.on_contacts(d.positions, d.quaternions, frame_id=d.frame_id,
                                     stamp_ns=d.stamp_ns, now=now)
-        self._after_input(ok, now)
+        self._after_input(ok, now, 'contacts')
 
     def _on_desired(self, msg: Float64MultiArray) -> None:
         ns, now = self._now()
         ok = self._core.on_desired(conv.float64_array_values(msg), stamp_ns=ns, now=now)
-        self._after_input(ok, now)
+        self._after_input(ok, now, 'desired_stiffness')
 
     def _on_weights(self, msg: Float64MultiArray) -> None:
         ns, now = self._now()
         ok = self._core.on_weights(conv.float64_array_values(msg), stamp_ns=ns, now=now)
-        self._after_input(ok, now)
+        self._after_input(ok, now, 'desired_stiffness_weights')
 
     def _on_compliance_frame(self, msg: PoseStamped) -> None:
         ns, now = self._now()
         d = conv.pose_stamped_to_numpy(msg)
         ok = self._core.on_compliance_frame(d.position, d.quaternion, frame_id=d.frame_id,
                                             stamp_ns=d.stamp_ns, now=now)
-        self._after_input(ok, now)
+        self._after_input(ok, now, 'compliance_frame')
 
     def _on_joint_states(self, msg: JointState) -> None:
         ns, now = self._now()
@@ -561,17 +572,17 @@ class CompliancePlannerNode(Node):
             return
         ok = self._core.on_joint_states(d.names, d.positions, stamp_ns=d.stamp_ns, now=now)
         if not ok:
-            self._publish_diagnostics()
+            self._diagnostics_event(now, 'joint_states')
         elif self._mode == 'on_input' and self._core.plan_pending:
             self._step(now)
 
     def _rejected(self, topic: str, exc: Exception, now: float) -> None:
         self._core.reject_message(topic, exc)
-        self._publish_diagnostics()
+        self._diagnostics_event(now, topic)
 
-    def _after_input(self, accepted: bool, now: float) -> None:
+    def _after_input(self, accepted: bool, now: float, topic: str) -> None:
         if not accepted:
-            self._publish_diagnostics()
+            self._diagnostics_event(now, topic)
             return
         if self._mode == 'on_input':
             self._step(now)
@@ -588,9 +599,18 @@ class CompliancePlannerNode(Node):
             out = None
         if out is not None:
             self._publish(out)
-        key = self._status_key(now)
-        if key != self._last_status_key:
+        if self._status_key(now) != self._last_status_key:
+            self._diagnostics_event(now)
+        elif self._pace.pending:  # what was held back is what went out last: nothing new
+            self._pace.pending = False
+            self._held_since = None
+
+    def _diagnostics_event(self, now: float, rejected: str | None = None) -> None:
+        """Publish ``/diagnostics`` for an event (a rejection of an input), as paced."""
+        if self._pace.event(now, rejected):
             self._publish_diagnostics()
+        elif self._held_since is None:
+            self._held_since = time.monotonic()
 
     def _on_watchdog(self) -> None:
         self._step()
@@ -621,10 +641,16 @@ class CompliancePlannerNode(Node):
         self._diag_pub.publish(msg)
         self._published[self._diag_topic] += 1
         self._last_status_key = self._status_key(now)
+        self._pace.published(now)
+        self._held_since = None
         self._log_status_changes(statuses)
 
     def _flush_status_log(self) -> None:
         """Log the status changes held back (a steady timer: a sim clock may be paused)."""
+        held = self._held_since
+        if held is not None and time.monotonic() - held >= PACE_BACKSTOP_S:
+            self._publish_diagnostics()  # (logs the changes too)
+            return
         if self._status_log.pending:
             self._log_status_changes(self._output_statuses(self._core.diagnostics(
                 self._now()[1])))

@@ -60,6 +60,7 @@ from compliance_planner.damping_outputs import (
     damping_settings, damping_status_key, damping_statuses, DampingOutputs,
 )
 from compliance_planner.errors import CompliancePlannerError, InputError, undecodable
+from compliance_planner.node_logic import DiagnosticsPace
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import timer_period_s
 import numpy as np
@@ -404,6 +405,7 @@ class OfflineNode:
         self.clock_jumps: list[tuple[int, int]] = []
         self._last_output = None
         self._last_status_key = None
+        self._pace = DiagnosticsPace()
         self._markers_dirty = False
         self._out: list[tuple[str, int, Any]] = []
         self._count: dict[str, int] = {}
@@ -442,6 +444,12 @@ class OfflineNode:
             label=self._label)
         self._emit(outputs.DIAGNOSTICS_TOPIC, t_ns, msg)
         self._last_status_key = self._status_key(now)
+        self._pace.published(now)
+
+    def _diagnostics_event(self, t_ns: int, rejected: str | None = None) -> None:
+        """As the node: an event's ``/diagnostics`` (a rejection of an input), as paced."""
+        if self._pace.event(t_ns * 1e-9, rejected):
+            self._publish_diagnostics(t_ns)
 
     def _step(self, t_ns: int, *, always: bool = False) -> None:
         now = t_ns * 1e-9  # as the node: clock ns * 1e-9
@@ -452,17 +460,19 @@ class OfflineNode:
         if out is not None:
             self._publish(out, t_ns)
         if self._status_key(now) != self._last_status_key:
-            self._publish_diagnostics(t_ns)
+            self._diagnostics_event(t_ns)
+        elif self._pace.pending:  # what was held back is what went out last: nothing new
+            self._pace.pending = False
 
-    def _after_input(self, accepted: bool, t_ns: int) -> None:
+    def _after_input(self, accepted: bool, t_ns: int, topic: str) -> None:
         if not accepted:
-            self._publish_diagnostics(t_ns)
+            self._diagnostics_event(t_ns, topic)
         elif self.mode == 'on_input':
             self._step(t_ns)
 
     def _rejected(self, topic: str, exc: Exception, t_ns: int) -> None:
         self.core.reject_message(topic, exc)
-        self._publish_diagnostics(t_ns)
+        self._diagnostics_event(t_ns, topic)
 
     # --- timers ---
 
@@ -566,24 +576,24 @@ class OfflineNode:
         if topic == '/joint_states':
             d = conv.joint_state_to_numpy(msg)
             if not core.on_joint_states(d.names, d.positions, stamp_ns=d.stamp_ns, now=now):
-                self._publish_diagnostics(t_ns)
+                self._diagnostics_event(t_ns, 'joint_states')
             elif self.mode == 'on_input' and core.plan_pending:
                 self._step(t_ns)
         elif topic == '/contacts':
             d = conv.pose_array_to_numpy(msg)
             self._after_input(core.on_contacts(d.positions, d.quaternions, frame_id=d.frame_id,
-                                               stamp_ns=d.stamp_ns, now=now), t_ns)
+                                               stamp_ns=d.stamp_ns, now=now), t_ns, 'contacts')
         elif topic == '/compliance_frame':
             d = conv.pose_stamped_to_numpy(msg)
             self._after_input(core.on_compliance_frame(
                 d.position, d.quaternion, frame_id=d.frame_id, stamp_ns=d.stamp_ns, now=now),
-                t_ns)
+                t_ns, 'compliance_frame')
         elif topic == '/desired_stiffness':
             self._after_input(core.on_desired(conv.float64_array_values(msg), stamp_ns=t_ns,
-                                              now=now), t_ns)
+                                              now=now), t_ns, 'desired_stiffness')
         elif topic == '/desired_stiffness_weights':
             self._after_input(core.on_weights(conv.float64_array_values(msg), stamp_ns=t_ns,
-                                              now=now), t_ns)
+                                              now=now), t_ns, 'desired_stiffness_weights')
 
 
 # --- comparing with recorded outputs ------------------------------------------------------

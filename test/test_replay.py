@@ -346,7 +346,8 @@ def test_parameter_files_are_layered_as_the_nodes_params_files(tmp_path, capsys)
         f'{PARAMS.name}, {preset.name}')
     rc = main(['replay', str(bag), '--params', str(PARAMS), '--params', str(preset)])
     text = capsys.readouterr().out
-    assert rc == EXIT_INFEASIBLE and _report_deviation(text) == layered.max_deviation
+    assert rc == EXIT_INFEASIBLE  # (the summary prints the deviation to 3 digits)
+    assert _report_deviation(text) == float(f'{layered.max_deviation:.3g}')
     command = node_command([PARAMS, preset], ['-p', 'x:=1'])
     assert command[command.index('--ros-args'):] == [
         '--ros-args', '--params-file', str(PARAMS), '--params-file', str(preset), '-p', 'x:=1']
@@ -1421,3 +1422,40 @@ def test_contacts_from_the_fingertips_skip_a_bags_contacts_as_the_node_does(tmp_
     assert with_contacts.plans > 0
     assert (with_contacts.rejected, with_contacts.plans) == (without.rejected, without.plans)
     assert out == out_without
+
+
+def test_a_stream_of_bad_messages_paces_diagnostics_and_names_each_input():
+    """
+    Every other joint state NaN at 1 kHz: about 10 /diagnostics a second, not 500.
+
+    The first rejection goes out at once, and so does another input's (a NaN desired
+    stiffness 150 ms later, cleared by a valid one 1 ms after): each input's ERROR is seen.
+    Before, every rejected message and every status change published an array (found by an
+    audit of the node in a hand stack: 97-110 arrays a second).
+    """
+    sc = scenarios.build_scenario('sphere_grasp', PARAMS, duration_ms=1000)
+    t0 = scenarios.T0_NS
+    first_nan = t0 + 200 * 10 ** 6
+    nan_desired = t0 + 350 * 10 ** 6
+    msgs, k = [], 0
+    for topic, t, m in sc.messages:
+        if topic == '/joint_states' and first_nan <= t < t0 + 700 * 10 ** 6:
+            k += 1
+            if k % 2:
+                m = dict(m, position=[math.nan] + list(m['position'][1:]))
+        msgs.append((topic, t, m))
+    desired = next(m for topic, _, m in sc.messages if topic == '/desired_stiffness')
+    msgs += [('/desired_stiffness', nan_desired, dict(desired, data=[math.nan] * 36)),
+             ('/desired_stiffness', nan_desired + 10 ** 6, desired)]
+    msgs.sort(key=lambda x: x[1])
+    buf = io.BytesIO()
+    scenarios.write_scenario(scenarios.Scenario('x', 'x', tuple(msgs)), buf)
+    summary, out = replay.replay_bytes(buf.getvalue(), params_file=PARAMS)
+    assert summary.rejected == 251
+    arrays = [(m.log_time, m.message.status[0]) for m in bag_io.read_messages(
+        io.BytesIO(out), topics=['/diagnostics'])]
+    during = [(t, st) for t, st in arrays if first_nan <= t < t0 + 700 * 10 ** 6]
+    assert len(during) <= 0.5 / 0.1 + 2, len(during)
+    at = {t: st.message for t, st in during}
+    assert 'rejected joint_states message' in at.get(first_nan, ''), at
+    assert 'rejected desired_stiffness message' in at.get(nan_desired, ''), at

@@ -316,10 +316,14 @@ def test_an_input_stamp_past_what_a_time_holds_stamps_the_outputs_at_its_end():
     """
     from compliance_planner import scenarios
     from compliance_planner.conversions import STAMP_MAX_NS
-    sc = scenarios.build_scenario('sphere_grasp', PARAMS, duration_ms=40)
+    # the last contacts before the periodic /diagnostics at 1 s: that array carries the stamp
+    # (the event-driven ones after a plan are paced, DiagnosticsPace)
+    sc = scenarios.build_scenario('sphere_grasp', PARAMS, duration_ms=1010)
+    last = max(t for topic, t, _ in sc.messages
+               if topic == '/contacts' and t < scenarios.T0_NS + 10 ** 9)
     msgs, changed = [], 0
     for topic, t, m in sc.messages:
-        if topic == '/contacts' and t > scenarios.T0_NS and not changed:
+        if topic == '/contacts' and t == last:
             m = dict(m, header={'stamp': {'sec': 2 ** 31 - 1, 'nanosec': 2 ** 32 - 1},
                                 'frame_id': m['header']['frame_id']})
             changed += 1
