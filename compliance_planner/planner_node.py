@@ -58,11 +58,12 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, qos_policy_name_from_kind, QoSProfile, ReliabilityPolicy,
 )
@@ -148,10 +149,25 @@ class _FingerPublishers:
     """
 
     def __init__(self, node: Node, finger: str, joints: tuple[str, ...], qos: QoSProfile,
-                 names: tuple[str, str, str], published: dict[str, int]):
+                 names: tuple[str, str, str], published: dict[str, int], on_matched=None):
+        """
+        Create the publishers; ``on_matched(index)`` runs when topic ``index`` gains readers.
+
+        :param on_matched: called with the topic's index (0-2) when a subscription matches.
+        """
+        def events(index):
+            if on_matched is None:
+                return None
+
+            def matched(info):
+                if info.current_count_change > 0:
+                    on_matched(index)
+            return PublisherEventCallbacks(matched=node._guard(matched))
+
         self.publishers = tuple(
-            node.create_publisher(Float64MultiArray, outputs.finger_topic(finger, n), qos)
-            for n in names)
+            node.create_publisher(Float64MultiArray, outputs.finger_topic(finger, n), qos,
+                                  event_callbacks=events(i))
+            for i, n in enumerate(names))
         self._encoders = outputs.FingerEncoders(outputs.rclpy_kit(), joints, serialize_message)
         self._published = published  # resolved topic -> messages published (~/sync)
         self._topics = tuple(pub.topic_name for pub in self.publishers)
@@ -173,6 +189,18 @@ class _FingerPublishers:
             if every or pub.handle.get_subscription_count():
                 pub.publish(encoder.encode(value))
                 self._published[topic] += 1
+
+    def resend(self, index: int, value) -> None:
+        """
+        Publish topic ``index`` (0-2) again with ``value``, for a subscriber that just matched.
+
+        Not recorded: the class's ``publish``, not the recording's hook on the instance (the
+        offline replay cannot know of subscribers). Counted in ``~/sync``'s ``published``.
+        """
+        enc = self._encoders
+        Publisher.publish(self.publishers[index],
+                          (enc.cartesian, enc.joint, enc.diagonal)[index].encode(value))
+        self._published[self._topics[index]] += 1
 
 
 class CompliancePlannerNode(Node):
@@ -269,10 +297,12 @@ class CompliancePlannerNode(Node):
         self._published: dict[str, int] = {}
         self._finger_pubs = {
             f: _FingerPublishers(self, f, tuple(values[f'hand.{f}.joints']), qos_out,
-                                 outputs.FINGER_OUTPUTS, self._published)
+                                 outputs.FINGER_OUTPUTS, self._published,
+                                 lambda i, f=f: self._resend_stiffness(f, i))
             for f in fingers}
-        self._achieved_pub = self.create_publisher(Float64MultiArray, outputs.ACHIEVED_TOPIC,
-                                                   qos_out)
+        self._achieved_pub = self.create_publisher(
+            Float64MultiArray, outputs.ACHIEVED_TOPIC, qos_out,
+            event_callbacks=PublisherEventCallbacks(matched=self._guard(self._resend_achieved)))
         self._achieved_topic = self._achieved_pub.topic_name
         self._published[self._achieved_topic] = 0
         self._achieved_encoder = outputs.Float64ArrayEncoder(
@@ -612,6 +642,40 @@ class CompliancePlannerNode(Node):
         elif self._held_since is None:
             self._held_since = time.monotonic()
 
+    # a controller that subscribes after the node (the usual bring-up order, a restart) gets
+    # the setpoint in force at once: the outputs are volatile and go out only on change
+
+    def _finger_output(self, finger: str):
+        out = self._last_output
+        return None if out is None else next(
+            (f for f in out.fingers if f.finger == finger), None)
+
+    def _resend_stiffness(self, finger: str, index: int) -> None:
+        """Send a stiffness topic's last setpoint again: a subscriber matched."""
+        f = self._finger_output(finger)
+        if f is not None:
+            self._finger_pubs[finger].resend(
+                index, (f.stiffness, f.joint_stiffness, f.joint_stiffness_diagonal)[index])
+
+    def _resend_damping(self, finger: str, index: int) -> None:
+        """Send a damping topic's last damping again (computed now if none was): it matched."""
+        d = self._last_dampings.get(finger)
+        if d is None and self._last_output is not None and not self._damping_active:
+            # nothing consumed the damping at the last step: the new subscriber does, so
+            # compute it now, for the setpoint in force (published to every damping reader)
+            self._publish_damping(self._last_output, every=False)
+            return
+        if d is not None:
+            self._damping_pubs[finger].resend(
+                index, (d.fingertip_damping, d.joint_damping, d.joint_damping_diagonal)[index])
+
+    def _resend_achieved(self, info) -> None:
+        """Send the last achieved stiffness again when a subscriber matched (not recorded)."""
+        if info.current_count_change > 0 and self._last_output is not None:
+            Publisher.publish(self._achieved_pub, self._achieved_encoder.encode(
+                self._last_output.achieved_stiffness))
+            self._published[self._achieved_topic] += 1
+
     def _on_watchdog(self) -> None:
         self._step()
 
@@ -703,8 +767,9 @@ class CompliancePlannerNode(Node):
         joints = {f: tuple(values[f'hand.{f}.joints']) for f in self._fingers}
         self._damping_pubs = {
             f: _FingerPublishers(self, f, joints[f], qos_out, outputs.DAMPING_OUTPUTS,
-                                 self._published)
+                                 self._published, lambda i, f=f: self._resend_damping(f, i))
             for f in self._fingers}
+        self._last_dampings: dict = {}  # finger -> the damping last published (re-sent)
         hand = self._hand
         self._adapters = make_adapters(
             self, values, joints,
@@ -735,6 +800,7 @@ class CompliancePlannerNode(Node):
         """
         self._damping_active = self._damping_wanted()
         if not self._damping_active:
+            self._last_dampings = {}  # none for this setpoint: not re-sent on a match
             return {}
         dampings = {}
         # all fingers at once, batched; cached while the stiffness and q are unchanged; the
@@ -743,6 +809,7 @@ class CompliancePlannerNode(Node):
             self._damping_pubs[finger].publish(d.fingertip_damping, d.joint_damping,
                                                d.joint_damping_diagonal, every=every)
             dampings[finger] = d
+        self._last_dampings = dampings
         return dampings
 
     def _push_adapters(self, out: StepOutput, dampings: dict) -> None:

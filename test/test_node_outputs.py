@@ -265,11 +265,17 @@ def test_outputs_published_only_while_subscribed(make):
         assert counts[(f, 'stiffness')] == 2 and counts[(f, 'diagonal')] == 2
         if f != 'index':
             assert counts[(f, 'joint_stiffness')] == 2
-    # subscribed again: the next plan publishes it, and the markers follow at their rate
+    # subscribed again: it gets the setpoint in force at once (not through the publisher's
+    # publish, which the recording hooks), the next plan publishes it, and the markers follow
     h._keep(Float64MultiArray, 'fingers/index/joint_stiffness')
     h._keep(MarkerArray, 'compliance_planner/markers')
     assert h.spin(10.0, lambda: index_joint.get_subscription_count() == 1
                   and h.node._markers_pub.get_subscription_count() == 1)
+    assert h.spin(5.0, lambda: h.latest('fingers/index/joint_stiffness') is not None)
+    assert_allclose(conv.float64_array_values(h.latest('fingers/index/joint_stiffness')),
+                    h.node._last_output.fingers[0].joint_stiffness.reshape(-1), rtol=0, atol=0)
+    assert ('index', 'joint_stiffness') not in counts
+    h.received['fingers/index/joint_stiffness'].clear()
     msg = Float64MultiArray()
     msg.data = conv.to_double_array(1.2 * K)
     h.desired.publish(msg)
@@ -279,6 +285,64 @@ def test_outputs_published_only_while_subscribed(make):
     sent = conv.float64_array_values(h.latest('fingers/index/joint_stiffness'))
     assert_allclose(sent, h.node._last_output.fingers[0].joint_stiffness.reshape(-1),
                     rtol=0, atol=0)
+
+
+def test_a_late_subscriber_gets_the_setpoint_in_force(make, tmp_path):
+    """A controller that subscribes after the plan gets its topics' last values, unrecorded."""
+    h = make(damping_subscribers=False, **QUIET, **{'record.path': str(tmp_path / 'r.mcap')})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    h.spin(0.3)
+    out, plans = h.node._last_output, h.node.core.plan_count
+    recorder, written = h.node.recorder, []
+    write = recorder._write
+    recorder._write = lambda topic, data: (written.append(topic), write(topic, data))
+    late = rclpy.create_node('controller', context=h.ctx, use_global_arguments=False)
+    h.executor.add_node(late)
+    got = {}
+    topics = ['fingers/ring/joint_stiffness_diagonal', 'fingers/ring/stiffness',
+              'fingers/ring/joint_damping_diagonal', 'compliance_planner/achieved_stiffness']
+    for topic in topics:
+        late.create_subscription(Float64MultiArray, topic,
+                                 lambda m, t=topic: got.setdefault(t, []).append(m), 10)
+    assert h.spin(10.0, lambda: len(got) == len(topics)), sorted(got)
+    h.spin(0.5)
+    ring = next(f for f in out.fingers if f.finger == 'ring')
+    dampings = h.node._last_dampings
+    for topic, want in zip(topics, (ring.joint_stiffness_diagonal, ring.stiffness,
+                                    dampings['ring'].joint_damping_diagonal,
+                                    out.achieved_stiffness)):
+        assert len(got[topic]) == 1, topic  # once, nothing changed meanwhile
+        assert_allclose(conv.float64_array_values(got[topic][0]), np.ravel(want),
+                        rtol=0, atol=0)
+    # nothing planned, nothing recorded: the offline replay cannot know of subscribers
+    assert h.node.core.plan_count == plans and h.node._last_output is out
+    assert written and set(written) == {'/diagnostics'}, set(written)
+    h.executor.remove_node(late)
+    late.destroy_node()
+
+
+def test_a_late_damping_subscriber_gets_a_damping_computed_for_it(make):
+    """Nothing consumed the damping when the node planned: the first reader gets one."""
+    h = make(damping_subscribers=False, **QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    h.spin(0.3)
+    assert not h.node._damping_active and h.node._damping.last('index') is None
+    h._keep(Float64MultiArray, 'fingers/index/joint_damping_diagonal')
+    assert h.spin(10.0, lambda: h.latest('fingers/index/joint_damping_diagonal') is not None)
+    fo = h.node._last_output.fingers[0]
+    ref = finger_damping(
+        finger='index', joints=fo.joint_names,
+        J=h.node._hand.contact_jacobian('index', fo.position),
+        M=h.node._hand.joint_inertia('index'), K_theta=fo.joint_stiffness, K_f=fo.stiffness,
+        joint_stiffness_diagonal=fo.joint_stiffness_diagonal, zeta=1.0, method='modal',
+        singular_value_min=h.values['gains.singular_value_min'])
+    assert_allclose(_values(h, 'fingers/index/joint_damping_diagonal'),
+                    ref.joint_damping_diagonal, rtol=1e-9, atol=1e-12)
+    assert h.node._damping_active
 
 
 def test_damping_always_computes_without_subscribers(make):
