@@ -336,8 +336,12 @@ class CompliancePlannerNode(Node):
         self.create_timer(timer_period_s(values['publish.diagnostics_rate']),
                           self._guard(self._publish_diagnostics))
         # the console's (StatusLog): on a steady clock, which runs when a sim clock does not
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(StatusLog.MIN_INTERVAL_S, self._guard(self._flush_status_log),
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+                          clock=steady)
+        # /diagnostics while use_sim_time waits for /clock (the timer above does not run)
+        self.create_timer(timer_period_s(values['publish.diagnostics_rate']),
+                          self._guard(self._on_clock_wait_timer), clock=steady)
         if float(values['publish.markers_rate']) > 0.0:
             self.create_timer(timer_period_s(values['publish.markers_rate']),
                               self._guard(self._on_markers))
@@ -619,11 +623,24 @@ class CompliancePlannerNode(Node):
 
     # --- outputs --------------------------------------------------------------------------
 
+    def _waiting_for_clock(self) -> bool:
+        """Return True while use_sim_time is true and no /clock has come (node time 0)."""
+        clock = self.get_clock()
+        return clock.ros_time_is_active and clock.now().nanoseconds == 0
+
+    def _on_clock_wait_timer(self) -> None:
+        """Publish /diagnostics while waiting for /clock once inputs came (steady clock)."""
+        if any(self._handled.values()) and self._waiting_for_clock():
+            self._publish_diagnostics()
+
     def _step(self, now: float | None = None, *, always: bool = False) -> None:
         if now is None:
             now = self._now()[1]
+        # use_sim_time and no /clock yet: at node time 0 the inputs' ages, the ramps and the
+        # stamps mean nothing, so nothing is planned or published (the inputs are kept)
+        waiting = self._waiting_for_clock()
         try:
-            out = self._core.step(now, always=always)
+            out = None if waiting else self._core.step(now, always=always)
         except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
             self.get_logger().error(f'step failed: {exc}', throttle_duration_sec=5.0)
             out = None
@@ -843,13 +860,16 @@ class CompliancePlannerNode(Node):
 
     def _output_statuses(self, statuses) -> list[Status]:
         """Add the damping values (and guard errors) to the finger statuses, then adapters."""
+        if self._waiting_for_clock():
+            statuses = [_waiting_for_clock_status(st) if st.name == f'{STATUS_PREFIX}: planner'
+                        else st for st in statuses]
         return (damping_statuses(statuses, self._damping,  # as the offline replay
                                  active=self._damping_active)
                 + self._adapter_statuses())
 
     def _status_key(self, now: float) -> tuple:
         """Return the core's status key with the damping errors and adapter states."""
-        return (self._core.status_key(now),
+        return (self._core.status_key(now), self._waiting_for_clock(),
                 damping_status_key(self._damping, active=self._damping_active),
                 tuple((st.level, st.message) for st in self._adapter_statuses()))
 
@@ -880,6 +900,18 @@ class CompliancePlannerNode(Node):
     def core(self) -> PlannerCore:
         """Return the PlannerCore this node runs."""
         return self._core
+
+
+#: The planner status while use_sim_time is true and no /clock has come.
+WAITING_FOR_CLOCK = ('waiting for /clock (use_sim_time is true): node time is 0, nothing is '
+                     'planned or published until a /clock message comes')
+
+
+def _waiting_for_clock_status(status: Status) -> Status:
+    """Return the planner status as a WARN (at least) that names the missing /clock."""
+    # an OK note (e.g. 'waiting for inputs': nothing has stepped) would only mislead
+    message = WAITING_FOR_CLOCK + (f'; {status.message}' if status.level > OK else '')
+    return Status(max(status.level, WARN), status.name, message, status.values)
 
 
 def _stderr_has_fd() -> bool:

@@ -427,6 +427,57 @@ def test_node_time_is_its_clock_system_or_simulated(harness_factory):
     assert h.node._now() == (h.node.get_clock().now().nanoseconds, 0.0)
 
 
+def _planner_status(h):
+    for msg in reversed(h.received['/diagnostics']):
+        for s in msg.status:
+            if s.name == 'compliance_planner: planner':
+                return s
+    return None
+
+
+@pytest.mark.parametrize('mode', ['on_input', 'timer'])
+def test_sim_time_without_a_clock_plans_nothing_and_says_so(harness_factory, mode):
+    """use_sim_time and no /clock: no setpoint at node time 0, a WARN naming /clock."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    h = harness_factory(**QUIET, use_sim_time=True, **{'publish.mode': mode})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+
+    def waiting():
+        s = _planner_status(h)
+        return s is not None and s.message.startswith('waiting for /clock (use_sim_time is '
+                                                      'true)')
+
+    assert h.spin(5.0, waiting)
+    assert _planner_status(h).level == DiagnosticStatus.WARN
+    n = len(h.received['/diagnostics'])
+    h.spin(2.6)  # publish.diagnostics_rate 1 Hz, on a steady clock meanwhile
+    assert len(h.received['/diagnostics']) >= n + 2 and waiting()
+    assert not h.received['compliance_planner/achieved_stiffness']
+    assert not any(h.received[f'fingers/{f}/{name}'] for f in h.fingers
+                   for name in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal'))
+    # the clock comes: the inputs kept are planned, as without sim time
+    clock_pub = h.driver.create_publisher(ClockMsg, '/clock', 10)
+    t = [1000.0]
+
+    def tick():
+        t[0] += 0.01
+        msg = ClockMsg()
+        conv.set_stamp(msg.clock, int(t[0] * 1e9))
+        clock_pub.publish(msg)
+        return all_fingers_received(h) and not waiting()
+
+    end = time.monotonic() + 10.0
+    while not tick() and time.monotonic() < end:
+        h.spin(0.01)
+    assert all_fingers_received(h) and not waiting()
+    h.spin(0.2)
+    expected = h.expected(K)
+    for fo in expected.fingers:
+        k, kt, d = finger_values(h, fo.finger)
+        assert_allclose(k, fo.stiffness.reshape(-1), rtol=1e-12, atol=1e-12)
+
+
 def test_sync_reports_the_clock_and_the_inputs_handled(harness_factory):
     import json
     from std_srvs.srv import Trigger
