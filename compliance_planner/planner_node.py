@@ -44,7 +44,8 @@ from compliance_planner.node_logic import (
 from compliance_planner.node_process import loopback_env
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import (
-    build_core, core_config, cross_check, descriptor_fields, NODE_NAME, parameter_specs,
+    build_core, check_type, core_config, cross_check, descriptor_fields, NODE_NAME,
+    parameter_specs,
     ParameterSpec, timer_period_s, unknown_parameters, unknown_parameters_warning, validate_value,
     with_defaults,
 )
@@ -387,20 +388,64 @@ class CompliancePlannerNode(Node):
             out[name] = _plain_value(v)
         return with_defaults(out, self._specs)
 
+    def _typed(self, parameter_list: list[Parameter]
+               ) -> tuple[list[Parameter], SetParametersResult | None]:
+        """
+        Return the parameters to set, or the refusal of one whose type is not its declared one.
+
+        rclpy refuses a value of another type with ``Wrong parameter type, expected
+        'Type.DOUBLE' got 'Type.INTEGER'`` (what ``ros2 param set ... 100`` gets for a double):
+        here the refusal is the start-up check's, naming the parameter and the value
+        (:func:`parameters.check_type`). An empty list of another array type is the empty list
+        of the declared one (its type is only the sender's guess). Read-only parameters are
+        left to rclpy, whose answer says so.
+        """
+        specs = getattr(self, '_specs', {})
+        typed = []
+        for p in parameter_list:
+            spec = specs.get(p.name)
+            if (spec is None or p.type_ == Parameter.Type.NOT_SET
+                    or not self.has_parameter(p.name)):
+                typed.append(p)
+                continue
+            descriptor = self.describe_parameter(p.name)
+            declared = _TYPES[spec.param_type]
+            if descriptor.read_only or p.type_ == declared:
+                typed.append(p)
+                continue
+            value = _plain_value(p.value)
+            if isinstance(value, list) and not value and spec.param_type.endswith('_array'):
+                typed.append(Parameter(p.name, declared, []))
+                continue
+            reason = check_type(spec, value) or (
+                f'parameter {p.name!r}: expected a {spec.param_type}, got {value!r}')
+            return typed, SetParametersResult(successful=False, reason=reason)
+        return typed, None
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
+        """Set parameters one by one (rclpy's), a value of another type refused by name."""
+        results = []
+        for p in parameter_list:
+            typed, refusal = self._typed([p])
+            results.append(refusal or super().set_parameters(typed)[0])
+        return results
+
     def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
         """
         Set parameters all at once, or none; an unknown name is refused with the closest name.
 
         rclpy's parameter services call this; for a name the node does not declare rclpy
         raises, and the services answer ``Invalid access to undeclared parameter(s): []``
-        (no name). Here the answer names them, as the start-up check does.
+        (no name). Here the answer names them, as the start-up check does; a value of another
+        type than the parameter's gets the start-up check's reason too (:meth:`_typed`).
         """
         unknown = [p.name for p in parameter_list if not self.has_parameter(p.name)]
         if unknown:
             return SetParametersResult(
                 successful=False, reason='unknown parameters, not set: '
                 + ', '.join(unknown_parameters(unknown, self._specs)))
-        return super().set_parameters_atomically(parameter_list)
+        typed, refusal = self._typed(parameter_list)
+        return refusal or super().set_parameters_atomically(typed)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a parameter change (apply happens in the post-set callback)."""

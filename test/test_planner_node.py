@@ -813,6 +813,63 @@ def test_an_unknown_parameter_set_at_run_time_is_named(harness_factory):
     assert good.successful and h.node.get_parameter('planner.spring_max').value == 1500.0
 
 
+def test_a_value_of_another_type_at_run_time_gets_the_start_up_reason(harness_factory):
+    """An integer for a double (ros2 param set ... 100) is refused by name, as at start-up."""
+    from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+    h = harness_factory(**QUIET)
+    node = h.node
+    before = node.get_parameter('timeouts.input').value
+    r = node.set_parameters([Parameter('timeouts.input', value=1)])[0]
+    assert not r.successful
+    assert r.reason == ("parameter 'timeouts.input': expected a double, got 1 (an integer: "
+                        'write 1.0)')
+    assert node.get_parameter('timeouts.input').value == before
+    assert node.describe_parameter('timeouts.input').type == Parameter.Type.DOUBLE.value
+    r = node.set_parameters([Parameter('planner.max_stiffness_rate', value='abc')])[0]
+    assert not r.successful and r.reason == (
+        "parameter 'planner.max_stiffness_rate': expected a double, got 'abc'")
+    r = node.set_parameters([Parameter('limits.index.joint_stiffness_max', value=[1, 2, 3, 4])])[0]
+    assert not r.successful and 'element 0 is an integer: write 1.0' in r.reason
+    # the other refusals as before: range, read-only (whatever the type), rules between values
+    r = node.set_parameters([Parameter('planner.spring_max', value=-5.0)])[0]
+    assert not r.successful and 'planner.spring_max' in r.reason and '-5' in r.reason
+    r = node.set_parameters([Parameter('publish.rate', value=10)])[0]
+    assert not r.successful and 'read-only' in r.reason
+    r = node.set_parameters([Parameter('qos.depth', value=5)])[0]
+    assert not r.successful and 'read-only' in r.reason
+    # an empty list is the declared type's, whatever type the sender guessed
+    r = node.set_parameters([Parameter('planner.compliance_frame.position',
+                                       Parameter.Type.STRING_ARRAY, [])])[0]
+    position = node.get_parameter('planner.compliance_frame.position')
+    assert r.successful and list(position.value) == []
+    assert position.type_ == Parameter.Type.DOUBLE_ARRAY
+    # through the services, as ros2 param set sends it; atomically: none of them is set
+    client = h.driver.create_client(SetParameters, '/compliance_planner/set_parameters')
+    atomic = h.driver.create_client(SetParametersAtomically,
+                                    '/compliance_planner/set_parameters_atomically')
+    assert client.wait_for_service(timeout_sec=10.0) and atomic.wait_for_service(timeout_sec=10.0)
+    request = SetParameters.Request()
+    request.parameters = [Parameter('planner.max_stiffness_rate', value=100).to_parameter_msg(),
+                          Parameter('planner.spring_max', value=1500.0).to_parameter_msg()]
+    future = client.call_async(request)
+    assert h.spin(10.0, future.done)
+    bad, good = future.result().results
+    assert not bad.successful and bad.reason == (
+        "parameter 'planner.max_stiffness_rate': expected a double, got 100 (an integer: "
+        'write 100.0)')
+    assert good.successful and node.get_parameter('planner.spring_max').value == 1500.0
+    request = SetParametersAtomically.Request()
+    request.parameters = [Parameter('planner.spring_max', value=1000.0).to_parameter_msg(),
+                          Parameter('timeouts.input', value=2).to_parameter_msg()]
+    future = atomic.call_async(request)
+    assert h.spin(10.0, future.done)
+    result = future.result().result
+    assert not result.successful and "'timeouts.input': expected a double, got 2" in result.reason
+    assert node.get_parameter('planner.spring_max').value == 1500.0
+    assert node.get_parameter('timeouts.input').value == before
+    assert node.set_parameters([Parameter('timeouts.input', value=1.0)])[0].successful
+
+
 def test_the_events_executor_falls_back_where_stderr_has_no_descriptor(
         monkeypatch, ros_domain_id):
     """
