@@ -45,9 +45,8 @@ from compliance_planner.node_process import loopback_env
 import compliance_planner.outputs as outputs
 from compliance_planner.parameters import (
     build_core, check_type, core_config, cross_check, descriptor_fields, NODE_NAME,
-    parameter_specs,
-    ParameterSpec, timer_period_s, unknown_parameters, unknown_parameters_warning, validate_value,
-    with_defaults,
+    parameter_specs, ParameterSpec, timer_period_s, unknown_parameters,
+    unknown_parameters_warning, validate_value, with_defaults,
 )
 from compliance_planner.yaml_file import read_yaml, YamlFileError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
