@@ -134,6 +134,10 @@ QUIET_S = 0.3
 #: s without an answer after which a ``~/sync`` request is sent again (it only reads).
 SYNC_RETRY_S = 2.0
 
+#: s without a message that end the re-sends of a node that published before (its setpoints
+#: in force, sent again when the driver's subscriptions match), before the first input.
+RESEND_QUIET_S = 0.3
+
 
 def _plan_topics(values: dict, node_name: str) -> tuple[list[str], str]:
     fingers = list(values.get('hand.fingers') or [])
@@ -248,9 +252,9 @@ class _Driver:
         out_types[outputs.resolve_topic(outputs.MARKERS_TOPIC, node_name)] = MarkerArray
         self._diag_type = DiagnosticArray
         self.output_topics = frozenset(out_types)
-        for topic, kind in out_types.items():
-            self.node.create_subscription(kind, topic, lambda data, t=topic: self._on(t, data),
-                                          qos, raw=True)
+        self._subscriptions = {topic: self.node.create_subscription(
+            kind, topic, lambda data, t=topic: self._on(t, data), qos, raw=True)
+            for topic, kind in out_types.items()}
         self.client = self.node.create_client(GetParameters, f'/{node_name}/get_parameters')
         self._request = GetParameters.Request(names=['publish.mode'])
         from std_srvs.srv import Trigger
@@ -372,9 +376,29 @@ class _Driver:
         if self.use_sync:
             # the node's counts: a node that ran before has handled messages already
             self.sent = dict(self._node_state()[1])
+            if any((self.node_published or {}).get(t) for t in self.plan_topics):
+                self._drain_resends()
             self.sent0 = dict(self.sent)
             self.published0 = dict(self.node_published or {})
             self.arrived = {}
+
+    def _drain_resends(self) -> None:
+        """
+        Let a node that published before send its setpoints in force again, and forget them.
+
+        The node sends its last outputs again to each subscription that matches (a controller
+        started after it; planner_node's ``_resend_*``): to the driver's too, here, before the
+        first input. They answer no input: taken in, left out of what is compared, and out of
+        the counts (the node's ``published``, read again after them).
+        """
+        subs = [self._subscriptions[t] for t in self.plan_topics]
+        self.spin_until(lambda: all(s.get_publisher_count() > 0 for s in subs),
+                        min(self.timeout, 2.0))
+        self.spin_until_quiet(RESEND_QUIET_S, min(self.timeout, 2.0))
+        self.received = [r for r in self.received if r[0] not in self.plan_topics]
+        self.window.clear()
+        self.step_rounds.clear()
+        self.sent = dict(self._node_state()[1])
 
     @property
     def published(self) -> dict[str, int]:
