@@ -776,13 +776,15 @@ class BagRecorder:
         self._writer.add_message(channel_id, log_time, encoder(message), pub_time, seq)
 
     def close(self) -> None:
-        """Write the summary and close the file; idempotent."""
-        if self._writer is not None:
-            self._writer.finish()
-            self._writer = None
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        """Write the summary and close the file (also when writing them fails); idempotent."""
+        writer, self._writer = self._writer, None
+        try:
+            if writer is not None:
+                writer.finish()
+        finally:
+            f, self._file = self._file, None
+            if f is not None:
+                f.close()
 
     def __enter__(self) -> 'BagRecorder':
         """Return self."""

@@ -32,6 +32,7 @@ the MCAP summary (the node calls it from ``destroy_node``); a write error stops 
 recording with one ERROR log line, never the node.
 """
 
+import os
 from pathlib import Path
 
 from compliance_planner.bag_io import BagRecorder, RECORDED_TYPES
@@ -116,11 +117,15 @@ class NodeRecorder:
         Open the file and hook the node's subscriptions and publishers.
 
         :param node: the node, fully built (every subscription and publisher created).
-        :param path: the MCAP file (created or truncated).
+        :param path: the MCAP file; when it exists, the first free ``<stem>.<n><suffix>``
+            beside it is written instead (:func:`free_path`: a respawned node keeps the
+            recording of the run that failed), see :attr:`path`.
         """
         self._node = node
-        self._path = str(path)
-        self._recorder = BagRecorder(path, node_name=node.get_name(),
+        self._path = free_path(path)
+        #: why the recording stopped (a write error), None while it runs
+        self.stopped: str | None = None
+        self._recorder = BagRecorder(self._path, node_name=node.get_name(),
                                      metadata={'node': node.get_fully_qualified_name()})
         self.topics: dict[str, str] = {}
         for sub in list(node.subscriptions):
@@ -161,11 +166,15 @@ class NodeRecorder:
             rec.write(topic, data, self._now_ns())
         except Exception as exc:  # noqa: B902 - a full disk must not stop the node
             self._recorder = None
-            self._node.get_logger().error(f'recording to {self._path} stopped: {exc}')
+            self._stop(str(exc))
             try:
                 rec.close()
             except Exception:  # noqa: B902
                 pass
+
+    def _stop(self, reason: str) -> None:
+        self.stopped = f'recording to {self._path} stopped: {reason}'
+        self._node.get_logger().error(self.stopped)
 
     def _wrap_callback(self, topic: str, type_name: str, callback):
         def record_then_handle(msg):
@@ -184,10 +193,37 @@ class NodeRecorder:
         return publish_and_record
 
     def close(self) -> None:
-        """Write the summary and close the file; idempotent."""
+        """
+        Write the summary and close the file; idempotent.
+
+        A write error here (the last chunk and the summary are written now: a full disk shows
+        here first) is logged as in :meth:`_write`, not raised: the node still shuts down.
+        """
         rec, self._recorder = self._recorder, None
         if rec is not None:
-            rec.close()
+            try:
+                rec.close()
+            except Exception as exc:  # noqa: B902 - as _write: say so, do not stop the node
+                self._stop(f'{exc} (while closing: the file is incomplete)')
 
 
-__all__ = ['EXCLUDED_TOPICS', 'NodeRecorder', 'serialize_exact', 'type_name']
+def free_path(path: str | Path) -> str:
+    """
+    Return path, or when a file is there, the first free ``<stem>.<n><suffix>`` beside it.
+
+    ``run.mcap`` -> ``run.1.mcap``, ``run.2.mcap``, ...: no recording is overwritten. Only a
+    regular file (or a link to one) counts: a device (``/dev/null``), a directory or a
+    dangling link is taken as it is (written to, or refused when the file is opened).
+    """
+    p = Path(path)
+    if not os.path.isfile(p):
+        return str(path)
+    n = 1
+    while True:
+        candidate = p.with_name(f'{p.stem}.{n}{p.suffix}')
+        if not os.path.lexists(candidate):
+            return str(candidate)
+        n += 1
+
+
+__all__ = ['EXCLUDED_TOPICS', 'free_path', 'NodeRecorder', 'serialize_exact', 'type_name']

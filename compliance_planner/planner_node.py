@@ -843,7 +843,11 @@ class CompliancePlannerNode(Node):
         if path:  # after every publisher and subscription exists: it hooks them all
             from compliance_planner.node_recording import NodeRecorder
             self._recorder = NodeRecorder(self, path)
-            self.get_logger().info(f'recording {len(self._recorder.topics)} topics to {path}')
+            if self._recorder.path != path:
+                self.get_logger().warning(f'record.path {path} exists: recording to '
+                                          f'{self._recorder.path} (nothing is overwritten)')
+            self.get_logger().info(f'recording {len(self._recorder.topics)} topics to '
+                                   f'{self._recorder.path}')
 
     def _damping_wanted(self) -> bool:
         """Return whether the damping of a step is needed (``damping.compute``)."""
@@ -909,13 +913,21 @@ class CompliancePlannerNode(Node):
                         else st for st in statuses]
         return (damping_statuses(statuses, self._damping,  # as the offline replay
                                  active=self._damping_active)
-                + self._adapter_statuses())
+                + self._adapter_statuses() + self._recording_statuses())
+
+    def _recording_statuses(self) -> list[Status]:
+        """Return an ERROR once the recording stopped (a write error), else nothing."""
+        rec = getattr(self, '_recorder', None)
+        if rec is None or rec.stopped is None:
+            return []
+        return [Status(ERROR, f'{STATUS_PREFIX}: recording', rec.stopped, (('path', rec.path),))]
 
     def _status_key(self, now: float) -> tuple:
         """Return the core's status key with the damping errors and adapter states."""
         return (self._core.status_key(now), self._waiting_for_clock(),
                 damping_status_key(self._damping, active=self._damping_active),
-                tuple((st.level, st.message) for st in self._adapter_statuses()))
+                tuple((st.level, st.message) for st in self._adapter_statuses()),
+                bool(self._recording_statuses()))
 
     @property
     def adapters(self) -> tuple:

@@ -27,6 +27,7 @@ pytest.importorskip('mcap_ros2')
 from compliance_planner import bag_io  # noqa: E402, I100, I202
 import compliance_planner.conversions as conv  # noqa: E402
 from compliance_planner.demo import PHASE_SPRINGS, realisable_stiffness  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from test_planner_node import all_fingers_received, Harness, QUIET  # noqa: E402
@@ -137,3 +138,73 @@ def test_serialized_bytes_are_trimmed_to_the_cdr_content():
     assert data == serialize_message(msg)[:len(data)]
     d = Float64MultiArray(data=[1.0, 2.0])
     assert serialize_exact(d, 'std_msgs/msg/Float64MultiArray') == serialize_message(d)
+
+
+def _harness(tmp_path, path):
+    ctx = Context()
+    rclpy.init(context=ctx)
+    return ctx, Harness(ctx, {**QUIET, 'record.path': str(path)})
+
+
+def test_an_existing_file_is_not_overwritten(ros_domain_id, tmp_path):
+    """
+    record.path names a file that is there: the node records beside it, run.1.mcap.
+
+    Before, it was truncated without a word: a node respawned with the same record.path lost
+    the recording of the run that failed, and a replay's own IN given as record.path was gone.
+    """
+    path = tmp_path / 'run.mcap'
+    path.write_bytes(b'the run that failed')
+    (tmp_path / 'run.1.mcap').write_bytes(b'and the one before')
+    ctx, h = _harness(tmp_path, path)
+    try:
+        assert h.node.recorder.path == str(tmp_path / 'run.2.mcap')
+    finally:
+        h.close()
+        rclpy.shutdown(context=ctx)
+    assert path.read_bytes() == b'the run that failed'
+    assert (tmp_path / 'run.1.mcap').read_bytes() == b'and the one before'
+    assert bag_io.read_metadata(tmp_path / 'run.2.mcap')['compliance_planner']['node'] == (
+        '/compliance_planner')
+
+
+def test_a_write_error_is_an_error_status_and_the_node_shuts_down(ros_domain_id, tmp_path):
+    """
+    The disk fills: a ``compliance_planner: recording`` ERROR on /diagnostics; the node goes on.
+
+    At shutdown too (the last chunk and the summary are written then): logged, not raised.
+    Before, the only sign was one log line, and an error while closing raised out of
+    destroy_node with a traceback, the node exiting 1 (found by an audit of recording).
+    """
+    ctx, h = _harness(tmp_path, tmp_path / 'run.mcap')
+    try:
+        h.wait_connected()
+        rec = h.node.recorder
+
+        def full(*args, **kwargs):
+            raise OSError(28, 'No space left on device')
+        rec._recorder.write = full
+        K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+        h.send_grasp(K)
+
+        def status():
+            for msg in h.received['/diagnostics']:
+                for st in msg.status:
+                    if st.name == 'compliance_planner: recording':
+                        return st
+        assert h.spin(5.0, lambda: status() is not None and all_fingers_received(h))
+        st = status()
+        assert st.level == DiagnosticStatus.ERROR and 'No space left on device' in st.message
+        assert f'recording to {rec.path} stopped' in st.message
+    finally:
+        h.close()
+        rclpy.shutdown(context=ctx)
+    # at shutdown: the writer's last chunk and summary fail
+    ctx, h = _harness(tmp_path, tmp_path / 'second.mcap')
+    try:
+        rec = h.node.recorder
+        rec._recorder._writer.finish = full
+    finally:
+        h.close()  # raised OSError before
+        rclpy.shutdown(context=ctx)
+    assert 'while closing' in rec.stopped and rec._recorder is None
