@@ -29,8 +29,10 @@ Both follow mcap-ros2-support exactly, so that they can stand in for it:
   alignment relative to the end of the 4-byte encapsulation header, a string of length 0 or 1
   is empty, a float64 sequence is aligned to 8 only when it is not empty. It returns
   :class:`CdrMessage` objects (fields as attributes, sequences as lists, the same Python
-  values). Anything else (another encapsulation, short data) raises :class:`CdrError`;
-  callers fall back to mcap-ros2-support, which then raises its own error.
+  values). Big-endian CDR or data that ends early raise :class:`CdrError`: callers fall back
+  to mcap-ros2-support, which reads the former and raises its own error for the latter. An
+  encapsulation that is not plain CDR (XCDR2) raises :class:`CdrEncapsulationError`, which
+  callers do not fall back from (:func:`encapsulation_problem`).
 * :func:`encode` (and :func:`encode_marker_array`, for the node's markers) returns the bytes
   mcap-ros2-support's writer produces for the same message (padding zeroed), or None when
   the message is not one it handles with certainty: only dicts and ``SimpleNamespace``
@@ -75,6 +77,36 @@ _COLOR = struct.Struct('<4f')
 
 class CdrError(ValueError):
     """Raised when bytes are not a message this codec reads (the caller falls back)."""
+
+
+class CdrEncapsulationError(CdrError):
+    """Raised for an encapsulation that is not plain CDR: no decoder here reads it."""
+
+
+#: CDR encapsulation identifiers (the header's first two bytes), DDS-XTypes 1.3, 7.6.3.1.2.
+ENCAPSULATIONS = {
+    0x0000: 'CDR_BE', 0x0001: 'CDR_LE', 0x0002: 'PL_CDR_BE', 0x0003: 'PL_CDR_LE',
+    0x0006: 'CDR2_BE (XCDR2)', 0x0007: 'CDR2_LE (XCDR2)', 0x0008: 'PL_CDR2_BE (XCDR2)',
+    0x0009: 'PL_CDR2_LE (XCDR2)', 0x000a: 'D_CDR2_BE (XCDR2)', 0x000b: 'D_CDR2_LE (XCDR2)',
+}
+
+
+def encapsulation_problem(data: bytes) -> str | None:
+    """
+    Return why bytes are not plain CDR (XCDR1, ``00 00`` or ``00 01``), or None when they are.
+
+    mcap-ros2-support's reader looks only at the endianness bit, so it would read an XCDR2
+    message (``00 07``: 8-byte values aligned to 4) as XCDR1, and wrong; rclpy, in the node,
+    reads it right. Such bytes are refused here, by name, rather than decoded wrong.
+    """
+    if len(data) < 4:
+        return f'{len(data)} bytes: shorter than the 4-byte CDR encapsulation header'
+    kind = data[0] << 8 | data[1]
+    if kind in (0x0000, 0x0001):
+        return None
+    name = ENCAPSULATIONS.get(kind, 'unknown')
+    return (f'CDR encapsulation 0x{kind:04x} ({name}) is not plain CDR (XCDR1, 00 00 or '
+            '00 01), which is all the offline decoders read (a live node decodes it with rclpy)')
 
 
 class CdrMessage(SimpleNamespace):
@@ -260,8 +292,11 @@ def decode(type_name: str, data: bytes) -> CdrMessage:
     if decoder is None:
         raise CdrError(f'no fast decoder for {type_name}')
     data = bytes(data)
-    if len(data) < 4 or data[0] != 0 or data[1] != 1:
-        raise CdrError('not little-endian plain CDR')
+    problem = encapsulation_problem(data)
+    if problem is not None:
+        raise CdrEncapsulationError(problem)
+    if data[1] != 1:
+        raise CdrError('big-endian CDR: not this decoder\'s (mcap-ros2-support reads it)')
     try:
         return decoder(data)
     except (struct.error, UnicodeDecodeError) as exc:

@@ -150,6 +150,31 @@ def test_bytes_that_are_not_the_types_are_rejected_whatever_the_recorded_schema_
     assert not any('recorded schema' in m for m in messages), messages  # the node's reason
 
 
+@pytest.mark.parametrize('encapsulation', [b'\x00\x07', b'\x00\x06', b'\x00\x03'])
+def test_an_input_in_another_encapsulation_than_plain_cdr_is_rejected_naming_it(
+        tmp_path, encapsulation):
+    """
+    XCDR2 (``00 07``) or parameter-list CDR: rejected offline, naming the encapsulation.
+
+    Before, mcap-ros2-support's reader, which looks only at the endianness bit, read the
+    bytes as XCDR1: a true XCDR2 message (8-byte values aligned to 4) was rejected as "not
+    little-endian plain CDR" and XCDR1 bytes under an XCDR2 header were planned, where the
+    node (rclpy) reads them as XCDR2 (found by an audit of foreign bags). Big-endian CDR
+    (``00 00``) replays as little-endian does.
+    """
+    schemas, rows = _inputs()
+    desired = sum(1 for r in rows if r[0] == '/desired_stiffness')
+    other = [r if r[0] != '/desired_stiffness' else r[:4] + (encapsulation + r[4][2:],)
+             for r in rows]
+    path = _write(tmp_path / 'xcdr2.mcap', other, schemas)
+    summary, out = replay.replay_bytes(path.read_bytes(), params_file=PARAMS)
+    assert summary.rejected == desired and summary.plans == 0
+    messages = [s.message for m in bag_io.read_messages(io.BytesIO(out), topics=['/diagnostics'])
+                for s in m.message.status]
+    kind = f'0x{encapsulation[0] << 8 | encapsulation[1]:04x}'
+    assert any(f'CDR encapsulation {kind}' in m for m in messages), messages
+
+
 @pytest.mark.parametrize('text', [b'', b'int8 data\n'], ids=['empty', 'other_fields'])
 def test_recorded_outputs_are_decoded_by_the_nodes_definitions_too(tmp_path, text):
     """The node's diagnostics under a schema text of another recorder still compare."""
