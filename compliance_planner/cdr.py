@@ -296,7 +296,7 @@ def decode(type_name: str, data: bytes) -> CdrMessage:
     if problem is not None:
         raise CdrEncapsulationError(problem)
     if data[1] != 1:
-        raise CdrError('big-endian CDR: not this decoder\'s (mcap-ros2-support reads it)')
+        raise CdrError('big-endian CDR: not for this decoder (mcap-ros2-support reads it)')
     try:
         return decoder(data)
     except (struct.error, UnicodeDecodeError) as exc:
