@@ -955,6 +955,8 @@ class PlannerCore:
         self._joint_positions: dict[str, float] = {}
         self._joint_received: dict[str, float] = {}
         self._joints_since: float | None = None  # the first joint states' receive time
+        #: input -> the latest warning of a publisher whose QoS it cannot take (kept)
+        self._link_warnings: dict[str, str] = {}
         self._joint_index: dict[tuple, tuple] = {}
         self._stray_joint_names: tuple[str, ...] = ()
         self._joints_dirty = True  # the kinematics are behind the joint positions
@@ -1092,12 +1094,15 @@ class PlannerCore:
         Note a problem of an input's connection (a publisher whose QoS does not match), WARN.
 
         Kept in the status until a message of that input is accepted (a publisher that does
-        match then works).
+        match then works). A wait for finger joints that never come names it again: with
+        several publishers on one topic (a driver per finger), the others' messages clear it
+        while the mismatched one's joints still never arrive.
 
         :param topic: the input's name (``joint_states``).
         :param warning: the sentence, naming the input.
         """
         self._input_warnings[topic] = warning
+        self._link_warnings[topic] = warning
 
     def _check_stamp(self, topic: str, stamp_ns: int, now: float, key=None) -> str | None:
         """
@@ -1388,6 +1393,26 @@ class PlannerCore:
                 out.append('joint_states')
         return tuple(out)
 
+    def _stale_phrase(self, stale: Sequence[str], now: float) -> str:
+        """
+        Return which stale inputs are old and which came in the node clock's future.
+
+        An input received more than the timeout after ``now`` means the clock went back (a
+        sim-time reset, a bag played again): its age is unknown, so it is not "older than".
+        """
+        timeout = self._config.input_timeout
+        received = {'contacts': getattr(self._contacts, 'received', None),
+                    'desired_stiffness': self._desired_received,
+                    'joint_states': max(self._joint_received.values(), default=None)}
+        ahead = [t for t in stale
+                 if received.get(t) is not None and received[t] - now > timeout]
+        old = [t for t in stale if t not in ahead]
+        parts = [f'{", ".join(old)} older than {timeout:g} s'] if old else []
+        if ahead:
+            parts.append(f'{", ".join(ahead)} received more than {timeout:g} s in the node '
+                         "clock's future (the clock went back: their age is unknown)")
+        return '; '.join(parts)
+
     def _stale_joints_detail(self, now: float) -> str:
         """
         Return which joints' positions are old when joint_states still brings the others.
@@ -1447,8 +1472,11 @@ class PlannerCore:
         timeout = max(self._config.input_timeout, JOINTS_MISSING_S)
         if not now - self._joints_since > timeout:  # (a clock that went back: still waiting)
             return OK, why
+        link = self._link_warnings.get('joint_states')
+        guess = ('names the driver does not publish? a mimic joint?' if link is None else
+                 f'earlier, {link}: is theirs that publisher?')
         return WARN, (f'{why}: joint_states have come for longer than {timeout:g} s without '
-                      'them (names the driver does not publish? a mimic joint?)')
+                      f'them ({guess})')
 
     def _update_kinematics(self) -> None:
         if not self._joints_dirty:
@@ -2238,7 +2266,7 @@ class PlannerCore:
             action = ('holding the last output' if cfg.on_stale == 'hold'
                       else 'ramping to free-space gains')
             note = (note if note_level == ERROR else []) + [
-                f'stale input: {", ".join(stale)} older than {cfg.input_timeout:g} s; '
+                f'stale input: {self._stale_phrase(stale, now)}; '
                 f'{action}' + (self._stale_joints_detail(now) if 'joint_states' in stale
                                else '')]
         message = '; '.join(head + note)

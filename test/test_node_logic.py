@@ -1532,6 +1532,27 @@ def test_an_arm_sharing_joint_states_leaves_the_status_alone(params):
     assert core.rejected_count == 0
 
 
+def test_inputs_from_the_clock_s_future_are_not_called_older(params):
+    """
+    The clock went back (a sim-time reset): the stale inputs came in its future, said so.
+
+    Before: "stale input: contacts, joint_states older than 0.5 s", which
+    they are not (found by an audit of the node in a hand stack).
+    """
+    core, _, _, grasp = make_core(params)
+    out, t = _settle(core, grasp, desired_a(core, grasp), 100.0, steps=5)
+    core.step(10.0)
+    message = core.diagnostics(10.0)[0].message
+    assert ('stale input: contacts, joint_states received more than 0.5 s '
+            "in the node clock's future (the clock went back: their age is unknown)"
+            in message), message
+    assert 'older than' not in message
+    t += 5.0  # and forward again, past the timeout: old
+    core.step(t)
+    assert 'stale input: contacts, joint_states older than 0.5 s' in (
+        core.diagnostics(t)[0].message)
+
+
 def test_a_clock_that_goes_back_keeps_the_setpoints_following_the_plan(params):
     """
     A sim-time reset (the clock 100 s back): the next target is followed from there.
@@ -2019,6 +2040,32 @@ def test_joints_that_never_come_in_joint_states_are_a_warning(params):
     assert core.on_joint_states(names, q, stamp_ns=int(now * 1e9) + 1, now=now)
     assert core.step(now) is not None
     assert core.diagnostics(now)[0].level == OK
+
+
+def test_joints_that_never_come_name_a_publisher_whose_qos_did_not_match(params):
+    """
+    One finger's driver publishes best effort to a reliable subscription; the others match.
+
+    Their messages clear the QoS WARN (a message of that input came), and the wait for the
+    thumb's joints then said "names the driver does not publish? a mimic joint?": the QoS
+    is named again there (found by an audit of the node in a hand stack).
+    """
+    core, _, _, grasp = make_core(params)
+    names, q = list(grasp['joint_names']), list(grasp['joint_positions'])
+    link = ('joint_states: a publisher offers a QoS this subscription cannot take '
+            '(RELIABILITY): its messages are not received')
+    core.on_link_warning('joint_states', link)
+    timeout = max(core.config.input_timeout, nl.JOINTS_MISSING_S)
+    for now in (0.0, timeout + 0.5):
+        assert core.on_joint_states(names[:12], q[:12], stamp_ns=int(now * 1e9) + 1, now=now)
+        core.on_contacts(grasp['positions'], grasp['quaternions'], frame_id='palm_link',
+                         stamp_ns=int(now * 1e9) + 1, now=now)
+        core.on_desired(np.asarray(desired_a(core, grasp)).reshape(-1),
+                        stamp_ns=int(now * 1e9) + 1, now=now)
+        core.step(now)
+    planner = core.diagnostics(now)[0]
+    assert planner.level == nl.WARN
+    assert f'earlier, {link}: is theirs that publisher?' in planner.message, planner.message
 
 
 @pytest.mark.parametrize('normal_along, singular', [(0, False), (1, True)])
