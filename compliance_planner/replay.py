@@ -623,6 +623,39 @@ def _values_deviation(va: np.ndarray, vb: np.ndarray) -> float:
     return d if not math.isnan(d) else math.inf
 
 
+def _values_difference(va: np.ndarray, vb: np.ndarray) -> str:
+    """Say how two arrays whose deviation is inf differ: their sizes, or the first value."""
+    if va.shape != vb.shape:
+        return f'{va.size} values recorded, {vb.size} produced'
+    with np.errstate(invalid='ignore'):
+        d = np.where(np.isnan(va) & np.isnan(vb), 0.0, np.abs(va - vb))
+    i = int(np.argmax(~(d < math.inf)))  # the first NaN or inf difference
+    return f'data[{i}]: recorded {float(va[i])!r}, produced {float(vb[i])!r}'
+
+
+def _first_difference(a: Any, b: Any, path: str = '') -> str:
+    """
+    Name the first field where two canonical messages differ beyond rounding, with both values.
+
+    As :func:`_struct_deviation` compares them: ``status[0].message: recorded '...',
+    produced '...'`` (texts cut to 80 characters).
+    """
+    def shown(v):
+        text = repr(v)
+        return text if len(text) <= 80 else text[:77] + '...'
+    if isinstance(a, dict) and isinstance(b, dict) and a.keys() == b.keys():
+        for k in a:
+            if _struct_deviation(a[k], b[k]) == math.inf:
+                return _first_difference(a[k], b[k], f'{path}.{k}' if path else str(k))
+    elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            if _struct_deviation(x, y) == math.inf:
+                return _first_difference(x, y, f'{path}[{i}]')
+    elif isinstance(a, list) and isinstance(b, list):
+        return f'{path or "message"}: {len(a)} items recorded, {len(b)} produced'
+    return f'{path or "message"}: recorded {shown(a)}, produced {shown(b)}'
+
+
 def log_times(items: Iterable[tuple[str, int, Any]]) -> dict[str, list[int]]:
     """Return topic -> the log times (ns) of (topic, log time, message) items, in order."""
     times: dict[str, list[int]] = {}
@@ -683,9 +716,10 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
             summary.compared += 1
             va, vb = _numbers(ra), _numbers(rb)
             if va is None or vb is None:
-                d = _struct_deviation(_canonical(ra), _canonical(rb))
+                ca, cb = _canonical(ra), _canonical(rb)
+                d = _struct_deviation(ca, cb)
                 if d == math.inf:
-                    summary.mismatches.append(f'{topic}[{k}]: message differs')
+                    summary.mismatches.append(f'{topic}[{k}]: {_first_difference(ca, cb)}')
                 dev = max(dev, d)
                 continue
             if _layout(ra) != _layout(rb):
@@ -693,8 +727,7 @@ def compare_outputs(recorded: dict[str, list], produced: dict[str, list],
                 dev = math.inf
             d = _values_deviation(va, vb)
             if d == math.inf:
-                summary.mismatches.append(f'{topic}[{k}]: {va.size} values recorded, '
-                                          f'{vb.size} produced, or NaN against a number')
+                summary.mismatches.append(f'{topic}[{k}]: {_values_difference(va, vb)}')
             dev = max(dev, d)
         summary.deviation_by_topic[topic] = dev
         worst = max(worst, dev)

@@ -262,6 +262,42 @@ def test_a_changed_output_is_detected():
     assert summary.max_deviation > TOLERANCE
 
 
+def test_a_mismatch_names_the_value_or_field_that_differs():
+    """
+    An inf in a recorded stiffness, another text in a status: each mismatch names it.
+
+    Before: "9 values recorded, 9 produced, or NaN against a number" (the counts matched, and
+    no NaN was there) and "/diagnostics[4]: message differs" (which status, which field?).
+    Found by an audit of the bag contract.
+    """
+    src = DATA / 'sphere_grasp.mcap'
+    buf = io.BytesIO()
+    changed = False
+    with bag_io.BagRecorder(buf) as rec:
+        for m in bag_io.read_messages(src):
+            msg = m.message
+            if not changed and m.topic == '/fingers/index/stiffness':
+                data = list(msg.data)
+                produced = data[2]
+                data[2] = math.inf
+                layout = {'dim': [{'label': d.label, 'size': d.size, 'stride': d.stride}
+                                  for d in msg.layout.dim], 'data_offset': 0}
+                msg = {'layout': layout, 'data': data}
+                changed = True
+            rec.write(m.topic, msg if isinstance(msg, dict) else m.data, m.log_time)
+    summary = replay.replay_offline(io.BytesIO(buf.getvalue()), None, params_file=PARAMS)
+    assert (f'/fingers/index/stiffness[0]: data[2]: recorded inf, produced {produced!r}'
+            in summary.mismatches), summary.mismatches
+    a = {'status': [{'name': 'p', 'message': 'feasible plan', 'level': 0},
+                    {'name': 'f', 'message': 'ok 1.5', 'level': 0}]}
+    b = {'status': [{'name': 'p', 'message': 'feasible plan', 'level': 0},
+                    {'name': 'f', 'message': 'ok 2.5', 'level': 0}]}
+    assert replay._first_difference(a, b) == (
+        "status[1].message: recorded 'ok 1.5', produced 'ok 2.5'")
+    b['status'].pop()
+    assert replay._first_difference(a, b) == 'status: 2 items recorded, 1 produced'
+
+
 def test_outputs_published_at_other_times_are_detected(tmp_path, capsys):
     """The same outputs 1 ns later than recorded: a mismatch naming the times, exit 1."""
     from compliance_planner.cli import EXIT_INFEASIBLE, main

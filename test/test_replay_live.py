@@ -496,7 +496,7 @@ def test_an_input_cut_inside_a_word_is_rejected_live_as_offline(ros_domain_id, t
     rmw_fastrtps pads a serialized message to 4 bytes, so the node decodes 32 bytes and
     gave another reason ("pose sequence runs past the end of the data") than the offline
     replay's decoder on 30 ("unpack_from requires a buffer of at least 32 bytes"):
-    "/diagnostics[5]: message differs", exit 1.
+    a /diagnostics mismatch (its status message), exit 1.
     """
     from compliance_planner.replay_live import replay_live
     cut, out = tmp_path / 'cut.mcap', tmp_path / 'out.mcap'
