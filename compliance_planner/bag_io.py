@@ -592,11 +592,14 @@ class BagRecorder:
     def __init__(self, output: str | Path | BinaryIO, *,
                  topic_types: Mapping[str, str] | None = None,
                  node_name: str = NODE_NAME, chunk_size: int = 1024 * 1024,
-                 compression: str = 'zstd', metadata: Mapping[str, str] | None = None) -> None:
+                 compression: str = 'zstd', metadata: Mapping[str, str] | None = None,
+                 exclusive: bool = False) -> None:
         """
         Open the file and write the MCAP header.
 
         :param output: path (created or truncated) or a writable binary stream.
+        :param exclusive: create the path, never open one that exists: FileExistsError then
+            (another process created it first).
         :param topic_types: extra topic -> type names beyond the node's own topics.
         :param node_name: the node's name, for resolving its private topics.
         :param chunk_size: MCAP chunk size in bytes.
@@ -610,7 +613,12 @@ class BagRecorder:
         self._file = None
         if isinstance(output, (str, Path)):
             try:
-                self._file = open(output, 'wb')  # noqa: SIM115 - closed in close()
+                mode = 'xb' if exclusive else 'wb'
+                self._file = open(output, mode)  # noqa: SIM115 - closed in close()
+            except FileExistsError:
+                if exclusive:
+                    raise
+                raise BagError(f'{output}: cannot write: it exists') from None
             except OSError as exc:
                 raise BagError(f'{output}: cannot write: {exc.strerror or exc}') from None
             output = self._file

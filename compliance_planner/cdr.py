@@ -31,8 +31,9 @@ Both follow mcap-ros2-support exactly, so that they can stand in for it:
   :class:`CdrMessage` objects (fields as attributes, sequences as lists, the same Python
   values). Big-endian CDR or data that ends early raise :class:`CdrError`: callers fall back
   to mcap-ros2-support, which reads the former and raises its own error for the latter. An
-  encapsulation that is not plain CDR (XCDR2) raises :class:`CdrEncapsulationError`, which
-  callers do not fall back from (:func:`encapsulation_problem`).
+  encapsulation that is not plain CDR (XCDR2), or data shorter than its 4-byte header, raise
+  :class:`CdrEncapsulationError`, which the offline replay does not fall back from
+  (:func:`encapsulation_problem`; the node falls back to rclpy, which reads XCDR2).
 * :func:`encode` (and :func:`encode_marker_array`, for the node's markers) returns the bytes
   mcap-ros2-support's writer produces for the same message (padding zeroed), or None when
   the message is not one it handles with certainty: only dicts and ``SimpleNamespace``

@@ -38,6 +38,7 @@ the largest that keeps every element's change within ``max rate * dt``. A convex
 of symmetric PSD matrices is symmetric PSD, so rate limiting never breaks the output guard.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 import functools
 import math
@@ -1362,6 +1363,33 @@ class PlannerCore:
 
     # --- staleness ------------------------------------------------------------------------
 
+    def clock_started(self, now: float) -> None:
+        """
+        Take the inputs received at node time 0 as received now: the clock has just started.
+
+        A node on a simulated clock (``use_sim_time``) reads 0 until the first ``/clock``; it
+        keeps the inputs that came meanwhile and plans them once the clock runs. Their receive
+        time 0 would make them stale at once (``now - 0`` beyond ``timeouts.input``) and the
+        fingers would get free-space gains: they count from now instead, as just received.
+
+        :param now: the first node time, s.
+        """
+        now = float(now)
+        for name in ('_contacts', '_derived_contacts'):
+            c = getattr(self, name, None)
+            if c is not None and c.received == 0.0:
+                setattr(self, name, dataclasses.replace(c, received=now))
+        if self._desired_received == 0.0:
+            self._desired_received = now
+        for name, t in self._joint_received.items():
+            if t == 0.0:
+                self._joint_received[name] = now
+        if self._joints_since == 0.0:
+            self._joints_since = now
+        for key, (stamp, ref, received) in list(self._stamps.items()):
+            if received == 0.0:
+                self._stamps[key] = (stamp, ref, now)
+
     def stale_inputs(self, now: float) -> tuple[str, ...]:
         """
         Return the watched inputs older than the timeout (an input never received is not stale).
@@ -1403,7 +1431,8 @@ class PlannerCore:
         timeout = self._config.input_timeout
         received = {'contacts': getattr(self._contacts, 'received', None),
                     'desired_stiffness': self._desired_received,
-                    'joint_states': max(self._joint_received.values(), default=None)}
+                    'joint_states': max((self._joint_received[j] for j in self._needed_joints()
+                                         if j in self._joint_received), default=None)}
         ahead = [t for t in stale
                  if received.get(t) is not None and received[t] - now > timeout]
         old = [t for t in stale if t not in ahead]

@@ -122,11 +122,18 @@ class NodeRecorder:
             recording of the run that failed), see :attr:`path`.
         """
         self._node = node
-        self._path = free_path(path)
         #: why the recording stopped (a write error), None while it runs
         self.stopped: str | None = None
-        self._recorder = BagRecorder(self._path, node_name=node.get_name(),
-                                     metadata={'node': node.get_fully_qualified_name()})
+        while True:
+            self._path = free_path(path)
+            try:  # a new file is created, never opened: two nodes started at once each get one
+                self._recorder = BagRecorder(
+                    self._path, node_name=node.get_name(),
+                    metadata={'node': node.get_fully_qualified_name()},
+                    exclusive=_regular_or_none(self._path))
+                break
+            except FileExistsError:  # another process created it since the look
+                continue
         self.topics: dict[str, str] = {}
         for sub in list(node.subscriptions):
             t = self._register(sub.topic_name, sub.msg_type)
@@ -205,6 +212,11 @@ class NodeRecorder:
                 rec.close()
             except Exception as exc:  # noqa: B902 - as _write: say so, do not stop the node
                 self._stop(f'{exc} (while closing: the file is incomplete)')
+
+
+def _regular_or_none(path: str) -> bool:
+    """Return True unless path is there as another thing than a file (a device, a dir)."""
+    return os.path.isfile(path) or not os.path.lexists(path)
 
 
 def free_path(path: str | Path) -> str:

@@ -268,10 +268,12 @@ class CompliancePlannerNode(Node):
         self._last_output: StepOutput | None = None
         self._last_status_key = None
         self._pace = DiagnosticsPace()
-        #: steady time since when an event's /diagnostics is held back (None: none is): on a
-        #: node clock that stands still (a paused or missing /clock) the steady timer
-        #: publishes it after PACE_BACKSTOP_S, as no step after 0.1 s of that clock comes
-        self._held_since: float | None = None
+        #: (steady time, node time) when an event's /diagnostics was held back (None: none
+        #: is): on a node clock that stands still since (a paused or missing /clock) the
+        #: steady timer publishes it after PACE_BACKSTOP_S, as no step after 0.1 s of that
+        #: clock comes; on a clock that runs, a step does, as in the offline replay
+        self._held_since: tuple[float, float] | None = None
+        self._clock_waited = False  # a step waited for /clock (clock_started at the next)
         self._status_log = StatusLog()  # what of the statuses the console shows
         self._markers_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -683,6 +685,11 @@ class CompliancePlannerNode(Node):
         # use_sim_time and no /clock yet: at node time 0 the inputs' ages, the ramps and the
         # stamps mean nothing, so nothing is planned or published (the inputs are kept)
         waiting = self._waiting_for_clock()
+        if waiting:
+            self._clock_waited = True
+        elif self._clock_waited:  # the first step on the clock: what came at 0 came now
+            self._clock_waited = False
+            self._core.clock_started(now)
         try:
             out = None if waiting else self._core.step(now, always=always)
         except (CompliancePlannerError, ValueError, np.linalg.LinAlgError) as exc:
@@ -701,13 +708,15 @@ class CompliancePlannerNode(Node):
         if self._pace.event(now, rejected):
             self._publish_diagnostics()
         elif self._held_since is None:
-            self._held_since = time.monotonic()
+            self._held_since = (time.monotonic(), now)
 
     # a controller that subscribes after the node (the usual bring-up order, a restart) gets
     # the setpoint in force at once: the outputs are volatile and go out only on change
 
     def _finger_output(self, finger: str):
         out = self._last_output
+        if self._waiting_for_clock():  # nothing is published then (a sim clock reset)
+            return None
         return None if out is None else next(
             (f for f in out.fingers if f.finger == finger), None)
 
@@ -720,6 +729,8 @@ class CompliancePlannerNode(Node):
 
     def _resend_damping(self, finger: str, index: int) -> None:
         """Send a damping topic's last damping again (computed now if none was): it matched."""
+        if self._waiting_for_clock():
+            return
         d = self._last_dampings.get(finger)
         if d is None and self._last_output is not None and not self._damping_active:
             # nothing consumed the damping at the last step: the new subscriber does, so
@@ -732,7 +743,8 @@ class CompliancePlannerNode(Node):
 
     def _resend_achieved(self, info) -> None:
         """Send the last achieved stiffness again when a subscriber matched (not recorded)."""
-        if info.current_count_change > 0 and self._last_output is not None:
+        if (info.current_count_change > 0 and self._last_output is not None
+                and not self._waiting_for_clock()):
             Publisher.publish(self._achieved_pub, self._achieved_encoder.encode(
                 self._last_output.achieved_stiffness))
             self._published[self._achieved_topic] += 1
@@ -773,7 +785,8 @@ class CompliancePlannerNode(Node):
     def _flush_status_log(self) -> None:
         """Log the status changes held back (a steady timer: a sim clock may be paused)."""
         held = self._held_since
-        if held is not None and time.monotonic() - held >= PACE_BACKSTOP_S:
+        if (held is not None and time.monotonic() - held[0] >= PACE_BACKSTOP_S
+                and self._now()[1] == held[1]):
             self._publish_diagnostics()  # (logs the changes too)
             return
         if self._status_log.pending:

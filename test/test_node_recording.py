@@ -15,6 +15,7 @@
 """record.path: the node in-process records its inputs and outputs; read back two ways."""
 
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 from numpy.testing import assert_array_equal
@@ -208,3 +209,31 @@ def test_a_write_error_is_an_error_status_and_the_node_shuts_down(ros_domain_id,
         h.close()  # raised OSError before
         rclpy.shutdown(context=ctx)
     assert 'while closing' in rec.stopped and rec._recorder is None
+
+
+def test_a_file_created_between_the_look_and_the_open_is_not_taken(
+        ros_domain_id, tmp_path, monkeypatch):
+    """
+    Two nodes started at once with one record.path: the second does not truncate the first's.
+
+    ``free_path`` looks, then the file is created exclusively (``O_EXCL``): a file another
+    process created in between makes the node take the next free name (found by the review).
+    """
+    import compliance_planner.node_recording as nr
+    real = nr.free_path
+    calls = []
+
+    def racing(path):
+        got = real(path)
+        if not calls:  # another node creates it first
+            Path(got).write_bytes(b'the other node')
+        calls.append(got)
+        return got
+    monkeypatch.setattr(nr, 'free_path', racing)
+    ctx, h = _harness(tmp_path, tmp_path / 'run.mcap')
+    try:
+        assert h.node.recorder.path == str(tmp_path / 'run.1.mcap') == calls[-1]
+    finally:
+        h.close()
+        rclpy.shutdown(context=ctx)
+    assert (tmp_path / 'run.mcap').read_bytes() == b'the other node'

@@ -435,11 +435,19 @@ def _planner_status(h):
     return None
 
 
-@pytest.mark.parametrize('mode', ['on_input', 'timer'])
-def test_sim_time_without_a_clock_plans_nothing_and_says_so(harness_factory, mode):
-    """use_sim_time and no /clock: no setpoint at node time 0, a WARN naming /clock."""
+@pytest.mark.parametrize('mode, timeout', [('on_input', 0.0), ('timer', 0.0),
+                                           ('on_input', 0.5)])
+def test_sim_time_without_a_clock_plans_nothing_and_says_so(harness_factory, mode, timeout):
+    """
+    use_sim_time and no /clock: no setpoint at node time 0, a WARN naming /clock.
+
+    Once the clock runs, the inputs kept are planned, also with ``timeouts.input`` on: they
+    count as received at the clock's start (before, received at 0 they were stale at once
+    and the fingers got free-space gains; found by the review of the fix).
+    """
     from rosgraph_msgs.msg import Clock as ClockMsg
-    h = harness_factory(**QUIET, use_sim_time=True, **{'publish.mode': mode})
+    h = harness_factory(**NO_RAMP, use_sim_time=True,
+                        **{'publish.mode': mode, 'timeouts.input': timeout})
     K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
     h.send_grasp(K)
 
@@ -476,6 +484,33 @@ def test_sim_time_without_a_clock_plans_nothing_and_says_so(harness_factory, mod
     for fo in expected.fingers:
         k, kt, d = finger_values(h, fo.finger)
         assert_allclose(k, fo.stiffness.reshape(-1), rtol=1e-12, atol=1e-12)
+        first = conv.float64_array_values(h.received[f'fingers/{fo.finger}/stiffness'][0])
+        assert_allclose(first, fo.stiffness.reshape(-1), rtol=1e-12, atol=1e-12)
+
+
+def test_held_diagnostics_go_out_on_a_steady_timer_only_while_the_clock_stands(
+        harness_factory):
+    """
+    The steady backstop publishes a held /diagnostics only when the node clock stood still.
+
+    On a clock that runs the next step publishes it, as the offline replay does; before, a
+    watchdog slower than the backstop (or a slow sim clock) made the node publish one the
+    replay could not (found by the review of the pacing).
+    """
+    import time as _time
+    h = harness_factory(**QUIET)
+    node = h.node
+    h.spin(0.3)
+    n = node._published[node._diag_topic]
+    now = node._now()[1]
+    node._pace.pending = True
+    node._held_since = (_time.monotonic() - 5.0, now - 1.0)  # the clock ran since
+    node._flush_status_log()
+    assert node._published[node._diag_topic] == n and node._pace.pending
+    node._held_since = (_time.monotonic() - 5.0, node._now()[1])
+    node._now = lambda: (int(node._held_since[1] * 1e9), node._held_since[1])  # stood still
+    node._flush_status_log()
+    assert node._published[node._diag_topic] == n + 1 and not node._pace.pending
 
 
 def test_sync_reports_the_clock_and_the_inputs_handled(harness_factory):
