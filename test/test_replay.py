@@ -241,23 +241,30 @@ def test_scenarios_cover_the_behaviours():
     assert {b - a for a, b in zip(times, times[1:])} == {1_000_000}
 
 
-def test_a_changed_output_is_detected():
-    """Perturb one recorded value by 1e-6: the replay reports it and the command exits 1."""
-    src = DATA / 'sphere_grasp.mcap'
+def _first_index_stiffness_edited(edit) -> bytes:
+    """Return sphere_grasp with ``edit(data)`` applied to its first index-finger stiffness."""
     buf = io.BytesIO()
     changed = False
     with bag_io.BagRecorder(buf) as rec:
-        for m in bag_io.read_messages(src):
+        for m in bag_io.read_messages(DATA / 'sphere_grasp.mcap'):
             msg = m.message
             if not changed and m.topic == '/fingers/index/stiffness':
                 data = list(msg.data)
-                data[0] += 1e-6
+                edit(data)
                 layout = {'dim': [{'label': d.label, 'size': d.size, 'stride': d.stride}
                                   for d in msg.layout.dim], 'data_offset': 0}
                 msg = {'layout': layout, 'data': data}
                 changed = True
             rec.write(m.topic, msg if isinstance(msg, dict) else m.data, m.log_time)
-    summary = replay.replay_offline(io.BytesIO(buf.getvalue()), None, params_file=PARAMS)
+    return buf.getvalue()
+
+
+def test_a_changed_output_is_detected():
+    """Perturb one recorded value by 1e-6: the replay reports it and the command exits 1."""
+    def perturb(data):
+        data[0] += 1e-6
+    bag = _first_index_stiffness_edited(perturb)
+    summary = replay.replay_offline(io.BytesIO(bag), None, params_file=PARAMS)
     assert summary.deviation_by_topic['/fingers/index/stiffness'] == pytest.approx(1e-6)
     assert summary.max_deviation > TOLERANCE
 
@@ -270,23 +277,14 @@ def test_a_mismatch_names_the_value_or_field_that_differs():
     no NaN was there) and "/diagnostics[4]: message differs" (which status, which field?).
     Found by an audit of the bag contract.
     """
-    src = DATA / 'sphere_grasp.mcap'
-    buf = io.BytesIO()
-    changed = False
-    with bag_io.BagRecorder(buf) as rec:
-        for m in bag_io.read_messages(src):
-            msg = m.message
-            if not changed and m.topic == '/fingers/index/stiffness':
-                data = list(msg.data)
-                produced = data[2]
-                data[2] = math.inf
-                layout = {'dim': [{'label': d.label, 'size': d.size, 'stride': d.stride}
-                                  for d in msg.layout.dim], 'data_offset': 0}
-                msg = {'layout': layout, 'data': data}
-                changed = True
-            rec.write(m.topic, msg if isinstance(msg, dict) else m.data, m.log_time)
-    summary = replay.replay_offline(io.BytesIO(buf.getvalue()), None, params_file=PARAMS)
-    assert (f'/fingers/index/stiffness[0]: data[2]: recorded inf, produced {produced!r}'
+    produced = []
+
+    def to_inf(data):
+        produced.append(data[2])
+        data[2] = math.inf
+    bag = _first_index_stiffness_edited(to_inf)
+    summary = replay.replay_offline(io.BytesIO(bag), None, params_file=PARAMS)
+    assert (f'/fingers/index/stiffness[0]: data[2]: recorded inf, produced {produced[0]!r}'
             in summary.mismatches), summary.mismatches
     a = {'status': [{'name': 'p', 'message': 'feasible plan', 'level': 0},
                     {'name': 'f', 'message': 'ok 1.5', 'level': 0}]}
