@@ -273,7 +273,9 @@ class CompliancePlannerNode(Node):
         #: steady timer publishes it after PACE_BACKSTOP_S, as no step after 0.1 s of that
         #: clock comes; on a clock that runs, a step does, as in the offline replay
         self._held_since: tuple[float, float] | None = None
-        self._clock_waited = False  # a step waited for /clock (clock_started at the next)
+        #: the node clock read 0 waiting for /clock (an input taken then, a step): the first
+        #: step on the clock calls clock_started (timer mode steps on the clock only)
+        self._clock_waited = False
         self._status_log = StatusLog()  # what of the statuses the console shows
         self._markers_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -501,6 +503,8 @@ class CompliancePlannerNode(Node):
             ns = time.time_ns()  # what the clock reads (rcutils system time), without a Time
         else:
             ns = clock.now().nanoseconds
+            if ns == 0 and clock.ros_time_is_active:  # waiting for /clock: an input then is
+                self._clock_waited = True  # taken at 0 (clock_started at the first step on it)
         return ns, ns * 1e-9
 
     def _guard(self, callback, topic: str | None = None):

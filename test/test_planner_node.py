@@ -436,14 +436,15 @@ def _planner_status(h):
 
 
 @pytest.mark.parametrize('mode, timeout', [('on_input', 0.0), ('timer', 0.0),
-                                           ('on_input', 0.5)])
+                                           ('on_input', 0.5), ('timer', 0.5)])
 def test_sim_time_without_a_clock_plans_nothing_and_says_so(harness_factory, mode, timeout):
     """
     use_sim_time and no /clock: no setpoint at node time 0, a WARN naming /clock.
 
     Once the clock runs, the inputs kept are planned, also with ``timeouts.input`` on: they
     count as received at the clock's start (before, received at 0 they were stale at once
-    and the fingers got free-space gains; found by the review of the fix).
+    and the fingers got free-space gains; found by the review of the fix). Also in timer
+    mode, where no step runs at node time 0 (before, clock_started was never called there).
     """
     from rosgraph_msgs.msg import Clock as ClockMsg
     h = harness_factory(**NO_RAMP, use_sim_time=True,
