@@ -269,9 +269,11 @@ class CompliancePlannerNode(Node):
         self._last_status_key = None
         self._pace = DiagnosticsPace()
         #: (steady time, node time) when an event's /diagnostics was held back (None: none
-        #: is): on a node clock that stands still since (a paused or missing /clock) the
-        #: steady timer publishes it after PACE_BACKSTOP_S, as no step after 0.1 s of that
-        #: clock comes; on a clock that runs, a step does, as in the offline replay
+        #: is), the node time updated at each steady tick that saw it move: on a node clock
+        #: that stood still since the tick before (a paused or missing /clock, also after a
+        #: last small move or a jump back) the steady timer publishes it after
+        #: PACE_BACKSTOP_S, as no step after 0.1 s of that clock comes; on a clock that
+        #: runs, a step does, as in the offline replay
         self._held_since: tuple[float, float] | None = None
         #: the node clock read 0 waiting for /clock (an input taken then, a step): the first
         #: step on the clock calls clock_started (timer mode steps on the clock only)
@@ -789,10 +791,15 @@ class CompliancePlannerNode(Node):
     def _flush_status_log(self) -> None:
         """Log the status changes held back (a steady timer: a sim clock may be paused)."""
         held = self._held_since
-        if (held is not None and time.monotonic() - held[0] >= PACE_BACKSTOP_S
-                and self._now()[1] == held[1]):
-            self._publish_diagnostics()  # (logs the changes too)
-            return
+        if held is not None:
+            now = self._now()[1]
+            # the clock moved since the hold or the last tick (a step may come): wait; it
+            # stood still since (also after a last small move or a jump back): publish
+            if now != held[1]:
+                self._held_since = (held[0], now)
+            elif time.monotonic() - held[0] >= PACE_BACKSTOP_S:
+                self._publish_diagnostics()  # (logs the changes too)
+                return
         if self._status_log.pending:
             self._log_status_changes(self._output_statuses(self._core.diagnostics(
                 self._now()[1])))

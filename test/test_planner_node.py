@@ -509,9 +509,24 @@ def test_held_diagnostics_go_out_on_a_steady_timer_only_while_the_clock_stands(
     node._flush_status_log()
     assert node._published[node._diag_topic] == n and node._pace.pending
     node._held_since = (_time.monotonic() - 5.0, node._now()[1])
-    node._now = lambda: (int(node._held_since[1] * 1e9), node._held_since[1])  # stood still
+    t_still = node._held_since[1]
+    node._now = lambda: (int(t_still * 1e9), t_still)  # stood still
     node._flush_status_log()
     assert node._published[node._diag_topic] == n + 1 and not node._pace.pending
+    # the clock moved a little after the hold (one /clock tick, less than the pacing's 0.1 s:
+    # no step publishes it), then stood still, or went back and stood: it goes out once the
+    # clock stood still for a tick of the steady timer (before: never, the clock was not at
+    # the time of the hold)
+    for moved in (0.05, -3.0):
+        node._pace.pending = True
+        t_hold = node._now()[1]
+        node._held_since = (_time.monotonic() - 5.0, t_hold)
+        node._now = lambda t=t_hold + moved: (int(t * 1e9), t)
+        node._flush_status_log()  # the clock moved since the hold: not yet
+        assert node._published[node._diag_topic] == n + 1 and node._pace.pending
+        node._flush_status_log()  # it stood still since the last tick
+        assert node._published[node._diag_topic] == n + 2 and not node._pace.pending
+        n += 1
 
 
 def test_sync_reports_the_clock_and_the_inputs_handled(harness_factory):
