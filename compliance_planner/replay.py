@@ -615,11 +615,12 @@ def _layout(msg: Any) -> tuple:
 
 
 def _values_deviation(va: np.ndarray, vb: np.ndarray) -> float:
-    """Return max |a - b| (NaN equals NaN; a NaN against a number is inf)."""
+    """Return max |a - b| (NaN equals NaN, inf the same inf; a NaN against a number is inf)."""
     if va.shape != vb.shape:
         return math.inf
-    same_nan = np.isnan(va) & np.isnan(vb)
-    d = float(np.max(np.where(same_nan, 0.0, np.abs(va - vb)), initial=0.0))
+    same = (np.isnan(va) & np.isnan(vb)) | (va == vb)  # (inf - inf is NaN)
+    with np.errstate(invalid='ignore'):
+        d = float(np.max(np.where(same, 0.0, np.abs(va - vb)), initial=0.0))
     return d if not math.isnan(d) else math.inf
 
 
@@ -628,7 +629,7 @@ def _values_difference(va: np.ndarray, vb: np.ndarray) -> str:
     if va.shape != vb.shape:
         return f'{va.size} values recorded, {vb.size} produced'
     with np.errstate(invalid='ignore'):
-        d = np.where(np.isnan(va) & np.isnan(vb), 0.0, np.abs(va - vb))
+        d = np.where((np.isnan(va) & np.isnan(vb)) | (va == vb), 0.0, np.abs(va - vb))
     i = int(np.argmax(~(d < math.inf)))  # the first NaN or inf difference
     return f'data[{i}]: recorded {float(va[i])!r}, produced {float(vb[i])!r}'
 
@@ -1091,7 +1092,7 @@ def _struct_deviation(a: Any, b: Any) -> float:
     if isinstance(a, float) and isinstance(b, float):
         if math.isnan(a) or math.isnan(b):
             return 0.0 if math.isnan(a) and math.isnan(b) else math.inf
-        return abs(a - b)
+        return 0.0 if a == b else abs(a - b)  # (inf - inf is NaN)
     if isinstance(a, dict) and isinstance(b, dict):
         if a.keys() != b.keys():
             return math.inf

@@ -296,6 +296,22 @@ def test_a_mismatch_names_the_value_or_field_that_differs():
     assert replay._first_difference(a, b) == 'status: 2 items recorded, 1 produced'
 
 
+def test_equal_infinities_are_no_mismatch():
+    """
+    An inf on both sides is equal, as NaN against NaN: no mismatch, no NaN deviation.
+
+    Before: inf - inf is NaN, so an array was a mismatch "data[1]: recorded inf, produced
+    inf", and in a message's floats the NaN deviation hid a real difference beside it (max
+    keeps a NaN that comes first). Found by the review of the mismatch texts.
+    """
+    a, b = np.array([1.0, math.inf, -math.inf]), np.array([1.0, math.inf, -math.inf])
+    assert replay._values_deviation(a, b) == 0.0
+    assert replay._values_deviation(a, np.array([1.0, math.inf, math.inf])) == math.inf
+    assert replay._struct_deviation({'x': [math.inf, 1.0]}, {'x': [math.inf, 1.0]}) == 0.0
+    assert replay._struct_deviation({'x': [math.inf, 1.0]}, {'x': [math.inf, 5.0]}) == 4.0
+    assert replay._struct_deviation([math.inf], [-math.inf]) == math.inf
+
+
 def test_outputs_published_at_other_times_are_detected(tmp_path, capsys):
     """The same outputs 1 ns later than recorded: a mismatch naming the times, exit 1."""
     from compliance_planner.cli import EXIT_INFEASIBLE, main
