@@ -28,7 +28,7 @@ import os
 import signal
 import sys
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 from compliance_planner.adapters import FingerCommand, make_adapters
 import compliance_planner.cdr as cdr
@@ -278,6 +278,9 @@ class CompliancePlannerNode(Node):
         #: the node clock read 0 waiting for /clock (an input taken then, a step): the first
         #: step on the clock calls clock_started (timer mode steps on the clock only)
         self._clock_waited = False
+        #: re-sends to subscriptions that matched while waiting for /clock (nothing is sent
+        #: at node time 0), made at the first step on the clock
+        self._resends_waited: dict[tuple, Callable[[], None]] = {}
         self._status_log = StatusLog()  # what of the statuses the console shows
         self._markers_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -703,6 +706,10 @@ class CompliancePlannerNode(Node):
             out = None
         if out is not None:
             self._publish(out)
+        if self._resends_waited and not waiting:
+            resends, self._resends_waited = self._resends_waited, {}
+            for resend in resends.values():  # (after a publish: a harmless duplicate)
+                resend()
         if self._status_key(now) != self._last_status_key:
             self._diagnostics_event(now)
         elif self._pace.pending:  # what was held back is what went out last: nothing new
@@ -721,13 +728,21 @@ class CompliancePlannerNode(Node):
 
     def _finger_output(self, finger: str):
         out = self._last_output
-        if self._waiting_for_clock():  # nothing is published then (a sim clock reset)
-            return None
         return None if out is None else next(
             (f for f in out.fingers if f.finger == finger), None)
 
+    def _resend_later(self, key: tuple, resend: Callable[[], None]) -> bool:
+        """Keep a re-send for the first step on the clock while waiting for /clock (a reset)."""
+        if not self._waiting_for_clock():
+            return False
+        self._resends_waited[key] = resend  # nothing is published at node time 0
+        return True
+
     def _resend_stiffness(self, finger: str, index: int) -> None:
         """Send a stiffness topic's last setpoint again: a subscriber matched."""
+        if self._resend_later(('stiffness', finger, index),
+                              lambda: self._resend_stiffness(finger, index)):
+            return
         f = self._finger_output(finger)
         if f is not None:
             self._finger_pubs[finger].resend(
@@ -735,7 +750,8 @@ class CompliancePlannerNode(Node):
 
     def _resend_damping(self, finger: str, index: int) -> None:
         """Send a damping topic's last damping again (computed now if none was): it matched."""
-        if self._waiting_for_clock():
+        if self._resend_later(('damping', finger, index),
+                              lambda: self._resend_damping(finger, index)):
             return
         d = self._last_dampings.get(finger)
         if d is None and self._last_output is not None and not self._damping_active:
@@ -749,8 +765,10 @@ class CompliancePlannerNode(Node):
 
     def _resend_achieved(self, info) -> None:
         """Send the last achieved stiffness again when a subscriber matched (not recorded)."""
-        if (info.current_count_change > 0 and self._last_output is not None
-                and not self._waiting_for_clock()):
+        if info.current_count_change <= 0 or self._resend_later(
+                ('achieved',), lambda: self._resend_achieved(info)):
+            return
+        if self._last_output is not None:
             Publisher.publish(self._achieved_pub, self._achieved_encoder.encode(
                 self._last_output.achieved_stiffness))
             self._published[self._achieved_topic] += 1

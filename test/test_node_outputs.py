@@ -596,3 +596,49 @@ def test_the_readmes_topic_tables_are_docs_node_mds():
     # and every topic of node.md's tables is in the README's (parameters have dotted names)
     topics = [first for first in node if '.' not in first.split('`')[1]]
     assert len(topics) >= 14 and set(topics) <= set(readme), set(topics) - set(readme)
+
+
+def test_a_subscriber_that_matched_while_the_sim_clock_was_reset_gets_the_setpoint(make):
+    """
+    A controller that subscribes while a /clock reset to 0 waits gets the setpoint when it runs.
+
+    Nothing is sent at node time 0 (a reset), but the setpoint in force must reach it once the
+    clock runs again: the outputs go out only on change, so before, a controller restarted
+    with the simulation got nothing while the hand was still (found by the review of the
+    fix that stopped the re-sends while waiting).
+    """
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    h = make(damping_subscribers=False, **QUIET, use_sim_time=True)
+    clock_pub = h.driver.create_publisher(ClockMsg, '/clock', 10)
+
+    def clock(t):
+        msg = ClockMsg()
+        conv.set_stamp(msg.clock, int(t * 1e9))
+        clock_pub.publish(msg)
+
+    assert h.spin(10.0, lambda: clock(1000.0) or h.node._now()[1] > 999.0)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    h.spin(0.3)
+    assert h.spin(5.0, lambda: clock(0.0) or h.node._waiting_for_clock())  # a reset
+    late = rclpy.create_node('controller', context=h.ctx, use_global_arguments=False)
+    h.executor.add_node(late)
+    got = []
+    late.create_subscription(Float64MultiArray, 'fingers/ring/stiffness', got.append, 10)
+    assert h.spin(10.0, lambda: h.node._finger_pubs['ring'].publishers[0]
+                  .get_subscription_count() > 1)
+    h.spin(0.5)
+    assert not got  # nothing at node time 0
+    t = [0.0]
+
+    def tick():
+        t[0] += 0.01
+        clock(t[0])
+        return bool(got)
+
+    assert h.spin(5.0, tick)
+    ring = next(f for f in h.node._last_output.fingers if f.finger == 'ring')
+    assert_allclose(conv.float64_array_values(got[-1]), np.ravel(ring.stiffness), rtol=0, atol=0)
+    h.executor.remove_node(late)
+    late.destroy_node()
