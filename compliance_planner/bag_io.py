@@ -43,6 +43,7 @@ from operator import itemgetter
 import os
 from pathlib import Path
 import re
+import stat
 import struct
 import sys
 import time
@@ -612,6 +613,12 @@ class BagRecorder:
                              f'expected one of {sorted(_COMPRESSIONS)}, got {compression!r}')
         self._file = None
         if isinstance(output, (str, Path)):
+            try:
+                if stat.S_ISFIFO(os.stat(output).st_mode):  # (open would wait for a reader)
+                    raise BagError(f'{output}: cannot write: a FIFO (named pipe), whose open '
+                                   'waits for a reader: a recording needs a file')
+            except OSError:
+                pass  # not there (created below), or refused by the open below
             try:
                 mode = 'xb' if exclusive else 'wb'
                 self._file = open(output, mode)  # noqa: SIM115 - closed in close()

@@ -248,3 +248,25 @@ def test_recorder_errors():
 def test_to_nanoseconds(stamp, ns):
     """Log times may be given in ns, s, or as a Time."""
     assert bag_io.to_nanoseconds(stamp) == ns
+
+
+def test_recorder_refuses_a_fifo_at_once(tmp_path):
+    """
+    A FIFO as the path: a clear BagError, not an open that waits for a reader for ever.
+
+    Before, a node given ``record.path`` of a named pipe hung at start-up, saying nothing
+    (found by the review of the recording fixes).
+    """
+    import os
+    import subprocess
+    import sys
+    fifo = tmp_path / 'pipe.mcap'
+    os.mkfifo(fifo)
+    code = ('import compliance_planner.bag_io as b\n'
+            'try:\n'
+            f'    b.BagRecorder({str(fifo)!r})\n'
+            'except b.BagError as exc:\n'
+            '    print(exc)\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=20, env={**os.environ, 'PYTHONPATH': os.pathsep.join(sys.path)})
+    assert 'a FIFO (named pipe)' in done.stdout, (done.stdout, done.stderr)
