@@ -272,8 +272,15 @@ class ReplaySummary:
         if self.compared:
             how = (" plan by plan (a node's own recording on its wall clock: the steps of its "
                    'timers are not compared)' if self.per_plan else '')
+            worst = [t for t, d in self.deviation_by_topic.items() if d == math.inf]
+            rest = [d for d in self.deviation_by_topic.values() if d < math.inf]
+            where = ''
+            if worst and rest:  # say which: often only a count of /diagnostics or markers
+                named = ', '.join(sorted(worst)[:3]) + (' ...' if len(worst) > 3 else '')
+                where = (f' (on {len(worst)} of {len(self.deviation_by_topic)} topics: '
+                         f'{named}; the others at most {max(rest):.3g})')
             lines.append(f'compared with the recorded outputs{how}: {self.compared} messages, '
-                         f'max deviation {self.max_deviation:.3g}')
+                         f'max deviation {self.max_deviation:.3g}{where}')
             for topic, dev in sorted(self.deviation_by_topic.items()):
                 lines.append(f'  {topic}: {dev:.3g}')
         if self.not_compared:

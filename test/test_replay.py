@@ -286,6 +286,9 @@ def test_a_mismatch_names_the_value_or_field_that_differs():
     summary = replay.replay_offline(io.BytesIO(bag), None, params_file=PARAMS)
     assert (f'/fingers/index/stiffness[0]: data[2]: recorded inf, produced {produced[0]!r}'
             in summary.mismatches), summary.mismatches
+    n = len(summary.deviation_by_topic)  # the headline says where the inf is
+    assert (f'max deviation inf (on 1 of {n} topics: /fingers/index/stiffness; the others at '
+            'most 0)') in summary.report(), summary.report()
     a = {'status': [{'name': 'p', 'message': 'feasible plan', 'level': 0},
                     {'name': 'f', 'message': 'ok 1.5', 'level': 0}]}
     b = {'status': [{'name': 'p', 'message': 'feasible plan', 'level': 0},
