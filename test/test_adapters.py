@@ -1067,3 +1067,62 @@ def test_cartesian_refuses_a_negative_rotational_gain(ros, name):
                          FINGERS)
     CartesianAdapter(planner, {**ALLEGRO, **INITIAL_GAINS, f'output.cartesian.{name}': 0.0},
                      FINGERS).close()
+
+
+@pytest.mark.parametrize('adapter_name', ['ros2_control', 'cartesian'])
+def test_topic_adapter_ramps_again_from_the_gains_in_force_when_its_controller_restarts(
+        ros, adapter_name):
+    # a controller that went away (its subscription gone: a restart, a respawn) comes back
+    # with its configured gains; the ramp went on and the restarted controller's first
+    # message was the ramp's position, a step from those (found by an audit), while the
+    # status said 'gains published'; now the ramp restarts from the gains in force
+    from std_msgs.msg import Float64MultiArray
+    _, ex, make_node = ros
+    if adapter_name == 'ros2_control':
+        from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+        values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
+                  'output.ros2_control.initial_stiffness': 0.5,
+                  'output.ros2_control.initial_damping': 0.0,
+                  'output.safety.stiffness_rate_max': 10.0}
+        topic, k0, k1, rate = 'joint_gain_controller/commands', 0.5, 3.0, 10.0
+        cmds = [_command(f, k1, 0.0) for f in FINGERS]
+    else:
+        from compliance_planner.adapters.cartesian import CartesianAdapter
+        values = {**ALLEGRO, 'output.cartesian.initial_stiffness': 50.0,
+                  'output.cartesian.initial_damping': 0.5,
+                  'output.cartesian.damping_topic': '',
+                  'output.cartesian.stiffness_rate_max': 1000.0}
+        topic, k0, k1, rate = 'index_cartesian_impedance/stiffness', 50.0, 100.0, 1000.0
+        cmds = [_command('index', 1.0, 0.01, K_f=np.eye(3) * k1, D_f=np.eye(3) * 0.5)]
+    planner = make_node('compliance_planner')
+    adapter = (Ros2ControlAdapter(planner, values, FINGERS) if adapter_name == 'ros2_control'
+               else CartesianAdapter(planner, values, FINGERS))
+    ctrl = make_node('stand_in_controller')
+    got = []
+    sub = ctrl.create_subscription(Float64MultiArray, topic,
+                                   lambda m: got.append(list(m.data)), 10)
+    _wait_matched(ex, planner, topic)
+
+    def now():
+        return planner.get_clock().now().nanoseconds * 1e-9
+
+    adapter.push(cmds, now=now())
+    assert _spin_until(ex, lambda: got and abs(got[-1][0] - k1) < 1e-9)
+    ctrl.destroy_subscription(sub)  # the controller goes away
+    pub = next(p for p in planner.publishers if p.topic_name == '/' + topic)
+    assert _spin_until(ex, lambda: pub.get_subscription_count() == 0)
+    assert _spin_until(ex, lambda: adapter.status().level == 1)
+    assert topic in adapter.status().message
+    again = []
+    ctrl.create_subscription(Float64MultiArray, topic, lambda m: again.append(list(m.data)), 10)
+    _wait_matched(ex, planner, topic)
+    assert _spin_until(ex, lambda: again)  # the timer, no new plan
+    assert_allclose(again[0][0], k0)  # the gains in force of the restarted controller
+    for _ in range(10):
+        adapter.push(cmds, now=now())
+        ex.spin_once(timeout_sec=0.01)
+    assert _spin_until(ex, lambda: abs(again[-1][0] - k1) < 1e-9)
+    steps = np.abs(np.diff(np.array(again), axis=0))
+    assert steps.max() <= rate * 0.02 * (1 + 1e-6), steps.max()
+    assert adapter.status().level == 0
+    adapter.close()

@@ -396,7 +396,10 @@ class FingerRamps:
 
         For the topic adapters: a topic keeps no message, so a ramp started before its
         controller listens would reach it as a step (its first message the ramp's end). A
-        started ramp goes on (a controller that restarts is not seen).
+        started ramp whose topics lose every subscription (the controller went away: a
+        restart, a respawn) is stopped: the controller comes back with its configured gains,
+        so its ramp starts again from ``initial`` once it listens, instead of sending it the
+        ramp's position (a step).
 
         :param publishers: finger -> the publishers it is sent on.
         :param unit: finger -> the gains' shape of ones (a diagonal) or identity (a matrix).
@@ -407,9 +410,12 @@ class FingerRamps:
         started, waiting = False, set()
         k0, d0 = initial
         for f in self._targets:
-            if self._ramps[f].active:
-                continue
             topics = unheard(publishers[f])
+            if self._ramps[f].active:
+                if topics:  # its controller went away: it comes back with its own gains
+                    self.deactivate(f)
+                    waiting.update(topics)
+                continue
             if topics:
                 waiting.update(topics)
                 continue

@@ -231,7 +231,9 @@ class Ros2ControlAdapter(FollowsJointLimits):
 
     def _on_timer(self) -> None:
         now = now_seconds(self._node)
-        if (self._unheard and self._activate_heard(now)) or self._ramps.ramping:
+        # every tick: a ramp starts once its controller listens, and starts again from the
+        # gains in force after its controller went away (a restart)
+        if self._activate_heard(now) or self._ramps.ramping:
             self._send(now)
 
     def _fail(self, reason: str) -> None:
