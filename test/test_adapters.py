@@ -1126,3 +1126,34 @@ def test_topic_adapter_ramps_again_from_the_gains_in_force_when_its_controller_r
     assert steps.max() <= rate * 0.02 * (1 + 1e-6), steps.max()
     assert adapter.status().level == 0
     adapter.close()
+
+
+def test_ros2_control_sends_a_lowered_limit_without_a_new_plan(ros):
+    # limits.<finger>.joint_stiffness_max lowered at run time while the node publishes
+    # nothing new (timeouts.on_stale hold, stale inputs): the ramp's gains dropped to the new
+    # limit, but the ramp was at rest, so nothing went out and the controller kept the old,
+    # higher gains (found by an audit; allegro_ros2's timer sends them)
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
+              'output.ros2_control.initial_stiffness': 0.5,
+              'output.ros2_control.initial_damping': 0.0,
+              'output.safety.stiffness_rate_max': 1000.0}
+    planner = make_node('compliance_planner')
+    controller = make_node('stand_in_controller')
+    topic = 'joint_gain_controller/commands'
+    got = _recorder(controller, topic)
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    _wait_matched(ex, planner, topic)
+
+    def now():
+        return planner.get_clock().now().nanoseconds * 1e-9
+
+    adapter.push([_command(f, 3.0, 0.0) for f in FINGERS], now=now())
+    assert _spin_until(ex, lambda: got and np.allclose(got[-1], 3.0))
+    assert not adapter._ramps.ramping
+    lowered = {**values, **{f'limits.{f}.joint_stiffness_max': [1.0] * len(js)
+                            for f, js in FINGERS.items()}}
+    adapter.update_limits(lowered)  # no push follows
+    assert _spin_until(ex, lambda: np.allclose(got[-1], 1.0), timeout=2.0), got[-1]
+    adapter.close()

@@ -229,6 +229,18 @@ class Ros2ControlAdapter(FollowsJointLimits):
             pub.publish(msg)
             self._published += 1
 
+    def update_limits(self, values: Mapping[str, object]) -> None:
+        """
+        Take the limits set at run time, and send a gain in force that dropped to them now.
+
+        The node may publish nothing new for a while (``timeouts.on_stale: hold`` with stale
+        inputs), and a ramp at rest is not stepped by the timer: without this, the
+        controller would keep gains above a lowered limit until the next plan.
+        """
+        super().update_limits(values)
+        if self._ramps.last():
+            self._send(now_seconds(self._node))
+
     def _on_timer(self) -> None:
         now = now_seconds(self._node)
         # every tick: a ramp starts once its controller listens, and starts again from the
