@@ -1157,3 +1157,13 @@ def test_ros2_control_sends_a_lowered_limit_without_a_new_plan(ros):
     adapter.update_limits(lowered)  # no push follows
     assert _spin_until(ex, lambda: np.allclose(got[-1], 1.0), timeout=2.0), got[-1]
     adapter.close()
+
+
+def test_cartesian_names_the_damping_topic_it_refuses(ros):
+    # a damping_topic without {finger} was reported as output.cartesian.stiffness_topic
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    values = {**ALLEGRO, **INITIAL_GAINS, 'output.cartesian.damping_topic': 'tip/damping'}
+    with pytest.raises(InputError, match='output.cartesian.damping_topic'):
+        CartesianAdapter(planner, values, FINGERS)

@@ -135,9 +135,9 @@ class CartesianAdapter:
                       or '{finger}_cartesian_impedance/stiffness')
         d_topic = values.get(pre + 'damping_topic')
         d_topic = '{finger}_cartesian_impedance/damping' if d_topic is None else str(d_topic)
-        for t in (k_topic, d_topic):
+        for param, t in (('stiffness_topic', k_topic), ('damping_topic', d_topic)):
             if t and '{finger}' not in t:
-                raise InputError(pre + 'stiffness_topic', f"needs '{{finger}}', got {t!r}")
+                raise InputError(pre + param, f"needs '{{finger}}', got {t!r}")
         size = 9 if self._format == 'matrix' else 6
         label = ('row-major x,y,z' if size == 9 else 'x,y,z,rx,ry,rz') + f' in {self._frame}'
         self._pubs = {}
