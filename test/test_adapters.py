@@ -1167,3 +1167,44 @@ def test_cartesian_names_the_damping_topic_it_refuses(ros):
     values = {**ALLEGRO, **INITIAL_GAINS, 'output.cartesian.damping_topic': 'tip/damping'}
     with pytest.raises(InputError, match='output.cartesian.damping_topic'):
         CartesianAdapter(planner, values, FINGERS)
+
+
+def test_ros2_control_separate_a_damping_controller_restart_does_not_step_the_stiffness(ros):
+    # layout separate: restarting the ramp for a damping controller that came back would
+    # send the stiffness controller, which never went away, the gains in force (a step down)
+    from std_msgs.msg import Float64MultiArray
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, 'output.ros2_control.layout': 'separate',
+              'output.ros2_control.initial_stiffness': 0.5,
+              'output.ros2_control.initial_damping': 0.0,
+              'output.safety.stiffness_rate_max': 1000.0,
+              'output.safety.damping_rate_max': 1000.0}
+    planner = make_node('compliance_planner')
+    ctrl = make_node('stand_in_controller')
+    k_topic = 'joint_stiffness_controller/commands'
+    d_topic = 'joint_damping_controller/commands'
+    got_k = _recorder(ctrl, k_topic)
+    sub = ctrl.create_subscription(Float64MultiArray, d_topic, lambda m: None, 10)
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    _wait_matched(ex, planner, k_topic, d_topic)
+
+    def now():
+        return planner.get_clock().now().nanoseconds * 1e-9
+
+    cmds = [_command(f, 3.0, 0.1) for f in FINGERS]
+    adapter.push(cmds, now=now())
+    assert _spin_until(ex, lambda: got_k and np.allclose(got_k[-1], 3.0))
+    n0 = len(got_k)
+    ctrl.destroy_subscription(sub)
+    pub = next(p for p in planner.publishers if p.topic_name == '/' + d_topic)
+    assert _spin_until(ex, lambda: pub.get_subscription_count() == 0)
+    ctrl.create_subscription(Float64MultiArray, d_topic, lambda m: None, 10)
+    _wait_matched(ex, planner, d_topic)
+    for _ in range(10):
+        adapter.push(cmds, now=now())
+        ex.spin_once(timeout_sec=0.01)
+    _spin_until(ex, lambda: False, timeout=0.3)
+    assert len(got_k) > n0
+    assert np.min(np.array(got_k[n0:])) >= 3.0 - 1e-9  # no step down
+    adapter.close()

@@ -396,7 +396,7 @@ class FingerRamps:
 
         For the topic adapters: a topic keeps no message, so a ramp started before its
         controller listens would reach it as a step (its first message the ramp's end). A
-        started ramp whose topics lose every subscription (the controller went away: a
+        started ramp whose topics all lose every subscription (the controller went away: a
         restart, a respawn) is stopped: the controller comes back with its configured gains,
         so its ramp starts again from ``initial`` once it listens, instead of sending it the
         ramp's position (a step).
@@ -412,7 +412,10 @@ class FingerRamps:
         for f in self._targets:
             topics = unheard(publishers[f])
             if self._ramps[f].active:
-                if topics:  # its controller went away: it comes back with its own gains
+                # its controller went away: it comes back with its own gains (only when every
+                # topic of the finger lost its readers: with layout separate a ramp started
+                # again for a restarted damping controller would step the stiffness one down)
+                if topics and len(topics) == len(publishers[f]):
                     self.deactivate(f)
                     waiting.update(topics)
                 continue
