@@ -1966,11 +1966,18 @@ class PlannerCore:
             self._dirty = True  # fresh again: plan instead of holding or ramping down
         planned = False
         reason = 'timer' if always else 'ramp'
+        dropped: set[str] = set()  # fingers held above limits lowered meanwhile
         if self._stale:
             if cfg.on_stale == 'hold':
-                return None
-            self._targets = dict(self._free)
-            reason = 'stale'
+                # limits lowered while holding hold as well: the fingers above them drop to
+                # within them (scaled, as below) and go on holding there; the others hold
+                dropped = self._held_beyond_new_limits()
+                if not dropped:
+                    return None
+                reason = 'limits'
+            else:
+                self._targets = dict(self._free)
+                reason = 'stale'
         elif self._dirty or (self._joints_moved and always and not self._kinematic_contacts):
             why = self._ready()
             if why is not None:
@@ -1999,7 +2006,7 @@ class PlannerCore:
               else min(max(0.0, now - last_step), cfg.max_step_dt))
         moved = False
         news, ramps, limited = {}, [], []
-        beyond = self._beyond_new_limits()
+        beyond = self._beyond_new_limits() | dropped
         for f in cfg.fingers:
             target = self._targets[f]  # already guarded
             prev = self._published.get(f)
@@ -2165,6 +2172,23 @@ class PlannerCore:
             if _beyond_limits(sp, f, limits):
                 self._targets[f] = self._free[f]
         return {f for f, sp in self._published.items() if _beyond_limits(sp, f, limits)}
+
+    def _held_beyond_new_limits(self) -> set[str]:
+        """
+        Return the fingers held above limits lowered since the last step, their targets set.
+
+        While ``timeouts.on_stale: hold`` holds the last output, limits set meanwhile must
+        still hold (before, the node kept the gains above them until its inputs came back).
+        The targets become the outputs in force, scaled within the limits for those fingers
+        (:func:`_scaled_within_limits`), so the step publishes them once and holds again.
+        """
+        beyond = self._beyond_new_limits()
+        if not beyond or any(f not in self._published for f in self._config.fingers):
+            return set()
+        limits = self._gains.limits
+        self._targets = {f: (_scaled_within_limits(sp, f, limits) if f in beyond else sp)
+                         for f, sp in self._published.items()}
+        return beyond
 
     def _finger_output(self, i: int, f: str, s: _Setpoint, reached: bool,
                        contacts: _Contacts | None) -> FingerOutput:

@@ -1618,6 +1618,42 @@ def test_limits_lowered_at_run_time_hold_at_once(params):
                       <= k_joint[f.finger] * (1 + 1e-9)), f.finger
 
 
+def test_limits_lowered_while_holding_stale_inputs_hold_at_once(params):
+    """
+    ``timeouts.on_stale: hold`` holds the last output; limits lowered then hold as well.
+
+    The fingers above them drop within them in one output, the others keep theirs, and the
+    node holds again. Before, the output above the new limits stayed until the inputs came
+    back (found by an audit of the adapters: 0.788 N*m/rad kept against a limit of 0.474).
+    """
+    import dataclasses
+    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 0.0,
+                                                 'planner.max_joint_stiffness_rate': 0.0,
+                                                 'timeouts.on_stale': 'hold'})
+    K = desired_a(core, grasp)
+    out, t = _settle(core, grasp, K, 0.0, steps=5)
+    t += 1.0
+    assert core.step(t) is None and 'holding the last output' in core.diagnostics(t)[0].message
+    index = next(f for f in out.fingers if f.finger == 'index')
+    limit = np.asarray(index.joint_stiffness_diagonal) / 2.0
+    gains.set_limits(dataclasses.replace(gains.limits, joint_stiffness_max={
+        **gains.limits.joint_stiffness_max, 'index': limit}))
+    core.configure(core.config)  # as the node does after a parameter change
+    t += 0.02
+    held = core.step(t)
+    assert held is not None and not held.planned
+    for f, before in zip(held.fingers, out.fingers):
+        if f.finger == 'index':
+            assert np.all(np.asarray(f.joint_stiffness_diagonal) <= limit * (1 + 1e-9))
+            assert np.all(np.diag(f.joint_stiffness) <= limit * (1 + 1e-9))
+            ratio = np.asarray(f.stiffness) / np.asarray(before.stiffness)
+            assert np.allclose(ratio[np.isfinite(ratio)], 0.5)  # one factor for all: 1/2
+        else:
+            assert_allclose(f.joint_stiffness, before.joint_stiffness, rtol=0, atol=0)
+    assert core.step(t + 0.02) is None  # holding again
+    assert 'holding the last output' in core.diagnostics(t + 0.02)[0].message
+
+
 def test_limits_lowered_mid_ramp_drop_what_is_above_them_and_raise_nothing_at_once(params):
     """
     One joint's limit lowered below a ramping setpoint: that finger drops, nothing steps up.
