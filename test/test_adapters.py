@@ -1208,3 +1208,34 @@ def test_ros2_control_separate_a_damping_controller_restart_does_not_step_the_st
     assert len(got_k) > n0
     assert np.min(np.array(got_k[n0:])) >= 3.0 - 1e-9  # no step down
     adapter.close()
+
+
+@pytest.mark.parametrize('kind', ['ros2_control', 'cartesian'])
+def test_an_adapter_error_clears_once_its_cause_is_gone(ros, kind):
+    # one ramp-timer tick that raised, or gains withheld as not finite, left the adapter at
+    # ERROR for good, after later messages went out (found by an audit of the adapters)
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    from compliance_planner.adapters.ros2_control import NON_FINITE, Ros2ControlAdapter
+    _, ex, make_node = ros
+    planner = make_node('compliance_planner')
+    if kind == 'ros2_control':
+        values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
+                  'output.ros2_control.initial_stiffness': 0.5,
+                  'output.ros2_control.initial_damping': 0.0}
+        adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    else:
+        adapter = CartesianAdapter(planner, {**ALLEGRO, **INITIAL_GAINS}, FINGERS)
+    adapter._fail('a transient failure')
+    assert adapter.status().level == 2
+    adapter._on_timer()
+    assert adapter.status().level < 2, adapter.status()
+    if kind == 'ros2_control':  # withheld once, then finite gains go out
+        topic = 'joint_gain_controller/commands'
+        got = _recorder(make_node('stand_in_controller'), topic)
+        _wait_matched(ex, planner, topic)
+        adapter._error = NON_FINITE
+        adapter.push([_command(f, 1.0, 0.0) for f in FINGERS],
+                     now=planner.get_clock().now().nanoseconds * 1e-9)
+        assert _spin_until(ex, lambda: bool(got))
+        assert adapter.status().level < 2, adapter.status()
+    adapter.close()

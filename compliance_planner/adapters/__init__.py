@@ -96,6 +96,9 @@ class FingerCommand:
 
 #: An adapter's status before it has sent any gains (no plan yet, or none for its fingers).
 WAITING = 'waiting for the first plan (no gains sent yet)'
+#: The start of an adapter's ERROR after its ramp timer raised (the next tick that does not
+#: clears it: ros2_control, cartesian).
+TIMER_FAILED = 'ramp timer failed'
 
 
 @dataclass(frozen=True)
@@ -537,4 +540,4 @@ def make_adapters(node, values: Mapping[str, object], fingers: Mapping[str, Sequ
 __all__ = ['ADAPTER_NAMES', 'Adapter', 'adapter_names', 'AdapterStatus', 'allegro_digits',
            'contained', 'FingerCommand', 'FingerRamps', 'FollowsJointLimits', 'joint_bounds',
            'joint_bounds_from_parameters', 'JointMap',
-           'make_adapters', 'now_seconds', 'unheard', 'UNHEARD', 'WAITING']
+           'make_adapters', 'now_seconds', 'TIMER_FAILED', 'unheard', 'UNHEARD', 'WAITING']

@@ -43,7 +43,7 @@ from typing import Callable, Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, initial_gains, now_seconds,
-    positive_parameter, UNHEARD, WAITING,
+    positive_parameter, TIMER_FAILED, UNHEARD, WAITING,
 )
 from compliance_planner.errors import CompliancePlannerError, InputError
 from compliance_planner.gain_safety import GainBounds
@@ -213,9 +213,11 @@ class CartesianAdapter:
         # gains in force after its controller went away (a restart)
         if self._activate_heard(now) or self._ramps.ramping:
             self._send(now)
+        if self._error.startswith(TIMER_FAILED):  # a tick that did not raise: it clears
+            self._error = ''
 
     def _fail(self, reason: str) -> None:
-        self._error = f'ramp timer failed: {reason}'
+        self._error = f'{TIMER_FAILED}: {reason}'
 
     def status(self) -> AdapterStatus:
         """Return the adapter's state (with the diagonal format's dropped coupling)."""

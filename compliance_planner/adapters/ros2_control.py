@@ -44,7 +44,7 @@ from typing import Mapping, Sequence
 
 from compliance_planner.adapters import (
     AdapterStatus, contained, FingerCommand, FingerRamps, FollowsJointLimits, initial_gains,
-    joint_bounds, JointMap, now_seconds, positive_parameter, UNHEARD, WAITING,
+    joint_bounds, JointMap, now_seconds, positive_parameter, TIMER_FAILED, UNHEARD, WAITING,
 )
 from compliance_planner.errors import InputError
 from compliance_planner.parameters import timer_period_s
@@ -87,6 +87,10 @@ def pack(k: np.ndarray, d: np.ndarray, layout: str) -> np.ndarray:
     if layout == 'stiffness_damping':
         return np.concatenate([k, d])
     return np.stack([k, d], axis=1).reshape(-1)
+
+
+#: The adapter's ERROR while a gain it should send is not finite (withheld).
+NON_FINITE = 'non-finite gains were not published'
 
 
 class Ros2ControlAdapter(FollowsJointLimits):
@@ -218,16 +222,21 @@ class Ros2ControlAdapter(FollowsJointLimits):
         gains = self._ramps.advance(now)
         if not gains:
             return
+        withheld = False
         for pub, msg, slots, layout in self._pubs.values():
             if not any(f in gains for _, f, _ in slots):
                 continue
             data = self._pack(slots, gains, layout)
             if not np.all(np.isfinite(data)):
-                self._error = 'non-finite gains were not published'
+                withheld = True
                 continue
             msg.data = [float(x) for x in data]
             pub.publish(msg)
             self._published += 1
+        if withheld:
+            self._error = NON_FINITE
+        elif self._error == NON_FINITE:  # gains that went out again: the ERROR clears
+            self._error = ''
 
     def update_limits(self, values: Mapping[str, object]) -> None:
         """
@@ -247,9 +256,11 @@ class Ros2ControlAdapter(FollowsJointLimits):
         # gains in force after its controller went away (a restart)
         if self._activate_heard(now) or self._ramps.ramping:
             self._send(now)
+        if self._error.startswith(TIMER_FAILED):  # a tick that did not raise: it clears
+            self._error = ''
 
     def _fail(self, reason: str) -> None:
-        self._error = f'ramp timer failed: {reason}'
+        self._error = f'{TIMER_FAILED}: {reason}'
 
     def status(self) -> AdapterStatus:
         """Return the adapter's state."""
