@@ -1478,20 +1478,17 @@ def _read_messages(source, *, topics, decode: bool, fast: bool, keep_undecodable
                 try:
                     if isinstance(decoder, UndecodableMessage):
                         message = decoder
+                    elif (problem := cdr.encapsulation_problem(received)) is not None:
+                        # not plain CDR: mcap-ros2-support would read XCDR2 as XCDR1
+                        first = cdr.CdrEncapsulationError(problem)
+                        raise first
                     elif fast_type is not None:
                         try:
                             message = cdr.decode(fast_type, received)
-                        except cdr.CdrEncapsulationError as exc:
-                            first = exc  # mcap-ros2-support would read XCDR2 as XCDR1
-                            raise
                         except cdr.CdrError as exc:
                             first = exc
                             message = decoder(received)
                     else:
-                        problem = cdr.encapsulation_problem(received)
-                        if problem is not None:
-                            first = cdr.CdrEncapsulationError(problem)
-                            raise first
                         message = decoder(received)
                 except Exception as exc:  # noqa: B902 - mcap-ros2's decoder raises many kinds
                     if keep_undecodable:

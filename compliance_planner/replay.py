@@ -621,13 +621,22 @@ def _layout(msg: Any) -> tuple:
             int(layout.data_offset))
 
 
+def _differences(va: np.ndarray, vb: np.ndarray) -> np.ndarray:
+    """
+    Return |a - b| element-wise, same shapes: 0 where both are NaN or the same inf.
+
+    NaN where a NaN meets a number (inf - inf, too, is NaN: hence the equality test).
+    """
+    same = (np.isnan(va) & np.isnan(vb)) | (va == vb)
+    with np.errstate(invalid='ignore'):
+        return np.where(same, 0.0, np.abs(va - vb))
+
+
 def _values_deviation(va: np.ndarray, vb: np.ndarray) -> float:
     """Return max |a - b| (NaN equals NaN, inf the same inf; a NaN against a number is inf)."""
     if va.shape != vb.shape:
         return math.inf
-    same = (np.isnan(va) & np.isnan(vb)) | (va == vb)  # (inf - inf is NaN)
-    with np.errstate(invalid='ignore'):
-        d = float(np.max(np.where(same, 0.0, np.abs(va - vb)), initial=0.0))
+    d = float(np.max(_differences(va, vb), initial=0.0))
     return d if not math.isnan(d) else math.inf
 
 
@@ -635,9 +644,7 @@ def _values_difference(va: np.ndarray, vb: np.ndarray) -> str:
     """Say how two arrays whose deviation is inf differ: their sizes, or the first value."""
     if va.shape != vb.shape:
         return f'{va.size} values recorded, {vb.size} produced'
-    with np.errstate(invalid='ignore'):
-        d = np.where((np.isnan(va) & np.isnan(vb)) | (va == vb), 0.0, np.abs(va - vb))
-    i = int(np.argmax(~(d < math.inf)))  # the first NaN or inf difference
+    i = int(np.argmax(~(_differences(va, vb) < math.inf)))  # the first NaN or inf difference
     return f'data[{i}]: recorded {float(va[i])!r}, produced {float(vb[i])!r}'
 
 

@@ -64,6 +64,16 @@ def _command(finger, k_diag, d_diag, *, K_f=None, D_f=None):
                          fingertip_damping=np.eye(3) * 0.5 if D_f is None else D_f)
 
 
+def _stiffness_layout(stiffness_rate_max=None):
+    """Return ros2_control's stiffness layout from 0.5 N*m/rad, no damping (and a rate)."""
+    values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
+              'output.ros2_control.initial_stiffness': 0.5,
+              'output.ros2_control.initial_damping': 0.0}
+    if stiffness_rate_max is not None:
+        values['output.safety.stiffness_rate_max'] = stiffness_rate_max
+    return values
+
+
 @pytest.fixture
 def ros(ros_domain_id):
     """Yield (context, executor, make_node); everything is torn down afterwards."""
@@ -262,10 +272,7 @@ def test_ros2_control_ramp_starts_when_a_controller_subscribes(ros):
     # ramp starts then
     from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
     _, ex, make_node = ros
-    values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
-              'output.ros2_control.initial_stiffness': 0.5,
-              'output.ros2_control.initial_damping': 0.0,
-              'output.safety.stiffness_rate_max': 1.0}  # at most 1.0 per s
+    values = _stiffness_layout(1.0)  # at most 1.0 per s
     planner = make_node('compliance_planner')
     adapter = Ros2ControlAdapter(planner, values, FINGERS)
     topic = 'joint_gain_controller/commands'
@@ -1080,10 +1087,7 @@ def test_topic_adapter_ramps_again_from_the_gains_in_force_when_its_controller_r
     _, ex, make_node = ros
     if adapter_name == 'ros2_control':
         from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
-        values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
-                  'output.ros2_control.initial_stiffness': 0.5,
-                  'output.ros2_control.initial_damping': 0.0,
-                  'output.safety.stiffness_rate_max': 10.0}
+        values = _stiffness_layout(10.0)
         topic, k0, k1, rate = 'joint_gain_controller/commands', 0.5, 3.0, 10.0
         cmds = [_command(f, k1, 0.0) for f in FINGERS]
     else:
@@ -1135,10 +1139,7 @@ def test_ros2_control_sends_a_lowered_limit_without_a_new_plan(ros):
     # higher gains (found by an audit; allegro_ros2's timer sends them)
     from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
     _, ex, make_node = ros
-    values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
-              'output.ros2_control.initial_stiffness': 0.5,
-              'output.ros2_control.initial_damping': 0.0,
-              'output.safety.stiffness_rate_max': 1000.0}
+    values = _stiffness_layout(1000.0)
     planner = make_node('compliance_planner')
     controller = make_node('stand_in_controller')
     topic = 'joint_gain_controller/commands'
@@ -1219,9 +1220,7 @@ def test_an_adapter_error_clears_once_its_cause_is_gone(ros, kind):
     _, ex, make_node = ros
     planner = make_node('compliance_planner')
     if kind == 'ros2_control':
-        values = {**ALLEGRO, 'output.ros2_control.layout': 'stiffness',
-                  'output.ros2_control.initial_stiffness': 0.5,
-                  'output.ros2_control.initial_damping': 0.0}
+        values = _stiffness_layout()
         adapter = Ros2ControlAdapter(planner, values, FINGERS)
     else:
         adapter = CartesianAdapter(planner, {**ALLEGRO, **INITIAL_GAINS}, FINGERS)
