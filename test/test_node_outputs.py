@@ -318,7 +318,10 @@ def test_a_late_subscriber_gets_the_setpoint_in_force(make, tmp_path):
                         rtol=0, atol=0)
     # nothing planned, nothing recorded: the offline replay cannot know of subscribers
     assert h.node.core.plan_count == plans and h.node._last_output is out
-    assert written and set(written) == {'/diagnostics'}, set(written)
+    # (the recording goes on meanwhile: a periodic /diagnostics comes within its 1 s; the
+    # window above can be shorter, and the test failed once in CI waiting for none)
+    assert h.spin(2.0, lambda: '/diagnostics' in written), set(written)
+    assert set(written) == {'/diagnostics'}, set(written)
     h.executor.remove_node(late)
     late.destroy_node()
 
