@@ -562,6 +562,7 @@ class _FakeAllegroNode:
         self.t, self.sets, self.values = 100.0, [], {}
         self.ready, self.accept = True, True  # the driver is there, and takes what it gets
         self.short = False  # True: it answers a set with one result too few, taking nothing
+        self.hang = False  # True: it never answers (the calls stay in flight)
         node = self
 
         class Clock:
@@ -602,11 +603,20 @@ class _FakeAllegroNode:
             def add_done_callback(self, callback):
                 callback(self)  # answered at once
 
+        class Unanswered(Future):
+            def done(self):
+                return False
+
+            def add_done_callback(self, callback):
+                pass
+
         class Client:
             def service_is_ready(self):
                 return node.ready
 
             def call_async(self, req):
+                if node.hang:
+                    return Unanswered(None)
                 if kind == 'get':  # the gains it holds (1.0 before any set)
                     values = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                              double_value=node.values.get(n, 1.0))
@@ -727,6 +737,50 @@ def test_allegro_ros2_ramps_from_the_drivers_gains_after_calls_that_did_not_get_
     assert abs(node.values[p_name] - held) <= 0.4 + 1e-9, (held, node.values[p_name])
     push(steps=40)
     assert node.values[p_name] == 9.0 and adapter.status().level == 0
+
+
+def test_allegro_ros2_error_of_an_unanswered_call_clears_once_the_driver_answers():
+    """
+    A call with no answer is an ERROR until the driver answers in full again, not for good.
+
+    Before, a timeout followed by a good read of the gains in force (with nothing to set
+    after it: the plan is what the driver holds) stayed an ERROR until the next set. A set
+    the driver refuses stays an ERROR after a good read: only a set it takes clears it.
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    node = _FakeAllegroNode()
+    joints = {'index': ['joint00', 'joint01', 'joint02', 'joint03']}
+    values = {'limits.index.joint_stiffness_max': [10.0] * 4, 'output.allegro_ros2.rate': 5.0,
+              'output.allegro_ros2.timeout': 1.0}
+    adapter = AllegroRos2Adapter(node, values, joints)
+
+    def push(k, steps=1):
+        for _ in range(steps):
+            node.t += 0.2
+            adapter.push([FingerCommand('index', tuple(joints['index']),
+                                        np.diag(np.full(4, k)), np.diag(np.full(4, 1.0)),
+                                        np.full(4, k), np.full(4, 1.0), np.eye(3),
+                                        np.eye(3))], node.t)
+
+    push(1.0, steps=3)  # reads 1.0 (what the driver holds): nothing to set
+    assert adapter.status().level == 0 and not node.sets, adapter.status()
+    node.hang = True
+    push(1.2, steps=10)  # a set in flight, never answered: dropped after 1 s
+    status = adapter.status()
+    assert status.level == 2 and 'no answer within' in status.message, status
+    node.hang = False
+    push(1.0, steps=3)  # read again (1.0, the set never got there): nothing to set
+    assert not node.sets, node.sets
+    assert adapter.status().level == 0, adapter.status()
+    # a refused set stays an ERROR through the read that follows it
+    node.accept = False
+    push(1.4, steps=3)
+    assert adapter.status().level == 2 and 'rejected' in adapter.status().message
+    push(1.0, steps=3)  # read again; nothing to set: the refusal is not over
+    assert adapter.status().level == 2 and 'rejected' in adapter.status().message
+    node.accept = True
+    push(1.4, steps=3)
+    assert adapter.status().level == 0, adapter.status()
 
 
 def test_allegro_ros2_follows_limits_set_at_run_time():

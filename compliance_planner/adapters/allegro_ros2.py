@@ -117,7 +117,10 @@ class AllegroRos2Adapter(FollowsJointLimits):
         # timer tick a little early (jitter) does not skip a whole period
         self._due = -np.inf
         self._last_sent: dict[str, float] = {}
-        self._failures: list[str] = []
+        # (kind, message) of the last failures: 'set' for a set the driver refused or
+        # answered wrongly (cleared by a set it takes), 'call' for the others (no answer, a
+        # failed call, a read it could not answer in full: cleared by any full answer)
+        self._failures: list[tuple[str, str]] = []
         self._calls = 0
         self._accepted = 0
         self._state = 'waiting for the driver'
@@ -252,6 +255,9 @@ class AllegroRos2Adapter(FollowsJointLimits):
             d = np.array([by_name[q] for _, q in self._names[f]]) / self._d_scale
             self._ramps.activate(f, k, d, now)
         self._last_sent.update(by_name)
+        # the driver answers in full again: a timeout or failed call before is over (a
+        # refused set is not: it stays until a set goes through)
+        self._failures = [(k, m) for k, m in self._failures if k == 'set']
         self._state = 'active'
 
     def _lost(self, state: str | None = None) -> None:
@@ -277,7 +283,7 @@ class AllegroRos2Adapter(FollowsJointLimits):
         sent = self._future_names
         if len(res.results) != len(sent):
             self._fail(f'{self._target}: sent {len(sent)} parameters, got '
-                       f'{len(res.results)} results')
+                       f'{len(res.results)} results', 'set')
             self._lost()
             return
         bad = []
@@ -288,14 +294,15 @@ class AllegroRos2Adapter(FollowsJointLimits):
             else:
                 bad.append(f'{n} = {v:g}' + (f' ({r.reason})' if r.reason else ''))
         if bad:
-            self._fail(f'{self._target} rejected {len(bad)} of {len(sent)}: ' + '; '.join(bad))
+            self._fail(f'{self._target} rejected {len(bad)} of {len(sent)}: ' + '; '.join(bad),
+                       'set')
             self._lost()
         else:
             self._failures.clear()
             self._state = 'active'
 
-    def _fail(self, message: str) -> None:
-        self._failures = (self._failures + [message])[-5:]
+    def _fail(self, message: str, kind: str = 'call') -> None:
+        self._failures = (self._failures + [(kind, message)])[-5:]
         self._state = 'error'
 
     # --- status -----------------------------------------------------------------------
@@ -307,7 +314,7 @@ class AllegroRos2Adapter(FollowsJointLimits):
                   ('units', f'p x{self._k_scale:g}, d x{self._d_scale:g} (uncalibrated '
                             'unless set)'))
         if self._failures:
-            return AdapterStatus(self.name, 2, self._failures[-1], values)
+            return AdapterStatus(self.name, 2, self._failures[-1][1], values)
         if self._state != 'active':
             return AdapterStatus(self.name, 1, self._state, values)
         if self._ramps.ramping:
