@@ -27,7 +27,11 @@ except ``/rosout`` and ``/parameter_events``:
   ``/compliance_planner/achieved_stiffness``). The adapters' publishers are the node's too, so
   their topics are recorded as well.
 
-Log and publish time = the node clock at that moment, ns. :meth:`NodeRecorder.close` writes
+Log and publish time = the node clock at that moment, ns; what comes while a node on
+``use_sim_time`` waits for ``/clock`` (its clock reads 0) is written, in its order, at the
+clock's first time after it: the node plans those inputs as received then
+(``PlannerCore.clock_started``), and a replay of the file feeds them then too (at 0 they
+would be planned at 0, where the node planned nothing). :meth:`NodeRecorder.close` writes
 the MCAP summary (the node calls it from ``destroy_node``); a write error stops the
 recording with one ERROR log line, never the node.
 """
@@ -135,6 +139,8 @@ class NodeRecorder:
             except FileExistsError:  # another process created it since the look
                 continue
         self.topics: dict[str, str] = {}
+        #: (topic, bytes) written while the clock waited for /clock, kept for its first time
+        self._held: list[tuple[str, bytes]] = []
         for sub in list(node.subscriptions):
             t = self._register(sub.topic_name, sub.msg_type)
             if t is not None:
@@ -162,15 +168,21 @@ class NodeRecorder:
         self.topics[topic] = name
         return topic
 
-    def _now_ns(self) -> int:
-        return self._node.get_clock().now().nanoseconds
-
     def _write(self, topic: str, data: bytes) -> None:
         rec = self._recorder
         if rec is None:
             return
+        clock = self._node.get_clock()
+        now = clock.now().nanoseconds
+        if now == 0 and getattr(clock, 'ros_time_is_active', False):
+            self._held.append((topic, data))  # waiting for /clock: written at its first time
+            return
         try:
-            rec.write(topic, data, self._now_ns())
+            if self._held:
+                held, self._held = self._held, []
+                for t, d in held:
+                    rec.write(t, d, now)
+            rec.write(topic, data, now)
         except Exception as exc:  # noqa: B902 - a full disk must not stop the node
             self._recorder = None
             self._stop(str(exc))
@@ -209,6 +221,9 @@ class NodeRecorder:
         rec, self._recorder = self._recorder, None
         if rec is not None:
             try:
+                for t, d in self._held:  # the clock never came: at 0, as the node's clock
+                    rec.write(t, d, 0)
+                self._held = []
                 rec.close()
             except Exception as exc:  # noqa: B902 - as _write: say so, do not stop the node
                 self._stop(f'{exc} (while closing: the file is incomplete)')

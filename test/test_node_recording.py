@@ -237,3 +237,46 @@ def test_a_file_created_between_the_look_and_the_open_is_not_taken(
         h.close()
         rclpy.shutdown(context=ctx)
     assert (tmp_path / 'run.mcap').read_bytes() == b'the other node'
+
+
+def test_what_comes_while_waiting_for_the_clock_is_logged_at_its_first_time(
+        ros_domain_id, tmp_path):
+    """
+    use_sim_time, no /clock yet: the inputs are logged at the clock's first time, not at 0.
+
+    The node plans them as received then; before, they were logged at 0, and a replay of the
+    file planned them at 0 (56 years before the rest), where the node had planned nothing.
+    """
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    import time
+    path = tmp_path / 'run.mcap'
+    ctx = Context()
+    rclpy.init(context=ctx)
+    h = Harness(ctx, {**QUIET, 'record.path': str(path), 'use_sim_time': True})
+    t0_ns = 1000 * 10**9
+    try:
+        h.wait_connected()
+        K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+        h.send_grasp(K)
+        h.spin(0.5)  # taken while the node clock reads 0
+        assert not h.received['fingers/index/stiffness']
+        clock_pub = h.driver.create_publisher(ClockMsg, '/clock', 10)
+        t = [t0_ns]
+        end = time.monotonic() + 10.0
+        while not all_fingers_received(h) and time.monotonic() < end:
+            t[0] += 10_000_000
+            msg = ClockMsg()
+            conv.set_stamp(msg.clock, t[0])
+            clock_pub.publish(msg)
+            h.spin(0.01)
+        assert all_fingers_received(h)
+    finally:
+        h.close()
+        rclpy.shutdown(context=ctx)
+    messages = list(bag_io.read_messages(path))
+    inputs = [m for m in messages if m.topic in ('/contacts', '/joint_states',
+                                                 '/desired_stiffness')]
+    outputs = [m for m in messages if m.topic.startswith('/fingers/')]
+    assert len(inputs) >= 3 and outputs
+    assert min(m.log_time for m in messages) > t0_ns, sorted({m.log_time for m in messages})
+    assert max(m.log_time for m in inputs[:3]) <= min(m.log_time for m in outputs)
