@@ -23,6 +23,7 @@ what :meth:`PlannerCore.step` returns. Topics and parameters: docs/node.md.
 """
 
 import copy
+import functools
 import json
 import os
 import signal
@@ -61,6 +62,7 @@ from rclpy.clock_type import ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -203,6 +205,21 @@ class _FingerPublishers:
         self._published[self._topics[index]] += 1
 
 
+def _naming_the_node(init):
+    """Wrap ``__init__``: a start-up error carries the node's full name (``exc.node``)."""
+    @functools.wraps(init)
+    def wrapper(self, *args, **kwargs):
+        try:
+            init(self, *args, **kwargs)
+        except (CompliancePlannerError, ParameterException) as exc:
+            try:
+                exc.node = self.get_fully_qualified_name()
+            except Exception:  # noqa: B902 - Node.__init__ itself failed: no name to give
+                pass
+            raise
+    return wrapper
+
+
 class CompliancePlannerNode(Node):
     """
     Plan per-finger stiffness setpoints and joint gains from contacts and a desired stiffness.
@@ -215,6 +232,7 @@ class CompliancePlannerNode(Node):
     adapters' outputs (``output.adapter``) and, with ``record.path``, an MCAP recording.
     """
 
+    @_naming_the_node
     def __init__(self, **kwargs) -> None:
         """
         Declare the parameters, load the hand and create the topics.
@@ -1110,6 +1128,57 @@ def _params_file_problem(argv: Sequence[str]) -> str | None:
     return None
 
 
+def key_applies(key: str, node_name: str) -> bool:
+    """
+    Return whether a parameter file's top-level key applies to a node, as rcl matches them.
+
+    The key is taken with a leading ``/`` (``compliance_planner`` is ``/compliance_planner``)
+    and matched name by name against the node's full name: ``*`` stands for one name, ``**``
+    for any number (none too). So ``/**`` applies to every node, ``/**/compliance_planner`` to
+    that node in any namespace, and a bare ``compliance_planner`` only to the node at the root
+    (checked against rclpy's own matching in ``test/test_node_subprocess.py``).
+
+    :param key: a top-level key of a ``ros__parameters`` file.
+    :param node_name: the node's full name, ``/right_hand/compliance_planner``.
+    """
+    want = [t for t in key.split('/') if t]
+    have = [t for t in node_name.split('/') if t]
+
+    def match(i: int, j: int) -> bool:
+        if i == len(want):
+            return j == len(have)
+        if want[i] == '**':
+            return any(match(i + 1, k) for k in range(j, len(have) + 1))
+        return j < len(have) and want[i] in ('*', have[j]) and match(i + 1, j + 1)
+    return match(0, 0)
+
+
+def _params_files(argv: Sequence[str]) -> list[str]:
+    return [path for flag, path in zip(argv, argv[1:]) if flag == '--params-file']
+
+
+def _unapplied_params_file(argv: Sequence[str], node_name: str) -> str | None:
+    """
+    Return why a ``--params-file`` has no key for the node, or None when every file has one.
+
+    rcl drops such a file without a word: a preset written for the node at the root
+    (``compliance_planner:``) given to the node in a namespace would leave the node on the
+    values of the files before it (another hand's URDF, say).
+    """
+    for path in _params_files(argv):
+        data = read_yaml(path, what='the parameter file') or {}
+        keys = [k for k in data if isinstance(k, str)] if isinstance(data, dict) else []
+        if any(key_applies(k, node_name) for k in keys):
+            continue
+        found = ', '.join(repr(k) for k in keys[:10]) or 'none'
+        bare = [k for k in keys if '/' not in k and k != '**']
+        root = (f'; a bare {bare[0]}: applies only to the node at the root'
+                if bare and node_name.count('/') > 1 else '')
+        return (f'parameter file {path} has no key for this node ({node_name}): its keys are '
+                f'{found}{root}; write {node_name}: or /**: (rcl would ignore the file)')
+    return None
+
+
 def _stray_arguments(argv: Sequence[str]) -> list[str]:
     """Return the arguments that are not ROS arguments (after argv[0]), help flags aside."""
     return [a for a in remove_ros_args(list(argv))[1:] if a not in ('-h', '--help')]
@@ -1130,7 +1199,15 @@ def main(args: list[str] | None = None) -> int:
     if problem:  # rclpy's own error is a traceback quoting its C parser
         print(f'compliance_planner_node: {problem}', file=sys.stderr)
         return 1
-    if any(a in ('-h', '--help') for a in remove_ros_args(list(argv))[1:]):
+    try:
+        plain = remove_ros_args(list(argv))
+    except _rclpy.RCLInvalidROSArgsError as exc:  # rclpy's own error is a traceback
+        # (without rcl's source file and line, nor its 'error not set')
+        reason = str(exc).split(', at ')[0].replace('. Error: error not set', '')
+        print(f'compliance_planner_node: invalid ROS arguments: {reason} (an empty value is '
+              "written name:=''); usage: " + USAGE, file=sys.stderr)
+        return 1
+    if any(a in ('-h', '--help') for a in plain[1:]):
         print(f'usage: {_usage()}\n\n{HELP}')
         return 0
     stray = _stray_arguments(argv)
@@ -1163,6 +1240,9 @@ def main(args: list[str] | None = None) -> int:
         code = 0
         try:
             node = CompliancePlannerNode()
+            problem = _unapplied_params_file(argv, node.get_fully_qualified_name())
+            if problem:
+                raise CompliancePlannerError(problem)
             executor = make_executor(node.get_parameter('publish.executor').value)
             node.executor_kind = executor_kind(executor)  # ~/sync says which one spins it
             executor.add_node(node)
@@ -1170,10 +1250,11 @@ def main(args: list[str] | None = None) -> int:
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except CompliancePlannerError as exc:
-            print(f'compliance_planner_node: {exc}', file=sys.stderr)
+            print(f'compliance_planner_node: {_named(node, exc)}{exc}', file=sys.stderr)
             code = 1
         except ParameterException as exc:  # a -p or file value rclpy rejects at declaration
-            print(f'compliance_planner_node: invalid parameter: {exc}', file=sys.stderr)
+            print(f'compliance_planner_node: {_named(node, exc)}invalid parameter: {exc}',
+                  file=sys.stderr)
             code = 1
         except Exception:
             if rclpy.ok():
@@ -1189,6 +1270,12 @@ def main(args: list[str] | None = None) -> int:
             uninstall_signal_handlers()
             _set_sigint(previous)
     return code
+
+
+def _named(node, exc: Exception) -> str:
+    """Return ``'<node full name>: '`` for a start-up error (two hands started together)."""
+    name = node.get_fully_qualified_name() if node is not None else getattr(exc, 'node', '')
+    return f'{name}: ' if name else ''
 
 
 def _set_sigint(handler):

@@ -320,7 +320,7 @@ def test_help_and_missing_parameter_file(ros_domain_id):
                              timeout=60)
         assert bad.returncode == 1, bad.stderr
         assert 'Traceback' not in bad.stderr + bad.stdout, bad.stderr
-        assert 'compliance_planner_node: invalid parameter' in bad.stderr
+        assert 'compliance_planner_node: /compliance_planner: invalid parameter' in bad.stderr
         assert all(w in bad.stderr for w in words), bad.stderr
     # a parameter file that is not there, and valid values that do not go together
     command = node_command()
@@ -580,3 +580,76 @@ def test_the_entry_point_off_the_main_thread_or_after_rclpy_leaves_signals_alone
     calls = []
     monkeypatch.setattr(signal, 'signal', lambda *a: calls.append(a))
     assert entry.main() == 7 and calls == [] and signal.getsignal(signal.SIGINT) is before
+
+
+KEYS = ('compliance_planner', '/compliance_planner', '/**', '/**/compliance_planner',
+        '/*/compliance_planner', '/left_hand/compliance_planner', 'left_hand/compliance_planner',
+        '/left_hand/*', '/left_hand/**', '/*', '/**/*', '/a/b/compliance_planner', '/a/**',
+        '/**/b/compliance_planner', '/*/*/compliance_planner', '/right_hand/compliance_planner')
+
+
+def test_key_applies_as_rclpy_applies_a_parameter_file(ros_domain_id, tmp_path):
+    """``key_applies`` against rclpy itself: a node in three namespaces, one key per file."""
+    from compliance_planner.planner_node import key_applies
+    from rclpy.context import Context
+    from rclpy.node import Node
+    os.environ.update(ros_env(ros_domain_id))
+    path = tmp_path / 'p.yaml'
+    seen = set()
+    for ns in ('/', '/left_hand', '/a/b'):
+        for key in KEYS:
+            path.write_text(f'"{key}":\n  ros__parameters:\n    x: 1\n')
+            ctx = Context()
+            rclpy.init(context=ctx, args=['n', '--ros-args', '--params-file', str(path),
+                                          '-r', f'__ns:={ns}'])
+            try:
+                node = Node('compliance_planner', context=ctx)
+                applied = 'x' in node._parameter_overrides
+                name = node.get_fully_qualified_name()
+                node.destroy_node()
+            finally:
+                rclpy.shutdown(context=ctx)
+            assert key_applies(key, name) == applied, (key, name, applied)
+            seen.add(applied)
+    assert seen == {True, False}
+
+
+def test_a_parameter_file_with_no_key_for_the_node_stops_it_naming_the_file(
+        ros_domain_id, tmp_path):
+    """
+    A preset keyed for the node at the root, given to the node in a namespace: refused.
+
+    rcl drops such a file without a word. Before, the left hand's node (the hand file keyed
+    /**, the bundled left preset after it with its bare key) ran on the right hand's URDF:
+    joint gains up to 71 % off with the status OK (found by an audit of a two-hand setup).
+    Start-up errors name the node (two hands started together).
+    """
+    env = ros_env(ros_domain_id)
+    env['PYTHONPATH'] = str(ROOT) + os.pathsep + env.get('PYTHONPATH', '')
+    hand = tmp_path / 'hand.yaml'
+    hand.write_text(CONFIG.read_text().replace('\ncompliance_planner:\n', '\n/**:\n', 1))
+    preset = ROOT / 'config' / 'presets' / 'allegro_left.yaml'
+    command = [*node_command()[:-1], str(hand), '--params-file', str(preset),
+               '-r', '__ns:=/left_hand']
+    run = subprocess.run(command, env=env, cwd=str(ROOT), capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 1, run.stderr
+    assert 'Traceback' not in run.stderr + run.stdout, run.stderr
+    assert (f'compliance_planner_node: /left_hand/compliance_planner: parameter file {preset} '
+            'has no key for this node (/left_hand/compliance_planner): its keys are '
+            "'compliance_planner'; a bare compliance_planner: applies only to the node at the "
+            'root') in run.stderr, run.stderr
+    # an error of the node's own (the URDF is not there) names it too
+    urdf = subprocess.run([*node_command(), '-r', '__ns:=/right_hand', '--params-file',
+                           str(hand), '-p', 'hand.urdf_path:=/nope.urdf'], env=env,
+                          cwd=str(ROOT), capture_output=True, text=True, timeout=60)
+    assert urdf.returncode == 1
+    assert 'compliance_planner_node: /right_hand/compliance_planner: ' in urdf.stderr, \
+        urdf.stderr
+    # an empty value (rcl cannot parse name:=): said so, not a traceback
+    empty = subprocess.run([*node_command(), '-p', 'record.path:='], env=env, cwd=str(ROOT),
+                           capture_output=True, text=True, timeout=60)
+    assert empty.returncode == 1 and 'Traceback' not in empty.stderr, empty.stderr
+    assert ('compliance_planner_node: invalid ROS arguments: Failed to parse ROS arguments: '
+            "Couldn't parse parameter override rule: '-p record.path:=' (an empty value is "
+            "written name:='')") in empty.stderr, empty.stderr

@@ -5,6 +5,8 @@
 #   [--params-file config/presets/allegro_ros2_naming.yaml]
 # Check the thumb limits against your hand. The driver of a left hand may use another device
 # prefix (its joints ahl_joint00 ...): then edit output.joint_map.driver.
+# Keyed for the node at the root: for a node in a namespace (two hands), copy it under the
+# node's full name (/left_hand/compliance_planner:) or /**: (the node refuses it otherwise).
 compliance_planner:
   ros__parameters:
     hand:

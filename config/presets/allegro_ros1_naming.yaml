@@ -3,6 +3,8 @@
 #   --params-file config/allegro_right.yaml --params-file config/presets/allegro_ros1_naming.yaml
 # The map is the identity: the controller's joints are the URDF's, in this order.
 # (The allegro_ros2 adapter needs ah_jointXY names: use allegro_ros2_naming.yaml for it.)
+# Keyed for the node at the root: for a node in a namespace (two hands), copy it under the
+# node's full name (/left_hand/compliance_planner:) or /**: (the node refuses it otherwise).
 compliance_planner:
   ros__parameters:
     output:

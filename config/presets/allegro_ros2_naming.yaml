@@ -3,6 +3,8 @@
 # example-robot-data URDF names (index joint_0.0-3.0, middle 4.0-7.0, ring 8.0-11.0, thumb
 # 12.0-15.0). Load after the hand file:
 #   --params-file config/allegro_right.yaml --params-file config/presets/allegro_ros2_naming.yaml
+# Keyed for the node at the root: for a node in a namespace (two hands), copy it under the
+# node's full name (/left_hand/compliance_planner:) or /**: (the node refuses it otherwise).
 compliance_planner:
   ros__parameters:
     output:
