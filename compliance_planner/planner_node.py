@@ -360,8 +360,10 @@ class CompliancePlannerNode(Node):
         else:
             self.create_timer(timer_period_s(values['publish.watchdog_rate']),
                               self._guard(self._on_watchdog))
+        #: output topics another node publishes on too (looked at the periodic rate)
+        self._shared_outputs: tuple[str, ...] = ()
         self.create_timer(timer_period_s(values['publish.diagnostics_rate']),
-                          self._guard(self._publish_diagnostics))
+                          self._guard(self._on_diagnostics_timer))
         # the console's (StatusLog): on a steady clock, which runs when a sim clock does not
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(StatusLog.MIN_INTERVAL_S, self._guard(self._flush_status_log),
@@ -701,6 +703,14 @@ class CompliancePlannerNode(Node):
         clock = self.get_clock()
         return clock.ros_time_is_active and clock.now().nanoseconds == 0
 
+    def _on_diagnostics_timer(self) -> None:
+        """Look for other publishers on the output topics, then publish /diagnostics."""
+        pubs = [*self._finger_pubs.values(), *getattr(self, '_damping_pubs', {}).values()]
+        self._shared_outputs = tuple(
+            topic for topic in (p.topic_name for fp in pubs for p in fp.publishers)
+            if self.count_publishers(topic) > 1)
+        self._publish_diagnostics()
+
     def _on_clock_wait_timer(self) -> None:
         """Publish /diagnostics while waiting for /clock once inputs came (steady clock)."""
         if any(self._handled.values()) and self._waiting_for_clock():
@@ -973,7 +983,20 @@ class CompliancePlannerNode(Node):
                         else st for st in statuses]
         return (damping_statuses(statuses, self._damping,  # as the offline replay
                                  active=self._damping_active)
-                + self._adapter_statuses() + self._recording_statuses())
+                + self._adapter_statuses() + self._recording_statuses()
+                + self._shared_output_statuses())
+
+    def _shared_output_statuses(self) -> list[Status]:
+        """Return a WARN while another node publishes on an output topic, else nothing."""
+        shared = self._shared_outputs
+        if not shared:
+            return []
+        more = f', ... ({len(shared)} topics)' if len(shared) > 3 else ''
+        return [Status(WARN, f'{STATUS_PREFIX}: outputs',
+                       f'another node publishes on {", ".join(shared[:3])}{more}: their '
+                       "subscribers get both nodes' setpoints (two hands' planners in one "
+                       'namespace? start each in its own: docs/hands.md)',
+                       (('topics', ', '.join(shared)),))]
 
     def _recording_statuses(self) -> list[Status]:
         """Return an ERROR once the recording stopped (a write error), else nothing."""
@@ -987,7 +1010,7 @@ class CompliancePlannerNode(Node):
         return (self._core.status_key(now), self._waiting_for_clock(),
                 damping_status_key(self._damping, active=self._damping_active),
                 tuple((st.level, st.message) for st in self._adapter_statuses()),
-                bool(self._recording_statuses()))
+                bool(self._recording_statuses()), self._shared_outputs)
 
     @property
     def adapters(self) -> tuple:

@@ -687,6 +687,36 @@ def test_a_publisher_with_an_incompatible_qos_is_named_in_the_diagnostics(harnes
     h.driver.destroy_publisher(best_effort)
 
 
+def test_another_publisher_on_a_finger_topic_is_a_warning_naming_it(harness_factory):
+    """
+    Another node on a finger output topic: a ``compliance_planner: outputs`` WARN naming it.
+
+    Two hands' planners told apart only by ``-r __node:=`` publish on the same finger topics:
+    a controller got both hands' gains interleaved, every status OK (found by an audit of a
+    two-hand setup). The WARN goes once the other publisher is gone.
+    """
+    from std_msgs.msg import Float64MultiArray as F64
+    h = harness_factory(**QUIET, **{'publish.diagnostics_rate': 5.0})
+
+    def outputs_status():
+        for msg in h.received['/diagnostics'][-1:]:
+            for st in msg.status:
+                if st.name == 'compliance_planner: outputs':
+                    return st
+        return None
+    h.spin(0.5)
+    assert h.received['/diagnostics'] and outputs_status() is None
+    other = h.driver.create_publisher(F64, 'fingers/ring/joint_stiffness', 1)
+    assert h.spin(10.0, lambda: outputs_status() is not None)
+    st = outputs_status()
+    assert st.level == DiagnosticStatus.WARN, st
+    assert st.message.startswith('another node publishes on /fingers/ring/joint_stiffness: '), st
+    assert {v.key: v.value for v in st.values}['topics'] == (
+        '/fingers/ring/joint_stiffness')
+    h.driver.destroy_publisher(other)
+    assert h.spin(10.0, lambda: h.received['/diagnostics'] and outputs_status() is None)
+
+
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
