@@ -402,7 +402,8 @@ def unknown_parameters_warning(names: Iterable[str], specs: Mapping[str, Paramet
 
 
 def parameter_file_warning(path: str | Path | Sequence[str | Path], *,
-                           node_name: str = NODE_NAME) -> str | None:
+                           node_name: str = NODE_NAME, full_name: str | None = None
+                           ) -> str | None:
     """
     Return :func:`unknown_parameters_warning` of a parameter file (or files), or None.
 
@@ -411,9 +412,11 @@ def parameter_file_warning(path: str | Path | Sequence[str | Path], *,
 
     :param path: the ``ros__parameters`` YAML file, or files layered in order.
     :param node_name: the node key.
+    :param full_name: the full name of the node whose keys are read (a recording's node), as
+        for :func:`read_parameter_files`: the keys the values are read from.
     """
     try:
-        values = read_parameter_files(path, node_name=node_name)
+        values = read_parameter_files(path, node_name=node_name, full_name=full_name)
         specs = parameter_specs(values.get('hand.fingers') or ())
     except InputError:
         return None
@@ -496,7 +499,8 @@ def parameter_files(params: str | Path | Sequence[str | Path]) -> tuple[Path, ..
 
 
 def read_parameter_files(params: str | Path | Sequence[str | Path], *,
-                         node_name: str = NODE_NAME) -> dict[str, Any]:
+                         node_name: str = NODE_NAME, full_name: str | None = None
+                         ) -> dict[str, Any]:
     """
     Read one or several ``ros__parameters`` files, as the node reads several --params-file.
 
@@ -505,8 +509,16 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     array whole); then the entries in that order. A preset of ``config/presets/`` after the
     hand file, both under ``compliance_planner:``, overrides it.
 
+    With ``full_name``, the full name of the node whose parameters they are (a node's own
+    recording names it: ``/right_hand/compliance_planner``), each file's keys that rcl gives
+    that node (``/**``, ``/**/compliance_planner``, ``/right_hand/compliance_planner``, never
+    another namespace's); a file with none of them is read for ``node_name`` at the root
+    instead (``compliance_planner:``, the bundled files' key: :func:`parameter_key_notes`
+    says so).
+
     :param params: a file, or files in order.
     :param node_name: the node key.
+    :param full_name: the node's full name, when known.
     :raises InputError: as :func:`read_parameter_file`.
     """
     from compliance_planner.yaml_file import merge_entries, namespaced_key, node_entries, root_key
@@ -514,15 +526,18 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
     namespaced, root = [], []  # (files with /** only are for both)
     for path in parameter_files(params):
         try:
-            found = node_entries(read_yaml(path, what='the parameter file') or {}, node_name)
+            found = node_entries(read_yaml(path, what='the parameter file') or {}, node_name,
+                                 full_name=full_name)
         except YamlFileError as exc:
             raise InputError(str(path), exc.reason) from None
+        entries += found
+        if full_name is not None or '/' in node_name.strip('/'):
+            continue  # the keys rcl gives one node: none of another namespace's
         spaced = [k for k, _ in found if namespaced_key(k, node_name)]
         if spaced:
             namespaced.append((path, spaced[0]))
         if any(root_key(k, node_name) for k, _ in found):
             root.append(path)
-        entries += found
     if namespaced and root:
         path, key = namespaced[0]
         raise InputError(str(path), f'has only {key!r}, the key of a namespaced node, and '
@@ -532,6 +547,32 @@ def read_parameter_files(params: str | Path | Sequence[str | Path], *,
         raise InputError(str(namespaced[1][0]), f'{namespaced[1][1]!r} is another namespace '
                                                 f'than {namespaced[0][1]!r}')
     return merge_entries(entries)
+
+
+def parameter_key_notes(params: str | Path | Sequence[str | Path], *, node_name: str = NODE_NAME,
+                        full_name: str | None = None) -> list[str]:
+    """
+    Return a sentence for each file read for other keys than those of ``full_name``.
+
+    :func:`read_parameter_files` reads a file without any key of the node ``full_name`` for
+    ``node_name`` at the root; this says which keys it read then. Files that cannot be read
+    are left to it.
+    """
+    from compliance_planner.yaml_file import read_keys
+    if full_name is None:
+        return []
+    notes = []
+    for path in parameter_files(params):
+        try:
+            keys, instead = read_keys(read_yaml(path, what='the parameter file') or {},
+                                      node_name, full_name=full_name)
+        except YamlFileError:
+            continue
+        if instead:
+            notes.append(f'{path} has none of the keys the node {full_name} reads (/**, '
+                         f'/**/{full_name.rsplit("/", 1)[-1]}, {full_name} or a wildcard '
+                         f'matching it): read {", ".join(map(repr, keys))} instead')
+    return notes
 
 
 def weights_matrix(values: Sequence[float]) -> np.ndarray | None:

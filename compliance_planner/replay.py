@@ -310,10 +310,10 @@ class ReplaySummary:
 _STEP_ERRORS = (CompliancePlannerError, ValueError, np.linalg.LinAlgError)
 
 
-def _build(params_file, node_name: str):
+def _build(params_file, node_name: str, full_name: str | None = None):
     """Return (core, hand, flat parameters with defaults) as the node builds them."""
     import compliance_planner.parameters as prm
-    values = prm.read_parameter_files(params_file, node_name=node_name)
+    values = prm.read_parameter_files(params_file, node_name=node_name, full_name=full_name)
     label = params_label(params_file)
     try:
         specs = prm.parameter_specs(values.get('hand.fingers') or ())
@@ -333,14 +333,17 @@ def params_label(params_file, *, names: bool = False) -> str:
     return ', '.join(p.name if names else str(p) for p in parameter_files(params_file))
 
 
-def build_core(params_file: str | Path, *, node_name: str = bag_io.NODE_NAME):
+def build_core(params_file: str | Path, *, node_name: str = bag_io.NODE_NAME,
+               full_name: str | None = None):
     """
     Build the planner core as the node does (``parameters.build_core``), from its file.
 
+    :param full_name: the full name of the node whose parameter keys are read (a recording's
+        node, :func:`recorded_node`; ``parameters.read_parameter_files``).
     :return: (core, flat parameters with defaults).
     :raises InputError: if a parameter is invalid.
     """
-    core, _, values = _build(params_file, node_name)
+    core, _, values = _build(params_file, node_name, full_name)
     return core, values
 
 
@@ -385,9 +388,14 @@ class OfflineNode:
     """
 
     def __init__(self, params_file: str | Path | Sequence[str | Path], *,
-                 node_name: str = bag_io.NODE_NAME) -> None:
-        """Build the planner core and the damping outputs from the node's parameter file."""
-        self.core, self.hand, params = _build(params_file, node_name)
+                 node_name: str = bag_io.NODE_NAME, full_name: str | None = None) -> None:
+        """
+        Build the planner core and the damping outputs from the node's parameter file.
+
+        ``full_name``: the node whose parameter keys are read, when not ``node_name`` at the
+        root (a namespaced node's own recording: :func:`recorded_node`).
+        """
+        self.core, self.hand, params = _build(params_file, node_name, full_name)
         self.damping = DampingOutputs(self.hand, damping_settings(params))
         self.fingers = self.core.config.fingers
         self.node_name = node_name
@@ -1341,7 +1349,12 @@ def replay_offline(source: str | Path | BinaryIO, out: str | Path | BinaryIO | N
     start = time.perf_counter()
     summary, inputs, recorded = read_inputs(source, node_name=node_name, remap=remap)
     summary.read_time_s = time.perf_counter() - start
-    node = node or OfflineNode(params_file, node_name=node_name)
+    # a node's own recording: the parameter keys that node read (its namespace's, not another's)
+    full_name = recorded_node(source)
+    node = node or OfflineNode(params_file, node_name=node_name, full_name=full_name)
+    import compliance_planner.parameters as prm
+    summary.notes.extend(prm.parameter_key_notes(params_file, node_name=node_name,
+                                                 full_name=full_name))
     inputs = skip_unsubscribed(inputs, node.core.config.contact_source, summary)
     # what OUT.mcap needs of the inputs; each decoded input is let go once fed (the garbage
     # collector, which runs in the loop, need not traverse the fed ones)
@@ -1436,6 +1449,17 @@ def recording_label(source, node_name: str) -> str:
     return outputs.status_label(node if node.startswith('/') else '/' + node_name)
 
 
+def recorded_node(source) -> str | None:
+    """
+    Return the full name of the node whose own recording a bag is, or None.
+
+    Its metadata ``node`` (``/right_hand/compliance_planner``); None for another recorder's
+    bag. The offline replay reads the parameter keys that node read.
+    """
+    node = _metadata(source).get('compliance_planner', {}).get('node', '')
+    return node if isinstance(node, str) and node.startswith('/') else None
+
+
 def node_recording(source) -> bool:
     """Return whether a bag is a node's own recording (``record.path``: metadata ``node``)."""
     return 'node' in _metadata(source).get('compliance_planner', {})
@@ -1506,7 +1530,9 @@ def _cmd_replay(args) -> int:
         from compliance_planner.demo import default_config
         args.params = [str(default_config())]
     from compliance_planner.parameters import parameter_file_warning
-    warning = parameter_file_warning(args.params, node_name=args.node_name)
+    # the keys the replay reads: offline, those of the node whose own recording IN is
+    warning = parameter_file_warning(args.params, node_name=args.node_name,
+                                     full_name=None if args.live else recorded_node(source))
     if warning:
         print(f'compliance-planner: warning: {params_label(args.params)}: {warning}',
               file=sys.stderr)

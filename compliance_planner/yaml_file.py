@@ -78,52 +78,129 @@ def read_yaml(path: str | Path, *, what: str = '') -> Any:
         raise YamlFileError('not valid YAML: nested too deeply') from None
 
 
-def node_keys(data: Any, node_name: str) -> list[str]:
+def key_matches(key: Any, full_name: str) -> bool:
+    """
+    Return whether a top-level key of a parameter file is for the node named ``full_name``.
+
+    rcl's rule, checked against rclpy: a key without the leading ``/`` is read with it; ``*``
+    stands for one name token, ``**`` for any number of them (none too). The node
+    ``/right_hand/compliance_planner`` reads ``/**``, ``/**/compliance_planner``,
+    ``/right_hand/compliance_planner``, ``/right_hand/*`` and ``/*/compliance_planner``, not
+    ``compliance_planner`` (that is ``/compliance_planner``, the node at the root).
+
+    :param key: the key.
+    :param full_name: the node's full name, ``/<namespace>/<node>``.
+    """
+    if not isinstance(key, str) or not key:
+        return False
+    pattern = key.strip('/').split('/')
+    name = [t for t in full_name.strip('/').split('/') if t]
+    return _tokens_match(pattern, name)
+
+
+def _tokens_match(pattern: list[str], name: list[str]) -> bool:
+    if not pattern:
+        return not name
+    head, rest = pattern[0], pattern[1:]
+    if head == '**':
+        return any(_tokens_match(rest, name[i:]) for i in range(len(name) + 1))
+    return bool(name) and head in ('*', name[0]) and _tokens_match(rest, name[1:])
+
+
+def full_node_name(node_name: str) -> str:
+    """Return the full name of a node named so (``right_hand/compliance_planner``: with '/')."""
+    return '/' + node_name.strip('/')
+
+
+def node_keys(data: Any, node_name: str, *, full_name: str | None = None) -> list[str]:
     """
     Return the keys of a ``ros__parameters`` document that a node named ``node_name`` reads.
 
-    ``/**``, ``/**/<node>``, ``<node>`` and ``/<node>``, in the file's order (rcl reads them
-    all, a later one's values winning: ``/**`` after ``<node>`` overrides it); without
-    ``<node>`` and ``/<node>``, the one key of a namespaced node, ``/<namespace>/<node>``, as
-    well, as a node started in that namespace reads it (:func:`namespaced_key` tells them
-    apart).
+    With ``full_name`` (the node's full name, when known: a node's own recording names it),
+    the keys rcl gives that node (:func:`key_matches`), in the file's order; when the file has
+    none of them, those for ``node_name`` below (:func:`read_keys` tells which).
+
+    For ``node_name`` with a namespace (``right_hand/compliance_planner``), the keys rcl gives
+    that node. For a bare ``node_name``: ``/**``, ``/**/<node>``, ``/*``, ``<node>`` and
+    ``/<node>``, in the file's order (rcl reads them all, a later one's values winning:
+    ``/**`` after ``<node>`` overrides it); without ``<node>``, ``/<node>`` and ``/*``, the
+    one key of a namespaced node, ``/<namespace>/<node>``, as well, as a node started in that
+    namespace reads it (:func:`namespaced_key` tells them apart).
 
     :param data: the parsed file.
     :param node_name: the node key.
+    :param full_name: the full name of the node whose keys are read first.
     :raises YamlFileError: when the document is not a mapping, has no key for the node
         (naming the keys it has) or has several namespaced ones.
     """
+    return read_keys(data, node_name, full_name=full_name)[0]
+
+
+def read_keys(data: Any, node_name: str, *, full_name: str | None = None
+              ) -> tuple[list[str], bool]:
+    """
+    Return (:func:`node_keys`, whether they are ``node_name``'s in place of ``full_name``'s).
+
+    The second is True when ``full_name`` is given, the file has none of its keys, and the
+    keys for ``node_name`` were read instead (a bare-keyed file for a namespaced recording);
+    never a key of another namespace than ``full_name``'s then.
+
+    :raises YamlFileError: as :func:`node_keys`.
+    """
     if not isinstance(data, dict):
         raise YamlFileError('a parameter file must be a mapping')
-    plain = (node_name, '/' + node_name)
+    if full_name is None:
+        return _lenient_keys(data, node_name), False
+    keys = [k for k in data if key_matches(k, full_name)]
+    if keys:
+        return keys, False
+    if full_name == full_node_name(node_name):
+        _no_key(data, full_name.lstrip('/'))
+    return _lenient_keys(data, node_name, namespaced=False), True
+
+
+def _lenient_keys(data: dict, node_name: str, *, namespaced: bool = True) -> list[str]:
+    if '/' in node_name.strip('/'):  # a namespace given: the keys rcl gives that node alone
+        keys = [k for k in data if key_matches(k, full_node_name(node_name))]
+        if not keys:
+            _no_key(data, node_name.strip('/'))
+        return keys
+    plain = (node_name, '/' + node_name, '/*')
     own = ('/**', '/**/' + node_name, *plain)
     spaced = []
-    if not any(k in plain for k in data):
+    if namespaced and not any(k in plain for k in data):
         spaced = [k for k in data if isinstance(k, str) and k.startswith('/')
                   and k not in own and k.rsplit('/', 1)[-1] == node_name]
         if len(spaced) > 1:
+            example = spaced[0].strip('/')
             raise YamlFileError(f'{len(spaced)} namespaced keys for {node_name} '
-                                f'({", ".join(map(repr, spaced))}): keep one')
+                                f'({", ".join(map(repr, spaced))}): keep one, or name the '
+                                f'node with its namespace (--node-name {example})')
     keys = [k for k in data if k in own or k in spaced]
     if not keys:
-        found = ', '.join(repr(k) for k in list(data)[:10]) or 'none'
-        raise YamlFileError(f'no parameters for the node {node_name}: its top-level key must '
-                            f'be {node_name}: or /**: with ros__parameters: under it; the file '
-                            f'has {found}')
+        _no_key(data, node_name)
     return keys
+
+
+def _no_key(data: dict, node_name: str) -> None:
+    found = ', '.join(repr(k) for k in list(data)[:10]) or 'none'
+    raise YamlFileError(f'no parameters for the node {node_name}: its top-level key must '
+                        f'be {node_name}: or /**: with ros__parameters: under it; the file '
+                        f'has {found}')
 
 
 def namespaced_key(key: str, node_name: str) -> bool:
     """Return whether a key of :func:`node_keys` is a namespaced node's (the fallback)."""
-    return key not in ('/**', '/**/' + node_name, node_name, '/' + node_name)
+    return key not in ('/**', '/**/' + node_name, '/*', node_name, '/' + node_name)
 
 
 def root_key(key: str, node_name: str) -> bool:
-    """Return whether a key names the node at the root (``<node>``, ``/<node>``)."""
-    return key in (node_name, '/' + node_name)
+    """Return whether a key names the node at the root (``<node>``, ``/<node>``, ``/*``)."""
+    return key in (node_name, '/' + node_name, '/*')
 
 
-def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
+def node_parameters(data: Any, node_name: str, *, full_name: str | None = None
+                    ) -> dict[str, Any]:
     """
     Return the parameters a node named ``node_name`` reads from a ``ros__parameters`` document.
 
@@ -133,23 +210,26 @@ def node_parameters(data: Any, node_name: str) -> dict[str, Any]:
 
     :param data: the parsed file.
     :param node_name: the node key.
+    :param full_name: as for :func:`node_keys`.
     :return: name -> value.
     :raises YamlFileError: as :func:`node_entries` does.
     """
-    return merge_entries(node_entries(data, node_name))
+    return merge_entries(node_entries(data, node_name, full_name=full_name))
 
 
-def node_entries(data: Any, node_name: str) -> list[tuple[str, dict[str, Any]]]:
+def node_entries(data: Any, node_name: str, *, full_name: str | None = None
+                 ) -> list[tuple[str, dict[str, Any]]]:
     """
     Return (key, its parameters flattened) for each key of :func:`node_keys`, in file order.
 
     :param data: the parsed file.
     :param node_name: the node key.
+    :param full_name: as for :func:`node_keys`.
     :raises YamlFileError: as :func:`node_keys` does, and for a key without a
         ``ros__parameters`` mapping or a parameter name that is not a string.
     """
     out = []
-    for key in node_keys(data, node_name):
+    for key in node_keys(data, node_name, full_name=full_name):
         node = data[key]
         if not (isinstance(node, dict) and isinstance(node.get('ros__parameters'), dict)):
             under = (', '.join(repr(k) for k in list(node)[:10]) or 'nothing'

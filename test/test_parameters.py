@@ -415,3 +415,54 @@ def test_finger_names_are_refused_where_rclpy_refuses_their_topics(specs, values
         rclpy_ok = False
     reason = validate_value(specs['hand.fingers'], [finger], values.get)
     assert (reason is None) == rclpy_ok, reason
+
+
+#: Top-level keys of every form: each names one parameter, p<index>.
+_KEY_FORMS = ['/**', '/**/compliance_planner', '/right_hand/compliance_planner',
+              'right_hand/compliance_planner', '/right_hand/*', '/*/compliance_planner',
+              '/**/right_hand/compliance_planner', 'compliance_planner', '/compliance_planner',
+              '/left_hand/compliance_planner', '/*', '/left_hand/*', '/a/b/compliance_planner']
+
+
+@pytest.mark.parametrize('namespace', ['/right_hand', '/'])
+def test_the_keys_of_a_named_node_are_those_rclpy_gives_it(tmp_path, namespace):
+    """
+    ``full_name``: the keys rcl gives the node so named, wildcards and all, and no other.
+
+    (The environment's ROS_DOMAIN_ID: the node only reads its parameters.)
+
+    Before, the tools had no way to read a file for a given namespace: a namespaced node's
+    reader took the file's one namespaced key whatever its namespace (the left hand's for the
+    right one) and refused a file with a key for each hand.
+    """
+    rclpy = pytest.importorskip('rclpy')
+    from compliance_planner.parameters import read_parameter_files
+    from rclpy.context import Context
+    path = tmp_path / 'keys.yaml'
+    path.write_text(yaml.safe_dump({k: {'ros__parameters': {f'p{i}': i}}
+                                    for i, k in enumerate(_KEY_FORMS)}, sort_keys=False))
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(path)])
+    try:
+        node = rclpy.create_node('compliance_planner', context=ctx, namespace=namespace,
+                                 automatically_declare_parameters_from_overrides=True)
+        theirs = {f'p{i}': i for i in range(len(_KEY_FORMS)) if node.has_parameter(f'p{i}')}
+        full_name = node.get_fully_qualified_name()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert read_parameter_files(path, full_name=full_name) == theirs
+    # a node name with its namespace (--node-name right_hand/compliance_planner): the same
+    assert read_parameter_files(path, node_name=full_name.lstrip('/')) == theirs
+
+
+def test_two_namespaced_keys_say_how_to_choose_one(tmp_path):
+    """Keys for two hands and no node named: the error says which --node-name picks one."""
+    from compliance_planner.errors import InputError
+    from compliance_planner.parameters import read_parameter_files
+    path = tmp_path / 'two.yaml'
+    path.write_text(yaml.safe_dump({f'/{s}_hand/compliance_planner': {
+        'ros__parameters': {'x': i}} for i, s in enumerate(('left', 'right'))}))
+    with pytest.raises(InputError, match='--node-name left_hand/compliance_planner'):
+        read_parameter_files(path)
+    assert read_parameter_files(path, node_name='right_hand/compliance_planner') == {'x': 1}

@@ -1512,3 +1512,103 @@ def test_a_stream_of_bad_messages_paces_diagnostics_and_names_each_input():
     at = {t: st.message for t, st in during}
     assert 'rejected joint_states message' in at.get(first_nan, ''), at
     assert 'rejected desired_stiffness message' in at.get(nan_desired, ''), at
+
+
+_LEFT_URDF = 'example-robot-data:robots/allegro_hand_description/urdf/allegro_left_hand.urdf'
+
+
+def _two_hand_file(path, *, spaced):
+    """
+    Write a two-hand file: the bundled file under ``/**`` and, per ``spaced`` key, overrides.
+
+    ``spaced``: namespace -> True for the right hand's URDF (the bundled file's: the goldens'
+    hand), False for the left hand's.
+    """
+    text = PARAMS.read_text()
+    right = 'example-robot-data:robots/allegro_hand_description/urdf/allegro_right_hand.urdf'
+    assert text.count('\ncompliance_planner:\n') == 1 and right in text
+    text = text.replace('\ncompliance_planner:\n', '\n/**:\n')
+    for ns, is_right in spaced.items():
+        text += (f'{ns}/compliance_planner:\n  ros__parameters:\n    hand:\n      urdf_path: '
+                 f'"{right if is_right else _LEFT_URDF}"\n')
+    path.write_text(text)
+    return path
+
+
+def _spaced_recording(source, dest, ns):
+    _rewrite(source, dest, metadata={'node': f'{ns}/compliance_planner'},
+             topic=lambda t: ns + t, label=f'{ns[1:]}/compliance_planner')
+    return dest
+
+
+@pytest.mark.parametrize('ns, spaced', [
+    # /** for both hands, the left hand's URDF for /left_hand: the right node reads /** alone
+    ('/right_hand', {'/left_hand': False}),
+    # a key for each namespace: each node its own
+    ('/right_hand', {'/left_hand': False, '/right_hand': True}),
+    ('/left_hand', {'/left_hand': True, '/right_hand': False}),
+])
+def test_a_namespaced_recording_reads_the_keys_its_node_read(tmp_path, capsys, ns, spaced):
+    """
+    A two-hand parameter file: the replay of one node's recording reads that node's keys.
+
+    Before, the file's one namespaced key was read whatever its namespace (the left hand's
+    URDF for the right node's recording: deviation 3.2, exit 1), and a key for each of two
+    namespaces was refused ('2 namespaced keys ... keep one').
+    """
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    code, plain = _replay_json(capsys, source)
+    assert code == EXIT_OK and plain['compared'] > 0
+    own = _spaced_recording(source, tmp_path / 'own.mcap', ns)
+    params = _two_hand_file(tmp_path / 'two_hands.yaml', spaced=spaced)
+    code, got = _replay_json(capsys, own, params=params)
+    assert code == EXIT_OK, got['mismatches'][:3]
+    assert got['namespace'] == ns and not got['notes']
+    assert got['compared'] == plain['compared']
+    assert got['max_deviation'] <= TOLERANCE
+
+
+def test_a_file_without_the_recorded_nodes_keys_is_read_at_the_root_saying_so(tmp_path,
+                                                                              capsys):
+    """
+    A bare-keyed file (the bundled one) for a namespaced recording: read, with a note.
+
+    Its ``compliance_planner:`` is not read by the node in /hand; nothing else in the file is
+    either, so the replay reads it as the node at the root would and says which key it read.
+    A file with only another namespace's key is refused, not read for this node.
+    """
+    from compliance_planner.cli import EXIT_BAD_INPUT, EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    own = _spaced_recording(source, tmp_path / 'own.mcap', '/right_hand')
+    code, got = _replay_json(capsys, own)
+    assert code == EXIT_OK
+    assert len(got['notes']) == 1, got['notes']
+    note = got['notes'][0]
+    assert str(PARAMS) in note and "read 'compliance_planner' instead" in note
+    assert 'the node /right_hand/compliance_planner reads' in note
+    other = tmp_path / 'left_only.yaml'
+    other.write_text(PARAMS.read_text().replace('\ncompliance_planner:\n',
+                                                '\n/left_hand/compliance_planner:\n'))
+    from compliance_planner.cli import main
+    assert main(['replay', str(own), '--params', str(other)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert 'no parameters for the node' in err and '/left_hand/compliance_planner' in err
+
+
+def test_the_unknown_parameter_warning_reads_the_recorded_nodes_keys(tmp_path, capsys):
+    """A typo under the other hand's key is not warned about; one under the node's own is."""
+    from compliance_planner.cli import main
+    source = DATA / 'nan_message.mcap'
+    own = _spaced_recording(source, tmp_path / 'own.mcap', '/right_hand')
+    params = _two_hand_file(tmp_path / 'two.yaml',
+                            spaced={'/left_hand': False, '/right_hand': True})
+    text = params.read_text()
+    for ns, warned in (('/left_hand', False), ('/right_hand', True)):
+        typo = tmp_path / f'typo_{ns[1:]}.yaml'
+        typo.write_text(text.replace(f'{ns}/compliance_planner:\n  ros__parameters:\n',
+                                     f'{ns}/compliance_planner:\n  ros__parameters:\n'
+                                     '    gains:\n      null_space_stifness: 1.0\n'))
+        main(['replay', str(own), '--params', str(typo)])
+        err = capsys.readouterr().err
+        assert ('null_space_stifness' in err) == warned, (ns, err)
