@@ -1218,6 +1218,45 @@ def recording_namespace(source) -> str:
     return namespace if namespace not in ('', '/') else ''
 
 
+#: The node's private output topics, ``~/<name>``: under ``/<node>/<name>``.
+_PRIVATE = (outputs.ACHIEVED_TOPIC[2:], outputs.MARKERS_TOPIC[2:])
+
+
+def _private_topics(source, topics, node_name: str) -> dict[str, str]:
+    """
+    Return the bag's private topics of the node that recorded it -> the replay's node's.
+
+    A node's private topics (``~/achieved_stiffness``, ``~/markers``) are under its full name:
+    the recorded node's (metadata ``node`` of its own recording; for another recorder's bag,
+    the node at the root with the default name, ``/compliance_planner``), the replay's node's
+    ``/<node_name>``. The rest of the node's topics are under the root names whichever its
+    name (docs/bags.md), so these are the recording's that ``--node-name`` renames. A topic
+    the bag already holds under the replay node's name is kept.
+    """
+    recorded, ours = _recorder_name(source, topics, node_name), '/' + node_name.strip('/')
+    if recorded == ours:
+        return {}
+    return {f'{recorded}/{name}': f'{ours}/{name}' for name in _PRIVATE
+            if f'{recorded}/{name}' in topics and f'{ours}/{name}' not in topics}
+
+
+def _recorder_name(source, topics, node_name: str) -> str:
+    """
+    Return the full name of the node whose outputs a bag holds.
+
+    A node's own recording names it; another recorder's bag is taken as the replay's node's
+    when it holds that node's private topics, else as the node at the root with the default
+    name (``/compliance_planner``: the goldens, a ``ros2 bag record`` of the node).
+    """
+    named = recorded_node(source)
+    if named:
+        return named
+    ours = '/' + node_name.strip('/')
+    if any(f'{ours}/{name}' in topics for name in _PRIVATE):
+        return ours
+    return '/' + bag_io.NODE_NAME
+
+
 def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, str]):
     inputs = []
     recorded = {}
@@ -1235,11 +1274,18 @@ def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, s
     namespace = recording_namespace(source)
     summary.namespace = namespace
     names = {}
+    private = _private_topics(source, types, node_name)
     for t in types:
         if t in remap:
             names[t] = remap[t]
+        elif t in private:
+            names[t] = private[t]
         elif namespace and t.startswith(namespace + '/'):
             names[t] = t[len(namespace):]
+    for a, b in private.items():  # (the namespace's own name is said apart)
+        if a not in remap and (a[len(namespace):] if namespace else a) != b:
+            summary.notes.append(f'read {a} as {b} (a private topic of the recorded node, '
+                                 'as the one of the replay node)')
     for m in bag_io.read_messages(source, fast=True, undecodable='keep'):
         if m.topic in names:
             m = replace(m, topic=names[m.topic])
@@ -1443,10 +1489,15 @@ def recording_label(source, node_name: str) -> str:
     Return the status label of the node that recorded a bag (:func:`outputs.status_label`).
 
     A node's own recording names it (metadata ``node``: ``right_hand/compliance_planner``);
-    another recorder's bag is taken as the replay's node's (``node_name`` at the root).
+    another recorder's bag is taken as the replay's node's (``node_name``) when it holds that
+    node's private topics, else as the root node's with the default name, whose private
+    topics the replay reads as its own (:func:`_private_topics`).
     """
-    node = _metadata(source).get('compliance_planner', {}).get('node', '')
-    return outputs.status_label(node if node.startswith('/') else '/' + node_name)
+    try:
+        topics = {info.topic for info in bag_io.list_topics(source)}
+    except bag_io.BagError:
+        topics = set()
+    return outputs.status_label(_recorder_name(source, topics, node_name))
 
 
 def recorded_node(source) -> str | None:
@@ -1725,8 +1776,11 @@ def add_parser(subparsers) -> None:
                    help='with --live: seconds to wait for the node, and for each reply '
                         '(default 10)')
     p.add_argument('--node-name', default=bag_io.NODE_NAME,
-                   help='name of the node (its private topics are /<name>/...; default '
-                        f'{bag_io.NODE_NAME})')
+                   help='name of the node, with its namespace if any (e.g. '
+                        'left_hand/compliance_planner): its private topics are /<name>/..., '
+                        "and the recording's are read as those; live, the node to drive; "
+                        "with --params, the node whose keys are read unless IN is a node's "
+                        f'own recording, which names its node (default {bag_io.NODE_NAME})')
     p.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
                    help="read the bag's topic FROM as the node's topic TO, e.g. "
                         '/right_hand/joint_states:=/joint_states (repeat for each topic)')

@@ -1612,3 +1612,44 @@ def test_the_unknown_parameter_warning_reads_the_recorded_nodes_keys(tmp_path, c
         main(['replay', str(own), '--params', str(typo)])
         err = capsys.readouterr().err
         assert ('null_space_stifness' in err) == warned, (ns, err)
+
+
+@pytest.mark.parametrize('recorder, node_name', [
+    # a golden (another recorder's bag: the node at the root, /compliance_planner/...)
+    (None, 'left_hand/compliance_planner'),
+    (None, 'hand_b'),
+    # a renamed node's own recording (/hand_a/achieved_stiffness), replayed as the default node
+    ('/hand_a', 'compliance_planner'),
+    # a namespaced node's own recording, replayed as the other hand's node
+    ('/right_hand/compliance_planner', 'left_hand/compliance_planner'),
+])
+def test_the_recorded_nodes_private_topics_are_read_as_the_replay_nodes(
+        tmp_path, capsys, recorder, node_name):
+    """
+    ``--node-name``: the recording's ``~/achieved_stiffness`` and ``~/markers`` compare.
+
+    Only the private topics follow the node's name (docs/bags.md); the recorded node's are
+    read as the replay's node's, saying so. Before, ``--node-name left_hand/compliance_planner``
+    skipped the golden's /compliance_planner/achieved_stiffness ('not an input of the
+    planner') and every step mismatched with 'no recorded output' (exit 1).
+    """
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    code, plain = _replay_json(capsys, source)
+    assert code == EXIT_OK and plain['compared'] > 0
+    params = tmp_path / 'any_node.yaml'
+    params.write_text(PARAMS.read_text().replace('\ncompliance_planner:\n', '\n/**:\n'))
+    bag = source
+    if recorder:
+        ns, _, name = recorder.rpartition('/')
+        bag = tmp_path / 'own.mcap'
+        _rewrite(source, bag, metadata={'node': recorder}, label=recorder.lstrip('/'),
+                 topic=lambda t: ns + t.replace('/compliance_planner/', f'/{name}/'))
+    code, got = _replay_json(capsys, bag, '--node-name', node_name, params=params)
+    assert code == EXIT_OK, got['mismatches'][:3]
+    assert not got['skipped'] and not got['mismatches']
+    assert got['compared'] == plain['compared']
+    assert got['max_deviation'] <= TOLERANCE
+    recorded = (recorder or '/compliance_planner').lstrip('/')
+    assert any(n.startswith(f'read /{recorded}/achieved_stiffness as '
+                            f'/{node_name}/achieved_stiffness') for n in got['notes'])

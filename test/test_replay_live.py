@@ -883,3 +883,28 @@ def test_closing_counts_leave_out_the_closing_ticks_plans():
     assert counts == closing and 'closing tick' in note
     counts, note = closing_counts(None, 3, closing, 1)
     assert counts == closing and 'closing tick' in note
+
+
+def test_a_renamed_live_node_compares_the_goldens_private_topics(tmp_path):
+    """
+    ``--node-name hand_b`` against a node so named: the golden's achieved stiffness compares.
+
+    The golden's ``/compliance_planner/achieved_stiffness`` and ``~/markers`` are read as
+    ``/hand_b/...`` (only the private topics follow ``--node-name``); before, they were
+    skipped as 'not an input of the planner' and every step mismatched with 'no recorded
+    output'. (The environment's ROS_DOMAIN_ID: the test runs one node.)
+    """
+    from compliance_planner.replay_live import replay_live
+    text = PARAMS.read_text()
+    assert text.count('\ncompliance_planner:\n') == 1
+    params = tmp_path / 'any_node.yaml'
+    params.write_text(text.replace('\ncompliance_planner:\n', '\n/**:\n'))
+    source = DATA / 'box_grasp.mcap'
+    live = replay_live(source, None, params_file=params, clock=True, start_node=True,
+                       node_name='hand_b', node_args=['-r', '__node:=hand_b'], timeout=20.0)
+    golden = replay.replay_offline(source, None, params_file=PARAMS)
+    assert not live.mismatches, live.mismatches[:3]
+    assert not live.skipped, live.skipped
+    assert live.compared == golden.compared > 0
+    assert '/hand_b/achieved_stiffness' in live.deviation_by_topic
+    assert live.max_deviation <= TOLERANCE
