@@ -41,6 +41,19 @@ EXIT_INTERRUPTED = 130
 #: Most points ``scan --line`` evaluates (each is a plan).
 MAX_SCAN_STEPS = 100_000
 
+#: The node's default name (the key of the bundled parameter files).
+NODE_NAME = 'compliance_planner'
+#: ``--hand`` given more than once.
+HAND_REPEAT_HELP = ('repeat to layer files in order, as the node layers its --params-file '
+                    "(per node key, a later file's values win), e.g. --hand "
+                    'config/allegro_right.yaml --hand config/presets/allegro_left.yaml')
+#: ``--node-name`` of the commands that read a hand file.
+NODE_NAME_HELP = ('the node whose keys of the --hand files are read, with its namespace if '
+                  'any: right_hand/compliance_planner reads /**, /**/compliance_planner and '
+                  '/right_hand/compliance_planner (a file with keys for two hands needs it); '
+                  f'default {NODE_NAME}: its keys at the root, or else the one namespaced key '
+                  'of a file')
+
 _SIGN = {'zero': '0', 'positive': '+', 'negative': '-', 'free': '+-'}
 
 
@@ -193,11 +206,14 @@ def add_hand_options(p: argparse.ArgumentParser, *, bounds: bool = False) -> Non
     :param p: the subcommand's parser.
     :param bounds: the hand's limits also bound the springs (``plan``).
     """
-    p.add_argument('--hand', help='hand configuration (ros__parameters YAML): contacts may be '
-                                  'given as {finger, link_offset, normal}'
-                                  + ('; its limits bound the springs' if bounds else ''))
+    p.add_argument('--hand', action='append', metavar='HAND_FILE',
+                   help='hand configuration (ros__parameters YAML): contacts may be '
+                        'given as {finger, link_offset, normal}'
+                        + ('; its limits bound the springs' if bounds else '') + '; '
+                        + HAND_REPEAT_HELP)
     p.add_argument('--joint-positions', metavar='Q_FILE',
                    help='YAML or JSON mapping joint name to radians (with --hand)')
+    p.add_argument('--node-name', default=NODE_NAME, help='with --hand: ' + NODE_NAME_HELP)
 
 
 def load_grasp_args(args):
@@ -215,7 +231,8 @@ def load_grasp_args(args):
         warn_frame_defaults(args.file, notes)
         return g, None
     from compliance_planner.gains_command import load_hand_grasp
-    g, hand, _ = load_hand_grasp(args.file, args.hand, args.joint_positions)
+    g, hand, _ = load_hand_grasp(args.file, args.hand, args.joint_positions,
+                                 node_name=args.node_name)
     return g, hand
 
 
@@ -500,8 +517,11 @@ def _naming_the_file(exc: CompliancePlannerError, args) -> str:
     text = str(exc)
     file = getattr(args, 'file', None)
     head = text.split(': ', 1)[0]
-    given = {os.path.abspath(str(v)) for v in vars(args).values()
-             if isinstance(v, (str, os.PathLike)) and str(v)}
+    values = [v for v in vars(args).values() if isinstance(v, (str, os.PathLike)) and str(v)]
+    for v in vars(args).values():  # --hand repeated: each file, and how they are named
+        if isinstance(v, list) and v and all(isinstance(x, str) for x in v):
+            values += v + [' + '.join(v)]
+    given = {os.path.abspath(str(v)) for v in values}
     if (isinstance(file, str) and file and isinstance(exc, (InputError, ShapeError))
             and not isinstance(exc, GraspFileError) and not text.startswith('-')  # an option
             # (one naming a file already: the hand's, the joint positions', any on disk)

@@ -26,11 +26,11 @@ from dataclasses import dataclass
 from pathlib import Path
 import sys
 from types import MappingProxyType
-from typing import Mapping, TYPE_CHECKING
+from typing import Mapping, Sequence, TYPE_CHECKING
 
 from compliance_planner.cli import (
-    desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, print_json,
-    warn_frame_defaults, warn_grasp, warn_zero_weights,
+    desired_not_psd_warning, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, HAND_REPEAT_HELP,
+    NODE_NAME, NODE_NAME_HELP, print_json, warn_frame_defaults, warn_grasp, warn_zero_weights,
 )
 from compliance_planner.errors import InputError, KinematicsModelError, named_with_closest
 from compliance_planner.grasp import Grasp, spring_axes
@@ -369,49 +369,113 @@ def contact_resolver(hand: 'HandModel'):
     return resolve
 
 
-def check_hand_parameters(path: str | Path) -> None:
+def hand_files(path: str | Path | Sequence[str | Path]) -> tuple[Path, ...]:
+    """Return the hand files of ``--hand`` (one path, or several layered in order)."""
+    if isinstance(path, (str, Path)):
+        return (Path(path),)
+    return tuple(Path(p) for p in path)
+
+
+def hand_label(path: str | Path | Sequence[str | Path]) -> str:
+    """Return how messages name the hand files: the one path, or ``a.yaml + b.yaml``."""
+    return ' + '.join(str(p) for p in hand_files(path))
+
+
+def check_hand_parameters(path: str | Path | Sequence[str | Path], *,
+                          node_name: str = NODE_NAME) -> dict:
     """
-    Check a hand configuration as the node checks its parameter file.
+    Check a hand configuration as the node checks its parameter file (or files).
 
     Every parameter against the node's schema (ranges, types, sizes, the rules between
     parameters: the node's own messages), and the names the node does not know, which are
-    warned about on stderr (a misspelt name would leave its default in place).
+    warned about on stderr (a misspelt name would leave its default in place). Several
+    files are layered in order, as the node's several ``--params-file``
+    (:func:`~compliance_planner.parameters.read_parameter_files`); the keys read are those of
+    the node ``node_name`` (``right_hand/compliance_planner``: that node's alone).
 
-    :param path: the ``ros__parameters`` YAML file.
+    :param path: the ``ros__parameters`` YAML file, or files in order.
+    :param node_name: the node whose keys are read.
+    :return: the parameters read (name -> value, no defaults).
     :raises InputError: listing every invalid parameter, named with the file.
     """
     import compliance_planner.parameters as prm
-    values = prm.read_parameter_file(path)
+    label = hand_label(path)
+    values = prm.read_parameter_files(hand_files(path), node_name=node_name)
+    _warn_the_key_read(path, node_name)
     try:
         specs = prm.parameter_specs(values.get('hand.fingers') or ())
     except InputError as exc:
-        raise InputError(str(path), str(exc)) from None
+        raise InputError(label, str(exc)) from None
     warning = prm.unknown_parameters_warning(values, specs)
     if warning:  # first: a misspelt required name is then reported as missing
-        print(f'compliance-planner: warning: {path}: {warning}', file=sys.stderr)
+        print(f'compliance-planner: warning: {label}: {warning}', file=sys.stderr)
     reasons = prm.validate_parameters(prm.with_defaults(values, specs), specs)
     if reasons:
-        raise InputError(str(path), '; '.join(reasons))
+        raise InputError(label, '; '.join(reasons))
+    return values
 
 
-def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path, q_path: str | Path):
+def _warn_the_key_read(path, node_name: str) -> None:
+    """
+    Warn when a file's one namespaced key was read beside keys every node reads.
+
+    ``/**:`` and ``/left_hand/compliance_planner:`` (a two-hand file): read without a node
+    named, the left node's values; the right node would read ``/**`` alone.
+    """
+    from compliance_planner.yaml_file import namespaced_key, node_keys
+    if '/' in node_name.strip('/'):
+        return  # a node named with its namespace: its own keys
+    for file in hand_files(path):
+        try:
+            keys = node_keys(read_yaml(file) or {}, node_name)
+        except YamlFileError:
+            continue
+        spaced = [k for k in keys if namespaced_key(k, node_name)]
+        if spaced and len(keys) > len(spaced):
+            print(f'compliance-planner: warning: {file}: read {" and ".join(map(repr, keys))}, '
+                  f"the keys of the node {spaced[0]}; another node's are read with "
+                  f'--node-name NAMESPACE/{node_name}', file=sys.stderr)
+
+
+def _hand_base_dir(path, node_name: str, values: Mapping) -> str | None:
+    """Return the folder of the file whose ``hand.urdf_path`` is read (relative paths)."""
+    import compliance_planner.parameters as prm
+    files = hand_files(path)
+    if 'hand.urdf_path' in values:
+        for file in reversed(files):
+            try:
+                if 'hand.urdf_path' in prm.read_parameter_file(file, node_name=node_name):
+                    return str(file.resolve().parent)
+            except InputError:
+                continue
+    return str(files[0].resolve().parent)
+
+
+def load_hand_grasp(grasp_path: str | Path, hand_path: str | Path | Sequence[str | Path],
+                    q_path: str | Path, *, node_name: str = NODE_NAME):
     """
     Load a hand at given joint positions and a grasp file whose contacts may sit on its fingers.
 
     :param grasp_path: grasp file; positions in the hand's base frame.
-    :param hand_path: hand configuration (ros__parameters YAML).
+    :param hand_path: hand configuration (ros__parameters YAML), or files layered in order
+        (``--hand`` repeated: :func:`check_hand_parameters`).
     :param q_path: YAML or JSON mapping joint name to radians.
+    :param node_name: the node whose keys of the hand files are read (``--node-name``).
     :return: (grasp, hand updated to q, q).
     """
-    from compliance_planner.finger_kinematics import load_hand
+    from compliance_planner.finger_kinematics import hand_config_from_parameters, load_hand
     from compliance_planner.grasp_file import load_grasp
-    check_hand_parameters(hand_path)
+    values = check_hand_parameters(hand_path, node_name=node_name)
+    label = hand_label(hand_path)
     try:
-        hand = load_hand(hand_path)
+        config = hand_config_from_parameters(
+            values, source=label, base_dir=_hand_base_dir(hand_path, node_name, values))
+        hand = load_hand(config)
     except KinematicsModelError as exc:  # name the file among the command's three
-        if str(hand_path) in str(exc):
+        if label in str(exc):
             raise
-        raise KinematicsModelError(f'{hand_path}: {exc}') from None
+        raise KinematicsModelError(f'{label}: {exc}') from None
+    hand_path = label
     for problem in hand.configuration_warnings():
         print(f'compliance-planner: warning: {hand_path}: {problem}', file=sys.stderr)
     positions = load_joint_positions(q_path)
@@ -479,7 +543,8 @@ def unknown_joints_warning(names, known) -> str | None:
 
 
 def _cmd_gains(args) -> int:
-    grasp, hand, q = load_hand_grasp(args.file, args.hand, args.joint_positions)
+    grasp, hand, q = load_hand_grasp(args.file, args.hand, args.joint_positions,
+                                     node_name=args.node_name)
     warn_zero_weights(grasp, args.file)
     warn_grasp(grasp)
     warning = desired_not_psd_warning(grasp)
@@ -534,9 +599,10 @@ def add_parser(subparsers) -> None:
                     'planned or fixed, along a direction the finger cannot move (rigid), '
                     f'{EXIT_BAD_INPUT} bad input.')
     p.add_argument('file', help="grasp file (YAML), positions in the hand's base frame")
-    p.add_argument('--hand', required=True,
+    p.add_argument('--hand', required=True, action='append', metavar='HAND_FILE',
                    help='hand configuration (ros__parameters YAML, e.g. '
-                        'config/allegro_right.yaml)')
+                        'config/allegro_right.yaml); ' + HAND_REPEAT_HELP)
+    p.add_argument('--node-name', default=NODE_NAME, help=NODE_NAME_HELP)
     p.add_argument('--joint-positions', required=True, metavar='Q_FILE',
                    help='YAML or JSON mapping joint name to radians')
     p.add_argument('--json', action='store_true', help='print one JSON object')

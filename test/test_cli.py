@@ -576,3 +576,32 @@ def test_weights_that_are_all_zero_are_a_warning(tmp_path, capsys):
         assert cli.main([*command, str(path), *extra]) == cli.EXIT_OK
         assert (f'compliance-planner: warning: {path}: weights: every weight is 0'
                 in capsys.readouterr().err), command
+
+
+@pytest.mark.parametrize('command', ['gains', 'plan', 'forward', 'scan'])
+def test_hand_options_say_how_files_layer_and_which_node_is_read(capsys, command):
+    """--hand repeats (layered in order, as --params-file), and --node-name picks the key."""
+    with pytest.raises(SystemExit):
+        cli.main([command, '--help'])
+    text = ' '.join(capsys.readouterr().out.split())
+    assert 'repeat to layer files in order' in text
+    assert '--hand config/allegro_right.yaml --hand config/presets/allegro_left.yaml' in text
+    assert '--node-name' in text and 'right_hand/compliance_planner' in text
+
+
+def test_an_invalid_parameter_of_layered_hand_files_names_both_files(tmp_path, capsys):
+    """A value the node refuses in the second --hand: the error names the files, layered."""
+    pytest.importorskip('pinocchio')
+    root = Path(__file__).resolve().parent.parent
+    hand = str(root / 'config' / 'allegro_right.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('compliance_planner:\n  ros__parameters:\n    limits:\n'
+                   '      max_deflection: -1.0\n')
+    grasp = root / 'config' / 'examples' / 'allegro' / 'tip_grasp.yaml'
+    q = root / 'config' / 'examples' / 'allegro' / 'tip_grasp_q.yaml'
+    rc = cli.main(['gains', str(grasp), '--hand', hand, '--hand', str(bad),
+                   '--joint-positions', str(q)])
+    err = capsys.readouterr().err
+    assert rc == cli.EXIT_BAD_INPUT
+    assert err.startswith(f'compliance-planner: error: {hand} + {bad}: ') and \
+        'limits.max_deflection' in err, err

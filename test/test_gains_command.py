@@ -553,3 +553,123 @@ def test_a_stretched_finger_with_a_threshold_of_zero_is_reported_not_a_traceback
     assert answers[0]['lost_directions'] == answers[1]['lost_directions']
     assert_allclose(answers[0]['fingertip_stiffness_from_diagonal'],
                     answers[1]['fingertip_stiffness_from_diagonal'], rtol=1e-12, atol=0.0)
+
+
+PRESET_LEFT = str(ROOT / 'config' / 'presets' / 'allegro_left.yaml')
+RIGHT_URDF = 'example-robot-data:robots/allegro_hand_description/urdf/allegro_right_hand.urdf'
+LEFT_URDF = 'example-robot-data:robots/allegro_hand_description/urdf/allegro_left_hand.urdf'
+
+
+def _left_hand_file(tmp_path):
+    """Write the right-hand file with the left URDF: what the left preset over it amounts to."""
+    text = Path(HAND).read_text()
+    assert text.count(RIGHT_URDF) == 1
+    tree = yaml.safe_load(Path(PRESET_LEFT).read_text())
+    assert tree == {'compliance_planner': {'ros__parameters': {'hand': {
+        'urdf_path': LEFT_URDF}}}}  # the preset sets the URDF alone
+    path = tmp_path / 'left.yaml'
+    path.write_text(text.replace(RIGHT_URDF, LEFT_URDF))
+    return path
+
+
+def _finger_case(tmp_path, hand):
+    """Write a grasp on the fingers (link offsets, normals): where it is depends on the hand."""
+    q_file = tmp_path / 'q.json'
+    q_file.write_text(json.dumps(grasp_posture(hand)))
+    W = np.zeros((6, 6))
+    W[:3, :3] = 1.0
+    grasp = {'compliance_center': {'position': [0.08, 0.0, 0.07]},
+             'contacts': [{'finger': f, 'link_offset': [0.0084853, 0.0, 0.0084853],
+                           'normal': [0.7071068, 0.0, 0.7071068]}
+                          for f in ('index', 'middle', 'thumb')],
+             'desired_stiffness': (np.eye(6) * 40.0).tolist(), 'weights': W.tolist()}
+    grasp_file = tmp_path / 'grasp.yaml'
+    grasp_file.write_text(yaml.safe_dump(grasp))
+    return str(grasp_file), str(q_file)
+
+
+@pytest.mark.parametrize('command', ['gains', 'plan'])
+def test_hand_files_given_twice_are_layered_in_order(tmp_path, capsys, command):
+    """
+    ``--hand config/allegro_right.yaml --hand config/presets/allegro_left.yaml``: the left hand.
+
+    Layered as the node layers its --params-file (the preset's URDF over the right-hand
+    file). Before, the last --hand alone was read: the preset, without a base_frame (exit 2).
+    """
+    left_file = _left_hand_file(tmp_path)
+    grasp_file, q_file = _finger_case(tmp_path, load_hand(left_file))
+    tail = ['--joint-positions', q_file, '--json']
+    rc, out = main([command, grasp_file, '--hand', str(left_file), *tail]), capsys.readouterr()
+    assert rc == EXIT_OK, out.err
+    expected = json.loads(out.out)
+    rc, out = main([command, grasp_file, '--hand', HAND, '--hand', PRESET_LEFT, *tail]), \
+        capsys.readouterr()
+    assert rc == EXIT_OK, out.err
+    assert json.loads(out.out) == expected
+    rc, out = main([command, grasp_file, '--hand', HAND, *tail]), capsys.readouterr()
+    assert json.loads(out.out) != expected  # the right hand's: the preset did apply
+
+
+def _two_hand_file(tmp_path, spaced):
+    """``/**:`` with the right-hand file, then ``<ns>/compliance_planner:`` URDF overrides."""
+    text = Path(HAND).read_text()
+    assert text.count('\ncompliance_planner:\n') == 1
+    text = text.replace('\ncompliance_planner:\n', '\n/**:\n')
+    for ns, urdf in spaced.items():
+        text += (f'{ns}/compliance_planner:\n  ros__parameters:\n    hand:\n'
+                 f'      urdf_path: "{urdf}"\n')
+    path = tmp_path / 'two_hands.yaml'
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize('command', ['gains', 'plan'])
+def test_a_two_hand_file_is_read_for_the_node_named(tmp_path, capsys, command):
+    """
+    Keys for /left_hand and /right_hand: ``--node-name`` picks one; without it, an error says so.
+
+    Before, there was no way to choose (no ``--node-name``): '2 namespaced keys ... keep one'.
+    """
+    left_file = _left_hand_file(tmp_path)
+    grasp_file, q_file = _finger_case(tmp_path, load_hand(left_file))
+    tail = ['--joint-positions', q_file, '--json']
+    expected = {}
+    for side, path in (('left', left_file), ('right', HAND)):
+        assert main([command, grasp_file, '--hand', str(path), *tail]) == EXIT_OK
+        expected[side] = json.loads(capsys.readouterr().out)
+    assert expected['left'] != expected['right']
+    both = _two_hand_file(tmp_path, {'/left_hand': LEFT_URDF, '/right_hand': RIGHT_URDF})
+    for side in ('left', 'right'):
+        rc = main([command, grasp_file, '--hand', str(both), *tail,
+                   '--node-name', f'{side}_hand/compliance_planner'])
+        out = capsys.readouterr()
+        assert rc == EXIT_OK, out.err
+        assert json.loads(out.out) == expected[side], side
+    assert main([command, grasp_file, '--hand', str(both), *tail]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert '--node-name left_hand/compliance_planner' in err and str(both) in err
+
+
+def test_a_wildcard_file_with_one_hands_key_says_which_node_it_read(tmp_path, capsys):
+    """
+    ``/**:`` and ``/left_hand/compliance_planner:``: the left node's values, with a warning.
+
+    The right node reads ``/**`` alone (``--node-name right_hand/compliance_planner``); before,
+    nothing said that the left hand's key was read, nor how to read the other.
+    """
+    left_file = _left_hand_file(tmp_path)
+    grasp_file, q_file, _ = write_case(tmp_path, load_hand(left_file),
+                                       stiffness=[50.0, 50.0, 50.0])
+    tail = ['--joint-positions', q_file, '--json']
+    expected = {}
+    for side, path in (('left', left_file), ('right', HAND)):
+        expected[side] = json.loads(run(capsys, grasp_file, '--hand', str(path), *tail)[1])
+    assert expected['left'] != expected['right']
+    wild = _two_hand_file(tmp_path, {'/left_hand': LEFT_URDF})
+    rc, out, err = run(capsys, grasp_file, '--hand', str(wild), *tail)
+    assert rc == EXIT_OK and json.loads(out) == expected['left']
+    assert "read '/**' and '/left_hand/compliance_planner'" in err and '--node-name' in err
+    rc, out, err = run(capsys, grasp_file, '--hand', str(wild), *tail,
+                       '--node-name', 'right_hand/compliance_planner')
+    assert rc == EXIT_OK and json.loads(out) == expected['right']
+    assert "read '/**'" not in err
