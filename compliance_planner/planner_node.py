@@ -49,7 +49,7 @@ from compliance_planner.parameters import (
     parameter_specs, ParameterSpec, timer_period_s, unknown_parameters,
     unknown_parameters_warning, validate_value, with_defaults,
 )
-from compliance_planner.yaml_file import read_yaml, YamlFileError
+from compliance_planner.yaml_file import key_matches, read_yaml, YamlFileError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 import numpy as np
@@ -1151,31 +1151,6 @@ def _params_file_problem(argv: Sequence[str]) -> str | None:
     return None
 
 
-def key_applies(key: str, node_name: str) -> bool:
-    """
-    Return whether a parameter file's top-level key applies to a node, as rcl matches them.
-
-    The key is taken with a leading ``/`` (``compliance_planner`` is ``/compliance_planner``)
-    and matched name by name against the node's full name: ``*`` stands for one name, ``**``
-    for any number (none too). So ``/**`` applies to every node, ``/**/compliance_planner`` to
-    that node in any namespace, and a bare ``compliance_planner`` only to the node at the root
-    (checked against rclpy's own matching in ``test/test_node_subprocess.py``).
-
-    :param key: a top-level key of a ``ros__parameters`` file.
-    :param node_name: the node's full name, ``/right_hand/compliance_planner``.
-    """
-    want = [t for t in key.split('/') if t]
-    have = [t for t in node_name.split('/') if t]
-
-    def match(i: int, j: int) -> bool:
-        if i == len(want):
-            return j == len(have)
-        if want[i] == '**':
-            return any(match(i + 1, k) for k in range(j, len(have) + 1))
-        return j < len(have) and want[i] in ('*', have[j]) and match(i + 1, j + 1)
-    return match(0, 0)
-
-
 def _params_files(argv: Sequence[str]) -> list[str]:
     return [path for flag, path in zip(argv, argv[1:]) if flag == '--params-file']
 
@@ -1191,7 +1166,7 @@ def _unapplied_params_file(argv: Sequence[str], node_name: str) -> str | None:
     for path in _params_files(argv):
         data = read_yaml(path, what='the parameter file') or {}
         keys = [k for k in data if isinstance(k, str)] if isinstance(data, dict) else []
-        if any(key_applies(k, node_name) for k in keys):
+        if any(key_matches(k, node_name) for k in keys):
             continue
         found = ', '.join(repr(k) for k in keys[:10]) or 'none'
         bare = [k for k in keys if '/' not in k and k != '**']

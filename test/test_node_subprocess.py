@@ -582,38 +582,6 @@ def test_the_entry_point_off_the_main_thread_or_after_rclpy_leaves_signals_alone
     assert entry.main() == 7 and calls == [] and signal.getsignal(signal.SIGINT) is before
 
 
-KEYS = ('compliance_planner', '/compliance_planner', '/**', '/**/compliance_planner',
-        '/*/compliance_planner', '/left_hand/compliance_planner', 'left_hand/compliance_planner',
-        '/left_hand/*', '/left_hand/**', '/*', '/**/*', '/a/b/compliance_planner', '/a/**',
-        '/**/b/compliance_planner', '/*/*/compliance_planner', '/right_hand/compliance_planner')
-
-
-def test_key_applies_as_rclpy_applies_a_parameter_file(ros_domain_id, tmp_path):
-    """``key_applies`` against rclpy itself: a node in three namespaces, one key per file."""
-    from compliance_planner.planner_node import key_applies
-    from rclpy.context import Context
-    from rclpy.node import Node
-    os.environ.update(ros_env(ros_domain_id))
-    path = tmp_path / 'p.yaml'
-    seen = set()
-    for ns in ('/', '/left_hand', '/a/b'):
-        for key in KEYS:
-            path.write_text(f'"{key}":\n  ros__parameters:\n    x: 1\n')
-            ctx = Context()
-            rclpy.init(context=ctx, args=['n', '--ros-args', '--params-file', str(path),
-                                          '-r', f'__ns:={ns}'])
-            try:
-                node = Node('compliance_planner', context=ctx)
-                applied = 'x' in node._parameter_overrides
-                name = node.get_fully_qualified_name()
-                node.destroy_node()
-            finally:
-                rclpy.shutdown(context=ctx)
-            assert key_applies(key, name) == applied, (key, name, applied)
-            seen.add(applied)
-    assert seen == {True, False}
-
-
 def test_a_parameter_file_with_no_key_for_the_node_stops_it_naming_the_file(
         ros_domain_id, tmp_path):
     """

@@ -425,11 +425,12 @@ _KEY_FORMS = ['/**', '/**/compliance_planner', '/right_hand/compliance_planner',
 
 
 @pytest.mark.parametrize('namespace', ['/right_hand', '/'])
-def test_the_keys_of_a_named_node_are_those_rclpy_gives_it(tmp_path, namespace):
+def test_the_keys_of_a_named_node_are_those_rclpy_gives_it(tmp_path, namespace,
+                                                           ros_domain_id):
     """
     ``full_name``: the keys rcl gives the node so named, wildcards and all, and no other.
 
-    (The environment's ROS_DOMAIN_ID: the node only reads its parameters.)
+    (``key_matches``, which the node uses to refuse a file with no key for it, too.)
 
     Before, the tools had no way to read a file for a given namespace: a namespaced node's
     reader took the file's one namespaced key whatever its namespace (the left hand's for the
