@@ -224,6 +224,38 @@ def null_space_basis(J: FloatArray, directions: FloatArray, *,
     return Vt[m:].T.copy()
 
 
+def null_space_term(V0: FloatArray, stiffness: float,
+                    joint_stiffness_max: FloatArray | None = None
+                    ) -> tuple[FloatArray, FloatArray]:
+    """
+    Return K_null = c k V_0 V_0^T, the stiffness on a redundant finger's null space, and c.
+
+    ``c <= 1`` is the largest factor that keeps its diagonal within ``joint_stiffness_max``
+    (1 without limits): the term is taken from each joint's budget before the springs
+    (:func:`spring_upper_bounds`' ``reserved_stiffness``), so K_theta's diagonal stays within
+    the limits however large ``k`` is; before, ``gains.null_space_stiffness`` 100 gave an
+    Allegro finger a K_theta diagonal of 60 N*m/rad against a limit of 10.
+
+    :param V0: null-space basis, shape (..., n, d) (:func:`null_space_basis`, or a stack).
+    :param stiffness: k, N*m/rad, >= 0.
+    :param joint_stiffness_max: K_max, shape (..., n), N*m/rad, or None.
+    :return: K_null, shape (..., n, n), N*m/rad, symmetric PSD; c, shape (...).
+    """
+    V0 = np.asarray(V0, dtype=float)
+    K = stiffness * (V0 @ np.swapaxes(V0, -1, -2))
+    ones = np.ones(K.shape[:-2])
+    if joint_stiffness_max is None:
+        return K, ones
+    d = np.diagonal(K, axis1=-2, axis2=-1)
+    k_max = np.broadcast_to(np.asarray(joint_stiffness_max, dtype=float), d.shape)
+    over = d > k_max
+    if not over.any():
+        return K, ones
+    with np.errstate(divide='ignore', invalid='ignore'):
+        c = np.where(over, k_max / np.where(over, d, 1.0), 1.0).min(axis=-1)
+    return K * c[..., None, None], c
+
+
 def spring_upper_bounds(J: FloatArray, directions: FloatArray, *,
                         joint_stiffness_max: FloatArray, joint_torque_max: FloatArray,
                         max_deflection: float, fingertip_stiffness_max: float = np.inf,
@@ -545,7 +577,10 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         raise ShapeError('torsion', f'({n},) joint weights', f'{w.shape}')
     # (a soft finger constrains the rotation about its normal too, whatever its k_tz)
     V0 = null_space_basis(J, directions, torsion_weights=w)
-    K_null = null_space_stiffness * (V0 @ V0.T)
+    k_lim = (None if joint_stiffness_max is None
+             else np.asarray(joint_stiffness_max, dtype=float).reshape(-1))
+    K_null, c = null_space_term(V0, null_space_stiffness,  # (a limit of another size: below)
+                                k_lim if k_lim is not None and k_lim.shape == (n,) else None)
     K_force = np.zeros((n, n))
     if force_base is not None and np.any(np.asarray(force_base) != 0.0):
         if H is None:
@@ -575,11 +610,12 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         fingertip_stiffness_from_diagonal=K_tip, fingertip_stiffness_error=error,
         singular_values=s, near_singular=bool(U_lost.shape[1] > 0), lost_directions=U_lost.T,
         redundant=bool(V0.shape[1] > 0), null_space_dimension=int(V0.shape[1]),
-        null_space_stiffness=float(null_space_stiffness) if V0.shape[1] else 0.0)
+        null_space_stiffness=(float(null_space_stiffness) * float(c) if V0.shape[1]
+                              else 0.0))
 
 
 __all__ = ['controlled_directions', 'controlled_mask', 'diagonal_approximation', 'exactly_lost',
            'finger_gains', 'FingerGains', 'fingertip_stiffness_base',
            'fingertip_stiffness_from_joint', 'force_stiffness', 'joint_stiffness',
-           'null_space_basis', 'rigid_directions', 'RIGID_RTOL', 'spring_directions',
-           'spring_upper_bounds', 'upper_bounds_kernel']
+           'null_space_basis', 'null_space_term', 'rigid_directions', 'RIGID_RTOL',
+           'spring_directions', 'spring_upper_bounds', 'upper_bounds_kernel']

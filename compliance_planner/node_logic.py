@@ -51,7 +51,7 @@ from compliance_planner.errors import (
 from compliance_planner.grasp import Contact, Grasp, spring_axes
 from compliance_planner.joint_gains import (
     controlled_directions, controlled_mask, exactly_lost, joint_stiffness, null_space_basis,
-    spring_directions, spring_upper_bounds, upper_bounds_kernel,
+    null_space_term, spring_directions, spring_upper_bounds, upper_bounds_kernel,
 )
 from compliance_planner.planning import analyze_grasp, plan_grasp, PlanResult
 from compliance_planner.spatial import (
@@ -888,6 +888,18 @@ def _beyond_limits(sp: _Setpoint, finger: str, limits) -> bool:
                  or np.any(np.diag(sp.joint_stiffness) > k_max * tol))
     return bool(joint) or float(np.linalg.eigvalsh(sp.stiffness)[-1]) > (
         float(limits.fingertip_stiffness_max) * tol)
+
+
+def _same_bounds(a, b) -> bool:
+    """Return whether two limits objects have the bounds of :func:`_beyond_limits` alike."""
+    try:
+        ka, kb = a.joint_stiffness_max, b.joint_stiffness_max
+        return (float(a.fingertip_stiffness_max) == float(b.fingertip_stiffness_max)
+                and ka.keys() == kb.keys()
+                and all(np.array_equal(np.asarray(ka[f], dtype=float),
+                                       np.asarray(kb[f], dtype=float)) for f in ka))
+    except (AttributeError, TypeError, ValueError):
+        return False
 
 
 def _scaled_within_limits(sp: _Setpoint, finger: str, limits) -> _Setpoint:
@@ -2162,12 +2174,16 @@ class PlannerCore:
         planned under the limits before (the plan since failed, or was not due): it is replaced
         by the finger's free-space setpoint, which is within them, so that neither the drop nor
         a ramp goes above the new limits (a ramp is a convex step between two setpoints within
-        them). Checked once per new limits object.
+        them). Checked once per new limits object whose bounds differ from the last one's
+        (the node makes a new one at every parameter set: one that leaves the limits as they
+        were changes nothing).
         """
         limits = getattr(self._gains, 'limits', None)
         if limits is None or limits is self._limits_seen:
             return set()
-        self._limits_seen = limits
+        seen, self._limits_seen = self._limits_seen, limits
+        if seen is not None and _same_bounds(seen, limits):
+            return set()
         for f, sp in self._targets.items():
             if _beyond_limits(sp, f, limits):
                 self._targets[f] = self._free[f]
@@ -2416,7 +2432,11 @@ class HandGains:
         lim = self._limits
         D = spring_directions(R_base_contact, self._axes)
         V0 = null_space_basis(J, D)
-        K_null = lim.null_space_stiffness * (V0 @ V0.T)
+        # within joint_stiffness_max (what is left of it is the springs' budget; a limit of
+        # another size is _prepared_entry's error)
+        k_max = np.asarray(lim.joint_stiffness_max[finger], dtype=float).reshape(-1)
+        K_null, c = null_space_term(V0, lim.null_space_stiffness,
+                                    k_max if k_max.shape == (J.shape[1],) else None)
         s, _, U_lost = controlled_directions(J, lim.singular_value_min)
         lost = ~controlled_mask(s, lim.singular_value_min)  # U_lost's columns
         keep = _pushed_along(U_lost, D)
@@ -2427,7 +2447,7 @@ class HandGains:
             fingertip_stiffness_max=lim.fingertip_stiffness_max,
             reserved_stiffness=np.diag(K_null).copy())
         prepared = self._prepared_entry(finger, K_null, upper, s, U_lost, J.shape[1],
-                                        rigid=rigid)
+                                        rigid=rigid, null_factor=float(c))
         self._cache[finger] = (key, prepared)
         return prepared
 
@@ -2475,7 +2495,7 @@ class HandGains:
                 V0 = np.linalg.svd(A, full_matrices=True)[2][:, m:].transpose(0, 2, 1)
             else:
                 V0 = np.zeros((len(group), n, 0))
-            K_null = lim.null_space_stiffness * (V0 @ V0.transpose(0, 2, 1))
+            K_null, c = null_space_term(V0, lim.null_space_stiffness, k_max)
             U, sv, _ = np.linalg.svd(Js, full_matrices=True)
             k_res = np.diagonal(K_null, axis1=1, axis2=2)
             k_avail = np.maximum(k_max - k_res, 0.0)[:, None, :]
@@ -2492,7 +2512,8 @@ class HandGains:
                     rigid = bool(exactly_lost(sv[i])[lost[i]][keep].any())
                 self._cache[f] = (key, self._prepared_entry(f, K_null[i].copy(), upper[i],
                                                             sv[i].copy(), U_lost, n, k_max[i],
-                                                            rigid=rigid))
+                                                            rigid=rigid,
+                                                            null_factor=float(c[i])))
 
     def _limit_stacks(self, n: int, fingers: tuple[str, ...]
                       ) -> tuple[FloatArray, FloatArray] | None:
@@ -2519,7 +2540,8 @@ class HandGains:
 
     def _prepared_entry(self, finger: str, K_null: FloatArray, upper: FloatArray,
                         s: FloatArray, U_lost: FloatArray, n: int,
-                        k_max: FloatArray | None = None, *, rigid: bool = False) -> dict:
+                        k_max: FloatArray | None = None, *, rigid: bool = False,
+                        null_factor: float = 1.0) -> dict:
         """
         Return the cache entry of a finger from its terms (notes, clamp limits).
 
@@ -2527,8 +2549,16 @@ class HandGains:
         :param k_max: the finger's joint_stiffness_max when already read and checked (n,)
             (:meth:`_limit_stacks`); default read from the limits here.
         :param rigid: one of U_lost is lost exactly (no joint motion moves the point there).
+        :param null_factor: c of :func:`null_space_term` (< 1: the null-space stiffness was
+            capped to the joint limits, a note says so).
         """
         notes = ()
+        if null_factor < 1.0:
+            ns = self._limits.null_space_stiffness
+            notes += (f'null-space stiffness capped to {ns * null_factor:.3g} of '
+                      f'gains.null_space_stiffness {ns:g} N*m/rad: limits.{finger}.'
+                      "joint_stiffness_max bounds its share of K_theta's diagonal (the "
+                      "springs get what is left of each joint's)",)
         if U_lost.shape[1] > 0:
             lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
             note = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)
@@ -2540,7 +2570,7 @@ class HandGains:
                     f'{n} joints' if n < 3 else 'an exact singularity') + '): where its '
                     'contact pushes along them the finger is rigid, and the grasp is stiffer '
                     'than planned')
-            notes = (note,)
+            notes += (note,)
         if k_max is None:
             k_max = np.asarray(self._limits.joint_stiffness_max[finger],
                                dtype=float).reshape(-1)

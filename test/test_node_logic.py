@@ -1199,11 +1199,23 @@ def test_spring_maps_give_the_gains_of_the_per_finger_path(params, model, releas
     assert core.diagnostics(0.0) == other.diagnostics(0.0)
 
 
-def test_spring_maps_name_the_clamped_diagonal_gains_as_the_per_finger_path(params):
-    """A joint limit below what K_theta's diagonal asks: clamped and named, on both paths."""
-    limit = [0.01, 10.0, 0.001, 10.0]  # below the null-space stiffness's share on joint_2.0
+@pytest.mark.parametrize('limit, null_space', [([0.01, 10.0, 0.001, 10.0], 0.05),
+                                               ([10.0] * 4, 100.0)])
+def test_the_null_space_share_is_capped_to_the_joint_limits_on_both_paths(
+        params, limit, null_space):
+    """
+    A joint limit below the null-space stiffness's share: capped, named, on both paths.
+
+    K_theta's diagonal (the matrix published, not only its clipped diagonal) stays within
+    ``limits.<finger>.joint_stiffness_max``, and the diagonal topic is diag(K_theta). Before,
+    ``gains.null_space_stiffness`` 100 gave the index finger a K_theta diagonal of 60
+    N*m/rad against a limit of 10 (the diagonal topic clipped to 10: the two outputs six
+    times apart), and any parameter set at run time then dropped the finger's gains in one
+    step as if a limit had been lowered (found by a chaos test of the node).
+    """
     core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE,
-                                         **{'limits.index.joint_stiffness_max': limit})
+                                         **{'limits.index.joint_stiffness_max': limit,
+                                            'gains.null_space_stiffness': null_space})
     other = PlannerCore(core.config, hand, _NoTermsGains(gains))
     K = desired_a(core, grasp)
     for c in (core, other):
@@ -1214,12 +1226,21 @@ def test_spring_maps_name_the_clamped_diagonal_gains_as_the_per_finger_path(para
     assert core.diagnostics(0.0) == other.diagnostics(0.0)
     index = next(f for f in a.fingers if f.finger == 'index')
     raw = np.diag(index.joint_stiffness)
+    assert np.all(raw <= np.array(limit) * (1.0 + 1e-12)), (raw, limit)
+    assert_allclose(index.joint_stiffness_diagonal, np.maximum(raw, 0.0), rtol=1e-12, atol=1e-12)
+    # the null space still gets what the limits allow: one joint at its limit
+    from compliance_planner.joint_gains import null_space_basis
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    i = core.config.fingers.index('index')
+    J = hand.contact_jacobian('index', grasp['positions'][i])
+    V0 = null_space_basis(J, spring_directions(grasp['rotations'][i]))
+    K_null = null_space * (V0 @ V0.T)
+    c = min(1.0, float(np.min(np.array(limit) / np.diag(K_null))))
+    assert c < 1.0
     status = next(st for st in core.diagnostics(0.0) if st.name.endswith('finger index'))
     assert status.level == WARN
-    for name, r, k_max in zip(index.joint_names, raw, limit):
-        assert (f'{name} diagonal gain clamped' in status.message) == (r > k_max), name
-    assert_allclose(index.joint_stiffness_diagonal, np.minimum(raw, limit), rtol=1e-12, atol=0)
-    assert 'clamped' in status.message
+    assert f'null-space stiffness capped to {null_space * c:.3g} of' in status.message
+    assert 'clamped' not in status.message
 
 
 # --- inputs at the edges of floating point (found by an adversarial fuzzing round) ----------
@@ -1616,6 +1637,37 @@ def test_limits_lowered_at_run_time_hold_at_once(params):
         assert float(np.linalg.eigvalsh(f.stiffness)[-1]) <= k_tip * (1 + 1e-9), f.finger
         assert np.all(np.asarray(f.joint_stiffness_diagonal)
                       <= k_joint[f.finger] * (1 + 1e-9)), f.finger
+
+
+def test_limits_set_again_as_they_were_leave_the_ramp_alone(params):
+    """
+    New limits objects with the bounds in force (any parameter set): no drop, the ramp goes on.
+
+    Before, the node's new limits object at every parameter set (a marker scale, a weight)
+    counted as limits lowered: a finger above them dropped at once to within them instead of
+    ramping down at the rate limits (found by a chaos test; the finger was above them by the
+    null-space term, capped since). Here the setpoint in force is put above the limits.
+    """
+    import dataclasses
+    rate = 1.0
+    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
+                                                 'planner.max_joint_stiffness_rate': rate,
+                                                 'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    out, t = _settle(core, grasp, K, 0.0, steps=400)
+    k_max = np.asarray(gains.limits.joint_stiffness_max['thumb'], dtype=float)
+    sp = core._published['thumb']
+    scale = 1.5 * float(np.max(k_max / np.maximum(sp.diagonal, 1e-300)))
+    high = nl._Setpoint(sp.stiffness * scale, sp.joint_stiffness * scale, sp.diagonal * scale)
+    assert np.any(high.diagonal > k_max)
+    core._published['thumb'] = high
+    gains.set_limits(dataclasses.replace(gains.limits))  # the same bounds, a new object
+    core.configure(core.config)
+    feed(core, grasp, K, t + 0.01)
+    step = core.step(t + 0.01)
+    thumb = next(f for f in step.fingers if f.finger == 'thumb')
+    change = np.max(np.abs(np.asarray(thumb.joint_stiffness_diagonal) - high.diagonal))
+    assert change <= rate * 0.01 * (1 + 1e-9), change  # a ramp step, not a drop
 
 
 def test_limits_lowered_while_holding_stale_inputs_hold_at_once(params):
