@@ -221,6 +221,33 @@ def test_redundant_finger_null_space_stiffness(rng):
     assert g3.null_space_stiffness == 0.0
 
 
+def test_the_null_space_share_of_k_theta_is_capped_to_the_joint_limits(rng):
+    """
+    null_space_stiffness above what joint_stiffness_max leaves: scaled down to fit, named.
+
+    Before, K_theta's diagonal passed the limits by the null-space term (60 against 10 N*m/rad
+    on an Allegro finger at null_space_stiffness 100), the diagonal gains clipped beside it.
+    """
+    J, _ = analytic_jacobian(THETA4)
+    R = random_rotation(rng)
+    D = spring_directions(R)
+    V0 = null_space_basis(J, D)
+    k_max = np.array([10.0, 10.0, 10.0, 10.0])
+    share = np.diag(V0 @ V0.T)
+    k = 3.0 * float(np.min(k_max / share))  # three times what the tightest joint takes
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=np.zeros((3, 3)),
+                     directions=D, null_space_stiffness=k, joint_stiffness_max=k_max)
+    assert np.all(np.diag(g.joint_stiffness) <= k_max * (1 + 1e-12))
+    assert np.isclose(np.max(np.diag(g.joint_stiffness) / k_max), 1.0, rtol=1e-12)
+    assert g.null_space_stiffness == pytest.approx(k / 3.0, rel=1e-12)
+    assert_allclose(g.joint_stiffness, (k / 3.0) * (V0 @ V0.T), rtol=1e-12, atol=1e-12)
+    # within the limits: as given, bit for bit (no limits: as given too)
+    small = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=np.zeros((3, 3)),
+                         directions=D, null_space_stiffness=k / 4.0, joint_stiffness_max=k_max)
+    assert small.null_space_stiffness == k / 4.0
+    assert np.array_equal(small.joint_stiffness, (k / 4.0) * (V0 @ V0.T))
+
+
 @pytest.mark.parametrize('theta', [THETA3, THETA4])
 def test_spring_upper_bounds_keep_joint_limits(rng, theta):
     J, _ = analytic_jacobian(theta)
