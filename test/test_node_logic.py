@@ -643,6 +643,27 @@ def test_guard_diagonal():
     assert np.all(safe >= 0.0)
 
 
+@pytest.mark.parametrize('lam, ok', [(-1e-4, False), (-1e-5, False), (-1e-8, True)])
+def test_guards_refuse_an_eigenvalue_beyond_roundoff_and_clip_roundoff(lam, ok):
+    """
+    An eigenvalue below -1e-6 of the largest magnitude is refused, not clipped and published.
+
+    Within that allowance (roundoff) the guard returns an exactly symmetric, PSD matrix.
+    """
+    Q = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0]
+    K = Q @ np.diag([2.0, 1.0, lam]) @ Q.T
+    K = 0.5 * (K + K.T)
+    scale = np.abs(K).max()
+    for safe, reason in (guard_gain('K', K), nl.guard_gains(['K'], [K])[0]):
+        assert (safe is not None) == ok, reason
+        if ok:
+            assert_allclose(safe, safe.T, atol=0.0)
+            assert np.linalg.eigvalsh(safe)[0] >= -1e-14 * scale
+            assert_allclose(safe, K, atol=1e-7)
+        else:
+            assert 'not positive semi-definite' in reason
+
+
 def test_parse_stiffness_layouts():
     K = np.arange(36.0).reshape(6, 6)
     K = K + K.T
