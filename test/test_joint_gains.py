@@ -292,6 +292,27 @@ def test_spring_upper_bounds_rule_is_tight_and_capped():
     assert u[0] == 0.0
 
 
+def test_spring_upper_bounds_keep_the_torque_limit_for_a_reserved_torque_of_either_sign(rng):
+    """
+    |tau_i| <= |tau_res_i| + sum_a u_a |j_a[i]| delta <= tau_max_i, whatever the preload's sign.
+
+    The preload torque J^T f takes its share of the budget as |J^T f|: a joint the preload
+    turns backwards (a negative torque) has no more room than one it turns forwards.
+    """
+    for _ in range(10):
+        J = rng.normal(scale=0.05, size=(3, 4))
+        D = np.linalg.qr(rng.normal(size=(3, 3)))[0][:, :1]  # one spring (frictionless)
+        tau_max = rng.uniform(0.5, 2.0, size=4)
+        tau_res = rng.uniform(-0.4, 0.4, size=4)
+        kw = {'joint_stiffness_max': np.full(4, 1e12), 'joint_torque_max': tau_max,
+              'max_deflection': 0.01}
+        u = spring_upper_bounds(J, D, reserved_torque=tau_res, **kw)
+        worst = np.abs(tau_res) + (u[:, None] * np.abs(D.T @ J)).sum(axis=0) * 0.01
+        assert np.all(worst <= tau_max * (1 + 1e-12)), (worst, tau_max)
+        assert np.any(worst >= tau_max * (1 - 1e-9))  # the torque limit binds (one spring)
+        assert_allclose(spring_upper_bounds(J, D, reserved_torque=-tau_res, **kw), u)
+
+
 def test_diagonal_approximation_is_frobenius_optimal(rng):
     for _ in range(20):
         A = rng.normal(size=(4, 4))
