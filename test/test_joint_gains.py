@@ -156,6 +156,31 @@ def test_force_term_matches_finite_differences_of_joint_torque():
         assert np.max(np.abs(K)) > 1e-3  # not trivially zero
 
 
+def test_exact_diagonal_gains_give_k_f_back_at_the_fingertip_with_a_force():
+    """
+    When J^T K_f J + K_force is diagonal, the diagonal gains give K_f back (eq. 7).
+
+    K_f is built from a diagonal D0 as ``J^-T (D0 - K_force) J^-1``; the fingertip stiffness
+    of the diagonal gains, with the force term taken out as it was put in, must be K_f and
+    the reported error zero.
+    """
+    J, H = analytic_jacobian(THETA3)
+    f = np.array([0.3, -1.2, 2.0])
+    K_force = force_stiffness(H, f)
+    assert_allclose(K_force, K_force.T, atol=1e-12)  # a Hessian of f . x(theta)
+    assert np.max(np.abs(K_force)) > 1e-3
+    D0 = np.diag([0.6, 0.4, 0.3]) + np.abs(K_force).sum() * np.eye(3)  # D0 - K_force > 0
+    J_inv = np.linalg.inv(J)
+    K_f = J_inv.T @ (D0 - 0.5 * (K_force + K_force.T)) @ J_inv
+    K_f = 0.5 * (K_f + K_f.T)
+    g = finger_gains(finger='f', joints=('a', 'b', 'c'), J=J, K_f=K_f, directions=np.eye(3),
+                     H=H, force_base=f)
+    assert_allclose(g.joint_stiffness, D0, atol=1e-9 * np.abs(D0).max())
+    assert_allclose(g.joint_stiffness_diagonal, np.diag(D0), rtol=1e-9)
+    assert_allclose(g.fingertip_stiffness_from_diagonal, K_f, atol=1e-7 * np.abs(K_f).max())
+    assert g.fingertip_stiffness_error < 1e-7
+
+
 def _pinned_tip_force(theta0, K_theta, f, dx):
     """
     Return the force on the object of a finger whose tip is held at fk(theta0) + dx.
