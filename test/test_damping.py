@@ -126,6 +126,18 @@ def test_unit_mass_rule_is_2_zeta_sqrtm_k(rng):
     assert np.all(ratios > 5.0), ratios
 
 
+def test_unit_mass_rule_gives_a_negative_stiffness_mode_no_damping(rng):
+    """D = 2 zeta sqrtm(K) takes negative eigenvalues as 0: D^2 = 4 zeta^2 K_+ (eq. D3)."""
+    Q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    lam = np.array([4.0, -9.0, 1.0])  # an indefinite K (a force term larger than the springs)
+    K = Q @ np.diag(lam) @ Q.T
+    K = 0.5 * (K + K.T)
+    D = dm.unit_mass_damping(K, zeta=0.5).damping
+    K_plus = Q @ np.diag(np.maximum(lam, 0.0)) @ Q.T
+    assert_allclose(D @ D, 4 * 0.5 ** 2 * K_plus, atol=1e-12)
+    assert_allclose(D @ Q[:, 1], np.zeros(3), atol=1e-12)  # the negative mode is not damped
+
+
 def test_damping_for_selects_the_method_and_checks_inputs(rng):
     K = _spd(rng, 3)
     M = _spd(rng, 3, 1e-3)
