@@ -132,6 +132,20 @@ def test_clamp_matrix_keeps_coupling_sign_and_psd(rng):
     assert_allclose(v, [0.0, 5.0, 10.0])
 
 
+def test_clamp_matrix_puts_a_joint_above_its_limit_at_the_limit(rng):
+    """A joint above its limit gets its limit (as a vector clips it), the others keep theirs."""
+    A = rng.normal(size=(4, 4))
+    K = 10.0 * A @ A.T + np.eye(4)
+    hi = np.diag(K).copy()
+    hi[[0, 2]] *= [0.25, 0.6]  # two joints above their limits
+    hi[3] *= 4.0
+    C = clamp_gains(K, np.zeros(4), hi)
+    # the congruence S K S with S_ii = sqrt(hi_i / K_ii) is the least scaling that meets hi
+    assert_allclose(np.diag(C), np.minimum(np.diag(K), hi), rtol=1e-12)
+    assert_allclose(np.diag(C), clamp_gains(np.diag(K), np.zeros(4), hi), rtol=1e-12)
+    assert np.linalg.eigvalsh(C)[0] >= -1e-12 * np.abs(C).max()
+
+
 def test_rate_limit_holds_for_no_time_and_moves_freely_without_limit():
     assert_allclose(rate_limit(np.ones(2), np.zeros(2), np.ones(2), 0.0), np.ones(2))
     assert_allclose(rate_limit(np.ones(2), np.zeros(2), np.full(2, np.inf), 0.1), np.zeros(2))
@@ -278,3 +292,12 @@ def test_bounds_lowered_at_run_time_hold_at_once_and_raised_ones_ramp(matrix):
     assert np.all(up_diag - diag <= rate * 0.01 * (1 + 1e-9)) and up.ramping
     with pytest.raises(ShapeError):
         ramp.set_bounds(GainBounds.create(n + 1, stiffness_max=5.0))
+
+
+def test_bounds_refuse_a_minimum_above_its_maximum_on_any_one_joint():
+    """A per-joint minimum above that joint's maximum is refused, even when the others are fine."""
+    with pytest.raises(InputError, match='^stiffness_min: must be <= stiffness_max'):
+        GainBounds.create(3, stiffness_min=[0.0, 5.0, 0.0], stiffness_max=[10.0, 1.0, 10.0])
+    with pytest.raises(InputError, match='^damping_min: must be <= damping_max'):
+        GainBounds.create(2, damping_min=[0.1, 0.0], damping_max=[0.05, 1.0])
+    GainBounds.create(2, stiffness_min=[1.0, 0.0], stiffness_max=[1.0, 0.0])  # equal is fine
