@@ -208,6 +208,13 @@ def test_a_grasp_built_in_code_is_checked_like_a_grasp_file():
             plan(dataclasses.replace(g0, contacts=(bad,) + tuple(cs[1:])))
     with pytest.raises(InputError, match=r'^compliance_center\.rotation: is not orthonormal'):
         plan(g0.with_center(Pose(g0.center.position, 1.01 * g0.center.rotation)))
+    # a 0.5 % stretch (its springs scaled by 1 %), more than a quaternion's rounding
+    with pytest.raises(InputError, match=r'^compliance_center\.rotation: is not orthonormal'):
+        plan(g0.with_center(Pose(g0.center.position, 1.005 * g0.center.rotation)))
+    stretched = dataclasses.replace(c, pose=Pose(c.pose.position,
+                                                 c.pose.rotation @ np.diag([1.005, 1.0, 1.0])))
+    with pytest.raises(InputError, match=r'^contacts\[0\]\.rotation .*is not orthonormal'):
+        plan(dataclasses.replace(g0, contacts=(stretched,) + tuple(cs[1:])))
     # a rotation with an inf entry is not finite (det -inf read as a reflection before)
     R = c.pose.rotation.copy()
     R[0, 0] = np.inf

@@ -21,7 +21,7 @@ from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.spatial import (
     check_symmetric, displacement_transform, element_names, elements_to_symmetric, Pose,
     quaternion_to_rotation, quaternions_to_rotations, rotation_about_z, rotation_exp,
-    rotation_to_quaternion, skew,
+    rotation_from_quaternion, rotation_to_quaternion, skew,
     symmetric_eigh, symmetric_to_elements, upper_triangle_indices,
 )
 import numpy as np
@@ -140,6 +140,21 @@ def test_stacked_quaternions_give_the_rotations_one_at_a_time(rng):
 def test_quaternion_rejects_bad_input(q, error, match):
     with pytest.raises(error, match=match):
         quaternion_to_rotation(q, field='contacts[0].orientation')
+
+
+def test_an_input_quaternion_is_renormalized_only_within_its_rounding():
+    """
+    A quaternion off unit norm by its rounding (four decimals, a float32) is renormalized.
+
+    One off by 0.5 % is refused: renormalizing it would hide a wrong orientation, and taken
+    as it is it would scale the springs along it by 1 %.
+    """
+    s = 0.7071  # sqrt(0.5) to four decimals: norm 0.99998
+    assert_allclose(rotation_from_quaternion('q', [0.0, s, 0.0, s]) @ [0.0, 0.0, 1.0],
+                    [1.0, 0.0, 0.0], atol=1e-12)
+    for norm in (1.005, 0.995, 1.002):
+        with pytest.raises(InputError, match='^q: quaternion is not of unit norm'):
+            rotation_from_quaternion('q', [0.0, 0.0, 0.0, norm])
 
 
 def test_rotation_exp_is_a_rotation_about_its_axis(rng):
