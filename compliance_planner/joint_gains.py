@@ -169,7 +169,8 @@ def force_stiffness(H: FloatArray, force_base: FloatArray) -> FloatArray:
     """
     Return K_force = -d(J^T f)/dtheta for a constant fingertip force f (eq. 4).
 
-    ``K_force[j, i] = -sum_a f_a H[a, j, i]``; it is symmetric only in special cases. It is
+    ``K_force[j, i] = -sum_a f_a H[a, j, i]``: symmetric for a contact point fixed on the
+    link (H is then a Hessian of the point's position), not for an arbitrary H. It is
     the term the joint stiffness needs so that the fingertip, pushing on the object with f,
     keeps the fingertip stiffness K_f: the finger's torques are ``tau = J(theta)^T F`` with
     ``F = f - K_f dx``, so ``K_theta = -dtau/dtheta = J^T K_f J - d(J^T f)/dtheta``.
