@@ -245,7 +245,8 @@ def null_space_term(V0: FloatArray, stiffness: float,
     V0 = np.asarray(V0, dtype=float)
     K = stiffness * (V0 @ np.swapaxes(V0, -1, -2))
     ones = np.ones(K.shape[:-2])
-    if joint_stiffness_max is None:
+    # (V_0's columns are orthonormal: V_0 V_0^T's diagonal is at most 1)
+    if joint_stiffness_max is None or stiffness <= float(np.min(joint_stiffness_max)):
         return K, ones
     d = np.diagonal(K, axis1=-2, axis2=-1)
     k_max = np.broadcast_to(np.asarray(joint_stiffness_max, dtype=float), d.shape)
