@@ -54,6 +54,9 @@ FINGER_OUTPUTS = ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal')
 DAMPING_OUTPUTS = ('damping', 'joint_damping', 'joint_damping_diagonal')
 ACHIEVED_TOPIC = '~/achieved_stiffness'
 DIAGNOSTICS_TOPIC = '/diagnostics'
+#: The node's status (``<label>: outputs``) of another node publishing on its finger topics:
+#: it comes from the DDS graph, which no replay reproduces, so replays do not compare it.
+GRAPH_STATUS = 'outputs'
 MARKERS_TOPIC = '~/markers'
 
 #: Labels of the two dims of a fingertip stiffness (base frame) and of K_o.

@@ -768,8 +768,9 @@ def planner_diagnostics(messages: Sequence, recorded_label: str, label: str, *,
     A bag's ``/diagnostics`` may hold other nodes' statuses (a hand driver's, the other
     hand's planner): only those named ``<recorded_label>: ...`` (:func:`outputs.status_label`
     of the node that recorded) are the planner's; they are renamed ``<label>: ...``, and a
-    message with none of them is left out. Statuses of the node's adapters
-    (``<recorded_label>: adapter <name>``) come with ``/diagnostics`` messages of their own
+    message with none of them is left out, and so is its ``outputs`` status
+    (:data:`outputs.GRAPH_STATUS`: another node on its finger topics). Statuses of the
+    node's adapters (``<recorded_label>: adapter <name>``) come with ``/diagnostics`` messages of their own
     when they change: a replay that runs no adapter (``adapters`` False, offline) cannot
     compare ``/diagnostics`` then.
 
@@ -781,6 +782,7 @@ def planner_diagnostics(messages: Sequence, recorded_label: str, label: str, *,
         cannot be compared, or None; the other nodes' status labels seen, sorted).
     """
     prefix = recorded_label + ': '
+    graph = prefix + outputs.GRAPH_STATUS  # (the DDS graph's: no replay has it)
     kept, others, adapter_names = [], set(), set()
     for m in messages:
         d = _plain(m.message)
@@ -789,6 +791,8 @@ def planner_diagnostics(messages: Sequence, recorded_label: str, label: str, *,
             name = str(st.get('name', ''))
             if not name.startswith(prefix):
                 others.add(name.split(': ', 1)[0])
+                continue
+            if name == graph:
                 continue
             if name.startswith(prefix + 'adapter '):
                 adapter_names.add(name[len(prefix) + len('adapter '):])

@@ -164,12 +164,17 @@ def _own_statuses(msg, label: str) -> bool | None:
     a driver's).
 
     :return: True if every status is the node's (``msg`` unchanged), False if some are (the
-        others removed from ``msg``), None if none is.
+        others removed from ``msg``, and the node's ``outputs`` status,
+        :data:`outputs.GRAPH_STATUS`), None if none is.
     """
     prefix = f'{label}: '
+    graph = prefix + outputs.GRAPH_STATUS  # (the DDS graph's: neither replay compares it)
     own = [st for st in msg.status if st.name.startswith(prefix)]
     if not own:
         return None
+    if any(st.name == graph for st in own):
+        msg.status = [st for st in own if st.name != graph]
+        return False if msg.status else None
     if len(own) == len(msg.status):
         return True
     msg.status = own

@@ -1383,6 +1383,26 @@ def test_other_nodes_statuses_on_diagnostics_are_not_the_planners(tmp_path, caps
     assert any('allegro_driver, left_hand/compliance_planner' in n for n in got['notes'])
 
 
+def test_the_nodes_outputs_status_from_the_dds_graph_is_not_compared(tmp_path, capsys):
+    """
+    A recording whose arrays carry the node's ``outputs`` WARN (another node on a finger
+    topic, from the DDS graph) compares as without it; before, every /diagnostics from it on
+    was a mismatch (6 statuses recorded, 5 produced) and the replay exited 1 (found by a
+    review of the status).
+    """
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    plain_code, plain = _replay_json(capsys, source)
+    warn = dict(_status('compliance_planner: outputs', 'another node publishes on '
+                        '/fingers/ring/joint_stiffness: ...'), level=1)
+    own = tmp_path / 'graph.mcap'
+    _rewrite(source, own, metadata={'node': '/compliance_planner'},
+             statuses=lambda sts: sts + [dict(warn, hardware_id=sts[0]['hardware_id'])])
+    code, got = _replay_json(capsys, own)
+    assert code == plain_code == EXIT_OK, got['mismatches']
+    assert not got['mismatches'] and got['compared'] == plain['compared']
+
+
 def test_a_recording_with_adapter_statuses_leaves_diagnostics_out_offline(tmp_path, capsys):
     """
     The node's adapters publish /diagnostics of their own: offline, it is not compared.
