@@ -29,7 +29,8 @@ except ``/rosout`` and ``/parameter_events``:
 
 Log and publish time = the node clock at that moment, ns; what comes while a node on
 ``use_sim_time`` waits for ``/clock`` (its clock reads 0) is written, in its order, at the
-clock's first time after it: the node plans those inputs as received then
+clock's first time after it (at most :data:`HELD_MAX` of them; beyond, at 0): the node
+plans those inputs as received then
 (``PlannerCore.clock_started``), and a replay of the file feeds them then too (at 0 they
 would be planned at 0, where the node planned nothing). :meth:`NodeRecorder.close` writes
 the MCAP summary (the node calls it from ``destroy_node``); a write error stops the
@@ -46,6 +47,10 @@ from rclpy.serialization import serialize_message
 
 #: Topics of every node that are not recorded.
 EXCLUDED_TOPICS = ('/rosout', '/parameter_events')
+
+#: Messages held at most while a node on use_sim_time waits for /clock (10 s of 1 kHz joint
+#: states): beyond, they are logged at 0, as the clock reads (memory stays bounded).
+HELD_MAX = 10_000
 
 
 def _align(pos: int, n: int) -> int:
@@ -140,7 +145,9 @@ class NodeRecorder:
                 continue
         self.topics: dict[str, str] = {}
         #: (topic, bytes) written while the clock waited for /clock, kept for its first time
+        #: (at most HELD_MAX: then at 0, and no more held until the clock comes)
         self._held: list[tuple[str, bytes]] = []
+        self._holding = True
         for sub in list(node.subscriptions):
             t = self._register(sub.topic_name, sub.msg_type)
             if t is not None:
@@ -174,15 +181,22 @@ class NodeRecorder:
             return
         clock = self._node.get_clock()
         now = clock.now().nanoseconds
-        if now == 0 and getattr(clock, 'ros_time_is_active', False):
+        if now == 0 and getattr(clock, 'ros_time_is_active', False) and self._holding:
             self._held.append((topic, data))  # waiting for /clock: written at its first time
-            return
+            if len(self._held) < HELD_MAX:
+                return
+            self._holding = False  # memory stays bounded: at 0 from here, as the clock reads
+            self._node.get_logger().warning(
+                f'recording: {HELD_MAX} messages came while waiting for /clock: they and the '
+                'next ones until it comes are logged at time 0')
+            topic = None
         try:
             if self._held:
                 held, self._held = self._held, []
                 for t, d in held:
                     rec.write(t, d, now)
-            rec.write(topic, data, now)
+            if topic is not None:
+                rec.write(topic, data, now)
         except Exception as exc:  # noqa: B902 - a full disk must not stop the node
             self._recorder = None
             self._stop(str(exc))

@@ -280,3 +280,31 @@ def test_what_comes_while_waiting_for_the_clock_is_logged_at_its_first_time(
     assert len(inputs) >= 3 and outputs
     assert min(m.log_time for m in messages) > t0_ns, sorted({m.log_time for m in messages})
     assert max(m.log_time for m in inputs[:3]) <= min(m.log_time for m in outputs)
+
+
+def test_what_is_held_for_the_clock_is_bounded(ros_domain_id, tmp_path, monkeypatch):
+    """
+    Past HELD_MAX messages while waiting for /clock, they are written at 0: memory stays bounded.
+
+    Before, a clock that never came (or a sim paused at 0) held every message in memory, and
+    nothing reached the file (200 s of 1 kHz joint states: +139 MiB; found by a review).
+    """
+    import compliance_planner.node_recording as node_recording
+    monkeypatch.setattr(node_recording, 'HELD_MAX', 5)
+    path = tmp_path / 'run.mcap'
+    ctx = Context()
+    rclpy.init(context=ctx)
+    h = Harness(ctx, {**QUIET, 'record.path': str(path), 'use_sim_time': True})
+    try:
+        h.wait_connected()
+        K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+        for _ in range(4):
+            h.send_grasp(K)
+        rec = h.node.recorder
+        assert h.spin(5.0, lambda: rec.message_count >= 5)
+        assert len(rec._held) < 5
+    finally:
+        h.close()
+        rclpy.shutdown(context=ctx)
+    times = [m.log_time for m in bag_io.read_messages(path)]
+    assert len(times) >= 12 and set(times) == {0}
