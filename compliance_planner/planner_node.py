@@ -233,15 +233,21 @@ class CompliancePlannerNode(Node):
     """
 
     @_naming_the_node
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, *, params_files: Sequence[str] = (), **kwargs) -> None:
         """
         Declare the parameters, load the hand and create the topics.
 
+        :param params_files: the command line's ``--params-file`` files: one with no key for
+            this node (rcl drops it without a word) stops it, naming the file, before anything
+            else is read or made (a recording file, say).
         :param kwargs: passed to rclpy's Node (context, parameter_overrides, cli_args, ...).
         :raises CompliancePlannerError: for invalid parameters (every reason listed) or a bad
             hand model.
         """
         super().__init__(NODE_NAME, **kwargs)
+        problem = _unapplied_params_file(params_files, self.get_fully_qualified_name())
+        if problem:
+            raise CompliancePlannerError(problem)
         base_specs = parameter_specs(())
         self._declare(base_specs['hand.fingers'])
         try:
@@ -1155,18 +1161,19 @@ def _params_files(argv: Sequence[str]) -> list[str]:
     return [path for flag, path in zip(argv, argv[1:]) if flag == '--params-file']
 
 
-def _unapplied_params_file(argv: Sequence[str], node_name: str) -> str | None:
+def _unapplied_params_file(paths: Sequence[str], node_name: str) -> str | None:
     """
-    Return why a ``--params-file`` has no key for the node, or None when every file has one.
+    Return why a ``--params-file`` has keys but none for the node, or None.
 
     rcl drops such a file without a word: a preset written for the node at the root
     (``compliance_planner:``) given to the node in a namespace would leave the node on the
-    values of the files before it (another hand's URDF, say).
+    values of the files before it (another hand's URDF, say). An empty file sets nothing, and
+    is no error.
     """
-    for path in _params_files(argv):
+    for path in paths:
         data = read_yaml(path, what='the parameter file') or {}
         keys = [k for k in data if isinstance(k, str)] if isinstance(data, dict) else []
-        if any(key_matches(k, node_name) for k in keys):
+        if not data or any(key_matches(k, node_name) for k in keys):
             continue
         found = ', '.join(repr(k) for k in keys[:10]) or 'none'
         bare = [k for k in keys if '/' not in k and k != '**']
@@ -1202,8 +1209,10 @@ def main(args: list[str] | None = None) -> int:
     except _rclpy.RCLInvalidROSArgsError as exc:  # rclpy's own error is a traceback
         # (without rcl's source file and line, nor its 'error not set')
         reason = str(exc).split(', at ')[0].replace('. Error: error not set', '')
-        print(f'compliance_planner_node: invalid ROS arguments: {reason} (an empty value is '
-              "written name:=''); usage: " + USAGE, file=sys.stderr)
+        hint = (" (an empty value is written name:='')"
+                if "Couldn't parse parameter override rule" in reason else '')
+        print(f'compliance_planner_node: invalid ROS arguments: {reason}{hint}; usage: '
+              + USAGE, file=sys.stderr)
         return 1
     if any(a in ('-h', '--help') for a in plain[1:]):
         print(f'usage: {_usage()}\n\n{HELP}')
@@ -1237,10 +1246,7 @@ def main(args: list[str] | None = None) -> int:
         node = None
         code = 0
         try:
-            node = CompliancePlannerNode()
-            problem = _unapplied_params_file(argv, node.get_fully_qualified_name())
-            if problem:
-                raise CompliancePlannerError(problem)
+            node = CompliancePlannerNode(params_files=_params_files(argv))
             executor = make_executor(node.get_parameter('publish.executor').value)
             node.executor_kind = executor_kind(executor)  # ~/sync says which one spins it
             executor.add_node(node)

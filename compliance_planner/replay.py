@@ -770,9 +770,9 @@ def planner_diagnostics(messages: Sequence, recorded_label: str, label: str, *,
     of the node that recorded) are the planner's; they are renamed ``<label>: ...``, and a
     message with none of them is left out, and so is its ``outputs`` status
     (:data:`outputs.GRAPH_STATUS`: another node on its finger topics). Statuses of the
-    node's adapters (``<recorded_label>: adapter <name>``) come with ``/diagnostics`` messages of their own
-    when they change: a replay that runs no adapter (``adapters`` False, offline) cannot
-    compare ``/diagnostics`` then.
+    node's adapters (``<recorded_label>: adapter <name>``) come with ``/diagnostics``
+    messages of their own when they change: a replay that runs no adapter (``adapters``
+    False, offline) cannot compare ``/diagnostics`` then.
 
     :param messages: the recorded ``/diagnostics`` (BagMessages, log-time order).
     :param recorded_label: the recording node's status label.

@@ -307,7 +307,10 @@ def test_help_and_missing_parameter_file(ros_domain_id):
     spaced = subprocess.run([*node_command(), '-r', '__ns:=/hand'], env=env, cwd=str(ROOT),
                             capture_output=True, text=True, timeout=60)
     assert spaced.returncode == 1
-    assert '(/hand/compliance_planner, ' in spaced.stderr and 'or /**' in spaced.stderr
+    assert (f'compliance_planner_node: /hand/compliance_planner: parameter file {CONFIG} has '
+            'no key for this node (/hand/compliance_planner): its keys are '
+            "'compliance_planner'; a bare compliance_planner: applies only to the node at the "
+            'root; write /hand/compliance_planner: or /**:') in spaced.stderr, spaced.stderr
     # values out of range or of another type: every reason at once, without a traceback
     for overrides, words in (
             (['timeouts.input:=-5.0'], ('timeouts.input', '3600', '-5')),
@@ -597,8 +600,9 @@ def test_a_parameter_file_with_no_key_for_the_node_stops_it_naming_the_file(
     hand = tmp_path / 'hand.yaml'
     hand.write_text(CONFIG.read_text().replace('\ncompliance_planner:\n', '\n/**:\n', 1))
     preset = ROOT / 'config' / 'presets' / 'allegro_left.yaml'
+    rec = tmp_path / 'rec.mcap'  # refused before anything is made: no recording file
     command = [*node_command()[:-1], str(hand), '--params-file', str(preset),
-               '-r', '__ns:=/left_hand']
+               '-r', '__ns:=/left_hand', '-p', f'record.path:={rec}']
     run = subprocess.run(command, env=env, cwd=str(ROOT), capture_output=True, text=True,
                          timeout=60)
     assert run.returncode == 1, run.stderr
@@ -607,6 +611,7 @@ def test_a_parameter_file_with_no_key_for_the_node_stops_it_naming_the_file(
             'has no key for this node (/left_hand/compliance_planner): its keys are '
             "'compliance_planner'; a bare compliance_planner: applies only to the node at the "
             'root') in run.stderr, run.stderr
+    assert not rec.exists()
     # an error of the node's own (the URDF is not there) names it too
     urdf = subprocess.run([*node_command(), '-r', '__ns:=/right_hand', '--params-file',
                            str(hand), '-p', 'hand.urdf_path:=/nope.urdf'], env=env,
@@ -614,6 +619,27 @@ def test_a_parameter_file_with_no_key_for_the_node_stops_it_naming_the_file(
     assert urdf.returncode == 1
     assert 'compliance_planner_node: /right_hand/compliance_planner: ' in urdf.stderr, \
         urdf.stderr
+    # an empty file sets nothing: no error (the node runs; stopped once it plans)
+    empty_file = tmp_path / 'empty.yaml'
+    empty_file.write_text('# nothing here\n')
+    proc = subprocess.Popen([*node_command(), '--params-file', str(empty_file)], env=env,
+                            cwd=str(ROOT), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        line = ''
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end and 'planning for fingers' not in line:
+            line = proc.stdout.readline()
+            if not line:
+                break
+        assert 'planning for fingers' in line, line
+    finally:
+        stop_process(proc)
+    # a bad remap rule is no empty -p value: no hint about one
+    remap = subprocess.run([*node_command(), '-r', 'joint_states:='], env=env, cwd=str(ROOT),
+                           capture_output=True, text=True, timeout=60)
+    assert remap.returncode == 1 and 'invalid ROS arguments' in remap.stderr, remap.stderr
+    assert 'empty value' not in remap.stderr and 'Traceback' not in remap.stderr
     # an empty value (rcl cannot parse name:=): said so, not a traceback
     empty = subprocess.run([*node_command(), '-p', 'record.path:='], env=env, cwd=str(ROOT),
                            capture_output=True, text=True, timeout=60)

@@ -1385,8 +1385,9 @@ def test_other_nodes_statuses_on_diagnostics_are_not_the_planners(tmp_path, caps
 
 def test_the_nodes_outputs_status_from_the_dds_graph_is_not_compared(tmp_path, capsys):
     """
-    A recording whose arrays carry the node's ``outputs`` WARN (another node on a finger
-    topic, from the DDS graph) compares as without it; before, every /diagnostics from it on
+    The node's ``outputs`` WARN (another node on a finger topic) in a recording: not compared.
+
+    It comes from the DDS graph, which no replay has; before, every /diagnostics from it on
     was a mismatch (6 statuses recorded, 5 produced) and the replay exited 1 (found by a
     review of the status).
     """
