@@ -638,6 +638,19 @@ class _FakeAllegroNode:
         pass
 
 
+def _index_pusher(node, adapter, *, damping: float):
+    """Return push(k=9.0, steps=1): index commands of gain k, one per 0.2 s of node time."""
+    joints = ('joint00', 'joint01', 'joint02', 'joint03')
+
+    def push(k=9.0, steps=1):
+        for _ in range(steps):
+            node.t += 0.2
+            adapter.push([FingerCommand('index', joints, np.diag(np.full(4, k)),
+                                        np.diag(np.full(4, damping)), np.full(4, k),
+                                        np.full(4, damping), np.eye(3), np.eye(3))], node.t)
+    return push
+
+
 def test_allegro_ros2_keeps_sending_after_the_clock_goes_back():
     """
     A sim-time reset (the node clock 100 s back) does not stop the calls, nor does jitter.
@@ -705,13 +718,7 @@ def test_allegro_ros2_ramps_from_the_drivers_gains_after_calls_that_did_not_get_
     adapter = AllegroRos2Adapter(node, values, joints)
     p_name = adapter.parameter_names['index'][0][0]
 
-    def push(k=9.0, steps=1):
-        for _ in range(steps):
-            node.t += 0.2
-            adapter.push([FingerCommand('index', tuple(joints['index']),
-                                        np.diag(np.full(4, k)), np.diag(np.full(4, 0.1)),
-                                        np.full(4, k), np.full(4, 0.1), np.eye(3),
-                                        np.eye(3))], node.t)
+    push = _index_pusher(node, adapter, damping=0.1)
 
     push(steps=3 if outage != 'restarted' else 40)  # read 1.0, then 1.4, 1.8 (or at 9.0)
     held = node.values[p_name]
@@ -754,13 +761,7 @@ def test_allegro_ros2_error_of_an_unanswered_call_clears_once_the_driver_answers
               'output.allegro_ros2.timeout': 1.0}
     adapter = AllegroRos2Adapter(node, values, joints)
 
-    def push(k, steps=1):
-        for _ in range(steps):
-            node.t += 0.2
-            adapter.push([FingerCommand('index', tuple(joints['index']),
-                                        np.diag(np.full(4, k)), np.diag(np.full(4, 1.0)),
-                                        np.full(4, k), np.full(4, 1.0), np.eye(3),
-                                        np.eye(3))], node.t)
+    push = _index_pusher(node, adapter, damping=1.0)
 
     push(1.0, steps=3)  # reads 1.0 (what the driver holds): nothing to set
     assert adapter.status().level == 0 and not node.sets, adapter.status()
