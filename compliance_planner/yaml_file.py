@@ -156,14 +156,16 @@ def read_keys(data: Any, node_name: str, *, full_name: str | None = None
         return keys, False
     if full_name == full_node_name(node_name):
         _no_key(data, full_name.lstrip('/'))
-    return _lenient_keys(data, node_name, namespaced=False), True
+    # (refused: the keys of the node that recorded, not of node_name's the fallback reads)
+    return _lenient_keys(data, node_name, namespaced=False, refused=full_name), True
 
 
-def _lenient_keys(data: dict, node_name: str, *, namespaced: bool = True) -> list[str]:
+def _lenient_keys(data: dict, node_name: str, *, namespaced: bool = True,
+                  refused: str | None = None) -> list[str]:
     if '/' in node_name.strip('/'):  # a namespace given: the keys rcl gives that node alone
         keys = [k for k in data if key_matches(k, full_node_name(node_name))]
         if not keys:
-            _no_key(data, node_name.strip('/'))
+            _no_key(data, refused or node_name.strip('/'))
         return keys
     plain = (node_name, '/' + node_name, '/*')
     own = ('/**', '/**/' + node_name, *plain)
@@ -178,7 +180,7 @@ def _lenient_keys(data: dict, node_name: str, *, namespaced: bool = True) -> lis
                                 f'node with its namespace (--node-name {example})')
     keys = [k for k in data if k in own or k in spaced]
     if not keys:
-        _no_key(data, node_name)
+        _no_key(data, refused or node_name)
     return keys
 
 

@@ -1617,6 +1617,33 @@ def test_a_file_without_the_recorded_nodes_keys_is_read_at_the_root_saying_so(tm
     assert 'no parameters for the node' in err and '/left_hand/compliance_planner' in err
 
 
+@pytest.mark.parametrize('layered', [False, True])
+def test_a_refused_file_names_the_recorded_node_and_the_keys_it_reads(tmp_path, capsys,
+                                                                      layered):
+    """
+    A file with only the other hand's key, for /right_hand/compliance_planner's recording.
+
+    The refusal names that node and the keys it reads (docs/bags.md: /**,
+    /right_hand/compliance_planner, ...). Before, it named the node compliance_planner and
+    told the user to key the file ``compliance_planner:``, which the recorded node does not
+    read. The same when the file is layered after one the node reads.
+    """
+    from compliance_planner.cli import EXIT_BAD_INPUT, main
+    own = _spaced_recording(DATA / 'nan_message.mcap', tmp_path / 'own.mcap', '/right_hand')
+    other = tmp_path / 'left_only.yaml'
+    other.write_text(PARAMS.read_text().replace('\ncompliance_planner:\n',
+                                                '\n/left_hand/compliance_planner:\n'))
+    star = tmp_path / 'star.yaml'
+    star.write_text(PARAMS.read_text().replace('\ncompliance_planner:\n', '\n/**:\n'))
+    files = ['--params', str(star)] if layered else []
+    assert main(['replay', str(own), *files, '--params', str(other)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert f'{other}: no parameters for the node /right_hand/compliance_planner:' in err, err
+    assert 'key must be /right_hand/compliance_planner: or /**:' in err, err
+    assert 'must be compliance_planner:' not in err
+    assert "the file has '/left_hand/compliance_planner'" in err
+
+
 def test_the_unknown_parameter_warning_reads_the_recorded_nodes_keys(tmp_path, capsys):
     """A typo under the other hand's key is not warned about; one under the node's own is."""
     from compliance_planner.cli import main
