@@ -885,14 +885,14 @@ def test_closing_counts_leave_out_the_closing_ticks_plans():
     assert counts == closing and 'closing tick' in note
 
 
-def test_a_renamed_live_node_compares_the_goldens_private_topics(tmp_path):
+def test_a_renamed_live_node_compares_the_goldens_private_topics(ros_domain_id, tmp_path):
     """
     ``--node-name hand_b`` against a node so named: the golden's achieved stiffness compares.
 
     The golden's ``/compliance_planner/achieved_stiffness`` and ``~/markers`` are read as
     ``/hand_b/...`` (only the private topics follow ``--node-name``); before, they were
     skipped as 'not an input of the planner' and every step mismatched with 'no recorded
-    output'. (The environment's ROS_DOMAIN_ID: the test runs one node.)
+    output'. (ros_domain_id: the started node's domain, via os.environ.)
     """
     from compliance_planner.replay_live import replay_live
     text = PARAMS.read_text()
@@ -908,3 +908,27 @@ def test_a_renamed_live_node_compares_the_goldens_private_topics(tmp_path):
     assert live.compared == golden.compared > 0
     assert '/hand_b/achieved_stiffness' in live.deviation_by_topic
     assert live.max_deviation <= TOLERANCE
+
+
+def test_every_test_that_starts_a_node_has_a_domain_of_its_own():
+    """
+    A test that starts a node takes ``ros_domain_id`` (or ``node_process``, which does).
+
+    Without it, the node joins whatever ROS_DOMAIN_ID the shell exports (another test run's,
+    a user's robot) and the replay sets one for the rest of the pytest process.
+    """
+    import inspect
+    import sys
+    module = sys.modules[__name__]
+    starts = ('start_node=True', "'--start-node'", 'node_command(')
+    missing = []
+    for name, func in inspect.getmembers(module, inspect.isfunction):
+        if (not name.startswith('test_') or func.__module__ != __name__
+                or func is test_every_test_that_starts_a_node_has_a_domain_of_its_own):
+            continue
+        source = inspect.getsource(func)
+        params = inspect.signature(func).parameters
+        if any(s in source for s in starts) and not (
+                'ros_domain_id' in params or 'node_process' in params):
+            missing.append(name)
+    assert not missing, missing
