@@ -1744,6 +1744,22 @@ REPLAY_DESCRIPTION = (
     'the node dropped an input that plans), 2 bad input.')
 
 
+def node_name_arg(text: str) -> str:
+    """
+    Return ``--node-name`` without a leading or trailing ``/`` (the form the replay uses).
+
+    ``/left_hand/compliance_planner``, the full name as ROS and a recording's metadata write
+    it, is ``left_hand/compliance_planner``: the replay (offline and live) then reads the
+    recording's private topics and the parameter keys of that node, as ``gains`` does.
+    """
+    import argparse
+    name = text.strip('/')
+    if not name:
+        raise argparse.ArgumentTypeError(f'expected a node name such as '
+                                         f'left_hand/{bag_io.NODE_NAME}, got {text!r}')
+    return name
+
+
 def add_parser(subparsers) -> None:
     """Register ``compliance-planner replay`` (called by ``cli._add_extensions``)."""
     p = subparsers.add_parser(
@@ -1779,9 +1795,10 @@ def add_parser(subparsers) -> None:
     p.add_argument('--timeout', type=float, default=None,
                    help='with --live: seconds to wait for the node, and for each reply '
                         '(default 10)')
-    p.add_argument('--node-name', default=bag_io.NODE_NAME,
+    p.add_argument('--node-name', default=bag_io.NODE_NAME, type=node_name_arg,
                    help='name of the node, with its namespace if any (e.g. '
-                        'left_hand/compliance_planner): its private topics are /<name>/..., '
+                        'left_hand/compliance_planner, or /left_hand/compliance_planner as ROS '
+                        'writes it): its private topics are /<name>/..., '
                         "and the recording's are read as those; live, the node to drive; "
                         "with --params, the node whose keys are read unless IN is a node's "
                         f'own recording, which names its node (default {bag_io.NODE_NAME})')

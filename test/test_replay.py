@@ -1701,3 +1701,54 @@ def test_the_recorded_nodes_private_topics_are_read_as_the_replay_nodes(
     recorded = (recorder or '/compliance_planner').lstrip('/')
     assert any(n.startswith(f'read /{recorded}/achieved_stiffness as '
                             f'/{node_name}/achieved_stiffness') for n in got['notes'])
+
+
+def test_a_node_name_with_a_leading_slash_is_read_as_without_it(tmp_path, capsys):
+    """
+    ``--node-name /left_hand/compliance_planner``, the full name as ROS writes it.
+
+    The golden's private topics are read as that node's and compared (docs/bags.md), as with
+    ``left_hand/compliance_planner``. Before, the note said they were read so, and then they
+    were skipped as 'not an input of the planner': fewer messages compared, exit 0.
+    """
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    code, plain = _replay_json(capsys, source)
+    assert code == EXIT_OK and plain['compared'] > 0
+    params = tmp_path / 'any_node.yaml'
+    params.write_text(PARAMS.read_text().replace('\ncompliance_planner:\n', '\n/**:\n'))
+    for name in ('/left_hand/compliance_planner', '/hand_b/'):
+        code, got = _replay_json(capsys, source, '--node-name', name, params=params)
+        assert code == EXIT_OK, got['mismatches'][:3]
+        assert not got['skipped'], got['skipped']
+        assert got['compared'] == plain['compared']
+        ours = name.strip('/')
+        assert any(n.startswith('read /compliance_planner/achieved_stiffness as '
+                                f'/{ours}/achieved_stiffness') for n in got['notes'])
+
+
+def test_a_live_replay_drives_the_node_named_without_the_leading_slash(monkeypatch, capsys):
+    """``--live --node-name /left_hand/compliance_planner`` drives the node as named so."""
+    pytest.importorskip('rclpy')
+    import compliance_planner.replay_live as replay_live
+    from compliance_planner.cli import EXIT_BAD_INPUT, main
+    seen = []
+
+    def fake(source, out, *, node_name, **kwargs):
+        seen.append(node_name)
+        raise replay_live.LiveReplayError('stopped by the test')
+
+    monkeypatch.setattr(replay_live, 'replay_live', fake)
+    code = main(['replay', str(DATA / 'nan_message.mcap'), '--live',
+                 '--node-name', '/left_hand/compliance_planner'])
+    assert code == EXIT_BAD_INPUT and 'stopped by the test' in capsys.readouterr().err
+    assert seen == ['left_hand/compliance_planner']
+
+
+def test_an_empty_node_name_is_refused(capsys):
+    """``--node-name /`` names no node: an argument error, not a replay of the node ``/``."""
+    from compliance_planner.cli import main
+    with pytest.raises(SystemExit) as info:
+        main(['replay', str(DATA / 'nan_message.mcap'), '--node-name', '/'])
+    assert info.value.code == 2
+    assert 'argument --node-name: expected a node name' in capsys.readouterr().err
