@@ -1279,11 +1279,16 @@ def _split(source, summary: ReplaySummary, node_name: str, remap: Mapping[str, s
     summary.namespace = namespace
     names = {}
     private = _private_topics(source, types, node_name)
+    # the replay node's own private topics, which the bag may hold already (the recorded
+    # node's, replayed under its own --node-name): read as they are, not without the namespace
+    own = {f'/{node_name.strip("/")}/{name}' for name in _PRIVATE}
     for t in types:
         if t in remap:
             names[t] = remap[t]
         elif t in private:
             names[t] = private[t]
+        elif t in own:
+            continue
         elif namespace and t.startswith(namespace + '/'):
             names[t] = t[len(namespace):]
     for a, b in private.items():  # (the namespace's own name is said apart)

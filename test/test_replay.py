@@ -1752,3 +1752,30 @@ def test_an_empty_node_name_is_refused(capsys):
         main(['replay', str(DATA / 'nan_message.mcap'), '--node-name', '/'])
     assert info.value.code == 2
     assert 'argument --node-name: expected a node name' in capsys.readouterr().err
+
+
+def test_a_recording_replayed_under_its_own_nodes_name_compares_its_private_topics(
+        tmp_path, capsys):
+    """
+    /right_hand/compliance_planner's own recording, ``--node-name right_hand/compliance_planner``.
+
+    Its private topics are already the replay node's (/right_hand/compliance_planner/...):
+    read as they are (docs/bags.md) and compared, as with the default name. Before, the
+    namespace was stripped from them too (/compliance_planner/achieved_stiffness), which were
+    then skipped as 'not an input of the planner': 62 messages fewer compared, exit 0.
+    """
+    from compliance_planner.cli import EXIT_OK
+    source = DATA / 'nan_message.mcap'
+    code, plain = _replay_json(capsys, source)
+    assert code == EXIT_OK and plain['compared'] > 0
+    own = _spaced_recording(source, tmp_path / 'own.mcap', '/right_hand')
+    params = tmp_path / 'any_node.yaml'
+    params.write_text(PARAMS.read_text().replace('\ncompliance_planner:\n', '\n/**:\n'))
+    for name in ('right_hand/compliance_planner', '/right_hand/compliance_planner'):
+        code, got = _replay_json(capsys, own, '--node-name', name, params=params)
+        assert code == EXIT_OK, got['mismatches'][:3]
+        assert not got['skipped'] and not got['mismatches'], got['skipped']
+        assert got['compared'] == plain['compared']
+        assert got['max_deviation'] <= TOLERANCE
+        assert '/right_hand/compliance_planner/achieved_stiffness' in got['deviation_by_topic']
+        assert not any('achieved_stiffness' in n for n in got['notes']), got['notes']
