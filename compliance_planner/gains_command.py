@@ -419,22 +419,28 @@ def _warn_the_key_read(path, node_name: str) -> None:
     """
     Warn when a file's one namespaced key was read beside keys every node reads.
 
-    ``/**:`` and ``/left_hand/compliance_planner:`` (a two-hand file): read without a node
-    named, the left node's values; the right node would read ``/**`` alone.
+    ``/**:`` and ``/left_hand/compliance_planner:`` (a two-hand file, or the two keys in two
+    layered files): read without a node named, the left node's values; the right node would
+    read ``/**`` alone.
     """
     from compliance_planner.yaml_file import namespaced_key, node_keys
     if '/' in node_name.strip('/'):
         return  # a node named with its namespace: its own keys
+    read = []  # (file, key) in the order of the layered files
     for file in hand_files(path):
         try:
-            keys = node_keys(read_yaml(file) or {}, node_name)
+            read += [(file, k) for k in node_keys(read_yaml(file) or {}, node_name)]
         except YamlFileError:
             continue
-        spaced = [k for k in keys if namespaced_key(k, node_name)]
-        if spaced and len(keys) > len(spaced):
-            print(f'compliance-planner: warning: {file}: read {" and ".join(map(repr, keys))}, '
-                  f"the keys of the node {spaced[0]}; another node's are read with "
-                  f'--node-name NAMESPACE/{node_name}', file=sys.stderr)
+    spaced = [k for _, k in read if namespaced_key(k, node_name)]
+    if not spaced or len(spaced) == len(read):
+        return
+    files = list(dict.fromkeys(f for f, _ in read))
+    keys = (' and '.join(repr(k) for _, k in read) if len(files) == 1
+            else ' and '.join(f'{k!r} ({f})' for f, k in read))
+    print(f'compliance-planner: warning: {" + ".join(map(str, files))}: read {keys}, '
+          f"the keys of the node {spaced[0]}; another node's are read with "
+          f'--node-name NAMESPACE/{node_name}', file=sys.stderr)
 
 
 def _hand_base_dir(path, node_name: str, values: Mapping) -> str | None:

@@ -673,3 +673,31 @@ def test_a_wildcard_file_with_one_hands_key_says_which_node_it_read(tmp_path, ca
                        '--node-name', 'right_hand/compliance_planner')
     assert rc == EXIT_OK and json.loads(out) == expected['right']
     assert "read '/**'" not in err
+
+
+@pytest.mark.parametrize('command', ['gains', 'plan'])
+def test_the_two_keys_in_layered_files_say_which_node_was_read(tmp_path, capsys, command):
+    """
+    ``--hand A --hand B``, ``/**:`` in A and ``/left_hand/compliance_planner:`` in B.
+
+    The left node's values, as with the two keys in one file, and the same warning, naming
+    each key's file. Before, the layered files gave the left hand's gains without a word.
+    """
+    left_file = _left_hand_file(tmp_path)
+    grasp_file, q_file = _finger_case(tmp_path, load_hand(left_file))
+    tail = ['--joint-positions', q_file, '--json']
+    assert main([command, grasp_file, '--hand', str(left_file), *tail]) == EXIT_OK
+    expected = json.loads(capsys.readouterr().out)
+    star = _two_hand_file(tmp_path, {})
+    left_key = tmp_path / 'left_key.yaml'
+    left_key.write_text(f'/left_hand/compliance_planner:\n  ros__parameters:\n    hand:\n'
+                        f'      urdf_path: "{LEFT_URDF}"\n')
+    rc = main([command, grasp_file, '--hand', str(star), '--hand', str(left_key), *tail])
+    out = capsys.readouterr()
+    assert rc == EXIT_OK, out.err
+    assert json.loads(out.out) == expected
+    assert (f"read '/**' ({star}) and '/left_hand/compliance_planner' ({left_key}), the keys "
+            'of the node /left_hand/compliance_planner') in out.err, out.err
+    assert '--node-name NAMESPACE/compliance_planner' in out.err
+    rc = main([command, grasp_file, '--hand', str(star), *tail])  # /** alone: no warning
+    assert rc == EXIT_OK and 'the keys of the node' not in capsys.readouterr().err
