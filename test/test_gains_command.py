@@ -561,14 +561,17 @@ LEFT_URDF = 'example-robot-data:robots/allegro_hand_description/urdf/allegro_lef
 
 
 def _left_hand_file(tmp_path):
-    """Write the right-hand file with the left URDF: what the left preset over it amounts to."""
+    """Write the right-hand file with the left URDF and centre: the left preset over it."""
     text = Path(HAND).read_text()
-    assert text.count(RIGHT_URDF) == 1
-    tree = yaml.safe_load(Path(PRESET_LEFT).read_text())
-    assert tree == {'compliance_planner': {'ros__parameters': {'hand': {
-        'urdf_path': LEFT_URDF}}}}  # the preset sets the URDF alone
+    right_centre = 'position: [0.079, 0.002, 0.068]'
+    assert text.count(RIGHT_URDF) == 1 and text.count(right_centre) == 1
+    tree = yaml.safe_load(Path(PRESET_LEFT).read_text())['compliance_planner']
+    centre = tree['ros__parameters']['planner']['compliance_frame']['position']
+    assert tree == {'ros__parameters': {'hand': {'urdf_path': LEFT_URDF}, 'planner': {
+        'compliance_frame': {'position': centre}}}}  # the URDF and the centre alone
     path = tmp_path / 'left.yaml'
-    path.write_text(text.replace(RIGHT_URDF, LEFT_URDF))
+    path.write_text(text.replace(RIGHT_URDF, LEFT_URDF).replace(
+        right_centre, f'position: {centre}'))
     return path
 
 

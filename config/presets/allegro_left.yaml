@@ -11,3 +11,8 @@ compliance_planner:
   ros__parameters:
     hand:
       urdf_path: "example-robot-data:robots/allegro_hand_description/urdf/allegro_left_hand.urdf"
+    planner:
+      compliance_frame:
+        # centre of the demo grasp's four fingertips on the left hand (the right file's,
+        # mirrored in y), palm_link frame, m
+        position: [0.079, -0.002, 0.068]
