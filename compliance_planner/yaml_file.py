@@ -143,7 +143,8 @@ def read_keys(data: Any, node_name: str, *, full_name: str | None = None
 
     The second is True when ``full_name`` is given, the file has none of its keys, and the
     keys for ``node_name`` were read instead (a bare-keyed file for a namespaced recording);
-    never a key of another namespace than ``full_name``'s then.
+    never a key of another namespace than ``full_name``'s or, when ``node_name`` names one
+    (``--node-name left_hand/compliance_planner``: the user's choice), ``node_name``'s.
 
     :raises YamlFileError: as :func:`node_keys`.
     """
