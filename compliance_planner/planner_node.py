@@ -599,8 +599,10 @@ class CompliancePlannerNode(Node):
                         try:
                             data = deserialize_message(data, msg_type)
                         except Exception:  # noqa: B902 - rclpy raises RMWError and others
-                            # the reason the offline replay gives for the same bytes
-                            raise undecodable(topic, exc) from None
+                            # a rejection with the reason the offline replay gives for the
+                            # same bytes (not a callback that failed: no such log line)
+                            self._rejected(topic, undecodable(topic, exc), self._now()[1])
+                            return None
                 return callback(data)
             finally:  # handled (accepted or not): what ~/sync reports
                 counts[resolved[0]] += 1

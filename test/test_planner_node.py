@@ -297,7 +297,10 @@ def test_inputs_arrive_as_bytes_and_decode_like_rclpy_messages(harness_factory):
         assert np.array_equal(got[2], fo.joint_stiffness_diagonal)
     # bytes neither the CDR decoder nor rclpy can read: an ERROR naming the input, no output
     before = len(h.received['fingers/index/stiffness'])
+    logged = []  # a rejection, not a callback that failed (its status is logged as such)
+    h.node.get_logger().error = lambda text, **kw: logged.append(text)
     subs['/desired_stiffness'].callback(b'\x00\x01\x00\x00\xff\xff')
+    assert not any('failed' in t for t in logged), logged
 
     def error_seen():
         return any(s.level == b'\x02' and 'desired_stiffness' in s.message
