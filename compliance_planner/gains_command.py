@@ -36,7 +36,7 @@ from compliance_planner.errors import InputError, KinematicsModelError, named_wi
 from compliance_planner.grasp import Grasp, spring_axes
 from compliance_planner.joint_gains import (
     finger_gains, FingerGains, fingertip_stiffness_base, force_stiffness, null_space_basis,
-    rigid_directions, spring_directions, spring_upper_bounds,
+    null_space_term, rigid_directions, spring_directions, spring_upper_bounds,
 )
 from compliance_planner.planning import plan_grasp, PlanResult
 from compliance_planner.spatial import FloatArray
@@ -158,11 +158,16 @@ def spring_bounds(grasp: Grasp, hand: 'HandModel', *, kinematics=None) -> dict[s
         finger = hand.finger(ck.name)
         w = (hand.angular_jacobian(ck.name).T @ ck.R[:, 2]) if 'tz' in ck.axes else None
         V0 = null_space_basis(ck.J, ck.D, torsion_weights=w)
-        reserved = cfg.null_space_stiffness * np.sum(V0 ** 2, axis=1)
+        reserved = np.zeros(ck.J.shape[1])
         tau_res = None
         if ck.force_base is not None:
-            reserved = reserved + np.maximum(np.diag(force_stiffness(ck.H, ck.force_base)), 0.0)
+            reserved = np.maximum(np.diag(force_stiffness(ck.H, ck.force_base)), 0.0)
             tau_res = ck.J.T @ ck.force_base
+        # the null-space term as finger_gains makes it: capped to what the preload leaves
+        K_null, c = null_space_term(V0, cfg.null_space_stiffness, finger.joint_stiffness_max,
+                                    reserved=reserved)
+        reserved = reserved + (np.diag(K_null) if c < 1.0
+                               else cfg.null_space_stiffness * np.sum(V0 ** 2, axis=1))
         u = spring_upper_bounds(
             ck.J, ck.D, joint_stiffness_max=finger.joint_stiffness_max,
             joint_torque_max=hand.joint_torque_max(ck.name),

@@ -226,27 +226,34 @@ def null_space_basis(J: FloatArray, directions: FloatArray, *,
 
 
 def null_space_term(V0: FloatArray, stiffness: float,
-                    joint_stiffness_max: FloatArray | None = None
-                    ) -> tuple[FloatArray, FloatArray]:
+                    joint_stiffness_max: FloatArray | None = None,
+                    reserved: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
     """
     Return K_null = c k V_0 V_0^T, the stiffness on a redundant finger's null space, and c.
 
     ``c <= 1`` is the largest factor that keeps its diagonal within ``joint_stiffness_max``
-    (1 without limits): the term is taken from each joint's budget before the springs
-    (:func:`spring_upper_bounds`' ``reserved_stiffness``), so K_theta's diagonal stays within
-    the limits however large ``k`` is; before, ``gains.null_space_stiffness`` 100 gave an
-    Allegro finger a K_theta diagonal of 60 N*m/rad against a limit of 10.
+    less ``reserved`` (1 without limits): the term is taken from each joint's budget before
+    the springs (:func:`spring_upper_bounds`' ``reserved_stiffness``), so K_theta's diagonal
+    stays within the limits however large ``k`` is, unless ``reserved`` alone (a preload's
+    ``max(diag(K_force), 0)``) passes them. Before, ``gains.null_space_stiffness`` 100 gave
+    an Allegro finger a K_theta diagonal of 60 N*m/rad against a limit of 10.
 
     :param V0: null-space basis, shape (..., n, d) (:func:`null_space_basis`, or a stack).
     :param stiffness: k, N*m/rad, >= 0.
     :param joint_stiffness_max: K_max, shape (..., n), N*m/rad, or None.
+    :param reserved: joint stiffness already taken from the budget, shape (..., n), >= 0.
     :return: K_null, shape (..., n, n), N*m/rad, symmetric PSD; c, shape (...).
     """
     V0 = np.asarray(V0, dtype=float)
     K = stiffness * (V0 @ np.swapaxes(V0, -1, -2))
     ones = np.ones(K.shape[:-2])
+    if joint_stiffness_max is None:
+        return K, ones
+    if reserved is not None:
+        joint_stiffness_max = np.maximum(np.asarray(joint_stiffness_max, dtype=float)
+                                         - np.asarray(reserved, dtype=float), 0.0)
     # (V_0's columns are orthonormal: V_0 V_0^T's diagonal is at most 1)
-    if joint_stiffness_max is None or stiffness <= float(np.min(joint_stiffness_max)):
+    if stiffness <= float(np.min(joint_stiffness_max)):
         return K, ones
     d = np.diagonal(K, axis1=-2, axis2=-1)
     k_max = np.broadcast_to(np.asarray(joint_stiffness_max, dtype=float), d.shape)
@@ -579,10 +586,6 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         raise ShapeError('torsion', f'({n},) joint weights', f'{w.shape}')
     # (a soft finger constrains the rotation about its normal too, whatever its k_tz)
     V0 = null_space_basis(J, directions, torsion_weights=w)
-    k_lim = (None if joint_stiffness_max is None
-             else np.asarray(joint_stiffness_max, dtype=float).reshape(-1))
-    K_null, c = null_space_term(V0, null_space_stiffness,  # (a limit of another size: below)
-                                k_lim if k_lim is not None and k_lim.shape == (n,) else None)
     K_force = np.zeros((n, n))
     if force_base is not None and np.any(np.asarray(force_base) != 0.0):
         if H is None:
@@ -590,6 +593,12 @@ def finger_gains(*, finger: str, joints: tuple[str, ...], J: FloatArray, K_f: Fl
         if np.shape(H) != (3, n, n):
             raise ShapeError('H', f'(3, {n}, {n})', str(np.shape(H)))
         K_force = force_stiffness(H, force_base)
+    k_lim = (None if joint_stiffness_max is None
+             else np.asarray(joint_stiffness_max, dtype=float).reshape(-1))
+    # within what the preload leaves of the limits (a limit of another size: below)
+    K_null, c = null_space_term(V0, null_space_stiffness,
+                                k_lim if k_lim is not None and k_lim.shape == (n,) else None,
+                                reserved=np.maximum(np.diag(K_force), 0.0))
     K_theta = K_spring + K_null + K_force
     if torsion is not None and float(torsion[0]) != 0.0:
         k_tz = float(torsion[0])

@@ -2553,12 +2553,13 @@ class HandGains:
             capped to the joint limits, a note says so).
         """
         notes = ()
-        if null_factor < 1.0:
+        if null_factor < 1.0 - 1e-9:  # (not for roundoff of a stiffness at the limit)
             ns = self._limits.null_space_stiffness
-            notes += (f'null-space stiffness capped to {ns * null_factor:.3g} of '
-                      f'gains.null_space_stiffness {ns:g} N*m/rad: limits.{finger}.'
-                      "joint_stiffness_max bounds its share of K_theta's diagonal (the "
-                      "springs get what is left of each joint's)",)
+            notes += (f'null-space stiffness capped to {ns * null_factor:.6g} of '
+                      f'gains.null_space_stiffness {ns:.6g} N*m/rad: limits.{finger}.'
+                      "joint_stiffness_max bounds its share of K_theta's diagonal, and it "
+                      "takes a joint's whole budget: springs that move that joint are planned "
+                      'at 0 (lower gains.null_space_stiffness)',)
         if U_lost.shape[1] > 0:
             lost = '; '.join('[' + ', '.join(f'{v:.3f}' for v in col) + ']' for col in U_lost.T)
             note = ('singular finger: singular values ' + ', '.join(f'{v:.3g}' for v in s)

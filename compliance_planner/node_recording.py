@@ -181,7 +181,9 @@ class NodeRecorder:
             return
         clock = self._node.get_clock()
         now = clock.now().nanoseconds
-        if now == 0 and getattr(clock, 'ros_time_is_active', False) and self._holding:
+        if now:
+            self._holding = True  # (a later wait for /clock, after a reset, holds again)
+        elif getattr(clock, 'ros_time_is_active', False) and self._holding:
             self._held.append((topic, data))  # waiting for /clock: written at its first time
             if len(self._held) < HELD_MAX:
                 return

@@ -266,6 +266,18 @@ def test_the_null_space_share_of_k_theta_is_capped_to_the_joint_limits(rng):
     assert np.isclose(np.max(np.diag(g.joint_stiffness) / k_max), 1.0, rtol=1e-12)
     assert g.null_space_stiffness == pytest.approx(k / 3.0, rel=1e-12)
     assert_allclose(g.joint_stiffness, (k / 3.0) * (V0 @ V0.T), rtol=1e-12, atol=1e-12)
+    # with a preload: the null space gets what the force term leaves of each joint's limit
+    # (before, K_theta's diagonal passed the limit by the force term's diagonal)
+    J4, H4 = analytic_jacobian(THETA4)
+    f = np.array([0.0, 0.0, 3.0])
+    K_force = force_stiffness(H4, f)
+    assert np.max(np.diag(K_force)) > 0.0
+    pre = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J4, K_f=np.zeros((3, 3)),
+                       directions=D, null_space_stiffness=k, joint_stiffness_max=k_max,
+                       H=H4, force_base=f)
+    diag = np.diag(pre.joint_stiffness)
+    assert np.all(diag <= np.maximum(k_max, np.diag(K_force)) * (1 + 1e-12)), diag
+    assert pre.null_space_stiffness < g.null_space_stiffness
     # within the limits: as given, bit for bit (no limits: as given too)
     small = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=np.zeros((3, 3)),
                          directions=D, null_space_stiffness=k / 4.0, joint_stiffness_max=k_max)

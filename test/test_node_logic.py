@@ -1258,9 +1258,16 @@ def test_the_null_space_share_is_capped_to_the_joint_limits_on_both_paths(
     K_null = null_space * (V0 @ V0.T)
     c = min(1.0, float(np.min(np.array(limit) / np.diag(K_null))))
     assert c < 1.0
+    # the per-finger path on its own (a gain model of its own: the core's cache holds the
+    # stacked path's), the same capped term as the stacked one
+    alone = nl.HandGains(gains.limits)._prepared('index', J, grasp['rotations'][i])
+    assert np.all(np.diag(alone['K_null']) <= np.array(limit) * (1.0 + 1e-12))
+    assert_allclose(alone['K_null'], c * K_null, rtol=1e-9, atol=1e-15)
+    assert_allclose(alone['K_null'], gains._cache['index'][1]['K_null'], rtol=1e-9,
+                    atol=1e-15)
     status = next(st for st in core.diagnostics(0.0) if st.name.endswith('finger index'))
     assert status.level == WARN
-    assert f'null-space stiffness capped to {null_space * c:.3g} of' in status.message
+    assert f'null-space stiffness capped to {null_space * c:.6g} of' in status.message
     assert 'clamped' not in status.message
 
 
