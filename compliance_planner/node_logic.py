@@ -2433,7 +2433,7 @@ class HandGains:
         D = spring_directions(R_base_contact, self._axes)
         V0 = null_space_basis(J, D)
         # within joint_stiffness_max (what is left of it is the springs' budget; a limit of
-        # another size is _prepared_entry's error)
+        # another size is _prepared_entry's error, read here once for both)
         k_max = np.asarray(lim.joint_stiffness_max[finger], dtype=float).reshape(-1)
         K_null, c = null_space_term(V0, lim.null_space_stiffness,
                                     k_max if k_max.shape == (J.shape[1],) else None)
@@ -2446,7 +2446,7 @@ class HandGains:
             joint_torque_max=lim.joint_torque_max[finger], max_deflection=lim.max_deflection,
             fingertip_stiffness_max=lim.fingertip_stiffness_max,
             reserved_stiffness=np.diag(K_null).copy())
-        prepared = self._prepared_entry(finger, K_null, upper, s, U_lost, J.shape[1],
+        prepared = self._prepared_entry(finger, K_null, upper, s, U_lost, J.shape[1], k_max,
                                         rigid=rigid, null_factor=float(c))
         self._cache[finger] = (key, prepared)
         return prepared
