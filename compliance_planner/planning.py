@@ -119,6 +119,23 @@ PROXIMAL_RTOL = 1e-4
 SNAP_RTOL = 1e-12
 
 
+def _quiet_floats(fn):
+    """
+    Run a public planning function with numpy's floating-point warnings off.
+
+    A target, bound or geometry near the range of a double overflows on the way (a residual's
+    sum of squares, a spring of 1e308 summed into K_o); the function judges its own results
+    (non-finite values are an InputError or an infeasible plan), so the warnings would only
+    reach a library caller's log, or fail one that runs with warnings as errors. The node and
+    the command-line tool silence them the same way.
+    """
+    @functools.wraps(fn)
+    def quiet(*args, **kwargs):
+        with np.errstate(all='ignore'):
+            return fn(*args, **kwargs)
+    return quiet
+
+
 @lru_cache(maxsize=None)
 def _row_exponents(space: str) -> FloatArray:
     """Return minus the number of rotational axes in each element (cached per space)."""
@@ -354,6 +371,7 @@ def _construct(cls, **fields):
     return obj
 
 
+@_quiet_floats
 def analyze_grasp(grasp: Grasp) -> Analysis:
     """
     Build B for the planned springs and classify every element (eq. 10/11).
@@ -1079,6 +1097,7 @@ def _fixed_stiffness(grasp: Grasp) -> FloatArray:
     return K_fixed
 
 
+@_quiet_floats
 def plan_grasp(grasp: Grasp, desired: FloatArray | None = None,
                weights: FloatArray | None = None, *, lower: FloatArray | None = None,
                upper: FloatArray | None = None, with_ranges: bool = False,
@@ -1321,9 +1340,10 @@ def _norm(v: FloatArray) -> float:
     sqrt(v . v), except when the sum of squares left the range where it is exact to rounding
     (entries below about 1e-150 underflow to zero when squared, above 1e150 they overflow:
     numpy.linalg.norm does the same): then the norm of v / max|v|, times max|v|. NaN stays
-    NaN; an inf entry gives inf.
+    NaN; an inf entry gives inf. numpy.vdot gives the bits of v @ v without the overflow
+    warning that a library caller (warnings as errors) would get for entries above 1e154.
     """
-    squares = float(v @ v)
+    squares = float(np.vdot(v, v))
     if _SQUARES_MIN < squares < _SQUARES_MAX:
         return math.sqrt(squares)
     peak = float(np.max(np.abs(v), initial=0.0))
@@ -1539,6 +1559,7 @@ def _element_extremes(rows: FloatArray, lo: FloatArray, hi: FloatArray
     return low, high
 
 
+@_quiet_floats
 def element_ranges(grasp: Grasp, *, analysis: Analysis | None = None,
                    lower: FloatArray | None = None, upper: FloatArray | None = None,
                    hold: Mapping[str, float] | None = None,
@@ -1622,6 +1643,7 @@ class CenterCandidate:
                 'classification': dict(self.classification)}
 
 
+@_quiet_floats
 def scan_centers(grasp: Grasp, positions: FloatArray, desired: FloatArray | None = None,
                  weights: FloatArray | None = None) -> list[CenterCandidate]:
     """

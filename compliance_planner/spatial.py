@@ -36,6 +36,7 @@ Conventions
 
 from dataclasses import dataclass
 from functools import lru_cache
+import math
 
 from compliance_planner.errors import InputError, ShapeError
 import numpy as np
@@ -196,6 +197,17 @@ def skew(v: FloatArray) -> FloatArray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def _norm_of_finite(q: FloatArray) -> float:
+    """
+    Return the 2-norm of a finite vector: the bits of numpy.linalg.norm, without its warning.
+
+    A norm that overflows (entries above about 1e154) is inf, which no unit-norm check takes;
+    numpy.vdot does not raise the overflow warning that a library caller running with
+    warnings as errors would get from numpy.linalg.norm.
+    """
+    return math.sqrt(float(np.vdot(q, q)))
+
+
 def quaternion_to_rotation(q_xyzw: FloatArray, *, field: str = 'orientation') -> FloatArray:
     """
     Convert a unit quaternion (x, y, z, w) to a rotation matrix.
@@ -211,7 +223,7 @@ def quaternion_to_rotation(q_xyzw: FloatArray, *, field: str = 'orientation') ->
         raise ShapeError(field, '4 values (x, y, z, w)', f'{q.size} values')
     if not np.all(np.isfinite(q)):
         raise InputError(field, 'quaternion has a non-finite value')
-    norm = float(np.linalg.norm(q))
+    norm = _norm_of_finite(q)
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise InputError(field, f'quaternion is not of unit norm (norm {norm:.6g})')
     x, y, z, w = q / norm
@@ -239,8 +251,7 @@ def rotation_from_quaternion(field_name: str, q: FloatArray) -> FloatArray:
         raise ShapeError(field_name, '4 values (x, y, z, w)', f'{q.size} values')
     if not np.all(np.isfinite(q)):
         raise InputError(field_name, 'quaternion has a non-finite value')
-    with np.errstate(over='ignore'):  # a norm that overflows is inf: not of unit norm
-        norm = float(np.linalg.norm(q))
+    norm = _norm_of_finite(q)
     if abs(norm - 1.0) > QUATERNION_ACCEPT_TOLERANCE:
         raise InputError(field_name, f'quaternion is not of unit norm (norm {norm:.6g})')
     q = q / norm

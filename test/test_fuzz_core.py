@@ -874,7 +874,7 @@ def _torsions_at_the_centre(*more):
         Contact(f'c{i}', Pose(np.zeros(3), np.eye(3)), 'soft_finger') for i in range(2)) + more)
 
 
-@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+@pytest.mark.filterwarnings('error::RuntimeWarning')
 @pytest.mark.parametrize('asked, feasible', [(-1.5e15, True), (-3e15, False)])
 def test_bug_springs_of_dont_care_elements_overflow_k_o(asked, feasible):
     # bug 16 (found by the long run): two soft fingers at the centre, the compliance frame
@@ -897,7 +897,7 @@ def test_bug_springs_of_dont_care_elements_overflow_k_o(asked, feasible):
         'feasible' if feasible else 'infeasible')
 
 
-@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+@pytest.mark.filterwarnings('error::RuntimeWarning')
 @pytest.mark.parametrize('model', ['point_with_friction', 'soft_finger'])
 @pytest.mark.parametrize('scale', [1.0, 1e6])
 def test_bug_one_huge_spring_lets_a_worse_polish_through(model, scale):
@@ -923,8 +923,7 @@ def test_bug_one_huge_spring_lets_a_worse_polish_through(model, scale):
                              'reachable': True, 'kind': 'reachable'}) == 'feasible'
 
 
-@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning',
-                            'ignore:invalid value encountered:RuntimeWarning')
+@pytest.mark.filterwarnings('error::RuntimeWarning')
 @pytest.mark.parametrize('upper', [None, 1.5e308])
 def test_bug_lower_bounds_that_overflow_k_o_raise_input_error(upper):
     # bug 18 (found by the review of fix 16): lower bounds of 1e308 on two point contacts are

@@ -608,6 +608,28 @@ def test_non_finite_desired_raises_input_error_without_a_warning(value):
     assert 'non-finite' in str(info.value) and '[0, 4]' in str(info.value)
 
 
+@pytest.mark.parametrize('scale', [1e155, 1e200, 1e300])
+@pytest.mark.parametrize('seed', [0, 1])
+def test_huge_targets_plan_to_scale_without_a_warning(seed, scale):
+    # a library caller with warnings as errors got numpy's overflow warning from the
+    # residual norms (v @ v) of targets above about 1e154; the plan itself was right. B is
+    # linear and the default bounds [0, inf) are a cone, so the plan of s * K is s times the
+    # plan of K: the same springs in units of the scale
+    import warnings
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, 3)
+    A = rng.normal(size=(6, 6))
+    K = A @ A.T * 300.0  # a random target, most likely not reachable
+    reference = plan_grasp(grasp, K)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        result = plan_grasp(grasp, K * scale)
+    assert result.feasible == reference.feasible
+    assert_allclose(np.asarray(result.spring_vector) / scale, reference.spring_vector,
+                    rtol=1e-9, atol=1e-9 * np.max(reference.spring_vector))
+    assert np.isfinite(result.achieved_stiffness).all()
+
+
 def test_bvls_fallback_handles_fixed_springs(monkeypatch):
     # daqp failing sends the box problem to scipy's BVLS, which rejects lower == upper
     import daqp

@@ -142,6 +142,22 @@ def test_quaternion_rejects_bad_input(q, error, match):
         quaternion_to_rotation(q, field='contacts[0].orientation')
 
 
+@pytest.mark.filterwarnings('error::RuntimeWarning')
+@pytest.mark.parametrize('convert', [
+    lambda q: quaternion_to_rotation(q, field='q'), lambda q: rotation_from_quaternion('q', q)])
+@pytest.mark.parametrize('big', [1.35e154, 1e200, 1.7e308])
+def test_a_quaternion_whose_norm_overflows_is_refused_without_a_warning(convert, big):
+    # its sum of squares overflows: the norm is inf, not of unit norm; numpy.linalg.norm let
+    # an overflow warning out of quaternion_to_rotation (found by the fuzz suite with
+    # warnings as errors)
+    with pytest.raises(InputError, match=r'^q: quaternion is not of unit norm \(norm inf\)'):
+        convert([0.0, 0.0, 0.0, big])
+    # the norm is numpy's own to the bit below the overflow
+    q = np.array([0.1, -0.2, 0.3, 0.92])
+    q = q / np.linalg.norm(q)
+    assert_allclose(convert(q), quaternion_to_rotation(q / np.linalg.norm(q)), atol=0)
+
+
 def test_an_input_quaternion_is_renormalized_only_within_its_rounding():
     """
     A quaternion off unit norm by its rounding (four decimals, a float32) is renormalized.
