@@ -13,8 +13,8 @@
 # s = (+, -, +, -, +): fingers 1, 3, 5 on the +y side of the stem, 2 and 4 on the -y side, all
 # above the centre (r_z = x_i) and on the arm's side (r_x = -z_i). The paper's coefficients
 # here (m): x = (0.05, 0.04, 0.06, 0.05, 0.07), y = (0.02, 0.02, 0.01, 0.01, 0.015),
-# z = (0.03, 0.03, 0.04, 0.04, 0.05). Finger 5's rx_rx entries are (y_5^2, x_5^2, 0) (NOTES.md
-# erratum; the extraction prints (y_5^2, 0, x_5^2)).
+# z = (0.03, 0.03, 0.04, 0.04, 0.05). Finger 5's rx_rx entries are (y_5^2, x_5^2, 0) (erratum in
+# docs/theory.md; the extraction prints (y_5^2, 0, x_5^2)).
 #
 # Classification (eq. 22): rows 5, 9, 11, 14, 18 sign-fixed: x_ry +, y_rx -, y_rz -, z_ry +,
 # rx_rz +; x_rz, z_rx, rx_ry, ry_rz free; x_y, x_z, x_rx, y_z, y_ry, z_rz forced to zero.

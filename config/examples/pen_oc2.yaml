@@ -10,7 +10,7 @@
 # the compliance frame; with no preload forces given, which axis is called the normal plays no
 # role). The saddle is passive: it slides along z and turns about x and y, so it is a contact
 # with fixed springs K_x = K_y = 300 N/m and K_z = 0; it enters K_o as a fixed contribution and
-# only the 9 springs of the three real fingers are planned (NOTES.md, "Passive fingers").
+# only the 9 springs of the three real fingers are planned (docs/theory.md, eq. 10: K_fixed).
 #
 # For a spring along x at r (from the centre) our row gives K_xry = r_z K_xx; along y,
 # K_yrx = -r_z K_yy: the paper's z_i of eq. 24-27 is |r_iz|, its sign set by the side of the
