@@ -72,8 +72,11 @@ def _vector(field: str, value, size: int, *, upper_bound: bool = False) -> np.nd
         raise GraspFileError(field, 'holds a number too large for a double') from None
     except (TypeError, ValueError):
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}') from None
+    if arr.ndim == 0:  # (a bare number where a list is meant: 'got ()' said nothing)
+        raise GraspFileError(field, f'expected a list of {size} value{"s" if size != 1 else ""}'
+                                    f', got the single number {value!r}')
     if arr.ndim != 1 or arr.size != size:
-        got = arr.size if arr.ndim == 1 else arr.shape
+        got = arr.size if arr.ndim == 1 else 'a ' + ' x '.join(map(str, arr.shape)) + ' array'
         raise GraspFileError(field, f'expected {size} value{"s" if size != 1 else ""}, got '
                                     f'{got}')
     if not np.all(np.isfinite(arr) | (upper_bound & (arr == np.inf))):
@@ -115,6 +118,14 @@ def _shape_of(value) -> str:
 
 def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
     """Return an (n, n) finite (symmetric) matrix given as a list of rows."""
+    if isinstance(value, list) and value and not any(isinstance(r, list) for r in value):
+        # the node's flat layouts (n*n row-major, or the upper triangle) are topic layouts
+        hint = f': write the {n}x{n} matrix as {n} rows of {n}'
+        if len(value) == n * (n + 1) // 2:
+            hint += (" (a grasp file has no upper-triangle layout; that is the node's "
+                     'desired_stiffness topic and planner.weights)')
+        raise GraspFileError(field, f'expected {n} rows of {n} numbers, got a flat list of '
+                                    f'{len(value)} numbers{hint}')
     if not isinstance(value, list) or len(value) != n or not all(
             isinstance(r, list) and len(r) == n for r in value):
         raise GraspFileError(field, f'expected {n} rows of {n} numbers, got {_shape_of(value)}')
@@ -316,7 +327,9 @@ def grasp_from_dict(data, *, source: str = '<memory>',
                 upper = _vector(f'{field}.bounds.max', b['max'], len(axes), upper_bound=True)
                 lo = np.zeros(len(axes)) if lower is None else lower
                 if np.any(upper < lo):
-                    raise GraspFileError(f'{field}.bounds.max', 'max must be >= min')
+                    k = int(np.flatnonzero(upper < lo)[0])
+                    raise GraspFileError(f'{field}.bounds.max', f'max must be >= min: max[{k}] '
+                                         f'is {upper[k]:g}, min[{k}] is {lo[k]:g}')
         force = None
         if c.get('force') is not None:
             force = _vector(f'{field}.force', c['force'], 2 if space == 'planar' else 3)

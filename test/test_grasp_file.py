@@ -111,6 +111,19 @@ BAD = [
     (['space'], 'planar', 'compliance_center.position', 'expected 2 values'),
     (['contacts', 1, 'orientation'], [0.0, 0.0, 1.0], 'contacts[1].orientation',
      'expected a quaternion x, y, z, w (4 values), got 3 values'),
+    # a user's mistakes that the message must spell out (it said 'got ()' and 'got 36 rows
+    # of float, float, ...'), and which spring breaks max >= min, with both values
+    (['contacts', 0, 'bounds', 'min'], 0.0, 'contacts[0].bounds.min',
+     'expected a list of 3 values, got the single number 0.0'),
+    (['contacts', 0, 'position'], [[0.0, 0.0, 0.0]], 'contacts[0].position',
+     'expected 3 values, got a 1 x 3 array'),
+    (['desired_stiffness'], np.eye(6).ravel().tolist(), 'desired_stiffness',
+     'a flat list of 36 numbers: write the 6x6 matrix as 6 rows of 6'),
+    (['desired_stiffness'], np.eye(6)[np.triu_indices(6)].tolist(), 'desired_stiffness',
+     'a flat list of 21 numbers: write the 6x6 matrix as 6 rows of 6 (a grasp file has no '
+     'upper-triangle layout'),
+    (['contacts', 0, 'bounds', 'max'], [1.0, 1.0, -1.0], 'contacts[0].bounds.max',
+     'max must be >= min: max[2] is -1, min[2] is 0'),
 ]
 
 
