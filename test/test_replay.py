@@ -30,6 +30,7 @@ from pathlib import Path
 import re
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import compliance_planner.bag_io as bag_io
 import compliance_planner.replay as replay
@@ -313,6 +314,72 @@ def test_equal_infinities_are_no_mismatch():
     assert replay._struct_deviation({'x': [math.inf, 1.0]}, {'x': [math.inf, 1.0]}) == 0.0
     assert replay._struct_deviation({'x': [math.inf, 1.0]}, {'x': [math.inf, 5.0]}) == 4.0
     assert replay._struct_deviation([math.inf], [-math.inf]) == math.inf
+
+
+def test_an_array_of_another_size_is_a_mismatch_not_its_common_prefix():
+    """
+    A produced array with a value more or less than recorded deviates by inf, said as sizes.
+
+    The first values being equal must not hide the missing or extra one: an empty layout (the
+    replay's finger outputs with ``hand`` layouts off) says nothing about the size.
+    """
+    def msg(values):
+        return SimpleNamespace(layout=SimpleNamespace(dim=[], data_offset=0), data=values)
+    topic = '/fingers/index/stiffness'
+    for recorded, produced in (([1.0, 2.0, 3.0], [1.0, 2.0, 3.0, 4.0]),
+                               ([1.0, 2.0, 3.0], [1.0, 2.0]), ([1.0], [])):
+        summary = replay.ReplaySummary()
+        replay.compare_outputs({topic: [msg(recorded)]}, {topic: [msg(produced)]}, summary)
+        assert summary.compared == 1
+        assert summary.deviation_by_topic == {topic: math.inf}
+        assert summary.max_deviation == math.inf
+        assert summary.mismatches == [f'{topic}[0]: {len(recorded)} values recorded, '
+                                      f'{len(produced)} produced']
+
+
+def test_a_nan_against_a_number_is_a_mismatch_not_a_zero_deviation():
+    """
+    A NaN produced where a number was recorded (or the reverse) deviates by inf, named.
+
+    NaN against NaN is equal (a plan that is NaN on both sides), but NaN against 2.0 has no
+    finite deviation: max() over the element-wise differences is NaN, which must not be read
+    as "no deviation". The same in a message compared field by field (a diagnostic's floats).
+    """
+    def msg(values):
+        return SimpleNamespace(layout=SimpleNamespace(dim=[], data_offset=0), data=values)
+    topic = '/fingers/index/stiffness'
+    for recorded, produced, i in (([1.0, 2.0], [1.0, math.nan], 1),
+                                  ([math.nan, 2.0], [0.0, 2.0], 0)):
+        summary = replay.ReplaySummary()
+        replay.compare_outputs({topic: [msg(recorded)]}, {topic: [msg(produced)]}, summary)
+        assert summary.max_deviation == math.inf
+        assert summary.mismatches == [f'{topic}[0]: data[{i}]: recorded {recorded[i]!r}, '
+                                      f'produced {produced[i]!r}']
+    summary = replay.ReplaySummary()
+    replay.compare_outputs({topic: [msg([math.nan, 2.0])]},
+                           {topic: [msg([math.nan, 2.0 + 1e-12])]}, summary)
+    assert summary.mismatches == [] and summary.max_deviation == pytest.approx(1e-12, rel=1e-3)
+    assert replay._struct_deviation({'x': [1.0, 2.0]}, {'x': [1.0, math.nan]}) == math.inf
+
+
+def test_a_layout_that_differs_is_a_mismatch_even_with_the_same_values():
+    """The same values under another layout (labels, sizes, strides, data_offset) deviate."""
+    def msg(dims, values, offset=0):
+        return SimpleNamespace(layout=SimpleNamespace(
+            dim=[SimpleNamespace(label=a, size=b, stride=c) for a, b, c in dims],
+            data_offset=offset), data=values)
+    topic = '/fingers/index/joint_stiffness'
+    values = [1.0, 2.0, 3.0, 4.0]
+    rows = [('rows', 2, 4), ('cols', 2, 2)]
+    for other in (msg([], values), msg([('rows', 2, 4), ('cols', 2, 1)], values),
+                  msg([('cols', 2, 4), ('rows', 2, 2)], values), msg(rows, values, 1)):
+        summary = replay.ReplaySummary()
+        replay.compare_outputs({topic: [msg(rows, values)]}, {topic: [other]}, summary)
+        assert summary.max_deviation == math.inf
+        assert summary.mismatches == [f'{topic}[0]: layout differs']
+    summary = replay.ReplaySummary()
+    replay.compare_outputs({topic: [msg(rows, values)]}, {topic: [msg(rows, values)]}, summary)
+    assert summary.max_deviation == 0.0 and not summary.mismatches
 
 
 def test_outputs_published_at_other_times_are_detected(tmp_path, capsys):
