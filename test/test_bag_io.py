@@ -270,3 +270,30 @@ def test_recorder_refuses_a_fifo_at_once(tmp_path):
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=20, env={**os.environ, 'PYTHONPATH': os.pathsep.join(sys.path)})
     assert 'a FIFO (named pipe)' in done.stdout, (done.stdout, done.stderr)
+
+
+def test_publish_and_log_times_and_statistics_read_back_with_mcaps_reader():
+    """
+    Publish and log times are written as given, the statistics span the earliest to latest.
+
+    Whatever the order of writing. mcap's own reader is the reference: a recorder that
+    wrote the two times the other way round, or took the first message's log time for
+    the start, wrote another bag than asked.
+    """
+    buf = io.BytesIO()
+    written = [(5_000, 4_000, [1.0]), (3_000, 2_500, [2.0]), (9_000, 8_000, [3.0])]
+    with bag_io.BagRecorder(buf, compression='none') as rec:
+        for log_time, publish_time, values in written:
+            rec.write('/fingers/index/stiffness', values, log_time, publish_time=publish_time)
+        rec.write('/fingers/index/damping', [4.0], 7_000)  # publish time: the log time
+    reader = make_reader(io.BytesIO(buf.getvalue()))
+    times = [(m.log_time, m.publish_time) for _, _, m in reader.iter_messages(
+        log_time_order=False)]
+    assert times == [(lt, pt) for lt, pt, _ in written] + [(7_000, 7_000)]
+    stats = make_reader(io.BytesIO(buf.getvalue())).get_summary().statistics
+    assert (stats.message_start_time, stats.message_end_time) == (3_000, 9_000)
+    assert stats.message_count == 4
+    assert sorted(stats.channel_message_counts.values()) == [1, 3]
+    read = [(m.log_time, m.publish_time) for m in bag_io.read_messages(
+        io.BytesIO(buf.getvalue()), decode=False)]
+    assert read == sorted(times)
