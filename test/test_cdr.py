@@ -275,3 +275,19 @@ def test_recorder_writes_the_same_bag_with_and_without_the_fast_encoder(monkeypa
     fast = write()
     monkeypatch.setattr(cdr, 'encode', lambda type_name, msg: None)
     assert write() == fast
+
+
+def test_serialized_array_bytes_are_only_a_float64_multi_arrays():
+    """
+    A SerializedArray is its bytes as a Float64MultiArray and nothing else.
+
+    For another type :func:`cdr.encode` returns None (the general path then refuses it), never
+    the array's bytes under another type's schema.
+    """
+    raw = _reference_encode(cdr.FLOAT64_MULTI_ARRAY, {
+        'layout': {'dim': [], 'data_offset': 0}, 'data': [1.0, 2.0]})
+    msg = cdr.SerializedArray(raw, SimpleNamespace(dim=[], data_offset=0), len(raw) - 16)
+    assert list(msg.data) == [1.0, 2.0]
+    assert cdr.encode(cdr.FLOAT64_MULTI_ARRAY, msg) == raw
+    for type_name in (cdr.DIAGNOSTIC_ARRAY, cdr.MARKER_ARRAY, cdr.JOINT_STATE):
+        assert cdr.encode(type_name, msg) is None, type_name
