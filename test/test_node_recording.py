@@ -141,6 +141,41 @@ def test_serialized_bytes_are_trimmed_to_the_cdr_content():
     assert serialize_exact(d, 'std_msgs/msg/Float64MultiArray') == serialize_message(d)
 
 
+
+def test_trimmed_bytes_are_mcap_ros2s_for_non_ascii_names_and_labelled_layouts():
+    """
+    The exact CDR size counts a string's UTF-8 bytes and every dimension of a layout.
+
+    mcap-ros2-support's encoder's size is the reference: a size from the characters of a name, or
+    a dimension's size and stride counted short, cut the message's last bytes off.
+    """
+    from compliance_planner.node_recording import serialize_exact
+    from mcap_ros2._dynamic import serialize_dynamic
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import MultiArrayDimension
+
+    def reference(type_name, msg):
+        encode = serialize_dynamic(type_name, bag_io.load_schema_text(type_name))[type_name]
+        return encode(msg)
+    js = JointState(name=['gelenk_\u00e4', '\u5173\u8282_1'], position=[0.1, 0.2])
+    js.header.frame_id = 'handfl\u00e4che_' + '\u00e4' * 8
+    expected = reference('sensor_msgs/msg/JointState', {
+        'header': {'stamp': {'sec': 0, 'nanosec': 0}, 'frame_id': js.header.frame_id},
+        'name': list(js.name), 'position': [0.1, 0.2], 'velocity': [], 'effort': []})
+    data = serialize_exact(js, 'sensor_msgs/msg/JointState')
+    assert len(data) == len(expected)  # (rclpy leaves its padding bytes as they were)
+    dims = [('rows', 2, 4), ('cols', 2, 2)]
+    d = Float64MultiArray(data=[1.0, 2.0, 3.0, 4.0])
+    d.layout.dim = [MultiArrayDimension(label=a, size=b, stride=c) for a, b, c in dims]
+    for values in ([1.0, 2.0, 3.0, 4.0], []):
+        d.data = values
+        expected = reference('std_msgs/msg/Float64MultiArray', {
+            'layout': {'dim': [{'label': a, 'size': b, 'stride': c} for a, b, c in dims],
+                       'data_offset': 0}, 'data': values})
+        data = serialize_exact(d, 'std_msgs/msg/Float64MultiArray')
+        assert len(data) == len(expected) <= len(serialize_message(d))
+
 def _harness(tmp_path, path):
     ctx = Context()
     rclpy.init(context=ctx)
