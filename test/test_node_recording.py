@@ -141,7 +141,6 @@ def test_serialized_bytes_are_trimmed_to_the_cdr_content():
     assert serialize_exact(d, 'std_msgs/msg/Float64MultiArray') == serialize_message(d)
 
 
-
 def test_trimmed_bytes_are_mcap_ros2s_for_non_ascii_names_and_labelled_layouts():
     """
     The exact CDR size counts a string's UTF-8 bytes and every dimension of a layout.
@@ -175,6 +174,7 @@ def test_trimmed_bytes_are_mcap_ros2s_for_non_ascii_names_and_labelled_layouts()
                        'data_offset': 0}, 'data': values})
         data = serialize_exact(d, 'std_msgs/msg/Float64MultiArray')
         assert len(data) == len(expected) <= len(serialize_message(d))
+
 
 def _harness(tmp_path, path):
     ctx = Context()
