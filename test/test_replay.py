@@ -382,6 +382,48 @@ def test_a_layout_that_differs_is_a_mismatch_even_with_the_same_values():
     assert summary.max_deviation == 0.0 and not summary.mismatches
 
 
+def test_a_status_level_a_marker_id_or_a_field_that_differs_is_a_mismatch():
+    """
+    Fields other than floats compare for equality: a status level, a marker id, a key.
+
+    A /diagnostics array whose only difference is a level (OK against ERROR), or a marker
+    array whose only difference is an id, is a mismatch of deviation inf naming the field;
+    the same messages are no mismatch (mutation survivors: integers, bytes and keys left
+    out of the comparison).
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    def status(level):
+        return DiagnosticArray(status=[DiagnosticStatus(
+            level=level, name='compliance_planner: index', message='m')])
+
+    def markers(marker_id):
+        marker = Marker(id=marker_id, ns='stiffness')
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = marker.scale.y = marker.scale.z = 0.1
+        return MarkerArray(markers=[marker])
+    cases = [('/diagnostics', status(DiagnosticStatus.OK), status(DiagnosticStatus.ERROR),
+              'status[0].level'),
+             ('/compliance_planner/markers', markers(3), markers(4), 'markers[0].id')]
+    for topic, recorded, other, field in cases:
+        # as the replay compares them: decoded from their CDR bytes
+        recorded, other = (replay.decoded_outputs([(topic, 0, m)], 'compliance_planner')[topic][0]
+                           for m in (recorded, other))
+        summary = replay.ReplaySummary()
+        replay.compare_outputs({topic: [recorded]}, {topic: [recorded]}, summary)
+        assert summary.max_deviation == 0.0 and not summary.mismatches
+        summary = replay.ReplaySummary()
+        replay.compare_outputs({topic: [recorded]}, {topic: [other]}, summary)
+        assert summary.max_deviation == math.inf
+        assert len(summary.mismatches) == 1 and summary.mismatches[0].startswith(
+            f'{topic}[0]: {field}: recorded '), summary.mismatches
+    assert replay._struct_deviation({'a': 1.0}, {'b': 1.0}) == math.inf
+    assert replay._struct_deviation({'a': 1.0}, {'a': 1.0, 'b': 1.0}) == math.inf
+    assert replay._struct_deviation({'level': 1, 'x': 1.0}, {'level': 2, 'x': 1.0}) == math.inf
+    assert replay._struct_deviation({'x': [1.0, math.nan]}, {'x': [1.0, 2.0]}) == math.inf
+
+
 def test_outputs_published_at_other_times_are_detected(tmp_path, capsys):
     """The same outputs 1 ns later than recorded: a mismatch naming the times, exit 1."""
     from compliance_planner.cli import EXIT_INFEASIBLE, main
