@@ -36,6 +36,10 @@ setup(
     ],
     package_data={package_name: ['py.typed', '*.yaml']},
     install_requires=['setuptools'],
+    # colcon test runs pytest only for a package that declares it as a test dependency
+    # (tests_require or extras_require['test']); otherwise it runs unittest, which finds none
+    # of these tests and passes
+    extras_require={'test': ['pytest']},
     zip_safe=False,  # parameters.yaml is read from beside the modules
     maintainer='compliance_planner maintainers',
     maintainer_email='maintainers@users.noreply.complianceplanner.example',
