@@ -23,19 +23,19 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>pinocchio</exec_depend>
-  <!-- the Allegro URDF of config/allegro_right.yaml -->
-  <exec_depend>example-robot-data</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- the report's PNG metadata; the bags' chunk compressions -->
+  <!-- the report's PNG metadata -->
   <exec_depend>python3-pil</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
-  <!-- mcap and mcap-ros2-support (bags), daqp (optional solver) and, for the tests, rosbags
-       (an independent bag reader) have no rosdep keys: they come from PyPI, pinned in
-       requirements.txt -->
+  <!-- No rosdep keys (neither in rosdep's base.yaml / python.yaml nor a package of Jazzy's
+       distribution.yaml), so not listed here: one unknown key makes `rosdep install` resolve
+       nothing. They come from PyPI, pinned in requirements.txt (`pip install -r
+       requirements.txt -c constraints.txt`): mcap and mcap-ros2-support (bags) with the lz4 and
+       zstandard that mcap pulls in (chunk compressions), example-robot-data (the Allegro URDF of
+       config/allegro_right.yaml), daqp (optional solver) and, for the tests, rosbags (an
+       independent bag reader). test/test_colcon.py lists the keys that were checked. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -75,6 +75,35 @@ def test_setup_py_declares_pytest_as_a_test_dependency():
     assert 'pytest' in test_deps, setup
 
 
+#: package.xml keys that rosdep resolves for Jazzy, as checked by hand: ROS packages of Jazzy's
+#: distribution.yaml, and keys of rosdep's base.yaml / python.yaml (the apt names on Debian and
+#: Ubuntu). A key missing there makes ``rosdep install --from-paths src`` fail for the whole
+#: workspace. Before adding one, look it up (``rosdep resolve <key>``); a need without a key
+#: (mcap, lz4, zstandard, example-robot-data, daqp, rosbags) stays in requirements.txt only.
+ROSDEP_KEYS = frozenset({
+    # ROS 2 Jazzy packages
+    'rclpy', 'std_msgs', 'std_srvs', 'geometry_msgs', 'sensor_msgs', 'diagnostic_msgs',
+    'visualization_msgs', 'rcl_interfaces', 'rosgraph_msgs', 'builtin_interfaces',
+    'ament_index_python', 'pinocchio', 'ament_flake8', 'ament_pep257', 'ament_xmllint',
+    # rosdep base.yaml / python.yaml
+    'python3-numpy', 'python3-scipy', 'python3-yaml', 'python3-matplotlib', 'python3-pil',
+    'python3-pytest', 'python3-hypothesis', 'libxml2-utils',
+})
+
+DEPEND_TAGS = ('depend', 'build_depend', 'build_export_depend', 'buildtool_depend',
+               'buildtool_export_depend', 'exec_depend', 'test_depend', 'doc_depend')
+
+
+def test_package_xml_names_only_keys_that_rosdep_resolves():
+    """Every dependency of package.xml is a rosdep key checked for Jazzy (``ROSDEP_KEYS``)."""
+    root = ET.parse(ROOT / 'package.xml').getroot()
+    keys = [(el.tag, (el.text or '').strip()) for tag in DEPEND_TAGS for el in root.iter(tag)]
+    assert keys, 'package.xml declares no dependency'
+    unknown = [f'<{tag}>{key}' for tag, key in keys if key not in ROSDEP_KEYS]
+    assert not unknown, ('no rosdep key known for ' + ', '.join(unknown)
+                         + ' (keep PyPI-only needs in requirements.txt)')
+
+
 def _colcon(*args: str, cwd: Path, env: dict, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run colcon with this interpreter (the one whose site-packages hold colcon)."""
     return subprocess.run(
