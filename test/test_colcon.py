@@ -112,6 +112,7 @@ def _colcon(*args: str, cwd: Path, env: dict, timeout: float = 600) -> subproces
         cwd=str(cwd), env=env, capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_colcon_build_installs_the_ament_layout_and_colcon_test_runs_pytest(tmp_path):
     """
     ``colcon build`` then ``colcon test`` in a scratch workspace, as a ROS 2 team does.
