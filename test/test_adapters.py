@@ -1293,3 +1293,319 @@ def test_an_adapter_error_clears_once_its_cause_is_gone(ros, kind):
         assert _spin_until(ex, lambda: bool(got))
         assert adapter.status().level < 2, adapter.status()
     adapter.close()
+
+
+# --- what reaches a controller, joint by joint (a mutation audit of the output side) -------
+
+NAMING = _params(PRESETS / 'allegro_ros2_naming.yaml')
+
+
+def _joint_number(planner_joint):
+    """Return m of the URDF name ``joint_<m>.0`` (0..15, hand order)."""
+    return int(planner_joint.split('_')[1].split('.')[0])
+
+
+def _distinct_command(finger, *, coupling=0.0):
+    """
+    Return a command whose every joint has its own gains: k = 1 + 0.5 m, d = 0.01 (m + 1).
+
+    ``m`` is the joint's URDF number; K_theta and D_theta have diagonals other than the
+    diagonal gains (1 more), so that a diagonal adapter sending diag(K_theta) shows, and
+    ``coupling`` (m_i + m_j) between joints i != j (symmetric, diagonally dominant).
+    """
+    m = np.array([_joint_number(j) for j in FINGERS[finger]], dtype=float)
+    k, d = 1.0 + 0.5 * m, 0.01 * (m + 1.0)
+    C = coupling * (m[:, None] + m[None, :])
+    np.fill_diagonal(C, 0.0)
+    return FingerCommand(finger, FINGERS[finger], np.diag(k + 1.0) + C,
+                         np.diag(d + 0.1) + 0.01 * C, k, d, np.eye(3), np.eye(3))
+
+
+def _controller_order():
+    """Return the driver's joint names shuffled across and within fingers (fixed seed)."""
+    driver = list(NAMING['output.joint_map.driver'])
+    order = [str(j) for j in np.random.default_rng(7).permutation(driver)]
+    assert order != driver and order[:4] != driver[:4]
+    return order
+
+
+def _planner_joint(driver_joint):
+    """Return the URDF joint the naming preset maps a driver joint to."""
+    return NAMING['output.joint_map.planner'][NAMING['output.joint_map.driver'].index(
+        driver_joint)]
+
+
+def test_ros2_control_sends_each_joints_own_diagonal_gain_in_the_controllers_order(ros):
+    """
+    ``output.ros2_control.joints`` in an order of its own: each value is its joint's gain.
+
+    Every joint has another gain (the tests above give a finger one gain for all its joints,
+    so a value taken from the wrong joint of the finger, or the map's order sent in place of
+    the controller's, passed); the diagonal gains are sent, not diag(K_theta); and the
+    per-finger bounds of ``output.safety`` clip the fingers they name.
+    """
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    order = _controller_order()
+    values = {**ALLEGRO, **NAMING, **INITIAL_GAINS,
+              'output.ros2_control.joints': order,
+              'output.ros2_control.layout': 'stiffness_damping',
+              'output.safety.stiffness_rate_max': 0.0, 'output.safety.damping_rate_max': 0.0,
+              'output.safety.index.stiffness_max': [1.5],
+              'output.safety.thumb.damping_max': [0.05]}
+    planner = make_node('compliance_planner')
+    controller = make_node('stand_in_controller')
+    topic = 'joint_gain_controller/commands'
+    got = _recorder(controller, topic)
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    _wait_matched(ex, planner, topic)
+    cmds = [_distinct_command(f) for f in FINGERS]
+    adapter.push(cmds, now=0.0)
+    adapter.push(cmds, now=1.0)
+    assert _spin_until(ex, lambda: len(got) >= 2)
+    owner = {j: f for f, js in FINGERS.items() for j in js}
+    want_k, want_d = [], []
+    for dj in order:
+        pj = _planner_joint(dj)
+        m = _joint_number(pj)
+        k, d = 1.0 + 0.5 * m, 0.01 * (m + 1.0)
+        want_k.append(min(k, 1.5) if owner[pj] == 'index' else k)
+        want_d.append(min(d, 0.05) if owner[pj] == 'thumb' else d)
+    last = np.array(got[-1])
+    assert last.size == 32
+    assert_allclose(last[:16], want_k, rtol=1e-12)
+    assert_allclose(last[16:], want_d, rtol=1e-12)
+    adapter.close()
+
+
+def test_ros2_control_matrix_gains_are_block_diagonal_in_the_controllers_order(ros):
+    """
+    ``gains: matrix``, whole hand: entry (a, b) is K_theta of a's finger at (a, b), else 0.
+
+    Zero between two fingers (the module's docstring); in the controller's joint order.
+    """
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    order = _controller_order()
+    values = {**ALLEGRO, **NAMING, **INITIAL_GAINS,
+              'output.ros2_control.joints': order, 'output.ros2_control.gains': 'matrix',
+              'output.ros2_control.layout': 'stiffness_damping',
+              'output.safety.stiffness_rate_max': 0.0, 'output.safety.damping_rate_max': 0.0}
+    planner = make_node('compliance_planner')
+    controller = make_node('stand_in_controller')
+    topic = 'joint_gain_controller/commands'
+    got = _recorder(controller, topic)
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    _wait_matched(ex, planner, topic)
+    cmds = {f: _distinct_command(f, coupling=0.01) for f in FINGERS}
+    adapter.push(list(cmds.values()), now=0.0)
+    adapter.push(list(cmds.values()), now=1.0)
+    assert _spin_until(ex, lambda: len(got) >= 2)
+    owner = {j: f for f, js in FINGERS.items() for j in js}
+    n = len(order)
+    want_k, want_d = np.zeros((n, n)), np.zeros((n, n))
+    for a, da in enumerate(order):
+        for b, db in enumerate(order):
+            pa, pb = _planner_joint(da), _planner_joint(db)
+            if owner[pa] != owner[pb]:
+                continue  # between fingers: no coupling
+            c = cmds[owner[pa]]
+            ia, ib = c.joints.index(pa), c.joints.index(pb)
+            want_k[a, b] = c.joint_stiffness[ia, ib]
+            want_d[a, b] = c.joint_damping[ia, ib]
+    last = np.array(got[-1])
+    assert last.size == 2 * n * n
+    assert_allclose(last[:n * n].reshape(n, n), want_k, rtol=1e-12, atol=0.0)
+    assert_allclose(last[n * n:].reshape(n, n), want_d, rtol=1e-12, atol=0.0)
+    adapter.close()
+
+
+def test_ros2_control_refuses_a_controller_joint_and_a_per_finger_topic_it_cannot_serve(ros):
+    """A joint the map does not name, and a per-finger topic without ``{finger}``: refused."""
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    base = {**ALLEGRO, **NAMING, **INITIAL_GAINS}
+    with pytest.raises(InputError, match=r"output.ros2_control.joints: .*\['ah_joint44'\]"):
+        Ros2ControlAdapter(planner, {**base, 'output.ros2_control.joints': [
+            'ah_joint00', 'ah_joint44']}, FINGERS)
+    for param in ('topic', 'damping_topic'):
+        with pytest.raises(InputError, match=f'output.ros2_control.{param}: per_finger'):
+            Ros2ControlAdapter(planner, {**base, 'output.ros2_control.mode': 'per_finger',
+                                         'output.ros2_control.layout': 'separate',
+                                         f'output.ros2_control.{param}': 'gains'}, FINGERS)
+
+
+def test_an_adapter_named_twice_is_refused():
+    with pytest.raises(InputError, match='twice'):
+        adapter_names({'output.adapter': ['ros2_control', 'ros2_control']})
+    assert adapter_names({'output.adapter': ['leap', 'cartesian']}) == ('leap', 'cartesian')
+
+
+def _rotation(axis, angle):
+    """Return the rotation about a unit axis by an angle (Rodrigues' formula)."""
+    u = np.asarray(axis, float) / np.linalg.norm(axis)
+    U = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * U + (1.0 - np.cos(angle)) * U @ U
+
+
+@pytest.mark.parametrize('fmt', ['matrix', 'diagonal'])
+def test_cartesian_gains_in_a_frame_turned_about_no_axis_of_the_base(ros, fmt):
+    """
+    A controller frame turned about an oblique axis: what is sent is R^T K_f R, scaled.
+
+    The test above turns 90 deg about z, for which R^T K R and R K R^T agree on its K_f (the
+    wrong direction passed). Here R_base_ctrl is oblique and K_f, D_f are full: the sent
+    matrix gives the same energy as K_f for every displacement (x_ctrl^T K_c x_ctrl =
+    (R x_ctrl)^T K_f (R x_ctrl)), stiffness and damping each with its own scale, and the
+    diagonal format appends each gain's own rotational value, scaled, and reports the
+    coupling it drops.
+    """
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **INITIAL_GAINS, 'output.cartesian.format': fmt,
+              'output.cartesian.frame': 'link_3.0_tip',
+              'output.cartesian.stiffness_scale': 2.0, 'output.cartesian.damping_scale': 3.0,
+              'output.cartesian.rotational_stiffness': 0.3,
+              'output.cartesian.rotational_damping': 0.02}
+    planner = make_node('compliance_planner')
+    ctrl = make_node('stand_in_cartesian')
+    got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
+    got_d = _recorder(ctrl, 'index_cartesian_impedance/damping')
+    R = _rotation([1.0, 2.0, 3.0], 0.7)
+    adapter = CartesianAdapter(planner, values, FINGERS, frame_rotation=lambda f: R)
+    _wait_matched(ex, planner, 'index_cartesian_impedance/stiffness',
+                  'index_cartesian_impedance/damping')
+    A = np.array([[3.0, 1.0, 0.5], [0.0, 2.0, -1.0], [0.2, 0.0, 1.5]])
+    K_f = 40.0 * A @ A.T + 50.0 * np.eye(3)
+    D_f = 0.1 * A.T @ A + 0.05 * np.eye(3)
+    cmd = _command('index', 1.0, 0.01, K_f=K_f, D_f=D_f)
+    adapter.push([cmd], now=0.0)
+    adapter.push([cmd], now=1.0)  # no rate limit configured: at the target
+    assert _spin_until(ex, lambda: len(got_k) >= 2 and len(got_d) >= 2)
+    rng = np.random.default_rng(3)
+    if fmt == 'matrix':
+        K_c = np.reshape(got_k[-1], (3, 3)) / 2.0
+        D_c = np.reshape(got_d[-1], (3, 3)) / 3.0
+        for x in rng.normal(size=(5, 3)):  # the same energy in both frames
+            assert_allclose(x @ K_c @ x, (R @ x) @ K_f @ (R @ x), rtol=1e-12)
+            assert_allclose(x @ D_c @ x, (R @ x) @ D_f @ (R @ x), rtol=1e-12)
+        # and the same force: f_ctrl = R^T f_base for x_base = R x_ctrl
+        x = rng.normal(size=3)
+        assert_allclose(K_c @ x, R.T @ (K_f @ (R @ x)), rtol=1e-12, atol=1e-12)
+        assert_allclose(D_c @ x, R.T @ (D_f @ (R @ x)), rtol=1e-12, atol=1e-12)
+    else:
+        # the diagonal in the controller's frame: the energy along each of its axes
+        k_axes = [(R[:, i] @ K_f @ R[:, i]) for i in range(3)]
+        d_axes = [(R[:, i] @ D_f @ R[:, i]) for i in range(3)]
+        assert_allclose(got_k[-1], 2.0 * np.array(k_axes + [0.3] * 3), rtol=1e-12)
+        assert_allclose(got_d[-1], 3.0 * np.array(d_axes + [0.02] * 3), rtol=1e-12)
+        # the coupling dropped: ||K_c - diag|| / ||K_c|| (a rotation keeps ||K||)
+        off = np.sqrt(np.sum(K_f ** 2) - np.sum(np.square(k_axes)))
+        want = f'{100 * off / np.linalg.norm(K_f):.1f} %'
+        assert dict(adapter.status().values)['diagonal error index'] == want
+        assert want != '0.0 %'
+    adapter.close()
+
+
+@pytest.mark.parametrize('fmt', ['matrix', 'diagonal'])
+def test_cartesian_bounds_each_axis_of_what_it_sends(ros, fmt):
+    """
+    ``output.cartesian.stiffness_max`` / ``damping_max`` bound every axis sent (in SI).
+
+    A diagonal is clipped; a matrix whose diagonal exceeds the bound is scaled down to it
+    and stays positive semi-definite; axes below the bound are kept.
+    """
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **INITIAL_GAINS, 'output.cartesian.format': fmt,
+              'output.cartesian.stiffness_max': 150.0, 'output.cartesian.damping_max': 1.5}
+    planner = make_node('compliance_planner')
+    ctrl = make_node('stand_in_cartesian')
+    got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
+    got_d = _recorder(ctrl, 'index_cartesian_impedance/damping')
+    adapter = CartesianAdapter(planner, values, FINGERS)  # the base frame
+    _wait_matched(ex, planner, 'index_cartesian_impedance/stiffness',
+                  'index_cartesian_impedance/damping')
+    K_f = np.diag([100.0, 200.0, 300.0])
+    K_f[0, 1] = K_f[1, 0] = 20.0
+    D_f = np.diag([1.0, 2.0, 3.0])
+    cmd = _command('index', 1.0, 0.01, K_f=K_f, D_f=D_f)
+    adapter.push([cmd], now=0.0)
+    adapter.push([cmd], now=1.0)
+    assert _spin_until(ex, lambda: len(got_k) >= 2 and len(got_d) >= 2)
+    if fmt == 'diagonal':
+        assert_allclose(got_k[-1][:3], [100.0, 150.0, 150.0])
+        assert_allclose(got_d[-1][:3], [1.0, 1.5, 1.5])
+    else:
+        K, D = np.reshape(got_k[-1], (3, 3)), np.reshape(got_d[-1], (3, 3))
+        assert_allclose(np.diag(K), [100.0, 150.0, 150.0])
+        assert_allclose(np.diag(D), [1.0, 1.5, 1.5])
+        assert np.linalg.eigvalsh(K)[0] >= 0.0 and np.linalg.eigvalsh(D)[0] >= 0.0
+        assert_allclose(K, K.T)
+    adapter.close()
+
+
+def test_allegro_ros2_does_not_ramp_from_a_gain_in_force_that_is_not_a_double(ros):
+    """
+    A gain the driver declares as an integer: an ERROR naming it, and nothing is sent.
+
+    Read as a double it would be 0.0 (the ParameterValue's unset field): the ramp would
+    start there, far from the driver's gain, and step the joint to it.
+    """
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    _, ex, make_node = ros
+    values = {**ALLEGRO, **NAMING, 'output.allegro_ros2.rate': 20.0}
+    driver_node = make_node('dev_ah_v4')
+    odd = 'p_gain/Ring/ah_joint31'
+    driver = StandInAllegroDriver(driver_node, [n for n in _allegro_names() if n != odd],
+                                  1.0, 0.1)
+    driver_node.declare_parameter(odd, 2)  # an integer parameter
+    driver.received.clear()
+    planner = make_node('compliance_planner')
+    adapter = AllegroRos2Adapter(planner, values, FINGERS)
+    pushed_and_failed = _pusher(adapter, planner)
+    assert _spin_until(ex, pushed_and_failed)
+    msg = adapter.status().message
+    assert 'no double parameter' in msg and repr(odd) in msg, msg
+    _spin_until(ex, lambda: pushed_and_failed() and False, timeout=0.5)
+    assert not driver.received
+    adapter.close()
+
+
+def test_ros2_control_withholds_gains_that_its_scale_makes_infinite(ros):
+    """
+    A scale that overflows the gains (1e308 x 5 N*m/rad): nothing is published, ERROR.
+
+    The ramp lets out finite SI gains only; the scale is applied after it, so the adapter's
+    own check is the last one before the controller.
+    """
+    from compliance_planner.adapters.ros2_control import NON_FINITE, Ros2ControlAdapter
+    _, ex, make_node = ros
+    values = {**_stiffness_layout(), 'output.ros2_control.stiffness_scale': 1e308,
+              'output.ros2_control.initial_stiffness': 0.0}
+    planner = make_node('compliance_planner')
+    topic = 'joint_gain_controller/commands'
+    got = _recorder(make_node('stand_in_controller'), topic)
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    _wait_matched(ex, planner, topic)
+    cmds = [_command(f, 5.0, 0.0) for f in FINGERS]
+    adapter.push(cmds, now=0.0)  # activation: 0 in force, finite once scaled
+    assert _spin_until(ex, lambda: len(got) >= 1)
+    for t in (1.0, 2.0):
+        adapter.push(cmds, now=t)
+    _spin_until(ex, lambda: False, timeout=0.3)
+    assert all(np.all(np.isfinite(m)) for m in got), got
+    st = adapter.status()
+    assert st.level == 2 and st.message == NON_FINITE, st
+    adapter.close()
+
+
+def test_allegro_ros2_names_a_finger_digit_without_a_label(ros):
+    from compliance_planner.adapters.allegro_ros2 import AllegroRos2Adapter
+    _, _, make_node = ros
+    planner = make_node('compliance_planner')
+    values = {**ALLEGRO, **NAMING, 'output.allegro_ros2.finger_labels': ['Thumb', 'Index']}
+    with pytest.raises(InputError,
+                       match=r'finger_labels: no label for finger digit 2 of .ah_joint2\d.'):
+        AllegroRos2Adapter(planner, values, FINGERS)
