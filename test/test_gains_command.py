@@ -704,3 +704,107 @@ def test_the_two_keys_in_layered_files_say_which_node_was_read(tmp_path, capsys,
     assert '--node-name NAMESPACE/compliance_planner' in out.err
     rc = main([command, grasp_file, '--hand', str(star), *tail])  # /** alone: no warning
     assert rc == EXIT_OK and 'the keys of the node' not in capsys.readouterr().err
+
+
+# --- the limit checks at the limit (a mutation audit of the output side) -------------------
+
+def _index_kinematics(hand, g):
+    """Return (J, R) of the index contact of a write_case grasp, the hand at its posture."""
+    hand.update(hand.configuration(grasp_posture(hand)))
+    c = next(c for c in g['contacts'] if c['name'] == 'index')
+    return (hand.contact_jacobian('index', np.array(c['position'])),
+            quaternion_to_rotation(c['orientation']))
+
+
+@pytest.mark.parametrize('ratio', [1.05, 0.95])
+def test_joint_stiffness_just_beyond_its_limit_is_beyond_it(tmp_path, capsys, hand, ratio):
+    """
+    A joint stiffness at 1.05 (0.95) times limits.index.joint_stiffness_max is (not) beyond.
+
+    Isotropic springs k: K_theta = k J^T J + 0.05 V0 V0^T (V0 the null space), so k is chosen
+    for its largest diagonal entry to be that ratio of the limit.
+    """
+    _, _, g = write_case(tmp_path, hand, stiffness=[1.0, 1.0, 1.0])
+    J, _ = _index_kinematics(hand, g)
+    V0 = np.linalg.svd(J)[2][3:].T
+    a, b = np.diag(J.T @ J), 0.05 * np.sum(V0 ** 2, axis=1)
+    limit = 10.0  # config/allegro_right.yaml, limits.index.joint_stiffness_max
+    k = float(np.min((ratio * limit - b) / a))  # the largest diagonal entry: ratio x limit
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[k, k, k])
+    rc, out, err = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file,
+                       '--json')
+    index = json.loads(out)['fingers']['index']
+    assert_allclose(np.max(np.diag(np.array(index['joint_stiffness']))), ratio * limit,
+                    rtol=1e-9)
+    assert index['within_stiffness_limits'] is (ratio < 1.0)
+    assert ('joint stiffness of index exceeds' in err) is (ratio > 1.0)
+    if ratio > 1.0:
+        assert rc == 1
+
+
+@pytest.mark.parametrize('ratio', [1.05, 0.95])
+@pytest.mark.parametrize('force', [None, [0.0, 0.0, 1.5]])
+@pytest.mark.parametrize('joint', range(4))
+def test_joint_torque_just_beyond_its_limit_is_beyond_it(tmp_path, capsys, hand, ratio, force,
+                                                         joint):
+    """
+    A joint torque at 1.05 (0.95) times limits.index.joint_torque_max is (not) beyond.
+
+    The torque: its largest over the deflection box, by brute force over the box's corners,
+    plus the contact force's |J^T f| (the force given in the contact frame); the other
+    joints' limits far above theirs.
+    """
+    import itertools
+    k = 100.0
+    _, _, g = write_case(tmp_path, hand, stiffness=[k, k, k], force=force)
+    J, R = _index_kinematics(hand, g)
+    delta = hand.config.max_deflection
+    corners = [delta * (R @ np.array(s)) for s in itertools.product((-1.0, 1.0), repeat=3)]
+    tau = np.max([np.abs(J.T @ (k * dx)) for dx in corners], axis=0)
+    if force is not None:
+        tau = tau + np.abs(J.T @ (R @ np.array(force)))  # the force in the base frame
+    limit = 10.0 * tau
+    limit[joint] = tau[joint] / ratio
+    hand_file = _hand_file(tmp_path, lambda p: p['limits'].update(
+        {'index': {**p['limits']['index'], 'joint_torque_max': limit.tolist()}}))
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[k, k, k], force=force)
+    rc, out, err = run(capsys, grasp_file, '--hand', hand_file, '--joint-positions', q_file,
+                       '--json')
+    index = json.loads(out)['fingers']['index']
+    assert index['within_torque_limits'] is (ratio < 1.0)
+    assert ('springs of index need more joint torque' in err) is (ratio > 1.0)
+
+
+def test_planned_springs_keep_the_torque_limits_with_a_contact_force(tmp_path, capsys, hand):
+    """The bound rule leaves room for the preload: a saturated plan stays within the limits."""
+    grasp_file, q_file, _ = write_case(tmp_path, hand, desired=(np.eye(6) * 5000.0).tolist(),
+                                       force=[0.0, 0.0, 3.0])
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    data = json.loads(out)
+    for name, f in data['fingers'].items():
+        assert f['within_torque_limits'], name
+        assert max(f['spring_upper_bounds'].values()) < 5000.0  # the bounds were in force
+
+
+def test_fingers_without_contact_get_the_free_space_gains(tmp_path, capsys, hand):
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[100.0, 100.0, 100.0])
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    free = json.loads(out)['free_fingers']
+    cfg = yaml.safe_load(Path(HAND).read_text())['compliance_planner']['ros__parameters']
+    want = cfg['gains']['free_space_joint_stiffness']
+    assert want != cfg['gains']['null_space_stiffness']
+    for f in ('middle', 'ring'):
+        assert free[f]['joint_stiffness_diagonal'] == [want] * 4
+        assert free[f]['joints'] == cfg['hand'][f]['joints']
+
+
+def test_a_joint_position_that_is_not_a_number_is_refused(tmp_path):
+    from compliance_planner.errors import InputError
+    from compliance_planner.gains_command import load_joint_positions
+    path = tmp_path / 'q.yaml'
+    for bad in ('true', '"0.5"', '[0.5]'):
+        path.write_text(f'joint_0.0: {bad}\n')
+        with pytest.raises(InputError, match='expected joint name: radians'):
+            load_joint_positions(path)
+    path.write_text('joint_0.0: 1\n')
+    assert load_joint_positions(path) == {'joint_0.0': 1.0}
