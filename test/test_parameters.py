@@ -109,6 +109,12 @@ REJECTED = [
     ('hand.fingers', ['1', '2'], "not '1'"),
     ('hand.fingers', ['index', ''], "not ''"),  # (rclpy takes fingers//stiffness)
     ('qos.depth', 0, '[1, 1000]'),
+    # above the upper end of bounds<> and below the lower end of element_bounds<> (the ranges
+    # of docs/node.md: spring_max [0, 1e6], qos.depth [1, 1000], a position in [-10, 10] m)
+    ('planner.spring_max', 2.0e6, '[0, 1e+06]'),
+    ('qos.depth', 1001, '[1, 1000]'),
+    ('planner.compliance_frame.position', [0.0, 0.0, -20.0], '[-10, 10] (element 2 is -20)'),
+    ('contacts.index.link_offset', [-1.5, 0.0, 0.0], '[-1, 1] (element 0 is -1.5)'),
 ]
 
 
@@ -276,6 +282,17 @@ def test_the_hand_loader_reads_the_node_keys_as_the_node_does(tmp_path):
     for fields in (ours, theirs):  # where each file is: its own folder
         fields.pop('source'), fields.pop('base_dir')
     assert repr(ours) == repr(theirs)
+
+
+def test_size_gt_wants_strictly_more_values_than_its_argument(specs):
+    """size_gt<> [2] (gpl's rsl::size_gt: the array size is greater than 2): 2 are too few."""
+    from dataclasses import replace
+    spec = replace(specs['contacts.index.link_offset'], validation={'size_gt<>': [2]})
+    for n in (0, 1, 2):
+        reason = validate_value(spec, [0.5] * n)
+        assert reason is not None and 'more than 2 values' in reason, n
+    for n in (3, 7):
+        assert validate_value(spec, [0.5] * n) is None, n
 
 
 def test_a_long_contact_normal_is_its_direction(specs):
