@@ -124,6 +124,9 @@ BAD = [
      'upper-triangle layout'),
     (['contacts', 0, 'bounds', 'max'], [1.0, 1.0, -1.0], 'contacts[0].bounds.max',
      'max must be >= min: max[2] is -1, min[2] is 0'),
+    # a max below the given min though still >= 0
+    (['contacts', 0, 'bounds'], {'min': [100.0, 0.0, 0.0], 'max': [50.0, 900.0, 900.0]},
+     'contacts[0].bounds.max', 'max must be >= min: max[0] is 50, min[0] is 100'),
 ]
 
 
