@@ -44,7 +44,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from compliance_planner.errors import InputError, named_with_closest
 from compliance_planner.node_logic import CoreConfig, STALE_ACTIONS, WATCHABLE_INPUTS
 from compliance_planner.spatial import (
-    check_symmetric, elements_to_symmetric, Pose, quaternion_to_rotation,
+    check_symmetric, elements_to_symmetric, Pose, QUATERNION_ACCEPT_TOLERANCE,
+    quaternion_to_rotation,
 )
 from compliance_planner.yaml_file import node_parameters, read_yaml, YamlFileError
 import numpy as np
@@ -289,7 +290,9 @@ def validate_value(spec: ParameterSpec, value: Any,
             return _reject(spec, 'must be a nonzero vector', value)
         if rule == 'unit_quaternion<>':
             norm = math.sqrt(sum(v * v for v in values))
-            if abs(norm - 1.0) > 1e-6:
+            # as a grasp file's and the compliance_frame topic's: four decimals are taken
+            # (core_config renormalizes)
+            if abs(norm - 1.0) > QUATERNION_ACCEPT_TOLERANCE:
                 return _reject(spec, f'must be a unit quaternion (x, y, z, w); norm {norm:.6g}',
                                value)
         if rule == 'stiffness_layout<>':

@@ -284,6 +284,31 @@ def test_the_hand_loader_reads_the_node_keys_as_the_node_does(tmp_path):
     assert repr(ours) == repr(theirs)
 
 
+def test_a_compliance_frame_quaternion_typed_to_four_decimals_is_taken_as_on_the_topic(specs):
+    """
+    [0, 0.7071, 0, 0.7071] (norm 0.99999) is a valid orientation; norm 1.002 is refused.
+
+    A grasp file and the compliance_frame topic take a norm within 1e-3 of 1 and renormalize
+    it (README). The parameter refused it (norm off by more than 1e-6): a node whose file held
+    what the grasp file and the topic take did not start.
+    """
+    from compliance_planner.spatial import rotation_from_quaternion
+    spec = specs['planner.compliance_frame.orientation']
+    typed = [0.0, 0.7071, 0.0, 0.7071]
+    assert validate_value(spec, typed) is None
+    values = with_defaults(read_parameter_file(CONFIG), specs)
+    values['planner.compliance_frame.position'] = [0.0, 0.0, 0.0]
+    values['planner.compliance_frame.orientation'] = typed
+    assert validate_parameters(values, specs) == []
+    R = core_config(values).default_center.rotation
+    half = 0.5 ** 0.5  # a quarter turn about y: x goes to -z, z to x
+    assert np.allclose(R, [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]], atol=1e-12)
+    assert np.allclose(R, rotation_from_quaternion('q', [0.0, half, 0.0, half]), atol=1e-12)
+    for bad in ([0.0, 0.0, 0.0, 1.002], [0.0, 0.0, 0.0, 0.998]):
+        reason = validate_value(spec, bad)
+        assert reason is not None and 'unit quaternion' in reason, bad
+
+
 def test_size_gt_wants_strictly_more_values_than_its_argument(specs):
     """size_gt<> [2] (gpl's rsl::size_gt: the array size is greater than 2): 2 are too few."""
     from dataclasses import replace
