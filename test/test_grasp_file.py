@@ -124,6 +124,13 @@ BAD = [
      'upper-triangle layout'),
     (['contacts', 0, 'bounds', 'max'], [1.0, 1.0, -1.0], 'contacts[0].bounds.max',
      'max must be >= min: max[2] is -1, min[2] is 0'),
+    # an inf inside a matrix (symmetric, so only the finiteness check can refuse it) or a
+    # fixed stiffness
+    (['desired_stiffness'], np.diag([math.inf] + [500.0] * 5).tolist(), 'desired_stiffness',
+     'NaN or inf'),
+    (['weights'], (np.ones((6, 6)) + np.diag([0.0] * 5 + [math.inf])).tolist(), 'weights',
+     'NaN or inf'),
+    (['contacts', 2, 'stiffness'], [math.inf], 'contacts[2].stiffness', 'NaN or inf'),
     # a max below the given min though still >= 0
     (['contacts', 0, 'bounds'], {'min': [100.0, 0.0, 0.0], 'max': [50.0, 900.0, 900.0]},
      'contacts[0].bounds.max', 'max must be >= min: max[0] is 50, min[0] is 100'),
