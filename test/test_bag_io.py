@@ -24,6 +24,7 @@ from types import SimpleNamespace
 
 import compliance_planner.bag_io as bag_io
 from mcap.reader import make_reader
+from mcap.writer import Writer as McapWriter
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 import numpy as np
@@ -297,3 +298,60 @@ def test_publish_and_log_times_and_statistics_read_back_with_mcaps_reader():
     read = [(m.log_time, m.publish_time) for m in bag_io.read_messages(
         io.BytesIO(buf.getvalue()), decode=False)]
     assert read == sorted(times)
+
+
+def test_a_channel_is_readable_where_mcaps_ros2_decoder_decodes_it():
+    """
+    TopicInfo.readable: CDR messages with a ros2msg schema, no other pairing.
+
+    mcap-ros2-support's DecoderFactory is the reference: it gives a decoder for exactly
+    those channels (a CDR channel with a ros2idl schema or none, or a JSON one with a ros2msg
+    schema, it leaves alone).
+    """
+    buf = io.BytesIO()
+    writer = McapWriter(buf)
+    writer.start(profile='ros2')
+    name = 'std_msgs/msg/Float64MultiArray'
+    text = bag_io.load_schema_text(name).encode()
+    msg = writer.register_schema(name, 'ros2msg', text)
+    idl = writer.register_schema(name, 'ros2idl', b'module std_msgs {};')
+    json = writer.register_schema('Note', 'jsonschema', b'{}')
+    channels = {'/cdr_msg': ('cdr', msg), '/cdr_idl': ('cdr', idl), '/json_msg': ('json', msg),
+                '/cdr_none': ('cdr', 0), '/json_json': ('json', json)}
+    for i, (topic, (encoding, schema_id)) in enumerate(channels.items()):
+        cid = writer.register_channel(topic, encoding, schema_id)
+        writer.add_message(cid, log_time=i, data=b'\x00\x01\x00\x00', publish_time=i)
+    writer.finish()
+    summary = make_reader(io.BytesIO(buf.getvalue())).get_summary()
+    decodes = {c.topic: DecoderFactory().decoder_for(c.message_encoding,
+                                                     summary.schemas.get(c.schema_id))
+               is not None for c in summary.channels.values()}
+    assert decodes == {'/cdr_msg': True, '/cdr_idl': False, '/json_msg': False,
+                       '/cdr_none': False, '/json_json': False}
+    assert {i.topic: i.readable for i in bag_io.list_topics(buf)} == decodes
+
+
+def test_the_files_of_a_split_bag_join_in_log_time_order(tmp_path):
+    """
+    join_bags: messages of files that overlap in time come out in log-time order.
+
+    Ties keep the order of the files; sequence numbers count each channel in that order. The
+    order is read with mcap's reader in file order (not sorted by it).
+    """
+    parts = [[('/fingers/index/stiffness', 10, 1.0), ('/fingers/index/stiffness', 30, 3.0),
+              ('/fingers/index/stiffness', 50, 5.0)],
+             [('/fingers/thumb/stiffness', 5, 0.5), ('/fingers/index/stiffness', 20, 2.0),
+              ('/fingers/index/stiffness', 30, 3.5), ('/fingers/index/stiffness', 40, 4.0)]]
+    files = []
+    for k, part in enumerate(parts):
+        files.append(tmp_path / f'part_{k}.mcap')
+        with open(files[-1], 'wb') as f, bag_io.BagRecorder(f, compression='none') as rec:
+            for topic, log_time, value in part:
+                rec.write(topic, [value], log_time)
+    joined = bag_io.join_bags(files)
+    got = [(c.topic, m.log_time, m.sequence, DecoderFactory().decoder_for(
+        c.message_encoding, s)(m.data).data[0]) for s, c, m in make_reader(
+        io.BytesIO(joined)).iter_messages(log_time_order=False)]
+    i, t = '/fingers/index/stiffness', '/fingers/thumb/stiffness'
+    assert got == [(t, 5, 0, 0.5), (i, 10, 0, 1.0), (i, 20, 1, 2.0), (i, 30, 2, 3.0),
+                   (i, 30, 3, 3.5), (i, 40, 4, 4.0), (i, 50, 5, 5.0)]
