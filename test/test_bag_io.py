@@ -355,3 +355,48 @@ def test_the_files_of_a_split_bag_join_in_log_time_order(tmp_path):
     i, t = '/fingers/index/stiffness', '/fingers/thumb/stiffness'
     assert got == [(t, 5, 0, 0.5), (i, 10, 0, 1.0), (i, 20, 1, 2.0), (i, 30, 2, 3.0),
                    (i, 30, 3, 3.5), (i, 40, 4, 4.0), (i, 50, 5, 5.0)]
+
+
+def test_big_endian_messages_read_by_the_fallback_decoder_when_read_fast():
+    """
+    Big-endian CDR, which the fast decoder leaves to mcap-ros2-support, reads as written.
+
+    The bytes are rosbags' big-endian serialization of messages built here; read fast (the
+    replay's way) and not, they give back the values they were made of.
+    """
+    pytest.importorskip('rosbags.typesys')
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    T = store.types
+    stamp = T['builtin_interfaces/msg/Time'](sec=7, nanosec=5)
+    joints = T['sensor_msgs/msg/JointState'](
+        header=T['std_msgs/msg/Header'](stamp=stamp, frame_id='palm'), name=['j0', 'j1'],
+        position=np.array([0.25, -1.5]), velocity=np.array([], dtype=float),
+        effort=np.array([], dtype=float))
+    array = T['std_msgs/msg/Float64MultiArray'](
+        layout=T['std_msgs/msg/MultiArrayLayout'](dim=[T['std_msgs/msg/MultiArrayDimension'](
+            label='rows', size=1, stride=3)], data_offset=0),
+        data=np.array([1.5, -2.0, 3.25]))
+    buf = io.BytesIO()
+    writer = McapWriter(buf)
+    writer.start(profile='ros2')
+    for topic, type_name, msg in (('/joint_states', 'sensor_msgs/msg/JointState', joints),
+                                  ('/desired_stiffness', bag_io.FLOAT64_MULTI_ARRAY, array)):
+        data = bytes(store.serialize_cdr(msg, type_name, little_endian=False))
+        assert data[:2] == b'\x00\x00'  # CDR_BE
+        sid = writer.register_schema(type_name, 'ros2msg',
+                                     bag_io.load_schema_text(type_name).encode())
+        writer.add_message(writer.register_channel(topic, 'cdr', sid), log_time=len(topic),
+                           data=data, publish_time=0)
+    writer.finish()
+    for fast in (True, False):
+        got = {m.topic: m.message for m in bag_io.read_messages(
+            io.BytesIO(buf.getvalue()), fast=fast, undecodable='keep')}
+        js, arr = got['/joint_states'], got['/desired_stiffness']
+        assert not isinstance(js, bag_io.UndecodableMessage), (fast, js)
+        assert not isinstance(arr, bag_io.UndecodableMessage), (fast, arr)
+        assert list(js.name) == ['j0', 'j1'] and list(js.position) == [0.25, -1.5]
+        assert (js.header.stamp.sec, js.header.stamp.nanosec) == (7, 5)
+        assert js.header.frame_id == 'palm'
+        assert list(arr.data) == [1.5, -2.0, 3.25]
+        assert [(d.label, d.size, d.stride) for d in arr.layout.dim] == [('rows', 1, 3)]
