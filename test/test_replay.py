@@ -544,6 +544,36 @@ def test_replay_skips_unknown_topics_and_accepts_short_type_names(tmp_path, caps
         'has no schema')
 
 
+def test_a_skipped_topic_is_said_with_the_number_of_its_messages(tmp_path):
+    """Each skipped topic counts all its messages (3 of an unknown one, 2 of a wrong type)."""
+    from mcap_ros2.writer import Writer
+    path = tmp_path / 'foreign.mcap'
+    with open(path, 'wb') as f:
+        w = Writer(f)
+        js = w.register_msgdef('sensor_msgs/msg/JointState',
+                               bag_io.load_schema_text('sensor_msgs/msg/JointState'))
+        arr = w.register_msgdef(bag_io.FLOAT64_MULTI_ARRAY,
+                                bag_io.load_schema_text(bag_io.FLOAT64_MULTI_ARRAY))
+        w.write_message('/joint_states', js, {'name': ['joint_0.0'], 'position': [0.1]},
+                        log_time=1)
+        for k in range(3):
+            w.write_message('/tf_like', arr, {'data': [float(k)]}, log_time=2 + k)
+        for k in range(2):
+            w.write_message('/contacts', arr, {'data': [1.0]}, log_time=10 + k)
+        w.finish()
+    summary = replay.replay_offline(path, None, params_file=PARAMS)
+    assert summary.messages_in == 1
+    assert summary.skipped == {'/tf_like': (bag_io.FLOAT64_MULTI_ARRAY, 3),
+                               '/contacts': (bag_io.FLOAT64_MULTI_ARRAY, 2)}
+    assert {t: s['count'] for t, s in summary.to_dict()['skipped'].items()} == {
+        '/tf_like': 3, '/contacts': 2}
+    lines = summary.report().splitlines()
+    assert (f'skipped /contacts ({bag_io.FLOAT64_MULTI_ARRAY}, 2 messages): an input of the '
+            'planner, which takes geometry_msgs/msg/PoseArray, not this type') in lines
+    assert (f'skipped /tf_like ({bag_io.FLOAT64_MULTI_ARRAY}, 3 messages): not an input of '
+            'the planner') in lines
+
+
 def test_replay_skips_an_unknown_topic_whose_schema_does_not_parse(tmp_path, capsys):
     """A topic the planner does not know is skipped even when its schema does not parse."""
     from mcap.writer import Writer
