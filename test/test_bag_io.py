@@ -245,6 +245,8 @@ def test_recorder_errors():
 @pytest.mark.parametrize('stamp, ns', [
     (5, 5), (1.5, 1_500_000_000), (SimpleNamespace(sec=2, nanosec=7), 2_000_000_007),
     (SimpleNamespace(nanoseconds=42), 42),  # rclpy.time.Time
+    # seconds to the nearest ns: 1.5e-8 * 1e9 is 14.999999999999998 in floats
+    (1.5e-08, 15), (3e-08, 30), (6e-08, 60),
 ])
 def test_to_nanoseconds(stamp, ns):
     """Log times may be given in ns, s, or as a Time."""
