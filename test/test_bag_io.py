@@ -402,3 +402,31 @@ def test_big_endian_messages_read_by_the_fallback_decoder_when_read_fast():
         assert js.header.frame_id == 'palm'
         assert list(arr.data) == [1.5, -2.0, 3.25]
         assert [(d.label, d.size, d.stride) for d in arr.layout.dim] == [('rows', 1, 3)]
+
+
+@pytest.mark.parametrize('statistics', [True, False])
+def test_a_channel_without_messages_or_statistics_lists_with_count_0(statistics):
+    """
+    list_topics: a channel with no message counts 0, as every channel of a bag without statistics.
+
+    mcap's reader is the reference for the counts the statistics give (a channel they leave
+    out has none); without statistics the docstring's 0.
+    """
+    buf = io.BytesIO()
+    writer = McapWriter(buf, use_statistics=statistics)
+    writer.start(profile='ros2')
+    name = bag_io.FLOAT64_MULTI_ARRAY
+    sid = writer.register_schema(name, 'ros2msg', bag_io.load_schema_text(name).encode())
+    busy = writer.register_channel('/desired_stiffness', 'cdr', sid)
+    writer.register_channel('/desired_stiffness_weights', 'cdr', sid)  # no message
+    for t in (1, 2):
+        writer.add_message(busy, log_time=t, data=b'\x00\x01\x00\x00' + bytes(12),
+                           publish_time=t)
+    writer.finish()
+    summary = make_reader(io.BytesIO(buf.getvalue())).get_summary()
+    assert (summary.statistics is not None) == statistics
+    expected = {c.topic: summary.statistics.channel_message_counts.get(cid, 0) if statistics
+                else 0 for cid, c in summary.channels.items()}
+    assert expected == {'/desired_stiffness': 2 if statistics else 0,
+                        '/desired_stiffness_weights': 0}
+    assert {i.topic: i.message_count for i in bag_io.list_topics(buf)} == expected
