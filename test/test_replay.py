@@ -270,6 +270,27 @@ def test_a_changed_output_is_detected():
     assert summary.max_deviation > TOLERANCE
 
 
+def test_the_command_exits_1_beyond_its_tolerance_default_1e_9(tmp_path, capsys):
+    """
+    A recorded value off by 1e-7: exit 1 by default (--tolerance 1e-9) and with 5e-8, 0 with 1e-6.
+
+    docs/bags.md and the command's help give the default 1e-9, and exit 1 beyond it.
+    """
+    from compliance_planner.cli import EXIT_INFEASIBLE, EXIT_OK, main
+
+    def perturb(data):
+        data[0] += 1e-7
+    bag = tmp_path / 'perturbed.mcap'
+    bag.write_bytes(_first_index_stiffness_edited(perturb))
+    run = ['replay', str(bag), '--params', str(PARAMS)]
+    assert main(run) == EXIT_INFEASIBLE
+    assert 'deviate from the recorded ones by more than 1e-09' in capsys.readouterr().err
+    assert main(run + ['--tolerance', '5e-8']) == EXIT_INFEASIBLE
+    assert 'by more than 5e-08' in capsys.readouterr().err
+    assert main(run + ['--tolerance', '1e-6']) == EXIT_OK
+    assert main(run + ['--tolerance', '1.000001e-7']) == EXIT_OK
+
+
 def test_a_mismatch_names_the_value_or_field_that_differs():
     """
     An inf in a recorded stiffness, another text in a status: each mismatch names it.
