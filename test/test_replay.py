@@ -1447,6 +1447,38 @@ def test_a_nodes_wall_clock_recording_is_compared_plan_by_plan(tmp_path, capsys)
     assert not golden.per_plan and golden.compared == golden.messages_out
 
 
+def test_a_recorded_plan_that_does_not_decode_deviates_by_inf_plan_by_plan(tmp_path, capsys):
+    """
+    A node's wall-clock recording whose 3rd plan's index stiffness is bytes that do not decode.
+
+    Compared plan by plan, that plan deviates by inf (exit 1), as the message-by-message
+    comparison of the same bytes in a golden finds (it cannot be what the replay made).
+    """
+    from compliance_planner.cli import EXIT_INFEASIBLE, main
+    topic, damaged = '/fingers/index/stiffness', b'\x00\x01\x00\x00\x05'  # ends early
+    node = _as_node_recording(tmp_path / 'node.mcap')
+    third = [s for s in node.steps if s.planned and s.cause is not None][2]
+    k3 = dict(third.messages)[topic]
+    path = tmp_path / 'damaged.mcap'
+    _as_node_recording(path, change=lambda t, k, msg: damaged if (t, k) == (topic, k3) else None)
+    summary = replay.replay_offline(path, None, params_file=PARAMS)
+    assert summary.per_plan and summary.max_deviation == math.inf
+    assert summary.deviation_by_topic[topic] == math.inf
+    assert max(d for t, d in summary.deviation_by_topic.items() if t != topic) <= TOLERANCE
+    assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
+    # the same bytes in a golden, compared message by message
+    buf = io.BytesIO()
+    with bag_io.BagRecorder(buf) as rec:
+        first = True
+        for m in bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False):
+            data = m.data
+            if m.topic == topic and first:
+                data, first = damaged, False
+            rec.write(m.topic, data, m.log_time)
+    golden = replay.replay_offline(io.BytesIO(buf.getvalue()), None, params_file=PARAMS)
+    assert not golden.per_plan and golden.deviation_by_topic[topic] == math.inf
+
+
 def test_steps_answer_their_causes_in_order():
     """By hand: a step before its cause was sent is the node's own and answers none."""
     sent = [-1, 0, 0, 3, 3, 5]  # per step, the latest input sent before it
