@@ -980,6 +980,13 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
             va, vb = _numbers(recorded[topic][k].message), _numbers(ours[topic][mine[topic]])
             d = math.inf if va is None or vb is None else _values_deviation(va, vb)
             summary.compared += 1
+            if d == math.inf:  # named, as the message-by-message comparison names it
+                why = ('the recorded message does not decode' if va is None else
+                       'the produced message has no data' if vb is None else
+                       _values_difference(va, vb))
+                summary.mismatches.append(f'{topic} of the plan at log time {plans[j].t_ns} '
+                                          f'ns (input {plans[j].cause}): {why}')
+                summary.mismatched_topics.add(topic)
             summary.deviation_by_topic[topic] = max(summary.deviation_by_topic.get(topic, 0.0),
                                                     d)
     unpaired = plans[len(pairs):]

@@ -1464,6 +1464,10 @@ def test_a_recorded_plan_that_does_not_decode_deviates_by_inf_plan_by_plan(tmp_p
     summary = replay.replay_offline(path, None, params_file=PARAMS)
     assert summary.per_plan and summary.max_deviation == math.inf
     assert summary.deviation_by_topic[topic] == math.inf
+    # and named: which topic, which plan, why (the list was empty)
+    assert summary.mismatches == [f'{topic} of the plan at log time {third.t_ns} ns (input '
+                                  f'{third.cause}): the recorded message does not decode']
+    assert summary.mismatched_topics == {topic}
     assert max(d for t, d in summary.deviation_by_topic.items() if t != topic) <= TOLERANCE
     assert main(['replay', str(path), '--params', str(PARAMS)]) == EXIT_INFEASIBLE
     # the same bytes in a golden, compared message by message
