@@ -1573,6 +1573,7 @@ def test_allegro_ros2_does_not_ramp_from_a_gain_in_force_that_is_not_a_double(ro
     adapter.close()
 
 
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')  # the overflow itself
 def test_ros2_control_withholds_gains_that_its_scale_makes_infinite(ros):
     """
     A scale that overflows the gains (1e308 x 5 N*m/rad): nothing is published, ERROR.
