@@ -40,6 +40,7 @@ node takes its messages' quaternions).
 
 from collections.abc import Callable
 import math
+import numbers
 from pathlib import Path
 
 from compliance_planner.errors import CompliancePlannerError, GraspFileError, InputError
@@ -63,7 +64,7 @@ def _vector(field: str, value, size: int, *, upper_bound: bool = False) -> np.nd
 
     ``upper_bound``: ``.inf`` is taken too (no bound on that spring).
     """
-    if isinstance(value, (str, bytes, dict)) or value is None or (
+    if isinstance(value, (str, bytes, dict, bool)) or value is None or (
             isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value)):
         raise GraspFileError(field, f'expected a list of {size} numbers, got {value!r}')
     try:
@@ -107,6 +108,23 @@ def _scalar(field: str, value) -> float:
     return float(value)
 
 
+def _reads_as_number(value) -> bool:
+    """Return True for a number (a boolean too) or a string that reads as one (YAML 1.1)."""
+    if isinstance(value, str):
+        try:
+            float(value)
+        except ValueError:
+            return False
+        return True
+    return isinstance(value, numbers.Real)
+
+
+def _shown(x: float) -> str:
+    """Return x as %g when that reads back as x, else as its shortest exact repr."""
+    text = f'{x:g}'
+    return text if float(text) == x else repr(float(x))
+
+
 def _shape_of(value) -> str:
     """Return what a value that should be a list of rows is, for a message."""
     if not isinstance(value, list):
@@ -118,7 +136,7 @@ def _shape_of(value) -> str:
 
 def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
     """Return an (n, n) finite (symmetric) matrix given as a list of rows."""
-    if isinstance(value, list) and value and not any(isinstance(r, list) for r in value):
+    if isinstance(value, list) and value and all(_reads_as_number(r) for r in value):
         # the node's flat layouts (n*n row-major, or the upper triangle) are topic layouts
         hint = f': write the {n}x{n} matrix as {n} rows of {n}'
         if len(value) == n * (n + 1) // 2:
@@ -329,7 +347,7 @@ def grasp_from_dict(data, *, source: str = '<memory>',
                 if np.any(upper < lo):
                     k = int(np.flatnonzero(upper < lo)[0])
                     raise GraspFileError(f'{field}.bounds.max', f'max must be >= min: max[{k}] '
-                                         f'is {upper[k]:g}, min[{k}] is {lo[k]:g}')
+                                         f'is {_shown(upper[k])}, min[{k}] is {_shown(lo[k])}')
         force = None
         if c.get('force') is not None:
             force = _vector(f'{field}.force', c['force'], 2 if space == 'planar' else 3)

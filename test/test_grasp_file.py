@@ -18,6 +18,7 @@
 import copy
 import math
 from pathlib import Path
+import re
 
 from compliance_planner.errors import GraspFileError
 from compliance_planner.grasp_file import grasp_from_dict, grasp_to_dict, load_grasp
@@ -145,6 +146,39 @@ def test_bad_fields_are_rejected(path, value, field, problem):
     assert info.value.field == field
     assert problem in info.value.problem
     assert str(info.value).startswith(f'{field}: ')
+
+
+@pytest.mark.parametrize('value, shape', [
+    ([tuple(r) for r in np.eye(6).tolist()], '6 rows of tuple'),  # (a Python caller's rows)
+    (list(np.eye(6)), '6 rows of ndarray'),
+    ([{'k': 500.0}], '1 rows of dict'),
+    (['stiff'] * 36, '36 rows of str'),
+])
+def test_a_list_of_other_things_than_numbers_is_not_called_a_flat_list_of_numbers(value, shape):
+    """Only numbers (or strings that read as one, as YAML 1.1 gives 1e-1) are a flat list."""
+    with pytest.raises(GraspFileError) as info:
+        grasp_from_dict(with_change(['desired_stiffness'], value))
+    assert 'flat list' not in info.value.problem
+    assert info.value.problem.startswith(f'expected 6 rows of 6 numbers, got {shape}')
+
+
+@pytest.mark.parametrize('low, high', [(1.00000001, 1.0), (0.30000000000000004, 0.3)])
+def test_max_below_min_shows_two_different_values(low, high):
+    """Each bound is shown as the number it is: a max that %g rounds to its min is not equal."""
+    bounds = {'min': [low, 0.0, 0.0], 'max': [high, 900.0, 900.0]}
+    with pytest.raises(GraspFileError) as info:
+        grasp_from_dict(with_change(['contacts', 0, 'bounds'], bounds))
+    shown = re.fullmatch(r'max must be >= min: max\[0\] is (\S+), min\[0\] is (\S+)',
+                         info.value.problem)
+    assert shown is not None, info.value.problem
+    assert (float(shown[1]), float(shown[2])) == (high, low)  # each reads back as itself
+
+
+def test_a_boolean_where_a_list_goes_is_not_a_number():
+    """YAML true for a position is refused as what it is, not as 'the single number True'."""
+    with pytest.raises(GraspFileError) as info:
+        grasp_from_dict(with_change(['contacts', 0, 'position'], True))
+    assert info.value.problem == 'expected a list of 3 numbers, got True'
 
 
 def test_a_quaternion_typed_to_four_decimals_is_renormalized_as_the_node_does():
