@@ -139,7 +139,7 @@ def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
     if isinstance(value, list) and value and all(_reads_as_number(r) for r in value):
         # the node's flat layouts (n*n row-major, or the upper triangle) are topic layouts
         hint = f': write the {n}x{n} matrix as {n} rows of {n}'
-        if len(value) == n * (n + 1) // 2:
+        if n == 6 and len(value) == 21:  # (the node's layouts are of the 6x6 only)
             hint += (" (a grasp file has no upper-triangle layout; that is the node's "
                      'desired_stiffness topic and planner.weights)')
         raise GraspFileError(field, f'expected {n} rows of {n} numbers, got a flat list of '

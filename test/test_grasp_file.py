@@ -162,6 +162,16 @@ def test_a_list_of_other_things_than_numbers_is_not_called_a_flat_list_of_number
     assert info.value.problem.startswith(f'expected 6 rows of 6 numbers, got {shape}')
 
 
+def test_a_planar_flat_stiffness_is_not_sent_to_the_node_layouts():
+    """The node's upper-triangle layout has 21 values of a 6x6: 6 values of a 3x3 are not it."""
+    data = {'space': 'planar', 'desired_stiffness': [500.0] * 6,
+            'contacts': [{'name': 'a', 'position': [0.01, 0.0], 'model': 'point_with_friction'}]}
+    with pytest.raises(GraspFileError) as info:
+        grasp_from_dict(data)
+    assert info.value.problem == ('expected 3 rows of 3 numbers, got a flat list of 6 numbers: '
+                                  'write the 3x3 matrix as 3 rows of 3')
+
+
 @pytest.mark.parametrize('low, high', [(1.00000001, 1.0), (0.30000000000000004, 0.3)])
 def test_max_below_min_shows_two_different_values(low, high):
     """Each bound is shown as the number it is: a max that %g rounds to its min is not equal."""
