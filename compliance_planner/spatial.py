@@ -203,8 +203,10 @@ def _norm_of_finite(q: FloatArray) -> float:
 
     A norm that overflows (entries above about 1e154) is inf, which no unit-norm check takes;
     numpy.vdot does not raise the overflow warning that a library caller running with
-    warnings as errors would get from numpy.linalg.norm.
+    warnings as errors would get from numpy.linalg.norm. As numpy.linalg.norm, it takes the
+    products of a contiguous copy of a strided view (their sum may differ in the last bit).
     """
+    q = q.ravel(order='K')
     return math.sqrt(float(np.vdot(q, q)))
 
 

@@ -152,10 +152,14 @@ def test_a_quaternion_whose_norm_overflows_is_refused_without_a_warning(convert,
     # warnings as errors)
     with pytest.raises(InputError, match=r'^q: quaternion is not of unit norm \(norm inf\)'):
         convert([0.0, 0.0, 0.0, big])
-    # the norm is numpy's own to the bit below the overflow
-    q = np.array([0.1, -0.2, 0.3, 0.92])
-    q = q / np.linalg.norm(q)
-    assert_allclose(convert(q), quaternion_to_rotation(q / np.linalg.norm(q)), atol=0)
+    # below the overflow the norm is numpy.linalg.norm's to the bit (so the rotations are the
+    # ones before), over magnitudes up to just under the overflow, and in strided views
+    from compliance_planner.spatial import _norm_of_finite
+    rng = np.random.default_rng(7)
+    for scale in (1e-3, 1.0, 1e3, 1e150):
+        Q = rng.normal(size=(200, 8)) * scale
+        for q in (*Q[:, :4], *Q[:, ::2]):
+            assert _norm_of_finite(q) == float(np.linalg.norm(q)), q
 
 
 def test_an_input_quaternion_is_renormalized_only_within_its_rounding():
