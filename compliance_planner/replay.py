@@ -977,13 +977,16 @@ def compare_plans(input_times: Sequence[int], steps: Sequence[StepRecord],
         for topic in topics:
             if topic not in mine or k >= len(recorded[topic]):
                 continue
-            va, vb = _numbers(recorded[topic][k].message), _numbers(ours[topic][mine[topic]])
-            d = math.inf if va is None or vb is None else _values_deviation(va, vb)
+            ra, rb = recorded[topic][k].message, ours[topic][mine[topic]]
+            va, vb = _numbers(ra), _numbers(rb)
+            same_layout = va is None or vb is None or _layout(ra) == _layout(rb)
+            d = (math.inf if va is None or vb is None or not same_layout
+                 else _values_deviation(va, vb))
             summary.compared += 1
             if d == math.inf:  # named, as the message-by-message comparison names it
                 why = ('the recorded message does not decode' if va is None else
                        'the produced message has no data' if vb is None else
-                       _values_difference(va, vb))
+                       'layout differs' if not same_layout else _values_difference(va, vb))
                 summary.mismatches.append(f'{topic} of the plan at log time {plans[j].t_ns} '
                                           f'ns (input {plans[j].cause}): {why}')
                 summary.mismatched_topics.add(topic)

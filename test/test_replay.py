@@ -1483,6 +1483,33 @@ def test_a_recorded_plan_that_does_not_decode_deviates_by_inf_plan_by_plan(tmp_p
     assert not golden.per_plan and golden.deviation_by_topic[topic] == math.inf
 
 
+def test_a_recorded_plan_of_another_layout_deviates_by_inf_plan_by_plan(tmp_path):
+    """
+    The 3rd plan's index stiffness recorded with the same values under another layout.
+
+    Compared plan by plan it deviates by inf, named "layout differs", as the message-by-message
+    comparison finds (the plan-by-plan one compared the values alone; found by a review).
+    """
+    topic = '/fingers/index/stiffness'
+    node = _as_node_recording(tmp_path / 'node.mcap')
+    third = [s for s in node.steps if s.planned and s.cause is not None][2]
+    k3 = dict(third.messages)[topic]
+
+    def other_layout(t, k, msg):
+        if (t, k) != (topic, k3):
+            return None
+        dims = [] if msg.layout.dim else [{'label': 'other', 'size': len(msg.data),
+                                           'stride': len(msg.data)}]
+        return {'layout': {'dim': dims, 'data_offset': 0}, 'data': list(msg.data)}
+    path = tmp_path / 'relabelled.mcap'
+    _as_node_recording(path, change=other_layout)
+    summary = replay.replay_offline(path, None, params_file=PARAMS)
+    assert summary.per_plan and summary.deviation_by_topic[topic] == math.inf
+    assert summary.mismatches == [f'{topic} of the plan at log time {third.t_ns} ns (input '
+                                  f'{third.cause}): layout differs']
+    assert max(d for t, d in summary.deviation_by_topic.items() if t != topic) <= TOLERANCE
+
+
 def test_steps_answer_their_causes_in_order():
     """By hand: a step before its cause was sent is the node's own and answers none."""
     sent = [-1, 0, 0, 3, 3, 5]  # per step, the latest input sent before it
