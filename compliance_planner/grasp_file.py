@@ -143,7 +143,8 @@ def _matrix(field: str, value, n: int, *, symmetric: bool = True) -> np.ndarray:
             hint += (" (a grasp file has no upper-triangle layout; that is the node's "
                      'desired_stiffness topic and planner.weights)')
         raise GraspFileError(field, f'expected {n} rows of {n} numbers, got a flat list of '
-                                    f'{len(value)} numbers{hint}')
+                                    f'{len(value)} number{"s" if len(value) != 1 else ""}'
+                                    f'{hint}')
     if not isinstance(value, list) or len(value) != n or not all(
             isinstance(r, list) and len(r) == n for r in value):
         raise GraspFileError(field, f'expected {n} rows of {n} numbers, got {_shape_of(value)}')

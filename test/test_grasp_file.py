@@ -125,6 +125,7 @@ BAD = [
      'upper-triangle layout'),
     (['contacts', 0, 'bounds', 'max'], [1.0, 1.0, -1.0], 'contacts[0].bounds.max',
      'max must be >= min: max[2] is -1, min[2] is 0'),
+    (['weights'], [1.0], 'weights', 'got a flat list of 1 number: write the 6x6'),
     # an inf inside a matrix (symmetric, so only the finiteness check can refuse it) or a
     # fixed stiffness
     (['desired_stiffness'], np.diag([math.inf] + [500.0] * 5).tolist(), 'desired_stiffness',
