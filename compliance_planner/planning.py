@@ -78,13 +78,13 @@ and the per-element residual mapping is built on first access. These change no v
 result is bit-for-bit the one of the straightforward computation.
 """
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 import functools
 from functools import lru_cache
 import math
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import NamedTuple, ParamSpec, TypeVar
 
 from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.grasp import (
@@ -119,7 +119,11 @@ PROXIMAL_RTOL = 1e-4
 SNAP_RTOL = 1e-12
 
 
-def _quiet_floats(fn):
+_P = ParamSpec('_P')
+_R = TypeVar('_R')
+
+
+def _quiet_floats(fn: Callable[_P, _R]) -> Callable[_P, _R]:
     """
     Run a public planning function with numpy's floating-point warnings off.
 
@@ -130,7 +134,7 @@ def _quiet_floats(fn):
     the command-line tool silence them the same way.
     """
     @functools.wraps(fn)
-    def quiet(*args, **kwargs):
+    def quiet(*args: _P.args, **kwargs: _P.kwargs) -> _R:
         with np.errstate(all='ignore'):
             return fn(*args, **kwargs)
     return quiet
