@@ -37,9 +37,34 @@ os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(FASTDDS_PROFILE)
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 os.environ['ROS_PYTHON_CHECK_FIELDS'] = '1'
 
-# Domain ids for this pytest process: a block derived from the pid, cycled per test.
-_DOMAIN_BASE = 1 + (os.getpid() % 20) * 5
-_domains = itertools.cycle(range(_DOMAIN_BASE, _DOMAIN_BASE + 5))
+#: Set to 'A-B' (or one id) to give the tests these ROS domain ids, e.g. on a machine shared
+#: with other ROS users or test runs; by default a block of 5 derived from the pid.
+DOMAINS_VARIABLE = 'COMPLIANCE_PLANNER_TEST_DOMAINS'
+
+
+def domain_block(text: str | None, pid: int) -> range:
+    """
+    Return the ROS domain ids of a pytest process: ``text`` ('A-B' or 'A'), else 5 from the pid.
+
+    :raises pytest.UsageError: for text that is not one id or a range of ids in [0, 232] (the
+        ids Fast DDS can map to ports).
+    """
+    if not text:
+        base = 1 + (pid % 20) * 5
+        return range(base, base + 5)
+    first, dash, last = text.partition('-')
+    try:
+        lo, hi = int(first), int(last if dash else first)
+    except ValueError:
+        lo = hi = -1
+    if not 0 <= lo <= hi <= 232:
+        raise pytest.UsageError(f'{DOMAINS_VARIABLE}={text!r}: expected one ROS domain id or a '
+                                'range A-B of them, within [0, 232]')
+    return range(lo, hi + 1)
+
+
+# Domain ids for this pytest process, cycled per test.
+_domains = itertools.cycle(domain_block(os.environ.get(DOMAINS_VARIABLE), os.getpid()))
 
 
 def ros_env(domain_id: int | None = None) -> dict:

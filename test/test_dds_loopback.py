@@ -203,3 +203,33 @@ def test_make_gives_the_demo_and_tests_a_domain_of_their_own():
     assert 'compliance_planner.demo --domain-id 42' in commands('demo', 'ROS_DOMAIN_ID=42')
     # plain make is the set-up, not the tests
     assert 'pytest' not in commands() and 'pytest' in commands('test')
+
+
+def test_the_tests_domains_can_be_chosen_from_outside():
+    """COMPLIANCE_PLANNER_TEST_DOMAINS 'A-B' or 'A' gives the tests those ids; a bad one stops."""
+    from conftest import domain_block
+    assert list(domain_block('227-229', 1)) == [227, 228, 229]
+    assert list(domain_block('42', 1)) == [42]
+    assert list(domain_block('0-232', 1)) == list(range(233))
+    for pid in (1, 7, 12345):  # unset: a block of 5 from the pid, inside [1, 100]
+        block = domain_block(None, pid)
+        assert len(block) == 5 and 1 <= block[0] and block[-1] <= 100
+        assert block == domain_block('', pid)
+    for bad in ('233', '9-3', 'x', '5-', '-3', '1-2-3', '227..229'):
+        with pytest.raises(pytest.UsageError, match='COMPLIANCE_PLANNER_TEST_DOMAINS'):
+            domain_block(bad, 1)
+    # the variable reaches the ids the tests are given (conftest imported as pytest does)
+    root = Path(__file__).resolve().parent.parent
+    code = ('import sys; sys.path.insert(0, sys.argv[1]); import conftest; '
+            'print(*(next(conftest._domains) for _ in range(3)))')
+    for value, expected in (('219-220', '219 220 219'), ('', None)):
+        run = subprocess.run([sys.executable, '-c', code, str(root / 'test')],
+                             capture_output=True, text=True, timeout=60,
+                             env={**os.environ, 'COMPLIANCE_PLANNER_TEST_DOMAINS': value})
+        assert run.returncode == 0, run.stderr[-2000:]
+        if expected is not None:
+            assert run.stdout.split() == expected.split()
+    run = subprocess.run([sys.executable, '-c', code, str(root / 'test')], capture_output=True,
+                         text=True, timeout=60,
+                         env={**os.environ, 'COMPLIANCE_PLANNER_TEST_DOMAINS': '300'})
+    assert run.returncode != 0 and 'expected one ROS domain id' in run.stderr
