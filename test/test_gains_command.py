@@ -808,3 +808,53 @@ def test_a_joint_position_that_is_not_a_number_is_refused(tmp_path):
             load_joint_positions(path)
     path.write_text('joint_0.0: 1\n')
     assert load_joint_positions(path) == {'joint_0.0': 1.0}
+
+
+def test_an_infeasible_plan_exits_1_and_still_prints_the_nearest_plans_gains(
+        tmp_path, capsys, hand):
+    """docs/hands.md: exit 1 for an infeasible plan, the gains of the nearest plan printed."""
+    desired = np.zeros((6, 6))
+    desired[:3, :3] = np.diag([-150.0, 100.0, 100.0])  # x_x < 0: no springs >= 0 give it
+    grasp_file, q_file, _ = write_case(tmp_path, hand, desired=desired.tolist())
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    data = json.loads(out)
+    assert rc == 1  # README: 1 infeasible
+    assert data['feasible'] is False and 'x_x' in [c['element'] for c in data['culprits']]
+    assert set(data['fingers']) == {'index', 'thumb'} and data['springs_source'] == 'plan'
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file)
+    assert rc == 1  # README: 1 infeasible
+    assert out.startswith('feasible: no (nearest plan below)') and '\nindex: ' in out
+
+
+def test_gains_json_is_strict_json_with_an_unbounded_torsion_spring(tmp_path, capsys, hand):
+    """A soft finger's tz has no bound from the limits (inf): JSON null, never Infinity."""
+    grasp_file, q_file, g = write_case(tmp_path, hand)
+    for c in g['contacts']:
+        c['model'] = 'soft_finger'
+        c['stiffness'] = [150.0, 150.0, 300.0, 0.04]
+    Path(grasp_file).write_text(yaml.safe_dump(g))
+    rc, out, err = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file,
+                       '--json')
+    assert rc == EXIT_OK, err
+
+    def refuse(name):
+        raise AssertionError(f'{name} in the JSON output')
+    data = json.loads(out, parse_constant=refuse)
+    for f in ('index', 'thumb'):
+        bounds = data['fingers'][f]['spring_upper_bounds']
+        assert set(bounds) == {'x', 'y', 'z', 'tz'}
+        assert bounds['tz'] is None
+        assert all(isinstance(bounds[a], float) and bounds[a] > 0.0 for a in 'xyz')
+
+
+def test_fingertip_stiffness_error_is_the_relative_frobenius_distance(tmp_path, capsys, hand):
+    """docs/hands.md: ||K_diag - P K_f P||_F / ||K_f||_F, a fraction (P = I: not singular)."""
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[150.0, 150.0, 300.0])
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    assert rc == 0
+    for f, entry in json.loads(out)['fingers'].items():
+        assert not entry['near_singular'] and entry['lost_directions'] == []
+        K_f = np.array(entry['fingertip_stiffness'])
+        K_d = np.array(entry['fingertip_stiffness_from_diagonal'])
+        expected = np.linalg.norm(K_d - K_f) / np.linalg.norm(K_f)
+        assert entry['fingertip_stiffness_error'] == pytest.approx(expected, rel=1e-6)
