@@ -408,3 +408,34 @@ def test_analyze_json_passive_columns_and_length_scale(tmp_path, capsys):
     assert np.shape(got['B']) == (21, 6)
     # docs/theory.md: L, the largest contact distance from the centre (m)
     assert got['length_scale'] == pytest.approx(max(np.linalg.norm(p) for p in ABOVE))
+
+
+def readme_fields(command):
+    """Return the backticked names of README's `<command> --json` bullet."""
+    import re
+    text = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
+    bullet = re.search(rf'^- `{command} --json[^`]*`:(.*?)(?=^- |^\S)', text, re.S | re.M)
+    assert bullet, command
+    return set(re.findall(r'`([A-Za-z_]+)`', bullet.group(1)))
+
+
+def test_every_json_field_is_one_the_readme_lists(tmp_path, capsys):
+    """The README's field lists and the JSON keys agree (a key renamed or undocumented)."""
+    path = write_grasp(tmp_path, target())
+    _, out, _ = run(capsys, ['analyze', path, '--json'])
+    analyze = set(strict_json(out))
+    assert analyze <= readme_fields('analyze')
+    assert {'space', 'axes', 'elements', 'columns', 'B', 'classification', 'rank'} <= analyze
+    for extra in ([], ['--ranges']):
+        _, out, _ = run(capsys, ['plan', path, '--json', *extra])
+        assert set(strict_json(out)) - analyze <= readme_fields('plan')
+    _, out, _ = run(capsys, ['scan', path, '--point', '0', '0', '0', '--json'])
+    candidate = strict_json(out)['candidates'][0]
+    assert {'candidates'} | set(candidate) <= readme_fields('scan')
+    data = yaml.safe_load(Path(path).read_text())
+    for c in data['contacts']:
+        c['stiffness'] = [100.0, 100.0, 100.0]
+    springs = tmp_path / 'springs.yaml'
+    springs.write_text(yaml.safe_dump(data))
+    _, out, _ = run(capsys, ['forward', str(springs), '--json'])
+    assert set(strict_json(out)) <= readme_fields('forward')
