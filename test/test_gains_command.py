@@ -858,3 +858,17 @@ def test_fingertip_stiffness_error_is_the_relative_frobenius_distance(tmp_path, 
         K_d = np.array(entry['fingertip_stiffness_from_diagonal'])
         expected = np.linalg.norm(K_d - K_f) / np.linalg.norm(K_f)
         assert entry['fingertip_stiffness_error'] == pytest.approx(expected, rel=1e-6)
+
+
+def test_diagonal_gains_beyond_the_limit_are_clipped_to_it(tmp_path, capsys, hand):
+    """docs/hands.md: joint_stiffness_diagonal = clip(diag(K_theta), 0, K_max)."""
+    grasp_file, q_file, _ = write_case(tmp_path, hand, stiffness=[5000.0, 5000.0, 5000.0])
+    rc, out, _ = run(capsys, grasp_file, '--hand', HAND, '--joint-positions', q_file, '--json')
+    assert rc == 1
+    clipped = 0
+    for f, entry in json.loads(out)['fingers'].items():
+        k_max = np.broadcast_to(hand.finger(f).joint_stiffness_max, (len(entry['joints']),))
+        diag = np.diag(np.array(entry['joint_stiffness']))
+        assert_allclose(entry['joint_stiffness_diagonal'], np.clip(diag, 0.0, k_max))
+        clipped += int(np.sum(diag > k_max))
+    assert clipped  # the case checks a clipped gain
