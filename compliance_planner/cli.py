@@ -81,12 +81,20 @@ def _clean(o):
     return o
 
 
+#: Characters per write of a JSON output (see :func:`print_json`).
+_WRITE_PIECE = 1 << 20
+
+
 def print_json(data: dict, out=None) -> None:
     """Print one JSON object."""
     out = out or sys.stdout
     # one pass over the data (a 100,000-point scan is hundreds of MB of JSON)
-    out.write(json.dumps(_clean(data), indent=2, allow_nan=False, default=_json_default)
-              + '\n')
+    text = json.dumps(_clean(data), indent=2, allow_nan=False, default=_json_default) + '\n'
+    # written in pieces: one write of many MB into a pipe whose reader goes away (`| head`)
+    # comes back short without an error, so the command ended with 0 on a cut output; a
+    # later piece meets the closed pipe (BrokenPipeError: exit EXIT_PIPE_CLOSED)
+    for i in range(0, len(text), _WRITE_PIECE):
+        out.write(text[i:i + _WRITE_PIECE])
 
 
 def format_sign_table(analysis) -> str:

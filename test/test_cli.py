@@ -193,6 +193,31 @@ def test_command_runs_as_a_module(tmp_path):
     assert json.loads(proc.stdout)['feasible'] is False
 
 
+def test_a_large_output_whose_reader_goes_away_ends_with_the_pipe_status():
+    """
+    `scan --json | head -c 10` on an output of megabytes: exit 141, not 0 on a cut output.
+
+    One write of the whole text into the pipe came back short when the reader left, without
+    an error, and the command ended with 0 (an empty stderr, a cut JSON); written in pieces,
+    a later piece meets the closed pipe.
+    """
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'compliance_planner.cli', 'scan',
+         str(root / 'config' / 'examples' / 'l_peg_3d.yaml'), '--line', '0', '0', '0', '0.1',
+         '0', '0', '--steps', '1500', '--json'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=str(root))
+    try:
+        assert len(proc.stdout.read(10)) == 10  # the first bytes, then the reader is gone
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=120) == cli.EXIT_PIPE_CLOSED, err
+        assert err == ''
+    finally:
+        proc.kill()
+        proc.wait()
+
+
 def test_output_to_a_closed_pipe_is_not_a_traceback(tmp_path):
     # `compliance-planner plan FILE | head`: the reader gone before the first line
     import os
