@@ -957,6 +957,29 @@ def test_leap_refuses_a_command_it_must_not_fit(ros):
 
 # --- cartesian ----------------------------------------------------------------------------
 
+def _cartesian_sent(ros, values, K_f, D_f, **adapter_kwargs):
+    """
+    Send the index finger's K_f, D_f through a CartesianAdapter to a stand-in controller.
+
+    Pushed twice (at 0 s and 1 s: no rate limit configured, at the target after the gains in
+    force); return the adapter and the stiffness and damping messages the controller got.
+    """
+    from compliance_planner.adapters.cartesian import CartesianAdapter
+    _, ex, make_node = ros
+    planner = make_node('compliance_planner')
+    ctrl = make_node('stand_in_cartesian')
+    got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
+    got_d = _recorder(ctrl, 'index_cartesian_impedance/damping')
+    adapter = CartesianAdapter(planner, values, FINGERS, **adapter_kwargs)
+    _wait_matched(ex, planner, 'index_cartesian_impedance/stiffness',
+                  'index_cartesian_impedance/damping')
+    cmd = _command('index', 1.0, 0.01, K_f=K_f, D_f=D_f)
+    adapter.push([cmd], now=0.0)
+    adapter.push([cmd], now=1.0)
+    assert _spin_until(ex, lambda: len(got_k) >= 2 and len(got_d) >= 2)
+    return adapter, got_k, got_d
+
+
 @pytest.mark.parametrize('fmt', ['matrix', 'diagonal'])
 def test_cartesian_rotates_into_the_controller_frame(ros, fmt):
     from compliance_planner.adapters.cartesian import CartesianAdapter
@@ -1461,28 +1484,16 @@ def test_cartesian_gains_in_a_frame_turned_about_no_axis_of_the_base(ros, fmt):
     diagonal format appends each gain's own rotational value, scaled, and reports the
     coupling it drops.
     """
-    from compliance_planner.adapters.cartesian import CartesianAdapter
-    _, ex, make_node = ros
     values = {**ALLEGRO, **INITIAL_GAINS, 'output.cartesian.format': fmt,
               'output.cartesian.frame': 'link_3.0_tip',
               'output.cartesian.stiffness_scale': 2.0, 'output.cartesian.damping_scale': 3.0,
               'output.cartesian.rotational_stiffness': 0.3,
               'output.cartesian.rotational_damping': 0.02}
-    planner = make_node('compliance_planner')
-    ctrl = make_node('stand_in_cartesian')
-    got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
-    got_d = _recorder(ctrl, 'index_cartesian_impedance/damping')
     R = _rotation([1.0, 2.0, 3.0], 0.7)
-    adapter = CartesianAdapter(planner, values, FINGERS, frame_rotation=lambda f: R)
-    _wait_matched(ex, planner, 'index_cartesian_impedance/stiffness',
-                  'index_cartesian_impedance/damping')
     A = np.array([[3.0, 1.0, 0.5], [0.0, 2.0, -1.0], [0.2, 0.0, 1.5]])
     K_f = 40.0 * A @ A.T + 50.0 * np.eye(3)
     D_f = 0.1 * A.T @ A + 0.05 * np.eye(3)
-    cmd = _command('index', 1.0, 0.01, K_f=K_f, D_f=D_f)
-    adapter.push([cmd], now=0.0)
-    adapter.push([cmd], now=1.0)  # no rate limit configured: at the target
-    assert _spin_until(ex, lambda: len(got_k) >= 2 and len(got_d) >= 2)
+    adapter, got_k, got_d = _cartesian_sent(ros, values, K_f, D_f, frame_rotation=lambda f: R)
     rng = np.random.default_rng(3)
     if fmt == 'matrix':
         K_c = np.reshape(got_k[-1], (3, 3)) / 2.0
@@ -1516,24 +1527,12 @@ def test_cartesian_bounds_each_axis_of_what_it_sends(ros, fmt):
     A diagonal is clipped; a matrix whose diagonal exceeds the bound is scaled down to it
     and stays positive semi-definite; axes below the bound are kept.
     """
-    from compliance_planner.adapters.cartesian import CartesianAdapter
-    _, ex, make_node = ros
     values = {**ALLEGRO, **INITIAL_GAINS, 'output.cartesian.format': fmt,
               'output.cartesian.stiffness_max': 150.0, 'output.cartesian.damping_max': 1.5}
-    planner = make_node('compliance_planner')
-    ctrl = make_node('stand_in_cartesian')
-    got_k = _recorder(ctrl, 'index_cartesian_impedance/stiffness')
-    got_d = _recorder(ctrl, 'index_cartesian_impedance/damping')
-    adapter = CartesianAdapter(planner, values, FINGERS)  # the base frame
-    _wait_matched(ex, planner, 'index_cartesian_impedance/stiffness',
-                  'index_cartesian_impedance/damping')
     K_f = np.diag([100.0, 200.0, 300.0])
     K_f[0, 1] = K_f[1, 0] = 20.0
     D_f = np.diag([1.0, 2.0, 3.0])
-    cmd = _command('index', 1.0, 0.01, K_f=K_f, D_f=D_f)
-    adapter.push([cmd], now=0.0)
-    adapter.push([cmd], now=1.0)
-    assert _spin_until(ex, lambda: len(got_k) >= 2 and len(got_d) >= 2)
+    adapter, got_k, got_d = _cartesian_sent(ros, values, K_f, D_f)  # the base frame
     if fmt == 'diagonal':
         assert_allclose(got_k[-1][:3], [100.0, 150.0, 150.0])
         assert_allclose(got_d[-1][:3], [1.0, 1.5, 1.5])
