@@ -326,3 +326,94 @@ def test_allegro_finger_modes_have_the_requested_ratio(allegro):
         # the unit-mass rule over-damps a real finger by orders of magnitude
         um = dm.unit_mass_damping(K, zeta=0.7).damping
         assert np.all(dm.modal_damping_ratios(M, um, K) > 10.0)
+
+
+# --- mutation audit: the documented contracts of the inputs and of the zero modes ----------
+
+def test_zeta_zero_is_accepted_and_gives_no_damping(rng):
+    """Zeta must be >= 0 (docs), so 0 is valid: 2 zeta w = 0 on every mode, D = 0 (eq. D2, D3)."""
+    M = _spd(rng, 4, 1e-3)
+    K = _spd(rng, 4)
+    for res in (dm.modal_damping(K, M, zeta=0.0), dm.unit_mass_damping(K, zeta=0.0),
+                dm.damping_for(K, None, zeta=0.0, method='unit_mass')):
+        assert res.zeta == 0.0
+        assert_allclose(res.damping, np.zeros((4, 4)), atol=0.0)
+    # undamped: the state matrix's roots are +-i w
+    lam = _state_eigenvalues(M, dm.modal_damping(K, M, zeta=0.0).damping, K)
+    w = np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True))
+    assert_allclose(lam.real, 0.0, atol=1e-9 * w.max())
+    assert_allclose(np.sort(lam.imag[lam.imag > 0]), w, rtol=1e-9)
+
+
+def test_an_inertia_that_is_not_positive_definite_is_refused_by_its_name(rng):
+    """A singular or indefinite M is an M error, not a failed eigenproblem of K (docs: M SPD)."""
+    K = _spd(rng, 3)
+    J = rng.normal(size=(3, 3)) * 0.05
+    for M in (np.diag([1.0, 0.0, 1.0]), np.diag([1e-4, -1e-6, 2e-4])):
+        with pytest.raises(InputError, match='^M: inertia matrix is not positive definite'):
+            dm.modal_damping(K, M)
+        with pytest.raises(InputError, match='^M: inertia matrix is not positive definite'):
+            dm.fingertip_inertia(J, M)
+        with pytest.raises(InputError, match='^M: inertia matrix is not positive definite'):
+            dm.finger_damping(finger='f', joints=('a', 'b', 'c'), J=J, M=M, K_theta=K,
+                              K_f=np.eye(3))
+
+
+def test_zero_mode_threshold_is_relative_to_the_largest_magnitude():
+    """
+    ``w^2 <= rtol * max(|w^2|)`` is a zero mode: a dominant negative mode sets the scale.
+
+    M = I, K = diag(-1e3, 1e-7, 1): max |w^2| = 1e3, so 1e-7 <= 1e-9 * 1e3 is a zero mode
+    with the floor (0), the negative one too; only w = 1 gets 2 zeta w. The batched kernel
+    has the same rule (its docstring), so both give D = diag(0, 0, 2).
+    """
+    from compliance_planner.damping import _modal_kernel_batch
+    K = np.diag([-1e3, 1e-7, 1.0])
+    res = dm.modal_damping(K, np.eye(3))
+    assert res.zero_stiffness_modes == 2 and res.negative_stiffness_modes == 1
+    assert_allclose(res.natural_frequencies, [0.0, 0.0, 1.0], atol=0.0)
+    assert_allclose(res.damping, np.diag([0.0, 0.0, 2.0]), atol=1e-12)
+    D, modal = _modal_kernel_batch(K[None], np.eye(3)[None], np.eye(3)[None], 1.0, 0.0,
+                                   dm.ZERO_MODE_RTOL)
+    assert_allclose(D[0], np.diag([0.0, 0.0, 2.0]), atol=1e-12)
+
+
+def test_a_negative_or_non_finite_zero_mode_floor_is_refused(rng):
+    """A negative floor would be a negative damping along the zero modes: refused by name."""
+    M = _spd(rng, 4, 1e-3)
+    K = _psd(rng, 4, 2)
+    for floor in (-1.0, -1e-12, np.nan, np.inf):
+        with pytest.raises(InputError, match='^zero_mode_damping: must be finite and >= 0'):
+            dm.modal_damping(K, M, zero_mode_damping=floor)
+        with pytest.raises(InputError, match='^zero_mode_damping: must be finite and >= 0'):
+            dm.damping_for(K, M, zero_mode_damping=floor)
+
+
+def test_unit_mass_counts_its_zero_modes_by_the_relative_threshold(rng):
+    """
+    The unit-mass rule counts zero modes as the modal one: eigenvalue <= 1e-9 of the largest.
+
+    K = Q diag(0, 1e-14, 2, 3) Q^T: two zero-stiffness modes (0 and 1e-14 <= 3e-9), none
+    negative; with M = I the modal method sees the same modes.
+    """
+    Q = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    K = Q @ np.diag([0.0, 1e-14, 2.0, 3.0]) @ Q.T
+    K = 0.5 * (K + K.T)
+    for res in (dm.unit_mass_damping(K, zeta=0.7), dm.modal_damping(K, np.eye(4), zeta=0.7)):
+        assert res.zero_stiffness_modes == 2, res.method
+        assert res.negative_stiffness_modes == 0, res.method
+
+
+def test_a_negative_armature_or_stiffness_diagonal_is_refused(rng):
+    """Rotor inertia and per-joint P gains are >= 0 (docs, finger_damping's checks)."""
+    J = rng.normal(size=(3, 4)) * 0.05
+    M = _spd(rng, 4, 1e-4)
+    K_f = np.diag([150.0, 100.0, 50.0])
+    K = J.T @ K_f @ J + 0.05 * np.eye(4)
+    args = {'finger': 'f', 'joints': ('a', 'b', 'c', 'd'), 'J': J, 'M': M, 'K_theta': K,
+            'K_f': K_f}
+    # small enough that M + diag(arm) stays positive definite: only the check refuses it
+    with pytest.raises(InputError, match='^armature: must be finite and >= 0'):
+        dm.finger_damping(**args, armature=[0.0, -1e-9, 0.0, 0.0])
+    with pytest.raises(InputError, match='^joint_stiffness_diagonal: must be finite and >= 0'):
+        dm.finger_damping(**args, joint_stiffness_diagonal=[1.0, -0.1, 1.0, 1.0])
