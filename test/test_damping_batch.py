@@ -22,6 +22,7 @@ from compliance_planner.node_logic import FingerOutput
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+import scipy.linalg
 
 ROOT = Path(__file__).resolve().parent.parent
 ALLEGRO = ROOT / 'config' / 'allegro_right.yaml'
@@ -508,3 +509,164 @@ def test_a_cached_damping_cannot_be_changed_by_its_caller(rng, allegro):
     again = outs.compute_step(step)  # the cache: the same objects, unchanged
     for f, d in again.items():
         assert d is first[f] and (d.joint_damping_diagonal >= 0.0).all()
+
+
+# --- mutation audit: settings, caches, fallbacks and the certificate -------------------------
+
+def test_unit_mass_dampings_keep_joint_damping_max(rng):
+    """The checked path (another method) clips the diagonal D gains too: clip(diag(D), 0, max)."""
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
+               for f in ('index', 'middle')}
+    limit = np.array([1e-3, 1e6, 2e-3, 1e6])
+    s = _settings(dict.fromkeys(fingers, 4), method='unit_mass', zeta=0.7,
+                  d_max={'index': limit})
+    outs = DampingOutputs(_Hand(fingers), s)
+    step = [_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers]
+    result = outs.compute_step(step)
+    for o, cap in zip(step, (limit, np.full(4, np.inf))):
+        D = 2.0 * 0.7 * np.real(scipy.linalg.sqrtm(o.joint_stiffness))  # eq. D3
+        assert_allclose(result[o.finger].joint_damping_diagonal,
+                        np.clip(np.diag(D), 0.0, cap), rtol=1e-9)
+    assert result['index'].joint_damping_diagonal[0] == 1e-3  # the limit binds
+
+
+def test_the_checked_fallback_adds_the_armature(rng, monkeypatch):
+    """An input the batch does not take goes to finger_damping's terms, armature included."""
+    import compliance_planner.damping_outputs as do
+    J, M = rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4)
+    hand = _Hand({'index': (J, M)})
+    s = _settings({'index': 4}, armature={'index': np.full(4, 1e-3)})
+    monkeypatch.setattr(do, '_geometry', lambda *args: None)  # the batch takes nothing
+    o = _output('index', _spd(rng, 3, 100.0), _spd(rng, 4))
+    d = DampingOutputs(hand, s).compute(o)
+    # eq. D2 on M + armature, by scipy's generalized eigh
+    M_a = M + 1e-3 * np.eye(4)
+    w2, V = scipy.linalg.eigh(o.joint_stiffness, M_a)
+    D = M_a @ V @ np.diag(2.0 * np.sqrt(w2)) @ V.T @ M_a
+    assert_allclose(d.joint_damping, D, rtol=1e-9)
+
+
+def test_a_new_joint_stiffness_alone_is_recomputed(rng):
+    """
+    The cache key has K_theta: the same K_f and P gains with K_theta doubled is a new damping.
+
+    K -> 2K at the same M: the same modes, w -> sqrt(2) w, so D -> sqrt(2) D (eq. D2).
+    """
+    J, M = rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4)
+    outs = DampingOutputs(_Hand({'index': (J, M)}), _settings({'index': 4}))
+    o = _output('index', _spd(rng, 3, 100.0), _spd(rng, 4))
+    first = outs.compute(o)
+    o2 = FingerOutput(o.finger, o.joint_names, o.in_contact, o.stiffness,
+                      2.0 * o.joint_stiffness, o.joint_stiffness_diagonal, o.position)
+    second = outs.compute(o2)
+    assert_allclose(second.joint_damping, np.sqrt(2.0) * first.joint_damping, rtol=1e-9)
+
+
+def test_a_repeated_bad_stiffness_still_gives_the_last_safe_damping(rng):
+    """The same withheld output again (a held plan) is served from the cache: the last safe."""
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), _spd(rng, 4, 1e-4))
+               for f in ('index', 'middle')}
+    outs = DampingOutputs(_Hand(fingers), _settings(dict.fromkeys(fingers, 4)))
+    good = outs.compute_step([_output(f, _spd(rng, 3, 100.0), _spd(rng, 4)) for f in fingers])
+    K = _spd(rng, 4)
+    K[0, 1] = K[1, 0] = np.nan
+    step = [_output('index', _spd(rng, 3, 100.0), _spd(rng, 4)),
+            _output('middle', _spd(rng, 3, 100.0), K)]
+    for _ in range(2):
+        result = outs.compute_step(step)
+        assert result['middle'] is good['middle'] and set(outs.errors()) == {'middle'}
+
+
+def test_a_new_singular_value_min_reaches_a_lone_finger(rng):
+    """
+    configure() with a larger ``singular_value_min``: the finger's lost direction goes.
+
+    J with singular values 0.05, 0.03, 1e-3: at threshold 1e-4 all three directions are
+    controlled, at 5e-3 the third is lost and D_f has nothing along it (docs), as
+    finger_damping with that threshold.
+    """
+    U = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    Vt = np.linalg.qr(rng.normal(size=(4, 4)))[0][:3]
+    J = U @ np.diag([0.05, 0.03, 1e-3]) @ Vt
+    hand = _Hand({'index': (J, _spd(rng, 4, 1e-4))})
+    outs = DampingOutputs(hand, _settings({'index': 4}, singular_value_min=1e-4))
+    o = _output('index', _spd(rng, 3, 100.0), _spd(rng, 4))
+    before = outs.compute(o)
+    assert abs(U[:, 2] @ before.fingertip_damping @ U[:, 2]) > 0.0
+    s = _settings({'index': 4}, singular_value_min=5e-3)
+    outs.configure(s)
+    after = outs.compute(o)
+    assert_allclose(after.fingertip_damping @ U[:, 2], np.zeros(3),
+                    atol=1e-12 * np.abs(after.fingertip_damping).max())
+    _assert_matches(hand, o, s, after)
+
+
+def _certified(K, M, zeta, floor):
+    """
+    Return whether the documented certificate holds for the joint damping of (K, M).
+
+    The smallest modal damping (2 zeta w, or the floor on a zero mode) at least
+    ``_CERTIFICATE_RTOL`` (1e-8) times the largest (the floor included) times cond(M) (the
+    joint map's B B^T is M).
+    """
+    w2 = scipy.linalg.eigh(K, M, eigvals_only=True)
+    zero = w2 <= dm.ZERO_MODE_RTOL * np.abs(w2).max()
+    modal = np.where(zero, floor, 2.0 * zeta * np.sqrt(np.maximum(w2, 0.0)))
+    lo, hi = modal.min(), max(modal.max(), floor)
+    w_M = np.linalg.eigvalsh(M)
+    return lo > 1e-8 * (w_M[-1] / w_M[0]) * hi
+
+
+@pytest.mark.parametrize('case', ['ill_conditioned', 'large_floor', 'well_conditioned'])
+def test_the_certificate_skips_the_psd_test_only_where_its_bound_holds(rng, monkeypatch, case):
+    """
+    A joint damping goes out without an eigenvalue test only when the certificate holds.
+
+    M = diag(m) with cond(M) = 2e6 and K = M diag(w^2): w from 1 to 1e3 (ratio 1e-3 < 1e-8
+    cond), or a zero mode whose floor 1e3 is above every 2 zeta w (2 < 1e-8 cond 1e3); with a
+    well conditioned M the certificate holds and no joint matrix needs the test.
+    """
+    import compliance_planner.damping_outputs as do
+    if case == 'well_conditioned':
+        m, w2, floor = np.array([1e-4, 2e-4, 1.5e-4, 1e-4]), np.array([1.0, 4.0, 9.0, 2.0]), 0.0
+    else:
+        m = np.array([1e-4, 2e-4, 5e-5, 1e-10])
+        w2 = np.array([1.0, 1e2, 1e4, 1e6]) if case == 'ill_conditioned' else np.array(
+            [0.0, 1.0, 4.0, 25.0])
+        floor = 0.0 if case == 'ill_conditioned' else 1e3
+    M, K = np.diag(m), np.diag(m * w2)
+    expected = _certified(K, M, 1.0, floor)
+    assert expected == (case == 'well_conditioned')
+    fingers = {f: (rng.normal(scale=0.05, size=(3, 4)), M) for f in ('index', 'middle')}
+    outs = DampingOutputs(_Hand(fingers), _settings(dict.fromkeys(fingers, 4), floor=floor))
+    real = do.psd_by_eigh
+    tested = []
+
+    def counting(S, scale):
+        tested.extend(S.shape[0] * [S.shape[1:]])
+        return real(S, scale)
+
+    monkeypatch.setattr(do, 'psd_by_eigh', counting)
+    step = [_output(f, _spd(rng, 3, 100.0), K) for f in fingers]
+    result = outs.compute_step(step)
+    assert outs.errors() == {}
+    assert tested.count((4, 4)) == (0 if expected else 2)
+    for o in step:
+        _assert_matches(_Hand(fingers), o, outs.settings, result[o.finger])
+
+
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')  # the overflow itself
+def test_a_damping_that_overflows_is_withheld_not_published(rng):
+    """
+    K = M = 1e307 I, zeta = 10: every w = 1, D = 2 zeta M = 2e308 overflows to inf.
+
+    The modal dampings (20) are finite and the certificate holds, but the guard lets nothing
+    non-finite out: the damping is withheld, the finger in errors(), no damping yet.
+    """
+    J = np.linalg.qr(rng.normal(size=(4, 4)))[0][:3]  # singular values 1
+    M = 1e307 * np.eye(4)
+    fingers = {'index': (J, M), 'middle': (J.copy(), M.copy())}
+    outs = DampingOutputs(_Hand(fingers), _settings(dict.fromkeys(fingers, 4), zeta=10.0))
+    result = outs.compute_step([_output(f, np.eye(3), M.copy()) for f in fingers])
+    assert result == {'index': None, 'middle': None}
+    assert set(outs.errors()) == {'index', 'middle'}
