@@ -670,3 +670,21 @@ def test_a_damping_that_overflows_is_withheld_not_published(rng):
     result = outs.compute_step([_output(f, np.eye(3), M.copy()) for f in fingers])
     assert result == {'index': None, 'middle': None}
     assert set(outs.errors()) == {'index', 'middle'}
+
+
+def test_damping_settings_read_the_per_finger_parameters():
+    """damping.<finger>.{armature, joint_damping_max}: the values given, empty = 0 / no limit."""
+    from compliance_planner.damping_outputs import damping_settings
+    values = {'hand.fingers': ['index', 'thumb'], 'hand.index.joints': ['a', 'b', 'c'],
+              'hand.thumb.joints': ['d', 'e'], 'damping.index.armature': [1e-5, 2e-5, 3e-5],
+              'damping.index.joint_damping_max': [0.1, 0.2, 0.3],
+              'damping.thumb.armature': [], 'damping.thumb.joint_damping_max': [],
+              'damping.ratio': 0.7, 'damping.method': 'unit_mass',
+              'damping.zero_mode_damping': 2.0, 'gains.singular_value_min': 1e-3}
+    s = damping_settings(values)
+    assert s.armature['index'].tolist() == [1e-5, 2e-5, 3e-5]
+    assert s.armature['thumb'].tolist() == [0.0, 0.0]
+    assert s.joint_damping_max['index'].tolist() == [0.1, 0.2, 0.3]
+    assert s.joint_damping_max['thumb'] is None
+    assert (s.zeta, s.method, s.zero_mode_damping, s.singular_value_min) == (
+        0.7, 'unit_mass', 2.0, 1e-3)

@@ -182,3 +182,8 @@ def test_damping_statuses_add_values_and_errors():
     assert damping_status_key(damping) == tuple(
         (f, reason_key(v)) for f, v in sorted(damping.errors().items()))
     assert damping_status_key(_Damping({})) == ()
+
+
+def test_the_idle_damping_has_a_status_key_of_its_own():
+    """Idle and active without errors differ, so a switch publishes /diagnostics at once."""
+    assert damping_status_key(_Damping({}), active=False) != damping_status_key(_Damping({}))
