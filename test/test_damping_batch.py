@@ -688,3 +688,17 @@ def test_damping_settings_read_the_per_finger_parameters():
     assert s.joint_damping_max['thumb'] is None
     assert (s.zeta, s.method, s.zero_mode_damping, s.singular_value_min) == (
         0.7, 'unit_mass', 2.0, 1e-3)
+
+
+def test_a_numerically_singular_inertia_is_warned_about():
+    """
+    An inertia singular to double precision (cond 2e17 > 1 / eps) is warned about.
+
+    A massless link leaves roundoff, not an exact 0, in the smallest eigenvalue: its sign
+    decides nothing.
+    """
+    hand = _Hand({'index': (np.zeros((3, 3)), np.diag([1e-4, 2e-4, 1e-21])),
+                  'thumb': (np.zeros((3, 3)), np.diag([1e-4, 2e-4, 3e-4]))})
+    hand.finger_names = ('index', 'thumb')
+    warnings = DampingOutputs(hand, _settings({'index': 3, 'thumb': 3})).inertia_warnings()
+    assert len(warnings) == 1 and warnings[0].startswith("finger 'index'")
