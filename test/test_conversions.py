@@ -43,6 +43,15 @@ def test_pose_array_from_fake_keeps_nan_rows():
     assert_array_equal(d.quaternions[1], [0.0, 0.0, 1.0, 0.0])
 
 
+def test_pose_stamped_reads_position_xyz_and_quaternion_xyzw():
+    msg = NS(header=fake_header(frame='palm_link', sec=2, nanosec=7),
+             pose=fake_pose((0.1, 0.2, 0.3), (0.5, 0.5, 0.1, 0.7)))
+    d = conv.pose_stamped_to_numpy(msg)
+    assert d.frame_id == 'palm_link' and d.stamp_ns == 2_000_000_007
+    assert_array_equal(d.position, [0.1, 0.2, 0.3])
+    assert_array_equal(d.quaternion, [0.5, 0.5, 0.1, 0.7])  # (x, y, z, w)
+
+
 def test_joint_state_lists_and_size_check():
     msg = NS(header=fake_header(), name=['a', 'b'], position=[0.1, 0.2], velocity=[])
     d = conv.joint_state_to_numpy(msg)
@@ -93,6 +102,9 @@ def test_require_helpers():
         conv.require_size('f', np.zeros(5), (21, 36))
     with pytest.raises(InputError, match="unknown frame 'world'"):
         conv.require_frame('contacts.header.frame_id', 'world', 'palm_link')
+    # an empty frame_id is no frame: not taken for the base frame
+    with pytest.raises(InputError, match="unknown frame ''"):
+        conv.require_frame('contacts.header.frame_id', '', 'palm_link')
 
 
 def test_real_messages_round_trip(monkeypatch):
