@@ -323,6 +323,41 @@ def test_inputs_arrive_as_bytes_and_decode_like_rclpy_messages(harness_factory):
     assert want in [s.message for s in statuses(h)]
 
 
+def test_big_endian_cdr_inputs_are_read_through_rclpy(harness_factory):
+    """
+    Big-endian CDR, which the node's own decoder does not read, is decoded by rclpy instead.
+
+    CDR carries its byte order in the encapsulation header (``00 00``: big-endian), and
+    any ROS 2 reader takes both: the message is planned as it is, not rejected.
+    """
+    import struct
+    h = harness_factory(**QUIET)
+    subs = {sub.topic_name: sub for sub in h.node.subscriptions}
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    # header, layout.dim (0 dims), data_offset, data length; the doubles 8-aligned after
+    # the 4-byte header
+    data = (b'\x00\x00\x00\x00' + struct.pack('>III', 0, 0, 36) + b'\x00' * 4
+            + struct.pack('>36d', *K.reshape(-1)))
+    subs['/desired_stiffness'].callback(data)
+    assert np.array_equal(h.node.core._desired, K)
+    assert h.node.core.rejected_count == 0
+
+
+def test_marker_scale_set_at_run_time_scales_the_ellipsoids(harness_factory):
+    """publish.marker_scale (not read-only): semi-axes = scale x principal stiffness."""
+    h = harness_factory(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    scale = 5.0e-5
+    assert h.node.set_parameters([Parameter('publish.marker_scale', value=scale)])[0].successful
+    desired = next(m for m in h.node.markers(h.node._last_output).markers if m.ns == 'desired')
+    # the principal stiffnesses of the translational block (any frame: eigenvalues)
+    radii = np.maximum(scale * np.linalg.eigvalsh(K[:3, :3]), 0.001)
+    assert_allclose(sorted([desired.scale.x, desired.scale.y, desired.scale.z]),
+                    sorted(2.0 * radii), rtol=1e-9)
+
+
 def test_parameters_rejected_and_changed_at_run_time(harness_factory):
     h = harness_factory(**QUIET)
     node = h.node
@@ -374,6 +409,58 @@ def test_markers_and_stamps(harness_factory):
                     h.grasp['positions'][1])
     assert h.spin(3.0, lambda: any(conv.stamp_to_ns(m.header.stamp) == stamp
                                    for m in h.received['/diagnostics']))
+
+
+def test_a_compliance_frame_message_moves_the_frame_and_stamps_the_outputs(harness_factory):
+    """
+    compliance_frame (PoseStamped, base frame): position, quaternion (x, y, z, w), stamp.
+
+    The achieved stiffness is the planning core's for the same frame given as numbers; the
+    markers and /diagnostics carry the message's header stamp (docs/node.md, Stamps).
+    """
+    from geometry_msgs.msg import PoseStamped
+    h = harness_factory(**QUIET, **{'publish.markers_rate': 20.0})
+    pub = h.driver.create_publisher(PoseStamped, 'compliance_frame', 10)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    assert h.spin(5.0, lambda: pub.get_subscription_count() > 0)
+    centre = h.core.config.default_center.position + [0.01, -0.005, 0.02]
+    q = np.array([0.1, 0.2, 0.3, 0.9]) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])  # x, y, z, w
+    stamp = 2_345_000_000_678
+    msg = PoseStamped()
+    msg.header.frame_id = 'palm_link'
+    conv.set_stamp(msg.header.stamp, stamp)
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, centre)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = map(float, q)
+    assert h.core.on_compliance_frame(centre, q, frame_id='palm_link', stamp_ns=stamp, now=0.0)
+    want = h.expected(K).achieved_stiffness
+    pub.publish(msg)
+
+    def achieved():
+        got = h.latest('compliance_planner/achieved_stiffness')
+        return got is not None and np.allclose(conv.float64_array_values(got).reshape(6, 6),
+                                               want, rtol=1e-9, atol=1e-9)
+
+    assert h.spin(5.0, achieved)
+    assert h.spin(5.0, lambda: any(conv.stamp_to_ns(m.header.stamp) == stamp
+                                   for a in h.received['compliance_planner/markers']
+                                   for m in a.markers))
+    assert h.spin(3.0, lambda: any(conv.stamp_to_ns(m.header.stamp) == stamp
+                                   for m in h.received['/diagnostics']))
+
+
+def test_markers_go_out_only_when_something_changed(harness_factory):
+    """docs/node.md: ~/markers at publish.markers_rate when something changed, not every tick."""
+    h = harness_factory(**QUIET, **{'publish.markers_rate': 50.0})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: h.latest('compliance_planner/markers') is not None)
+    h.spin(0.3)
+    before = len(h.received['compliance_planner/markers'])
+    h.spin(0.5)  # 25 ticks, no input, no ramp: nothing changed
+    assert len(h.received['compliance_planner/markers']) == before
 
 
 def test_stale_inputs_warn_and_ramp_to_free_space(harness_factory):
@@ -579,6 +666,11 @@ def test_sync_reports_the_clock_and_the_inputs_handled(harness_factory):
     assert published['/diagnostics'] >= diagnostics > 0
     assert {t: published[t] for t in kept} == {t: len(m) for t, m in kept.items()}
     assert published['/compliance_planner/achieved_stiffness'] >= 1
+    # the planner status's counts: one bad message, then plans of a realisable (feasible)
+    # target, none of them infeasible
+    counts = state()['counts']
+    assert counts['rejected_messages'] == 1, counts
+    assert counts['plans'] >= 1 and counts['infeasible_plans'] == 0, counts
 
 
 def test_rates_too_low_for_rcl_get_the_longest_timer_period(harness_factory):
@@ -749,6 +841,55 @@ def test_a_latched_desired_stiffness_from_before_the_start_is_planned_with(harne
                                        np.asarray(out.stiffness).reshape(-1), atol=1e-9)
     finally:
         stack.destroy_node()
+
+
+def test_the_topics_qos_is_the_documented_one(harness_factory):
+    """
+    Each topic's QoS is what docs/node.md gives for qos.*.
+
+    The inputs take qos.reliability; qos.durability applies to the setpoints only (contacts
+    and joint_states stay volatile); joint_states has its own depth; the outputs are
+    reliable with qos.output_depth.
+    """
+    h = harness_factory(connect=False, **QUIET, **{
+        'qos.reliability': 'best_effort', 'qos.durability': 'transient_local', 'qos.depth': 3,
+        'qos.joint_states_depth': 7, 'qos.output_depth': 4})
+    subs = {sub.topic_name: sub.qos_profile for sub in h.node.subscriptions}
+    latched = ('/desired_stiffness', '/desired_stiffness_weights', '/compliance_frame')
+    for topic in (*latched, '/contacts', '/joint_states'):
+        qos = subs[topic]
+        assert qos.reliability == ReliabilityPolicy.BEST_EFFORT, topic
+        assert qos.durability == (DurabilityPolicy.TRANSIENT_LOCAL if topic in latched
+                                  else DurabilityPolicy.VOLATILE), topic
+        assert qos.depth == (7 if topic == '/joint_states' else 3), topic
+    pubs = {pub.topic_name: pub.qos_profile for pub in h.node.publishers}
+    for f in h.fingers:
+        for name in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal', 'damping',
+                     'joint_damping', 'joint_damping_diagonal'):
+            qos = pubs[f'/fingers/{f}/{name}']
+            assert qos.reliability == ReliabilityPolicy.RELIABLE and qos.depth == 4, name
+    qos = pubs['/compliance_planner/achieved_stiffness']
+    assert qos.reliability == ReliabilityPolicy.RELIABLE and qos.depth == 4
+
+
+def test_joint_stiffness_max_lowered_at_run_time_bounds_the_diagonal(harness_factory):
+    """limits.<finger>.joint_stiffness_max at run time: the diagonal stays within it."""
+    h = harness_factory(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    diagonal = finger_values(h, 'index')[2]
+    cap = 0.5 * float(np.max(diagonal))
+    n = len(h.values['hand.index.joints'])
+    assert h.node.set_parameters([Parameter('limits.index.joint_stiffness_max',
+                                            value=[cap] * n)])[0].successful
+
+    def within():
+        stiffness, joint, diag = finger_values(h, 'index')
+        return (np.all(diag <= cap * (1 + 1e-9))
+                and np.all(np.diag(joint.reshape(n, n)) <= cap * (1 + 1e-9)))
+
+    assert h.spin(5.0, within), finger_values(h, 'index')[2]
 
 
 def test_a_volatile_publisher_of_latched_setpoints_is_named_with_what_to_do(harness_factory):
