@@ -343,3 +343,38 @@ def test_what_is_held_for_the_clock_is_bounded(ros_domain_id, tmp_path, monkeypa
         rclpy.shutdown(context=ctx)
     times = [m.log_time for m in bag_io.read_messages(path)]
     assert len(times) >= 12 and set(times) == {0}
+
+
+def test_every_output_is_recorded_without_a_subscriber(ros_domain_id, tmp_path):
+    """
+    docs/node.md: the recording publishes and records every output, read or not.
+
+    No subscription matches a finger topic or the achieved stiffness (nor any damping topic,
+    which on_demand would then not compute): the recording has them all the same.
+    """
+    path = tmp_path / 'run.mcap'
+    ctx = Context()
+    rclpy.init(context=ctx)
+    h = Harness(ctx, {**QUIET, 'record.path': str(path)})
+    try:
+        for sub in list(h.driver.subscriptions):
+            if sub.msg_type is Float64MultiArray:
+                h.driver.destroy_subscription(sub)
+        h.wait_connected()
+        node = h.node
+        pubs = [p for fp in (*node._finger_pubs.values(), *node._damping_pubs.values())
+                for p in fp.publishers] + [node._achieved_pub]
+        assert h.spin(10.0, lambda: all(p.get_subscription_count() == 0 for p in pubs))
+        K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+        h.send_grasp(K)
+        assert h.spin(5.0, lambda: node.core.plan_count >= 1)
+        h.spin(0.3)
+    finally:
+        h.close()
+        rclpy.shutdown(context=ctx)
+    counts = Counter(m.topic for m in bag_io.read_messages(path))
+    for f in h.fingers:
+        for name in ('stiffness', 'joint_stiffness', 'joint_stiffness_diagonal', 'damping',
+                     'joint_damping', 'joint_damping_diagonal'):
+            assert counts[f'/fingers/{f}/{name}'] >= 1, (f, name, counts)
+    assert counts['/compliance_planner/achieved_stiffness'] >= 1, counts
