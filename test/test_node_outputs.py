@@ -348,6 +348,45 @@ def test_a_late_damping_subscriber_gets_a_damping_computed_for_it(make):
     assert h.node._damping_active
 
 
+def test_a_damping_subscriber_back_after_a_replan_gets_the_damping_in_force(make):
+    """
+    A damping reader back after a replan gets the damping of the stiffness in force.
+
+    The reader left, the node replanned without computing damping, a reader came back: it
+    gets the damping computed for the setpoint in force, not the one sent before.
+    """
+    h = make(damping_subscribers=False, **QUIET)
+    topic = 'fingers/index/joint_damping_diagonal'
+    h._keep(Float64MultiArray, topic)
+    pub = h.node._damping_pubs['index'].publishers[2]
+    assert h.spin(10.0, lambda: pub.get_subscription_count() == 1)
+    K0 = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K0)
+    assert h.spin(5.0, lambda: all_fingers_received(h) and h.latest(topic) is not None)
+    first = _values(h, topic)
+    for sub in [s for s in h.driver.subscriptions if s.topic_name == '/' + topic]:
+        h.driver.destroy_subscription(sub)
+    assert h.spin(10.0, lambda: pub.get_subscription_count() == 0)
+    K1 = realisable_stiffness(h.grasp, PHASE_SPRINGS[1], h.core.config.default_center)
+    msg = Float64MultiArray()
+    msg.data = conv.to_double_array(K1)
+    plans = h.node.core.plan_count
+    h.desired.publish(msg)
+    assert h.spin(5.0, lambda: h.node.core.plan_count > plans)
+    h.spin(0.3)
+    h._keep(Float64MultiArray, topic)
+    assert h.spin(10.0, lambda: h.latest(topic) is not None)
+    fo = next(f for f in h.node._last_output.fingers if f.finger == 'index')
+    ref = finger_damping(
+        finger='index', joints=fo.joint_names,
+        J=h.node._hand.contact_jacobian('index', fo.position),
+        M=h.node._hand.joint_inertia('index'), K_theta=fo.joint_stiffness, K_f=fo.stiffness,
+        joint_stiffness_diagonal=fo.joint_stiffness_diagonal, zeta=1.0, method='modal',
+        singular_value_min=h.values['gains.singular_value_min'])
+    assert not np.allclose(ref.joint_damping_diagonal, first)  # the two plans differ
+    assert_allclose(_values(h, topic), ref.joint_damping_diagonal, rtol=1e-9, atol=1e-12)
+
+
 def test_damping_always_computes_without_subscribers(make):
     h = make(damping_subscribers=False, **QUIET, **{'damping.compute': 'always'})
     assert h.node.describe_parameter('damping.compute').read_only
