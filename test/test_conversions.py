@@ -55,7 +55,7 @@ def test_pose_stamped_reads_position_xyz_and_quaternion_xyzw():
 def test_joint_state_lists_and_size_check():
     msg = NS(header=fake_header(), name=['a', 'b'], position=[0.1, 0.2], velocity=[])
     d = conv.joint_state_to_numpy(msg)
-    assert d.names == ('a', 'b')
+    assert d.names == ('a', 'b') and d.stamp_ns == 3_000_000_005
     assert_array_equal(d.positions, [0.1, 0.2])
     with pytest.raises(ShapeError, match='joint_states.position'):
         conv.joint_state_to_numpy(NS(header=fake_header(), name=['a', 'b'], position=[0.1]))
