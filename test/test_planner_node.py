@@ -269,6 +269,31 @@ def test_bad_message_gives_error_and_no_output(harness_factory, kind, expected_f
                   > before['fingers/index/stiffness'])
 
 
+def test_a_rejected_joint_states_message_is_an_error_at_once(harness_factory):
+    """
+    A bad joint_states message: an ERROR naming the field at once, not at the periodic rate.
+
+    docs/node.md: a rejected message goes out on /diagnostics at once (unless one of the same
+    input went out less than 0.1 s before); the periodic /diagnostics and the watchdog
+    step here come once in 100 s.
+    """
+    h = harness_factory(**QUIET, **{'publish.diagnostics_rate': 0.01,
+                                    'publish.watchdog_rate': 0.01})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    h.spin(0.3)
+    q = list(h.grasp['joint_positions'])
+    q[1] = float('nan')
+    h.js.publish(JointState(name=h.grasp['joint_names'], position=q))
+
+    def error_seen():
+        return any(s.level == b'\x02' and 'joint_states.position[1]' in s.message
+                   for s in statuses(h))
+
+    assert h.spin(3.0, error_seen), [s.message for s in statuses(h)]
+
+
 def test_inputs_arrive_as_bytes_and_decode_like_rclpy_messages(harness_factory):
     from rclpy.serialization import serialize_message
     h = harness_factory(**QUIET)
