@@ -488,6 +488,17 @@ def test_markers_go_out_only_when_something_changed(harness_factory):
     assert len(h.received['compliance_planner/markers']) == before
 
 
+def test_a_desired_stiffness_stamps_its_outputs_with_its_receive_time(harness_factory):
+    """docs/node.md: desired_stiffness has no header: its plan is stamped when it came."""
+    h = harness_factory(**QUIET, **{'publish.markers_rate': 20.0})
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    sent = time.time_ns()
+    h.send_grasp(K, stamp_ns=1)  # the desired stiffness comes last: it causes the plan
+    assert h.spin(5.0, lambda: h.latest('compliance_planner/markers') is not None)
+    stamp = conv.stamp_to_ns(h.latest('compliance_planner/markers').markers[0].header.stamp)
+    assert sent <= stamp <= time.time_ns(), (sent, stamp)
+
+
 def test_stale_inputs_warn_and_ramp_to_free_space(harness_factory):
     h = harness_factory(**NO_RAMP, **{'timeouts.input': 0.3,
                                       'timeouts.on_stale': 'ramp_to_free_space'})
@@ -898,8 +909,13 @@ def test_the_topics_qos_is_the_documented_one(harness_factory):
 
 
 def test_joint_stiffness_max_lowered_at_run_time_bounds_the_diagonal(harness_factory):
-    """limits.<finger>.joint_stiffness_max at run time: the diagonal stays within it."""
-    h = harness_factory(**QUIET)
+    """
+    limits.<finger>.joint_stiffness_max at run time: the diagonal stays within it.
+
+    The node replans on the change itself (docs/node.md), not at the next watchdog step: the
+    watchdog runs once in 100 s here.
+    """
+    h = harness_factory(**QUIET, **{'publish.watchdog_rate': 0.01})
     K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
     h.send_grasp(K)
     assert h.spin(5.0, lambda: all_fingers_received(h))
