@@ -50,6 +50,9 @@ def test_pose_stamped_reads_position_xyz_and_quaternion_xyzw():
     assert d.frame_id == 'palm_link' and d.stamp_ns == 2_000_000_007
     assert_array_equal(d.position, [0.1, 0.2, 0.3])
     assert_array_equal(d.quaternion, [0.5, 0.5, 0.1, 0.7])  # (x, y, z, w)
+    # no frame is no frame (the node rejects it): not read as the base frame
+    msg.header.frame_id = ''
+    assert conv.pose_stamped_to_numpy(msg).frame_id == ''
 
 
 def test_joint_state_lists_and_size_check():
