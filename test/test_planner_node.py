@@ -499,6 +499,25 @@ def test_a_desired_stiffness_stamps_its_outputs_with_its_receive_time(harness_fa
     assert sent <= stamp <= time.time_ns(), (sent, stamp)
 
 
+def test_joint_states_out_of_order_by_their_header_stamps_are_a_warning(harness_factory):
+    """docs/node.md: a joint_states stamp older than the one before is a WARN (still used)."""
+    h = harness_factory(**QUIET)
+    K = realisable_stiffness(h.grasp, PHASE_SPRINGS[0], h.core.config.default_center)
+    h.send_grasp(K)
+    assert h.spin(5.0, lambda: all_fingers_received(h))
+    for stamp in (20_000_000_000, 10_000_000_000):  # the second is older
+        js = JointState(name=h.grasp['joint_names'], position=h.grasp['joint_positions'])
+        conv.set_stamp(js.header.stamp, stamp)
+        h.js.publish(js)
+        h.spin(0.1)
+
+    def warned():
+        return any(s.level == b'\x01' and 'joint_states' in s.message
+                   and 'out of order' in s.message for s in statuses(h))
+
+    assert h.spin(3.0, warned), [s.message for s in statuses(h)][-5:]
+
+
 def test_stale_inputs_warn_and_ramp_to_free_space(harness_factory):
     h = harness_factory(**NO_RAMP, **{'timeouts.input': 0.3,
                                       'timeouts.on_stale': 'ramp_to_free_space'})
