@@ -239,3 +239,33 @@ def test_symmetric_eigh_is_eigh_of_the_symmetric_part_and_scales_near_the_float_
     w, V = symmetric_eigh(ones)
     assert w[-1] == np.inf and np.all(np.abs(w[:2]) < 1e300)
     assert_allclose(np.abs(V[:, -1]), np.full(3, 1 / math.sqrt(3)), rtol=1e-12)
+
+
+def test_the_strict_quaternion_check_takes_rounding_only_and_gives_a_rotation():
+    """
+    quaternion_to_rotation takes a norm within 1e-6 of 1 only, and still gives a rotation.
+
+    It is the strict form (QUATERNION_NORM_TOLERANCE); only rotation_from_quaternion takes the
+    four decimals of an input (QUATERNION_ACCEPT_TOLERANCE, 1e-3). Within 1e-6 the quaternion
+    is normalized first: R^T R = I to rounding, where q q^T of norm 1 + 9e-7 would be off by
+    about 2e-6.
+    """
+    for norm in (1.0 + 1e-5, 1.0 - 1e-5, 1.0005):
+        with pytest.raises(InputError, match='not of unit norm'):
+            quaternion_to_rotation([0.0, 0.0, 0.0, norm])
+    q = np.array([0.3, -0.5, 0.1, 0.8])
+    q *= (1.0 + 9e-7) / np.linalg.norm(q)
+    R = quaternion_to_rotation(q)
+    assert_allclose(R.T @ R, np.eye(3), rtol=0, atol=1e-14)
+    assert_allclose(R, quaternion_to_rotation(q / np.linalg.norm(q)), rtol=0, atol=1e-15)
+
+
+def test_check_symmetric_tolerance_is_relative_to_the_largest_entry():
+    # 1e-12 of entries of 1e6 (an absolute 1e-6) is rounding: taken, and symmetrized
+    big = np.array([[1e6, 1e6 * (1 + 1e-12)], [1e6, 2e6]])
+    out = check_symmetric('K', big)
+    assert out[0, 1] == out[1, 0]
+    assert_allclose(out[0, 1], 1e6, rtol=1e-11)
+    # the same relative mismatch (1 = 100 %) at 1e-12 (an absolute 1e-12) is refused
+    with pytest.raises(InputError, match='not symmetric'):
+        check_symmetric('K', [[1e-12, 1e-12], [0.0, 1e-12]])
