@@ -269,3 +269,29 @@ def test_check_symmetric_tolerance_is_relative_to_the_largest_entry():
     # the same relative mismatch (1 = 100 %) at 1e-12 (an absolute 1e-12) is refused
     with pytest.raises(InputError, match='not symmetric'):
         check_symmetric('K', [[1e-12, 1e-12], [0.0, 1e-12]])
+
+
+def test_the_unique_elements_are_read_from_the_upper_triangle():
+    # the documented layout (upper triangle, row-major) read off a matrix that is not
+    # symmetric, by hand: [[0, 1, 2], [3, 4, 5], [6, 7, 8]] -> 0, 1, 2, 4, 5, 8
+    K = np.arange(9.0).reshape(3, 3)
+    assert symmetric_to_elements(K).tolist() == [0.0, 1.0, 2.0, 4.0, 5.0, 8.0]
+    rows, cols = upper_triangle_indices(6)
+    K6 = np.arange(36.0).reshape(6, 6)
+    assert symmetric_to_elements(K6).tolist() == K6[rows, cols].tolist()
+
+
+@pytest.mark.parametrize('angle', [1e-4, 5e-4, 1e-2])
+def test_rotation_exp_of_a_small_angle_is_still_a_rotation(angle):
+    # exp([theta]x) = I + W + W^2 / 2 + W^3 / 6 + ...; the series to the 6th power is exact to
+    # rounding at these angles, and the result is orthonormal (a first-order I + W is not:
+    # its R^T R is I + |theta|^2 off the axis)
+    theta = angle * np.array([0.6, -0.8, 0.0])
+    W = skew(theta)
+    series, term = np.eye(3), np.eye(3)
+    for p in range(1, 7):
+        term = term @ W / p
+        series = series + term
+    R = rotation_exp(theta)
+    assert_allclose(R, series, rtol=0, atol=1e-15)
+    assert_allclose(R.T @ R, np.eye(3), rtol=0, atol=1e-15)
