@@ -1193,3 +1193,37 @@ def test_the_optimality_gate_measures_a_bound_in_contributions():
     k = np.array([1.0, 0.0])  # on it: the optimum
     assert planning._clearly_optimal(A, y, np.zeros(2), np.full(2, np.inf), k, col,
                                      float(np.linalg.norm(A @ k - y)))
+
+
+def test_classify_rows_of_an_all_zero_matrix_forces_every_element_to_zero():
+    # docs/theory.md: an all-zero row forces its element to zero, also when every row is
+    assert classify_rows(np.zeros((6, 3))) == ['zero'] * 6
+    assert classify_rows(np.array([[0.0, 0.0], [1.0, -1.0], [0.0, 2.0], [-1e-12, -3.0]])) == [
+        'zero', 'free', 'positive', 'negative']
+
+
+def _planar_one_contact(r_y, L=0.04):
+    """Return a planar grasp of one contact at (L, r_y) whose springs act along x and y."""
+    return Grasp('planar', Pose.identity(),
+                 (Contact('f', planar_pose([L, r_y], 0.0), 'point_with_friction'),))
+
+
+def test_a_small_lever_arm_fixes_the_sign_of_its_coupling_and_no_pattern_is_shared():
+    # the x spring (d = (1, 0)) at r = (L, r_y) has g = [1, 0, -r_y], the y spring
+    # g = [0, 1, L]: the x_phi row is (-r_y, 0), 1e-7 of the others after scaling by 1/L, far
+    # above the classification threshold (1e-9); r_y = 0 makes it a zero row. phi_phi's
+    # (r_y^2, L^2) is 1e-14 and 1 after scaling: its x-spring entry counts as zero
+    L = 0.04
+    expected = {0.0: 'zero', 1e-7 * L: 'negative', -1e-7 * L: 'positive'}
+    for r_y in (0.0, 1e-7 * L, 0.0, -1e-7 * L, 1e-7 * L):
+        an = analyze_grasp(_planar_one_contact(r_y, L))
+        assert an.classification['x_phi'] == expected[r_y], r_y
+        assert an.classification['phi_phi'] == 'positive'
+        assert an.classification['x_y'] == 'zero'
+    # the planner can set that small coupling with its sign: x_x = 100, x_phi = -100 r_y
+    r_y = 1e-7 * L
+    K = np.array([[100.0, 0.0, -100.0 * r_y], [0.0, 200.0, 200.0 * L],
+                  [-100.0 * r_y, 200.0 * L, 100.0 * r_y ** 2 + 200.0 * L ** 2]])
+    result = plan_grasp(_planar_one_contact(r_y, L), K)
+    assert result.feasible
+    assert_allclose(result.spring_vector, [100.0, 200.0], rtol=1e-9)
