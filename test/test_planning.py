@@ -1227,3 +1227,52 @@ def test_a_small_lever_arm_fixes_the_sign_of_its_coupling_and_no_pattern_is_shar
     result = plan_grasp(_planar_one_contact(r_y, L), K)
     assert result.feasible
     assert_allclose(result.spring_vector, [100.0, 200.0], rtol=1e-9)
+
+
+def test_ranges_follow_the_classification_of_a_small_lever_arm():
+    # x_phi's row (-r_y, 0) is 1e-8 of the others after the row scaling (1/L), so x_phi is
+    # negative: over springs in [0, inf) its range is (-inf, 0] (docs/theory.md), even though
+    # r_y itself (4e-10 m) is below 1e-9 of the unscaled B's largest entry (1)
+    L = 0.04
+    grasp = _planar_one_contact(1e-8 * L, L)
+    an = analyze_grasp(grasp)
+    assert an.classification['x_phi'] == 'negative'
+    ranges = element_ranges(grasp)
+    assert ranges['x_phi'] == (-math.inf, 0.0)
+    assert ranges['x_y'] == (0.0, 0.0)
+    assert ranges['y_phi'] == (0.0, math.inf)
+
+
+def _normals_in_the_yz_plane(rng, n):
+    """Return a spatial grasp of n frictionless contacts whose normals have no x component."""
+    contacts = tuple(
+        Contact(f'f{i}', Pose(rng.normal(size=3) * 0.05,
+                              rotation_exp([rng.uniform(-3.0, 3.0), 0.0, 0.0])),
+                'frictionless') for i in range(n))
+    return Grasp('spatial', Pose.identity(), contacts)
+
+
+@pytest.mark.parametrize('weighted', [False, True])
+def test_missing_springs_count_the_trace_identity_only_when_all_three_are_requested(weighted):
+    # springs with d_x = 0: every x_* row of B is zero, x_rx among them, while y_ry and z_rz
+    # are not (d_y (r x d)_y = -d_y d_z r_x). docs/theory.md: only when x_rx, y_ry and z_rz
+    # are all requested is one equation structural; here missing = n_requested - rank
+    rng = np.random.default_rng(5)
+    grasp = _normals_in_the_yz_plane(rng, 3)
+    B = mapping(grasp)
+    names = element_names('spatial')
+    assert not B[names.index('x_rx')].any()
+    assert np.abs(B[names.index('y_ry')]).max() > 1e-6
+    L = max(np.linalg.norm(c.pose.position) for c in grasp.contacts)
+    s = np.array([L ** -sum(a in ('rx', 'ry', 'rz') for a in e.split('_')) for e in names])
+    Bs = B * s[:, None]
+    requested = np.abs(Bs).max(axis=1) > 1e-9 * np.abs(Bs).max()
+    rank = np.linalg.matrix_rank(Bs[requested], tol=1e-10 * np.linalg.norm(Bs[requested], 2))
+    assert rank == 3
+    W = np.ones((6, 6))
+    if weighted:
+        W[0, 0] = 0.0  # (x_x is forced zero anyway: the weighted path, the same request)
+    K = np.diag([0.0, 100.0, 100.0, 1.0, 1.0, 1.0])
+    result = plan_grasp(grasp, K, W)
+    assert result.requested_rank == rank
+    assert result.missing_springs == int(np.count_nonzero(requested)) - rank
