@@ -1276,3 +1276,24 @@ def test_missing_springs_count_the_trace_identity_only_when_all_three_are_reques
     result = plan_grasp(grasp, K, W)
     assert result.requested_rank == rank
     assert result.missing_springs == int(np.count_nonzero(requested)) - rank
+
+
+def test_the_rank_counts_singular_values_down_to_1e_10_of_the_largest():
+    # two contacts 0.1 um apart and a third: 5 springs, cond(scaled B) about 4e6, beyond the
+    # Cholesky certificate (1e6), so the rank comes from the singular values: all five are
+    # above the rank threshold of 1e-10 of the largest (docs/theory.md: the numerical rank of
+    # the scaled B); the six planar elements then lack one spring
+    grasp = Grasp('planar', Pose.identity(), (
+        Contact('c0', planar_pose([0.05, 0.0], math.pi), 'point_with_friction'),
+        Contact('c1', planar_pose([0.05, 1e-7], math.pi - 0.3), 'point_with_friction'),
+        Contact('c2', planar_pose([-0.03, 0.02], 1.0), 'frictionless')))
+    an = analyze_grasp(grasp)
+    s = np.linalg.svd(an.B * an.row_scale[:, None], compute_uv=False)
+    assert 1e-10 < s[-1] / s[0] < 1e-6
+    assert an.rank == 5
+    G = grasp_map(grasp)
+    k = np.array([10.0, 20.0, 30.0, 40.0, 50.0])
+    K = G.T @ np.diag(k) @ G
+    result = plan_grasp(grasp, 0.5 * (K + K.T))
+    assert (result.requested_rank, result.missing_springs) == (5, 1)
+    assert_reproduces(result, K)
