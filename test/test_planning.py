@@ -1273,9 +1273,10 @@ def test_missing_springs_count_the_trace_identity_only_when_all_three_are_reques
     if weighted:
         W[0, 0] = 0.0  # (x_x is forced zero anyway: the weighted path, the same request)
     K = np.diag([0.0, 100.0, 100.0, 1.0, 1.0, 1.0])
-    result = plan_grasp(grasp, K, W)
-    assert result.requested_rank == rank
-    assert result.missing_springs == int(np.count_nonzero(requested)) - rank
+    for analysis in (None, analyze_grasp(grasp)):  # (a node passes its analysis)
+        result = plan_grasp(grasp, K, W, analysis=analysis)
+        assert result.requested_rank == rank
+        assert result.missing_springs == int(np.count_nonzero(requested)) - rank
 
 
 def test_the_rank_counts_singular_values_down_to_1e_10_of_the_largest():
