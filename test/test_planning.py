@@ -1298,3 +1298,23 @@ def test_the_rank_counts_singular_values_down_to_1e_10_of_the_largest():
     result = plan_grasp(grasp, 0.5 * (K + K.T))
     assert (result.requested_rank, result.missing_springs) == (5, 1)
     assert_reproduces(result, K)
+
+
+@pytest.mark.parametrize('space', ['planar', 'spatial'])
+def test_rows_are_scaled_by_the_grasp_length_per_rotational_axis(space):
+    # docs/theory.md: s_e = L^-(number of rotational axes of e), phi being the planar one;
+    # L is the largest contact distance from the centre (here 0.05 m)
+    if space == 'planar':
+        contacts = (Contact('a', planar_pose([0.05, 0.0], 0.3), 'point_with_friction'),
+                    Contact('b', planar_pose([0.0, -0.02], 2.0), 'point_with_friction'))
+    else:
+        contacts = (Contact('a', Pose(np.array([0.0, 0.03, 0.04]), rotation_exp([0.3, 0.2, 0])),
+                            'point_with_friction'),
+                    Contact('b', Pose(np.array([0.01, 0.0, 0.0]), np.eye(3)), 'soft_finger'))
+    an = analyze_grasp(Grasp(space, Pose.identity(), contacts))
+    assert an.length_scale == pytest.approx(0.05, rel=1e-15)
+    rotational = {'phi', 'rx', 'ry', 'rz'}
+    expected = [0.05 ** -sum(a in rotational for a in e.split('_')) for e in an.elements]
+    assert_allclose(an.row_scale, expected, rtol=1e-15)
+    if space == 'planar':
+        assert_allclose(an.row_scale, [1, 1, 20, 1, 20, 400], rtol=1e-15)
