@@ -1318,3 +1318,56 @@ def test_rows_are_scaled_by_the_grasp_length_per_rotational_axis(space):
     assert_allclose(an.row_scale, expected, rtol=1e-15)
     if space == 'planar':
         assert_allclose(an.row_scale, [1, 1, 20, 1, 20, 400], rtol=1e-15)
+
+
+def test_scan_centers_keeps_the_orientation_of_the_compliance_frame():
+    # the contacts of the scan above about O_1 = (0, 0.2), with the compliance frame turned
+    # by 90 deg: its x axis is the reference y, its y axis the reference -x. So x_phi is the
+    # reference y_phi (sum k_y r_x, contacts at x = 0.1, -0.1, 0: free) and y_phi is minus the
+    # reference x_phi (-sum k_x r_y, every contact below O_1: positive), i.e. negative
+    contacts = tuple(Contact(f'f{i}', planar_pose(p, 0.0))
+                     for i, p in enumerate([(0.1, 0.05), (-0.1, 0.05), (0.0, -0.05)]))
+    grasp = Grasp('planar', planar_pose([0.0, 0.0], math.pi / 2), contacts)
+    K = np.diag([1000.0, 1000.0, 5.0])
+    (cand,) = scan_centers(grasp, [[0.0, 0.2]], K)
+    assert cand.classification['x_phi'] == 'free'
+    assert cand.classification['y_phi'] == 'negative'
+    assert not cand.feasible and 'y_phi' in [c.element for c in cand.culprits]
+
+
+def _near_pair(delta):
+    """Return a planar grasp of 5 springs, two contacts delta apart (cond(B) about 40 / delta)."""
+    return Grasp('planar', Pose.identity(), (
+        Contact('c0', planar_pose([0.05, 0.0], math.pi), 'point_with_friction'),
+        Contact('c1', planar_pose([0.05, delta], math.pi - 0.3), 'point_with_friction'),
+        Contact('c2', planar_pose([-0.03, 0.02], 1.0), 'frictionless')))
+
+
+def test_unique_springs_are_recovered_to_the_accuracy_of_the_condition_number():
+    # B has full column rank (5 springs, rank 5), so the springs that make a target are
+    # unique; at cond(scaled B) about 4e3 (the fast path's normal equations, certified below
+    # 1e4) they come back to about cond * eps = 1e-12 of the largest, as a QR solve gives
+    # (the module text: cond^2 eps^2 + cond eps after one refinement step; without it,
+    # cond^2 eps = 2e-9)
+    grasp = _near_pair(1e-4)
+    an = analyze_grasp(grasp)
+    s = np.linalg.svd(an.B * an.row_scale[:, None], compute_uv=False)
+    assert 2e3 < s[0] / s[-1] < 1e4
+    G = grasp_map(grasp)
+    for seed in range(10):
+        k = np.random.default_rng(seed).uniform(1.0, 100.0, 5)
+        K = G.T @ np.diag(k) @ G
+        result = plan_grasp(grasp, 0.5 * (K + K.T))
+        assert result.feasible
+        assert_allclose(result.spring_vector, k, rtol=0, atol=2e-11 * k.max())
+
+
+def test_snapping_leaves_springs_that_the_problem_does_not_see():
+    # planning._snap_to_bounds: a spring whose column's squares underflow (entries 1e-170)
+    # is left as it is, however near its bound it looks in units of that column; the others
+    # within SNAP_RTOL of a bound move there
+    from compliance_planner.planning import _snap_to_bounds
+    A = np.array([[1.0, 1e-170, 0.0], [0.0, 1e-170, 1.0]])
+    k = np.array([3.0, 5.0, 1e-14])
+    out = _snap_to_bounds(A, k, np.zeros(3), np.full(3, np.inf))
+    assert out.tolist() == [3.0, 5.0, 0.0]
