@@ -1371,3 +1371,24 @@ def test_snapping_leaves_springs_that_the_problem_does_not_see():
     k = np.array([3.0, 5.0, 1e-14])
     out = _snap_to_bounds(A, k, np.zeros(3), np.full(3, np.inf))
     assert out.tolist() == [3.0, 5.0, 0.0]
+
+
+def test_positive_weights_that_are_not_all_one_weigh_the_nearest_plan():
+    # one frictionless contact (a spring along x) at r = (L, r_y): its column of B is
+    # x_x 1, x_phi -r_y, phi_phi r_y^2 (g = [1, 0, -r_y]). Asking x_x = 100 with x_phi = 0 and
+    # phi_phi = 0 conflicts; the nearest plan minimizes sum_e w_e s_e^2 (B_e k - b_e)^2
+    # (docs/theory.md, s_e = 1, 1/L, 1/L^2), a least squares in one unknown
+    L, r_y = 0.05, 0.03
+    grasp = Grasp('planar', Pose.identity(),
+                  (Contact('f', planar_pose([0.04, r_y], 0.0), 'frictionless'),))
+    K = np.diag([100.0, 0.0, 0.0])
+    col = np.array([1.0, -r_y, r_y ** 2])
+    s = np.array([1.0, 1.0 / L, 1.0 / L ** 2])
+    for w_xphi in (1.0, 5.0):
+        W = np.ones((3, 3))
+        W[0, 2] = W[2, 0] = w_xphi
+        w = np.array([1.0, w_xphi, 1.0])
+        expected = np.sum(w * s ** 2 * col * [100.0, 0.0, 0.0]) / np.sum(w * s ** 2 * col ** 2)
+        result = plan_grasp(grasp, K, W)
+        assert not result.feasible
+        assert result.spring_vector[0] == pytest.approx(expected, rel=1e-12), w_xphi
