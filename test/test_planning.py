@@ -1392,3 +1392,48 @@ def test_positive_weights_that_are_not_all_one_weigh_the_nearest_plan():
         result = plan_grasp(grasp, K, W)
         assert not result.feasible
         assert result.spring_vector[0] == pytest.approx(expected, rel=1e-12), w_xphi
+
+
+def _seven_fingers_trace_free_target():
+    """Return the 7-finger grasp above and a target whose coupling trace is zero."""
+    rng = np.random.default_rng(11)
+    grasp = random_grasp(rng, 7)
+    K = rng.normal(size=(6, 6))
+    K = K @ K.T * 100
+    trace = K[0, 3] + K[1, 4] + K[2, 5]
+    for i in range(3):
+        K[i, i + 3] = K[i + 3, i] = K[i, i + 3] - trace / 3
+    return grasp, K
+
+
+@pytest.mark.parametrize('gap, blamed', [(1e-6, False), (1e-3, True)])
+def test_a_trace_gap_is_named_only_when_it_is_not_negligible_beside_the_miss(gap, blamed):
+    # springs capped at 5 miss this target by hundreds of N/m; a coupling trace of 1e-6 of
+    # the target's size (above the feasibility tolerance, about 1e-7 of the miss) is not
+    # why x_rx, y_ry and z_rz are missed; one of 1e-3 is named (docs/theory.md: a coupling
+    # trace that is not zero is never feasible, and the culprit says so)
+    grasp, K = _seven_fingers_trace_free_target()
+    K[0, 3] = K[3, 0] = K[0, 3] + gap * np.abs(K).max()
+    result = plan_grasp(grasp, K, upper=5.0)
+    assert not result.feasible
+    kinds = {c.element: c.reason_kind for c in result.culprits}
+    assert {kinds[e] == 'trace' for e in ('x_rx', 'y_ry', 'z_rz')} == {blamed}, kinds
+
+
+@pytest.mark.parametrize('rel, feasible', [(1e-10, True), (1e-7, False)])
+def test_feasibility_is_a_residual_within_1e_8_of_the_target(rel, feasible):
+    # docs/theory.md: feasible when the weighted scaled residual is below 1e-8 of the
+    # target's size. One contact at (L, 0) with springs along x and y: x_y is forced to zero;
+    # asking it at rel times the target's scaled norm leaves exactly that residual
+    L = 0.04
+    grasp = _planar_one_contact(0.0, L)
+    K = np.array([[100.0, 0.0, 0.0], [0.0, 200.0, 200.0 * L], [0.0, 200.0 * L, 200.0 * L ** 2]])
+    s = np.array([1.0, 1.0, 1.0 / L, 1.0, 1.0 / L, 1.0 / L ** 2])
+    size = np.linalg.norm(s * symmetric_to_elements(K))
+    K[0, 1] = K[1, 0] = rel * size
+    result = plan_grasp(grasp, K)
+    assert result.feasible == feasible
+    assert_allclose(result.spring_vector, [100.0, 200.0], rtol=1e-12)
+    if not feasible:
+        assert [c.element for c in result.culprits] == ['x_y']
+        assert result.culprits[0].reason_kind == 'zero'
