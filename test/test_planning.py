@@ -1437,3 +1437,23 @@ def test_feasibility_is_a_residual_within_1e_8_of_the_target(rel, feasible):
     if not feasible:
         assert [c.element for c in result.culprits] == ['x_y']
         assert result.culprits[0].reason_kind == 'zero'
+
+
+@pytest.mark.parametrize('angle', [0.0, 0.1, -0.2])
+def test_an_off_diagonal_asked_alone_is_met_to_the_rounding_of_the_springs(angle):
+    # only x_phi is weighted (every diagonal don't-care), asked 0, with both springs at least
+    # 1e3: x_phi = -a k_a + b k_b (g_x g_phi of a spring along +-x at (0.04, a), (-0.03, -b))
+    # is met exactly by k_b = 1e3, k_a = 1e3 b / a (equal contributions, the most even), and
+    # B k leaves a rounding of the springs' contributions (1e-15 of 30 N/rad): feasible
+    # (docs/theory.md; the module text: with weights, the size includes |A| K_ff)
+    a, b = 0.013, 0.029
+    grasp = Grasp('planar', Pose.identity(), (
+        Contact('a', planar_pose([0.04, a], angle), 'frictionless', lower=[1e3]),
+        Contact('b', planar_pose([-0.03, -b], math.pi + angle), 'frictionless', lower=[1e3])))
+    W = np.zeros((3, 3))
+    W[0, 2] = W[2, 0] = 1.0
+    result = plan_grasp(grasp, np.zeros((3, 3)), W)
+    assert result.feasible, [c.reason for c in result.culprits]
+    assert abs(result.achieved_stiffness[0, 2]) < 1e-12 * 1e3 * b
+    if angle == 0.0:
+        assert_allclose(result.spring_vector, [1e3 * b / a, 1e3], rtol=1e-12)
