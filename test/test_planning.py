@@ -1406,7 +1406,7 @@ def _seven_fingers_trace_free_target():
     return grasp, K
 
 
-@pytest.mark.parametrize('gap, blamed', [(1e-6, False), (1e-3, True)])
+@pytest.mark.parametrize('gap, blamed', [(1e-6, False), (3e-5, True), (1e-3, True)])
 def test_a_trace_gap_is_named_only_when_it_is_not_negligible_beside_the_miss(gap, blamed):
     # springs capped at 5 miss this target by hundreds of N/m; a coupling trace of 1e-6 of
     # the target's size (above the feasibility tolerance, about 1e-7 of the miss) is not
@@ -1457,3 +1457,24 @@ def test_an_off_diagonal_asked_alone_is_met_to_the_rounding_of_the_springs(angle
     assert abs(result.achieved_stiffness[0, 2]) < 1e-12 * 1e3 * b
     if angle == 0.0:
         assert_allclose(result.spring_vector, [1e3 * b / a, 1e3], rtol=1e-12)
+
+
+@pytest.mark.parametrize('sign', [1.0, -1.0])
+def test_a_sign_fixed_element_below_its_fixed_part_names_the_fixed_part(sign):
+    # planned contact at (0.04, -0.01 sign), passive one at (-0.03, -0.02 sign) with springs
+    # of 100 along x and y: x_phi = -r_y k_x, so x_phi is positive (sign 1) or negative (-1)
+    # and the passive springs fix 0.02 * 100 = 2 of it (times sign). Asking 1 (times sign),
+    # the element's sign but short of the fixed part, is "can only be at least 2" (at most -2)
+    grasp = Grasp('planar', Pose.identity(), (
+        Contact('a', planar_pose([0.04, -0.01 * sign], 0.0), 'point_with_friction'),
+        Contact('p', planar_pose([-0.03, -0.02 * sign], 0.0), 'point_with_friction',
+                stiffness=np.array([100.0, 100.0]))))
+    K = np.diag([300.0, 300.0, 1.0])
+    K[0, 2] = K[2, 0] = sign
+    result = plan_grasp(grasp, K)
+    assert result.classification['x_phi'] == ('positive' if sign > 0 else 'negative')
+    assert result.fixed_stiffness[0, 2] == pytest.approx(2.0 * sign, rel=1e-12)
+    (culprit,) = [c for c in result.culprits if c.element == 'x_phi']
+    bound = 'at least 2' if sign > 0 else 'at most -2'
+    assert culprit.reason == (f'x_phi can only be {bound} with these contacts; '
+                              f'{sign:.6g} was asked')
