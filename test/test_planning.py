@@ -1277,6 +1277,8 @@ def test_missing_springs_count_the_trace_identity_only_when_all_three_are_reques
         result = plan_grasp(grasp, K, W, analysis=analysis)
         assert result.requested_rank == rank
         assert result.missing_springs == int(np.count_nonzero(requested)) - rank
+        kinds = {c.reason_kind for c in result.culprits}
+        assert 'dependent' in kinds and 'dependent_trace' not in kinds
 
 
 def test_the_rank_counts_singular_values_down_to_1e_10_of_the_largest():
@@ -1478,3 +1480,19 @@ def test_a_sign_fixed_element_below_its_fixed_part_names_the_fixed_part(sign):
     bound = 'at least 2' if sign > 0 else 'at most -2'
     assert culprit.reason == (f'x_phi can only be {bound} with these contacts; '
                               f'{sign:.6g} was asked')
+
+
+def test_missing_springs_with_the_trace_identity_say_so():
+    # three random point contacts: 9 springs of rank 9 for 21 requested elements, all three
+    # trace rows among them, so 20 independent springs are needed (one equation structural)
+    # and 11 are missing (docs/theory.md)
+    rng = np.random.default_rng(2)
+    grasp = random_grasp(rng, 3)
+    K = rng.normal(size=(6, 6))
+    K = K @ K.T * 100
+    result = plan_grasp(grasp, K)
+    assert (result.requested_rank, result.missing_springs) == (9, 11)
+    dependent = [c for c in result.culprits if c.reason_kind.startswith('dependent')]
+    assert dependent and {c.reason_kind for c in dependent} == {'dependent_trace'}
+    assert ('21 requested elements need 20 independent springs (x_rx + y_ry + z_rz = 0 holds '
+            'for any springs), these contacts give 9 (11 missing)') in dependent[0].reason
