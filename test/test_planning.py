@@ -1496,3 +1496,17 @@ def test_missing_springs_with_the_trace_identity_say_so():
     assert dependent and {c.reason_kind for c in dependent} == {'dependent_trace'}
     assert ('21 requested elements need 20 independent springs (x_rx + y_ry + z_rz = 0 holds '
             'for any springs), these contacts give 9 (11 missing)') in dependent[0].reason
+
+
+def test_coincident_contacts_share_the_springs_evenly_when_many_elements_are_asked():
+    # two identical contacts at (0.04, 0.01): B's columns come in equal pairs (rank 2 of 4
+    # springs) while five elements are requested; any split of each pair is optimal and the
+    # most even one (docs/theory.md) halves it
+    pose = planar_pose([0.04, 0.01], 0.0)
+    grasp = Grasp('planar', Pose.identity(), (Contact('a', pose), Contact('b', pose)))
+    G = grasp_map(grasp)
+    K = G.T @ np.diag([100.0, 200.0, 100.0, 200.0]) @ G
+    result = plan_grasp(grasp, 0.5 * (K + K.T))
+    assert result.requested_rank == 2
+    assert_reproduces(result, K)
+    assert_allclose(result.spring_vector, [100.0, 200.0, 100.0, 200.0], rtol=1e-6)
