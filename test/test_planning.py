@@ -1510,3 +1510,20 @@ def test_coincident_contacts_share_the_springs_evenly_when_many_elements_are_ask
     assert result.requested_rank == 2
     assert_reproduces(result, K)
     assert_allclose(result.spring_vector, [100.0, 200.0, 100.0, 200.0], rtol=1e-6)
+
+
+def test_a_forced_zero_element_asked_zero_names_its_fixed_part():
+    # planned springs along x and y at (0.04, 0): x_y's row is zero. A passive contact whose
+    # springs 100 and 50 are turned by 0.3 rad fixes x_y = (100 - 50) cos 0.3 sin 0.3
+    # (sum k d_x d_y); asking 0 there is "fixed at ... by the passive contacts"
+    fixed = 50.0 * math.cos(0.3) * math.sin(0.3)
+    grasp = Grasp('planar', Pose.identity(), (
+        Contact('a', planar_pose([0.04, 0.0], 0.0), 'point_with_friction'),
+        Contact('p', planar_pose([-0.03, 0.0], 0.3), 'point_with_friction',
+                stiffness=np.array([100.0, 50.0]))))
+    result = plan_grasp(grasp, np.diag([300.0, 300.0, 1.0]))
+    assert result.classification['x_y'] == 'zero'
+    assert result.fixed_stiffness[0, 1] == pytest.approx(fixed, rel=1e-12)
+    (culprit,) = [c for c in result.culprits if c.element == 'x_y']
+    assert culprit.reason == (f'x_y is fixed at {fixed:.6g} by the passive contacts and '
+                              'preloads; 0 was asked')
