@@ -1527,3 +1527,16 @@ def test_a_forced_zero_element_asked_zero_names_its_fixed_part():
     (culprit,) = [c for c in result.culprits if c.element == 'x_y']
     assert culprit.reason == (f'x_y is fixed at {fixed:.6g} by the passive contacts and '
                               'preloads; 0 was asked')
+
+
+def test_ranges_with_held_elements_are_infinite_where_unbounded_and_nan_where_infeasible():
+    # springs along x and y at (0.04, 0): x_x = k_x, y_y = k_y, y_phi = 0.04 k_y. Holding
+    # x_x = 100 leaves k_y free in [0, inf): y_y in [0, inf), y_phi in [0, inf); holding
+    # x_x = -1 is infeasible: nan (element_ranges' docstring)
+    grasp = _planar_one_contact(0.0)
+    ranges = element_ranges(grasp, hold={'x_x': 100.0}, elements=['y_y', 'y_phi', 'x_x'])
+    assert ranges['x_x'] == (100.0, 100.0)
+    for e in ('y_y', 'y_phi'):
+        assert ranges[e][0] == pytest.approx(0.0, abs=1e-9) and ranges[e][1] == math.inf, e
+    bad = element_ranges(grasp, hold={'x_x': -1.0}, elements=['y_y'])
+    assert all(math.isnan(v) for v in bad['y_y'])
