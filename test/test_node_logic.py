@@ -2220,3 +2220,152 @@ def test_a_lost_direction_no_spring_pushes_along_is_not_a_singular_finger(params
     index = core.diagnostics(0.0)[1 + i]
     assert index.name.endswith('finger index')
     assert ('singular finger' in index.message) == singular, index.message
+
+
+class _InfiniteDiagonalGains(_BrokenGains):
+    """A gain model whose diagonal gains of one finger have an infinite entry (K_theta fine)."""
+
+    def joint_gains(self, finger, J, K_f, R):
+        g = self.inner.joint_gains(finger, J, K_f, R)
+        if finger == self.finger:
+            d = np.array(g.diagonal, dtype=float)
+            d[0] = np.inf
+            return FingerJointGains(g.stiffness, d)
+        return g
+
+
+def test_guard_withholds_an_infinite_diagonal_gain_beside_finite_matrices(params):
+    """
+    An infinite per-joint gain with finite, PSD K_f and K_theta is withheld all the same.
+
+    docs/node.md, output guard: nothing non-finite is ever published; the finger keeps its
+    last safe setpoint (here the free-space gains, nothing having gone out before) with an
+    ERROR. (A stacked check that tested only signs and symmetry let the inf through.)
+    """
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    broken = PlannerCore(core.config, hand, _InfiniteDiagonalGains(gains, 'thumb'))
+    feed(broken, grasp, desired_a(core, grasp), 0.0)
+    out = broken.step(0.0)
+    assert_safe(out)
+    thumb = out.fingers[3]
+    assert np.all(np.isfinite(thumb.joint_stiffness_diagonal))
+    assert_allclose(thumb.joint_stiffness_diagonal, np.full(4, 0.5))  # free space
+    status = broken.diagnostics(0.0)[4]
+    assert status.level == ERROR and 'joint_stiffness_diagonal' in status.message
+
+
+def test_a_small_matrix_asymmetric_beyond_its_own_roundoff_is_not_cleared_by_a_large_one():
+    """
+    The stacked check measures asymmetry against each matrix's scale, as guard_gain does.
+
+    A K_theta of magnitude 1 off symmetric by 1e-6 (beyond ``GUARD_RTOL`` of itself) beside a
+    K_f of 1e6 N/m: guard_gain rejects it as not symmetric, so the stacked check must not
+    pass it (within 1e-9 of the larger matrix it would).
+    """
+    K_f = 1e6 * np.eye(3)
+    K_t = np.eye(4)
+    K_t[0, 1] += 1e-6
+    sp = nl._Setpoint(K_f, K_t, np.ones(4))
+    assert guard_gain('t', K_t)[1] is not None and guard_gain('k', K_f)[1] is None
+    assert nl._clearly_safe([sp]) is None
+    assert nl._clearly_safe([nl._Setpoint(K_f, np.eye(4), np.ones(4)), sp]) is None
+
+
+class _SwitchableGains:
+    """
+    HandGains with a NaN K_theta for the fingers in ``broken``; ``maps`` False hides ``terms``.
+
+    Without ``terms`` the core takes its per-finger path (every target through the guard);
+    with it, the spring maps (certified targets).
+    """
+
+    def __init__(self, inner):
+        self.inner, self.broken, self.maps = inner, set(), False
+
+    @property
+    def limits(self):
+        return self.inner.limits
+
+    @property
+    def terms(self):
+        if not self.maps:
+            raise AttributeError('terms')
+        return self.inner.terms
+
+    def clamp_notes(self, finger, raw, d):
+        return self.inner.clamp_notes(finger, raw, d)
+
+    def spring_upper_bounds(self, finger, J, R):
+        return self.inner.spring_upper_bounds(finger, J, R)
+
+    def joint_gains(self, finger, J, K_f, R):
+        g = self.inner.joint_gains(finger, J, K_f, R)
+        if finger in self.broken:
+            return FingerJointGains(np.full_like(g.stiffness, np.nan), g.diagonal)
+        return g
+
+
+def test_a_withheld_output_keeps_the_last_safe_setpoint_and_its_error_clears_when_safe(
+        params):
+    """
+    The output guard keeps a finger's last published setpoint; its ERROR lasts while withheld.
+
+    docs/node.md: anything that fails the guard withholds that finger's outputs, keeps its
+    last safe setpoint (the plan published before, not the free-space gains) and raises an
+    ERROR on the finger's status; a later plan that passes publishes again, and the status is
+    no longer the guard's ERROR, on every path a plan takes (another finger withheld in the
+    same plan, every finger safe, the certified spring maps).
+    """
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    model = _SwitchableGains(gains)
+    c = PlannerCore(core.config, hand, model)
+    K = desired_a(core, grasp)
+    index, thumb = 0, 3
+    assert c.config.fingers[index] == 'index'
+    now = [0.0]
+
+    def plan(broken, maps=False, scale=1.0):
+        model.broken, model.maps = set(broken), maps
+        now[0] += 0.01
+        c.configure(c.config)  # the gain model changed: recompute the plan geometry
+        feed(c, grasp, scale * K, now[0])
+        out = c.step(now[0])
+        assert out is not None and out.planned
+        assert_safe(out)
+        return out, c.diagnostics(now[0])
+
+    good, _ = plan([])
+    key = c.status_key(now[0])
+    out, st = plan(['thumb'], scale=1.01)
+    assert st[1 + thumb].level == ERROR and 'withheld' in st[1 + thumb].message
+    assert c.status_key(now[0]) != key  # a level changed: /diagnostics go out at once
+    assert_allclose(out.fingers[thumb].joint_stiffness, good.fingers[thumb].joint_stiffness,
+                    rtol=0, atol=0)  # the last safe output, not free space
+    assert_allclose(out.fingers[thumb].stiffness, good.fingers[thumb].stiffness, rtol=0, atol=0)
+    out, st = plan(['index'], scale=1.02)  # thumb safe again beside a withheld index
+    assert st[1 + thumb].level != ERROR and st[1 + index].level == ERROR
+    out, st = plan([], scale=1.03)  # every finger safe
+    assert all(s.level != ERROR for s in st[1:])
+    plan(['index'], scale=1.04)
+    out, st = plan([], maps=True, scale=1.05)  # certified by the spring maps
+    assert all(s.level != ERROR for s in st[1:])
+
+
+class _SingularWithoutNotesGains(_NoTermsGains):
+    """Gains that call one finger singular without a note (the protocol allows it)."""
+
+    def joint_gains(self, finger, J, K_f, R):
+        g = self.inner.joint_gains(finger, J, K_f, R)
+        return dataclasses.replace(g, singular=finger == 'thumb', notes=())
+
+
+def test_a_singular_finger_is_a_warning_even_without_notes(params):
+    """docs/node.md: a singular finger is one of the WARN reasons of its status."""
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    c = PlannerCore(core.config, hand, _SingularWithoutNotesGains(gains))
+    feed(c, grasp, desired_a(core, grasp), 0.0)
+    assert c.step(0.0) is not None
+    st = c.diagnostics(0.0)
+    assert st[4].name.endswith('finger thumb')
+    assert st[4].level == WARN and 'singular' in st[4].message
+    assert st[1].level == OK
