@@ -2369,3 +2369,71 @@ def test_a_singular_finger_is_a_warning_even_without_notes(params):
     assert st[4].name.endswith('finger thumb')
     assert st[4].level == WARN and 'singular' in st[4].message
     assert st[1].level == OK
+
+
+@pytest.mark.parametrize('factor', [2.0, 1.02])
+def test_limits_lowered_a_little_hold_at_once_too(params, factor):
+    """
+    Limits lowered a few per cent below the gains in force bound the next output as well.
+
+    ``limits.*`` bound every gain published (docs/node.md: to 1e-9 of them); a setpoint 2 %
+    above new limits drops to within them at once, like one twice above them.
+    """
+    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
+                                                 'planner.max_joint_stiffness_rate': 1.0,
+                                                 'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    out, t = _settle(core, grasp, K, 0.0, steps=400)
+    assert all(f.target_reached for f in out.fingers)
+    k_joint = {f.finger: np.asarray(f.joint_stiffness_diagonal) / factor for f in out.fingers}
+    gains.set_limits(dataclasses.replace(gains.limits, joint_stiffness_max=k_joint))
+    core.configure(core.config)
+    feed(core, grasp, K, t + 0.01)
+    out = core.step(t + 0.01)
+    for f in out.fingers:
+        assert np.all(np.asarray(f.joint_stiffness_diagonal)
+                      <= k_joint[f.finger] * (1 + 1e-9)), f.finger
+        assert np.all(np.diag(f.joint_stiffness) <= k_joint[f.finger] * (1 + 1e-9)), f.finger
+
+
+def test_beyond_limits_bounds_k_theta_s_diagonal_as_well_as_the_diagonal_gains(params):
+    """
+    ``_beyond_limits``: K_theta's diagonal above joint_stiffness_max is beyond the limits.
+
+    docs/node.md: joint_stiffness's diagonal is within ``limits.<finger>.joint_stiffness_max``
+    as the diagonal gains are; a setpoint whose diagonal gains are within the limits but whose
+    K_theta is not exceeds them (and is scaled by ``_scaled_within_limits`` to be within).
+    """
+    _, _, gains, _ = make_core(params)
+    limits = gains.limits
+    k_max = np.asarray(limits.joint_stiffness_max['thumb'], dtype=float)
+    K_t = np.diag(2.0 * k_max)
+    sp = nl._Setpoint(np.eye(3), K_t, 0.5 * k_max)
+    assert nl._beyond_limits(sp, 'thumb', limits)
+    scaled = nl._scaled_within_limits(sp, 'thumb', limits)
+    assert np.all(np.diag(scaled.joint_stiffness) <= k_max * (1 + 1e-12))
+    assert not nl._beyond_limits(nl._Setpoint(np.eye(3), np.diag(0.5 * k_max), 0.5 * k_max),
+                                 'thumb', limits)
+
+
+def test_hand_gains_clip_the_diagonal_gains_to_the_joint_limits(params):
+    """
+    docs/node.md: joint_stiffness_diagonal is diag(K_theta) clipped to [0, joint_stiffness_max].
+
+    A fingertip stiffness far above what the joints take: K_theta = J^T K_f J + K_null as it
+    is, its diagonal clipped to the limits, each clamped joint named in a note.
+    """
+    core, hand, gains, grasp = make_core(params)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    i = list(core.config.fingers).index('thumb')
+    p, R = grasp['positions'][i], grasp['rotations'][i]
+    J = hand.contact_jacobian('thumb', p)
+    K_f = 1e5 * np.eye(3)
+    g = gains.joint_gains('thumb', J, K_f, R)
+    k_max = np.asarray(gains.limits.joint_stiffness_max['thumb'], dtype=float)
+    raw = np.diag(g.stiffness)
+    assert np.any(raw > k_max)
+    assert_allclose(g.stiffness, J.T @ K_f @ J + gains.terms('thumb', J, R)['K_null'],
+                    rtol=1e-12, atol=1e-12)
+    assert_allclose(g.diagonal, np.clip(raw, 0.0, k_max), rtol=0, atol=0)
+    assert sum('clamped' in n for n in g.notes) == int(np.sum(raw > k_max))
