@@ -477,3 +477,26 @@ def test_node_fingertips_mode_follows_joint_states_and_in_contact(ros_domain_id,
             if n is not None:
                 n.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_fingertips_mode_never_calls_the_contacts_stale(params):
+    """
+    docs/node.md: with ``contacts.source`` fingertips, ``contacts`` in watched_inputs is ignored.
+
+    There is no contact input to go stale: with joint states and the desired stiffness fresh,
+    nothing is stale seconds after start and the fingers stay in contact (not ramped to free
+    space); joint_states is what goes stale.
+    """
+    core, _, _ = make_core(params, **{'contacts.source': 'fingertips', 'timeouts.input': 0.5,
+                                      'timeouts.watched_inputs': ['contacts', 'joint_states'],
+                                      'timeouts.on_stale': 'ramp_to_free_space'})
+    K = np.diag([300.0, 300.0, 300.0, 1.0, 1.0, 1.0])
+    out = None
+    for k in range(31):  # 3 s
+        now = 0.1 * k
+        feed_joints(core, POSTURE, stamp=k + 1, now=now)
+        core.on_desired(K.reshape(-1), stamp_ns=k + 1, now=now)
+        out = core.step(now) or out
+        assert core.stale_inputs(now) == (), now
+    assert all(f.in_contact for f in out.fingers)
+    assert core.stale_inputs(4.0) == ('joint_states',)

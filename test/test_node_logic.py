@@ -2437,3 +2437,171 @@ def test_hand_gains_clip_the_diagonal_gains_to_the_joint_limits(params):
                     rtol=1e-12, atol=1e-12)
     assert_allclose(g.diagonal, np.clip(raw, 0.0, k_max), rtol=0, atol=0)
     assert sum('clamped' in n for n in g.notes) == int(np.sum(raw > k_max))
+
+
+def test_joint_states_fresh_again_bring_the_plan_back_without_a_new_target(params):
+    """
+    Stale joint_states ramp to free space; fresh again, the fingers go back to the plan.
+
+    docs/node.md: inputs going stale or fresh again start a ramp. Joint states alone do not
+    trigger a plan, so the plan in force must be taken up again when they come back (with the
+    same positions, the same plan): the outputs end where they were before the staleness.
+    """
+    core, _, _, grasp = make_core(params, **{'timeouts.on_stale': 'ramp_to_free_space',
+                                             'timeouts.input': 0.5,
+                                             'timeouts.watched_inputs': ['joint_states'],
+                                             'planner.max_stiffness_rate': 0.0,
+                                             'planner.max_joint_stiffness_rate': 0.0})
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    planned = core.step(0.0)
+    assert planned is not None and planned.planned
+    stale = core.step(1.0)  # 1 s without joint states: free space
+    assert core.stale_inputs(1.0) == ('joint_states',) and stale.reason == 'stale'
+    for f in stale.fingers:
+        assert_allclose(f.stiffness, 50.0 * np.eye(3))
+    assert core.on_joint_states(grasp['joint_names'], grasp['joint_positions'], stamp_ns=2,
+                                now=1.01)
+    back = core.step(1.01)
+    assert back is not None and core.stale_inputs(1.01) == ()
+    for a, b in zip(planned.fingers, back.fingers):
+        assert b.in_contact
+        assert_allclose(b.stiffness, a.stiffness, rtol=1e-12, atol=1e-9)
+        assert_allclose(b.joint_stiffness_diagonal, a.joint_stiffness_diagonal,
+                        rtol=1e-12, atol=1e-12)
+
+
+def test_the_first_output_is_the_free_space_gains_even_after_steps_that_waited(params):
+    """
+    The first output is the free-space gains (dt = 0), then the rate limits ramp from them.
+
+    docs/node.md: at start the setpoints ramp up from the free-space gains. Steps made while
+    the core still waits for inputs (the watchdog ticks from start-up) bank no time for a
+    first jump towards the plan.
+    """
+    core, _, _, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
+                                             'planner.max_joint_stiffness_rate': 1.0,
+                                             'timeouts.input': 0.0})
+    for k in range(50):  # 1 s of watchdog ticks with nothing to plan
+        assert core.step(k * 0.02) is None
+    feed(core, grasp, desired_a(core, grasp), 1.0)
+    out = core.step(1.0)
+    assert out is not None and out.planned
+    for f in out.fingers:
+        assert_allclose(f.stiffness, 50.0 * np.eye(3), rtol=0, atol=1e-12)
+        assert_allclose(f.joint_stiffness_diagonal, np.full(len(f.joint_names), 0.5),
+                        rtol=0, atol=1e-12)
+        assert not f.target_reached
+
+
+class _NanBoundGains(_NoTermsGains):
+    """Gains whose spring upper bounds of the thumb are unknown (NaN)."""
+
+    def spring_upper_bounds(self, finger, J, R):
+        u = np.array(self.inner.spring_upper_bounds(finger, J, R), dtype=float)
+        return np.full_like(u, np.nan) if finger == 'thumb' else u
+
+
+def test_an_unknown_spring_bound_plans_that_spring_at_zero(params):
+    """
+    A NaN spring upper bound allows no stiffness: the thumb's springs are planned at 0.
+
+    An unknown bound must not let a spring be stiffer than the joints can take: the safe
+    reading is 0 N/m (the thumb's fingertip stiffness is zero, its K_theta the null-space
+    term alone), and the other fingers are planned as usual, everything finite.
+    """
+    core, hand, gains, grasp = make_core(params, **NO_RAMP_CORE)
+    c = PlannerCore(core.config, hand, _NanBoundGains(gains))
+    feed(c, grasp, desired_a(core, grasp), 0.0)
+    out = c.step(0.0)
+    assert out is not None and out.planned
+    assert_safe(out)
+    thumb = out.fingers[3]
+    assert thumb.finger == 'thumb' and thumb.in_contact
+    assert_allclose(thumb.stiffness, np.zeros((3, 3)), atol=1e-9)
+    assert any(np.abs(f.stiffness).max() > 1.0 for f in out.fingers[:3])
+    assert c.diagnostics(0.0)[0].level != ERROR
+
+
+def test_a_new_compliance_frame_replans_about_it(params):
+    """
+    A compliance_frame message after a plan gives the plan of that centre (docs/node.md).
+
+    The same inputs planned with the frame given first, or given after a plan about the
+    default centre, end in the same outputs and the same grasp centre.
+    """
+    frame = (np.array([0.05, 0.01, 0.07]), np.array([0.0, 0.0, 0.0, 1.0]))
+    cores = []
+    for first in (True, False):
+        core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+        K = desired_a(core, grasp)
+        if first:
+            assert core.on_compliance_frame(*frame, frame_id='palm_link', stamp_ns=1, now=0.0)
+        feed(core, grasp, K, 0.0)
+        out = core.step(0.0)
+        if not first:
+            assert core.on_compliance_frame(*frame, frame_id='palm_link', stamp_ns=2,
+                                            now=0.01)
+            out = core.step(0.01)
+        assert out is not None and out.planned
+        assert_allclose(core.grasp.center.position, frame[0], atol=0)
+        cores.append(out)
+    a, b = cores
+    for fa, fb in zip(a.fingers, b.fingers):
+        assert_allclose(fb.stiffness, fa.stiffness, rtol=1e-9, atol=1e-9)
+    assert_allclose(b.achieved_stiffness, a.achieved_stiffness, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize('extra', [1, -1])
+def test_a_quaternion_count_other_than_the_fingers_is_a_wrong_pose_count(params, extra):
+    """
+    docs/node.md: a wrong pose count rejects the contacts message, orientations included.
+
+    Positions of the four fingers with five (or three) orientations are no PoseArray of four
+    poses: rejected with an ERROR naming ``contacts.poses``, nothing taken from it.
+    """
+    core, _, _, grasp = make_core(params)
+    P = np.asarray(grasp['positions'], dtype=float)
+    Q = np.asarray(grasp['quaternions'], dtype=float)
+    Q = np.vstack([Q, Q[:1]]) if extra > 0 else Q[:-1]
+    assert not core.on_contacts(P, Q, frame_id='palm_link', stamp_ns=1, now=1.0)
+    planner = core.diagnostics(1.0)[0]
+    assert planner.level == ERROR and 'contacts.poses' in planner.message
+    assert core.rejected_count == 1
+
+
+def test_a_compliance_frame_beyond_10_m_is_rejected(params):
+    """docs/node.md: the compliance_frame pose must be within 10 m of the base frame per axis."""
+    core, _, _, _ = make_core(params)
+    q = [0.0, 0.0, 0.0, 1.0]
+    assert core.on_compliance_frame([9.99, -9.99, 0.0], q, frame_id='palm_link', stamp_ns=1,
+                                    now=0.0)
+    for p in ([10.01, 0.0, 0.0], [0.0, 0.0, -50.0]):
+        assert not core.on_compliance_frame(p, q, frame_id='palm_link', stamp_ns=1, now=0.0)
+        planner = core.diagnostics(0.0)[0]
+        assert planner.level == ERROR and 'compliance_frame.pose.position' in planner.message
+
+
+def test_a_plan_needs_the_joints_of_the_fingers_in_contact_only(params):
+    """
+    docs/node.md: a plan needs the joints of every finger in contact, not of a released one.
+
+    The ring finger out of contact and its joints never published: the plan goes out (the
+    ring at its free-space gains), and the ring's missing joints never make joint_states
+    stale.
+    """
+    core, _, _, grasp = make_core(params, **{'timeouts.input': 0.5,
+                                             'planner.max_stiffness_rate': 0.0,
+                                             'planner.max_joint_stiffness_rate': 0.0})
+    ring = list(core.config.joints['ring'])
+    names = [n for n in grasp['joint_names'] if n not in ring]
+    q = [v for n, v in zip(grasp['joint_names'], grasp['joint_positions']) if n not in ring]
+    P = np.array(grasp['positions'], dtype=float)
+    P[2] = np.nan
+    assert core.on_joint_states(names, q, stamp_ns=1, now=0.0)
+    assert core.on_contacts(P, grasp['quaternions'], frame_id='palm_link', stamp_ns=1, now=0.0)
+    assert core.on_desired(desired_a(core, grasp).reshape(-1), stamp_ns=1, now=0.0)
+    out = core.step(0.0)
+    assert out is not None and out.planned
+    assert not out.fingers[2].in_contact and all(f.in_contact for i, f in
+                                                 enumerate(out.fingers) if i != 2)
+    assert core.stale_inputs(0.3) == ()
