@@ -2605,3 +2605,22 @@ def test_a_plan_needs_the_joints_of_the_fingers_in_contact_only(params):
     assert not out.fingers[2].in_contact and all(f.in_contact for i, f in
                                                  enumerate(out.fingers) if i != 2)
     assert core.stale_inputs(0.3) == ()
+
+
+def test_diagnostics_pace_publishes_at_once_after_the_clock_went_back():
+    """
+    ``DiagnosticsPace``: a clock that went back publishes at once (node_logic docstring).
+
+    Within 0.1 s of the last ``/diagnostics`` an event is held back; one at a time before it
+    (a sim-time reset) is not "less than 0.1 s after" it and goes out, for a status change and
+    for a rejected message alike.
+    """
+    pace = nl.DiagnosticsPace()
+    assert pace.event(5.0)
+    pace.published(5.0)
+    assert not pace.event(5.05) and pace.pending
+    assert pace.event(1.0)  # the clock went back 4 s
+    pace.published(1.0)
+    assert pace.event(2.0, rejected='contacts')
+    assert not pace.event(2.05, rejected='contacts')
+    assert pace.event(0.5, rejected='contacts')
