@@ -301,3 +301,99 @@ def test_bounds_refuse_a_minimum_above_its_maximum_on_any_one_joint():
     with pytest.raises(InputError, match='^damping_min: must be <= damping_max'):
         GainBounds.create(2, damping_min=[0.1, 0.0], damping_max=[0.05, 1.0])
     GainBounds.create(2, stiffness_min=[1.0, 0.0], stiffness_max=[1.0, 0.0])  # equal is fine
+
+
+@pytest.mark.parametrize('field', ['stiffness_min', 'damping_min'])
+def test_an_infinite_minimum_is_refused(field):
+    """
+    A minimum of inf is refused: no finite gain meets it.
+
+    The ramp would chase it for good (every step up by the rate, never reached) or, with no
+    rate limit, let out inf. A maximum may be inf (none).
+    """
+    with pytest.raises(InputError, match=f'^{field}: values must be numbers'):
+        GainBounds.create(2, **{field: [0.0, np.inf]})
+    GainBounds.create(2, stiffness_max=np.inf, damping_max=np.inf)  # fine: no maximum
+
+
+def test_a_held_non_finite_target_is_a_step_the_next_one_counts_from():
+    """
+    The output held for a non-finite target is an output: the next moves rate x the time since.
+
+    Every output is within the rate of the one before (the module's "no step" rule): held at
+    t = 1 s, the next output at 1.1 s moves at most 0.1 s x 1 N*m/rad/s from it, not the 1.1
+    s since the activation.
+    """
+    ramp = GainRamp(GainBounds.create(1, stiffness_rate_max=1.0, damping_rate_max=1.0))
+    ramp.activate(np.zeros(1), np.zeros(1), now=0.0)
+    held = ramp.step(np.array([np.nan]), np.zeros(1), now=1.0)
+    assert_allclose(held.stiffness, 0.0)
+    out = ramp.step(np.array([10.0]), np.zeros(1), now=1.1)
+    assert_allclose(out.stiffness, 0.1, rtol=1e-9)
+
+
+@pytest.mark.parametrize('matrix', [False, True])
+def test_bounded_is_true_when_either_gain_was_bounded(matrix):
+    """SafeGains.bounded: the target was changed by the bounds, the stiffness or the damping."""
+    ramp = GainRamp(GainBounds.create(2, stiffness_max=5.0, damping_max=1.0))
+    shape = (lambda v: np.diag(v)) if matrix else (lambda v: np.asarray(v, dtype=float))
+    ramp.activate(shape([1.0, 1.0]), shape([0.1, 0.1]), now=0.0)
+    assert not ramp.step(shape([4.0, 4.0]), shape([0.5, 0.5]), now=0.1).bounded
+    for k, d in (([9.0, 4.0], [0.5, 0.5]), ([4.0, 4.0], [0.5, 3.0])):
+        out = ramp.step(shape(k), shape(d), now=0.2)
+        assert out.bounded and 'bounded to the per-joint limits' in out.notes[0], (k, d)
+
+
+def test_ramping_until_the_output_equals_the_target_to_the_tolerance():
+    """
+    SafeGains.ramping: True while the output has not reached the target (to 1e-12 relative).
+
+    A rate that leaves the first step 1e-7 of the target short is still ramping; the next
+    step reaches it.
+    """
+    ramp = GainRamp(GainBounds.create(1, stiffness_rate_max=(1.0 - 1e-7) / 0.1))
+    ramp.activate(np.zeros(1), np.zeros(1), now=0.0)
+    out = ramp.step(np.ones(1), np.zeros(1), now=0.1)
+    assert_allclose(out.stiffness, 1.0 - 1e-7, rtol=1e-12)
+    assert out.ramping and 'ramping towards the target gains' in out.notes
+    out = ramp.step(np.ones(1), np.zeros(1), now=0.2)
+    assert_allclose(out.stiffness, 1.0, rtol=0, atol=0)
+    assert not out.ramping
+
+
+@pytest.mark.parametrize('matrix', [False, True])
+def test_a_minimum_raised_at_run_time_is_ramped_to(matrix):
+    """
+    set_bounds: only a lowered maximum holds at once; a raised minimum bounds the targets.
+
+    The gains in force go up to it by the rate limit, never by a step.
+    """
+    ramp = GainRamp(GainBounds.create(2, stiffness_rate_max=1.0))
+    k = np.eye(2) if matrix else np.ones(2)
+    ramp.activate(k, 0.0 * k, now=0.0)
+    ramp.set_bounds(GainBounds.create(2, stiffness_min=5.0, stiffness_rate_max=1.0))
+    assert_allclose(ramp.current[0], k, rtol=0, atol=0)
+    out = ramp.step(k, 0.0 * k, now=0.01)
+    diag = np.diag(out.stiffness) if matrix else out.stiffness
+    assert_allclose(diag, 1.01, rtol=1e-12)
+    assert out.bounded and out.ramping
+
+
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+def test_a_damping_step_that_overflows_is_held():
+    """As for the stiffness: a damping step from -1e308 to 1e308 is held, not let out as inf."""
+    big = np.full((2, 2), 1e308)
+    ramp = GainRamp(GainBounds.create(2))
+    ramp.activate(np.eye(2), -big, 0.0)
+    g = ramp.step(np.eye(2), big, 0.1)
+    assert np.all(np.isfinite(g.damping)) and np.all(np.isfinite(g.stiffness))
+    assert_allclose(g.damping, -big, rtol=0, atol=0)
+    assert 'the step overflows: holding the gains' in g.notes
+
+
+def test_gains_in_force_of_two_shapes_are_refused():
+    """activate: the stiffness and damping in force must have one shape (vectors or matrices)."""
+    ramp = GainRamp(GainBounds.create(2))
+    with pytest.raises(ShapeError, match='^damping_in_force'):
+        ramp.activate(np.ones(2), np.eye(2), now=0.0)
+    assert not ramp.active
