@@ -307,3 +307,67 @@ def test_passive_stiffness_and_fingertip_blocks(rng):
         for d in np.eye(3):
             assert (R @ d) @ blocks[c.name]['compliance_frame'] @ (R @ d) == pytest.approx(
                 d @ np.diag(diag) @ d)
+
+
+def test_k_f_is_refused_below_zero_beyond_1e_9_of_its_largest_entry():
+    """
+    spring_matrix: K_f must be PSD to 1e-9 relative (rounding), not to a looser tolerance.
+
+    [[1, c], [c, 1]] has the eigenvalues 1 + c and 1 - c: with c = 1 + 2e-7 the smaller is
+    -2e-7 of the largest entry, which is refused; with c = 1 + 2e-12 it is roundoff, taken.
+    """
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('a', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)), 'frictionless'),
+        Contact('b', Pose(np.array([-0.05, 0.0, 0.0]), np.eye(3)), 'frictionless')))
+    with pytest.raises(InputError, match='^K_f: a fixed stiffness must be >= 0'):
+        spring_matrix(grasp, [[1.0, 1.0 + 2e-7], [1.0 + 2e-7, 1.0]])
+    K = [[1.0, 1.0 + 2e-12], [1.0 + 2e-12, 1.0]]
+    assert_allclose(spring_matrix(grasp, K), K, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize('eps, reported', [(1e-6, True), (1e-12, False)])
+def test_a_preload_moment_beyond_1e_9_of_the_preloads_is_reported(eps, reported):
+    """
+    preload_moment_imbalance: a net moment above 1e-9 of sum |r_i| |f_i| is not roundoff.
+
+    Two opposed pushes at x = +-0.05 m, the second tilted by eps along y: the net moment is
+    (0, 0, -0.05 eps) N*m against sum |r| |f| = 0.1 N*m.
+    """
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('a', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)), force=np.array([-1.0, 0, 0])),
+        Contact('b', Pose(np.array([-0.05, 0.0, 0.0]), np.eye(3)),
+                force=np.array([1.0, eps, 0.0]))))
+    m = preload_moment_imbalance(grasp)
+    if reported:
+        assert m is not None
+        assert_allclose(m, [0.0, 0.0, -0.05 * eps], rtol=1e-6, atol=1e-20)
+    else:
+        assert m is None
+
+
+@pytest.mark.parametrize('k', [-0.5, -1e-300])
+def test_a_negative_spring_of_a_diagonal_k_f_is_refused(k):
+    """spring_matrix: a per-spring diagonal is springs, each >= 0, however little below."""
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('a', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)), 'frictionless'),
+        Contact('b', Pose(np.array([-0.05, 0.0, 0.0]), np.eye(3)), 'frictionless')))
+    with pytest.raises(InputError, match='^K_f: a fixed stiffness must be >= 0'):
+        spring_matrix(grasp, [1.0, k])
+
+
+def test_forward_without_the_preload_term_is_eq_5():
+    """
+    forward_stiffness(include_preload=False) is G^T K_f G alone, whatever the preloads.
+
+    Two fingers squeeze along x from x = +-0.05 m: the preload term is not zero.
+    """
+    grasp = Grasp('spatial', Pose.identity(), (
+        Contact('a', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)), 'frictionless',
+                force=np.array([-5.0, 0.0, 0.0])),
+        Contact('b', Pose(np.array([-0.05, 0.0, 0.0]), np.eye(3)), 'frictionless',
+                force=np.array([5.0, 0.0, 0.0]))))
+    G = grasp_map(grasp)
+    K_f = np.diag([100.0, 200.0])
+    assert_allclose(forward_stiffness(grasp, [100.0, 200.0], include_preload=False),
+                    G.T @ K_f @ G, rtol=1e-15, atol=0)
+    assert np.abs(preload_stiffness(grasp)).max() > 0.1  # (the term left out is not zero)
