@@ -237,3 +237,44 @@ def test_a_grasp_built_in_code_is_checked_like_a_grasp_file():
         bad = dataclasses.replace(c, pose=pose)
         with pytest.raises(ShapeError, match=rf'^contacts\[0\]\.{field}: expected'):
             plan(dataclasses.replace(g0, contacts=(bad,) + tuple(cs[1:])))
+
+
+@pytest.mark.parametrize('field, value, message', [
+    ('upper', [1.0, math.nan, 1.0], r'^contacts\[1\]\.upper: NaN bound'),
+    ('lower', [0.0, math.inf, 0.0], r"^contacts\[1\]\.lower: non-finite value inf at index "
+                                    r"\[1\] \(contact 'b'\)"),
+    ('lower', [math.nan, 0.0, 0.0], r'^contacts\[1\]\.lower: non-finite value nan'),
+])
+def test_check_grasp_finite_names_a_bound_that_is_not_a_number(field, value, message):
+    """check_grasp_finite: a lower bound must be finite; an upper one may be inf, not NaN."""
+    from compliance_planner.grasp import check_grasp_finite
+    a = Contact('a', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)))
+    b = Contact('b', Pose(np.array([-0.05, 0.0, 0.0]), np.eye(3)),
+                **{field: np.array(value)})
+    with pytest.raises(InputError, match=message):
+        check_grasp_finite(Grasp('spatial', Pose.identity(), (a, b)))
+    fine = Contact('b', Pose(np.array([-0.05, 0.0, 0.0]), np.eye(3)),
+                   upper=np.array([1.0, math.inf, 1.0]))
+    check_grasp_finite(Grasp('spatial', Pose.identity(), (a, fine)))
+
+
+def test_a_compliance_centre_of_the_wrong_shape_is_named():
+    """contact_geometry names a centre whose position or rotation has the wrong shape."""
+    from compliance_planner.errors import ShapeError
+    a = Contact('a', Pose(np.array([0.05, 0.0, 0.0]), np.eye(3)))
+    for center, field in ((Pose(np.zeros(2), np.eye(3)), 'position'),
+                          (Pose(np.zeros(3), np.eye(2)), 'rotation')):
+        with pytest.raises(ShapeError, match=rf'^compliance_center\.{field}'):
+            grasp_map(Grasp('spatial', center, (a,)))
+
+
+def test_one_tuple_of_contacts_in_a_planar_and_a_spatial_grasp_gets_each_its_springs():
+    """The spring names of a grasp are those of its space, for the same contacts object too."""
+    contacts = (Contact('a', planar_pose([0.05, 0.0], 0.0)),
+                Contact('b', planar_pose([-0.05, 0.0], math.pi)))
+    spatial = Grasp('spatial', Pose.identity(), contacts)
+    planar = Grasp('planar', Pose.identity(), contacts)
+    for _ in range(2):
+        assert spatial.spring_names() == ('a.x', 'a.y', 'a.z', 'b.x', 'b.y', 'b.z')
+        assert planar.spring_names() == ('a.x', 'a.y', 'b.x', 'b.y')
+        assert grasp_map(planar).shape == (4, 3) and grasp_map(spatial).shape == (6, 6)
