@@ -320,6 +320,9 @@ BAD_INPUTS = [
     ('on_desired', lambda g: {'values': np.triu(np.ones((6, 6))).reshape(-1)},
      'not symmetric'),
     ('on_weights', lambda g: {'values': -np.ones(21)}, 'weights must be >= 0'),
+    # one negative off-diagonal weight (x_y) among ones
+    ('on_weights', lambda g: {'values': np.where(np.arange(21) == 1, -1.0, 1.0)},
+     'desired_stiffness_weights.data[1]: weights must be >= 0'),
     ('on_contacts', lambda g: {'positions': g['positions'], 'quaternions': g['quaternions'],
                                'frame_id': 'world'}, 'unknown frame'),
     ('on_contacts', lambda g: {'positions': g['positions'][:3],
@@ -332,6 +335,10 @@ BAD_INPUTS = [
      'contacts.poses[1].position'),
     ('on_contacts', lambda g: {'positions': g['positions'],
                                'quaternions': g['quaternions'] * 2.0,
+                               'frame_id': 'palm_link'}, 'not of unit norm'),
+    # a norm off by 5e-3, beyond the 1e-3 that is renormalized
+    ('on_contacts', lambda g: {'positions': g['positions'],
+                               'quaternions': g['quaternions'] * 1.005,
                                'frame_id': 'palm_link'}, 'not of unit norm'),
     ('on_joint_states', lambda g: {'names': ['joint_1.0'], 'positions': [np.nan]},
      'joint_states.position[0] (joint_1.0)'),
@@ -2624,3 +2631,209 @@ def test_diagnostics_pace_publishes_at_once_after_the_clock_went_back():
     assert pace.event(2.0, rejected='contacts')
     assert not pace.event(2.05, rejected='contacts')
     assert pace.event(0.5, rejected='contacts')
+
+
+def test_a_compliance_frame_at_10_m_and_an_infinite_one(params):
+    """
+    docs/node.md: within 10 m of the base frame in each axis (as the parameter's [-10, 10]).
+
+    10 m itself is within; an infinite coordinate is not a position (rejected by name).
+    """
+    core, _, _, _ = make_core(params)
+    q = [0.0, 0.0, 0.0, 1.0]
+    assert core.on_compliance_frame([10.0, -10.0, 10.0], q, frame_id='palm_link', stamp_ns=1,
+                                    now=0.0)
+    assert core.diagnostics(0.0)[0].level != ERROR
+    for bad in (np.inf, -np.inf):
+        assert not core.on_compliance_frame([0.0, bad, 0.0], q, frame_id='palm_link',
+                                            stamp_ns=1, now=0.0)
+        planner = core.diagnostics(0.0)[0]
+        assert planner.level == ERROR
+        assert 'compliance_frame.pose.position: non-finite value' in planner.message
+
+
+def test_a_stamp_1_5_s_ahead_warns_and_stamp_0_is_not_checked(params):
+    """
+    docs/node.md: a stamp that jumped more than 1 s ahead of the receive clock is a WARN.
+
+    1.5 s ahead is more than 1 s. A stamp of 0 (unset) is compared with nothing: not out of
+    order after a set one.
+    """
+    core, _, _, grasp = make_core(params, **NO_RAMP_CORE)
+    feed(core, grasp, desired_a(core, grasp), 10.0, stamp=5_000_000_000)
+    core.step(10.0)
+
+    def contacts(stamp, now):
+        assert core.on_contacts(grasp['positions'], grasp['quaternions'],
+                                frame_id='palm_link', stamp_ns=stamp, now=now)
+        return core.diagnostics(now)[0]
+    planner = contacts(0, 10.01)
+    assert planner.level == OK, planner.message
+    planner = contacts(5_000_000_000 + 20_000_000 + 1_500_000_000, 10.02)
+    assert planner.level == WARN and 'ran 1.5 s ahead of the receive clock' in planner.message
+
+
+def test_an_input_exactly_the_timeout_old_is_not_stale(params):
+    """
+    docs/node.md: a watched input *older than* ``timeouts.input`` is stale; 0 = never stale.
+
+    Received at 0 s with a timeout of 0.5 s: fresh at 0.5 s, stale just after. The desired
+    stiffness is not watched by default (``[contacts, joint_states]``).
+    """
+    core, _, _, grasp = make_core(params, **{'timeouts.input': 0.5})
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    assert core.stale_inputs(0.5) == ()
+    assert set(core.stale_inputs(0.5 + 1e-6)) == {'contacts', 'joint_states'}
+    assert set(core.stale_inputs(100.0)) == {'contacts', 'joint_states'}
+    never, _, _, _ = make_core(params, **{'timeouts.input': 0.0})
+    feed(never, grasp, desired_a(never, grasp), 0.0)
+    assert never.stale_inputs(1e6) == () and never.stale_inputs(-1e6) == ()
+
+
+def test_hand_gains_spring_bounds_follow_the_contact_frame(params):
+    """
+    HandGains: the spring bounds are those of the contact frame given, not of the last one.
+
+    The same Jacobian with the contact frame turned (springs along other directions) gives
+    the bounds a fresh model gives for that frame (joint_gains.spring_upper_bounds, eq. 5).
+    """
+    core, hand, gains, grasp = make_core(params)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    f = 'index'
+    i = core.config.fingers.index(f)
+    J = hand.contact_jacobian(f, grasp['positions'][i])
+    R1 = grasp['rotations'][i]
+    c, s = np.cos(0.7), np.sin(0.7)
+    R2 = R1 @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    u1 = gains.spring_upper_bounds(f, J, R1)
+    u2 = gains.spring_upper_bounds(f, J, R2)
+    fresh = nl.HandGains(gains.limits)
+    assert_allclose(u2, fresh.spring_upper_bounds(f, J, R2), rtol=1e-12)
+    assert not np.allclose(u1, u2, rtol=1e-3)
+
+
+@pytest.mark.parametrize('action', ['hold', 'ramp_to_free_space'])
+def test_finger_statuses_say_what_stale_inputs_do(params, action):
+    """
+    Stale inputs: the finger statuses say they ramp to free space only when they do.
+
+    With ``timeouts.on_stale: hold`` nothing new is published (docs/node.md): a finger
+    status saying it ramps would be wrong.
+    """
+    core, _, _, grasp = make_core(params, **{**NO_RAMP_CORE, 'timeouts.input': 0.5,
+                                             'timeouts.on_stale': action})
+    feed(core, grasp, desired_a(core, grasp), 0.0)
+    assert core.step(0.0) is not None
+    out = core.step(1.0)
+    assert (out is None) == (action == 'hold')
+    fingers = core.diagnostics(1.0)[1:]
+    assert fingers
+    for status in fingers:
+        assert ('ramping to free-space gains' in status.message) == (action != 'hold'), (
+            status.message)
+
+
+@pytest.mark.parametrize('n', [3, 4])
+def test_the_planner_message_counts_the_culprits_beyond_the_first_three(params, n):
+    """
+    docs/node.md: the infeasible target's WARN names three culprits, then ``(+k more)``.
+
+    Weights on the first n diagonal elements only, each asked -100 (they can only be
+    positive): n culprits, so three are named and ``(+1 more)`` follows for n = 4, nothing
+    for n = 3.
+    """
+    core, _, _, grasp = make_core(params)
+    W = np.zeros((6, 6))
+    W[range(n), range(n)] = 1.0
+    assert core.on_weights(W.reshape(-1), stamp_ns=1, now=0.0)
+    feed(core, grasp, -100.0 * W, 0.0)
+    assert core.step(0.0) is not None
+    culprits = core.last_result.culprits
+    assert len(culprits) == n
+    message = core.diagnostics(0.0)[0].message
+    assert all(c.reason in message for c in culprits[:3])
+    assert message.endswith(' was asked' + ('' if n == 3 else ' (+1 more)')), message
+
+
+def test_hand_gains_diagonal_is_clipped_to_zero_from_below(params):
+    """
+    HandGains.joint_gains: the diagonal gains are diag(K_theta) clipped to [0, K_max].
+
+    A fingertip stiffness that is not PSD (-100 I N/m) makes diag(J^T K_f J) negative: the
+    per-joint gains are 0 there, never negative.
+    """
+    core, hand, gains, grasp = make_core(params)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    f = 'index'
+    i = core.config.fingers.index(f)
+    J = hand.contact_jacobian(f, grasp['positions'][i])
+    out = gains.joint_gains(f, J, -100.0 * np.eye(3), grasp['rotations'][i])
+    raw = np.diag(J.T @ (-100.0 * np.eye(3)) @ J) + np.diag(
+        gains.terms(f, J, grasp['rotations'][i])['K_null'])
+    assert (raw < 0.0).any()
+    assert_allclose(out.diagonal,
+                    np.clip(raw, 0.0, gains.limits.joint_stiffness_max[f]), rtol=1e-12, atol=0)
+
+
+def test_hand_gains_name_only_the_joints_clamped_below_their_gain(params):
+    """
+    HandGains: a clamp note names each joint whose diagonal gain was lowered to K_max.
+
+    K_f = diag(-1e5, 1e5, -1e5) N/m gives the index finger's joint_0.0 a diagonal far above
+    its 10 N*m/rad and the others negative ones, raised to 0: one note, for joint_0.0.
+    """
+    core, hand, gains, grasp = make_core(params)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    f = 'index'
+    i = core.config.fingers.index(f)
+    J = hand.contact_jacobian(f, grasp['positions'][i])
+    K_f = np.diag([-1e5, 1e5, -1e5])
+    raw = np.diag(J.T @ K_f @ J)
+    assert raw[0] > 10.0 and (raw[1:] < 0.0).all()
+    notes = gains.joint_gains(f, J, K_f, grasp['rotations'][i]).notes
+    assert [n.split(' ')[0] for n in notes if 'clamped' in n] == ['joint_0.0']
+
+
+def test_hand_gains_prepared_together_use_limits_set_at_run_time(params):
+    """
+    HandGains.set_limits: the fingers prepared together use the new limits, as one alone does.
+
+    joint_stiffness_max lowered tenfold: the stacked path's spring bounds are those of a
+    fresh model with the new limits, finger by finger (eq. 5 bounds).
+    """
+    core, hand, gains, grasp = make_core(params)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    items = [(f, hand.contact_jacobian(f, grasp['positions'][i]), grasp['rotations'][i])
+             for i, f in enumerate(core.config.fingers)]
+    gains.prepare(items)
+    lower = dataclasses.replace(gains.limits, joint_stiffness_max={
+        f: 0.1 * np.asarray(k) for f, k in gains.limits.joint_stiffness_max.items()})
+    gains.set_limits(lower)
+    gains.prepare(items)
+    fresh = nl.HandGains(lower)
+    for f, J, R in items:
+        assert_allclose(gains.spring_upper_bounds(f, J, R), fresh.spring_upper_bounds(f, J, R),
+                        rtol=1e-9)
+
+
+def test_hand_gains_note_a_null_space_stiffness_capped_by_a_little(params):
+    """
+    docs/node.md: a null-space share above the joint limit is scaled down, with a note.
+
+    The finger WARN ``null-space stiffness capped to ...`` comes for a cap by 1e-4 too.
+    """
+    core, hand, gains, grasp = make_core(params)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    f = 'index'
+    i = core.config.fingers.index(f)
+    J = hand.contact_jacobian(f, grasp['positions'][i])
+    R = grasp['rotations'][i]
+    share = np.diag(gains.terms(f, J, R)['K_null'])
+    assert not any('capped' in n for n in gains.terms(f, J, R)['notes'])
+    k_max = np.array(gains.limits.joint_stiffness_max[f], dtype=float)
+    j = int(np.argmax(share))
+    k_max[j] = share[j] * (1.0 - 1e-4)
+    limits = dataclasses.replace(gains.limits, joint_stiffness_max={
+        **gains.limits.joint_stiffness_max, f: k_max})
+    notes = nl.HandGains(limits).terms(f, J, R)['notes']
+    assert any(n.startswith('null-space stiffness capped to') for n in notes), notes
