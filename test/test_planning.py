@@ -1540,3 +1540,82 @@ def test_ranges_with_held_elements_are_infinite_where_unbounded_and_nan_where_in
         assert ranges[e][0] == pytest.approx(0.0, abs=1e-9) and ranges[e][1] == math.inf, e
     bad = element_ranges(grasp, hold={'x_x': -1.0}, elements=['y_y'])
     assert all(math.isnan(v) for v in bad['y_y'])
+
+
+# ---------------------------------------------------------------------------------------------
+# the solver's guards, each by a direct case (the fuzz suite found them, minutes in)
+
+def test_lower_bounds_of_the_call_and_of_the_contacts_combine_by_their_maximum():
+    """
+    plan_grasp's ``lower`` is combined with each contact's own: the larger of the two holds.
+
+    Three point contacts on the axes, frames aligned: every row of B is one-signed, so each
+    element's size grows with every spring and a zero target is nearest with every spring at
+    its lower bound. The same grasp object plans with the call's bounds of each call.
+    """
+    grasp = three_fingers(lower=np.full(3, 100.0))
+    zero = np.zeros((6, 6))
+    for lower, expected in ((10.0, 100.0), (200.0, 200.0), (None, 100.0),
+                            (np.array([0.0] * 8 + [300.0]), [100.0] * 8 + [300.0])):
+        result = plan_grasp(grasp, zero, lower=lower)
+        assert not result.feasible
+        assert_allclose(result.spring_vector, np.broadcast_to(expected, (9,)), rtol=1e-9)
+
+
+def test_nnls_shifts_by_the_lower_bounds():
+    """
+    No upper bounds (NNLS on k - lower): min ||k - y|| s.t. k >= lower is max(y, lower).
+
+    A = I separates the springs: y = (3, 1) with lower bounds 2 gives (3, 2).
+    """
+    k = solve_springs(np.eye(2), np.array([3.0, 1.0]), np.full(2, 2.0), np.full(2, np.inf),
+                      full_column_rank=True)
+    assert_allclose(k, [3.0, 2.0], rtol=1e-12)
+
+
+def test_box_solver_scales_the_lower_bounds_with_the_columns():
+    """
+    Upper bounds (daqp in units of each column's norm): the lower bounds scale like the springs.
+
+    A = diag(2, 0.5) separates the springs, k_i = clip(y_i / a_i, lower, upper): y = (6, 0.5)
+    in [2, 10] gives (3, 2).
+    """
+    k = solve_springs(np.diag([2.0, 0.5]), np.array([6.0, 0.5]), np.full(2, 2.0),
+                      np.full(2, 10.0), full_column_rank=True)
+    assert_allclose(k, [3.0, 2.0], rtol=1e-12)
+
+
+@pytest.mark.parametrize('scale', [1.0, 1e-9])
+def test_box_solver_reaches_a_tiny_reachable_target(scale):
+    """
+    A target 1e-9 of the matrix's units, reachable within the box, is reached (to 1e-8).
+
+    y = A k* with k* inside [0, 10]: the bounded least-squares residual is 0, and the plan
+    must be feasible however small y is (the solvers' tolerances are absolute).
+    """
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(3, 5))
+    y = A @ rng.uniform(0.0, 1.0, 5) * scale
+    k = solve_springs(A, y, np.zeros(5), np.full(5, 10.0))
+    assert np.all(k >= 0.0) and np.all(k <= 10.0)
+    assert np.linalg.norm(A @ k - y) <= 1e-8 * np.linalg.norm(y)
+
+
+def test_box_solver_reaches_a_target_of_two_nearly_coincident_springs():
+    """
+    Two columns 1e-6 apart (cond about 1e6) and a spring at its bound: the target is reached.
+
+    y = A k* with k* in [0, 10] and k*_3 = 0 at its lower bound: the residual must be within
+    the feasibility tolerance, 1e-8 of y. The normal equations alone (cond^2 eps) miss it by
+    about 1e-7; one refinement step and the solve on A itself (BVLS) do not.
+    """
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(6, 4))
+    A[:, 1] = A[:, 0] + 1e-6 * rng.normal(size=6)
+    k_star = rng.uniform(0.0, 1.0, 4)
+    k_star[3] = 0.0
+    y = A @ k_star
+    assert np.linalg.cond(A) > 1e5
+    k = solve_springs(A, y, np.zeros(4), np.full(4, 10.0), full_column_rank=True)
+    assert np.all(k >= 0.0) and np.all(k <= 10.0)
+    assert np.linalg.norm(A @ k - y) <= 1e-8 * np.linalg.norm(y)
