@@ -241,7 +241,7 @@ def test_a_grasp_built_in_code_is_checked_like_a_grasp_file():
 
 @pytest.mark.parametrize('field, value, message', [
     ('upper', [1.0, math.nan, 1.0], r'^contacts\[1\]\.upper: NaN bound'),
-    ('lower', [0.0, math.inf, 0.0], r"^contacts\[1\]\.lower: non-finite value inf at index "
+    ('lower', [0.0, math.inf, 0.0], r'^contacts\[1\]\.lower: non-finite value inf at index '
                                     r"\[1\] \(contact 'b'\)"),
     ('lower', [math.nan, 0.0, 0.0], r'^contacts\[1\]\.lower: non-finite value nan'),
 ])
