@@ -141,19 +141,21 @@ def rate_limit(current: FloatArray, target: FloatArray, rate: FloatArray, dt: fl
     :param target: same shape.
     :param rate: per-joint rate, shape (n,), per second (inf = no limit).
     :param dt: time step, s (<= 0 holds).
-    :return: the next gains.
+    :return: the next gains; not finite where the difference to the target overflows (a
+        step between entries near the largest double), without numpy's warning.
     """
     current = np.asarray(current, dtype=float)
-    delta = np.asarray(target, dtype=float) - current
-    if dt <= 0.0:
-        return current.copy()
-    if current.ndim == 1:
-        step = rate * dt
-        return current + np.clip(delta, -step, step)
-    step = np.minimum.outer(rate, rate) * dt
-    big = np.abs(delta) > step
-    s = float(np.min(step[big] / np.abs(delta[big]))) if np.any(big) else 1.0
-    return current + min(s, 1.0) * delta
+    with np.errstate(over='ignore', invalid='ignore'):
+        delta = np.asarray(target, dtype=float) - current
+        if dt <= 0.0:
+            return current.copy()
+        if current.ndim == 1:
+            step = rate * dt
+            return current + np.clip(delta, -step, step)
+        step = np.minimum.outer(rate, rate) * dt
+        big = np.abs(delta) > step
+        s = float(np.min(step[big] / np.abs(delta[big]))) if np.any(big) else 1.0
+        return current + min(s, 1.0) * delta
 
 
 @dataclass(frozen=True)
@@ -341,7 +343,8 @@ class GainRamp:
 
     def _reached(self, G: FloatArray, T: FloatArray) -> bool:
         scale = max(float(np.max(np.abs(T), initial=0.0)), 1e-300)
-        return float(np.max(np.abs(G - T), initial=0.0)) <= self._tolerance * scale
+        with np.errstate(over='ignore'):  # G - T of entries near the largest double: inf
+            return float(np.max(np.abs(G - T), initial=0.0)) <= self._tolerance * scale
 
 
 __all__ = ['clamp_gains', 'GainBounds', 'GainRamp', 'rate_limit', 'SafeGains']

@@ -379,7 +379,7 @@ def test_a_minimum_raised_at_run_time_is_ramped_to(matrix):
     assert out.bounded and out.ramping
 
 
-@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')
+@pytest.mark.filterwarnings('error::RuntimeWarning')  # numpy's warning is not the caller's
 def test_a_damping_step_that_overflows_is_held():
     """As for the stiffness: a damping step from -1e308 to 1e308 is held, not let out as inf."""
     big = np.full((2, 2), 1e308)
@@ -389,6 +389,25 @@ def test_a_damping_step_that_overflows_is_held():
     assert np.all(np.isfinite(g.damping)) and np.all(np.isfinite(g.stiffness))
     assert_allclose(g.damping, -big, rtol=0, atol=0)
     assert 'the step overflows: holding the gains' in g.notes
+
+
+@pytest.mark.filterwarnings('error::RuntimeWarning')  # numpy's warning is not the caller's
+@pytest.mark.parametrize('rate', [1.0, np.inf])
+def test_vector_steps_between_gains_near_the_largest_double_stay_finite(rate):
+    """
+    Per-joint gains from -1e308 to 1e308: their difference overflows, the step does not.
+
+    At a finite rate the gains move by rate * dt (below the rounding of 1e308 here) and still
+    ramp; at an infinite rate the difference is inf and the gains are held.
+    """
+    big = np.full(2, 1e308)
+    ramp = GainRamp(GainBounds.create(2, damping_rate_max=rate))
+    ramp.activate(np.ones(2), -big, 0.0)
+    g = ramp.step(np.ones(2), big, 0.1)
+    assert np.all(np.isfinite(g.damping)) and g.ramping
+    want = -big + rate * 0.1 if np.isfinite(rate) else -big
+    assert_allclose(g.damping, want, rtol=0, atol=0)
+    assert ('the step overflows: holding the gains' in g.notes) == (not np.isfinite(rate))
 
 
 def test_gains_in_force_of_two_shapes_are_refused():
