@@ -242,6 +242,34 @@ def test_scenarios_cover_the_behaviours():
     assert {b - a for a, b in zip(times, times[1:])} == {1_000_000}
 
 
+@pytest.mark.parametrize('duration_ms', [0, 20, 150])
+def test_a_scenario_lasts_the_duration_asked_for_zero_included(duration_ms):
+    """
+    ``duration_ms`` overrides a scenario's length, 0 too: one instant, the first, at T0.
+
+    From the rates in the module's docstring: joint states every 1 ms from T0 through T0 +
+    duration, contacts every 20 ms, the frame every 100 ms, the desired stiffness once at
+    T0; ``duration_s`` is the span from the first message to the last, in seconds.
+    """
+    sc = scenarios.build_scenario('sphere_grasp', PARAMS, duration_ms=duration_ms)
+    count = Counter(topic for topic, _, _ in sc.messages)
+    assert count == {'/joint_states': duration_ms + 1, '/contacts': duration_ms // 20 + 1,
+                     '/compliance_frame': duration_ms // 100 + 1, '/desired_stiffness': 1}
+    assert sc.messages[0][1] == scenarios.T0_NS
+    assert sc.messages[-1][1] == scenarios.T0_NS + duration_ms * 1_000_000
+    assert sc.duration_s == duration_ms / 1000
+
+
+def test_the_scenarios_default_durations_are_the_documented_ones():
+    """Each scenario's own length as its description says (long_run: docs/bags.md's 60 s)."""
+    durations_s = {'sphere_grasp': 1.0, 'box_grasp': 1.0, 'stiffness_sweep': 1.0,
+                   'contact_loss': 1.0, 'stale_gap': 1.5, 'nan_message': 0.5, 'long_run': 60.0}
+    assert set(scenarios.SCENARIOS) == set(durations_s)
+    for name, (description, factory) in scenarios.SCENARIOS.items():
+        assert factory().duration_ms == round(1000 * durations_s[name]), name
+        assert f'{durations_s[name]:g} s' in description, (name, description)
+
+
 def _first_index_stiffness_edited(edit) -> bytes:
     """Return sphere_grasp with ``edit(data)`` applied to its first index-finger stiffness."""
     buf = io.BytesIO()
