@@ -682,6 +682,17 @@ def test_only_the_target_nodes_statuses_are_counted_and_recorded():
     kept = deserialize_message(driver.received[-1][2], DiagnosticArray)
     assert [st.name for st in kept.status] == ['right/compliance_planner: planner']
     assert driver.planner == {'plans': '62'} and driver.diagnostics_seen == 2
+    # the node's own `outputs` WARN (the DDS graph's, docs/bags.md): left out, as offline;
+    # an array of it alone is neither recorded nor counted
+    n = len(driver.received)
+    driver._on('/diagnostics', serialize_message(_diagnostic_array(
+        ('right/compliance_planner: outputs', 1), ('right/compliance_planner: planner', 63))))
+    kept = deserialize_message(driver.received[-1][2], DiagnosticArray)
+    assert [st.name for st in kept.status] == ['right/compliance_planner: planner']
+    driver._on('/diagnostics', serialize_message(_diagnostic_array(
+        ('right/compliance_planner: outputs', 1))))
+    assert len(driver.received) == n + 1 and driver.arrived == {'/diagnostics': 3}
+    assert driver.planner == {'plans': '63'} and driver.diagnostics_seen == 3
 
 
 def test_another_hand_in_the_domain_does_not_change_the_live_replay(ros_domain_id, tmp_path):
