@@ -260,6 +260,25 @@ def test_scenarios_default_parameter_file_does_not_depend_on_the_working_directo
     assert (tmp_path / 'bags' / 'sphere_grasp.mcap').stat().st_size > 0
 
 
+def test_scenarios_write_the_planner_outputs_unless_inputs_only(tmp_path, capsys):
+    """
+    ``python -m compliance_planner.scenarios``: inputs and the offline replay's outputs.
+
+    By default a bag gets the planner's outputs too (its docstring: the committed bags are
+    regenerated so); ``--inputs-only`` writes the planner's input topics alone.
+    """
+    import compliance_planner.bag_io as bag_io
+    import compliance_planner.scenarios as scenarios
+    topics = {}
+    for flag in ([], ['--inputs-only']):
+        out = tmp_path / ('inputs' if flag else 'both')
+        assert scenarios.main(['--out', str(out), '--duration-ms', '20'] + flag
+                              + ['sphere_grasp']) == 0
+        topics[bool(flag)] = {i.topic for i in bag_io.list_topics(out / 'sphere_grasp.mcap')}
+    assert topics[True] == set(bag_io.INPUT_TOPICS) & topics[False]
+    assert {'/fingers/index/stiffness', '/diagnostics'} <= topics[False] - topics[True]
+
+
 @pytest.mark.parametrize('args, field', [
     (['--point', '0', '0'], '--point'),  # 2 values for a spatial grasp
     (['--line', '0', '0', '0', '1'], '--line'),  # 4 values instead of 6
