@@ -355,6 +355,8 @@ def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_p
     golden = replay.replay_offline(DATA / 'nan_message.mcap', recorded, params_file=params)
     live = replay_live(recorded, None, params_file=PARAMS, rate='recorded', timeout=20.0)
     assert not live.dropped and not live.notes, live.notes  # a deep queue takes every input
+    # at the recorded timing: the last input goes out its recorded offset after the first
+    assert live.wall_time_s >= live.bag_duration_s - 1e-3 > 0, live.report()
     assert live.plans == golden.plans > 0 and live.rejected == golden.rejected
     assert len(live.responses) == live.plans, live.report()
     assert live.compared == 25 * live.plans
@@ -369,6 +371,53 @@ def test_live_replay_at_the_recorded_rate_answers_every_plan(node_process, tmp_p
     again = replay_live(recorded, None, params_file=PARAMS, rate='recorded', timeout=20.0)
     assert not again.dropped and not again.notes, again.notes
     assert again.compared == 25 * golden.plans  # (the node's state from before plans twice more)
+    # its counts are this run's alone (the node's from before subtracted): those the offline
+    # replay of the inputs played twice over makes after the first time
+    msgs = [m for m in bag_io.read_messages(recorded, decode=False)
+            if m.topic in bag_io.INPUT_TOPICS]
+    span = msgs[-1].log_time - msgs[0].log_time + 1_000_000  # (no clock jump)
+    twice = tmp_path / 'twice.mcap'
+    with open(twice, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        for k in range(2):
+            for m in msgs:
+                rec.write(m.topic, m.data, m.log_time + k * span)
+    both = replay.replay_offline(twice, None, params_file=params)
+    assert (again.plans, again.rejected, again.infeasible) == (
+        both.plans - golden.plans, both.rejected - golden.rejected,
+        both.infeasible - golden.infeasible)
+
+
+def test_the_recorded_rate_keeps_the_offsets_but_not_a_clock_jump(ros_domain_id, tmp_path):
+    """
+    ``rate='recorded'``: inputs at their recorded offsets; a clock jump is not waited for.
+
+    sphere_grasp's first inputs at 0 s, its first contacts again at 0.6 s and after a jump of
+    over ``replay.CLOCK_JUMP_NS``: the replay takes at least the 0.6 s (a loop that does not
+    wait, or waits half, takes less: the message-dense goldens hide it, as publishing 1 kHz
+    joint states one by one takes about real time) and far less than the jump; the outputs
+    answering the last contacts are not recorded before them.
+    """
+    from compliance_planner.replay_live import replay_live
+    msgs = [m for m in bag_io.read_messages(DATA / 'sphere_grasp.mcap', decode=False)
+            if m.topic in bag_io.INPUT_TOPICS]
+    t0 = msgs[0].log_time
+    first = [m for m in msgs if m.log_time == t0]
+    contacts = next(m for m in first if m.topic == '/contacts')
+    t_jump = t0 + 600_000_000 + replay.CLOCK_JUMP_NS + 10 ** 9
+    bag = tmp_path / 'sparse.mcap'
+    with open(bag, 'wb') as f, bag_io.BagRecorder(f) as rec:
+        for m in first:
+            rec.write(m.topic, m.data, m.log_time)
+        rec.write('/contacts', contacts.data, t0 + 600_000_000)
+        rec.write('/contacts', contacts.data, t_jump)
+    out = tmp_path / 'live.mcap'
+    live = replay_live(bag, out, params_file=PARAMS, rate='recorded', start_node=True,
+                       node_args=UNTIMED, timeout=20.0)
+    assert live.messages_in == len(first) + 2 and len(live.clock_jumps) == 1
+    assert 0.6 - 1e-3 <= live.wall_time_s < 20.0, live.wall_time_s
+    achieved = [m.log_time for m in bag_io.read_messages(out, decode=False)
+                if m.topic.endswith('/achieved_stiffness')]
+    assert len(achieved) == live.plans >= 2 and max(achieved) >= t_jump, (achieved, live.plans)
 
 
 def test_inputs_a_node_at_the_recorded_rate_drops_are_counted_and_not_compared(
