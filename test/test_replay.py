@@ -1121,6 +1121,67 @@ def test_live_comparison_excuses_the_responses_a_cut_took_from_the_recording():
                                       for i in missed]
 
 
+def test_live_comparison_keeps_each_topics_worst_and_excuses_a_cut_from_its_time_on():
+    """
+    compare_responses: per topic the worst response's max |a - b|; a cut excuses from cut_ns on.
+
+    Two responses on one topic, the first off by 1.0 and the second by 0.25: the topic's
+    deviation and the summary's are 1.0 (the worst, not the last). A response at cut_ns on a
+    topic with nothing recorded then is excused ("from then on", the docstring), and so it
+    is not one before it.
+    """
+    import numpy as np
+    from compliance_planner.replay_live import compare_responses, LiveResponse
+    topic, other = '/fingers/index/stiffness', '/fingers/ring/stiffness'
+    recorded = [bag_io.BagMessage(topic, bag_io.FLOAT64_MULTI_ARRAY,
+                                  'std_msgs/msg/Float64MultiArray', t, t, b'',
+                                  SimpleNamespace(data=[0.0] * 9)) for t in (5, 10)]
+    summary = replay.ReplaySummary()
+    compare_responses({topic: recorded}, [LiveResponse(0, '/contacts', 5, {topic: np.ones(9)}),
+                                          LiveResponse(1, '/contacts', 10,
+                                                       {topic: np.full(9, 0.25)})], summary)
+    assert (summary.compared, summary.max_deviation) == (2, 1.0) and not summary.mismatches
+    assert summary.deviation_by_topic == {topic: 1.0}
+    for t, missed in ((10, []), (9, [f'{other}: no recorded output for the response to input 2 '
+                                     f'(/contacts, t=9)'])):
+        summary = replay.ReplaySummary()
+        compare_responses({topic: recorded},
+                          [LiveResponse(2, '/contacts', t, {other: np.zeros(9)})], summary,
+                          cut_ns=10)
+        assert summary.mismatches == missed, t
+
+
+def test_live_steps_at_the_recorded_rate_pair_the_kth_messages_of_topics_with_as_many():
+    """
+    _step_sets: step k is the k-th achieved stiffness and k-th message of the topics as long.
+
+    Only the plan topics with as many messages as steps are in the sets (its docstring); one
+    with fewer or more is left out of every set.
+    """
+    from compliance_planner.replay_live import _step_sets
+    a, f, g, h = '/x/achieved_stiffness', '/fingers/index/stiffness', '/g', '/h'
+    received = [(a, 0, b'a1', 3, 0), (f, 0, b'f1', 3, 0), (g, 0, b'g1', 4, 0),
+                (h, 0, b'h1', 4, 0), (a, 0, b'a2', 5, 0), (f, 0, b'f2', 5, 0),
+                (h, 0, b'h2', 5, 0), (h, 0, b'h3', 5, 0), ('/diagnostics', 0, b'd', 5, 0)]
+    steps = [(3, {'plans': '1'}), (5, {'plans': '2'})]
+    assert _step_sets(received, steps, {a, f, g, h}) == [
+        (3, {a: b'a1', f: b'f1'}, {'plans': '1'}), (5, {a: b'a2', f: b'f2'}, {'plans': '2'})]
+
+
+def test_live_inputs_dropped_are_those_sent_less_those_the_node_handled_meanwhile():
+    """
+    _dropped: per topic, sent - (handled after - handled before), when the node took fewer.
+
+    A topic the node took every message of is not named; a node whose count went back (it
+    restarted) took none of them.
+    """
+    from compliance_planner.replay_live import _dropped
+    sent = {'/contacts': 300, '/joint_states': 10, '/compliance_frame': 4}
+    before = {'/contacts': 5, '/compliance_frame': 9}
+    after = {'/contacts': 105, '/joint_states': 10, '/compliance_frame': 2}
+    assert _dropped(sent, before, after) == {'/contacts': 200, '/compliance_frame': 4}
+
+
 def _rosbag2(path, msgs):
     """Write BagMessages (``decode=False``) as a rosbag2 bag of one MCAP file (rosbags)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
