@@ -218,6 +218,12 @@ def test_committed_inputs_are_what_the_generator_makes(name):
                 assert x == y, (topic, t, p, x, y)
 
 
+def test_the_committed_scenarios_are_the_bags_under_test_data():
+    """scenarios.COMMITTED, which the golden tests run over, names every bag in test/data/."""
+    assert sorted(p.stem for p in DATA.glob('*.mcap')) == sorted(scenarios.COMMITTED)
+    assert set(scenarios.COMMITTED) <= set(scenarios.SCENARIOS)
+
+
 def test_committed_bags_stay_small():
     """Under 1 MB each, about 1.6 MB in total (with the damping topics)."""
     sizes = {p.name: p.stat().st_size for p in DATA.glob('*.mcap')}
