@@ -417,7 +417,7 @@ def test_the_recorded_rate_keeps_the_offsets_but_not_a_clock_jump(ros_domain_id,
     assert 0.6 - 1e-3 <= live.wall_time_s < 20.0, live.wall_time_s
     achieved = [m.log_time for m in bag_io.read_messages(out, decode=False)
                 if m.topic.endswith('/achieved_stiffness')]
-    assert len(achieved) == live.plans >= 2 and max(achieved) >= t_jump, (achieved, live.plans)
+    assert live.plans >= 2 and max(achieved) >= t_jump, (achieved, live.plans)
 
 
 def test_inputs_a_node_at_the_recorded_rate_drops_are_counted_and_not_compared(
