@@ -369,6 +369,31 @@ def test_base_frame_other_than_the_root(rng):
                     _fd_point_jacobian(mount, 'f', offset, q), atol=1e-8)
 
 
+def test_angular_jacobian_in_a_rotated_base_frame_matches_finite_differences():
+    # omega_base = J_ang dtheta, with omega from the change of R_base_tip: the skew part of
+    # R+ R-^T / 2h is [omega]x; a base frame rotated against the root must not matter
+    params = finger3_parameters()
+    params['hand.base_frame'] = 'mount'
+    hand = fk_mod.load_hand(params)
+    q = hand.configuration({'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6})
+    h = 1e-6
+    cols = []
+    for j in hand.finger('f').joints:
+        i = hand._model.joints[hand._model.getJointId(j)].idx_q
+        e = np.zeros(hand.nq)
+        e[i] = h
+        hand.update(q + e)
+        R_plus = hand.tip_placement('f').rotation
+        hand.update(q - e)
+        R_minus = hand.tip_placement('f').rotation
+        A = R_plus @ R_minus.T
+        W = (A - A.T) / (4 * h)
+        cols.append([W[2, 1], W[0, 2], W[1, 0]])
+    hand.update(q)
+    assert not np.allclose(hand.frame_placement('palm').rotation, np.eye(3))
+    assert_allclose(hand.angular_jacobian('f'), np.array(cols).T, atol=1e-8)
+
+
 def test_joint_limit_violations_use_the_urdf_limits():
     # FINGER3_URDF's own <limit> tags: yaw [-1, 1], pitch1 and pitch2 [-1, 2] rad
     hand = fk_mod.load_hand(finger3_parameters())
