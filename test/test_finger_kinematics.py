@@ -177,6 +177,26 @@ def test_contact_jacobian_matches_finite_differences(allegro, rng):
             assert np.max(np.abs(J - J_origin)) > 1e-4
 
 
+def test_queries_after_an_update_are_those_of_the_new_configuration(allegro, rng):
+    # a hand that has already answered at q1 must answer at q2 as a fresh model does there
+    q1, q2 = mid_posture(allegro, rng), mid_posture(allegro, rng)
+    fresh = fk_mod.load_hand(ALLEGRO_YAML)
+    fresh.update(q2)
+    allegro.update(q1)
+    for finger in allegro.finger_names:  # fill every per-configuration cache at q1
+        allegro.contact_jacobian(finger)
+        allegro.contact_jacobian_derivative(finger)
+        allegro.joint_inertia(finger)
+    allegro.update(q2)
+    for finger in allegro.finger_names:
+        assert_allclose(allegro.contact_jacobian(finger), fresh.contact_jacobian(finger),
+                        rtol=0, atol=1e-12)
+        assert_allclose(allegro.contact_jacobian_derivative(finger),
+                        fresh.contact_jacobian_derivative(finger), rtol=0, atol=1e-12)
+        assert_allclose(allegro.joint_inertia(finger), fresh.joint_inertia(finger),
+                        rtol=0, atol=1e-12)
+
+
 def test_pinocchio_hessian_layout_is_column_major(allegro, rng):
     # pins the binding quirk: direct indexing is wrong, the Fortran re-read is right
     model, data = allegro._model, allegro._model.createData()
