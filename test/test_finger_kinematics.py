@@ -197,6 +197,22 @@ def test_queries_after_an_update_are_those_of_the_new_configuration(allegro, rng
                         rtol=0, atol=1e-12)
 
 
+def test_each_finger_gets_its_own_jacobian_at_a_shared_or_default_point(allegro, rng):
+    # the Jacobian cache must tell fingers apart: by default (each its contact_offset) and
+    # at one base point asked of two fingers (a point fixed on each finger's own tip link)
+    q = mid_posture(allegro, rng)
+    allegro.update(q)
+    p = allegro.tip_position('index')
+    fingers = allegro.finger_names
+    J_default = [allegro.contact_jacobian(finger) for finger in fingers]
+    J_at_p = [allegro.contact_jacobian(finger, p) for finger in fingers]
+    for finger, J, J_p in zip(fingers, J_default, J_at_p):  # (finite differences update)
+        f = allegro.finger(finger)
+        assert_allclose(J, _fd_point_jacobian(allegro, finger, f.contact_offset, q), atol=1e-8)
+        T = allegro.tip_placement(finger)
+        offset = T.rotation.T @ (p - T.position)  # p in this finger's tip-link frame
+        assert_allclose(J_p, _fd_point_jacobian(allegro, finger, offset, q), atol=1e-8)
+
 def test_pinocchio_hessian_layout_is_column_major(allegro, rng):
     # pins the binding quirk: direct indexing is wrong, the Fortran re-read is right
     model, data = allegro._model, allegro._model.createData()
