@@ -777,11 +777,18 @@ class HandModel:
         """
         Return a finger's joint positions theta from q (default the last update's).
 
+        A continuous joint's two slots of q, ``(cos, sin)``, give its angle in (-pi, pi].
+
         :return: shape (n,).
         """
         f = self._finger(finger)
         q = self._q if q is None else np.asarray(q, dtype=float)
-        return np.array([q[self._model.joints[j].idx_q] for j in f.joint_ids])
+        out = []
+        for j in f.joint_ids:
+            joint = self._model.joints[j]
+            i = joint.idx_q
+            out.append(math.atan2(q[i + 1], q[i]) if joint.nq == 2 else q[i])
+        return np.array(out, dtype=float)
 
     # --- placements ---------------------------------------------------------------------
 

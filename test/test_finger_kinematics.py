@@ -492,6 +492,33 @@ def test_a_urdf_without_a_usable_effort_limit_needs_joint_torque_max(change, sho
     assert_allclose(hand.joint_torque_max('f'), [1.0, 1.0, 0.5])
 
 
+def test_a_continuous_joint_before_others_keeps_the_q_and_v_indices_apart():
+    # a continuous joint takes two slots of q (cos, sin) and one of v: the joints after it
+    # sit at different q and v indices; the finger must read each where it is
+    params = finger3_parameters()
+    revolute = fk_mod.load_hand(params)
+    params['hand.robot_description'] = FINGER3_URDF.replace(
+        '<joint name="yaw" type="revolute">', '<joint name="yaw" type="continuous">')
+    hand = fk_mod.load_hand(params)
+    assert (hand.nq, revolute.nq) == (4, 3)
+    theta = {'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6}
+    q = hand.configuration(theta)
+    hand.update(q)
+    revolute.update(revolute.configuration(theta))
+    assert_allclose(hand.tip_placement('f').position, revolute.tip_placement('f').position,
+                    atol=1e-12)
+    assert_allclose(hand.tip_placement('f').rotation, revolute.tip_placement('f').rotation,
+                    atol=1e-12)
+    assert_allclose(hand.contact_jacobian('f'), revolute.contact_jacobian('f'), atol=1e-12)
+    assert_allclose(hand.finger_positions('f'), [0.3, 0.5, 0.6], atol=1e-12)
+    assert_allclose(hand.finger_positions('f', hand.configuration(dict(theta, yaw=-2.5))),
+                    [-2.5, 0.5, 0.6], atol=1e-12)
+    assert_allclose(hand.effort_limits('f'), [1.0, 1.0, 0.5])  # the URDF's, per joint
+    assert hand.joint_limit_violations(q) == []
+    assert hand.joint_limit_violations(hand.configuration(dict(theta, pitch1=2.5))) == [
+        'pitch1 = 2.5 rad is outside its URDF range [-1, 2] rad (radians expected)']
+
+
 def _prismatic_finger3():
     """Return FINGER3's parameters with pitch2 made a prismatic joint along z, [0, 0.02] m."""
     params = finger3_parameters()
