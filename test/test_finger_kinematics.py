@@ -430,6 +430,24 @@ def test_angular_jacobian_in_a_rotated_base_frame_matches_finite_differences():
     assert_allclose(hand.angular_jacobian('f'), np.array(cols).T, atol=1e-8)
 
 
+@pytest.mark.parametrize('offset, reach', [
+    # FINGER3: pitch2 -> tip origin 0.04 m, pitch1 -> pitch2 0.05 m, plus the 0.02 m margin
+    ([0.0, 0.005, 0.01], np.hypot(0.005, 0.05) + 0.02),  # the default point is the farthest
+    ([0.0, 0.0, -0.01], 0.05 + 0.02),                    # the link before it is the longest
+])
+def test_contact_reach_is_measured_from_the_last_joint_in_the_base_frame(offset, reach):
+    params = finger3_parameters()
+    params['hand.base_frame'] = 'mount'  # rotated and offset against the root
+    params['hand.f.contact_offset'] = offset
+    hand = fk_mod.load_hand(params)
+    hand.update(hand.configuration({'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6}))
+    joint = hand.frame_placement('pitch2').position
+    for p in (hand.tip_position('f'), joint + np.array([0.03, -0.04, 0.12])):
+        distance, r = hand.contact_reach('f', p)
+        assert r == pytest.approx(reach, abs=1e-12)
+        assert distance == pytest.approx(np.linalg.norm(p - joint), abs=1e-12)
+
+
 def test_joint_limit_violations_use_the_urdf_limits():
     # FINGER3_URDF's own <limit> tags: yaw [-1, 1], pitch1 and pitch2 [-1, 2] rad
     hand = fk_mod.load_hand(finger3_parameters())
