@@ -405,6 +405,43 @@ def test_base_frame_other_than_the_root(rng):
                     _fd_point_jacobian(mount, 'f', offset, q), atol=1e-8)
 
 
+def test_a_base_frame_rotated_without_an_offset_is_not_taken_for_the_root(rng):
+    # a base frame at the root's origin but turned: every query is the root's, rotated
+    params = finger3_parameters()
+    params['hand.robot_description'] = FINGER3_URDF.replace(
+        '<origin xyz="0.02 -0.01 0.03" rpy="0.3 -0.5 1.2"/>', '<origin rpy="0.3 -0.5 1.2"/>')
+    palm = fk_mod.load_hand(params)
+    params['hand.base_frame'] = 'mount'
+    mount = fk_mod.load_hand(params)
+    q = palm.configuration({'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6})
+    palm.update(q)
+    mount.update(q)
+    T_palm_mount = palm.frame_placement('mount')
+    assert_allclose(T_palm_mount.position, 0.0, atol=1e-15)
+    R = T_palm_mount.rotation.T  # R_mount_palm
+    assert not np.allclose(R, np.eye(3))
+    p_palm = palm.tip_position('f')
+    p_mount = mount.tip_position('f')
+    assert_allclose(p_mount, R @ p_palm, atol=1e-12)
+    placements = mount.frame_placements()
+    for frame in ('tip', 'l1', 'palm'):
+        T = palm.frame_placement(frame)
+        for got in (mount.frame_placement(frame), placements[frame]):
+            assert_allclose(got.position, R @ T.position, atol=1e-12)
+            assert_allclose(got.rotation, R @ T.rotation, atol=1e-12)
+    assert_allclose(mount.contact_jacobian('f', p_mount),
+                    R @ palm.contact_jacobian('f', p_palm), atol=1e-12)
+    assert_allclose(mount.angular_jacobian('f'), R @ palm.angular_jacobian('f'), atol=1e-12)
+    assert_allclose(mount.contact_jacobian_derivative('f', p_mount),
+                    np.einsum('ab,bjk->ajk', R, palm.contact_jacobian_derivative('f', p_palm)),
+                    atol=1e-12)
+    # the default contact point is the configured one (contact_offset), for J and H alike
+    assert_allclose(mount.contact_jacobian('f'), mount.contact_jacobian('f', p_mount),
+                    atol=1e-15)
+    assert_allclose(mount.contact_jacobian_derivative('f'),
+                    mount.contact_jacobian_derivative('f', p_mount), atol=1e-15)
+
+
 def test_angular_jacobian_in_a_rotated_base_frame_matches_finite_differences():
     # omega_base = J_ang dtheta, with omega from the change of R_base_tip: the skew part of
     # R+ R-^T / 2h is [omega]x; a base frame rotated against the root must not matter
