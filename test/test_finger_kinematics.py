@@ -353,6 +353,13 @@ BAD_CONFIGS = [
                 p['limits']['index'].update(joint_stiffness_max=[1.0] * 3,
                                             joint_torque_max=[1.0] * 3)),
      'does not end at tip'),
+    # the tip link is on the chain, but above its last joint (link_2.0 moves with joint_2.0)
+    (lambda p: p['hand']['index'].update(tip_link='link_2.0'), 'does not end at tip'),
+    # joints of one chain with one left out between them (joint_2.0 is joint_3.0's parent)
+    (lambda p: (p['hand']['index'].update(joints=['joint_0.0', 'joint_1.0', 'joint_3.0']),
+                p['limits']['index'].update(joint_stiffness_max=[1.0] * 3,
+                                            joint_torque_max=[1.0] * 3)),
+     "'joint_3.0' is not the child of 'joint_1.0'"),
     # joints of one chain, out of order
     (lambda p: p['hand']['index'].update(joints=['joint_1.0', 'joint_0.0', 'joint_2.0',
                                                  'joint_3.0']), 'not the child'),
