@@ -439,6 +439,54 @@ def test_a_two_joint_finger_is_rigid_across_its_plane():
     _same_line(dirs[0], normal)  # the part of the lost direction the contact sees
 
 
+def test_the_singular_value_thresholds_are_where_the_docs_put_them():
+    """
+    Lost below ``singular_value_min`` (not at it); exactly lost at or below 1e-9 of the largest.
+
+    docs/hands.md: singular values of J below the threshold count as lost directions, and one
+    at or below 1e-9 of the largest is lost even at 0.
+    """
+    rng = np.random.default_rng(11)
+    U = random_rotation(rng)
+    V = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+
+    def jacobian(s3):
+        return U @ np.diag([0.05, 0.03, s3]) @ V[:3]
+
+    s, U_r, U_lost = controlled_directions(jacobian(0.005), 0.005)  # at the threshold
+    assert s[2] == pytest.approx(0.005, rel=1e-12)
+    s_at = float(s[2])
+    _, U_r, U_lost = controlled_directions(jacobian(0.005), s_at)
+    assert (U_r.shape[1], U_lost.shape[1]) == (3, 0)
+    _, U_r, U_lost = controlled_directions(jacobian(0.005), np.nextafter(s_at, 1.0))
+    assert (U_r.shape[1], U_lost.shape[1]) == (2, 1)
+    # 2e-7 of the largest: small, not exactly lost (the finger still moves there)
+    tiny = jacobian(1e-8)
+    assert rigid_directions(tiny, np.eye(3)).shape == (0, 3)
+    _, U_r, U_lost = controlled_directions(tiny, 0.0)
+    assert (U_r.shape[1], U_lost.shape[1]) == (3, 0)
+    # 5e-10 of the largest: exactly lost, with any threshold
+    dead = jacobian(2.5e-11)
+    assert rigid_directions(dead, np.eye(3)).shape == (1, 3)
+    _, U_r, U_lost = controlled_directions(dead, 0.0)
+    assert (U_r.shape[1], U_lost.shape[1]) == (2, 1)
+
+
+def test_a_frictionless_normal_nearly_across_a_lost_direction_still_sees_it():
+    """Rigid along the lost direction's part a frictionless normal sees, however small."""
+    rng = np.random.default_rng(12)
+    J = rng.normal(size=(3, 2)) * 0.05
+    lost = np.cross(J[:, 0], J[:, 1])
+    lost /= np.linalg.norm(lost)
+    in_plane = J[:, 0] / np.linalg.norm(J[:, 0])
+    for angle in (80.0, 89.0):  # between the normal and the lost direction
+        a = np.radians(angle)
+        normal = np.cos(a) * lost + np.sin(a) * in_plane
+        dirs = rigid_directions(J, normal[:, None])
+        assert dirs.shape == (1, 3)
+        _same_line(dirs[0], lost)
+
+
 def test_full_rank_and_near_singular_fingers_are_not_rigid():
     """Three independent columns, however small one is, move the point every way."""
     rng = np.random.default_rng(5)
