@@ -23,7 +23,7 @@ from compliance_planner.errors import InputError, ShapeError
 from compliance_planner.joint_gains import (
     controlled_directions, diagonal_approximation, finger_gains, fingertip_stiffness_base,
     fingertip_stiffness_from_joint, force_stiffness, joint_stiffness, null_space_basis,
-    rigid_directions, spring_directions, spring_upper_bounds,
+    null_space_term, rigid_directions, spring_directions, spring_upper_bounds,
 )
 from compliance_planner.spatial import rotation_exp
 import numpy as np
@@ -397,6 +397,110 @@ def test_near_singular_finger_reports_without_blow_up():
     assert np.max(np.abs(g.fingertip_stiffness_from_diagonal)) < 1e5
     assert_allclose(g.fingertip_stiffness_from_diagonal @ U_lost, 0.0, atol=1e-6)
     assert np.isfinite(g.fingertip_stiffness_error)
+
+
+def test_a_frictionless_contact_leaves_every_joint_motion_off_its_normal_free():
+    """One spring: V_0 spans the n - 1 joint motions that do not move the point along n."""
+    rng = np.random.default_rng(13)
+    for theta in (THETA3, THETA4):
+        J, _ = analytic_jacobian(theta)
+        n = J.shape[1]
+        normal = random_rotation(rng)[:, 2]
+        V0 = null_space_basis(J, normal[:, None])
+        assert V0.shape == (n, n - 1)
+        assert_allclose(V0.T @ V0, np.eye(n - 1), atol=1e-12)
+        assert_allclose(normal @ J @ V0, 0.0, atol=1e-12)
+
+
+def test_a_spent_budget_leaves_no_null_space_stiffness_and_no_negative_bound(rng):
+    """Reserved stiffness past the limit: c = 0 (not negative), every spring bound 0."""
+    J, _ = analytic_jacobian(THETA4)
+    D = spring_directions(random_rotation(rng))
+    V0 = null_space_basis(J, D)
+    k_max = np.full(4, 2.0)
+    K, c = null_space_term(V0, 5.0, k_max, reserved=np.full(4, 3.0))
+    assert float(c) == 0.0
+    assert np.all(np.linalg.eigvalsh(K) >= -1e-15)
+    u = spring_upper_bounds(J, D, joint_stiffness_max=k_max, joint_torque_max=np.full(4, 1.0),
+                            max_deflection=0.01, reserved_stiffness=np.full(4, 3.0))
+    assert_allclose(u, 0.0, atol=0.0)
+
+
+@pytest.mark.parametrize('sign', [1.0, -1.0])
+def test_the_null_space_share_is_what_the_preload_leaves_of_each_joints_limit(rng, sign):
+    """c = min(1, min_i (K_max_i - max(K_force_ii, 0)) / (k (V_0 V_0^T)_ii)) (docs/hands.md)."""
+    J, H = analytic_jacobian(THETA4)
+    D = spring_directions(random_rotation(rng))
+    V0 = null_space_basis(J, D)
+    f = sign * np.array([0.5, -1.0, 3.0])
+    K_force = force_stiffness(H, f)
+    assert np.all(sign * np.diag(K_force) > 0.0)  # a preload that stiffens, and one that softens
+    k_max = np.array([3.0, 1.0, 4.0, 2.0])  # uneven: the tightest joint decides
+    share = np.diag(V0 @ V0.T)
+    k = 50.0
+    c = min(1.0, float(np.min((k_max - np.maximum(np.diag(K_force), 0.0)) / (k * share))))
+    assert 0.0 < c < 1.0
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=np.zeros((3, 3)),
+                     directions=D, null_space_stiffness=k, joint_stiffness_max=k_max,
+                     H=H, force_base=f)
+    assert g.null_space_stiffness == pytest.approx(c * k, rel=1e-12)
+    assert_allclose(g.joint_stiffness, c * k * (V0 @ V0.T) + K_force, rtol=1e-12, atol=1e-12)
+    # without a preload, only the limits: a k below the largest limit is cut all the same
+    k_max = np.where(share == np.max(share), 0.2, 10.0)
+    k = 5.0
+    c = min(1.0, float(np.min(k_max / (k * share))))
+    assert c < 1.0
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=np.zeros((3, 3)),
+                     directions=D, null_space_stiffness=k, joint_stiffness_max=k_max)
+    assert np.all(np.diag(g.joint_stiffness) <= k_max * (1 + 1e-12))
+    assert g.null_space_stiffness == pytest.approx(c * k, rel=1e-12)
+
+
+def test_fingertip_stiffness_from_joint_regularises_as_documented():
+    """Eigenvalues of K_theta below 1e-9 of the largest (negative ones too) are raised to it."""
+    J, _ = analytic_jacobian(THETA3)
+    J_inv = np.linalg.inv(J)
+    V = np.linalg.qr(np.random.default_rng(14).normal(size=(3, 3)))[0]
+    for w in ([1e-4, 1.0, 3.0], [-2.0, 1.0, 3.0]):
+        K_theta = V @ np.diag(w) @ V.T
+        w_reg = np.maximum(w, 1e-9 * np.max(np.abs(w)))
+        want = J_inv.T @ V @ np.diag(w_reg) @ V.T @ J_inv
+        assert_allclose(fingertip_stiffness_from_joint(J, K_theta), want, rtol=1e-6)
+
+
+def test_the_fingertip_error_of_a_near_singular_finger_is_over_the_controlled_directions():
+    """fingertip_stiffness_error = ||K_diag - P K_f P||_F / ||K_f||_F, P onto U_r."""
+    theta = np.array([0.0, 0.8, 1e-7, 0.0])
+    J, _ = analytic_jacobian(theta)
+    K_f = np.diag([150.0, 250.0, 400.0])
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J, K_f=K_f,
+                     directions=np.eye(3), singular_value_min=0.005)
+    U, s, _ = np.linalg.svd(J)
+    U_r = U[:, s >= 0.005]
+    assert U_r.shape == (3, 2)
+    P = U_r @ U_r.T
+    K_tip = g.fingertip_stiffness_from_diagonal
+    want = np.linalg.norm(K_tip - P @ K_f @ P) / np.linalg.norm(K_f)
+    assert g.fingertip_stiffness_error == pytest.approx(want, rel=1e-9)
+    assert abs(want - np.linalg.norm(K_tip - K_f) / np.linalg.norm(K_f)) > 0.1
+
+
+def test_a_zero_force_needs_no_jacobian_derivative(rng):
+    """K_force = -d(J^T f)/dtheta is zero for f = 0, whatever H: none is needed."""
+    J, _ = analytic_jacobian(THETA4)
+    R = random_rotation(rng)
+    g = finger_gains(finger='f', joints=('a', 'b', 'c', 'd'), J=J,
+                     K_f=fingertip_stiffness_base([100.0, 200.0, 300.0], R),
+                     directions=spring_directions(R), force_base=np.zeros(3))
+    assert_allclose(g.force_stiffness, 0.0, atol=0.0)
+
+
+def test_a_spring_a_joint_hardly_feels_gets_the_rules_bound_not_infinity():
+    J = np.array([[1e-7], [0.0], [0.0]])  # 0.1 um per rad along x
+    u = spring_upper_bounds(J, np.eye(3), joint_stiffness_max=[3.0], joint_torque_max=[10.0],
+                            max_deflection=0.01)
+    assert u[0] == pytest.approx(min(3.0 / (3 * 1e-14), 10.0 / (3 * 0.01 * 1e-7)))
+    assert np.isinf(u[1]) and np.isinf(u[2])
 
 
 def test_bad_shapes_raise():
