@@ -213,6 +213,7 @@ def test_each_finger_gets_its_own_jacobian_at_a_shared_or_default_point(allegro,
         offset = T.rotation.T @ (p - T.position)  # p in this finger's tip-link frame
         assert_allclose(J_p, _fd_point_jacobian(allegro, finger, offset, q), atol=1e-8)
 
+
 def test_pinocchio_hessian_layout_is_column_major(allegro, rng):
     # pins the binding quirk: direct indexing is wrong, the Fortran re-read is right
     model, data = allegro._model, allegro._model.createData()

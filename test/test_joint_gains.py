@@ -428,7 +428,7 @@ def test_a_spent_budget_leaves_no_null_space_stiffness_and_no_negative_bound(rng
 
 @pytest.mark.parametrize('sign', [1.0, -1.0])
 def test_the_null_space_share_is_what_the_preload_leaves_of_each_joints_limit(rng, sign):
-    """c = min(1, min_i (K_max_i - max(K_force_ii, 0)) / (k (V_0 V_0^T)_ii)) (docs/hands.md)."""
+    """The share is c = min(1, min_i (K_max_i - max(K_force_ii, 0)) / (k (V_0 V_0^T)_ii))."""
     J, H = analytic_jacobian(THETA4)
     D = spring_directions(random_rotation(rng))
     V0 = null_space_basis(J, D)
