@@ -610,6 +610,37 @@ def test_a_prismatic_joint_is_in_metres():
     assert_allclose(J[:, 2], axis, atol=1e-12)
 
 
+def test_a_base_frame_moved_by_a_joint_outside_the_fingers_follows_it():
+    # base l0 turns with yaw (in no finger): each update places it anew
+    params = finger3_parameters()
+    palm = fk_mod.load_hand(params)
+    params['hand.base_frame'] = 'l0'
+    params['hand.f.joints'] = ['pitch1', 'pitch2']
+    params['limits.f.joint_stiffness_max'] = [2.0, 2.0]
+    hand = fk_mod.load_hand(params)
+    for yaw in (0.7, -0.4):
+        q = palm.configuration({'yaw': yaw, 'pitch1': 0.5, 'pitch2': 0.6})
+        palm.update(q)
+        hand.update(q)
+        T = palm.frame_placement('l0')
+        assert_allclose(hand.tip_position('f'),
+                        T.rotation.T @ (palm.tip_position('f') - T.position), atol=1e-12)
+        assert_allclose(hand.contact_jacobian('f'),
+                        T.rotation.T @ palm.contact_jacobian('f')[:, 1:], atol=1e-12)
+
+
+def test_an_unaligned_prismatic_joint_is_in_metres():
+    params = _prismatic_finger3()
+    params['hand.robot_description'] = params['hand.robot_description'].replace(
+        '<origin xyz="0 0 0.05"/><axis xyz="0 0 1"/>',
+        '<origin xyz="0 0 0.05"/><axis xyz="0 0.6 0.8"/>')  # pitch2 only
+    hand = fk_mod.load_hand(params)
+    assert hand.joint_units('f') == ('rad', 'rad', 'm')
+    q = hand.configuration({'yaw': 0.0, 'pitch1': 0.0, 'pitch2': 0.5})
+    assert hand.joint_limit_violations(q) == [
+        'pitch2 = 0.5 m is outside its URDF range [0, 0.02] m (metres expected)']
+
+
 def test_configuration_mistakes_are_named():
     """A fixed joint listed, and a joint that moves a tip but is in no finger (audit)."""
     params = finger3_parameters()
