@@ -344,6 +344,9 @@ BAD_CONFIGS = [
     (lambda p: p['hand']['ring'].update(tip_link='link_11.0_nail'), 'link_11.0_nail'),
     # unknown base frame
     (lambda p: p['hand'].update(base_frame='wrist'), 'wrist'),
+    # a base frame that a finger's own joints move (link_1.0 turns with joint_0.0, joint_1.0)
+    (lambda p: p['hand'].update(base_frame='link_1.0'),
+     "finger 'index': joint 'joint_0.0' moves the base frame 'link_1.0'"),
     # a joint in two fingers
     (lambda p: p['hand']['middle'].update(joints=['joint_0.0', 'joint_5.0', 'joint_6.0',
                                                   'joint_7.0']), 'two fingers'),
