@@ -392,15 +392,19 @@ def test_bad_robot_description_is_a_model_error():
         fk_mod.load_hand(params)
 
 
-def test_base_frame_other_than_the_root(rng):
-    # the same finger seen from a rotated, offset base frame: J_mount = R_mount_palm J_palm
-    params = finger3_parameters()
+def _palm_and_mount(params):
+    """Return the hand of ``params`` with its root and with 'mount' as the base frame, at one q."""
     palm = fk_mod.load_hand(params)
-    params['hand.base_frame'] = 'mount'
-    mount = fk_mod.load_hand(params)
+    mount = fk_mod.load_hand({**params, 'hand.base_frame': 'mount'})
     q = palm.configuration({'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6})
     palm.update(q)
     mount.update(q)
+    return palm, mount, q
+
+
+def test_base_frame_other_than_the_root(rng):
+    # the same finger seen from a rotated, offset base frame: J_mount = R_mount_palm J_palm
+    palm, mount, q = _palm_and_mount(finger3_parameters())
     T_palm_mount = palm.frame_placement('mount')
     R_mount_palm = T_palm_mount.rotation.T
     p_palm = palm.tip_position('f')
@@ -421,12 +425,7 @@ def test_a_base_frame_rotated_without_an_offset_is_not_taken_for_the_root(rng):
     params = finger3_parameters()
     params['hand.robot_description'] = FINGER3_URDF.replace(
         '<origin xyz="0.02 -0.01 0.03" rpy="0.3 -0.5 1.2"/>', '<origin rpy="0.3 -0.5 1.2"/>')
-    palm = fk_mod.load_hand(params)
-    params['hand.base_frame'] = 'mount'
-    mount = fk_mod.load_hand(params)
-    q = palm.configuration({'yaw': 0.3, 'pitch1': 0.5, 'pitch2': 0.6})
-    palm.update(q)
-    mount.update(q)
+    palm, mount, q = _palm_and_mount(params)
     T_palm_mount = palm.frame_placement('mount')
     assert_allclose(T_palm_mount.position, 0.0, atol=1e-15)
     R = T_palm_mount.rotation.T  # R_mount_palm

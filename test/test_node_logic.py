@@ -1647,6 +1647,17 @@ def test_a_clock_that_jumps_ahead_starts_a_ramp_not_a_step(params):
     assert not all(f.target_reached for f in after.fingers)
 
 
+def _settled_at_slow_rates(params):
+    """Return (core, gains, grasp, K, out, t): desired_a reached under slow rate limits."""
+    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
+                                                 'planner.max_joint_stiffness_rate': 1.0,
+                                                 'timeouts.input': 0.0})
+    K = desired_a(core, grasp)
+    out, t = _settle(core, grasp, K, 0.0, steps=400)
+    assert all(f.target_reached for f in out.fingers)
+    return core, gains, grasp, K, out, t
+
+
 def test_limits_lowered_at_run_time_hold_at_once(params):
     """
     ``limits.*`` lowered while a plan is in force: the next output is within them.
@@ -1655,12 +1666,7 @@ def test_limits_lowered_at_run_time_hold_at_once(params):
     (for 0.3 s at the default rates, 1.8 s at slow ones).
     """
     import dataclasses
-    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
-                                                 'planner.max_joint_stiffness_rate': 1.0,
-                                                 'timeouts.input': 0.0})
-    K = desired_a(core, grasp)
-    out, t = _settle(core, grasp, K, 0.0, steps=400)
-    assert all(f.target_reached for f in out.fingers)
+    core, gains, grasp, K, out, t = _settled_at_slow_rates(params)
     k_tip = min(float(np.linalg.eigvalsh(f.stiffness)[-1]) for f in out.fingers) / 2.0
     k_joint = {f.finger: np.asarray(f.joint_stiffness_diagonal) / 2.0 for f in out.fingers}
     gains.set_limits(dataclasses.replace(gains.limits, fingertip_stiffness_max=k_tip,
@@ -2386,12 +2392,7 @@ def test_limits_lowered_a_little_hold_at_once_too(params, factor):
     ``limits.*`` bound every gain published (docs/node.md: to 1e-9 of them); a setpoint 2 %
     above new limits drops to within them at once, like one twice above them.
     """
-    core, _, gains, grasp = make_core(params, **{'planner.max_stiffness_rate': 100.0,
-                                                 'planner.max_joint_stiffness_rate': 1.0,
-                                                 'timeouts.input': 0.0})
-    K = desired_a(core, grasp)
-    out, t = _settle(core, grasp, K, 0.0, steps=400)
-    assert all(f.target_reached for f in out.fingers)
+    core, gains, grasp, K, out, t = _settled_at_slow_rates(params)
     k_joint = {f.finger: np.asarray(f.joint_stiffness_diagonal) / factor for f in out.fingers}
     gains.set_limits(dataclasses.replace(gains.limits, joint_stiffness_max=k_joint))
     core.configure(core.config)

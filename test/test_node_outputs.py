@@ -287,6 +287,16 @@ def test_outputs_published_only_while_subscribed(make):
                     rtol=0, atol=0)
 
 
+def _modal_damping_of(h, fo):
+    """Return the modal damping (zeta 1) of a finger output ``fo`` at the node's hand state."""
+    return finger_damping(
+        finger=fo.finger, joints=fo.joint_names,
+        J=h.node._hand.contact_jacobian(fo.finger, fo.position),
+        M=h.node._hand.joint_inertia(fo.finger), K_theta=fo.joint_stiffness, K_f=fo.stiffness,
+        joint_stiffness_diagonal=fo.joint_stiffness_diagonal, zeta=1.0, method='modal',
+        singular_value_min=h.values['gains.singular_value_min'])
+
+
 def test_a_late_subscriber_gets_the_setpoint_in_force(make, tmp_path):
     """A controller that subscribes after the plan gets its topics' last values, unrecorded."""
     h = make(damping_subscribers=False, **QUIET, **{'record.path': str(tmp_path / 'r.mcap')})
@@ -337,12 +347,7 @@ def test_a_late_damping_subscriber_gets_a_damping_computed_for_it(make):
     h._keep(Float64MultiArray, 'fingers/index/joint_damping_diagonal')
     assert h.spin(10.0, lambda: h.latest('fingers/index/joint_damping_diagonal') is not None)
     fo = h.node._last_output.fingers[0]
-    ref = finger_damping(
-        finger='index', joints=fo.joint_names,
-        J=h.node._hand.contact_jacobian('index', fo.position),
-        M=h.node._hand.joint_inertia('index'), K_theta=fo.joint_stiffness, K_f=fo.stiffness,
-        joint_stiffness_diagonal=fo.joint_stiffness_diagonal, zeta=1.0, method='modal',
-        singular_value_min=h.values['gains.singular_value_min'])
+    ref = _modal_damping_of(h, fo)
     assert_allclose(_values(h, 'fingers/index/joint_damping_diagonal'),
                     ref.joint_damping_diagonal, rtol=1e-9, atol=1e-12)
     assert h.node._damping_active
@@ -377,12 +382,7 @@ def test_a_damping_subscriber_back_after_a_replan_gets_the_damping_in_force(make
     h._keep(Float64MultiArray, topic)
     assert h.spin(10.0, lambda: h.latest(topic) is not None)
     fo = next(f for f in h.node._last_output.fingers if f.finger == 'index')
-    ref = finger_damping(
-        finger='index', joints=fo.joint_names,
-        J=h.node._hand.contact_jacobian('index', fo.position),
-        M=h.node._hand.joint_inertia('index'), K_theta=fo.joint_stiffness, K_f=fo.stiffness,
-        joint_stiffness_diagonal=fo.joint_stiffness_diagonal, zeta=1.0, method='modal',
-        singular_value_min=h.values['gains.singular_value_min'])
+    ref = _modal_damping_of(h, fo)
     assert not np.allclose(ref.joint_damping_diagonal, first)  # the two plans differ
     assert_allclose(_values(h, topic), ref.joint_damping_diagonal, rtol=1e-9, atol=1e-12)
 
