@@ -2691,6 +2691,14 @@ def test_an_input_exactly_the_timeout_old_is_not_stale(params):
     assert never.stale_inputs(1e6) == () and never.stale_inputs(-1e6) == ()
 
 
+def _index_at_the_grasp(params):
+    """Return (core, hand, gains, grasp, i, J): the index finger's Jacobian at the grasp."""
+    core, hand, gains, grasp = make_core(params)
+    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    i = core.config.fingers.index('index')
+    return core, hand, gains, grasp, i, hand.contact_jacobian('index', grasp['positions'][i])
+
+
 def test_hand_gains_spring_bounds_follow_the_contact_frame(params):
     """
     HandGains: the spring bounds are those of the contact frame given, not of the last one.
@@ -2698,11 +2706,8 @@ def test_hand_gains_spring_bounds_follow_the_contact_frame(params):
     The same Jacobian with the contact frame turned (springs along other directions) gives
     the bounds a fresh model gives for that frame (joint_gains.spring_upper_bounds, eq. 5).
     """
-    core, hand, gains, grasp = make_core(params)
-    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    core, hand, gains, grasp, i, J = _index_at_the_grasp(params)
     f = 'index'
-    i = core.config.fingers.index(f)
-    J = hand.contact_jacobian(f, grasp['positions'][i])
     R1 = grasp['rotations'][i]
     c, s = np.cos(0.7), np.sin(0.7)
     R2 = R1 @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
@@ -2763,11 +2768,8 @@ def test_hand_gains_diagonal_is_clipped_to_zero_from_below(params):
     A fingertip stiffness that is not PSD (-100 I N/m) makes diag(J^T K_f J) negative: the
     per-joint gains are 0 there, never negative.
     """
-    core, hand, gains, grasp = make_core(params)
-    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    core, hand, gains, grasp, i, J = _index_at_the_grasp(params)
     f = 'index'
-    i = core.config.fingers.index(f)
-    J = hand.contact_jacobian(f, grasp['positions'][i])
     out = gains.joint_gains(f, J, -100.0 * np.eye(3), grasp['rotations'][i])
     raw = np.diag(J.T @ (-100.0 * np.eye(3)) @ J) + np.diag(
         gains.terms(f, J, grasp['rotations'][i])['K_null'])
@@ -2783,11 +2785,8 @@ def test_hand_gains_name_only_the_joints_clamped_below_their_gain(params):
     K_f = diag(-1e5, 1e5, -1e5) N/m gives the index finger's joint_0.0 a diagonal far above
     its 10 N*m/rad and the others negative ones, raised to 0: one note, for joint_0.0.
     """
-    core, hand, gains, grasp = make_core(params)
-    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    core, hand, gains, grasp, i, J = _index_at_the_grasp(params)
     f = 'index'
-    i = core.config.fingers.index(f)
-    J = hand.contact_jacobian(f, grasp['positions'][i])
     K_f = np.diag([-1e5, 1e5, -1e5])
     raw = np.diag(J.T @ K_f @ J)
     assert raw[0] > 10.0 and (raw[1:] < 0.0).all()
@@ -2823,11 +2822,8 @@ def test_hand_gains_note_a_null_space_stiffness_capped_by_a_little(params):
 
     The finger WARN ``null-space stiffness capped to ...`` comes for a cap by 1e-4 too.
     """
-    core, hand, gains, grasp = make_core(params)
-    hand.update(hand.configuration(dict(zip(grasp['joint_names'], grasp['joint_positions']))))
+    core, hand, gains, grasp, i, J = _index_at_the_grasp(params)
     f = 'index'
-    i = core.config.fingers.index(f)
-    J = hand.contact_jacobian(f, grasp['positions'][i])
     R = grasp['rotations'][i]
     share = np.diag(gains.terms(f, J, R)['K_null'])
     assert not any('capped' in n for n in gains.terms(f, J, R)['notes'])
