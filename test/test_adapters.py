@@ -1210,20 +1210,31 @@ def test_topic_adapter_ramps_again_from_the_gains_in_force_when_its_controller_r
     adapter.close()
 
 
+def _ros2_control_commands(ros, values):
+    """
+    Return (planner, adapter, got): a ros2_control adapter matched with a stand-in controller.
+
+    ``got`` collects the Float64MultiArray commands the controller receives on
+    ``joint_gain_controller/commands``.
+    """
+    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
+    _, ex, make_node = ros
+    planner = make_node('compliance_planner')
+    topic = 'joint_gain_controller/commands'
+    got = _recorder(make_node('stand_in_controller'), topic)
+    adapter = Ros2ControlAdapter(planner, values, FINGERS)
+    _wait_matched(ex, planner, topic)
+    return planner, adapter, got
+
+
 def test_ros2_control_sends_a_lowered_limit_without_a_new_plan(ros):
     # limits.<finger>.joint_stiffness_max lowered at run time while the node publishes
     # nothing new (timeouts.on_stale hold, stale inputs): the ramp's gains dropped to the new
     # limit, but the ramp was at rest, so nothing went out and the controller kept the old,
     # higher gains (found by an audit; allegro_ros2's timer sends them)
-    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
     _, ex, make_node = ros
     values = _stiffness_layout(1000.0)
-    planner = make_node('compliance_planner')
-    controller = make_node('stand_in_controller')
-    topic = 'joint_gain_controller/commands'
-    got = _recorder(controller, topic)
-    adapter = Ros2ControlAdapter(planner, values, FINGERS)
-    _wait_matched(ex, planner, topic)
+    planner, adapter, got = _ros2_control_commands(ros, values)
 
     def now():
         return planner.get_clock().now().nanoseconds * 1e-9
@@ -1367,7 +1378,6 @@ def test_ros2_control_sends_each_joints_own_diagonal_gain_in_the_controllers_ord
     the controller's, passed); the diagonal gains are sent, not diag(K_theta); and the
     per-finger bounds of ``output.safety`` clip the fingers they name.
     """
-    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
     _, ex, make_node = ros
     order = _controller_order()
     values = {**ALLEGRO, **NAMING, **INITIAL_GAINS,
@@ -1376,12 +1386,7 @@ def test_ros2_control_sends_each_joints_own_diagonal_gain_in_the_controllers_ord
               'output.safety.stiffness_rate_max': 0.0, 'output.safety.damping_rate_max': 0.0,
               'output.safety.index.stiffness_max': [1.5],
               'output.safety.thumb.damping_max': [0.05]}
-    planner = make_node('compliance_planner')
-    controller = make_node('stand_in_controller')
-    topic = 'joint_gain_controller/commands'
-    got = _recorder(controller, topic)
-    adapter = Ros2ControlAdapter(planner, values, FINGERS)
-    _wait_matched(ex, planner, topic)
+    planner, adapter, got = _ros2_control_commands(ros, values)
     cmds = [_distinct_command(f) for f in FINGERS]
     adapter.push(cmds, now=0.0)
     adapter.push(cmds, now=1.0)
@@ -1407,19 +1412,13 @@ def test_ros2_control_matrix_gains_are_block_diagonal_in_the_controllers_order(r
 
     Zero between two fingers (the module's docstring); in the controller's joint order.
     """
-    from compliance_planner.adapters.ros2_control import Ros2ControlAdapter
     _, ex, make_node = ros
     order = _controller_order()
     values = {**ALLEGRO, **NAMING, **INITIAL_GAINS,
               'output.ros2_control.joints': order, 'output.ros2_control.gains': 'matrix',
               'output.ros2_control.layout': 'stiffness_damping',
               'output.safety.stiffness_rate_max': 0.0, 'output.safety.damping_rate_max': 0.0}
-    planner = make_node('compliance_planner')
-    controller = make_node('stand_in_controller')
-    topic = 'joint_gain_controller/commands'
-    got = _recorder(controller, topic)
-    adapter = Ros2ControlAdapter(planner, values, FINGERS)
-    _wait_matched(ex, planner, topic)
+    planner, adapter, got = _ros2_control_commands(ros, values)
     cmds = {f: _distinct_command(f, coupling=0.01) for f in FINGERS}
     adapter.push(list(cmds.values()), now=0.0)
     adapter.push(list(cmds.values()), now=1.0)
@@ -1580,15 +1579,11 @@ def test_ros2_control_withholds_gains_that_its_scale_makes_infinite(ros):
     The ramp lets out finite SI gains only; the scale is applied after it, so the adapter's
     own check is the last one before the controller.
     """
-    from compliance_planner.adapters.ros2_control import NON_FINITE, Ros2ControlAdapter
+    from compliance_planner.adapters.ros2_control import NON_FINITE
     _, ex, make_node = ros
     values = {**_stiffness_layout(), 'output.ros2_control.stiffness_scale': 1e308,
               'output.ros2_control.initial_stiffness': 0.0}
-    planner = make_node('compliance_planner')
-    topic = 'joint_gain_controller/commands'
-    got = _recorder(make_node('stand_in_controller'), topic)
-    adapter = Ros2ControlAdapter(planner, values, FINGERS)
-    _wait_matched(ex, planner, topic)
+    planner, adapter, got = _ros2_control_commands(ros, values)
     cmds = [_command(f, 5.0, 0.0) for f in FINGERS]
     adapter.push(cmds, now=0.0)  # activation: 0 in force, finite once scaled
     assert _spin_until(ex, lambda: len(got) >= 1)
